@@ -1,0 +1,22 @@
+# lfsynth: `make demo` runs the main job on its defaults, `make test` runs the test suite.
+# Both bootstrap the system packages and .venv first (scripts/bootstrap.sh).
+PYTHON ?= python3.11
+VENV := .venv
+DEMO_DIR ?= demo-output
+
+.PHONY: demo test bootstrap bench clean
+
+bootstrap:
+	@PYTHON=$(PYTHON) bash scripts/bootstrap.sh
+
+demo: bootstrap
+	$(VENV)/bin/lfsynth demo -o $(DEMO_DIR)
+
+test: bootstrap
+	$(VENV)/bin/python -m pytest
+
+bench: bootstrap
+	$(VENV)/bin/python benchmarks/io.py
+
+clean:
+	rm -rf $(DEMO_DIR) .pytest_cache

@@ -1,0 +1,1 @@
+"""Ingest real captures (``lfsynth.capture``): gantry light fields and plenoptic raws."""

@@ -1,0 +1,1 @@
+"""Ground truth for captured light fields (``lfsynth.groundtruth``): scan registration and GT rendering."""

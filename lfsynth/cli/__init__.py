@@ -1,0 +1,1 @@
+"""The ``lfsynth`` command line (one entry point, subcommands)."""

@@ -1,0 +1,65 @@
+"""Which format a path holds, and dispatch of import/export by format name."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable
+
+import h5py
+
+from ..errors import InputError
+from ..lightfield import LightField
+from . import hci2013, hci2016, stanford
+
+#: Formats that ``lfsynth import`` reads and ``lfsynth export`` writes.
+FORMATS = ("hci2016", "hci2013", "stanford")
+
+IMPORTERS: dict[str, Callable] = {
+    "hci2016": hci2016.import_hci2016,
+    "hci2013": hci2013.import_hci2013,
+    "stanford": stanford.import_stanford,
+}
+EXPORTERS: dict[str, Callable] = {
+    "hci2016": hci2016.export_hci2016,
+    "hci2013": hci2013.export_hci2013,
+    "stanford": stanford.export_stanford,
+}
+
+
+def detect_format(path: str | os.PathLike) -> str:
+    """``"hci2016"``, ``"hci2013"`` or ``"stanford"`` for a path in one of those formats.
+
+    Raises InputError when the path is none of them.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, "no such file or folder")
+    if p.is_dir():
+        if (p / hci2016.CFG_NAME).is_file():
+            return "hci2016"
+        if stanford.scan_folder(p):
+            return "stanford"
+        raise InputError(p, "folder is neither an HCI 2016 scene (parameters.cfg) nor a Stanford archive folder (out_RR_CC_*.png)")
+    if h5py.is_hdf5(p):
+        with h5py.File(p, "r") as f:
+            if "LF" in f and "focalLength" in f.attrs:
+                return "hci2013"
+            if "lfsynth_format" in f.attrs:
+                raise InputError(p, "is already an lfsynth light field")
+        raise InputError(p, "HDF5 file is not an HCI 2013 lf.h5 (dataset LF and attribute focalLength expected)")
+    raise InputError(p, "not a light-field format lfsynth imports (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder)")
+
+
+def import_lightfield(src: str | os.PathLike, out_path: str | os.PathLike, fmt: str | None = None, **options) -> str:
+    """Import ``src`` (format ``fmt`` or detected) into an lfsynth light field at ``out_path``."""
+    fmt = fmt or detect_format(src)
+    if fmt not in IMPORTERS:
+        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
+    return IMPORTERS[fmt](src, out_path, **options)
+
+
+def export_lightfield(lf: LightField, fmt: str, dst: str | os.PathLike, **options) -> str:
+    """Write the opened light field ``lf`` in format ``fmt`` at ``dst``."""
+    if fmt not in EXPORTERS:
+        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
+    return EXPORTERS[fmt](lf, dst, **options)

@@ -1,0 +1,178 @@
+"""HCI 2013 light-field archive files (``lf.h5``), both directions.
+
+Root attributes yRes, xRes, vRes, hRes, channels, vSampling, hSampling, focalLength, dH, dV,
+shift (some files: camDistance, with focalLength then a field of view in radians; see
+:meth:`CameraGrid.from_hci2013`). Datasets ``LF`` uint8 [V, H, Y, X, C], ``GT_DEPTH`` and
+``GT_DEPTH_MASK`` ([V, H, Y, X] or centre-view [Y, X]), and for two-layer scenes
+``GT_DEPTH_FOREGROUND`` / ``GT_DEPTH_BACKGROUND`` with their ``_MASK`` datasets, which become
+layer 0 and layer 1.
+"""
+from __future__ import annotations
+
+import os
+from typing import Callable
+
+import h5py
+import numpy as np
+
+from ..camera import CameraGrid
+from ..errors import InputError
+from ..lightfield import LightField, open_h5
+from ..writer import LightFieldWriter
+
+REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
+#: Kept verbatim in provenance and written back on export.
+PASSTHROUGH_ATTRS = ("vSampling", "hSampling")
+
+
+def _scalar(value):
+    value = np.asarray(value)
+    return value.item() if value.size == 1 else value.tolist()
+
+
+def import_hci2013(
+    src: str | os.PathLike,
+    out_path: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    compression: int = 4,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
+    """Import an HCI 2013 ``lf.h5`` into an lfsynth light field at ``out_path``."""
+    src = os.fspath(src)
+    with open_h5(src) as f:
+        attrs = {k: _scalar(v) for k, v in f.attrs.items()}
+        missing = [a for a in REQUIRED_ATTRS if a not in attrs]
+        if missing:
+            raise InputError(src, f"root attribute(s) {', '.join(missing)} missing (not an HCI 2013 lf.h5?)")
+        try:
+            numeric = {k: float(attrs[k]) for k in (*REQUIRED_ATTRS, "dV", "shift", "camDistance") if k in attrs}
+            camera = CameraGrid.from_hci2013(numeric)
+        except (TypeError, ValueError) as exc:
+            raise InputError(src, f"bad camera attributes ({exc})") from None
+        if "LF" not in f:
+            raise InputError(src, "dataset LF missing")
+        lf = f["LF"]
+        expected = (*camera.grid, *camera.resolution)
+        if lf.ndim != 5 or lf.shape[:4] != expected:
+            raise InputError(src, f"LF has shape {lf.shape}, expected {expected + ('C',)} from the attributes")
+        if lf.dtype != np.uint8:
+            raise InputError(src, f"LF has dtype {lf.dtype}, expected uint8")
+        layers = _gt_layers(f, camera, src)
+        all_names, ref_names, per_view_layers, ref_layers = [], [], [], []
+        for k, (coverage, _) in layers.items():
+            if k == 0:
+                (all_names if coverage == "all" else ref_names).extend(["depth", "disparity", "valid"])
+            else:
+                (per_view_layers if coverage == "all" else ref_layers).append(k)
+        meta = {
+            "provenance": {
+                "format": "hci2013",
+                "source": os.path.abspath(src),
+                "attrs": {k: v for k, v in attrs.items() if isinstance(v, (int, float, str, list))},
+            }
+        }
+        with LightFieldWriter(
+            out_path,
+            camera,
+            gt=all_names,
+            reference_gt=ref_names,
+            layers=per_view_layers,
+            reference_layers=ref_layers,
+            channels=lf.shape[4],
+            source="hci2013",
+            scene=os.path.splitext(os.path.basename(src))[0],
+            meta=meta,
+            compression=compression,
+            overwrite=overwrite,
+        ) as writer:
+            if writer.reference_pending:
+                gt0 = layers[0][1](None) if 0 in layers and layers[0][0] == "reference" else {}
+                writer.write_reference_gt(**gt0, layers={k: layers[k][1](None) for k in ref_layers} or None)
+            for v, h in writer.pending():
+                gt0 = layers[0][1]((v, h)) if 0 in layers and layers[0][0] == "all" else {}
+                extra = {k: layers[k][1]((v, h)) for k in per_view_layers}
+                writer.write_view(v, h, lf[v, h], layers=extra or None, **gt0)
+                if on_view:
+                    on_view(v, h)
+    return os.fspath(out_path)
+
+
+def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[str, Callable]]:
+    """``{layer: (coverage, read(view or None) -> {depth, valid})}`` from the GT datasets present."""
+    if "GT_DEPTH_FOREGROUND" in f:
+        sources = {0: "GT_DEPTH_FOREGROUND"}
+        if "GT_DEPTH_BACKGROUND" in f:
+            sources[1] = "GT_DEPTH_BACKGROUND"
+    elif "GT_DEPTH" in f:
+        sources = {0: "GT_DEPTH"}
+    else:
+        return {}
+    layers = {}
+    for k, name in sources.items():
+        ds = f[name]
+        if ds.shape == (*camera.grid, *camera.resolution):
+            coverage = "all"
+        elif ds.shape == camera.resolution:
+            coverage = "reference"
+        else:
+            raise InputError(src, f"{name} has shape {ds.shape}, expected {(*camera.grid, *camera.resolution)} or {camera.resolution}")
+        mask = f.get(name + "_MASK")
+        if mask is not None and mask.shape != ds.shape:
+            raise InputError(src, f"{name}_MASK has shape {mask.shape}, {name} has {ds.shape}")
+        layers[k] = (coverage, _reader(ds, mask, camera))
+    return layers
+
+
+def _reader(ds: h5py.Dataset, mask: h5py.Dataset | None, camera: CameraGrid) -> Callable:
+    def read(view):
+        index = () if view is None else view
+        depth = ds[index].astype(np.float32)
+        depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
+        valid = np.isfinite(depth)
+        if mask is not None:
+            valid &= mask[index].astype(bool)
+        return {"depth": depth, "valid": valid}
+
+    return read
+
+
+def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
+    """Write an HCI 2013 ``lf.h5`` (standard variant: focal length in px, shift) at ``dst``.
+
+    Written under a temporary name and renamed when complete.
+    """
+    dst = os.fspath(dst)
+    if os.path.exists(dst) and not overwrite:
+        raise InputError(dst, "already exists (use --overwrite to replace it)")
+    camera = lf.camera
+    original = lf.meta("provenance").get("attrs", {}) if lf.meta("provenance").get("format") == "hci2013" else {}
+    tmp = dst + ".partial"
+    with h5py.File(tmp, "w") as f:
+        attrs = camera.to_hci2013()
+        attrs["channels"] = lf.shape[4]
+        for key in PASSTHROUGH_ATTRS:
+            attrs[key] = original.get(key, 1.0)
+        for key, value in attrs.items():
+            f.attrs[key] = value
+        V, H, Y, X, C = lf.shape
+        out = f.create_dataset("LF", shape=(V, H, Y, X, C), dtype=np.uint8, chunks=(1, 1, Y, X, C), compression="gzip", compression_opts=4)
+        for v, h in camera.views():
+            out[v, h] = lf.view(v, h)
+            if on_view:
+                on_view(v, h)
+        two_layer = 1 in lf.layers
+        for layer, name in ((0, "GT_DEPTH_FOREGROUND" if two_layer else "GT_DEPTH"), (1, "GT_DEPTH_BACKGROUND")):
+            if layer not in lf.layers or "depth" not in lf.gt_names(layer):
+                continue
+            if lf.gt_coverage("depth", layer) == "all":
+                depth, valid = lf.gt_all("depth", layer), lf.gt_all("valid", layer)
+            else:
+                depth, valid = lf.gt("depth", layer=layer), lf.gt("valid", layer=layer)
+            f.create_dataset(name, data=depth.astype(np.float32), compression="gzip", compression_opts=4)
+            f.create_dataset(name + "_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=4)
+            if two_layer and layer == 0:
+                f.create_dataset("GT_DEPTH", data=depth.astype(np.float32), compression="gzip", compression_opts=4)
+                f.create_dataset("GT_DEPTH_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=4)
+    os.replace(tmp, dst)
+    return dst

@@ -1,0 +1,356 @@
+"""HCI 4D Light Field Benchmark (2016) folders, both directions.
+
+A folder holds ``input_CamNNN.png`` (8-bit RGB, ``NNN = v*H + h``), ``parameters.cfg``
+(configparser, ``=``), and optionally ``gt_disp_lowres.pfm`` / ``gt_depth_lowres.pfm`` (centre
+view), ``gt_disp_lowres_CamNNN.pfm`` / ``gt_depth_lowres_CamNNN.pfm`` (every view),
+``valid_mask.png`` and ``objectids_highres.png`` (centre view; the high-resolution ids are
+``depth_map_scale`` times the image size and are sampled at the low-resolution pixel centres).
+"""
+from __future__ import annotations
+
+import configparser
+import io
+import json
+import math
+import os
+import shutil
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..camera import CameraGrid
+from ..errors import InputError
+from ..lightfield import LightField
+from ..writer import LightFieldWriter
+from .images import read_image, write_image
+from .pfm import read_pfm, write_pfm
+
+CFG_NAME = "parameters.cfg"
+
+#: Numeric keys every parameters.cfg must have, by section.
+REQUIRED_KEYS = {
+    "intrinsics": ("focal_length_mm", "image_resolution_x_px", "image_resolution_y_px", "sensor_size_mm"),
+    "extrinsics": (
+        "num_cams_x", "num_cams_y", "baseline_mm", "focus_distance_m",
+        "center_cam_x_m", "center_cam_y_m", "center_cam_z_m",
+        "center_cam_rx_rad", "center_cam_ry_rad", "center_cam_rz_rad",
+    ),
+}
+#: Optional keys that must be numeric when present.
+NUMERIC_OPTIONAL = {
+    "intrinsics": ("fstop",),
+    "extrinsics": ("offset",),
+    "meta": ("cycles_seed", "disp_min", "disp_max", "frustum_disp_min", "frustum_disp_max", "depth_map_scale"),
+}
+INTEGER_KEYS = {"image_resolution_x_px", "image_resolution_y_px", "num_cams_x", "num_cams_y"}
+
+
+def view_name(index: int) -> str:
+    return f"input_Cam{index:03d}.png"
+
+
+def read_cfg(path: str | os.PathLike) -> tuple[dict[str, dict[str, str]], dict[str, float]]:
+    """Read ``parameters.cfg``: ``(raw strings by section, numeric values by key)``.
+
+    Raises InputError for a missing file, a syntax error, a missing required key or a
+    non-numeric value.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputError(path, "no such file (an HCI 2016 folder needs parameters.cfg)")
+    parser = configparser.ConfigParser(interpolation=None)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            parser.read_file(fh)
+    except (configparser.Error, UnicodeDecodeError) as exc:
+        raise InputError(path, f"not a valid cfg file ({str(exc).splitlines()[0]})") from None
+    raw = {s: dict(parser.items(s)) for s in parser.sections()}
+    values: dict[str, float] = {}
+    for section, keys in REQUIRED_KEYS.items():
+        for key in keys:
+            if key not in raw.get(section, {}):
+                raise InputError(path, f"key '{key}' missing in section [{section}]")
+    for section, keys in list(REQUIRED_KEYS.items()) + list(NUMERIC_OPTIONAL.items()):
+        for key in keys:
+            if key in raw.get(section, {}):
+                text = raw[section][key]
+                try:
+                    values[key] = float(text)
+                except ValueError:
+                    raise InputError(path, f"[{section}] {key} = {text!r} is not a number") from None
+                if key in INTEGER_KEYS and (not values[key].is_integer() or values[key] < 1):
+                    raise InputError(path, f"[{section}] {key} = {text!r} is not a positive integer")
+    for key in ("focal_length_mm", "sensor_size_mm", "focus_distance_m"):
+        if not values[key] > 0:
+            raise InputError(path, f"{key} = {raw_value(raw, key)} must be > 0")
+    if not (math.isfinite(values["baseline_mm"]) and values["baseline_mm"] >= 0):
+        raise InputError(path, f"baseline_mm = {raw_value(raw, 'baseline_mm')} must be >= 0")
+    return raw, values
+
+
+def raw_value(raw: dict[str, dict[str, str]], key: str) -> str | None:
+    for section in raw.values():
+        if key in section:
+            return section[key]
+    return None
+
+
+def import_hci2016(
+    src: str | os.PathLike,
+    out_path: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    compression: int = 4,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
+    """Import an HCI 2016 benchmark folder into an lfsynth light field at ``out_path``.
+
+    Views and disparity are stored exactly as in the files; depth comes from the depth PFMs when
+    present, else from the disparity by the camera model. GT of every view is used when all
+    ``gt_disp_lowres_CamNNN.pfm`` exist, else the centre-view PFM becomes reference-view GT.
+    """
+    folder = Path(src)
+    if not folder.is_dir():
+        raise InputError(folder, "no such folder")
+    raw, values = read_cfg(folder / CFG_NAME)
+    try:
+        camera = CameraGrid.from_hci2016(values)
+    except ValueError as exc:
+        raise InputError(folder / CFG_NAME, str(exc)) from None
+    V, H = camera.grid
+    names = [view_name(i) for i in range(V * H)]
+    missing = [n for n in names if not (folder / n).is_file()]
+    if missing:
+        raise InputError(folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}")
+    gt = _read_gt(folder, camera, raw)
+    per_view = gt.pop("per_view")
+    first = read_image(folder / names[0])
+    channels = first.shape[2]
+    meta = {
+        "scene": {"name": raw.get("meta", {}).get("scene", folder.name)},
+        "provenance": {"format": "hci2016", "source": str(folder.resolve()), "cfg": raw},
+    }
+    with LightFieldWriter(
+        out_path,
+        camera,
+        gt=gt["all_names"],
+        reference_gt=gt["reference_names"],
+        channels=channels,
+        source="hci2016",
+        scene=raw.get("meta", {}).get("scene", folder.name),
+        category=raw.get("meta", {}).get("category", ""),
+        meta=meta,
+        label_names=gt.get("label_names"),
+        compression=compression,
+        overwrite=overwrite,
+    ) as writer:
+        if writer.reference_pending:
+            writer.write_reference_gt(**gt["reference"])
+        for v, h in writer.pending():
+            path = folder / names[v * H + h]
+            image = first if (v, h) == (0, 0) else read_image(path)
+            if image.shape[:2] != camera.resolution:
+                raise InputError(path, f"is {image.shape[1]}x{image.shape[0]} px, expected {camera.width}x{camera.height} from {CFG_NAME}")
+            if image.shape[2] != channels:
+                raise InputError(path, f"has {image.shape[2]} channels, {names[0]} has {channels}")
+            if image.dtype != np.uint8:
+                raise InputError(path, f"is {image.dtype}, HCI 2016 views are 8-bit")
+            writer.write_view(v, h, image, **per_view(v, h))
+            if on_view:
+                on_view(v, h)
+    return os.fspath(out_path)
+
+
+def _read_pfm_checked(path: Path, camera: CameraGrid) -> np.ndarray:
+    data = read_pfm(path)
+    if data.ndim != 2:
+        raise InputError(path, "is a 3-channel PFM, expected 1 channel (Pf)")
+    if data.shape != camera.resolution:
+        raise InputError(path, f"is {data.shape[1]}x{data.shape[0]}, expected {camera.width}x{camera.height}")
+    return data
+
+
+def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
+    """Find the GT files: which datasets are per view, which reference-only, and their data."""
+    V, H = camera.grid
+    n = V * H
+    disp_all = [folder / f"gt_disp_lowres_Cam{i:03d}.pfm" for i in range(n)]
+    depth_all = [folder / f"gt_depth_lowres_Cam{i:03d}.pfm" for i in range(n)]
+    have_disp_all = all(p.is_file() for p in disp_all)
+    have_depth_all = all(p.is_file() for p in depth_all)
+    some = sum(p.is_file() for p in disp_all)
+    if 0 < some < n:
+        warnings.warn(f"{folder}: only {some} of {n} per-view disparity PFMs; using the centre-view GT")
+    reference: dict[str, np.ndarray] = {}
+    all_names: list[str] = []
+    result: dict = {}
+
+    def depth_and_disparity(disp_path: Path, depth_path: Path, depth_file: bool) -> dict:
+        disparity = _read_pfm_checked(disp_path, camera)
+        if depth_file:
+            depth = _read_pfm_checked(depth_path, camera)
+            expected = camera.disparity_from_depth(depth)
+            if np.nanmax(np.abs(expected - disparity), initial=0) > 1e-3:
+                warnings.warn(f"{depth_path}: depth disagrees with {disp_path.name} by more than 1e-3 px")
+        else:
+            depth = camera.depth_from_disparity(disparity).astype(np.float32)
+        return {"depth": depth, "disparity": disparity, "valid": np.isfinite(depth) & np.isfinite(disparity)}
+
+    if have_disp_all:
+        all_names = ["depth", "disparity", "valid"]
+
+        def per_view(v: int, h: int) -> dict:
+            i = v * H + h
+            return depth_and_disparity(disp_all[i], depth_all[i], have_depth_all)
+
+    else:
+        per_view = lambda v, h: {}  # noqa: E731
+        centre = folder / "gt_disp_lowres.pfm"
+        if centre.is_file():
+            reference.update(depth_and_disparity(centre, folder / "gt_depth_lowres.pfm", (folder / "gt_depth_lowres.pfm").is_file()))
+    mask_path = folder / "valid_mask.png"
+    if mask_path.is_file():
+        mask = read_image(mask_path)[..., 0] > 0
+        if mask.shape != camera.resolution:
+            raise InputError(mask_path, f"is {mask.shape[1]}x{mask.shape[0]}, expected {camera.width}x{camera.height}")
+        if "valid" in reference:
+            reference["valid"] &= mask
+        else:
+            reference["valid_mask"] = mask
+    ids_path = folder / "objectids_highres.png"
+    if ids_path.is_file():
+        ids = read_image(ids_path)[..., 0]
+        reference["labels"] = _downsample_ids(ids, camera, ids_path)
+        result["label_names"] = {int(i): f"object_{int(i)}" for i in np.unique(reference["labels"]) if i != 0}
+    # a valid mask without reference depth (per-view GT): it refines the centre view's validity
+    if "valid_mask" in reference:
+        mask = reference.pop("valid_mask")
+        base = per_view
+        centre_view = camera.center_view
+
+        def per_view(v: int, h: int) -> dict:  # noqa: F811
+            gt = base(v, h)
+            if (v, h) == centre_view and "valid" in gt:
+                gt["valid"] = gt["valid"] & mask
+            return gt
+
+    result.update(per_view=per_view, all_names=all_names, reference=reference, reference_names=list(reference))
+    return result
+
+
+def _downsample_ids(ids: np.ndarray, camera: CameraGrid, path: Path) -> np.ndarray:
+    """Object ids at the image resolution: the high-res sample at each low-res pixel centre."""
+    (y, x), (Y, X) = ids.shape, camera.resolution
+    if (y, x) == (Y, X):
+        return ids.astype(np.uint16)
+    if y % Y or x % X or y // Y != x // X:
+        raise InputError(path, f"is {x}x{y}, not an integer multiple of the {X}x{Y} views")
+    k = y // Y
+    return ids[k // 2 :: k, k // 2 :: k].astype(np.uint16)
+
+
+# ----- export ------------------------------------------------------------------------------------
+def format_value(value: float, original: str | None) -> str:
+    """The cfg text of ``value``: the original text when it parses to (nearly) the same number."""
+    if original is not None:
+        try:
+            if math.isclose(float(original), float(value), rel_tol=1e-9, abs_tol=1e-12):
+                return original
+        except ValueError:
+            pass
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return repr(float(value))
+
+
+def cfg_text(lf: LightField) -> str:
+    """``parameters.cfg`` text for an opened light field."""
+    camera = lf.camera
+    params = camera.to_hci2016()
+    original = lf.meta("provenance").get("cfg", {}) if lf.meta("provenance").get("format") == "hci2016" else {}
+    sections = {
+        "intrinsics": ["focal_length_mm", "image_resolution_x_px", "image_resolution_y_px", "sensor_size_mm", "fstop"],
+        "extrinsics": [
+            "num_cams_x", "num_cams_y", "baseline_mm", "focus_distance_m",
+            "center_cam_x_m", "center_cam_y_m", "center_cam_z_m",
+            "center_cam_rx_rad", "center_cam_ry_rad", "center_cam_rz_rad", "offset",
+        ],
+    }
+    parser = configparser.ConfigParser(interpolation=None)
+    for section, keys in sections.items():
+        parser.add_section(section)
+        given = original.get(section, {})
+        for key in keys:
+            if key in params:
+                if key == "offset" and "offset" not in given and original:
+                    continue  # the benchmark's own files have no offset: keep it that way
+                parser.set(section, key, format_value(params[key], given.get(key)))
+            elif key in given:
+                parser.set(section, key, given[key])
+        for key, text in given.items():  # keys of newer writers, kept verbatim
+            if not parser.has_option(section, key):
+                parser.set(section, key, text)
+    meta = dict(original.get("meta", {}))
+    if not meta:
+        version = json.loads(lf.attrs.get("versions", "{}")).get("lfsynth", "")
+        meta = {"scene": lf.scene, "category": lf.category, "date": str(lf.attrs.get("created", ""))[:10], "version": f"lfsynth {version}"}
+        if "disparity" in lf.gt_names():
+            d = lf.gt("disparity")
+            if np.isfinite(d).any():
+                meta["disp_min"] = repr(float(np.nanmin(d)))
+                meta["disp_max"] = repr(float(np.nanmax(d)))
+    parser.add_section("meta")
+    for key, text in meta.items():
+        parser.set("meta", key, text)
+    for section, items in original.items():
+        if not parser.has_section(section):
+            parser.add_section(section)
+            for key, text in items.items():
+                parser.set(section, key, text)
+    out = io.StringIO()
+    parser.write(out)
+    return out.getvalue()
+
+
+def export_hci2016(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
+    """Write an HCI 2016 benchmark folder at ``dst`` (atomically: built beside it, then renamed)."""
+    dst = Path(dst)
+    if dst.exists() and not overwrite:
+        raise InputError(dst, "already exists (use --overwrite to replace it)")
+    camera = lf.camera
+    V, H = camera.grid
+    try:
+        cfg = cfg_text(lf)
+    except ValueError as exc:
+        raise InputError(lf.path, f"cannot be written as HCI 2016: {exc}") from None
+    tmp = dst.with_name(dst.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    (tmp / CFG_NAME).write_text(cfg)
+    for v, h in camera.views():
+        image = lf.view(v, h)
+        write_image(tmp / view_name(v * H + h), image)
+        if on_view:
+            on_view(v, h)
+    names = lf.gt_names()
+    ref = lf.reference_view
+    for name, stem in (("disparity", "gt_disp_lowres"), ("depth", "gt_depth_lowres")):
+        if name not in names:
+            continue
+        if lf.gt_coverage(name) == "all":
+            for v, h in camera.views():
+                write_pfm(tmp / f"{stem}_Cam{v * H + h:03d}.pfm", lf.gt(name, v, h))
+        write_pfm(tmp / f"{stem}.pfm", lf.gt(name, *ref))
+    if "valid" in names:
+        valid = lf.gt("valid", *ref)
+        if not valid.all():
+            write_image(tmp / "valid_mask.png", valid.astype(np.uint8) * 255)
+    if "labels" in names:
+        labels = lf.gt("labels", *ref)
+        write_image(tmp / "objectids_highres.png", labels.astype(np.uint8 if labels.max() < 256 else np.uint16))
+    if dst.exists():
+        shutil.rmtree(dst)
+    tmp.rename(dst)
+    return str(dst)

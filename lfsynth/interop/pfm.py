@@ -1,0 +1,69 @@
+"""PFM (portable float map) reader and writer.
+
+Format: a text header ``Pf`` (1 channel) or ``PF`` (3 channels), then ``width height``, then a
+scale whose sign gives the byte order (negative = little-endian), each on its own line; then
+float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom, float32 [Y, X] or
+[Y, X, 3].
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..errors import InputError
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM file: float32 [Y, X] (``Pf``) or [Y, X, 3] (``PF``), top row first."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise InputError(path, exc.strerror or "cannot read file") from None
+    fields, pos = [], 0
+    for _ in range(3):
+        end = data.find(b"\n", pos)
+        if end < 0 or end - pos > 64:
+            raise InputError(path, "not a PFM file (header lines 'Pf|PF', 'width height', 'scale' missing)")
+        fields.append(data[pos:end].strip())
+        pos = end + 1
+    magic, dims, scale_text = fields
+    if magic not in (b"Pf", b"PF"):
+        raise InputError(path, f"not a PFM file (magic {magic[:8]!r}, expected b'Pf' or b'PF')")
+    try:
+        width, height = (int(t) for t in dims.split())
+        scale = float(scale_text)
+    except ValueError:
+        raise InputError(path, f"bad PFM header (size {dims[:32]!r}, scale {scale_text[:32]!r})") from None
+    if width <= 0 or height <= 0 or scale == 0:
+        raise InputError(path, f"bad PFM header (size {width}x{height}, scale {scale})")
+    channels = 3 if magic == b"PF" else 1
+    expected = width * height * channels * 4
+    payload = len(data) - pos
+    if payload != expected:
+        raise InputError(
+            path, f"PFM data is {payload} bytes, expected {expected} for {width}x{height}x{channels} float32"
+        )
+    dtype = "<f4" if scale < 0 else ">f4"
+    image = np.frombuffer(data, dtype=dtype, offset=pos).astype(np.float32)
+    image = image.reshape((height, width, channels) if channels == 3 else (height, width))
+    return np.ascontiguousarray(image[::-1])
+
+
+def write_pfm(path: str | os.PathLike, image: np.ndarray, little_endian: bool = True) -> None:
+    """Write float [Y, X] or [Y, X, 3] (top row first) as PFM, little-endian by default."""
+    image = np.asarray(image, dtype=np.float32)
+    if image.ndim == 3 and image.shape[2] == 3:
+        magic = b"PF"
+    elif image.ndim == 2:
+        magic = b"Pf"
+    else:
+        raise ValueError(f"PFM holds [Y, X] or [Y, X, 3] images, got shape {image.shape}")
+    height, width = image.shape[:2]
+    scale = b"-1" if little_endian else b"1"
+    samples = image[::-1].astype("<f4" if little_endian else ">f4")
+    with open(path, "wb") as fh:
+        fh.write(magic + b"\n" + f"{width} {height}".encode() + b"\n" + scale + b"\n")
+        fh.write(samples.tobytes())

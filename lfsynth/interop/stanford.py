@@ -1,0 +1,141 @@
+"""Stanford Light Field Archive rectified folders, both directions.
+
+One image per view named ``out_RR_CC_<y>_<x>_.png``: 0-based grid row ``RR`` and column
+``CC`` and the camera position on the gantry (``y``, ``x``, in the archive's units, taken as mm
+here). The archive gives no intrinsics; the importer takes them as options and records that
+they were assumed. The baseline is the median spacing of the positions.
+"""
+from __future__ import annotations
+
+import os
+import re
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..camera import CameraGrid
+from ..errors import InputError
+from ..lightfield import LightField
+from ..writer import LightFieldWriter
+from .images import read_image, to_uint8, write_image
+
+NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
+
+
+def scan_folder(folder: str | os.PathLike) -> dict[tuple[int, int], tuple[Path, float, float]]:
+    """``{(row, col): (path, y, x)}`` of the Stanford-named images in ``folder``."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "no such folder")
+    found = {}
+    for path in sorted(folder.iterdir()):
+        m = NAME.match(path.name)
+        if m:
+            key = (int(m.group(1)), int(m.group(2)))
+            if key in found:
+                raise InputError(path, f"second image for grid position {key} (also {found[key][0].name})")
+            found[key] = (path, float(m.group(3)), float(m.group(4)))
+    return found
+
+
+def import_stanford(
+    src: str | os.PathLike,
+    out_path: str | os.PathLike,
+    *,
+    focal_length_mm: float = 50.0,
+    sensor_size_mm: float = 36.0,
+    focus_distance_m: float = float("inf"),
+    position_unit_m: float = 1e-3,
+    overwrite: bool = False,
+    compression: int = 4,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
+    """Import a Stanford archive folder into an lfsynth light field at ``out_path``.
+
+    The focal length and sensor size are not in the archive (defaults: 50 mm on a 36 mm sensor);
+    positions are multiplied by ``position_unit_m`` to get metres.
+    """
+    folder = Path(src)
+    found = scan_folder(folder)
+    if not found:
+        raise InputError(folder, "no images named out_RR_CC_<y>_<x>_.png")
+    V = 1 + max(r for r, _ in found)
+    H = 1 + max(c for _, c in found)
+    missing = [(r, c) for r in range(V) for c in range(H) if (r, c) not in found]
+    if missing:
+        raise InputError(folder, f"{len(missing)} of {V * H} views of the {V}x{H} grid missing, e.g. row/col {missing[0]}")
+    ys = np.array([[found[(r, c)][1] for c in range(H)] for r in range(V)])
+    xs = np.array([[found[(r, c)][2] for c in range(H)] for r in range(V)])
+    bx = float(np.median(np.abs(np.diff(xs, axis=1)))) * position_unit_m if H > 1 else 0.0
+    by = float(np.median(np.abs(np.diff(ys, axis=0)))) * position_unit_m if V > 1 else 0.0
+    if H > 1 and V > 1 and (bx == 0 or by == 0):
+        raise InputError(folder, "camera positions in the file names do not change along the grid")
+    bx, by = bx or by, by or bx
+    first_path = found[(0, 0)][0]
+    first = read_image(first_path)
+    warnings.warn(
+        f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a {sensor_size_mm} mm sensor"
+    )
+    camera = CameraGrid(
+        grid=(V, H),
+        resolution=first.shape[:2],
+        baseline_m=(bx, by),
+        focal_length_mm=focal_length_mm,
+        sensor_size_mm=sensor_size_mm,
+        focus_distance_m=focus_distance_m,
+    )
+    meta = {
+        "provenance": {
+            "format": "stanford",
+            "source": str(folder.resolve()),
+            "positions_yx": np.stack([ys, xs], axis=-1).tolist(),
+            "position_unit_m": position_unit_m,
+            "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m"],
+        }
+    }
+    channels = first.shape[2]
+    with LightFieldWriter(
+        out_path, camera, channels=channels, source="stanford", scene=folder.name, meta=meta,
+        compression=compression, overwrite=overwrite,
+    ) as writer:
+        for v, h in writer.pending():
+            path = found[(v, h)][0]
+            image = first if (v, h) == (0, 0) else read_image(path)
+            if image.shape != first.shape:
+                raise InputError(path, f"is {image.shape[1]}x{image.shape[0]}x{image.shape[2]}, {first_path.name} is {first.shape[1]}x{first.shape[0]}x{channels}")
+            writer.write_view(v, h, to_uint8(image, path))
+            if on_view:
+                on_view(v, h)
+    return os.fspath(out_path)
+
+
+def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
+    """Write a Stanford-style folder: ``out_RR_CC_<y>_<x>_.png`` per view (positions in mm)."""
+    import shutil
+
+    dst = Path(dst)
+    if dst.exists() and not overwrite:
+        raise InputError(dst, "already exists (use --overwrite to replace it)")
+    prov = lf.meta("provenance")
+    positions = np.asarray(prov["positions_yx"]) if prov.get("format") == "stanford" else None
+    unit = float(prov.get("position_unit_m", 1e-3)) if positions is not None else 1e-3
+    tmp = dst.with_name(dst.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    camera = lf.camera
+    cv, ch = camera.center
+    for v, h in camera.views():
+        if positions is not None:
+            y, x = positions[v, h]
+        else:
+            y = (v - cv) * camera.baseline_m[1] / unit
+            x = (h - ch) * camera.baseline_m[0] / unit
+        write_image(tmp / f"out_{v:02d}_{h:02d}_{y:.6f}_{x:.6f}_.png", lf.view(v, h))
+        if on_view:
+            on_view(v, h)
+    if dst.exists():
+        shutil.rmtree(dst)
+    tmp.rename(dst)
+    return str(dst)

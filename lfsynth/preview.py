@@ -1,0 +1,79 @@
+"""Contact sheet of a light field: centre view, GT disparity, EPIs, masks and extra layers."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .lightfield import LightField
+
+
+def _stretch(epi: np.ndarray, factor: int) -> np.ndarray:
+    """Repeat EPI rows (one per view) so the views are visible next to hundreds of pixels."""
+    return np.repeat(epi, factor, axis=0)
+
+
+def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None = None, col: int | None = None, dpi: int = 110) -> str:
+    """Write a PNG contact sheet of ``lf`` to ``out_path``; returns the path.
+
+    Panels: centre view (with the EPI row and column marked), GT disparity with a colour bar,
+    horizontal EPI at image row ``row`` (default: middle) of the centre view row, vertical EPI at
+    image column ``col`` of the centre view column, the valid and edge masks, and the disparity
+    of every further depth layer, where present.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cam = lf.camera
+    row = cam.height // 2 if row is None else row
+    col = cam.width // 2 if col is None else col
+    centre = lf.center
+    grey = centre.shape[2] == 1
+    panels: list[tuple[str, np.ndarray, dict]] = [("centre view " + str(cam.center_view), centre[..., 0] if grey else centre, {"cmap": "gray"} if grey else {})]
+    ref = lf.reference_view
+    if "disparity" in lf.gt_names():
+        d = lf.gt("disparity", *ref)
+        finite = d[np.isfinite(d)]
+        lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0, 1))
+        panels.append((f"GT disparity [px], view {ref}", d, {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True}))
+    factor = max(1, min(cam.width, cam.height) // (4 * max(cam.grid)))
+    epi_h = lf.epi_h(row)
+    epi_v = np.swapaxes(lf.epi_v(col), 0, 1)  # [Y, V, C]: views left to right
+    panels.append((f"horizontal EPI, image row {row}", _stretch(epi_h, factor)[..., 0] if grey else _stretch(epi_h, factor), {"cmap": "gray", "aspect": "auto"}))
+    panels.append((f"vertical EPI, image column {col}", np.repeat(epi_v, factor, axis=1)[..., 0] if grey else np.repeat(epi_v, factor, axis=1), {"cmap": "gray", "aspect": "auto"}))
+    for name in ("valid", "edges"):
+        if name in lf.gt_names():
+            panels.append((f"GT {name} mask", lf.gt(name, *ref), {"cmap": "gray", "vmin": 0, "vmax": 1}))
+    for layer in lf.layers[1:]:
+        d = lf.gt("disparity", *ref, layer=layer)
+        valid = lf.gt("valid", *ref, layer=layer)
+        shown = np.where(valid, d, np.nan)
+        finite = shown[np.isfinite(shown)]
+        lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0, 1))
+        panels.append((f"layer {layer} disparity [px]", shown, {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True}))
+    ncols = 3
+    nrows = (len(panels) + ncols - 1) // ncols
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 4.0 * nrows), squeeze=False)
+    for ax, (title, image, opts) in zip(axes.flat, panels):
+        colorbar = opts.pop("colorbar", False)
+        shown = ax.imshow(image, interpolation="nearest", **opts)
+        ax.set_title(title, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if colorbar:
+            fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04)
+    axes.flat[0].axhline(row, color="red", lw=0.6)
+    axes.flat[0].axvline(col, color="cyan", lw=0.6)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    V, H, Y, X, C = lf.shape
+    fig.suptitle(f"{lf.scene or os.path.basename(lf.path)}: {V}x{H} views of {X}x{Y} px, baseline {cam.baseline_m[0] * 1000:.4g} mm, f {cam.focal_length_px:.1f} px", fontsize=10)
+    fig.tight_layout()
+    out_path = os.fspath(out_path)
+    tmp = out_path + ".partial.png"
+    fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)
+    os.replace(tmp, out_path)
+    return out_path

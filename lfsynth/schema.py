@@ -1,0 +1,57 @@
+"""Names, dtypes and shapes of the lfsynth HDF5 format, version 1 (spec: docs/format.md).
+
+Writers, readers and the validator share these tables, so the format is defined in one place.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+FORMAT_VERSION = 1
+CONVENTION = "hci4d"
+
+#: Root attributes every complete file carries.
+ROOT_ATTRS = ("lfsynth_format", "convention", "source", "scene", "category", "created", "versions", "complete")
+
+#: ``/camera`` attributes (see CameraGrid.to_attrs) and their shapes (() = scalar).
+CAMERA_ATTRS = {
+    "grid": (2,),
+    "resolution": (2,),
+    "baseline_m": (2,),
+    "focal_length_px": (),
+    "focal_length_mm": (),
+    "sensor_size_mm": (),
+    "focus_distance_m": (),
+    "disparity_offset_px": (2,),
+    "world_from_center": (4, 4),
+}
+
+#: Ground-truth datasets: name -> (dtype, trailing shape after [V, H, Y, X] or [Y, X]).
+GT_SPECS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
+    "depth": (np.dtype(np.float32), ()),
+    "disparity": (np.dtype(np.float32), ()),
+    "valid": (np.dtype(np.bool_), ()),
+    "edges": (np.dtype(np.bool_), ()),
+    "normals": (np.dtype(np.float32), (3,)),
+    "labels": (np.dtype(np.uint16), ()),
+    "material": (np.dtype(np.uint8), ()),
+    "depth_sigma": (np.dtype(np.float32), ()),
+}
+
+#: Datasets of a further depth layer ``/gt/layers/<k>`` (k >= 1).
+LAYER_NAMES = ("depth", "disparity", "valid")
+
+#: Default material classes of ``/gt/material`` (value = index).
+MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass")
+
+#: Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for the
+#: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).
+COVERAGE_ALL = "all"
+COVERAGE_REFERENCE = "reference"
+
+#: JSON documents under ``/meta``.
+META_NAMES = ("scene", "render", "provenance")
+
+#: Absolute and relative tolerance of the check "stored disparity == disparity from stored depth"
+#: (float32 storage of both rounds at about 1e-7 relative).
+DISPARITY_ATOL_PX = 1e-4
+DISPARITY_RTOL = 1e-5

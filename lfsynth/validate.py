@@ -1,0 +1,278 @@
+"""Check an lfsynth HDF5 file against the format spec (docs/format.md) and list every problem.
+
+:func:`validate` reads one view at a time, so memory stays at a few images whatever the size
+of the light field. A file that is not HDF5 at all raises :class:`InputError`; everything else
+comes back as a list of one-line problems (empty = valid).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Callable
+
+import h5py
+import numpy as np
+
+from . import schema
+from .camera import CameraGrid
+from .lightfield import open_h5
+
+
+def validate(path: str | os.PathLike, progress: Callable[[int], None] | None = None) -> list[str]:
+    """Validate the light field at ``path``; returns the problems found, one line each.
+
+    ``progress`` (optional) is called with the number of views checked so far.
+    """
+    with open_h5(path) as f:
+        return _Checker(f, progress).run()
+
+
+class _Checker:
+    def __init__(self, f: h5py.File, progress):
+        self.f = f
+        self.problems: list[str] = []
+        self.progress = progress or (lambda n: None)
+
+    def bad(self, text: str) -> None:
+        self.problems.append(text)
+
+    def run(self) -> list[str]:
+        f = self.f
+        if "lfsynth_format" not in f.attrs:
+            self.bad("root attribute 'lfsynth_format' missing: not an lfsynth light field")
+            return self.problems
+        self.check_root()
+        camera = self.check_camera()
+        if camera is None or not self.check_views(camera):
+            return self.problems
+        self.check_gt_layout(camera)
+        self.check_meta()
+        if not self.problems:
+            self.check_pixels(camera)
+        return self.problems
+
+    # ----- structure --------------------------------------------------------------------------
+    def check_root(self) -> None:
+        attrs = self.f.attrs
+        for name in schema.ROOT_ATTRS:
+            if name not in attrs:
+                self.bad(f"root attribute '{name}' missing")
+        if "lfsynth_format" in attrs and int(attrs["lfsynth_format"]) != schema.FORMAT_VERSION:
+            self.bad(f"lfsynth_format is {attrs['lfsynth_format']}, expected {schema.FORMAT_VERSION}")
+        if "convention" in attrs and attrs["convention"] != schema.CONVENTION:
+            self.bad(f"convention is {attrs['convention']!r}, expected {schema.CONVENTION!r}")
+        if "complete" in attrs and not bool(attrs["complete"]):
+            self.bad("file is incomplete: its writer was interrupted (re-run it to resume)")
+        if "versions" in attrs:
+            try:
+                json.loads(attrs["versions"])
+            except (TypeError, ValueError):
+                self.bad("root attribute 'versions' is not a JSON string")
+        if "view_complete" in self.f and not np.all(self.f["view_complete"][()]):
+            done = self.f["view_complete"][()]
+            self.bad(f"/view_complete: {int(done.sum())} of {done.size} views written")
+
+    def check_camera(self) -> CameraGrid | None:
+        if "camera" not in self.f:
+            self.bad("group /camera missing")
+            return None
+        attrs = self.f["camera"].attrs
+        ok = True
+        for name, shape in schema.CAMERA_ATTRS.items():
+            if name not in attrs:
+                self.bad(f"/camera attribute '{name}' missing")
+                ok = False
+            elif np.shape(attrs[name]) != shape:
+                self.bad(f"/camera attribute '{name}' has shape {np.shape(attrs[name])}, expected {shape}")
+                ok = False
+        if not ok:
+            return None
+        try:
+            camera = CameraGrid.from_attrs(attrs)
+        except (ValueError, TypeError) as exc:
+            self.bad(f"/camera attributes are invalid: {exc}")
+            return None
+        if not math.isclose(float(attrs["focal_length_px"]), camera.focal_length_px, rel_tol=1e-9):
+            self.bad(
+                f"/camera focal_length_px {float(attrs['focal_length_px'])} != focal_length_mm*max(X,Y)/sensor_size_mm = {camera.focal_length_px}"
+            )
+        if not np.allclose(attrs["disparity_offset_px"], camera.disparity_offset_px, rtol=1e-9, atol=1e-12):
+            self.bad("/camera disparity_offset_px disagrees with f_px*baseline/focus_distance")
+        for name, expected in (("K", camera.Ks()), ("world_from_camera", camera.world_from_cameras())):
+            if name not in self.f["camera"]:
+                self.bad(f"dataset /camera/{name} missing")
+                continue
+            ds = self.f["camera"][name]
+            if ds.shape != expected.shape:
+                self.bad(f"/camera/{name} has shape {ds.shape}, expected {expected.shape}")
+            elif not np.allclose(ds[()], expected, rtol=1e-9, atol=1e-9):
+                self.bad(f"/camera/{name} disagrees with the camera-grid model of /camera's attributes")
+        return camera
+
+    def check_views(self, camera: CameraGrid) -> bool:
+        if "views" not in self.f:
+            self.bad("dataset /views missing")
+            return False
+        ds = self.f["views"]
+        expected = (*camera.grid, *camera.resolution)
+        if ds.ndim != 5 or ds.shape[:4] != expected or ds.shape[4] not in (1, 3, 4):
+            self.bad(f"/views has shape {ds.shape}, expected {expected + ('C',)} with C in 1, 3, 4")
+            return False
+        if ds.dtype != np.uint8:
+            self.bad(f"/views has dtype {ds.dtype}, expected uint8")
+        self.check_chunks(ds, 3)
+        if "views_linear" in self.f:
+            lin = self.f["views_linear"]
+            if lin.shape != (*expected, 3):
+                self.bad(f"/views_linear has shape {lin.shape}, expected {(*expected, 3)}")
+            if lin.dtype not in (np.float16, np.float32):
+                self.bad(f"/views_linear has dtype {lin.dtype}, expected float16 or float32")
+        if "view_complete" not in self.f:
+            self.bad("dataset /view_complete missing")
+        elif self.f["view_complete"].shape != camera.grid:
+            self.bad(f"/view_complete has shape {self.f['view_complete'].shape}, expected {camera.grid}")
+        return True
+
+    def check_chunks(self, ds: h5py.Dataset, image_ndim: int) -> None:
+        if ds.ndim > image_ndim:
+            expected = (1,) * (ds.ndim - image_ndim) + ds.shape[-image_ndim:]
+            if ds.chunks != expected:
+                self.bad(f"{ds.name} is chunked {ds.chunks}, expected one image per chunk {expected}")
+
+    def gt_groups(self) -> list[tuple[int, h5py.Group]]:
+        gt = self.f["gt"]
+        groups = [(0, gt)]
+        for key in gt.get("layers", {}):
+            if key.isdigit() and int(key) >= 1:
+                groups.append((int(key), gt["layers"][key]))
+        return groups
+
+    def check_gt_layout(self, camera: CameraGrid) -> None:
+        if "gt" not in self.f:
+            return
+        gt = self.f["gt"]
+        for key in gt.get("layers", {}):
+            if not key.isdigit() or int(key) < 1:
+                self.bad(f"/gt/layers/{key}: layer names are integers >= 1")
+        ref = gt.attrs.get("reference_view")
+        if ref is None or np.shape(ref) != (2,):
+            self.bad("/gt attribute 'reference_view' [v, h] missing")
+        elif not (0 <= int(ref[0]) < camera.V and 0 <= int(ref[1]) < camera.H):
+            self.bad(f"/gt reference_view {list(ref)} outside the {camera.V}x{camera.H} grid")
+        if not bool(gt.attrs.get("reference_written", True)):
+            self.bad("/gt: reference-view ground truth was declared but never written")
+        for layer, group in self.gt_groups():
+            names = [k for k in group if isinstance(group[k], h5py.Dataset)]
+            for name in names:
+                ds = group[name]
+                if name not in schema.GT_SPECS or (layer > 0 and name not in schema.LAYER_NAMES):
+                    self.bad(f"{ds.name}: unknown ground-truth dataset")
+                    continue
+                coverage = ds.attrs.get("coverage")
+                if coverage not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
+                    self.bad(f"{ds.name} attribute 'coverage' is {coverage!r}, expected 'all' or 'reference'")
+                    continue
+                dtype, tail = schema.GT_SPECS[name]
+                lead = camera.grid if coverage == schema.COVERAGE_ALL else ()
+                shape = (*lead, *camera.resolution, *tail)
+                if ds.shape != shape:
+                    self.bad(f"{ds.name} has shape {ds.shape}, expected {shape} (coverage {coverage})")
+                if ds.dtype != dtype:
+                    self.bad(f"{ds.name} has dtype {ds.dtype}, expected {dtype}")
+                if coverage == schema.COVERAGE_ALL:
+                    self.check_chunks(ds, 2 + len(tail))
+            required = schema.LAYER_NAMES if layer > 0 or "depth" in names else ()
+            for name in required:
+                if name not in names:
+                    self.bad(f"{group.name}/{name} missing (depth, disparity and valid go together)")
+            coverages = {group[n].attrs.get("coverage") for n in schema.LAYER_NAMES if n in names}
+            if len(coverages) > 1:
+                self.bad(f"{group.name}: depth, disparity and valid have different coverage")
+        if "labels" in gt:
+            try:
+                names = json.loads(gt["labels"].attrs["names"])
+                {int(k): str(v) for k, v in names.items()}
+            except (KeyError, TypeError, ValueError, AttributeError):
+                self.bad("/gt/labels attribute 'names' missing or not a JSON object {label: name}")
+        if "material" in gt:
+            try:
+                classes = json.loads(gt["material"].attrs["classes"])
+                assert isinstance(classes, list)
+            except (KeyError, TypeError, ValueError, AssertionError):
+                self.bad("/gt/material attribute 'classes' missing or not a JSON list")
+
+    def check_meta(self) -> None:
+        if "meta" not in self.f:
+            return
+        for name in self.f["meta"]:
+            raw = self.f["meta"][name][()]
+            try:
+                json.loads(raw.decode() if isinstance(raw, bytes) else raw)
+            except (TypeError, ValueError, AttributeError):
+                self.bad(f"/meta/{name} is not a JSON string")
+
+    # ----- pixel data -------------------------------------------------------------------------
+    def check_pixels(self, camera: CameraGrid) -> None:
+        """Per view: NaN policy, masks consistent, disparity equal to the conversion of depth."""
+        if "gt" not in self.f:
+            return
+        groups = self.gt_groups()
+        ref = tuple(int(i) for i in self.f["gt"].attrs["reference_view"])
+        self.check_gt_view(camera, groups, schema.COVERAGE_REFERENCE, (), ref)
+        for n, (v, h) in enumerate(camera.views(), 1):
+            self.check_gt_view(camera, groups, schema.COVERAGE_ALL, (v, h), (v, h))
+            self.progress(n)
+            if len(self.problems) > 50:
+                self.bad("more than 50 problems; stopped checking")
+                return
+
+    def check_gt_view(self, camera: CameraGrid, groups, coverage: str, index: tuple, view: tuple) -> None:
+        """Check the GT datasets of one coverage at one view (``index`` () for reference-only)."""
+        where = f"view {view}"
+
+        def read(group, name):
+            if name in group and group[name].attrs.get("coverage") == coverage:
+                return group[name][index]
+            return None
+
+        for layer, group in groups:
+            label = group.name
+            depth, disparity, valid = (read(group, n) for n in schema.LAYER_NAMES)
+            if depth is None or disparity is None or valid is None:
+                continue
+            if np.any(depth <= 0):
+                self.bad(f"{label}/depth {where}: {int(np.sum(depth <= 0))} pixel(s) <= 0 (depth is planar z > 0, NaN = no hit)")
+            if np.any(np.isnan(depth) != np.isnan(disparity)):
+                self.bad(f"{label}/disparity {where}: NaN where depth is not (or the reverse)")
+            if np.any(valid & ~np.isfinite(depth)):
+                self.bad(f"{label}/valid {where}: {int(np.sum(valid & ~np.isfinite(depth)))} valid pixel(s) without finite depth")
+            finite = np.isfinite(depth) & np.isfinite(disparity)
+            expected = camera.disparity_from_depth(depth[finite])
+            err = np.abs(disparity[finite].astype(np.float64) - expected)
+            tol = schema.DISPARITY_ATOL_PX + schema.DISPARITY_RTOL * np.abs(expected)
+            if np.any(err > tol):
+                self.bad(
+                    f"{label}/disparity {where}: differs from the conversion of depth by up to {err.max():.3g} px "
+                    f"at {int(np.sum(err > tol))} pixel(s)"
+                )
+        gt = groups[0][1]
+        normals = read(gt, "normals")
+        if normals is not None:
+            finite = np.all(np.isfinite(normals), axis=-1)
+            if np.any(np.abs(np.linalg.norm(normals[finite], axis=-1) - 1) > 1e-3):
+                self.bad(f"/gt/normals {where}: normals that are not unit length (NaN = no hit)")
+        material = read(gt, "material")
+        if material is not None and material.size:
+            classes = json.loads(gt["material"].attrs.get("classes", "[]"))
+            if int(material.max()) >= len(classes):
+                self.bad(f"/gt/material {where}: value {int(material.max())} has no class (classes: {classes})")
+        labels = read(gt, "labels")
+        if labels is not None:
+            known = {int(k) for k in json.loads(gt["labels"].attrs.get("names", "{}"))}
+            unnamed = sorted(set(np.unique(labels).tolist()) - {0} - known)
+            if known and unnamed:
+                self.bad(f"/gt/labels {where}: label(s) {unnamed[:5]} have no name in the 'names' attribute")
+        sigma = read(gt, "depth_sigma")
+        if sigma is not None and np.any(sigma < 0):
+            self.bad(f"/gt/depth_sigma {where}: negative uncertainty")

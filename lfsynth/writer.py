@@ -1,0 +1,366 @@
+"""Atomic, resumable writer of lfsynth HDF5 light fields (format spec: docs/format.md).
+
+The writer fills ``OUT.h5.partial`` view by view and records each finished view in
+``/view_complete``, flushing after every view. Only when every view (and any reference-view
+ground truth) is written does :meth:`LightFieldWriter.finalize` mark the file complete, fsync it
+and rename it to ``OUT.h5``. A writer killed mid-way therefore leaves only the ``.partial`` file,
+which never opens as a complete light field; running the same job again reopens it and skips
+the views already written::
+
+    with LightFieldWriter("out.h5", camera, gt=("depth", "normals")) as w:
+        for v, h in w.pending():
+            w.write_view(v, h, image, depth=depth, normals=normals)
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import warnings
+from typing import Iterable, Mapping
+
+import h5py
+import numpy as np
+
+from . import schema
+from .camera import CameraGrid
+from .errors import InputError
+
+
+def partial_path(path: str | os.PathLike) -> str:
+    """The temporary name a light field is written under until it is complete."""
+    return os.fspath(path) + ".partial"
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of lfsynth and the libraries that shape its files (root attribute ``versions``)."""
+    from . import __version__
+
+    return {
+        "lfsynth": __version__,
+        "h5py": h5py.__version__,
+        "hdf5": h5py.version.hdf5_version,
+        "numpy": np.__version__,
+    }
+
+
+class LightFieldWriter:
+    """Write a light field view by view, atomically and resumably.
+
+    Args:
+        path: final file name (``.h5``); the work happens in ``path + ".partial"``.
+        camera: the camera grid of the light field.
+        gt: names of the layer-0 GT datasets stored for every view, written with each view
+            (keys of :data:`schema.GT_SPECS`). ``disparity`` and ``valid`` come with ``depth``.
+        reference_gt: names of layer-0 GT datasets stored for the reference view only, written
+            once with :meth:`write_reference_gt` (real captures: GT of the centre view).
+        layers: extra depth layers stored for every view (e.g. ``(1,)``): depth, disparity, valid.
+        reference_layers: extra depth layers stored for the reference view only.
+        reference_view: the view that reference-only GT belongs to; default the centre view.
+        channels: colour channels of ``/views`` (1, 3 or 4).
+        linear_dtype: ``np.float16`` or ``np.float32`` to store ``/views_linear``; None for none.
+        source, scene, category: root attributes.
+        meta: JSON-serialisable documents for ``/meta/<name>`` (scene, render, provenance).
+        label_names: ``{label: name}`` for ``/gt/labels``.
+        material_classes: class names for ``/gt/material``.
+        compression: gzip level 0-9 for all pixel datasets (0 = none).
+        overwrite: replace an existing complete file (and any partial one).
+
+    Raises:
+        InputError: ``path`` exists and ``overwrite`` is False.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        camera: CameraGrid,
+        *,
+        gt: Iterable[str] = (),
+        reference_gt: Iterable[str] = (),
+        layers: Iterable[int] = (),
+        reference_layers: Iterable[int] = (),
+        reference_view: tuple[int, int] | None = None,
+        channels: int = 3,
+        linear_dtype=None,
+        source: str = "lfsynth",
+        scene: str = "",
+        category: str = "",
+        meta: Mapping[str, Mapping] | None = None,
+        label_names: Mapping[int, str] | None = None,
+        material_classes: Iterable[str] = schema.MATERIAL_CLASSES,
+        compression: int = 4,
+        overwrite: bool = False,
+    ):
+        self.path = os.fspath(path)
+        self.partial = partial_path(self.path)
+        self.camera = camera
+        self.gt_names = _gt_list(gt)
+        self.reference_names = _gt_list(reference_gt)
+        both = set(self.gt_names) & set(self.reference_names)
+        if both:
+            raise ValueError(f"GT dataset(s) {sorted(both)} declared both per view and reference-only")
+        if channels not in (1, 3, 4):
+            raise ValueError(f"channels must be 1, 3 or 4, got {channels}")
+        self.layers = sorted(int(k) for k in layers)
+        self.reference_layers = sorted(int(k) for k in reference_layers)
+        if any(k < 1 for k in self.layers + self.reference_layers):
+            raise ValueError("extra depth layers are numbered from 1")
+        if set(self.layers) & set(self.reference_layers):
+            raise ValueError("a depth layer is either per view or reference-only, not both")
+        self.reference_view = tuple(reference_view) if reference_view is not None else camera.center_view
+        self.channels = channels
+        self.linear_dtype = None if linear_dtype is None else np.dtype(linear_dtype)
+        self.compression = int(compression)
+        self.layout = {
+            "camera": {k: np.asarray(v).tolist() for k, v in camera.to_attrs().items()},
+            "gt": self.gt_names,
+            "reference_gt": self.reference_names,
+            "layers": self.layers,
+            "reference_layers": self.reference_layers,
+            "reference_view": list(self.reference_view),
+            "channels": channels,
+            "linear": None if self.linear_dtype is None else self.linear_dtype.name,
+        }
+        if os.path.exists(self.path):
+            if not overwrite:
+                raise InputError(self.path, "already exists (use --overwrite to replace it)")
+            os.remove(self.path)
+        if overwrite and os.path.exists(self.partial):
+            os.remove(self.partial)
+        self.file = self._resume() or self._create(source, scene, category, meta or {}, label_names, material_classes)
+
+    # ----- set-up -----------------------------------------------------------------------------
+    def _resume(self) -> h5py.File | None:
+        if not os.path.exists(self.partial):
+            return None
+        try:
+            f = h5py.File(self.partial, "r+")
+        except OSError:
+            warnings.warn(f"{self.partial}: unreadable partial file (killed during a write?); starting over")
+            os.remove(self.partial)
+            return None
+        same = f.attrs.get("writer_layout") == json.dumps(self.layout, sort_keys=True)
+        if same and "view_complete" in f:
+            return f
+        f.close()
+        warnings.warn(f"{self.partial}: partial file was written with other settings; starting over")
+        os.remove(self.partial)
+        return None
+
+    def _create(self, source, scene, category, meta, label_names, material_classes) -> h5py.File:
+        cam = self.camera
+        V, H = cam.grid
+        Y, X = cam.resolution
+        f = h5py.File(self.partial, "w")
+        f.attrs.update(
+            {
+                "lfsynth_format": schema.FORMAT_VERSION,
+                "convention": schema.CONVENTION,
+                "source": source,
+                "scene": scene,
+                "category": category,
+                "created": "",
+                "versions": json.dumps(library_versions(), sort_keys=True),
+                "complete": False,
+                "writer_layout": json.dumps(self.layout, sort_keys=True),
+            }
+        )
+        group = f.create_group("camera")
+        group.attrs.update(cam.to_attrs())
+        group.create_dataset("K", data=cam.Ks())
+        group.create_dataset("world_from_camera", data=cam.world_from_cameras())
+        self._pixels(f, "views", (V, H, Y, X, self.channels), np.uint8, image_ndim=3)
+        if self.linear_dtype is not None:
+            self._pixels(f, "views_linear", (V, H, Y, X, 3), self.linear_dtype, image_ndim=3)
+        f.create_dataset("view_complete", data=np.zeros((V, H), dtype=bool))
+        if self.gt_names or self.reference_names or self.layers or self.reference_layers:
+            gt = f.create_group("gt")
+            gt.attrs["reference_view"] = np.array(self.reference_view, dtype=np.int64)
+            gt.attrs["reference_written"] = not (self.reference_names or self.reference_layers)
+            for names, coverage in ((self.gt_names, schema.COVERAGE_ALL), (self.reference_names, schema.COVERAGE_REFERENCE)):
+                for name in names:
+                    ds = self._gt_dataset(gt, name, coverage)
+                    if name == "labels":
+                        ds.attrs["names"] = json.dumps({str(k): str(n) for k, n in (label_names or {}).items()}, sort_keys=True)
+                    if name == "material":
+                        ds.attrs["classes"] = json.dumps(list(material_classes))
+            for ks, coverage in ((self.layers, schema.COVERAGE_ALL), (self.reference_layers, schema.COVERAGE_REFERENCE)):
+                for k in ks:
+                    layer = gt.create_group(f"layers/{k}")
+                    for name in schema.LAYER_NAMES:
+                        self._gt_dataset(layer, name, coverage)
+        meta_group = f.create_group("meta")
+        for name, doc in meta.items():
+            meta_group.create_dataset(name, data=json.dumps(doc, default=_json_default))
+        f.flush()
+        return f
+
+    def _gt_dataset(self, group: h5py.Group, name: str, coverage: str) -> h5py.Dataset:
+        dtype, tail = schema.GT_SPECS[name]
+        lead = self.camera.grid if coverage == schema.COVERAGE_ALL else ()
+        ds = self._pixels(group, name, (*lead, *self.camera.resolution, *tail), dtype, image_ndim=2 + len(tail))
+        ds.attrs["coverage"] = coverage
+        return ds
+
+    def _pixels(self, group: h5py.Group, name: str, shape: tuple, dtype, image_ndim: int = 2) -> h5py.Dataset:
+        """A dataset chunked one image (the last ``image_ndim`` axes) per chunk, gzip-compressed.
+
+        Float datasets are filled with NaN, so pixels never written read as "no value".
+        """
+        dtype = np.dtype(dtype)
+        chunks = (1,) * (len(shape) - image_ndim) + tuple(shape[-image_ndim:])
+        kwargs = {}
+        if self.compression > 0:
+            kwargs = {"compression": "gzip", "compression_opts": self.compression, "shuffle": dtype.itemsize > 1}
+        fill = np.nan if dtype.kind == "f" else 0
+        return group.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, fillvalue=fill, **kwargs)
+
+    # ----- progress ---------------------------------------------------------------------------
+    def is_done(self, v: int, h: int) -> bool:
+        """True when view ``(v, h)`` is already written (also in an earlier, interrupted run)."""
+        return bool(self.file["view_complete"][v, h])
+
+    def pending(self) -> list[tuple[int, int]]:
+        """Views still to write, in row-major order."""
+        done = self.file["view_complete"][()]
+        return [(v, h) for v, h in self.camera.views() if not done[v, h]]
+
+    @property
+    def reference_pending(self) -> bool:
+        """True while reference-view GT is declared but not yet written."""
+        return "gt" in self.file and not bool(self.file["gt"].attrs["reference_written"])
+
+    # ----- writing ----------------------------------------------------------------------------
+    def write_view(self, v: int, h: int, image, *, linear=None, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
+        """Write view ``(v, h)`` and its per-view GT, then mark the view complete.
+
+        Args:
+            image: uint8 [Y, X, C] sRGB (C = ``channels``; [Y, X] allowed for C = 1).
+            linear: float [Y, X, 3] linear radiance when ``linear_dtype`` was given.
+            layers: ``{k: {"depth": ..., "valid": ...}}`` for the extra depth layers.
+            **gt: layer-0 GT arrays named as in :data:`schema.GT_SPECS` ([Y, X], normals [Y, X, 3]).
+                Missing ``disparity``/``valid`` are derived from ``depth``.
+        """
+        image = np.asarray(image)
+        if image.ndim == 2:
+            image = image[..., None]
+        expected = (*self.camera.resolution, self.channels)
+        if image.shape != expected or image.dtype != np.uint8:
+            raise ValueError(f"view ({v}, {h}): image is {image.dtype} {image.shape}, expected uint8 {expected}")
+        self.file["views"][v, h] = image
+        if linear is not None:
+            if self.linear_dtype is None:
+                raise ValueError("linear radiance given but the writer was made without linear_dtype")
+            self.file["views_linear"][v, h] = np.asarray(linear, dtype=self.linear_dtype)
+        self._write_gt((v, h), self.gt_names, self.layers, gt, layers or {})
+        self.file.flush()
+        self.file["view_complete"][v, h] = True
+        self.file.flush()
+
+    def write_reference_gt(self, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
+        """Write the reference-only GT (``reference_gt``, ``reference_layers``), [Y, X] arrays."""
+        if not (self.reference_names or self.reference_layers):
+            raise ValueError("no reference-only GT was declared (reference_gt=, reference_layers=)")
+        self._write_gt((), self.reference_names, self.reference_layers, gt, layers or {})
+        self.file.flush()
+        self.file["gt"].attrs["reference_written"] = True
+        self.file.flush()
+
+    def _write_gt(self, index: tuple, names: list[str], layer_ids: list[int], gt: Mapping, layers: Mapping[int, Mapping]) -> None:
+        v, h = index if index else self.reference_view
+        gt = dict(gt)
+        unknown = set(gt) - set(names)
+        if unknown:
+            raise ValueError(f"view ({v}, {h}): GT dataset(s) {sorted(unknown)} not declared for this coverage")
+        missing = [n for n in names if n not in gt and not (n in ("disparity", "valid") and "depth" in gt)]
+        if missing:
+            raise ValueError(f"view ({v}, {h}): GT dataset(s) {missing} not given")
+        if "depth" in gt:
+            gt = self._complete_depth(gt)
+        for name in names:
+            self._put(self.file["gt"][name], index, gt[name], name)
+        if set(layers) != set(layer_ids):
+            raise ValueError(f"view ({v}, {h}): layers {sorted(layers)} given, {layer_ids} declared")
+        for k, data in layers.items():
+            data = self._complete_depth(dict(data))
+            group = self.file["gt/layers"][str(k)]
+            for name in schema.LAYER_NAMES:
+                self._put(group[name], index, data[name], f"layer {k} {name}")
+
+    def _complete_depth(self, gt: dict) -> dict:
+        depth = np.asarray(gt["depth"], dtype=np.float32)
+        gt["depth"] = depth
+        if "disparity" not in gt:
+            gt["disparity"] = self.camera.disparity_from_depth(depth).astype(np.float32)
+        if "valid" not in gt:
+            gt["valid"] = np.isfinite(depth)
+        return gt
+
+    def _put(self, ds: h5py.Dataset, index: tuple, data, name: str) -> None:
+        data = np.asarray(data)
+        shape = ds.shape[len(index):]
+        if data.shape != shape:
+            raise ValueError(f"GT {name}: shape {data.shape}, expected {shape}")
+        ds[index] = data.astype(ds.dtype, copy=False)
+
+    def set_meta(self, name: str, doc: Mapping) -> None:
+        """Write or replace the JSON document ``/meta/<name>``."""
+        group = self.file["meta"]
+        if name in group:
+            del group[name]
+        group.create_dataset(name, data=json.dumps(doc, default=_json_default))
+
+    # ----- completion -------------------------------------------------------------------------
+    def finalize(self) -> str:
+        """Mark the file complete, fsync it and rename it to its final name; returns that name.
+
+        Raises ValueError when views or reference GT are still missing.
+        """
+        pending = self.pending()
+        if pending:
+            raise ValueError(f"{self.partial}: {len(pending)} view(s) not written yet, e.g. {pending[0]}")
+        if self.reference_pending:
+            raise ValueError(f"{self.partial}: reference-view ground truth not written yet")
+        self.file.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        self.file.attrs["complete"] = True
+        self.file.flush()
+        self.file.close()
+        with os.fdopen(os.open(self.partial, os.O_RDONLY)) as fh:
+            os.fsync(fh.fileno())
+        os.replace(self.partial, self.path)
+        return self.path
+
+    def close(self) -> None:
+        """Close without finalizing: the ``.partial`` file stays for a later resume."""
+        if self.file.id.valid:
+            self.file.close()
+
+    def __enter__(self) -> "LightFieldWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finalize()
+        else:
+            self.close()
+
+
+def _gt_list(names: Iterable[str]) -> list[str]:
+    """Declared GT names, with disparity and valid added beside depth; unknown names raise."""
+    names = list(dict.fromkeys(names))
+    if "depth" in names:
+        names += [n for n in ("disparity", "valid") if n not in names]
+    unknown = [n for n in names if n not in schema.GT_SPECS]
+    if unknown:
+        raise ValueError(f"unknown ground-truth dataset(s): {unknown}; known: {list(schema.GT_SPECS)}")
+    return names
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
