@@ -55,3 +55,7 @@ META_NAMES = ("scene", "render", "provenance")
 #: (float32 storage of both rounds at about 1e-7 relative).
 DISPARITY_ATOL_PX = 1e-4
 DISPARITY_RTOL = 1e-5
+
+#: Default gzip level of pixel datasets. benchmarks/io.py on the HCI backgammon views: level 1
+#: stores 81% of the raw size at 42 MB/s, level 4 82% at 32 MB/s; natural images gain little more.
+GZIP_LEVEL = 1

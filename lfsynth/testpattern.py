@@ -37,12 +37,13 @@ class Plate:
 
 
 def default_plates(camera: CameraGrid) -> list[Plate]:
-    """A background and two plates spanning about ±1 px of disparity around the focus plane."""
+    """A background and two plates at disparities of about -0.8 (never beyond 60% of the way to
+    infinity), +0.4 and +1.0 px around the focus plane."""
     zf = camera.focus_distance_m if np.isfinite(camera.focus_distance_m) else 2.0
     f, b = camera.focal_length_px, camera.baseline_m[0]
-    # depths at disparity -0.8, +0.4 and +1.0 px relative to the focus plane
     z_for = lambda d: 1.0 / (d / (f * b) + 1.0 / zf) if b > 0 else zf  # noqa: E731
-    z_back, z_mid, z_front = z_for(-0.8), z_for(0.4), z_for(1.0)
+    d_infinity = -f * b / zf
+    z_back, z_mid, z_front = z_for(max(-0.8, 0.6 * d_infinity)), z_for(0.4), z_for(1.0)
     half = lambda z: 0.5 * z * camera.width / f  # noqa: E731  half image width at depth z
     return [
         Plate("background", z_back, None, 6.0 / half(z_back), (0.55, 0.75, 0.95)),

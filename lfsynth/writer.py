@@ -88,7 +88,7 @@ class LightFieldWriter:
         meta: Mapping[str, Mapping] | None = None,
         label_names: Mapping[int, str] | None = None,
         material_classes: Iterable[str] = schema.MATERIAL_CLASSES,
-        compression: int = 4,
+        compression: int = schema.GZIP_LEVEL,
         overwrite: bool = False,
     ):
         self.path = os.fspath(path)

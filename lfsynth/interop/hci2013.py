@@ -17,6 +17,7 @@ import numpy as np
 
 from ..camera import CameraGrid
 from ..errors import InputError
+from ..schema import GZIP_LEVEL
 from ..lightfield import LightField, open_h5
 from ..writer import LightFieldWriter
 
@@ -35,7 +36,7 @@ def import_hci2013(
     out_path: str | os.PathLike,
     *,
     overwrite: bool = False,
-    compression: int = 4,
+    compression: int = GZIP_LEVEL,
     on_view: Callable[[int, int], None] | None = None,
 ) -> str:
     """Import an HCI 2013 ``lf.h5`` into an lfsynth light field at ``out_path``."""
@@ -156,7 +157,7 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
         for key, value in attrs.items():
             f.attrs[key] = value
         V, H, Y, X, C = lf.shape
-        out = f.create_dataset("LF", shape=(V, H, Y, X, C), dtype=np.uint8, chunks=(1, 1, Y, X, C), compression="gzip", compression_opts=4)
+        out = f.create_dataset("LF", shape=(V, H, Y, X, C), dtype=np.uint8, chunks=(1, 1, Y, X, C), compression="gzip", compression_opts=GZIP_LEVEL)
         for v, h in camera.views():
             out[v, h] = lf.view(v, h)
             if on_view:
@@ -169,10 +170,10 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
                 depth, valid = lf.gt_all("depth", layer), lf.gt_all("valid", layer)
             else:
                 depth, valid = lf.gt("depth", layer=layer), lf.gt("valid", layer=layer)
-            f.create_dataset(name, data=depth.astype(np.float32), compression="gzip", compression_opts=4)
-            f.create_dataset(name + "_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=4)
+            f.create_dataset(name, data=depth.astype(np.float32), compression="gzip", compression_opts=GZIP_LEVEL)
+            f.create_dataset(name + "_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=GZIP_LEVEL)
             if two_layer and layer == 0:
-                f.create_dataset("GT_DEPTH", data=depth.astype(np.float32), compression="gzip", compression_opts=4)
-                f.create_dataset("GT_DEPTH_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=4)
+                f.create_dataset("GT_DEPTH", data=depth.astype(np.float32), compression="gzip", compression_opts=GZIP_LEVEL)
+                f.create_dataset("GT_DEPTH_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=GZIP_LEVEL)
     os.replace(tmp, dst)
     return dst

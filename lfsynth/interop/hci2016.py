@@ -22,6 +22,7 @@ import numpy as np
 
 from ..camera import CameraGrid
 from ..errors import InputError
+from ..schema import GZIP_LEVEL
 from ..lightfield import LightField
 from ..writer import LightFieldWriter
 from .images import read_image, write_image
@@ -102,7 +103,7 @@ def import_hci2016(
     out_path: str | os.PathLike,
     *,
     overwrite: bool = False,
-    compression: int = 4,
+    compression: int = GZIP_LEVEL,
     on_view: Callable[[int, int], None] | None = None,
 ) -> str:
     """Import an HCI 2016 benchmark folder into an lfsynth light field at ``out_path``.

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..camera import CameraGrid
 from ..errors import InputError
+from ..schema import GZIP_LEVEL
 from ..lightfield import LightField
 from ..writer import LightFieldWriter
 from .images import read_image, to_uint8, write_image
@@ -49,7 +50,7 @@ def import_stanford(
     focus_distance_m: float = float("inf"),
     position_unit_m: float = 1e-3,
     overwrite: bool = False,
-    compression: int = 4,
+    compression: int = GZIP_LEVEL,
     on_view: Callable[[int, int], None] | None = None,
 ) -> str:
     """Import a Stanford archive folder into an lfsynth light field at ``out_path``.

@@ -1,0 +1,55 @@
+"""Shared fixtures: small camera grids, analytic light fields, the HCI benchmark scene."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfsynth import CameraGrid
+from lfsynth.testpattern import write_test_pattern
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+BACKGAMMON = SHARED / "hci" / "backgammon"
+CFG_ALL = SHARED / "hci" / "parameters_cfg_all"
+
+
+@pytest.fixture
+def small_camera() -> CameraGrid:
+    """5x5 views of 48x64 px (Y x X), 10 mm baseline, focus at 2 m."""
+    return CameraGrid(grid=(5, 5), resolution=(48, 64), baseline_m=(0.01, 0.01), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+
+
+@pytest.fixture
+def plates_h5(tmp_path, small_camera) -> Path:
+    """An analytic light field with per-view depth, normals, labels and edges."""
+    path = tmp_path / "plates.h5"
+    write_test_pattern(str(path), small_camera)
+    return path
+
+
+@pytest.fixture
+def backgammon() -> Path:
+    if not (BACKGAMMON / "parameters.cfg").is_file():
+        pytest.skip("../shared/data/hci/backgammon not present")
+    return BACKGAMMON
+
+
+def random_pose(rng: np.random.Generator) -> np.ndarray:
+    """A random rigid transform."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+    pose = np.eye(4)
+    pose[:3, :3] = r
+    pose[:3, 3] = rng.normal(size=3)
+    return pose
+
+
+__all__ = ["SHARED", "BACKGAMMON", "CFG_ALL", "random_pose", "math"]

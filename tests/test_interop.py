@@ -1,0 +1,178 @@
+"""Interop round trips: PFM, HCI 2016 (on the real benchmark scene), HCI 2013, Stanford."""
+from __future__ import annotations
+
+import configparser
+
+import h5py
+import numpy as np
+import pytest
+
+import lfsynth
+from lfsynth import validate
+from lfsynth.interop import detect_format, export_lightfield, import_lightfield
+from lfsynth.interop.images import read_image
+from lfsynth.interop.pfm import read_pfm, write_pfm
+
+
+@pytest.mark.parametrize("shape", [(7, 5), (6, 4, 3)])
+@pytest.mark.parametrize("little", [True, False])
+def test_pfm_round_trip(tmp_path, shape, little):
+    data = np.random.default_rng(0).normal(size=shape).astype(np.float32)
+    data.flat[3] = np.nan
+    write_pfm(tmp_path / "a.pfm", data, little_endian=little)
+    back = read_pfm(tmp_path / "a.pfm")
+    np.testing.assert_array_equal(back, data)
+    raw = (tmp_path / "a.pfm").read_bytes()
+    assert raw.startswith(b"Pf\n" if len(shape) == 2 else b"PF\n")
+    assert (b"\n-1\n" in raw) == little
+
+
+def test_pfm_rows_are_stored_bottom_to_top(tmp_path):
+    data = np.arange(6, dtype=np.float32).reshape(3, 2)
+    write_pfm(tmp_path / "r.pfm", data)
+    samples = np.frombuffer((tmp_path / "r.pfm").read_bytes()[-24:], "<f4")
+    np.testing.assert_array_equal(samples[:2], data[2])  # first stored row = bottom image row
+
+
+def test_backgammon_import_is_exact(backgammon, tmp_path):
+    out = tmp_path / "bg.h5"
+    assert detect_format(backgammon) == "hci2016"
+    import_lightfield(backgammon, out)
+    assert validate(out) == []
+    parser = configparser.ConfigParser()
+    parser.read(backgammon / "parameters.cfg")
+    with lfsynth.open(out) as lf:
+        cam = lf.camera
+        assert cam.grid == (9, 9) and cam.resolution == (512, 512)
+        assert cam.focal_length_mm == float(parser["intrinsics"]["focal_length_mm"])
+        assert cam.baseline_m[0] * 1000 == pytest.approx(float(parser["extrinsics"]["baseline_mm"]))
+        assert cam.focus_distance_m == float(parser["extrinsics"]["focus_distance_m"])
+        for index in (0, 40, 44, 80):
+            v, h = divmod(index, 9)
+            np.testing.assert_array_equal(lf.view(v, h), read_image(backgammon / f"input_Cam{index:03d}.png"))
+        np.testing.assert_array_equal(lf.gt("disparity"), read_pfm(backgammon / "gt_disp_lowres.pfm"))
+        assert lf.reference_view == (4, 4) and lf.gt_coverage("disparity") == "reference"
+        assert lf.scene == "backgammon" and lf.category == "stratified"
+
+
+def test_backgammon_disparity_convention(backgammon, tmp_path):
+    """Warping view (4, 5) by the GT onto the centre fits best with x_view = x - d*(h - 4)."""
+    out = tmp_path / "bg.h5"
+    import_lightfield(backgammon, out)
+    with lfsynth.open(out) as lf:
+        d = lf.gt("disparity").astype(np.float64)
+        centre = lf.center.astype(np.float64).mean(-1)
+        right = lf.view(4, 6).astype(np.float64).mean(-1)
+        ys, xs = np.mgrid[0:512, 0:512]
+
+        def residual(sign):
+            x = np.clip(xs + sign * d * 2, 0, 511)
+            x0 = np.floor(x).astype(int)
+            x1 = np.minimum(x0 + 1, 511)
+            t = x - x0
+            warped = right[ys, x0] * (1 - t) + right[ys, x1] * t
+            return np.abs(warped - centre)[20:-20, 20:-20].mean()
+
+        assert residual(-1) < 0.5 * residual(+1)  # x - d*(h-ch), not x + d*(h-ch)
+        assert residual(-1) < 3.0
+
+
+def test_backgammon_export_reproduces_cfg_and_pfm(backgammon, tmp_path):
+    out = tmp_path / "bg.h5"
+    import_lightfield(backgammon, out)
+    with lfsynth.open(out) as lf:
+        export_lightfield(lf, "hci2016", tmp_path / "bg_hci")
+    a, b = configparser.ConfigParser(), configparser.ConfigParser()
+    a.read(backgammon / "parameters.cfg")
+    b.read(tmp_path / "bg_hci" / "parameters.cfg")
+    assert {s: dict(a[s]) for s in a.sections()} == {s: dict(b[s]) for s in b.sections()}
+    assert (tmp_path / "bg_hci" / "gt_disp_lowres.pfm").read_bytes() == (backgammon / "gt_disp_lowres.pfm").read_bytes()
+    np.testing.assert_array_equal(read_image(tmp_path / "bg_hci" / "input_Cam017.png"), read_image(backgammon / "input_Cam017.png"))
+    # and the exported folder imports to the same light field
+    import_lightfield(tmp_path / "bg_hci", tmp_path / "again.h5")
+    with lfsynth.open(out) as x, lfsynth.open(tmp_path / "again.h5") as y:
+        np.testing.assert_array_equal(x.views(), y.views())
+        np.testing.assert_array_equal(x.gt("depth"), y.gt("depth"))
+
+
+def test_hci2016_all_view_gt_and_masks_round_trip(plates_h5, tmp_path):
+    with lfsynth.open(plates_h5) as lf:
+        export_lightfield(lf, "hci2016", tmp_path / "folder")
+    folder = tmp_path / "folder"
+    assert (folder / "gt_disp_lowres_Cam024.pfm").is_file() and (folder / "gt_depth_lowres.pfm").is_file()
+    assert (folder / "objectids_highres.png").is_file()
+    import_lightfield(folder, tmp_path / "back.h5")
+    assert validate(tmp_path / "back.h5") == []
+    with lfsynth.open(plates_h5) as a, lfsynth.open(tmp_path / "back.h5") as b:
+        assert b.gt_coverage("disparity") == "all"
+        np.testing.assert_array_equal(a.views(), b.views())
+        np.testing.assert_array_equal(a.gt_all("disparity"), b.gt_all("disparity"))
+        np.testing.assert_array_equal(a.gt_all("depth"), b.gt_all("depth"))
+        np.testing.assert_array_equal(a.gt("labels"), b.gt("labels"))
+        assert b.camera.isclose(a.camera)
+
+
+def _hci2013_file(path, variant, two_layer, all_views):
+    rng = np.random.default_rng(5)
+    V, H, Y, X = 5, 7, 24, 32
+    with h5py.File(path, "w") as f:
+        f.attrs.update({"yRes": Y, "xRes": X, "vRes": V, "hRes": H, "channels": 3, "vSampling": 1.0, "hSampling": 1.0,
+                        "dH": 0.04, "dV": 0.04})
+        if variant == "fov":
+            f.attrs.update({"focalLength": 0.7, "camDistance": 2.5})
+        else:
+            f.attrs.update({"focalLength": 300.0, "shift": 4.0})
+        f["LF"] = rng.integers(0, 256, (V, H, Y, X, 3), dtype=np.uint8)
+        shape = (V, H, Y, X) if all_views else (Y, X)
+        depth = rng.uniform(1.5, 4.0, shape).astype(np.float32)
+        mask = (rng.uniform(size=shape) > 0.1).astype(np.uint8)
+        if two_layer:
+            f["GT_DEPTH_FOREGROUND"], f["GT_DEPTH_FOREGROUND_MASK"] = depth, mask
+            f["GT_DEPTH_BACKGROUND"], f["GT_DEPTH_BACKGROUND_MASK"] = depth + 1, mask
+        else:
+            f["GT_DEPTH"], f["GT_DEPTH_MASK"] = depth, mask
+    return depth, mask
+
+
+@pytest.mark.parametrize("variant", ["standard", "fov"])
+@pytest.mark.parametrize("two_layer,all_views", [(False, True), (True, False), (True, True)])
+def test_hci2013_round_trip(tmp_path, variant, two_layer, all_views):
+    src = tmp_path / "lf.h5"
+    depth, mask = _hci2013_file(src, variant, two_layer, all_views)
+    assert detect_format(src) == "hci2013"
+    import_lightfield(src, tmp_path / "in.h5")
+    assert validate(tmp_path / "in.h5") == []
+    with lfsynth.open(tmp_path / "in.h5") as lf:
+        cam = lf.camera
+        if variant == "standard":
+            np.testing.assert_allclose(lf.gt("disparity", *lf.reference_view), 0.04 * 300 / (depth if not all_views else depth[2, 3]) - 4.0, rtol=1e-5, atol=1e-5)
+        assert lf.layers == ([0, 1] if two_layer else [0])
+        export_lightfield(lf, "hci2013", tmp_path / "out.h5")
+    with h5py.File(src, "r") as a, h5py.File(tmp_path / "out.h5", "r") as b:
+        np.testing.assert_array_equal(a["LF"][()], b["LF"][()])
+        for name in (["GT_DEPTH_FOREGROUND", "GT_DEPTH_BACKGROUND"] if two_layer else ["GT_DEPTH"]):
+            np.testing.assert_array_equal(a[name][()], b[name][()])
+            np.testing.assert_array_equal(a[name + "_MASK"][()].astype(bool), b[name + "_MASK"][()].astype(bool))
+        # camera round trip: the standard-variant attributes describe the same disparities
+        back = lfsynth.CameraGrid.from_hci2013({k: float(v) for k, v in b.attrs.items()})
+        assert back.isclose(cam)
+        assert b.attrs["vSampling"] == 1.0
+
+
+def test_stanford_round_trip(plates_h5, tmp_path):
+    with lfsynth.open(plates_h5) as lf:
+        export_lightfield(lf, "stanford", tmp_path / "st")
+    names = sorted(p.name for p in (tmp_path / "st").iterdir())
+    assert len(names) == 25 and names[0].startswith("out_00_00_")
+    assert detect_format(tmp_path / "st") == "stanford"
+    with pytest.warns(UserWarning, match="no intrinsics"):
+        import_lightfield(tmp_path / "st", tmp_path / "st.h5", focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+    assert validate(tmp_path / "st.h5") == []
+    with lfsynth.open(plates_h5) as a, lfsynth.open(tmp_path / "st.h5") as b:
+        np.testing.assert_array_equal(a.views(), b.views())
+        assert b.camera.grid == (5, 5)
+        np.testing.assert_allclose(b.camera.baseline_m, a.camera.baseline_m, rtol=1e-6)
+        assert b.camera.isclose(a.camera, rtol=1e-6)
+        # re-export keeps the archive's own positions
+        export_lightfield(b, "stanford", tmp_path / "st2")
+    assert sorted(p.name for p in (tmp_path / "st2").iterdir()) == names
