@@ -328,6 +328,11 @@ class LightFieldWriter:
         with os.fdopen(os.open(self.partial, os.O_RDONLY)) as fh:
             os.fsync(fh.fileno())
         os.replace(self.partial, self.path)
+        directory = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
+        try:
+            os.fsync(directory)  # make the rename itself durable
+        finally:
+            os.close(directory)
         return self.path
 
     def close(self) -> None:
