@@ -1,7 +1,6 @@
 """Shared fixtures: small camera grids, analytic light fields, the HCI benchmark scene."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -52,4 +51,4 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
     return pose
 
 
-__all__ = ["SHARED", "BACKGAMMON", "CFG_ALL", "random_pose", "math"]
+__all__ = ["SHARED", "BACKGAMMON", "CFG_ALL", "random_pose"]

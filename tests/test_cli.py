@@ -5,10 +5,8 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import h5py
-import pytest
 
 from lfsynth.cli.main import main
 

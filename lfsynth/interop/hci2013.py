@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..schema import GZIP_LEVEL
 from ..lightfield import LightField, open_h5
 from ..writer import LightFieldWriter
+from .atomic import atomic_output
 
 REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
 #: Kept verbatim in provenance and written back on export.
@@ -143,13 +144,9 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
 
     Written under a temporary name and renamed when complete.
     """
-    dst = os.fspath(dst)
-    if os.path.exists(dst) and not overwrite:
-        raise InputError(dst, "already exists (use --overwrite to replace it)")
     camera = lf.camera
     original = lf.meta("provenance").get("attrs", {}) if lf.meta("provenance").get("format") == "hci2013" else {}
-    tmp = dst + ".partial"
-    with h5py.File(tmp, "w") as f:
+    with atomic_output(dst, overwrite, folder=False) as tmp, h5py.File(tmp, "w") as f:
         attrs = camera.to_hci2013()
         attrs["channels"] = lf.shape[4]
         for key in PASSTHROUGH_ATTRS:
@@ -175,5 +172,4 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
             if two_layer and layer == 0:
                 f.create_dataset("GT_DEPTH", data=depth.astype(np.float32), compression="gzip", compression_opts=GZIP_LEVEL)
                 f.create_dataset("GT_DEPTH_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=GZIP_LEVEL)
-    os.replace(tmp, dst)
-    return dst
+    return os.fspath(dst)

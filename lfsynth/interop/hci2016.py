@@ -13,7 +13,6 @@ import io
 import json
 import math
 import os
-import shutil
 import warnings
 from pathlib import Path
 from typing import Callable
@@ -25,6 +24,7 @@ from ..errors import InputError
 from ..schema import GZIP_LEVEL
 from ..lightfield import LightField
 from ..writer import LightFieldWriter
+from .atomic import atomic_output
 from .images import read_image, write_image
 from .pfm import read_pfm, write_pfm
 
@@ -317,18 +317,18 @@ def cfg_text(lf: LightField) -> str:
 
 def export_hci2016(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
     """Write an HCI 2016 benchmark folder at ``dst`` (atomically: built beside it, then renamed)."""
-    dst = Path(dst)
-    if dst.exists() and not overwrite:
-        raise InputError(dst, "already exists (use --overwrite to replace it)")
-    camera = lf.camera
-    V, H = camera.grid
     try:
         cfg = cfg_text(lf)
     except ValueError as exc:
         raise InputError(lf.path, f"cannot be written as HCI 2016: {exc}") from None
-    tmp = dst.with_name(dst.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    with atomic_output(dst, overwrite, folder=True) as tmp:
+        _write_folder(lf, tmp, cfg, on_view)
+    return os.fspath(dst)
+
+
+def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
+    camera = lf.camera
+    H = camera.H
     (tmp / CFG_NAME).write_text(cfg)
     for v, h in camera.views():
         image = lf.view(v, h)
@@ -351,7 +351,3 @@ def export_hci2016(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
     if "labels" in names:
         labels = lf.gt("labels", *ref)
         write_image(tmp / "objectids_highres.png", labels.astype(np.uint8 if labels.max() < 256 else np.uint16))
-    if dst.exists():
-        shutil.rmtree(dst)
-    tmp.rename(dst)
-    return str(dst)

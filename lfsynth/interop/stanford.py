@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..schema import GZIP_LEVEL
 from ..lightfield import LightField
 from ..writer import LightFieldWriter
+from .atomic import atomic_output
 from .images import read_image, to_uint8, write_image
 
 NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
@@ -114,17 +115,15 @@ def import_stanford(
 
 def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
     """Write a Stanford-style folder: ``out_RR_CC_<y>_<x>_.png`` per view (positions in mm)."""
-    import shutil
-
-    dst = Path(dst)
-    if dst.exists() and not overwrite:
-        raise InputError(dst, "already exists (use --overwrite to replace it)")
     prov = lf.meta("provenance")
     positions = np.asarray(prov["positions_yx"]) if prov.get("format") == "stanford" else None
     unit = float(prov.get("position_unit_m", 1e-3)) if positions is not None else 1e-3
-    tmp = dst.with_name(dst.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    with atomic_output(dst, overwrite, folder=True) as tmp:
+        _write_views(lf, tmp, positions, unit, on_view)
+    return os.fspath(dst)
+
+
+def _write_views(lf: LightField, tmp: Path, positions, unit: float, on_view) -> None:
     camera = lf.camera
     cv, ch = camera.center
     for v, h in camera.views():
@@ -136,7 +135,3 @@ def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool =
         write_image(tmp / f"out_{v:02d}_{h:02d}_{y:.6f}_{x:.6f}_.png", lf.view(v, h))
         if on_view:
             on_view(v, h)
-    if dst.exists():
-        shutil.rmtree(dst)
-    tmp.rename(dst)
-    return str(dst)
