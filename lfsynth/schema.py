@@ -41,7 +41,7 @@ GT_SPECS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
 LAYER_NAMES = ("depth", "disparity", "valid")
 
 #: Default material classes of ``/gt/material`` (value = index).
-MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass")
+MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass", "emitter")
 
 #: Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for the
 #: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).

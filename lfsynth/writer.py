@@ -65,6 +65,8 @@ class LightFieldWriter:
         material_classes: class names for ``/gt/material``.
         compression: gzip level 0-9 for all pixel datasets (0 = none).
         overwrite: replace an existing complete file (and any partial one).
+        fingerprint: JSON-serialisable settings of the job (scene, renderer, samples …) that must
+            match for a partial file to be resumed; views of other settings are never mixed.
 
     Raises:
         InputError: ``path`` exists and ``overwrite`` is False.
@@ -90,6 +92,7 @@ class LightFieldWriter:
         material_classes: Iterable[str] = schema.MATERIAL_CLASSES,
         compression: int = schema.GZIP_LEVEL,
         overwrite: bool = False,
+        fingerprint: Mapping | None = None,
     ):
         self.path = os.fspath(path)
         self.partial = partial_path(self.path)
@@ -120,6 +123,7 @@ class LightFieldWriter:
             "reference_view": list(self.reference_view),
             "channels": channels,
             "linear": None if self.linear_dtype is None else self.linear_dtype.name,
+            "job": json.loads(json.dumps(fingerprint or {}, sort_keys=True, default=_json_default)),
         }
         if os.path.exists(self.path):
             if not overwrite:

@@ -1,0 +1,283 @@
+"""The ground-truth ray caster: exact per-pixel depth, normals, labels, materials, edges and the
+second depth layer (mirror reflections, glass transmission), on Open3D's RaycastingScene (Embree).
+
+Ground truth never comes from a renderer: this module intersects the camera model's exact
+pixel-centre rays (:meth:`lfsynth.camera.CameraGrid.pixel_rays`) with the same world-space
+triangles the renderers draw. The registration stage reuses it for real scans.
+
+Layer 1 (DESIGN.md §2): where the first hit is a ``mirror`` surface, the ray is reflected about
+the shading normal and cast again; where it is ``glass``, the same ray continues straight to the
+next surface of another object. Layer-1 depth is the planar z of the point at the ray's
+cumulative path length: the virtual image a double-orientation estimator sees.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import schema
+from .camera import CameraGrid
+from .scene.mesh import TriMesh
+
+#: Default relative inverse-depth deviation inside a pixel footprint that marks an edge pixel.
+EDGE_THRESHOLD = 2e-3
+#: Default number of sub-rays per pixel side for the edge test.
+EDGE_SUBSAMPLES = 3
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A triangle mesh in world coordinates with its label and material class name."""
+
+    mesh: TriMesh
+    label: int
+    material_class: str = "diffuse"
+    name: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Hits:
+    """First hits of N rays. Misses have ``t = inf`` and ``surface = -1``.
+
+    Attributes:
+        t: float64 [N] hit distance in units of the ray direction's length.
+        surface: int64 [N] index of the surface hit.
+        face: int64 [N] triangle index within that surface.
+        normal: float64 [N, 3] (or None when not asked for) unit shading normal (interpolated vertex normals where the mesh
+            has them), turned to face the incoming ray; NaN for misses.
+        geometric_normal: float64 [N, 3] unit triangle normal facing the incoming ray.
+    """
+
+    t: np.ndarray
+    surface: np.ndarray
+    face: np.ndarray
+    normal: np.ndarray
+    geometric_normal: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.surface >= 0
+
+
+class RayCaster:
+    """Cast rays against a set of surfaces (Open3D RaycastingScene, float32 like the renderers).
+
+    Args:
+        surfaces: the meshes to intersect, in world coordinates.
+        material_classes: the class names whose index ``/gt/material`` stores.
+    """
+
+    def __init__(self, surfaces: list[Surface], material_classes=schema.MATERIAL_CLASSES):
+        import open3d as o3d
+
+        if not surfaces:
+            raise ValueError("the ray caster needs at least one surface")
+        self.surfaces = list(surfaces)
+        self.material_classes = tuple(material_classes)
+        self._o3d = o3d
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._by_geometry = {}
+        for i, s in enumerate(self.surfaces):
+            gid = self._scene.add_triangles(
+                o3d.core.Tensor(s.mesh.vertices.astype(np.float32)), o3d.core.Tensor(s.mesh.faces.astype(np.uint32))
+            )
+            self._by_geometry[int(gid)] = i
+        n_geo = max(self._by_geometry) + 2
+        self._surface_of_geometry = np.full(n_geo, -1, np.int64)  # last entry: INVALID_ID → -1
+        for gid, i in self._by_geometry.items():
+            self._surface_of_geometry[gid] = i
+        self.labels = np.array([s.label for s in self.surfaces], np.uint16)
+        self.classes = np.array([self.material_classes.index(s.material_class) for s in self.surfaces], np.uint8)
+        self.is_mirror = np.array([s.material_class == "mirror" for s in self.surfaces])
+        self.is_glass = np.array([s.material_class == "glass" for s in self.surfaces])
+        # All triangles' normals in one table (global face index = face offset of its surface +
+        # face): the triangle normal and the three corner normals (= triangle normal when flat).
+        counts = [len(s.mesh.faces) for s in self.surfaces]
+        self._face_offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self._face_normals = np.concatenate([s.mesh.face_normals for s in self.surfaces]).astype(np.float32)
+        self._corner_normals = np.concatenate(
+            [s.mesh.normals[s.mesh.faces] if s.mesh.normals is not None else np.repeat(s.mesh.face_normals[:, None], 3, 1) for s in self.surfaces]
+        ).astype(np.float32)
+        lo = np.min([s.mesh.bounds()[0] for s in self.surfaces], axis=0)
+        hi = np.max([s.mesh.bounds()[1] for s in self.surfaces], axis=0)
+        #: offset (m) of secondary ray origins off a surface: 1e-6 of the scene's size
+        self.epsilon = 1e-6 * max(float(np.linalg.norm(hi - lo)), 1.0)
+
+    @classmethod
+    def from_scene(cls, scene) -> "RayCaster":
+        """A caster for every object of an :class:`lfsynth.scene.Scene`."""
+        surfaces = [Surface(o.mesh, o.label, o.material.material_class, o.name) for o in scene.objects]
+        return cls(surfaces, scene.material_classes)
+
+    @property
+    def label_names(self) -> dict[int, str]:
+        return {s.label: s.name for s in self.surfaces}
+
+    # ----- casting ---------------------------------------------------------------------------
+    def _surface_index(self, geometry_ids: np.ndarray) -> np.ndarray:
+        ids = geometry_ids.astype(np.int64)
+        ids[ids >= len(self._surface_of_geometry) - 1] = len(self._surface_of_geometry) - 1
+        return self._surface_of_geometry[ids]
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray, normals: bool = True) -> Hits:
+        """First hits of rays ``origins + t * directions`` (float [N, 3] each; origins may be [3]).
+
+        ``normals=False`` skips the normals (left None), for rays whose hits need only t and surface.
+        """
+        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), directions.shape)
+        rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
+        out = self._scene.cast_rays(self._o3d.core.Tensor(rays))
+        t = out["t_hit"].numpy().astype(np.float64)
+        surface = self._surface_index(out["geometry_ids"].numpy())
+        hit = surface >= 0
+        face = np.where(hit, out["primitive_ids"].numpy().astype(np.int64), 0)
+        if not normals:
+            return Hits(t, surface, face, None, None)
+        uv = out["primitive_uvs"].numpy()
+        global_face = np.where(hit, self._face_offset[np.maximum(surface, 0)] + face, 0)
+        corners = self._corner_normals[global_face]  # float32 [N, 3, 3]
+        u, v = uv[:, 0:1], uv[:, 1:2]
+        normal = ((1.0 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]).astype(np.float64)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+        geometric = self._face_normals[global_face].astype(np.float64)
+        # turn both normals to face the incoming ray (the GT convention: towards the camera)
+        geometric *= np.where(np.einsum("ij,ij->i", geometric, directions) > 0, -1.0, 1.0)[:, None]
+        normal *= np.where(np.einsum("ij,ij->i", normal, directions) > 0, -1.0, 1.0)[:, None]
+        normal[~hit] = np.nan
+        geometric[~hit] = np.nan
+        return Hits(t, surface, face, normal, geometric)
+
+    def cast_through(self, origins: np.ndarray, directions: np.ndarray, skip_surface: np.ndarray, after_t: np.ndarray) -> np.ndarray:
+        """Distance to the first hit beyond ``after_t`` on a surface other than ``skip_surface``.
+
+        float64 [N] in units of the direction length, inf where there is none (all hits along
+        each ray are listed, so no origin offset is needed).
+        """
+        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), directions.shape)
+        result = np.full(len(directions), np.inf)
+        if len(directions) == 0:
+            return result
+        rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
+        out = self._scene.list_intersections(self._o3d.core.Tensor(rays))
+        ray = out["ray_ids"].numpy().astype(np.int64)
+        t = out["t_hit"].numpy().astype(np.float64)
+        surface = self._surface_index(out["geometry_ids"].numpy())
+        keep = (surface != skip_surface[ray]) & (t > after_t[ray])
+        np.minimum.at(result, ray[keep], t[keep])
+        return result
+
+    # ----- ground truth of one view -------------------------------------------------------------
+    def view(
+        self,
+        camera: CameraGrid,
+        v: int,
+        h: int,
+        *,
+        second_layer: bool = True,
+        edges: bool = True,
+        edge_subsamples: int = EDGE_SUBSAMPLES,
+        edge_threshold: float = EDGE_THRESHOLD,
+    ) -> dict[str, np.ndarray]:
+        """Ground truth of view ``(v, h)`` at exact pixel-centre rays.
+
+        Returns a dict of [Y, X] arrays: ``depth`` float32 planar z (m, NaN = no surface),
+        ``normals`` float32 [Y, X, 3] unit camera-frame normals facing the camera, ``labels``
+        uint16 (0 = none), ``material`` uint8 class index, ``edges`` bool (when ``edges``), and
+        ``layer1_depth`` float32 (NaN where there is no second layer, when ``second_layer``).
+        """
+        Y, X = camera.resolution
+        origin, dirs = camera.pixel_rays(v, h)
+        dirs = dirs.reshape(-1, 3)
+        hits = self.cast(origin, dirs)
+        depth = hits.t  # directions have camera-z = 1: t is planar depth
+        hit = hits.hit
+        camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))[:3, :3]
+        out = {
+            "depth": np.where(hit, depth, np.nan).astype(np.float32).reshape(Y, X),
+            "normals": (hits.normal @ camera_from_world.T).astype(np.float32).reshape(Y, X, 3),
+            "labels": np.where(hit, self.labels[hits.surface], 0).astype(np.uint16).reshape(Y, X),
+            "material": np.where(hit, self.classes[hits.surface], 0).astype(np.uint8).reshape(Y, X),
+        }
+        if second_layer:
+            out["layer1_depth"] = self._second_layer(origin, dirs, hits).astype(np.float32).reshape(Y, X)
+        if edges:
+            out["edges"] = self._edges(camera, v, h, out["depth"], out["labels"], edge_subsamples, edge_threshold)
+        return out
+
+    def _second_layer(self, origin: np.ndarray, dirs: np.ndarray, hits: Hits) -> np.ndarray:
+        """float64 [N] layer-1 planar depth (NaN where none) for rays with camera-z = 1."""
+        layer = np.full(len(dirs), np.nan)
+        surface = np.where(hits.hit, hits.surface, 0)
+        mirror = hits.hit & self.is_mirror[surface]
+        glass = hits.hit & self.is_glass[surface]
+        if mirror.any():
+            d = dirs[mirror]
+            length = np.linalg.norm(d, axis=1)
+            unit = d / length[:, None]
+            n = hits.normal[mirror]
+            reflected = unit - 2.0 * np.einsum("ij,ij->i", unit, n)[:, None] * n
+            points = origin + d * hits.t[mirror, None]
+            second = self.cast(points + self.epsilon * hits.geometric_normal[mirror], reflected, normals=False)
+            # cumulative path length (m) divided by the primary ray's length per unit depth
+            layer[np.flatnonzero(mirror)] = np.where(second.hit, hits.t[mirror] + second.t / length, np.nan)
+        if glass.any():
+            idx = np.flatnonzero(glass)
+            beyond = self.cast_through(origin, dirs[idx], hits.surface[idx], hits.t[idx])
+            layer[idx] = np.where(np.isfinite(beyond), beyond, np.nan)
+        return layer
+
+    def _edges(self, camera: CameraGrid, v: int, h: int, depth: np.ndarray, labels: np.ndarray, k: int, threshold: float) -> np.ndarray:
+        """bool [Y, X]: the pixel footprint holds more than one depth cue.
+
+        Candidates are pixels whose 3×3 neighbourhood mixes labels or hit/miss, or whose inverse
+        depth is not locally planar; for them k×k sub-rays decide: an edge when they mix labels or
+        hits and misses, or deviate from a plane in inverse depth (exact for planar surfaces) by
+        more than ``threshold`` relative.
+        """
+        Y, X = depth.shape
+        inv = np.where(np.isfinite(depth), 1.0 / np.where(np.isfinite(depth), depth, 1.0), 0.0)
+        pad_l = np.pad(labels, 1, mode="edge")
+        pad_i = np.pad(inv, 1, mode="edge")
+        candidate = np.zeros((Y, X), bool)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                candidate |= pad_l[1 + dy : 1 + dy + Y, 1 + dx : 1 + dx + X] != labels
+        second_x = np.abs(pad_i[1:-1, :-2] - 2 * inv + pad_i[1:-1, 2:])
+        second_y = np.abs(pad_i[:-2, 1:-1] - 2 * inv + pad_i[2:, 1:-1])
+        candidate |= np.maximum(second_x, second_y) > threshold * np.maximum(inv, 1e-12)
+        ys, xs = np.nonzero(candidate)
+        edges = np.zeros((Y, X), bool)
+        if len(ys) == 0:
+            return edges
+        offsets = (np.arange(k) + 0.5) / k - 0.5
+        oy, ox = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))  # [k*k]
+        px = np.stack([xs[:, None] + ox, ys[:, None] + oy], axis=-1)  # [n, k*k, 2]
+        origin = camera.world_from_camera(v, h)[:3, 3]
+        dirs = camera.back_project(px, np.ones(px.shape[:2]), v, h) - origin
+        sub = self.cast(origin, dirs.reshape(-1, 3), normals=False)
+        sub_label = np.where(sub.hit, self.labels[np.maximum(sub.surface, 0)], -1).reshape(len(ys), k * k)
+        sub_inv = np.where(sub.hit, 1.0 / np.where(sub.hit, sub.t, 1.0), np.nan).reshape(len(ys), k * k)
+        mixed = np.any(sub_label != sub_label[:, :1], axis=1)
+        # least-squares plane in (ox, oy) through the sub-ray inverse depths; max residual
+        design = np.stack([np.ones_like(ox), ox, oy], axis=1)  # [k*k, 3]
+        fit = np.linalg.lstsq(design, np.nan_to_num(sub_inv).T, rcond=None)[0]  # [3, n]
+        residual = np.abs(np.nan_to_num(sub_inv) - (design @ fit).T).max(axis=1)
+        scale = np.nanmax(np.abs(np.nan_to_num(sub_inv, nan=0.0)), axis=1)
+        bumpy = residual > threshold * np.maximum(scale, 1e-12)
+        edges[ys, xs] = mixed | bumpy
+        return edges
+
+    def views(self, camera: CameraGrid, views=None, workers: int | None = None, **options):
+        """Yield ``((v, h), gt)`` for ``views`` (default all, row-major), computed ``workers`` at a
+        time in threads (Embree and large numpy operations release the GIL); options as :meth:`view`."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        views = list(camera.views() if views is None else views)
+        workers = workers or min(4, os.cpu_count() or 1)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for vh, gt in zip(views, pool.map(lambda vh: self.view(camera, *vh, **options), views)):
+                yield vh, gt

@@ -1,0 +1,7 @@
+"""Renderers: the neutral scene through Mitsuba 3 (and Blender, later) into lfsynth HDF5.
+
+Backends import their renderer lazily; importing this package loads neither Mitsuba nor bpy.
+"""
+from .job import BACKENDS, RenderSettings, render_lightfield, view_seed
+
+__all__ = ["BACKENDS", "RenderSettings", "render_lightfield", "view_seed"]

@@ -1,0 +1,163 @@
+"""Render a light field of a scene: a backend's images plus the ray caster's ground truth, written
+view by view (atomic, resumable) into lfsynth HDF5.
+
+The ground truth never comes from the renderer (DESIGN.md §1): :class:`lfsynth.raycast.RayCaster`
+computes depth, disparity, normals, labels, material classes, edges and layer 1 from the same
+triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded in
+``/meta/render``, so a resumed or repeated job reproduces each view exactly.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..camera import CameraGrid
+from ..color import srgb_from_linear
+from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
+from ..scene.model import Scene
+from ..writer import LightFieldWriter
+
+BACKENDS = ("mitsuba",)
+GT_NAMES = ("depth", "normals", "labels", "material", "edges")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to render.
+
+    Attributes:
+        backend: renderer name (:data:`BACKENDS`).
+        spp: samples per pixel (> 0).
+        seed: job seed; view ``(v, h)`` renders with ``seed * V * H + v * H + h``.
+        mode: ``loop`` (one render call per view) or ``batch`` (one call per row of views).
+        max_depth: longest light path.
+        linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
+        variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
+        edge_threshold, edge_subsamples: the ray caster's edge test.
+    """
+
+    backend: str = "mitsuba"
+    spp: int = 16
+    seed: int = 0
+    mode: str = "loop"
+    max_depth: int = 12
+    linear: str = "float16"
+    variant: str | None = None
+    edge_threshold: float = EDGE_THRESHOLD
+    edge_subsamples: int = EDGE_SUBSAMPLES
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}")
+        if int(self.spp) != self.spp or self.spp < 1:
+            raise ValueError(f"spp must be a positive integer, got {self.spp}")
+        if self.mode not in ("loop", "batch"):
+            raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
+        if self.linear not in ("float16", "float32", "none"):
+            raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
+        if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
+            raise ValueError(f"seed must be an integer in 0..{2**24 - 1}, got {self.seed}")
+
+
+def view_seed(seed: int, camera: CameraGrid, v: int, h: int) -> int:
+    """The render seed of view ``(v, h)``: distinct for every view of a job and every job seed."""
+    return (int(seed) * camera.V * camera.H + v * camera.H + h) % 2**32
+
+
+def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
+    """The backend's renderer object (imports the renderer only now)."""
+    if settings.backend == "mitsuba":
+        from .mitsuba import MitsubaRenderer
+
+        return MitsubaRenderer(scene, camera, spp=settings.spp, variant=settings.variant, max_depth=settings.max_depth)
+    raise ValueError(f"unknown backend {settings.backend!r}")
+
+
+def _batches(pending: list[tuple[int, int]], mode: str) -> list[list[tuple[int, int]]]:
+    if mode == "loop":
+        return [[vh] for vh in pending]
+    rows: dict[int, list] = {}
+    for v, h in pending:
+        rows.setdefault(v, []).append((v, h))
+    return list(rows.values())
+
+
+def render_lightfield(
+    scene: Scene,
+    output: str,
+    settings: RenderSettings = RenderSettings(),
+    camera: CameraGrid | None = None,
+    *,
+    overwrite: bool = False,
+    on_view=None,
+) -> str:
+    """Render ``scene`` into the lfsynth HDF5 file ``output``; returns its path.
+
+    Args:
+        camera: the camera grid, default ``scene.camera``.
+        overwrite: replace an existing output (otherwise InputError); an interrupted job's
+            ``.partial`` file with the same settings is resumed.
+        on_view: called with ``(v, h)`` after each view is written (progress bars).
+    """
+    camera = camera or scene.camera
+    caster = RayCaster.from_scene(scene)
+    linear_dtype = None if settings.linear == "none" else np.dtype(settings.linear)
+    description = scene.describe()
+    seeds = np.array([[view_seed(settings.seed, camera, v, h) for h in range(camera.H)] for v in range(camera.V)], np.int64)
+    render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
+    writer = LightFieldWriter(
+        output,
+        camera,
+        gt=GT_NAMES,
+        layers=(1,),
+        linear_dtype=linear_dtype,
+        source=f"lfsynth render ({settings.backend})",
+        scene=scene.name,
+        category=scene.category,
+        meta={"scene": description, "render": render_meta},
+        label_names=scene.label_names,
+        material_classes=scene.material_classes,
+        overwrite=overwrite,
+        fingerprint={"scene": description, "settings": asdict(settings)},
+    )
+    try:
+        renderer = make_renderer(scene, camera, settings)
+        timings = {"render_s": 0.0, "ground_truth_s": 0.0, "write_s": 0.0, "views": 0}
+        for batch in _batches(writer.pending(), settings.mode):
+            t0 = time.perf_counter()
+            if settings.mode == "batch":
+                images = renderer.render_batch(batch, int(seeds[batch[0]]))
+                for v, h in batch:  # one seed per batch call: record what was used
+                    seeds[v, h] = seeds[batch[0]]
+            else:
+                images = [renderer.render_view(v, h, int(seeds[v, h])) for v, h in batch]
+            timings["render_s"] += time.perf_counter() - t0
+            for (v, h), linear in zip(batch, images):
+                t1 = time.perf_counter()
+                gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
+                t2 = time.perf_counter()
+                writer.write_view(
+                    v,
+                    h,
+                    srgb_from_linear(linear[..., :3]),
+                    linear=linear[..., :3] if linear_dtype is not None else None,
+                    depth=gt["depth"],
+                    normals=gt["normals"],
+                    labels=gt["labels"],
+                    material=gt["material"],
+                    edges=gt["edges"],
+                    layers={1: {"depth": gt["layer1_depth"]}},
+                )
+                timings["ground_truth_s"] += t2 - t1
+                timings["write_s"] += time.perf_counter() - t2
+                timings["views"] += 1
+                if on_view is not None:
+                    on_view(v, h)
+        render_meta.update(view_seeds=seeds.tolist(), renderer=renderer.versions(), timings=timings)
+        writer.set_meta("render", render_meta)
+        return writer.finalize()
+    except BaseException:
+        writer.close()
+        raise

@@ -1,0 +1,227 @@
+"""The Mitsuba 3 backend: the neutral scene as a Mitsuba scene, one perspective sensor per view.
+
+Variant: ``llvm_ad_rgb`` with ``DRJIT_LIBLLVM_PATH`` pointed at libLLVM 19 when present (older
+Debian LLVMs crash Dr.Jit 1.5), else ``scalar_rgb`` with a warning. Views keep parallel axes:
+each sensor sits at its grid position with the centre camera's orientation, and the
+principal-point offset of :meth:`CameraGrid.mitsuba_principal_point_offset` shifts its sensor.
+Images are filtered with a one-pixel box, so every sample lands in the pixel it was taken in.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+from ..camera import CameraGrid
+from ..scene import materials as m
+from ..scene import lights as lt
+from ..scene.model import Scene
+from ..scene.textures import Texture
+
+LIBLLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+PREFERRED_VARIANT = "llvm_ad_rgb"
+FALLBACK_VARIANT = "scalar_rgb"
+
+
+def select_variant(variant: str | None = None) -> str:
+    """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
+    if variant in (None, PREFERRED_VARIANT) and "DRJIT_LIBLLVM_PATH" not in os.environ and os.path.exists(LIBLLVM19):
+        os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM19
+    import mitsuba as mi
+
+    if variant is not None:
+        mi.set_variant(variant)
+        return variant
+    try:
+        mi.set_variant(PREFERRED_VARIANT)
+        import drjit as dr
+
+        dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
+        return PREFERRED_VARIANT
+    except Exception as exc:  # noqa: BLE001 - any failure of the LLVM backend means: fall back
+        warnings.warn(f"Mitsuba {PREFERRED_VARIANT} unavailable ({exc}); rendering with {FALLBACK_VARIANT}, about 2x slower")
+        mi.set_variant(FALLBACK_VARIANT)
+        return FALLBACK_VARIANT
+
+
+# ----- scene conversion ----------------------------------------------------------------------------
+def _spectrum(value) -> dict:
+    """A Mitsuba texture/spectrum dict for an RGB triple or a :class:`Texture`."""
+    import mitsuba as mi
+
+    if isinstance(value, Texture):
+        return {"type": "bitmap", "bitmap": mi.Bitmap(value.data), "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+    return {"type": "rgb", "value": [float(c) for c in value]}
+
+
+def _scaled(value, factor: float):
+    if isinstance(value, Texture):
+        return Texture(value.data * np.float32(factor), value.params)
+    return tuple(c * factor for c in value)
+
+
+def bsdf_dict(material) -> dict:
+    """The Mitsuba BSDF of a material (opaque ones two-sided)."""
+    if isinstance(material, m.Diffuse):
+        return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _spectrum(material.color)}}
+    if isinstance(material, m.Glossy):
+        if material.roughness == 0:
+            inner = {"type": "plastic", "diffuse_reflectance": _spectrum(material.color), "int_ior": material.ior, "ext_ior": 1.0}
+        else:
+            inner = {"type": "roughplastic", "distribution": "ggx", "alpha": material.roughness, "diffuse_reflectance": _spectrum(material.color), "int_ior": material.ior, "ext_ior": 1.0}
+        return {"type": "twosided", "bsdf": inner}
+    if isinstance(material, m.Mirror):
+        mirror = {"type": "conductor", "material": "none"}
+        if material.alpha >= 1.0:
+            return {"type": "twosided", "bsdf": mirror}
+        # blend (1-a)*diffuse(base/(1-a)) + a*mirror = base + a*reflection
+        base = {"type": "diffuse", "reflectance": _spectrum(_scaled(material.base, 1.0 / (1.0 - material.alpha)))}
+        return {"type": "twosided", "bsdf": {"type": "blendbsdf", "weight": material.alpha, "bsdf_0": base, "bsdf_1": mirror}}
+    if isinstance(material, m.RoughConductor):
+        inner = {"type": "roughconductor", "material": "none", "distribution": "ggx", "alpha": material.roughness, "specular_reflectance": _spectrum(material.color)}
+        return {"type": "twosided", "bsdf": inner}
+    if isinstance(material, m.Glass):
+        return {"type": "dielectric", "int_ior": material.ior, "ext_ior": 1.0}
+    if isinstance(material, m.ThinGlass):
+        return {"type": "thindielectric", "int_ior": material.ior, "ext_ior": 1.0, "specular_transmittance": _spectrum(material.tint)}
+    if isinstance(material, m.Emitter):
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+    raise TypeError(f"no Mitsuba BSDF for material {type(material).__name__}")
+
+
+def mesh_object(obj):
+    """A ``mitsuba.Mesh`` holding an object's world-space triangles, BSDF and emitter."""
+    import mitsuba as mi
+
+    mesh = obj.mesh
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(bsdf_dict(obj.material))
+    if isinstance(obj.material, m.Emitter):
+        props["emitter"] = mi.load_dict({"type": "area", "radiance": _spectrum(obj.material.radiance)})
+    out = mi.Mesh(obj.name, len(mesh.vertices), len(mesh.faces), props, has_vertex_normals=mesh.normals is not None, has_vertex_texcoords=mesh.uvs is not None)
+    params = mi.traverse(out)
+
+    def put(key, array, dtype):
+        params[key] = type(params[key])(np.ascontiguousarray(array, dtype=dtype).ravel())
+
+    put("vertex_positions", mesh.vertices, np.float32)
+    put("faces", mesh.faces, np.uint32)
+    if mesh.normals is not None:
+        put("vertex_normals", mesh.normals, np.float32)
+    if mesh.uvs is not None:
+        # lfsynth uvs have v up (row 0 of a texture at v = 1); Mitsuba looks textures up with v down
+        put("vertex_texcoords", np.stack([mesh.uvs[:, 0], 1.0 - mesh.uvs[:, 1]], axis=1), np.float32)
+    params.update()
+    return out
+
+
+def _transform(matrix):
+    import mitsuba as mi
+
+    return mi.ScalarTransform4f(np.asarray(matrix, dtype=np.float64).tolist())
+
+
+def light_dict(light) -> dict:
+    """The Mitsuba emitter of a light without geometry."""
+    if isinstance(light, lt.PointLight):
+        return {"type": "point", "position": [float(c) for c in light.position], "intensity": _spectrum(light.intensity)}
+    if isinstance(light, lt.DirectionalLight):
+        return {"type": "directional", "direction": [float(c) for c in light.direction], "irradiance": _spectrum(light.irradiance)}
+    if isinstance(light, lt.ConstantEnvironment):
+        return {"type": "constant", "radiance": _spectrum(light.radiance)}
+    if isinstance(light, lt.ImageEnvironment):
+        import mitsuba as mi
+
+        return {"type": "envmap", "bitmap": mi.Bitmap(light.texture.data), "scale": float(light.scale), "to_world": _transform(light.world_from_env)}
+    raise TypeError(f"no Mitsuba emitter for light {type(light).__name__}")
+
+
+def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None) -> dict:
+    """The ``mitsuba.load_dict`` description of a scene (meshes as ready ``mitsuba.Mesh`` objects)."""
+    out = {"type": "scene", "integrator": integrator or {"type": "path", "max_depth": int(max_depth)}}
+    for obj in scene.objects:
+        out[f"object_{obj.label}"] = mesh_object(obj)
+    for i, light in enumerate(scene.lights):
+        out[f"light_{i}"] = light_dict(light)
+    return out
+
+
+# ----- sensors -------------------------------------------------------------------------------------
+def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict = "multijitter", film: bool = True) -> dict:
+    """A perspective sensor for view ``(v, h)``: pose, field of view and principal-point offset."""
+    import mitsuba as mi
+
+    pose = camera.world_from_camera(v, h)
+    origin, forward, down = pose[:3, 3], pose[:3, 2], pose[:3, 1]
+    ppo_x, ppo_y = camera.mitsuba_principal_point_offset(v, h)
+    out = {
+        "type": "perspective",
+        "fov_axis": "larger",
+        "fov": camera.fov_deg("larger"),
+        "principal_point_offset_x": ppo_x,
+        "principal_point_offset_y": ppo_y,
+        "near_clip": 1e-3,
+        "far_clip": 1e6,
+        "to_world": mi.ScalarTransform4f().look_at(origin=origin.tolist(), target=(origin + forward).tolist(), up=(-down).tolist()),
+        "sampler": sampler_dict(sampler, spp),
+    }
+    if film:
+        out["film"] = film_dict(camera.width, camera.height)
+    return out
+
+
+def sampler_dict(sampler: str | dict, spp: int) -> dict:
+    """A sampler plugin dict from a name or a dict of its properties (``sample_count`` set to ``spp``)."""
+    out = {"type": sampler} if isinstance(sampler, str) else dict(sampler)
+    out["sample_count"] = int(spp)
+    return out
+
+
+def film_dict(width: int, height: int) -> dict:
+    return {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"}, "pixel_format": "rgb", "component_format": "float32"}
+
+
+class MitsubaRenderer:
+    """Renders views of one scene with Mitsuba 3.
+
+    Args:
+        scene: the neutral scene.
+        camera: the camera grid (may differ from ``scene.camera``).
+        spp: samples per pixel.
+        variant: Mitsuba variant, None = :func:`select_variant`'s choice.
+        max_depth: longest light path (glass needs several bounces).
+        sampler: Mitsuba sampler plugin name, or a dict of its properties.
+    """
+
+    name = "mitsuba"
+
+    def __init__(self, scene: Scene, camera: CameraGrid, spp: int = 16, variant: str | None = None, max_depth: int = 12, sampler: str | dict = "multijitter", integrator: dict | None = None):
+        self.variant = select_variant(variant)
+        import mitsuba as mi
+
+        self._mi = mi
+        self.camera = camera
+        self.spp = int(spp)
+        self.sampler = sampler
+        self.scene = mi.load_dict(scene_dict(scene, max_depth, integrator))
+
+    def versions(self) -> dict:
+        import drjit
+
+        return {"mitsuba": self._mi.__version__, "drjit": drjit.__version__, "variant": self.variant}
+
+    def render_view(self, v: int, h: int, seed: int) -> np.ndarray:
+        """float32 [Y, X, C] linear radiance of view ``(v, h)`` (C = 3, more with AOV integrators)."""
+        sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, self.spp, self.sampler))
+        return np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
+
+    def render_batch(self, views: list[tuple[int, int]], seed: int) -> list[np.ndarray]:
+        """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per view."""
+        cam = self.camera
+        batch = {"type": "batch", "film": film_dict(cam.width * len(views), cam.height), "sampler": sampler_dict(self.sampler, self.spp)}
+        for i, (v, h) in enumerate(views):
+            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, self.spp, self.sampler, film=False)
+        sensor = self._mi.load_dict(batch)
+        image = np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
+        return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]

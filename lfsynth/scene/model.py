@@ -1,0 +1,110 @@
+"""The renderer-neutral scene: named objects (shape + material + pose + label), lights, camera grid."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .. import schema
+from ..camera import CameraGrid
+from .lights import describe as describe_light
+from .materials import Emitter, _Material
+from .mesh import TriMesh
+from .shapes import Shape, rectangle
+
+
+@dataclass(eq=False)
+class SceneObject:
+    """One object: ``shape`` (object frame) placed by ``world_from_object``, with a stable ``label`` (>= 1)."""
+
+    name: str
+    shape: Shape
+    material: _Material
+    world_from_object: np.ndarray
+    label: int
+
+    @cached_property
+    def mesh(self) -> TriMesh:
+        """The object's triangles in world coordinates (what renderers and the ray caster use)."""
+        return self.shape.mesh.transformed(self.world_from_object)
+
+    def describe(self) -> dict:
+        return {
+            "name": self.name,
+            "label": self.label,
+            "shape": self.shape.describe(),
+            "material": self.material.describe(),
+            "world_from_object": np.asarray(self.world_from_object).tolist(),
+        }
+
+
+@dataclass(eq=False)
+class Scene:
+    """A scene: objects, lights and the default camera grid its script proposes.
+
+    Labels are stable integers: explicit, or the next free one in the order objects are added
+    (0 means "no surface"). Object names are unique.
+    """
+
+    name: str
+    camera: CameraGrid = field(default_factory=CameraGrid)
+    category: str = ""
+    description: str = ""
+    objects: list[SceneObject] = field(default_factory=list)
+    lights: list = field(default_factory=list)
+    params: dict = field(default_factory=dict)
+
+    def add(self, name: str, shape: Shape, material: _Material, world_from_object=None, label: int | None = None) -> SceneObject:
+        """Add an object and return it; raises ValueError for a duplicate name or label."""
+        if not isinstance(shape, Shape):
+            raise TypeError(f"object {name!r}: shape must be a Shape (see lfsynth.scene.shapes), got {type(shape).__name__}")
+        if not isinstance(material, _Material):
+            raise TypeError(f"object {name!r}: material must be a material of lfsynth.scene.materials, got {type(material).__name__}")
+        if any(o.name == name for o in self.objects):
+            raise ValueError(f"object name {name!r} used twice")
+        used = {o.label for o in self.objects}
+        if label is None:
+            label = max(used, default=0) + 1
+        if not 1 <= int(label) <= np.iinfo(np.uint16).max or int(label) in used:
+            raise ValueError(f"object {name!r}: label {label} is out of 1..65535 or already used")
+        pose = np.eye(4) if world_from_object is None else np.asarray(world_from_object, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"object {name!r}: world_from_object must be a finite 4x4 matrix")
+        obj = SceneObject(name, shape, material, pose, int(label))
+        self.objects.append(obj)
+        return obj
+
+    def add_area_light(self, name: str, radiance=(10.0, 10.0, 10.0), width: float = 1.0, height: float = 1.0, world_from_object=None) -> SceneObject:
+        """An emitting rectangle (emits towards its +z side) as an ordinary, labelled object."""
+        return self.add(name, rectangle(width, height), Emitter(radiance), world_from_object)
+
+    def add_light(self, light) -> None:
+        """Add a light without geometry (point, directional, environment)."""
+        self.lights.append(light)
+
+    def object(self, name: str) -> SceneObject:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise KeyError(name)
+
+    @property
+    def label_names(self) -> dict[int, str]:
+        return {o.label: o.name for o in self.objects}
+
+    @property
+    def material_classes(self) -> tuple[str, ...]:
+        return schema.MATERIAL_CLASSES
+
+    def describe(self) -> dict:
+        """The JSON scene description stored in ``/meta/scene``."""
+        return {
+            "name": self.name,
+            "category": self.category,
+            "description": self.description,
+            "params": self.params,
+            "objects": [o.describe() for o in self.objects],
+            "lights": [describe_light(light) for light in self.lights],
+            "triangles": int(sum(len(o.shape.mesh.faces) for o in self.objects)),
+        }
