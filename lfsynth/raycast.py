@@ -45,9 +45,9 @@ class Hits:
         t: float64 [N] hit distance in units of the ray direction's length.
         surface: int64 [N] index of the surface hit.
         face: int64 [N] triangle index within that surface.
-        normal: float64 [N, 3] (or None when not asked for) unit shading normal (interpolated vertex normals where the mesh
+        normal: float32 [N, 3] (or None when not asked for) unit shading normal (interpolated vertex normals where the mesh
             has them), turned to face the incoming ray; NaN for misses.
-        geometric_normal: float64 [N, 3] unit triangle normal facing the incoming ray.
+        geometric_normal: float32 [N, 3] unit triangle normal facing the incoming ray.
     """
 
     t: np.ndarray
@@ -138,14 +138,17 @@ class RayCaster:
             return Hits(t, surface, face, None, None)
         uv = out["primitive_uvs"].numpy()
         global_face = np.where(hit, self._face_offset[np.maximum(surface, 0)] + face, 0)
-        corners = self._corner_normals[global_face]  # float32 [N, 3, 3]
-        u, v = uv[:, 0:1], uv[:, 1:2]
-        normal = ((1.0 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]).astype(np.float64)
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
-        geometric = self._face_normals[global_face].astype(np.float64)
+        corners = np.take(self._corner_normals, global_face, axis=0)  # float32 [N, 3, 3]
+        weights = np.empty((len(t), 3), np.float32)
+        weights[:, 1:] = uv
+        weights[:, 0] = 1.0 - uv[:, 0] - uv[:, 1]
+        normal = np.einsum("nk,nkj->nj", weights, corners)
+        normal /= np.maximum(np.sqrt(np.einsum("nj,nj->n", normal, normal)), 1e-30)[:, None]
+        geometric = np.take(self._face_normals, global_face, axis=0)
         # turn both normals to face the incoming ray (the GT convention: towards the camera)
-        geometric *= np.where(np.einsum("ij,ij->i", geometric, directions) > 0, -1.0, 1.0)[:, None]
-        normal *= np.where(np.einsum("ij,ij->i", normal, directions) > 0, -1.0, 1.0)[:, None]
+        d32 = directions.astype(np.float32)
+        geometric *= np.where(np.einsum("nj,nj->n", geometric, d32) > 0, np.float32(-1), np.float32(1))[:, None]
+        normal *= np.where(np.einsum("nj,nj->n", normal, d32) > 0, np.float32(-1), np.float32(1))[:, None]
         normal[~hit] = np.nan
         geometric[~hit] = np.nan
         return Hits(t, surface, face, normal, geometric)
@@ -198,7 +201,7 @@ class RayCaster:
         camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))[:3, :3]
         out = {
             "depth": np.where(hit, depth, np.nan).astype(np.float32).reshape(Y, X),
-            "normals": (hits.normal @ camera_from_world.T).astype(np.float32).reshape(Y, X, 3),
+            "normals": (hits.normal @ camera_from_world.T.astype(np.float32)).reshape(Y, X, 3),
             "labels": np.where(hit, self.labels[hits.surface], 0).astype(np.uint16).reshape(Y, X),
             "material": np.where(hit, self.classes[hits.surface], 0).astype(np.uint8).reshape(Y, X),
         }
@@ -218,7 +221,7 @@ class RayCaster:
             d = dirs[mirror]
             length = np.linalg.norm(d, axis=1)
             unit = d / length[:, None]
-            n = hits.normal[mirror]
+            n = hits.normal[mirror].astype(np.float64)
             reflected = unit - 2.0 * np.einsum("ij,ij->i", unit, n)[:, None] * n
             points = origin + d * hits.t[mirror, None]
             second = self.cast(points + self.epsilon * hits.geometric_normal[mirror], reflected, normals=False)

@@ -18,7 +18,7 @@ def run(*argv):
 
 
 def test_help_everywhere():
-    for command in ([], ["info"], ["validate"], ["import"], ["export"], ["preview"], ["demo"]):
+    for command in ([], ["render"], ["scenes"], ["info"], ["validate"], ["import"], ["export"], ["preview"], ["demo"]):
         result = run(*command, "--help")
         assert result.returncode == 0 and "usage: lfsynth" in result.stdout
 
@@ -79,11 +79,12 @@ def test_preview_with_layers(tmp_path, small_camera):
 
 
 def test_demo(tmp_path):
-    result = run("demo", "-o", tmp_path / "d", "--grid", "5x5", "--resolution", "40x48")
+    result = run("demo", "-o", tmp_path / "d", "--grid", "3x3", "--resolution", "32x32", "--spp", "2")
     assert result.returncode == 0, result.stderr
-    assert "identical" in result.stdout
+    assert "validate: ok" in result.stdout
     files = set(os.listdir(tmp_path / "d"))
-    assert {"plates.h5", "plates.png", "plates_hci2016", "plates_roundtrip.h5"} <= files
+    assert {"default.h5", "default.png", "default_hci2016"} <= files
+    assert len(os.listdir(tmp_path / "d" / "default_hci2016")) >= 9
 
 
 def test_core_imports_no_renderer():

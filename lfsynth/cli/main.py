@@ -1,4 +1,4 @@
-"""``lfsynth`` command line: info, validate, import, export, preview, demo.
+"""``lfsynth`` command line: render, scenes, info, validate, import, export, preview, demo.
 
 Exit codes: 0 ok, 1 a check failed (validate), 2 bad usage or bad input (one line on stderr,
 no traceback).
@@ -166,39 +166,101 @@ def cmd_preview(args) -> int:
     return EXIT_OK
 
 
+def _camera_from_args(args, camera):
+    """The scene's default camera grid with the command-line overrides; InputError for bad values."""
+    changes = {}
+    for option, value in (("--grid", args.grid), ("--resolution", args.resolution)):
+        if value is None:
+            continue
+        try:
+            a, b = (int(t) for t in value.lower().split("x"))
+        except ValueError:
+            raise InputError(option, f"expected AxB with integers, got {value!r}") from None
+        if a < 1 or b < 1:
+            raise InputError(option, f"{value}: both sizes must be >= 1")
+        changes["grid" if option == "--grid" else "resolution"] = (a, b)
+    if args.baseline_mm is not None:
+        if not (math.isfinite(args.baseline_mm) and args.baseline_mm > 0):
+            raise InputError("--baseline-mm", f"{args.baseline_mm}: the baseline must be a positive number of millimetres")
+        changes["baseline_m"] = (args.baseline_mm / 1000.0, args.baseline_mm / 1000.0)
+    if args.focus_m is not None:
+        if not args.focus_m > 0:
+            raise InputError("--focus-m", f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)")
+        changes["focus_distance_m"] = args.focus_m
+    return camera.replace(**changes) if changes else camera
+
+
+def cmd_render(args) -> int:
+    from ..render import RenderSettings, render_lightfield
+    from ..scene.scripts import build_scene, parse_assignments
+
+    overrides = parse_assignments(args.set)
+    if args.spp is not None and args.spp < 1:
+        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
+    if not 0 <= args.seed < 2**24:
+        raise InputError("--seed", f"{args.seed}: the seed must lie in 0..{2**24 - 1}")
+    out = os.path.abspath(args.output)
+    if not os.path.isdir(os.path.dirname(out)):
+        raise InputError(args.output, "output folder does not exist")
+    if os.path.exists(out) and not args.overwrite:
+        raise InputError(args.output, "already exists (use --overwrite to replace it)")
+    scene = build_scene(args.scene, overrides)
+    camera = _camera_from_args(args, scene.camera)
+    settings = RenderSettings(backend=args.backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant)
+    with progress(camera.V * camera.H, f"render {scene.name} ({args.backend})") as step:
+        path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step)
+    print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {camera.width}x{camera.height} px, {settings.spp} spp -> {path}")
+    return EXIT_OK
+
+
+def cmd_scenes(args) -> int:
+    from ..scene.scripts import build_scene, list_scenes, parameters, load_module, resolve
+
+    if args.action == "list":
+        scenes = list_scenes()
+        width = max((len(n) for n in scenes), default=0)
+        for name, doc in scenes.items():
+            print(f"{name:<{width}}  {doc}")
+        return EXIT_OK
+    path = resolve(args.name)
+    module = load_module(path)
+    print(f"{args.name} ({path})")
+    for key, value in parameters(module).items():
+        print(f"  --set {key}={value!r}")
+    scene = build_scene(args.name)
+    cam = scene.camera
+    print(f"  camera: {cam.V}x{cam.H} views of {cam.width}x{cam.height} px, baseline {cam.baseline_m[0] * 1000:g} mm, focus {cam.focus_distance_m:g} m")
+    for obj in scene.objects:
+        print(f"  label {obj.label:>3}  {obj.name:<16} {obj.shape.kind:<12} {type(obj.material).__name__:<15} {len(obj.shape.mesh.faces)} triangles")
+    return EXIT_OK
+
+
 def cmd_demo(args) -> int:
-    """Until a renderer lands: the analytic test pattern through write, validate, preview, export."""
-    from ..camera import CameraGrid
-    from ..interop import export_lightfield, import_lightfield
+    """Render the default scene with Mitsuba, validate it, draw its contact sheet, export HCI 2016."""
+    from ..interop import export_lightfield
     from ..lightfield import LightField
     from ..preview import contact_sheet
-    from ..testpattern import write_test_pattern
+    from ..render import RenderSettings, render_lightfield
+    from ..scene.scripts import build_scene
     from ..validate import validate
 
     os.makedirs(args.output, exist_ok=True)
-    y, x = args.resolution
-    camera = CameraGrid(grid=tuple(args.grid), resolution=(y, x), baseline_m=(0.01, 0.01), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
-    h5 = os.path.join(args.output, "plates.h5")
-    with progress(camera.V * camera.H, "render test pattern") as step:
-        write_test_pattern(h5, camera, overwrite=True, on_view=step)
+    scene = build_scene("default")
+    camera = scene.camera.replace(grid=tuple(args.grid), resolution=tuple(args.resolution))
+    h5 = os.path.join(args.output, "default.h5")
+    settings = RenderSettings(spp=args.spp)
+    with progress(camera.V * camera.H, "render default scene (mitsuba)") as step:
+        render_lightfield(scene, h5, settings, camera, overwrite=True, on_view=step)
     print(f"wrote {h5}")
     problems = validate(h5)
     print(f"validate: {'ok' if not problems else problems}")
-    png = contact_sheet(LightField(h5), os.path.join(args.output, "plates.png"))
+    png = contact_sheet(LightField(h5), os.path.join(args.output, "default.png"))
     print(f"wrote {png}")
-    hci = os.path.join(args.output, "plates_hci2016")
+    hci = os.path.join(args.output, "default_hci2016")
     with LightField(h5) as lf, progress(camera.V * camera.H, "export hci2016") as step:
         export_lightfield(lf, "hci2016", hci, overwrite=True, on_view=step)
     print(f"wrote {hci}/ (HCI 2016 benchmark folder)")
-    back = os.path.join(args.output, "plates_roundtrip.h5")
-    with progress(camera.V * camera.H, "import hci2016") as step:
-        import_lightfield(hci, back, "hci2016", overwrite=True, on_view=step)
-    with LightField(h5) as a, LightField(back) as b:
-        same = bool((a.views() == b.views()).all()) and bool(
-            ((a.gt("disparity") == b.gt("disparity")) | (a.gt("disparity") != a.gt("disparity"))).all()
-        )
-    print(f"round trip through HCI 2016: views and centre disparity {'identical' if same else 'DIFFER'} -> {back}")
-    return EXIT_OK if same and not problems else EXIT_CHECK_FAILED
+    return EXIT_OK if not problems else EXIT_CHECK_FAILED
 
 
 # ----- parser --------------------------------------------------------------------------------
@@ -217,6 +279,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfsynth", description="Light-field datasets with exact ground truth.")
     parser.add_argument("--version", action="version", version=f"lfsynth {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from ..render import BACKENDS
+
+    p = sub.add_parser("render", help="render a scene script into a light field", description="Render a scene (a name from scenes/ or a path to a scene script) into lfsynth HDF5 with exact ground truth (ray-cast, incl. layer 1 for mirrors and glass). Resumes an interrupted job with the same settings.")
+    p.add_argument("scene", help="scene name (see `lfsynth scenes list`) or path to a scene script")
+    p.add_argument("-o", "--output", required=True, help="output .h5")
+    p.add_argument("--backend", choices=BACKENDS, default="mitsuba", help="renderer (default mitsuba)")
+    p.add_argument("--grid", help="views VxH (default: the scene's, usually 9x9)")
+    p.add_argument("--resolution", help="image YxX in px (default: the scene's)")
+    p.add_argument("--spp", type=int, help="samples per pixel (default 16)")
+    p.add_argument("--baseline-mm", type=float, help="distance between neighbouring views in mm")
+    p.add_argument("--focus-m", type=float, help="zero-disparity distance in m (inf allowed)")
+    p.add_argument("--seed", type=int, default=0, help="job seed; view (v,h) uses seed*V*H + v*H + h (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter of the scene's build() (repeatable)")
+    p.add_argument("--mode", choices=("loop", "batch"), default="loop", help="one render call per view, or one per row of views (default loop)")
+    p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
+    p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.set_defaults(run=cmd_render)
+
+    p = sub.add_parser("scenes", help="list scene scripts or show one", description="List the bundled scene scripts, or show a scene's parameters, camera and objects.")
+    scenes_sub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    scenes_sub.add_parser("list", help="list the bundled scenes")
+    show = scenes_sub.add_parser("show", help="parameters, camera and objects of a scene")
+    show.add_argument("name", help="scene name or path to a scene script")
+    p.set_defaults(run=cmd_scenes)
 
     p = sub.add_parser("info", help="summarise a light field file", description="Print the cameras, views and ground truth of an lfsynth HDF5 file.")
     p.add_argument("file", help="lfsynth HDF5 file")
@@ -253,10 +340,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--col", type=int, help="image column of the vertical EPI (default: middle)")
     p.set_defaults(run=cmd_preview)
 
-    p = sub.add_parser("demo", help="run the main job on its defaults", description="Write a light field with exact GT, validate it, preview it and round-trip it through HCI 2016.")
+    p = sub.add_parser("demo", help="run the main job on its defaults", description="Render the default scene with Mitsuba (exact GT incl. layer 1), validate it, draw its contact sheet and export it as an HCI 2016 folder.")
     p.add_argument("-o", "--output", default="demo-output", help="output folder (default demo-output)")
     p.add_argument("--grid", type=_grid, default=(9, 9), help="views VxH (default 9x9)")
-    p.add_argument("--resolution", type=_grid, default=(256, 256), help="image YxX in px (default 256x256)")
+    p.add_argument("--resolution", type=_grid, default=(384, 384), help="image YxX in px (default 384x384)")
+    p.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
     p.set_defaults(run=cmd_demo)
     return parser
 

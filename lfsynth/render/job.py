@@ -9,6 +9,7 @@ triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded 
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -107,6 +108,7 @@ def render_lightfield(
     description = scene.describe()
     seeds = np.array([[view_seed(settings.seed, camera, v, h) for h in range(camera.H)] for v in range(camera.V)], np.int64)
     render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
+    renderer = make_renderer(scene, camera, settings)
     writer = LightFieldWriter(
         output,
         camera,
@@ -123,38 +125,49 @@ def render_lightfield(
         fingerprint={"scene": description, "settings": asdict(settings)},
     )
     try:
-        renderer = make_renderer(scene, camera, settings)
         timings = {"render_s": 0.0, "ground_truth_s": 0.0, "write_s": 0.0, "views": 0}
-        for batch in _batches(writer.pending(), settings.mode):
-            t0 = time.perf_counter()
-            if settings.mode == "batch":
-                images = renderer.render_batch(batch, int(seeds[batch[0]]))
-                for v, h in batch:  # one seed per batch call: record what was used
-                    seeds[v, h] = seeds[batch[0]]
-            else:
-                images = [renderer.render_view(v, h, int(seeds[v, h])) for v, h in batch]
-            timings["render_s"] += time.perf_counter() - t0
-            for (v, h), linear in zip(batch, images):
-                t1 = time.perf_counter()
-                gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
-                t2 = time.perf_counter()
-                writer.write_view(
-                    v,
-                    h,
-                    srgb_from_linear(linear[..., :3]),
-                    linear=linear[..., :3] if linear_dtype is not None else None,
-                    depth=gt["depth"],
-                    normals=gt["normals"],
-                    labels=gt["labels"],
-                    material=gt["material"],
-                    edges=gt["edges"],
-                    layers={1: {"depth": gt["layer1_depth"]}},
-                )
-                timings["ground_truth_s"] += t2 - t1
-                timings["write_s"] += time.perf_counter() - t2
-                timings["views"] += 1
-                if on_view is not None:
-                    on_view(v, h)
+
+        def finish(v: int, h: int, linear: np.ndarray) -> None:
+            """Ground truth and the HDF5 write of one view (in the worker thread)."""
+            t1 = time.perf_counter()
+            gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
+            t2 = time.perf_counter()
+            writer.write_view(
+                v,
+                h,
+                srgb_from_linear(linear[..., :3]),
+                linear=linear[..., :3] if linear_dtype is not None else None,
+                depth=gt["depth"],
+                normals=gt["normals"],
+                labels=gt["labels"],
+                material=gt["material"],
+                edges=gt["edges"],
+                layers={1: {"depth": gt["layer1_depth"]}},
+            )
+            timings["ground_truth_s"] += t2 - t1
+            timings["write_s"] += time.perf_counter() - t2
+            timings["views"] += 1
+            if on_view is not None:
+                on_view(v, h)
+
+        # The ground truth and write of one view overlap the render of the next: Mitsuba releases
+        # the GIL while it renders. One worker keeps the writes in order and HDF5 single-threaded.
+        with ThreadPoolExecutor(max_workers=1) as worker:
+            queued: list = []
+            for batch in _batches(writer.pending(), settings.mode):
+                t0 = time.perf_counter()
+                if settings.mode == "batch":
+                    images = renderer.render_batch(batch, int(seeds[batch[0]]))
+                    for v, h in batch:  # one seed per batch call: record what was used
+                        seeds[v, h] = seeds[batch[0]]
+                else:
+                    images = [renderer.render_view(v, h, int(seeds[v, h])) for v, h in batch]
+                timings["render_s"] += time.perf_counter() - t0
+                while queued and (len(queued) > 1 or queued[0].done()):
+                    queued.pop(0).result()  # re-raises a failure of the worker
+                queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
+            for future in queued:
+                future.result()
         render_meta.update(view_seeds=seeds.tolist(), renderer=renderer.versions(), timings=timings)
         writer.set_meta("render", render_meta)
         return writer.finalize()

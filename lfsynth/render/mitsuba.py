@@ -8,6 +8,7 @@ Images are filtered with a one-pixel box, so every sample lands in the pixel it 
 """
 from __future__ import annotations
 
+import math
 import os
 import warnings
 
@@ -75,9 +76,12 @@ def bsdf_dict(material) -> dict:
         mirror = {"type": "conductor", "material": "none"}
         if material.alpha >= 1.0:
             return {"type": "twosided", "bsdf": mirror}
-        # blend (1-a)*diffuse(base/(1-a)) + a*mirror = base + a*reflection
-        base = {"type": "diffuse", "reflectance": _spectrum(_scaled(material.base, 1.0 / (1.0 - material.alpha)))}
-        return {"type": "twosided", "bsdf": {"type": "blendbsdf", "weight": material.alpha, "bsdf_0": base, "bsdf_1": mirror}}
+        from .mitsuba_mirror import register
+
+        register()  # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
+        import mitsuba as mi
+
+        return {"type": "lfsynth_mirror", "alpha": material.alpha, "base": mi.load_dict(_spectrum(material.base))}
     if isinstance(material, m.RoughConductor):
         inner = {"type": "roughconductor", "material": "none", "distribution": "ggx", "alpha": material.roughness, "specular_reflectance": _spectrum(material.color)}
         return {"type": "twosided", "bsdf": inner}
@@ -148,7 +152,7 @@ def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None
 
 
 # ----- sensors -------------------------------------------------------------------------------------
-def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict = "multijitter", film: bool = True) -> dict:
+def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict | None = None, film: bool = True) -> dict:
     """A perspective sensor for view ``(v, h)``: pose, field of view and principal-point offset."""
     import mitsuba as mi
 
@@ -171,8 +175,14 @@ def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dic
     return out
 
 
-def sampler_dict(sampler: str | dict, spp: int) -> dict:
+def default_sampler(spp: int) -> str:
+    """``stratified`` when ``spp`` is a perfect square, else ``independent`` (both keep ``spp`` exact)."""
+    return "stratified" if math.isqrt(int(spp)) ** 2 == int(spp) else "independent"
+
+
+def sampler_dict(sampler: str | dict | None, spp: int) -> dict:
     """A sampler plugin dict from a name or a dict of its properties (``sample_count`` set to ``spp``)."""
+    sampler = sampler or default_sampler(spp)
     out = {"type": sampler} if isinstance(sampler, str) else dict(sampler)
     out["sample_count"] = int(spp)
     return out
@@ -191,12 +201,13 @@ class MitsubaRenderer:
         spp: samples per pixel.
         variant: Mitsuba variant, None = :func:`select_variant`'s choice.
         max_depth: longest light path (glass needs several bounces).
-        sampler: Mitsuba sampler plugin name, or a dict of its properties.
+        sampler: Mitsuba sampler plugin name, or a dict of its properties; None =
+            :func:`default_sampler`.
     """
 
     name = "mitsuba"
 
-    def __init__(self, scene: Scene, camera: CameraGrid, spp: int = 16, variant: str | None = None, max_depth: int = 12, sampler: str | dict = "multijitter", integrator: dict | None = None):
+    def __init__(self, scene: Scene, camera: CameraGrid, spp: int = 16, variant: str | None = None, max_depth: int = 12, sampler: str | dict | None = None, integrator: dict | None = None):
         self.variant = select_variant(variant)
         import mitsuba as mi
 

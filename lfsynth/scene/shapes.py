@@ -101,7 +101,7 @@ def sphere(radius: float = 0.5, segments: tuple[int, int] = (32, 64)) -> Shape:
     uvs = np.stack([pp / (2 * math.pi), 1.0 - tt / math.pi], -1).reshape(-1, 2)
     index = np.arange((n_lat + 1) * (n_lon + 1)).reshape(n_lat + 1, n_lon + 1)
     a, b, c, d = index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]
-    quads = [np.stack([a, b, c], -1)[1:], np.stack([a, c, d], -1)[:-1]]  # skip degenerate pole triangles
+    quads = [np.stack([a, b, c], -1)[:-1], np.stack([a, c, d], -1)[1:]]  # skip degenerate pole triangles
     faces = np.concatenate([q.reshape(-1, 3) for q in quads])
     return Shape("sphere", {"radius": radius, "segments": [n_lat, n_lon]}, TriMesh(normals * radius, faces, normals, uvs))
 

@@ -1,0 +1,101 @@
+"""Render figures on the default scene: Mitsuba per-view time (9x9 grid at 256² and 512², 16 and
+64 spp, per-view loop vs batch sensor), ground-truth time for 9x9 views incl. layer 1 and edges,
+ray-caster rays/s, and lfsynth's overhead over Mitsuba's bare render.
+
+Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
+views; ``--full`` renders all 81. Run: ``.venv/bin/python benchmarks/render.py`` (``make bench``).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from lfsynth.raycast import RayCaster
+from lfsynth.render import RenderSettings, render_lightfield
+from lfsynth.render.job import view_seed
+from lfsynth.render.mitsuba import MitsubaRenderer
+from lfsynth.scene.scripts import build_scene
+
+
+def render_times(scene, camera, spp: int, views: list, mode: str) -> float:
+    """Seconds per view (after one warm-up render that compiles the kernels)."""
+    renderer = MitsubaRenderer(scene, camera, spp=spp)
+    if mode == "loop":
+        renderer.render_view(*views[0], 0)
+        t = time.perf_counter()
+        for v, h in views:
+            renderer.render_view(v, h, view_seed(0, camera, v, h))
+    else:
+        renderer.render_batch(views, 0)
+        t = time.perf_counter()
+        renderer.render_batch(views, 1)
+    return (time.perf_counter() - t) / len(views)
+
+
+def ground_truth(scene, camera) -> None:
+    caster = RayCaster.from_scene(scene)
+    caster.view(camera, 0, 0)
+    for label, options in (("layer 0 only", {"second_layer": False, "edges": False}), ("layer 0 + layer 1", {"edges": False}), ("layer 0 + layer 1 + edges", {})):
+        t = time.perf_counter()
+        for v, h in camera.views():
+            caster.view(camera, v, h, **options)
+        dt = time.perf_counter() - t
+        print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view)")
+    origin, dirs = camera.pixel_rays(4, 4)
+    dirs = np.tile(dirs.reshape(-1, 3), (4, 1))
+    caster.cast(origin, dirs, normals=False)
+    t = time.perf_counter()
+    caster.cast(origin, dirs, normals=False)
+    dt = time.perf_counter() - t
+    t = time.perf_counter()
+    caster.cast(origin, dirs)
+    dn = time.perf_counter() - t
+    print(f"ray caster: {len(dirs) / dt / 1e6:.1f} M rays/s (hits only), {len(dirs) / dn / 1e6:.1f} M rays/s with shading normals, {len(scene.describe()['objects'])} objects / {scene.describe()['triangles']} triangles")
+
+
+def overhead(scene, camera, spp: int) -> None:
+    """Whole render job (render + GT + sRGB + HDF5 write) against the bare renders of the same views
+    (both from loading the scene into Mitsuba to the last view)."""
+    t = time.perf_counter()
+    renderer = MitsubaRenderer(scene, camera, spp=spp)
+    for v, h in camera.views():
+        renderer.render_view(v, h, view_seed(0, camera, v, h))
+    bare = time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "job.h5")
+        t = time.perf_counter()
+        render_lightfield(scene, out, RenderSettings(spp=spp), camera)
+        job = time.perf_counter() - t
+        size = os.path.getsize(out) / 1e6
+    print(f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--views", type=int, default=9, help="views per render measurement (default 9: one row)")
+    parser.add_argument("--full", action="store_true", help="render all 81 views per configuration")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    parser.add_argument("--spp", type=int, nargs="+", default=[16, 64])
+    parser.add_argument("--skip-render", action="store_true", help="only ground truth and overhead")
+    args = parser.parse_args()
+    scene = build_scene("default")
+    print(f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores")
+    if not args.skip_render:
+        for size in args.sizes:
+            camera = scene.camera.replace(resolution=(size, size))
+            views = camera.views() if args.full else camera.views()[: args.views]
+            for spp in args.spp:
+                loop = render_times(scene, camera, spp, views, "loop")
+                batch = render_times(scene, camera, spp, views, "batch")
+                print(f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s")
+    ground_truth(scene, scene.camera.replace(resolution=(512, 512)))
+    overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 16)
+    overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 64)
+
+
+if __name__ == "__main__":
+    main()

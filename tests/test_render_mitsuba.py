@@ -1,0 +1,199 @@
+"""Mitsuba 3 renders against the ray caster's ground truth (small renders)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+import lfsynth
+from lfsynth import CameraGrid
+from lfsynth.raycast import RayCaster
+from lfsynth.render import RenderSettings, render_lightfield
+from lfsynth.render.mitsuba import MitsubaRenderer
+from lfsynth.scene import Scene, lights, materials, shapes, textures, transform
+from lfsynth.validate import validate
+
+FLIP = (180.0, 0.0, 0.0)
+#: samples at the exact pixel centres: one unjittered stratum per pixel
+PIXEL_CENTRES = {"type": "stratified", "jitter": False}
+
+
+def opaque_scene(camera: CameraGrid) -> Scene:
+    """A slanted textured wall, a sphere and a turned box: all Lambertian, lit by a constant sky."""
+    scene = Scene("opaque", camera=camera)
+    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.noise(512, cells=24, seed=4)), transform(translate=(0, 0, 3.5), rotate_deg=(170, 15, 0)))
+    scene.add("ball", shapes.sphere(0.35, (48, 96)), materials.Diffuse(textures.noise(256, cells=12, seed=5)), transform(translate=(-0.25, 0.1, 1.9)))
+    scene.add("box", shapes.box((0.4, 0.4, 0.4)), materials.Diffuse(textures.noise(256, cells=6, seed=6)), transform(translate=(0.45, -0.2, 2.4), rotate_deg=(20, 35, 0)))
+    scene.add_light(lights.ConstantEnvironment((0.8, 0.8, 0.8)))
+    return scene
+
+
+@pytest.fixture
+def camera() -> CameraGrid:
+    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
+
+
+def test_position_aov_depth_equals_ray_caster_depth(camera):
+    scene = opaque_scene(camera)
+    caster = RayCaster.from_scene(scene)
+    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    for v, h in [(0, 0), (1, 1), (2, 1)]:
+        position = aov.render_view(v, h, 0)[..., :3].astype(np.float64)
+        camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))
+        mitsuba_depth = (position @ camera_from_world[:3, :3].T + camera_from_world[:3, 3])[..., 2]
+        gt = caster.view(camera, v, h)
+        use = np.isfinite(gt["depth"]) & ~gt["edges"]
+        assert use.mean() > 0.9
+        rel = np.abs(mitsuba_depth[use] - gt["depth"][use]) / gt["depth"][use]
+        assert rel.max() < 1e-4, rel.max()
+
+
+def test_batch_sensor_sees_the_same_geometry_as_the_loop(camera):
+    scene = opaque_scene(camera)
+    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    row = [(2, 0), (2, 1), (2, 2)]
+    batch = aov.render_batch(row, 0)
+    for (v, h), image in zip(row, batch):
+        assert np.allclose(image, aov.render_view(v, h, 0), atol=1e-5)
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float(10 * np.log10(255.0**2 / mse))
+
+
+def warp_to_centre(lf, v: int, h: int, sign: float = 1.0):
+    """View (v, h) warped onto the centre view with the centre's GT disparity, and where it is valid."""
+    cam = lf.camera
+    cv, ch = cam.center_view
+    d = lf.gt("disparity", cv, ch).astype(np.float32)
+    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width].astype(np.float32)
+    ratio = cam.baseline_m[1] / cam.baseline_m[0]
+    map_x = xs - sign * d * (h - ch)
+    map_y = ys - sign * d * ratio * (v - cv)
+    warped = cv2.remap(lf.view(v, h), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    # visible in both: the surface seen there in view (v, h) is the centre's surface (same depth)
+    depth_c = lf.gt("depth", cv, ch)
+    depth_vh = cv2.remap(lf.gt("depth", v, h), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    edges = cv2.dilate((lf.gt("edges", cv, ch) | ~np.isfinite(depth_c)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    inside = (map_x >= 1) & (map_x <= cam.width - 2) & (map_y >= 1) & (map_y <= cam.height - 2)
+    visible = inside & ~edges & (np.abs(depth_vh - depth_c) < 0.01 * depth_c)
+    return warped, visible
+
+
+def test_photo_consistency_of_images_and_ground_truth(tmp_path, camera):
+    """Lambertian scene: every view warped onto the centre with the GT disparity matches it (PSNR >= 35 dB)."""
+    path = tmp_path / "lambert.h5"
+    render_lightfield(opaque_scene(camera), str(path), RenderSettings(spp=256, linear="none"))
+    with lfsynth.open(path) as lf:
+        d = lf.gt("disparity")
+        assert np.nanmin(d) < 0 < np.nanmax(d)  # both sides of the focus plane
+        centre = lf.center
+        for v, h in lf.camera.views():
+            if (v, h) == lf.camera.center_view:
+                continue
+            warped, visible = warp_to_centre(lf, v, h)
+            assert visible.mean() > 0.7
+            assert _psnr(warped[visible], centre[visible]) >= 35.0, (v, h)
+        # the wrong sign or no warp at all must fail: the test can tell (measured ~29 and ~33 dB)
+        for sign in (-1.0, 0.0):
+            warped, visible = warp_to_centre(lf, 0, 0, sign=sign)
+            assert _psnr(warped[visible], centre[visible]) < 35.0
+
+
+def test_mirror_appearance_is_base_plus_alpha_reflection():
+    """Under a constant sky L a two-sided mirror shows (base + alpha) * L (also with a textured base)."""
+    cam = CameraGrid(grid=(1, 1), resolution=(16, 16), baseline_m=(0.0, 0.0), focal_length_mm=50, sensor_size_mm=36)
+    values = []
+    flat = textures.checker(8, 2, ((0.1, 0.1, 0.1), (0.1, 0.1, 0.1)))
+    for alpha, base in ((1.0, 0.0), (0.6, 0.2), (0.3, 0.0), (0.0, 0.5), (0.5, flat)):
+        scene = Scene("mirror", camera=cam)
+        colour = base if isinstance(base, textures.Texture) else (base, base, base)
+        base = 0.1 if isinstance(base, textures.Texture) else base
+        scene.add("mirror", shapes.rectangle(4, 4), materials.Mirror(alpha, colour), transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)))
+        scene.add_light(lights.ConstantEnvironment((0.5, 0.5, 0.5)))
+        image = MitsubaRenderer(scene, cam, spp=64).render_view(0, 0, 0)
+        values.append(float(image.mean()))
+        assert image.mean() == pytest.approx((base + alpha) * 0.5, rel=0.02)
+    assert values[0] > values[1] > values[2]  # brightness follows base + alpha
+
+
+def test_same_seed_same_arrays_and_resume(tmp_path):
+    scene = opaque_scene(CameraGrid(grid=(2, 2), resolution=(24, 32), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5))
+    settings = RenderSettings(spp=4, seed=7)
+    a, b, c = (str(tmp_path / n) for n in ("a.h5", "b.h5", "c.h5"))
+    render_lightfield(scene, a, settings)
+    render_lightfield(scene, b, settings)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_two(v, h, count=[0]):
+        count[0] += 1
+        if count[0] == 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        render_lightfield(scene, c, settings, on_view=stop_after_two)
+    assert not os.path.exists(c) and os.path.exists(c + ".partial")
+    with h5py.File(c + ".partial", "r") as f:
+        done = int(f["view_complete"][()].sum())
+    assert 2 <= done < 4  # the views written before the stop (the next one may have been in flight)
+    written = []
+    render_lightfield(scene, c, settings, on_view=lambda v, h: written.append((v, h)))
+    assert len(written) == 4 - done  # only the missing views were rendered
+    other = str(tmp_path / "other.h5")
+    render_lightfield(scene, other, RenderSettings(spp=4, seed=8))
+    with lfsynth.open(a) as fa, lfsynth.open(b) as fb, lfsynth.open(c) as fc, lfsynth.open(other) as fo:
+        for f in (fb, fc):
+            assert np.array_equal(fa.views(), f.views())
+            assert np.array_equal(fa.file["views_linear"][()], f.file["views_linear"][()])
+            for name in ("depth", "normals", "labels", "edges"):
+                assert np.array_equal(fa.gt_all(name), f.gt_all(name), equal_nan=True)
+        assert not np.array_equal(fa.file["views_linear"][()], fo.file["views_linear"][()])
+        seeds = json.loads(fa.file["meta/render"][()])["view_seeds"]
+        assert seeds == [[28, 29], [30, 31]]  # seed * V * H + v * H + h
+
+
+def test_rendered_file_is_complete_and_described(tmp_path):
+    cam = CameraGrid(grid=(2, 3), resolution=(20, 28), baseline_m=(0.02, 0.02), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.0)
+    scene = Scene("layers", camera=cam)
+    scene.add("mirror", shapes.rectangle(0.5, 0.5), materials.Mirror(0.9), transform(translate=(-0.3, 0, 1.5), rotate_deg=(180, 25, 0)))
+    scene.add("pane", shapes.rectangle(0.4, 0.4), materials.ThinGlass(tint=(0.9, 0.95, 1.0)), transform(translate=(0.3, 0, 1.4), rotate_deg=FLIP))
+    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.checker(64, 8)), transform(translate=(0, 0, 2.5), rotate_deg=FLIP))
+    scene.add("side", shapes.rectangle(8, 8), materials.Diffuse((0.6, 0.3, 0.2)), transform(translate=(-2.0, 0, 1.5), rotate_deg=(0, 90, 0)))
+    scene.add_light(lights.PointLight((0, -1, 0), (4, 4, 4)))
+    scene.add_light(lights.ConstantEnvironment((0.2, 0.2, 0.2)))
+    path = str(tmp_path / "layers.h5")
+    render_lightfield(scene, path, RenderSettings(spp=4, linear="float32"))
+    assert validate(path) == []
+    with lfsynth.open(path) as lf:
+        assert lf.layers == [0, 1]
+        material = lf.gt("material")
+        classes = lf.material_classes
+        layer1 = lf.gt("valid", layer=1)
+        assert layer1[material == classes.index("glass")].all()
+        assert not layer1[material == classes.index("diffuse")].any()
+        assert layer1[material == classes.index("mirror")].mean() > 0.5
+        assert lf.label_names == {1: "mirror", 2: "pane", 3: "wall", 4: "side"}
+        described = lf.meta("scene")
+        assert [o["name"] for o in described["objects"]] == ["mirror", "pane", "wall", "side"]
+        assert described["objects"][1]["material"]["type"] == "thinglass"
+        render = lf.meta("render")
+        assert render["settings"]["spp"] == 4 and render["renderer"]["variant"] in ("llvm_ad_rgb", "scalar_rgb")
+        assert lf.file["views_linear"].dtype == np.float32
+
+
+def test_scalar_fallback_when_llvm_is_missing(tmp_path):
+    code = "from lfsynth.render.mitsuba import select_variant; print(select_variant())"
+    env = dict(os.environ, DRJIT_LIBLLVM_PATH=str(tmp_path / "missing-libLLVM.so"))
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "scalar_rgb"
+    assert "unavailable" in result.stderr and "scalar_rgb" in result.stderr
