@@ -22,7 +22,7 @@ from .camera import CameraGrid
 from .scene.mesh import TriMesh
 
 #: Default relative inverse-depth deviation inside a pixel footprint that marks an edge pixel.
-EDGE_THRESHOLD = 2e-3
+EDGE_THRESHOLD = 1e-2
 #: Default number of sub-rays per pixel side for the edge test.
 EDGE_SUBSAMPLES = 3
 
@@ -237,9 +237,11 @@ class RayCaster:
         """bool [Y, X]: the pixel footprint holds more than one depth cue.
 
         Candidates are pixels whose 3×3 neighbourhood mixes labels or hit/miss, or whose inverse
-        depth is not locally planar; for them k×k sub-rays decide: an edge when they mix labels or
-        hits and misses, or deviate from a plane in inverse depth (exact for planar surfaces) by
-        more than ``threshold`` relative.
+        depth is not locally planar; for them k×k sub-rays spanning the footprint (corners and
+        borders included, so a boundary between two pixels is always seen by one of them) decide:
+        an edge when they mix hits and misses, or when their inverse depths deviate from a plane
+        (exact for planar surfaces, near-exact across creases) by more than ``threshold`` relative.
+        Objects that touch (a box on the floor) are one depth cue at the contact line.
         """
         Y, X = depth.shape
         inv = np.where(np.isfinite(depth), 1.0 / np.where(np.isfinite(depth), depth, 1.0), 0.0)
@@ -256,15 +258,15 @@ class RayCaster:
         edges = np.zeros((Y, X), bool)
         if len(ys) == 0:
             return edges
-        offsets = (np.arange(k) + 0.5) / k - 0.5
+        offsets = np.linspace(-0.5, 0.5, k) if k > 1 else np.zeros(1)
         oy, ox = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))  # [k*k]
         px = np.stack([xs[:, None] + ox, ys[:, None] + oy], axis=-1)  # [n, k*k, 2]
         origin = camera.world_from_camera(v, h)[:3, 3]
         dirs = camera.back_project(px, np.ones(px.shape[:2]), v, h) - origin
         sub = self.cast(origin, dirs.reshape(-1, 3), normals=False)
-        sub_label = np.where(sub.hit, self.labels[np.maximum(sub.surface, 0)], -1).reshape(len(ys), k * k)
+        sub_hit = sub.hit.reshape(len(ys), k * k)
         sub_inv = np.where(sub.hit, 1.0 / np.where(sub.hit, sub.t, 1.0), np.nan).reshape(len(ys), k * k)
-        mixed = np.any(sub_label != sub_label[:, :1], axis=1)
+        mixed = np.any(sub_hit != sub_hit[:, :1], axis=1)
         # least-squares plane in (ox, oy) through the sub-ray inverse depths; max residual
         design = np.stack([np.ones_like(ox), ox, oy], axis=1)  # [k*k, 3]
         fit = np.linalg.lstsq(design, np.nan_to_num(sub_inv).T, rcond=None)[0]  # [3, n]
