@@ -17,6 +17,7 @@ test: bootstrap
 
 bench: bootstrap
 	$(VENV)/bin/python benchmarks/io.py
+	$(VENV)/bin/python benchmarks/render.py
 
 clean:
 	rm -rf $(DEMO_DIR) .pytest_cache

@@ -81,10 +81,11 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
     parser.add_argument("--spp", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--skip-render", action="store_true", help="only ground truth and overhead")
+    parser.add_argument("--only-overhead", action="store_true", help="only the job overhead")
     args = parser.parse_args()
     scene = build_scene("default")
     print(f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores")
-    if not args.skip_render:
+    if not (args.skip_render or args.only_overhead):
         for size in args.sizes:
             camera = scene.camera.replace(resolution=(size, size))
             views = camera.views() if args.full else camera.views()[: args.views]
@@ -92,8 +93,9 @@ def main() -> None:
                 loop = render_times(scene, camera, spp, views, "loop")
                 batch = render_times(scene, camera, spp, views, "batch")
                 print(f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s")
-    ground_truth(scene, scene.camera.replace(resolution=(512, 512)))
-    overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 16)
+    if not args.only_overhead:
+        ground_truth(scene, scene.camera.replace(resolution=(512, 512)))
+    overhead(scene, scene.camera.replace(resolution=(512, 512)), 16)
     overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 64)
 
 

@@ -5,6 +5,7 @@ resolution, so Mitsuba, Blender and :mod:`lfsynth.raycast` all see exactly the s
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 
@@ -69,6 +70,13 @@ class TriMesh:
         if np.linalg.det(m[:3, :3]) < 0:  # a mirroring transform flips the winding
             faces = faces[:, ::-1]
         return TriMesh(vertices, faces, normals, self.uvs)
+
+    def digest(self) -> str:
+        """First 16 hex digits of the SHA-1 of vertices, faces, normals and uvs (identifies the geometry)."""
+        h = hashlib.sha1()
+        for array in (self.vertices, self.faces, self.normals, self.uvs):
+            h.update(b"-" if array is None else array.tobytes())
+        return h.hexdigest()[:16]
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounding box ``(lo, hi)``, float64 [3] each."""

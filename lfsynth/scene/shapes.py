@@ -24,8 +24,8 @@ class Shape:
     mesh: TriMesh | None = None
 
     def describe(self) -> dict:
-        """JSON description: kind, parameters and triangle count."""
-        return {"kind": self.kind, **self.params, "triangles": int(len(self.mesh.faces))}
+        """JSON description: kind, parameters, triangle count and a digest of the triangles."""
+        return {"kind": self.kind, **self.params, "triangles": int(len(self.mesh.faces)), "sha1": self.mesh.digest()}
 
 
 def _positive(name: str, value, minimum: float = 0.0) -> float:

@@ -5,6 +5,7 @@ Row 0 is the top of the image, i.e. texture coordinate ``v = 1``; ``u`` runs lef
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, field
 
@@ -38,7 +39,8 @@ class Texture:
         return float(self.data.max())
 
     def describe(self) -> dict:
-        return {**self.params, "resolution": list(self.data.shape[:2])}
+        """JSON description: how it was made, its resolution and a digest of its pixels."""
+        return {**self.params, "resolution": list(self.data.shape[:2]), "sha1": hashlib.sha1(self.data.tobytes()).hexdigest()[:16]}
 
 
 def _mix(t: np.ndarray, colors) -> np.ndarray:
