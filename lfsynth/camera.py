@@ -255,6 +255,21 @@ class CameraGrid:
         n = {"x": self.width, "y": self.height, "larger": max(self.resolution)}[axis]
         return math.degrees(2.0 * math.atan(n / (2.0 * self.focal_length_px)))
 
+    def fit_disparity(self, z_near: float, z_far: float, d_near: float, d_far: float) -> "CameraGrid":
+        """A copy whose baseline and focus map planar depths ``z_near`` → ``d_near`` px and
+        ``z_far`` → ``d_far`` px (d_near > d_far; both axes get the same baseline).
+
+        Solves ``f_px * b * (1/z - 1/Zf) = d`` for ``b`` and ``Zf``; a focus beyond infinity
+        (``d_far > 0`` too large to reach) raises ValueError.
+        """
+        if not (0 < z_near < z_far) or not d_near > d_far:
+            raise ValueError(f"need 0 < z_near < z_far and d_near > d_far, got z {z_near}..{z_far}, d {d_near}..{d_far}")
+        b = (d_near - d_far) / (self.focal_length_px * (1.0 / z_near - 1.0 / z_far))
+        inv_focus = 1.0 / z_near - d_near / (self.focal_length_px * b)
+        if inv_focus < -1e-12:
+            raise ValueError(f"disparities {d_near}..{d_far} px at {z_near}..{z_far} m need a focus beyond infinity")
+        return self.replace(baseline_m=(b, b), focus_distance_m=math.inf if inv_focus <= 1e-12 else 1.0 / inv_focus)
+
     # ----- comparison and serialisation -------------------------------------------------------
     def replace(self, **changes) -> "CameraGrid":
         """A copy with some fields changed (``dataclasses.replace``)."""

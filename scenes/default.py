@@ -3,7 +3,8 @@
 The demo scene of ``make demo``: every material class whose ground truth lfsynth makes exact is
 in view — Lambertian texture (box, floor, wall), glossy plastic (sphere), a partial mirror
 (``base + alpha * reflection``, layer 1 = the mirrored scene) and a thin glass pane whose layer 1
-is the printed panel behind it. World frame: z up, metres; the camera looks along +y.
+is the printed panel behind it. GT: depth, disparity, normals, labels, material classes, edges,
+layer 1 in the mirror and through the pane. World frame: z up, metres; the camera looks along +y.
 """
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import numpy as np
 from lfsynth.camera import CameraGrid
 from lfsynth.scene import Scene, look_at, transform
 from lfsynth.scene import lights, materials, shapes, textures
+
+CATEGORY = "demo"
 
 #: Stand-up rotation: a rectangle (normal +z, texture up = +y) turned to face -y (the camera), texture up = +z.
 FACE_CAMERA = (90.0, 0.0, 0.0)
@@ -39,7 +42,7 @@ def build(
     sphere_segments: int = 48,
 ) -> Scene:
     """The default scene; ``seed`` varies every texture, the rest the materials and the light."""
-    scene = Scene("default", camera=camera_grid(), category="lfsynth", description=__doc__.splitlines()[0])
+    scene = Scene("default", camera=camera_grid(), category=CATEGORY, description=__doc__.splitlines()[0])
     scene.add("floor", shapes.rectangle(6.0, 6.0), materials.Diffuse(textures.checker(512, 24, ((0.12, 0.12, 0.12), (0.55, 0.5, 0.45)))))
     scene.add("wall", shapes.rectangle(6.0, 3.0), materials.Diffuse(textures.noise(1024, cells=24, seed=seed)), transform(translate=(0.0, 1.8, 1.5), rotate_deg=FACE_CAMERA))
     scene.add("side_wall", shapes.rectangle(6.0, 3.0), materials.Diffuse(textures.stripes(512, 20, 30.0, ((0.1, 0.3, 0.15), (0.7, 0.65, 0.4)))), transform(translate=(-1.9, 0.0, 1.5), rotate_deg=(90.0, 0.0, 90.0)))

@@ -179,3 +179,17 @@ def test_invalid_models_are_rejected(bad):
 def test_hci2016_rejects_unequal_baselines():
     with pytest.raises(ValueError, match="one baseline"):
         DINO.replace(baseline_m=(0.06, 0.05)).to_hci2016()
+
+
+def test_fit_disparity_hits_the_requested_range():
+    import pytest
+
+    from lfsynth import CameraGrid
+
+    cam = CameraGrid(resolution=(256, 256)).fit_disparity(2.0, 5.0, 1.5, -2.5)
+    assert abs(float(cam.disparity_from_depth(2.0)) - 1.5) < 1e-9
+    assert abs(float(cam.disparity_from_depth(5.0)) + 2.5) < 1e-9
+    assert CameraGrid().fit_disparity(1.0, 4.0, 3.0, 0.0).focus_distance_m == pytest.approx(4.0)
+    assert CameraGrid().fit_disparity(1.0, 4.0, 4.0, 1.0).focus_distance_m == float("inf")
+    with pytest.raises(ValueError, match="beyond infinity"):
+        CameraGrid().fit_disparity(1.0, 4.0, 3.0, 1.0)

@@ -214,13 +214,14 @@ def cmd_render(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from ..scene.scripts import build_scene, list_scenes, parameters, load_module, resolve
+    from ..scene.scripts import build_scene, load_module, parameters, resolve, scene_index
 
     if args.action == "list":
-        scenes = list_scenes()
+        scenes = scene_index()
         width = max((len(n) for n in scenes), default=0)
-        for name, doc in scenes.items():
-            print(f"{name:<{width}}  {doc}")
+        cat_width = max((len(c) for c, _ in scenes.values()), default=0)
+        for name, (category, doc) in scenes.items():
+            print(f"{name:<{width}}  {category:<{cat_width}}  {doc}")
         return EXIT_OK
     path = resolve(args.name)
     module = load_module(path)

@@ -129,6 +129,7 @@ def render_lightfield(
 
         def finish(v: int, h: int, linear: np.ndarray) -> None:
             """Ground truth and the HDF5 write of one view (in the worker thread)."""
+            linear = scene.add_sensor_noise(linear[..., :3], int(seeds[v, h]))
             t1 = time.perf_counter()
             gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
             t2 = time.perf_counter()

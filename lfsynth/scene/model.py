@@ -54,6 +54,10 @@ class Scene:
     objects: list[SceneObject] = field(default_factory=list)
     lights: list = field(default_factory=list)
     params: dict = field(default_factory=dict)
+    #: Gaussian sensor noise added to every rendered view: one standard deviation (linear
+    #: radiance units) per horizontal image band, top to bottom; () = none. Independent per view
+    #: (seeded by the view seed), so it is not photo-consistent, like real sensor noise.
+    sensor_noise: tuple[float, ...] = ()
 
     def add(self, name: str, shape: Shape, material: _Material, world_from_object=None, label: int | None = None) -> SceneObject:
         """Add an object and return it; raises ValueError for a duplicate name or label."""
@@ -89,6 +93,15 @@ class Scene:
                 return o
         raise KeyError(name)
 
+    def add_sensor_noise(self, linear: np.ndarray, seed: int) -> np.ndarray:
+        """``linear`` float [Y, X, 3] with :attr:`sensor_noise` added (a copy; unchanged when none)."""
+        if not any(self.sensor_noise):
+            return linear
+        rows = np.arange(linear.shape[0]) * len(self.sensor_noise) // linear.shape[0]
+        sigma = np.asarray(self.sensor_noise, dtype=np.float32)[rows][:, None, None]
+        rng = np.random.default_rng(seed)
+        return (linear + sigma * rng.standard_normal(linear.shape, dtype=np.float32)).astype(linear.dtype)
+
     @property
     def label_names(self) -> dict[int, str]:
         return {o.label: o.name for o in self.objects}
@@ -107,4 +120,5 @@ class Scene:
             "objects": [o.describe() for o in self.objects],
             "lights": [describe_light(light) for light in self.lights],
             "triangles": int(sum(len(o.shape.mesh.faces) for o in self.objects)),
+            "sensor_noise": [float(x) for x in self.sensor_noise],
         }

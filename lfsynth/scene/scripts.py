@@ -26,17 +26,29 @@ def scenes_dir() -> Path:
 
 
 def list_scenes() -> dict[str, str]:
-    """``{name: first docstring line}`` of the bundled scene scripts."""
+    """``{name: first docstring line}`` of the bundled scene scripts, in name order."""
+    return {name: doc for name, (_, doc) in scene_index().items()}
+
+
+def scene_index() -> dict[str, tuple[str, str]]:
+    """``{name: (category, first docstring line)}`` of the bundled scene scripts, read without
+    running them (``CATEGORY = "..."`` at module level)."""
     out = {}
     for path in sorted(scenes_dir().glob("*.py")):
         if path.name.startswith("_"):
             continue
-        text = path.read_text(encoding="utf-8")
         try:
-            doc = ast.get_docstring(ast.parse(text)) or ""
+            tree = ast.parse(path.read_text(encoding="utf-8"))
         except SyntaxError:
-            doc = "(syntax error)"
-        out[path.stem] = doc.strip().splitlines()[0] if doc.strip() else ""
+            out[path.stem] = ("", "(syntax error)")
+            continue
+        doc = (ast.get_docstring(tree) or "").strip()
+        category = ""
+        for node in tree.body:
+            if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "CATEGORY" for t in node.targets):
+                if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+                    category = node.value.value
+        out[path.stem] = (category, doc.splitlines()[0] if doc else "")
     return out
 
 

@@ -1,0 +1,89 @@
+"""Draw docs/scenes/<name>.png (centre view + GT disparity) for every bundled scene and write
+docs/scenes.md. Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 32]``.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lfsynth.color import srgb_from_linear  # noqa: E402
+from lfsynth.raycast import RayCaster  # noqa: E402
+from lfsynth.render.mitsuba import MitsubaRenderer  # noqa: E402
+from lfsynth.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
+
+DOCS = Path(__file__).resolve().parent
+
+
+def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
+    scene = build_scene(name)
+    centre = scene.camera.replace(resolution=(size, size), grid=(1, 1))  # the centre view of an odd grid has no sensor shift
+    image = srgb_from_linear(scene.add_sensor_noise(MitsubaRenderer(scene, centre, spp=spp).render_view(0, 0, 0), 0))
+    gt = RayCaster.from_scene(scene).view(centre, 0, 0)
+    disparity = scene.camera.disparity_from_depth(gt["depth"])  # at the scene's own resolution
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), dpi=100)
+    axes[0].imshow(image)
+    axes[0].set_title("centre view")
+    shown = axes[1].imshow(disparity, cmap="viridis")
+    axes[1].set_title(f"GT disparity [px] at {scene.camera.width}²")
+    fig.colorbar(shown, ax=axes[1], fraction=0.046)
+    for ax in axes:
+        ax.set_axis_off()
+    fig.suptitle(name)
+    fig.tight_layout()
+    out = DOCS / "scenes" / f"{name}.png"
+    fig.savefig(out)
+    plt.close(fig)
+    facts = {
+        "category": scene.category,
+        "doc": (load_module(resolve(name)).__doc__ or "").strip(),
+        "objects": len(scene.objects),
+        "disparity": (float(np.nanmin(disparity)), float(np.nanmax(disparity))),
+        "layer1": bool(np.isfinite(gt["layer1_depth"]).any()),
+    }
+    return out, facts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--spp", type=int, default=32)
+    args = parser.parse_args()
+    lines = [
+        "# The bundled scenes",
+        "",
+        "Every scene is a script in `scenes/` (`lfsynth scenes list`, `lfsynth scenes show NAME`);",
+        "render one with `lfsynth render NAME -o NAME.h5`. Defaults: 9×9 views of 512², ground truth",
+        "from the ray caster (depth, disparity, normals, labels, material, edges, layer 1 where a",
+        "mirror or glass is hit). Disparity ranges are of the centre view at 512².",
+        "Pictures made by `docs/make_scene_previews.py`.",
+        "",
+    ]
+    for name in list_scenes():
+        path, facts = preview(name, args.size, args.spp)
+        lo, hi = facts["disparity"]
+        paragraphs = facts["doc"].split("\n\n")
+        lines += [
+            f"## {name}",
+            "",
+            f"*{facts['category']}* · {facts['objects']} objects · disparity {lo:.2f} … {hi:.2f} px · layer 1: {'yes' if facts['layer1'] else 'no'}",
+            "",
+            " ".join(paragraphs[0].split()),
+            "",
+            " ".join(" ".join(paragraphs[1:]).split()),
+            "",
+            f"![{name}](scenes/{path.name})",
+            "",
+        ]
+        print(f"wrote {path}")
+    (DOCS / "scenes.md").write_text("\n".join(lines))
+    print(f"wrote {DOCS / 'scenes.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,30 @@
+"""Lambertian objects, small disparity: textured boxes, spheres and cylinders within +-1 px.
+
+Difficulty: the plain case every estimator should solve, with occlusions between objects.
+GT: depth, disparity (within +-1 px), normals, labels, edges.
+"""
+from lfsynth.scene import Scene, materials, shapes, textures, transform
+
+from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+
+CATEGORY = "lambertian"
+DISPARITY = (1.0, -1.0)
+
+
+def objects(scene: Scene, seed: int, near: float, far: float) -> None:
+    """Textured objects spread between planar depths ``near`` and ``far``."""
+    span = far - near
+    scene.add("box", shapes.box((0.45, 0.45, 0.45)), materials.Diffuse(textures.noise(512, cells=10, seed=seed + 1)), transform(translate=at(near + 0.55 * span, -0.7, -0.75), rotate_deg=(0, 0, 25)))
+    scene.add("sphere", shapes.sphere(0.3, (48, 96)), materials.Diffuse(textures.dots(512, 250, 0.02, seed=seed + 2)), transform(translate=at(near + 0.3, 0.1, -0.7)))
+    scene.add("cylinder", shapes.cylinder(0.18, 0.9, 96), materials.Diffuse(textures.stripes(256, 12, 60.0, ((0.1, 0.3, 0.5), (0.8, 0.7, 0.4)))), transform(translate=at(near + 0.8 * span, 0.8, -0.55)))
+    scene.add("card", shapes.rectangle(0.5, 0.35), materials.Diffuse(textures.print_like(512, seed=seed + 3)), transform(translate=at(near + 0.45 * span, -0.2, 0.1), rotate_deg=(90, 0, -20)))
+
+
+def build(seed: int = 0, near: float = 2.3, far: float = 4.0) -> Scene:
+    camera = rig(near, far, *DISPARITY)
+    scene = Scene("lambertian_small", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
+    backdrop(scene, far, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
+    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    objects(scene, seed, near, far)
+    studio(scene)
+    return scene
