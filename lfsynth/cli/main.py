@@ -1,4 +1,4 @@
-"""``lfsynth`` command line: render, scenes, info, validate, import, export, preview, demo.
+"""``lfsynth`` command line: render, scenes, dataset, info, validate, import, export, preview, demo.
 
 Exit codes: 0 ok, 1 a check failed (validate), 2 bad usage or bad input (one line on stderr,
 no traceback).
@@ -11,7 +11,7 @@ import math
 import os
 import sys
 import warnings
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 
 from ..errors import InputError
 
@@ -19,11 +19,11 @@ EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 @contextmanager
-def progress(total: int, desc: str):
+def progress(total: int | None, desc: str, unit: str = "view"):
     """A tqdm bar on stderr (hidden when stderr is not a terminal); yields ``step(*_)``."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="view", leave=False, disable=None, file=sys.stderr)
+    bar = tqdm(total=total, desc=desc, unit=unit, leave=False, disable=None, file=sys.stderr)
     try:
         yield lambda *_: bar.update(1)
     finally:
@@ -207,10 +207,81 @@ def cmd_render(args) -> int:
     scene = build_scene(args.scene, overrides)
     camera = _camera_from_args(args, scene.camera)
     settings = RenderSettings(backend=args.backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant)
-    with progress(camera.V * camera.H, f"render {scene.name} ({args.backend})") as step:
-        path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step)
+    with ExitStack() as stack:
+        executor = None
+        if args.scheduler or args.workers:
+            from ..dataset.generate import dask_executor
+
+            _, executor = stack.enter_context(dask_executor(args.scheduler, _workers(args.workers)))
+        with progress(camera.V * camera.H, f"render {scene.name} ({args.backend})") as step:
+            path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step, executor=executor)
     print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {camera.width}x{camera.height} px, {settings.spp} spp -> {path}")
     return EXIT_OK
+
+
+def _workers(value: int | None) -> int | None:
+    if value is not None and value < 1:
+        raise InputError("--workers", f"{value}: at least one worker is needed")
+    return value
+
+
+def _range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(t) for t in text.split(":"))
+    except ValueError:
+        raise InputError("--disparity-range", f"expected MIN:MAX in px, got {text!r}") from None
+    if not hi > lo:
+        raise InputError("--disparity-range", f"{text}: MAX must be larger than MIN")
+    return lo, hi
+
+
+def cmd_dataset(args) -> int:
+    if args.action == "export":
+        from ..dataset.export import export_dataset, parse_split
+
+        parse_split(args.split)
+        with progress(None, f"export {args.format}", "scene") as step:
+            splits = export_dataset(args.dir, args.format, args.output, args.split, overwrite=args.overwrite, on_scene=step)
+        counts = {p or "all": list(splits.values()).count(p) for p in dict.fromkeys(splits.values())}
+        summary = ", ".join(f"{part}: {n}" for part, n in counts.items())
+        print(f"exported {len(splits)} scene(s) of {args.dir} -> {args.output} ({args.format}; {summary})")
+        return EXIT_OK
+    from ..dataset.generate import DatasetSettings, dask_executor, generate
+
+    camera = _camera_from_args(args, _default_camera())
+    if args.count < 1:
+        raise InputError("--count", f"{args.count}: at least one scene")
+    if args.spp < 1:
+        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
+    for option, value in (("--mirror-fraction", args.mirror_fraction), ("--glass-fraction", args.glass_fraction)):
+        if not 0 <= value <= 1:
+            raise InputError(option, f"{value}: a fraction lies in [0, 1]")
+    if args.mirror_fraction + args.glass_fraction > 1:
+        raise InputError("--glass-fraction", "mirror and glass fractions add up to more than 1")
+    workers = _workers(args.workers)
+    settings = DatasetSettings(
+        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp,
+        disparity_range=_range(args.disparity_range), mirror_fraction=args.mirror_fraction, glass_fraction=args.glass_fraction,
+        threads_per_task=0 if args.scheduler else max(1, (os.cpu_count() or 1) // (workers or max(1, (os.cpu_count() or 2) // 2))),
+    )
+    failed = []
+    with dask_executor(args.scheduler, workers) as (_, executor), progress(args.count, "scenes", "scene") as step:
+        def on_scene(name, record):
+            step()
+            if record["status"] != "done":
+                failed.append(name)
+                print(f"lfsynth: warning: {name} failed: {record['error']}", file=sys.stderr)
+
+        manifest = generate(args.output, settings, executor, on_scene=on_scene)
+    done = sum(1 for r in manifest["scenes"].values() if r["status"] == "done")
+    print(f"{args.output}: {done} of {args.count} scene(s) done, {len(failed)} failed this run; manifest {os.path.join(args.output, 'manifest.json')}")
+    return EXIT_OK if not failed else EXIT_CHECK_FAILED
+
+
+def _default_camera():
+    from ..camera import CameraGrid
+
+    return CameraGrid(grid=(9, 9), resolution=(512, 512))
 
 
 def cmd_scenes(args) -> int:
@@ -280,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfsynth", description="Light-field datasets with exact ground truth.")
     parser.add_argument("--version", action="version", version=f"lfsynth {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from ..interop import FORMATS
     from ..render import BACKENDS
 
     p = sub.add_parser("render", help="render a scene script into a light field", description="Render a scene (a name from scenes/ or a path to a scene script) into lfsynth HDF5 with exact ground truth (ray-cast, incl. layer 1 for mirrors and glass). Resumes an interrupted job with the same settings.")
@@ -297,7 +369,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.add_argument("--workers", type=int, help="render rows of views as tasks on a local Dask cluster of K worker processes")
+    p.add_argument("--scheduler", help="render rows of views as tasks on an existing Dask cluster (tcp://host:8786)")
     p.set_defaults(run=cmd_render)
+
+    p = sub.add_parser("dataset", help="generate or export a randomized dataset", description="Generate a randomized training set (one Dask task per scene, idempotent, with a manifest) or export one.")
+    dataset_sub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    gen = dataset_sub.add_parser("generate", help="render N random scenes", description="Render N randomized scenes into DIR (scene_NNNNN.h5 + manifest.json). Finished scenes are skipped on a re-run; a scene failing twice is recorded as failed.")
+    gen.add_argument("-o", "--output", required=True, help="dataset folder")
+    gen.add_argument("--count", type=int, required=True, help="number of scenes")
+    gen.add_argument("--seed", type=int, default=0, help="dataset seed (same seed, same scenes)")
+    gen.add_argument("--backend", choices=BACKENDS, default="mitsuba")
+    gen.add_argument("--scheduler", help="an existing Dask cluster (tcp://host:8786); default: a LocalCluster")
+    gen.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per 2 cores)")
+    gen.add_argument("--disparity-range", default="-2:2", help="MIN:MAX disparity of every scene's centre view in px; write --disparity-range=-1:3 (default -2:2)")
+    gen.add_argument("--grid", default="9x9", help="views VxH (default 9x9)")
+    gen.add_argument("--resolution", default="512x512", help="image YxX (default 512x512)")
+    gen.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
+    gen.add_argument("--mirror-fraction", type=float, default=0.15, help="chance that an object is a mirror (default 0.15)")
+    gen.add_argument("--glass-fraction", type=float, default=0.15, help="chance that an object is glass (default 0.15)")
+    gen.set_defaults(baseline_mm=None, focus_m=None)
+    exp = dataset_sub.add_parser("export", help="export a generated dataset", description="Export every finished scene of a dataset to OUT/<split>/<scene> and write OUT/splits.json.")
+    exp.add_argument("dir", help="dataset folder (with manifest.json)")
+    exp.add_argument("--format", choices=FORMATS, required=True)
+    exp.add_argument("output", help="output folder")
+    exp.add_argument("--split", help="train:val:test ratios, e.g. 8:1:1 (seeded shuffle)")
+    exp.add_argument("--overwrite", action="store_true")
+    p.set_defaults(run=cmd_dataset)
 
     p = sub.add_parser("scenes", help="list scene scripts or show one", description="List the bundled scene scripts, or show a scene's parameters, camera and objects.")
     scenes_sub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -314,8 +412,6 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check a file against the format spec", description="Check schema, shapes, dtypes, units, NaN policy, masks and depth/disparity consistency; list every problem (exit 1 if any).")
     p.add_argument("file", help="lfsynth HDF5 file")
     p.set_defaults(run=cmd_validate)
-
-    from ..interop import FORMATS
 
     p = sub.add_parser("import", help="import HCI 2016 / HCI 2013 / Stanford data", description="Import a light field of another format into lfsynth HDF5 (format detected when omitted).")
     p.add_argument("src", help="HCI 2016 folder, HCI 2013 lf.h5 or Stanford archive folder")

@@ -76,6 +76,12 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
     raise ValueError(f"unknown backend {settings.backend!r}")
 
 
+def render_block(scene: Scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int]) -> list[np.ndarray]:
+    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each."""
+    renderer = make_renderer(scene, camera, settings)
+    return [renderer.render_view(v, h, seed)[..., :3] for (v, h), seed in zip(views, seeds)]
+
+
 def _batches(pending: list[tuple[int, int]], mode: str) -> list[list[tuple[int, int]]]:
     if mode == "loop":
         return [[vh] for vh in pending]
@@ -93,6 +99,7 @@ def render_lightfield(
     *,
     overwrite: bool = False,
     on_view=None,
+    executor=None,
 ) -> str:
     """Render ``scene`` into the lfsynth HDF5 file ``output``; returns its path.
 
@@ -101,6 +108,9 @@ def render_lightfield(
         overwrite: replace an existing output (otherwise InputError); an interrupted job's
             ``.partial`` file with the same settings is resumed.
         on_view: called with ``(v, h)`` after each view is written (progress bars).
+        executor: a ``concurrent.futures.Executor`` (e.g. a Dask client's ``get_executor()``):
+            rows of views become tasks rendered on its workers, and this process computes the
+            ground truth and assembles the file as rows come back. None renders here.
     """
     camera = camera or scene.camera
     caster = RayCaster.from_scene(scene)
@@ -108,7 +118,7 @@ def render_lightfield(
     description = scene.describe()
     seeds = np.array([[view_seed(settings.seed, camera, v, h) for h in range(camera.H)] for v in range(camera.V)], np.int64)
     render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
-    renderer = make_renderer(scene, camera, settings)
+    renderer = make_renderer(scene, camera, settings) if executor is None else None
     writer = LightFieldWriter(
         output,
         camera,
@@ -151,6 +161,11 @@ def render_lightfield(
             if on_view is not None:
                 on_view(v, h)
 
+        if executor is not None:
+            _render_on(executor, scene, camera, settings, writer, seeds, timings, finish)
+            render_meta.update(view_seeds=seeds.tolist(), renderer={"executor": type(executor).__name__}, timings=timings)
+            writer.set_meta("render", render_meta)
+            return writer.finalize()
         # The ground truth and write of one view overlap the render of the next: Mitsuba releases
         # the GIL while it renders. One worker keeps the writes in order and HDF5 single-threaded.
         with ThreadPoolExecutor(max_workers=1) as worker:
@@ -175,3 +190,16 @@ def render_lightfield(
     except BaseException:
         writer.close()
         raise
+
+
+def _render_on(executor, scene, camera, settings, writer, seeds, timings, finish) -> None:
+    """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
+    import concurrent.futures as cf
+
+    t0 = time.perf_counter()
+    rows = _batches(writer.pending(), "batch")
+    futures = {executor.submit(render_block, scene, camera, settings, row, [int(seeds[v, h]) for v, h in row]): row for row in rows}
+    for future in cf.as_completed(futures):
+        for (v, h), linear in zip(futures[future], future.result()):
+            finish(v, h, linear)
+    timings["render_s"] = time.perf_counter() - t0 - timings["ground_truth_s"] - timings["write_s"]
