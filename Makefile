@@ -18,6 +18,7 @@ test: bootstrap
 bench: bootstrap
 	$(VENV)/bin/python benchmarks/io.py
 	$(VENV)/bin/python benchmarks/render.py
+	$(VENV)/bin/python benchmarks/dataset.py
 
 clean:
 	rm -rf $(DEMO_DIR) .pytest_cache

@@ -6,7 +6,6 @@ import concurrent.futures as cf
 import json
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
