@@ -17,6 +17,7 @@ from lfsynth.dataset.generate import DatasetSettings, dask_executor, generate, s
 from lfsynth.dataset.random_scene import random_scene
 from lfsynth.raycast import RayCaster
 from lfsynth.render import RenderSettings, render_lightfield
+from lfsynth.scene.scripts import build_scene
 from lfsynth.validate import validate
 
 TINY = dict(grid=(3, 3), resolution=(24, 24), spp=2, threads_per_task=1)
@@ -99,12 +100,19 @@ def test_a_scene_failing_twice_is_recorded_and_the_run_goes_on(tmp_path):
         assert "unknown backend" in record["error"]
 
 
-def test_one_light_field_spread_over_the_cluster_equals_a_local_render(tmp_path, cluster):
+@pytest.mark.parametrize("source", ["pickled", "script"])
+def test_one_light_field_spread_over_the_cluster_equals_a_local_render(tmp_path, cluster, source):
+    """Rows of views as tasks: a Python-built scene travels pickled, a script's scene is rebuilt."""
     _, executor = cluster
-    scene = random_scene(2, resolution=(24, 32), grid=(3, 3))
+    if source == "script":
+        scene = build_scene("lambertian_small", {"seed": "4"})
+        camera = scene.camera.replace(grid=(3, 3), resolution=(24, 32))
+    else:
+        scene = random_scene(2, resolution=(24, 32), grid=(3, 3))
+        camera = scene.camera
     local, spread = str(tmp_path / "local.h5"), str(tmp_path / "spread.h5")
-    render_lightfield(scene, local, RenderSettings(spp=4, seed=2))
-    render_lightfield(scene, spread, RenderSettings(spp=4, seed=2), executor=executor)
+    render_lightfield(scene, local, RenderSettings(spp=4, seed=2), camera)
+    render_lightfield(scene, spread, RenderSettings(spp=4, seed=2), camera, executor=executor)
     assert validate(spread) == []
     with lfsynth.open(local) as a, lfsynth.open(spread) as b:
         assert np.array_equal(a.views(), b.views())

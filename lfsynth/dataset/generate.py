@@ -203,7 +203,7 @@ def dask_executor(scheduler: str | None = None, workers: int | None = None):
         client = Client(scheduler)
     else:
         n = workers or max(1, (os.cpu_count() or 2) // 2)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     try:
         yield client, client.get_executor()

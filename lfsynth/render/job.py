@@ -76,8 +76,15 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
     raise ValueError(f"unknown backend {settings.backend!r}")
 
 
-def render_block(scene: Scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int]) -> list[np.ndarray]:
-    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each."""
+def render_block(scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int]) -> list[np.ndarray]:
+    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each.
+
+    ``scene`` is a :class:`Scene` or ``(script, params)`` to rebuild it from its scene script.
+    """
+    if isinstance(scene, tuple):
+        from ..scene.scripts import rebuild
+
+        scene = rebuild(*scene)
     renderer = make_renderer(scene, camera, settings)
     return [renderer.render_view(v, h, seed)[..., :3] for (v, h), seed in zip(views, seeds)]
 
@@ -198,7 +205,9 @@ def _render_on(executor, scene, camera, settings, writer, seeds, timings, finish
 
     t0 = time.perf_counter()
     rows = _batches(writer.pending(), "batch")
-    futures = {executor.submit(render_block, scene, camera, settings, row, [int(seeds[v, h]) for v, h in row]): row for row in rows}
+    # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
+    payload = (scene.script, scene.params) if scene.script else scene
+    futures = {executor.submit(render_block, payload, camera, settings, row, [int(seeds[v, h]) for v, h in row]): row for row in rows}
     for future in cf.as_completed(futures):
         for (v, h), linear in zip(futures[future], future.result()):
             finish(v, h, linear)

@@ -58,6 +58,9 @@ class Scene:
     #: radiance units) per horizontal image band, top to bottom; () = none. Independent per view
     #: (seeded by the view seed), so it is not photo-consistent, like real sensor noise.
     sensor_noise: tuple[float, ...] = ()
+    #: The scene script this scene was built from (set by ``build_scene``); with :attr:`params`
+    #: it lets workers rebuild the scene instead of receiving it pickled.
+    script: str = ""
 
     def add(self, name: str, shape: Shape, material: _Material, world_from_object=None, label: int | None = None) -> SceneObject:
         """Add an object and return it; raises ValueError for a duplicate name or label."""

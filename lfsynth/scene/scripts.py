@@ -141,4 +141,16 @@ def build_scene(scene: str, overrides: dict[str, str] | None = None) -> Scene:
     if not result.objects:
         raise InputError(path, "build() returned a scene without objects")
     result.params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}
+    result.script = str(path.resolve())
     return result
+
+
+def rebuild(script: str, params: dict) -> Scene:
+    """The scene ``build_scene`` made from ``script`` with these (typed) ``params`` (on a worker)."""
+    path = Path(script)
+    module = load_module(path)
+    defaults = parameters(module)
+    typed = {k: (tuple(v) if isinstance(defaults.get(k), tuple) and isinstance(v, list) else v) for k, v in params.items()}
+    scene = module.build(**typed)
+    scene.params, scene.script = dict(params), str(path)
+    return scene
