@@ -1,4 +1,4 @@
-"""``lfsynth`` command line: render, scenes, dataset, info, validate, import, export, preview, demo.
+"""``lfsynth`` command line: render, scenes, dataset, estimate, evaluate, info, validate, import, export, preview, demo.
 
 Exit codes: 0 ok, 1 a check failed (validate), 2 bad usage or bad input (one line on stderr,
 no traceback).
@@ -10,6 +10,8 @@ import json
 import math
 import os
 import sys
+
+import numpy as np
 import warnings
 from contextlib import ExitStack, contextmanager
 
@@ -219,19 +221,128 @@ def cmd_render(args) -> int:
     return EXIT_OK
 
 
+def _estimator_options(args) -> dict:
+    options = {}
+    if getattr(args, "range", None):
+        options["disparity_range"] = _range(args.range, "--range")
+    if getattr(args, "all_views", False):
+        if args.method not in ("st",):
+            raise InputError("--all-views", f"only the st method estimates all views, not {args.method}")
+        options["all_views"] = True
+    return options
+
+
+def write_estimate(path: str, estimate) -> str:
+    """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything)."""
+    from ..interop.atomic import atomic_output
+
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".pfm", ".png", ".h5"):
+        raise InputError(path, "output must end in .pfm, .png or .h5")
+    if ext != ".h5" and estimate.disparity.ndim != 2:
+        raise InputError(path, "all-view estimates need an .h5 output")
+    with atomic_output(path, overwrite=True, folder=False) as tmp:
+        if ext == ".pfm":
+            from ..interop.pfm import write_pfm
+
+            write_pfm(tmp, estimate.disparity)
+        elif ext == ".png":
+            import cv2
+            import matplotlib
+
+            d = estimate.disparity
+            lo, hi = np.nanpercentile(d, [1, 99]) if np.isfinite(d).any() else (0.0, 1.0)
+            rgba = matplotlib.colormaps["viridis"](np.clip((np.nan_to_num(d, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1))
+            ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
+            tmp.write_bytes(data.tobytes())
+        else:
+            import h5py
+
+            with h5py.File(tmp, "w") as f:
+                f["disparity"] = estimate.disparity
+                f["confidence"] = estimate.confidence
+                for k, layer in estimate.layers.items():
+                    f[f"layers/{k}/disparity"] = layer
+                    f[f"layers/{k}/valid"] = estimate.layer_valid[k]
+                f.attrs["method"] = estimate.method
+                f.attrs["options"] = json.dumps(estimate.options)
+    return path
+
+
+def cmd_estimate(args) -> int:
+    from ..analysis.estimate import load
+    from ..analysis.report import resolve_estimator
+    from ..lightfield import LightField
+
+    ext = os.path.splitext(args.output)[1].lower()
+    if ext not in (".pfm", ".png", ".h5"):
+        raise InputError(args.output, "output must end in .pfm, .png or .h5")
+    name, run = resolve_estimator(args.method, tvl1=args.tvl1, **_estimator_options(args))
+    with LightField(args.file) as lf:
+        views, camera = load(lf)
+    estimate = run(views, camera)
+    write_estimate(args.output, estimate)
+    d = estimate.disparity
+    print(f"{name}: disparity {np.nanmin(d):.3f} .. {np.nanmax(d):.3f} px -> {args.output}")
+    return EXIT_OK
+
+
+def cmd_evaluate(args) -> int:
+    from ..analysis.report import evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
+
+    chosen = [x for x in (args.method, args.estimator, args.predictions) if x]
+    if len(chosen) != 1:
+        raise InputError("evaluate", "give exactly one of --method, --estimator, --predictions")
+    estimator = None
+    if args.predictions:
+        if not os.path.exists(args.predictions):
+            raise InputError(args.predictions, "predictions not found")
+        name = f"predictions {args.predictions}"
+    else:
+        name, estimator = resolve_estimator(args.method, args.estimator, tvl1=args.tvl1, **_estimator_options(args))
+    baseline = None
+    if args.baseline:
+        try:
+            with open(args.baseline, encoding="utf-8") as f:
+                baseline = json.load(f)
+            baseline["scenes"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(args.baseline, f"not a metrics.json of lfsynth evaluate ({exc})") from None
+    os.makedirs(args.output, exist_ok=True)
+
+    with progress(len(args.files), f"evaluate {name}", "scene") as step:
+        def figure(scene, lf, estimate, scores):
+            scene_figure(os.path.join(args.output, f"{scene}.png"), lf, estimate, scores)
+            step()
+
+        report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
+    problems = regressions(report, baseline, args.tolerance) if baseline else []
+    paths = write_report(args.output, report, name, problems)
+    for scene, entry in report["scenes"].items():
+        m = entry["metrics"]["layer0"]["all"]
+        print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({entry['seconds']:.2f} s)")
+    print(f"report: {paths['html']}")
+    if problems:
+        print(f"{len(problems)} metric(s) regressed beyond tolerance {args.tolerance:g}:")
+        for p in problems:
+            print(f"  - {p}")
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
+
+
 def _workers(value: int | None) -> int | None:
     if value is not None and value < 1:
         raise InputError("--workers", f"{value}: at least one worker is needed")
     return value
 
 
-def _range(text: str) -> tuple[float, float]:
+def _range(text: str, option: str = "--disparity-range") -> tuple[float, float]:
     try:
         lo, hi = (float(t) for t in text.split(":"))
     except ValueError:
-        raise InputError("--disparity-range", f"expected MIN:MAX in px, got {text!r}") from None
+        raise InputError(option, f"expected MIN:MAX in px, got {text!r}") from None
     if not hi > lo:
-        raise InputError("--disparity-range", f"{text}: MAX must be larger than MIN")
+        raise InputError(option, f"{text}: MAX must be larger than MIN")
     return lo, hi
 
 
@@ -403,6 +514,30 @@ def build_parser() -> argparse.ArgumentParser:
     show = scenes_sub.add_parser("show", help="parameters, camera and objects of a scene")
     show.add_argument("name", help="scene name or path to a scene script")
     p.set_defaults(run=cmd_scenes)
+
+    from ..analysis import ESTIMATORS
+
+    p = sub.add_parser("estimate", help="estimate disparity with a built-in method", description="Estimate the centre view's disparity (all views with --all-views for st) and write it as .pfm, .png (colour-coded) or .h5 (with confidence and layer 1).")
+    p.add_argument("file", help="lfsynth HDF5 file")
+    p.add_argument("--method", choices=list(ESTIMATORS), default="st", help="st (structure tensor), st-refocus, double (two layers), stereo (default st)")
+    p.add_argument("--tvl1", action="store_true", help="edge-weighted TV-L1 denoising afterwards")
+    p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo, e.g. --range=-4:4")
+    p.add_argument("--all-views", action="store_true", help="st: estimate every view (needs .h5 output)")
+    p.add_argument("-o", "--output", required=True, help="output .pfm, .png or .h5")
+    p.set_defaults(run=cmd_estimate)
+
+    p = sub.add_parser("evaluate", help="score an estimator against GT, with regression checks", description="Score an estimator (built-in, module:function, or a folder of <scene>.pfm predictions) on GT light fields; write metrics.json, a figure per scene, summary.md and index.html. With --baseline, exit 1 and list every metric that got worse beyond --tolerance.")
+    p.add_argument("files", nargs="+", help="GT light fields (.h5)")
+    p.add_argument("--method", choices=list(ESTIMATORS))
+    p.add_argument("--estimator", help="module:function taking (views, camera) and returning an Estimate or a disparity array")
+    p.add_argument("--predictions", help="a .pfm or a folder of <scene>.pfm (benchmark-style submission)")
+    p.add_argument("--tvl1", action="store_true")
+    p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo")
+    p.add_argument("--baseline", help="metrics.json of an earlier run to compare with")
+    p.add_argument("--tolerance", type=float, default=0.02, help="relative worsening allowed before a metric counts as regressed (default 0.02)")
+    p.add_argument("--hci", action="store_true", help="HCI toolkit treatment of NaN estimates")
+    p.add_argument("-o", "--output", required=True, help="report folder")
+    p.set_defaults(run=cmd_evaluate, all_views=False)
 
     p = sub.add_parser("info", help="summarise a light field file", description="Print the cameras, views and ground truth of an lfsynth HDF5 file.")
     p.add_argument("file", help="lfsynth HDF5 file")

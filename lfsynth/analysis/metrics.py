@@ -1,0 +1,132 @@
+"""The benchmark metrics (DESIGN.md §4, HCI 4D benchmark definitions, reimplemented) and more.
+
+All metrics compare an estimated disparity map with the ground truth on an evaluation mask:
+valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as bad pixels
+(BadPix, Q25) and reports their share; ``hci`` mode reproduces the toolkit's treatment (NaN
+counts as good in BadPix and is dropped from MSE). Masks derived from the GT ``edges``:
+discontinuities = edges dilated by 1 px; smooth = valid minus edges dilated by 5 px.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+BORDER = 15
+BADPIX_THRESHOLDS = (0.01, 0.03, 0.07)
+BUMPINESS_CLIP = 0.05
+#: metric name -> True when larger is better (for regression checks)
+HIGHER_IS_BETTER = {"rel_depth_under_1pct": True}
+
+
+def border_mask(shape: tuple[int, int], border: int = BORDER) -> np.ndarray:
+    mask = np.zeros(shape, bool)
+    if 2 * border < min(shape):
+        mask[border : shape[0] - border, border : shape[1] - border] = True
+    return mask
+
+
+def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    import cv2
+
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def abs_error(est: np.ndarray, gt: np.ndarray, hci: bool) -> np.ndarray:
+    """|est - gt| with non-finite estimates as inf (lfsynth) or NaN (hci mode)."""
+    err = np.abs(est.astype(np.float64) - gt.astype(np.float64))
+    return np.where(np.isfinite(est), err, np.nan if hci else np.inf)
+
+
+def mse100(est, gt, mask, hci: bool = False) -> float:
+    """100 × mean squared error over the finite estimates in ``mask``."""
+    err = abs_error(est, gt, hci)[mask]
+    err = err[np.isfinite(err)]
+    return float(100.0 * np.mean(err**2)) if err.size else float("nan")
+
+
+def badpix(est, gt, mask, threshold: float, hci: bool = False) -> float:
+    """Percentage of pixels in ``mask`` with |est - gt| > threshold (NaN: bad, or good in hci mode)."""
+    err = abs_error(est, gt, hci)[mask]
+    if err.size == 0:
+        return float("nan")
+    return float(100.0 * np.mean(np.nan_to_num(err, nan=0.0) > threshold))
+
+
+def q25(est, gt, mask, hci: bool = False) -> float:
+    """25th percentile of 100·|est - gt| over ``mask`` (NaN estimates dropped in hci mode)."""
+    err = abs_error(est, gt, hci)[mask]
+    err = err[~np.isnan(err)]
+    return float(100.0 * np.percentile(err, 25)) if err.size else float("nan")
+
+
+def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:
+    """mean over ``mask`` of clip(‖Hessian of (est - gt)‖_F, 0, clip) × 100, second derivatives by
+    normalised Scharr kernels (derivative of a unit ramp = 1)."""
+    import cv2
+
+    diff = np.nan_to_num(est.astype(np.float64) - gt.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 32.0  # noqa: E731
+    dx, dy = scharr(diff, 1, 0), scharr(diff, 0, 1)
+    dxx, dxy, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 0, 1)
+    norm = np.sqrt(dxx**2 + 2 * dxy**2 + dyy**2)
+    values = np.clip(norm, 0, clip)[mask]
+    return float(100.0 * values.mean()) if values.size else float("nan")
+
+
+def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, depth_gt=None, camera=None, hci: bool = False) -> dict:
+    """All metrics of one disparity map on ``mask`` (bool [Y, X]); keys are stable names."""
+    out = {"mse100": mse100(est, gt, mask, hci), "q25": q25(est, gt, mask, hci)}
+    for t in BADPIX_THRESHOLDS:
+        out[f"badpix_{t:g}"] = badpix(est, gt, mask, t, hci)
+    out["invalid_pct"] = float(100.0 * np.mean(~np.isfinite(est[mask]))) if mask.any() else float("nan")
+    out["pixels"] = int(mask.sum())
+    if edges is not None:
+        discontinuity = mask & _dilate(edges, 1)
+        smooth = mask & ~_dilate(edges, 5)
+        out["discontinuities"] = badpix(est, gt, discontinuity, 0.07, hci)
+        out["bumpiness"] = bumpiness(est, gt, smooth)
+    if depth_gt is not None and camera is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth_est = camera.depth_from_disparity(est.astype(np.float64))
+            rel = np.abs(depth_est - depth_gt) / depth_gt
+        rel = np.where(np.isfinite(rel), rel, np.inf)[mask]
+        out["rel_depth_under_1pct"] = float(100.0 * np.mean(rel < 0.01)) if rel.size else float("nan")
+    return out
+
+
+def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False) -> dict:
+    """Metrics of an :class:`~lfsynth.analysis.estimate.Estimate` (or a centre-view disparity array)
+    against an open light field's reference-view GT.
+
+    Returns ``{"layer0": {"all": {...}, "by_material": {class: {...}}}, "layer1": {...}}``; layer 1
+    only when both the file and the estimate have it.
+    """
+    disparity = estimate.disparity if hasattr(estimate, "disparity") else np.asarray(estimate)
+    if disparity.ndim == 4:
+        v, h = lf.reference_view
+        disparity = disparity[v, h]
+    gt = lf.gt("disparity")
+    if disparity.shape != gt.shape:
+        raise ValueError(f"estimate has shape {disparity.shape}, the GT {gt.shape}")
+    names = lf.gt_names()
+    valid = lf.gt("valid") if "valid" in names else np.isfinite(gt)
+    edges = lf.gt("edges") if "edges" in names else None
+    depth = lf.gt("depth") if "depth" in names else None
+    base = border_mask(gt.shape, border)
+    mask = base & valid & np.isfinite(gt)
+    out = {"layer0": {"all": metrics(disparity, gt, mask, edges=edges, depth_gt=depth, camera=lf.camera, hci=hci)}}
+    if "material" in names:
+        material = lf.gt("material")
+        classes = lf.material_classes
+        out["layer0"]["by_material"] = {
+            classes[i]: metrics(disparity, gt, mask & (material == i), hci=hci) for i in np.unique(material[mask]) if i < len(classes)
+        }
+    layers = getattr(estimate, "layers", {})
+    if 1 in layers and 1 in lf.layers:
+        gt1 = lf.gt("disparity", layer=1)
+        mask1 = base & lf.gt("valid", layer=1) & np.isfinite(gt1)
+        out["layer1"] = {"all": metrics(layers[1], gt1, mask1, hci=hci)}
+        found = estimate.layer_valid.get(1)
+        if found is not None and mask1.any():
+            out["layer1"]["all"]["found_pct"] = float(100.0 * found[mask1].mean())
+    return out

@@ -1,0 +1,196 @@
+"""Evaluation runs: estimate (or read predictions) per scene, score, compare with a baseline, and
+write the report folder (metrics JSON, one figure per scene, summary table, HTML page)."""
+from __future__ import annotations
+
+import html
+import importlib
+import json
+import math
+import os
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InputError
+from .estimate import Estimate, load
+from .metrics import HIGHER_IS_BETTER, evaluate
+
+#: metrics shown in the summary table
+SUMMARY = ("mse100", "badpix_0.07", "badpix_0.03", "q25", "bumpiness", "discontinuities", "rel_depth_under_1pct")
+
+
+def resolve_estimator(method: str | None = None, spec: str | None = None, tvl1: bool = False, **options) -> tuple[str, Callable]:
+    """``(name, f(views, camera) -> Estimate)`` from a built-in name or a ``module:function``."""
+    from . import ESTIMATORS
+    from .tvl1 import tv_l1
+
+    if spec:
+        module_name, _, attr = spec.partition(":")
+        try:
+            fn = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise InputError(spec, f"cannot import the estimator ({exc})") from None
+        name = spec
+    else:
+        if method not in ESTIMATORS:
+            raise InputError(str(method), f"unknown method; known: {', '.join(ESTIMATORS)}")
+        fn, name = ESTIMATORS[method], method
+
+    def run(views, camera):
+        result = fn(views, camera, **options)
+        if not isinstance(result, Estimate):  # a plain disparity array
+            d = np.asarray(result, np.float32)
+            result = Estimate(d, np.ones_like(d), method=name)
+        if tvl1:
+            cv, ch = views.shape[0] // 2, views.shape[1] // 2
+            image = views[cv, ch].astype(np.float32) / (255.0 if views.dtype == np.uint8 else 1.0)
+            result.disparity = tv_l1(result.disparity, image, result.confidence)
+            result.method += "+tvl1"
+        return result
+
+    return (name + ("+tvl1" if tvl1 else "")), run
+
+
+def read_prediction(path: str) -> np.ndarray:
+    """A centre-view disparity from a PFM file."""
+    from ..interop.pfm import read_pfm
+
+    return read_pfm(path)
+
+
+def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
+    """The prediction file of a scene: ``predictions`` itself (a .pfm) or ``DIR/<scene>.pfm``."""
+    if predictions.lower().endswith(".pfm"):
+        return predictions
+    for name in (scene, os.path.splitext(os.path.basename(gt_path))[0]):
+        path = os.path.join(predictions, f"{name}.pfm")
+        if os.path.isfile(path):
+            return path
+    raise InputError(predictions, f"no prediction {scene}.pfm for {gt_path}")
+
+
+def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
+    """``{"scenes": {name: {"file", "metrics", "seconds"}}}`` for every GT file."""
+    import time
+
+    from ..lightfield import LightField
+
+    out = {"scenes": {}, "hci_mode": hci}
+    for path in gt_paths:
+        with LightField(path) as lf:
+            name = lf.scene or os.path.splitext(os.path.basename(path))[0]
+            t = time.perf_counter()
+            if predictions is not None:
+                estimate = Estimate(read_prediction(prediction_for(predictions, name, path)), None, method="predictions")
+            else:
+                views, camera = load(lf)
+                estimate = estimator(views, camera)
+            seconds = time.perf_counter() - t
+            try:
+                scores = evaluate(lf, estimate, hci=hci)
+            except ValueError as exc:
+                raise InputError(path, str(exc)) from None
+            out["scenes"][name] = {"file": os.path.abspath(path), "metrics": scores, "seconds": round(seconds, 3)}
+            if on_scene is not None:
+                on_scene(name, lf, estimate, scores)
+    return out
+
+
+def _flat(report: dict) -> dict[tuple[str, str], float]:
+    """``{(scene, "layer0.all.mse100"): value}`` of every numeric metric."""
+    flat = {}
+    for scene, entry in report["scenes"].items():
+        stack = [(entry["metrics"], "")]
+        while stack:
+            node, prefix = stack.pop()
+            for key, value in node.items():
+                if isinstance(value, dict):
+                    stack.append((value, f"{prefix}{key}."))
+                elif isinstance(value, (int, float)) and key not in ("pixels",):
+                    flat[(scene, prefix + key)] = float(value)
+    return flat
+
+
+def regressions(report: dict, baseline: dict, tolerance: float = 0.02, absolute: float = 1e-3) -> list[str]:
+    """Every metric of ``report`` worse than ``baseline`` by more than ``tolerance`` (relative)
+    and ``absolute``; a scene missing from the report is listed too."""
+    now, before = _flat(report), _flat(baseline)
+    problems = []
+    for scene in baseline["scenes"]:
+        if scene not in report["scenes"]:
+            problems.append(f"{scene}: missing from this run")
+    for (scene, key), old in sorted(before.items()):
+        if (scene, key) not in now or not math.isfinite(old):
+            continue
+        new = now[(scene, key)]
+        higher = HIGHER_IS_BETTER.get(key.rsplit(".", 1)[-1], False)
+        worse = (old - new) if higher else (new - old)
+        if not math.isfinite(new) or worse > max(absolute, tolerance * abs(old)):
+            problems.append(f"{scene}: {key} {old:.4g} -> {new:.4g}")
+    return problems
+
+
+def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07) -> None:
+    """centre view, GT disparity, estimate, error map coloured by BadPix(threshold)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gt = lf.gt("disparity")
+    est = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[lf.reference_view]
+    lo, hi = np.nanpercentile(gt, [1, 99])
+    err = est - gt
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=90)
+    axes[0].imshow(lf.center)
+    axes[0].set_title("centre view")
+    for ax, data, title in ((axes[1], gt, "GT disparity [px]"), (axes[2], est, f"estimate ({estimate.method})")):
+        shown = ax.imshow(data, cmap="viridis", vmin=lo, vmax=hi)
+        ax.set_title(title)
+        fig.colorbar(shown, ax=ax, fraction=0.046)
+    limit = 3 * threshold
+    shown = axes[3].imshow(np.clip(err, -limit, limit), cmap="RdBu_r", vmin=-limit, vmax=limit)
+    bad = ~(np.abs(err) <= threshold) & np.isfinite(gt)
+    overlay = np.zeros(gt.shape + (4,))
+    overlay[bad] = (0, 0, 0, 0.35)
+    axes[3].imshow(overlay)
+    m = scores["layer0"]["all"]
+    axes[3].set_title(f"error (shaded: > {threshold} px)  BadPix {m['badpix_0.07']:.1f}%  MSE×100 {m['mse100']:.3g}")
+    fig.colorbar(shown, ax=axes[3], fraction=0.046)
+    for ax in axes:
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(out_dir: str, report: dict, method: str, problems: list[str] | None = None) -> dict[str, str]:
+    """metrics.json, summary.md and index.html in ``out_dir`` (figures already there); their paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    report = {**report, "method": method, "regressions": problems or []}
+    paths = {"metrics": os.path.join(out_dir, "metrics.json"), "summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
+    with open(paths["metrics"], "w", encoding="utf-8") as f:
+        json.dump(report, f, indent=1, sort_keys=True, default=float)
+    rows = []
+    for scene, entry in report["scenes"].items():
+        m = entry["metrics"]["layer0"]["all"]
+        rows.append([scene] + [m.get(k, float("nan")) for k in SUMMARY] + [entry["seconds"]])
+    header = ["scene", *SUMMARY, "seconds"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join([r[0]] + [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r[1:]]) + " |" for r in rows]
+    with open(paths["summary"], "w", encoding="utf-8") as f:
+        f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
+    cells = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(f'{v:.3f}' if isinstance(v, float) else str(v))}</td>" for v in r) + "</tr>" for r in rows)
+    figures = "".join(f'<h2>{html.escape(s)}</h2><img src="{html.escape(s)}.png" style="max-width:100%">' for s in report["scenes"] if os.path.exists(os.path.join(out_dir, f"{s}.png")))
+    regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
+    page = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: {html.escape(method)}</title>"
+        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}</style></head><body>"
+        f"<h1>{html.escape(method)}</h1><table><tr>{cells}</tr>{body}</table>"
+        + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
+        + f"{figures}</body></html>"
+    )
+    with open(paths["html"], "w", encoding="utf-8") as f:
+        f.write(page)
+    return paths

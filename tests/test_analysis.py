@@ -1,0 +1,199 @@
+"""Estimators on synthetic EPIs with known slopes, the metrics on hand-computed cases and on the
+HCI backgammon GT, and the regression harness (CLI, report, pytest plugin)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import lfsynth
+from lfsynth.analysis import double_orientation, stereo, structure_tensor, structure_tensor_refocus, tv_l1
+from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, mse100, q25
+from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator
+from lfsynth.cli.main import main
+
+pytest_plugins = ["pytester"]
+
+
+def texture(x, y, seed=0, n=12):
+    """A smooth band-limited random pattern in [0, 1]."""
+    rng = np.random.default_rng(seed)
+    out = np.zeros(np.broadcast(x, y).shape)
+    for _ in range(n):
+        fx, fy = rng.uniform(-0.35, 0.35, 2)
+        out += rng.uniform(0.3, 1) * np.sin(fx * x + fy * y + rng.uniform(0, 6.28))
+    return 0.5 + out / n
+
+
+def synthetic(d, second=None, V=9, H=9, Y=48, X=64, alpha=0.5):
+    """Views of a fronto-parallel pattern of disparity d (plus, optionally, a second overlaid one)."""
+    ys, xs = np.mgrid[0:Y, 0:X].astype(np.float64)
+    views = np.zeros((V, H, Y, X, 1), np.float32)
+    for v in range(V):
+        for h in range(H):
+            img = texture(xs + d * (h - H // 2), ys + d * (v - V // 2))
+            if second is not None:
+                img = (1 - alpha) * img + alpha * texture(xs + second * (h - H // 2), ys + second * (v - V // 2), seed=7)
+            views[v, h, ..., 0] = img
+    return views
+
+
+@pytest.mark.parametrize("d", [-1.0, -0.6, 0.0, 0.35, 1.0])
+def test_structure_tensor_recovers_known_slopes(d):
+    est = structure_tensor(synthetic(d))
+    assert np.abs(est.disparity[8:-8, 8:-8] - d).max() < 0.01
+    assert est.confidence[8:-8, 8:-8].min() > 0.9
+
+
+def test_structure_tensor_all_views():
+    """Views on the centre row or column are as exact as the centre; towards the grid corners the
+    EPI support becomes one-sided (measured up to 0.06 px at d = 0.5)."""
+    est = structure_tensor(synthetic(0.5), all_views=True)
+    assert est.disparity.shape == (9, 9, 48, 64)
+    err = np.abs(est.disparity[:, :, 8:-8, 8:-8] - 0.5).max(axis=(2, 3))
+    assert err[4, :].max() < 0.01 and err[:, 4].max() < 0.01
+    assert err.max() < 0.07
+
+
+@pytest.mark.parametrize("d", [-3.0, -1.7, 2.4, 3.0])
+def test_refocusing_recovers_large_disparities(d):
+    est = structure_tensor_refocus(synthetic(d, Y=64, X=80), disparity_range=(-4, 4))
+    assert np.abs(est.disparity[15:-15, 15:-15] - d).max() < 0.01
+
+
+def test_double_orientation_separates_two_layers():
+    est = double_orientation(synthetic(0.4, second=-0.6))
+    found = est.layer_valid[1][8:-8, 8:-8]
+    assert found.mean() > 0.9
+    front, back = est.disparity[8:-8, 8:-8][found], est.layers[1][8:-8, 8:-8][found]
+    assert np.percentile(np.abs(front - 0.4), 90) < 0.05 and np.percentile(np.abs(back + 0.6), 90) < 0.05
+    single = double_orientation(synthetic(0.3))  # one layer only: no second layer claimed
+    assert single.layer_valid[1][8:-8, 8:-8].mean() < 0.2
+    assert np.abs(single.disparity[8:-8, 8:-8] - 0.3).max() < 0.01
+
+
+def test_stereo_baseline():
+    est = stereo(synthetic(1.3), disparity_range=(-2, 2), labels=41)
+    assert np.abs(est.disparity[8:-8, 8:-8] - 1.3).max() < 0.05
+
+
+def test_tv_l1_removes_noise_and_keeps_edges():
+    truth = np.zeros((40, 60), np.float32)
+    truth[:, 30:] = 1.0
+    image = np.repeat(truth[..., None], 3, axis=2) * 0.8 + 0.1
+    noisy = truth + np.random.default_rng(0).normal(0, 0.15, truth.shape).astype(np.float32)
+    out = tv_l1(noisy, image, lam=1.0, iterations=200)
+    assert np.mean((out - truth) ** 2) < 0.25 * np.mean((noisy - truth) ** 2)
+    assert out[:, 27].mean() < 0.2 and out[:, 32].mean() > 0.8  # the step stays sharp
+
+
+def test_metrics_by_hand():
+    gt = np.zeros((4, 4), np.float32)
+    est = np.zeros((4, 4), np.float32)
+    est[0, :4] = [0.005, 0.02, 0.05, 0.1]
+    est[1, 0] = np.nan
+    mask = np.ones((4, 4), bool)
+    # lfsynth mode: NaN is bad and left out of the MSE
+    assert mse100(est, gt, mask) == pytest.approx(100 * (0.005**2 + 0.02**2 + 0.05**2 + 0.1**2) / 15)
+    assert badpix(est, gt, mask, 0.01) == pytest.approx(100 * 4 / 16)
+    assert badpix(est, gt, mask, 0.03) == pytest.approx(100 * 3 / 16)
+    assert badpix(est, gt, mask, 0.07) == pytest.approx(100 * 2 / 16)
+    assert q25(est, gt, mask) == pytest.approx(0.0)
+    # HCI mode: NaN counts as good
+    assert badpix(est, gt, mask, 0.07, hci=True) == pytest.approx(100 * 1 / 16)
+    m = metrics(est, gt, mask)
+    assert m["invalid_pct"] == pytest.approx(100 / 16) and m["pixels"] == 16
+    # bumpiness: zero for a plane, 100 * 2k for a parabola k x^2 (interior), clipped at 0.05
+    ys, xs = np.mgrid[0:30, 0:30].astype(np.float32)
+    inner = border_mask((30, 30), 5)
+    assert bumpiness(0.01 * xs + 0.02 * ys + 3, np.zeros((30, 30)), inner) == pytest.approx(0.0, abs=1e-5)  # float32 input
+    assert bumpiness(0.01 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(2.0, rel=1e-6)
+    assert bumpiness(0.1 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(5.0, rel=1e-6)
+
+
+def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):
+    from lfsynth.interop.pfm import read_pfm
+
+    gt = read_pfm(backgammon / "gt_disp_lowres.pfm")
+    mask = border_mask(gt.shape)
+    est = gt.copy()
+    est[100:164, 200:264] += 0.05  # a 64 x 64 block inside the border
+    n = mask.sum()
+    assert mse100(est, gt, mask) == pytest.approx(100 * 0.05**2 * 4096 / n, rel=1e-4)
+    assert badpix(est, gt, mask, 0.03) == pytest.approx(100 * 4096 / n, rel=1e-6)
+    assert badpix(est, gt, mask, 0.07) == 0.0
+    assert metrics(gt, gt, mask)["mse100"] == 0.0
+
+
+@pytest.fixture
+def scene_h5(plates_h5):
+    """An analytic light field with exact GT (fast to estimate)."""
+    return str(plates_h5)
+
+
+def test_harness_catches_a_regression_and_passes_an_unchanged_estimator(scene_h5, tmp_path):
+    _, st = resolve_estimator("st")
+    baseline = evaluate_scenes([scene_h5], st)
+    assert regressions(evaluate_scenes([scene_h5], st), baseline) == []
+
+    def biased(views, camera):
+        est = st(views, camera)
+        est.disparity = est.disparity + 0.1
+        return est
+
+    problems = regressions(evaluate_scenes([scene_h5], biased), baseline)
+    assert any("mse100" in p for p in problems) and any("badpix_0.07" in p for p in problems)
+
+
+def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
+    for ext in ("pfm", "png", "h5"):
+        assert main(["estimate", scene_h5, "--method", "st", "-o", str(tmp_path / f"est.{ext}")]) == 0
+    assert main(["estimate", scene_h5, "--method", "double", "-o", str(tmp_path / "double.h5")]) == 0
+    report = tmp_path / "report"
+    assert main(["evaluate", scene_h5, "--method", "st", "-o", str(report)]) == 0
+    for name in ("metrics.json", "summary.md", "index.html"):
+        assert (report / name).is_file()
+    scene = json.loads((report / "metrics.json").read_text())
+    (name, entry), = scene["scenes"].items()
+    assert (report / f"{name}.png").is_file()
+    # the same estimate as a benchmark-style submission scores the same
+    predictions = tmp_path / "submission"
+    predictions.mkdir()
+    (tmp_path / "est.pfm").rename(predictions / f"{name}.pfm")
+    assert main(["evaluate", scene_h5, "--predictions", str(predictions), "-o", str(tmp_path / "r2")]) == 0
+    again = json.loads((tmp_path / "r2" / "metrics.json").read_text())["scenes"][name]["metrics"]["layer0"]["all"]
+    assert again["mse100"] == pytest.approx(entry["metrics"]["layer0"]["all"]["mse100"], rel=1e-6)
+    # an unchanged method passes its baseline; a worse one (stereo on a tiny range) exits 1
+    assert main(["evaluate", scene_h5, "--method", "st", "--baseline", str(report / "metrics.json"), "-o", str(tmp_path / "r3")]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", scene_h5, "--method", "stereo", "--range=0:0.1", "--baseline", str(report / "metrics.json"), "-o", str(tmp_path / "r4")]) == 1
+    assert "regressed" in capsys.readouterr().out
+    for args, named in (
+        (["estimate", scene_h5, "-o", str(tmp_path / "x.txt")], "x.txt"),
+        (["evaluate", scene_h5, "--method", "st", "--predictions", str(predictions), "-o", str(tmp_path / "r5")], "exactly one"),
+        (["evaluate", scene_h5, "--estimator", "no_such_module:f", "-o", str(tmp_path / "r6")], "no_such_module"),
+        (["evaluate", scene_h5, "--method", "st", "--baseline", str(tmp_path / "est.png"), "-o", str(tmp_path / "r7")], "est.png"),
+    ):
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and named in err[0], err
+
+
+def test_pytest_plugin(pytester, scene_h5):
+    pytester.makepyfile(
+        f"""
+        def test_unchanged(lf_regression):
+            lf_regression("st", scenes=[{scene_h5!r}], baseline="base.json")
+            lf_regression("st", scenes=[{scene_h5!r}], baseline="base.json")
+
+        def test_injected_regression(lf_regression):
+            from lfsynth.analysis import structure_tensor
+            lf_regression("st", scenes=[{scene_h5!r}], baseline="base2.json")
+            worse = lambda views, camera: structure_tensor(views, camera).disparity + 0.2
+            lf_regression(worse, scenes=[{scene_h5!r}], baseline="base2.json")
+        """
+    )
+    result = pytester.runpytest("-p", "no:dash")
+    result.assert_outcomes(passed=1, failed=1)
+    result.stdout.fnmatch_lines(["*estimator regressed against base2.json*"])
