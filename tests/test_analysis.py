@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-import lfsynth
 from lfsynth.analysis import double_orientation, stereo, structure_tensor, structure_tensor_refocus, tv_l1
 from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, mse100, q25
 from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator

@@ -40,11 +40,16 @@ def load(lf) -> tuple[np.ndarray, CameraGrid]:
     return views.astype(np.float32) / (255.0 if views.dtype == np.uint8 else 1.0), lf.camera
 
 
-def as_float(views: np.ndarray) -> np.ndarray:
-    """float32 [V, H, Y, X, C] (uint8 scaled to [0, 1]; a missing channel axis added)."""
+def as_float(views: np.ndarray, color: bool = True) -> np.ndarray:
+    """float32 [V, H, Y, X, C] (uint8 scaled to [0, 1]; a missing channel axis added); with
+    ``color=False`` one luma channel (Rec. 601 weights) instead of the colours."""
     views = np.asarray(views)
-    out = views.astype(np.float32) / 255.0 if views.dtype == np.uint8 else views.astype(np.float32)
-    return out[..., None] if out.ndim == 4 else out
+    if views.ndim == 4:
+        views = views[..., None]
+    if not color and views.shape[-1] >= 3:
+        weights = np.array([0.299, 0.587, 0.114], np.float32) / (255.0 if views.dtype == np.uint8 else 1.0)
+        return np.tensordot(views[..., :3], weights, axes=([-1], [0])).astype(np.float32)[..., None]
+    return views.astype(np.float32) / 255.0 if views.dtype == np.uint8 else views.astype(np.float32)
 
 
 def baseline_ratio(camera: CameraGrid | None) -> float:

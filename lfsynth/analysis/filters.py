@@ -19,21 +19,51 @@ def gaussian_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def filter_axis(a: np.ndarray, kernel: np.ndarray, axis: int, odd: bool = False) -> np.ndarray:
-    """Correlate ``a`` with the 1-D ``kernel`` along ``axis``; float32 out.
+    """Correlate ``a`` with the 1-D ``kernel`` along ``axis``; float32 out, same shape.
 
-    Borders are extended by reflection: even (mirror) by default, or odd (``2 a[0] - a[k]``,
-    linear extrapolation) with ``odd`` — for filtering images along the short view axis, where a
-    mirror would bend every EPI line at the first and last view.
+    The last two axes (image rows and columns) go through OpenCV with mirrored borders; any other
+    axis (the short view axis) is a weighted sum of shifted slices, its ends extended by even
+    reflection or, with ``odd``, by odd reflection ``2 a[0] - a[k]`` (linear extrapolation,
+    so EPI lines do not bend at the first and last view). No array is transposed.
     """
     import cv2
 
-    a = np.ascontiguousarray(np.moveaxis(np.asarray(a, np.float32), axis, -1))
-    shape = a.shape
+    a = np.asarray(a, np.float32)
+    axis = axis % a.ndim
     k = np.asarray(kernel, np.float32)
-    pad = len(k) // 2
-    flat = np.pad(a.reshape(-1, shape[-1]), ((0, 0), (pad, pad)), mode="reflect", reflect_type="odd" if odd else "even")
-    out = cv2.filter2D(flat, cv2.CV_32F, k[None, :], borderType=cv2.BORDER_REFLECT)[:, pad : pad + shape[-1]]
-    return np.moveaxis(out.reshape(shape), -1, axis)
+    r = len(k) // 2
+    if axis >= a.ndim - 2:
+        row = k[None, :] if axis == a.ndim - 1 else k[:, None]
+        images = a.reshape(-1, *a.shape[-2:])
+        if axis == a.ndim - 1:  # rows of all images at once
+            flat = np.ascontiguousarray(images).reshape(-1, a.shape[-1])
+            return cv2.filter2D(flat, cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101).reshape(a.shape)
+        out = np.empty_like(images)
+        for i, image in enumerate(images):
+            out[i] = cv2.filter2D(np.ascontiguousarray(image), cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101)
+        return out.reshape(a.shape)
+    moved = np.moveaxis(a, axis, 0)
+    n = moved.shape[0]
+    index = np.arange(-r, n + r)
+    mirrored = np.abs(index)
+    mirrored = np.where(mirrored > n - 1, 2 * (n - 1) - mirrored, mirrored)
+    mirrored = np.clip(mirrored, 0, n - 1)
+    out = np.zeros_like(moved)
+    for i in range(n):
+        for j, weight in enumerate(k):
+            if weight == 0:
+                continue
+            src = i + j - r
+            if 0 <= src < n:
+                out[i] += weight * moved[src]
+            else:
+                m = mirrored[src + r]
+                if odd:  # 2 a[edge] - a[mirror]
+                    edge = 0 if src < 0 else n - 1
+                    out[i] += weight * (2.0 * moved[edge] - moved[m])
+                else:
+                    out[i] += weight * moved[m]
+    return np.moveaxis(out, 0, axis)
 
 
 def smooth(a: np.ndarray, sigma: float, axes, odd: bool = False) -> np.ndarray:

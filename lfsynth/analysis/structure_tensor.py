@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .estimate import Estimate, as_float, baseline_ratio
-from .filters import derivative, smooth
+from .filters import derivative, gaussian_kernels, smooth
 
 INNER_SCALE = 0.8
 OUTER_SCALE = 1.0
@@ -20,28 +20,41 @@ OUTER_SCALE = 1.0
 MAX_SLOPE = 3.0
 
 
-def epi_orientation(stack: np.ndarray, view_axis: int, space_axis: int, inner: float, outer: float) -> tuple[np.ndarray, np.ndarray]:
+def epi_orientation(stack: np.ndarray, view_axis: int, space_axis: int, inner: float, outer: float, at: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel slope ``I_view / I_space`` and coherence of a stack of EPIs (slopes beyond
     :data:`MAX_SLOPE` clipped, with coherence 0).
 
     Args:
         stack: float32 [N, Y, X, C] views along one grid line (axis 0 = views).
         view_axis, space_axis: the EPI's axes in ``stack`` (0 and 2 horizontal, 0 and 1 vertical).
+        at: only this view of the stack (the tensor is still smoothed across its neighbours).
     Returns:
-        float32 [N, Y, X] slope (px per view step) and coherence in [0, 1].
+        float32 [N, Y, X] (or [Y, X] with ``at``) slope in px per view step, and coherence in [0, 1].
     """
     i_view = derivative(stack, inner, view_axis, (space_axis,))
     i_space = derivative(stack, inner, space_axis, (view_axis,))
-    axes = (view_axis, space_axis)
-    j_ss = smooth((i_space * i_space).sum(-1), outer, axes)
-    j_sv = smooth((i_space * i_view).sum(-1), outer, axes)
-    j_vv = smooth((i_view * i_view).sum(-1), outer, axes)
+    tensor = []
+    for product in (i_space * i_space, i_space * i_view, i_view * i_view):
+        j = smooth(product.sum(-1), outer, (space_axis,))
+        if at is None:
+            j = smooth(j, outer, (view_axis,))
+        else:
+            g, _ = gaussian_kernels(outer)  # the view-axis smoothing, evaluated at one view only
+            r, n = len(g) // 2, j.shape[view_axis]
+            j = sum(w * np.take(j, _mirror(at + o, n), axis=view_axis) for o, w in zip(range(-r, r + 1), g))
+        tensor.append(j)
+    j_ss, j_sv, j_vv = tensor
     phi = 0.5 * np.arctan2(2.0 * j_sv, j_ss - j_vv)  # orientation of the dominant gradient
     coherence = np.sqrt((j_ss - j_vv) ** 2 + 4.0 * j_sv**2) / np.maximum(j_ss + j_vv, 1e-12)
     slope = np.tan(phi)
-    steep = np.abs(slope) > MAX_SLOPE
-    coherence = np.where(steep, 0.0, coherence)
+    coherence = np.where(np.abs(slope) > MAX_SLOPE, 0.0, coherence)
     return np.clip(slope, -MAX_SLOPE, MAX_SLOPE).astype(np.float32), np.clip(coherence, 0, 1).astype(np.float32)
+
+
+def _mirror(i: int, n: int) -> int:
+    """Index ``i`` reflected into 0..n-1 (even reflection, as the tensor smoothing uses)."""
+    i = abs(i)
+    return min(2 * (n - 1) - i if i > n - 1 else i, n - 1) if n > 1 else 0
 
 
 def _merge(estimates: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -52,29 +65,25 @@ def _merge(estimates: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, 
     return np.take_along_axis(d, best, 0)[0], np.take_along_axis(c, best, 0)[0]
 
 
-def _lines(views: np.ndarray, ratio: float, v: int, h: int, inner: float, outer: float, shift=None):
-    """Horizontal and vertical EPI estimates (slope, coherence) for all views of row v / column h."""
-    row = views[v] if shift is None else shift(views[v], "h")
-    col = views[:, h] if shift is None else shift(views[:, h], "v")
-    dh, ch = epi_orientation(row, 0, 2, inner, outer)  # [H, Y, X]
-    dv, cv = epi_orientation(col, 0, 1, inner, outer)  # [V, Y, X]
-    return (dh, ch), (dv / ratio, cv)
-
-
-def structure_tensor(views, camera=None, *, inner: float = INNER_SCALE, outer: float = OUTER_SCALE, all_views: bool = False) -> Estimate:
+def structure_tensor(views, camera=None, *, inner: float = INNER_SCALE, outer: float = OUTER_SCALE, all_views: bool = False, color: bool = False) -> Estimate:
     """Disparity from the structure tensor of horizontal and vertical EPIs, merged by coherence.
 
     Accurate for |d| <= 1 px (beyond, the EPI lines alias); see :func:`structure_tensor_refocus`.
+    ``color`` sums the tensors of the colour channels instead of using luma (3× slower).
     """
-    views = as_float(views)
-    V, H = views.shape[:2]
+    V, H = np.shape(views)[:2]
     ratio = baseline_ratio(camera)
     cv, ch = V // 2, H // 2
-    if not all_views:
-        (dh, chh), (dv, cvv) = _lines(views, ratio, cv, ch, inner, outer)
-        parts = [(dh[ch], chh[ch])] + ([(dv[cv], cvv[cv])] if V > 1 else [])
-        d, c = _merge(parts) if H > 1 else (dv[cv], cvv[cv])
-        return Estimate(d, c, method="st", options={"inner": inner, "outer": outer})
+    if not all_views:  # only the centre row and column of views are needed
+        parts = []
+        if H > 1:
+            parts.append(epi_orientation(as_float(views[cv : cv + 1], color)[0], 0, 2, inner, outer, at=ch))
+        if V > 1:
+            d, c = epi_orientation(as_float(views[:, ch : ch + 1], color)[:, 0], 0, 1, inner, outer, at=cv)
+            parts.append((d / ratio, c))
+        d, c = _merge(parts)
+        return Estimate(d, c, method="st", options={"inner": inner, "outer": outer, "color": color})
+    views = as_float(views, color)
     rows = [epi_orientation(views[v], 0, 2, inner, outer) for v in range(V)]
     cols = [epi_orientation(views[:, h], 0, 1, inner, outer) for h in range(H)]
     d = np.empty(views.shape[:4], np.float32)
@@ -101,13 +110,13 @@ def _shift_stack(stack: np.ndarray, shift_px: float, ratio: float, axis: str) ->
     return out
 
 
-def structure_tensor_refocus(views, camera=None, *, disparity_range: tuple[float, float] = (-4.0, 4.0), step: float = 1.0, inner: float = INNER_SCALE, outer: float = OUTER_SCALE) -> Estimate:
+def structure_tensor_refocus(views, camera=None, *, disparity_range: tuple[float, float] = (-4.0, 4.0), step: float = 1.0, inner: float = INNER_SCALE, outer: float = OUTER_SCALE, color: bool = False) -> Estimate:
     """Structure tensor after refocusing to each candidate disparity D in ``disparity_range``
     (every ``step`` px): residuals r with |r| <= 1 are kept as D + r, merged by coherence."""
-    views = as_float(views)
-    V, H = views.shape[:2]
+    V, H = np.shape(views)[:2]
     ratio = baseline_ratio(camera)
     cv, ch = V // 2, H // 2
+    views = as_float(views, color)
     lo, hi = disparity_range
     candidates = np.arange(np.floor(lo), np.ceil(hi) + 1e-9, step)
     best_d = np.full(views.shape[2:4], np.nan, np.float32)
@@ -115,11 +124,11 @@ def structure_tensor_refocus(views, camera=None, *, disparity_range: tuple[float
     for shift in candidates:
         parts = []
         if H > 1:
-            dh, chh = epi_orientation(_shift_stack(views[cv], shift, ratio, "h"), 0, 2, inner, outer)
-            parts.append((dh[ch] + shift, chh[ch], dh[ch]))
+            dh, chh = epi_orientation(_shift_stack(views[cv], shift, ratio, "h"), 0, 2, inner, outer, at=ch)
+            parts.append((dh + shift, chh, dh))
         if V > 1:
-            dv, cvv = epi_orientation(_shift_stack(views[:, ch], shift, ratio, "v"), 0, 1, inner, outer)
-            parts.append((dv[cv] / ratio + shift, cvv[cv], dv[cv] / ratio))
+            dv, cvv = epi_orientation(_shift_stack(views[:, ch], shift, ratio, "v"), 0, 1, inner, outer, at=cv)
+            parts.append((dv / ratio + shift, cvv, dv / ratio))
         for d, c, residual in parts:
             better = (np.abs(residual) <= 1.0) & (c > best_c)
             best_d[better] = d[better]
@@ -161,7 +170,7 @@ def _double_epi(stack: np.ndarray, view_axis: int, space_axis: int, inner: float
     return front, back, second.reshape(shape).astype(np.float32), null.reshape(shape).astype(np.float32)
 
 
-def double_orientation(views, camera=None, *, inner: float = INNER_SCALE, outer: float = 1.5, view_outer: float = 0.5, min_second: float = 1e-3, max_null: float = 1e-2) -> Estimate:
+def double_orientation(views, camera=None, *, inner: float = INNER_SCALE, outer: float = 1.5, view_outer: float = 0.5, min_second: float = 1e-3, max_null: float = 1e-2, color: bool = False) -> Estimate:
     """Two-layer disparity: layer 0 = the front pattern (mirror or glass surface), layer 1 = the
     pattern behind (the reflection or what the glass shows).
 
@@ -171,7 +180,7 @@ def double_orientation(views, camera=None, *, inner: float = INNER_SCALE, outer:
     smaller λ1/λ2. Centre view only; the smoothing along the 9 views is kept small
     (``view_outer``).
     """
-    views = as_float(views)
+    views = as_float(views, color)
     V, H = views.shape[:2]
     ratio = baseline_ratio(camera)
     cv, ch = V // 2, H // 2
