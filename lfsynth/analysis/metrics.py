@@ -56,7 +56,8 @@ def q25(est, gt, mask, hci: bool = False) -> float:
     """25th percentile of 100·|est - gt| over ``mask`` (NaN estimates dropped in hci mode)."""
     err = abs_error(est, gt, hci)[mask]
     err = err[~np.isnan(err)]
-    return float(100.0 * np.percentile(err, 25)) if err.size else float("nan")
+    with np.errstate(invalid="ignore"):  # inf errors (missing estimates) may sit at the quantile
+        return float(100.0 * np.percentile(err, 25)) if err.size else float("nan")
 
 
 def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:

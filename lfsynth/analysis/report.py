@@ -139,7 +139,8 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
 
     gt = lf.gt("disparity")
     est = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[lf.reference_view]
-    lo, hi = np.nanpercentile(gt, [1, 99])
+    finite = gt[np.isfinite(gt)]
+    lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
     err = est - gt
     fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=90)
     axes[0].imshow(lf.center)

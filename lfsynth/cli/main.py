@@ -251,7 +251,8 @@ def write_estimate(path: str, estimate) -> str:
             import matplotlib
 
             d = estimate.disparity
-            lo, hi = np.nanpercentile(d, [1, 99]) if np.isfinite(d).any() else (0.0, 1.0)
+            finite = d[np.isfinite(d)]
+            lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
             rgba = matplotlib.colormaps["viridis"](np.clip((np.nan_to_num(d, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1))
             ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
             tmp.write_bytes(data.tobytes())
