@@ -1,5 +1,6 @@
 """Render figures on the default scene: Mitsuba per-view time (9x9 grid at 256² and 512², 16 and
-64 spp, per-view loop vs batch sensor), ground-truth time for 9x9 views incl. layer 1 and edges,
+64 spp, per-view loop vs batch sensor), Blender against Mitsuba (and its persistent-data and
+keyframed-camera variants), ground-truth time for 9x9 views incl. layer 1 and edges,
 ray-caster rays/s, and lfsynth's overhead over Mitsuba's bare render.
 
 Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
@@ -74,6 +75,30 @@ def overhead(scene, camera, spp: int) -> None:
     print(f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%")
 
 
+def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
+    """Blender per-view time (per-view camera with and without persistent data, keyframed camera)
+    against Mitsuba's on the same views, resolution and spp."""
+    from lfsynth.render.blender import BlenderRenderer
+
+    camera = scene.camera.replace(resolution=(size, size))
+    views = camera.views()[:count]
+
+    def per_view(renderer) -> float:
+        renderer.render_view(*views[0], 0)  # warm-up (scene sync, kernels)
+        t = time.perf_counter()
+        for v, h in views:
+            renderer.render_view(v, h, view_seed(0, camera, v, h))
+        return (time.perf_counter() - t) / len(views)
+
+    mitsuba = per_view(MitsubaRenderer(scene, camera, spp=spp))
+    persistent = per_view(BlenderRenderer(scene, camera, spp=spp))
+    keyframed = per_view(BlenderRenderer(scene, camera, spp=spp, mode="keyframed"))
+    plain = BlenderRenderer(scene, camera, spp=spp)
+    plain.bscene.render.use_persistent_data = False
+    fresh = per_view(plain)
+    print(f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; {fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--views", type=int, default=9, help="views per render measurement (default 9: one row)")
@@ -82,9 +107,13 @@ def main() -> None:
     parser.add_argument("--spp", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--skip-render", action="store_true", help="only ground truth and overhead")
     parser.add_argument("--only-overhead", action="store_true", help="only the job overhead")
+    parser.add_argument("--only-blender", action="store_true", help="only Blender against Mitsuba")
     args = parser.parse_args()
     scene = build_scene("default")
     print(f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores")
+    if args.only_blender:
+        blender_vs_mitsuba(scene, 256, 16, args.views)
+        return
     if not (args.skip_render or args.only_overhead):
         for size in args.sizes:
             camera = scene.camera.replace(resolution=(size, size))
@@ -94,6 +123,7 @@ def main() -> None:
                 batch = render_times(scene, camera, spp, views, "batch")
                 print(f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s")
     if not args.only_overhead:
+        blender_vs_mitsuba(scene, 256, 16, args.views)
         ground_truth(scene, scene.camera.replace(resolution=(512, 512)))
     overhead(scene, scene.camera.replace(resolution=(512, 512)), 16)
     overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 64)

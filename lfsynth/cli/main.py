@@ -206,16 +206,33 @@ def cmd_render(args) -> int:
         raise InputError(args.output, "output folder does not exist")
     if os.path.exists(out) and not args.overwrite:
         raise InputError(args.output, "already exists (use --overwrite to replace it)")
-    scene = build_scene(args.scene, overrides)
+    backend = args.backend or ("blender" if args.scene.lower().endswith(".blend") else "mitsuba")
+    if args.scene.lower().endswith(".blend"):
+        from ..render.blend_file import default_baseline, scene_from_blend
+
+        if backend != "blender":
+            raise InputError(args.scene, "a .blend file renders with --backend blender")
+        if overrides:
+            raise InputError("--set", "a .blend file has no scene parameters")
+        scene = scene_from_blend(args.scene)
+        scene.camera = _camera_from_args(args, scene.camera)
+        if args.baseline_mm is None:  # the file has no baseline: 1 px at the nearest surface
+            b = default_baseline(scene)
+            scene.camera = scene.camera.replace(baseline_m=(b, b))
+    else:
+        scene = build_scene(args.scene, overrides)
     camera = _camera_from_args(args, scene.camera)
-    settings = RenderSettings(backend=args.backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant)
+    try:
+        settings = RenderSettings(backend=backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant, denoise=args.denoise, blender_mode=args.blender_mode)
+    except ValueError as exc:
+        raise InputError("--mode", str(exc)) from None
     with ExitStack() as stack:
         executor = None
         if args.scheduler or args.workers:
             from ..dataset.generate import dask_executor
 
             _, executor = stack.enter_context(dask_executor(args.scheduler, _workers(args.workers)))
-        with progress(camera.V * camera.H, f"render {scene.name} ({args.backend})") as step:
+        with progress(camera.V * camera.H, f"render {scene.name} ({backend})") as step:
             path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step, executor=executor)
     print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {camera.width}x{camera.height} px, {settings.spp} spp -> {path}")
     return EXIT_OK
@@ -467,9 +484,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ..render import BACKENDS
 
     p = sub.add_parser("render", help="render a scene script into a light field", description="Render a scene (a name from scenes/ or a path to a scene script) into lfsynth HDF5 with exact ground truth (ray-cast, incl. layer 1 for mirrors and glass). Resumes an interrupted job with the same settings.")
-    p.add_argument("scene", help="scene name (see `lfsynth scenes list`) or path to a scene script")
+    p.add_argument("scene", help="scene name (see `lfsynth scenes list`), path to a scene script, or a .blend file")
     p.add_argument("-o", "--output", required=True, help="output .h5")
-    p.add_argument("--backend", choices=BACKENDS, default="mitsuba", help="renderer (default mitsuba)")
+    p.add_argument("--backend", choices=BACKENDS, help="renderer (default mitsuba; blender for a .blend file)")
     p.add_argument("--grid", help="views VxH (default: the scene's, usually 9x9)")
     p.add_argument("--resolution", help="image YxX in px (default: the scene's)")
     p.add_argument("--spp", type=int, help="samples per pixel (default 16)")
@@ -480,6 +497,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("loop", "batch"), default="loop", help="one render call per view, or one per row of views (default loop)")
     p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
+    p.add_argument("--denoise", action="store_true", help="Blender: OpenImageDenoise on every view")
+    p.add_argument("--blender-mode", choices=("per-view", "keyframed"), default="per-view", help="Blender: move one camera per view, or one keyframed camera (default per-view)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--workers", type=int, help="render rows of views as tasks on a local Dask cluster of K worker processes")
     p.add_argument("--scheduler", help="render rows of views as tasks on an existing Dask cluster (tcp://host:8786)")

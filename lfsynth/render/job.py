@@ -20,7 +20,7 @@ from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from ..scene.model import Scene
 from ..writer import LightFieldWriter
 
-BACKENDS = ("mitsuba",)
+BACKENDS = ("mitsuba", "blender")
 GT_NAMES = ("depth", "normals", "labels", "material", "edges")
 
 
@@ -37,6 +37,8 @@ class RenderSettings:
         linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
         variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
         edge_threshold, edge_subsamples: the ray caster's edge test.
+        denoise: Blender: OpenImageDenoise on every view.
+        blender_mode: Blender: ``per-view`` (move one camera, persistent data) or ``keyframed``.
     """
 
     backend: str = "mitsuba"
@@ -48,6 +50,8 @@ class RenderSettings:
     variant: str | None = None
     edge_threshold: float = EDGE_THRESHOLD
     edge_subsamples: int = EDGE_SUBSAMPLES
+    denoise: bool = False
+    blender_mode: str = "per-view"
 
     def __post_init__(self):
         if self.backend not in BACKENDS:
@@ -56,6 +60,10 @@ class RenderSettings:
             raise ValueError(f"spp must be a positive integer, got {self.spp}")
         if self.mode not in ("loop", "batch"):
             raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
+        if self.mode == "batch" and self.backend != "mitsuba":
+            raise ValueError("batch mode is Mitsuba's batch sensor; Blender renders per view")
+        if self.blender_mode not in ("per-view", "keyframed"):
+            raise ValueError(f"blender_mode must be per-view or keyframed, got {self.blender_mode!r}")
         if self.linear not in ("float16", "float32", "none"):
             raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
         if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
@@ -73,6 +81,11 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
         from .mitsuba import MitsubaRenderer
 
         return MitsubaRenderer(scene, camera, spp=settings.spp, variant=settings.variant, max_depth=settings.max_depth)
+    if settings.backend == "blender":
+        from .blender import BlenderRenderer
+
+        blend = getattr(scene, "blend_file", "") or None
+        return BlenderRenderer(None if blend else scene, camera, spp=settings.spp, denoise=settings.denoise, max_depth=settings.max_depth, mode=settings.blender_mode, blend_file=blend)
     raise ValueError(f"unknown backend {settings.backend!r}")
 
 

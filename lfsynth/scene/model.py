@@ -61,6 +61,8 @@ class Scene:
     #: The scene script this scene was built from (set by ``build_scene``); with :attr:`params`
     #: it lets workers rebuild the scene instead of receiving it pickled.
     script: str = ""
+    #: A user .blend file this scene stands for (the Blender backend renders that file itself).
+    blend_file: str = ""
 
     def add(self, name: str, shape: Shape, material: _Material, world_from_object=None, label: int | None = None) -> SceneObject:
         """Add an object and return it; raises ValueError for a duplicate name or label."""

@@ -1,0 +1,190 @@
+"""The Blender backend: Cycles renders against the ray caster, cross-renderer validation with
+Mitsuba, user .blend files, bad input."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lfsynth
+from lfsynth import CameraGrid
+from lfsynth.cli.main import main
+from lfsynth.raycast import RayCaster
+from lfsynth.render import RenderSettings, render_lightfield
+from lfsynth.render.blender import BlenderRenderer
+from lfsynth.render.mitsuba import MitsubaRenderer
+from lfsynth.scene import Scene, lights, materials, shapes, textures, transform
+from lfsynth.validate import validate
+from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
+
+FLIP = (180.0, 0.0, 0.0)
+
+
+@pytest.fixture
+def camera() -> CameraGrid:
+    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
+
+
+def test_z_pass_equals_ray_caster_depth(camera):
+    scene = opaque_scene(camera)
+    caster = RayCaster.from_scene(scene)
+    renderer = BlenderRenderer(scene, camera, spp=1)
+    for v, h in [(0, 0), (1, 1), (2, 1)]:
+        passes = renderer.render_passes(v, h, 0)
+        gt = caster.view(camera, v, h)
+        use = np.isfinite(gt["depth"]) & ~gt["edges"]
+        assert use.mean() > 0.9
+        assert (np.abs(passes["depth"][use] - gt["depth"][use]) / gt["depth"][use]).max() < 1e-4
+        assert (passes["index"].astype(int)[use] == gt["labels"][use]).all()
+
+
+def test_photo_consistency_of_blender_renders(tmp_path, camera):
+    path = tmp_path / "lambert.h5"
+    render_lightfield(opaque_scene(camera), str(path), RenderSettings(backend="blender", spp=256, linear="none"))
+    with lfsynth.open(path) as lf:
+        centre = lf.center
+        for v, h in lf.camera.views():
+            if (v, h) != lf.camera.center_view:
+                warped, visible = warp_to_centre(lf, v, h)
+                assert _psnr(warped[visible], centre[visible]) >= 35.0, (v, h)
+        warped, visible = warp_to_centre(lf, 0, 0, sign=-1.0)
+        assert _psnr(warped[visible], centre[visible]) < 35.0
+
+
+def glass_mirror_scene(camera: CameraGrid) -> Scene:
+    scene = Scene("glass_mirror", camera=camera)
+    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.noise(256, cells=8, seed=1)), transform(translate=(0, 0, 3.0), rotate_deg=FLIP))
+    scene.add("mirror", shapes.rectangle(0.6, 0.6), materials.Mirror(0.7, (0.1, 0.1, 0.1)), transform(translate=(-0.35, 0, 2.0), rotate_deg=(180, 20, 0)))
+    scene.add("pane", shapes.rectangle(0.5, 0.5), materials.ThinGlass(1.5, (0.9, 0.9, 0.9)), transform(translate=(0.35, 0, 1.8), rotate_deg=FLIP))
+    scene.add("side", shapes.rectangle(8, 8), materials.Diffuse((0.6, 0.3, 0.2)), transform(translate=(2.0, 0, 1.5), rotate_deg=(0, -90, 0)))
+    scene.add_light(lights.ConstantEnvironment((0.6, 0.6, 0.6)))
+    return scene
+
+
+@pytest.mark.parametrize("kind", ["diffuse", "glass_mirror"])
+def test_both_backends_agree(tmp_path, camera, kind):
+    """Same scene, both renderers: identical GT (one ray caster), and per-object mean radiance
+    within 1%, the thin glass pane within 8%.
+
+    Justification: at 64 spp over >= 50 pixels the Monte Carlo error of a region mean is well under
+    1%; Lambertian surfaces and the base + alpha mirror are the same model in both renderers
+    (measured differences 0.01-0.5%). Cycles has no thin-dielectric BSDF: lfsynth mixes a
+    transparent and a mirror lobe by the sheet's total reflectance 2R/(1+R), while Mitsuba's
+    thindielectric also tints the light at each inner bounce (measured 5% on the pane)."""
+    scene = opaque_scene(camera) if kind == "diffuse" else glass_mirror_scene(camera)
+    files = {}
+    for backend in ("mitsuba", "blender"):
+        files[backend] = str(tmp_path / f"{backend}.h5")
+        render_lightfield(scene, files[backend], RenderSettings(backend=backend, spp=64, linear="float32"))
+    with lfsynth.open(files["mitsuba"]) as a, lfsynth.open(files["blender"]) as b:
+        for name in ("depth", "normals", "labels", "edges", "material"):
+            assert np.array_equal(a.gt_all(name), b.gt_all(name), equal_nan=True)
+        assert np.array_equal(a.gt_all("depth", layer=1), b.gt_all("depth", layer=1), equal_nan=True)
+        la, lb = a.file["views_linear"][()], b.file["views_linear"][()]
+        labels, edges = a.gt_all("labels"), a.gt_all("edges")
+        checked = 0
+        for label, name in a.label_names.items():
+            region = (labels == label) & ~edges
+            if region.sum() < 50:
+                continue
+            ma, mb = la[region].mean(), lb[region].mean()
+            assert abs(ma - mb) / ma < (0.08 if name == "pane" else 0.01), (name, ma, mb)
+            checked += 1
+        assert checked >= 3
+
+
+def test_mirror_model_in_cycles():
+    cam = CameraGrid(grid=(1, 1), resolution=(16, 16), baseline_m=(0.0, 0.0), focal_length_mm=50, sensor_size_mm=36)
+    for alpha, base in ((1.0, 0.0), (0.6, 0.2), (0.3, 0.0)):
+        scene = Scene("mirror", camera=cam)
+        scene.add("mirror", shapes.rectangle(4, 4), materials.Mirror(alpha, (base, base, base)), transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)))
+        scene.add_light(lights.ConstantEnvironment((0.5, 0.5, 0.5)))
+        assert BlenderRenderer(scene, cam, spp=64).render_view(0, 0, 0).mean() == pytest.approx((base + alpha) * 0.5, rel=0.02)
+
+
+def test_keyframed_camera_equals_per_view_and_seeds_repeat(camera):
+    scene = opaque_scene(camera)
+    per_view = BlenderRenderer(scene, camera, spp=4)
+    a = per_view.render_view(2, 0, 5)
+    assert np.array_equal(a, per_view.render_view(2, 0, 5))
+    keyframed = BlenderRenderer(scene, camera, spp=4, mode="keyframed")
+    assert np.allclose(keyframed.render_view(2, 0, 5), a, atol=1e-6)
+
+
+MAKE_BLEND = r'''
+import bpy, sys
+kind, out = sys.argv[-2], sys.argv[-1]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+s = bpy.context.scene
+s.render.resolution_x, s.render.resolution_y, s.render.resolution_percentage = 40, 32, 100
+bpy.ops.mesh.primitive_plane_add(size=8, location=(0, 0, 0)); bpy.context.active_object.name = "floor"
+bpy.ops.mesh.primitive_cube_add(size=0.6, location=(-0.5, 0, 0.3)); cube = bpy.context.active_object; cube.name = "cube"
+bevel = cube.modifiers.new("bevel", "BEVEL"); bevel.width = 0.05; bevel.segments = 3
+bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0.5, 0.2, 0.35)); ball = bpy.context.active_object; ball.name = "glass_ball"
+glass = bpy.data.materials.new("glass"); glass.use_nodes = True
+p = glass.node_tree.nodes["Principled BSDF"]; p.inputs["Transmission Weight"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+ball.data.materials.append(glass)
+bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.1, 0.6, 0.6), rotation=(1.45, 0, 0.3)); mirror = bpy.context.active_object; mirror.name = "mirror"
+chrome = bpy.data.materials.new("chrome"); chrome.use_nodes = True
+p = chrome.node_tree.nodes["Principled BSDF"]; p.inputs["Metallic"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+mirror.data.materials.append(chrome)
+sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN")); sun.data.energy = 3; s.collection.objects.link(sun)
+world = bpy.data.worlds.new("w"); s.world = world; world.use_nodes = True
+if kind != "no_camera":
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam")); s.collection.objects.link(cam); s.camera = cam
+    cam.location = (0, -3.5, 1.2); cam.rotation_euler = (1.35, 0, 0)
+    if kind == "ortho":
+        cam.data.type = "ORTHO"
+bpy.ops.wm.save_as_mainfile(filepath=out)
+'''
+
+
+def make_blend(tmp_path: Path, kind: str = "ok") -> Path:
+    out = tmp_path / f"{kind}.blend"
+    script = tmp_path / "make_blend.py"
+    script.write_text(MAKE_BLEND)
+    result = subprocess.run([sys.executable, str(script), kind, str(out)], capture_output=True, text=True)
+    assert result.returncode == 0 and out.is_file(), result.stderr
+    return out
+
+
+def test_user_blend_file_to_light_field(tmp_path, capsys):
+    blend = make_blend(tmp_path)
+    out = tmp_path / "blend.h5"
+    assert main(["render", str(blend), "-o", str(out), "--grid", "3x3", "--spp", "4"]) == 0, capsys.readouterr().err
+    assert validate(out) == []
+    with lfsynth.open(out) as lf:
+        assert lf.camera.resolution == (32, 40) and lf.camera.focal_length_mm == 50
+        assert set(lf.label_names.values()) == {"cube", "floor", "glass_ball", "mirror"}
+        classes = [lf.material_classes[i] for i in np.unique(lf.gt_all("material"))]
+        assert {"glass", "mirror", "diffuse"} <= set(classes)
+        assert lf.gt_all("valid", layer=1).any()
+        d = lf.gt("disparity")
+        assert np.nanmax(d) == pytest.approx(1.0, abs=0.02)  # default baseline: 1 px at the nearest surface
+        cube = next(o for o in lf.meta("scene")["objects"] if o["name"] == "cube")
+        assert cube["shape"]["triangles"] > 12  # the bevel modifier was applied
+        assert lf.meta("render")["renderer"]["blender"].startswith("5.")
+
+
+def test_bad_blend_input(tmp_path, capsys):
+    corrupt = tmp_path / "corrupt.blend"
+    corrupt.write_bytes(b"BLENDER-v500" + bytes(range(256)) * 4)
+    not_blend = tmp_path / "notes.blend"
+    not_blend.write_text("hello")
+    cases = [
+        (str(tmp_path / "missing.blend"), [], "not found"),
+        (str(not_blend), [], "no BLENDER header"),
+        (str(corrupt), [], "cannot read"),
+        (str(make_blend(tmp_path, "no_camera")), [], "no active camera"),
+        (str(make_blend(tmp_path, "ortho")), [], "only perspective cameras"),
+        (str(make_blend(tmp_path)), ["--backend", "mitsuba"], "--backend blender"),
+    ]
+    for path, extra, problem in cases:
+        out = tmp_path / "bad.h5"
+        assert main(["render", path, "-o", str(out), *extra]) == 2, path
+        lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lfsynth:")]
+        assert len(lines) == 1 and path in lines[0] and problem in lines[0], lines
+        assert not out.exists()
