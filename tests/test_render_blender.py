@@ -15,7 +15,6 @@ from lfsynth.cli.main import main
 from lfsynth.raycast import RayCaster
 from lfsynth.render import RenderSettings, render_lightfield
 from lfsynth.render.blender import BlenderRenderer
-from lfsynth.render.mitsuba import MitsubaRenderer
 from lfsynth.scene import Scene, lights, materials, shapes, textures, transform
 from lfsynth.validate import validate
 from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
@@ -188,3 +187,11 @@ def test_bad_blend_input(tmp_path, capsys):
         lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lfsynth:")]
         assert len(lines) == 1 and path in lines[0] and problem in lines[0], lines
         assert not out.exists()
+
+
+def test_denoising_brings_a_noisy_view_closer_to_the_converged_one(camera):
+    scene = opaque_scene(camera)
+    reference = BlenderRenderer(scene, camera, spp=256).render_view(1, 1, 1)
+    noisy = BlenderRenderer(scene, camera, spp=4).render_view(1, 1, 2)
+    denoised = BlenderRenderer(scene, camera, spp=4, denoise=True).render_view(1, 1, 2)
+    assert np.mean((denoised - reference) ** 2) < 0.5 * np.mean((noisy - reference) ** 2)
