@@ -227,6 +227,11 @@ class MitsubaRenderer:
         sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, self.spp, self.sampler))
         return np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
 
+    def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
+        """Like :meth:`render_view` for view (v, h) of another camera grid (same scene)."""
+        sensor = self._mi.load_dict(sensor_dict(camera, v, h, self.spp, self.sampler))
+        return np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
+
     def render_batch(self, views: list[tuple[int, int]], seed: int) -> list[np.ndarray]:
         """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per view."""
         cam = self.camera

@@ -1,0 +1,179 @@
+"""Ingest a gantry capture: calibration, stage rotation, rectification, streaming into lfsynth HDF5.
+
+One view at a time is read, remapped and written (``LightFieldWriter``), so memory does not grow
+with the number of views and an interrupted ingest resumes where it stopped.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from lfsynth.camera import CameraGrid, NOMINAL_SENSOR_MM
+from lfsynth.errors import InputError
+from lfsynth.interop.images import read_image
+
+from .calibrate import Calibration, calibrate
+from .rectify import dense_match, normalized, stage_from_camera, translation_direction
+from .rig import Rig, load_rig
+
+
+def image_size(path: str) -> tuple[int, int]:
+    """(width, height) of an image; PNG from its header alone, other formats by decoding."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    image = read_image(path)
+    return image.shape[1], image.shape[0]
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    if image.dtype == np.uint8:
+        return image
+    if image.dtype == np.uint16:
+        return (image.astype(np.uint32) * 255 // 65535).astype(np.uint8)
+    return np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _rgb(image: np.ndarray) -> np.ndarray:
+    return np.repeat(image[..., None], 3, axis=2) if image.ndim == 2 else image[..., :3]
+
+
+def _direction_pairs(rig: Rig):
+    """View pairs for the stage directions: the ends of the first, middle and last rows
+    (horizontal) and columns (vertical) — the widest baselines condition the estimate best."""
+    rows = sorted({0, rig.rows // 2, rig.rows - 1})
+    cols = sorted({0, rig.cols // 2, rig.cols - 1})
+    horizontal = [((v, 0), (v, rig.cols - 1)) for v in rows] if rig.cols > 1 else []
+    vertical = [((0, h), (rig.rows - 1, h)) for h in cols] if rig.rows > 1 else []
+    return horizontal, vertical
+
+
+def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, dict]:
+    """The rectified camera grid, stage_from_camera and diagnostics of a capture."""
+    K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
+    horizontal, vertical = _direction_pairs(rig)
+    cache: dict = {}
+
+    def image(vh):
+        if vh not in cache:
+            cache[vh] = _rgb(read_image(rig.files[vh]))
+        return cache[vh]
+
+    def rays(pairs):
+        out = []
+        for a, b in pairs:
+            pa, pb = dense_match(image(a), image(b))
+            out.append((normalized(pa, K, dist), normalized(pb, K, dist)))
+        return out
+
+    try:
+        t_h, residual_h = translation_direction(rays(horizontal), 0) if horizontal else (np.array([1.0, 0, 0]), 0.0)
+        t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
+    except ValueError as exc:
+        raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
+    rotation = stage_from_camera(t_h, t_v)
+    W, H = calib.image_size
+    f = float((K[0, 0] + K[1, 1]) / 2)
+    step = rig.step_m
+    if rig.positions_m is not None:
+        xs = np.array([[rig.positions_m[(v, h)][0] for h in range(rig.cols)] for v in range(rig.rows)])
+        ys = np.array([[rig.positions_m[(v, h)][1] for h in range(rig.cols)] for v in range(rig.rows)])
+        step = (float(np.mean(np.diff(xs, axis=1))) if rig.cols > 1 else step[0], float(np.mean(np.diff(ys, axis=0))) if rig.rows > 1 else step[1])
+    base = CameraGrid(grid=(rig.rows, rig.cols), resolution=(H, W), baseline_m=step, focal_length_mm=f * NOMINAL_SENSOR_MM / max(W, H), sensor_size_mm=NOMINAL_SENSOR_MM)
+    focus = rig.focus_m
+    median_disparity = None
+    if horizontal:
+        (a, b) = horizontal[len(horizontal) // 2]
+        pa, pb = dense_match(image(a), image(b))
+        ra, rb = (normalized(p, K, dist) @ rotation.T for p in (pa, pb))
+        d = f * (ra[:, 0] / ra[:, 2] - rb[:, 0] / rb[:, 2]) / (b[1] - a[1])  # px per view step
+        median_disparity = float(np.median(d)) if len(d) else None
+    if focus is None:
+        focus = base.focal_length_px * step[0] / median_disparity if median_disparity and median_disparity > 0 else math.inf
+    camera = base.replace(focus_distance_m=focus)
+    info = {"stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
+    return camera, rotation, info
+
+
+def qa_residuals(views: dict, camera: CameraGrid) -> dict:
+    """Residual parallax across the stage axes of the rectified centre views, from dense flow on
+    textured pixels: vertical disparity between horizontal neighbours and horizontal disparity
+    between vertical neighbours (signed median, median |.| and RMS, px)."""
+    cv, ch = camera.center_view
+    out = {}
+    for name, other, axis in (("vertical_disparity_horizontal_pairs", (cv, ch + 1), 1), ("horizontal_disparity_vertical_pairs", (cv + 1, ch), 0)):
+        if other not in views:
+            continue
+        pa, pb = dense_match(views[(cv, ch)], views[other])
+        if len(pa) < 8:
+            continue
+        err = pb[:, axis] - pa[:, axis]
+        out[name] = {"median_px": float(np.median(err)), "median_abs_px": float(np.median(np.abs(err))), "rms_px": float(np.sqrt(np.mean(err**2))), "samples": int(len(err))}
+    return out
+
+
+def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+    """Rectify a gantry capture into ``out`` (lfsynth HDF5); returns (path, provenance)."""
+    import cv2
+
+    from lfsynth.writer import LightFieldWriter
+
+    rig = load_rig(rig_path)
+    if calibration is not None:
+        calib = Calibration.load(calibration)
+    elif rig.calibration_file is not None:
+        calib = Calibration.load(rig.calibration_file)
+    elif rig.calibration_folder is not None:
+        calib = calibrate(rig.calibration_folder, rig.board)
+    else:
+        raise InputError(rig.path, "no calibration: give --calibration or [calibration] file/folder in the manifest")
+    size = tuple(calib.image_size)
+    sizes = {}
+    for vh, path in sorted(rig.files.items()):
+        sizes[path] = image_size(path)
+    first = sizes[rig.files[min(rig.files)]]
+    for path, this in sizes.items():
+        if this != first:
+            raise InputError(path, f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image sizes)")
+    if first != size:
+        raise InputError(rig.files[min(rig.files)], f"images are {first[0]}x{first[1]}, the calibration is for {size[0]}x{size[1]}")
+    camera, rotation, info = estimate_rig(rig, calib)
+    K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
+    provenance = {"format": "gantry", "source": rig.path, "calibration": calib.__dict__, "rig": {"rows": rig.rows, "cols": rig.cols, "step_m": list(rig.step_m), "order": rig.order}, **info}
+    writer = LightFieldWriter(out, camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture", meta={"provenance": provenance}, overwrite=overwrite)
+    kept = {}
+    cv, ch = camera.center_view
+    try:
+        for v, h in writer.pending():
+            raw = _rgb(read_image(rig.files[(v, h)]))
+            Kv = camera.K(v, h).copy()
+            if rig.positions_m is not None and math.isfinite(camera.focus_distance_m):
+                # measured position off the nominal grid: compensate exactly at the focus distance
+                nx = (h - (rig.cols - 1) / 2) * camera.baseline_m[0]
+                ny = (v - (rig.rows - 1) / 2) * camera.baseline_m[1]
+                px, py = rig.positions_m[(v, h)]
+                x0 = np.mean([p[0] for p in rig.positions_m.values()])
+                y0 = np.mean([p[1] for p in rig.positions_m.values()])
+                Kv[0, 2] += camera.focal_length_px * ((px - x0) - nx) / camera.focus_distance_m
+                Kv[1, 2] += camera.focal_length_px * ((py - y0) - ny) / camera.focus_distance_m
+            map_x, map_y = cv2.initUndistortRectifyMap(K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1)
+            view = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            view = _to_uint8(view)
+            writer.write_view(v, h, view)
+            if (v, h) in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):
+                kept[(v, h)] = view
+            if on_view is not None:
+                on_view(v, h)
+        if len(kept) < 3:  # resumed: the QA views may be in the file already
+            for vh in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):
+                if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
+                    kept[vh] = writer.file["views"][vh]
+        provenance["qa"] = qa_residuals(kept, camera)
+        writer.set_meta("provenance", provenance)
+        return writer.finalize(), provenance
+    except BaseException:
+        writer.close()
+        raise
