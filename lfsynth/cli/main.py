@@ -10,26 +10,13 @@ import json
 import math
 import os
 import sys
-
-import numpy as np
 import warnings
-from contextlib import ExitStack, contextmanager
 
 from ..errors import InputError
-
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-
-
-@contextmanager
-def progress(total: int | None, desc: str, unit: str = "view"):
-    """A tqdm bar on stderr (hidden when stderr is not a terminal); yields ``step(*_)``."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc=desc, unit=unit, leave=False, disable=None, file=sys.stderr)
-    try:
-        yield lambda *_: bar.update(1)
-    finally:
-        bar.close()
+from .analysis import cmd_estimate, cmd_evaluate
+from .common import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_OK, progress
+from .dataset import cmd_dataset
+from .render import cmd_demo, cmd_render, cmd_scenes
 
 
 # ----- commands ------------------------------------------------------------------------------
@@ -168,300 +155,28 @@ def cmd_preview(args) -> int:
     return EXIT_OK
 
 
-def _camera_from_args(args, camera):
-    """The scene's default camera grid with the command-line overrides; InputError for bad values."""
-    changes = {}
-    for option, value in (("--grid", args.grid), ("--resolution", args.resolution)):
-        if value is None:
-            continue
-        try:
-            a, b = (int(t) for t in value.lower().split("x"))
-        except ValueError:
-            raise InputError(option, f"expected AxB with integers, got {value!r}") from None
-        if a < 1 or b < 1:
-            raise InputError(option, f"{value}: both sizes must be >= 1")
-        changes["grid" if option == "--grid" else "resolution"] = (a, b)
-    if args.baseline_mm is not None:
-        if not (math.isfinite(args.baseline_mm) and args.baseline_mm > 0):
-            raise InputError("--baseline-mm", f"{args.baseline_mm}: the baseline must be a positive number of millimetres")
-        changes["baseline_m"] = (args.baseline_mm / 1000.0, args.baseline_mm / 1000.0)
-    if args.focus_m is not None:
-        if not args.focus_m > 0:
-            raise InputError("--focus-m", f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)")
-        changes["focus_distance_m"] = args.focus_m
-    return camera.replace(**changes) if changes else camera
 
 
-def cmd_render(args) -> int:
-    from ..render import RenderSettings, render_lightfield
-    from ..scene.scripts import build_scene, parse_assignments
-
-    overrides = parse_assignments(args.set)
-    if args.spp is not None and args.spp < 1:
-        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
-    if not 0 <= args.seed < 2**24:
-        raise InputError("--seed", f"{args.seed}: the seed must lie in 0..{2**24 - 1}")
-    out = os.path.abspath(args.output)
-    if not os.path.isdir(os.path.dirname(out)):
-        raise InputError(args.output, "output folder does not exist")
-    if os.path.exists(out) and not args.overwrite:
-        raise InputError(args.output, "already exists (use --overwrite to replace it)")
-    backend = args.backend or ("blender" if args.scene.lower().endswith(".blend") else "mitsuba")
-    if args.scene.lower().endswith(".blend"):
-        from ..render.blend_file import default_baseline, scene_from_blend
-
-        if backend != "blender":
-            raise InputError(args.scene, "a .blend file renders with --backend blender")
-        if overrides:
-            raise InputError("--set", "a .blend file has no scene parameters")
-        scene = scene_from_blend(args.scene)
-        scene.camera = _camera_from_args(args, scene.camera)
-        if args.baseline_mm is None:  # the file has no baseline: 1 px at the nearest surface
-            b = default_baseline(scene)
-            scene.camera = scene.camera.replace(baseline_m=(b, b))
-    else:
-        scene = build_scene(args.scene, overrides)
-    camera = _camera_from_args(args, scene.camera)
-    try:
-        settings = RenderSettings(backend=backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant, denoise=args.denoise, blender_mode=args.blender_mode)
-    except ValueError as exc:
-        raise InputError("--mode", str(exc)) from None
-    with ExitStack() as stack:
-        executor = None
-        if args.scheduler or args.workers:
-            from ..dataset.generate import dask_executor
-
-            _, executor = stack.enter_context(dask_executor(args.scheduler, _workers(args.workers)))
-        with progress(camera.V * camera.H, f"render {scene.name} ({backend})") as step:
-            path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step, executor=executor)
-    print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {camera.width}x{camera.height} px, {settings.spp} spp -> {path}")
-    return EXIT_OK
 
 
-def _estimator_options(args) -> dict:
-    options = {}
-    if getattr(args, "range", None):
-        options["disparity_range"] = _range(args.range, "--range")
-    if getattr(args, "all_views", False):
-        if args.method not in ("st",):
-            raise InputError("--all-views", f"only the st method estimates all views, not {args.method}")
-        options["all_views"] = True
-    return options
 
 
-def write_estimate(path: str, estimate) -> str:
-    """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything)."""
-    from ..interop.atomic import atomic_output
-
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in (".pfm", ".png", ".h5"):
-        raise InputError(path, "output must end in .pfm, .png or .h5")
-    if ext != ".h5" and estimate.disparity.ndim != 2:
-        raise InputError(path, "all-view estimates need an .h5 output")
-    with atomic_output(path, overwrite=True, folder=False) as tmp:
-        if ext == ".pfm":
-            from ..interop.pfm import write_pfm
-
-            write_pfm(tmp, estimate.disparity)
-        elif ext == ".png":
-            import cv2
-            import matplotlib
-
-            d = estimate.disparity
-            finite = d[np.isfinite(d)]
-            lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
-            rgba = matplotlib.colormaps["viridis"](np.clip((np.nan_to_num(d, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1))
-            ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
-            tmp.write_bytes(data.tobytes())
-        else:
-            import h5py
-
-            with h5py.File(tmp, "w") as f:
-                f["disparity"] = estimate.disparity
-                f["confidence"] = estimate.confidence
-                for k, layer in estimate.layers.items():
-                    f[f"layers/{k}/disparity"] = layer
-                    f[f"layers/{k}/valid"] = estimate.layer_valid[k]
-                f.attrs["method"] = estimate.method
-                f.attrs["options"] = json.dumps(estimate.options)
-    return path
 
 
-def cmd_estimate(args) -> int:
-    from ..analysis.estimate import load
-    from ..analysis.report import resolve_estimator
-    from ..lightfield import LightField
-
-    ext = os.path.splitext(args.output)[1].lower()
-    if ext not in (".pfm", ".png", ".h5"):
-        raise InputError(args.output, "output must end in .pfm, .png or .h5")
-    name, run = resolve_estimator(args.method, tvl1=args.tvl1, **_estimator_options(args))
-    with LightField(args.file) as lf:
-        views, camera = load(lf)
-    estimate = run(views, camera)
-    write_estimate(args.output, estimate)
-    d = estimate.disparity
-    print(f"{name}: disparity {np.nanmin(d):.3f} .. {np.nanmax(d):.3f} px -> {args.output}")
-    return EXIT_OK
 
 
-def cmd_evaluate(args) -> int:
-    from ..analysis.report import evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
-
-    chosen = [x for x in (args.method, args.estimator, args.predictions) if x]
-    if len(chosen) != 1:
-        raise InputError("evaluate", "give exactly one of --method, --estimator, --predictions")
-    estimator = None
-    if args.predictions:
-        if not os.path.exists(args.predictions):
-            raise InputError(args.predictions, "predictions not found")
-        name = f"predictions {args.predictions}"
-    else:
-        name, estimator = resolve_estimator(args.method, args.estimator, tvl1=args.tvl1, **_estimator_options(args))
-    baseline = None
-    if args.baseline:
-        try:
-            with open(args.baseline, encoding="utf-8") as f:
-                baseline = json.load(f)
-            baseline["scenes"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise InputError(args.baseline, f"not a metrics.json of lfsynth evaluate ({exc})") from None
-    os.makedirs(args.output, exist_ok=True)
-
-    with progress(len(args.files), f"evaluate {name}", "scene") as step:
-        def figure(scene, lf, estimate, scores):
-            scene_figure(os.path.join(args.output, f"{scene}.png"), lf, estimate, scores)
-            step()
-
-        report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
-    problems = regressions(report, baseline, args.tolerance) if baseline else []
-    paths = write_report(args.output, report, name, problems)
-    for scene, entry in report["scenes"].items():
-        m = entry["metrics"]["layer0"]["all"]
-        print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({entry['seconds']:.2f} s)")
-    print(f"report: {paths['html']}")
-    if problems:
-        print(f"{len(problems)} metric(s) regressed beyond tolerance {args.tolerance:g}:")
-        for p in problems:
-            print(f"  - {p}")
-        return EXIT_CHECK_FAILED
-    return EXIT_OK
 
 
-def _workers(value: int | None) -> int | None:
-    if value is not None and value < 1:
-        raise InputError("--workers", f"{value}: at least one worker is needed")
-    return value
 
 
-def _range(text: str, option: str = "--disparity-range") -> tuple[float, float]:
-    try:
-        lo, hi = (float(t) for t in text.split(":"))
-    except ValueError:
-        raise InputError(option, f"expected MIN:MAX in px, got {text!r}") from None
-    if not hi > lo:
-        raise InputError(option, f"{text}: MAX must be larger than MIN")
-    return lo, hi
 
 
-def cmd_dataset(args) -> int:
-    if args.action == "export":
-        from ..dataset.export import export_dataset, parse_split
-
-        parse_split(args.split)
-        with progress(None, f"export {args.format}", "scene") as step:
-            splits = export_dataset(args.dir, args.format, args.output, args.split, overwrite=args.overwrite, on_scene=step)
-        counts = {p or "all": list(splits.values()).count(p) for p in dict.fromkeys(splits.values())}
-        summary = ", ".join(f"{part}: {n}" for part, n in counts.items())
-        print(f"exported {len(splits)} scene(s) of {args.dir} -> {args.output} ({args.format}; {summary})")
-        return EXIT_OK
-    from ..dataset.generate import DatasetSettings, dask_executor, generate
-
-    camera = _camera_from_args(args, _default_camera())
-    if args.count < 1:
-        raise InputError("--count", f"{args.count}: at least one scene")
-    if args.spp < 1:
-        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
-    for option, value in (("--mirror-fraction", args.mirror_fraction), ("--glass-fraction", args.glass_fraction)):
-        if not 0 <= value <= 1:
-            raise InputError(option, f"{value}: a fraction lies in [0, 1]")
-    if args.mirror_fraction + args.glass_fraction > 1:
-        raise InputError("--glass-fraction", "mirror and glass fractions add up to more than 1")
-    workers = _workers(args.workers)
-    settings = DatasetSettings(
-        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp,
-        disparity_range=_range(args.disparity_range), mirror_fraction=args.mirror_fraction, glass_fraction=args.glass_fraction,
-        threads_per_task=0 if args.scheduler else max(1, (os.cpu_count() or 1) // (workers or max(1, (os.cpu_count() or 2) // 2))),
-    )
-    failed = []
-    with dask_executor(args.scheduler, workers) as (_, executor), progress(args.count, "scenes", "scene") as step:
-        def on_scene(name, record):
-            step()
-            if record["status"] != "done":
-                failed.append(name)
-                print(f"lfsynth: warning: {name} failed: {record['error']}", file=sys.stderr)
-
-        manifest = generate(args.output, settings, executor, on_scene=on_scene)
-    done = sum(1 for r in manifest["scenes"].values() if r["status"] == "done")
-    print(f"{args.output}: {done} of {args.count} scene(s) done, {len(failed)} failed this run; manifest {os.path.join(args.output, 'manifest.json')}")
-    return EXIT_OK if not failed else EXIT_CHECK_FAILED
 
 
-def _default_camera():
-    from ..camera import CameraGrid
-
-    return CameraGrid(grid=(9, 9), resolution=(512, 512))
 
 
-def cmd_scenes(args) -> int:
-    from ..scene.scripts import build_scene, load_module, parameters, resolve, scene_index
-
-    if args.action == "list":
-        scenes = scene_index()
-        width = max((len(n) for n in scenes), default=0)
-        cat_width = max((len(c) for c, _ in scenes.values()), default=0)
-        for name, (category, doc) in scenes.items():
-            print(f"{name:<{width}}  {category:<{cat_width}}  {doc}")
-        return EXIT_OK
-    path = resolve(args.name)
-    module = load_module(path)
-    print(f"{args.name} ({path})")
-    for key, value in parameters(module).items():
-        print(f"  --set {key}={value!r}")
-    scene = build_scene(args.name)
-    cam = scene.camera
-    print(f"  camera: {cam.V}x{cam.H} views of {cam.width}x{cam.height} px, baseline {cam.baseline_m[0] * 1000:g} mm, focus {cam.focus_distance_m:g} m")
-    for obj in scene.objects:
-        print(f"  label {obj.label:>3}  {obj.name:<16} {obj.shape.kind:<12} {type(obj.material).__name__:<15} {len(obj.shape.mesh.faces)} triangles")
-    return EXIT_OK
 
 
-def cmd_demo(args) -> int:
-    """Render the default scene with Mitsuba, validate it, draw its contact sheet, export HCI 2016."""
-    from ..interop import export_lightfield
-    from ..lightfield import LightField
-    from ..preview import contact_sheet
-    from ..render import RenderSettings, render_lightfield
-    from ..scene.scripts import build_scene
-    from ..validate import validate
-
-    os.makedirs(args.output, exist_ok=True)
-    scene = build_scene("default")
-    camera = scene.camera.replace(grid=tuple(args.grid), resolution=tuple(args.resolution))
-    h5 = os.path.join(args.output, "default.h5")
-    settings = RenderSettings(spp=args.spp)
-    with progress(camera.V * camera.H, "render default scene (mitsuba)") as step:
-        render_lightfield(scene, h5, settings, camera, overwrite=True, on_view=step)
-    print(f"wrote {h5}")
-    problems = validate(h5)
-    print(f"validate: {'ok' if not problems else problems}")
-    png = contact_sheet(LightField(h5), os.path.join(args.output, "default.png"))
-    print(f"wrote {png}")
-    hci = os.path.join(args.output, "default_hci2016")
-    with LightField(h5) as lf, progress(camera.V * camera.H, "export hci2016") as step:
-        export_lightfield(lf, "hci2016", hci, overwrite=True, on_view=step)
-    print(f"wrote {hci}/ (HCI 2016 benchmark folder)")
-    return EXIT_OK if not problems else EXIT_CHECK_FAILED
 
 
 # ----- parser --------------------------------------------------------------------------------
