@@ -51,6 +51,42 @@ def _direction_pairs(rig: Rig):
     return horizontal, vertical
 
 
+def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dict]:
+    """stage_from_camera from the board seen at several stage positions: PnP gives each camera
+    centre in the board frame; their fit against the grid indices gives the stage axes."""
+    import cv2
+
+    from .calibrate import detect, parse_board
+
+    K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
+    kind, board = parse_board(rig.board or calib.board)
+    centres, rotations, index = [], [], []
+    cv, ch = (rig.rows - 1) / 2, (rig.cols - 1) / 2
+    for (v, h), path in sorted(rig.stage_board.items()):
+        found = detect(read_image(path), kind, board)
+        if found is None:
+            raise InputError(path, "board not found in this stage-board image")
+        ok, rvec, tvec = cv2.solvePnP(found[0], found[1], K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok:
+            raise InputError(path, "board pose could not be estimated")
+        R = cv2.Rodrigues(rvec)[0]  # camera_from_board
+        centres.append(-R.T @ tvec.ravel())
+        rotations.append(R)
+        index.append((h - ch, v - cv))
+    index = np.asarray(index, float)
+    if len(centres) < 3 or np.linalg.matrix_rank(index) < (2 if rig.rows > 1 and rig.cols > 1 else 1):
+        raise InputError(rig.path, "[stage_board] needs >= 3 positions spanning both grid directions")
+    design = np.concatenate([np.ones((len(index), 1)), index], axis=1)
+    coef, *_ = np.linalg.lstsq(design, np.asarray(centres), rcond=None)  # c0, a_x, a_y (board frame)
+    u, _, vt = np.linalg.svd(sum(rotations))
+    camera_from_board = u @ vt
+    x_axis = camera_from_board @ coef[1]
+    y_axis = camera_from_board @ coef[2] if rig.rows > 1 else None
+    fit = np.asarray(centres) - design @ coef
+    info = {"stage_board_step_m": [float(np.linalg.norm(coef[1])), float(np.linalg.norm(coef[2]))], "stage_board_fit_rms_m": float(np.sqrt(np.mean(fit**2)))}
+    return stage_from_camera(x_axis, y_axis), info
+
+
 def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, dict]:
     """The rectified camera grid, stage_from_camera and diagnostics of a capture."""
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
@@ -69,12 +105,17 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
             out.append((normalized(pa, K, dist), normalized(pb, K, dist)))
         return out
 
-    try:
-        t_h, residual_h = translation_direction(rays(horizontal), 0) if horizontal else (np.array([1.0, 0, 0]), 0.0)
-        t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
-    except ValueError as exc:
-        raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
-    rotation = stage_from_camera(t_h, t_v)
+    board_info = {}
+    if rig.stage_board:
+        rotation, board_info = stage_axes_from_board(rig, calib)
+        residual_h = residual_v = None
+    else:  # from parallax alone: the roll is well determined, yaw and pitch only weakly
+        try:
+            t_h, residual_h = translation_direction(rays(horizontal), 0) if horizontal else (np.array([1.0, 0, 0]), 0.0)
+            t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
+        except ValueError as exc:
+            raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
+        rotation = stage_from_camera(t_h, t_v)
     W, H = calib.image_size
     f = float((K[0, 0] + K[1, 1]) / 2)
     step = rig.step_m
@@ -94,7 +135,7 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
     if focus is None:
         focus = base.focal_length_px * step[0] / median_disparity if median_disparity and median_disparity > 0 else math.inf
     camera = base.replace(focus_distance_m=focus)
-    info = {"stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
+    info = {**board_info, "orientation_from": "stage_board" if rig.stage_board else "parallax", "stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
     return camera, rotation, info
 
 

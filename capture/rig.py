@@ -19,6 +19,9 @@ board = "charuco:7x5:30:22:DICT_5X5_100"   # or "chessboard:9x6:25" (inner corne
 
 [rectify]
 # focus_m = 2.5                    # zero-disparity distance; default: the median scene disparity
+
+[stage_board]                      # optional, recommended: the calibration board photographed from
+views = [[0, 0, "board_0_0.png"], [0, 8, "board_0_8.png"], [8, 0, "board_8_0.png"]]  # stage positions
 ```
 """
 from __future__ import annotations
@@ -50,6 +53,7 @@ class Rig:
     calibration_folder: str | None = None
     board: str | None = None
     focus_m: float | None = None
+    stage_board: dict[tuple[int, int], str] | None = None  # (v, h) -> board image at that stage position
     extra: dict = field(default_factory=dict)
 
 
@@ -123,9 +127,20 @@ def load_rig(path: str | os.PathLike) -> Rig:
     calib_file = calibration.get("file")
     calib_folder = calibration.get("folder")
     focus = doc.get("rectify", {}).get("focus_m")
+    stage_board = None
+    if "stage_board" in doc:
+        try:
+            stage_board = {(int(v), int(h)): str((base / name).resolve()) for v, h, name in doc["stage_board"]["views"]}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(path, f"[stage_board] views must be [[row, col, file], ...] ({exc})") from None
+        for (v, h), full in stage_board.items():
+            if not (0 <= v < rows and 0 <= h < cols):
+                raise InputError(path, f"[stage_board] position ({v}, {h}) is outside the {rows}x{cols} grid")
+            if not os.path.isfile(full):
+                raise InputError(full, "stage board image missing")
     return Rig(
         path=path, rows=rows, cols=cols, step_m=(step[0], step[1]), order=order, files=files, positions_m=positions,
         calibration_file=str((base / calib_file).resolve()) if calib_file else None,
         calibration_folder=str((base / calib_folder).resolve()) if calib_folder else None,
-        board=calibration.get("board"), focus_m=float(focus) if focus is not None else None,
+        board=calibration.get("board"), focus_m=float(focus) if focus is not None else None, stage_board=stage_board,
     )

@@ -90,11 +90,24 @@ def simulate_gantry(scene: Scene, out_dir: str, grid=(5, 5), resolution=(240, 32
         bs = board_scene(distance, rng.uniform(-30, 30, 3) * [1, 1, 0.4], rng.uniform(-reach, reach, 2) * [1, H / W])
         linear = MitsubaRenderer(bs, board_camera, spp=spp).render_view(0, 0, i)
         write_image(os.path.join(out_dir, "calibration", f"board_{i:02d}.png"), srgb_from_linear(distort_image(linear[..., :3], K_canvas, K, dist, (W, H))))
+    # the board photographed from stage positions (corners and centre): it fixes the stage axes
+    os.makedirs(os.path.join(out_dir, "stage_board"), exist_ok=True)
+    centre_from_world = np.linalg.inv(ideal.world_from_center)
+    stage_scene = board_scene(0.6, (0.0, 0.0, 0.0), (0.0, 0.0))
+    stage_renderer = MitsubaRenderer(stage_scene, canvas, spp=spp)
+    stage_views = []
     V, Hn = ideal.grid
+    for v, h in sorted({(0, 0), (0, Hn - 1), (V - 1, 0), (V - 1, Hn - 1), ideal.center_view}):
+        pose = centre_from_world @ ideal.world_from_camera(v, h) @ tilt  # board scene: centre-camera frame
+        linear = stage_renderer.render_camera(canvas.replace(world_from_center=pose), 0, 0, 7 + v * Hn + h)
+        name = f"stage_board/board_{v}_{h}.png"
+        write_image(os.path.join(out_dir, name), srgb_from_linear(distort_image(linear[..., :3], K_canvas, K, dist, (W, H))))
+        stage_views.append([v, h, name])
     manifest = (
         f'[grid]\nrows = {V}\ncols = {Hn}\nstep_mm = [{ideal.baseline_m[0] * 1000:.6f}, {ideal.baseline_m[1] * 1000:.6f}]\norder = "row-major"\n\n'
         f'[images]\npattern = "view_{{index:03d}}.png"\n' + (f"positions_mm = {json.dumps(positions)}\n" if jitter_mm else "")
         + f'\n[calibration]\nfolder = "calibration"\nboard = "{BOARD}"\n'
+        + f"\n[stage_board]\nviews = {json.dumps(stage_views)}\n"
     )
     with open(os.path.join(out_dir, "rig.toml"), "w", encoding="utf-8") as f:
         f.write(manifest)

@@ -75,3 +75,13 @@ def test_board_detection_and_calibration_errors(tmp_path):
         cv2.imwrite(str(folder / f"blank_{i}.png"), np.full((60, 80), 200, np.uint8))
     with pytest.raises(InputError, match="board found in 0 of 3 images"):
         calibrate(str(folder), "charuco:7x5:40:30:DICT_5X5_100")
+
+
+def test_stage_board_entries(tmp_path):
+    write_image(tmp_path / "b.png", np.zeros((8, 10, 3), np.uint8))
+    rig = load_rig(_capture(tmp_path, extra='\n[stage_board]\nviews = [[0, 0, "b.png"], [1, 2, "b.png"]]\n'))
+    assert set(rig.stage_board) == {(0, 0), (1, 2)}
+    with pytest.raises(InputError, match="outside the 2x3 grid"):
+        load_rig(_capture(tmp_path, extra='\n[stage_board]\nviews = [[5, 0, "b.png"]]\n'))
+    with pytest.raises(InputError, match="stage board image missing"):
+        load_rig(_capture(tmp_path, extra='\n[stage_board]\nviews = [[0, 0, "gone.png"]]\n'))
