@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from lfsynth.camera import CameraGrid
 from lfsynth.scene import Scene, look_at, transform
-from lfsynth.scene import lights, materials, shapes
+from lfsynth.scene import lights, materials, shapes, textures
 
 #: turns a rectangle (normal +z, texture up +y) to face the camera (-y), texture up = +z
 FACE = (90.0, 0.0, 0.0)
@@ -50,5 +50,11 @@ def studio(scene: Scene, strength: float = 6.0, sky: float = 0.3) -> None:
 
 
 def floor(scene: Scene, material=None, name: str = "floor"):
-    """A floor at z = 0 under the stage."""
-    return scene.add(name, shapes.rectangle(12.0, 12.0), material or materials.Diffuse((0.35, 0.33, 0.3)))
+    """A floor at z = 0 under the stage (default: a grey-brown checkerboard)."""
+    material = material or materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5))))
+    return scene.add(name, shapes.rectangle(12.0, 12.0), material)
+
+
+def noise_backdrop(scene: Scene, z: float, seed: int, name: str = "backdrop"):
+    """The usual background: a fronto-parallel plane of colourful value noise at planar depth z."""
+    return backdrop(scene, z, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)), name=name)

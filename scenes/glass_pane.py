@@ -7,7 +7,7 @@ import numpy as np
 
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, fronto, rig, studio
+from lfsynth.scenes._stage import at, fronto, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -15,7 +15,7 @@ CATEGORY = "non-lambertian"
 def build(dirt: float = 0.5, tilt_deg: float = 10.0, seed: int = 0) -> Scene:
     camera = rig(2.2, 4.0, 1.5, -1.2)
     scene = Scene("glass_pane", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.0, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
+    noise_backdrop(scene, 4.0, seed)
     scene.add("poster", shapes.rectangle(1.2, 0.9), materials.Diffuse(textures.print_like(1024, seed=seed + 1)), fronto(3.3, up=-0.1))
     scene.add("ball", shapes.sphere(0.25, (48, 96)), materials.Diffuse(textures.dots(512, 200, 0.03, seed=seed + 2)), transform(translate=at(2.9, -0.45, -0.3)))
     field = textures.noise_field((512, 512), cells=12, octaves=3, seed=seed + 3)

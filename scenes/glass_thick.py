@@ -4,9 +4,9 @@ Difficulty: refraction distorts what is behind (no single depth explains the ima
 the glass surface, layer 1 = the straight continuation to the next non-glass surface (the depth
 a transparency-aware estimator reports), material glass.
 """
-from lfsynth.scene import Scene, materials, shapes, textures, transform
+from lfsynth.scene import Scene, materials, shapes, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -14,8 +14,8 @@ CATEGORY = "non-lambertian"
 def build(ior: float = 1.5, seed: int = 0) -> Scene:
     camera = rig(2.4, 4.0, 1.2, -1.2)
     scene = Scene("glass_thick", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.0, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    noise_backdrop(scene, 4.0, seed)
+    floor(scene)
     scene.add("glass_ball", shapes.sphere(0.3, (64, 128)), materials.Glass(ior), transform(translate=at(2.8, -0.4, -0.7)))
     scene.add("glass_block", shapes.box((0.5, 0.25, 0.7)), materials.Glass(ior), transform(translate=at(3.1, 0.5, -0.65), rotate_deg=(0, 0, 25)))
     studio(scene, strength=8.0)

@@ -7,7 +7,7 @@ import numpy as np
 
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -15,8 +15,8 @@ CATEGORY = "non-lambertian"
 def build(count: int = 5, max_roughness: float = 0.5, seed: int = 0) -> Scene:
     camera = rig(2.6, 4.0, 1.2, -1.2)
     scene = Scene("glossy_sweep", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.0, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    noise_backdrop(scene, 4.0, seed)
+    floor(scene)
     texture = textures.noise(256, cells=6, seed=seed + 1, colorful=False, colors=((0.05, 0.1, 0.35), (0.3, 0.45, 0.8)))
     for i, roughness in enumerate(np.linspace(0.0, max_roughness, count)):
         x = (i - (count - 1) / 2) * 0.5

@@ -5,10 +5,9 @@ GT: depth, disparity (within +-1 px), normals, labels, edges.
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "lambertian"
-DISPARITY = (1.0, -1.0)
 
 
 def objects(scene: Scene, seed: int, near: float, far: float) -> None:
@@ -20,11 +19,15 @@ def objects(scene: Scene, seed: int, near: float, far: float) -> None:
     scene.add("card", shapes.rectangle(0.5, 0.35), materials.Diffuse(textures.print_like(512, seed=seed + 3)), transform(translate=at(near + 0.45 * span, -0.2, 0.1), rotate_deg=(90, 0, -20)))
 
 
-def build(seed: int = 0, near: float = 2.3, far: float = 4.0) -> Scene:
-    camera = rig(near, far, *DISPARITY)
-    scene = Scene("lambertian_small", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, far, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+def lambertian_scene(name: str, description: str, max_disparity: float, seed: int, near: float, far: float) -> Scene:
+    """The Lambertian set between ``near`` and ``far`` with disparities within ±``max_disparity`` px."""
+    scene = Scene(name, camera=rig(near, far, max_disparity, -max_disparity), category=CATEGORY, description=description)
+    noise_backdrop(scene, far, seed)
+    floor(scene)
     objects(scene, seed, near, far)
     studio(scene)
     return scene
+
+
+def build(seed: int = 0, near: float = 2.3, far: float = 4.0) -> Scene:
+    return lambertian_scene("lambertian_small", __doc__.splitlines()[0], 1.0, seed, near, far)

@@ -5,7 +5,7 @@ does. GT: labels (every object its own), depth, disparity, normals, edges.
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "segmentation"
 
@@ -13,7 +13,7 @@ CATEGORY = "segmentation"
 def build(count: int = 6, seed: int = 0) -> Scene:
     camera = rig(2.2, 4.5, 1.5, -1.5)
     scene = Scene("lookalikes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.5, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
+    noise_backdrop(scene, 4.5, seed)
     floor(scene, materials.Diffuse((0.4, 0.38, 0.35)))
     cube = materials.Diffuse(textures.checker(128, 4, ((0.7, 0.1, 0.1), (0.9, 0.85, 0.8))))
     ball = materials.Diffuse(textures.stripes(128, 6, 0.0, ((0.1, 0.2, 0.7), (0.85, 0.85, 0.9))))

@@ -6,7 +6,7 @@ layer 1 = reflected paths about the smooth shading normal, material class mirror
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import DISTANCE, at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import DISTANCE, at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -14,8 +14,8 @@ CATEGORY = "non-lambertian"
 def build(alpha: float = 0.9, seed: int = 0) -> Scene:
     camera = rig(2.5, 4.5, 1.2, -1.2)
     scene = Scene("mirror_curved", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.5, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    noise_backdrop(scene, 4.5, seed)
+    floor(scene)
     scene.add("behind_camera", shapes.rectangle(8.0, 6.0), materials.Diffuse(textures.print_like(1024, seed=seed + 1)), transform(translate=(0.0, -DISTANCE - 1.0, 2.0), rotate_deg=(-90.0, 0.0, 0.0)))
     scene.add("ball", shapes.sphere(0.35, (64, 128)), materials.Mirror(alpha), transform(translate=at(3.0, -0.45, -0.65)))
     scene.add("cylinder", shapes.cylinder(0.25, 1.2, 128, caps=False), materials.Mirror(alpha), transform(translate=at(3.3, 0.6, -0.4)))

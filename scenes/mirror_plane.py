@@ -6,7 +6,7 @@ image (planar depth at the reflected path length), material class mirror.
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, rig, studio
+from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -14,8 +14,8 @@ CATEGORY = "non-lambertian"
 def build(alpha: float = 0.5, seed: int = 0) -> Scene:
     camera = rig(2.4, 5.5, 1.2, -1.5)
     scene = Scene("mirror_plane", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.5, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    noise_backdrop(scene, 4.5, seed)
+    floor(scene)
     base = textures.noise(512, cells=20, seed=seed + 1, colorful=False, colors=((0.0, 0.0, 0.0), (0.95 * (1.0 - alpha),) * 3))
     scene.add("mirror", shapes.rectangle(1.3, 1.0), materials.Mirror(alpha, base), transform(translate=at(3.4, 0.25, 0.0), rotate_deg=(90.0, 0.0, -30.0)))
     scene.add("box", shapes.box((0.35, 0.35, 0.35)), materials.Diffuse(textures.dots(512, 200, 0.03, seed=seed + 2)), transform(translate=at(2.6, -0.85, -0.82), rotate_deg=(0, 0, 20)))

@@ -5,7 +5,7 @@ GT: all layer-0 GT, layer 1 for the mirror and glass, labels, material classes, 
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, floor, fronto, rig, studio
+from lfsynth.scenes._stage import at, floor, fronto, noise_backdrop, rig, studio
 
 CATEGORY = "non-lambertian"
 
@@ -13,8 +13,8 @@ CATEGORY = "non-lambertian"
 def build(mirror_alpha: float = 0.7, seed: int = 0) -> Scene:
     camera = rig(2.0, 4.5, 1.5, -1.5)
     scene = Scene("mixed", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.5, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
-    floor(scene, materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))))
+    noise_backdrop(scene, 4.5, seed)
+    floor(scene)
     scene.add("mirror", shapes.rectangle(1.0, 0.9), materials.Mirror(mirror_alpha, (0.05, 0.05, 0.05)), transform(translate=at(3.6, 0.75, 0.0), rotate_deg=(90.0, 0.0, -35.0)))
     scene.add("poster", shapes.rectangle(0.8, 0.7), materials.Diffuse(textures.print_like(512, seed=seed + 1)), fronto(3.8, x=-0.6, up=0.1))
     scene.add("pane", shapes.rectangle(0.7, 0.6), materials.ThinGlass(1.5, (0.92, 0.95, 0.97)), fronto(2.9, x=-0.55, up=0.1))

@@ -5,7 +5,7 @@ the image on each plane. GT: depth, disparity, normals (constant per plane), lab
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 
-from lfsynth.scenes._stage import at, backdrop, rig, studio
+from lfsynth.scenes._stage import at, noise_backdrop, rig, studio
 
 CATEGORY = "stratified"
 
@@ -13,7 +13,7 @@ CATEGORY = "stratified"
 def build(slant_deg: float = 40.0, depth: float = 3.0, seed: int = 0) -> Scene:
     camera = rig(2.4, 4.0, 1.5, -1.5)
     scene = Scene("slanted_planes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.0, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
+    noise_backdrop(scene, 4.0, seed)
     tilts = [(0.0, 0.0), (slant_deg, 0.0), (0.0, slant_deg), (-slant_deg * 0.5, slant_deg * 0.5), (slant_deg * 1.5, 0.0), (0.0, -slant_deg * 1.5)]
     for i, (tilt_x, tilt_z) in enumerate(tilts):
         x = (i % 3 - 1) * 0.75

@@ -5,7 +5,7 @@ disparity, labels (one per patch), edges.
 """
 from lfsynth.scene import Scene, materials, shapes, textures
 
-from lfsynth.scenes._stage import backdrop, fronto, rig, studio
+from lfsynth.scenes._stage import fronto, noise_backdrop, rig, studio
 
 CATEGORY = "stratified"
 
@@ -13,7 +13,7 @@ CATEGORY = "stratified"
 def build(depths: tuple = (2.6, 3.0, 3.4), seed: int = 0) -> Scene:
     camera = rig(min(depths), 4.0, 1.2, -1.2)
     scene = Scene("stripes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    backdrop(scene, 4.0, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)))
+    noise_backdrop(scene, 4.0, seed)
     contrasts = (0.05, 0.2, 0.6)
     counts = (6, 16, 40)
     for i, z in enumerate(depths):
