@@ -19,6 +19,7 @@ bench: bootstrap
 	$(VENV)/bin/python benchmarks/io.py
 	$(VENV)/bin/python benchmarks/render.py
 	$(VENV)/bin/python benchmarks/dataset.py
+	$(VENV)/bin/python benchmarks/capture.py
 
 clean:
 	rm -rf $(DEMO_DIR) .pytest_cache

@@ -1,7 +1,6 @@
-"""Ingest real captures (``lfsynth.capture``): gantry light fields and plenoptic raws.
+"""Ingest real captures (``lfsynth.capture``): gantry light fields (plenoptic raws to come).
 
-Gantry ingest is in progress (the capture issue): the rig manifest (:mod:`.rig`), board
-calibration (:mod:`.calibrate`), stage-rotation estimation and rectification (:mod:`.rectify`),
-the streaming ingest (:mod:`.gantry`) and synthetic captures with known truth (:mod:`.simulate`)
-exist; the CLI commands, the accuracy targets on synthetic captures and the benchmark do not yet.
+:mod:`.rig` reads the rig manifest, :mod:`.calibrate` calibrates from ChArUco or chessboard
+images, :mod:`.rectify` and :mod:`.gantry` estimate the stage orientation and rectify the views
+into lfsynth HDF5 one at a time, :mod:`.simulate` renders synthetic captures with known truth.
 """

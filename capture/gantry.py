@@ -106,7 +106,10 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
         return out
 
     board_info = {}
-    if rig.stage_board:
+    if rig.stage_from_camera is not None:
+        rotation = np.asarray(rig.stage_from_camera, float)
+        residual_h = residual_v = None
+    elif rig.stage_board:
         rotation, board_info = stage_axes_from_board(rig, calib)
         residual_h = residual_v = None
     else:  # from parallax alone: the roll is well determined, yaw and pitch only weakly
@@ -135,7 +138,7 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
     if focus is None:
         focus = base.focal_length_px * step[0] / median_disparity if median_disparity and median_disparity > 0 else math.inf
     camera = base.replace(focus_distance_m=focus)
-    info = {**board_info, "orientation_from": "stage_board" if rig.stage_board else "parallax", "stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
+    info = {**board_info, "orientation_from": "manifest" if rig.stage_from_camera is not None else "stage_board" if rig.stage_board else "parallax", "stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
     return camera, rotation, info
 
 

@@ -19,6 +19,7 @@ board = "charuco:7x5:30:22:DICT_5X5_100"   # or "chessboard:9x6:25" (inner corne
 
 [rectify]
 # focus_m = 2.5                    # zero-disparity distance; default: the median scene disparity
+# stage_from_camera = [[1,0,0],[0,1,0],[0,0,1]]   # a known orientation: skips its estimation
 
 [stage_board]                      # optional, recommended: the calibration board photographed from
 views = [[0, 0, "board_0_0.png"], [0, 8, "board_0_8.png"], [8, 0, "board_8_0.png"]]  # stage positions
@@ -54,6 +55,7 @@ class Rig:
     board: str | None = None
     focus_m: float | None = None
     stage_board: dict[tuple[int, int], str] | None = None  # (v, h) -> board image at that stage position
+    stage_from_camera: list | None = None  # a known 3x3 stage orientation (e.g. from an earlier ingest)
     extra: dict = field(default_factory=dict)
 
 
@@ -127,6 +129,11 @@ def load_rig(path: str | os.PathLike) -> Rig:
     calib_file = calibration.get("file")
     calib_folder = calibration.get("folder")
     focus = doc.get("rectify", {}).get("focus_m")
+    known = doc.get("rectify", {}).get("stage_from_camera")
+    if known is not None:
+        rotation = np.asarray(known, dtype=float)
+        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6):
+            raise InputError(path, "[rectify] stage_from_camera must be a 3x3 rotation matrix")
     stage_board = None
     if "stage_board" in doc:
         try:
@@ -143,4 +150,5 @@ def load_rig(path: str | os.PathLike) -> Rig:
         calibration_file=str((base / calib_file).resolve()) if calib_file else None,
         calibration_folder=str((base / calib_folder).resolve()) if calib_folder else None,
         board=calibration.get("board"), focus_m=float(focus) if focus is not None else None, stage_board=stage_board,
+        stage_from_camera=known,
     )

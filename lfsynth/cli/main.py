@@ -274,6 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="report folder")
     p.set_defaults(run=cmd_evaluate, all_views=False)
 
+    from .capture import add_parser as add_capture
+
+    add_capture(sub)
+
     p = sub.add_parser("info", help="summarise a light field file", description="Print the cameras, views and ground truth of an lfsynth HDF5 file.")
     p.add_argument("file", help="lfsynth HDF5 file")
     p.add_argument("--json", action="store_true", help="print JSON")
