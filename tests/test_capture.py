@@ -21,10 +21,11 @@ from lfsynth.validate import validate
 
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory):
-    """A 3x3 capture at 960x1280 (board corners need the pixels for an accurate calibration)."""
+    """A 3x3 capture at 960x1280 (board corners need the pixels for an accurate calibration),
+    tilted, distorted, with 0.05 mm stage jitter recorded as measured positions."""
     folder = tmp_path_factory.mktemp("capture")
     scene = build_scene("lambertian_small")
-    truth = simulate_gantry(scene, str(folder), grid=(3, 3), resolution=(960, 1280), spp=16, boards=20, dist=(-0.06, 0.015, 0.0, 0.0, 0.0))
+    truth = simulate_gantry(scene, str(folder), grid=(3, 3), resolution=(960, 1280), spp=16, boards=20, dist=(-0.06, 0.015, 0.0, 0.0, 0.0), jitter_mm=0.05)
     out = str(folder / "capture.h5")
     path, provenance = ingest(str(folder / "rig.toml"), out)
     return scene, truth, path, provenance
@@ -37,7 +38,7 @@ def test_synthetic_capture_recovers_the_ideal_light_field(capture, tmp_path):
         camera = lf.camera
         # the recovered rig: focal length, baseline, orientation
         assert camera.focal_length_px == pytest.approx(truth["K"][0][0], rel=5e-3)
-        assert camera.baseline_m[0] == pytest.approx(truth["ideal_camera"]["baseline_m"][0], rel=1e-6)  # manifest: 6 decimals of mm
+        assert camera.baseline_m[0] == pytest.approx(truth["ideal_camera"]["baseline_m"][0], rel=5e-3)  # mean of jittered steps
         tilt_error = np.degrees(np.arccos(np.clip((np.trace(np.asarray(provenance["stage_from_camera"]) @ rotation_xyz(truth["tilt_deg"]).T) - 1) / 2, -1, 1)))
         assert tilt_error < 0.3
         # residual vertical disparity between horizontal neighbours
