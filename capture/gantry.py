@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 
 import numpy as np
 
@@ -216,6 +217,9 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
                 if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
                     kept[vh] = writer.file["views"][vh]
         provenance["qa"] = qa_residuals(kept, camera)
+        for name, values in provenance["qa"].items():
+            if abs(values["median_px"]) > 0.1:
+                warnings.warn(f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} px; check the calibration and the stage-board images")
         writer.set_meta("provenance", provenance)
         return writer.finalize(), provenance
     except BaseException:
