@@ -21,6 +21,12 @@ def small_camera() -> CameraGrid:
 
 
 @pytest.fixture
+def render_camera() -> CameraGrid:
+    """3x3 views of 48x64 px (Y x X), 30 mm baseline, 40 mm lens, focus at 2.5 m: small renders."""
+    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
+
+
+@pytest.fixture
 def plates_h5(tmp_path, small_camera) -> Path:
     """An analytic light field with per-view depth, normals, labels and edges."""
     path = tmp_path / "plates.h5"

@@ -22,27 +22,22 @@ from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
 FLIP = (180.0, 0.0, 0.0)
 
 
-@pytest.fixture
-def camera() -> CameraGrid:
-    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
-
-
-def test_z_pass_equals_ray_caster_depth(camera):
-    scene = opaque_scene(camera)
+def test_z_pass_equals_ray_caster_depth(render_camera):
+    scene = opaque_scene(render_camera)
     caster = RayCaster.from_scene(scene)
-    renderer = BlenderRenderer(scene, camera, spp=1)
+    renderer = BlenderRenderer(scene, render_camera, spp=1)
     for v, h in [(0, 0), (1, 1), (2, 1)]:
         passes = renderer.render_passes(v, h, 0)
-        gt = caster.view(camera, v, h)
+        gt = caster.view(render_camera, v, h)
         use = np.isfinite(gt["depth"]) & ~gt["edges"]
         assert use.mean() > 0.9
         assert (np.abs(passes["depth"][use] - gt["depth"][use]) / gt["depth"][use]).max() < 1e-4
         assert (passes["index"].astype(int)[use] == gt["labels"][use]).all()
 
 
-def test_photo_consistency_of_blender_renders(tmp_path, camera):
+def test_photo_consistency_of_blender_renders(tmp_path, render_camera):
     path = tmp_path / "lambert.h5"
-    render_lightfield(opaque_scene(camera), str(path), RenderSettings(backend="blender", spp=256, linear="none"))
+    render_lightfield(opaque_scene(render_camera), str(path), RenderSettings(backend="blender", spp=256, linear="none"))
     with lfsynth.open(path) as lf:
         centre = lf.center
         for v, h in lf.camera.views():
@@ -64,7 +59,7 @@ def glass_mirror_scene(camera: CameraGrid) -> Scene:
 
 
 @pytest.mark.parametrize("kind", ["diffuse", "glass_mirror"])
-def test_both_backends_agree(tmp_path, camera, kind):
+def test_both_backends_agree(tmp_path, render_camera, kind):
     """Same scene, both renderers: identical GT (one ray caster), and per-object mean radiance
     within 1%, the thin glass pane within 8%.
 
@@ -73,7 +68,7 @@ def test_both_backends_agree(tmp_path, camera, kind):
     (measured differences 0.01-0.5%). Cycles has no thin-dielectric BSDF: lfsynth mixes a
     transparent and a mirror lobe by the sheet's total reflectance 2R/(1+R), while Mitsuba's
     thindielectric also tints the light at each inner bounce (measured 5% on the pane)."""
-    scene = opaque_scene(camera) if kind == "diffuse" else glass_mirror_scene(camera)
+    scene = opaque_scene(render_camera) if kind == "diffuse" else glass_mirror_scene(render_camera)
     files = {}
     for backend in ("mitsuba", "blender"):
         files[backend] = str(tmp_path / f"{backend}.h5")
@@ -104,12 +99,12 @@ def test_mirror_model_in_cycles():
         assert BlenderRenderer(scene, cam, spp=64).render_view(0, 0, 0).mean() == pytest.approx((base + alpha) * 0.5, rel=0.02)
 
 
-def test_keyframed_camera_equals_per_view_and_seeds_repeat(camera):
-    scene = opaque_scene(camera)
-    per_view = BlenderRenderer(scene, camera, spp=4)
+def test_keyframed_camera_equals_per_view_and_seeds_repeat(render_camera):
+    scene = opaque_scene(render_camera)
+    per_view = BlenderRenderer(scene, render_camera, spp=4)
     a = per_view.render_view(2, 0, 5)
     assert np.array_equal(a, per_view.render_view(2, 0, 5))
-    keyframed = BlenderRenderer(scene, camera, spp=4, mode="keyframed")
+    keyframed = BlenderRenderer(scene, render_camera, spp=4, mode="keyframed")
     assert np.allclose(keyframed.render_view(2, 0, 5), a, atol=1e-6)
 
 
@@ -189,9 +184,9 @@ def test_bad_blend_input(tmp_path, capsys):
         assert not out.exists()
 
 
-def test_denoising_brings_a_noisy_view_closer_to_the_converged_one(camera):
-    scene = opaque_scene(camera)
-    reference = BlenderRenderer(scene, camera, spp=256).render_view(1, 1, 1)
-    noisy = BlenderRenderer(scene, camera, spp=4).render_view(1, 1, 2)
-    denoised = BlenderRenderer(scene, camera, spp=4, denoise=True).render_view(1, 1, 2)
+def test_denoising_brings_a_noisy_view_closer_to_the_converged_one(render_camera):
+    scene = opaque_scene(render_camera)
+    reference = BlenderRenderer(scene, render_camera, spp=256).render_view(1, 1, 1)
+    noisy = BlenderRenderer(scene, render_camera, spp=4).render_view(1, 1, 2)
+    denoised = BlenderRenderer(scene, render_camera, spp=4, denoise=True).render_view(1, 1, 2)
     assert np.mean((denoised - reference) ** 2) < 0.5 * np.mean((noisy - reference) ** 2)

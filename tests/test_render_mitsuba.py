@@ -34,29 +34,24 @@ def opaque_scene(camera: CameraGrid) -> Scene:
     return scene
 
 
-@pytest.fixture
-def camera() -> CameraGrid:
-    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
-
-
-def test_position_aov_depth_equals_ray_caster_depth(camera):
-    scene = opaque_scene(camera)
+def test_position_aov_depth_equals_ray_caster_depth(render_camera):
+    scene = opaque_scene(render_camera)
     caster = RayCaster.from_scene(scene)
-    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    aov = MitsubaRenderer(scene, render_camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
     for v, h in [(0, 0), (1, 1), (2, 1)]:
         position = aov.render_view(v, h, 0)[..., :3].astype(np.float64)
-        camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))
+        camera_from_world = np.linalg.inv(render_camera.world_from_camera(v, h))
         mitsuba_depth = (position @ camera_from_world[:3, :3].T + camera_from_world[:3, 3])[..., 2]
-        gt = caster.view(camera, v, h)
+        gt = caster.view(render_camera, v, h)
         use = np.isfinite(gt["depth"]) & ~gt["edges"]
         assert use.mean() > 0.9
         rel = np.abs(mitsuba_depth[use] - gt["depth"][use]) / gt["depth"][use]
         assert rel.max() < 1e-4, rel.max()
 
 
-def test_batch_sensor_sees_the_same_geometry_as_the_loop(camera):
-    scene = opaque_scene(camera)
-    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+def test_batch_sensor_sees_the_same_geometry_as_the_loop(render_camera):
+    scene = opaque_scene(render_camera)
+    aov = MitsubaRenderer(scene, render_camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
     row = [(2, 0), (2, 1), (2, 2)]
     batch = aov.render_batch(row, 0)
     for (v, h), image in zip(row, batch):
@@ -87,10 +82,10 @@ def warp_to_centre(lf, v: int, h: int, sign: float = 1.0):
     return warped, visible
 
 
-def test_photo_consistency_of_images_and_ground_truth(tmp_path, camera):
+def test_photo_consistency_of_images_and_ground_truth(tmp_path, render_camera):
     """Lambertian scene: every view warped onto the centre with the GT disparity matches it (PSNR >= 35 dB)."""
     path = tmp_path / "lambert.h5"
-    render_lightfield(opaque_scene(camera), str(path), RenderSettings(spp=256, linear="none"))
+    render_lightfield(opaque_scene(render_camera), str(path), RenderSettings(spp=256, linear="none"))
     with lfsynth.open(path) as lf:
         d = lf.gt("disparity")
         assert np.nanmin(d) < 0 < np.nanmax(d)  # both sides of the focus plane
