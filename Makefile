@@ -20,6 +20,7 @@ bench: bootstrap
 	$(VENV)/bin/python benchmarks/render.py
 	$(VENV)/bin/python benchmarks/dataset.py
 	$(VENV)/bin/python benchmarks/capture.py
+	$(VENV)/bin/python benchmarks/groundtruth.py
 
 clean:
 	rm -rf $(DEMO_DIR) .pytest_cache

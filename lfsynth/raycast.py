@@ -48,6 +48,8 @@ class Hits:
         normal: float32 [N, 3] (or None when not asked for) unit shading normal (interpolated vertex normals where the mesh
             has them), turned to face the incoming ray; NaN for misses.
         geometric_normal: float32 [N, 3] unit triangle normal facing the incoming ray.
+        barycentric: float32 [N, 2] weights (u, v) of the triangle's second and third corner
+            at the hit (the first has 1 - u - v), when normals were asked for.
     """
 
     t: np.ndarray
@@ -55,6 +57,7 @@ class Hits:
     face: np.ndarray
     normal: np.ndarray
     geometric_normal: np.ndarray
+    barycentric: np.ndarray | None = None
 
     @property
     def hit(self) -> np.ndarray:
@@ -151,7 +154,7 @@ class RayCaster:
         normal *= np.where(np.einsum("nj,nj->n", normal, d32) > 0, np.float32(-1), np.float32(1))[:, None]
         normal[~hit] = np.nan
         geometric[~hit] = np.nan
-        return Hits(t, surface, face, normal, geometric)
+        return Hits(t, surface, face, normal, geometric, uv)
 
     def cast_through(self, origins: np.ndarray, directions: np.ndarray, skip_surface: np.ndarray, after_t: np.ndarray) -> np.ndarray:
         """Distance to the first hit beyond ``after_t`` on a surface other than ``skip_surface``.
@@ -184,13 +187,15 @@ class RayCaster:
         edges: bool = True,
         edge_subsamples: int = EDGE_SUBSAMPLES,
         edge_threshold: float = EDGE_THRESHOLD,
+        indices: bool = False,
     ) -> dict[str, np.ndarray]:
         """Ground truth of view ``(v, h)`` at exact pixel-centre rays.
 
         Returns a dict of [Y, X] arrays: ``depth`` float32 planar z (m, NaN = no surface),
         ``normals`` float32 [Y, X, 3] unit camera-frame normals facing the camera, ``labels``
         uint16 (0 = none), ``material`` uint8 class index, ``edges`` bool (when ``edges``), and
-        ``layer1_depth`` float32 (NaN where there is no second layer, when ``second_layer``).
+        ``layer1_depth`` float32 (NaN where there is no second layer, when ``second_layer``), and
+        with ``indices`` the int64 ``surface`` (-1 = none) and ``face`` hit by each pixel's ray.
         """
         Y, X = camera.resolution
         origin, dirs = camera.pixel_rays(v, h)
@@ -205,6 +210,9 @@ class RayCaster:
             "labels": np.where(hit, self.labels[hits.surface], 0).astype(np.uint16).reshape(Y, X),
             "material": np.where(hit, self.classes[hits.surface], 0).astype(np.uint8).reshape(Y, X),
         }
+        if indices:
+            out["surface"] = hits.surface.reshape(Y, X)
+            out["face"] = hits.face.reshape(Y, X)
         if second_layer:
             out["layer1_depth"] = self._second_layer(origin, dirs, hits).astype(np.float32).reshape(Y, X)
         if edges:

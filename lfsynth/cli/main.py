@@ -1,4 +1,4 @@
-"""``lfsynth`` command line: render, scenes, dataset, estimate, evaluate, info, validate, import, export, preview, demo.
+"""``lfsynth`` command line: render, scenes, dataset, estimate, evaluate, capture, groundtruth, info, validate, import, export, preview, demo.
 
 Exit codes: 0 ok, 1 a check failed (validate), 2 bad usage or bad input (one line on stderr,
 no traceback).
@@ -275,8 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_evaluate, all_views=False)
 
     from .capture import add_parser as add_capture
+    from .groundtruth import add_parser as add_groundtruth
 
     add_capture(sub)
+    add_groundtruth(sub)
 
     p = sub.add_parser("info", help="summarise a light field file", description="Print the cameras, views and ground truth of an lfsynth HDF5 file.")
     p.add_argument("file", help="lfsynth HDF5 file")

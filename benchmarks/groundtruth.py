@@ -1,0 +1,181 @@
+"""Scan registration: time for 9×9 views of 1024² against a 5M-triangle mesh; accuracy on synthetic truth.
+
+The scan is a relief panel (a mesh scan of ~5M triangles, binary PLY, in its own frame) seen
+by a 9×9 light field of 1024² px whose views are flat grey (their content does not change the
+cost of geometric registration). Picks are 40 true surface points with 0.5 px noise.
+Registration = reading the scan, picks, pose, hole closing; GT = depth, normals, labels, edges,
+validity and depth 1-sigma for all 81 views, written to HDF5. A second run meshes a point-cloud
+scan (``--cloud-points``) to time Poisson reconstruction. Each figure comes from the job's own
+timings (``/meta/provenance`` groundtruth.timings_s).
+
+The accuracy part renders ``scanned_objects`` (3×3 of 384×512, Mitsuba), simulates scans and
+picks (``lfsynth.groundtruth.simulate``) and registers them with each option set, printing pose
+errors, the pose's reprojection error against the true projection, the median relative depth
+error over all views, valid pixels over true surface pixels (outside the simulated holes) and
+the share of valid pixels whose true error is within 2σ.
+Run: ``.venv/bin/python benchmarks/groundtruth.py [--part speed|accuracy|both] [--triangles 5e6] [--size 1024] [--grid 9]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import tempfile
+import time
+
+import numpy as np
+
+
+def make_inputs(folder: str, triangles: float, size: int, grid: int, cloud_points: int) -> dict:
+    from lfsynth.camera import CameraGrid
+    from lfsynth.groundtruth.picks import write_picks
+    from lfsynth.groundtruth.pose import from_rvec_tvec
+    from lfsynth.groundtruth.scans import Scan, save_scan
+    from lfsynth.raycast import RayCaster, Surface
+    from lfsynth.scene import shapes, transform
+    from lfsynth.scene.transforms import look_at
+    from lfsynth.writer import LightFieldWriter
+
+    segments = int(np.sqrt(triangles / 2))
+    relief = shapes.relief(0.6, 0.6, amplitude=0.02, feature_m=0.05, segments=segments, seed=1).mesh
+    world_from_object = transform(translate=(0.0, 1.0, 0.0), rotate_deg=(90.0, 0.0, 0.0))
+    vertices = relief.vertices @ world_from_object[:3, :3].T + world_from_object[:3, 3]
+    camera = CameraGrid(grid=(grid, grid), resolution=(size, size), baseline_m=(0.005, 0.005), focal_length_mm=50.0, sensor_size_mm=36.0,
+                        focus_distance_m=1.0, world_from_center=look_at(eye=(0.0, 0.0, 0.0), target=(0.0, 1.0, 0.0)))
+    scan_from_world = from_rvec_tvec([0.3, -0.2, 0.5], [0.1, -0.2, 0.3])
+    scan_path = os.path.join(folder, "relief.ply")
+    save_scan(Scan(vertices @ scan_from_world[:3, :3].T + scan_from_world[:3, 3], faces=relief.faces), scan_path)
+    # picks: true surface points of the centre view, 0.5 px noise
+    rng = np.random.default_rng(0)
+    cv, ch = camera.center_view
+    caster = RayCaster([Surface(relief.__class__(vertices, relief.faces), 1)])
+    pixels = rng.uniform(0.2 * size, 0.8 * size, (40, 2))
+    origin = camera.world_from_camera(cv, ch)[:3, 3]
+    dirs = camera.back_project(pixels, np.ones(len(pixels)), cv, ch) - origin
+    hits = caster.cast(origin, dirs, normals=False)
+    world = origin + dirs * hits.t[:, None]
+    picks_path = os.path.join(folder, "picks.csv")
+    write_picks(picks_path, pixels + rng.normal(0, 0.5, pixels.shape), world @ scan_from_world[:3, :3].T + scan_from_world[:3, 3])
+    lf_path = os.path.join(folder, "capture.h5")
+    grey = np.full((size, size, 3), 128, np.uint8)
+    with LightFieldWriter(lf_path, camera, source="benchmark", scene="relief", category="capture") as writer:
+        for v, h in writer.pending():
+            writer.write_view(v, h, grey)
+    cloud_path = os.path.join(folder, "relief_cloud.ply")
+    if cloud_points:
+        from lfsynth.groundtruth.simulate import sample_surface
+
+        spacing = np.sqrt(0.36 / cloud_points)
+        points, normals = sample_surface(vertices, relief.faces, spacing, rng)
+        points = points + normals * rng.normal(0, 2e-4, (len(points), 1))
+        R, t = scan_from_world[:3, :3], scan_from_world[:3, 3]
+        save_scan(Scan(points @ R.T + t, normals @ R.T), cloud_path)
+    return {"lf": lf_path, "scan": scan_path, "cloud": cloud_path if cloud_points else None, "picks": picks_path, "triangles": len(relief.faces)}
+
+
+def run(inputs: dict, scan: str, out: str) -> dict:
+    from lfsynth.groundtruth.register import register
+
+    t = time.perf_counter()
+    report = register(inputs["lf"], [(scan, "object")], inputs["picks"], out)
+    report["wall_s"] = time.perf_counter() - t
+    return report
+
+
+def accuracy(folder: str) -> None:
+    from lfsynth.groundtruth.pose import pose_error, project
+    from lfsynth.groundtruth.register import RegisterSettings, register
+    from lfsynth.groundtruth.simulate import simulate_scans
+    from lfsynth.lightfield import LightField
+    from lfsynth.render.job import RenderSettings, render_lightfield
+    from lfsynth.scene.scripts import build_scene
+
+    runs = [
+        ("picks only (pycolmap)", False, {}, {}),
+        ("picks only (opencv)", False, {}, {"method": "opencv"}),
+        ("--auto", False, {}, {"auto": True}),
+        ("--refine photometric", False, {}, {"refine": "photometric"}),
+        ("--split --auto (ICP)", False, {"split": True}, {"auto": True}),
+        ("glass --transparent --auto", True, {"transparent": ["pane"]}, {"auto": True}),
+    ]
+    print("| run | rotation error | translation error | reprojection vs truth | median rel. depth error | valid / surface | error <= 2 sigma | time |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, glass, sim, options in runs:
+        scene = build_scene("scanned_objects", {"glass": "true"} if glass else None)
+        lf_path = os.path.join(folder, f"lf_{glass}.h5")
+        if not os.path.exists(lf_path):
+            render_lightfield(scene, lf_path, RenderSettings(spp=16), scene.camera.replace(grid=(3, 3), resolution=(384, 512)))
+        sim_dir = os.path.join(folder, name.split()[0].strip("-") + str(len(sim)))
+        truth = simulate_scans(lf_path, scene, sim_dir, seed=1, **sim)
+        out = os.path.join(folder, "accuracy.h5")
+        t = time.perf_counter()
+        report = register(lf_path, [(os.path.join(sim_dir, s["path"]), s["role"]) for s in truth["scans"]], os.path.join(sim_dir, "picks.csv"), out, RegisterSettings(**options), overwrite=True)
+        elapsed = time.perf_counter() - t
+        estimate, true_pose = np.array(report["pose"]["center_from_scan"]), np.array(truth["center_from_scan"])
+        rotation, translation = pose_error(estimate, true_pose)
+        rel, inside, valid_n, surface_n = [], [], 0, 0
+        with LightField(lf_path) as a, LightField(out) as b:
+            cam = a.camera
+            labels = [k for k, v in a.label_names.items() if v in truth["objects"] + truth["transparent"]]
+            for v, h in cam.views():
+                true = a.gt("depth", v, h)
+                surface = np.isin(a.gt("labels", v, h), labels) & np.isfinite(true)
+                ys, xs = np.nonzero(surface)
+                world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], v, h)
+                for centre in truth["holes_world"]:
+                    gone = np.linalg.norm(world - centre, axis=1) < truth["hole_radius_m"]
+                    surface[ys[gone], xs[gone]] = False
+                valid = b.gt("valid", v, h) & surface
+                err = np.abs(b.gt("depth", v, h)[valid] - true[valid])
+                rel.append(err / true[valid])
+                inside.append(err <= 2 * b.gt("depth_sigma", v, h)[valid])
+                valid_n += valid.sum()
+                surface_n += surface.sum()
+            cv, ch = cam.center_view
+            true = a.gt("depth", cv, ch)
+            ys, xs = np.nonzero(np.isin(a.gt("labels", cv, ch), labels) & np.isfinite(true))
+        center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
+        world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], cv, ch)
+        scan_from_center = np.linalg.inv(true_pose)
+        points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
+        offsets = project(points, estimate, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+        reprojection = float(np.sqrt(np.mean(np.sum(offsets**2, axis=1))))
+        rel, inside = np.concatenate(rel), np.concatenate(inside)
+        print(f"| {name} | {rotation:.4f} deg | {1e3 * translation:.2f} mm | {reprojection:.4f} px | {np.median(rel):.1e} | "
+              f"{100 * valid_n / surface_n:.1f}% | {100 * inside.mean():.2f}% | {elapsed:.1f} s |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--triangles", type=float, default=5e6)
+    parser.add_argument("--size", type=int, default=1024)
+    parser.add_argument("--grid", type=int, default=9)
+    parser.add_argument("--cloud-points", type=int, default=1_000_000, help="points of the point-cloud scan for the Poisson run (0: skip)")
+    parser.add_argument("--part", choices=["speed", "accuracy", "both"], default="both")
+    args = parser.parse_args()
+    if args.part in ("accuracy", "both"):
+        with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
+            accuracy(folder)
+    if args.part == "accuracy":
+        return
+    with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
+        t = time.perf_counter()
+        inputs = make_inputs(folder, args.triangles, args.size, args.grid, args.cloud_points)
+        print(f"inputs: {inputs['triangles'] / 1e6:.2f}M-triangle mesh scan, {args.grid}x{args.grid} views of {args.size}² ({time.perf_counter() - t:.1f} s to make)")
+        report = run(inputs, inputs["scan"], os.path.join(folder, "mesh_gt.h5"))
+        t = report["timings_s"]
+        views = args.grid**2
+        print(f"mesh scan: registration {t['total_s'] - t['groundtruth_s']:.1f} s (read {t['read_s']:.1f}, pose {t['pose_s']:.2f}, hole closing {t['mesh_s']:.1f}); "
+              f"GT of {views} views {t['groundtruth_s']:.1f} s = {t['groundtruth_s'] / views:.2f} s/view "
+              f"({views * args.size**2 / t['groundtruth_s'] / 1e6:.2f} Mpx/s); pose RMS {report['pose']['reprojection_rms_px']:.3f} px; "
+              f"valid {100 * report['valid_fraction_of_hits']:.1f}% of hit pixels", flush=True)
+        if inputs["cloud"]:
+            report = run(inputs, inputs["cloud"], os.path.join(folder, "cloud_gt.h5"))
+            t = report["timings_s"]
+            print(f"point-cloud scan ({args.cloud_points / 1e6:.1f}M points): registration {t['total_s'] - t['groundtruth_s']:.1f} s "
+                  f"(Poisson meshing {t['mesh_s']:.1f} s), GT {t['groundtruth_s']:.1f} s")
+        print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

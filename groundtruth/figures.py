@@ -1,0 +1,67 @@
+"""Pictures of registration: the picks overlay and the registered ground truth."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def picks_overlay(path: str, view: np.ndarray, pixels: np.ndarray, names, reprojected: np.ndarray | None = None, scan_pixels: np.ndarray | None = None, scan_depth: np.ndarray | None = None) -> str:
+    """Write a PNG: the view with the picks (numbered circles), their reprojections under the
+    estimated pose (crosses joined to the picks), and scan points projected as dots coloured by
+    depth. Arrays are pixels (x, y) [N, 2]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    Y, X = view.shape[:2]
+    fig, ax = plt.subplots(figsize=(max(6.0, X / 100), max(6.0, X / 100) * Y / X), dpi=100)
+    ax.imshow(view, interpolation="nearest")
+    if scan_pixels is not None and len(scan_pixels):
+        ax.scatter(scan_pixels[:, 0], scan_pixels[:, 1], s=0.3, c=scan_depth, cmap="viridis", alpha=0.5, linewidths=0)
+    ax.scatter(pixels[:, 0], pixels[:, 1], s=60, facecolors="none", edgecolors="lime", linewidths=1.2)
+    for (x, y), name in zip(pixels, names):
+        ax.annotate(str(name), (x, y), xytext=(5, -5), textcoords="offset points", color="yellow", fontsize=7)
+    if reprojected is not None:
+        ax.scatter(reprojected[:, 0], reprojected[:, 1], s=40, marker="+", c="red", linewidths=1.0)
+        for a, b in zip(pixels, reprojected):
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="red", linewidth=0.8)
+    ax.set_xlim(-0.5, X - 0.5)
+    ax.set_ylim(Y - 0.5, -0.5)
+    ax.set_axis_off()
+    fig.tight_layout(pad=0)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def groundtruth_figure(path: str, view: np.ndarray, depth: np.ndarray, valid: np.ndarray, sigma: np.ndarray, layer1: np.ndarray | None = None) -> str:
+    """Write a PNG of the reference view's registered GT: view, depth (m), validity, depth
+    1-sigma (mm) and, with two layers, the layer-1 depth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = 5 if layer1 is not None else 4
+    fig, axes = plt.subplots(1, panels, figsize=(4 * panels, 4 * view.shape[0] / view.shape[1] + 0.6))
+    axes[0].imshow(view)
+    axes[0].set_title("reference view")
+    shown = np.where(valid, depth, np.nan)
+    im = axes[1].imshow(shown, cmap="viridis")
+    axes[1].set_title("registered depth (m), valid pixels")
+    fig.colorbar(im, ax=axes[1], fraction=0.046)
+    axes[2].imshow(valid, cmap="gray", vmin=0, vmax=1)
+    axes[2].set_title(f"valid ({100 * valid.mean():.1f}% of pixels)")
+    im = axes[3].imshow(sigma * 1e3, cmap="magma")
+    axes[3].set_title("depth 1-sigma (mm)")
+    fig.colorbar(im, ax=axes[3], fraction=0.046)
+    if layer1 is not None:
+        im = axes[4].imshow(layer1, cmap="viridis")
+        axes[4].set_title("layer 1 depth (m)")
+        fig.colorbar(im, ax=axes[4], fraction=0.046)
+    for ax in axes:
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

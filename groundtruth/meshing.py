@@ -1,0 +1,127 @@
+"""Meshes for the ray caster from scans: Poisson surfaces of point clouds, closed mesh holes.
+
+Triangles that Poisson invents where no scan point lies are *gaps*. Gap regions that reach the
+trimmed boundary extrapolate an open surface past its edge (the closing "balloon") and are
+removed, so they never occlude other objects; enclosed gap regions bridge holes of the scan and
+are kept and marked ``filled`` for the validity mask. Holes of mesh scans are closed by new
+triangles marked the same way.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from lfsynth.errors import InputError
+
+from .scans import Scan, to_open3d, point_spacing, with_normals
+
+
+def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None) -> Scan:
+    """Screened Poisson surface of a point-cloud scan (Open3D), with hole fills marked.
+
+    Args:
+        depth: octree depth (resolution ≈ scan extent / 2**depth); default: the depth whose
+            cell is about twice the median point spacing (at most 11).
+        fill_distance: a triangle whose centroid lies farther than this (m) from every scan point
+            is a gap (default: the 99th percentile of the nearest-neighbour spacing, at least
+            half the mean Poisson edge length). It is also how far a surface may extend past the
+            last points of an open edge.
+        trim_factor: triangles farther than ``trim_factor × fill_distance`` from every point are
+            removed, and so are the gap regions they open: there Poisson extrapolates (closing
+            open surfaces into balloons that would occlude other objects) rather than bridging a
+            hole. Holes up to about this size stay bridged and marked.
+        toward: orient estimated normals toward this point (scan frame).
+
+    Returns a mesh scan whose vertex colours are those of the nearest scan point.
+    """
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    if scan.is_mesh:
+        return scan
+    scan = with_normals(scan, toward=toward)
+    if depth is None:
+        lo, hi = np.percentile(scan.points, [0.5, 99.5], axis=0)  # stray points do not count
+        extent = float(np.max(hi - lo))
+        depth = int(np.clip(np.floor(np.log2(extent / (2.0 * point_spacing(scan.points)))), 5, 11))
+    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(to_open3d(scan), depth=depth, linear_fit=False)
+    vertices = np.asarray(mesh.vertices, np.float64)
+    faces = np.asarray(mesh.triangles, np.int64)
+    if len(faces) == 0:
+        raise InputError(scan.path, "Poisson meshing produced no surface")
+    # Poisson closes the surface far beyond the data: drop triangles far from every point, mark
+    # those not backed by points as filled.
+    tree = cKDTree(scan.points)
+    if fill_distance is None:
+        probe = scan.points[np.random.default_rng(0).choice(len(scan.points), min(20000, len(scan.points)), replace=False)]
+        gaps = tree.query(probe, k=2)[0][:, 1]
+        edge = np.linalg.norm(vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1).mean()
+        fill_distance = max(float(np.percentile(gaps, 99)), 0.5 * float(edge))
+    limit = fill_distance
+    centroid_dist, _ = tree.query(vertices[faces].mean(axis=1), workers=-1)
+    near = centroid_dist <= trim_factor * limit
+    faces, centroid_dist = faces[near], centroid_dist[near]
+    gap = centroid_dist > limit
+    # gap regions: one that reaches the trimmed boundary extends an open surface past its edge
+    # (a balloon) and is dropped; an enclosed one bridges a hole and is marked filled, unless
+    # it is a pinhole of the random sampling (smaller than a disc of 3 fill distances)
+    component, is_open = _gap_regions(faces, gap, len(vertices))
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    region_area = np.bincount(component[gap], weights=area[gap], minlength=len(is_open))
+    pinhole = region_area < np.pi * (3.0 * limit) ** 2
+    keep = ~gap | ~is_open[component]
+    filled = gap & ~pinhole[component]
+    faces, filled = faces[keep], filled[keep]
+    used = np.unique(faces)
+    remap = np.full(len(vertices), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    vertices = vertices[used]
+    faces = remap[faces]
+    colors = None
+    if scan.colors is not None:
+        _, nearest = tree.query(vertices, workers=-1)
+        colors = scan.colors[nearest]
+    return Scan(vertices, None, colors, faces, filled, scan.path, scan.role)
+
+
+def _gap_regions(faces: np.ndarray, gap: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Connected regions of gap triangles (sharing edges): int64 [F] region of each triangle
+    and bool [R] whether the region touches the mesh boundary (an edge of one triangle only)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.sort(np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1), axis=2)
+    key = (edges[..., 0] * np.int64(n_vertices) + edges[..., 1]).ravel()
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    on_boundary = (counts[inverse] == 1).reshape(-1, 3).any(axis=1)
+    order = np.argsort(key, kind="stable")
+    tri = np.repeat(np.arange(len(faces)), 3)[order]
+    same = key[order][1:] == key[order][:-1]
+    a, b = tri[:-1][same], tri[1:][same]
+    both = gap[a] & gap[b]
+    graph = coo_matrix((np.ones(both.sum()), (a[both], b[both])), shape=(len(faces), len(faces)))
+    _, component = connected_components(graph, directed=False)
+    is_open = np.zeros(component.max() + 1, bool)
+    np.logical_or.at(is_open, component[gap], on_boundary[gap])
+    return component, is_open
+
+
+def fill_holes(scan: Scan, max_hole_m: float = 1e6) -> Scan:
+    """A mesh scan with its holes (boundary loops up to ``max_hole_m`` across) closed by new
+    triangles, marked ``filled`` (Open3D's hole filling appends them after the originals)."""
+    import open3d as o3d
+
+    if not scan.is_mesh:
+        raise ValueError("fill_holes() needs a mesh scan")
+    mesh = o3d.t.geometry.TriangleMesh()
+    mesh.vertex.positions = o3d.core.Tensor(scan.points)
+    mesh.triangle.indices = o3d.core.Tensor(scan.faces)
+    closed = mesh.fill_holes(hole_size=max_hole_m)
+    faces = closed.triangle.indices.numpy().astype(np.int64)
+    points = closed.vertex.positions.numpy().astype(np.float64)
+    if len(points) != len(scan.points) or not np.array_equal(faces[: len(scan.faces)], scan.faces):
+        raise RuntimeError("hole filling changed the original triangles")
+    filled = np.concatenate([scan.filled if scan.filled is not None else np.zeros(len(scan.faces), bool), np.ones(len(faces) - len(scan.faces), bool)])
+    return replace(scan, faces=faces, filled=filled, normals=None)

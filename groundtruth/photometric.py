@@ -1,0 +1,172 @@
+"""Photometric refinement of the pose: align the scan's colours with the reference view.
+
+Direct alignment on an image pyramid. Samples are scan surface points visible at the initial
+pose, away from the scan's silhouette and on texture; each is projected with the pose
+``θ = (rvec, tvec)`` and its residual is the reference view's grey value there minus an affine
+brightness model ``a·c + b`` of the sample's grey value ``c`` (fitted robustly per level at the
+level's starting pose, then held, so it cannot absorb the texture). On coarse levels the
+samples are pixels of the scan rendered at the initial pose, passed through the same pyramid
+as the view, so both are blurred alike; on the finest level they are the scan's own coloured
+points, at the scanner's resolution. A Huber loss (scipy
+``least_squares``) keeps specular spots, shadows and occluders from pulling the pose. Coarse
+levels widen the basin of convergence; the finest level sets the result.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from lfsynth.camera import CameraGrid
+
+from .autopick import scan_image
+from .pose import from_rvec_tvec, rvec_tvec
+from .render import ScanCaster
+from .scans import Scan
+
+
+def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """float64 bilinear samples of ``image`` [Y, X] or [Y, X, C] at pixels ``x``, ``y`` [N]
+    (pixel centres at integers; border pixels repeat outside): [N] or [N, C].
+
+    (scipy, not ``cv2.remap``: OpenCV quantises the interpolation weights to 1/32 px, which
+    flattens the small pose steps of numerical derivatives.)
+    """
+    from scipy.ndimage import map_coordinates
+
+    image = np.asarray(image, np.float64)
+    coords = np.stack([np.asarray(y, np.float64), np.asarray(x, np.float64)])
+    if image.ndim == 2:
+        return map_coordinates(image, coords, order=1, mode="nearest")
+    return np.stack([map_coordinates(image[..., k], coords, order=1, mode="nearest") for k in range(image.shape[2])], axis=-1)
+
+
+def _gray01(rgb: np.ndarray) -> np.ndarray:
+    return (np.nan_to_num(rgb, nan=0.0) @ np.array([0.299, 0.587, 0.114])).astype(np.float32)
+
+
+def refine_photometric(
+    view: np.ndarray,
+    caster: ScanCaster,
+    meshes: list[Scan],
+    scans: list[Scan],
+    camera: CameraGrid,
+    center_from_scan: np.ndarray,
+    *,
+    levels: int = 3,
+    max_points: int = 20000,
+    loss_scale: float = 0.03,
+    seed: int = 0,
+) -> tuple[np.ndarray, dict]:
+    """Refine ``center_from_scan`` (float64 [4, 4]) against the uint8 [Y, X, 3] reference view.
+
+    Args:
+        caster: ``meshes`` (scan frame, vertex colours) placed at the initial pose.
+        scans: the coloured scans (point clouds, or meshes whose vertices carry colours) in the
+            scan frame, for the finest level.
+
+    Returns the refined pose and a report (per level: samples, gain and bias, median absolute
+    grey residual before and after).
+    """
+    import cv2
+    from scipy.optimize import least_squares
+
+    v, h = camera.center_view
+    K = camera.K(v, h)
+    coloured = [s for s in scans if s.colors is not None]
+    if not coloured:
+        return center_from_scan, {"skipped": "the scans carry no colours"}
+    colors, depth = scan_image(caster, meshes, camera, v, h)
+    hit = np.isfinite(depth)
+    inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
+    step = np.maximum(np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1)))
+    steady = cv2.erode((hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8))
+    observed = _gray01(np.asarray(view, np.float32) / 255.0)
+    rendered = _gray01(colors)
+    rng = np.random.default_rng(seed)
+    scan_from_center = np.linalg.inv(center_from_scan)
+    rvec, tvec = rvec_tvec(center_from_scan)
+    params = np.concatenate([rvec, tvec])
+    report = {"levels": []}
+    for level in reversed(range(levels)):
+        image, model, mask = observed, rendered, steady
+        for _ in range(level):
+            image, model = cv2.pyrDown(image), cv2.pyrDown(model)
+            mask = cv2.erode(cv2.resize(mask, (image.shape[1], image.shape[0]), interpolation=cv2.INTER_NEAREST), np.ones((3, 3), np.uint8))
+        s = 0.5**level
+        Kl = np.array([[K[0, 0] * s, 0.0, (K[0, 2] + 0.5) * s - 0.5], [0.0, K[1, 1] * s, (K[1, 2] + 0.5) * s - 0.5], [0.0, 0.0, 1.0]])
+        if level > 0:
+            points, c = _pixel_samples(model, mask.astype(bool), depth, Kl, s, scan_from_center, max_points, rng)
+        else:
+            points, c = _point_samples(coloured, depth, steady.astype(bool), observed, K, center_from_scan, max_points, rng)
+        if len(points) < 50:
+            report["levels"].append({"level": level, "skipped": f"{len(points)} textured samples"})
+            continue
+
+        def sample(p, image=image, Kl=Kl, points=points):
+            T = from_rvec_tvec(p[:3], p[3:6])
+            q = points @ T[:3, :3].T + T[:3, 3]
+            # border pixels repeat outside the image, so leaving it never lowers the cost
+            return sample_bilinear(image, Kl[0, 0] * q[:, 0] / q[:, 2] + Kl[0, 2], Kl[1, 1] * q[:, 1] / q[:, 2] + Kl[1, 2])
+
+        gain, bias = _gain_bias(sample(params), c, loss_scale)
+        before = sample(params) - (gain * c + bias)
+        fit = least_squares(lambda p: sample(p) - (gain * c + bias), params, loss="huber", f_scale=loss_scale, diff_step=1e-6, x_scale=1e-3, max_nfev=200)
+        report["levels"].append({"level": level, "samples": int(len(points)), "gain_bias": [gain, bias], "median_abs_residual_before": float(np.median(np.abs(before))), "median_abs_residual_after": float(np.median(np.abs(fit.fun))), "evaluations": int(fit.nfev)})
+        params = fit.x
+    return from_rvec_tvec(params[:3], params[3:6]), report
+
+
+def _textured(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """bool: pixels of ``mask`` whose gradient magnitude is above the median over the mask."""
+    import cv2
+
+    grad = np.hypot(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    return mask & (grad > np.percentile(grad[mask], 50)) if mask.any() else mask
+
+
+def _pixel_samples(model, mask, depth, Kl, scale, scan_from_center, max_points, rng):
+    """Scan-frame points [N, 3] and grey values [N] of textured pixels of the pyramid level."""
+    ys, xs = np.nonzero(_textured(model, mask))
+    if len(ys) > max_points:
+        keep = rng.choice(len(ys), max_points, replace=False)
+        ys, xs = ys[keep], xs[keep]
+    # the level's pixel centre in full-resolution pixels; depth there (nearest)
+    fx_full, fy_full = (xs + 0.5) / scale - 0.5, (ys + 0.5) / scale - 0.5
+    z = depth[np.clip(np.round(fy_full).astype(int), 0, depth.shape[0] - 1), np.clip(np.round(fx_full).astype(int), 0, depth.shape[1] - 1)]
+    ok = np.isfinite(z)
+    xs, ys, z = xs[ok], ys[ok], z[ok]
+    cam = np.stack([(xs - Kl[0, 2]) / Kl[0, 0] * z, (ys - Kl[1, 2]) / Kl[1, 1] * z, z], axis=1)
+    return cam @ scan_from_center[:3, :3].T + scan_from_center[:3, 3], model[ys, xs].astype(np.float64)
+
+
+def _point_samples(coloured, depth, steady, observed, K, center_from_scan, max_points, rng):
+    """The scans' own coloured points [N, 3] (scan frame) and grey values [N] that the initial
+    pose shows on the rendered surface (not behind it), away from silhouettes, on texture."""
+    points = np.concatenate([s.points for s in coloured])
+    c = _gray01(np.concatenate([s.colors for s in coloured]).astype(np.float64))
+    cam = points @ center_from_scan[:3, :3].T + center_from_scan[:3, 3]
+    z = cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.round(K[0, 0] * cam[:, 0] / z + K[0, 2])
+        y = np.round(K[1, 1] * cam[:, 1] / z + K[1, 2])
+    Y, X = depth.shape
+    inside = (z > 0) & (x >= 0) & (y >= 0) & (x < X) & (y < Y)
+    xi, yi = np.where(inside, x, 0).astype(np.int64), np.where(inside, y, 0).astype(np.int64)
+    surface = np.nan_to_num(depth[yi, xi], nan=-1e9)
+    visible = inside & steady[yi, xi] & (np.abs(surface - z) < 0.003 * np.abs(surface) + 1e-3)
+    informative = visible & _textured(observed, steady)[yi, xi]
+    index = np.flatnonzero(informative)
+    if len(index) > max_points:
+        index = rng.choice(index, max_points, replace=False)
+    return points[index], c[index]
+
+
+def _gain_bias(observed: np.ndarray, model: np.ndarray, scale: float) -> tuple[float, float]:
+    """Robust (Huber-weighted) affine fit ``observed ≈ gain·model + bias``."""
+    weights = np.ones_like(model)
+    gain, bias = 1.0, 0.0
+    for _ in range(5):
+        A = np.stack([model, np.ones_like(model)], 1) * weights[:, None]
+        gain, bias = np.linalg.lstsq(A, observed * weights, rcond=None)[0]
+        r = np.abs(observed - gain * model - bias)
+        weights = np.sqrt(np.where(r <= scale, 1.0, scale / np.maximum(r, 1e-12)))
+    return float(gain), float(bias)

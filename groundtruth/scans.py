@@ -1,0 +1,240 @@
+"""Laser / structured-light scans: reading and writing, outlier removal, normals, noise level.
+
+A :class:`Scan` is a point set in its scanner's frame (metres), optionally with triangles and
+a ``filled`` mark per triangle (hole fills, see :mod:`.meshing`).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from lfsynth.errors import InputError
+
+MESH_SUFFIXES = (".ply", ".obj", ".stl")
+CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """One scan in its scanner frame.
+
+    Attributes:
+        points: float64 [N, 3] positions (m).
+        normals: float64 [N, 3] unit normals or None.
+        colors: float32 [N, 3] linear-ish RGB in [0, 1] or None.
+        faces: int64 [F, 3] triangles (a mesh scan) or None (a point cloud).
+        filled: bool [F] triangles not backed by scan data (hole fills), or None.
+        path: the file it came from.
+        role: ``object`` (opaque) or ``transparent`` (a glass surface scanned separately).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray | None = None
+    colors: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    filled: np.ndarray | None = None
+    path: str = ""
+    role: str = "object"
+
+    @property
+    def is_mesh(self) -> bool:
+        return self.faces is not None
+
+    @property
+    def name(self) -> str:
+        return os.path.splitext(os.path.basename(self.path))[0] or "scan"
+
+    def transformed(self, b_from_a: np.ndarray) -> "Scan":
+        """The scan with points and normals mapped by the 4×4 rigid transform ``b_from_a``."""
+        R, t = b_from_a[:3, :3], b_from_a[:3, 3]
+        normals = None if self.normals is None else self.normals @ R.T
+        return replace(self, points=self.points @ R.T + t, normals=normals)
+
+    def select(self, keep: np.ndarray) -> "Scan":
+        """The point cloud restricted to the points ``keep`` (bool [N] or indices)."""
+        if self.is_mesh:
+            raise ValueError("select() works on point clouds; meshes keep their vertices")
+        return replace(
+            self,
+            points=self.points[keep],
+            normals=None if self.normals is None else self.normals[keep],
+            colors=None if self.colors is None else self.colors[keep],
+        )
+
+
+def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
+    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ) with Open3D.
+
+    A PLY with faces is a mesh, without faces a point cloud.
+
+    Raises:
+        InputError: missing, of an unknown type, unreadable, empty or non-finite.
+    """
+    import open3d as o3d
+
+    path = os.fspath(path)
+    suffix = os.path.splitext(path)[1].lower()
+    if not os.path.isfile(path):
+        raise InputError(path, "scan file not found")
+    if suffix not in MESH_SUFFIXES + CLOUD_SUFFIXES:
+        raise InputError(path, f"unknown scan type {suffix!r}: meshes {'/'.join(MESH_SUFFIXES)}, point clouds {'/'.join(CLOUD_SUFFIXES)}")
+    if role not in ("object", "transparent"):
+        raise InputError(path, f"scan role must be 'object' or 'transparent', got {role!r}")
+    faces = None
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    if suffix in MESH_SUFFIXES and (suffix != ".ply" or _ply_has_faces(path)):
+        mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
+        if len(mesh.triangles):
+            points = np.asarray(mesh.vertices, np.float64)
+            faces = np.asarray(mesh.triangles, np.int64)
+            normals = np.asarray(mesh.vertex_normals) if mesh.has_vertex_normals() else None
+            colors = np.asarray(mesh.vertex_colors, np.float32) if mesh.has_vertex_colors() else None
+    if faces is None:
+        if suffix == ".stl" or suffix == ".obj":
+            raise InputError(path, "no triangles could be read")
+        cloud = o3d.io.read_point_cloud(path, format="xyz" if suffix == ".pts" else "auto", print_progress=False)
+        points = np.asarray(cloud.points, np.float64)
+        normals = np.asarray(cloud.normals) if cloud.has_normals() else None
+        colors = np.asarray(cloud.colors, np.float32) if cloud.has_colors() else None
+    if len(points) == 0:
+        raise InputError(path, "no points could be read (empty or not a scan file)")
+    if not np.all(np.isfinite(points)):
+        raise InputError(path, "scan holds non-finite coordinates")
+    if faces is not None:
+        # drop degenerate triangles (zero area), which scanners leave behind
+        a, b, c = (points[faces[:, i]] for i in range(3))
+        area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        faces = faces[area > 0]
+        if len(faces) == 0:
+            raise InputError(path, "all triangles are degenerate")
+    return Scan(points, normals, colors, faces, None if faces is None else np.zeros(len(faces), bool), path, role)
+
+
+def _ply_has_faces(path: str) -> bool:
+    """True when the PLY header declares a non-empty face element."""
+    with open(path, "rb") as fh:
+        header = fh.read(65536).split(b"end_header", 1)[0].decode("latin-1")
+    for line in header.splitlines():
+        words = line.split()
+        if len(words) == 3 and words[:2] == ["element", "face"]:
+            return words[2] != "0"
+    return False
+
+
+def save_scan(scan: Scan, path: str | os.PathLike) -> str:
+    """Write a scan as PLY/OBJ/STL (mesh) or PLY/PCD/XYZ (point cloud); returns the path."""
+    import open3d as o3d
+
+    path = os.fspath(path)
+    if scan.is_mesh:
+        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(scan.points), o3d.utility.Vector3iVector(scan.faces.astype(np.int32)))
+        if scan.colors is not None:
+            mesh.vertex_colors = o3d.utility.Vector3dVector(scan.colors.astype(np.float64))
+        if path.lower().endswith(".stl"):
+            mesh.compute_triangle_normals()
+        ok = o3d.io.write_triangle_mesh(path, mesh, write_ascii=False, print_progress=False)
+    else:
+        cloud = to_open3d(scan)
+        ok = o3d.io.write_point_cloud(path, cloud, print_progress=False)
+    if not ok:
+        raise InputError(path, "could not write the scan")
+    return path
+
+
+def to_open3d(scan: Scan):
+    """An Open3D point cloud of the scan's points (with normals and colours when present)."""
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scan.points))
+    if scan.normals is not None:
+        cloud.normals = o3d.utility.Vector3dVector(scan.normals)
+    if scan.colors is not None:
+        cloud.colors = o3d.utility.Vector3dVector(scan.colors.astype(np.float64))
+    return cloud
+
+
+def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> float:
+    """Median distance (m) from a point to its nearest neighbour (on a random sample)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    probe = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
+    dist, _ = cKDTree(points).query(probe, k=2)
+    return float(np.median(dist[:, 1]))
+
+
+def remove_outliers(scan: Scan, method: str = "statistical", *, neighbors: int = 20, std_ratio: float = 2.5, radius: float | None = None, min_points: int = 6, density_ratio: float = 3.0) -> tuple[Scan, int]:
+    """Remove stray points from a point-cloud scan; returns (cleaned scan, points removed).
+
+    Methods:
+        ``statistical``: mean distance to the ``neighbors`` nearest points more than ``std_ratio``
+            standard deviations above the mean over the cloud (Open3D).
+        ``radius``: fewer than ``min_points`` other points within ``radius`` (default 4× the
+            median point spacing) (Open3D).
+        ``density``: local density variant: the point's mean distance to its ``neighbors``
+            nearest points against the median of that value over its ``4 × neighbors`` nearest
+            points — more than ``density_ratio`` times marks an outlier, so regions the scanner
+            sampled sparsely (far, oblique) survive while strays near dense surface go.
+    """
+    if scan.is_mesh:
+        return scan, 0
+    if method == "none":
+        return scan, 0
+    cloud = to_open3d(scan)
+    if method == "statistical":
+        _, keep = cloud.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
+    elif method == "radius":
+        r = radius if radius is not None else 4.0 * point_spacing(scan.points)
+        _, keep = cloud.remove_radius_outlier(nb_points=min_points, radius=r)
+    elif method == "density":
+        from scipy.spatial import cKDTree
+
+        dist, idx = cKDTree(scan.points).query(scan.points, k=4 * neighbors + 1, workers=-1)
+        own = dist[:, 1 : neighbors + 1].mean(axis=1)
+        region = np.median(own[idx[:, 1:]], axis=1)  # the typical spacing around the point
+        keep = np.flatnonzero(own <= density_ratio * region)
+    else:
+        raise ValueError(f"unknown outlier method {method!r} (statistical, radius, density, none)")
+    keep = np.asarray(keep, np.int64)
+    return scan.select(keep), len(scan.points) - len(keep)
+
+
+def with_normals(scan: Scan, neighbors: int = 30, toward: np.ndarray | None = None) -> Scan:
+    """The scan with unit normals: kept when present, else estimated from ``neighbors`` nearest
+    points (meshes: area-weighted vertex normals); oriented toward the point ``toward`` (the
+    scanner or camera position, scan frame) when given, else consistently along the surface."""
+    import open3d as o3d
+
+    if scan.normals is not None and len(scan.normals) == len(scan.points):
+        return scan
+    if scan.is_mesh:
+        a, b, c = (scan.points[scan.faces[:, i]] for i in range(3))
+        fn = np.cross(b - a, c - a)
+        normals = np.zeros_like(scan.points)
+        for i in range(3):
+            np.add.at(normals, scan.faces[:, i], fn)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+        return replace(scan, normals=normals)
+    cloud = to_open3d(scan)
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(neighbors))
+    if toward is not None:
+        cloud.orient_normals_towards_camera_location(np.asarray(toward, np.float64))
+    else:
+        cloud.orient_normals_consistent_tangent_plane(min(neighbors, 15))
+    return replace(scan, normals=np.asarray(cloud.normals))
+
+
+def noise_sigma(points: np.ndarray, neighbors: int = 16, sample: int = 5000, seed: int = 0) -> float:
+    """Scan noise (m, 1-sigma along the normal): the median RMS distance of a point's
+    ``neighbors`` nearest points from their least-squares plane, corrected for the fit's lost
+    degrees of freedom; smooth curvature at the neighbourhood scale adds a little."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    probe = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
+    _, idx = cKDTree(points).query(probe, k=neighbors)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))[:, 0]
+    return float(np.sqrt(np.median(smallest) / max(neighbors - 3, 1)))

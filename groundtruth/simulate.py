@@ -1,0 +1,179 @@
+"""Synthetic scans and picks with known truth, from a rendered lfsynth light field.
+
+The scene's objects are "scanned": their surfaces are resampled uniformly (a scanner's point
+spacing, not the render's triangles), moved into a scanner frame by an unknown rigid transform,
+given normal-direction noise, outliers and holes, and coloured the way a scanner's texture
+camera would see them (the centre view where visible). Picks are true surface points seen in
+the centre view with pixel noise. ``truth.json`` holds what registration should recover.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from lfsynth.lightfield import LightField
+
+from .photometric import sample_bilinear
+from .picks import write_picks
+from .pose import from_rvec_tvec
+from .scans import Scan, save_scan
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, spacing_m: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform random points on a triangle mesh, about one per ``spacing_m²``.
+
+    Returns float64 [N, 3] points and [N, 3] unit face normals.
+    """
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    cross = np.cross(b - a, c - a)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    n = max(int(round(area.sum() / spacing_m**2)), 1)
+    tri = rng.choice(len(faces), n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    points = (1 - s)[:, None] * a[tri] + (s * (1 - r2))[:, None] * b[tri] + (s * r2)[:, None] * c[tri]
+    normals = cross[tri] / np.maximum(np.linalg.norm(cross[tri], axis=1, keepdims=True), 1e-300)
+    return points, normals
+
+
+def random_rigid(rng: np.random.Generator, max_angle_deg: float, max_shift_m: float) -> np.ndarray:
+    """A random 4×4 rigid transform: rotation up to ``max_angle_deg`` about a random axis."""
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    return from_rvec_tvec(axis * np.radians(rng.uniform(0.5, 1.0) * max_angle_deg), rng.uniform(-max_shift_m, max_shift_m, 3))
+
+
+def simulate_scans(
+    lf_path: str,
+    scene,
+    out_dir: str,
+    *,
+    objects: list[str] | None = None,
+    transparent: list[str] | None = None,
+    spacing_m: float = 1.5e-3,
+    noise_m: float = 2e-4,
+    outlier_fraction: float = 0.01,
+    holes: int = 3,
+    hole_radius_m: float = 0.015,
+    split: bool = False,
+    picks: int = 40,
+    pick_noise_px: float = 0.5,
+    seed: int = 0,
+) -> dict:
+    """Write scans (``scan.ply``, or ``scan_a.ply`` + ``scan_b.ply`` with ``split``; ``glass.ply``
+    for ``transparent`` objects), ``picks.csv`` and ``truth.json`` into ``out_dir``.
+
+    Args:
+        lf_path: the light field rendered from ``scene`` (its centre view colours the scans).
+        scene: the :class:`lfsynth.scene.Scene` it was rendered from.
+        objects: names of the scanned opaque objects (default: all but the backdrop, floor and
+            emitters, and the ``transparent`` ones).
+        transparent: names of glass objects scanned separately (two-layer ground truth).
+        split: two overlapping scans of the opaque objects, the second moved by a further small
+            unknown transform that scan-to-scan ICP must recover.
+    Returns the truth document.
+    """
+    rng = np.random.default_rng(seed)
+    transparent = list(transparent or [])
+    by_name = {o.name: o for o in scene.objects}
+    if objects is None:
+        objects = [o.name for o in scene.objects if o.material.material_class not in ("emitter",) and o.name not in ("backdrop", "floor") and o.name not in transparent]
+    for name in objects + transparent:
+        if name not in by_name:
+            raise ValueError(f"scene {scene.name!r} has no object {name!r}")
+    os.makedirs(out_dir, exist_ok=True)
+    with LightField(lf_path) as lf:
+        camera = lf.camera
+        cv, ch = camera.center_view
+        image = lf.center.astype(np.float32) / 255.0
+        depth = lf.gt("depth", cv, ch)
+        labels = lf.gt("labels", cv, ch)
+        edges = lf.gt("edges", cv, ch) if "edges" in lf.gt_names() else np.zeros(depth.shape, bool)
+    scan_from_world = random_rigid(rng, 30.0, 0.4)
+    world_from_center = camera.world_from_camera(cv, ch)
+    center_from_scan = np.linalg.inv(world_from_center) @ np.linalg.inv(scan_from_world)
+
+    def scan_of(names: list[str], role: str, with_holes: bool) -> tuple[Scan, list]:
+        pts, nrm = [], []
+        for name in names:
+            p, n = sample_surface(by_name[name].mesh.vertices, by_name[name].mesh.faces, spacing_m, rng)
+            pts.append(p)
+            nrm.append(n)
+        points, normals = np.concatenate(pts), np.concatenate(nrm)
+        points = points + normals * rng.normal(0.0, noise_m, (len(points), 1))
+        pixels, z = camera.project(points, cv, ch)
+        x = np.round(pixels[:, 0]).astype(int)
+        y = np.round(pixels[:, 1]).astype(int)
+        inside = np.isfinite(z) & (x >= 0) & (y >= 0) & (x < camera.width) & (y < camera.height)
+        xs, ys = np.where(inside, x, 0), np.where(inside, y, 0)
+        seen = inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
+        # the scanner's texture camera: bilinear colour where the centre view sees the point
+        sampled = sample_bilinear(image, np.nan_to_num(pixels[:, 0]), np.nan_to_num(pixels[:, 1]))
+        colors = np.where(seen[:, None], sampled, 0.5).astype(np.float32)
+        keep = np.ones(len(points), bool)
+        hole_centres = []
+        if with_holes and holes > 0 and seen.any():
+            for i in rng.choice(np.flatnonzero(seen), holes, replace=False):
+                hole_centres.append(points[i].tolist())
+                keep &= np.linalg.norm(points - points[i], axis=1) > hole_radius_m
+        points, normals, colors = points[keep], normals[keep], colors[keep]
+        n_out = int(outlier_fraction * len(points))
+        if n_out:
+            lo, hi = points.min(axis=0), points.max(axis=0)
+            pad = 0.1 * (hi - lo)
+            stray = rng.uniform(lo - pad, hi + pad, (n_out, 3))
+            stray_n = rng.normal(size=(n_out, 3))
+            points = np.concatenate([points, stray])
+            normals = np.concatenate([normals, stray_n / np.linalg.norm(stray_n, axis=1, keepdims=True)])
+            colors = np.concatenate([colors, rng.random((n_out, 3)).astype(np.float32)])
+        scan = Scan(points, normals, colors, role=role).transformed(scan_from_world)
+        return scan, hole_centres
+
+    truth = {
+        "center_from_scan": center_from_scan.tolist(),
+        "scan_from_world": scan_from_world.tolist(),
+        "noise_m": noise_m,
+        "spacing_m": spacing_m,
+        "outlier_fraction": outlier_fraction,
+        "pick_noise_px": pick_noise_px,
+        "objects": objects,
+        "transparent": transparent,
+        "scans": [],
+    }
+    scan, hole_centres = scan_of(objects, "object", True)
+    truth["holes_world"] = hole_centres
+    truth["hole_radius_m"] = hole_radius_m
+    if split:
+        # two overlapping halves along the scan's main axis, the second moved a little
+        axis = np.linalg.svd(scan.points - scan.points.mean(axis=0), full_matrices=False)[2][0]
+        s = (scan.points - scan.points.mean(axis=0)) @ axis
+        overlap = 0.15 * (s.max() - s.min())
+        first, second = scan.select(s < overlap), scan.select(s > -overlap)
+        a_from_b = random_rigid(rng, 1.0, 0.004)
+        path_a, path_b = os.path.join(out_dir, "scan_a.ply"), os.path.join(out_dir, "scan_b.ply")
+        save_scan(first, path_a)
+        save_scan(second.transformed(np.linalg.inv(a_from_b)), path_b)
+        truth["scans"] = [{"path": "scan_a.ply", "role": "object"}, {"path": "scan_b.ply", "role": "object", "scan_a_from_this": a_from_b.tolist()}]
+    else:
+        save_scan(scan, os.path.join(out_dir, "scan.ply"))
+        truth["scans"] = [{"path": "scan.ply", "role": "object"}]
+    if transparent:
+        glass, _ = scan_of(transparent, "transparent", False)
+        save_scan(glass, os.path.join(out_dir, "glass.ply"))
+        truth["scans"].append({"path": "glass.ply", "role": "transparent"})
+    # picks: true points of the scanned opaque objects seen in the centre view, away from edges
+    label_of = {o.name: o.label for o in scene.objects}
+    wanted = np.isin(labels, [label_of[n] for n in objects]) & np.isfinite(depth) & ~edges
+    ys, xs = np.nonzero(wanted)
+    chosen = rng.choice(len(ys), min(picks, len(ys)), replace=False)
+    pixels = np.stack([xs[chosen], ys[chosen]], axis=1).astype(np.float64)
+    world = camera.back_project(pixels, depth[ys[chosen], xs[chosen]], cv, ch)
+    points = world @ scan_from_world[:3, :3].T + scan_from_world[:3, 3]
+    noisy = pixels + rng.normal(0.0, pick_noise_px, pixels.shape)
+    write_picks(os.path.join(out_dir, "picks.csv"), noisy, points)
+    truth["picks"] = {"count": int(len(chosen)), "true_pixels": pixels.tolist()}
+    with open(os.path.join(out_dir, "truth.json"), "w") as fh:
+        json.dump(truth, fh, indent=1)
+    return truth
