@@ -1,6 +1,7 @@
-"""``lfsynth capture calibrate | gantry | simulate gantry``."""
+"""``lfsynth capture calibrate | gantry | lytro | raytrix | simulate gantry|lytro|raytrix``."""
 from __future__ import annotations
 
+import math
 import os
 
 from ..errors import InputError
@@ -30,15 +31,65 @@ def cmd_capture(args) -> int:
             print(f"  {name.replace('_', ' ')}: median {values['median_px']:+.4f} px, |median| {values['median_abs_px']:.4f} px, RMS {values['rms_px']:.4f} px")
         print(f"rectified {rig.rows}x{rig.cols} views (tilt {provenance['tilt_deg']:.3f} deg from {provenance['orientation_from']}) -> {path}")
         return EXIT_OK
-    from ..capture.simulate import simulate_gantry
+    if args.action == "lytro":
+        from ..capture.lytro import ingest_lytro
+
+        if args.views is not None and (args.views < 1 or args.views % 2 == 0):
+            raise InputError("--views", f"{args.views}: expected an odd number of views per axis")
+        with progress(None, "decode") as step:
+            path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer, overwrite=args.overwrite, on_view=step)
+        grid = provenance["lenslet_grid"]
+        print(f"lenslet grid: pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, "
+              f"{grid['rows']}x{grid['cols']} lenslets, centre fit RMS {provenance['calibration'].get('rms_px', float('nan')):.3f} px")
+        print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
+        return EXIT_OK
+    if args.action == "raytrix":
+        from ..capture.raytrix import ingest_raytrix
+
+        with progress(args.views * args.views, "render") as step:
+            path, provenance = ingest_raytrix(args.raw, args.calib, args.output, views=args.views, view_step_px=args.view_step_px, overwrite=args.overwrite, on_view=step)
+        sizes = ", ".join(f"{size} px: {count}" for size, count in provenance["patch_sizes"].items())
+        print(f"patch sizes (lenses): {sizes}")
+        print(f"rendered {args.views}x{args.views} all-in-focus views -> {path} (focal-plane map in /capture/virtual_depth)")
+        return EXIT_OK
     from ..scene.scripts import build_scene
     from .common import camera_from_args
 
     scene = build_scene(args.scene)
+    if args.kind == "lytro":
+        from ..capture.simulate_lytro import simulate_lytro
+
+        size = _pair("--size", args.size or "480x480")
+        with progress(None, "render") as step:
+            truth = simulate_lytro(scene, args.output, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
+        print(f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
+              f"{args.output}/raw.lfp, white.lfp, source.h5, truth.json")
+        return EXIT_OK
+    if args.kind == "raytrix":
+        from ..capture.simulate_raytrix import simulate_raytrix
+
+        size = _pair("--size", args.size or "480x640")
+        with progress(None, "render") as step:
+            truth = simulate_raytrix(scene, args.output, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
+        print(f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens {args.diameter_px} px, three lens types) -> "
+              f"{args.output}/raw.png, calib.xml, source.h5, truth.json")
+        return EXIT_OK
+    from ..capture.simulate import simulate_gantry
+
     camera = camera_from_args(args, scene.camera.replace(grid=(5, 5), resolution=(960, 1280)))
     truth = simulate_gantry(scene, args.output, grid=camera.grid, resolution=camera.resolution, spp=args.spp, seed=args.seed, jitter_mm=args.jitter_mm)
     print(f"simulated a {camera.V}x{camera.H} gantry capture of {scene.name} (tilt {truth['tilt_deg']} deg) -> {args.output}/rig.toml, truth.json")
     return EXIT_OK
+
+
+def _pair(option: str, text: str) -> tuple[int, int]:
+    try:
+        a, b = (int(t) for t in text.lower().split("x"))
+    except ValueError:
+        raise InputError(option, f"expected HxW with integers, got {text!r}") from None
+    if a < 16 or b < 16:
+        raise InputError(option, f"{text}: at least 16x16 px")
+    return a, b
 
 
 def add_parser(sub) -> None:
@@ -53,14 +104,36 @@ def add_parser(sub) -> None:
     gan.add_argument("-o", "--output", required=True, help="output .h5")
     gan.add_argument("--calibration", help="calibration .json (default: the manifest's)")
     gan.add_argument("--overwrite", action="store_true")
+    ly = actions.add_parser("lytro", help="decode a lenslet (plenoptic 1.0) raw into lfsynth HDF5", description="Decode a Lytro LFP/LFR raw (12-bit F01, 10-bit Illum) or a 16-bit PNG/TIFF lenslet raw with its white image: lenslet grid from the white image, devignetting, demosaicing, slicing, hexagonal-to-rectangular resampling.")
+    ly.add_argument("raw", help="raw .lfp/.lfr, or a one-channel 16-bit .png/.tif")
+    ly.add_argument("--white", required=True, help="white image of the same camera and zoom (.lfp/.lfr/.png/.tif)")
+    ly.add_argument("-o", "--output", required=True, help="output .h5")
+    ly.add_argument("--views", type=int, help="views per axis (odd; default: what the micro-images hold)")
+    ly.add_argument("--flip", action="store_true", help="reverse the view order (lenslet images are inverted against the aperture)")
+    ly.add_argument("--black", type=float, help="black level (default: the metadata's, 0 for images)")
+    ly.add_argument("--white-level", type=float, help="white level (default: the metadata's, the format's maximum for images)")
+    ly.add_argument("--bayer", choices=["bggr", "rggb", "grbg", "gbrg", "none"], help="Bayer pattern (default: the metadata's, bggr for images)")
+    ly.add_argument("--overwrite", action="store_true")
+    rt = actions.add_parser("raytrix", help="all-in-focus views of a focused plenoptic (2.0) raw", description="Render all-in-focus views of a Raytrix-style raw (8/16-bit PNG/TIFF) with its calibration XML: patch size per micro-image from the borders, three lens types merged; the focal-plane map is stored.")
+    rt.add_argument("raw", help="raw image (.png/.tif, grey or RGB)")
+    rt.add_argument("--calib", required=True, help="calibration XML (diameter, rotation, offset, lens bases, lens types)")
+    rt.add_argument("-o", "--output", required=True, help="output .h5")
+    rt.add_argument("--views", type=int, default=3, help="views per axis (odd, default 3)")
+    rt.add_argument("--view-step-px", type=float, default=1.0, help="patch displacement between views in micro-image pixels (default 1)")
+    rt.add_argument("--overwrite", action="store_true")
     sim = actions.add_parser("simulate", help="render a synthetic capture with known truth")
-    sim.add_argument("kind", choices=["gantry"])
+    sim.add_argument("kind", choices=["gantry", "lytro", "raytrix"])
     sim.add_argument("scene", help="scene name or script")
     sim.add_argument("-o", "--output", required=True, help="output folder")
     sim.add_argument("--grid", help="views VxH (default 5x5)")
     sim.add_argument("--resolution", help="image YxX (default 960x1280)")
     sim.add_argument("--spp", type=int, default=16)
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--jitter-mm", type=float, default=0.0, help="standard deviation of the stage position error (mm)")
+    sim.add_argument("--jitter-mm", type=float, default=0.0, help="gantry: standard deviation of the stage position error (mm)")
+    sim.add_argument("--sensor", choices=["f01", "illum"], default="f01", help="lytro: 12-bit BGGR (F01) or 10-bit GRBG (Illum) raw")
+    sim.add_argument("--size", help="lytro: sensor HxW in px (default 480x480; the F01 is 3280x3280)")
+    sim.add_argument("--pitch-px", type=float, default=10.0, help="lytro: lenslet pitch (default 10 px)")
+    sim.add_argument("--rotation-deg", type=float, default=0.4, help="lytro: lenslet grid rotation (default 0.4 deg)")
+    sim.add_argument("--diameter-px", type=float, default=16.0, help="raytrix: micro-lens diameter (default 16 px)")
     sim.set_defaults(baseline_mm=None, focus_m=None)
     p.set_defaults(run=cmd_capture)

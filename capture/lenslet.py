@@ -1,0 +1,200 @@
+"""Hexagonal lenslet grids: the layout model and its calibration from a white image.
+
+Rows of lenslets run along the grid's x axis, alternate rows shifted by half a pitch
+(Lytro's ``hexUniformRowMajor``). The centre of lenslet ``(i, j)`` (row, column) on the sensor,
+in pixels (OpenCV convention, pixel centre at 0.0), is
+
+    c(i, j) = offset + R(rotation) · [pitch · (j + ½·parity(i)), pitch · (√3/2) · i]
+
+with ``parity(i) = (i + row_shift) mod 2``. Calibration finds the micro-image centres of a white
+image (peaks of the smoothed image, refined to sub-pixel by intensity centroids), takes the
+rotation and pitch from the nearest-neighbour vectors, indexes every centre on the lattice and
+fits offset, rotation and pitch by least squares, dropping centres off by more than 0.3 px.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from lfsynth.errors import InputError
+
+SQRT3_2 = math.sqrt(3.0) / 2.0
+
+
+@dataclass(frozen=True)
+class LensletGrid:
+    """A hexagonal lenslet layout on a ``height × width`` sensor.
+
+    Attributes:
+        pitch_px: lenslet spacing along a row (px).
+        rotation_rad: angle of the rows against the sensor x axis.
+        offset_xy: centre of lenslet (0, 0) in sensor pixels.
+        rows, cols: lenslets per column and per row.
+        row_shift: 0 if row 0 is unshifted, 1 if row 0 is shifted by half a pitch.
+        height, width: sensor size (px).
+    """
+
+    pitch_px: float
+    rotation_rad: float
+    offset_xy: tuple
+    rows: int
+    cols: int
+    row_shift: int = 0
+    height: int = 0
+    width: int = 0
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> "LensletGrid":
+        return cls(float(doc["pitch_px"]), float(doc["rotation_rad"]), tuple(float(v) for v in doc["offset_xy"]), int(doc["rows"]), int(doc["cols"]),
+                   int(doc.get("row_shift", 0)), int(doc.get("height", 0)), int(doc.get("width", 0)))
+
+    @property
+    def rotation(self) -> np.ndarray:
+        c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
+        return np.array([[c, -s], [s, c]])
+
+    def lattice(self, i, j) -> np.ndarray:
+        """float64 [..., 2] grid-frame position (px, unrotated) of lenslet (i, j)."""
+        i, j = np.asarray(i, np.float64), np.asarray(j, np.float64)
+        parity = np.mod(i + self.row_shift, 2)
+        return np.stack([self.pitch_px * (j + 0.5 * parity), self.pitch_px * SQRT3_2 * i], axis=-1)
+
+    def centres(self, i=None, j=None) -> np.ndarray:
+        """float64 [rows, cols, 2] sensor positions (x, y) of all lenslet centres (or of ``i, j``)."""
+        if i is None:
+            i, j = np.meshgrid(np.arange(self.rows), np.arange(self.cols), indexing="ij")
+        return self.lattice(i, j) @ self.rotation.T + np.asarray(self.offset_xy)
+
+    def nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For sensor points [N, 2]: the nearest lenslet's (i, j) (int64, may lie outside the grid)
+        and the offset from its centre in the grid frame (float64 [N, 2], px)."""
+        q = (np.asarray(xy, np.float64) - np.asarray(self.offset_xy)) @ self.rotation  # grid frame
+        i0 = np.floor(q[:, 1] / (self.pitch_px * SQRT3_2)).astype(np.int64)
+        best_d = np.full(len(q), np.inf)
+        best = np.zeros((len(q), 2), np.int64)
+        best_off = np.zeros((len(q), 2))
+        for di in (0, 1):
+            i = i0 + di
+            parity = np.mod(i + self.row_shift, 2)
+            j = np.round(q[:, 0] / self.pitch_px - 0.5 * parity).astype(np.int64)
+            off = q - self.lattice(i, j)
+            d = np.einsum("nk,nk->n", off, off)
+            better = d < best_d
+            best_d[better], best[better] = d[better], np.stack([i, j], 1)[better]
+            best_off[better] = off[better]
+        return best[:, 0], best[:, 1], best_off
+
+
+def micro_image_centres(white: np.ndarray, pitch_guess: float | None = None) -> np.ndarray:
+    """float64 [N, 2] sub-pixel centres (x, y) of the bright micro-images of a white image."""
+    import cv2
+
+    img = np.asarray(white, np.float32)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    img = img / max(float(np.percentile(img, 99.5)), 1e-12)
+    if pitch_guess is None:
+        pitch_guess = _pitch_from_spectrum(img)
+    sigma = max(pitch_guess / 4.0, 1.0)
+    smooth = cv2.GaussianBlur(img, (0, 0), sigma)
+    k = max(int(round(pitch_guess * 0.6)) | 1, 3)
+    peaks = (smooth == cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (smooth > 0.3 * smooth.max())
+    ys, xs = np.nonzero(peaks)
+    # centroid refinement of the raw intensities in a window of ~half a pitch
+    r = max(int(pitch_guess * 0.35), 1)
+    oy, ox = np.mgrid[-r : r + 1, -r : r + 1]
+    keep = (ys >= r) & (xs >= r) & (ys < img.shape[0] - r) & (xs < img.shape[1] - r)
+    ys, xs = ys[keep], xs[keep]
+    patches = img[ys[:, None, None] + oy, xs[:, None, None] + ox]
+    w = np.clip(patches - patches.min(axis=(1, 2), keepdims=True), 0, None)
+    total = np.maximum(w.sum(axis=(1, 2)), 1e-12)
+    cx = xs + (w * ox).sum(axis=(1, 2)) / total
+    cy = ys + (w * oy).sum(axis=(1, 2)) / total
+    return np.stack([cx, cy], axis=1)
+
+
+def _pitch_from_spectrum(img: np.ndarray) -> float:
+    """Lenslet pitch (px) from the strongest peak of the white image's power spectrum."""
+    size = min(img.shape[0], img.shape[1], 512)
+    patch = img[:size, :size] - img[:size, :size].mean()
+    power = np.abs(np.fft.fftshift(np.fft.fft2(patch))) ** 2
+    c = size // 2
+    yy, xx = np.mgrid[0:size, 0:size] - c
+    radius = np.hypot(yy, xx)
+    power[radius < 3] = 0
+    peak = np.unravel_index(np.argmax(power), power.shape)
+    frequency = radius[peak] / size  # cycles per px of the row spacing of the hexagonal lattice
+    return float(1.0 / (frequency * SQRT3_2)) if frequency > 0 else 10.0
+
+
+def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[LensletGrid, dict]:
+    """Fit the hexagonal lenslet grid of a white image [H, W] (or [H, W, 3]).
+
+    Returns the grid and a report (centres found and used, RMS residual in px).
+
+    Raises:
+        InputError: too few micro-images, or no hexagonal lattice fits them.
+    """
+    from scipy.spatial import cKDTree
+
+    H, W = np.asarray(white).shape[:2]
+    found = micro_image_centres(white)
+    if len(found) < 30:
+        raise InputError(path, f"only {len(found)} micro-images found: not a lenslet white image")
+    tree = cKDTree(found)
+    dist, idx = tree.query(found, k=7)
+    vectors = (found[idx[:, 1:]] - found[:, None]).reshape(-1, 2)
+    lengths = dist[:, 1:].ravel()
+    pitch = float(np.median(lengths))
+    near = np.abs(lengths - pitch) < 0.2 * pitch
+    angles = np.mod(np.arctan2(vectors[near, 1], vectors[near, 0]), np.pi / 3)  # hexagonal: 60° symmetry
+    rotation = float(np.angle(np.mean(np.exp(6j * angles))) / 6.0)  # circular mean on the 60° circle
+    if rotation > np.pi / 6:
+        rotation -= np.pi / 3
+    # index every centre on the lattice around the one nearest the sensor centre
+    origin = found[np.argmin(np.linalg.norm(found - [W / 2, H / 2], axis=1))]
+    grid = LensletGrid(pitch, rotation, tuple(origin), 1, 1)
+    # grow the fitted region from the origin outwards (10, 20, 40 … pitches, then all, twice),
+    # so a small error of the first pitch never mislabels far lenslets
+    reach = np.linalg.norm(found - origin, axis=1)
+    radius = 10.0 * pitch
+    schedule = []
+    while radius < reach.max():
+        schedule.append(radius)
+        radius *= 2.0
+    for radius in schedule + [np.inf, np.inf]:
+        i, j, off = grid.nearest(found)
+        good = (np.linalg.norm(off, axis=1) < 0.3 * pitch) & (reach <= radius)
+        i, j, pts = i[good], j[good], found[good]
+        # least squares for offset, pitch, rotation: c = o + a*[u] + b*[perp u] (similarity)
+        lat = LensletGrid(1.0, 0.0, (0.0, 0.0), 1, 1, grid.row_shift).lattice(i, j)  # unit pitch, unrotated
+        A = np.zeros((2 * len(pts), 4))
+        A[0::2] = np.stack([lat[:, 0], -lat[:, 1], np.ones(len(pts)), np.zeros(len(pts))], 1)
+        A[1::2] = np.stack([lat[:, 1], lat[:, 0], np.zeros(len(pts)), np.ones(len(pts))], 1)
+        a, b, ox, oy = np.linalg.lstsq(A, pts.ravel(), rcond=None)[0]
+        grid = LensletGrid(float(np.hypot(a, b)), float(np.arctan2(b, a)), (float(ox), float(oy)), 1, 1, grid.row_shift)
+    i, j, off = grid.nearest(found)
+    residual = np.linalg.norm(off, axis=1)
+    used = residual < 0.3 * grid.pitch_px
+    if used.sum() < 0.8 * len(found):
+        raise InputError(path, f"no hexagonal lattice fits the micro-images ({int(used.sum())} of {len(found)} on the grid)")
+    # canonical labels: row 0 is the top row; lenslet (0, 0) is the leftmost lenslet of the top
+    # two rows and its row is unshifted (the convention the decoder's output lattice follows)
+    i, j = i[used], j[used]
+    i0 = int(i.min())
+    lattice = grid.lattice(i, j)  # grid frame
+    first = {r: lattice[i == r, 0].min() for r in (i0, i0 + 1) if np.any(i == r)}
+    start = min(first, key=first.get)
+    shift = (start - i0) % 2
+    origin_grid = np.array([first[start], grid.pitch_px * SQRT3_2 * i0])
+    base = np.asarray(grid.offset_xy) + grid.rotation @ origin_grid
+    canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
+    ci, cj, _ = canonical.nearest(found[used])
+    grid = LensletGrid(grid.pitch_px, grid.rotation_rad, canonical.offset_xy, int(ci.max() + 1), int(cj.max() + 1), shift, H, W)
+    report = {"centres_found": int(len(found)), "centres_used": int(used.sum()), "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))), **grid.to_dict()}
+    return grid, report

@@ -1,0 +1,202 @@
+"""Lytro LFP/LFR containers and packed raw sensor data.
+
+Container (the published layout of Lytro files): an 8-byte magic ``89 4C 46 50 0D 0A 1A 0A``
+("\\x89LFP\\r\\n\\x1a\\n"), a 4-byte version and a 4-byte big-endian length (0); then sections,
+each an 8-byte magic (``\\x89LFM…`` metadata / table of contents, ``\\x89LFC…`` content), a 4-byte
+version, a 4-byte big-endian data length, an 80-byte reference (``sha1-`` + 40 hex digits, NUL
+padded), the data and NUL padding. The first section is the JSON table of contents; it names the
+raw image and its frame metadata by reference (``imageRef``, ``metadataRef``), which is how the
+raw is found here — never by its size.
+
+Raw packing: 12 bit (Lytro F01: 2 pixels in 3 bytes, big-endian: ``12 34 56`` → 0x123, 0x456)
+and 10 bit (Illum: 4 pixels in 5 bytes, the four high bytes then one byte of their low bits,
+pixel ``k`` in bits ``2k..2k+1``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lfsynth.errors import InputError
+
+FILE_MAGIC = b"\x89LFP\r\n\x1a\n"
+SECTION_MAGICS = {b"\x89LFM\r\n\x1a\n": "LFM", b"\x89LFC\r\n\x1a\n": "LFC"}
+REFERENCE_BYTES = 80
+
+
+@dataclass
+class LFPFile:
+    """A parsed container: ``sections`` maps each reference (``sha1-…``) to ``(kind, bytes)``;
+    ``toc`` is the table of contents (JSON), ``path`` the file."""
+
+    path: str
+    toc: dict
+    sections: dict = field(default_factory=dict)
+
+    def json(self, reference: str) -> dict:
+        kind, data = self._get(reference)
+        try:
+            return json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(self.path, f"section {reference} is not JSON: {exc}") from None
+
+    def _get(self, reference: str) -> tuple[str, bytes]:
+        if reference not in self.sections:
+            raise InputError(self.path, f"the table of contents names {reference}, which the file does not contain (truncated?)")
+        return self.sections[reference]
+
+    def raw_frame(self) -> tuple[bytes, dict]:
+        """The raw sensor bytes and the frame metadata the table of contents points to."""
+        image_ref = find_key(self.toc, "imageRef")
+        meta_ref = find_key(self.toc, "metadataRef")
+        if image_ref is None or meta_ref is None:
+            raise InputError(self.path, "the table of contents names no raw frame (imageRef/metadataRef): not a raw LFP")
+        return self._get(image_ref)[1], self.json(meta_ref)
+
+
+def find_key(doc, key: str):
+    """The first value of ``key`` anywhere in a JSON document (depth first), or None."""
+    if isinstance(doc, dict):
+        if key in doc:
+            return doc[key]
+        values = doc.values()
+    elif isinstance(doc, list):
+        values = doc
+    else:
+        return None
+    for value in values:
+        found = find_key(value, key)
+        if found is not None:
+            return found
+    return None
+
+
+def read_lfp(path: str | os.PathLike) -> LFPFile:
+    """Parse an LFP/LFR container (all sections are read; raw frames are a few tens of MB).
+
+    Raises:
+        InputError: missing file, wrong magic, a truncated or malformed section.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputError(path, "file not found")
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if data[:8] != FILE_MAGIC:
+        raise InputError(path, f"not an LFP file (magic {data[:8].hex(' ')}, expected {FILE_MAGIC.hex(' ')})")
+    if len(data) < 16:
+        raise InputError(path, "truncated LFP header")
+    (header_length,) = struct.unpack(">I", data[12:16])
+    pos = 16 + header_length
+    sections, order = {}, []
+    while pos < len(data):
+        if data[pos:pos + 1] == b"\x00":  # padding between sections
+            nxt = data.find(b"\x89LF", pos)
+            if nxt < 0:
+                break
+            pos = nxt
+            continue
+        magic = data[pos:pos + 8]
+        if magic not in SECTION_MAGICS:
+            raise InputError(path, f"unknown section magic {magic.hex(' ')} at byte {pos}")
+        if pos + 16 + REFERENCE_BYTES > len(data):
+            raise InputError(path, f"truncated section header at byte {pos}")
+        (length,) = struct.unpack(">I", data[pos + 12:pos + 16])
+        reference = data[pos + 16:pos + 16 + REFERENCE_BYTES].rstrip(b"\x00").decode("ascii", "replace")
+        start = pos + 16 + REFERENCE_BYTES
+        if start + length > len(data):
+            raise InputError(path, f"truncated: section {reference or '?'} needs {length} bytes, {len(data) - start} remain")
+        sections[reference] = (SECTION_MAGICS[magic], data[start:start + length])
+        order.append(reference)
+        pos = start + length
+    if not order:
+        raise InputError(path, "the LFP file holds no sections (truncated?)")
+    kind, toc_bytes = sections[order[0]]
+    try:
+        toc = json.loads(toc_bytes.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise InputError(path, "the first section is not a JSON table of contents") from None
+    return LFPFile(path, toc, sections)
+
+
+def _reference(data: bytes) -> str:
+    return "sha1-" + hashlib.sha1(data).hexdigest()
+
+
+def _section(kind: bytes, data: bytes, reference: str) -> bytes:
+    head = kind + b"\x00\x00\x00\x00" + struct.pack(">I", len(data)) + reference.encode("ascii").ljust(REFERENCE_BYTES, b"\x00")
+    pad = (-len(data)) % 16
+    return head + data + b"\x00" * pad
+
+
+def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict | None = None) -> str:
+    """Write a raw LFP container: table of contents, frame metadata, private metadata, raw."""
+    meta_bytes = json.dumps(metadata, indent=1).encode("utf-8")
+    private_bytes = json.dumps(private or {}).encode("utf-8")
+    refs = {name: _reference(b) for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))}
+    toc = {"picture": {"frameArray": [{"frame": {"metadataRef": refs["meta"], "privateMetadataRef": refs["private"], "imageRef": refs["raw"]}}]}, "version": 1}
+    toc_bytes = json.dumps(toc).encode("utf-8")
+    blob = FILE_MAGIC + b"\x00\x00\x00\x01" + b"\x00\x00\x00\x00"
+    blob += _section(b"\x89LFM\r\n\x1a\n", toc_bytes, _reference(toc_bytes))
+    blob += _section(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"])
+    blob += _section(b"\x89LFM\r\n\x1a\n", private_bytes, refs["private"])
+    blob += _section(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
+    path = os.fspath(path)
+    tmp = path + ".partial"
+    with open(tmp, "wb") as fh:
+        fh.write(blob)
+    os.replace(tmp, path)
+    return path
+
+
+# ----- packed raw pixels -----------------------------------------------------------------
+def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw") -> np.ndarray:
+    """uint16 [height, width] sensor values from packed ``bits``-bit data (12 or 10).
+
+    Raises:
+        InputError: unknown packing, or too few bytes for the image.
+    """
+    n = width * height
+    if bits == 12:
+        need = n * 3 // 2
+        if n % 2 or len(data) < need:
+            raise InputError(path, f"raw holds {len(data)} bytes, a 12-bit {width}x{height} image needs {need}")
+        b = np.frombuffer(data, np.uint8, need).reshape(-1, 3).astype(np.uint16)
+        out = np.empty((len(b), 2), np.uint16)
+        out[:, 0] = (b[:, 0] << 4) | (b[:, 1] >> 4)
+        out[:, 1] = ((b[:, 1] & 0x0F) << 8) | b[:, 2]
+    elif bits == 10:
+        need = n * 5 // 4
+        if n % 4 or len(data) < need:
+            raise InputError(path, f"raw holds {len(data)} bytes, a 10-bit {width}x{height} image needs {need}")
+        b = np.frombuffer(data, np.uint8, need).reshape(-1, 5).astype(np.uint16)
+        out = np.empty((len(b), 4), np.uint16)
+        for k in range(4):
+            out[:, k] = (b[:, k] << 2) | ((b[:, 4] >> (2 * k)) & 0x03)
+    else:
+        raise InputError(path, f"unknown pixel packing: {bits} bits per pixel (12-bit F01 and 10-bit Illum raws are known)")
+    return out.reshape(height, width)
+
+
+def pack_raw(values: np.ndarray, bits: int) -> bytes:
+    """Packed bytes of a uint16 [H, W] image (inverse of :func:`unpack_raw`)."""
+    v = np.asarray(values, np.uint16).ravel()
+    if bits == 12:
+        p = v.reshape(-1, 2)
+        out = np.empty((len(p), 3), np.uint8)
+        out[:, 0] = p[:, 0] >> 4
+        out[:, 1] = ((p[:, 0] & 0x0F) << 4) | (p[:, 1] >> 8)
+        out[:, 2] = p[:, 1] & 0xFF
+    elif bits == 10:
+        p = v.reshape(-1, 4)
+        out = np.empty((len(p), 5), np.uint8)
+        out[:, :4] = p >> 2
+        out[:, 4] = (p[:, 0] & 3) | ((p[:, 1] & 3) << 2) | ((p[:, 2] & 3) << 4) | ((p[:, 3] & 3) << 6)
+    else:
+        raise ValueError(f"unknown packing {bits}")
+    return out.tobytes()

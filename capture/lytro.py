@@ -1,0 +1,241 @@
+"""Plenoptic 1.0 (Lytro-style) decoding: lenslet raw + white image → a 4-D light field.
+
+Pipeline: read the raw (LFP/LFR container, or a plain 16-bit PNG/TIFF with levels given) →
+normalise by the black and white levels → divide by the white image pixel by pixel (removes
+vignetting and the colour filters' gains in one step) → demosaic (OpenCV, the Bayer phase from
+the metadata) → fit the hexagonal lenslet grid on the white image (:mod:`.lenslet`) → slice:
+sub-aperture view ``(v, h)`` samples every lenslet at the offset ``(h - ch, v - cv)`` px (grid
+frame) from its centre → resample each view from the hexagonal lattice to a rectangular one of
+spacing ``pitch·√3/2`` (rows are exact, columns interpolated along the rows by cubic splines) → write
+an lfsynth light field with a per-sample weight (the white image's value there) in
+``/capture/weight`` and the lenslet grid in ``/meta/provenance``.
+
+Views are ordered so that ``h`` grows with the micro-image x offset and ``v`` with its y offset;
+real lenslet images are inverted against the main lens aperture, so ``flip=True`` reverses both
+(a real camera's sign is a property of its optics: check it with one capture of known depth).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from lfsynth.errors import InputError
+
+from .lenslet import SQRT3_2, LensletGrid, calibrate_white
+from .lfp import find_key, read_lfp, unpack_raw
+
+#: OpenCV demosaicing codes by the colour of the top-left pixel and its right neighbour.
+BAYER_CODES = {"bggr": "COLOR_BayerRG2RGB", "rggb": "COLOR_BayerBG2RGB", "grbg": "COLOR_BayerGB2RGB", "gbrg": "COLOR_BayerGR2RGB"}
+
+
+@dataclass
+class Raw:
+    """A normalised lenslet raw: float32 [H, W] in [0, 1] (black → 0, white level → 1), its Bayer
+    pattern (``bggr`` … or ``none`` for monochrome), the frame metadata and where it came from."""
+
+    image: np.ndarray
+    bayer: str
+    metadata: dict
+    path: str
+
+
+def _bayer_from_metadata(meta: dict, path: str) -> str:
+    upper_left = find_key(meta, "upperLeftPixel")
+    if upper_left is None:
+        return "bggr"
+    # Lytro tiles are "r,gr:gb,b"; the upper-left pixel names the phase
+    phases = {"b": "bggr", "r": "rggb", "gr": "grbg", "gb": "gbrg"}
+    if str(upper_left).lower() not in phases:
+        raise InputError(path, f"unknown Bayer phase upperLeftPixel={upper_left!r}")
+    return phases[str(upper_left).lower()]
+
+
+def read_raw(path: str | os.PathLike, black: float | None = None, white: float | None = None, bayer: str | None = None) -> Raw:
+    """Read a lenslet raw: an LFP/LFR container, or a 16-bit PNG/TIFF image (then ``black``,
+    ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code, ``bggr``).
+
+    Raises:
+        InputError: unreadable file, wrong magic, truncated sections, unknown pixel format,
+            inconsistent metadata.
+    """
+    path = os.fspath(path)
+    if path.lower().endswith((".lfp", ".lfr", ".raw")):
+        lfp = read_lfp(path)
+        data, meta = lfp.raw_frame()
+        width, height = find_key(meta, "width"), find_key(meta, "height")
+        bits = find_key(meta, "bitsPerPixel")
+        if width is None or height is None or bits is None:
+            raise InputError(path, "frame metadata lacks image width/height or pixelPacking.bitsPerPixel")
+        values = unpack_raw(data, int(width), int(height), int(bits), path)
+        levels = {}
+        for name in ("black", "white"):
+            found = find_key(meta, name)
+            if isinstance(found, dict):
+                found = np.mean([float(v) for v in found.values()])
+            levels[name] = float(found) if found is not None else (0.0 if name == "black" else float(2 ** int(bits) - 1))
+        black = levels["black"] if black is None else black
+        white = levels["white"] if white is None else white
+        pattern = bayer or _bayer_from_metadata(meta, path)
+    else:
+        from lfsynth.interop.images import read_image
+
+        values = read_image(path)
+        if values.ndim == 3:
+            if values.shape[2] != 1:
+                raise InputError(path, f"a lenslet raw is one channel (a Bayer mosaic), got {values.shape[2]} channels")
+            values = values[..., 0]
+        meta = {}
+        black = 0.0 if black is None else black
+        white = float(np.iinfo(values.dtype).max) if white is None else white
+        pattern = bayer or "bggr"
+    if pattern not in BAYER_CODES and pattern != "none":
+        raise InputError(path, f"unknown Bayer pattern {pattern!r} ({', '.join(BAYER_CODES)} or none)")
+    if not white > black:
+        raise InputError(path, f"white level {white} is not above the black level {black}")
+    image = (values.astype(np.float32) - np.float32(black)) / np.float32(white - black)
+    return Raw(np.clip(image, 0.0, None), pattern, meta, path)
+
+
+def demosaic(mosaic: np.ndarray, bayer: str) -> np.ndarray:
+    """float32 [H, W, 3] RGB from a float [H, W] Bayer mosaic (OpenCV bilinear, 16-bit)."""
+    import cv2
+
+    if bayer == "none":
+        return np.repeat(np.asarray(mosaic, np.float32)[..., None], 3, axis=2)
+    scaled = np.clip(np.asarray(mosaic, np.float32) / 4.0 * 65535.0, 0, 65535).astype(np.uint16)  # headroom for values above 1
+    rgb = cv2.cvtColor(scaled, getattr(cv2, BAYER_CODES[bayer]))
+    return rgb.astype(np.float32) * (4.0 / 65535.0)
+
+
+def rect_columns(grid: LensletGrid) -> np.ndarray:
+    """float64 [M] grid-frame x positions (px) of the rectangular output columns: spacing
+    ``pitch·√3/2`` from half a pitch on, so every column lies between lenslets of both parities."""
+    spacing = grid.pitch_px * SQRT3_2
+    span = (grid.cols - 1) * grid.pitch_px - 0.5 * grid.pitch_px
+    return 0.5 * grid.pitch_px + spacing * np.arange(int(math.floor(span / spacing)) + 1)
+
+
+def hex_to_rect(samples: np.ndarray, grid: LensletGrid) -> np.ndarray:
+    """Resample per-lenslet values [rows, cols, ...] to the rectangular lattice [rows, M, ...]:
+    each row is interpolated (cubic spline) at :func:`rect_columns` (rows are already equally spaced)."""
+    from scipy.ndimage import map_coordinates
+
+    x = rect_columns(grid)
+    rows = samples.shape[0]
+    parity = np.mod(np.arange(rows) + grid.row_shift, 2)
+    j = x[None, :] / grid.pitch_px - 0.5 * parity[:, None]  # fractional column of every output sample
+    i = np.broadcast_to(np.arange(rows, dtype=np.float64)[:, None], j.shape)
+    flat = samples.reshape(rows, samples.shape[1], -1)
+    out = np.stack([map_coordinates(flat[..., c], [i, j], order=3, mode="nearest") for c in range(flat.shape[2])], axis=-1)
+    return out.reshape(rows, len(x), *samples.shape[2:])
+
+
+def default_views(grid: LensletGrid) -> int:
+    """The largest odd number of views per axis whose outermost samples (on the axes) keep half
+    a pixel inside the micro-image: ``2·floor(pitch/2 - 1/2) + 1``."""
+    return 2 * int(math.floor(grid.pitch_px / 2 - 0.5 + 1e-3)) + 1
+
+
+def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, grid: LensletGrid | None = None, on_view=None) -> tuple[np.ndarray, np.ndarray, LensletGrid, dict]:
+    """Decode a lenslet raw into sub-aperture views.
+
+    Returns float32 [V, V, Y, X, 3] linear views (white-normalised), float32 [V, V, Y, X] weights
+    (the white image at each sample, 0 outside the micro-images), the lenslet grid and the
+    calibration report.
+
+    Raises:
+        InputError: the white image is of another size than the raw, or has no lenslet grid.
+    """
+    from scipy.ndimage import map_coordinates
+
+    if raw.image.shape != white.image.shape:
+        raise InputError(white.path, f"white image is {white.image.shape[1]}x{white.image.shape[0]}, the raw {raw.image.shape[1]}x{raw.image.shape[0]}")
+    white_mono = demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
+    report = {}
+    if grid is None:
+        grid, report = calibrate_white(white_mono, white.path)
+    norm = max(float(np.percentile(white.image, 99.5)), 1e-6)
+    white_n = white.image / norm
+    ratio = np.where(white_n > 0.05, raw.image / np.maximum(white_n, 1e-6), 0.0).astype(np.float32)
+    planes = [np.ascontiguousarray(plane) for plane in np.moveaxis(demosaic(ratio, raw.bayer), 2, 0)]  # one copy, not one per view
+    del ratio
+    weight_image = np.clip(white_mono / max(float(np.percentile(white_mono, 99.5)), 1e-6), 0, 1)
+    n = views or default_views(grid)
+    if n < 1 or n % 2 == 0 or n > grid.pitch_px:
+        raise InputError(raw.path, f"{n} views per axis: expected an odd number up to the lenslet pitch ({grid.pitch_px:.1f} px)")
+    c = (n - 1) / 2
+    centres = grid.centres()  # [rows, cols, 2]
+    out = None
+    weights = None
+    for v in range(n):
+        for h in range(n):
+            dv, dh = (c - v, c - h) if flip else (v - c, h - c)
+            pos = centres + np.array([dh, dv]) @ grid.rotation.T
+            coords = [pos[..., 1].ravel(), pos[..., 0].ravel()]
+            samples = np.stack([map_coordinates(plane, coords, order=1, mode="constant", cval=0.0) for plane in planes], -1).reshape(*centres.shape[:2], 3)
+            wts = map_coordinates(weight_image, coords, order=1, mode="constant", cval=0.0).reshape(centres.shape[:2])
+            view = hex_to_rect(samples, grid)
+            wv = hex_to_rect(wts[..., None], grid)[..., 0]
+            if out is None:
+                out = np.zeros((n, n, *view.shape), np.float32)
+                weights = np.zeros((n, n, *wv.shape), np.float32)
+            out[v, h], weights[v, h] = view, wv
+            if on_view is not None:
+                on_view(v, h)
+    return out, weights, grid, report
+
+
+def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dict):
+    """The camera grid of the decoded views and how it was found.
+
+    Simulated raws carry the true grid in ``lfsynth.camera``; a real camera's is approximated
+    from its metadata (main-lens focal length and f-number, pixel pitch): each view is a pinhole
+    at one sample of the aperture, a pixel is one lenslet row spacing, and zero disparity lies at
+    the main lens's focus (taken as infinity when the metadata do not say)."""
+    from lfsynth.camera import CameraGrid
+
+    truth = (meta.get("lfsynth") or {}).get("camera")
+    if truth:
+        return CameraGrid.from_attrs(truth), "simulation"
+    focal = float(find_key(meta, "focalLength") or 6.45e-3)
+    f_number = float(find_key(meta, "fNumber") or 2.0)
+    pixel_pitch = float(find_key(meta, "pixelPitch") or 1.4e-6)
+    Y, X = resolution
+    sample = grid.pitch_px * SQRT3_2 * pixel_pitch  # m on the sensor per output pixel
+    baseline = focal / f_number / grid.pitch_px  # aperture width per micro-image pixel
+    camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(baseline, baseline), focal_length_mm=focal * 1e3, sensor_size_mm=max(X, Y) * sample * 1e3, focus_distance_m=math.inf)
+    return camera, "approximate (lens metadata)"
+
+
+def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+    """Decode a lenslet raw with its white image into the lfsynth light field ``out``; returns
+    (path, provenance). Views are sRGB uint8 plus linear float16 (radiance relative to the white
+    image's brightest micro-image centre); ``/capture/weight`` float16
+    [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images)."""
+    from lfsynth.color import srgb_from_linear
+    from lfsynth.writer import LightFieldWriter
+
+    raw = read_raw(raw_path, black, white_level, bayer)
+    white = read_raw(white_path, black, white_level, bayer)
+    lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view)
+    n = lf.shape[0]
+    camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
+    if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):
+        camera = camera.replace(grid=(n, n), resolution=tuple(lf.shape[2:4]))
+    provenance = {"format": "lytro", "source": os.path.abspath(raw_path), "white": os.path.abspath(white_path), "bayer": raw.bayer, "flip": flip,
+                  "lenslet_grid": grid.to_dict(), "calibration": report, "camera_from": camera_from}
+    writer = LightFieldWriter(out, camera, source="lytro", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", linear_dtype=np.float16, meta={"provenance": provenance}, overwrite=overwrite)
+    try:
+        for v, h in writer.pending():
+            writer.write_view(v, h, srgb_from_linear(lf[v, h]), linear=lf[v, h])
+        if "capture" in writer.file:
+            del writer.file["capture"]
+        writer.file.create_dataset("capture/weight", data=weights.astype(np.float16), chunks=(1, 1, *weights.shape[2:]), compression="gzip", compression_opts=1)
+        writer.set_meta("provenance", provenance)
+        return writer.finalize(), provenance
+    except BaseException:
+        writer.close()
+        raise

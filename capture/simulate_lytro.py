@@ -1,0 +1,145 @@
+"""Synthetic plenoptic 1.0 (Lytro-style) raws with known truth.
+
+Model: a hexagonal lenslet grid (pitch, rotation, offset known) over a Bayer sensor. The pixel
+at offset ``δ`` (grid frame, px) from the centre of lenslet ``(i, j)`` records the light field
+at the lenslet's position and the aperture sample ``(h, v) = (ch + δx, cv + δy)``: a dense
+rendered light field (Mitsuba, with ray-cast GT) of ``n × n`` views at the decoder's output
+lattice is sampled there (multilinear in v, h, y, x). Vignetting: each micro-image falls off
+as ``1 - (2r/pitch)⁴`` and the sensor as ``1 - 0.3 ρ²`` (ρ = distance from the centre over the
+half diagonal); colour filters have gains (R 0.8, G 1, B 0.7). Shot noise (full well 4000 e⁻)
+and 2 DN read noise; 12-bit (F01, BGGR) or 10-bit (Illum, GRBG) levels with black 168 (42) and
+white 4095 (1023), packed into an LFP container. The white image is the same sensor under a
+uniform white field, with a quarter of the noise (real white images are averages).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+
+from .lenslet import SQRT3_2, LensletGrid
+from .lfp import pack_raw, write_lfp
+from .lytro import rect_columns
+
+SENSORS = {
+    "f01": {"bits": 12, "bayer": "bggr", "upper_left": "b", "black": 168, "white": 4095, "pixel_pitch": 1.4e-6},
+    "illum": {"bits": 10, "bayer": "grbg", "upper_left": "gr", "black": 42, "white": 1023, "pixel_pitch": 1.4e-6},
+}
+GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
+
+
+def lenslet_grid_for(height: int, width: int, pitch_px: float, rotation_deg: float, seed: int = 0) -> LensletGrid:
+    """A grid whose lenslets all lie on the sensor with half a pitch to spare."""
+    rng = np.random.default_rng(seed)
+    rows = int((height - 1.5 * pitch_px) // (pitch_px * SQRT3_2))
+    cols = int((width - 2.0 * pitch_px) // pitch_px)
+    offset = (pitch_px * (0.75 + 0.2 * rng.random()), pitch_px * (0.75 + 0.2 * rng.random()))
+    return LensletGrid(pitch_px, math.radians(rotation_deg), offset, rows, cols, int(rng.integers(2)), height, width)
+
+
+def bayer_channels(height: int, width: int, pattern: str) -> np.ndarray:
+    """int [H, W] channel (0 R, 1 G, 2 B) of every pixel of a Bayer pattern like ``bggr``."""
+    names = {"r": 0, "g": 1, "b": 2}
+    tile = np.array([[names[pattern[0]], names[pattern[1]]], [names[pattern[2]], names[pattern[3]]]])
+    return np.tile(tile, (height // 2 + 1, width // 2 + 1))[:height, :width]
+
+
+def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01", seed: int = 0, noise: bool = True, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """uint16 [H, W] raw and white-image codes from float [n, n, Y, X, 3] linear views on the
+    decoder's rectangular lattice (Y = grid rows, X = len(rect_columns(grid))), sampled by
+    splines of ``order`` (3; 1 is faster for large sensors)."""
+    from scipy.ndimage import map_coordinates
+
+    spec = SENSORS[sensor]
+    H, W = grid.height, grid.width
+    n = linear_views.shape[0]
+    c = (n - 1) / 2
+    rng = np.random.default_rng(seed)
+    ys, xs = np.mgrid[0:H, 0:W]
+    i, j, off = grid.nearest(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64))
+    parity = np.mod(i + grid.row_shift, 2)
+    column = (grid.pitch_px * (j + 0.5 * parity) - 0.5 * grid.pitch_px) / (grid.pitch_px * SQRT3_2)
+    coords = [np.clip(c + off[:, 1], 0, n - 1), np.clip(c + off[:, 0], 0, n - 1), np.clip(i, 0, grid.rows - 1).astype(np.float64), column]
+    channel = bayer_channels(H, W, spec["bayer"]).ravel()
+    value = np.zeros(H * W)
+    for k in range(3):
+        on = channel == k
+        value[on] = map_coordinates(linear_views[..., k], [a[on] for a in coords], order=order, mode="nearest")
+    r = np.linalg.norm(off, axis=1) / (0.5 * grid.pitch_px)
+    inside = (i >= 0) & (i < grid.rows) & (j >= 0) & (j < grid.cols)
+    rho2 = ((xs.ravel() - W / 2) ** 2 + (ys.ravel() - H / 2) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
+    vignette = np.where(inside, np.clip(1 - r**4, 0, 1), 0.0) * (1 - 0.3 * rho2)
+    gain = np.array([GAINS["r"], GAINS["g"], GAINS["b"]])[channel]
+    black, white = spec["black"], spec["white"]
+
+    def codes(signal: np.ndarray, noise_scale: float) -> np.ndarray:
+        x = np.clip(signal, 0, None)
+        if noise:
+            electrons = rng.poisson(x * 4000.0) / 4000.0
+            x = x + noise_scale * (electrons - x) + noise_scale * rng.normal(0, 2.0 / (white - black), x.shape)
+        return np.clip(np.round(black + x * (white - black)), 0, white).astype(np.uint16).reshape(H, W)
+
+    return codes(value * vignette * gain, 1.0), codes(0.9 * vignette * gain, 0.25)
+
+
+def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
+    """Frame metadata in Lytro's key names (plus ``lfsynth``: the true grid and camera)."""
+    spec = SENSORS[sensor]
+    channels = {"r": spec["black"], "gr": spec["black"], "gb": spec["black"], "b": spec["black"]}
+    doc = {
+        "image": {
+            "width": grid.width,
+            "height": grid.height,
+            "representation": "rawPacked",
+            "rawDetails": {
+                "pixelPacking": {"bitsPerPixel": spec["bits"], "endianness": "big" if spec["bits"] == 12 else "little"},
+                "pixelFormat": {"black": channels, "white": {k: spec["white"] for k in channels}},
+                "mosaic": {"tile": "r,gr:gb,b", "upperLeftPixel": spec["upper_left"]},
+            },
+        },
+        "devices": {
+            "sensor": {"pixelPitch": spec["pixel_pitch"]},
+            "mla": {"tiling": "hexUniformRowMajor", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
+        },
+        "lfsynth": {"grid": grid.to_dict()},
+    }
+    if camera is not None:
+        doc["lfsynth"]["camera"] = {k: np.asarray(v).tolist() for k, v in camera.to_attrs().items()}
+    return doc
+
+
+def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int, int] = (480, 480), pitch_px: float = 10.0, rotation_deg: float = 0.4,
+                   views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, on_view=None) -> dict:
+    """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp``,
+    ``source.h5`` (the rendered views with GT) and ``truth.json`` into ``out_dir``.
+
+    ``disparity_px``: the source camera's baseline is fitted so that the scene's nearest and
+    farthest surfaces get ±``disparity_px`` per view step (lenslet cameras see about ±1 px).
+    """
+    from lfsynth.raycast import RayCaster
+    from lfsynth.render.job import RenderSettings, render_lightfield
+
+    os.makedirs(out_dir, exist_ok=True)
+    H, W = size
+    grid = lenslet_grid_for(H, W, pitch_px, rotation_deg, seed)
+    resolution = (grid.rows, len(rect_columns(grid)))
+    camera = scene.camera.replace(grid=(views, views), resolution=resolution)
+    depth = RayCaster.from_scene(scene).view(camera.replace(grid=(1, 1)), 0, 0, second_layer=False, edges=False)["depth"]
+    z_near, z_far = np.nanpercentile(depth, [1, 99])
+    camera = camera.fit_disparity(float(z_near), float(z_far), disparity_px, -disparity_px)
+    source = os.path.join(out_dir, "source.h5")
+    render_lightfield(scene, source, RenderSettings(spp=spp, seed=seed, linear="float32"), camera, overwrite=True, on_view=on_view)
+    from lfsynth.lightfield import LightField
+
+    with LightField(source) as lf:
+        linear = np.stack([[lf.view_linear(v, h) for h in range(views)] for v in range(views)]).astype(np.float64)
+    raw, white = synthesize(linear, grid, sensor, seed)
+    spec = SENSORS[sensor]
+    write_lfp(os.path.join(out_dir, "raw.lfp"), pack_raw(raw, spec["bits"]), metadata(grid, sensor, camera), {"camera": {"serialNumber": "lfsynth-sim"}})
+    write_lfp(os.path.join(out_dir, "white.lfp"), pack_raw(white, spec["bits"]), metadata(grid, sensor))
+    truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5"}
+    with open(os.path.join(out_dir, "truth.json"), "w") as fh:
+        json.dump(truth, fh, indent=1)
+    return truth

@@ -1,0 +1,266 @@
+"""Plenoptic 1.0 (Lytro-style) raws: the LFP container, raw packing, lenslet calibration and
+decoding, against simulated raws with known truth."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lfsynth.capture import lfp
+from lfsynth.capture.lenslet import LensletGrid, calibrate_white
+from lfsynth.capture.lytro import decode, ingest_lytro, read_raw
+from lfsynth.capture.simulate_lytro import simulate_lytro
+from lfsynth.cli.main import main
+from lfsynth.errors import InputError
+from lfsynth.lightfield import LightField
+from lfsynth.scene.scripts import build_scene
+from lfsynth.validate import validate
+
+
+@pytest.fixture(scope="module")
+def lytro(tmp_path_factory):
+    root = tmp_path_factory.mktemp("lytro")
+    truth = simulate_lytro(build_scene("lambertian_large"), str(root), size=(480, 480), spp=64, seed=3)  # render noise below the decoding error
+    return root, truth
+
+
+def _psnr(a, b):
+    return 10 * math.log10(1.0 / np.mean((np.clip(a, 0, 1) - np.clip(b, 0, 1)) ** 2))
+
+
+def test_packing_round_trips_and_matches_the_published_layout():
+    assert lfp.unpack_raw(bytes([0x12, 0x34, 0x56]), 2, 1, 12).tolist() == [[0x123, 0x456]]
+    rng = np.random.default_rng(0)
+    for bits in (12, 10):
+        values = rng.integers(0, 2**bits, (6, 8)).astype(np.uint16)
+        assert np.array_equal(lfp.unpack_raw(lfp.pack_raw(values, bits), 8, 6, bits), values)
+    # 10 bit: four high bytes, then the low bits of pixel k in bits 2k..2k+1
+    assert lfp.unpack_raw(bytes([1, 2, 3, 4, 0b11100100]), 4, 1, 10).tolist() == [[4 + 0, 8 + 1, 12 + 2, 16 + 3]]
+
+
+def test_the_raw_is_found_through_the_table_of_contents(tmp_path):
+    values = np.arange(16, dtype=np.uint16).reshape(4, 4) * 200
+    raw = lfp.pack_raw(values, 12)
+    meta = {"image": {"width": 4, "height": 4, "rawDetails": {"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": {"r": 0}, "white": {"r": 4095}}}}}
+    meta_bytes = json.dumps(meta).encode()
+    decoy = b"\xff" * (len(raw) + 100)  # a bigger content section (a thumbnail, say) comes first
+    refs = {"meta": lfp._reference(meta_bytes), "raw": lfp._reference(raw), "decoy": lfp._reference(decoy)}
+    toc = json.dumps({"picture": {"frameArray": [{"frame": {"metadataRef": refs["meta"], "imageRef": refs["raw"]}}]}}).encode()
+    blob = lfp.FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + lfp._section(b"\x89LFM\r\n\x1a\n", toc, lfp._reference(toc))
+    blob += lfp._section(b"\x89LFC\r\n\x1a\n", decoy, refs["decoy"]) + lfp._section(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"]) + lfp._section(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
+    path = tmp_path / "shuffled.lfp"
+    path.write_bytes(blob)
+    decoded = read_raw(str(path), bayer="none")
+    assert np.allclose(decoded.image * 4095, values)
+
+
+def test_white_image_calibration_recovers_the_lenslet_grid(lytro):
+    root, truth = lytro
+    true = LensletGrid.from_dict(truth["grid"])
+    white = read_raw(str(root / "white.lfp"))
+    from lfsynth.capture.lytro import demosaic
+
+    grid, report = calibrate_white(demosaic(white.image, white.bayer).mean(axis=2))
+    assert abs(grid.pitch_px - true.pitch_px) < 0.01
+    assert abs(math.degrees(grid.rotation_rad - true.rotation_rad)) < 0.02
+    assert (grid.rows, grid.cols, grid.row_shift) == (true.rows, true.cols, true.row_shift)
+    assert np.max(np.abs(grid.centres() - true.centres())) < 0.15  # every lenslet centre, px
+    assert report["centres_used"] >= 0.95 * true.rows * true.cols
+
+
+def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_path):
+    from lfsynth.analysis.structure_tensor import structure_tensor
+
+    root, truth = lytro
+    out, provenance = ingest_lytro(str(root / "raw.lfp"), str(root / "white.lfp"), str(tmp_path / "decoded.h5"))
+    assert validate(out) == []
+    with LightField(str(root / "source.h5")) as source, LightField(out) as decoded:
+        assert decoded.shape == source.shape and decoded.camera.isclose(source.camera)
+        n = decoded.shape[0]
+        c = (n - 1) / 2
+        pitch = truth["grid"]["pitch_px"]
+        inner = (slice(3, -3), slice(3, -3))
+        for v in range(n):
+            for h in range(n):
+                if math.hypot(v - c, h - c) <= 0.3 * pitch:  # samples well inside the micro-image
+                    psnr = _psnr(source.view_linear(v, h)[inner].astype(float), decoded.view_linear(v, h)[inner].astype(float))
+                    assert psnr >= 30.0, ((v, h), psnr)
+        weight = decoded.file["capture/weight"][()]
+        assert weight.shape == decoded.shape[:4] and weight[int(c), int(c)].mean() > 0.8 > 0.4 > weight[0, 0].mean()
+        gt = source.gt("disparity")
+        errors = {}
+        for name, lf in (("source", source), ("decoded", decoded)):
+            estimate = structure_tensor(lf.views()[2:7, 2:7], lf.camera.replace(grid=(5, 5)))
+            errors[name] = float(np.nanmedian(np.abs(estimate.disparity - gt)[4:-4, 4:-4]))
+        assert errors["decoded"] < 0.15 and errors["decoded"] < errors["source"] + 0.05, errors
+
+
+def test_illum_raws_decode(tmp_path):
+    truth = simulate_lytro(build_scene("lambertian_large"), str(tmp_path), sensor="illum", size=(300, 360), spp=4, seed=5)
+    raw = read_raw(str(tmp_path / "raw.lfp"))
+    assert raw.bayer == "grbg" and raw.image.shape == (300, 360)
+    lf, weights, grid, _ = decode(raw, read_raw(str(tmp_path / "white.lfp")))
+    assert lf.shape[:2] == (9, 9) and abs(grid.pitch_px - truth["grid"]["pitch_px"]) < 0.02
+
+
+def _truncated(root, tmp):
+    data = (root / "raw.lfp").read_bytes()
+    path = tmp / "truncated.lfp"
+    path.write_bytes(data[: len(data) // 2])
+    return path, "truncated"
+
+
+def _wrong_magic(root, tmp):
+    path = tmp / "magic.lfp"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + (root / "raw.lfp").read_bytes()[8:])
+    return path, "not an LFP file"
+
+
+def _unknown_format(root, tmp):
+    doc = lfp.read_lfp(str(root / "raw.lfp"))
+    data, meta = doc.raw_frame()
+    meta["image"]["rawDetails"]["pixelPacking"]["bitsPerPixel"] = 14
+    path = tmp / "fourteen.lfp"
+    lfp.write_lfp(path, data, meta)
+    return path, "unknown pixel packing"
+
+
+@pytest.mark.parametrize("make", [_truncated, _wrong_magic, _unknown_format], ids=["truncated", "magic", "pixel-format"])
+def test_bad_raws_are_one_line_errors(lytro, tmp_path, capsys, make):
+    root, _ = lytro
+    path, message = make(root, tmp_path)
+    out = tmp_path / "out.h5"
+    assert main(["capture", "lytro", str(path), "--white", str(root / "white.lfp"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and str(path) in err[0], err
+    assert not out.exists() and not (tmp_path / "out.h5.partial").exists()
+
+
+def test_white_image_of_another_size_is_rejected(lytro, tmp_path, capsys):
+    root, _ = lytro
+    from lfsynth.interop.images import write_image
+
+    small = tmp_path / "white.png"
+    write_image(small, np.full((100, 120), 3000, np.uint16))
+    assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(small), "-o", str(tmp_path / "o.h5")]) == 2
+    assert "white image is 120x100" in capsys.readouterr().err
+    with pytest.raises(InputError, match="no sections|truncated"):
+        empty = tmp_path / "empty.lfp"
+        empty.write_bytes(lfp.FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00")
+        lfp.read_lfp(str(empty))
+
+
+def test_cli_simulates_and_decodes_png_raws(tmp_path, capsys):
+    from lfsynth.interop.images import write_image
+
+    assert main(["capture", "simulate", "lytro", "lambertian_large", "-o", str(tmp_path / "sim"), "--size", "240x240", "--spp", "2"]) == 0
+    # the same raw as plain 16-bit PNGs (other lenslet cameras): levels and pattern as options
+    for name in ("raw", "white"):
+        codes = lfp.unpack_raw(lfp.read_lfp(str(tmp_path / "sim" / f"{name}.lfp")).raw_frame()[0], 240, 240, 12)
+        write_image(tmp_path / f"{name}.png", codes)
+    out = tmp_path / "png.h5"
+    assert main(["capture", "lytro", str(tmp_path / "raw.png"), "--white", str(tmp_path / "white.png"), "--black", "168", "--white-level", "4095", "--bayer", "bggr", "-o", str(out), "--views", "7"]) == 0
+    assert "lenslet grid: pitch" in capsys.readouterr().out
+    with LightField(str(out)) as lf:
+        assert lf.shape[:2] == (7, 7) and lf.meta("provenance")["format"] == "lytro"
+
+
+# ----- plenoptic 2.0 (focused, Raytrix-style) ------------------------------------------------
+@pytest.fixture(scope="module")
+def raytrix(tmp_path_factory):
+    from lfsynth.capture.simulate_raytrix import simulate_raytrix
+
+    root = tmp_path_factory.mktemp("raytrix")
+    truth = simulate_raytrix(build_scene("lambertian_large"), str(root), size=(480, 640), diameter_px=16.0, spp=32, seed=2)
+    return root, truth
+
+
+def test_calibration_xml_round_trips_and_types_interleave(tmp_path):
+    from lfsynth.capture.raytrix import read_calibration, write_calibration
+    from lfsynth.capture.simulate_raytrix import calibration_for
+
+    calib = calibration_for(20.0, 0.25, np.random.default_rng(0))
+    back = read_calibration(write_calibration(tmp_path / "calib.xml", calib))
+    assert back == calib
+    centres, lattice, types = back.lenses(400, 500)
+    assert set(types.tolist()) == {0, 1, 2}
+    # every lens's six neighbours (one diameter away) are of the other two types
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(centres).query(centres, k=7)
+    near = dist[:, 1:] < 1.05 * calib.diameter_px
+    assert np.all(types[idx[:, 1:]][near] != np.repeat(types[:, None], 6, axis=1)[near])
+    assert np.allclose(dist[:, 1:][near], calib.diameter_px)
+
+
+@pytest.mark.parametrize("drop, message", [("diameter", "lacks <diameter>"), ("lens_base_y", "lacks <lens_base_y/x>"), ("lens_type", "lacks <lens_type>")])
+def test_calibration_xml_missing_fields_are_one_line_errors(raytrix, tmp_path, capsys, drop, message):
+    import xml.etree.ElementTree as ET
+
+    root, _ = raytrix
+    tree = ET.parse(root / "calib.xml")
+    for node in tree.getroot().findall(drop):
+        tree.getroot().remove(node)
+    bad = tmp_path / "bad.xml"
+    tree.write(bad)
+    out = tmp_path / "out.h5"
+    assert main(["capture", "raytrix", str(root / "raw.png"), "--calib", str(bad), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and "bad.xml" in err[0], err
+    assert not out.exists()
+
+
+def test_ncc_shift_recovers_a_subpixel_shift():
+    import cv2
+
+    from lfsynth.capture.raytrix import ncc_shift
+
+    rng = np.random.default_rng(1)
+    image = cv2.GaussianBlur(rng.random((80, 100)).astype(np.float32), (0, 0), 2.0)
+    moved = cv2.warpAffine(image, np.float32([[1, 0, 0.6], [0, 1, -0.4]]), (100, 80), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    dx, dy = ncc_shift(image, moved)
+    assert abs(dx - 0.6) < 0.1 and abs(dy + 0.4) < 0.1
+
+
+def test_all_in_focus_rendering_matches_the_pinhole_view_and_virtual_depth(raytrix, tmp_path):
+    from scipy.spatial import cKDTree
+    from skimage.metrics import structural_similarity
+
+    from lfsynth.capture.raytrix import ingest_raytrix
+    from lfsynth.color import srgb_from_linear
+
+    root, truth = raytrix
+    out, provenance = ingest_raytrix(str(root / "raw.png"), str(root / "calib.xml"), str(tmp_path / "aif.h5"), views=3)
+    assert validate(out) == []
+    with LightField(out) as lf, LightField(str(root / "source.h5")) as source:
+        centre = lf.view_linear(1, 1).astype(np.float32)
+        reference = source.view_linear(*source.camera.center_view).astype(np.float32)
+        assert centre.shape == reference.shape
+        inner = (slice(4, -4), slice(4, -4))
+        ssim = structural_similarity(srgb_from_linear(reference)[inner], srgb_from_linear(centre)[inner], channel_axis=2, data_range=255)
+        assert ssim >= 0.8, ssim
+        # views differ by parallax, not by content
+        assert 0 < np.abs(lf.view_linear(1, 0).astype(float) - lf.view_linear(1, 2).astype(float)).mean() < 0.1
+        lenses = lf.file["capture/lenses"][()]
+        depth_map = lf.file["capture/virtual_depth"][()]
+        assert depth_map.shape == centre.shape[:2]
+    _, index = cKDTree(np.array(truth["lens_centres"])).query(lenses[:, :2])
+    true_depth = np.array(truth["lens_virtual_depth"])[index]
+    estimated = truth["diameter_px"] / lenses[:, 3]
+    ok = np.isfinite(true_depth)
+    relative = np.abs(estimated[ok] - true_depth[ok]) / true_depth[ok]
+    assert np.median(relative) < 0.15 and np.corrcoef(estimated[ok], true_depth[ok])[0, 1] > 0.7, (np.median(relative), np.corrcoef(estimated[ok], true_depth[ok])[0, 1])
+
+
+def test_raytrix_cli_simulates_and_rejects_a_mismatched_raw(tmp_path, capsys):
+    from lfsynth.interop.images import write_image
+
+    assert main(["capture", "simulate", "raytrix", "lambertian_large", "-o", str(tmp_path / "sim"), "--size", "240x320", "--spp", "2"]) == 0
+    assert main(["capture", "raytrix", str(tmp_path / "sim" / "raw.png"), "--calib", str(tmp_path / "sim" / "calib.xml"), "-o", str(tmp_path / "aif.h5"), "--views", "1"]) == 0
+    assert "patch sizes" in capsys.readouterr().out
+    small = tmp_path / "small.png"
+    write_image(small, np.zeros((40, 50, 3), np.uint16))
+    assert main(["capture", "raytrix", str(small), "--calib", str(tmp_path / "sim" / "calib.xml"), "-o", str(tmp_path / "bad.h5")]) == 2
+    assert "micro-images of the calibration lie on the 50x40 raw" in capsys.readouterr().err
