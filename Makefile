@@ -21,6 +21,7 @@ bench: bootstrap
 	$(VENV)/bin/python benchmarks/dataset.py
 	$(VENV)/bin/python benchmarks/capture.py
 	$(VENV)/bin/python benchmarks/groundtruth.py
+	$(VENV)/bin/python benchmarks/plenoptic.py
 
 clean:
 	rm -rf $(DEMO_DIR) .pytest_cache

@@ -18,11 +18,12 @@ import time
 import numpy as np
 
 CHILD = r"""
-import resource, sys, time
+import sys, time
 from lfsynth.capture.gantry import ingest
 t = time.perf_counter()
 ingest(sys.argv[1], sys.argv[2])
-print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]  # this process's peak (ru_maxrss keeps the parent's across exec)
+print(time.perf_counter() - t, hwm)
 """
 
 

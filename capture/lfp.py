@@ -124,11 +124,13 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
     return LFPFile(path, toc, sections)
 
 
-def _reference(data: bytes) -> str:
+def reference_of(data: bytes) -> str:
+    """The ``sha1-…`` reference of a section's data."""
     return "sha1-" + hashlib.sha1(data).hexdigest()
 
 
-def _section(kind: bytes, data: bytes, reference: str) -> bytes:
+def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
+    """One section: magic ``kind``, version 0, big-endian length, reference, data, NUL padding to 16 bytes."""
     head = kind + b"\x00\x00\x00\x00" + struct.pack(">I", len(data)) + reference.encode("ascii").ljust(REFERENCE_BYTES, b"\x00")
     pad = (-len(data)) % 16
     return head + data + b"\x00" * pad
@@ -138,14 +140,14 @@ def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict
     """Write a raw LFP container: table of contents, frame metadata, private metadata, raw."""
     meta_bytes = json.dumps(metadata, indent=1).encode("utf-8")
     private_bytes = json.dumps(private or {}).encode("utf-8")
-    refs = {name: _reference(b) for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))}
+    refs = {name: reference_of(b) for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))}
     toc = {"picture": {"frameArray": [{"frame": {"metadataRef": refs["meta"], "privateMetadataRef": refs["private"], "imageRef": refs["raw"]}}]}, "version": 1}
     toc_bytes = json.dumps(toc).encode("utf-8")
     blob = FILE_MAGIC + b"\x00\x00\x00\x01" + b"\x00\x00\x00\x00"
-    blob += _section(b"\x89LFM\r\n\x1a\n", toc_bytes, _reference(toc_bytes))
-    blob += _section(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"])
-    blob += _section(b"\x89LFM\r\n\x1a\n", private_bytes, refs["private"])
-    blob += _section(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
+    blob += section_bytes(b"\x89LFM\r\n\x1a\n", toc_bytes, reference_of(toc_bytes))
+    blob += section_bytes(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"])
+    blob += section_bytes(b"\x89LFM\r\n\x1a\n", private_bytes, refs["private"])
+    blob += section_bytes(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
     path = os.fspath(path)
     tmp = path + ".partial"
     with open(tmp, "wb") as fh:

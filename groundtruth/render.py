@@ -106,7 +106,6 @@ class ScanCaster:
         valid = _validity(gt, self._filled(gt["surface"], gt["face"]), camera, v, h, band_px, max_incidence_deg)
         out = {k: gt[k] for k in ("depth", "normals", "labels", "material", "edges")}
         out["valid"] = valid
-        out["depth"] = np.where(np.isfinite(gt["depth"]), gt["depth"], np.nan).astype(np.float32)
         if uncertainty is not None:
             sigma = depth_sigma(camera, v, h, gt["depth"], gt["normals"], uncertainty)
             out["depth_sigma"] = np.where(valid, sigma, np.nan).astype(np.float32)

@@ -46,10 +46,10 @@ def test_the_raw_is_found_through_the_table_of_contents(tmp_path):
     meta = {"image": {"width": 4, "height": 4, "rawDetails": {"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": {"r": 0}, "white": {"r": 4095}}}}}
     meta_bytes = json.dumps(meta).encode()
     decoy = b"\xff" * (len(raw) + 100)  # a bigger content section (a thumbnail, say) comes first
-    refs = {"meta": lfp._reference(meta_bytes), "raw": lfp._reference(raw), "decoy": lfp._reference(decoy)}
+    refs = {"meta": lfp.reference_of(meta_bytes), "raw": lfp.reference_of(raw), "decoy": lfp.reference_of(decoy)}
     toc = json.dumps({"picture": {"frameArray": [{"frame": {"metadataRef": refs["meta"], "imageRef": refs["raw"]}}]}}).encode()
-    blob = lfp.FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + lfp._section(b"\x89LFM\r\n\x1a\n", toc, lfp._reference(toc))
-    blob += lfp._section(b"\x89LFC\r\n\x1a\n", decoy, refs["decoy"]) + lfp._section(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"]) + lfp._section(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
+    blob = lfp.FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + lfp.section_bytes(b"\x89LFM\r\n\x1a\n", toc, lfp.reference_of(toc))
+    blob += lfp.section_bytes(b"\x89LFC\r\n\x1a\n", decoy, refs["decoy"]) + lfp.section_bytes(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"]) + lfp.section_bytes(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
     path = tmp_path / "shuffled.lfp"
     path.write_bytes(blob)
     decoded = read_raw(str(path), bayer="none")

@@ -9,49 +9,61 @@ from .common import EXIT_OK, progress
 
 
 def cmd_capture(args) -> int:
-    if args.action == "calibrate":
-        from ..capture.calibrate import calibrate
+    return {"calibrate": _calibrate, "gantry": _gantry, "lytro": _lytro, "raytrix": _raytrix, "simulate": _simulate}[args.action](args)
 
-        if not os.path.isdir(args.dir):
-            raise InputError(args.dir, "calibration folder not found")
-        calibration = calibrate(args.dir, args.board)
-        calibration.save(args.output)
-        print(f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, {calibration.K[1][1]:.2f} px, "
-              f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} px -> {args.output}")
-        return EXIT_OK
-    if args.action == "gantry":
-        from ..capture.gantry import ingest
-        from ..capture.rig import load_rig
 
-        rig = load_rig(args.rig)
-        with progress(rig.rows * rig.cols, "rectify") as step:
-            path, provenance = ingest(args.rig, args.output, args.calibration, overwrite=args.overwrite, on_view=step)
-        qa = provenance.get("qa", {})
-        for name, values in qa.items():
-            print(f"  {name.replace('_', ' ')}: median {values['median_px']:+.4f} px, |median| {values['median_abs_px']:.4f} px, RMS {values['rms_px']:.4f} px")
-        print(f"rectified {rig.rows}x{rig.cols} views (tilt {provenance['tilt_deg']:.3f} deg from {provenance['orientation_from']}) -> {path}")
-        return EXIT_OK
-    if args.action == "lytro":
-        from ..capture.lytro import ingest_lytro
+def _calibrate(args) -> int:
+    from ..capture.calibrate import calibrate
 
-        if args.views is not None and (args.views < 1 or args.views % 2 == 0):
-            raise InputError("--views", f"{args.views}: expected an odd number of views per axis")
-        with progress(None, "decode") as step:
-            path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer, overwrite=args.overwrite, on_view=step)
-        grid = provenance["lenslet_grid"]
-        print(f"lenslet grid: pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, "
-              f"{grid['rows']}x{grid['cols']} lenslets, centre fit RMS {provenance['calibration'].get('rms_px', float('nan')):.3f} px")
-        print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
-        return EXIT_OK
-    if args.action == "raytrix":
-        from ..capture.raytrix import ingest_raytrix
+    if not os.path.isdir(args.dir):
+        raise InputError(args.dir, "calibration folder not found")
+    calibration = calibrate(args.dir, args.board)
+    calibration.save(args.output)
+    print(f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, {calibration.K[1][1]:.2f} px, "
+          f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} px -> {args.output}")
+    return EXIT_OK
 
-        with progress(args.views * args.views, "render") as step:
-            path, provenance = ingest_raytrix(args.raw, args.calib, args.output, views=args.views, view_step_px=args.view_step_px, overwrite=args.overwrite, on_view=step)
-        sizes = ", ".join(f"{size} px: {count}" for size, count in provenance["patch_sizes"].items())
-        print(f"patch sizes (lenses): {sizes}")
-        print(f"rendered {args.views}x{args.views} all-in-focus views -> {path} (focal-plane map in /capture/virtual_depth)")
-        return EXIT_OK
+
+def _gantry(args) -> int:
+    from ..capture.gantry import ingest
+    from ..capture.rig import load_rig
+
+    rig = load_rig(args.rig)
+    with progress(rig.rows * rig.cols, "rectify") as step:
+        path, provenance = ingest(args.rig, args.output, args.calibration, overwrite=args.overwrite, on_view=step)
+    qa = provenance.get("qa", {})
+    for name, values in qa.items():
+        print(f"  {name.replace('_', ' ')}: median {values['median_px']:+.4f} px, |median| {values['median_abs_px']:.4f} px, RMS {values['rms_px']:.4f} px")
+    print(f"rectified {rig.rows}x{rig.cols} views (tilt {provenance['tilt_deg']:.3f} deg from {provenance['orientation_from']}) -> {path}")
+    return EXIT_OK
+
+
+def _lytro(args) -> int:
+    from ..capture.lytro import ingest_lytro
+
+    if args.views is not None and (args.views < 1 or args.views % 2 == 0):
+        raise InputError("--views", f"{args.views}: expected an odd number of views per axis")
+    with progress(None, "decode") as step:
+        path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer, overwrite=args.overwrite, on_view=step)
+    grid = provenance["lenslet_grid"]
+    print(f"lenslet grid: pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, "
+          f"{grid['rows']}x{grid['cols']} lenslets, centre fit RMS {provenance['calibration'].get('rms_px', float('nan')):.3f} px")
+    print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
+    return EXIT_OK
+
+
+def _raytrix(args) -> int:
+    from ..capture.raytrix import ingest_raytrix
+
+    with progress(args.views * args.views, "render") as step:
+        path, provenance = ingest_raytrix(args.raw, args.calib, args.output, views=args.views, view_step_px=args.view_step_px, overwrite=args.overwrite, on_view=step)
+    sizes = ", ".join(f"{size} px: {count}" for size, count in provenance["patch_sizes"].items())
+    print(f"patch sizes (lenses): {sizes}")
+    print(f"rendered {args.views}x{args.views} all-in-focus views -> {path} (focal-plane map in /capture/virtual_depth)")
+    return EXIT_OK
+
+
+def _simulate(args) -> int:
     from ..scene.scripts import build_scene
     from .common import camera_from_args
 
@@ -70,7 +82,7 @@ def cmd_capture(args) -> int:
 
         size = _pair("--size", args.size or "480x640")
         with progress(None, "render") as step:
-            truth = simulate_raytrix(scene, args.output, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
+            simulate_raytrix(scene, args.output, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens {args.diameter_px} px, three lens types) -> "
               f"{args.output}/raw.png, calib.xml, source.h5, truth.json")
         return EXIT_OK
