@@ -5,7 +5,7 @@ import math
 import os
 
 from ..errors import InputError
-from .common import EXIT_OK, progress
+from .common import EXIT_OK, parse_pair, progress
 
 
 def cmd_capture(args) -> int:
@@ -71,7 +71,7 @@ def _simulate(args) -> int:
     if args.kind == "lytro":
         from ..capture.simulate_lytro import simulate_lytro
 
-        size = _pair("--size", args.size or "480x480")
+        size = parse_pair("--size", args.size or "480x480", minimum=16)
         with progress(None, "render") as step:
             truth = simulate_lytro(scene, args.output, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
@@ -80,7 +80,7 @@ def _simulate(args) -> int:
     if args.kind == "raytrix":
         from ..capture.simulate_raytrix import simulate_raytrix
 
-        size = _pair("--size", args.size or "480x640")
+        size = parse_pair("--size", args.size or "480x640", minimum=16)
         with progress(None, "render") as step:
             simulate_raytrix(scene, args.output, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens {args.diameter_px} px, three lens types) -> "
@@ -92,16 +92,6 @@ def _simulate(args) -> int:
     truth = simulate_gantry(scene, args.output, grid=camera.grid, resolution=camera.resolution, spp=args.spp, seed=args.seed, jitter_mm=args.jitter_mm)
     print(f"simulated a {camera.V}x{camera.H} gantry capture of {scene.name} (tilt {truth['tilt_deg']} deg) -> {args.output}/rig.toml, truth.json")
     return EXIT_OK
-
-
-def _pair(option: str, text: str) -> tuple[int, int]:
-    try:
-        a, b = (int(t) for t in text.lower().split("x"))
-    except ValueError:
-        raise InputError(option, f"expected HxW with integers, got {text!r}") from None
-    if a < 16 or b < 16:
-        raise InputError(option, f"{text}: at least 16x16 px")
-    return a, b
 
 
 def add_parser(sub) -> None:

@@ -38,19 +38,23 @@ def check_workers(value: int | None) -> int | None:
     return value
 
 
+def parse_pair(option: str, text: str, minimum: int = 1) -> tuple[int, int]:
+    """``"AxB"`` → ``(A, B)``, both at least ``minimum``; InputError naming ``option`` otherwise."""
+    try:
+        a, b = (int(t) for t in text.lower().split("x"))
+    except ValueError:
+        raise InputError(option, f"expected AxB with integers, got {text!r}") from None
+    if a < minimum or b < minimum:
+        raise InputError(option, f"{text}: both sizes must be >= {minimum}")
+    return a, b
+
+
 def camera_from_args(args, camera):
     """The scene's default camera grid with the command-line overrides; InputError for bad values."""
     changes = {}
     for option, value in (("--grid", args.grid), ("--resolution", args.resolution)):
-        if value is None:
-            continue
-        try:
-            a, b = (int(t) for t in value.lower().split("x"))
-        except ValueError:
-            raise InputError(option, f"expected AxB with integers, got {value!r}") from None
-        if a < 1 or b < 1:
-            raise InputError(option, f"{value}: both sizes must be >= 1")
-        changes["grid" if option == "--grid" else "resolution"] = (a, b)
+        if value is not None:
+            changes["grid" if option == "--grid" else "resolution"] = parse_pair(option, value)
     if args.baseline_mm is not None:
         if not (math.isfinite(args.baseline_mm) and args.baseline_mm > 0):
             raise InputError("--baseline-mm", f"{args.baseline_mm}: the baseline must be a positive number of millimetres")
