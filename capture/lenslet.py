@@ -9,7 +9,7 @@ in pixels (OpenCV convention, pixel centre at 0.0), is
 with ``parity(i) = (i + row_shift) mod 2``. Calibration finds the micro-image centres of a white
 image (peaks of the smoothed image, refined to sub-pixel by intensity centroids), takes the
 rotation and pitch from the nearest-neighbour vectors, indexes every centre on the lattice and
-fits offset, rotation and pitch by least squares, dropping centres off by more than 0.3 px.
+fits offset, rotation and pitch by least squares, dropping centres off by more than 0.3 pitch.
 """
 from __future__ import annotations
 
@@ -30,9 +30,12 @@ class LensletGrid:
     Attributes:
         pitch_px: lenslet spacing along a row (px).
         rotation_rad: angle of the rows against the sensor x axis.
-        offset_xy: centre of lenslet (0, 0) in sensor pixels.
+        offset_xy: the lattice origin in sensor pixels: the centre of lenslet (0, 0) when row 0 is
+            unshifted (``row_shift`` 0), else half a pitch along the row before it.
         rows, cols: lenslets per column and per row.
-        row_shift: 0 if row 0 is unshifted, 1 if row 0 is shifted by half a pitch.
+        row_shift: 0 if row 0 is unshifted, 1 if row 0 is shifted by half a pitch (calibration
+            labels so that lenslet (0, 0) is the leftmost of the top two rows, in an unshifted row
+            — row 0 or row 1).
         height, width: sensor size (px).
     """
 
@@ -154,8 +157,6 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
     near = np.abs(lengths - pitch) < 0.2 * pitch
     angles = np.mod(np.arctan2(vectors[near, 1], vectors[near, 0]), np.pi / 3)  # hexagonal: 60° symmetry
     rotation = float(np.angle(np.mean(np.exp(6j * angles))) / 6.0)  # circular mean on the 60° circle
-    if rotation > np.pi / 6:
-        rotation -= np.pi / 3
     # index every centre on the lattice around the one nearest the sensor centre
     origin = found[np.argmin(np.linalg.norm(found - [W / 2, H / 2], axis=1))]
     grid = LensletGrid(pitch, rotation, tuple(origin), 1, 1)
@@ -195,6 +196,10 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
     base = np.asarray(grid.offset_xy) + grid.rotation @ origin_grid
     canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
     ci, cj, _ = canonical.nearest(found[used])
+    if cj.min() < 0:  # lower rows reach further left (rotation, dark top corners): whole columns more
+        base = base + grid.rotation @ [grid.pitch_px * int(cj.min()), 0.0]
+        canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
+        ci, cj, _ = canonical.nearest(found[used])
     grid = LensletGrid(grid.pitch_px, grid.rotation_rad, canonical.offset_xy, int(ci.max() + 1), int(cj.max() + 1), shift, H, W)
     report = {"centres_found": int(len(found)), "centres_used": int(used.sum()), "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))), **grid.to_dict()}
     return grid, report

@@ -164,9 +164,11 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
         InputError: unknown packing, or too few bytes for the image.
     """
     n = width * height
+    if bits in (12, 10) and n % (2 if bits == 12 else 4):
+        raise InputError(path, f"a {width}x{height} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}")
     if bits == 12:
         need = n * 3 // 2
-        if n % 2 or len(data) < need:
+        if len(data) < need:
             raise InputError(path, f"raw holds {len(data)} bytes, a 12-bit {width}x{height} image needs {need}")
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 3).astype(np.uint16)
         out = np.empty((len(b), 2), np.uint16)
@@ -174,7 +176,7 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
         out[:, 1] = ((b[:, 1] & 0x0F) << 8) | b[:, 2]
     elif bits == 10:
         need = n * 5 // 4
-        if n % 4 or len(data) < need:
+        if len(data) < need:
             raise InputError(path, f"raw holds {len(data)} bytes, a 10-bit {width}x{height} image needs {need}")
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 5).astype(np.uint16)
         out = np.empty((len(b), 4), np.uint16)
@@ -186,8 +188,12 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
 
 
 def pack_raw(values: np.ndarray, bits: int) -> bytes:
-    """Packed bytes of a uint16 [H, W] image (inverse of :func:`unpack_raw`)."""
+    """Packed bytes of a uint16 [H, W] image (inverse of :func:`unpack_raw`).
+
+    Raises ValueError for values above ``2**bits - 1`` or a pixel count the packing cannot hold."""
     v = np.asarray(values, np.uint16).ravel()
+    if bits in (12, 10) and (v.size % (2 if bits == 12 else 4) or (v.size and int(v.max()) >= 2**bits)):
+        raise ValueError(f"{bits}-bit packing needs values below {2**bits} and a pixel count divisible by {2 if bits == 12 else 4}")
     if bits == 12:
         p = v.reshape(-1, 2)
         out = np.empty((len(p), 3), np.uint8)

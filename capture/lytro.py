@@ -55,14 +55,15 @@ def _bayer_from_metadata(meta: dict, path: str) -> str:
 
 def read_raw(path: str | os.PathLike, black: float | None = None, white: float | None = None, bayer: str | None = None) -> Raw:
     """Read a lenslet raw: an LFP/LFR container, or a 16-bit PNG/TIFF image (then ``black``,
-    ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code, ``bggr``).
+    ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code (1.0
+    for float images), ``bggr``).
 
     Raises:
         InputError: unreadable file, wrong magic, truncated sections, unknown pixel format,
             inconsistent metadata.
     """
     path = os.fspath(path)
-    if path.lower().endswith((".lfp", ".lfr", ".raw")):
+    if path.lower().endswith((".lfp", ".lfr")):
         lfp = read_lfp(path)
         data, meta = lfp.raw_frame()
         width, height = find_key(meta, "width"), find_key(meta, "height")
@@ -89,7 +90,7 @@ def read_raw(path: str | os.PathLike, black: float | None = None, white: float |
             values = values[..., 0]
         meta = {}
         black = 0.0 if black is None else black
-        white = float(np.iinfo(values.dtype).max) if white is None else white
+        white = (float(np.iinfo(values.dtype).max) if np.issubdtype(values.dtype, np.integer) else 1.0) if white is None else white
         pattern = bayer or "bggr"
     if pattern not in BAYER_CODES and pattern != "none":
         raise InputError(path, f"unknown Bayer pattern {pattern!r} ({', '.join(BAYER_CODES)} or none)")
@@ -118,9 +119,10 @@ def rect_columns(grid: LensletGrid) -> np.ndarray:
     return 0.5 * grid.pitch_px + spacing * np.arange(int(math.floor(span / spacing)) + 1)
 
 
-def hex_to_rect(samples: np.ndarray, grid: LensletGrid) -> np.ndarray:
+def hex_to_rect(samples: np.ndarray, grid: LensletGrid, order: int = 3) -> np.ndarray:
     """Resample per-lenslet values [rows, cols, ...] to the rectangular lattice [rows, M, ...]:
-    each row is interpolated (cubic spline) at :func:`rect_columns` (rows are already equally spaced)."""
+    each row is interpolated (spline of ``order``, cubic by default) at :func:`rect_columns` (rows
+    are already equally spaced)."""
     from scipy.ndimage import map_coordinates
 
     x = rect_columns(grid)
@@ -129,7 +131,7 @@ def hex_to_rect(samples: np.ndarray, grid: LensletGrid) -> np.ndarray:
     j = x[None, :] / grid.pitch_px - 0.5 * parity[:, None]  # fractional column of every output sample
     i = np.broadcast_to(np.arange(rows, dtype=np.float64)[:, None], j.shape)
     flat = samples.reshape(rows, samples.shape[1], -1)
-    out = np.stack([map_coordinates(flat[..., c], [i, j], order=3, mode="nearest") for c in range(flat.shape[2])], axis=-1)
+    out = np.stack([map_coordinates(flat[..., c], [i, j], order=order, mode="nearest") for c in range(flat.shape[2])], axis=-1)
     return out.reshape(rows, len(x), *samples.shape[2:])
 
 
@@ -177,8 +179,8 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
             coords = [pos[..., 1].ravel(), pos[..., 0].ravel()]
             samples = np.stack([map_coordinates(plane, coords, order=1, mode="constant", cval=0.0) for plane in planes], -1).reshape(*centres.shape[:2], 3)
             wts = map_coordinates(weight_image, coords, order=1, mode="constant", cval=0.0).reshape(centres.shape[:2])
-            view = hex_to_rect(samples, grid)
-            wv = hex_to_rect(wts[..., None], grid)[..., 0]
+            view = np.maximum(hex_to_rect(samples, grid), 0.0)  # cubic splines ring at the sensor edge
+            wv = hex_to_rect(wts[..., None], grid, order=1)[..., 0]  # linear: weights stay in [0, 1]
             if out is None:
                 out = np.zeros((n, n, *view.shape), np.float32)
                 weights = np.zeros((n, n, *wv.shape), np.float32)
@@ -193,8 +195,8 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
 
     Simulated raws carry the true grid in ``lfsynth.camera``; a real camera's is approximated
     from its metadata (main-lens focal length and f-number, pixel pitch): each view is a pinhole
-    at one sample of the aperture, a pixel is one lenslet row spacing, and zero disparity lies at
-    the main lens's focus (taken as infinity when the metadata do not say)."""
+    at one sample of the aperture, a pixel is one lenslet row spacing, and zero disparity is put
+    at infinity (the main lens's focus distance is not read from the metadata)."""
     from lfsynth.camera import CameraGrid
 
     truth = (meta.get("lfsynth") or {}).get("camera")

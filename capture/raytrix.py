@@ -2,7 +2,8 @@
 all-in-focus view rendering without pixel-wise depth.
 
 Calibration XML (Raytrix-style ``RayCalibData``): ``diameter`` (micro-lens pitch, px),
-``rotation`` (rad), ``offset`` (x, y: the centre of lens (0, 0) from the image centre, px),
+``rotation`` (rad), ``offset`` (x, y: the centre of lens (0, 0) from the image centre
+``((W - 1)/2, (H - 1)/2)``, px, pixel centres at integers),
 ``lens_base_x``/``lens_base_y`` (lattice bases in units of the diameter) and one ``lens_type``
 per micro-lens type with its lattice ``offset`` and ``depth_range`` (min, max virtual depth).
 Lens ``(a, b)`` sits at ``centre + offset + R·D·(a·base_x + b·base_y)``; on the hexagonal
@@ -61,7 +62,7 @@ class RaytrixCalibration:
         c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
         R = np.array([[c, -s], [s, c]])
         basis = R @ (self.diameter_px * np.array([self.base_x, self.base_y]).T)  # columns: sensor vectors of a, b
-        origin = np.array([width / 2.0, height / 2.0]) + np.asarray(self.offset_xy)
+        origin = np.array([(width - 1) / 2.0, (height - 1) / 2.0]) + np.asarray(self.offset_xy)  # pixel centres at integers
         corners = np.array([[0, 0], [width, 0], [0, height], [width, height]], float) - origin
         ab = np.linalg.solve(basis, corners.T).T
         lo, hi = np.floor(ab.min(axis=0)) - 1, np.ceil(ab.max(axis=0)) + 1
@@ -122,6 +123,10 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
         raise InputError(path, f"<diameter> {diameter} px is too small")
     if abs(np.linalg.det(np.array([base_x, base_y]))) < 1e-6:
         raise InputError(path, "<lens_base_x> and <lens_base_y> are parallel")
+    # the type rule and the six neighbour steps assume a hexagonal basis with base_y at +60°
+    angle = math.degrees(math.atan2(base_x[0] * base_y[1] - base_x[1] * base_y[0], base_x[0] * base_y[0] + base_x[1] * base_y[1]))
+    if abs(angle - 60.0) > 1.0 or abs(math.hypot(*base_x) - math.hypot(*base_y)) > 0.01 * math.hypot(*base_x):
+        raise InputError(path, f"lens bases must be a hexagonal pair (equal length, base_y at +60° from base_x); they are {angle:.1f}° apart")
     return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, tuple(types))
 
 
@@ -181,7 +186,7 @@ def _neighbours(lattice: np.ndarray) -> np.ndarray:
 
 
 def _blur_level(scale: float) -> float:
-    """Anti-alias σ (raw px, rounded to 0.2 px so few copies are kept) for sampling at
+    """Anti-alias σ (raw px, rounded to 0.4 px so few copies are kept) for sampling at
     ``scale`` raw pixels per output pixel."""
     return round(2.5 * 0.5 * math.sqrt(max(scale**2 - 1.0, 0.0))) / 2.5
 
@@ -200,7 +205,7 @@ class _Sampler:
         H, W = shape_yx
         Y, X = out_shape
         self.scale = p_min / diameter
-        self.positions = (centres - [W / 2.0, H / 2.0]) * self.scale + [(X - 1) / 2.0, (Y - 1) / 2.0]  # lens centres in output px
+        self.positions = (centres - [(W - 1) / 2.0, (H - 1) / 2.0]) * self.scale + [(X - 1) / 2.0, (Y - 1) / 2.0]  # lens centres in output px
         ys, xs = np.mgrid[0:Y, 0:X]
         self.pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
 
@@ -325,6 +330,8 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
         hi = int(math.floor(D / min(t.depth_min for t in calib.types)))
         patch_range = (max(lo, 2), min(hi, int(D // 2)))
     p_min, p_max = patch_range
+    if not 2 <= p_min <= p_max:
+        raise ValueError(f"no patch size fits: the lens types' depth ranges give {p_min}..{p_max} px for {D:g} px micro-lenses")
     candidates = [float(p) for p in np.arange(p_min, p_max + 1e-9, patch_step)]
     out_shape = (int(round(H * p_min / D)), int(round(W * p_min / D)))
     gray = img.mean(axis=2)
@@ -391,7 +398,7 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
 
 
 def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
-    """float32 [H, W, C] in [0, 1] from an 8/16-bit grey or RGB PNG/TIFF raw.
+    """float32 [H, W, C] in [0, 1] from an 8/16-bit (or float, taken as 0–1) grey or RGB PNG/TIFF raw.
 
     Raises:
         InputError: unreadable, or not 1 or 3 channels.
@@ -406,7 +413,8 @@ def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
         image = image[..., :3]
     if image.shape[2] not in (1, 3):
         raise InputError(path, f"a raw image has 1 or 3 channels, got {image.shape[2]}")
-    return image.astype(np.float32) / float(np.iinfo(image.dtype).max)
+    full = float(np.iinfo(image.dtype).max) if np.issubdtype(image.dtype, np.integer) else 1.0
+    return image.astype(np.float32) / full
 
 
 def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, view_step_px: float = 1.0, overwrite: bool = False, on_view=None) -> tuple[str, dict]:

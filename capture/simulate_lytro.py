@@ -4,7 +4,7 @@ Model: a hexagonal lenslet grid (pitch, rotation, offset known) over a Bayer sen
 at offset ``δ`` (grid frame, px) from the centre of lenslet ``(i, j)`` records the light field
 at the lenslet's position and the aperture sample ``(h, v) = (ch + δx, cv + δy)``: a dense
 rendered light field (Mitsuba, with ray-cast GT) of ``n × n`` views at the decoder's output
-lattice is sampled there (multilinear in v, h, y, x). Vignetting: each micro-image falls off
+lattice is sampled there (cubic splines in v, h, y, x). Vignetting: each micro-image falls off
 as ``1 - (2r/pitch)⁴`` and the sensor as ``1 - 0.3 ρ²`` (ρ = distance from the centre over the
 half diagonal); colour filters have gains (R 0.8, G 1, B 0.7). Shot noise (full well 4000 e⁻)
 and 2 DN read noise; 12-bit (F01, BGGR) or 10-bit (Illum, GRBG) levels with black 168 (42) and
@@ -31,7 +31,8 @@ GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
 
 
 def lenslet_grid_for(height: int, width: int, pitch_px: float, rotation_deg: float, seed: int = 0) -> LensletGrid:
-    """A grid whose lenslets all lie on the sensor with half a pitch to spare."""
+    """A grid whose lenslets lie on the sensor with half a pitch to spare (for rotations of a
+    few degrees at most: the rotation is not accounted for)."""
     rng = np.random.default_rng(seed)
     rows = int((height - 1.5 * pitch_px) // (pitch_px * SQRT3_2))
     cols = int((width - 2.0 * pitch_px) // pitch_px)

@@ -70,7 +70,7 @@ def synthesize(linear: np.ndarray, disparity: np.ndarray, calib: RaytrixCalibrat
     lens, delta = nearest_lens(centres, pixels)
     q = centres[lens] - focus_depth * delta
     coords = [np.clip(c - delta[:, 1] * (n - 1) / D, 0, n - 1), np.clip(c - delta[:, 0] * (n - 1) / D, 0, n - 1),
-              (resolution[0] - 1) / 2 - (q[:, 1] - H / 2) / sigma, (resolution[1] - 1) / 2 - (q[:, 0] - W / 2) / sigma]  # the main lens inverts
+              (resolution[0] - 1) / 2 - (q[:, 1] - (H - 1) / 2) / sigma, (resolution[1] - 1) / 2 - (q[:, 0] - (W - 1) / 2) / sigma]  # the main lens inverts
     image = np.stack([map_coordinates(linear[..., k], coords, order=1, mode="nearest") for k in range(3)], -1)
     nu = focus_depth - map_coordinates(np.nan_to_num(disparity, nan=0.0), coords, order=1, mode="nearest") * sigma * (n - 1) / D
     # micro-lens defocus: blur levels blended per pixel, normalised inside the micro-images

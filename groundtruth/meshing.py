@@ -109,8 +109,9 @@ def _gap_regions(faces: np.ndarray, gap: np.ndarray, n_vertices: int) -> tuple[n
 
 
 def fill_holes(scan: Scan, max_hole_m: float = 1e6) -> Scan:
-    """A mesh scan with its holes (boundary loops up to ``max_hole_m`` across) closed by new
-    triangles, marked ``filled`` (Open3D's hole filling appends them after the originals)."""
+    """A mesh scan with its holes (boundary loops whose bounding sphere is up to ``max_hole_m``
+    across) closed by new triangles, marked ``filled`` (Open3D's hole filling appends them after
+    the originals)."""
     import open3d as o3d
 
     if not scan.is_mesh:
@@ -118,7 +119,7 @@ def fill_holes(scan: Scan, max_hole_m: float = 1e6) -> Scan:
     mesh = o3d.t.geometry.TriangleMesh()
     mesh.vertex.positions = o3d.core.Tensor(scan.points)
     mesh.triangle.indices = o3d.core.Tensor(scan.faces)
-    closed = mesh.fill_holes(hole_size=max_hole_m)
+    closed = mesh.fill_holes(hole_size=max_hole_m / 2.0)  # VTK's hole size is the bounding sphere's radius
     faces = closed.triangle.indices.numpy().astype(np.int64)
     points = closed.vertex.positions.numpy().astype(np.float64)
     if len(points) != len(scan.points) or not np.array_equal(faces[: len(scan.faces)], scan.faces):

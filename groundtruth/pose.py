@@ -43,14 +43,6 @@ class Pose:
     method: str
     extra: dict = field(default_factory=dict)
 
-    @property
-    def rvec(self) -> np.ndarray:
-        return rvec_tvec(self.center_from_scan)[0]
-
-    @property
-    def tvec(self) -> np.ndarray:
-        return rvec_tvec(self.center_from_scan)[1]
-
     def report(self) -> dict:
         """JSON-ready summary."""
         std = np.sqrt(np.diag(self.covariance))

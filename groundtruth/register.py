@@ -144,11 +144,11 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             from .autopick import auto_correspondences
 
             t = time.perf_counter()
-            for _ in range(2):
+            for attempt in range(2):
                 caster = ScanCaster(meshes, world_from_center @ pose.center_from_scan)
                 auto = auto_correspondences(view, caster, meshes, camera, world_from_center @ pose.center_from_scan)
                 if len(auto) < 12:
-                    say(f"automatic correspondences: only {len(auto)} matches, kept the pose from the picks")
+                    say(f"automatic correspondences: only {len(auto)} matches, kept the pose from {'the picks' if attempt == 0 else 'the first round'}")
                     break
                 used = _combine(picks, auto)
                 pose = estimate_pose(used, K, camera.resolution, settings.method, settings.max_error_px)

@@ -89,12 +89,30 @@ def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_pat
                     assert psnr >= 30.0, ((v, h), psnr)
         weight = decoded.file["capture/weight"][()]
         assert weight.shape == decoded.shape[:4] and weight[int(c), int(c)].mean() > 0.8 > 0.4 > weight[0, 0].mean()
+        assert weight.min() >= 0 and weight.max() <= 1.0 and decoded.file["views_linear"][()].min() >= 0
         gt = source.gt("disparity")
         errors = {}
         for name, lf in (("source", source), ("decoded", decoded)):
             estimate = structure_tensor(lf.views()[2:7, 2:7], lf.camera.replace(grid=(5, 5)))
             errors[name] = float(np.nanmedian(np.abs(estimate.disparity - gt)[4:-4, 4:-4]))
         assert errors["decoded"] < 0.15 and errors["decoded"] < errors["source"] + 0.05, errors
+
+
+def test_calibration_keeps_every_lenslet_of_a_rotated_grid():
+    from lfsynth.capture.lenslet import micro_image_centres
+    from lfsynth.capture.simulate_lytro import SQRT3_2, synthesize
+
+    # a white field through a grid rotated by 2°: lower rows reach further left than the top ones
+    grid = LensletGrid(10.0, math.radians(2.0), (-40.0, -30.0), 80, 100, 0, 600, 800)  # covers the whole sensor
+    white = np.ones((1, 1, grid.rows, int((grid.cols - 1.5) / SQRT3_2) + 1, 3))
+    _, codes = synthesize(white, grid, "f01", seed=0, noise=False)
+    image = (codes.astype(np.float32) - 168) / (4095 - 168)
+    fitted, _ = calibrate_white(image)
+    found = micro_image_centres(image)
+    from scipy.spatial import cKDTree
+
+    distance, _ = cKDTree(fitted.centres().reshape(-1, 2)).query(found)
+    assert np.all(distance < 0.3 * grid.pitch_px), f"{np.sum(distance >= 0.3 * grid.pitch_px)} of {len(found)} micro-images have no lenslet in the fitted grid"
 
 
 def test_illum_raws_decode(tmp_path):
@@ -210,6 +228,16 @@ def test_calibration_xml_missing_fields_are_one_line_errors(raytrix, tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and "bad.xml" in err[0], err
     assert not out.exists()
+
+
+def test_calibration_with_a_non_hexagonal_basis_is_rejected(tmp_path):
+    from lfsynth.capture.raytrix import read_calibration, write_calibration
+    from lfsynth.capture.simulate_raytrix import calibration_for
+    from dataclasses import replace
+
+    calib = replace(calibration_for(20.0, 0.0, np.random.default_rng(0)), base_y=(-0.5, math.sqrt(3) / 2))  # 120° apart
+    with pytest.raises(InputError, match="hexagonal pair"):
+        read_calibration(write_calibration(tmp_path / "calib.xml", calib))
 
 
 def test_ncc_shift_recovers_a_subpixel_shift():
