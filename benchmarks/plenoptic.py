@@ -89,6 +89,16 @@ def make_raw(folder: str, sensor: str) -> tuple[str, str, int]:
     return raw_path, white_path, n
 
 
+def run_child(sensor: str, script: str, *paths: str) -> list[str] | None:
+    """Run ``script`` in a fresh Python process; its five printed figures, or None (the failure
+    is printed) when it fails."""
+    result = subprocess.run([sys.executable, "-c", script, *paths], capture_output=True, text=True)
+    if result.returncode:
+        print(f"{sensor}: failed: {result.stderr.strip().splitlines()[-1]}", flush=True)
+        return None
+    return result.stdout.split()[-5:]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sensors", nargs="+", choices=sorted(SIZES), default=["f01", "illum", "raytrix"])
@@ -99,11 +109,10 @@ def main() -> None:
             if sensor == "raytrix":
                 raw, calib = make_raytrix(folder)
                 made = time.perf_counter() - t
-                result = subprocess.run([sys.executable, "-c", CHILD_RAYTRIX, raw, calib, os.path.join(folder, "raytrix.h5")], capture_output=True, text=True)
-                if result.returncode:
-                    print(f"raytrix: render failed: {result.stderr.strip().splitlines()[-1]}", flush=True)
+                fields = run_child(sensor, CHILD_RAYTRIX, raw, calib, os.path.join(folder, "raytrix.h5"))
+                if fields is None:
                     continue
-                seconds, rss_kb, lenses, p_min, _ = result.stdout.split()[-5:]
+                seconds, rss_kb, lenses, p_min, _ = fields
                 (H, W), D = SIZES[sensor]
                 print(f"raytrix: {W}x{H} RGB raw, {int(lenses)} micro-lenses of {D:g} px -> 3x3 all-in-focus views at 1/{D / int(p_min):.2f} scale; "
                       f"render {float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.2f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB (raw made in {made:.0f} s)", flush=True)
@@ -111,11 +120,10 @@ def main() -> None:
             raw, white, n = make_raw(folder, sensor)
             made = time.perf_counter() - t
             out = os.path.join(folder, f"{sensor}.h5")
-            result = subprocess.run([sys.executable, "-c", CHILD, raw, white, out], capture_output=True, text=True)
-            if result.returncode:
-                print(f"{sensor}: decode failed: {result.stderr.strip().splitlines()[-1]}", flush=True)
+            fields = run_child(sensor, CHILD, raw, white, out)
+            if fields is None:
                 continue
-            seconds, rss_kb, rows, cols, rms = result.stdout.split()[-5:]
+            seconds, rss_kb, rows, cols, rms = fields
             (H, W), _ = SIZES[sensor]
             print(f"{sensor}: {W}x{H} raw ({os.path.getsize(raw) / 1e6:.1f} MB) -> {n}x{n} views of {rows} rows, {cols} lenslets per row; "
                   f"decode {float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.1f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB, "
