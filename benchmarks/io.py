@@ -1,14 +1,22 @@
-"""I/O figures for a 9x9x512x512x3 light field: write and read throughput, open + one EPI.
+"""I/O figures for a 9x9x512x512x3 light field: write and read throughput, open + one EPI; and
+the memory needed to read and to validate a 1 GB light field.
 
 Views come from the HCI backgammon scene when ../shared/data is present (real image content
 compresses like real data), else from lfsynth's analytic test pattern. Prints one line per
 figure; run with `make bench` or `.venv/bin/python benchmarks/io.py [--levels 0 1 4]`.
+
+Memory: a 9x9 light field of 2048x2048 RGB views (1.02 GB of pixels) with per-view depth,
+disparity and valid GT is written, then read in fresh processes — every view one at a time,
+all views at once (``LightField.views()``), and ``lfsynth validate`` — each reporting its peak
+resident memory (``VmHWM``). Target: under 1.5 GB each.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -77,5 +85,53 @@ def main() -> None:
             )
 
 
+MEMORY_TARGET_GB = 1.5
+CHILD = """
+import sys
+import lfsynth
+from lfsynth.validate import validate
+path, what = sys.argv[1], sys.argv[2]
+if what == "views one by one":
+    with lfsynth.open(path) as lf:
+        for v, h in lf.camera.views():
+            lf.view(v, h)
+            lf.gt("depth", v, h)
+elif what == "all views at once":
+    with lfsynth.open(path) as lf:
+        lf.views()
+else:
+    assert validate(path) == [], "not valid"
+hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
+print(hwm / 1e6)
+"""
+
+
+def write_large(path: str) -> float:
+    """A 9x9 light field of 2048x2048 RGB views with per-view GT; returns its pixel bytes (GB)."""
+    camera = CameraGrid(grid=(9, 9), resolution=(2048, 2048), baseline_m=(0.01, 0.01), focal_length_mm=50, sensor_size_mm=36, focus_distance_m=3.0)
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (2048, 2048 + 64, 3), dtype=np.uint8)
+    ramp = np.linspace(2.0, 4.0, 2048, dtype=np.float32)[None, :].repeat(2048, 0)
+    with LightFieldWriter(path, camera, gt=("depth",), overwrite=True) as w:
+        for v, h in w.pending():
+            w.write_view(v, h, texture[:, 4 * h:4 * h + 2048], depth=ramp)
+    return 9 * 9 * 2048 * 2048 * 3 / 1e9
+
+
+def memory_check(tmp: str) -> None:
+    path = os.path.join(tmp, "large.h5")
+    t = time.perf_counter()
+    gb = write_large(path)
+    print(f"memory: a light field of {gb:.2f} GB of pixels plus per-view GT ({os.path.getsize(path) / 1e9:.2f} GB on disk, written in {time.perf_counter() - t:.0f} s)")
+    for what in ("views one by one", "all views at once", "validate"):
+        t = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", CHILD, path, what], capture_output=True, text=True, check=True)
+        peak = float(out.stdout.strip())
+        verdict = "ok" if peak < MEMORY_TARGET_GB else f"ABOVE the {MEMORY_TARGET_GB} GB target"
+        print(f"memory: {what}: peak {peak:.2f} GB in {time.perf_counter() - t:.1f} s ({verdict})")
+
+
 if __name__ == "__main__":
     main()
+    with tempfile.TemporaryDirectory() as tmp:
+        memory_check(tmp)

@@ -7,14 +7,23 @@ from __future__ import annotations
 
 import glob
 import json
+import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.errors import InputError
+from lfsynth.jsontext import parse_json
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+#: Largest calibration JSON read (bytes): a real one is about 1 kB.
+MAX_CALIBRATION_BYTES = 2**20
+#: Distortion coefficient counts OpenCV knows (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
+DIST_COUNTS = (4, 5, 8, 12, 14)
+#: Board squares (or inner corners) per side a board spec may declare.
+BOARD_SIDE = (2, 200)
 
 
 @dataclass
@@ -35,43 +44,121 @@ class Calibration:
     images: int
     board: str
 
-    def save(self, path: str) -> str:
-        from lfsynth.interop.atomic import atomic_output
+    def save(self, path: str, *, overwrite: bool = True, inputs=()) -> str:
+        """Write the calibration JSON (beside ``path``, then renamed; see :mod:`lfsynth.outputs`)."""
+        from lfsynth.outputs import atomic_output
 
-        with atomic_output(path, overwrite=True, folder=False) as tmp:
+        with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
             tmp.write_text(json.dumps(asdict(self), indent=1))
         return path
 
     @classmethod
     def load(cls, path: str) -> "Calibration":
-        try:
-            with open(path, encoding="utf-8") as f:
-                doc = json.load(f)
-            out = cls(**doc)
-            assert np.asarray(out.K).shape == (3, 3) and len(out.dist) >= 4
-            return out
-        except (OSError, ValueError, TypeError, AssertionError) as exc:
-            raise InputError(path, f"not an lfsynth calibration file ({exc})") from None
+        """Read a calibration JSON written by :meth:`save`, checked field by field: ``K`` a 3x3
+        matrix of finite numbers with positive focal lengths, ``dist`` 4, 5, 8, 12 or 14 finite
+        numbers, ``image_size`` two positive integers (width, height).
+
+        Raises:
+            InputError: naming ``path``: missing, too large (over :data:`MAX_CALIBRATION_BYTES`),
+                not JSON, a field missing, unknown or malformed.
+        """
+        path = os.fspath(path)
+        doc = parse_json(limits.read_bounded(path, MAX_CALIBRATION_BYTES, "calibration file"), path, where="calibration file")
+        names = [f.name for f in fields(cls)]
+        missing, unknown = [n for n in names if n not in doc], sorted(set(doc) - set(names))
+        if missing or unknown:
+            raise InputError(path, f"not an lfsynth calibration file ({'missing ' + ', '.join(missing) if missing else 'unknown ' + ', '.join(unknown)})")
+        return cls(**_checked_fields(doc, path))
+
+
+def _finite_list(value, length=None) -> bool:
+    """A list of finite JSON numbers (not bools), of ``length`` items where given."""
+    return (isinstance(value, list) and (length is None or len(value) == length)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value))
+
+
+def _checked_fields(doc: dict, path: str) -> dict:
+    """The fields of a calibration JSON object, each checked (see :meth:`Calibration.load`)."""
+    K, dist, size = doc["K"], doc["dist"], doc["image_size"]
+    if not (isinstance(K, list) and len(K) == 3 and all(_finite_list(row, 3) for row in K)):
+        raise InputError(path, "calibration K is not a 3x3 matrix of finite numbers")
+    if not (K[0][0] > 0 and K[1][1] > 0):
+        raise InputError(path, f"calibration K has focal lengths {K[0][0]:g}, {K[1][1]:g} px (positive expected)")
+    if not (_finite_list(dist) and len(dist) in DIST_COUNTS):
+        raise InputError(path, f"calibration dist is not {', '.join(map(str, DIST_COUNTS))} finite numbers")
+    if not (_finite_list(size, 2) and all(float(v).is_integer() and v >= 1 for v in size)):
+        raise InputError(path, "calibration image_size is not two positive integers (width, height)")
+    rms, std, images, board = doc["rms"], doc["std_intrinsics"], doc["images"], doc["board"]
+    if not (_finite_list([rms]) and rms >= 0):
+        raise InputError(path, f"calibration rms is {rms!r}"[:120] + " (a finite number of px expected)")
+    if not (isinstance(std, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in std)):
+        raise InputError(path, "calibration std_intrinsics is not a list of numbers")
+    if not (_finite_list([images]) and float(images).is_integer() and images >= 0):
+        raise InputError(path, f"calibration images is {images!r}"[:120] + " (a count expected)")
+    if not isinstance(board, str):
+        raise InputError(path, "calibration board is not a board spec string")
+    return {"K": K, "dist": dist, "image_size": (int(size[0]), int(size[1])), "rms": float(rms), "std_intrinsics": std, "images": int(images), "board": board}
 
 
 def parse_board(spec: str):
-    """``(kind, board-or-pattern, object points function)`` from a board spec string."""
+    """``(kind, board)`` from a board spec string: ``("charuco", cv2.aruco.CharucoBoard)`` or
+    ``("chessboard", ((cols, rows), square_m))``.
+
+    Raises:
+        InputError: a malformed spec, sides outside :data:`BOARD_SIDE`, sizes that are not
+            finite positive mm (the marker smaller than the square), an unknown ``DICT_…``
+            dictionary or one with too few markers for the board.
+    """
     import cv2
 
-    parts = (spec or "").split(":")
+    usage = "board spec must be charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM"
+    where = spec if isinstance(spec, str) and spec else "--board"
+    parts = spec.split(":") if isinstance(spec, str) else []
+    kind = parts[0] if parts else ""
+    if not ((kind == "charuco" and len(parts) == 5) or (kind == "chessboard" and len(parts) == 3)):
+        raise InputError(where, usage)
+    cols, rows = _board_sides(parts[1], where, usage)
+    sizes = [_board_mm(text, where, usage) for text in parts[2:4 if kind == "charuco" else 3]]
+    if kind == "chessboard":
+        return "chessboard", ((cols, rows), sizes[0] / 1000.0)
+    square, marker = sizes
+    if marker >= square:
+        raise InputError(where, f"board marker of {marker:g} mm is not smaller than its square of {square:g} mm")
+    name = parts[4]
+    code = getattr(cv2.aruco, name, None) if name.startswith("DICT_") else None
+    if not isinstance(code, int):
+        raise InputError(where, f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)")
     try:
-        if parts[0] == "charuco":
-            cols, rows = (int(n) for n in parts[1].lower().split("x"))
-            square, marker = float(parts[2]) / 1000.0, float(parts[3]) / 1000.0
-            dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, parts[4]))
-            return "charuco", cv2.aruco.CharucoBoard((cols, rows), square, marker, dictionary)
-        if parts[0] == "chessboard":
-            cols, rows = (int(n) for n in parts[1].lower().split("x"))
-            square = float(parts[2]) / 1000.0
-            return "chessboard", ((cols, rows), square)
-    except (IndexError, ValueError, AttributeError):
-        pass
-    raise InputError(spec or "--board", "board spec must be charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM")
+        dictionary = cv2.aruco.getPredefinedDictionary(code)
+    except cv2.error:
+        raise InputError(where, f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)") from None
+    markers, available = cols * rows // 2, len(dictionary.bytesList)
+    if markers > available:
+        raise InputError(where, f"a {cols}x{rows} ChArUco board needs {markers} markers, {name} has {available}")
+    return "charuco", cv2.aruco.CharucoBoard((cols, rows), square / 1000.0, marker / 1000.0, dictionary)
+
+
+def _board_sides(text: str, where: str, usage: str) -> tuple[int, int]:
+    """(cols, rows) of ``COLSxROWS``, each within :data:`BOARD_SIDE`."""
+    pieces = text.lower().split("x")
+    if len(pieces) != 2 or not all(p.isdigit() and p.isascii() for p in pieces):
+        raise InputError(where, usage)
+    cols, rows = (int(p) for p in pieces)
+    low, high = BOARD_SIDE
+    if not (low <= cols <= high and low <= rows <= high):
+        raise InputError(where, f"board of {cols}x{rows} (columns x rows): each side must be {low} to {high}")
+    return cols, rows
+
+
+def _board_mm(text: str, where: str, usage: str) -> float:
+    """A finite positive length in mm."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(where, usage) from None
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(where, f"board size {text!r} mm is not a finite positive length")
+    return value
 
 
 def detect(image: np.ndarray, kind: str, board) -> tuple[np.ndarray, np.ndarray] | None:

@@ -164,9 +164,10 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     """Rectify a gantry capture into ``out`` (lfsynth HDF5); returns (path, provenance)."""
     import cv2
 
-    from lfsynth.writer import LightFieldWriter
+    from lfsynth.job import LightFieldJob
 
     rig = load_rig(rig_path)
+    job = LightFieldJob(out, inputs=[rig.path, calibration, rig.calibration_file, rig.calibration_folder, *rig.files.values()], overwrite=overwrite, command="capture gantry")
     if calibration is not None:
         calib = Calibration.load(calibration)
     elif rig.calibration_file is not None:
@@ -188,10 +189,10 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     camera, rotation, info = estimate_rig(rig, calib)
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
     provenance = {"format": "gantry", "source": rig.path, "calibration": calib.__dict__, "rig": {"rows": rig.rows, "cols": rig.cols, "step_m": list(rig.step_m), "order": rig.order}, **info}
-    writer = LightFieldWriter(out, camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture", meta={"provenance": provenance}, overwrite=overwrite)
+    job.provenance.update(provenance)
     kept = {}
     cv, ch = camera.center_view
-    try:
+    with job.writer(camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture") as writer:
         for v, h in writer.pending():
             raw = _rgb(read_image(rig.files[(v, h)]))
             Kv = camera.K(v, h).copy()
@@ -212,16 +213,12 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
                 kept[(v, h)] = view
             if on_view is not None:
                 on_view(v, h)
-        if len(kept) < 3:  # resumed: the QA views may be in the file already
-            for vh in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):
-                if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
-                    kept[vh] = writer.file["views"][vh]
+        for vh in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):  # resumed: the QA views may be in the file already
+            if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
+                kept[vh] = writer.read_view(*vh)
         provenance["qa"] = qa_residuals(kept, camera)
         for name, values in provenance["qa"].items():
             if abs(values["median_px"]) > 0.1:
                 warnings.warn(f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} px; check the calibration and the stage-board images")
-        writer.set_meta("provenance", provenance)
-        return writer.finalize(), provenance
-    except BaseException:
-        writer.close()
-        raise
+        job.provenance["qa"] = provenance["qa"]
+    return job.out, provenance

@@ -16,17 +16,30 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfsynth.errors import InputError
+from lfsynth import limits
+from lfsynth.errors import InputError, shown, size_text
+from lfsynth.jsontext import parse_json
 
 FILE_MAGIC = b"\x89LFP\r\n\x1a\n"
 SECTION_MAGICS = {b"\x89LFM\r\n\x1a\n": "LFM", b"\x89LFC\r\n\x1a\n": "LFC"}
 REFERENCE_BYTES = 80
+#: Bytes an LFP file may hold beyond its raw frame (metadata, thumbnails, depth maps).
+METADATA_BYTES = 64 * 2**20
+#: Pixel packings known (bits per pixel): 12-bit F01, 10-bit Illum.
+PACKINGS = (12, 10)
+
+
+def max_file_bytes() -> int:
+    """The largest LFP file read: a raw of :data:`lfsynth.limits.MAX_PIXELS` 16-bit pixels plus
+    :data:`METADATA_BYTES` (bytes; follows ``--max-pixels``)."""
+    return 2 * limits.MAX_PIXELS + METADATA_BYTES
 
 
 @dataclass
@@ -39,15 +52,15 @@ class LFPFile:
     sections: dict = field(default_factory=dict)
 
     def json(self, reference: str) -> dict:
+        """The JSON object in section ``reference`` (nesting bounded by :mod:`lfsynth.jsontext`)."""
         kind, data = self._get(reference)
-        try:
-            return json.loads(data.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(self.path, f"section {reference} is not JSON: {exc}") from None
+        return parse_json(data, self.path, where=f"section {shown(reference)}")
 
-    def _get(self, reference: str) -> tuple[str, bytes]:
+    def _get(self, reference) -> tuple[str, bytes]:
+        if not isinstance(reference, str):
+            raise InputError(self.path, f"the table of contents names a section by a {type(reference).__name__} (a sha1-... reference string expected)")
         if reference not in self.sections:
-            raise InputError(self.path, f"the table of contents names {reference}, which the file does not contain (truncated?)")
+            raise InputError(self.path, f"the table of contents names {shown(reference)}, which the file does not contain (truncated?)")
         return self.sections[reference]
 
     def raw_frame(self) -> tuple[bytes, dict]:
@@ -59,20 +72,27 @@ class LFPFile:
         return self._get(image_ref)[1], self.json(meta_ref)
 
 
-def find_key(doc, key: str):
-    """The first value of ``key`` anywhere in a JSON document (depth first), or None."""
-    if isinstance(doc, dict):
-        if key in doc:
-            return doc[key]
-        values = doc.values()
-    elif isinstance(doc, list):
-        values = doc
-    else:
-        return None
-    for value in values:
-        found = find_key(value, key)
-        if found is not None:
-            return found
+def find_key(doc, key: str, max_depth: int | None = None):
+    """The first non-null value of ``key`` anywhere in a JSON document (depth first, a dict's own
+    keys before its children), or None.
+
+    Iterative; containers nested deeper than ``max_depth`` levels (default
+    :data:`lfsynth.limits.MAX_NESTING`) are not searched.
+    """
+    max_depth = limits.MAX_NESTING if max_depth is None else max_depth
+    stack = [(doc, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, dict):
+            if node.get(key) is not None:
+                return node[key]
+            children = list(node.values())
+        elif isinstance(node, list):
+            children = node
+        else:
+            continue
+        if depth < max_depth:
+            stack.extend((child, depth + 1) for child in reversed(children) if isinstance(child, (dict, list)))
     return None
 
 
@@ -80,13 +100,11 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
     """Parse an LFP/LFR container (all sections are read; raw frames are a few tens of MB).
 
     Raises:
-        InputError: missing file, wrong magic, a truncated or malformed section.
+        InputError: missing file, one larger than :func:`max_file_bytes`, wrong magic, a
+            truncated or malformed section, a table of contents that is not a JSON object.
     """
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise InputError(path, "file not found")
-    with open(path, "rb") as fh:
-        data = fh.read()
+    data = _read_bounded(path)
     if data[:8] != FILE_MAGIC:
         raise InputError(path, f"not an LFP file (magic {data[:8].hex(' ')}, expected {FILE_MAGIC.hex(' ')})")
     if len(data) < 16:
@@ -110,18 +128,72 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
         reference = data[pos + 16:pos + 16 + REFERENCE_BYTES].rstrip(b"\x00").decode("ascii", "replace")
         start = pos + 16 + REFERENCE_BYTES
         if start + length > len(data):
-            raise InputError(path, f"truncated: section {reference or '?'} needs {length} bytes, {len(data) - start} remain")
+            raise InputError(path, f"truncated: section {shown(reference)} needs {length} bytes, {len(data) - start} remain")
         sections[reference] = (SECTION_MAGICS[magic], data[start:start + length])
         order.append(reference)
         pos = start + length
     if not order:
         raise InputError(path, "the LFP file holds no sections (truncated?)")
     kind, toc_bytes = sections[order[0]]
-    try:
-        toc = json.loads(toc_bytes.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise InputError(path, "the first section is not a JSON table of contents") from None
+    toc = parse_json(toc_bytes, path, where="the first section (the table of contents)")
     return LFPFile(path, toc, sections)
+
+
+def _read_bounded(path: str) -> bytes:
+    """The whole file, after checking its size against :func:`max_file_bytes`."""
+    return limits.read_bounded(path, max_file_bytes(), "LFP file", " (a raw of the pixel limit; raise it with --max-pixels)")
+
+
+def frame_layout(meta: dict, path: str) -> tuple[int, int, int]:
+    """``(height, width, bits)`` of the raw frame from its metadata (``width``, ``height``,
+    ``bitsPerPixel`` anywhere in it), checked: integers (int or integer-valued float), a size
+    within :data:`lfsynth.limits.MAX_PIXELS`, a known packing.
+
+    Raises:
+        InputError: a missing or bad value.
+    """
+    values = {}
+    for name in ("height", "width", "bitsPerPixel"):
+        value = find_key(meta, name)
+        if value is None:
+            raise InputError(path, f"frame metadata lacks {name} (image width, height and pixelPacking.bitsPerPixel expected)")
+        if not _integral(value):
+            raise InputError(path, f"frame metadata {name} is {shown(value)} (an integer expected)")
+        values[name] = int(value)
+    limits.check_pixels(path, values["height"], values["width"], what="raw frame")
+    if values["bitsPerPixel"] not in PACKINGS:
+        raise InputError(path, f"unknown pixel packing: {values['bitsPerPixel']} bits per pixel (12-bit F01 and 10-bit Illum raws are known)")
+    return values["height"], values["width"], values["bitsPerPixel"]
+
+
+def frame_level(meta: dict, name: str, default: float, path: str) -> float:
+    """The ``black`` or ``white`` level of the frame metadata (a number, or a dict of numbers per
+    Bayer channel, averaged), ``default`` where absent.
+
+    Raises:
+        InputError: a level that is not a finite number or a non-empty dict of them.
+    """
+    found = find_key(meta, name)
+    if found is None:
+        return float(default)
+    values = list(found.values()) if isinstance(found, dict) else [found]
+    if not values or not all(_finite(v) for v in values):
+        raise InputError(path, f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them per channel, expected)")
+    return float(np.mean([float(v) for v in values]))
+
+
+def _finite(value) -> bool:
+    """A JSON number (not a bool) that is finite as a float (an int of at most 2**53)."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, int):
+        return abs(value) <= 2**53
+    return isinstance(value, float) and math.isfinite(value)
+
+
+def _integral(value) -> bool:
+    """A JSON number (not a bool) with an integer value."""
+    return _finite(value) and float(value).is_integer()
 
 
 def reference_of(data: bytes) -> str:
@@ -160,16 +232,21 @@ def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict
 def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw") -> np.ndarray:
     """uint16 [height, width] sensor values from packed ``bits``-bit data (12 or 10).
 
+    The size is checked (positive integers within :data:`lfsynth.limits.MAX_PIXELS`) before
+    anything is allocated.
+
     Raises:
-        InputError: unknown packing, or too few bytes for the image.
+        InputError: a bad size, unknown packing, or too few bytes for the image.
     """
+    limits.check_pixels(path, height, width, what="raw frame")
+    width, height = int(width), int(height)
     n = width * height
     if bits in (12, 10) and n % (2 if bits == 12 else 4):
-        raise InputError(path, f"a {width}x{height} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}")
+        raise InputError(path, f"a {size_text(height, width)} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}")
     if bits == 12:
         need = n * 3 // 2
         if len(data) < need:
-            raise InputError(path, f"raw holds {len(data)} bytes, a 12-bit {width}x{height} image needs {need}")
+            raise InputError(path, f"raw holds {len(data)} bytes, a 12-bit {size_text(height, width)} image needs {need}")
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 3).astype(np.uint16)
         out = np.empty((len(b), 2), np.uint16)
         out[:, 0] = (b[:, 0] << 4) | (b[:, 1] >> 4)
@@ -177,7 +254,7 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
     elif bits == 10:
         need = n * 5 // 4
         if len(data) < need:
-            raise InputError(path, f"raw holds {len(data)} bytes, a 10-bit {width}x{height} image needs {need}")
+            raise InputError(path, f"raw holds {len(data)} bytes, a 10-bit {size_text(height, width)} image needs {need}")
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 5).astype(np.uint16)
         out = np.empty((len(b), 4), np.uint16)
         for k in range(4):

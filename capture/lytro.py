@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth.errors import InputError
+from lfsynth.errors import InputError, size_text
 
 from .lenslet import SQRT3_2, LensletGrid, calibrate_white
-from .lfp import find_key, read_lfp, unpack_raw
+from .lfp import find_key, frame_layout, frame_level, read_lfp, unpack_raw
 
 #: OpenCV demosaicing codes by the colour of the top-left pixel and its right neighbour.
 BAYER_CODES = {"bggr": "COLOR_BayerRG2RGB", "rggb": "COLOR_BayerBG2RGB", "grbg": "COLOR_BayerGB2RGB", "gbrg": "COLOR_BayerGR2RGB"}
@@ -43,14 +43,16 @@ class Raw:
 
 
 def _bayer_from_metadata(meta: dict, path: str) -> str:
+    """The Bayer pattern named by the metadata's ``upperLeftPixel`` (``bggr`` where absent)."""
     upper_left = find_key(meta, "upperLeftPixel")
     if upper_left is None:
         return "bggr"
     # Lytro tiles are "r,gr:gb,b"; the upper-left pixel names the phase
     phases = {"b": "bggr", "r": "rggb", "gr": "grbg", "gb": "gbrg"}
-    if str(upper_left).lower() not in phases:
-        raise InputError(path, f"unknown Bayer phase upperLeftPixel={upper_left!r}")
-    return phases[str(upper_left).lower()]
+    if not isinstance(upper_left, str) or upper_left.lower() not in phases:
+        shown = repr(upper_left) if len(repr(upper_left)) <= 40 else repr(upper_left)[:37] + "..."
+        raise InputError(path, f"unknown Bayer phase upperLeftPixel={shown} (one of {', '.join(phases)} expected)")
+    return phases[upper_left.lower()]
 
 
 def read_raw(path: str | os.PathLike, black: float | None = None, white: float | None = None, bayer: str | None = None) -> Raw:
@@ -58,46 +60,59 @@ def read_raw(path: str | os.PathLike, black: float | None = None, white: float |
     ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code (1.0
     for float images), ``bggr``).
 
+    Every declared size (LFP frame metadata, PNG/TIFF header) is checked against
+    :data:`lfsynth.limits.MAX_PIXELS` before pixels are unpacked or decoded.
+
     Raises:
         InputError: unreadable file, wrong magic, truncated sections, unknown pixel format,
-            inconsistent metadata.
+            inconsistent or non-finite metadata, non-finite pixel values or levels.
     """
     path = os.fspath(path)
     if path.lower().endswith((".lfp", ".lfr")):
-        lfp = read_lfp(path)
-        data, meta = lfp.raw_frame()
-        width, height = find_key(meta, "width"), find_key(meta, "height")
-        bits = find_key(meta, "bitsPerPixel")
-        if width is None or height is None or bits is None:
-            raise InputError(path, "frame metadata lacks image width/height or pixelPacking.bitsPerPixel")
-        values = unpack_raw(data, int(width), int(height), int(bits), path)
-        levels = {}
-        for name in ("black", "white"):
-            found = find_key(meta, name)
-            if isinstance(found, dict):
-                found = np.mean([float(v) for v in found.values()])
-            levels[name] = float(found) if found is not None else (0.0 if name == "black" else float(2 ** int(bits) - 1))
-        black = levels["black"] if black is None else black
-        white = levels["white"] if white is None else white
-        pattern = bayer or _bayer_from_metadata(meta, path)
+        values, meta, levels, pattern = _read_lfp_raw(path)
     else:
-        from lfsynth.interop.images import read_image
-
-        values = read_image(path)
-        if values.ndim == 3:
-            if values.shape[2] != 1:
-                raise InputError(path, f"a lenslet raw is one channel (a Bayer mosaic), got {values.shape[2]} channels")
-            values = values[..., 0]
-        meta = {}
-        black = 0.0 if black is None else black
-        white = (float(np.iinfo(values.dtype).max) if np.issubdtype(values.dtype, np.integer) else 1.0) if white is None else white
-        pattern = bayer or "bggr"
+        values, levels = _read_image_raw(path)
+        meta, pattern = {}, "bggr"
+    black = levels[0] if black is None else black
+    white = levels[1] if white is None else white
+    pattern = bayer or pattern
     if pattern not in BAYER_CODES and pattern != "none":
         raise InputError(path, f"unknown Bayer pattern {pattern!r} ({', '.join(BAYER_CODES)} or none)")
+    for name, level in (("black", black), ("white", white)):
+        if not (isinstance(level, (int, float, np.number)) and math.isfinite(level)):
+            raise InputError(path, f"{name} level {level!r} is not a finite number")
     if not white > black:
         raise InputError(path, f"white level {white} is not above the black level {black}")
     image = (values.astype(np.float32) - np.float32(black)) / np.float32(white - black)
     return Raw(np.clip(image, 0.0, None), pattern, meta, path)
+
+
+def _read_lfp_raw(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str]:
+    """uint16 [H, W] sensor values, frame metadata, (black, white) levels and Bayer pattern of
+    the raw frame in an LFP/LFR container."""
+    lfp = read_lfp(path)
+    data, meta = lfp.raw_frame()
+    height, width, bits = frame_layout(meta, path)  # all metadata is checked before unpacking
+    levels = (frame_level(meta, "black", 0.0, path), frame_level(meta, "white", 2**bits - 1, path))
+    pattern = _bayer_from_metadata(meta, path)
+    return unpack_raw(data, width, height, bits, path), meta, levels, pattern
+
+
+def _read_image_raw(path: str) -> tuple[np.ndarray, tuple[float, float]]:
+    """[H, W] values of a one-channel PNG/TIFF raw (its header checked before decoding) and the
+    default (black, white) levels: 0 and the dtype's largest code (1.0 for float images)."""
+    from lfsynth.interop.images import read_image
+
+    values = read_image(path)
+    if values.ndim == 3:
+        if values.shape[2] != 1:
+            raise InputError(path, f"a lenslet raw is one channel (a Bayer mosaic), got {values.shape[2]} channels")
+        values = values[..., 0]
+    if np.issubdtype(values.dtype, np.integer):
+        return values, (0.0, float(np.iinfo(values.dtype).max))
+    if not np.isfinite(values).all():
+        raise InputError(path, "the raw holds non-finite values (NaN or infinity)")
+    return values, (0.0, 1.0)
 
 
 def demosaic(mosaic: np.ndarray, bayer: str) -> np.ndarray:
@@ -154,7 +169,7 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
     from scipy.ndimage import map_coordinates
 
     if raw.image.shape != white.image.shape:
-        raise InputError(white.path, f"white image is {white.image.shape[1]}x{white.image.shape[0]}, the raw {raw.image.shape[1]}x{raw.image.shape[0]}")
+        raise InputError(white.path, f"white image is {size_text(*white.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}")
     white_mono = demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
     report = {}
     if grid is None:
@@ -202,14 +217,22 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
     truth = (meta.get("lfsynth") or {}).get("camera")
     if truth:
         return CameraGrid.from_attrs(truth), "simulation"
-    focal = float(find_key(meta, "focalLength") or 6.45e-3)
-    f_number = float(find_key(meta, "fNumber") or 2.0)
-    pixel_pitch = float(find_key(meta, "pixelPitch") or 1.4e-6)
+    focal = _positive_number(meta, "focalLength", 6.45e-3)
+    f_number = _positive_number(meta, "fNumber", 2.0)
+    pixel_pitch = _positive_number(meta, "pixelPitch", 1.4e-6)
     Y, X = resolution
     sample = grid.pitch_px * SQRT3_2 * pixel_pitch  # m on the sensor per output pixel
     baseline = focal / f_number / grid.pitch_px  # aperture width per micro-image pixel
     camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(baseline, baseline), focal_length_mm=focal * 1e3, sensor_size_mm=max(X, Y) * sample * 1e3, focus_distance_m=math.inf)
     return camera, "approximate (lens metadata)"
+
+
+def _positive_number(meta: dict, key: str, default: float) -> float:
+    """The metadata's ``key`` when it is a finite positive number, else ``default``."""
+    value = find_key(meta, key)
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0:
+        return float(value)
+    return default
 
 
 def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
@@ -218,26 +241,25 @@ def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None 
     image's brightest micro-image centre); ``/capture/weight`` float16
     [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images)."""
     from lfsynth.color import srgb_from_linear
-    from lfsynth.writer import LightFieldWriter
+    from lfsynth.job import LightFieldJob
 
-    raw = read_raw(raw_path, black, white_level, bayer)
-    white = read_raw(white_path, black, white_level, bayer)
-    lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view)
+    job = LightFieldJob(out, inputs=[raw_path, white_path], overwrite=overwrite, command="capture lytro")
+    if views is not None and (views < 1 or views % 2 == 0):
+        raise InputError("--views", f"{views}: expected an odd number of views per axis")
+    with job.timed("read"):
+        raw = read_raw(raw_path, black, white_level, bayer)
+        white = read_raw(white_path, black, white_level, bayer)
+    with job.timed("decode"):
+        lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view)
     n = lf.shape[0]
     camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
     if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):
         camera = camera.replace(grid=(n, n), resolution=tuple(lf.shape[2:4]))
     provenance = {"format": "lytro", "source": os.path.abspath(raw_path), "white": os.path.abspath(white_path), "bayer": raw.bayer, "flip": flip,
                   "lenslet_grid": grid.to_dict(), "calibration": report, "camera_from": camera_from}
-    writer = LightFieldWriter(out, camera, source="lytro", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", linear_dtype=np.float16, meta={"provenance": provenance}, overwrite=overwrite)
-    try:
+    job.provenance.update(provenance)
+    with job.writer(camera, source="lytro", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", linear_dtype=np.float16) as writer:
         for v, h in writer.pending():
             writer.write_view(v, h, srgb_from_linear(lf[v, h]), linear=lf[v, h])
-        if "capture" in writer.file:
-            del writer.file["capture"]
-        writer.file.create_dataset("capture/weight", data=weights.astype(np.float16), chunks=(1, 1, *weights.shape[2:]), compression="gzip", compression_opts=1)
-        writer.set_meta("provenance", provenance)
-        return writer.finalize(), provenance
-    except BaseException:
-        writer.close()
-        raise
+        writer.write_extra("capture/weight", weights)
+    return job.out, provenance

@@ -31,7 +31,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.errors import InputError
+
+#: Largest calibration XML read (bytes): a real one is a few kB.
+MAX_XML_BYTES = 16 * 2**20
+#: Most micro-lens types (Raytrix cameras have one or three).
+MAX_LENS_TYPES = 3
 
 
 @dataclass(frozen=True)
@@ -86,48 +92,101 @@ class RaytrixCalibration:
 
 
 def _number(node, path: str, xml_path: str, field: str) -> float:
+    """The finite number in element ``path`` below ``node``; InputError naming ``field`` in
+    ``xml_path`` where it is missing, not a number, infinite or NaN."""
     found = node.find(path)
     if found is None or found.text is None:
         raise InputError(xml_path, f"calibration lacks <{field}>")
+    text = found.text.strip()
+    shown = repr(text) if len(text) <= 40 else repr(text[:37] + "...")
     try:
-        return float(found.text)
+        value = float(text)
     except ValueError:
-        raise InputError(xml_path, f"<{field}> is not a number: {found.text!r}") from None
+        raise InputError(xml_path, f"<{field}> is not a number: {shown}") from None
+    if not math.isfinite(value):
+        raise InputError(xml_path, f"<{field}> is {shown} (a finite number expected)")
+    return value
+
+
+def _integer(node, path: str, xml_path: str, field: str) -> int:
+    """The integer in element ``path`` below ``node`` (an integer-valued number)."""
+    value = _number(node, path, xml_path, field)
+    if not value.is_integer():
+        raise InputError(xml_path, f"<{field}> is {value:g} (an integer lattice index expected)")
+    return int(value)
+
+
+def _parse_xml(path: str) -> ET.Element:
+    """The root element of an XML file of at most :data:`MAX_XML_BYTES`, nested at most
+    :data:`lfsynth.limits.MAX_NESTING` levels (checked while parsing). Entities declared in the
+    file are expanded by expat within its amplification limits; external entities never are."""
+    data = limits.read_bounded(path, MAX_XML_BYTES, "calibration file")
+    parser = ET.XMLPullParser(events=("start", "end"))
+    root, depth = None, 0
+    try:
+        for offset in range(0, max(len(data), 1), 2**16):
+            parser.feed(data[offset:offset + 2**16])
+            for event, element in parser.read_events():
+                depth += 1 if event == "start" else -1
+                root = element if root is None else root
+                if depth > limits.MAX_NESTING:
+                    raise InputError(path, f"XML nested deeper than {limits.MAX_NESTING} levels")
+        parser.close()
+    except ET.ParseError as exc:
+        raise InputError(path, f"not an XML file ({str(exc).splitlines()[0][:120]})") from None
+    return root
 
 
 def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
     """Read a Raytrix-style calibration XML.
 
     Raises:
-        InputError: missing file, not XML, a required field missing or not a number.
+        InputError: missing or too large a file, not XML, a required field missing, not a
+            finite number (or not an integer lattice offset), depth ranges not ``0 < min < max``,
+            lens bases that are not a hexagonal pair.
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(path, "calibration file not found")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(path, f"not an XML file ({exc})") from None
+    root = _parse_xml(path)
     diameter = _number(root, "diameter", path, "diameter")
     rotation = _number(root, "rotation", path, "rotation")
     offset = (_number(root, "offset/x", path, "offset/x"), _number(root, "offset/y", path, "offset/y"))
     base_x = (_number(root, "lens_base_x/x", path, "lens_base_x/x"), _number(root, "lens_base_x/y", path, "lens_base_x/y"))
     base_y = (_number(root, "lens_base_y/x", path, "lens_base_y/x"), _number(root, "lens_base_y/y", path, "lens_base_y/y"))
-    types = []
-    for node in root.findall("lens_type"):
-        types.append(LensType((int(_number(node, "offset/x", path, "lens_type/offset/x")), int(_number(node, "offset/y", path, "lens_type/offset/y"))),
-                              _number(node, "depth_range/min", path, "lens_type/depth_range/min"), _number(node, "depth_range/max", path, "lens_type/depth_range/max")))
-    if not types:
+    nodes = root.findall("lens_type")
+    if not nodes:
         raise InputError(path, "calibration lacks <lens_type> entries")
+    if len(nodes) > MAX_LENS_TYPES:
+        raise InputError(path, f"calibration has {len(nodes)} <lens_type> entries (1 to {MAX_LENS_TYPES} expected)")
     if diameter <= 2:
         raise InputError(path, f"<diameter> {diameter} px is too small")
-    if abs(np.linalg.det(np.array([base_x, base_y]))) < 1e-6:
+    if diameter > math.sqrt(limits.MAX_PIXELS):
+        raise InputError(path, f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel limit of {limits.MAX_PIXELS / 1e6:.0f} MP)")
+    types = tuple(_lens_type(node, diameter, path) for node in nodes)
+    with np.errstate(over="ignore"):  # bases of 1e200 overflow to inf: refused as not hexagonal below
+        determinant = np.linalg.det(np.array([base_x, base_y]))
+    if abs(determinant) < 1e-6:
         raise InputError(path, "<lens_base_x> and <lens_base_y> are parallel")
+    spacing = diameter * min(math.hypot(*base_x), math.hypot(*base_y))
+    if spacing < 2:
+        raise InputError(path, f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart expected)")
     # the type rule and the six neighbour steps assume a hexagonal basis with base_y at +60°
     angle = math.degrees(math.atan2(base_x[0] * base_y[1] - base_x[1] * base_y[0], base_x[0] * base_y[0] + base_x[1] * base_y[1]))
     if abs(angle - 60.0) > 1.0 or abs(math.hypot(*base_x) - math.hypot(*base_y)) > 0.01 * math.hypot(*base_x):
         raise InputError(path, f"lens bases must be a hexagonal pair (equal length, base_y at +60° from base_x); they are {angle:.1f}° apart")
-    return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, tuple(types))
+    return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, types)
+
+
+def _lens_type(node: ET.Element, diameter: float, path: str) -> LensType:
+    """One ``<lens_type>``: integer lattice offset, virtual depth range ``0 < min < max`` (with
+    ``diameter / min`` finite: the largest patch size)."""
+    offset = (_integer(node, "offset/x", path, "lens_type/offset/x"), _integer(node, "offset/y", path, "lens_type/offset/y"))
+    low = _number(node, "depth_range/min", path, "lens_type/depth_range/min")
+    high = _number(node, "depth_range/max", path, "lens_type/depth_range/max")
+    if not (0 < low < high) or not math.isfinite(diameter / low):
+        raise InputError(path, f"<lens_type/depth_range> is {low:g}..{high:g} (virtual depths 0 < min < max expected)")
+    return LensType(offset, low, high)
 
 
 def write_calibration(path: str | os.PathLike, calib: RaytrixCalibration) -> str:
@@ -314,7 +373,6 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
             ranges (``D / max depth`` … ``D / min depth``, at most ``D / 2``).
         patch_step: spacing of the candidate patch sizes (px); the smallest sets the output scale.
     """
-    import cv2
     from scipy.spatial import cKDTree
 
     img = np.asarray(image, np.float32)
@@ -325,83 +383,102 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
     centres, lattice, types = calib.lenses(H, W)
     if len(centres) < 20:
         raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
-    if patch_range is None:
-        lo = int(math.ceil(D / max(t.depth_max for t in calib.types)))
-        hi = int(math.floor(D / min(t.depth_min for t in calib.types)))
-        patch_range = (max(lo, 2), min(hi, int(D // 2)))
-    p_min, p_max = patch_range
+    p_min, p_max = patch_range or default_patch_range(calib)
     if not 2 <= p_min <= p_max:
         raise ValueError(f"no patch size fits: the lens types' depth ranges give {p_min}..{p_max} px for {D:g} px micro-lenses")
     candidates = [float(p) for p in np.arange(p_min, p_max + 1e-9, patch_step)]
     out_shape = (int(round(H * p_min / D)), int(round(W * p_min / D)))
-    gray = img.mean(axis=2)
-    patch = choose_patch_sizes(gray, calib, centres, lattice, candidates, p_min, out_shape)
-    depth_of_lens = D / patch
+    patch = choose_patch_sizes(img.mean(axis=2), calib, centres, lattice, candidates, p_min, out_shape)
     sampler = _Sampler(centres, D, p_min, (H, W), out_shape)
     levels = {P: _blur_level(P / p_min) for P in candidates}
     blurred = {sigma: _prefiltered(img if C > 1 else img[..., 0], sigma) for sigma in sorted(set(levels.values()))}
     prefiltered = {P: blurred[levels[P]] for P in candidates}
-    Y, X = out_shape
-    n = views
-    c = (n - 1) / 2
-    out = np.zeros((n, n, Y, X, C), np.float32)
-    spacing = p_min  # lens spacing in output pixels
+    # per lens type: its three lenses nearest each output pixel and their weights (the same for every view)
+    per_type = [_type_weights(sampler, np.flatnonzero(types == t), lens_type, D / patch, p_min) for t, lens_type in enumerate(calib.types) if np.any(types == t)]
+    n, c = views, (views - 1) / 2
+    out = np.zeros((n, n, *out_shape, C), np.float32)
     shifts = []
     for v in range(n):
         for h in range(n):
             # a patch displaced by +o sees the aperture at -o; the output is flipped once more by
             # the main lens's inversion, so view h (camera to the right) takes -o
             offset = ((c - h) * view_step_px, (c - v) * view_step_px)
-            type_images, type_weights = [], []
-            for t, lens_type in enumerate(calib.types):
-                members = np.flatnonzero(types == t)
-                if len(members) == 0:
-                    continue
-                dist, nearest = cKDTree(sampler.positions[members]).query(sampler.pixels, k=3, workers=-1)
-                lens = members[nearest]  # [N, 3]
-                in_range = (depth_of_lens[lens] >= lens_type.depth_min) & (depth_of_lens[lens] <= lens_type.depth_max)
-                weight = np.exp(-((dist / (0.6 * spacing)) ** 2)) * np.where(in_range, 1.0, 0.1)
-                acc = np.zeros((len(sampler.pixels), C))
-                for k in range(3):
-                    lk = lens[:, k]
-                    xy = sampler.raw_xy(lk, patch[lk], offset, sampler.pixels)
-                    values = np.zeros((len(lk), C))
-                    for P in np.unique(patch[lk]):
-                        sel = patch[lk] == P
-                        sampled = _sample(prefiltered[P], xy[sel])
-                        values[sel] = sampled.reshape(sel.sum(), C)
-                    acc += weight[:, k, None] * values
-                wsum = weight.sum(axis=1)
-                type_images.append((acc / np.maximum(wsum, 1e-12)[:, None]).reshape(Y, X, C).astype(np.float32))
-                type_weights.append(wsum.reshape(Y, X).astype(np.float32))
-            # align the type images to the first by normalised cross-correlation, then merge
-            reference = type_images[0].mean(axis=2)
-            merged = type_images[0] * type_weights[0][..., None]
-            total = type_weights[0].copy()
-            view_shifts = [(0.0, 0.0)]
-            for img_t, w_t in zip(type_images[1:], type_weights[1:]):
-                dx, dy = ncc_shift(reference, img_t.mean(axis=2))
-                M = np.float32([[1, 0, -dx], [0, 1, -dy]])
-                img_t = cv2.warpAffine(img_t, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(Y, X, C)
-                w_t = cv2.warpAffine(w_t, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-                merged += img_t * w_t[..., None]
-                total += w_t
-                view_shifts.append((float(dx), float(dy)))
-            out[v, h] = (merged / np.maximum(total, 1e-12)[..., None])[::-1, ::-1]  # the main lens's image is inverted
+            images = [_type_image(sampler, lens, weight, patch, prefiltered, offset, out_shape, C) for lens, weight in per_type]
+            merged, view_shifts = _merge_types(images, [weight.sum(axis=1).reshape(out_shape).astype(np.float32) for _, weight in per_type])
+            out[v, h] = merged[::-1, ::-1]  # the main lens's image is inverted
             if (v, h) == (int(c), int(c)):
                 shifts = view_shifts
             if on_view is not None:
                 on_view(v, h)
     _, owner = cKDTree(sampler.positions).query(sampler.pixels, workers=-1)
-    depth_map = depth_of_lens[owner].reshape(Y, X)[::-1, ::-1].astype(np.float32)
+    depth_map = (D / patch)[owner].reshape(out_shape)[::-1, ::-1].astype(np.float32)
     return Rendering(out, patch, centres, types, depth_map, shifts, p_min)
 
 
+def default_patch_range(calib: RaytrixCalibration) -> tuple[int, int]:
+    """Smallest and largest patch size (px) the lens types' depth ranges allow: ``D / max
+    depth`` … ``D / min depth``, at least 2 and at most ``D / 2``."""
+    D = calib.diameter_px
+    lo = int(math.ceil(D / max(t.depth_max for t in calib.types)))
+    hi = int(math.floor(D / min(t.depth_min for t in calib.types)))
+    return max(lo, 2), min(hi, int(D // 2))
+
+
+def _type_weights(sampler: "_Sampler", members: np.ndarray, lens_type: LensType, depth_of_lens: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The three lenses of one type nearest each output pixel (int64 [N, 3]) and their weights
+    (float64 [N, 3]): a Gaussian of the distance (0.6 lens spacings), ten times lower where the
+    lens's chosen virtual depth lies outside the type's focal range."""
+    from scipy.spatial import cKDTree
+
+    dist, nearest = cKDTree(sampler.positions[members]).query(sampler.pixels, k=3, workers=-1)
+    lens = members[nearest]
+    in_range = (depth_of_lens[lens] >= lens_type.depth_min) & (depth_of_lens[lens] <= lens_type.depth_max)
+    return lens, np.exp(-((dist / (0.6 * spacing)) ** 2)) * np.where(in_range, 1.0, 0.1)
+
+
+def _type_image(sampler: "_Sampler", lens: np.ndarray, weight: np.ndarray, patch: np.ndarray, prefiltered: dict, offset, out_shape: tuple, channels: int) -> np.ndarray:
+    """One lens type's image of a view (float32 [Y, X, C]): each output pixel the weighted mean
+    of its three nearest lenses' patches, displaced by ``offset``."""
+    acc = np.zeros((len(sampler.pixels), channels))
+    for k in range(3):
+        lk = lens[:, k]
+        xy = sampler.raw_xy(lk, patch[lk], offset, sampler.pixels)
+        values = np.zeros((len(lk), channels))
+        for P in np.unique(patch[lk]):
+            sel = patch[lk] == P
+            values[sel] = _sample(prefiltered[P], xy[sel]).reshape(sel.sum(), channels)
+        acc += weight[:, k, None] * values
+    return (acc / np.maximum(weight.sum(axis=1), 1e-12)[:, None]).reshape(*out_shape, channels).astype(np.float32)
+
+
+def _merge_types(images: list[np.ndarray], weights: list[np.ndarray]) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The lens types' images aligned to the first by normalised cross-correlation and merged by
+    their weights: float32 [Y, X, C] and the (dx, dy) shift applied to each type."""
+    import cv2
+
+    Y, X, C = images[0].shape
+    reference = images[0].mean(axis=2)
+    merged = images[0] * weights[0][..., None]
+    total = weights[0].copy()
+    shifts = [(0.0, 0.0)]
+    for image, weight in zip(images[1:], weights[1:]):
+        dx, dy = ncc_shift(reference, image.mean(axis=2))
+        M = np.float32([[1, 0, -dx], [0, 1, -dy]])
+        image = cv2.warpAffine(image, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(Y, X, C)
+        weight = cv2.warpAffine(weight, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        merged += image * weight[..., None]
+        total += weight
+        shifts.append((float(dx), float(dy)))
+    return merged / np.maximum(total, 1e-12)[..., None], shifts
+
+
 def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
-    """float32 [H, W, C] in [0, 1] from an 8/16-bit (or float, taken as 0–1) grey or RGB PNG/TIFF raw.
+    """float32 [H, W, C] in [0, 1] from an 8/16-bit (or float, taken as 0–1) grey or RGB PNG/TIFF
+    raw (RGBA: the alpha is dropped). The header's size is checked against
+    :data:`lfsynth.limits.MAX_PIXELS` before decoding (:func:`lfsynth.interop.images.read_image`).
 
     Raises:
-        InputError: unreadable, or not 1 or 3 channels.
+        InputError: unreadable or too large, not 1, 3 or 4 channels, non-finite float values.
     """
     from lfsynth.interop.images import read_image
 
@@ -412,9 +489,13 @@ def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
     if image.shape[2] == 4:
         image = image[..., :3]
     if image.shape[2] not in (1, 3):
-        raise InputError(path, f"a raw image has 1 or 3 channels, got {image.shape[2]}")
-    full = float(np.iinfo(image.dtype).max) if np.issubdtype(image.dtype, np.integer) else 1.0
-    return image.astype(np.float32) / full
+        raise InputError(path, f"a raw image has 1 or 3 channels (or RGBA), got {image.shape[2]}")
+    if np.issubdtype(image.dtype, np.integer):
+        return image.astype(np.float32) / float(np.iinfo(image.dtype).max)
+    image = image.astype(np.float32)
+    if not np.isfinite(image).all():
+        raise InputError(path, "the raw holds non-finite values (NaN or infinity)")
+    return image
 
 
 def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, view_step_px: float = 1.0, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
@@ -424,14 +505,16 @@ def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, 
     ``/capture/lenses`` float64 [K, 4] (x, y, type, chosen patch size px)."""
     from lfsynth.camera import CameraGrid
     from lfsynth.color import srgb_from_linear
-    from lfsynth.writer import LightFieldWriter
+    from lfsynth.job import LightFieldJob
 
-    calib = read_calibration(calib_path)
-    image = read_raytrix_image(raw_path)
-    if views < 1 or views % 2 == 0:
-        raise InputError("--views", f"{views}: expected an odd number of views per axis")
+    job = LightFieldJob(out, inputs=[raw_path, calib_path], overwrite=overwrite, command="capture raytrix")
+    with job.timed("read"):
+        calib = read_calibration(calib_path)
+        image = read_raytrix_image(raw_path)
+    check_views(calib, views, view_step_px, calib_path)
     try:
-        result = render(image, calib, views=views, view_step_px=view_step_px, on_view=on_view)
+        with job.timed("render"):
+            result = render(image, calib, views=views, view_step_px=view_step_px, on_view=on_view)
     except ValueError as exc:
         raise InputError(raw_path, str(exc)) from None
     n, _, Y, X, C = result.views.shape
@@ -441,18 +524,27 @@ def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, 
     provenance = {"format": "raytrix", "source": os.path.abspath(raw_path), "calibration_file": os.path.abspath(calib_path), "calibration": calib.to_dict(),
                   "views": {"patch_offsets_px": [((n - 1) / 2 - i) * view_step_px for i in range(n)]}, "p_min": result.p_min,
                   "patch_sizes": {f"{s:g}": int(k) for s, k in zip(sizes, counts)}, "type_shifts_px": result.shifts, "camera": "nominal (not a metric calibration)"}
-    writer = LightFieldWriter(out, camera, source="raytrix", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", channels=3,
-                              linear_dtype=np.float16, meta={"provenance": provenance}, overwrite=overwrite)
-    try:
+    job.provenance.update(provenance)
+    with job.writer(camera, source="raytrix", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", channels=3, linear_dtype=np.float16) as writer:
         for v, h in writer.pending():
             view = result.views[v, h]
             view = np.repeat(view, 3, axis=2) if C == 1 else view
             writer.write_view(v, h, srgb_from_linear(view), linear=view)
-        if "capture" in writer.file:
-            del writer.file["capture"]
-        writer.file.create_dataset("capture/virtual_depth", data=result.virtual_depth_map)
-        writer.file.create_dataset("capture/lenses", data=np.column_stack([result.centres, result.types, result.patch_size]))
-        return writer.finalize(), provenance
-    except BaseException:
-        writer.close()
-        raise
+        writer.write_extra("capture/virtual_depth", result.virtual_depth_map)
+        writer.write_extra("capture/lenses", np.column_stack([result.centres, result.types, result.patch_size]))
+    return job.out, provenance
+
+
+def check_views(calib: RaytrixCalibration, views: int, view_step_px: float, where: str = "--views") -> None:
+    """InputError unless ``views`` per axis (odd) displaced by ``view_step_px`` keep every patch
+    inside its micro-image: the outermost displacement ``(views - 1)/2 · step`` must stay below
+    half the micro-lens diameter."""
+    if not (isinstance(views, (int, np.integer)) and views >= 1 and views % 2 == 1):
+        raise InputError("--views", f"{views}: expected an odd number of views per axis")
+    if not (math.isfinite(view_step_px) and view_step_px > 0):
+        raise InputError("--view-step-px", f"{view_step_px}: expected a positive number of micro-image pixels")
+    reach = (views - 1) / 2 * view_step_px
+    if reach >= calib.diameter_px / 2 - 1:
+        most = 2 * int(math.floor((calib.diameter_px / 2 - 1 - 1e-9) / view_step_px)) + 1
+        raise InputError("--views", f"{views} views of {view_step_px:g} px steps reach {reach:g} px from the micro-image centre, beyond its radius "
+                                    f"({calib.diameter_px / 2:g} px): at most {max(most, 1)} views per axis fit")

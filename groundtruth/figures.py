@@ -29,8 +29,7 @@ def picks_overlay(path: str, view: np.ndarray, pixels: np.ndarray, names, reproj
     ax.set_ylim(Y - 0.5, -0.5)
     ax.set_axis_off()
     fig.tight_layout(pad=0)
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -62,6 +61,18 @@ def groundtruth_figure(path: str, view: np.ndarray, depth: np.ndarray, valid: np
     for ax in axes:
         ax.set_axis_off()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path, dpi=100)
     return path
+
+
+def _save(fig, path: str, **options) -> None:
+    """Save ``fig`` as PNG beside ``path``, then rename (the caller checked the output policy)."""
+    import matplotlib.pyplot as plt
+
+    from lfsynth.outputs import atomic_output
+
+    try:
+        with atomic_output(path, overwrite=True) as tmp:
+            fig.savefig(tmp, format="png", **options)
+    finally:
+        plt.close(fig)

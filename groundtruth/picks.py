@@ -8,13 +8,17 @@ rows and are skipped. JSON: ``{"points": [{"name": "p1", "pixel": [x, y], "scan"
 from __future__ import annotations
 
 import csv
+import io
 import json
+import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.errors import InputError
+from lfsynth.jsontext import parse_json
 
 COLUMNS = ("name", "x_px", "y_px", "X_m", "Y_m", "Z_m")
 #: Fewest picks accepted: a pose has 6 degrees of freedom and its covariance needs redundancy.
@@ -35,52 +39,112 @@ class Picks:
         return len(self.pixels)
 
 
+#: Largest picks file read (bytes) and most CSV rows: picks are typed or clicked by hand.
+MAX_PICKS_BYTES = 64 * 2**20
+MAX_PICK_ROWS = 1_000_000
+
+
 def read_picks(path: str | os.PathLike) -> Picks:
     """Read picks from ``.csv`` or ``.json``; unfilled template rows are skipped.
 
+    Returns:
+        :class:`Picks` with finite float64 ``pixels`` [N, 2] (px) and ``points`` [N, 3] (m).
+
     Raises:
-        InputError: missing file, unknown type, malformed rows or numbers.
+        InputError: missing file, unknown type, a file larger than :data:`MAX_PICKS_BYTES` or
+            with more than :data:`MAX_PICK_ROWS` rows, text that is not UTF-8, malformed JSON
+            or CSV, a malformed row or point, a number that is not finite.
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(path, "picks file not found")
     suffix = os.path.splitext(path)[1].lower()
-    rows = []
-    try:
-        if suffix == ".csv":
-            with open(path, newline="") as fh:
-                reader = csv.DictReader(fh)
-                missing = [c for c in COLUMNS[1:] if c not in (reader.fieldnames or [])]
-                if missing:
-                    raise InputError(path, f"CSV header lacks column(s) {', '.join(missing)} (expected {','.join(COLUMNS)})")
-                for i, row in enumerate(reader, start=2):
-                    values = [(row.get(c) or "").strip() for c in COLUMNS[1:]]
-                    if any(v == "" for v in values):
-                        continue
-                    try:
-                        numbers = [float(v) for v in values]
-                    except ValueError:
-                        raise InputError(path, f"line {i}: not a number in {values}") from None
-                    rows.append(((row.get("name") or f"p{len(rows) + 1}").strip(), numbers[:2], numbers[2:]))
-        elif suffix == ".json":
-            with open(path) as fh:
-                doc = json.load(fh)
-            for i, item in enumerate(doc.get("points", [])):
-                if item.get("pixel") is None or item.get("scan") is None:
-                    continue
-                pixel, point = [float(v) for v in item["pixel"]], [float(v) for v in item["scan"]]
-                if len(pixel) != 2 or len(point) != 3:
-                    raise InputError(path, f"point {i}: 'pixel' needs 2 numbers and 'scan' 3")
-                rows.append((str(item.get("name", f"p{i + 1}")), pixel, point))
-        else:
-            raise InputError(path, "picks must be a .csv or .json file")
-    except (json.JSONDecodeError, UnicodeDecodeError, csv.Error, AttributeError, TypeError, ValueError) as exc:
-        raise InputError(path, f"cannot read picks: {exc}") from None
+    if suffix not in (".csv", ".json"):
+        raise InputError(path, "picks must be a .csv or .json file")
+    text = _read_text(path)
+    rows = _csv_rows(path, text) if suffix == ".csv" else _json_rows(path, text)
     pixels = np.array([r[1] for r in rows], np.float64).reshape(-1, 2)
     points = np.array([r[2] for r in rows], np.float64).reshape(-1, 3)
-    if not (np.all(np.isfinite(pixels)) and np.all(np.isfinite(points))):
-        raise InputError(path, "picks hold non-finite numbers")
     return Picks(pixels, points, tuple(r[0] for r in rows), path)
+
+
+def _read_text(path: str) -> str:
+    """The file as text, after its size and row count are checked; a UTF-8 BOM is dropped."""
+    raw = limits.read_bounded(path, MAX_PICKS_BYTES, "picks file")
+    rows = max(raw.count(b"\n"), raw.count(b"\r"))
+    if rows > MAX_PICK_ROWS:
+        raise InputError(path, f"picks file has {rows} lines, more than the limit of {MAX_PICK_ROWS}")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(path, f"picks file is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x})") from None
+
+
+def _csv_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]]]:
+    """(name, [x, y] px, [X, Y, Z] m) per filled row of a picks CSV."""
+    rows = []
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        missing = [c for c in COLUMNS[1:] if c not in (reader.fieldnames or [])]
+        if missing:
+            raise InputError(path, f"CSV header lacks column(s) {', '.join(missing)} (expected {','.join(COLUMNS)})")
+        for row in reader:
+            values = [_text(row.get(c)) for c in COLUMNS[1:]]
+            if any(v == "" for v in values):
+                continue
+            numbers = [_number(path, v, f"line {reader.line_num}") for v in values]
+            rows.append((_text(row.get("name")) or f"p{len(rows) + 1}", numbers[:2], numbers[2:]))
+    except csv.Error as exc:
+        raise InputError(path, f"malformed CSV ({_short(str(exc))})") from None
+    return rows
+
+
+def _json_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]]]:
+    """(name, [x, y] px, [X, Y, Z] m) per filled point of a picks JSON document."""
+    doc = parse_json(text, path)
+    points = doc.get("points")
+    if not isinstance(points, list):
+        raise InputError(path, f"JSON 'points' is {type(points).__name__ if 'points' in doc else 'missing'} (a list of {{\"name\", \"pixel\", \"scan\"}} expected)")
+    rows = []
+    for i, item in enumerate(points):
+        if not isinstance(item, dict):
+            raise InputError(path, f"point {i} is a JSON {type(item).__name__} (an object with 'pixel' and 'scan' expected)")
+        if item.get("pixel") is None or item.get("scan") is None:
+            continue
+        pixel, point = item["pixel"], item["scan"]
+        if not (isinstance(pixel, list) and isinstance(point, list) and len(pixel) == 2 and len(point) == 3):
+            raise InputError(path, f"point {i}: 'pixel' needs 2 numbers and 'scan' 3")
+        numbers = [_number(path, v, f"point {i}") for v in pixel + point]
+        rows.append((_text(item.get("name")) or f"p{i + 1}", numbers[:2], numbers[2:]))
+    return rows
+
+
+def _number(path: str, value, where: str) -> float:
+    """A finite float from a CSV field or a JSON number, or InputError naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise InputError(path, f"{where}: {_short(repr(value))} is not a number")
+    try:
+        number = float(value)
+    except (ValueError, OverflowError):
+        raise InputError(path, f"{where}: {_short(repr(value))} is not a number") from None
+    if not math.isfinite(number):
+        raise InputError(path, f"{where}: {_short(repr(value))} is not a finite number")
+    return number
+
+
+def _text(value) -> str:
+    """A CSV field or JSON name as stripped text ('' for None; numbers as written)."""
+    if value is None:
+        return ""
+    if isinstance(value, list):  # surplus CSV fields
+        value = ",".join(map(str, value))
+    return str(value).strip() if isinstance(value, (str, int, float)) else _short(repr(value))
+
+
+def _short(text: str, size: int = 60) -> str:
+    """``text`` on one line, at most ``size`` characters (for messages)."""
+    text = text.replace("\r", "\\r").replace("\n", "\\n")
+    return text if len(text) <= size else text[: size - 3] + "..."
 
 
 def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray | None = None, names=None) -> str:
@@ -110,17 +174,22 @@ def check_picks(picks: Picks, image_size_yx: tuple[int, int], minimum: int = MIN
     """Reject picks a pose cannot come from.
 
     Raises:
-        InputError: fewer than ``minimum``; a pixel outside the image; duplicate pixels or scan
-            points; scan points (nearly) on one line or pixels on one line (degenerate).
+        InputError: pixels and points of other shapes than [N, 2] and [N, 3] or not finite;
+            fewer than ``minimum``; a pixel outside the image; duplicate pixels or scan points;
+            scan points (nearly) on one line or pixels on one line (degenerate).
     """
     Y, X = image_size_yx
     n = len(picks)
+    if picks.pixels.shape != (n, 2) or picks.points.shape != (n, 3) or len(picks.names) != n:
+        raise InputError(picks.path, f"picks of shapes {picks.pixels.shape} and {picks.points.shape} with {len(picks.names)} names (pixels [N, 2], points [N, 3], N names expected)")
+    if not (np.all(np.isfinite(picks.pixels)) and np.all(np.isfinite(picks.points))):
+        raise InputError(picks.path, "picks hold non-finite numbers (finite pixels and scan points expected)")
     if n < minimum:
         raise InputError(picks.path, f"{n} filled correspondence(s); a pose needs at least {minimum}")
     outside = np.flatnonzero((picks.pixels[:, 0] < -0.5) | (picks.pixels[:, 0] > X - 0.5) | (picks.pixels[:, 1] < -0.5) | (picks.pixels[:, 1] > Y - 0.5))
     if len(outside):
         i = outside[0]
-        raise InputError(picks.path, f"pick {picks.names[i]!r} at pixel ({picks.pixels[i, 0]:g}, {picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image")
+        raise InputError(picks.path, f"pick {_short(repr(picks.names[i]))} at pixel ({picks.pixels[i, 0]:g}, {picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image")
     for what, values in (("pixels", picks.pixels), ("scan points", picks.points)):
         if len(np.unique(np.round(values, 9), axis=0)) < n:
             raise InputError(picks.path, f"duplicate {what} among the picks")

@@ -6,11 +6,17 @@ a ``filled`` mark per triangle (hole fills, see :mod:`.meshing`).
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from typing import Iterator
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.errors import InputError
+from lfsynth.quiet import native_chatter
+
+from . import scanheaders
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
@@ -65,15 +71,16 @@ class Scan:
 
 
 def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
-    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ) with Open3D.
+    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ, PTS) with Open3D.
 
-    A PLY with faces is a mesh, without faces a point cloud.
+    A PLY with faces is a mesh, without faces a point cloud. What the file declares (header
+    counts, its size, its text lines) is checked before Open3D reads it
+    (:mod:`.scanheaders`), and what Open3D returns is checked against it.
 
     Raises:
-        InputError: missing, of an unknown type, unreadable, empty or non-finite.
+        InputError: missing, of an unknown type, unreadable, truncated, malformed, declaring
+            more than :data:`lfsynth.limits.MAX_SCAN_POINTS` points, empty or non-finite.
     """
-    import open3d as o3d
-
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
     if not os.path.isfile(path):
@@ -82,27 +89,23 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         raise InputError(path, f"unknown scan type {suffix!r}: meshes {'/'.join(MESH_SUFFIXES)}, point clouds {'/'.join(CLOUD_SUFFIXES)}")
     if role not in ("object", "transparent"):
         raise InputError(path, f"scan role must be 'object' or 'transparent', got {role!r}")
-    faces = None
-    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    if suffix in MESH_SUFFIXES and (suffix != ".ply" or _ply_has_faces(path)):
-        mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
-        if len(mesh.triangles):
-            points = np.asarray(mesh.vertices, np.float64)
-            faces = np.asarray(mesh.triangles, np.int64)
-            normals = np.asarray(mesh.vertex_normals) if mesh.has_vertex_normals() else None
-            colors = np.asarray(mesh.vertex_colors, np.float32) if mesh.has_vertex_colors() else None
-    if faces is None:
-        if suffix == ".stl" or suffix == ".obj":
-            raise InputError(path, "no triangles could be read")
-        cloud = o3d.io.read_point_cloud(path, format="xyz" if suffix == ".pts" else "auto", print_progress=False)
-        points = np.asarray(cloud.points, np.float64)
-        normals = np.asarray(cloud.normals) if cloud.has_normals() else None
-        colors = np.asarray(cloud.colors, np.float32) if cloud.has_colors() else None
+    declared = declared_counts(path, suffix)
+    limits.check_memory(path, BYTES_PER_POINT * declared.most_points + BYTES_PER_FACE * (declared.faces or 0), "reading the scan")
+    points, normals, colors, faces = _read_open3d(path, suffix, declared)
+    if declared.attributes is not None:
+        normals = normals if "normals" in declared.attributes else None
+        colors = colors if "colors" in declared.attributes else None
     if len(points) == 0:
         raise InputError(path, "no points could be read (empty or not a scan file)")
+    if declared.points is not None and len(points) != declared.points:
+        raise InputError(path, f"{len(points)} points could be read ({declared.points} declared)")
     if not np.all(np.isfinite(points)):
         raise InputError(path, "scan holds non-finite coordinates")
+    for what, values in (("normals", normals), ("colours", colors)):
+        if values is not None and not np.all(np.isfinite(values)):
+            raise InputError(path, f"scan holds non-finite {what}")
     if faces is not None:
+        _check_faces(path, faces, len(points))
         # drop degenerate triangles (zero area), which scanners leave behind
         a, b, c = (points[faces[:, i]] for i in range(3))
         area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
@@ -112,15 +115,105 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
     return Scan(points, normals, colors, faces, None if faces is None else np.zeros(len(faces), bool), path, role)
 
 
+#: Memory estimates for :func:`lfsynth.limits.check_memory` (bytes): a point in Open3D and its
+#: numpy copies (positions, normals, colours); a triangle likewise (indices, area test).
+BYTES_PER_POINT = 160
+BYTES_PER_FACE = 200
+
+
+@dataclass(frozen=True)
+class Declared:
+    """What a scan file declares: ``points`` it must give (None: not known before reading, as
+    for OBJ and STL, whose readers merge vertices), ``faces`` (triangles or polygons; 0 for a
+    point cloud, None: not known), ``mesh`` (read it as a mesh), ``attributes``, which of
+    ``normals`` and ``colors`` to keep of what Open3D returns (None: all), and
+    ``most_points``, a bound of the points read (for the memory needed)."""
+
+    points: int | None
+    faces: int | None
+    mesh: bool
+    attributes: frozenset | None = None
+    most_points: int = 0
+
+
+def declared_counts(path: str, suffix: str) -> Declared:
+    """Check the file against its format (:mod:`.scanheaders`) and say what it declares.
+
+    Raises:
+        InputError: see the ``check_*`` functions of :mod:`.scanheaders`.
+    """
+    if suffix == ".ply":
+        header = scanheaders.check_ply(path)
+        return Declared(header.vertices, header.faces, header.faces > 0, scanheaders.vertex_attributes(header), header.vertices)
+    if suffix == ".stl":
+        triangles = scanheaders.check_stl(path)
+        return Declared(None, triangles, True, most_points=3 * triangles)
+    if suffix == ".obj":
+        vertices = scanheaders.check_obj(path)
+        return Declared(None, None, vertices > 0, most_points=vertices)
+    points = scanheaders.check_pcd(path).points if suffix == ".pcd" else scanheaders.check_text_cloud(path, suffix)
+    return Declared(points, 0, False, most_points=points)
+
+
+def _read_open3d(path: str, suffix: str, declared: Declared):
+    """(points float64 [N, 3] m, normals float64 [N, 3] or None, colours float32 [N, 3] or
+    None, faces int64 [F, 3] or None) as Open3D reads them, its own messages silenced."""
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    if declared.mesh:
+        with native_chatter(), _open3d_errors(path):
+            mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
+        if len(mesh.triangles):
+            if suffix == ".stl" and len(mesh.triangles) != declared.faces:
+                raise InputError(path, f"{len(mesh.triangles)} triangles could be read ({declared.faces} declared)")
+            points = np.asarray(mesh.vertices, np.float64)
+            normals = np.asarray(mesh.vertex_normals) if mesh.has_vertex_normals() else None
+            colors = _float32(mesh.vertex_colors) if mesh.has_vertex_colors() else None
+            return points, normals, colors, np.asarray(mesh.triangles, np.int64)
+    if suffix == ".stl" or suffix == ".obj":
+        raise InputError(path, "no triangles could be read")
+    if declared.mesh:
+        raise InputError(path, f"none of the {declared.faces} faces could be read as triangles (polygons that cannot be triangulated?)")
+    with native_chatter(), _open3d_errors(path):
+        cloud = o3d.io.read_point_cloud(path, format="xyz" if suffix == ".pts" else "auto", print_progress=False)
+    points = np.asarray(cloud.points, np.float64)
+    normals = np.asarray(cloud.normals) if cloud.has_normals() else None
+    colors = _float32(cloud.colors) if cloud.has_colors() else None
+    return points, normals, colors, None
+
+
+@contextmanager
+def _open3d_errors(path: str) -> Iterator[None]:
+    """Open3D's own errors (it raises RuntimeError for some) as one InputError line."""
+    try:
+        yield
+    except (RuntimeError, MemoryError) as exc:
+        first = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
+        raise InputError(path, f"Open3D cannot read the scan ({first})") from None
+
+
+def _float32(values) -> np.ndarray:
+    """float32 copy of an Open3D vector (values beyond float32 become inf, without a warning)."""
+    with np.errstate(over="ignore"):
+        return np.asarray(values, np.float64).astype(np.float32)
+
+
+def _check_faces(path: str, faces: np.ndarray, vertices: int) -> None:
+    """InputError unless every index of ``faces`` (int64 [F, 3]) is a vertex in [0, vertices)."""
+    bad = np.flatnonzero(np.any((faces < 0) | (faces >= vertices), axis=1))
+    if len(bad):
+        i = bad[0]
+        raise InputError(path, f"triangle {i} refers to vertex {faces[i].tolist()} of {vertices} (indices 0 to {vertices - 1} expected)")
+
+
 def _ply_has_faces(path: str) -> bool:
-    """True when the PLY header declares a non-empty face element."""
-    with open(path, "rb") as fh:
-        header = fh.read(65536).split(b"end_header", 1)[0].decode("latin-1")
-    for line in header.splitlines():
-        words = line.split()
-        if len(words) == 3 and words[:2] == ["element", "face"]:
-            return words[2] != "0"
-    return False
+    """True when the PLY header declares a non-empty face element.
+
+    Raises:
+        InputError: a malformed header (see :func:`.scanheaders.read_ply_header`).
+    """
+    return scanheaders.read_ply_header(path).faces > 0
 
 
 def save_scan(scan: Scan, path: str | os.PathLike) -> str:

@@ -1,6 +1,6 @@
 """The camera-grid model: a regular V×H grid of pinhole views with parallel optical axes.
 
-Conventions (docs/conventions.md, DESIGN.md §2):
+Conventions (docs/conventions.md):
 
 * Views are indexed ``(v, h)``: ``v`` is the row and grows downward, ``h`` the column and grows
   rightward; the centre is ``(cv, ch) = ((V-1)/2, (H-1)/2)``.
@@ -24,12 +24,26 @@ from typing import Mapping
 
 import numpy as np
 
+from . import limits
+from .errors import shown
+
 #: Sensor size assumed when a format gives only a focal length in pixels (HCI 2013, Stanford).
 NOMINAL_SENSOR_MM = 35.0
 
 
 def _identity() -> np.ndarray:
     return np.eye(4)
+
+
+def _pair_of_ints(value, name: str, order: str) -> tuple[int, int]:
+    """``value`` as two positive integers; ValueError naming ``name`` for anything else (3.5, "a", -1)."""
+    try:
+        items = [float(n) for n in np.asarray(value, dtype=object).ravel()]
+    except (TypeError, ValueError):
+        items = []
+    if len(items) != 2 or not all(math.isfinite(n) and n.is_integer() and n >= 1 for n in items):
+        raise ValueError(f"{name} must be two positive integers {order}, got {shown(value)}")
+    return int(items[0]), int(items[1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,14 +70,15 @@ class CameraGrid:
     world_from_center: np.ndarray = field(default_factory=_identity)
 
     def __post_init__(self) -> None:
-        grid = tuple(int(n) for n in self.grid)
-        resolution = tuple(int(n) for n in self.resolution)
+        grid = _pair_of_ints(self.grid, "grid", "(V, H)")
+        resolution = _pair_of_ints(self.resolution, "resolution", "(Y, X)")
         baseline = tuple(float(b) for b in np.broadcast_to(np.asarray(self.baseline_m, float), (2,)))
         pose = np.array(self.world_from_center, dtype=np.float64)
-        if len(grid) != 2 or min(grid) < 1:
-            raise ValueError(f"grid must be two positive integers (V, H), got {self.grid}")
-        if len(resolution) != 2 or min(resolution) < 1:
-            raise ValueError(f"resolution must be two positive integers (Y, X), got {self.resolution}")
+        if grid[0] * grid[1] > limits.MAX_VIEWS:
+            raise ValueError(f"grid {grid[0]}x{grid[1]} (rows x columns) is {grid[0] * grid[1]} views, more than the limit of {limits.MAX_VIEWS} (see --max-views)")
+        if resolution[0] * resolution[1] > limits.MAX_PIXELS:
+            raise ValueError(f"views of {resolution[0]}x{resolution[1]} px (height x width) are {resolution[0] * resolution[1] / 1e6:.0f} MP each, "
+                             f"more than the limit of {limits.MAX_PIXELS / 1e6:.0f} MP (see --max-pixels)")
         if not all(math.isfinite(b) and b >= 0 for b in baseline):
             raise ValueError(f"baseline_m must be finite and >= 0, got {self.baseline_m}")
         for name in ("focal_length_mm", "sensor_size_mm"):
@@ -305,15 +320,23 @@ class CameraGrid:
 
     @classmethod
     def from_attrs(cls, attrs: Mapping) -> "CameraGrid":
-        """Inverse of :meth:`to_attrs`; raises KeyError for a missing attribute."""
+        """Inverse of :meth:`to_attrs`; raises KeyError for a missing attribute and ValueError
+        (naming the attribute) for one of the wrong type or shape."""
+        def numbers(name: str, shape: tuple) -> np.ndarray:
+            value = np.asarray(attrs[name])
+            if value.dtype.kind not in "iuf" or value.shape != shape:
+                raise ValueError(f"{name} is {shown(value)}, expected {'a number' if shape == () else f'numbers of shape {shape}'}")
+            return value.astype(np.float64)
+
+        grid, resolution = numbers("grid", (2,)), numbers("resolution", (2,))
         return cls(
-            grid=tuple(np.asarray(attrs["grid"]).tolist()),
-            resolution=tuple(np.asarray(attrs["resolution"]).tolist()),
-            baseline_m=tuple(np.asarray(attrs["baseline_m"], dtype=float).tolist()),
-            focal_length_mm=float(attrs["focal_length_mm"]),
-            sensor_size_mm=float(attrs["sensor_size_mm"]),
-            focus_distance_m=float(attrs["focus_distance_m"]),
-            world_from_center=np.asarray(attrs["world_from_center"], dtype=np.float64),
+            grid=_pair_of_ints(grid, "grid", "(V, H)"),
+            resolution=_pair_of_ints(resolution, "resolution", "(Y, X)"),
+            baseline_m=tuple(numbers("baseline_m", (2,)).tolist()),
+            focal_length_mm=float(numbers("focal_length_mm", ())),
+            sensor_size_mm=float(numbers("sensor_size_mm", ())),
+            focus_distance_m=float(numbers("focus_distance_m", ())),
+            world_from_center=numbers("world_from_center", (4, 4)),
         )
 
     # ----- HCI 2016 parameters.cfg ------------------------------------------------------------

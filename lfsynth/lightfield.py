@@ -10,90 +10,128 @@ demand, one view (one HDF5 chunk) at a time::
 """
 from __future__ import annotations
 
-import json
 import os
 from functools import cached_property
 
 import h5py
 import numpy as np
 
-from . import schema
+from . import limits, schema
 from .camera import CameraGrid
-from .errors import InputError
+from .errors import InputError, shown
+from .hdf5 import attr_text, file_errors, guarded, open_h5
+from .jsontext import parse_json
+
+__all__ = ["LightField", "open", "open_h5", "parse_json", "read_json_dataset"]
 
 
-def open_h5(path: str | os.PathLike, mode: str = "r") -> h5py.File:
-    """Open an HDF5 file, turning every failure into one-line :class:`InputError`."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise InputError(path, "no such file")
-    if os.path.isdir(path):
-        raise InputError(path, "is a folder, expected an HDF5 file")
-    try:
-        if not h5py.is_hdf5(path):
-            raise InputError(path, "not an HDF5 file")
-        return h5py.File(path, mode)
-    except InputError:
-        raise
-    except OSError as exc:
-        text = str(exc)
-        if "truncated" in text.lower():
-            raise InputError(path, "truncated HDF5 file (incomplete copy or interrupted write)") from None
-        raise InputError(path, f"cannot open HDF5 file ({text.splitlines()[0]})") from None
+def read_json_dataset(group: h5py.Group, name: str, path: str = "") -> dict:
+    """Parse a scalar JSON string dataset ``group[name]``; an absent dataset gives ``{}``.
 
-
-def read_json_dataset(group: h5py.Group, name: str) -> dict:
-    """Parse a scalar JSON string dataset; an absent dataset gives ``{}``."""
+    Raises:
+        InputError: the dataset is not a scalar string, not JSON, not a JSON object, or nested
+            deeper than :data:`lfsynth.limits.MAX_NESTING`.
+    """
     if name not in group:
         return {}
-    raw = group[name][()]
-    return json.loads(raw.decode() if isinstance(raw, bytes) else raw)
+    where = f"{group.name.rstrip('/')}/{name}"
+    path = path or group.file.filename
+    ds = group[name]
+    if not isinstance(ds, h5py.Dataset) or ds.shape != () or ds.dtype.kind not in ("O", "S", "U"):
+        raise InputError(path, f"{where} is not a JSON string")
+    return parse_json(ds[()], path, where)
 
 
 class LightField:
     """An opened lfsynth light field. Use :func:`lfsynth.open` or ``LightField(path)``.
 
     Raises :class:`InputError` when the file is not HDF5, truncated, not an lfsynth file, written
-    by an interrupted writer, or lacks the attributes needed to describe its cameras.
+    by an interrupted writer, or lacks the attributes needed to describe its cameras; when its
+    structure leaves the file or cannot be read in time (:mod:`lfsynth.hdf5`; ``sandbox`` as
+    there); or when a structure the accessors rely on is malformed (docs/format.md, "Reading
+    untrusted files").
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, *, sandbox: bool | None = None):
         self.path = os.fspath(path)
-        self.file = open_h5(self.path)
+        self.file = open_h5(self.path, sandbox=sandbox)
         try:
-            self._check_core()
-        except Exception:
+            with file_errors(self.path):
+                self._check_core()
+        except BaseException:
             self.file.close()
             raise
 
     def _check_core(self) -> None:
+        """Everything the accessors rely on, so that they cannot fail on a malformed file or
+        allocate more than one declared view: InputError with the first problem found."""
         f, path = self.file, self.path
         if "lfsynth_format" not in f.attrs:
             raise InputError(path, "not an lfsynth light field (root attribute 'lfsynth_format' missing)")
-        version = int(f.attrs["lfsynth_format"])
-        if version != schema.FORMAT_VERSION:
-            raise InputError(path, f"lfsynth format version {version} is not supported (this is version {schema.FORMAT_VERSION})")
-        if not bool(f.attrs.get("complete", False)):
-            done = f["view_complete"][()] if "view_complete" in f else None
-            count = "" if done is None else f" ({int(done.sum())} of {done.size} views written)"
+        version = f.attrs["lfsynth_format"]
+        if not (np.ndim(version) == 0 and isinstance(version, (int, np.integer))):
+            raise InputError(path, f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer {schema.FORMAT_VERSION}")
+        if int(version) != schema.FORMAT_VERSION:
+            raise InputError(path, f"lfsynth format version {int(version)} is not supported (this is version {schema.FORMAT_VERSION})")
+        if not _true(f.attrs.get("complete", False)):
+            done = f.get("view_complete")
+            count = ""
+            if isinstance(done, h5py.Dataset) and done.dtype == bool and done.size <= limits.MAX_VIEWS:
+                count = f" ({int(np.count_nonzero(done[()]))} of {done.size} views written)"
             raise InputError(path, f"incomplete light field: its writer was interrupted{count}; re-run it to resume")
-        if "camera" not in f:
-            raise InputError(path, "group /camera missing")
-        missing = [a for a in schema.CAMERA_ATTRS if a not in f["camera"].attrs]
-        if missing:
-            raise InputError(path, f"/camera attribute(s) missing: {', '.join(missing)}")
-        try:
-            self.camera = CameraGrid.from_attrs(f["camera"].attrs)
-        except (ValueError, TypeError) as exc:
-            raise InputError(path, f"/camera attributes are invalid: {exc}") from None
-        if "views" not in f:
-            raise InputError(path, "dataset /views missing")
-        views = f["views"]
+        self.camera = camera_of(f, path)
+        views = _dataset(f, "views", path)
         expected = (*self.camera.grid, *self.camera.resolution)
-        if views.ndim != 5 or views.shape[:4] != expected:
-            raise InputError(path, f"/views has shape {views.shape}, expected {expected + ('C',)} from /camera")
+        if views.ndim != 5 or views.shape[:4] != expected or views.shape[4] not in (1, 3, 4):
+            raise InputError(path, f"/views has shape {views.shape}, expected {expected + ('C',)} from /camera with C in 1, 3, 4")
         if views.dtype != np.uint8:
             raise InputError(path, f"/views has dtype {views.dtype}, expected uint8")
+        written = written_images(views, 3)
+        if written < self.camera.V * self.camera.H:
+            raise InputError(path, f"/views: only {written} of {self.camera.V * self.camera.H} views were ever written")
+        if "views_linear" in f:
+            linear = _dataset(f, "views_linear", path)
+            if linear.shape != (*expected, 3) or linear.dtype not in (np.float16, np.float32):
+                raise InputError(path, f"/views_linear is {linear.dtype} {linear.shape}, expected float16/32 {(*expected, 3)}")
+        done = f.get("view_complete")
+        if done is not None and (not isinstance(done, h5py.Dataset) or done.shape != self.camera.grid):
+            raise InputError(path, f"/view_complete is not a [V, H] dataset of the {self.camera.V}x{self.camera.H} grid")
+        for name in ("gt", "meta"):
+            if name in f and not isinstance(f[name], h5py.Group):
+                raise InputError(path, f"/{name} is not a group")
+        if "gt" in f:
+            self._check_gt()
+        for name in f.get("meta", {}):
+            read_json_dataset(f["meta"], name, path)
+        self.label_names, self.material_classes  # noqa: B018 - parsed now: bad JSON fails at open
+
+    def _check_gt(self) -> None:
+        f, path, camera = self.file, self.path, self.camera
+        gt = f["gt"]
+        ref = gt.attrs.get("reference_view")
+        if ref is not None:
+            ref = np.asarray(ref)
+            if ref.shape != (2,) or ref.dtype.kind not in "iu" or not (0 <= ref[0] < camera.V and 0 <= ref[1] < camera.H):
+                raise InputError(path, f"/gt attribute 'reference_view' is {shown(ref.tolist())}, expected [v, h] inside the {camera.V}x{camera.H} grid")
+        if "layers" in gt:
+            layers = gt["layers"]
+            if not isinstance(layers, h5py.Group):
+                raise InputError(path, "/gt/layers is not a group")
+            for key in layers:
+                if not (key.isdigit() and int(key) >= 1 and isinstance(layers[key], h5py.Group)):
+                    raise InputError(path, f"/gt/layers/{shown(key)}: layers are groups named by integers >= 1")
+        for group in [gt] + [gt["layers"][k] for k in gt.get("layers", {})]:
+            for name in group:
+                ds = group[name]
+                if not isinstance(ds, h5py.Dataset):
+                    continue
+                tail = schema.GT_SPECS.get(name, (None, ()))[1]
+                per_view, reference = (*camera.grid, *camera.resolution, *tail), (*camera.resolution, *tail)
+                if ds.shape not in (per_view, reference):
+                    raise InputError(path, f"{ds.name} has shape {ds.shape}, expected {per_view} (every view) or {reference} (reference view)")
+                coverage = ds.attrs.get("coverage", schema.COVERAGE_ALL)
+                if attr_text(coverage) not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
+                    raise InputError(path, f"{ds.name} attribute 'coverage' is {shown(coverage)}, expected 'all' or 'reference'")
 
     # ----- context manager --------------------------------------------------------------------
     def close(self) -> None:
@@ -117,27 +155,37 @@ class LightField:
         return tuple(self.file["views"].shape)
 
     @property
+    @guarded
     def attrs(self) -> dict:
         """Root attributes as plain Python values."""
         return {k: _plain(v) for k, v in self.file.attrs.items()}
 
     @property
     def scene(self) -> str:
-        return str(self.file.attrs.get("scene", ""))
+        return self._root_text("scene")
 
     @property
     def category(self) -> str:
-        return str(self.file.attrs.get("category", ""))
+        return self._root_text("category")
 
     @property
     def source(self) -> str:
-        return str(self.file.attrs.get("source", ""))
+        return self._root_text("source")
 
+    @guarded
+    def _root_text(self, name: str) -> str:
+        value = self.file.attrs.get(name, "")
+        return attr_text(value) if attr_text(value) is not None else str(_plain(value))
+
+    @guarded
     def meta(self, name: str) -> dict:
-        """The JSON document ``/meta/<name>`` (scene, render or provenance); ``{}`` when absent."""
-        return read_json_dataset(self.file["meta"], name) if "meta" in self.file else {}
+        """The JSON document ``/meta/<name>`` (scene, render or provenance); ``{}`` when absent.
+
+        Raises InputError when it is not a JSON object."""
+        return read_json_dataset(self.file["meta"], name, self.path) if "meta" in self.file else {}
 
     # ----- views ------------------------------------------------------------------------------
+    @guarded
     def view(self, v: int, h: int) -> np.ndarray:
         """View ``(v, h)``: uint8 [Y, X, C] sRGB."""
         self._check_view(v, h)
@@ -148,15 +196,21 @@ class LightField:
         """The centre view (``camera.center_view``): uint8 [Y, X, C]."""
         return self.view(*self.camera.center_view)
 
+    @guarded
     def views(self) -> np.ndarray:
-        """All views: uint8 [V, H, Y, X, C] (reads the whole light field)."""
+        """All views: uint8 [V, H, Y, X, C] (reads the whole light field).
+
+        Raises InputError when they need more memory than is available."""
+        limits.check_memory(self.path, self.file["views"].nbytes, "reading all views")
         return self.file["views"][()]
 
+    @guarded
     def view_linear(self, v: int, h: int) -> np.ndarray | None:
         """Linear radiance of view ``(v, h)`` (float [Y, X, 3]) or None when not stored."""
         self._check_view(v, h)
         return self.file["views_linear"][v, h] if "views_linear" in self.file else None
 
+    @guarded
     def epi_h(self, y: int, v: int | None = None) -> np.ndarray:
         """Horizontal EPI: image row ``y`` of the views in grid row ``v`` (default: centre row).
 
@@ -168,6 +222,7 @@ class LightField:
             raise IndexError(f"image row {y} outside 0..{self.camera.height - 1}")
         return self.file["views"][v, :, y]
 
+    @guarded
     def epi_v(self, x: int, h: int | None = None) -> np.ndarray:
         """Vertical EPI: image column ``x`` of the views in grid column ``h`` (default: centre).
 
@@ -192,20 +247,22 @@ class LightField:
         """``"all"`` when GT ``name`` is stored for every view, ``"reference"`` for one view only."""
         return _coverage(self._gt_dataset(name, layer))
 
-    @property
+    @cached_property
     def reference_view(self) -> tuple[int, int]:
         """The view reference-only GT belongs to (``/gt`` attr ``reference_view``); else the centre view."""
-        if "gt" in self.file and "reference_view" in self.file["gt"].attrs:
-            v, h = np.asarray(self.file["gt"].attrs["reference_view"]).tolist()
-            return int(v), int(h)
+        with file_errors(self.path):
+            if "gt" in self.file and "reference_view" in self.file["gt"].attrs:
+                v, h = np.asarray(self.file["gt"].attrs["reference_view"]).tolist()  # checked at open
+                return int(v), int(h)
         return self.camera.center_view
 
-    @property
+    @cached_property
     def layers(self) -> list[int]:
         """Depth layers present: ``[0]`` plus every ``/gt/layers/<k>``."""
-        if "gt" not in self.file:
-            return []
-        extra = sorted(int(k) for k in self.file["gt"].get("layers", {}).keys())
+        with file_errors(self.path):
+            if "gt" not in self.file:
+                return []
+            extra = sorted(int(k) for k in self.file["gt"].get("layers", {}).keys())  # checked at open
         return [0, *extra]
 
     def _gt_group(self, layer: int) -> h5py.Group:
@@ -219,6 +276,7 @@ class LightField:
         except KeyError:
             raise KeyError(f"{self.path} has no ground-truth layer {layer}") from None
 
+    @guarded
     def gt_names(self, layer: int = 0) -> list[str]:
         """Names of the GT datasets of ``layer`` (e.g. depth, disparity, valid, normals)."""
         if "gt" not in self.file:
@@ -232,6 +290,7 @@ class LightField:
             raise KeyError(f"{self.path} has no ground truth {name!r} in layer {layer}")
         return group[name]
 
+    @guarded
     def gt(self, name: str = "disparity", v: int | None = None, h: int | None = None, layer: int = 0) -> np.ndarray:
         """One view of a GT dataset: [Y, X] (normals [Y, X, 3]); default view: the reference view.
 
@@ -249,27 +308,39 @@ class LightField:
             return ds[()]
         return ds[v, h]
 
+    @guarded
     def gt_all(self, name: str = "disparity", layer: int = 0) -> np.ndarray:
         """A GT dataset for all views: [V, H, Y, X(, 3)]. KeyError for reference-only GT."""
         ds = self._gt_dataset(name, layer)
         if _coverage(ds) == schema.COVERAGE_REFERENCE:
             raise KeyError(f"{self.path} holds ground truth {name!r} for view {self.reference_view} only")
+        limits.check_memory(self.path, ds.nbytes, f"reading {name} of all views")
         return ds[()]
 
     @cached_property
     def label_names(self) -> dict[int, str]:
-        """``{label: object name}`` from the ``names`` attribute of ``/gt/labels``."""
-        if "gt" not in self.file or "labels" not in self.file["gt"]:
-            return {}
-        raw = self.file["gt/labels"].attrs.get("names", "{}")
-        return {int(k): str(n) for k, n in json.loads(raw).items()}
+        """``{label: object name}`` from the ``names`` attribute of ``/gt/labels``.
+
+        Raises InputError when the attribute is not a JSON object of integer labels."""
+        with file_errors(self.path):
+            if "gt" not in self.file or "labels" not in self.file["gt"]:
+                return {}
+            doc = parse_json(self.file["gt/labels"].attrs.get("names", "{}"), self.path, "/gt/labels attribute 'names'")
+        try:
+            return {int(k): str(n) for k, n in doc.items()}
+        except ValueError:
+            raise InputError(self.path, "/gt/labels attribute 'names' has keys that are not integer labels") from None
 
     @cached_property
     def material_classes(self) -> list[str]:
-        """Class names of ``/gt/material`` (index = stored value)."""
-        if "gt" not in self.file or "material" not in self.file["gt"]:
-            return []
-        return list(json.loads(self.file["gt/material"].attrs.get("classes", "[]")))
+        """Class names of ``/gt/material`` (index = stored value).
+
+        Raises InputError when the attribute is not a JSON list."""
+        with file_errors(self.path):
+            if "gt" not in self.file or "material" not in self.file["gt"]:
+                return []
+            doc = parse_json(self.file["gt/material"].attrs.get("classes", "[]"), self.path, "/gt/material attribute 'classes'", expect=list)
+        return [str(c) for c in doc]
 
 
 def open(path: str | os.PathLike) -> LightField:  # noqa: A001 - mirrors h5py.File / io.open
@@ -277,10 +348,48 @@ def open(path: str | os.PathLike) -> LightField:  # noqa: A001 - mirrors h5py.Fi
     return LightField(path)
 
 
+def camera_of(f: h5py.File, path: str) -> CameraGrid:
+    """The camera grid of ``/camera``; InputError naming the first bad or missing attribute."""
+    group = f.get("camera")
+    if not isinstance(group, h5py.Group):
+        raise InputError(path, "group /camera missing")
+    missing = [a for a in schema.CAMERA_ATTRS if a not in group.attrs]
+    if missing:
+        raise InputError(path, f"/camera attribute(s) missing: {', '.join(missing)}")
+    try:
+        return CameraGrid.from_attrs(group.attrs)
+    except (ValueError, TypeError) as exc:
+        raise InputError(path, f"/camera attributes are invalid: {exc}") from None
+
+
+def written_images(ds: h5py.Dataset, image_ndim: int) -> int:
+    """How many images (the last ``image_ndim`` axes) of ``ds`` hold written data: allocated
+    chunks for a chunked dataset (one image per chunk), all or none for a contiguous one."""
+    count = int(np.prod(ds.shape[: ds.ndim - image_ndim], dtype=np.int64))
+    if ds.chunks is None:
+        return count if ds.id.get_storage_size() > 0 or ds.nbytes == 0 else 0
+    per_image = int(np.prod(ds.shape[ds.ndim - image_ndim:], dtype=np.int64))
+    per_chunk = int(np.prod(ds.chunks, dtype=np.int64))
+    return min(count, ds.id.get_num_chunks() * max(per_chunk // max(per_image, 1), 1))
+
+
+def _dataset(f: h5py.File, name: str, path: str) -> h5py.Dataset:
+    obj = f.get(name)
+    if obj is None:
+        raise InputError(path, f"dataset /{name} missing")
+    if not isinstance(obj, h5py.Dataset):
+        raise InputError(path, f"/{name} is not a dataset")
+    return obj
+
+
+def _true(value) -> bool:
+    return np.ndim(value) == 0 and isinstance(value, (bool, np.bool_, int, np.integer)) and bool(value)
+
+
 def _coverage(ds: h5py.Dataset) -> str:
     """Coverage of a GT dataset: its ``coverage`` attribute, else told by its shape."""
     if "coverage" in ds.attrs:
-        return str(ds.attrs["coverage"])
+        return attr_text(ds.attrs["coverage"]) or schema.COVERAGE_ALL
     tail = schema.GT_SPECS.get(ds.name.rsplit("/", 1)[-1], (None, ()))[1]
     return schema.COVERAGE_ALL if ds.ndim == 4 + len(tail) else schema.COVERAGE_REFERENCE
 

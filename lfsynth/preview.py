@@ -6,6 +6,7 @@ import os
 import numpy as np
 
 from .lightfield import LightField
+from .outputs import atomic_output
 
 
 def _stretch(epi: np.ndarray, factor: int) -> np.ndarray:
@@ -13,8 +14,12 @@ def _stretch(epi: np.ndarray, factor: int) -> np.ndarray:
     return np.repeat(epi, factor, axis=0)
 
 
-def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None = None, col: int | None = None, dpi: int = 110) -> str:
+def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None = None, col: int | None = None, dpi: int = 110, overwrite: bool = True) -> str:
     """Write a PNG contact sheet of ``lf`` to ``out_path``; returns the path.
+
+    The file is written beside ``out_path`` and renamed (the output policy of
+    :mod:`lfsynth.outputs`: never over the light field itself; an existing file only with
+    ``overwrite``).
 
     Panels: centre view (with the EPI row and column marked), GT disparity with a colour bar,
     horizontal EPI at image row ``row`` (default: middle) of the centre view row, vertical EPI at
@@ -69,11 +74,11 @@ def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None =
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
     V, H, Y, X, C = lf.shape
-    fig.suptitle(f"{lf.scene or os.path.basename(lf.path)}: {V}x{H} views of {X}x{Y} px, baseline {cam.baseline_m[0] * 1000:.4g} mm, f {cam.focal_length_px:.1f} px", fontsize=10)
+    fig.suptitle(f"{lf.scene or os.path.basename(lf.path)}: {V}x{H} views of {Y}x{X} px (height x width), baseline {cam.baseline_m[0] * 1000:.4g} mm, f {cam.focal_length_px:.1f} px", fontsize=10)
     fig.tight_layout()
-    out_path = os.fspath(out_path)
-    tmp = out_path + ".partial.png"
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, out_path)
-    return out_path
+    try:
+        with atomic_output(out_path, overwrite=overwrite, inputs=[lf.path]) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return os.fspath(out_path)

@@ -5,8 +5,8 @@ Ground truth never comes from a renderer: this module intersects the camera mode
 pixel-centre rays (:meth:`lfsynth.camera.CameraGrid.pixel_rays`) with the same world-space
 triangles the renderers draw. The registration stage reuses it for real scans.
 
-Layer 1 (DESIGN.md §2): where the first hit is a ``mirror`` surface, the ray is reflected about
-the shading normal and cast again; where it is ``glass``, the same ray continues straight to the
+Layer 1 (docs/rendering.md, the ground-truth definitions): where the first hit is a ``mirror``
+surface, the ray is reflected about the shading normal and cast again; where it is ``glass``, the same ray continues straight to the
 next surface of another object. Layer-1 depth is the planar z of the point at the ray's
 cumulative path length: the virtual image a double-orientation estimator sees.
 """

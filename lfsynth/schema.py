@@ -4,6 +4,8 @@ Writers, readers and the validator share these tables, so the format is defined 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 FORMAT_VERSION = 1
@@ -47,6 +49,24 @@ MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass", "emitter")
 #: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).
 COVERAGE_ALL = "all"
 COVERAGE_REFERENCE = "reference"
+
+@dataclass(frozen=True)
+class ExtraSpec:
+    """An extra dataset of captures: dtype, number of axes, whether its first two axes are the
+    view grid (then stored one image per chunk), and what it holds."""
+
+    dtype: np.dtype
+    ndim: int
+    per_view: bool
+    doc: str
+
+
+#: Extra datasets a job may write with ``LightFieldWriter.write_extra`` (spec: docs/format.md).
+EXTRA_DATASETS: dict[str, ExtraSpec] = {
+    "capture/weight": ExtraSpec(np.dtype(np.float16), 4, True, "[V, H, Y, X] white-image weight of every decoded sample, 0 outside the micro-images (lenslet raws)"),
+    "capture/virtual_depth": ExtraSpec(np.dtype(np.float32), 2, False, "[Y, X] virtual depth of the micro-lens each pixel of the reference view comes from (focused plenoptic raws)"),
+    "capture/lenses": ExtraSpec(np.dtype(np.float64), 2, False, "[K, 4] micro-lens centre x, y (px), lens type, chosen patch size (px) (focused plenoptic raws)"),
+}
 
 #: JSON documents under ``/meta``.
 META_NAMES = ("scene", "render", "provenance")

@@ -6,7 +6,6 @@ comes back as a list of one-line problems (empty = valid).
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from typing import Callable
@@ -14,18 +13,36 @@ from typing import Callable
 import h5py
 import numpy as np
 
-from . import schema
+from . import limits, schema
 from .camera import CameraGrid
-from .lightfield import open_h5
+from .hdf5 import attr_text, file_errors, open_h5
+from .jsontext import parse_json
+from .lightfield import written_images
+from .errors import InputError, shown
 
 
 def validate(path: str | os.PathLike, progress: Callable[[int], None] | None = None) -> list[str]:
     """Validate the light field at ``path``; returns the problems found, one line each.
 
     ``progress`` (optional) is called with the number of views checked so far.
+
+    Raises:
+        InputError: the file is not HDF5, is corrupt (the HDF5 library cannot read it), or its
+            structure leaves the file (external links or storage; see :mod:`lfsynth.hdf5`).
     """
-    with open_h5(path) as f:
+    path = os.fspath(path)
+    with open_h5(path) as f, file_errors(path):
         return _Checker(f, progress).run()
+
+
+def view_count(path: str | os.PathLike) -> int | None:
+    """The number of views the file's ``/camera`` declares (for a progress bar), or None."""
+    try:
+        with open_h5(path) as f, file_errors(os.fspath(path)):
+            camera = CameraGrid.from_attrs(f["camera"].attrs)
+        return camera.V * camera.H
+    except (InputError, KeyError, TypeError, ValueError):
+        return None
 
 
 class _Checker:
@@ -41,6 +58,13 @@ class _Checker:
         f = self.f
         if "lfsynth_format" not in f.attrs:
             self.bad("root attribute 'lfsynth_format' missing: not an lfsynth light field")
+            return self.problems
+        if "meta" not in f:
+            self.bad("group /meta missing (docs/format.md: /meta/scene, /meta/render, /meta/provenance)")
+        elif not isinstance(f["meta"], h5py.Group):
+            self.bad("/meta is not a group")
+        if "gt" in f and not isinstance(f["gt"], h5py.Group):
+            self.bad("/gt is not a group")
             return self.problems
         self.check_root()
         camera = self.check_camera()
@@ -58,24 +82,35 @@ class _Checker:
         for name in schema.ROOT_ATTRS:
             if name not in attrs:
                 self.bad(f"root attribute '{name}' missing")
-        if "lfsynth_format" in attrs and int(attrs["lfsynth_format"]) != schema.FORMAT_VERSION:
-            self.bad(f"lfsynth_format is {attrs['lfsynth_format']}, expected {schema.FORMAT_VERSION}")
-        if "convention" in attrs and attrs["convention"] != schema.CONVENTION:
-            self.bad(f"convention is {attrs['convention']!r}, expected {schema.CONVENTION!r}")
-        if "complete" in attrs and not bool(attrs["complete"]):
+        version = attrs.get("lfsynth_format")
+        if not (np.ndim(version) == 0 and isinstance(version, (int, np.integer)) and not isinstance(version, (bool, np.bool_))):
+            self.bad(f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer {schema.FORMAT_VERSION}")
+        elif int(version) != schema.FORMAT_VERSION:
+            self.bad(f"lfsynth_format is {int(version)}, expected {schema.FORMAT_VERSION}")
+        if "convention" in attrs and attr_text(attrs["convention"]) != schema.CONVENTION:
+            self.bad(f"convention is {shown(attrs['convention'])}, expected {schema.CONVENTION!r}")
+        if "complete" in attrs and not (np.ndim(attrs["complete"]) == 0 and bool(attrs["complete"])):
             self.bad("file is incomplete: its writer was interrupted (re-run it to resume)")
+        for name in ("source", "scene", "category", "created"):
+            if name in attrs and attr_text(attrs[name]) is None:
+                self.bad(f"root attribute '{name}' is {shown(attrs[name])}, expected a string")
         if "versions" in attrs:
             try:
-                json.loads(attrs["versions"])
-            except (TypeError, ValueError):
-                self.bad("root attribute 'versions' is not a JSON string")
-        if "view_complete" in self.f and not np.all(self.f["view_complete"][()]):
-            done = self.f["view_complete"][()]
-            self.bad(f"/view_complete: {int(done.sum())} of {done.size} views written")
+                parse_json(attrs["versions"], "", "root attribute 'versions'")
+            except InputError:
+                self.bad("root attribute 'versions' is not a JSON object string")
+        done = self.f.get("view_complete")
+        if isinstance(done, h5py.Dataset) and done.dtype == bool and done.size <= limits.MAX_VIEWS:
+            values = done[()]
+            if not np.all(values):
+                self.bad(f"/view_complete: {int(np.count_nonzero(values))} of {values.size} views written")
 
     def check_camera(self) -> CameraGrid | None:
         if "camera" not in self.f:
             self.bad("group /camera missing")
+            return None
+        if not isinstance(self.f["camera"], h5py.Group):
+            self.bad("/camera is not a group")
             return None
         attrs = self.f["camera"].attrs
         ok = True
@@ -93,6 +128,9 @@ class _Checker:
         except (ValueError, TypeError) as exc:
             self.bad(f"/camera attributes are invalid: {exc}")
             return None
+        if np.asarray(attrs["focal_length_px"]).dtype.kind not in "iuf" or np.asarray(attrs["disparity_offset_px"]).dtype.kind not in "iuf":
+            self.bad("/camera attributes focal_length_px and disparity_offset_px must be numbers")
+            return camera
         if not math.isclose(float(attrs["focal_length_px"]), camera.focal_length_px, rel_tol=1e-9):
             self.bad(
                 f"/camera focal_length_px {float(attrs['focal_length_px'])} != focal_length_mm*max(X,Y)/sensor_size_mm = {camera.focal_length_px}"
@@ -104,7 +142,9 @@ class _Checker:
                 self.bad(f"dataset /camera/{name} missing")
                 continue
             ds = self.f["camera"][name]
-            if ds.shape != expected.shape:
+            if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "iuf":
+                self.bad(f"/camera/{name} is not a numeric dataset")
+            elif ds.shape != expected.shape:
                 self.bad(f"/camera/{name} has shape {ds.shape}, expected {expected.shape}")
             elif not np.allclose(ds[()], expected, rtol=1e-9, atol=1e-9):
                 self.bad(f"/camera/{name} disagrees with the camera-grid model of /camera's attributes")
@@ -115,6 +155,9 @@ class _Checker:
             self.bad("dataset /views missing")
             return False
         ds = self.f["views"]
+        if not isinstance(ds, h5py.Dataset):
+            self.bad("/views is not a dataset")
+            return False
         expected = (*camera.grid, *camera.resolution)
         if ds.ndim != 5 or ds.shape[:4] != expected or ds.shape[4] not in (1, 3, 4):
             self.bad(f"/views has shape {ds.shape}, expected {expected + ('C',)} with C in 1, 3, 4")
@@ -122,14 +165,21 @@ class _Checker:
         if ds.dtype != np.uint8:
             self.bad(f"/views has dtype {ds.dtype}, expected uint8")
         self.check_chunks(ds, 3)
+        written = written_images(ds, 3)
+        if written < camera.V * camera.H:
+            self.bad(f"/views: only {written} of {camera.V * camera.H} views were ever written")
         if "views_linear" in self.f:
             lin = self.f["views_linear"]
-            if lin.shape != (*expected, 3):
+            if not isinstance(lin, h5py.Dataset):
+                self.bad("/views_linear is not a dataset")
+            elif lin.shape != (*expected, 3):
                 self.bad(f"/views_linear has shape {lin.shape}, expected {(*expected, 3)}")
             if lin.dtype not in (np.float16, np.float32):
                 self.bad(f"/views_linear has dtype {lin.dtype}, expected float16 or float32")
         if "view_complete" not in self.f:
             self.bad("dataset /view_complete missing")
+        elif not isinstance(self.f["view_complete"], h5py.Dataset) or self.f["view_complete"].dtype != bool:
+            self.bad("/view_complete is not a bool dataset")
         elif self.f["view_complete"].shape != camera.grid:
             self.bad(f"/view_complete has shape {self.f['view_complete'].shape}, expected {camera.grid}")
         return True
@@ -143,21 +193,28 @@ class _Checker:
     def gt_groups(self) -> list[tuple[int, h5py.Group]]:
         gt = self.f["gt"]
         groups = [(0, gt)]
-        for key in gt.get("layers", {}):
-            if key.isdigit() and int(key) >= 1:
-                groups.append((int(key), gt["layers"][key]))
+        layers = gt.get("layers")
+        if isinstance(layers, h5py.Group):
+            for key in layers:
+                if key.isdigit() and int(key) >= 1 and isinstance(layers[key], h5py.Group):
+                    groups.append((int(key), layers[key]))
         return groups
 
     def check_gt_layout(self, camera: CameraGrid) -> None:
         if "gt" not in self.f:
             return
         gt = self.f["gt"]
-        for key in gt.get("layers", {}):
+        layers = gt.get("layers")
+        if layers is not None and not isinstance(layers, h5py.Group):
+            self.bad("/gt/layers is not a group")
+        for key in layers if isinstance(layers, h5py.Group) else ():
             if not key.isdigit() or int(key) < 1:
-                self.bad(f"/gt/layers/{key}: layer names are integers >= 1")
+                self.bad(f"/gt/layers/{key[:40]}: layer names are integers >= 1")
+            elif not isinstance(layers[key], h5py.Group):
+                self.bad(f"/gt/layers/{key} is not a group")
         ref = gt.attrs.get("reference_view")
-        if ref is None or np.shape(ref) != (2,):
-            self.bad("/gt attribute 'reference_view' [v, h] missing")
+        if ref is None or np.shape(ref) != (2,) or np.asarray(ref).dtype.kind not in "iu":
+            self.bad("/gt attribute 'reference_view' [v, h] (two integers) missing")
         elif not (0 <= int(ref[0]) < camera.V and 0 <= int(ref[1]) < camera.H):
             self.bad(f"/gt reference_view {list(ref)} outside the {camera.V}x{camera.H} grid")
         if not bool(gt.attrs.get("reference_written", True)):
@@ -169,7 +226,7 @@ class _Checker:
                 if name not in schema.GT_SPECS or (layer > 0 and name not in schema.LAYER_NAMES):
                     self.bad(f"{ds.name}: unknown ground-truth dataset")
                     continue
-                coverage = ds.attrs.get("coverage")
+                coverage = attr_text(ds.attrs.get("coverage"))
                 if coverage not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
                     self.bad(f"{ds.name} attribute 'coverage' is {coverage!r}, expected 'all' or 'reference'")
                     continue
@@ -186,31 +243,33 @@ class _Checker:
             for name in required:
                 if name not in names:
                     self.bad(f"{group.name}/{name} missing (depth, disparity and valid go together)")
-            coverages = {group[n].attrs.get("coverage") for n in schema.LAYER_NAMES if n in names}
+            coverages = {attr_text(group[n].attrs.get("coverage")) for n in schema.LAYER_NAMES if n in names}
             if len(coverages) > 1:
                 self.bad(f"{group.name}: depth, disparity and valid have different coverage")
-        if "labels" in gt:
+        if isinstance(gt.get("labels"), h5py.Dataset):
             try:
-                names = json.loads(gt["labels"].attrs["names"])
+                names = parse_json(gt["labels"].attrs["names"], "", "/gt/labels attribute 'names'")
                 {int(k): str(v) for k, v in names.items()}
-            except (KeyError, TypeError, ValueError, AttributeError):
+            except (KeyError, ValueError, InputError):
                 self.bad("/gt/labels attribute 'names' missing or not a JSON object {label: name}")
-        if "material" in gt:
+        if isinstance(gt.get("material"), h5py.Dataset):
             try:
-                classes = json.loads(gt["material"].attrs["classes"])
-                assert isinstance(classes, list)
-            except (KeyError, TypeError, ValueError, AssertionError):
+                parse_json(gt["material"].attrs["classes"], "", "/gt/material attribute 'classes'", expect=list)
+            except (KeyError, InputError):
                 self.bad("/gt/material attribute 'classes' missing or not a JSON list")
 
     def check_meta(self) -> None:
-        if "meta" not in self.f:
+        if not isinstance(self.f.get("meta"), h5py.Group):
             return
         for name in self.f["meta"]:
-            raw = self.f["meta"][name][()]
+            ds = self.f["meta"][name]
+            if not isinstance(ds, h5py.Dataset) or ds.shape != () or ds.dtype.kind not in ("O", "S", "U"):
+                self.bad(f"/meta/{name[:40]} is not a JSON string")
+                continue
             try:
-                json.loads(raw.decode() if isinstance(raw, bytes) else raw)
-            except (TypeError, ValueError, AttributeError):
-                self.bad(f"/meta/{name} is not a JSON string")
+                parse_json(ds[()], "", f"/meta/{name}")
+            except InputError:
+                self.bad(f"/meta/{name[:40]} is not a JSON object")
 
     # ----- pixel data -------------------------------------------------------------------------
     def check_pixels(self, camera: CameraGrid) -> None:
@@ -232,7 +291,7 @@ class _Checker:
         where = f"view {view}"
 
         def read(group, name):
-            if name in group and group[name].attrs.get("coverage") == coverage:
+            if name in group and attr_text(group[name].attrs.get("coverage")) == coverage:
                 return group[name][index]
             return None
 
@@ -264,12 +323,12 @@ class _Checker:
                 self.bad(f"/gt/normals {where}: normals that are not unit length (NaN = no hit)")
         material = read(gt, "material")
         if material is not None and material.size:
-            classes = json.loads(gt["material"].attrs.get("classes", "[]"))
+            classes = parse_json(gt["material"].attrs.get("classes", "[]"), "", "", expect=list)
             if int(material.max()) >= len(classes):
                 self.bad(f"/gt/material {where}: value {int(material.max())} has no class (classes: {classes})")
         labels = read(gt, "labels")
         if labels is not None:
-            known = {int(k) for k in json.loads(gt["labels"].attrs.get("names", "{}"))}
+            known = {int(k) for k in parse_json(gt["labels"].attrs.get("names", "{}"), "", "")}
             unnamed = sorted(set(np.unique(labels).tolist()) - {0} - known)
             if known and unnamed:
                 self.bad(f"/gt/labels {where}: label(s) {unnamed[:5]} have no name in the 'names' attribute")

@@ -25,11 +25,10 @@ import numpy as np
 from . import schema
 from .camera import CameraGrid
 from .errors import InputError
+from .job import LightFieldJob
+from .outputs import OutputLock, partial_path
 
-
-def partial_path(path: str | os.PathLike) -> str:
-    """The temporary name a light field is written under until it is complete."""
-    return os.fspath(path) + ".partial"
+__all__ = ["LightFieldWriter", "library_versions", "partial_path"]
 
 
 def library_versions() -> dict[str, str]:
@@ -64,12 +63,17 @@ class LightFieldWriter:
         label_names: ``{label: name}`` for ``/gt/labels``.
         material_classes: class names for ``/gt/material``.
         compression: gzip level 0-9 for all pixel datasets (0 = none).
-        overwrite: replace an existing complete file (and any partial one).
+        overwrite: replace an existing complete file (and any partial one); the old file stays
+            until the new one is complete.
         fingerprint: JSON-serialisable settings of the job (scene, renderer, samples …) that must
             match for a partial file to be resumed; views of other settings are never mixed.
+        job: the :class:`~lfsynth.job.LightFieldJob` this writer belongs to (its inputs, output
+            policy, provenance and timings); default a job of ``path`` alone.
 
     Raises:
-        InputError: ``path`` exists and ``overwrite`` is False.
+        InputError: the output policy refuses ``path`` (it exists and ``overwrite`` is False, it
+            is an input of the job, it is a folder …), another process is writing it, or it
+            cannot be created.
     """
 
     def __init__(
@@ -93,8 +97,11 @@ class LightFieldWriter:
         compression: int = schema.GZIP_LEVEL,
         overwrite: bool = False,
         fingerprint: Mapping | None = None,
+        job: LightFieldJob | None = None,
     ):
-        self.path = os.fspath(path)
+        self.job = job if job is not None else LightFieldJob(path, overwrite=overwrite)
+        overwrite = self.job.overwrite
+        self.path = self.job.out
         self.partial = partial_path(self.path)
         self.camera = camera
         self.gt_names = _gt_list(gt)
@@ -125,13 +132,21 @@ class LightFieldWriter:
             "linear": None if self.linear_dtype is None else self.linear_dtype.name,
             "job": json.loads(json.dumps(fingerprint or {}, sort_keys=True, default=_json_default)),
         }
-        if os.path.exists(self.path):
-            if not overwrite:
-                raise InputError(self.path, "already exists (use --overwrite to replace it)")
-            os.remove(self.path)
-        if overwrite and os.path.exists(self.partial):
-            os.remove(self.partial)
-        self.file = self._resume() or self._create(source, scene, category, meta or {}, label_names, material_classes)
+        meta = dict(meta or {})
+        if "provenance" in meta:
+            self.job.provenance.update(meta.pop("provenance"))
+        self.lock = OutputLock(self.path).acquire()
+        try:
+            self.job.check()  # again, now that no other writer can create the output
+            if overwrite and os.path.exists(self.partial):
+                os.remove(self.partial)
+            try:
+                self.file = self._resume() or self._create(source, scene, category, meta, label_names, material_classes)
+            except OSError as exc:
+                raise InputError(self.partial, f"cannot write the light field ({exc.strerror or str(exc).splitlines()[0]})") from None
+        except BaseException:
+            self.lock.release()
+            raise
 
     # ----- set-up -----------------------------------------------------------------------------
     def _resume(self) -> h5py.File | None:
@@ -307,8 +322,38 @@ class LightFieldWriter:
             raise ValueError(f"GT {name}: shape {data.shape}, expected {shape}")
         ds[index] = data.astype(ds.dtype, copy=False)
 
+    def write_extra(self, name: str, data) -> None:
+        """Write (or replace) an extra dataset declared in :data:`schema.EXTRA_DATASETS`, e.g.
+        ``capture/weight``; its dtype and number of axes are checked against the declaration."""
+        if name not in schema.EXTRA_DATASETS:
+            raise ValueError(f"unknown extra dataset {name!r}; declared: {', '.join(schema.EXTRA_DATASETS)}")
+        spec = schema.EXTRA_DATASETS[name]
+        data = np.asarray(data).astype(spec.dtype, copy=False)
+        if data.ndim != spec.ndim:
+            raise ValueError(f"{name}: {data.ndim} axes, declared {spec.ndim} ({spec.doc})")
+        if spec.per_view and data.shape[:2] != self.camera.grid:
+            raise ValueError(f"{name}: leading axes {data.shape[:2]}, expected the grid {self.camera.grid}")
+        if name in self.file:
+            del self.file[name]
+        kwargs = {}
+        if spec.per_view:
+            kwargs["chunks"] = (1, 1, *data.shape[2:])
+        if self.compression > 0 and data.size:
+            kwargs.update(compression="gzip", compression_opts=self.compression)
+        self.file.create_dataset(name, data=data, **kwargs)
+        self.file.flush()
+
+    def read_view(self, v: int, h: int) -> np.ndarray:
+        """View ``(v, h)`` as written so far (uint8 [Y, X, C]); e.g. views of an earlier,
+        interrupted run that a job needs again."""
+        return self.file["views"][v, h]
+
     def set_meta(self, name: str, doc: Mapping) -> None:
-        """Write or replace the JSON document ``/meta/<name>``."""
+        """Write or replace the JSON document ``/meta/<name>``; ``provenance`` replaces the
+        job's provenance, which is written when the file is finalized."""
+        if name == "provenance":
+            self.job.provenance = dict(doc)
+            return
         group = self.file["meta"]
         if name in group:
             del group[name]
@@ -325,6 +370,10 @@ class LightFieldWriter:
             raise ValueError(f"{self.partial}: {len(pending)} view(s) not written yet, e.g. {pending[0]}")
         if self.reference_pending:
             raise ValueError(f"{self.partial}: reference-view ground truth not written yet")
+        group = self.file["meta"]
+        if "provenance" in group:
+            del group["provenance"]
+        group.create_dataset("provenance", data=json.dumps({**self.job.provenance, "job": self.job.record()}, default=_json_default))
         self.file.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         self.file.attrs["complete"] = True
         self.file.flush()
@@ -337,19 +386,35 @@ class LightFieldWriter:
             os.fsync(directory)  # make the rename itself durable
         finally:
             os.close(directory)
+        self.lock.release()
         return self.path
 
     def close(self) -> None:
         """Close without finalizing: the ``.partial`` file stays for a later resume."""
         if self.file.id.valid:
             self.file.close()
+        self.lock.release()
+
+    def discard(self) -> None:
+        """Close and remove the ``.partial`` file (the job met bad input: nothing to resume)."""
+        if self.file.id.valid:
+            self.file.close()
+        try:
+            os.remove(self.partial)
+        except FileNotFoundError:
+            pass
+        self.lock.release()
 
     def __enter__(self) -> "LightFieldWriter":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """Finalize on success; on bad input (InputError) discard the partial file; on anything
+        else (an interruption, a crash) keep it for a resume."""
         if exc_type is None:
             self.finalize()
+        elif issubclass(exc_type, InputError):
+            self.discard()
         else:
             self.close()
 

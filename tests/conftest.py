@@ -58,3 +58,14 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
 
 
 __all__ = ["SHARED", "BACKGAMMON", "CFG_ALL", "random_pose"]
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Report the size of the fuzzing corpus when tests/test_fuzz.py ran."""
+    import sys
+
+    fuzz = sys.modules.get("test_fuzz")
+    if fuzz is not None and getattr(fuzz, "SUMMARY", None):
+        s = fuzz.SUMMARY
+        kinds = ", ".join(f"{k} {n}" for k, n in sorted(s["kinds"].items()))
+        terminalreporter.write_line(f"fuzzing: {s['cases']} cases in {s['seconds']} s ({kinds})")

@@ -81,7 +81,7 @@ def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
     (tmp / "pfm1").mkdir()
     f1 = _hci_folder(tmp / "pfm1")
     write_pfm(f1 / "gt_disp_lowres.pfm", np.zeros((8, 8), np.float32))
-    cases["pfm wrong size"] = (["import", str(f1), "-o", str(tmp / "o1.h5")], str(f1 / "gt_disp_lowres.pfm"), "expected 20x16")
+    cases["pfm wrong size"] = (["import", str(f1), "-o", str(tmp / "o1.h5")], str(f1 / "gt_disp_lowres.pfm"), "expected 16x20 px (height x width)")
 
     (tmp / "pfm2").mkdir()
     f2 = _hci_folder(tmp / "pfm2")
@@ -117,7 +117,7 @@ def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
     (tmp / "views2").mkdir()
     f8 = _hci_folder(tmp / "views2")
     write_image(f8 / "input_Cam005.png", np.zeros((16, 24, 3), np.uint8))
-    cases["mixed image sizes"] = (["import", str(f8), "-o", str(tmp / "o8.h5")], str(f8 / "input_Cam005.png"), "expected 20x16")
+    cases["mixed image sizes"] = (["import", str(f8), "-o", str(tmp / "o8.h5")], str(f8 / "input_Cam005.png"), "expected 16x20 px (height x width)")
 
     (tmp / "views3").mkdir()
     f9 = _hci_folder(tmp / "views3")

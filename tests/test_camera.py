@@ -26,7 +26,7 @@ def test_depth_disparity_inverse_and_hci_toolkit_form():
     z = np.linspace(1.0, 50.0, 200)
     d = DINO.disparity_from_depth(z)
     np.testing.assert_allclose(DINO.depth_from_disparity(d), z, rtol=1e-12)
-    # HCI toolkit form of the inverse (DESIGN.md §2)
+    # HCI toolkit form of the inverse (docs/conventions.md)
     hci = 1.0 / (1000 * 35.0 * d / (60.0 * 100.0 * 512) + 1 / 6.9)
     np.testing.assert_allclose(hci, z, rtol=1e-12)
 

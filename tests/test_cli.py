@@ -32,7 +32,7 @@ def test_bad_usage_exits_2():
 def test_info_and_validate(plates_h5, capsys):
     assert main(["info", str(plates_h5)]) == 0
     text = capsys.readouterr().out
-    assert "5x5 of 64x48 px" in text and "labels" in text
+    assert "5x5 of 48x64 px (height x width)" in text and "labels" in text
     assert main(["info", "--json", str(plates_h5)]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["grid"] == [5, 5] and info["ground_truth"]["depth"] == "all"

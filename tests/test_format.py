@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import h5py
 import numpy as np
@@ -106,7 +107,7 @@ def test_open_is_lazy(tmp_path, small_camera):
     with lfsynth.open(path) as lf:  # opens fine: nothing read yet
         assert lf.shape[0] == 5
         lf.view(1, 1)  # other chunks unaffected
-        with pytest.raises(OSError):
+        with pytest.raises(InputError, match=r"lazy\.h5: corrupt HDF5 file"):
             lf.view(0, 0)
 
 
@@ -159,7 +160,10 @@ def test_writer_refuses_to_overwrite_and_checks_shapes(plates_h5, small_camera):
     with pytest.raises(ValueError, match="not written yet"):
         w.finalize()
     w.close()
-    assert not plates_h5.exists()  # overwrite removed the old file; nothing complete took its place
+    # nothing lost: the old file stays until a new one is complete; the new one is only partial
+    with lfsynth.open(plates_h5) as lf:
+        assert lf.scene == "plates"
+    assert os.path.exists(str(plates_h5) + ".partial") and not os.path.exists(str(plates_h5) + ".lock")
 
 
 def test_render_view_is_exact(small_camera):

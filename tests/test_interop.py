@@ -162,7 +162,7 @@ def test_hci2013_round_trip(tmp_path, variant, two_layer, all_views):
 def test_stanford_round_trip(plates_h5, tmp_path):
     with lfsynth.open(plates_h5) as lf:
         export_lightfield(lf, "stanford", tmp_path / "st")
-    names = sorted(p.name for p in (tmp_path / "st").iterdir())
+    names = sorted(p.name for p in (tmp_path / "st").iterdir() if not p.name.startswith("."))
     assert len(names) == 25 and names[0].startswith("out_00_00_")
     assert detect_format(tmp_path / "st") == "stanford"
     with pytest.warns(UserWarning, match="no intrinsics"):
@@ -175,4 +175,4 @@ def test_stanford_round_trip(plates_h5, tmp_path):
         assert b.camera.isclose(a.camera, rtol=1e-6)
         # re-export keeps the archive's own positions
         export_lightfield(b, "stanford", tmp_path / "st2")
-    assert sorted(p.name for p in (tmp_path / "st2").iterdir()) == names
+    assert sorted(p.name for p in (tmp_path / "st2").iterdir() if not p.name.startswith(".")) == names

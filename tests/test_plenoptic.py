@@ -163,7 +163,7 @@ def test_white_image_of_another_size_is_rejected(lytro, tmp_path, capsys):
     small = tmp_path / "white.png"
     write_image(small, np.full((100, 120), 3000, np.uint16))
     assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(small), "-o", str(tmp_path / "o.h5")]) == 2
-    assert "white image is 120x100" in capsys.readouterr().err
+    assert "white image is 100x120 px (height x width)" in capsys.readouterr().err
     with pytest.raises(InputError, match="no sections|truncated"):
         empty = tmp_path / "empty.lfp"
         empty.write_bytes(lfp.FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00")

@@ -1,4 +1,4 @@
-"""The benchmark metrics (DESIGN.md §4, HCI 4D benchmark definitions, reimplemented) and more.
+"""The benchmark metrics (docs/estimators.md: the HCI 4D benchmark definitions, reimplemented) and more.
 
 All metrics compare an estimated disparity map with the ground truth on an evaluation mask:
 valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as bad pixels

@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 from ..errors import InputError
-from .common import EXIT_CHECK_FAILED, EXIT_OK, parse_range, progress
+from .common import EXIT_CHECK_FAILED, EXIT_OK, check_number, parse_range, progress
 
 
 def _estimator_options(args) -> dict:
@@ -21,16 +21,18 @@ def _estimator_options(args) -> dict:
     return options
 
 
-def write_estimate(path: str, estimate) -> str:
-    """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything)."""
-    from ..interop.atomic import atomic_output
+def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -> str:
+    """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything),
+    under the output policy of :mod:`lfsynth.outputs` (an existing file only with ``overwrite``,
+    never one of ``inputs``)."""
+    from ..outputs import atomic_output
 
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
         raise InputError(path, "output must end in .pfm, .png or .h5")
     if ext != ".h5" and estimate.disparity.ndim != 2:
         raise InputError(path, "all-view estimates need an .h5 output")
-    with atomic_output(path, overwrite=True, folder=False) as tmp:
+    with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
         if ext == ".pfm":
             from ..interop.pfm import write_pfm
 
@@ -63,15 +65,17 @@ def cmd_estimate(args) -> int:
     from ..analysis.estimate import load
     from ..analysis.report import resolve_estimator
     from ..lightfield import LightField
+    from ..outputs import check_output
 
     ext = os.path.splitext(args.output)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
         raise InputError(args.output, "output must end in .pfm, .png or .h5")
+    check_output(args.output, inputs=[args.file], overwrite=args.overwrite)
     name, run = resolve_estimator(args.method, tvl1=args.tvl1, **_estimator_options(args))
     with LightField(args.file) as lf:
         views, camera = load(lf)
     estimate = run(views, camera)
-    write_estimate(args.output, estimate)
+    write_estimate(args.output, estimate, overwrite=args.overwrite, inputs=[args.file])
     d = estimate.disparity
     print(f"{name}: disparity {np.nanmin(d):.3f} .. {np.nanmax(d):.3f} px -> {args.output}")
     return EXIT_OK
@@ -79,7 +83,9 @@ def cmd_estimate(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from ..analysis.report import evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
+    from ..outputs import atomic_output
 
+    check_number("--tolerance", args.tolerance, minimum=0)
     chosen = [x for x in (args.method, args.estimator, args.predictions) if x]
     if len(chosen) != 1:
         raise InputError("evaluate", "give exactly one of --method, --estimator, --predictions")
@@ -98,16 +104,17 @@ def cmd_evaluate(args) -> int:
             baseline["scenes"]
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InputError(args.baseline, f"not a metrics.json of lfsynth evaluate ({exc})") from None
-    os.makedirs(args.output, exist_ok=True)
+    inputs = [*args.files, args.predictions, args.baseline]
+    with atomic_output(args.output, overwrite=args.overwrite, kind="evaluate", inputs=[p for p in inputs if p]) as tmp:
+        with progress(len(args.files), f"evaluate {name}", "scene") as step:
+            def figure(scene, lf, estimate, scores):
+                scene_figure(os.path.join(tmp, f"{scene}.png"), lf, estimate, scores)
+                step()
 
-    with progress(len(args.files), f"evaluate {name}", "scene") as step:
-        def figure(scene, lf, estimate, scores):
-            scene_figure(os.path.join(args.output, f"{scene}.png"), lf, estimate, scores)
-            step()
-
-        report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
-    problems = regressions(report, baseline, args.tolerance) if baseline else []
-    paths = write_report(args.output, report, name, problems)
+            report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
+        problems = regressions(report, baseline, args.tolerance) if baseline else []
+        paths = write_report(tmp, report, name, problems)
+    paths = {k: os.path.join(args.output, os.path.basename(v)) for k, v in paths.items()}
     for scene, entry in report["scenes"].items():
         m = entry["metrics"]["layer0"]["all"]
         print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({entry['seconds']:.2f} s)")

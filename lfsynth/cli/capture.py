@@ -5,7 +5,8 @@ import math
 import os
 
 from ..errors import InputError
-from .common import EXIT_OK, parse_pair, progress
+from ..outputs import atomic_output, check_output
+from .common import EXIT_OK, check_number, parse_pair, progress
 
 
 def cmd_capture(args) -> int:
@@ -17,8 +18,9 @@ def _calibrate(args) -> int:
 
     if not os.path.isdir(args.dir):
         raise InputError(args.dir, "calibration folder not found")
+    check_output(args.output, inputs=[args.dir], overwrite=args.overwrite)
     calibration = calibrate(args.dir, args.board)
-    calibration.save(args.output)
+    calibration.save(args.output, overwrite=args.overwrite, inputs=[args.dir])
     print(f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, {calibration.K[1][1]:.2f} px, "
           f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} px -> {args.output}")
     return EXIT_OK
@@ -41,8 +43,6 @@ def _gantry(args) -> int:
 def _lytro(args) -> int:
     from ..capture.lytro import ingest_lytro
 
-    if args.views is not None and (args.views < 1 or args.views % 2 == 0):
-        raise InputError("--views", f"{args.views}: expected an odd number of views per axis")
     with progress(None, "decode") as step:
         path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer, overwrite=args.overwrite, on_view=step)
     grid = provenance["lenslet_grid"]
@@ -67,13 +67,20 @@ def _simulate(args) -> int:
     from ..scene.scripts import build_scene
     from .common import camera_from_args
 
+    kind = f"capture simulate {args.kind}"
+    check_number("--spp", args.spp, minimum=1)
+    check_number("--jitter-mm", args.jitter_mm, minimum=0)
+    check_number("--pitch-px", args.pitch_px, minimum=4)
+    check_number("--rotation-deg", args.rotation_deg, minimum=-30, maximum=30)
+    check_number("--diameter-px", args.diameter_px, minimum=6)
+    check_output(args.output, overwrite=args.overwrite, kind=kind)
     scene = build_scene(args.scene)
     if args.kind == "lytro":
         from ..capture.simulate_lytro import simulate_lytro
 
         size = parse_pair("--size", args.size or "480x480", minimum=16)
-        with progress(None, "render") as step:
-            truth = simulate_lytro(scene, args.output, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
+        with progress(None, "render") as step, atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
+            truth = simulate_lytro(scene, tmp, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
               f"{args.output}/raw.lfp, white.lfp, source.h5, truth.json")
         return EXIT_OK
@@ -81,15 +88,16 @@ def _simulate(args) -> int:
         from ..capture.simulate_raytrix import simulate_raytrix
 
         size = parse_pair("--size", args.size or "480x640", minimum=16)
-        with progress(None, "render") as step:
-            simulate_raytrix(scene, args.output, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
+        with progress(None, "render") as step, atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
+            simulate_raytrix(scene, tmp, size=size, diameter_px=args.diameter_px, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens {args.diameter_px} px, three lens types) -> "
               f"{args.output}/raw.png, calib.xml, source.h5, truth.json")
         return EXIT_OK
     from ..capture.simulate import simulate_gantry
 
     camera = camera_from_args(args, scene.camera.replace(grid=(5, 5), resolution=(960, 1280)))
-    truth = simulate_gantry(scene, args.output, grid=camera.grid, resolution=camera.resolution, spp=args.spp, seed=args.seed, jitter_mm=args.jitter_mm)
+    with atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
+        truth = simulate_gantry(scene, tmp, grid=camera.grid, resolution=camera.resolution, spp=args.spp, seed=args.seed, jitter_mm=args.jitter_mm)
     print(f"simulated a {camera.V}x{camera.H} gantry capture of {scene.name} (tilt {truth['tilt_deg']} deg) -> {args.output}/rig.toml, truth.json")
     return EXIT_OK
 
@@ -101,6 +109,7 @@ def add_parser(sub) -> None:
     cal.add_argument("dir", help="folder of board images")
     cal.add_argument("--board", required=True, help="charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM")
     cal.add_argument("-o", "--output", required=True, help="calibration .json")
+    cal.add_argument("--overwrite", action="store_true", help="replace an existing calibration file")
     gan = actions.add_parser("gantry", help="rectify a gantry capture into lfsynth HDF5")
     gan.add_argument("rig", help="rig manifest (.toml)")
     gan.add_argument("-o", "--output", required=True, help="output .h5")
@@ -137,5 +146,6 @@ def add_parser(sub) -> None:
     sim.add_argument("--pitch-px", type=float, default=10.0, help="lytro: lenslet pitch (default 10 px)")
     sim.add_argument("--rotation-deg", type=float, default=0.4, help="lytro: lenslet grid rotation (default 0.4 deg)")
     sim.add_argument("--diameter-px", type=float, default=16.0, help="raytrix: micro-lens diameter (default 16 px)")
+    sim.add_argument("--overwrite", action="store_true", help="replace an existing output folder (one an earlier simulate of the same kind wrote)")
     sim.set_defaults(baseline_mm=None, focus_m=None)
     p.set_defaults(run=cmd_capture)

@@ -7,7 +7,7 @@ from contextlib import contextmanager
 
 from ..errors import InputError
 
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 @contextmanager
@@ -15,6 +15,7 @@ def progress(total: int | None, desc: str, unit: str = "view"):
     """A tqdm bar on stderr (hidden when stderr is not a terminal); yields ``step(*_)``."""
     from tqdm import tqdm
 
+    tqdm.monitor_interval = 0  # no monitor thread: the process stays single-threaded (see lfsynth.hdf5)
     bar = tqdm(total=total, desc=desc, unit=unit, leave=False, disable=None, file=sys.stderr)
     try:
         yield lambda *_: bar.update(1)
@@ -63,10 +64,32 @@ def camera_from_args(args, camera):
         if not args.focus_m > 0:
             raise InputError("--focus-m", f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)")
         changes["focus_distance_m"] = args.focus_m
-    return camera.replace(**changes) if changes else camera
+    for key, option in (("grid", "--grid"), ("resolution", "--resolution")):
+        if key in changes:
+            try:
+                camera.replace(**{key: changes[key]})
+            except ValueError as exc:
+                raise InputError(option, str(exc)) from None
+    try:
+        return camera.replace(**changes) if changes else camera
+    except ValueError as exc:
+        raise InputError("camera", str(exc)) from None
 
 
 def default_camera():
     from ..camera import CameraGrid
 
     return CameraGrid(grid=(9, 9), resolution=(512, 512))
+
+
+def check_number(option: str, value, *, minimum: float | None = None, maximum: float | None = None, above: float | None = None, allow_inf: bool = False) -> None:
+    """InputError naming ``option`` unless ``value`` (None: not given) is a number (finite
+    unless ``allow_inf``) with ``minimum <= value <= maximum`` and ``value > above``."""
+    if value is None:
+        return
+    ok = isinstance(value, (int, float)) and not math.isnan(value) and (allow_inf or math.isfinite(value))
+    ok = ok and (minimum is None or value >= minimum) and (maximum is None or value <= maximum) and (above is None or value > above)
+    if not ok:
+        bounds = [f">= {minimum:g}" if minimum is not None else "", f"> {above:g}" if above is not None else "", f"<= {maximum:g}" if maximum is not None else ""]
+        wanted = " and ".join(b for b in bounds if b)
+        raise InputError(option, f"{value}: expected a {'' if allow_inf else 'finite '}number{' ' + wanted if wanted else ''}")

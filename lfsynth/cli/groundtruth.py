@@ -6,7 +6,8 @@ import os
 import numpy as np
 
 from ..errors import InputError
-from .common import EXIT_OK, progress
+from ..outputs import atomic_output, check_output
+from .common import EXIT_OK, check_number, progress
 
 
 def _positive(option: str, value: float | None, allow_zero: bool = False) -> None:
@@ -25,13 +26,17 @@ def cmd_pick(args) -> int:
     from ..groundtruth.scans import load_scan
     from ..lightfield import LightField
 
+    overlay = _sibling(args.output, "_overlay.png")
+    # an existing picks file is an input (it is checked, never rewritten); a new one is the
+    # template written here; the overlay is redrawn on every run
+    inputs = [args.file, args.scan] + ([args.output] if os.path.exists(args.output) else [])
+    check_output(overlay, inputs=inputs, overwrite=True)
     with LightField(args.file) as lf:
         camera = lf.camera
         view = lf.center
     if view.shape[-1] == 1:
         view = np.repeat(view, 3, axis=-1)
     scan = load_scan(args.scan)
-    overlay = _sibling(args.output, "_overlay.png")
     lo, hi = scan.points.min(axis=0), scan.points.max(axis=0)
     filled = read_picks(args.output) if os.path.exists(args.output) else None
     if filled is not None and len(filled) == 0:
@@ -49,6 +54,7 @@ def cmd_pick(args) -> int:
         return EXIT_OK
     import cv2
 
+    check_number("--count", args.count, minimum=6, maximum=10000)
     gray = cv2.cvtColor(view, cv2.COLOR_RGB2GRAY)
     corners = cv2.goodFeaturesToTrack(gray, maxCorners=args.count, qualityLevel=0.01, minDistance=max(gray.shape) / (2.0 * np.sqrt(args.count)))
     corners = np.zeros((0, 2)) if corners is None else cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)).reshape(-1, 2)
@@ -69,6 +75,7 @@ def cmd_register(args) -> int:
     for option, value in (("--surface-sigma-mm", args.surface_sigma_mm), ("--max-hole-mm", args.max_hole_mm)):
         _positive(option, value, allow_zero=True)
     _positive("--max-error-px", args.max_error_px)
+    check_number("--poisson-depth", args.poisson_depth, minimum=4, maximum=14)
     if not 0 < args.max_incidence_deg <= 90:
         raise InputError("--max-incidence-deg", f"{args.max_incidence_deg}: expected an angle in (0, 90]")
     if args.band_px < 0:
@@ -97,11 +104,14 @@ def cmd_register(args) -> int:
         coverage="center" if args.center_only else "all",
     )
     specs = [(p, "object") for p in args.scan] + [(p, "transparent") for p in args.transparent or []]
+    inputs = [args.file, args.points, *(p for p, _ in specs)]
+    figure = _sibling(args.output, "_gt.png")
+    check_output(args.output, inputs=inputs, overwrite=args.overwrite)
+    check_output(figure, inputs=inputs, overwrite=args.overwrite)
     with LightField(args.file) as lf:
         total = lf.shape[0] * lf.shape[1]
     with progress(total, "ground truth") as step:
         report = register(args.file, specs, args.points, args.output, settings, overwrite=args.overwrite, log=lambda m: print(m), on_view=step)
-    figure = _sibling(args.output, "_gt.png")
     with LightField(args.output) as lf:
         v, h = lf.reference_view
         layer1 = lf.gt("depth", v, h, layer=1) if 1 in lf.layers else None
@@ -122,17 +132,21 @@ def cmd_simulate(args) -> int:
     from ..scene.scripts import build_scene, parse_assignments
     from .common import camera_from_args
 
+    check_number("--spp", args.spp, minimum=1)
+    check_number("--picks", args.picks, minimum=6)
     _positive("--noise-mm", args.noise_mm, allow_zero=True)
     _positive("--spacing-mm", args.spacing_mm)
     _positive("--pick-noise-px", args.pick_noise_px, allow_zero=True)
+    kind = "groundtruth simulate"
+    check_output(args.output, overwrite=args.overwrite, kind=kind)
     scene = build_scene(args.scene, parse_assignments(args.set or []))
     camera = camera_from_args(args, scene.camera.replace(grid=(5, 5), resolution=(384, 512)))
-    os.makedirs(args.output, exist_ok=True)
     lf_path = os.path.join(args.output, "lf.h5")
-    with progress(camera.V * camera.H, "render") as step:
-        render_lightfield(scene, lf_path, RenderSettings(spp=args.spp, seed=args.seed), camera, overwrite=True, on_view=step)
-    truth = simulate_scans(lf_path, scene, args.output, objects=args.object or None, transparent=args.transparent or None, spacing_m=args.spacing_mm / 1000.0,
-                           noise_m=args.noise_mm / 1000.0, split=args.split, picks=args.picks, pick_noise_px=args.pick_noise_px, seed=args.seed)
+    with atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
+        with progress(camera.V * camera.H, "render") as step:
+            render_lightfield(scene, os.path.join(tmp, "lf.h5"), RenderSettings(spp=args.spp, seed=args.seed), camera, on_view=step)
+        truth = simulate_scans(os.path.join(tmp, "lf.h5"), scene, tmp, objects=args.object or None, transparent=args.transparent or None, spacing_m=args.spacing_mm / 1000.0,
+                               noise_m=args.noise_mm / 1000.0, split=args.split, picks=args.picks, pick_noise_px=args.pick_noise_px, seed=args.seed)
     scans = " ".join(("--transparent " if s["role"] == "transparent" else "--scan ") + os.path.join(args.output, s["path"]) for s in truth["scans"])
     print(f"simulated {len(truth['scans'])} scan(s) of {', '.join(truth['objects'] + truth['transparent'])} and {truth['picks']['count']} picks -> {args.output} (truth.json)")
     print(f"next: lfsynth groundtruth register {lf_path} {scans} --points {os.path.join(args.output, 'picks.csv')} -o {os.path.join(args.output, 'registered.h5')}")
@@ -187,4 +201,5 @@ def add_parser(sub) -> None:
     sim.add_argument("--noise-mm", type=float, default=0.2, help="scan noise along the normal (default 0.2 mm)")
     sim.add_argument("--picks", type=int, default=40, help="number of picks (default 40)")
     sim.add_argument("--pick-noise-px", type=float, default=0.5, help="pick noise (default 0.5 px)")
+    sim.add_argument("--overwrite", action="store_true", help="replace an existing output folder (one an earlier groundtruth simulate wrote)")
     sim.set_defaults(run=cmd_simulate, baseline_mm=None, focus_m=None)

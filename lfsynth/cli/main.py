@@ -9,12 +9,13 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import warnings
 
-from ..errors import InputError
+from ..errors import InputError, size_text
 from .analysis import cmd_estimate, cmd_evaluate
-from .common import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_OK, progress
+from .common import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_OK, check_number, progress
 from .dataset import cmd_dataset
 from .render import cmd_demo, cmd_render, cmd_scenes
 
@@ -65,7 +66,7 @@ def cmd_info(args) -> int:
         return EXIT_OK
     print(f"{info['file']}  ({info['size_mb']} MB)")
     print(f"  scene      {info['scene'] or '-'}  category {info['category'] or '-'}  source {info['source']}  created {info['created']}")
-    print(f"  views      {V}x{H} of {X}x{Y} px, {C} channel(s){', linear radiance too' if info['linear_views'] else ''}")
+    print(f"  views      {V}x{H} of {size_text(Y, X)}, {C} channel(s){', linear radiance too' if info['linear_views'] else ''}")
     print(f"  camera     f = {cam.focal_length_mm:.6g} mm on {cam.sensor_size_mm:.6g} mm = {cam.focal_length_px:.6g} px, fov {info['fov_deg']:.4g} deg")
     print(f"             baseline {info['baseline_mm'][0]:.6g} x {info['baseline_mm'][1]:.6g} mm, focus {info['focus_distance_m']} m, offset {info['disparity_offset_px']:.6g} px/view")
     if gt:
@@ -83,12 +84,9 @@ def cmd_info(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from ..lightfield import open_h5
-    from ..validate import validate
+    from ..validate import validate, view_count
 
-    with open_h5(args.file) as f:
-        total = int(f["camera"].attrs["grid"][0] * f["camera"].attrs["grid"][1]) if "camera" in f and "grid" in f["camera"].attrs else 1
-    with progress(total, "validate") as step:
+    with progress(view_count(args.file), "validate") as step:
         problems = validate(args.file, progress=lambda n: step())
     if problems:
         print(f"{args.file}: {len(problems)} problem(s)")
@@ -104,6 +102,9 @@ def cmd_import(args) -> int:
 
     fmt = args.format or detect_format(args.src)
     options = {"overwrite": args.overwrite}
+    check_number("--focal-mm", args.focal_mm, above=0)
+    check_number("--sensor-mm", args.sensor_mm, above=0)
+    check_number("--focus-m", args.focus_m, above=0, allow_inf=True)
     if fmt == "stanford":
         options.update(focal_length_mm=args.focal_mm, sensor_size_mm=args.sensor_mm, focus_distance_m=args.focus_m)
     total = _count_views_hint(args.src, fmt)
@@ -150,7 +151,7 @@ def cmd_preview(args) -> int:
             raise InputError(args.file, f"--row {args.row} outside 0..{cam.height - 1}")
         if args.col is not None and not 0 <= args.col < cam.width:
             raise InputError(args.file, f"--col {args.col} outside 0..{cam.width - 1}")
-        out = contact_sheet(lf, args.output, row=args.row, col=args.col)
+        out = contact_sheet(lf, args.output, row=args.row, col=args.col, overwrite=args.overwrite)
     print(f"wrote {out}")
     return EXIT_OK
 
@@ -192,8 +193,14 @@ def _grid(text: str) -> tuple[int, int]:
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    parser = argparse.ArgumentParser(prog="lfsynth", description="Light-field datasets with exact ground truth.")
+    parser = _Parser(prog="lfsynth", description="Light-field datasets with exact ground truth.",
+                     epilog="Exit codes: 0 ok, 1 a check failed, 2 bad usage or bad input (one line naming the file), 3 internal error.")
     parser.add_argument("--version", action="version", version=f"lfsynth {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an internal error (anywhere on the command line)")
+    parser.add_argument("--verbose", action="store_true", help="let libraries (libpng, Open3D, Dr.Jit) print their warnings")
+    parser.add_argument("--max-pixels", metavar="N", help="largest image, raw or view in pixels (default 2**28; env LFSYNTH_MAX_PIXELS)")
+    parser.add_argument("--max-views", metavar="N", help="most views of a light field (default 4096; env LFSYNTH_MAX_VIEWS)")
+    parser.add_argument("--read-timeout", metavar="S", help="seconds an HDF5 file's structure may take to read (default 60)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from ..interop import FORMATS
     from ..render import BACKENDS
@@ -258,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tvl1", action="store_true", help="edge-weighted TV-L1 denoising afterwards")
     p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo, e.g. --range=-4:4")
     p.add_argument("--all-views", action="store_true", help="st: estimate every view (needs .h5 output)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("-o", "--output", required=True, help="output .pfm, .png or .h5")
     p.set_defaults(run=cmd_estimate)
 
@@ -271,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline", help="metrics.json of an earlier run to compare with")
     p.add_argument("--tolerance", type=float, default=0.02, help="relative worsening allowed before a metric counts as regressed (default 0.02)")
     p.add_argument("--hci", action="store_true", help="HCI toolkit treatment of NaN estimates")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing report folder (one lfsynth evaluate wrote)")
     p.add_argument("-o", "--output", required=True, help="report folder")
     p.set_defaults(run=cmd_evaluate, all_views=False)
 
@@ -311,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="output .png")
     p.add_argument("--row", type=int, help="image row of the horizontal EPI (default: middle)")
     p.add_argument("--col", type=int, help="image column of the vertical EPI (default: middle)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(run=cmd_preview)
 
     p = sub.add_parser("demo", help="run the main job on its defaults", description="Render the default scene with Mitsuba (exact GT incl. layer 1), validate it, draw its contact sheet and export it as an HCI 2016 folder.")
@@ -326,12 +336,113 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"lfsynth: warning: {message}", file=sys.stderr)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (the usage itself is ``--help``)."""
+
+    def error(self, message: str):
+        print(f"lfsynth: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+#: Options of the top-level command, accepted anywhere on the command line.
+GLOBAL_FLAGS = ("--debug", "--verbose")
+GLOBAL_VALUES = ("--max-pixels", "--max-views", "--read-timeout")
+_NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """Every option string of ``parser`` and its sub-commands that takes a value."""
+    found = set()
+    for action in parser._actions:  # noqa: SLF001 - argparse keeps no public list
+        if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+            for sub in action.choices.values():
+                found |= _value_options(sub)
+        elif action.option_strings and action.nargs != 0:
+            found.update(action.option_strings)
+    return found
+
+
+def _prepare_argv(argv: list[str], parser: argparse.ArgumentParser) -> tuple[list[str], dict]:
+    """Take the global options out of ``argv`` wherever they stand, and glue a value that
+    starts with a minus (``--grid -3x3``, ``--range -4:4``) to its option so that the option's
+    own check reports it, not argparse's "expected one argument"."""
+    options: dict = {}
+    rest: list[str] = []
+    takes_value = _value_options(parser)
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        name, eq, value = token.partition("=")
+        if token in GLOBAL_FLAGS:
+            options[token[2:].replace("-", "_")] = True
+        elif name in GLOBAL_VALUES:
+            if not eq:
+                if i + 1 >= len(argv):
+                    parser.error(f"argument {name}: expected one argument")
+                value = argv[i + 1]
+                i += 1
+            options[name[2:].replace("-", "_")] = value
+        elif token in takes_value and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            rest.append(f"{token}={argv[i + 1]}")
+            i += 1
+        else:
+            rest.append(token)
+        i += 1
+    return rest, options
+
+
+def _configure(options: dict) -> None:
+    """Apply the global options: limits (:mod:`lfsynth.limits`) and native chatter."""
+    from .. import limits, quiet
+
+    quiet.VERBOSE = bool(options.get("verbose"))
+    values = {}
+    for key, kind, minimum in (("max_pixels", int, 1), ("max_views", int, 1), ("read_timeout", float, 1e-9)):
+        if key in options:
+            option = "--" + key.replace("_", "-")
+            try:
+                value = kind(options[key])
+                if not value >= minimum or not math.isfinite(value):
+                    raise ValueError
+            except (TypeError, ValueError):
+                raise InputError(option, f"{options[key]!r}: expected a positive {'integer' if kind is int else 'number'}") from None
+            values[key] = value
+    limits.configure(values.get("max_pixels"), values.get("max_views"), values.get("read_timeout"))
+
+
+def _internal_error(exc: BaseException) -> int:
+    where = ""
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    if tb is not None:
+        where = f" at {os.path.basename(tb.tb_frame.f_code.co_filename)}:{tb.tb_lineno}"
+    text = str(exc).splitlines()[0][:200] if str(exc) else ""
+    print(f"lfsynth: internal error: {type(exc).__name__}{': ' + text if text else ''}{where} (run again with --debug for the traceback)", file=sys.stderr)
+    return EXIT_INTERNAL
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``lfsynth`` command; returns the exit code."""
+    """Entry point of the ``lfsynth`` command; returns the exit code.
+
+    Every failure ends in one line on stderr: ``lfsynth: error: <path>: <problem>`` (exit 2)
+    for bad input or bad usage, ``lfsynth: internal error: ...`` (exit 3) for a bug, with the
+    traceback under ``--debug``.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        argv, options = _prepare_argv(argv, parser)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    debug = bool(options.get("debug"))
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors (one line, see _Parser)
+        return int(exc.code or 0)
     warnings.showwarning = _one_line_warning
     try:
+        _configure(options)
         return args.run(args)
     except InputError as exc:
         print(f"lfsynth: error: {exc}", file=sys.stderr)
@@ -339,6 +450,37 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lfsynth: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `lfsynth info x.h5 | head -1`: the reader went away
+        _silence_stdout()
+        return EXIT_OK
+    except OSError as exc:
+        if debug:
+            raise
+        if exc.filename:
+            print(f"lfsynth: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return _internal_error(exc)
+    except MemoryError:
+        if debug:
+            raise
+        print("lfsynth: error: out of memory: the input needs more memory than this machine has (see --max-pixels, --max-views)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # noqa: BLE001 - the one place where every other failure ends
+        if debug:
+            raise
+        return _internal_error(exc)
+    finally:
+        _configure({})  # the process-wide bounds and chatter setting are this command's only
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's final flush does not fail again."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

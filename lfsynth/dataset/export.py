@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from ..errors import InputError
+from ..outputs import atomic_output
 from .generate import MANIFEST, load_manifest
 
 
@@ -42,7 +43,8 @@ def assign_splits(names: list[str], split: str | None, seed: int) -> dict[str, s
 def export_dataset(src: str, fmt: str, out: str, split: str | None = None, overwrite: bool = False, on_scene=None) -> dict[str, str]:
     """Export every finished scene of the dataset in ``src`` to ``out/<split>/<scene>`` in ``fmt``.
 
-    Writes ``out/splits.json`` ({scene: split}); returns that mapping.
+    Writes ``out/splits.json`` ({scene: split}); returns that mapping. The folder is built
+    beside ``out`` and renamed when complete (see :mod:`lfsynth.outputs`).
     """
     from ..interop import export_lightfield
     from ..lightfield import LightField
@@ -53,18 +55,16 @@ def export_dataset(src: str, fmt: str, out: str, split: str | None = None, overw
     done = sorted(n for n, r in manifest["scenes"].items() if r.get("status") == "done")
     if not done:
         raise InputError(src, "the dataset has no finished scenes")
-    if os.path.exists(out) and os.listdir(out) and not overwrite:
-        raise InputError(out, "already exists and is not empty (use --overwrite)")
     splits = assign_splits(done, split, int(manifest["settings"].get("seed", 0)))
-    os.makedirs(out, exist_ok=True)
     suffix = ".h5" if fmt == "hci2013" else ""
-    for name in done:
-        target = os.path.join(out, splits[name], name + suffix)
-        os.makedirs(os.path.dirname(target), exist_ok=True)
-        with LightField(os.path.join(src, manifest["scenes"][name].get("file", f"{name}.h5"))) as lf:
-            export_lightfield(lf, fmt, target, overwrite=overwrite)
-        if on_scene is not None:
-            on_scene(name)
-    with open(os.path.join(out, "splits.json"), "w", encoding="utf-8") as f:
-        json.dump({"format": fmt, "split": split or "", "scenes": splits}, f, indent=1, sort_keys=True)
+    with atomic_output(out, overwrite=overwrite, kind=f"dataset export {fmt}", inputs=[src]) as tmp:
+        for name in done:
+            target = os.path.join(tmp, splits[name], name + suffix)
+            os.makedirs(os.path.dirname(target), exist_ok=True)
+            with LightField(os.path.join(src, manifest["scenes"][name].get("file", f"{name}.h5"))) as lf:
+                export_lightfield(lf, fmt, target)
+            if on_scene is not None:
+                on_scene(name)
+        with open(os.path.join(tmp, "splits.json"), "w", encoding="utf-8") as f:
+            json.dump({"format": fmt, "split": split or "", "scenes": splits}, f, indent=1, sort_keys=True)
     return splits

@@ -81,7 +81,7 @@ def render_task(task: SceneTask) -> dict:
     if not reused:
         render_lightfield(scene, task.path, RenderSettings(backend=s.backend, spp=s.spp, seed=task.seed % 2**24, linear="float16"), overwrite=False)
     t2 = time.perf_counter()
-    with LightField(task.path) as lf:
+    with LightField(task.path, sandbox=False) as lf:  # just rendered here
         d = lf.gt_all("disparity")
         centre = lf.gt("disparity")
         classes = lf.material_classes
@@ -107,12 +107,14 @@ def load_manifest(path: str) -> dict:
         return {}
     from ..errors import InputError
 
+    from ..jsontext import parse_json
+
     try:
-        with open(path, encoding="utf-8") as f:
-            manifest = json.load(f)
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(path, f"unreadable manifest ({exc})") from None
-    if manifest.get("version") != MANIFEST_VERSION or "scenes" not in manifest:
+        with open(path, "rb") as f:
+            manifest = parse_json(f.read(), path, "the manifest")
+    except OSError as exc:
+        raise InputError(path, f"unreadable manifest ({exc.strerror})") from None
+    if manifest.get("version") != MANIFEST_VERSION or not isinstance(manifest.get("scenes"), dict):
         raise InputError(path, "not an lfsynth dataset manifest")
     return manifest
 
@@ -131,7 +133,7 @@ def _complete(path: str) -> bool:
     from ..lightfield import LightField
 
     try:
-        with LightField(path):
+        with LightField(path, sandbox=False):  # a file this generator wrote
             return True
     except Exception:  # noqa: BLE001 - missing, partial or broken: render it again
         return False
@@ -147,8 +149,12 @@ def generate(out_dir: str, settings: DatasetSettings, executor: cf.Executor, on_
     """
     from ..errors import InputError
 
-    os.makedirs(out_dir, exist_ok=True)
     manifest_path = os.path.join(out_dir, MANIFEST)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise InputError(out_dir, "exists and is not a folder; a dataset is a folder")
+    if os.path.isdir(out_dir) and os.listdir(out_dir) and not os.path.exists(manifest_path):
+        raise InputError(out_dir, f"holds files but no {MANIFEST}: not a dataset folder (give a new or empty folder, or the folder of an earlier run)")
+    os.makedirs(out_dir, exist_ok=True)
     manifest = load_manifest(manifest_path)
     shared = {k: v for k, v in asdict(settings).items() if k not in ("count", "threads_per_task")}
     shared = json.loads(json.dumps(shared))  # tuples as lists, as stored

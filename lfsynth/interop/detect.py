@@ -8,6 +8,7 @@ from typing import Callable
 import h5py
 
 from ..errors import InputError
+from ..hdf5 import file_errors, open_h5
 from ..lightfield import LightField
 from . import hci2013, hci2016, stanford
 
@@ -40,14 +41,23 @@ def detect_format(path: str | os.PathLike) -> str:
         if stanford.scan_folder(p):
             return "stanford"
         raise InputError(p, "folder is neither an HCI 2016 scene (parameters.cfg) nor a Stanford archive folder (out_RR_CC_*.png)")
-    if h5py.is_hdf5(p):
-        with h5py.File(p, "r") as f:
+    if _is_hdf5(p):
+        with open_h5(p) as f, file_errors(os.fspath(p)):
             if "LF" in f and "focalLength" in f.attrs:
                 return "hci2013"
             if "lfsynth_format" in f.attrs:
                 raise InputError(p, "is already an lfsynth light field")
         raise InputError(p, "HDF5 file is not an HCI 2013 lf.h5 (dataset LF and attribute focalLength expected)")
     raise InputError(p, "not a light-field format lfsynth imports (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder)")
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1024)
+    except OSError as exc:
+        raise InputError(path, f"cannot read the file ({exc.strerror})") from None
+    return b"\x89HDF\r\n\x1a\n" in head[:8] or h5py.is_hdf5(path)
 
 
 def import_lightfield(src: str | os.PathLike, out_path: str | os.PathLike, fmt: str | None = None, **options) -> str:

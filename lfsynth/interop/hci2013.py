@@ -9,18 +9,21 @@ layer 0 and layer 1.
 """
 from __future__ import annotations
 
+import math
 import os
 from typing import Callable
 
 import h5py
 import numpy as np
 
+from .. import limits
 from ..camera import CameraGrid
 from ..errors import InputError
-from ..schema import GZIP_LEVEL
+from ..hdf5 import file_errors
+from ..job import LightFieldJob
 from ..lightfield import LightField, open_h5
-from ..writer import LightFieldWriter
-from .atomic import atomic_output
+from ..outputs import atomic_output
+from ..schema import GZIP_LEVEL
 
 REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
 #: Kept verbatim in provenance and written back on export.
@@ -42,19 +45,13 @@ def import_hci2013(
 ) -> str:
     """Import an HCI 2013 ``lf.h5`` into an lfsynth light field at ``out_path``."""
     src = os.fspath(src)
-    with open_h5(src) as f:
+    job = LightFieldJob(out_path, inputs=[src], overwrite=overwrite, command="import hci2013")
+    with open_h5(src) as f, file_errors(src):
         attrs = {k: _scalar(v) for k, v in f.attrs.items()}
-        missing = [a for a in REQUIRED_ATTRS if a not in attrs]
-        if missing:
-            raise InputError(src, f"root attribute(s) {', '.join(missing)} missing (not an HCI 2013 lf.h5?)")
-        try:
-            numeric = {k: float(attrs[k]) for k in (*REQUIRED_ATTRS, "dV", "shift", "camDistance") if k in attrs}
-            camera = CameraGrid.from_hci2013(numeric)
-        except (TypeError, ValueError) as exc:
-            raise InputError(src, f"bad camera attributes ({exc})") from None
-        if "LF" not in f:
+        camera = camera_of(attrs, src)
+        lf = f.get("LF")
+        if not isinstance(lf, h5py.Dataset):
             raise InputError(src, "dataset LF missing")
-        lf = f["LF"]
         expected = (*camera.grid, *camera.resolution)
         if lf.ndim != 5 or lf.shape[:4] != expected:
             raise InputError(src, f"LF has shape {lf.shape}, expected {expected + ('C',)} from the attributes")
@@ -74,8 +71,7 @@ def import_hci2013(
                 "attrs": {k: v for k, v in attrs.items() if isinstance(v, (int, float, str, list))},
             }
         }
-        with LightFieldWriter(
-            out_path,
+        with job.writer(
             camera,
             gt=all_names,
             reference_gt=ref_names,
@@ -86,7 +82,6 @@ def import_hci2013(
             scene=os.path.splitext(os.path.basename(src))[0],
             meta=meta,
             compression=compression,
-            overwrite=overwrite,
         ) as writer:
             if writer.reference_pending:
                 gt0 = layers[0][1](None) if 0 in layers and layers[0][0] == "reference" else {}
@@ -97,7 +92,40 @@ def import_hci2013(
                 writer.write_view(v, h, lf[v, h], layers=extra or None, **gt0)
                 if on_view:
                     on_view(v, h)
-    return os.fspath(out_path)
+    return job.out
+
+
+def camera_of(attrs: dict, src: str) -> CameraGrid:
+    """The camera grid of an ``lf.h5``'s root attributes; InputError naming the attribute that
+    is missing, not a number, or out of range."""
+    missing = [a for a in REQUIRED_ATTRS if a not in attrs]
+    if missing:
+        raise InputError(src, f"root attribute(s) {', '.join(missing)} missing (not an HCI 2013 lf.h5?)")
+    numeric = {}
+    for key in (*REQUIRED_ATTRS, "dV", "shift", "camDistance"):
+        if key in attrs:
+            value = attrs[key]
+            if isinstance(value, (bool, str, bytes, list)) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise InputError(src, f"root attribute {key} is {value!r:.40}, expected a finite number")
+            numeric[key] = float(value)
+    for key in ("yRes", "xRes", "vRes", "hRes"):
+        if not (numeric[key].is_integer() and numeric[key] >= 1):
+            raise InputError(src, f"root attribute {key} = {numeric[key]:g} is not a positive integer")
+    limits.check_grid(src, int(numeric["vRes"]), int(numeric["hRes"]), "vRes x hRes")
+    limits.check_pixels(src, int(numeric["yRes"]), int(numeric["xRes"]), "yRes x xRes")
+    for key in ("dH", "dV"):
+        if key in numeric and not numeric[key] > 0:
+            raise InputError(src, f"root attribute {key} = {numeric[key]:g} is the camera spacing and must be > 0")
+    if not numeric["focalLength"] > 0:
+        raise InputError(src, f"root attribute focalLength = {numeric['focalLength']:g} must be > 0")
+    if "camDistance" in numeric and not numeric["camDistance"] > 0:
+        raise InputError(src, f"root attribute camDistance = {numeric['camDistance']:g} is the focus distance and must be > 0")
+    if "camDistance" not in numeric and numeric.get("shift", 0.0) < 0:
+        raise InputError(src, f"root attribute shift = {numeric['shift']:g} puts the zero-disparity plane behind the cameras (expected shift >= 0)")
+    try:
+        return CameraGrid.from_hci2013(numeric)
+    except ValueError as exc:
+        raise InputError(src, f"bad camera attributes ({exc})") from None
 
 
 def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[str, Callable]]:
@@ -113,6 +141,8 @@ def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[st
     layers = {}
     for k, name in sources.items():
         ds = f[name]
+        if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "iuf":
+            raise InputError(src, f"{name} is not a numeric dataset")
         if ds.shape == (*camera.grid, *camera.resolution):
             coverage = "all"
         elif ds.shape == camera.resolution:
@@ -120,6 +150,8 @@ def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[st
         else:
             raise InputError(src, f"{name} has shape {ds.shape}, expected {(*camera.grid, *camera.resolution)} or {camera.resolution}")
         mask = f.get(name + "_MASK")
+        if mask is not None and (not isinstance(mask, h5py.Dataset) or mask.dtype.kind not in "biuf"):
+            raise InputError(src, f"{name}_MASK is not a numeric dataset")
         if mask is not None and mask.shape != ds.shape:
             raise InputError(src, f"{name}_MASK has shape {mask.shape}, {name} has {ds.shape}")
         layers[k] = (coverage, _reader(ds, mask, camera))
@@ -146,7 +178,7 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
     """
     camera = lf.camera
     original = lf.meta("provenance").get("attrs", {}) if lf.meta("provenance").get("format") == "hci2013" else {}
-    with atomic_output(dst, overwrite, folder=False) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_output(dst, overwrite=overwrite, inputs=[lf.path]) as tmp, h5py.File(tmp, "w") as f:
         attrs = camera.to_hci2013()
         attrs["channels"] = lf.shape[4]
         for key in PASSTHROUGH_ATTRS:

@@ -19,16 +19,19 @@ from typing import Callable
 
 import numpy as np
 
+from .. import limits
 from ..camera import CameraGrid
-from ..errors import InputError
-from ..schema import GZIP_LEVEL
+from ..errors import InputError, size_text
+from ..job import LightFieldJob
 from ..lightfield import LightField
-from ..writer import LightFieldWriter
-from .atomic import atomic_output
-from .images import read_image, write_image
+from ..outputs import atomic_output
+from ..schema import GZIP_LEVEL
+from .images import image_header, read_image, write_image
 from .pfm import read_pfm, write_pfm
 
 CFG_NAME = "parameters.cfg"
+#: Largest parameters.cfg read (the benchmark's own are under 1 KB).
+MAX_CFG_BYTES = 1 << 20
 
 #: Numeric keys every parameters.cfg must have, by section.
 REQUIRED_KEYS = {
@@ -61,11 +64,11 @@ def read_cfg(path: str | os.PathLike) -> tuple[dict[str, dict[str, str]], dict[s
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(path, "no such file (an HCI 2016 folder needs parameters.cfg)")
+    data = limits.read_bounded(path, MAX_CFG_BYTES, "parameters.cfg")
     parser = configparser.ConfigParser(interpolation=None)
     try:
-        with open(path, encoding="utf-8") as fh:
-            parser.read_file(fh)
-    except (configparser.Error, UnicodeDecodeError) as exc:
+        parser.read_string(data.decode("utf-8"), source=path)
+    except (configparser.Error, UnicodeDecodeError, RecursionError) as exc:
         raise InputError(path, f"not a valid cfg file ({str(exc).splitlines()[0]})") from None
     raw = {s: dict(parser.items(s)) for s in parser.sections()}
     values: dict[str, float] = {}
@@ -80,7 +83,9 @@ def read_cfg(path: str | os.PathLike) -> tuple[dict[str, dict[str, str]], dict[s
                 try:
                     values[key] = float(text)
                 except ValueError:
-                    raise InputError(path, f"[{section}] {key} = {text!r} is not a number") from None
+                    raise InputError(path, f"[{section}] {key} = {text!r:.40} is not a number") from None
+                if not math.isfinite(values[key]) and key != "focus_distance_m":
+                    raise InputError(path, f"[{section}] {key} = {text!r:.40} is not a finite number")
                 if key in INTEGER_KEYS and (not values[key].is_integer() or values[key] < 1):
                     raise InputError(path, f"[{section}] {key} = {text!r} is not a positive integer")
     for key in ("focal_length_mm", "sensor_size_mm", "focus_distance_m"):
@@ -115,6 +120,7 @@ def import_hci2016(
     folder = Path(src)
     if not folder.is_dir():
         raise InputError(folder, "no such folder")
+    job = LightFieldJob(out_path, inputs=[folder], overwrite=overwrite, command="import hci2016")
     raw, values = read_cfg(folder / CFG_NAME)
     try:
         camera = CameraGrid.from_hci2016(values)
@@ -125,6 +131,10 @@ def import_hci2016(
     missing = [n for n in names if not (folder / n).is_file()]
     if missing:
         raise InputError(folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}")
+    for name in names:  # every view's header before anything is written
+        height, width, _ = image_header(folder / name)
+        if (height, width) != camera.resolution:
+            raise InputError(folder / name, f"is {size_text(height, width)}, expected {size_text(*camera.resolution)} from {CFG_NAME}")
     gt = _read_gt(folder, camera, raw)
     per_view = gt.pop("per_view")
     first = read_image(folder / names[0])
@@ -133,8 +143,7 @@ def import_hci2016(
         "scene": {"name": raw.get("meta", {}).get("scene", folder.name)},
         "provenance": {"format": "hci2016", "source": str(folder.resolve()), "cfg": raw},
     }
-    with LightFieldWriter(
-        out_path,
+    with job.writer(
         camera,
         gt=gt["all_names"],
         reference_gt=gt["reference_names"],
@@ -145,7 +154,6 @@ def import_hci2016(
         meta=meta,
         label_names=gt.get("label_names"),
         compression=compression,
-        overwrite=overwrite,
     ) as writer:
         if writer.reference_pending:
             writer.write_reference_gt(**gt["reference"])
@@ -153,7 +161,7 @@ def import_hci2016(
             path = folder / names[v * H + h]
             image = first if (v, h) == (0, 0) else read_image(path)
             if image.shape[:2] != camera.resolution:
-                raise InputError(path, f"is {image.shape[1]}x{image.shape[0]} px, expected {camera.width}x{camera.height} from {CFG_NAME}")
+                raise InputError(path, f"is {size_text(*image.shape[:2])}, expected {size_text(*camera.resolution)} from {CFG_NAME}")
             if image.shape[2] != channels:
                 raise InputError(path, f"has {image.shape[2]} channels, {names[0]} has {channels}")
             if image.dtype != np.uint8:
@@ -161,7 +169,7 @@ def import_hci2016(
             writer.write_view(v, h, image, **per_view(v, h))
             if on_view:
                 on_view(v, h)
-    return os.fspath(out_path)
+    return job.out
 
 
 def _read_pfm_checked(path: Path, camera: CameraGrid) -> np.ndarray:
@@ -169,7 +177,7 @@ def _read_pfm_checked(path: Path, camera: CameraGrid) -> np.ndarray:
     if data.ndim != 2:
         raise InputError(path, "is a 3-channel PFM, expected 1 channel (Pf)")
     if data.shape != camera.resolution:
-        raise InputError(path, f"is {data.shape[1]}x{data.shape[0]}, expected {camera.width}x{camera.height}")
+        raise InputError(path, f"is {size_text(*data.shape[:2])}, expected {size_text(*camera.resolution)}")
     return data
 
 
@@ -215,7 +223,7 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
     if mask_path.is_file():
         mask = read_image(mask_path)[..., 0] > 0
         if mask.shape != camera.resolution:
-            raise InputError(mask_path, f"is {mask.shape[1]}x{mask.shape[0]}, expected {camera.width}x{camera.height}")
+            raise InputError(mask_path, f"is {size_text(*mask.shape[:2])}, expected {size_text(*camera.resolution)}")
         if "valid" in reference:
             reference["valid"] &= mask
         else:
@@ -247,7 +255,7 @@ def _downsample_ids(ids: np.ndarray, camera: CameraGrid, path: Path) -> np.ndarr
     if (y, x) == (Y, X):
         return ids.astype(np.uint16)
     if y % Y or x % X or y // Y != x // X:
-        raise InputError(path, f"is {x}x{y}, not an integer multiple of the {X}x{Y} views")
+        raise InputError(path, f"is {size_text(y, x)}, not an integer multiple of the {size_text(Y, X)} views")
     k = y // Y
     return ids[k // 2 :: k, k // 2 :: k].astype(np.uint16)
 
@@ -321,7 +329,7 @@ def export_hci2016(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
         cfg = cfg_text(lf)
     except ValueError as exc:
         raise InputError(lf.path, f"cannot be written as HCI 2016: {exc}") from None
-    with atomic_output(dst, overwrite, folder=True) as tmp:
+    with atomic_output(dst, overwrite=overwrite, kind="hci2016", inputs=[lf.path]) as tmp:
         _write_folder(lf, tmp, cfg, on_view)
     return os.fspath(dst)
 

@@ -7,6 +7,7 @@ float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom, float
 """
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -37,7 +38,7 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
         scale = float(scale_text)
     except ValueError:
         raise InputError(path, f"bad PFM header (size {dims[:32]!r}, scale {scale_text[:32]!r})") from None
-    if width <= 0 or height <= 0 or scale == 0:
+    if width <= 0 or height <= 0 or scale == 0 or not math.isfinite(scale):
         raise InputError(path, f"bad PFM header (size {width}x{height}, scale {scale})")
     channels = 3 if magic == b"PF" else 1
     expected = width * height * channels * 4

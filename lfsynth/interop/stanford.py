@@ -15,13 +15,14 @@ from typing import Callable
 
 import numpy as np
 
+from .. import limits
 from ..camera import CameraGrid
-from ..errors import InputError
-from ..schema import GZIP_LEVEL
+from ..errors import InputError, size_text
+from ..job import LightFieldJob
 from ..lightfield import LightField
-from ..writer import LightFieldWriter
-from .atomic import atomic_output
-from .images import read_image, to_uint8, write_image
+from ..outputs import atomic_output
+from ..schema import GZIP_LEVEL
+from .images import image_header, read_image, to_uint8, write_image
 
 NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
 
@@ -60,22 +61,26 @@ def import_stanford(
     positions are multiplied by ``position_unit_m`` to get metres.
     """
     folder = Path(src)
+    job = LightFieldJob(out_path, inputs=[folder], overwrite=overwrite, command="import stanford")
     found = scan_folder(folder)
     if not found:
         raise InputError(folder, "no images named out_RR_CC_<y>_<x>_.png")
     V = 1 + max(r for r, _ in found)
     H = 1 + max(c for _, c in found)
-    missing = [(r, c) for r in range(V) for c in range(H) if (r, c) not in found]
-    if missing:
-        raise InputError(folder, f"{len(missing)} of {V * H} views of the {V}x{H} grid missing, e.g. row/col {missing[0]}")
+    limits.check_grid(folder, V, H, "grid of the file names")
+    if len(found) < V * H:
+        first_missing = next((r, c) for r in range(V) for c in range(H) if (r, c) not in found)
+        raise InputError(folder, f"{V * H - len(found)} of {V * H} views of the {V}x{H} grid missing, e.g. row/col {first_missing}")
     ys = np.array([[found[(r, c)][1] for c in range(H)] for r in range(V)])
     xs = np.array([[found[(r, c)][2] for c in range(H)] for r in range(V)])
-    bx = float(np.median(np.abs(np.diff(xs, axis=1)))) * position_unit_m if H > 1 else 0.0
-    by = float(np.median(np.abs(np.diff(ys, axis=0)))) * position_unit_m if V > 1 else 0.0
-    if H > 1 and V > 1 and (bx == 0 or by == 0):
-        raise InputError(folder, "camera positions in the file names do not change along the grid")
-    bx, by = bx or by, by or bx
+    bx, by = grid_spacing(folder, xs, ys)
+    bx, by = bx * position_unit_m, by * position_unit_m
     first_path = found[(0, 0)][0]
+    expected = image_header(first_path)
+    for path, _, _ in found.values():  # every view's header before anything is written
+        if image_header(path) != expected:
+            this = image_header(path)
+            raise InputError(path, f"is {size_text(*this[:2])} with {this[2]} channel(s), {first_path.name} is {size_text(*expected[:2])} with {expected[2]}")
     first = read_image(first_path)
     warnings.warn(
         f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a {sensor_size_mm} mm sensor"
@@ -98,19 +103,51 @@ def import_stanford(
         }
     }
     channels = first.shape[2]
-    with LightFieldWriter(
-        out_path, camera, channels=channels, source="stanford", scene=folder.name, meta=meta,
-        compression=compression, overwrite=overwrite,
+    with job.writer(
+        camera, channels=channels, source="stanford", scene=folder.name, meta=meta,
+        compression=compression,
     ) as writer:
         for v, h in writer.pending():
             path = found[(v, h)][0]
             image = first if (v, h) == (0, 0) else read_image(path)
             if image.shape != first.shape:
-                raise InputError(path, f"is {image.shape[1]}x{image.shape[0]}x{image.shape[2]}, {first_path.name} is {first.shape[1]}x{first.shape[0]}x{channels}")
+                raise InputError(path, f"is {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), {first_path.name} is {size_text(*first.shape[:2])} with {channels}")
             writer.write_view(v, h, to_uint8(image, path))
             if on_view:
                 on_view(v, h)
-    return os.fspath(out_path)
+    return job.out
+
+
+def grid_spacing(folder, xs: np.ndarray, ys: np.ndarray, rtol: float = 0.25) -> tuple[float, float]:
+    """``(bx, by)``: the median step of the positions along the grid (archive units), checked
+    to agree with the grid the file names give.
+
+    ``xs``, ``ys``: float64 [V, H] positions of the views from the file names. Along a row the
+    x position must change by a step of one sign, and y may not change by more than ``rtol``
+    steps (the same along a column, with the axes swapped); every step must lie within ``rtol``
+    of the median. A one-row or one-column grid takes the spacing of its one axis for both.
+
+    Raises:
+        InputError: positions that do not change along the grid, or contradict it.
+    """
+    V, H = xs.shape
+    steps = {}
+    for axis, along, across, name in ((1, xs, ys, "x"), (0, ys, xs, "y")):
+        if xs.shape[axis] < 2:
+            continue
+        step = np.diff(along, axis=axis)
+        drift = np.diff(across, axis=axis)
+        median = float(np.median(np.abs(step)))
+        direction = "row" if axis == 1 else "column"
+        if median == 0:
+            raise InputError(folder, f"camera {name} positions in the file names do not change along a grid {direction}")
+        if not (np.all(step > 0) or np.all(step < 0)):
+            raise InputError(folder, f"camera {name} positions in the file names do not grow steadily along every grid {direction} (they contradict the row/column numbers)")
+        if np.any(np.abs(np.abs(step) - median) > rtol * median) or np.any(np.abs(drift) > rtol * median):
+            raise InputError(folder, f"camera positions in the file names do not lie on a regular grid along the {direction}s (steps {np.abs(step).min():g}..{np.abs(step).max():g}, drift up to {np.abs(drift).max():g}, median step {median:g})")
+        steps[name] = median
+    bx, by = steps.get("x", 0.0), steps.get("y", 0.0)
+    return bx or by, by or bx
 
 
 def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
@@ -118,7 +155,7 @@ def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool =
     prov = lf.meta("provenance")
     positions = np.asarray(prov["positions_yx"]) if prov.get("format") == "stanford" else None
     unit = float(prov.get("position_unit_m", 1e-3)) if positions is not None else 1e-3
-    with atomic_output(dst, overwrite, folder=True) as tmp:
+    with atomic_output(dst, overwrite=overwrite, kind="stanford", inputs=[lf.path]) as tmp:
         _write_views(lf, tmp, positions, unit, on_view)
     return os.fspath(dst)
 

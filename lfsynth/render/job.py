@@ -1,14 +1,13 @@
 """Render a light field of a scene: a backend's images plus the ray caster's ground truth, written
 view by view (atomic, resumable) into lfsynth HDF5.
 
-The ground truth never comes from the renderer (DESIGN.md §1): :class:`lfsynth.raycast.RayCaster`
+The ground truth never comes from the renderer (docs/rendering.md): :class:`lfsynth.raycast.RayCaster`
 computes depth, disparity, normals, labels, material classes, edges and layer 1 from the same
 triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded in
 ``/meta/render``, so a resumed or repeated job reproduces each view exactly.
 """
 from __future__ import annotations
 
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
@@ -17,8 +16,8 @@ import numpy as np
 from ..camera import CameraGrid
 from ..color import srgb_from_linear
 from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
+from ..job import LightFieldJob
 from ..scene.model import Scene
-from ..writer import LightFieldWriter
 
 BACKENDS = ("mitsuba", "blender")
 GT_NAMES = ("depth", "normals", "labels", "material", "edges")
@@ -131,16 +130,20 @@ def render_lightfield(
         executor: a ``concurrent.futures.Executor`` (e.g. a Dask client's ``get_executor()``):
             rows of views become tasks rendered on its workers, and this process computes the
             ground truth and assembles the file as rows come back. None renders here.
+
+    Raises:
+        InputError: the output may not be written (see :mod:`lfsynth.outputs`) or another
+            process is writing it.
     """
     camera = camera or scene.camera
+    job = LightFieldJob(output, inputs=[scene.script or None, getattr(scene, "blend_file", "") or None], overwrite=overwrite, command=f"render {scene.name} ({settings.backend})")
     caster = RayCaster.from_scene(scene)
     linear_dtype = None if settings.linear == "none" else np.dtype(settings.linear)
     description = scene.describe()
     seeds = np.array([[view_seed(settings.seed, camera, v, h) for h in range(camera.H)] for v in range(camera.V)], np.int64)
     render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
     renderer = make_renderer(scene, camera, settings) if executor is None else None
-    writer = LightFieldWriter(
-        output,
+    with job.writer(
         camera,
         gt=GT_NAMES,
         layers=(1,),
@@ -151,72 +154,71 @@ def render_lightfield(
         meta={"scene": description, "render": render_meta},
         label_names=scene.label_names,
         material_classes=scene.material_classes,
-        overwrite=overwrite,
         fingerprint={"scene": description, "settings": asdict(settings)},
-    )
-    try:
-        timings = {"render_s": 0.0, "ground_truth_s": 0.0, "write_s": 0.0, "views": 0}
+    ) as writer:
+        job.provenance["views_rendered"] = 0
 
         def finish(v: int, h: int, linear: np.ndarray) -> None:
             """Ground truth and the HDF5 write of one view (in the worker thread)."""
             linear = scene.add_sensor_noise(linear[..., :3], int(seeds[v, h]))
-            t1 = time.perf_counter()
-            gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
-            t2 = time.perf_counter()
-            writer.write_view(
-                v,
-                h,
-                srgb_from_linear(linear[..., :3]),
-                linear=linear[..., :3] if linear_dtype is not None else None,
-                depth=gt["depth"],
-                normals=gt["normals"],
-                labels=gt["labels"],
-                material=gt["material"],
-                edges=gt["edges"],
-                layers={1: {"depth": gt["layer1_depth"]}},
-            )
-            timings["ground_truth_s"] += t2 - t1
-            timings["write_s"] += time.perf_counter() - t2
-            timings["views"] += 1
+            with job.timed("ground_truth"):
+                gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
+            with job.timed("write"):
+                writer.write_view(
+                    v,
+                    h,
+                    srgb_from_linear(linear[..., :3]),
+                    linear=linear[..., :3] if linear_dtype is not None else None,
+                    depth=gt["depth"],
+                    normals=gt["normals"],
+                    labels=gt["labels"],
+                    material=gt["material"],
+                    edges=gt["edges"],
+                    layers={1: {"depth": gt["layer1_depth"]}},
+                )
+            job.provenance["views_rendered"] += 1
             if on_view is not None:
                 on_view(v, h)
 
         if executor is not None:
-            _render_on(executor, scene, camera, settings, writer, seeds, timings, finish)
-            render_meta.update(view_seeds=seeds.tolist(), renderer={"executor": type(executor).__name__}, timings=timings)
-            writer.set_meta("render", render_meta)
-            return writer.finalize()
-        # The ground truth and write of one view overlap the render of the next: Mitsuba releases
-        # the GIL while it renders. One worker keeps the writes in order and HDF5 single-threaded.
-        with ThreadPoolExecutor(max_workers=1) as worker:
-            queued: list = []
-            for batch in _batches(writer.pending(), settings.mode):
-                t0 = time.perf_counter()
+            with job.timed("render"):
+                _render_on(executor, scene, camera, settings, writer, seeds, finish)
+            # the rows' GT and writes ran here while the workers rendered: count them once
+            job.timings["render_s"] -= job.timings.get("ground_truth_s", 0.0) + job.timings.get("write_s", 0.0)
+            render_meta["renderer"] = {"executor": type(executor).__name__}
+        else:
+            _render_here(renderer, settings, writer, seeds, job, finish)
+            render_meta["renderer"] = renderer.versions()
+        render_meta["view_seeds"] = seeds.tolist()
+        writer.set_meta("render", render_meta)
+    return job.out
+
+
+def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, job: LightFieldJob, finish) -> None:
+    """Render the pending views in this process. The ground truth and write of one view overlap
+    the render of the next: Mitsuba releases the GIL while it renders. One worker thread keeps
+    the writes in order and HDF5 single-threaded."""
+    with ThreadPoolExecutor(max_workers=1) as worker:
+        queued: list = []
+        for batch in _batches(writer.pending(), settings.mode):
+            with job.timed("render"):
                 if settings.mode == "batch":
                     images = renderer.render_batch(batch, int(seeds[batch[0]]))
                     for v, h in batch:  # one seed per batch call: record what was used
                         seeds[v, h] = seeds[batch[0]]
                 else:
                     images = [renderer.render_view(v, h, int(seeds[v, h])) for v, h in batch]
-                timings["render_s"] += time.perf_counter() - t0
-                while queued and (len(queued) > 1 or queued[0].done()):
-                    queued.pop(0).result()  # re-raises a failure of the worker
-                queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
-            for future in queued:
-                future.result()
-        render_meta.update(view_seeds=seeds.tolist(), renderer=renderer.versions(), timings=timings)
-        writer.set_meta("render", render_meta)
-        return writer.finalize()
-    except BaseException:
-        writer.close()
-        raise
+            while queued and (len(queued) > 1 or queued[0].done()):
+                queued.pop(0).result()  # re-raises a failure of the worker
+            queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
+        for future in queued:
+            future.result()
 
 
-def _render_on(executor, scene, camera, settings, writer, seeds, timings, finish) -> None:
+def _render_on(executor, scene, camera, settings, writer, seeds, finish) -> None:
     """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
     import concurrent.futures as cf
 
-    t0 = time.perf_counter()
     rows = _batches(writer.pending(), "batch")
     # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
     payload = (scene.script, scene.params) if scene.script else scene
@@ -224,4 +226,3 @@ def _render_on(executor, scene, camera, settings, writer, seeds, timings, finish
     for future in cf.as_completed(futures):
         for (v, h), linear in zip(futures[future], future.result()):
             finish(v, h, linear)
-    timings["render_s"] = time.perf_counter() - t0 - timings["ground_truth_s"] - timings["write_s"]

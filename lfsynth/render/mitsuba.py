@@ -29,16 +29,21 @@ def select_variant(variant: str | None = None) -> str:
     """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
     if variant in (None, PREFERRED_VARIANT) and "DRJIT_LIBLLVM_PATH" not in os.environ and os.path.exists(LIBLLVM19):
         os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM19
-    import mitsuba as mi
+    from .. import quiet
 
+    with quiet.native_chatter():  # Dr.Jit reports a missing libLLVM on import
+        import drjit as dr
+        import mitsuba as mi
+
+    if not quiet.VERBOSE:  # Dr.Jit's own warnings stay off the terminal (lfsynth --verbose shows them)
+        dr.set_log_level(dr.LogLevel.Error)
     if variant is not None:
         mi.set_variant(variant)
         return variant
     try:
-        mi.set_variant(PREFERRED_VARIANT)
-        import drjit as dr
-
-        dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
+        with quiet.native_chatter():
+            mi.set_variant(PREFERRED_VARIANT)
+            dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
         return PREFERRED_VARIANT
     except Exception as exc:  # noqa: BLE001 - any failure of the LLVM backend means: fall back
         warnings.warn(f"Mitsuba {PREFERRED_VARIANT} unavailable ({exc}); rendering with {FALLBACK_VARIANT}, about 2x slower")

@@ -58,6 +58,8 @@ def resolve(scene: str) -> Path:
         path = Path(scene)
         if not path.is_file():
             raise InputError(scene, "scene script not found")
+        if path.suffix != ".py":
+            raise InputError(scene, "not a scene script (a Python file ending in .py, or a .blend file)")
         return path
     path = scenes_dir() / f"{scene}.py"
     if scene.startswith("_") or not path.is_file():
@@ -66,8 +68,13 @@ def resolve(scene: str) -> Path:
 
 
 def load_module(path: Path) -> ModuleType:
-    """Import a scene script as a module (not registered in sys.modules)."""
+    """Import a scene script as a module (not registered in sys.modules).
+
+    A scene script is Python: importing it runs its code with the user's rights (docs/rendering.md).
+    """
     spec = importlib.util.spec_from_file_location(f"lfsynth_scene_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise InputError(path, "not a Python scene script")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)

@@ -1,0 +1,284 @@
+"""Reading untrusted HDF5 files: one-line errors, nothing outside the file, bounded work.
+
+:func:`open_h5` is how every lfsynth reader opens an HDF5 file (lfsynth light fields, HCI 2013
+``lf.h5``). Before the file is handed on, its whole structure is read once in a child process
+with a time limit (:data:`lfsynth.limits.READ_TIMEOUT_S`), so a corrupt file that makes the HDF5
+library loop or crash costs a bounded time and gives one line. The structure must stay inside
+the file:
+
+* external links (``h5py.ExternalLink``) are refused, not followed;
+* datasets with external raw storage (``H5Pset_external``) are refused;
+* virtual datasets whose sources lie in another file are refused;
+* soft links must resolve inside the file (a loop is refused);
+* at most :data:`lfsynth.limits.MAX_HDF5_OBJECTS` objects.
+
+:func:`file_errors` turns the HDF5 library's errors while data is read (a corrupt chunk) into
+:class:`InputError` naming the file.
+"""
+from __future__ import annotations
+
+import faulthandler
+import functools
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from typing import Iterator
+
+import h5py
+
+from . import limits
+from .errors import InputError
+
+#: Read the structure in a child process first (bounded time, a crash stays in the child).
+#: Library users who trust their files can set this to False.
+SANDBOX = True
+
+
+def open_h5(path: str | os.PathLike, mode: str = "r", *, sandbox: bool | None = None) -> h5py.File:
+    """Open an HDF5 file for reading after checking its structure; every failure is one
+    :class:`InputError` naming the file (see the module docstring).
+
+    ``sandbox`` (default :data:`SANDBOX`): read the structure in a child process first, with a
+    time limit. Files lfsynth has just written itself can skip it.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(path, "no such file")
+    if os.path.isdir(path):
+        raise InputError(path, "is a folder, expected an HDF5 file")
+    try:
+        if not h5py.is_hdf5(path):
+            raise InputError(path, "not an HDF5 file")
+    except OSError as exc:
+        raise InputError(path, f"cannot read the file ({exc.strerror or exc})") from None
+    if SANDBOX if sandbox is None else sandbox:
+        check_in_child(path)
+    try:
+        f = h5py.File(path, mode)
+    except OSError as exc:
+        raise InputError(path, _open_problem(exc)) from None
+    try:
+        with file_errors(path):
+            check_structure(f, path)
+    except BaseException:
+        f.close()
+        raise
+    return f
+
+
+def _open_problem(exc: Exception) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if "truncated" in text.lower():
+        return "truncated HDF5 file (incomplete copy or interrupted write)"
+    if "lock" in text.lower():
+        return f"cannot open HDF5 file: it is locked by another process ({text})"
+    return f"cannot open HDF5 file ({text})"
+
+
+def check_structure(f: h5py.File, path: str) -> None:
+    """Walk every link and object of ``f`` without following links out of the file.
+
+    Raises:
+        InputError: an external link, external storage, a virtual dataset with sources in
+            another file, a soft link that does not resolve (or loops), too many objects.
+    """
+    seen: set = set()
+    count = 0
+    stack: list[h5py.Group] = [f]
+    while stack:
+        group = stack.pop()
+        for name in group:
+            count += 1
+            if count > limits.MAX_HDF5_OBJECTS:
+                raise InputError(path, f"holds more than {limits.MAX_HDF5_OBJECTS} HDF5 objects; not a light field")
+            where = f"{group.name.rstrip('/')}/{name}"
+            link = group.get(name, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                raise InputError(path, f"{where} is an external link to {link.filename}:{link.path}; lfsynth does not follow links out of a file")
+            if isinstance(link, h5py.SoftLink):
+                try:
+                    target = group.get(name)
+                except (KeyError, RuntimeError, OSError, ValueError):
+                    target = None
+                if target is None:
+                    raise InputError(path, f"{where} is a soft link to {link.path} that does not resolve (a loop or a dangling link)")
+                continue  # the target is walked where it is hard-linked
+            obj = group.get(name)
+            _check_attributes(obj, path, where)
+            key = hash(obj.id)
+            if key in seen:
+                continue
+            seen.add(key)
+            if isinstance(obj, h5py.Group):
+                stack.append(obj)
+            elif isinstance(obj, h5py.Dataset):
+                _check_dataset(obj, path, where)
+    _check_attributes(f, path, "/")
+
+
+def _check_attributes(obj, path: str, where: str) -> None:
+    if len(obj.attrs) > 1000:
+        raise InputError(path, f"{where} has {len(obj.attrs)} attributes; not a light field")
+
+
+def _check_dataset(ds: h5py.Dataset, path: str, where: str) -> None:
+    plist = ds.id.get_create_plist()
+    if plist.get_external_count() > 0:
+        name = plist.get_external(0)[0].decode("utf-8", "replace")
+        raise InputError(path, f"{where} stores its data in the external file {name}; lfsynth reads data from inside the file only")
+    if ds.is_virtual:
+        for source in ds.virtual_sources():
+            if source.file_name not in (".", "", os.path.basename(path)) and os.path.abspath(source.file_name) != os.path.abspath(path):
+                raise InputError(path, f"{where} is a virtual dataset with data in {source.file_name}; lfsynth reads data from inside the file only")
+
+
+# ----- the child process -------------------------------------------------------------------------
+def check_in_child(path: str, timeout_s: float | None = None) -> None:
+    """Run :func:`check_structure` (plus reading every attribute and chunk index) in a child
+    process; InputError when it reports a problem, crashes or exceeds ``timeout_s``."""
+    timeout_s = limits.READ_TIMEOUT_S if timeout_s is None else timeout_s
+    if threading.active_count() == 1 and hasattr(os, "fork"):
+        code, message = _forked(path, timeout_s)
+    else:  # forking a threaded process can deadlock the child: start a fresh interpreter
+        code, message = _spawned(path, timeout_s)
+    if code == "timeout":
+        raise InputError(path, f"reading the HDF5 structure did not finish within {timeout_s:g} s (a corrupt file?); raise the bound with --read-timeout")
+    if code == "crash":
+        raise InputError(path, f"corrupt HDF5 file: reading its structure crashed the HDF5 library ({message})")
+    if code == "error":
+        raise InputError(path, message)
+
+
+def _child_main(path: str) -> tuple[str, str]:
+    """What the child does: ``("ok", "")`` or ``("error", one-line problem)``."""
+    try:
+        with h5py.File(path, "r") as f:
+            with file_errors(path):
+                check_structure(f, path)
+                _touch_everything(f)
+    except InputError as exc:
+        return "error", exc.problem
+    except OSError as exc:
+        return "error", _open_problem(exc)
+    except Exception as exc:  # noqa: BLE001 - whatever the library raises on a corrupt file
+        return "error", f"corrupt HDF5 file ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+    return "ok", ""
+
+
+def _touch_everything(f: h5py.File) -> None:
+    """Decode every attribute and walk every chunk index once (what can loop on a corrupt file)."""
+    def visit(name, obj):
+        for key in obj.attrs:
+            obj.attrs.get(key)
+        if isinstance(obj, h5py.Dataset):
+            obj.shape, obj.dtype  # noqa: B018 - decodes the dataspace and datatype messages
+            if obj.chunks is not None:
+                obj.id.get_num_chunks()
+        return None
+
+    for key in f.attrs:
+        f.attrs.get(key)
+    f.visititems(visit)
+
+
+def _forked(path: str, timeout_s: float) -> tuple[str, str]:
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns
+        try:
+            os.close(read_fd)
+            faulthandler.disable()  # a crash is reported by the parent, in one line
+            null = os.open(os.devnull, os.O_WRONLY)  # whatever a crashing library prints stays here
+            os.dup2(null, 1)
+            os.dup2(null, 2)
+            code, message = _child_main(path)
+            os.write(write_fd, f"{code}\n{message}".encode("utf-8", "replace")[:4000])
+        finally:
+            os._exit(0)
+    os.close(write_fd)
+    try:
+        return _collect(pid, read_fd, timeout_s)
+    finally:
+        os.close(read_fd)
+
+
+def _collect(pid: int, read_fd: int, timeout_s: float) -> tuple[str, str]:
+    deadline = time.monotonic() + timeout_s
+    chunks = []
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return "timeout", ""
+        ready, _, _ = select.select([read_fd], [], [], min(left, 0.5))
+        if ready:
+            data = os.read(read_fd, 4096)
+            if data:
+                chunks.append(data)
+                continue
+            break  # end of file: the child has finished writing
+    _, status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status):
+        return "crash", f"signal {signal.Signals(os.WTERMSIG(status)).name}"
+    text = b"".join(chunks).decode("utf-8", "replace")
+    code, _, message = text.partition("\n")
+    return (code, message) if code in ("ok", "error") else ("crash", "no report")
+
+
+def _spawned(path: str, timeout_s: float) -> tuple[str, str]:
+    try:
+        code = "import sys; from lfsynth.hdf5 import _child_main; print(*_child_main(sys.argv[1]), sep='\\n')"
+        run = subprocess.run([sys.executable, "-c", code, path], capture_output=True, timeout=timeout_s, text=True)
+    except subprocess.TimeoutExpired:
+        return "timeout", ""
+    if run.returncode < 0:
+        return "crash", f"signal {signal.Signals(-run.returncode).name}"
+    code, _, message = run.stdout.partition("\n")
+    return (code, message.strip()) if code in ("ok", "error") else ("crash", "no report")
+
+
+# ----- errors while data is read -----------------------------------------------------------------
+def attr_text(value) -> str | None:
+    """An HDF5 attribute as text (h5py gives ``str`` or ``bytes``); None when it is not text."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    return value if isinstance(value, str) else None
+
+
+def is_library_error(exc: BaseException) -> bool:
+    """True for the exceptions h5py raises on a corrupt or malformed file."""
+    if isinstance(exc, (OSError, RuntimeError)):
+        return True
+    return isinstance(exc, (KeyError, ValueError, TypeError)) and "synchronously" in str(exc)
+
+
+@contextmanager
+def file_errors(path: str) -> Iterator[None]:
+    """Turn the HDF5 library's errors inside the block into one-line InputErrors naming ``path``."""
+    try:
+        yield
+    except InputError:
+        raise
+    except RecursionError:
+        raise InputError(path, "HDF5 structure nested too deeply (a corrupt file?)") from None
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:
+        if not is_library_error(exc):
+            raise
+        text = str(exc).strip("'\"").splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(path, f"corrupt HDF5 file ({text})") from None
+
+
+def guarded(method):
+    """Decorator for reader methods of objects with a ``path``: library errors become InputError."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with file_errors(self.path):
+            return method(self, *args, **kwargs)
+
+    return wrapper
