@@ -1,6 +1,7 @@
 """Estimator figures: time of each estimator for the centre view of a 9x9x512² light field (and
 all 81 views for the structure tensor), and an accuracy table (MSE×100, BadPix 0.07) of every
-estimator on the scene library, rendered at 9x9 views (``--size``, ``--spp``) and cached.
+estimator on the scene library, rendered at 9x9 views (``--size``, ``--spp``) and cached, and a
+layer-1 table of the ``double`` estimator on the scenes whose ground truth has a layer 1.
 
 Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16] [--write-docs]``;
 ``--write-docs`` rewrites docs/estimators.md with the table.
@@ -17,12 +18,14 @@ import numpy as np
 
 import lfsynth
 from lfsynth.analysis import ESTIMATORS, evaluate, load, tv_l1
+from lfsynth.analysis.metrics import border_mask, metrics
 from lfsynth.render import RenderSettings, render_lightfield
 from lfsynth.scene.scripts import build_scene, scene_index
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKGAMMON = ROOT.parent / "shared" / "data" / "hci" / "backgammon"
 METHODS = ("st", "st-refocus", "double", "stereo")
+DOUBLE_SETTINGS = ({}, {"max_null": 0.2})
 
 
 def timing_lightfield(tmp: str) -> str:
@@ -57,9 +60,36 @@ def timings(path: str) -> None:
     print(f"  st          all 81 views {time.perf_counter() - t:5.2f} s")
 
 
-def accuracy(size: int, spp: int, cache: str) -> list[tuple]:
+def layer1_cells(lf, views, camera) -> tuple | None:
+    """Layer-1 figures of one file: (share of the image with a GT layer 1 [%], share of it where
+    the vertical slope differs from the horizontal by > 0.07 px [%], and per ``double`` setting
+    (found [%], median |error| [px], BadPix 0.07 on the found pixels)); None without a GT layer 1.
+    The median, not the MSE: where the two patterns' slopes are nearly equal, the estimator's
+    second root is unbounded and a few pixels would decide an MSE."""
+    if 1 not in lf.layers:
+        return None
+    gt1 = lf.gt("disparity", layer=1)
+    mask = border_mask(gt1.shape) & lf.gt("valid", layer=1) & np.isfinite(gt1)
+    if not mask.any():
+        return None
+    astigmatic = float("nan")
+    if "disparity_vertical" in lf.gt_names(layer=1):
+        vertical = lf.gt("disparity_vertical", layer=1)
+        both = mask & np.isfinite(vertical)
+        astigmatic = float(100.0 * np.mean(np.abs(vertical[both] - gt1[both]) > 0.07)) if both.any() else 0.0
+    cells = []
+    for options in DOUBLE_SETTINGS:
+        est = ESTIMATORS["double"](views, camera, **options)
+        found = mask & est.layer_valid[1]
+        error = np.abs(est.layers[1][found].astype(np.float64) - gt1[found])
+        badpix = metrics(est.layers[1], gt1, found)["badpix_0.07"]
+        cells.append((float(100.0 * found.sum() / mask.sum()), float(np.median(error)) if error.size else float("nan"), badpix))
+    return float(100.0 * mask.mean()), astigmatic, cells
+
+
+def accuracy(size: int, spp: int, cache: str) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
-    rows = []
+    rows, layer1_rows = [], []
     for name in scene_index():
         if name == "random_objects":
             continue
@@ -78,8 +108,12 @@ def accuracy(size: int, spp: int, cache: str) -> list[tuple]:
                 m = evaluate(lf, est)["layer0"]["all"]
                 cells.append((m["mse100"], m["badpix_0.07"]))
             rows.append((name, lf.category, f"{lo:.2f}..{hi:.2f}", cells))
+            layer1 = layer1_cells(lf, views, camera)
         print(f"  {name:<18} " + "  ".join(f"{mth} {c[0]:7.3f}/{c[1]:5.1f}%" for mth, c in zip(METHODS, cells)))
-    return rows
+        if layer1 is not None:
+            layer1_rows.append((name, *layer1))
+            print(f"  {'':<18} layer 1 on {layer1[0]:.1f}% (astigmatic {layer1[1]:.1f}%): " + "  ".join(f"found {c[0]:.1f}% median {c[1]:.3f} px / {c[2]:.1f}%" for c in layer1[2]))
+    return rows, layer1_rows
 
 
 def table(rows: list[tuple], size: int, spp: int) -> str:
@@ -89,6 +123,16 @@ def table(rows: list[tuple], size: int, spp: int) -> str:
         lines.append(f"| {name} | {category} | {span} | " + " | ".join(f"{c[0]:.3f} / {c[1]:.1f}%" for c in cells) + " |")
     means = [(np.mean([r[3][i][0] for r in rows]), np.mean([r[3][i][1] for r in rows])) for i in range(len(METHODS))]
     lines.append("| **mean** | | | " + " | ".join(f"**{a:.3f} / {b:.1f}%**" for a, b in means) + " |")
+    return "\n".join(lines)
+
+
+def layer1_table(rows: list[tuple]) -> str:
+    settings = [", ".join(f"{k}={v}" for k, v in o.items()) or "defaults" for o in DOUBLE_SETTINGS]
+    header = "| scene | GT layer 1 (% of image) | astigmatic (% of it) | " + " | ".join(f"double ({s}) found / median abs. error (px) / BadPix0.07" for s in settings) + " |"
+    lines = [header, "|" + "---|" * (3 + len(settings))]
+    for name, share, astigmatic, cells in rows:
+        shown = [f"{c[0]:.1f}% / {c[1]:.3f} / {c[2]:.1f}%" if c[0] > 0 else f"{c[0]:.1f}% / — / —" for c in cells]
+        lines.append(f"| {name} | {share:.1f} | {astigmatic:.1f} | " + " | ".join(shown) + " |")
     return "\n".join(lines)
 
 
@@ -107,13 +151,16 @@ def main() -> None:
     if args.skip_accuracy:
         return
     print(f"accuracy on the scene library (9x9 x {args.size}², {args.spp} spp; MSE×100 / BadPix 0.07):")
-    rows = accuracy(args.size, args.spp, args.cache)
+    rows, layer1_rows = accuracy(args.size, args.spp, args.cache)
     text = table(rows, args.size, args.spp)
+    text1 = layer1_table(layer1_rows)
     print(text)
+    print(text1)
     if args.write_docs:
         doc = ROOT / "docs" / "estimators.md"
         body = doc.read_text().split("<!-- table -->")[0] if doc.exists() else ""
-        doc.write_text(body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {args.spp} spp (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n")
+        doc.write_text(body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {args.spp} spp (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
+                       f"Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected or refracted image), the share of it that the `double` estimator finds, and its error there.\n\n{text1}\n")
 
 
 if __name__ == "__main__":

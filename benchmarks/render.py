@@ -1,6 +1,7 @@
 """Render figures on the default scene: Mitsuba per-view time (9x9 grid at 256² and 512², 16 and
 64 spp, per-view loop vs batch sensor), Blender against Mitsuba (and its persistent-data and
-keyframed-camera variants), ground-truth time for 9x9 views incl. layer 1 and edges,
+keyframed-camera variants), ground-truth time for 9x9x512² views incl. layer 1 and edges of
+``default``, ``mirror_curved`` and ``glass_thick`` (target: 10 s each on 2 cores),
 ray-caster rays/s, and lfsynth's overhead over Mitsuba's bare render.
 
 Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
@@ -45,7 +46,12 @@ def ground_truth(scene, camera) -> None:
         for v, h in camera.views():
             caster.view(camera, v, h, **options)
         dt = time.perf_counter() - t
-        print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view)")
+        print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view, one thread)")
+    t = time.perf_counter()
+    for _ in caster.views(camera, workers=os.cpu_count()):
+        pass
+    dt = time.perf_counter() - t
+    print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {'all, RayCaster.views':<26} {dt:6.2f} s  ({os.cpu_count()} threads; target 10 s)")
     origin, dirs = camera.pixel_rays(4, 4)
     dirs = np.tile(dirs.reshape(-1, 3), (4, 1))
     caster.cast(origin, dirs, normals=False)
@@ -99,8 +105,18 @@ def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
     print(f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; {fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}")
 
 
+def ground_truth_of_library() -> None:
+    """Ground-truth times at 9x9x512² of the default scene and of layer 1 through curved mirrors
+    and thick glass."""
+    for name in ("default", "mirror_curved", "glass_thick"):
+        scene = build_scene(name)
+        print(f"scene {name!r}:")
+        ground_truth(scene, scene.camera.replace(grid=(9, 9), resolution=(512, 512)))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only-ground-truth", action="store_true", help="only the ground-truth times (default, mirror_curved, glass_thick)")
     parser.add_argument("--views", type=int, default=9, help="views per render measurement (default 9: one row)")
     parser.add_argument("--full", action="store_true", help="render all 81 views per configuration")
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
@@ -114,6 +130,9 @@ def main() -> None:
     if args.only_blender:
         blender_vs_mitsuba(scene, 256, 16, args.views)
         return
+    if args.only_ground_truth:
+        ground_truth_of_library()
+        return
     if not (args.skip_render or args.only_overhead):
         for size in args.sizes:
             camera = scene.camera.replace(resolution=(size, size))
@@ -124,7 +143,7 @@ def main() -> None:
                 print(f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s")
     if not args.only_overhead:
         blender_vs_mitsuba(scene, 256, 16, args.views)
-        ground_truth(scene, scene.camera.replace(resolution=(512, 512)))
+        ground_truth_of_library()
     overhead(scene, scene.camera.replace(resolution=(512, 512)), 16)
     overhead(scene, scene.camera.replace(grid=(3, 3), resolution=(512, 512)), 64)
 

@@ -1,5 +1,5 @@
-"""Draw docs/scenes/<name>.png (centre view + GT disparity) for every bundled scene and write
-docs/scenes.md. Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 32]``.
+"""Draw docs/scenes/<name>.png (centre view, GT disparity and, where mirrors or glass are seen,
+GT layer-1 disparity) for every bundled scene and write docs/scenes.md. Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 32]``.
 """
 from __future__ import annotations
 
@@ -26,12 +26,18 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     image = srgb_from_linear(scene.add_sensor_noise(MitsubaRenderer(scene, centre, spp=spp).render_view(0, 0, 0), 0))
     gt = RayCaster.from_scene(scene).view(centre, 0, 0)
     disparity = scene.camera.disparity_from_depth(gt["depth"])  # at the scene's own resolution
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), dpi=100)
+    layer1 = np.where(gt["layer1_valid"], scene.camera.disparity_from_depth(gt["layer1_depth"]), np.nan)
+    has_layer1 = bool(np.isfinite(layer1).any())
+    fig, axes = plt.subplots(1, 3 if has_layer1 else 2, figsize=(12 if has_layer1 else 8, 3.6), dpi=100)
     axes[0].imshow(image)
     axes[0].set_title("centre view")
     shown = axes[1].imshow(disparity, cmap="viridis")
     axes[1].set_title(f"GT disparity [px] at {scene.camera.width}²")
     fig.colorbar(shown, ax=axes[1], fraction=0.046)
+    if has_layer1:  # the EPI slope of what mirrors and glass show; white = no layer 1
+        shown = axes[2].imshow(layer1, cmap="viridis")
+        axes[2].set_title(f"GT layer-1 disparity [px] at {scene.camera.width}²")
+        fig.colorbar(shown, ax=axes[2], fraction=0.046)
     for ax in axes:
         ax.set_axis_off()
     fig.suptitle(name)
@@ -44,7 +50,7 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
         "doc": (load_module(resolve(name)).__doc__ or "").strip(),
         "objects": len(scene.objects),
         "disparity": (float(np.nanmin(disparity)), float(np.nanmax(disparity))),
-        "layer1": bool(np.isfinite(gt["layer1_depth"]).any()),
+        "layer1": has_layer1,
     }
     return out, facts
 

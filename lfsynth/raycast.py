@@ -5,15 +5,16 @@ Ground truth never comes from a renderer: this module intersects the camera mode
 pixel-centre rays (:meth:`lfsynth.camera.CameraGrid.pixel_rays`) with the same world-space
 triangles the renderers draw. The registration stage reuses it for real scans.
 
-Layer 1 (docs/rendering.md, the ground-truth definitions): where the first hit is a ``mirror``
-surface, the ray is reflected about the shading normal and cast again; where it is ``glass``, the same ray continues straight to the
-next surface of another object. Layer-1 depth is the planar z of the point at the ray's
-cumulative path length: the virtual image a double-orientation estimator sees.
+Layer 1 (docs/rendering.md, the ground-truth definitions; :mod:`lfsynth.specular`): where the
+first hit is a mirror or glass, the specular path is followed to the first opaque surface, and
+layer-1 disparity is the EPI slope of that point's image — exactly what a double-orientation
+estimator sees, for curved mirrors and thick glass too.
 """
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -27,14 +28,33 @@ EDGE_THRESHOLD = 1e-2
 EDGE_SUBSAMPLES = 3
 
 
+#: How light leaves a surface, for layer 1 (lfsynth.specular): opaque surfaces end a specular
+#: path; mirrors reflect; thick glass refracts (a closed mesh); thin panes pass light straight.
+OPTICS = ("opaque", "mirror", "thick", "thin")
+
+
 @dataclass(frozen=True, eq=False)
 class Surface:
-    """A triangle mesh in world coordinates with its label and material class name."""
+    """A triangle mesh in world coordinates with its label, material class name and optics.
+
+    ``optics`` is one of :data:`OPTICS` (default: ``mirror`` for the mirror class, ``thin`` for
+    glass, else ``opaque``); ``ior`` the index of refraction of thick glass.
+    """
 
     mesh: TriMesh
     label: int
     material_class: str = "diffuse"
     name: str = ""
+    optics: str = ""
+    ior: float = 1.0
+
+    def __post_init__(self):
+        if not self.optics:
+            object.__setattr__(self, "optics", {"mirror": "mirror", "glass": "thin"}.get(self.material_class, "opaque"))
+        if self.optics not in OPTICS:
+            raise ValueError(f"optics must be one of {OPTICS}, got {self.optics!r}")
+        if not (np.isfinite(self.ior) and self.ior > 0):
+            raise ValueError(f"{self.name or 'surface'}: the index of refraction must be a positive number, got {self.ior}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,14 +113,16 @@ class RayCaster:
             self._surface_of_geometry[gid] = i
         self.labels = np.array([s.label for s in self.surfaces], np.uint16)
         self.classes = np.array([self.material_classes.index(s.material_class) for s in self.surfaces], np.uint8)
-        self.is_mirror = np.array([s.material_class == "mirror" for s in self.surfaces])
-        self.is_glass = np.array([s.material_class == "glass" for s in self.surfaces])
+        optics = np.array([s.optics for s in self.surfaces])
+        self.is_mirror, self.is_thick, self.is_thin = (optics == kind for kind in ("mirror", "thick", "thin"))
+        self.is_specular = self.is_mirror | self.is_thick | self.is_thin
+        self.ior = np.array([s.ior for s in self.surfaces], np.float64)
         # All triangles' normals in one table (global face index = face offset of its surface +
         # face): the triangle normal and the three corner normals (= triangle normal when flat).
         counts = [len(s.mesh.faces) for s in self.surfaces]
         self._face_offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         self._face_normals = np.concatenate([s.mesh.face_normals for s in self.surfaces]).astype(np.float32)
-        self._corner_normals = np.concatenate(
+        self.corner_normals = np.concatenate(
             [s.mesh.normals[s.mesh.faces] if s.mesh.normals is not None else np.repeat(s.mesh.face_normals[:, None], 3, 1) for s in self.surfaces]
         ).astype(np.float32)
         lo = np.min([s.mesh.bounds()[0] for s in self.surfaces], axis=0)
@@ -111,8 +133,21 @@ class RayCaster:
     @classmethod
     def from_scene(cls, scene) -> "RayCaster":
         """A caster for every object of an :class:`lfsynth.scene.Scene`."""
-        surfaces = [Surface(o.mesh, o.label, o.material.material_class, o.name) for o in scene.objects]
+        surfaces = [Surface(o.mesh, o.label, o.material.material_class, o.name, *optics_of(o.material)) for o in scene.objects]
         return cls(surfaces, scene.material_classes)
+
+    def global_face(self, surface: np.ndarray, face: np.ndarray) -> np.ndarray:
+        """int64 [N]: the index into the caster's face tables of ``face`` of ``surface``."""
+        return self._face_offset[np.maximum(surface, 0)] + face
+
+    @cached_property
+    def face_tables(self):
+        """Per-triangle geometry of the specular paths (:class:`lfsynth.specular.FaceTables`),
+        built once, on the first layer-1 view."""
+        from .specular import FaceTables
+
+        corners = np.concatenate([s.mesh.vertices[s.mesh.faces] for s in self.surfaces]).astype(np.float64)
+        return FaceTables.build(corners, self.corner_normals)
 
     @property
     def label_names(self) -> dict[int, str]:
@@ -141,7 +176,7 @@ class RayCaster:
             return Hits(t, surface, face, None, None)
         uv = out["primitive_uvs"].numpy()
         global_face = np.where(hit, self._face_offset[np.maximum(surface, 0)] + face, 0)
-        corners = np.take(self._corner_normals, global_face, axis=0)  # float32 [N, 3, 3]
+        corners = np.take(self.corner_normals, global_face, axis=0)  # float32 [N, 3, 3]
         weights = np.empty((len(t), 3), np.float32)
         weights[:, 1:] = uv
         weights[:, 0] = 1.0 - uv[:, 0] - uv[:, 1]
@@ -156,27 +191,6 @@ class RayCaster:
         geometric[~hit] = np.nan
         return Hits(t, surface, face, normal, geometric, uv)
 
-    def cast_through(self, origins: np.ndarray, directions: np.ndarray, skip_surface: np.ndarray, after_t: np.ndarray) -> np.ndarray:
-        """Distance to the first hit beyond ``after_t`` on a surface other than ``skip_surface``.
-
-        float64 [N] in units of the direction length, inf where there is none (all hits along
-        each ray are listed, so no origin offset is needed).
-        """
-        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
-        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), directions.shape)
-        result = np.full(len(directions), np.inf)
-        if len(directions) == 0:
-            return result
-        rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
-        out = self._scene.list_intersections(self._o3d.core.Tensor(rays))
-        ray = out["ray_ids"].numpy().astype(np.int64)
-        t = out["t_hit"].numpy().astype(np.float64)
-        surface = self._surface_index(out["geometry_ids"].numpy())
-        keep = (surface != skip_surface[ray]) & (t > after_t[ray])
-        np.minimum.at(result, ray[keep], t[keep])
-        return result
-
-    # ----- ground truth of one view -------------------------------------------------------------
     def view(
         self,
         camera: CameraGrid,
@@ -194,8 +208,10 @@ class RayCaster:
         Returns a dict of [Y, X] arrays: ``depth`` float32 planar z (m, NaN = no surface),
         ``normals`` float32 [Y, X, 3] unit camera-frame normals facing the camera, ``labels``
         uint16 (0 = none), ``material`` uint8 class index, ``edges`` bool (when ``edges``), and
-        ``layer1_depth`` float32 (NaN where there is no second layer, when ``second_layer``), and
-        with ``indices`` the int64 ``surface`` (-1 = none) and ``face`` hit by each pixel's ray.
+        with ``second_layer`` layer 1 (:mod:`lfsynth.specular`): ``layer1_disparity``,
+        ``layer1_disparity_vertical`` float32 px per view step, ``layer1_depth`` float32 m (NaN
+        where there is no second layer) and ``layer1_valid`` bool; and with ``indices`` the int64
+        ``surface`` (-1 = none) and ``face`` hit by each pixel's ray.
         """
         Y, X = camera.resolution
         origin, dirs = camera.pixel_rays(v, h)
@@ -214,32 +230,13 @@ class RayCaster:
             out["surface"] = hits.surface.reshape(Y, X)
             out["face"] = hits.face.reshape(Y, X)
         if second_layer:
-            out["layer1_depth"] = self._second_layer(origin, dirs, hits).astype(np.float32).reshape(Y, X)
+            from .specular import layer1
+
+            for key, value in layer1(self, camera, v, h, origin, dirs, hits).items():
+                out[f"layer1_{key}"] = (value if value.dtype == bool else value.astype(np.float32)).reshape(Y, X)
         if edges:
             out["edges"] = self._edges(camera, v, h, out["depth"], out["labels"], edge_subsamples, edge_threshold)
         return out
-
-    def _second_layer(self, origin: np.ndarray, dirs: np.ndarray, hits: Hits) -> np.ndarray:
-        """float64 [N] layer-1 planar depth (NaN where none) for rays with camera-z = 1."""
-        layer = np.full(len(dirs), np.nan)
-        surface = np.where(hits.hit, hits.surface, 0)
-        mirror = hits.hit & self.is_mirror[surface]
-        glass = hits.hit & self.is_glass[surface]
-        if mirror.any():
-            d = dirs[mirror]
-            length = np.linalg.norm(d, axis=1)
-            unit = d / length[:, None]
-            n = hits.normal[mirror].astype(np.float64)
-            reflected = unit - 2.0 * np.einsum("ij,ij->i", unit, n)[:, None] * n
-            points = origin + d * hits.t[mirror, None]
-            second = self.cast(points + self.epsilon * hits.geometric_normal[mirror], reflected, normals=False)
-            # cumulative path length (m) divided by the primary ray's length per unit depth
-            layer[np.flatnonzero(mirror)] = np.where(second.hit, hits.t[mirror] + second.t / length, np.nan)
-        if glass.any():
-            idx = np.flatnonzero(glass)
-            beyond = self.cast_through(origin, dirs[idx], hits.surface[idx], hits.t[idx])
-            layer[idx] = np.where(np.isfinite(beyond), beyond, np.nan)
-        return layer
 
     def _edges(self, camera: CameraGrid, v: int, h: int, depth: np.ndarray, labels: np.ndarray, k: int, threshold: float) -> np.ndarray:
         """bool [Y, X]: the pixel footprint holds more than one depth cue.
@@ -291,6 +288,21 @@ class RayCaster:
 
         views = list(camera.views() if views is None else views)
         workers = workers or min(4, os.cpu_count() or 1)
+        if self.is_specular.any():
+            self.face_tables  # noqa: B018 - built once here, not by every thread at once
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for vh, gt in zip(views, pool.map(lambda vh: self.view(camera, *vh, **options), views)):
                 yield vh, gt
+
+
+def optics_of(material) -> tuple[str, float]:
+    """``(optics, ior)`` of a scene material (:data:`OPTICS`)."""
+    from .scene import materials
+
+    if isinstance(material, materials.Mirror):
+        return "mirror", 1.0
+    if isinstance(material, materials.Glass):
+        return "thick", float(material.ior)
+    if isinstance(material, materials.ThinGlass):
+        return "thin", float(material.ior)
+    return "opaque", 1.0

@@ -37,10 +37,14 @@ GT_SPECS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "labels": (np.dtype(np.uint16), ()),
     "material": (np.dtype(np.uint8), ()),
     "depth_sigma": (np.dtype(np.float32), ()),
+    "disparity_vertical": (np.dtype(np.float32), ()),
 }
 
 #: Datasets of a further depth layer ``/gt/layers/<k>`` (k >= 1).
 LAYER_NAMES = ("depth", "disparity", "valid")
+#: Optional datasets of a further depth layer: the vertical EPI slope (px per view step, in the
+#: units of ``disparity``), stored where reflections and refractions are astigmatic.
+LAYER_EXTRAS = ("disparity_vertical",)
 
 #: Default material classes of ``/gt/material`` (value = index).
 MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass", "emitter")

@@ -223,7 +223,7 @@ class _Checker:
             names = [k for k in group if isinstance(group[k], h5py.Dataset)]
             for name in names:
                 ds = group[name]
-                if name not in schema.GT_SPECS or (layer > 0 and name not in schema.LAYER_NAMES):
+                if name not in schema.GT_SPECS or (layer > 0 and name not in schema.LAYER_NAMES + schema.LAYER_EXTRAS) or (layer == 0 and name in schema.LAYER_EXTRAS):
                     self.bad(f"{ds.name}: unknown ground-truth dataset")
                     continue
                 coverage = attr_text(ds.attrs.get("coverage"))
@@ -304,6 +304,9 @@ class _Checker:
                 self.bad(f"{label}/depth {where}: {int(np.sum(depth <= 0))} pixel(s) <= 0 (depth is planar z > 0, NaN = no hit)")
             if np.any(np.isnan(depth) != np.isnan(disparity)):
                 self.bad(f"{label}/disparity {where}: NaN where depth is not (or the reverse)")
+            vertical = read(group, "disparity_vertical")
+            if vertical is not None and np.any(np.isnan(vertical) != np.isnan(disparity)):
+                self.bad(f"{label}/disparity_vertical {where}: NaN where disparity is not (or the reverse)")
             if np.any(valid & ~np.isfinite(depth)):
                 self.bad(f"{label}/valid {where}: {int(np.sum(valid & ~np.isfinite(depth)))} valid pixel(s) without finite depth")
             finite = np.isfinite(depth) & np.isfinite(disparity)

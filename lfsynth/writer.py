@@ -54,6 +54,8 @@ class LightFieldWriter:
         reference_gt: names of layer-0 GT datasets stored for the reference view only, written
             once with :meth:`write_reference_gt` (real captures: GT of the centre view).
         layers: extra depth layers stored for every view (e.g. ``(1,)``): depth, disparity, valid.
+        layer_extras: optional datasets of every extra layer (:data:`schema.LAYER_EXTRAS`, e.g.
+            ``("disparity_vertical",)``), given with each view's layer data.
         reference_layers: extra depth layers stored for the reference view only.
         reference_view: the view that reference-only GT belongs to; default the centre view.
         channels: colour channels of ``/views`` (1, 3 or 4).
@@ -85,6 +87,7 @@ class LightFieldWriter:
         reference_gt: Iterable[str] = (),
         layers: Iterable[int] = (),
         reference_layers: Iterable[int] = (),
+        layer_extras: Iterable[str] = (),
         reference_view: tuple[int, int] | None = None,
         channels: int = 3,
         linear_dtype=None,
@@ -117,6 +120,10 @@ class LightFieldWriter:
             raise ValueError("extra depth layers are numbered from 1")
         if set(self.layers) & set(self.reference_layers):
             raise ValueError("a depth layer is either per view or reference-only, not both")
+        self.layer_names = schema.LAYER_NAMES + tuple(layer_extras)
+        unknown = set(layer_extras) - set(schema.LAYER_EXTRAS)
+        if unknown:
+            raise ValueError(f"unknown layer dataset(s) {sorted(unknown)}; known: {schema.LAYER_EXTRAS}")
         self.reference_view = tuple(reference_view) if reference_view is not None else camera.center_view
         self.channels = channels
         self.linear_dtype = None if linear_dtype is None else np.dtype(linear_dtype)
@@ -127,6 +134,7 @@ class LightFieldWriter:
             "reference_gt": self.reference_names,
             "layers": self.layers,
             "reference_layers": self.reference_layers,
+            "layer_datasets": list(self.layer_names),
             "reference_view": list(self.reference_view),
             "channels": channels,
             "linear": None if self.linear_dtype is None else self.linear_dtype.name,
@@ -206,7 +214,7 @@ class LightFieldWriter:
             for ks, coverage in ((self.layers, schema.COVERAGE_ALL), (self.reference_layers, schema.COVERAGE_REFERENCE)):
                 for k in ks:
                     layer = gt.create_group(f"layers/{k}")
-                    for name in schema.LAYER_NAMES:
+                    for name in self.layer_names:
                         self._gt_dataset(layer, name, coverage)
         meta_group = f.create_group("meta")
         for name, doc in meta.items():
@@ -256,7 +264,9 @@ class LightFieldWriter:
         Args:
             image: uint8 [Y, X, C] sRGB (C = ``channels``; [Y, X] allowed for C = 1).
             linear: float [Y, X, 3] linear radiance when ``linear_dtype`` was given.
-            layers: ``{k: {"depth": ..., "valid": ...}}`` for the extra depth layers.
+            layers: ``{k: {"depth": ..., "valid": ..., "disparity": ...}}`` for the extra depth
+                layers (``disparity`` and ``valid`` are derived from ``depth`` when missing), with
+                the declared ``layer_extras``.
             **gt: layer-0 GT arrays named as in :data:`schema.GT_SPECS` ([Y, X], normals [Y, X, 3]).
                 Missing ``disparity``/``valid`` are derived from ``depth``.
         """
@@ -303,7 +313,10 @@ class LightFieldWriter:
         for k, data in layers.items():
             data = self._complete_depth(dict(data))
             group = self.file["gt/layers"][str(k)]
-            for name in schema.LAYER_NAMES:
+            missing = [name for name in self.layer_names if name not in data]
+            if missing:
+                raise ValueError(f"view ({v}, {h}): layer {k} dataset(s) {missing} not given")
+            for name in self.layer_names:
                 self._put(group[name], index, data[name], f"layer {k} {name}")
 
     def _complete_depth(self, gt: dict) -> dict:
@@ -424,9 +437,9 @@ def _gt_list(names: Iterable[str]) -> list[str]:
     names = list(dict.fromkeys(names))
     if "depth" in names:
         names += [n for n in ("disparity", "valid") if n not in names]
-    unknown = [n for n in names if n not in schema.GT_SPECS]
+    unknown = [n for n in names if n not in schema.GT_SPECS or n in schema.LAYER_EXTRAS]
     if unknown:
-        raise ValueError(f"unknown ground-truth dataset(s): {unknown}; known: {list(schema.GT_SPECS)}")
+        raise ValueError(f"unknown ground-truth dataset(s): {unknown}; known: {[n for n in schema.GT_SPECS if n not in schema.LAYER_EXTRAS]}")
     return names
 
 

@@ -1,8 +1,9 @@
 """Thick glass: a glass sphere and a glass block refracting a textured background.
 
-Difficulty: refraction distorts what is behind (no single depth explains the image); GT layer 0 =
-the glass surface, layer 1 = the straight continuation to the next non-glass surface (the depth
-a transparency-aware estimator reports), material glass.
+Difficulty: refraction distorts what is behind (no single depth explains the image): the ball is a
+ball lens (f about 0.45 m) that shows an inverted real image of the backdrop, the block shifts it.
+GT layer 0 = the glass surface, layer 1 = the EPI slope of the refracted image (Snell's law at
+entry and exit; horizontal in ``disparity``, vertical in ``disparity_vertical``), material glass.
 """
 from lfsynth.scene import Scene, materials, shapes, transform
 

@@ -1,8 +1,9 @@
 """Curved mirrors: a chrome ball and a convex cylindrical mirror in a textured room.
 
 Difficulty: reflections whose virtual depth varies non-linearly across the surface (the mirror
-image of a curved mirror is compressed and close behind it). GT: layer 0 = the mirror surfaces,
-layer 1 = reflected paths about the smooth shading normal, material class mirror.
+image of a convex mirror is compressed and at most R/2 behind it; the cylinder's is astigmatic).
+GT: layer 0 = the mirror surfaces, layer 1 = the EPI slope of the reflected image about the smooth
+shading normal (horizontal in ``disparity``, vertical in ``disparity_vertical``), material mirror.
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 

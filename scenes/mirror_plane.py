@@ -2,7 +2,7 @@
 
 Difficulty: two superimposed depths (the surface and the mirrored scene) with a tunable mix,
 observed = base + alpha * reflection. GT: layer 0 = the mirror surface, layer 1 = the virtual
-image (planar depth at the reflected path length), material class mirror.
+image (the depth of the mirrored scene point, exact for a plane), material class mirror.
 """
 from lfsynth.scene import Scene, materials, shapes, textures, transform
 

@@ -68,7 +68,6 @@ def test_blender_shift_matches_a_cycles_render(tmp_path, v, h):
     point = [0.08, 0.05, 1.2]  # world = the centre camera's OpenCV frame
     bpy.ops.mesh.primitive_plane_add(size=0.1, location=point)
     material = bpy.data.materials.new("emit")
-    material.use_nodes = True
     nodes = material.node_tree.nodes
     nodes.clear()
     emission = nodes.new("ShaderNodeEmission")

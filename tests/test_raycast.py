@@ -1,6 +1,8 @@
 """The ground-truth ray caster: depth/disparity geometry, normals, labels, layer 1, edges."""
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -105,22 +107,124 @@ def test_slanted_mirror_layer1_equals_the_mirrored_geometry(camera):
     assert np.isnan(gt["layer1_depth"][~on_mirror]).all()
 
 
-@pytest.mark.parametrize("thick", [False, True])
-def test_glass_layer1_is_the_surface_behind(camera, thick):
-    if thick:
-        glass = ("pane", shapes.box((0.3, 0.3, 0.05)), materials.Glass(), transform(translate=(0, 0, 1.5)))
-        front = 1.5 - 0.025
-    else:
-        glass = ("pane", shapes.rectangle(0.3, 0.3), materials.ThinGlass(), transform(translate=(0, 0, 1.5), rotate_deg=FLIP))
-        front = 1.5
-    rc = caster(glass, ("wall", shapes.rectangle(10, 10), materials.Diffuse(), transform(translate=(0, 0, 2.5), rotate_deg=FLIP)))
+def test_thin_pane_layer1_is_the_surface_behind(camera):
+    """A thin pane passes light straight: layer 1 is the wall behind it, exactly."""
+    rc = caster(("pane", shapes.rectangle(0.3, 0.3), materials.ThinGlass(), transform(translate=(0, 0, 1.5), rotate_deg=FLIP)),
+                ("wall", shapes.rectangle(10, 10), materials.Diffuse(), transform(translate=(0, 0, 2.5), rotate_deg=FLIP)))
     gt = rc.view(camera, 2, 0)
     pane = gt["labels"] == 1
     assert 0.1 < pane.mean() < 0.9 and (gt["material"][pane] == 4).all()
-    assert np.allclose(gt["depth"][pane], front, rtol=1e-6)
+    assert np.allclose(gt["depth"][pane], 1.5, rtol=1e-6)
     assert np.allclose(gt["layer1_depth"][pane], 2.5, rtol=1e-6)
+    assert np.abs(gt["layer1_disparity"][pane] - camera.disparity_from_depth(np.float64(2.5))).max() < 1e-4
+    assert gt["layer1_valid"][pane].all() and not gt["layer1_valid"][~pane].any()
     assert np.isnan(gt["layer1_depth"][~pane]).all()
     assert np.allclose(gt["depth"][~pane], 2.5, rtol=1e-6)
+
+
+# ----- layer 1 against analytic optics (exact geometry, paraxial on the axis) ----------------------
+AXIS = CameraGrid(grid=(3, 3), resolution=(65, 65), baseline_m=(0.01, 0.01), focal_length_mm=50, sensor_size_mm=36, focus_distance_m=math.inf)
+C = 32  # the pixel on the optical axis
+
+
+def test_mirror_disparity_is_exact_for_planar_mirrors(camera):
+    rc = caster(("mirror", shapes.rectangle(0.8, 0.6), materials.Mirror(), transform(translate=(0, 0, 2.0), rotate_deg=FLIP)),
+                ("back", shapes.rectangle(20, 20), materials.Diffuse(), transform(translate=(0, 0, -1.0))))
+    gt = rc.view(camera, 1, 2)
+    on = gt["labels"] == 1
+    expected = camera.disparity_from_depth(np.float64(5.0))
+    assert np.abs(gt["layer1_disparity"][on] - expected).max() < 1e-4
+    assert np.abs(gt["layer1_disparity_vertical"][on] - expected).max() < 1e-4
+
+
+def test_thick_slab_image_is_raised_by_the_refraction():
+    """A plate of thickness t and index n moves the image of the wall behind it closer: at the
+    slope a = tan θ of a ray in the x-z plane, apparent depth Z - t + t · d(tan θ')/da with
+    sin θ' = sin θ / n (t(1 - 1/n) on the axis), exactly."""
+    t, n, Z = 0.05, 1.5, 2.5
+    rc = caster(("slab", shapes.box((0.6, 0.6, t)), materials.Glass(n), transform(translate=(0, 0, 1.5))),
+                ("wall", shapes.rectangle(10, 10), materials.Diffuse(), transform(translate=(0, 0, Z), rotate_deg=FLIP)))
+    gt = rc.view(AXIS, 1, 1)
+    f = AXIS.focal_length_px
+    for x in (C, C + 10, C + 18):
+        a = (x - C) / f
+        sin_out = a / math.sqrt(1 + a * a) / n
+        dtan = (1 + a * a) ** -1.5 / n / (1 - sin_out**2) ** 1.5
+        assert gt["layer1_depth"][C, x] == pytest.approx(Z - t + t * dtan, rel=1e-6)
+    assert gt["layer1_depth"][C, C] == pytest.approx(Z - t * (1 - 1 / n), rel=1e-6)
+
+
+def test_convex_mirror_image_follows_the_mirror_equation():
+    """A chrome ball (radius R at distance D) shows the wall behind the camera as a virtual
+    image within R/2 behind its surface: 1/s + 1/s' = -2/R on the axis."""
+    D, R, W = 3.0, 0.5, 1.0
+    rc = caster(("ball", shapes.sphere(R, (256, 512)), materials.Mirror(), transform(translate=(0, 0, D))),
+                ("back", shapes.rectangle(40, 40), materials.Diffuse(), transform(translate=(0, 0, -W))))
+    gt = rc.view(AXIS, 1, 1)
+    s = (D - R) + W
+    image = 1 / (2 / R + 1 / s)
+    assert gt["layer1_depth"][C, C] == pytest.approx(D - R + image, rel=1e-5)
+    assert gt["layer1_depth"][C, C] < D - R + R / 2  # not the unfolded path, metres behind
+    ball = gt["labels"] == 1
+    assert (gt["layer1_depth"][ball & gt["layer1_valid"]] < D).all()
+
+
+def test_concave_mirror_image_follows_the_mirror_equation():
+    """Inside a mirror sphere of radius R the camera sees the wall behind it imaged by the
+    concave front: 1/s + 1/s' = 2/R, a real image between the camera and the mirror."""
+    R, zc = 5.0, 2.0
+    rc = caster(("bowl", shapes.sphere(R, (512, 1024)), materials.Mirror(), transform(translate=(0, 0, zc))),
+                ("back", shapes.rectangle(6, 6), materials.Diffuse(), transform(translate=(0, 0, -1.0))))
+    gt = rc.view(AXIS, 1, 1)
+    s = (zc + R) + 1.0
+    image = 1 / (2 / R - 1 / s)
+    assert gt["layer1_depth"][C, C] == pytest.approx(zc + R - image, rel=1e-5)
+
+
+@pytest.mark.parametrize("n", [1.5, 0.75])
+def test_glass_ball_forms_the_ball_lens_image(n):
+    """A glass ball is a thick lens: paraxial ray-transfer matrices (refraction at both
+    surfaces, propagation through the ball) give where it images the wall behind it — a real
+    image in front of it for n > 1, a virtual one behind its front for a bubble (n < 1)."""
+    R, D, L = 0.3, 2.0, 4.0
+    rc = caster(("ball", shapes.sphere(R, (256, 512)), materials.Glass(n), transform(translate=(0, 0, D))),
+                ("wall", shapes.rectangle(20, 20), materials.Diffuse(), transform(translate=(0, 0, L), rotate_deg=FLIP)))
+    gt = rc.view(AXIS, 1, 1)
+
+    def travel(d):
+        return np.array([[1.0, d], [0.0, 1.0]])
+
+    def refract(n1, n2, radius):  # radius > 0: centre of curvature beyond the surface
+        return np.array([[1.0, 0.0], [(n1 - n2) / (radius * n2), n1 / n2]])
+
+    system = refract(n, 1.0, -R) @ travel(2 * R) @ refract(1.0, n, R) @ travel(L - D - R)  # from the wall towards the camera
+    distance = -system[0, 1] / system[1, 1]  # beyond the front surface, where the image forms
+    assert gt["layer1_depth"][C, C] == pytest.approx(D - R - distance, rel=1e-5)
+    if n > 1:
+        assert gt["layer1_depth"][C, C] < D  # a real image in front of the ball, not the wall at 4 m
+    else:
+        assert D - R < gt["layer1_depth"][C, C] < L  # a virtual, diminished image behind its front
+
+
+def test_cylinder_mirror_is_astigmatic():
+    """A vertical mirror cylinder curves horizontally only: its horizontal EPI slope is that of
+    a convex mirror, its vertical one that of a planar mirror (the unfolded path)."""
+    D, R, W = 3.0, 0.4, 1.0
+    rc = caster(("cylinder", shapes.cylinder(R, 2.0, 2048, caps=False), materials.Mirror(), transform(translate=(0, 0, D), rotate_deg=(90, 0, 0))),
+                ("back", shapes.rectangle(40, 40), materials.Diffuse(), transform(translate=(0, 0, -W))))
+    gt = rc.view(AXIS, 1, 1)
+    s = (D - R) + W
+    assert gt["layer1_depth"][C, C] == pytest.approx(D - R + 1 / (2 / R + 1 / s), rel=1e-3)
+    planar = AXIS.disparity_from_depth(np.float64(D - R + s))
+    assert gt["layer1_disparity_vertical"][C, C] == pytest.approx(planar, rel=1e-3)
+    assert abs(gt["layer1_disparity"][C, C] - gt["layer1_disparity_vertical"][C, C]) > 0.1
+
+
+def test_paths_that_escape_have_no_layer1():
+    rc = caster(("mirror", shapes.rectangle(0.8, 0.6), materials.Mirror(), transform(translate=(0, 0, 2.0), rotate_deg=FLIP)))
+    gt = rc.view(AXIS, 1, 1)
+    on = gt["labels"] == 1
+    assert on.any() and not gt["layer1_valid"].any() and np.isnan(gt["layer1_disparity"]).all()
 
 
 def test_edges_mark_depth_discontinuities_only(camera):

@@ -35,6 +35,22 @@ def test_z_pass_equals_ray_caster_depth(render_camera):
         assert (passes["index"].astype(int)[use] == gt["labels"][use]).all()
 
 
+@pytest.mark.parametrize("resolution", [(64, 128), (128, 64)])
+def test_non_square_views_match_the_ray_caster(render_camera, resolution):
+    """Landscape and portrait views: Cycles' Z pass is the ray caster's depth."""
+    camera = render_camera.replace(grid=(1, 3), resolution=resolution)
+    scene = opaque_scene(camera)
+    caster = RayCaster.from_scene(scene)
+    renderer = BlenderRenderer(scene, camera, spp=1)
+    for v, h in [(0, 0), (0, 2)]:
+        passes = renderer.render_passes(v, h, 0)
+        assert passes["depth"].shape == resolution
+        gt = caster.view(camera, v, h)
+        use = np.isfinite(gt["depth"]) & ~gt["edges"]
+        assert use.mean() > 0.8
+        assert (np.abs(passes["depth"][use] - gt["depth"][use]) / gt["depth"][use]).max() < 1e-4
+
+
 def test_photo_consistency_of_blender_renders(tmp_path, render_camera):
     path = tmp_path / "lambert.h5"
     render_lightfield(opaque_scene(render_camera), str(path), RenderSettings(backend="blender", spp=256, linear="none"))
@@ -118,15 +134,37 @@ bpy.ops.mesh.primitive_plane_add(size=8, location=(0, 0, 0)); bpy.context.active
 bpy.ops.mesh.primitive_cube_add(size=0.6, location=(-0.5, 0, 0.3)); cube = bpy.context.active_object; cube.name = "cube"
 bevel = cube.modifiers.new("bevel", "BEVEL"); bevel.width = 0.05; bevel.segments = 3
 bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0.5, 0.2, 0.35)); ball = bpy.context.active_object; ball.name = "glass_ball"
-glass = bpy.data.materials.new("glass"); glass.use_nodes = True
+glass = bpy.data.materials.new("glass")
 p = glass.node_tree.nodes["Principled BSDF"]; p.inputs["Transmission Weight"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
 ball.data.materials.append(glass)
 bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.1, 0.6, 0.6), rotation=(1.45, 0, 0.3)); mirror = bpy.context.active_object; mirror.name = "mirror"
-chrome = bpy.data.materials.new("chrome"); chrome.use_nodes = True
+chrome = bpy.data.materials.new("chrome")
 p = chrome.node_tree.nodes["Principled BSDF"]; p.inputs["Metallic"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
 mirror.data.materials.append(chrome)
 sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN")); sun.data.energy = 3; s.collection.objects.link(sun)
-world = bpy.data.worlds.new("w"); s.world = world; world.use_nodes = True
+world = bpy.data.worlds.new("w"); s.world = world
+if kind == "render_settings":
+    # render levels differ from the viewport's; an object hidden in the viewport only; a leaf
+    # whose alpha cuts it out; a smooth ball; one mesh with two materials (per-face classes)
+    sub = cube.modifiers.new("sub", "SUBSURF"); sub.levels = 0; sub.render_levels = 2
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.25, segments=12, ring_count=6, location=(-0.2, -0.9, 0.6)); hidden = bpy.context.active_object; hidden.name = "hidden_ball"
+    bpy.ops.object.shade_smooth()
+    hidden.hide_viewport = True
+    bpy.ops.mesh.primitive_plane_add(size=0.9, location=(0.45, -0.8, 0.5), rotation=(1.5708, 0, 0)); leaf = bpy.context.active_object; leaf.name = "leaf"
+    cut = bpy.data.materials.new("leaf")
+    nodes, links = cut.node_tree.nodes, cut.node_tree.links
+    checker = nodes.new("ShaderNodeTexChecker"); checker.inputs["Scale"].default_value = 3.0
+    checker.inputs["Color1"].default_value = (1, 1, 1, 1); checker.inputs["Color2"].default_value = (0, 0, 0, 1)
+    links.new(checker.outputs["Fac"], nodes["Principled BSDF"].inputs["Alpha"])
+    leaf.data.materials.append(cut)
+    two = bpy.data.materials.new("chrome_half")
+    p = two.node_tree.nodes["Principled BSDF"]; p.inputs["Metallic"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+    cube.data.materials.append(bpy.data.materials.new("paint")); cube.data.materials.append(two)
+    for poly in cube.data.polygons:
+        poly.material_index = 1 if poly.normal.z > 0.5 else 0
+    s.view_layers.new("second")  # two layers enabled: geometry taken (and rendered) once
+if kind == "zero_ior":
+    glass.node_tree.nodes["Principled BSDF"].inputs["IOR"].default_value = 0.0
 if kind != "no_camera":
     cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam")); s.collection.objects.link(cam); s.camera = cam
     cam.location = (0, -3.5, 1.2); cam.rotation_euler = (1.35, 0, 0)
@@ -163,6 +201,51 @@ def test_user_blend_file_to_light_field(tmp_path, capsys):
         assert lf.meta("render")["renderer"]["blender"].startswith("5.")
 
 
+def viewport_triangles(blend: Path, name: str) -> int:
+    """Triangles of an object as the viewport evaluates it (what the GT used to take)."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    obj = bpy.context.scene.objects[name].evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = obj.to_mesh()
+    mesh.calc_loop_triangles()
+    count = len(mesh.loop_triangles)
+    obj.to_mesh_clear()
+    return count
+
+
+def test_blend_ground_truth_is_what_cycles_renders(tmp_path, capsys):
+    """Render levels, viewport-hidden objects, per-face materials, smooth normals and alpha
+    cut-outs: the GT follows what Cycles renders, checked against Cycles' own passes."""
+    blend = make_blend(tmp_path, "render_settings")
+    out = tmp_path / "render_settings.h5"
+    assert main(["render", str(blend), "-o", str(out), "--grid", "3x3", "--resolution", "64x80", "--spp", "4"]) == 0
+    messages = capsys.readouterr().err
+    assert "lfsynth: warning:" in messages and "alpha" in messages and "Z pass disagrees" in messages
+    assert "2 view layers are enabled" in messages
+    with lfsynth.open(out) as lf:
+        names = set(lf.label_names.values())
+        assert {"hidden_ball", "leaf", "cube/paint", "cube/chrome_half"} <= names
+        objects = {o["name"]: o for o in lf.meta("scene")["objects"]}
+        rendered = objects["cube/paint"]["shape"]["triangles"] + objects["cube/chrome_half"]["shape"]["triangles"]
+        assert rendered > 8 * viewport_triangles(blend, "cube")  # subdivision at render level 2, not the viewport's 0
+        assert objects["cube/chrome_half"]["material"]["class"] == "mirror" and objects["cube/paint"]["material"]["class"] == "diffuse"
+        assert objects["floor"]["shape"]["triangles"] == 2  # not once per view layer
+        report = lf.meta("render")["z_pass_disagreements"]
+        assert report["pixels"] > 0 and report["tolerance"] == 1e-3
+        # the cut-out leaf: Cycles sees through its holes, so there the GT is invalid
+        cv, ch = lf.camera.center_view
+        labels, valid = lf.gt("labels", cv, ch), lf.gt("valid", cv, ch)
+        leaf = labels == next(k for k, n in lf.label_names.items() if n == "leaf")
+        assert 0.2 < (~valid[leaf]).mean() < 0.8
+        # everything else agrees with the Z pass: valid almost everywhere off the leaf
+        assert valid[~leaf & np.isfinite(lf.gt("depth", cv, ch))].mean() > 0.98
+        # smooth shading kept: the ball's normals vary within its triangles
+        ball = labels == next(k for k, n in lf.label_names.items() if n == "hidden_ball")
+        normals = lf.gt("normals", cv, ch)[ball]
+        assert len(np.unique(np.round(normals, 3), axis=0)) > 0.8 * ball.sum()  # flat: one normal per triangle (60 here)
+
+
 def test_bad_blend_input(tmp_path, capsys):
     corrupt = tmp_path / "corrupt.blend"
     corrupt.write_bytes(b"BLENDER-v500" + bytes(range(256)) * 4)
@@ -174,6 +257,7 @@ def test_bad_blend_input(tmp_path, capsys):
         (str(corrupt), [], "cannot read"),
         (str(make_blend(tmp_path, "no_camera")), [], "no active camera"),
         (str(make_blend(tmp_path, "ortho")), [], "only perspective cameras"),
+        (str(make_blend(tmp_path, "zero_ior")), [], "material 'glass' has IOR 0; an index of refraction must be > 0"),
         (str(make_blend(tmp_path)), ["--backend", "mitsuba"], "--backend blender"),
     ]
     for path, extra, problem in cases:

@@ -48,6 +48,9 @@ def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
     no_mesh = _script(tmp_path, "no_mesh", f"    s.add('m', shapes.mesh_file({str(tmp_path / 'missing.ply')!r}), materials.Diffuse())\n")
     bad_param = _script(tmp_path, "bad_param", "    s.add('p', shapes.rectangle(), materials.Diffuse(colour=(1, 0, 0)))\n")
     empty = _script(tmp_path, "empty", "")
+    open_glass = _script(tmp_path, "open_glass", "    s.add('bowl', shapes.spherical_cap(0.5, 60.0), materials.Glass(1.5))\n")
+    bad_ior = _script(tmp_path, "bad_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(-1.5))\n")
+    zero_ior = _script(tmp_path, "zero_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(0.0))\n")
     syntax = tmp_path / "syntax.py"
     syntax.write_text("def build(:\n")
     return {
@@ -55,6 +58,9 @@ def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
         "missing mesh file": ([no_mesh], str(tmp_path / "missing.ply"), "mesh file not found"),
         "unknown material parameter": ([bad_param], bad_param, "unexpected keyword argument 'colour'"),
         "scene without objects": ([empty], empty, "without objects"),
+        "thick glass on an open mesh": ([open_glass], open_glass, "thick Glass needs a closed mesh"),
+        "negative ior": ([bad_ior], bad_ior, "ior must be a finite number > 0, got -1.5"),
+        "zero ior": ([zero_ior], zero_ior, "ior must be a finite number > 0, got 0.0"),
         "syntax error": ([str(syntax)], str(syntax), "failed to load: SyntaxError"),
         "unknown scene": (["no_such_scene"], "no_such_scene", "unknown scene; available: default"),
         "missing script": ([str(tmp_path / "gone.py")], str(tmp_path / "gone.py"), "scene script not found"),
@@ -72,6 +78,7 @@ def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
 
 CASES = [
     "script raises", "missing mesh file", "unknown material parameter", "scene without objects", "syntax error",
+    "thick glass on an open mesh", "negative ior", "zero ior",
     "unknown scene", "missing script", "0x0 grid", "bad grid text", "negative baseline", "focus behind the camera",
     "zero spp", "unknown parameter", "ill-typed parameter", "parameter out of range", "set without =",
 ]

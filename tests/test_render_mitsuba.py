@@ -49,6 +49,27 @@ def test_position_aov_depth_equals_ray_caster_depth(render_camera):
         assert rel.max() < 1e-4, rel.max()
 
 
+@pytest.mark.parametrize("resolution", [(64, 128), (128, 64)])
+@pytest.mark.parametrize("mode", ["loop", "batch"])
+def test_non_square_views_in_both_modes_match_the_ray_caster(render_camera, resolution, mode):
+    """Landscape and portrait views: the position AOV of each render mode is the ray caster's
+    depth (the batch sensor's views resolve their field of view against their own size)."""
+    camera = render_camera.replace(grid=(1, 3), resolution=resolution)
+    scene = opaque_scene(camera)
+    caster = RayCaster.from_scene(scene)
+    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    views = [(0, 0), (0, 1), (0, 2)]
+    images = aov.render_batch(views, 0) if mode == "batch" else [aov.render_view(v, h, 0) for v, h in views]
+    for (v, h), image in zip(views, images):
+        assert image.shape[:2] == resolution
+        camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))
+        depth = (image[..., :3].astype(np.float64) @ camera_from_world[:3, :3].T + camera_from_world[:3, 3])[..., 2]
+        gt = caster.view(camera, v, h)
+        use = np.isfinite(gt["depth"]) & ~gt["edges"]
+        assert use.mean() > 0.8
+        assert (np.abs(depth[use] - gt["depth"][use]) / gt["depth"][use]).max() < 1e-4
+
+
 def test_batch_sensor_sees_the_same_geometry_as_the_loop(render_camera):
     scene = opaque_scene(render_camera)
     aov = MitsubaRenderer(scene, render_camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})

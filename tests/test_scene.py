@@ -127,8 +127,12 @@ def test_material_validation():
         materials.Mirror(alpha=0.8, base=(0.3, 0.3, 0.3))
     with pytest.raises(ValueError, match="roughness"):
         materials.Glossy(roughness=-0.1)
-    with pytest.raises(ValueError, match="ior"):
-        materials.Glass(ior=0.5)
+    for bad in (0.0, -1.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="ior must be a finite number > 0"):
+            materials.Glass(ior=bad)
+    assert materials.Glass(ior=0.75).ior == 0.75  # relative to the air around it: a bubble
+    with pytest.raises(ValueError, match="ior must be >= 1"):
+        materials.ThinGlass(ior=0.5)
     with pytest.raises(ValueError, match="RGB"):
         materials.Diffuse((1.5, 0, 0))
     with pytest.raises(ValueError, match="unknown parameter.*colour.*known: color"):

@@ -46,6 +46,8 @@ def _material(rng: np.random.Generator, mirror_fraction: float, glass_fraction: 
 def _shape(rng: np.random.Generator, kind: str, size: float, material):
     if isinstance(material, materials.ThinGlass):
         return shapes.rectangle(size * 1.5, size * 1.5)  # a thin pane is one sheet
+    if isinstance(material, materials.Glass) and kind not in ("sphere", "box", "cylinder"):
+        kind = "box"  # thick glass needs a closed mesh; a relief is an open sheet
     if kind == "sphere":
         return shapes.sphere(size / 2, (32, 64))
     if kind == "box":

@@ -1,12 +1,15 @@
-"""Light fields from any user .blend file: its active camera becomes the centre camera, its
-evaluated meshes feed the ray caster, its materials are classified into the GT material classes.
+"""Light fields from any user .blend file: its active camera becomes the centre camera, the
+meshes Cycles renders feed the ray caster, its materials are classified into the GT material
+classes (per face, by material slot).
 
-Supported: mesh, curve, surface, text and metaball objects with their modifiers applied (the
-evaluated depsgraph, instances included); perspective cameras with any sensor fit; depth of
-field's focus distance as the zero-disparity plane. Ignored, with a warning: volumes,
-displacement (Cycles displaces at render time, the ray caster sees the undisplaced mesh), the
-file's own camera shift, hair/particles without geometry. Orthographic and panoramic cameras are
-refused.
+Supported: mesh, curve, surface, text and metaball objects as evaluated for rendering (render
+levels of modifiers, render visibility, instances included), with their smooth, flat and custom
+normals; perspective cameras with any sensor fit; depth of field's focus distance as the
+zero-disparity plane. Every view's Cycles Z pass is compared with the ground truth; pixels that
+disagree (alpha cut-outs, displacement, anything else the ray caster cannot see) are marked
+invalid and counted (``/meta/render`` ``z_pass_disagreements``). Ignored, with a warning:
+volumes, displacement, the file's own camera shift, hair/particles without geometry.
+Orthographic and panoramic cameras are refused.
 """
 from __future__ import annotations
 
@@ -34,29 +37,45 @@ def _input(node, name: str, default: float = 0.0) -> float:
     return float(value if np.ndim(value) == 0 else np.mean(list(value)[:3]))
 
 
+def _glass(material, node, default: float):
+    """Thick glass of the node's IOR; ValueError naming the material where it is not > 0."""
+    ior = _input(node, "IOR", default)
+    if not (math.isfinite(ior) and ior > 0):
+        raise ValueError(f"material {material.name!r} has IOR {ior:g}; an index of refraction must be > 0")
+    return m.Glass(ior)
+
+
 def classify(material) -> tuple[object, list[str]]:
-    """A neutral material standing for a Blender material's GT class, and what was ignored."""
+    """A neutral material standing for a Blender material's GT class, and what was ignored;
+    ValueError for a glass whose IOR is not > 0."""
     ignored = []
-    if material is None or not material.use_nodes or material.node_tree is None:
+    if material is None or material.node_tree is None:  # bpy 5: every material has its node tree
         return m.Diffuse(), ignored
     nodes = material.node_tree.nodes
     outputs = [n for n in nodes if n.type == "OUTPUT_MATERIAL"]
     for out in outputs:
         if out.inputs["Volume"].is_linked:
-            ignored.append("volume")
+            ignored.append(f"the volume of material {material.name!r}")
         if out.inputs["Displacement"].is_linked:
-            ignored.append("displacement")
+            ignored.append(f"the displacement of material {material.name!r}")
     kinds = {n.type for n in nodes}
+    for node in nodes:
+        alpha = node.inputs.get("Alpha") if node.type == "BSDF_PRINCIPLED" else None
+        if alpha is not None and (alpha.is_linked or alpha.default_value < 1.0):
+            ignored.append(f"the alpha of material {material.name!r} (cut-outs: the pixels where Cycles sees through them are marked invalid)")
     if "EMISSION" in kinds and not ({"BSDF_PRINCIPLED", "BSDF_DIFFUSE"} & kinds):
         return m.Emitter(), ignored
-    if {"BSDF_GLASS", "BSDF_REFRACTION", "BSDF_TRANSPARENT"} & kinds:
-        return m.Glass(), ignored
+    for node in nodes:
+        if node.type in ("BSDF_GLASS", "BSDF_REFRACTION"):
+            return _glass(material, node, 1.45), ignored
+    if "BSDF_TRANSPARENT" in kinds:
+        return m.ThinGlass(), ignored
     for node in nodes:
         if node.type == "BSDF_PRINCIPLED":
             transmission = _input(node, "Transmission Weight", _input(node, "Transmission"))
             metallic, roughness = _input(node, "Metallic"), _input(node, "Roughness", 0.5)
             if transmission > 0.5:
-                return m.Glass(), ignored
+                return _glass(material, node, 1.5), ignored
             if metallic > 0.5 and roughness < 0.1:
                 return m.Mirror(), ignored
             if metallic > 0.5 or roughness < 0.3:
@@ -119,36 +138,33 @@ def camera_from_blend(path: str, bscene, grid=(9, 9)) -> CameraGrid:
 
 def scene_from_blend(path: str) -> Scene:
     """A :class:`Scene` for the ground truth of a .blend file (its ``blend_file`` attribute makes the
-    Blender backend render the file itself). Labels: objects in name order, from 1."""
-    import bpy
+    Blender backend render the file itself). Labels: objects in name order, from 1; an object
+    with several materials becomes one part per material, named ``object/material``.
+
+    The geometry is what Cycles renders: the depsgraph evaluated for rendering (render levels of
+    subdivision, render visibility, geometry nodes' "Is Viewport" false), with the meshes'
+    split normals (smooth, flat and custom normals as shaded).
+    """
+    from .blender import render_layer
 
     bscene = open_blend(path)
     camera = camera_from_blend(path, bscene)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    found = {}
-    ignored = set()
-    for instance in depsgraph.object_instances:
-        obj = instance.object
-        if obj.type not in GEOMETRY or obj.original.hide_render:
-            continue
-        mesh = obj.to_mesh()
-        try:
-            mesh.calc_loop_triangles()
-            n = len(mesh.vertices)
-            if n == 0 or len(mesh.loop_triangles) == 0:
-                continue
-            co = np.empty(n * 3, np.float32)
-            mesh.vertices.foreach_get("co", co)
-            tris = np.empty(len(mesh.loop_triangles) * 3, np.int32)
-            mesh.loop_triangles.foreach_get("vertices", tris)
-            world = np.array(instance.matrix_world)
-            vertices = co.reshape(-1, 3).astype(np.float64) @ world[:3, :3].T + world[:3, 3]
-            material, skipped = classify(obj.active_material)
-        finally:
-            obj.to_mesh_clear()
-        ignored |= set(skipped)
-        name = obj.name if not instance.is_instance else f"{instance.parent.name}/{obj.name}"
-        found.setdefault(name, []).append((TriMesh(vertices, tris.reshape(-1, 3)), material))
+    found: dict[str, list] = {}
+    ignored: set[str] = set()
+    enabled = [layer.name for layer in bscene.view_layers if layer.use]
+    layer = render_layer(bscene)
+    if len(enabled) > 1:
+        warnings.warn(f"{path}: {len(enabled)} view layers are enabled for rendering; lfsynth renders and takes the ground truth of {layer.name!r} only")
+    try:
+        geometry = render_geometry(bscene)
+    except ValueError as exc:  # a material lfsynth cannot model (classify)
+        raise InputError(path, str(exc)) from None
+    for name, corners, normals, materials_of_faces in geometry:
+        for (material_name, neutral, skipped), faces in materials_of_faces.items():
+            ignored |= set(skipped)
+            part = name if len(materials_of_faces) == 1 else f"{name}/{material_name}"
+            mesh = TriMesh(corners[faces].reshape(-1, 3), np.arange(3 * len(faces)).reshape(-1, 3), normals[faces].reshape(-1, 3))
+            found.setdefault(part, []).append((mesh, neutral))
     if not found:
         raise InputError(path, "holds no visible geometry")
     for what in sorted(ignored):
@@ -157,9 +173,96 @@ def scene_from_blend(path: str) -> Scene:
     for name in sorted(found):
         parts = found[name]
         mesh = merge([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
-        scene.add(name, triangles(mesh, kind="blend", source=name), parts[0][1])
+        material = parts[0][1]
+        if isinstance(material, m.Glass) and mesh.open_edges():
+            material = m.ThinGlass(max(1.0, material.ior))  # an open glass sheet is a pane
+        scene.add(name, triangles(mesh, kind="blend", source=name), material)
     scene.blend_file = os.path.abspath(path)
     return scene
+
+
+def render_geometry(bscene) -> list[tuple[str, np.ndarray, np.ndarray, dict]]:
+    """The scene's geometry as Cycles renders it: per object (instances named
+    ``parent/object``) float64 [T, 3, 3] triangle corners and [T, 3, 3] unit corner normals in
+    world coordinates, and ``{(material name, neutral material, what it ignores): triangle
+    indices}``.
+
+    A minimal render engine receives the render-evaluated depsgraph (which
+    ``evaluated_depsgraph_get`` does not give: that one is the viewport's), once per view layer
+    enabled for rendering: call it with one enabled (:func:`~lfsynth.render.blender.render_layer`).
+    """
+    import bpy
+
+    collected, failed = [], []
+
+    class GroundTruthEngine(bpy.types.RenderEngine):
+        bl_idname = "LFSYNTH_GROUND_TRUTH"
+        bl_label = "lfsynth ground truth"
+
+        def render(self, depsgraph):
+            try:  # Blender prints and swallows what a render callback raises: keep it
+                for instance in depsgraph.object_instances:
+                    obj = instance.object
+                    if obj.type in GEOMETRY and not obj.original.hide_render:
+                        item = _instance_geometry(instance)
+                        if item is not None:
+                            collected.append(item)
+            except Exception as exc:  # noqa: BLE001 - re-raised below, outside Blender's callback
+                failed.append(exc)
+            result = self.begin_result(0, 0, 1, 1)
+            self.end_result(result)
+
+    engine, resolution = bscene.render.engine, (bscene.render.resolution_x, bscene.render.resolution_y, bscene.render.resolution_percentage)
+    bpy.utils.register_class(GroundTruthEngine)
+    try:
+        bscene.render.engine = GroundTruthEngine.bl_idname
+        bscene.render.resolution_x = bscene.render.resolution_y = 1
+        bscene.render.resolution_percentage = 100
+        from .blender import quiet
+
+        with quiet():
+            bpy.ops.render.render()
+    finally:
+        bscene.render.engine = engine
+        bscene.render.resolution_x, bscene.render.resolution_y, bscene.render.resolution_percentage = resolution
+        bpy.utils.unregister_class(GroundTruthEngine)
+    if failed:
+        raise failed[0]
+    return collected
+
+
+def _instance_geometry(instance):
+    """``(name, corners, normals, {material: faces})`` of one evaluated object instance, or None."""
+    obj = instance.object
+    mesh = obj.to_mesh()
+    try:
+        mesh.calc_loop_triangles()
+        count = len(mesh.loop_triangles)
+        if len(mesh.vertices) == 0 or count == 0:
+            return None
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        tris = np.empty(count * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tris)
+        split = np.empty(count * 9, np.float32)
+        mesh.loop_triangles.foreach_get("split_normals", split)
+        slot = np.empty(count, np.int32)
+        mesh.loop_triangles.foreach_get("material_index", slot)
+        slots = [s.material for s in obj.material_slots] or [None]
+    finally:
+        obj.to_mesh_clear()
+    world = np.array(instance.matrix_world)
+    corners = co.reshape(-1, 3).astype(np.float64)[tris.reshape(-1, 3)] @ world[:3, :3].T + world[:3, 3]
+    normals = split.reshape(-1, 3, 3).astype(np.float64) @ np.linalg.inv(world[:3, :3])  # inverse transpose, row vectors
+    normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-300)
+    by_material: dict = {}
+    for index in np.unique(slot):
+        material = slots[min(int(index), len(slots) - 1)]
+        neutral, skipped = classify(material)  # now: the evaluated material is freed with the depsgraph
+        key = (material.name if material is not None else "none", neutral, tuple(skipped))
+        by_material.setdefault(key, []).append(np.flatnonzero(slot == index))
+    name = obj.name if not instance.is_instance else f"{instance.parent.name}/{obj.name}"
+    return name, corners, normals, {k: np.concatenate(v) for k, v in by_material.items()}
 
 
 def default_baseline(scene: Scene) -> float:

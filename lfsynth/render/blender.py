@@ -93,8 +93,18 @@ def setup_cycles(bscene, camera: CameraGrid, spp: int, denoise: bool, max_depth:
     bscene.render.image_settings.media_type = "MULTI_LAYER_IMAGE"
     bscene.render.image_settings.file_format = "OPEN_EXR_MULTILAYER"
     bscene.render.image_settings.color_depth = "32"
-    layer = bscene.view_layers[0]
+    layer = render_layer(bscene)
     layer.use_pass_z = layer.use_pass_normal = layer.use_pass_object_index = True
+
+
+def render_layer(bscene):
+    """The one view layer lfsynth renders: the first enabled for rendering (else the first). The
+    others are switched off, so that images, passes and ground truth all show that layer."""
+    layers = list(bscene.view_layers)
+    chosen = next((layer for layer in layers if layer.use), layers[0])
+    for layer in layers:
+        layer.use = layer == chosen
+    return chosen
 
 
 def place_camera(cam_object, camera: CameraGrid, v: int, h: int) -> None:
@@ -138,7 +148,6 @@ def material(mat, name: str):
     import bpy
 
     out = bpy.data.materials.new(name)
-    out.use_nodes = True
     tree = out.node_tree
     tree.nodes.clear()
     output = tree.nodes.new("ShaderNodeOutputMaterial")
@@ -230,7 +239,6 @@ def add_light(bscene, light, index: int) -> None:
     if isinstance(light, lt.ConstantEnvironment):
         world = bscene.world or bpy.data.worlds.new("world")
         bscene.world = world
-        world.use_nodes = True
         background = world.node_tree.nodes["Background"]
         background.inputs["Color"].default_value = (*light.radiance, 1.0)
         background.inputs["Strength"].default_value = 1.0
@@ -238,7 +246,6 @@ def add_light(bscene, light, index: int) -> None:
     if isinstance(light, lt.ImageEnvironment):
         world = bscene.world or bpy.data.worlds.new("world")
         bscene.world = world
-        world.use_nodes = True
         env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
         env.image = _image(light.texture, f"environment_{index}")
         background = world.node_tree.nodes["Background"]

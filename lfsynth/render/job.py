@@ -8,6 +8,7 @@ triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded 
 """
 from __future__ import annotations
 
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
@@ -89,7 +90,8 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
 
 
 def render_block(scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int]) -> list[np.ndarray]:
-    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each.
+    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each
+    ([Y, X, 4] with the renderer's depth, as :func:`render_one`).
 
     ``scene`` is a :class:`Scene` or ``(script, params)`` to rebuild it from its scene script.
     """
@@ -98,7 +100,31 @@ def render_block(scene, camera: CameraGrid, settings: RenderSettings, views: lis
 
         scene = rebuild(*scene)
     renderer = make_renderer(scene, camera, settings)
-    return [renderer.render_view(v, h, seed)[..., :3] for (v, h), seed in zip(views, seeds)]
+    return [render_one(renderer, v, h, seed) for (v, h), seed in zip(views, seeds)]
+
+
+def render_one(renderer, v: int, h: int, seed: int) -> np.ndarray:
+    """float32 [Y, X, 3] linear radiance of a view, or [Y, X, 4] with the renderer's own depth
+    (Cycles' Z pass, planar camera z) in the last channel where the renderer gives one."""
+    if hasattr(renderer, "render_passes"):
+        passes = renderer.render_passes(v, h, seed)
+        return np.concatenate([passes["combined"][..., :3], passes["depth"][..., None]], axis=-1)
+    return renderer.render_view(v, h, seed)[..., :3]
+
+
+#: Relative difference beyond which a renderer's depth pass disagrees with the ground truth.
+Z_PASS_TOLERANCE = 1e-3
+
+
+def z_pass_check(z: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, int]:
+    """Where the renderer's depth ``z`` [Y, X] disagrees with the GT ``depth`` by more than
+    :data:`Z_PASS_TOLERANCE` relative (bool [Y, X], only where the GT has a surface), and how
+    many pixels disagree in all (also where the renderer sees a surface the GT does not)."""
+    seen = np.isfinite(z) & (z < 1e9)  # Cycles writes 1e10 where the ray leaves the scene
+    has = np.isfinite(depth)
+    with np.errstate(invalid="ignore"):
+        off = has & ~(np.abs(z - depth) <= Z_PASS_TOLERANCE * depth)
+    return off, int(off.sum() + np.count_nonzero(seen & ~has))
 
 
 def _batches(pending: list[tuple[int, int]], mode: str) -> list[list[tuple[int, int]]]:
@@ -147,6 +173,7 @@ def render_lightfield(
         camera,
         gt=GT_NAMES,
         layers=(1,),
+        layer_extras=("disparity_vertical",),
         linear_dtype=linear_dtype,
         source=f"lfsynth render ({settings.backend})",
         scene=scene.name,
@@ -158,11 +185,24 @@ def render_lightfield(
     ) as writer:
         job.provenance["views_rendered"] = 0
 
-        def finish(v: int, h: int, linear: np.ndarray) -> None:
+        disagreements: dict[str, int] = {}  # of the views rendered in this run
+        checked: list[tuple[int, int]] = []
+
+        def finish(v: int, h: int, rendered: np.ndarray) -> None:
             """Ground truth and the HDF5 write of one view (in the worker thread)."""
-            linear = scene.add_sensor_noise(linear[..., :3], int(seeds[v, h]))
+            linear = scene.add_sensor_noise(rendered[..., :3], int(seeds[v, h]))
             with job.timed("ground_truth"):
-                gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples)
+                gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples, indices=True)
+            valid = np.isfinite(gt["depth"])
+            if rendered.shape[-1] > 3:  # the renderer's depth: where it sees something else, the GT is not valid
+                # Cycles' Z pass looks through a thin pane (a transparent lobe): no check there
+                thin = (gt["surface"] >= 0) & caster.is_thin[np.maximum(gt["surface"], 0)]
+                off, count = z_pass_check(np.where(thin, gt["depth"], rendered[..., 3]), gt["depth"])
+                valid &= ~off
+                gt["layer1_valid"] = gt["layer1_valid"] & ~off
+                checked.append((v, h))
+                if count:
+                    disagreements[f"{v},{h}"] = count
             with job.timed("write"):
                 writer.write_view(
                     v,
@@ -170,11 +210,12 @@ def render_lightfield(
                     srgb_from_linear(linear[..., :3]),
                     linear=linear[..., :3] if linear_dtype is not None else None,
                     depth=gt["depth"],
+                    valid=valid,
                     normals=gt["normals"],
                     labels=gt["labels"],
                     material=gt["material"],
                     edges=gt["edges"],
-                    layers={1: {"depth": gt["layer1_depth"]}},
+                    layers={1: {name: gt[f"layer1_{name}"] for name in ("depth", "disparity", "valid", "disparity_vertical")}},
                 )
             job.provenance["views_rendered"] += 1
             if on_view is not None:
@@ -190,6 +231,11 @@ def render_lightfield(
             _render_here(renderer, settings, writer, seeds, job, finish)
             render_meta["renderer"] = renderer.versions()
         render_meta["view_seeds"] = seeds.tolist()
+        if settings.backend == "blender":
+            total = sum(disagreements.values())
+            render_meta["z_pass_disagreements"] = {"tolerance": Z_PASS_TOLERANCE, "pixels": total, "views": disagreements, "views_checked": len(checked)}
+            if total:
+                warnings.warn(f"{output}: {total} pixel(s) where Cycles' Z pass disagrees with the ground truth by more than {Z_PASS_TOLERANCE:.1%} (in {len(disagreements)} view(s)); they are marked invalid")
         writer.set_meta("render", render_meta)
     return job.out
 
@@ -207,7 +253,7 @@ def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, 
                     for v, h in batch:  # one seed per batch call: record what was used
                         seeds[v, h] = seeds[batch[0]]
                 else:
-                    images = [renderer.render_view(v, h, int(seeds[v, h])) for v, h in batch]
+                    images = [render_one(renderer, v, h, int(seeds[v, h])) for v, h in batch]
             while queued and (len(queued) > 1 or queued[0].done()):
                 queued.pop(0).result()  # re-raises a failure of the worker
             queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]

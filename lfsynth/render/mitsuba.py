@@ -157,8 +157,10 @@ def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None
 
 
 # ----- sensors -------------------------------------------------------------------------------------
-def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict | None = None, film: bool = True) -> dict:
-    """A perspective sensor for view ``(v, h)``: pose, field of view and principal-point offset."""
+def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict | None = None) -> dict:
+    """A perspective sensor for view ``(v, h)``: pose, field of view, principal-point offset and
+    a film of the view's size (which ``fov_axis="larger"`` is resolved against: a sensor without
+    one, e.g. nested in a batch sensor, would take Mitsuba's default 768×576 film)."""
     import mitsuba as mi
 
     pose = camera.world_from_camera(v, h)
@@ -174,9 +176,8 @@ def sensor_dict(camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dic
         "far_clip": 1e6,
         "to_world": mi.ScalarTransform4f().look_at(origin=origin.tolist(), target=(origin + forward).tolist(), up=(-down).tolist()),
         "sampler": sampler_dict(sampler, spp),
+        "film": film_dict(camera.width, camera.height),
     }
-    if film:
-        out["film"] = film_dict(camera.width, camera.height)
     return out
 
 
@@ -242,7 +243,7 @@ class MitsubaRenderer:
         cam = self.camera
         batch = {"type": "batch", "film": film_dict(cam.width * len(views), cam.height), "sampler": sampler_dict(self.sampler, self.spp)}
         for i, (v, h) in enumerate(views):
-            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, self.spp, self.sampler, film=False)
+            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, self.spp, self.sampler)
         sensor = self._mi.load_dict(batch)
         image = np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
         return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]

@@ -40,9 +40,13 @@ def _unit(name: str, value: float, lo: float = 0.0, hi: float = 1.0) -> float:
     return value
 
 
-def _ior(value: float) -> float:
+def _ior(value: float, relative: bool = False) -> float:
+    """A finite index of refraction >= 1, or with ``relative`` any finite one > 0 (the index
+    relative to the air around the object: below 1 for a medium less dense than that)."""
     value = float(value)
-    if not (math.isfinite(value) and value >= 1.0):
+    if relative and not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"ior must be a finite number > 0, got {value}")
+    if not relative and not (math.isfinite(value) and value >= 1.0):
         raise ValueError(f"ior must be >= 1, got {value}")
     return value
 
@@ -121,13 +125,14 @@ class RoughConductor(_Material):
 
 @dataclass(frozen=True, eq=False)
 class Glass(_Material):
-    """Thick, smooth glass (a closed mesh) with index of refraction ``ior``."""
+    """Thick, smooth glass (a closed mesh) with index of refraction ``ior`` > 0 relative to the air
+    around it (below 1 it acts like a bubble: a diverging lens)."""
 
     ior: float = 1.5
     material_class = "glass"
 
     def __post_init__(self):
-        object.__setattr__(self, "ior", _ior(self.ior))
+        object.__setattr__(self, "ior", _ior(self.ior, relative=True))
 
 
 @dataclass(frozen=True, eq=False)

@@ -78,6 +78,19 @@ class TriMesh:
             h.update(b"-" if array is None else array.tobytes())
         return h.hexdigest()[:16]
 
+    def open_edges(self, tolerance: float = 1e-6) -> int:
+        """How many edges belong to one triangle only, once vertices at the same position (within
+        ``tolerance`` of the mesh's size) are welded: 0 for a closed surface. Copies of a vertex
+        along a texture seam or at a sphere's pole do not open a mesh."""
+        scale = max(float(np.ptp(self.vertices, axis=0).max()), 1e-300)
+        keys = np.round(self.vertices / (tolerance * scale)).astype(np.int64)
+        _, weld = np.unique(keys, axis=0, return_inverse=True)
+        faces = weld.reshape(-1)[self.faces]
+        faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        return int(np.sum(counts == 1))
+
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounding box ``(lo, hi)``, float64 [3] each."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)

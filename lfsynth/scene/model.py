@@ -9,7 +9,7 @@ import numpy as np
 from .. import schema
 from ..camera import CameraGrid
 from .lights import describe as describe_light
-from .materials import Emitter, _Material
+from .materials import Emitter, Glass, _Material
 from .mesh import TriMesh
 from .shapes import Shape, rectangle
 
@@ -80,6 +80,10 @@ class Scene:
         pose = np.eye(4) if world_from_object is None else np.asarray(world_from_object, dtype=np.float64)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError(f"object {name!r}: world_from_object must be a finite 4x4 matrix")
+        if isinstance(material, Glass):
+            open_edges = shape.mesh.open_edges()
+            if open_edges:
+                raise ValueError(f"object {name!r}: thick Glass needs a closed mesh (light must leave it again), but {shape.kind} has {open_edges} open edge(s); use ThinGlass for a single sheet")
         obj = SceneObject(name, shape, material, pose, int(label))
         self.objects.append(obj)
         return obj

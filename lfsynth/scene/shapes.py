@@ -97,13 +97,38 @@ def sphere(radius: float = 0.5, segments: tuple[int, int] = (32, 64)) -> Shape:
     theta = np.linspace(0.0, math.pi, n_lat + 1)  # from the +z pole
     phi = np.linspace(0.0, 2 * math.pi, n_lon + 1)
     tt, pp = np.meshgrid(theta, phi, indexing="ij")
-    normals = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], -1).reshape(-1, 3)
+    ring = np.sin(tt)
+    ring[[0, -1]] = 0.0  # the poles exactly on the axis: no cracks between their copies
+    normals = np.stack([ring * np.cos(pp), ring * np.sin(pp), np.cos(tt)], -1).reshape(-1, 3)
     uvs = np.stack([pp / (2 * math.pi), 1.0 - tt / math.pi], -1).reshape(-1, 2)
     index = np.arange((n_lat + 1) * (n_lon + 1)).reshape(n_lat + 1, n_lon + 1)
     a, b, c, d = index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]
     quads = [np.stack([a, b, c], -1)[:-1], np.stack([a, c, d], -1)[1:]]  # skip degenerate pole triangles
     faces = np.concatenate([q.reshape(-1, 3) for q in quads])
     return Shape("sphere", {"radius": radius, "segments": [n_lat, n_lon]}, TriMesh(normals * radius, faces, normals, uvs))
+
+
+def spherical_cap(radius: float = 1.0, aperture_deg: float = 30.0, segments: tuple[int, int] = (32, 64)) -> Shape:
+    """A dish: the part of a sphere of ``radius`` m within ``aperture_deg`` of its +z pole, the
+    pole at the origin and the sphere's centre at z = -radius; smooth (exact) normals point out
+    of the sphere, so the dish is convex towards +z and concave towards -z."""
+    radius = _positive("radius", radius)
+    aperture = math.radians(_positive("aperture_deg", aperture_deg))
+    if aperture >= math.pi:
+        raise ValueError(f"aperture_deg must be below 180, got {aperture_deg}")
+    n_lat, n_lon = _segments("segments[0]", segments[0], 1), _segments("segments[1]", segments[1], 3)
+    theta = np.linspace(0.0, aperture, n_lat + 1)
+    phi = np.linspace(0.0, 2 * math.pi, n_lon + 1)
+    tt, pp = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.sin(tt)
+    ring[0] = 0.0
+    normals = np.stack([ring * np.cos(pp), ring * np.sin(pp), np.cos(tt)], -1).reshape(-1, 3)
+    uvs = np.stack([pp / (2 * math.pi), tt / aperture], -1).reshape(-1, 2)
+    index = np.arange((n_lat + 1) * (n_lon + 1)).reshape(n_lat + 1, n_lon + 1)
+    a, b, c, d = index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1)[1:].reshape(-1, 3)])
+    vertices = normals * radius - np.array([0.0, 0.0, radius])
+    return Shape("spherical_cap", {"radius": radius, "aperture_deg": float(aperture_deg), "segments": [n_lat, n_lon]}, TriMesh(vertices, faces, normals, uvs))
 
 
 def cylinder(radius: float = 0.5, height: float = 1.0, segments: int = 64, caps: bool = True) -> Shape:
