@@ -46,6 +46,13 @@ def _pair_of_ints(value, name: str, order: str) -> tuple[int, int]:
     return int(items[0]), int(items[1])
 
 
+
+def apply_linear(matrix: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """``matrix`` [3, 3] applied to ``vectors`` float [..., 3] (``vectors @ matrix.T``), without
+    BLAS: OpenBLAS's threads, once woken by a large product, spin for about 0.1 s and take the
+    cores that a renderer or a second ground-truth thread is using."""
+    return np.einsum("ij,...j->...i", matrix, vectors)
+
 @dataclass(frozen=True, eq=False)
 class CameraGrid:
     """A V×H grid of parallel pinhole cameras.
@@ -175,6 +182,15 @@ class CameraGrid:
         """Pose of view ``(v, h)`` in the world: float64 [4, 4] (OpenCV camera frame)."""
         return self.world_from_center @ self.center_from_camera(v, h)
 
+    def camera_from_world(self, v: float, h: float) -> np.ndarray:
+        """Inverse of :meth:`world_from_camera`: float64 [4, 4], computed as the rigid inverse
+        ``[Rᵀ, -Rᵀt]`` (no LAPACK call: OpenBLAS's threads, once woken, spin for about 0.1 s)."""
+        pose = self.world_from_camera(v, h)
+        out = np.eye(4)
+        out[:3, :3] = pose[:3, :3].T
+        out[:3, 3] = -pose[:3, :3].T @ pose[:3, 3]
+        return out
+
     def world_from_cameras(self) -> np.ndarray:
         """Poses of all views: float64 [V, H, 4, 4]."""
         return np.array([[self.world_from_camera(v, h) for h in range(self.H)] for v in range(self.V)])
@@ -212,11 +228,11 @@ class CameraGrid:
             convention) and float64 [...] planar depth (m). Points behind the camera get NaN pixels.
         """
         p = np.asarray(points_world, dtype=np.float64)
-        camera_from_world = np.linalg.inv(self.world_from_camera(v, h))
-        pc = p @ camera_from_world[:3, :3].T + camera_from_world[:3, 3]
+        camera_from_world = self.camera_from_world(v, h)
+        pc = apply_linear(camera_from_world[:3, :3], p) + camera_from_world[:3, 3]
         z = pc[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            uvw = pc @ self.K(v, h).T
+            uvw = apply_linear(self.K(v, h), pc)
             xy = uvw[..., :2] / uvw[..., 2:3]
         xy[z <= 0] = np.nan
         return xy, z
@@ -230,7 +246,7 @@ class CameraGrid:
             [(xy[..., 0] - k[0, 2]) / k[0, 0] * z, (xy[..., 1] - k[1, 2]) / k[1, 1] * z, z], axis=-1
         )
         pose = self.world_from_camera(v, h)
-        return pc @ pose[:3, :3].T + pose[:3, 3]
+        return apply_linear(pose[:3, :3], pc) + pose[:3, 3]
 
     def pixel_rays(self, v: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Rays through every pixel centre of view ``(v, h)``, in world coordinates.
@@ -243,7 +259,7 @@ class CameraGrid:
         ys, xs = np.mgrid[0 : self.height, 0 : self.width].astype(np.float64)
         dirs = np.stack([(xs - k[0, 2]) / k[0, 0], (ys - k[1, 2]) / k[1, 1], np.ones_like(xs)], axis=-1)
         pose = self.world_from_camera(v, h)
-        return pose[:3, 3].copy(), dirs @ pose[:3, :3].T
+        return pose[:3, 3].copy(), apply_linear(pose[:3, :3], dirs)
 
     # ----- renderer parameters ----------------------------------------------------------------
     def blender_shift(self, v: float, h: float) -> tuple[float, float]:

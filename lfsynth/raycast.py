@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
 from . import schema
-from .camera import CameraGrid
+from .camera import CameraGrid, apply_linear
 from .scene.mesh import TriMesh
 
 #: Default relative inverse-depth deviation inside a pixel footprint that marks an edge pixel.
@@ -219,10 +219,10 @@ class RayCaster:
         hits = self.cast(origin, dirs)
         depth = hits.t  # directions have camera-z = 1: t is planar depth
         hit = hits.hit
-        camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))[:3, :3]
+        camera_from_world = camera.camera_from_world(v, h)[:3, :3]
         out = {
             "depth": np.where(hit, depth, np.nan).astype(np.float32).reshape(Y, X),
-            "normals": (hits.normal @ camera_from_world.T.astype(np.float32)).reshape(Y, X, 3),
+            "normals": apply_linear(camera_from_world.astype(np.float32), hits.normal).reshape(Y, X, 3),
             "labels": np.where(hit, self.labels[hits.surface], 0).astype(np.uint16).reshape(Y, X),
             "material": np.where(hit, self.classes[hits.surface], 0).astype(np.uint8).reshape(Y, X),
         }
@@ -263,8 +263,8 @@ class RayCaster:
         edges = np.zeros((Y, X), bool)
         if len(ys) == 0:
             return edges
-        offsets = np.linspace(-0.5, 0.5, k) if k > 1 else np.zeros(1)
-        oy, ox = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))  # [k*k]
+        design, solve = _plane_fit(k)
+        ox, oy = design[:, 1], design[:, 2]  # [k*k] sub-ray offsets (px)
         px = np.stack([xs[:, None] + ox, ys[:, None] + oy], axis=-1)  # [n, k*k, 2]
         origin = camera.world_from_camera(v, h)[:3, 3]
         dirs = camera.back_project(px, np.ones(px.shape[:2]), v, h) - origin
@@ -273,9 +273,9 @@ class RayCaster:
         sub_inv = np.where(sub.hit, 1.0 / np.where(sub.hit, sub.t, 1.0), np.nan).reshape(len(ys), k * k)
         mixed = np.any(sub_hit != sub_hit[:, :1], axis=1)
         # least-squares plane in (ox, oy) through the sub-ray inverse depths; max residual
-        design = np.stack([np.ones_like(ox), ox, oy], axis=1)  # [k*k, 3]
-        fit = np.linalg.lstsq(design, np.nan_to_num(sub_inv).T, rcond=None)[0]  # [3, n]
-        residual = np.abs(np.nan_to_num(sub_inv) - (design @ fit).T).max(axis=1)
+        values = np.nan_to_num(sub_inv)  # [n, k*k]
+        fit = np.einsum("pk,nk->np", solve, values)  # [n, 3]; einsum, not BLAS (see apply_linear)
+        residual = np.abs(values - np.einsum("kp,np->nk", design, fit)).max(axis=1)
         scale = np.nanmax(np.abs(np.nan_to_num(sub_inv, nan=0.0)), axis=1)
         bumpy = residual > threshold * np.maximum(scale, 1e-12)
         edges[ys, xs] = mixed | bumpy
@@ -293,6 +293,16 @@ class RayCaster:
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for vh, gt in zip(views, pool.map(lambda vh: self.view(camera, *vh, **options), views)):
                 yield vh, gt
+
+
+@lru_cache(maxsize=8)
+def _plane_fit(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The design matrix [k*k, 3] of a plane ``a + b·ox + c·oy`` over the k×k sub-ray offsets
+    and its pseudo-inverse [3, k*k] (the least-squares fit)."""
+    offsets = np.linspace(-0.5, 0.5, k) if k > 1 else np.zeros(1)
+    oy, ox = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))
+    design = np.stack([np.ones_like(ox), ox, oy], axis=1)
+    return design, np.linalg.pinv(design)
 
 
 def optics_of(material) -> tuple[str, float]:

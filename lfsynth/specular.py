@@ -159,7 +159,7 @@ class _Hit:
         normal = normal * np.where(facing > 0, -1.0, 1.0)[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
             t = _dot(p0 - origin, normal) / _dot(direction, normal)
-        uv = np.matmul(table.barycentric[face], (origin + t[:, None] * direction - p0)[:, :, None])[:, :, 0]
+        uv = np.einsum("nij,nj->ni", table.barycentric[face], origin + t[:, None] * direction - p0)
         surface = np.where(table.degenerate[face] | ~np.isfinite(t), -1, surface)
         return cls(t, surface, face, uv, normal)
 

@@ -288,7 +288,8 @@ def _replace_field(text: str, field: str, value: str, count: int = 1) -> str:
     """``text`` with the first ``count`` ``<field>…</field>`` holding ``value``."""
     import re
 
-    return re.sub(rf"<{field}>[^<]*</{field}>", f"<{field}>{value}</{field}>", text, count=count)
+    # a function as replacement: the value is literal text (a generated backslash is no group reference)
+    return re.sub(rf"<{field}>[^<]*</{field}>", lambda _: f"<{field}>{value}</{field}>", text, count=count)
 
 
 @pytest.mark.parametrize("field, value, problem", [
