@@ -87,16 +87,16 @@ def layer1_cells(lf, views, camera) -> tuple | None:
     return float(100.0 * mask.mean()), astigmatic, cells
 
 
-def accuracy(size: int, spp: int, cache: str) -> tuple[list[tuple], list[tuple]]:
+def accuracy(size: int, spp: int, cache: str, denoise: bool = False) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
     rows, layer1_rows = [], []
     for name in scene_index():
         if name == "random_objects":
             continue
-        path = os.path.join(cache, f"{name}_{size}_{spp}.h5")
+        path = os.path.join(cache, f"{name}_{size}_{spp}{'_denoised' if denoise else ''}.h5")
         if not os.path.exists(path):
             scene = build_scene(name)
-            render_lightfield(scene, path, RenderSettings(spp=spp, linear="none"), scene.camera.replace(resolution=(size, size)))
+            render_lightfield(scene, path, RenderSettings(spp=spp, denoise=denoise, linear="none"), scene.camera.replace(resolution=(size, size)))
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
             d = lf.gt("disparity")
@@ -140,6 +140,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256, help="library render size (default 256)")
     parser.add_argument("--spp", type=int, default=16)
+    parser.add_argument("--denoise", action="store_true", help="render the library with --denoise")
     parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes"))
     parser.add_argument("--skip-timings", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
@@ -150,8 +151,9 @@ def main() -> None:
             timings(timing_lightfield(tmp))
     if args.skip_accuracy:
         return
-    print(f"accuracy on the scene library (9x9 x {args.size}², {args.spp} spp; MSE×100 / BadPix 0.07):")
-    rows, layer1_rows = accuracy(args.size, args.spp, args.cache)
+    quality = f"{args.spp} spp{', denoised' if args.denoise else ''}"
+    print(f"accuracy on the scene library (9x9 x {args.size}², {quality}; MSE×100 / BadPix 0.07):")
+    rows, layer1_rows = accuracy(args.size, args.spp, args.cache, args.denoise)
     text = table(rows, args.size, args.spp)
     text1 = layer1_table(layer1_rows)
     print(text)
@@ -159,7 +161,7 @@ def main() -> None:
     if args.write_docs:
         doc = ROOT / "docs" / "estimators.md"
         body = doc.read_text().split("<!-- table -->")[0] if doc.exists() else ""
-        doc.write_text(body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {args.spp} spp (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
+        doc.write_text(body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {quality} (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
                        f"Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected or refracted image), the share of it that the `double` estimator finds, and its error there.\n\n{text1}\n")
 
 

@@ -1,5 +1,7 @@
 """Draw docs/scenes/<name>.png (centre view, GT disparity and, where mirrors or glass are seen,
-GT layer-1 disparity) for every bundled scene and write docs/scenes.md. Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 32]``.
+GT layer-1 disparity) for every bundled scene and write docs/scenes.md. The views are rendered
+the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised; mirrors
+and glass keep the plain mean). Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ import numpy as np  # noqa: E402
 
 from lfsynth.color import srgb_from_linear  # noqa: E402
 from lfsynth.raycast import RayCaster  # noqa: E402
-from lfsynth.render.mitsuba import MitsubaRenderer  # noqa: E402
+from lfsynth.render import RenderSettings  # noqa: E402
+from lfsynth.render.job import make_renderer, render_views, specular_pixels  # noqa: E402
 from lfsynth.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
@@ -23,14 +26,18 @@ DOCS = Path(__file__).resolve().parent
 def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     scene = build_scene(name)
     centre = scene.camera.replace(resolution=(size, size), grid=(1, 1))  # the centre view of an odd grid has no sensor shift
-    image = srgb_from_linear(scene.add_sensor_noise(MitsubaRenderer(scene, centre, spp=spp).render_view(0, 0, 0), 0))
-    gt = RayCaster.from_scene(scene).view(centre, 0, 0)
+    caster = RayCaster.from_scene(scene)
+    settings = RenderSettings(spp=spp, denoise=True)
+    with make_renderer(scene, centre, settings) as renderer:
+        (view,) = render_views(renderer, settings, [(0, 0)], 0, [specular_pixels(caster, centre, 0, 0)])
+    image = srgb_from_linear(scene.add_sensor_noise(view.linear, 0))
+    gt = caster.view(centre, 0, 0)
     disparity = scene.camera.disparity_from_depth(gt["depth"])  # at the scene's own resolution
     layer1 = np.where(gt["layer1_valid"], scene.camera.disparity_from_depth(gt["layer1_depth"]), np.nan)
     has_layer1 = bool(np.isfinite(layer1).any())
     fig, axes = plt.subplots(1, 3 if has_layer1 else 2, figsize=(12 if has_layer1 else 8, 3.6), dpi=100)
     axes[0].imshow(image)
-    axes[0].set_title("centre view")
+    axes[0].set_title(f"centre view ({view.spp} spp, denoised; noise p99 {view.noise.p99:.1f} DN)")
     shown = axes[1].imshow(disparity, cmap="viridis")
     axes[1].set_title(f"GT disparity [px] at {scene.camera.width}²")
     fig.colorbar(shown, ax=axes[1], fraction=0.046)
@@ -58,7 +65,7 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256)
-    parser.add_argument("--spp", type=int, default=32)
+    parser.add_argument("--spp", type=int, default=64)
     args = parser.parse_args()
     lines = [
         "# The bundled scenes",
@@ -67,7 +74,7 @@ def main() -> None:
         "render one with `lfsynth render NAME -o NAME.h5`. Defaults: 9×9 views of 512², ground truth",
         "from the ray caster (depth, disparity, normals, labels, material, edges, layer 1 where a",
         "mirror or glass is hit). Disparity ranges are of the centre view at 512².",
-        "Pictures made by `docs/make_scene_previews.py`.",
+        f"Pictures made by `docs/make_scene_previews.py` ({args.spp} spp, denoised, at {args.size}²).",
         "",
     ]
     for name in list_scenes():

@@ -96,11 +96,13 @@ class LightField:
         done = f.get("view_complete")
         if done is not None and (not isinstance(done, h5py.Dataset) or done.shape != self.camera.grid):
             raise InputError(path, f"/view_complete is not a [V, H] dataset of the {self.camera.V}x{self.camera.H} grid")
-        for name in ("gt", "meta"):
+        for name in ("gt", "meta", "render"):
             if name in f and not isinstance(f[name], h5py.Group):
                 raise InputError(path, f"/{name} is not a group")
         if "gt" in f:
             self._check_gt()
+        if "render" in f:
+            self._check_render()
         for name in f.get("meta", {}):
             read_json_dataset(f["meta"], name, path)
         self.label_names, self.material_classes  # noqa: B018 - parsed now: bad JSON fails at open
@@ -132,6 +134,53 @@ class LightField:
                 coverage = ds.attrs.get("coverage", schema.COVERAGE_ALL)
                 if attr_text(coverage) not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
                     raise InputError(path, f"{ds.name} attribute 'coverage' is {shown(coverage)}, expected 'all' or 'reference'")
+
+    def _check_render(self) -> None:
+        camera = self.camera
+        for name in self.file["render"]:
+            ds = self.file["render"][name]
+            if name not in schema.RENDER_DATASETS:
+                continue  # a later format's dataset: readers skip what they do not know
+            dtype, kind, _ = schema.RENDER_DATASETS[name]
+            shape = camera.grid if kind == "view" else (*camera.grid, *camera.resolution)
+            if not isinstance(ds, h5py.Dataset) or ds.shape != shape or ds.dtype.kind != dtype.kind:
+                raise InputError(self.path, f"/render/{shown(name)} is not a {dtype.name} dataset of shape {shape}")
+
+    # ----- image quality ----------------------------------------------------------------------
+    def render_names(self) -> list[str]:
+        """The image-quality datasets ``/render/<name>`` stored (``spp``, ``noise_p99`` …)."""
+        return [n for n in self.file.get("render", {}) if n in schema.RENDER_DATASETS]
+
+    @guarded
+    def render_data(self, name: str, v: int | None = None, h: int | None = None) -> np.ndarray:
+        """``/render/<name>``: the [V, H] values (or one view's number or [Y, X] map with ``v, h``).
+
+        Per-view noise is in 8-bit sRGB DN (docs/format.md, "Image quality")."""
+        if name not in self.render_names():
+            raise KeyError(f"{self.path}: no /render/{name}; stored: {', '.join(self.render_names()) or 'none'}")
+        ds = self.file["render"][name]
+        if v is None:
+            return ds[()] if ds.ndim == 2 else ds
+        self._check_view(v, h)
+        return ds[v, h]
+
+    @guarded
+    def image_quality(self) -> dict | None:
+        """Summary of the views' measured noise and samples (None when not recorded): ``spp``
+        [min, max], ``noise_p99_dn`` [min, max] over views, ``noise_target_dn``, ``max_spp``,
+        ``denoised``, ``views_over_target``."""
+        if "spp" not in self.render_names():
+            return None
+        spp = self.render_data("spp")
+        settings = self.meta("render").get("settings", {})
+        out = {"spp": [int(spp.min()), int(spp.max())], "noise_target_dn": settings.get("noise_target"), "max_spp": settings.get("max_spp"), "denoised": bool(settings.get("denoise", False))}
+        if "noise_p99" in self.render_names():
+            p99 = self.render_data("noise_p99").astype(np.float64)
+            finite = p99[np.isfinite(p99)]
+            out["noise_p99_dn"] = [round(float(finite.min()), 3), round(float(finite.max()), 3)] if finite.size else None
+            target = out["noise_target_dn"]
+            out["views_over_target"] = int(np.count_nonzero(finite > target)) if isinstance(target, (int, float)) else None
+        return out
 
     # ----- context manager --------------------------------------------------------------------
     def close(self) -> None:

@@ -23,8 +23,9 @@ def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None =
 
     Panels: centre view (with the EPI row and column marked), GT disparity with a colour bar,
     horizontal EPI at image row ``row`` (default: middle) of the centre view row, vertical EPI at
-    image column ``col`` of the centre view column, the valid and edge masks, and the disparity
-    of every further depth layer, where present.
+    image column ``col`` of the centre view column, the valid and edge masks, the disparity of
+    every further depth layer, and the measured noise of the views (the centre view's noise map,
+    or every view's 99th percentile), where present.
     """
     import matplotlib
 
@@ -58,6 +59,7 @@ def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None =
         finite = shown[np.isfinite(shown)]
         lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0, 1))
         panels.append((f"layer {layer} disparity [px]", shown, {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True}))
+    panels += _noise_panels(lf)
     ncols = 3
     nrows = (len(panels) + ncols - 1) // ncols
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 4.0 * nrows), squeeze=False)
@@ -82,3 +84,23 @@ def contact_sheet(lf: LightField, out_path: str | os.PathLike, row: int | None =
     finally:
         plt.close(fig)
     return os.fspath(out_path)
+
+
+def _noise_panels(lf: LightField) -> list[tuple[str, np.ndarray, dict]]:
+    """The measured noise (8-bit sRGB DN): the centre view's map when stored, and the 99th
+    percentile of every view, titled with the samples the views got."""
+    quality = lf.image_quality()
+    if quality is None:
+        return []
+    lo, hi = quality["spp"]
+    spp = f"{lo} spp" if lo == hi else f"{lo}-{hi} spp"
+    target = quality.get("noise_target_dn")
+    out = []
+    if "noise_map" in lf.render_names():
+        noise = np.asarray(lf.render_data("noise_map", *lf.camera.center_view), np.float32)
+        out.append((f"noise [DN], centre view, {spp}", noise, {"cmap": "magma", "vmin": 0, "colorbar": True}))
+    if "noise_p99" in lf.render_names():
+        p99 = np.asarray(lf.render_data("noise_p99"), np.float32)
+        title = f"noise p99 per view [DN], {spp}" + (f", target {target:g}" if target is not None else "")
+        out.append((title, p99, {"cmap": "magma", "vmin": 0, "colorbar": True}))
+    return out

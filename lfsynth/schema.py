@@ -72,6 +72,16 @@ EXTRA_DATASETS: dict[str, ExtraSpec] = {
     "capture/lenses": ExtraSpec(np.dtype(np.float64), 2, False, "[K, 4] micro-lens centre x, y (px), lens type, chosen patch size (px) (focused plenoptic raws)"),
 }
 
+#: Per-view image-quality datasets of renders, ``/render/<name>``, written with each view: name ->
+#: (dtype, "view" for one value per view [V, H] or "image" for a map per view [V, H, Y, X], what).
+RENDER_DATASETS: dict[str, tuple[np.dtype, str, str]] = {
+    "spp": (np.dtype(np.int32), "view", "samples per pixel the view got (both halves)"),
+    "noise_p99": (np.dtype(np.float32), "view", "99th percentile of the view's noise map, 8-bit sRGB DN (NaN: not measured)"),
+    "noise_median": (np.dtype(np.float32), "view", "median of the view's noise map, 8-bit sRGB DN (NaN: not measured)"),
+    "noise_map": (np.dtype(np.float16), "image", "per-pixel noise of the stored view, 8-bit sRGB DN"),
+    "denoised": (np.dtype(np.bool_), "image", "pixels the denoiser changed (False: the plain mean of the samples)"),
+}
+
 #: JSON documents under ``/meta``.
 META_NAMES = ("scene", "render", "provenance")
 

@@ -71,6 +71,7 @@ class _Checker:
         if camera is None or not self.check_views(camera):
             return self.problems
         self.check_gt_layout(camera)
+        self.check_render(camera)
         self.check_meta()
         if not self.problems:
             self.check_pixels(camera)
@@ -257,6 +258,50 @@ class _Checker:
                 parse_json(gt["material"].attrs["classes"], "", "/gt/material attribute 'classes'", expect=list)
             except (KeyError, InputError):
                 self.bad("/gt/material attribute 'classes' missing or not a JSON list")
+
+    def check_render(self, camera: CameraGrid) -> None:
+        """``/render``: declared datasets of the right shape and dtype; samples >= 1 and noise >= 0
+        in every written view; a view over its noise target only where it reached ``max_spp``."""
+        group = self.f.get("render")
+        if group is None:
+            return
+        if not isinstance(group, h5py.Group):
+            self.bad("/render is not a group")
+            return
+        found = {}
+        for name in group:
+            ds = group[name]
+            if name not in schema.RENDER_DATASETS:
+                self.bad(f"/render/{shown(name)}: unknown render dataset (known: {', '.join(schema.RENDER_DATASETS)})")
+                continue
+            dtype, kind, _ = schema.RENDER_DATASETS[name]
+            shape = camera.grid if kind == "view" else (*camera.grid, *camera.resolution)
+            if not isinstance(ds, h5py.Dataset) or ds.shape != shape or ds.dtype != dtype:
+                self.bad(f"/render/{name} is not {dtype.name} {shape}")
+                continue
+            if kind == "view":
+                found[name] = ds[()]
+        done = self.f["view_complete"][()] if isinstance(self.f.get("view_complete"), h5py.Dataset) else np.ones(camera.grid, bool)
+        if "spp" in found and np.any(found["spp"][done] < 1):
+            self.bad("/render/spp: a written view has fewer than 1 sample per pixel")
+        for name in ("noise_p99", "noise_median"):
+            if name in found and np.any(found[name][done] < 0):
+                self.bad(f"/render/{name}: negative noise")
+        settings = self._render_settings()
+        target, max_spp = settings.get("noise_target"), settings.get("max_spp")
+        if isinstance(target, (int, float)) and isinstance(max_spp, int) and "spp" in found and "noise_p99" in found:
+            early = done & (found["noise_p99"] > target) & (found["spp"] < max_spp)
+            if early.any():
+                v, h = np.argwhere(early)[0]
+                self.bad(f"/render: view ({v}, {h}) stopped at {found['spp'][v, h]} spp with noise {found['noise_p99'][v, h]:.3g} DN over its target {target:g} (max_spp {max_spp})")
+
+    def _render_settings(self) -> dict:
+        try:
+            doc = parse_json(self.f["meta"]["render"][()], "", "/meta/render")
+        except (InputError, KeyError, TypeError, ValueError, AttributeError):
+            return {}  # check_meta reports a bad /meta/render
+        settings = doc.get("settings")
+        return settings if isinstance(settings, dict) else {}
 
     def check_meta(self) -> None:
         if not isinstance(self.f.get("meta"), h5py.Group):

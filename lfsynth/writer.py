@@ -58,6 +58,8 @@ class LightFieldWriter:
             ``("disparity_vertical",)``), given with each view's layer data.
         reference_layers: extra depth layers stored for the reference view only.
         reference_view: the view that reference-only GT belongs to; default the centre view.
+        render_datasets: image-quality datasets ``/render/<name>`` written with every view
+            (names of :data:`schema.RENDER_DATASETS`: ``spp``, ``noise_p99`` …).
         channels: colour channels of ``/views`` (1, 3 or 4).
         linear_dtype: ``np.float16`` or ``np.float32`` to store ``/views_linear``; None for none.
         source, scene, category: root attributes.
@@ -89,6 +91,7 @@ class LightFieldWriter:
         reference_layers: Iterable[int] = (),
         layer_extras: Iterable[str] = (),
         reference_view: tuple[int, int] | None = None,
+        render_datasets: Iterable[str] = (),
         channels: int = 3,
         linear_dtype=None,
         source: str = "lfsynth",
@@ -124,6 +127,10 @@ class LightFieldWriter:
         unknown = set(layer_extras) - set(schema.LAYER_EXTRAS)
         if unknown:
             raise ValueError(f"unknown layer dataset(s) {sorted(unknown)}; known: {schema.LAYER_EXTRAS}")
+        self.render_names = tuple(render_datasets)
+        unknown = set(self.render_names) - set(schema.RENDER_DATASETS)
+        if unknown:
+            raise ValueError(f"unknown render dataset(s) {sorted(unknown)}; known: {', '.join(schema.RENDER_DATASETS)}")
         self.reference_view = tuple(reference_view) if reference_view is not None else camera.center_view
         self.channels = channels
         self.linear_dtype = None if linear_dtype is None else np.dtype(linear_dtype)
@@ -135,6 +142,7 @@ class LightFieldWriter:
             "layers": self.layers,
             "reference_layers": self.reference_layers,
             "layer_datasets": list(self.layer_names),
+            "render_datasets": list(self.render_names),
             "reference_view": list(self.reference_view),
             "channels": channels,
             "linear": None if self.linear_dtype is None else self.linear_dtype.name,
@@ -216,6 +224,14 @@ class LightFieldWriter:
                     layer = gt.create_group(f"layers/{k}")
                     for name in self.layer_names:
                         self._gt_dataset(layer, name, coverage)
+        if self.render_names:
+            render = f.create_group("render")
+            for name in self.render_names:
+                dtype, kind, _ = schema.RENDER_DATASETS[name]
+                if kind == "image":
+                    self._pixels(render, name, (V, H, Y, X), dtype)
+                else:
+                    render.create_dataset(name, shape=(V, H), dtype=dtype, fillvalue=np.nan if dtype.kind == "f" else 0)
         meta_group = f.create_group("meta")
         for name, doc in meta.items():
             meta_group.create_dataset(name, data=json.dumps(doc, default=_json_default))
@@ -258,7 +274,7 @@ class LightFieldWriter:
         return "gt" in self.file and not bool(self.file["gt"].attrs["reference_written"])
 
     # ----- writing ----------------------------------------------------------------------------
-    def write_view(self, v: int, h: int, image, *, linear=None, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
+    def write_view(self, v: int, h: int, image, *, linear=None, layers: Mapping[int, Mapping] | None = None, render: Mapping | None = None, **gt) -> None:
         """Write view ``(v, h)`` and its per-view GT, then mark the view complete.
 
         Args:
@@ -267,6 +283,8 @@ class LightFieldWriter:
             layers: ``{k: {"depth": ..., "valid": ..., "disparity": ...}}`` for the extra depth
                 layers (``disparity`` and ``valid`` are derived from ``depth`` when missing), with
                 the declared ``layer_extras``.
+            render: the declared ``render_datasets`` of this view: a number each, or a [Y, X]
+                array for the per-pixel ones.
             **gt: layer-0 GT arrays named as in :data:`schema.GT_SPECS` ([Y, X], normals [Y, X, 3]).
                 Missing ``disparity``/``valid`` are derived from ``depth``.
         """
@@ -282,6 +300,12 @@ class LightFieldWriter:
                 raise ValueError("linear radiance given but the writer was made without linear_dtype")
             self.file["views_linear"][v, h] = np.asarray(linear, dtype=self.linear_dtype)
         self._write_gt((v, h), self.gt_names, self.layers, gt, layers or {})
+        render = dict(render or {})
+        missing = [name for name in self.render_names if name not in render]
+        if missing or set(render) - set(self.render_names):
+            raise ValueError(f"view ({v}, {h}): render datasets {sorted(render)}, declared {list(self.render_names)}")
+        for name in self.render_names:
+            self.file["render"][name][v, h] = render[name]
         self.file.flush()
         self.file["view_complete"][v, h] = True
         self.file.flush()

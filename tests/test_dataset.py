@@ -30,10 +30,31 @@ def test_random_scene_is_seeded_and_hits_the_disparity_range():
     d = a.camera.disparity_from_depth(RayCaster.from_scene(a).view(centre, 0, 0)["depth"])
     assert np.nanmin(d) == pytest.approx(-1.5, abs=1e-4) and np.nanmax(d) == pytest.approx(2.5, abs=1e-4)
     only_mirrors = random_scene(1, mirror_fraction=1.0, glass_fraction=0.0, resolution=(32, 32))
-    assert {o.material.material_class for o in only_mirrors.objects} == {"diffuse", "mirror", "emitter"}  # floor, backdrop, light
+    classes = {o.material.material_class for o in only_mirrors.objects}
+    assert "mirror" in classes and classes <= {"diffuse", "mirror", "emitter"}  # floor, backdrop, lights
     with pytest.raises(ValueError, match="sum to"):
         random_scene(1, mirror_fraction=0.7, glass_fraction=0.6)
     assert scene_seed(1, 0) != scene_seed(1, 1) and scene_seed(1, 0) == scene_seed(1, 0) != scene_seed(2, 0)
+
+
+def test_random_scenes_sample_light_and_surfaces_widely():
+    """Over 24 seeds: named HDR environments and uniform skies, 0-2 area lights, photo textures;
+    every scene has light (an environment, or a lamp under a plain sky)."""
+    from lfsynth.scene import lights
+    from lfsynth.scene.materials import Emitter
+
+    environments, lamps, photos = set(), set(), 0
+    for seed in range(24):
+        scene = random_scene(seed, resolution=(16, 16), grid=(1, 1))
+        image = [light for light in scene.lights if isinstance(light, lights.ImageEnvironment)]
+        plain = [light for light in scene.lights if isinstance(light, lights.ConstantEnvironment)]
+        assert len(image) + len(plain) == 1
+        count = sum(isinstance(o.material, Emitter) for o in scene.objects)
+        assert count >= 1 or image
+        lamps.add(count)
+        environments |= {light.texture.params["name"] for light in image}
+        photos += sum(getattr(getattr(o.material, "color", None), "params", {}).get("kind") == "photo" for o in scene.objects)
+    assert len(environments) >= 4 and lamps == {0, 1, 2} and photos >= 3
 
 
 @pytest.fixture(scope="module")

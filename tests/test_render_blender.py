@@ -269,8 +269,11 @@ def test_bad_blend_input(tmp_path, capsys):
 
 
 def test_denoising_brings_a_noisy_view_closer_to_the_converged_one(render_camera):
+    """lfsynth's denoiser on a Cycles pass with Cycles' own albedo and normal guides."""
+    from lfsynth.render.denoise import denoise
+
     scene = opaque_scene(render_camera)
     reference = BlenderRenderer(scene, render_camera, spp=256).render_view(1, 1, 1)
-    noisy = BlenderRenderer(scene, render_camera, spp=4).render_view(1, 1, 2)
-    denoised = BlenderRenderer(scene, render_camera, spp=4, denoise=True).render_view(1, 1, 2)
-    assert np.mean((denoised - reference) ** 2) < 0.5 * np.mean((noisy - reference) ** 2)
+    (noisy,) = BlenderRenderer(scene, render_camera, guides=True).render_pass([(1, 1)], 4, 2)
+    denoised = denoise(noisy["color"], noisy["albedo"], noisy["normal"])
+    assert np.mean((denoised - reference) ** 2) < 0.5 * np.mean((noisy["color"] - reference) ** 2)

@@ -69,6 +69,13 @@ def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
         "negative baseline": (["default", "--baseline-mm", "-5"], "--baseline-mm", "positive number"),
         "focus behind the camera": (["default", "--focus-m", "-2"], "--focus-m", "in front of the camera"),
         "zero spp": (["default", "--spp", "0"], "--spp", ">= 1"),
+        "zero noise target": (["default", "--noise-target", "0"], "--noise-target", "positive number of 8-bit DN"),
+        "negative noise target": (["default", "--noise-target", "-1"], "--noise-target", "positive number of 8-bit DN"),
+        "nan noise target": (["default", "--noise-target", "nan"], "--noise-target", "positive number of 8-bit DN"),
+        "max spp below the start": (["default", "--noise-target", "1", "--spp", "64", "--max-spp", "32"], "--max-spp", "below the first round's 64 spp"),
+        "one-sample noise target": (["default", "--noise-target", "1", "--spp", "1"], "--spp", "at least 2 samples"),
+        "unknown environment": (["default", "--environment", "mars"], "--environment", "'mars': no such environment; known: city"),
+        "bad environment rotation": (["default", "--environment", "forest:left"], "--environment", "the rotation after ':' is a number of degrees"),
         "unknown parameter": (["default", "--set", "colour=red"], "default.py", "unknown parameter 'colour'"),
         "ill-typed parameter": (["default", "--set", "mirror_alpha=shiny"], "default.py", "mirror_alpha='shiny'"),
         "parameter out of range": (["default", "--set", "mirror_alpha=1.5"], "default.py", "alpha must lie in [0, 1]"),
@@ -80,7 +87,9 @@ CASES = [
     "script raises", "missing mesh file", "unknown material parameter", "scene without objects", "syntax error",
     "thick glass on an open mesh", "negative ior", "zero ior",
     "unknown scene", "missing script", "0x0 grid", "bad grid text", "negative baseline", "focus behind the camera",
-    "zero spp", "unknown parameter", "ill-typed parameter", "parameter out of range", "set without =",
+    "zero spp", "zero noise target", "negative noise target", "nan noise target", "max spp below the start", "one-sample noise target",
+    "unknown environment", "bad environment rotation",
+    "unknown parameter", "ill-typed parameter", "parameter out of range", "set without =",
 ]
 
 

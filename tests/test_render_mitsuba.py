@@ -172,6 +172,9 @@ def test_same_seed_same_arrays_and_resume(tmp_path):
             assert np.array_equal(fa.file["views_linear"][()], f.file["views_linear"][()])
             for name in ("depth", "normals", "labels", "edges"):
                 assert np.array_equal(fa.gt_all(name), f.gt_all(name), equal_nan=True)
+            for name in ("spp", "noise_p99", "noise_median"):  # written with each view: kept across the resume
+                assert np.array_equal(fa.render_data(name), f.render_data(name))
+        assert np.all(fc.render_data("spp") == 4) and np.all(fc.render_data("noise_p99") > 0)
         assert not np.array_equal(fa.file["views_linear"][()], fo.file["views_linear"][()])
         seeds = json.loads(fa.file["meta/render"][()])["view_seeds"]
         assert seeds == [[28, 29], [30, 31]]  # seed * V * H + v * H + h

@@ -60,6 +60,7 @@ def cmd_info(args) -> int:
             "disparity_range_px": disp_range,
             "labels": {str(k): v for k, v in lf.label_names.items()},
             "meta": [k for k in ("scene", "render", "provenance") if lf.meta(k)],
+            "image_quality": lf.image_quality(),
         }
     if args.json:
         print(json.dumps(info, indent=2))
@@ -80,6 +81,10 @@ def cmd_info(args) -> int:
         print("  ground truth: none")
     if info["labels"]:
         print(f"  labels     {', '.join(f'{k}={v}' for k, v in info['labels'].items())}")
+    if info["image_quality"]:
+        from .render import quality_text
+
+        print(f"  quality    {quality_text(args.file)}")
     return EXIT_OK
 
 
@@ -94,6 +99,13 @@ def cmd_validate(args) -> int:
             print(f"  - {p}")
         return EXIT_CHECK_FAILED
     print(f"{args.file}: valid lfsynth light field")
+    from ..lightfield import LightField
+    from .render import quality_text
+
+    with LightField(args.file) as lf:
+        recorded = lf.image_quality() is not None
+    if recorded:
+        print(f"  image quality: {quality_text(args.file)}")
     return EXIT_OK
 
 
@@ -211,7 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=BACKENDS, help="renderer (default mitsuba; blender for a .blend file)")
     p.add_argument("--grid", help="views VxH (default: the scene's, usually 9x9)")
     p.add_argument("--resolution", help="image YxX in px (default: the scene's)")
-    p.add_argument("--spp", type=int, help="samples per pixel (default 16)")
+    p.add_argument("--spp", type=int, help="samples per pixel (default 16); with --noise-target the first round's")
+    p.add_argument("--noise-target", type=float, nargs="?", const=0.5, metavar="DN", help="render each view until 99%% of its pixels have less noise than DN (8-bit sRGB; 0.5 without a value: benchmark quality)")
+    p.add_argument("--max-spp", type=int, help="most samples per pixel a view gets while aiming at --noise-target (default 4096)")
+    p.add_argument("--device", choices=("auto", "cpu", "gpu"), default="auto", help="render on a GPU when there is one (auto, default), never (cpu), or insist (gpu)")
+    p.add_argument("--environment", metavar="NAME[:DEG]", help="light the scene with a named HDR environment (see `lfsynth scenes environments`), turned DEG degrees about the vertical; replaces the scene's sky")
+    p.add_argument("--noise-map", action="store_true", help="store every view's per-pixel noise map (/render/noise_map)")
     p.add_argument("--baseline-mm", type=float, help="distance between neighbouring views in mm")
     p.add_argument("--focus-m", type=float, help="zero-disparity distance in m (inf allowed)")
     p.add_argument("--seed", type=int, default=0, help="job seed; view (v,h) uses seed*V*H + v*H + h (default 0)")
@@ -219,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("loop", "batch"), default="loop", help="one render call per view, or one per row of views (default loop)")
     p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
-    p.add_argument("--denoise", action="store_true", help="Blender: OpenImageDenoise on every view")
+    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise with albedo and normal guides on every view (mirrors and glass keep the plain mean)")
     p.add_argument("--blender-mode", choices=("per-view", "keyframed"), default="per-view", help="Blender: move one camera per view, or one keyframed camera (default per-view)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--workers", type=int, help="render rows of views as tasks on a local Dask cluster of K worker processes")
@@ -255,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenes_sub.add_parser("list", help="list the bundled scenes")
     show = scenes_sub.add_parser("show", help="parameters, camera and objects of a scene")
     show.add_argument("name", help="scene name or path to a scene script")
+    scenes_sub.add_parser("environments", help="the named HDR environments for --environment")
     p.set_defaults(run=cmd_scenes)
 
     from ..analysis import ESTIMATORS

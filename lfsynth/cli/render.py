@@ -16,8 +16,7 @@ def cmd_render(args) -> int:
 
     overrides = parse_assignments(args.set)
     check_workers(args.workers)
-    if args.spp is not None and args.spp < 1:
-        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
+    _check_sampling(args)
     if not 0 <= args.seed < 2**24:
         raise InputError("--seed", f"{args.seed}: the seed must lie in 0..{2**24 - 1}")
     out = check_output(args.output, inputs=[args.scene], overwrite=args.overwrite)
@@ -29,18 +28,40 @@ def cmd_render(args) -> int:
             raise InputError(args.scene, "a .blend file renders with --backend blender")
         if overrides:
             raise InputError("--set", "a .blend file has no scene parameters")
+        if args.environment:
+            raise InputError("--environment", "a .blend file brings its own world")
         scene = scene_from_blend(args.scene)
         scene.camera = camera_from_args(args, scene.camera)
         if args.baseline_mm is None:  # the file has no baseline: 1 px at the nearest surface
             b = default_baseline(scene)
             scene.camera = scene.camera.replace(baseline_m=(b, b))
     else:
+        environment = None
+        if args.environment:  # checked before the scene is built
+            from ..scene.environments import environment as named_environment
+            from ..scene.environments import parse_environment
+
+            environment = named_environment(*parse_environment(args.environment))
         scene = build_scene(args.scene, overrides)
+        if environment is not None:
+            scene.set_environment(environment)
     camera = camera_from_args(args, scene.camera)
-    try:
-        settings = RenderSettings(backend=backend, spp=args.spp or 16, seed=args.seed, mode=args.mode, linear=args.linear, variant=args.variant, denoise=args.denoise, blender_mode=args.blender_mode)
-    except ValueError as exc:
-        raise InputError("--mode", str(exc)) from None
+    if backend == "mitsuba":
+        from ..render.mitsuba import MitsubaOptions
+
+        options = MitsubaOptions(variant=args.variant, mode=args.mode)
+    else:
+        from ..render.blender import BlenderOptions
+
+        if args.mode == "batch":
+            raise InputError("--mode", "batch mode is Mitsuba's batch sensor; Blender renders per view")
+        if args.variant is not None:
+            raise InputError("--variant", "a Mitsuba variant; the blender backend has none")
+        options = BlenderOptions(mode=args.blender_mode)
+    from ..render.devices import resolve
+
+    resolve(args.device, backend)  # --device gpu without a GPU: one line, before any work
+    settings = RenderSettings(backend=backend, device=args.device, spp=args.spp or 16, noise_target=args.noise_target, max_spp=args.max_spp or max(4096, args.spp or 16), denoise=args.denoise, noise_map=args.noise_map, seed=args.seed, linear=args.linear, options=options)
     with ExitStack() as stack:
         executor = None
         if args.scheduler or check_workers(args.workers) is not None:
@@ -49,13 +70,62 @@ def cmd_render(args) -> int:
             _, executor = stack.enter_context(dask_executor(args.scheduler, check_workers(args.workers)))
         with progress(camera.V * camera.H, f"render {scene.name} ({backend})") as step:
             path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step, executor=executor)
-    print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {size_text(*camera.resolution)}, {settings.spp} spp -> {path}")
+    print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {size_text(*camera.resolution)}, {quality_text(path)} -> {path}")
     return EXIT_OK
+
+
+def _check_sampling(args) -> None:
+    """One line for sample counts, noise targets and a denoiser that cannot work (exit 2)."""
+    import math
+
+    if args.spp is not None and args.spp < 1:
+        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
+    start = args.spp or 16
+    if args.noise_target is not None:
+        if not (math.isfinite(args.noise_target) and args.noise_target > 0):
+            raise InputError("--noise-target", f"{args.noise_target:g}: the noise target is a positive number of 8-bit DN (e.g. 0.5)")
+        if start < 2:
+            raise InputError("--spp", f"{start}: a noise target needs at least 2 samples in the first round (one per half)")
+    if args.max_spp is not None and args.max_spp < start:
+        raise InputError("--max-spp", f"{args.max_spp}: below the first round's {start} spp (--spp)")
+    if args.denoise:
+        from ..render.denoise import available
+
+        problem = available()
+        if problem:
+            raise InputError("--denoise", problem)
+
+
+def quality_text(path: str) -> str:
+    """``16 spp, noise p99 12.9-14.8 DN`` for a rendered file (what its views got)."""
+    from ..lightfield import LightField
+
+    with LightField(path) as lf:
+        q = lf.image_quality()
+    if q is None:
+        return "quality not recorded"
+    lo, hi = q["spp"]
+    text = f"{lo} spp" if lo == hi else f"{lo}-{hi} spp"
+    if q.get("noise_p99_dn"):
+        a, b = q["noise_p99_dn"]
+        text += f", noise p99 {a:.2f}-{b:.2f} DN"
+    if q.get("noise_target_dn") is not None:
+        text += f" (target {q['noise_target_dn']:g}; {q['views_over_target']} view(s) over it at --max-spp)" if q["views_over_target"] else f" (target {q['noise_target_dn']:g} met)"
+    return text + (", denoised" if q["denoised"] else "")
 
 
 def cmd_scenes(args) -> int:
     from ..scene.scripts import build_scene, load_module, parameters, resolve, scene_index
 
+    if args.action == "environments":
+        from ..scene.environments import environment, environment_dir, environment_names
+
+        for name in environment_names():
+            light = environment(name)
+            Y, X = light.texture.data.shape[:2]
+            print(f"{name:<10} {X}x{Y} px, mean radiance {float(light.texture.data.mean()):.3g}, peak {light.texture.max:.3g}")
+        print(f"(CC0, from the bpy wheel: {environment_dir()}; --environment NAME[:DEG] turns it DEG degrees about the vertical)")
+        return EXIT_OK
     if args.action == "list":
         scenes = scene_index()
         width = max((len(n) for n in scenes), default=0)

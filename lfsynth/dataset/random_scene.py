@@ -1,5 +1,18 @@
 """Randomized scenes for training sets: random objects, materials, textures, lights and camera,
 with the baseline and focus chosen so the centre view spans a requested disparity range.
+
+The ranges sampled (uniform unless said otherwise; docs/datasets.md lists them too):
+
+- textures: value noise (3-30 cells), checker (2-15 squares), stripes (3-29, any angle), dots,
+  print, and photographs bundled with scikit-image (:data:`~lfsynth.scene.textures.PHOTOS`), each
+  kind equally likely;
+- materials: Diffuse 60%, Glossy 25% (roughness 0-0.6, ior 1.3-1.8), RoughConductor 15%
+  (roughness 0.05-0.6) of the non-specular objects; Mirror (alpha 0.3-1) and Glass (ior 1.3-1.9)
+  or ThinGlass at the requested fractions;
+- light: half the scenes under a named HDR environment (any of the eight, rotated 0-360°, scale
+  0.3-2), the others under a uniform sky (0.1-0.5); 0-2 area lights (1, if there is no
+  environment: at least one) of 0.5-3 m side and radiance 3-12 with a colour tint of ±20%, at
+  heights 2.5-5 m; a sun in half the scenes (irradiance 0.5-3).
 """
 from __future__ import annotations
 
@@ -15,8 +28,10 @@ SHAPES = ("sphere", "box", "cylinder", "relief")
 
 
 def _texture(rng: np.random.Generator):
-    kind = rng.choice(["noise", "checker", "stripes", "dots", "print"])
+    kind = rng.choice(["noise", "checker", "stripes", "dots", "print", "photo"])
     seed = int(rng.integers(0, 2**31))
+    if kind == "photo":
+        return textures.photo(str(rng.choice(sorted(textures.PHOTOS))), 256)
     if kind == "noise":
         return textures.noise(256, cells=float(rng.uniform(3, 30)), seed=seed, colorful=bool(rng.random() < 0.7))
     if kind == "checker":
@@ -34,13 +49,34 @@ def _material(rng: np.random.Generator, mirror_fraction: float, glass_fraction: 
         alpha = float(rng.uniform(0.3, 1.0))
         return materials.Mirror(alpha, tuple(float(c) for c in rng.uniform(0, 1.0 - alpha, 3)))
     if u < mirror_fraction + glass_fraction:
-        return materials.Glass(float(rng.uniform(1.3, 1.7))) if rng.random() < 0.5 else materials.ThinGlass(1.5, tuple(float(c) for c in rng.uniform(0.8, 1.0, 3)))
+        return materials.Glass(float(rng.uniform(1.3, 1.9))) if rng.random() < 0.5 else materials.ThinGlass(1.5, tuple(float(c) for c in rng.uniform(0.8, 1.0, 3)))
     v = rng.random()
     if v < 0.6:
         return materials.Diffuse(_texture(rng))
     if v < 0.85:
-        return materials.Glossy(_texture(rng), roughness=float(rng.uniform(0.0, 0.4)))
-    return materials.RoughConductor(tuple(float(c) for c in rng.uniform(0.4, 0.95, 3)), roughness=float(rng.uniform(0.05, 0.5)))
+        return materials.Glossy(_texture(rng), roughness=float(rng.uniform(0.0, 0.6)), ior=float(rng.uniform(1.3, 1.8)))
+    return materials.RoughConductor(tuple(float(c) for c in rng.uniform(0.4, 0.95, 3)), roughness=float(rng.uniform(0.05, 0.6)))
+
+
+def _lights(rng: np.random.Generator, scene: Scene, distance: float) -> None:
+    """The light of a random scene (ranges in the module docstring)."""
+    from ..scene.environments import environment, environment_names
+
+    with_environment = rng.random() < 0.5
+    if with_environment:
+        name = str(rng.choice(environment_names()))
+        scene.add_light(environment(name, float(rng.uniform(0, 360)), float(rng.uniform(0.3, 2.0))))
+    else:
+        sky = float(rng.uniform(0.1, 0.5))
+        scene.add_light(lights.ConstantEnvironment((sky, sky, sky * float(rng.uniform(0.9, 1.2)))))
+    for i in range(int(rng.integers(0 if with_environment else 1, 3))):
+        strength = float(rng.uniform(3.0, 12.0))
+        tint = rng.uniform(0.8, 1.2, 3)
+        side = float(rng.uniform(0.5, 3.0))
+        where = (float(rng.uniform(-3, 3)), -distance + float(rng.uniform(-1.5, 2.5)), float(rng.uniform(2.5, 5.0)))
+        scene.add_area_light(f"light_{i}" if i else "light", tuple(float(c) for c in strength * tint), side, side, transform(translate=where, rotate_deg=(180.0 + float(rng.uniform(-30, 30)), float(rng.uniform(-30, 30)), 0.0)))
+    if rng.random() < 0.5:
+        scene.add_light(lights.DirectionalLight(tuple(rng.normal(size=3) * [1, 1, 0.3] - [0, 0, 1]), tuple(rng.uniform(0.5, 3.0, 3))))
 
 
 def _shape(rng: np.random.Generator, kind: str, size: float, material):
@@ -102,12 +138,7 @@ def random_scene(
         height = float(rng.uniform(0.0, 0.6)) * size + size / 2
         rotation = tuple(float(a) for a in rng.uniform(-180, 180, 3)) if kind != "relief" else (90.0 + float(rng.uniform(-30, 30)), 0.0, float(rng.uniform(-40, 40)))
         scene.add(f"{kind}_{i}", _shape(rng, kind, size, material), material, transform(translate=(x, z - distance, height), rotate_deg=rotation))
-    strength = float(rng.uniform(3.0, 12.0))
-    scene.add_area_light("light", (strength,) * 3, 2.0, 2.0, transform(translate=(float(rng.uniform(-2, 2)), -distance + float(rng.uniform(-1, 1)), 4.0), rotate_deg=(180.0, 0.0, 0.0)))
-    if rng.random() < 0.5:
-        scene.add_light(lights.DirectionalLight(tuple(rng.normal(size=3) * [1, 1, 0.3] - [0, 0, 1]), tuple(rng.uniform(0.5, 3.0, 3))))
-    sky = float(rng.uniform(0.1, 0.5))
-    scene.add_light(lights.ConstantEnvironment((sky, sky, sky * float(rng.uniform(0.9, 1.2)))))
+    _lights(rng, scene, distance)
     # baseline and focus from the centre view's ray-cast depth range (the centre of an odd grid)
     probe = camera.replace(grid=(1, 1))
     depth = RayCaster.from_scene(scene).view(probe, 0, 0, second_layer=False, edges=False)["depth"]

@@ -1,4 +1,4 @@
-"""Renderers: the neutral scene through Mitsuba 3 (and Blender, later) into lfsynth HDF5.
+"""Renderers: the neutral scene through Mitsuba 3 or Blender/Cycles into lfsynth HDF5.
 
 Backends import their renderer lazily; importing this package loads neither Mitsuba nor bpy.
 """

@@ -4,13 +4,17 @@ view by view (atomic, resumable) into lfsynth HDF5.
 The ground truth never comes from the renderer (docs/rendering.md): :class:`lfsynth.raycast.RayCaster`
 computes depth, disparity, normals, labels, material classes, edges and layer 1 from the same
 triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded in
-``/meta/render``, so a resumed or repeated job reproduces each view exactly.
+``/meta/render``, so a resumed or repeated job reproduces each view exactly. Every view is
+rendered as two independent halves whose difference measures its noise; with a noise target it
+gets as many samples as the target needs (:mod:`lfsynth.render.sampling`), and the samples and
+noise of each view are stored under ``/render``.
 """
 from __future__ import annotations
 
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -19,7 +23,12 @@ from ..color import srgb_from_linear
 from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from ..job import LightFieldJob
 from ..scene.model import Scene
+from .backends import Renderer
+from .backends import backend as registered_backend
+from .devices import DEVICES
+from .sampling import SamplingPlan, ViewImage, render_block
 
+#: The built-in backends (:mod:`lfsynth.render.backends` holds the registry).
 BACKENDS = ("mitsuba", "blender")
 GT_NAMES = ("depth", "normals", "labels", "material", "edges")
 
@@ -30,44 +39,66 @@ class RenderSettings:
 
     Attributes:
         backend: renderer name (:data:`BACKENDS`).
-        spp: samples per pixel (> 0).
+        spp: samples per pixel (> 0): the fixed count, or the first round's with ``noise_target``.
+        noise_target: 8-bit sRGB DN that 99% of each view's pixels must stay under (> 0); None
+            renders the fixed ``spp``.
+        max_spp: the most samples a view gets while aiming at ``noise_target``.
+        denoise: OpenImageDenoise with albedo and normal guides on every view (not at mirrors
+            and glass, which keep the plain mean).
+        noise_map: store each view's per-pixel noise map (``/render/noise_map``).
+        device: ``auto`` (a GPU when the backend finds one), ``cpu`` or ``gpu``
+            (:mod:`lfsynth.render.devices`).
         seed: job seed; view ``(v, h)`` renders with ``seed * V * H + v * H + h``.
-        mode: ``loop`` (one render call per view) or ``batch`` (one call per row of views).
-        max_depth: longest light path.
+        max_depth: longest light path (Mitsuba's ``max_depth``: the camera ray counts).
         linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
-        variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
         edge_threshold, edge_subsamples: the ray caster's edge test.
-        denoise: Blender: OpenImageDenoise on every view.
-        blender_mode: Blender: ``per-view`` (move one camera, persistent data) or ``keyframed``.
+        options: the backend's own options (:class:`~lfsynth.render.mitsuba.MitsubaOptions`:
+            variant, loop or batch mode; :class:`~lfsynth.render.blender.BlenderOptions`: per-view
+            or keyframed camera); None = the backend's defaults.
     """
 
     backend: str = "mitsuba"
     spp: int = 16
+    noise_target: float | None = None
+    max_spp: int = 4096
+    denoise: bool = False
+    noise_map: bool = False
+    device: str = "cpu"
     seed: int = 0
-    mode: str = "loop"
     max_depth: int = 12
     linear: str = "float16"
-    variant: str | None = None
     edge_threshold: float = EDGE_THRESHOLD
     edge_subsamples: int = EDGE_SUBSAMPLES
-    denoise: bool = False
-    blender_mode: str = "per-view"
+    options: Any = None
 
     def __post_init__(self):
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}")
-        if int(self.spp) != self.spp or self.spp < 1:
-            raise ValueError(f"spp must be a positive integer, got {self.spp}")
-        if self.mode not in ("loop", "batch"):
-            raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
-        if self.mode == "batch" and self.backend != "mitsuba":
-            raise ValueError("batch mode is Mitsuba's batch sensor; Blender renders per view")
-        if self.blender_mode not in ("per-view", "keyframed"):
-            raise ValueError(f"blender_mode must be per-view or keyframed, got {self.blender_mode!r}")
+        spec = registered_backend(self.backend)  # ValueError naming the known backends
+        if self.options is None:
+            object.__setattr__(self, "options", spec.options())
+        elif not isinstance(self.options, spec.options):
+            raise ValueError(f"the {self.backend} backend takes {spec.options.__name__}, got {type(self.options).__name__}")
+        self.plan  # noqa: B018 - checks spp, noise_target and max_spp
+        if self.device not in DEVICES:
+            raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
         if self.linear not in ("float16", "float32", "none"):
             raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
         if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
             raise ValueError(f"seed must be an integer in 0..{2**24 - 1}, got {self.seed}")
+
+    @property
+    def batch(self) -> bool:
+        """One render call per row of views (a backend option, where the backend can batch)."""
+        return getattr(self.options, "mode", "loop") == "batch"
+
+    @property
+    def plan(self) -> SamplingPlan:
+        """How many samples each view gets."""
+        return SamplingPlan(spp=self.spp, noise_target=self.noise_target, max_spp=self.max_spp, denoise=self.denoise)
+
+    @property
+    def render_datasets(self) -> tuple[str, ...]:
+        """The ``/render`` datasets a job with these settings writes."""
+        return ("spp", "noise_p99", "noise_median") + (("noise_map",) if self.noise_map else ()) + (("denoised",) if self.denoise else ())
 
 
 def view_seed(seed: int, camera: CameraGrid, v: int, h: int) -> int:
@@ -75,41 +106,42 @@ def view_seed(seed: int, camera: CameraGrid, v: int, h: int) -> int:
     return (int(seed) * camera.V * camera.H + v * camera.H + h) % 2**32
 
 
-def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings):
-    """The backend's renderer object (imports the renderer only now)."""
-    if settings.backend == "mitsuba":
-        from .mitsuba import MitsubaRenderer
-
-        return MitsubaRenderer(scene, camera, spp=settings.spp, variant=settings.variant, max_depth=settings.max_depth)
-    if settings.backend == "blender":
-        from .blender import BlenderRenderer
-
-        blend = getattr(scene, "blend_file", "") or None
-        return BlenderRenderer(None if blend else scene, camera, spp=settings.spp, denoise=settings.denoise, max_depth=settings.max_depth, mode=settings.blender_mode, blend_file=blend)
-    raise ValueError(f"unknown backend {settings.backend!r}")
+def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings) -> Renderer:
+    """The registered backend's renderer (which imports its renderer library only now)."""
+    return registered_backend(settings.backend).make(scene, camera, settings)
 
 
-def render_block(scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int]) -> list[np.ndarray]:
-    """Render ``views`` with their ``seeds`` (a task on a worker): float32 [Y, X, 3] linear each
-    ([Y, X, 4] with the renderer's depth, as :func:`render_one`).
+def render_row_task(scene, camera: CameraGrid, settings: RenderSettings, views: list[tuple[int, int]], seeds: list[int], undenoised: list) -> list[ViewImage]:
+    """Render ``views`` with their ``seeds`` to the settings' plan (a task on a worker).
 
-    ``scene`` is a :class:`Scene` or ``(script, params)`` to rebuild it from its scene script.
+    ``scene`` is a :class:`Scene` or ``(script, params)`` to rebuild it from its scene script;
+    ``undenoised`` the views' :func:`specular_pixels` (or None each).
     """
     if isinstance(scene, tuple):
         from ..scene.scripts import rebuild
 
         scene = rebuild(*scene)
-    renderer = make_renderer(scene, camera, settings)
-    return [render_one(renderer, v, h, seed) for (v, h), seed in zip(views, seeds)]
+    with make_renderer(scene, camera, settings) as renderer:
+        return [render_views(renderer, settings, [vh], seed, [mask])[0] for vh, seed, mask in zip(views, seeds, undenoised)]
 
 
-def render_one(renderer, v: int, h: int, seed: int) -> np.ndarray:
-    """float32 [Y, X, 3] linear radiance of a view, or [Y, X, 4] with the renderer's own depth
-    (Cycles' Z pass, planar camera z) in the last channel where the renderer gives one."""
-    if hasattr(renderer, "render_passes"):
-        passes = renderer.render_passes(v, h, seed)
-        return np.concatenate([passes["combined"][..., :3], passes["depth"][..., None]], axis=-1)
-    return renderer.render_view(v, h, seed)[..., :3]
+def render_views(renderer, settings: RenderSettings, views: list[tuple[int, int]], seed: int, undenoised=None) -> list[ViewImage]:
+    """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``."""
+    denoiser = None
+    if settings.denoise:
+        from .denoise import denoise as denoiser
+    return render_block(lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed), settings.plan, seed, denoiser, undenoised)
+
+
+def specular_pixels(caster: RayCaster, camera: CameraGrid, v: int, h: int) -> np.ndarray:
+    """bool [Y, X]: pixels whose pixel-centre ray, or a neighbour's, first hits a mirror or glass.
+    The denoiser leaves them alone: its guides show the mirror or the glass, not what they show."""
+    from scipy.ndimage import binary_dilation
+
+    origin, dirs = camera.pixel_rays(v, h)
+    hits = caster.cast(origin, dirs.reshape(-1, 3), normals=False)
+    specular = (hits.surface >= 0) & caster.is_specular[np.maximum(hits.surface, 0)]
+    return binary_dilation(specular.reshape(camera.resolution), iterations=1)
 
 
 #: Relative difference beyond which a renderer's depth pass disagrees with the ground truth.
@@ -174,6 +206,7 @@ def render_lightfield(
         gt=GT_NAMES,
         layers=(1,),
         layer_extras=("disparity_vertical",),
+        render_datasets=settings.render_datasets,
         linear_dtype=linear_dtype,
         source=f"lfsynth render ({settings.backend})",
         scene=scene.name,
@@ -188,16 +221,16 @@ def render_lightfield(
         disagreements: dict[str, int] = {}  # of the views rendered in this run
         checked: list[tuple[int, int]] = []
 
-        def finish(v: int, h: int, rendered: np.ndarray) -> None:
+        def finish(v: int, h: int, rendered: ViewImage) -> None:
             """Ground truth and the HDF5 write of one view (in the worker thread)."""
-            linear = scene.add_sensor_noise(rendered[..., :3], int(seeds[v, h]))
+            linear = scene.add_sensor_noise(rendered.linear, int(seeds[v, h]))
             with job.timed("ground_truth"):
                 gt = caster.view(camera, v, h, edge_threshold=settings.edge_threshold, edge_subsamples=settings.edge_subsamples, indices=True)
             valid = np.isfinite(gt["depth"])
-            if rendered.shape[-1] > 3:  # the renderer's depth: where it sees something else, the GT is not valid
+            if rendered.depth is not None:  # the renderer's depth: where it sees something else, the GT is not valid
                 # Cycles' Z pass looks through a thin pane (a transparent lobe): no check there
                 thin = (gt["surface"] >= 0) & caster.is_thin[np.maximum(gt["surface"], 0)]
-                off, count = z_pass_check(np.where(thin, gt["depth"], rendered[..., 3]), gt["depth"])
+                off, count = z_pass_check(np.where(thin, gt["depth"], rendered.depth), gt["depth"])
                 valid &= ~off
                 gt["layer1_valid"] = gt["layer1_valid"] & ~off
                 checked.append((v, h))
@@ -216,6 +249,7 @@ def render_lightfield(
                     material=gt["material"],
                     edges=gt["edges"],
                     layers={1: {name: gt[f"layer1_{name}"] for name in ("depth", "disparity", "valid", "disparity_vertical")}},
+                    render=_render_values(rendered, settings),
                 )
             job.provenance["views_rendered"] += 1
             if on_view is not None:
@@ -223,13 +257,16 @@ def render_lightfield(
 
         if executor is not None:
             with job.timed("render"):
-                _render_on(executor, scene, camera, settings, writer, seeds, finish)
+                _render_on(executor, scene, camera, settings, writer, seeds, finish, caster)
             # the rows' GT and writes ran here while the workers rendered: count them once
             job.timings["render_s"] -= job.timings.get("ground_truth_s", 0.0) + job.timings.get("write_s", 0.0)
             render_meta["renderer"] = {"executor": type(executor).__name__}
         else:
-            _render_here(renderer, settings, writer, seeds, job, finish)
-            render_meta["renderer"] = renderer.versions()
+            try:
+                _render_here(renderer, settings, writer, seeds, job, finish, caster)
+                render_meta["renderer"] = renderer.versions()
+            finally:
+                renderer.close()
         render_meta["view_seeds"] = seeds.tolist()
         if settings.backend == "blender":
             total = sum(disagreements.values())
@@ -240,20 +277,35 @@ def render_lightfield(
     return job.out
 
 
-def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, job: LightFieldJob, finish) -> None:
+def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
+    """The ``/render`` values of one view."""
+    out = {"spp": rendered.spp, "noise_p99": rendered.noise.p99, "noise_median": rendered.noise.median}
+    if settings.noise_map:
+        out["noise_map"] = rendered.noise_map if rendered.noise_map is not None else np.full(rendered.linear.shape[:2], np.nan, np.float32)
+    if settings.denoise:
+        out["denoised"] = rendered.denoised if rendered.denoised is not None else np.ones(rendered.linear.shape[:2], bool)
+    return out
+
+
+def _undenoised(settings: RenderSettings, caster: RayCaster, camera: CameraGrid, views) -> list:
+    """Per view, the pixels the denoiser must leave alone (None each without denoising)."""
+    if not settings.denoise:
+        return [None] * len(views)
+    return [specular_pixels(caster, camera, v, h) for v, h in views]
+
+
+def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, job: LightFieldJob, finish, caster: RayCaster) -> None:
     """Render the pending views in this process. The ground truth and write of one view overlap
     the render of the next: Mitsuba releases the GIL while it renders. One worker thread keeps
     the writes in order and HDF5 single-threaded."""
     with ThreadPoolExecutor(max_workers=1) as worker:
         queued: list = []
-        for batch in _batches(writer.pending(), settings.mode):
+        for batch in _batches(writer.pending(), "batch" if settings.batch else "loop"):
             with job.timed("render"):
-                if settings.mode == "batch":
-                    images = renderer.render_batch(batch, int(seeds[batch[0]]))
-                    for v, h in batch:  # one seed per batch call: record what was used
-                        seeds[v, h] = seeds[batch[0]]
-                else:
-                    images = [render_one(renderer, v, h, int(seeds[v, h])) for v, h in batch]
+                undenoised = _undenoised(settings, caster, renderer.camera, batch)
+                images = render_views(renderer, settings, batch, int(seeds[batch[0]]), undenoised)
+                for v, h in batch:  # one seed per batch call: record what was used
+                    seeds[v, h] = seeds[batch[0]]
             while queued and (len(queued) > 1 or queued[0].done()):
                 queued.pop(0).result()  # re-raises a failure of the worker
             queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
@@ -261,14 +313,14 @@ def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, 
             future.result()
 
 
-def _render_on(executor, scene, camera, settings, writer, seeds, finish) -> None:
+def _render_on(executor, scene, camera, settings, writer, seeds, finish, caster) -> None:
     """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
     import concurrent.futures as cf
 
     rows = _batches(writer.pending(), "batch")
     # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
     payload = (scene.script, scene.params) if scene.script else scene
-    futures = {executor.submit(render_block, payload, camera, settings, row, [int(seeds[v, h]) for v, h in row]): row for row in rows}
+    futures = {executor.submit(render_row_task, payload, camera, settings, row, [int(seeds[v, h]) for v, h in row], _undenoised(settings, caster, camera, row)): row for row in rows}
     for future in cf.as_completed(futures):
         for (v, h), linear in zip(futures[future], future.result()):
             finish(v, h, linear)

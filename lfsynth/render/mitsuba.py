@@ -8,9 +8,11 @@ Images are filtered with a one-pixel box, so every sample lands in the pixel it 
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,10 +21,13 @@ from ..scene import materials as m
 from ..scene import lights as lt
 from ..scene.model import Scene
 from ..scene.textures import Texture
+from .backends import Capabilities, register_backend
 
 LIBLLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 PREFERRED_VARIANT = "llvm_ad_rgb"
 FALLBACK_VARIANT = "scalar_rgb"
+#: The variant of ``--device gpu`` (and of ``auto`` where Dr.Jit's CUDA backend starts).
+GPU_VARIANT = "cuda_ad_rgb"
 
 
 def select_variant(variant: str | None = None) -> str:
@@ -67,36 +72,67 @@ def _scaled(value, factor: float):
     return tuple(c * factor for c in value)
 
 
+@functools.singledispatch
 def bsdf_dict(material) -> dict:
-    """The Mitsuba BSDF of a material (opaque ones two-sided)."""
-    if isinstance(material, m.Diffuse):
-        return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _spectrum(material.color)}}
-    if isinstance(material, m.Glossy):
-        if material.roughness == 0:
-            inner = {"type": "plastic", "diffuse_reflectance": _spectrum(material.color), "int_ior": material.ior, "ext_ior": 1.0}
-        else:
-            inner = {"type": "roughplastic", "distribution": "ggx", "alpha": material.roughness, "diffuse_reflectance": _spectrum(material.color), "int_ior": material.ior, "ext_ior": 1.0}
-        return {"type": "twosided", "bsdf": inner}
-    if isinstance(material, m.Mirror):
-        mirror = {"type": "conductor", "material": "none"}
-        if material.alpha >= 1.0:
-            return {"type": "twosided", "bsdf": mirror}
-        from .mitsuba_mirror import register
-
-        register()  # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
-        import mitsuba as mi
-
-        return {"type": "lfsynth_mirror", "alpha": material.alpha, "base": mi.load_dict(_spectrum(material.base))}
-    if isinstance(material, m.RoughConductor):
-        inner = {"type": "roughconductor", "material": "none", "distribution": "ggx", "alpha": material.roughness, "specular_reflectance": _spectrum(material.color)}
-        return {"type": "twosided", "bsdf": inner}
-    if isinstance(material, m.Glass):
-        return {"type": "dielectric", "int_ior": material.ior, "ext_ior": 1.0}
-    if isinstance(material, m.ThinGlass):
-        return {"type": "thindielectric", "int_ior": material.ior, "ext_ior": 1.0, "specular_transmittance": _spectrum(material.tint)}
-    if isinstance(material, m.Emitter):
-        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+    """The Mitsuba BSDF of a neutral material (opaque ones two-sided); one function per class."""
     raise TypeError(f"no Mitsuba BSDF for material {type(material).__name__}")
+
+
+@bsdf_dict.register
+def _(material: m.Diffuse) -> dict:
+    return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _spectrum(material.color)}}
+
+
+@bsdf_dict.register
+def _(material: m.Glossy) -> dict:
+    """(1 - F) diffuse + F GGX reflection, F the view-dependent Fresnel of ``ior``: the model
+    Cycles renders too (:mod:`lfsynth.render.mitsuba_glossy`)."""
+    import mitsuba as mi
+
+    from .mitsuba_glossy import register
+
+    register()
+    if material.roughness == 0:
+        specular = {"type": "conductor", "material": "none"}
+    else:
+        specular = {"type": "roughconductor", "material": "none", "distribution": "ggx", "alpha": material.roughness}
+    diffuse = {"type": "diffuse", "reflectance": _spectrum(material.color)}
+    inner = {"type": "lfsynth_glossy", "ior": material.ior, "diffuse": mi.load_dict(diffuse), "specular": mi.load_dict(specular)}
+    return {"type": "twosided", "bsdf": inner}
+
+
+@bsdf_dict.register
+def _(material: m.Mirror) -> dict:
+    mirror = {"type": "conductor", "material": "none"}
+    if material.alpha >= 1.0:
+        return {"type": "twosided", "bsdf": mirror}
+    from .mitsuba_mirror import register
+
+    register()  # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
+    import mitsuba as mi
+
+    return {"type": "lfsynth_mirror", "alpha": material.alpha, "base": mi.load_dict(_spectrum(material.base))}
+
+
+@bsdf_dict.register
+def _(material: m.RoughConductor) -> dict:
+    inner = {"type": "roughconductor", "material": "none", "distribution": "ggx", "alpha": material.roughness, "specular_reflectance": _spectrum(material.color)}
+    return {"type": "twosided", "bsdf": inner}
+
+
+@bsdf_dict.register
+def _(material: m.Glass) -> dict:
+    return {"type": "dielectric", "int_ior": material.ior, "ext_ior": 1.0}
+
+
+@bsdf_dict.register
+def _(material: m.ThinGlass) -> dict:
+    return {"type": "thindielectric", "int_ior": material.ior, "ext_ior": 1.0, "specular_transmittance": _spectrum(material.tint)}
+
+
+@bsdf_dict.register
+def _(material: m.Emitter) -> dict:
+    return {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
 
 
 def mesh_object(obj):
@@ -131,19 +167,32 @@ def _transform(matrix):
     return mi.ScalarTransform4f(np.asarray(matrix, dtype=np.float64).tolist())
 
 
+@functools.singledispatch
 def light_dict(light) -> dict:
-    """The Mitsuba emitter of a light without geometry."""
-    if isinstance(light, lt.PointLight):
-        return {"type": "point", "position": [float(c) for c in light.position], "intensity": _spectrum(light.intensity)}
-    if isinstance(light, lt.DirectionalLight):
-        return {"type": "directional", "direction": [float(c) for c in light.direction], "irradiance": _spectrum(light.irradiance)}
-    if isinstance(light, lt.ConstantEnvironment):
-        return {"type": "constant", "radiance": _spectrum(light.radiance)}
-    if isinstance(light, lt.ImageEnvironment):
-        import mitsuba as mi
-
-        return {"type": "envmap", "bitmap": mi.Bitmap(light.texture.data), "scale": float(light.scale), "to_world": _transform(light.world_from_env)}
+    """The Mitsuba emitter of a light without geometry; one function per class."""
     raise TypeError(f"no Mitsuba emitter for light {type(light).__name__}")
+
+
+@light_dict.register
+def _(light: lt.PointLight) -> dict:
+    return {"type": "point", "position": [float(c) for c in light.position], "intensity": _spectrum(light.intensity)}
+
+
+@light_dict.register
+def _(light: lt.DirectionalLight) -> dict:
+    return {"type": "directional", "direction": [float(c) for c in light.direction], "irradiance": _spectrum(light.irradiance)}
+
+
+@light_dict.register
+def _(light: lt.ConstantEnvironment) -> dict:
+    return {"type": "constant", "radiance": _spectrum(light.radiance)}
+
+
+@light_dict.register
+def _(light: lt.ImageEnvironment) -> dict:
+    import mitsuba as mi
+
+    return {"type": "envmap", "bitmap": mi.Bitmap(light.texture.data), "scale": float(light.scale), "to_world": _transform(light.world_from_env)}
 
 
 def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None) -> dict:
@@ -198,6 +247,24 @@ def film_dict(width: int, height: int) -> dict:
     return {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"}, "pixel_format": "rgb", "component_format": "float32"}
 
 
+@dataclass(frozen=True)
+class MitsubaOptions:
+    """Options only the Mitsuba backend has.
+
+    Attributes:
+        variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
+        mode: ``loop`` (one render call per view) or ``batch`` (one call per row of views, with
+            Mitsuba's ``batch`` sensor).
+    """
+
+    variant: str | None = None
+    mode: str = "loop"
+
+    def __post_init__(self):
+        if self.mode not in ("loop", "batch"):
+            raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
+
+
 class MitsubaRenderer:
     """Renders views of one scene with Mitsuba 3.
 
@@ -209,11 +276,13 @@ class MitsubaRenderer:
         max_depth: longest light path (glass needs several bounces).
         sampler: Mitsuba sampler plugin name, or a dict of its properties; None =
             :func:`default_sampler`.
+        guides: render the denoiser's guides with every view (first-hit albedo and shading
+            normal, through Mitsuba's ``aov`` integrator around the path tracer).
     """
 
     name = "mitsuba"
 
-    def __init__(self, scene: Scene, camera: CameraGrid, spp: int = 16, variant: str | None = None, max_depth: int = 12, sampler: str | dict | None = None, integrator: dict | None = None):
+    def __init__(self, scene: Scene, camera: CameraGrid, spp: int = 16, variant: str | None = None, max_depth: int = 12, sampler: str | dict | None = None, integrator: dict | None = None, guides: bool = False):
         self.variant = select_variant(variant)
         import mitsuba as mi
 
@@ -221,17 +290,48 @@ class MitsubaRenderer:
         self.camera = camera
         self.spp = int(spp)
         self.sampler = sampler
+        self.guides = bool(guides)
+        if guides:
+            inner = integrator or {"type": "path", "max_depth": int(max_depth)}
+            integrator = {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal", "integrator": inner}
         self.scene = mi.load_dict(scene_dict(scene, max_depth, integrator))
 
     def versions(self) -> dict:
         import drjit
 
-        return {"mitsuba": self._mi.__version__, "drjit": drjit.__version__, "variant": self.variant}
+        return {"mitsuba": self._mi.__version__, "drjit": drjit.__version__, "variant": self.variant, "device": "gpu" if self.variant.startswith("cuda") else "cpu"}
+
+    def close(self) -> None:
+        """Let go of the Mitsuba scene (its kernels and buffers)."""
+        self.scene = None
+
+    def __enter__(self) -> "MitsubaRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def render_view(self, v: int, h: int, seed: int) -> np.ndarray:
         """float32 [Y, X, C] linear radiance of view ``(v, h)`` (C = 3, more with AOV integrators)."""
         sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, self.spp, self.sampler))
         return np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
+
+    def render_pass(self, views: list[tuple[int, int]], spp: int, seed: int) -> list[dict[str, np.ndarray]]:
+        """One pass of ``spp`` samples over ``views`` (one call; a batch sensor for several):
+        per view ``{"color": [Y, X, 3]}``, with ``albedo`` and ``normal`` [Y, X, 3] when the
+        renderer was made with ``guides``; float32, linear."""
+        if len(views) == 1:
+            sensor = self._mi.load_dict(sensor_dict(self.camera, *views[0], spp, self.sampler))
+            images = [np.array(self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)), dtype=np.float32)]
+        else:
+            images = self._batch(views, spp, seed)
+        out = []
+        for image in images:
+            one = {"color": image[..., :3]}
+            if self.guides:  # the aov integrator's film: the path tracer's RGB, then its AOVs in order
+                one = {"color": image[..., 0:3], "albedo": image[..., 3:6], "normal": image[..., 6:9]}
+            out.append(one)
+        return out
 
     def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
         """Like :meth:`render_view` for view (v, h) of another camera grid (same scene)."""
@@ -240,10 +340,24 @@ class MitsubaRenderer:
 
     def render_batch(self, views: list[tuple[int, int]], seed: int) -> list[np.ndarray]:
         """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per view."""
+        return self._batch(views, self.spp, seed)
+
+    def _batch(self, views: list[tuple[int, int]], spp: int, seed: int) -> list[np.ndarray]:
         cam = self.camera
-        batch = {"type": "batch", "film": film_dict(cam.width * len(views), cam.height), "sampler": sampler_dict(self.sampler, self.spp)}
+        batch = {"type": "batch", "film": film_dict(cam.width * len(views), cam.height), "sampler": sampler_dict(self.sampler, spp)}
         for i, (v, h) in enumerate(views):
-            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, self.spp, self.sampler)
+            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, spp, self.sampler)
         sensor = self._mi.load_dict(batch)
-        image = np.array(self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)), dtype=np.float32)
+        image = np.array(self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)), dtype=np.float32)
         return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]
+
+
+@register_backend("mitsuba", options=MitsubaOptions, capabilities=Capabilities(batch=True, guides=True, depth_pass=False))
+def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer:
+    """The Mitsuba renderer of a render job's settings (:class:`lfsynth.render.RenderSettings`)."""
+    from .devices import resolve
+
+    variant = settings.options.variant
+    if variant is None and resolve(settings.device, "mitsuba") == "gpu":
+        variant = GPU_VARIANT
+    return MitsubaRenderer(scene, camera, spp=settings.spp, variant=variant, max_depth=settings.max_depth, guides=settings.denoise)

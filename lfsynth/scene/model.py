@@ -96,6 +96,14 @@ class Scene:
         """Add a light without geometry (point, directional, environment)."""
         self.lights.append(light)
 
+    def set_environment(self, environment) -> None:
+        """Replace the scene's environment lights (constant or image) by ``environment``; point,
+        directional and area lights stay."""
+        from .lights import ConstantEnvironment, ImageEnvironment
+
+        self.lights = [light for light in self.lights if not isinstance(light, (ConstantEnvironment, ImageEnvironment))]
+        self.lights.append(environment)
+
     def object(self, name: str) -> SceneObject:
         for o in self.objects:
             if o.name == name:

@@ -138,3 +138,38 @@ def image_file(path: str | os.PathLike, srgb: bool = True) -> Texture:
     else:
         data = np.maximum(image.astype(np.float32), 0.0)
     return Texture(data, {"kind": "image", "path": path, "srgb": srgb})
+
+
+#: Photographs bundled with scikit-image (no download) that are CC0 or public domain, as their
+#: scikit-image docstrings state: name -> what it shows.
+PHOTOS = {
+    "brick": "a brick wall (CC0 Textures, CC0)",
+    "grass": "grass (CC0)",
+    "gravel": "gravel (CC0 Textures, CC0)",
+    "coffee": "a cup of coffee (CC0, Rachel Michetti)",
+    "chelsea": "a cat (CC0, Stefan van der Walt)",
+    "astronaut": "astronaut Eileen Collins (NASA, public domain)",
+    "rocket": "a Falcon 9 rocket (SpaceX, public domain)",
+    "camera": "a photographer (CC0, Lav Varshney)",
+    "coins": "Greek coins (Brooklyn Museum, no known copyright)",
+    "text": "printed text on a corner (public domain)",
+}
+
+
+def photo(name: str, resolution: int = 512) -> Texture:
+    """A photograph bundled with scikit-image (:data:`PHOTOS`) as a linear texture: the central
+    square, resized to ``resolution`` px (area filter), sRGB-decoded; grey ones as grey RGB."""
+    import cv2
+    import skimage.data
+
+    if name not in PHOTOS:
+        raise ValueError(f"no photo {name!r}; known: {', '.join(PHOTOS)}")
+    image = np.asarray(getattr(skimage.data, name)())
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=-1)
+    image = image[..., :3]
+    side = min(image.shape[:2])
+    top, left = (image.shape[0] - side) // 2, (image.shape[1] - side) // 2
+    square = np.ascontiguousarray(image[top : top + side, left : left + side])
+    resized = cv2.resize(square, (int(resolution), int(resolution)), interpolation=cv2.INTER_AREA if resolution < side else cv2.INTER_LINEAR)
+    return Texture(linear_from_srgb(resized), {"kind": "photo", "name": name, "resolution_px": int(resolution)})

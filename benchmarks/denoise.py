@@ -1,0 +1,131 @@
+"""Denoiser fidelity: light fields rendered with few samples, with and without ``--denoise``, against
+a reference of the same views with many more samples (the Monte Carlo truth).
+
+Per scene it prints, for the plain and the denoised render:
+
+- PSNR (dB, 8-bit ``/views``) against the reference: all pixels, mirror and glass pixels (which the
+  denoiser leaves alone), and fine texture (the 10% of pixels where the reference's gradient is
+  largest);
+- photo-consistency: PSNR of every view warped onto the centre view with the GT disparity, over
+  valid, non-edge, non-specular pixels, and its difference to the reference's;
+- the ``st`` and ``stereo`` estimators' MSE×100 and BadPix0.07, and their relative change from the
+  reference's;
+- seconds per view of the whole job (render, noise, denoising), and the noise each measured.
+
+Targets (docs/rendering.md, "Image quality"): PSNR >= 40 dB, photo-consistency within 0.5 dB,
+the metrics within 10% relative. Run: ``.venv/bin/python benchmarks/denoise.py [--scenes ...]
+[--grid 5x5] [--size 128] [--spp 32] [--reference-spp 2048]``; renders are cached in ``--cache``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+import cv2
+import numpy as np
+
+import lfsynth
+from lfsynth.analysis import ESTIMATORS, evaluate, load
+from lfsynth.render import RenderSettings, render_lightfield
+from lfsynth.scene.scripts import build_scene
+
+METHODS = ("st", "stereo")
+
+
+def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """PSNR (dB) of two 8-bit images over ``mask`` (all pixels when None)."""
+    d = (a.astype(np.float64) - b.astype(np.float64)) ** 2
+    d = d.mean(axis=-1) if d.ndim == 3 else d
+    mse = d[mask].mean() if mask is not None else d.mean()
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0**2 / mse))
+
+
+def photo_consistency(lf) -> float:
+    """PSNR (dB) of every view warped onto the centre view with the GT disparity, over valid,
+    non-edge, diffuse or glossy pixels of the centre view (3x3 eroded)."""
+    cam = lf.camera
+    cv, ch = cam.center_view
+    d = np.nan_to_num(lf.gt("disparity", cv, ch))
+    classes = lf.material_classes
+    material = lf.gt("material", cv, ch)
+    mask = lf.gt("valid", cv, ch) & ~lf.gt("edges", cv, ch) & np.isin(material, [classes.index("diffuse"), classes.index("glossy")])
+    mask = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    centre = lf.view(cv, ch).astype(np.float32)
+    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width].astype(np.float32)
+    errors = []
+    for v, h in cam.views():
+        if (v, h) == (cv, ch):
+            continue
+        map_x = (xs - d * (h - ch)).astype(np.float32)
+        map_y = (ys - d * (v - cv)).astype(np.float32)
+        warped = cv2.remap(lf.view(v, h).astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        errors.append(((warped - centre)[mask] ** 2).mean())
+    return float(10 * np.log10(255.0**2 / np.mean(errors)))
+
+
+def estimator_metrics(lf) -> dict[str, tuple[float, float]]:
+    views, camera = load(lf)
+    d = lf.gt("disparity")
+    lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
+    out = {}
+    for method in METHODS:
+        options = {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)} if method == "stereo" else {}
+        m = evaluate(lf, ESTIMATORS[method](views, camera, **options))["layer0"]["all"]
+        out[method] = (m["mse100"], m["badpix_0.07"])
+    return out
+
+
+def rendered(scene, camera, settings: RenderSettings, path: str) -> str:
+    if not os.path.exists(path):
+        render_lightfield(scene, path, settings, camera)
+    return path
+
+
+def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp: int, cache: str) -> None:
+    scene = build_scene(name)
+    camera = scene.camera.replace(grid=grid, resolution=(size, size))
+    stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}")
+    ref_path = rendered(scene, camera, RenderSettings(spp=reference_spp, linear="none"), f"{stem}_{reference_spp}.h5")
+    with lfsynth.open(ref_path) as ref:
+        ref_views = ref.views()
+        ref_pc = photo_consistency(ref)
+        ref_metrics = estimator_metrics(ref)
+        classes = ref.material_classes
+        material = ref.gt_all("material")
+        specular = np.isin(material, [classes.index(c) for c in ("mirror", "glass") if c in classes])
+        grey = ref_views.astype(np.float32).mean(axis=-1)
+        gradient = np.hypot(np.gradient(grey, axis=-1), np.gradient(grey, axis=-2))
+        fine = gradient >= np.quantile(gradient, 0.9)
+        ref_time = ref.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
+    print(f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp ({ref_time:.2f} s/view): photo-consistency {ref_pc:.2f} dB, " + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref_metrics.items()) + f"; mirror/glass {100 * specular.mean():.1f}% of pixels")
+    for denoise in (False, True):
+        path = rendered(scene, camera, RenderSettings(spp=spp, denoise=denoise, linear="none"), f"{stem}_{spp}{'_denoised' if denoise else ''}.h5")
+        with lfsynth.open(path) as lf:
+            views = lf.views()
+            quality = lf.image_quality()
+            pc = photo_consistency(lf)
+            met = estimator_metrics(lf)
+            seconds = lf.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
+        label = f"{spp} spp{' + denoise' if denoise else ''}"
+        regions = f"PSNR all {psnr(views, ref_views):.2f} dB, mirror/glass {psnr(views, ref_views, specular) if specular.any() else float('nan'):.2f}, fine texture {psnr(views, ref_views, fine):.2f}"
+        change = ", ".join(f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref_metrics[m][0] - 1):+.0f}% / {100 * (b / ref_metrics[m][1] - 1):+.0f}%)" for m, (a, b) in met.items())
+        print(f"  {label:<18} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", nargs="+", default=["lambertian_small", "default"])
+    parser.add_argument("--grid", default="5x5", help="views VxH (default 5x5)")
+    parser.add_argument("--size", type=int, default=128, help="image size in px (default 128)")
+    parser.add_argument("--spp", type=int, default=32, help="samples of the plain and denoised renders (default 32)")
+    parser.add_argument("--reference-spp", type=int, default=2048, help="samples of the reference (default 2048: halves of 32², stratified)")
+    parser.add_argument("--cache", default=os.path.join("benchmarks", ".cache", "denoise"), help="folder of the cached renders")
+    args = parser.parse_args()
+    os.makedirs(args.cache, exist_ok=True)
+    grid = tuple(int(n) for n in args.grid.lower().split("x"))
+    for name in args.scenes:
+        compare(name, grid, args.size, args.spp, args.reference_spp, args.cache)
+
+
+if __name__ == "__main__":
+    main()
