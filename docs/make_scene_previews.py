@@ -1,7 +1,6 @@
 """Draw docs/scenes/<name>.png (centre view, GT disparity and, where mirrors or glass are seen,
 GT layer-1 disparity) for every bundled scene and write docs/scenes.md. The views are rendered
-the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised; mirrors
-and glass keep the plain mean). Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
+the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised). Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
 """
 from __future__ import annotations
 
@@ -37,7 +36,7 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     has_layer1 = bool(np.isfinite(layer1).any())
     fig, axes = plt.subplots(1, 3 if has_layer1 else 2, figsize=(12 if has_layer1 else 8, 3.6), dpi=100)
     axes[0].imshow(image)
-    axes[0].set_title(f"centre view ({view.spp} spp, denoised; noise p99 {view.noise.p99:.1f} DN)")
+    axes[0].set_title(f"centre view\n{view.spp} spp denoised, noise p99 {view.noise.p99:.1f} DN", fontsize=10)
     shown = axes[1].imshow(disparity, cmap="viridis")
     axes[1].set_title(f"GT disparity [px] at {scene.camera.width}²")
     fig.colorbar(shown, ax=axes[1], fraction=0.046)

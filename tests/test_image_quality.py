@@ -131,9 +131,14 @@ def test_sampling_rounds_keep_the_halves_balanced():
     slope = 1.055 / 2.4 * 0.2 ** (1 / 2.4 - 1) * 255.0
     needed = (0.05 * slope / 0.5) ** 2  # samples for a per-pixel sigma of 0.5 DN
     assert needed < image.spp < 3 * needed
+    for max_spp in (41, 100, 2048):  # rounds of perfect squares never pass max_spp
+        (capped,) = render_block(render_pass, SamplingPlan(spp=8, noise_target=0.01, max_spp=max_spp), seed=0)
+        assert capped.spp == max_spp
 
 
-def test_denoising_moves_views_towards_the_converged_render_and_spares_mirrors(tmp_path):
+def test_denoising_moves_views_towards_the_converged_render_also_in_mirrors(tmp_path):
+    """Against a 4096-spp render: the denoised 16-spp view is closer than the plain one, on the
+    diffuse pixels and on the mirror (whose guides show what it reflects)."""
     scene, camera = _small("mirror_plane", (1, 1), (48, 48))
     reference = _dn(MitsubaRenderer(scene, camera).render_pass([(0, 0)], 4096, 7)[0]["color"])
     errors = {}
@@ -144,13 +149,43 @@ def test_denoising_moves_views_towards_the_converged_render_and_spares_mirrors(t
             linear = np.asarray(lf.view_linear(0, 0), np.float32)
             errors[denoise] = np.sqrt(np.mean((_dn(linear) - reference) ** 2, axis=-1))
             if denoise:
-                denoised = lf.render_data("denoised", 0, 0)
+                assert lf.render_data("denoised", 0, 0).all()
                 material = lf.gt("material", 0, 0)
                 classes = lf.material_classes
     mirror = material == classes.index("mirror")
-    assert mirror.any() and not denoised[mirror].any() and denoised[material == classes.index("diffuse")].mean() > 0.8
-    plain = denoised & ~mirror
-    assert errors[True][plain].mean() < 0.8 * errors[False][plain].mean()  # measured 0.67
+    diffuse = material == classes.index("diffuse")
+    assert mirror.sum() > 50 and diffuse.sum() > 50
+    for region in (mirror, diffuse):
+        assert errors[True][region].mean() < 0.8 * errors[False][region].mean()
+
+
+def test_mitsuba_guides_show_what_mirrors_and_glass_show():
+    """At a mirror the guide albedo is base + alpha × the albedo it reflects, not the mirror's own
+    dark base; through a pane, the albedo of what lies behind (both checked against Cycles'
+    denoising albedo, which passes through specular surfaces too)."""
+    from lfsynth.raycast import RayCaster
+    from lfsynth.render.blender import BlenderRenderer
+
+    scene, camera = _small("default", (1, 1), (48, 48))
+    (mitsuba,) = MitsubaRenderer(scene, camera, guides=True).render_guides([(0, 0)], 1, spp=64)
+    (cycles,) = BlenderRenderer(scene, camera, guides=True).render_pass([(0, 0)], 64, 1)
+    material = RayCaster.from_scene(scene).view(camera, 0, 0)["material"]
+    classes = list(scene.material_classes)
+    for name in ("mirror", "glass"):
+        region = material == classes.index(name)
+        assert region.sum() > 20
+        ours, theirs = mitsuba["albedo"][region].mean(), cycles["albedo"][region].mean()
+        assert ours > 0.2 and abs(ours / theirs - 1) < 0.25, (name, ours, theirs)
+
+
+def test_undenoised_pixels_keep_the_plain_mean():
+    """A backend without see-through guides: the pixels handed as ``undenoised`` are the mean."""
+    rng = np.random.default_rng(3)
+    keep = np.zeros((16, 16), bool)
+    keep[4:8, 4:8] = True
+    (image,) = render_block(lambda spp, seed: [{"color": 0.3 + rng.normal(0, 0.05, (16, 16, 3)).astype(np.float32)}], SamplingPlan(spp=2, denoise=True), 0, denoiser=lambda c, a, n: np.zeros_like(c), undenoised=[keep])
+    assert np.all(image.linear[~keep] == 0) and np.all(image.linear[keep] > 0.1)
+    assert np.array_equal(image.denoised, ~keep)
 
 
 def test_blender_passes_carry_denoising_guides(render_camera):

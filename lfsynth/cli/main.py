@@ -236,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("loop", "batch"), default="loop", help="one render call per view, or one per row of views (default loop)")
     p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
-    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise with albedo and normal guides on every view (mirrors and glass keep the plain mean)")
+    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on every view, guided by the albedo and normals of what it shows (also in mirrors and through glass)")
     p.add_argument("--blender-mode", choices=("per-view", "keyframed"), default="per-view", help="Blender: move one camera per view, or one keyframed camera (default per-view)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--workers", type=int, help="render rows of views as tasks on a local Dask cluster of K worker processes")
@@ -346,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=_grid, default=(9, 9), help="views VxH (default 9x9)")
     p.add_argument("--resolution", type=_grid, default=(384, 384), help="image YxX in px (default 384x384)")
     p.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
+    p.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=True, help="OpenImageDenoise with albedo and normal guides (default on)")
     p.set_defaults(run=cmd_demo)
     return parser
 

@@ -162,7 +162,7 @@ def cmd_demo(args) -> int:
     except ValueError as exc:
         raise InputError("--grid", str(exc)) from None
     h5 = os.path.join(args.output, "default.h5")
-    settings = RenderSettings(spp=args.spp)
+    settings = RenderSettings(spp=args.spp, denoise=args.denoise)
     with progress(camera.V * camera.H, "render default scene (mitsuba)") as step:
         render_lightfield(scene, h5, settings, camera, overwrite=True, on_view=step)
     print(f"wrote {h5}")

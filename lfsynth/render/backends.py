@@ -35,13 +35,17 @@ class Capabilities:
 
     Attributes:
         batch: renders several views in one call (``render_pass`` with a row of views).
-        guides: delivers the denoiser's albedo and normal guides with every pass.
+        guides: delivers the denoiser's albedo and normal guides (with every pass, or from
+            ``render_guides``).
         depth_pass: delivers its own planar depth (compared with the ground truth).
+        specular_guides: its guides see through mirrors and glass (the albedo and normal of what
+            they show); without, the denoiser leaves mirror and glass pixels alone.
     """
 
     batch: bool = False
     guides: bool = False
     depth_pass: bool = False
+    specular_guides: bool = False
 
 
 @runtime_checkable
@@ -50,9 +54,11 @@ class Renderer(Protocol):
 
     ``render_pass(views, spp, seed)`` renders ``spp`` samples of every view in ``views`` (list of
     ``(v, h)``; one unless the backend can batch) and returns a dict per view: ``color`` float32
-    [Y, X, 3] linear radiance; ``albedo``, ``normal`` [Y, X, 3] when made with guides; ``depth``
-    [Y, X] planar z (m) when the backend has a depth pass. Renderers are context managers
-    (``close`` frees what they hold: temporary files, the renderer's scene).
+    [Y, X, 3] linear radiance; ``albedo``, ``normal`` [Y, X, 3] where a backend made with guides
+    delivers them with every pass (Cycles); ``depth`` [Y, X] planar z (m) when the backend has a
+    depth pass. A backend whose guides cost a render of their own offers
+    ``render_guides(views, seed)`` instead (Mitsuba), called once per view. Renderers are context
+    managers (``close`` frees what they hold: temporary files, the renderer's scene).
     """
 
     name: str

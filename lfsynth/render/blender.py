@@ -1,4 +1,4 @@
-"""The Blender backend: the neutral scene in bpy 5.0 / Cycles on the CPU, headless.
+"""The Blender backend: the neutral scene in bpy 5.0 / Cycles, headless (CPU, or a GPU: ``--device``).
 
 Views keep parallel axes: one camera moved to each grid position with the centre camera's
 orientation, its sensor shifted by :meth:`CameraGrid.blender_shift`. Passes (Combined, planar
@@ -84,7 +84,7 @@ def read_passes(path: str) -> dict[str, np.ndarray]:
 
 
 def setup_cycles(bscene, camera: CameraGrid, spp: int, max_depth: int, persistent: bool = True, guides: bool = False, device: str = "cpu") -> None:
-    """Cycles on the CPU with lfsynth's settings: box filter, no dither, linear EXR passes, and
+    """Cycles (CPU, or a GPU) with lfsynth's settings: box filter, no dither, linear EXR passes, and
     none of Cycles' biasing defaults (no sample clamping, no glossy filter, every kind of bounce
     up to the limit), so that it converges to what Mitsuba's path tracer converges to.
 
@@ -566,7 +566,7 @@ def _fcurves(datablock) -> list:
     return curves
 
 
-@register_backend("blender", options=BlenderOptions, capabilities=Capabilities(batch=False, guides=True, depth_pass=True))
+@register_backend("blender", options=BlenderOptions, capabilities=Capabilities(batch=False, guides=True, depth_pass=True, specular_guides=True))
 def make_renderer(scene: Scene, camera: CameraGrid, settings) -> BlenderRenderer:
     """The Cycles renderer of a render job's settings; a scene read from a .blend file renders
     that file itself."""

@@ -1,7 +1,7 @@
 """OpenImageDenoise on linear HDR views, guided by albedo and normals (the ``pyoidn`` package).
 
-Both backends deliver the guides with every pass: Mitsuba through its ``aov`` integrator
-(``albedo``, shading normal), Cycles through its denoising-data passes. Denoising runs here, on the
+Both backends deliver the guides: Mitsuba through an ``aov`` integrator (``albedo``, shading
+normal) rendered once per view, Cycles through its denoising-data passes with every pass. Denoising runs here, on the
 mean of the samples, not inside a renderer, so that both backends are denoised by the same filter
 and the noise of the result can be measured between two independently denoised halves
 (:mod:`lfsynth.render.sampling`). Where the denoiser bends the light field is measured in

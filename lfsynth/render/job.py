@@ -43,8 +43,7 @@ class RenderSettings:
         noise_target: 8-bit sRGB DN that 99% of each view's pixels must stay under (> 0); None
             renders the fixed ``spp``.
         max_spp: the most samples a view gets while aiming at ``noise_target``.
-        denoise: OpenImageDenoise with albedo and normal guides on every view (not at mirrors
-            and glass, which keep the plain mean).
+        denoise: OpenImageDenoise with albedo and normal guides on every view.
         noise_map: store each view's per-pixel noise map (``/render/noise_map``).
         device: ``auto`` (a GPU when the backend finds one), ``cpu`` or ``gpu``
             (:mod:`lfsynth.render.devices`).
@@ -127,15 +126,19 @@ def render_row_task(scene, camera: CameraGrid, settings: RenderSettings, views: 
 
 def render_views(renderer, settings: RenderSettings, views: list[tuple[int, int]], seed: int, undenoised=None) -> list[ViewImage]:
     """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``."""
-    denoiser = None
+    denoiser, guides = None, None
     if settings.denoise:
         from .denoise import denoise as denoiser
-    return render_block(lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed), settings.plan, seed, denoiser, undenoised)
+
+        if hasattr(renderer, "render_guides"):  # guides of their own (else with every pass)
+            guides = renderer.render_guides(views, seed)
+    return render_block(lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed), settings.plan, seed, denoiser, undenoised, guides)
 
 
 def specular_pixels(caster: RayCaster, camera: CameraGrid, v: int, h: int) -> np.ndarray:
-    """bool [Y, X]: pixels whose pixel-centre ray, or a neighbour's, first hits a mirror or glass.
-    The denoiser leaves them alone: its guides show the mirror or the glass, not what they show."""
+    """bool [Y, X]: pixels whose pixel-centre ray, or a neighbour's, first hits a mirror or glass:
+    what the denoiser leaves alone for a backend whose guides show the mirror or the glass, not
+    what they show (``Capabilities.specular_guides`` False)."""
     from scipy.ndimage import binary_dilation
 
     origin, dirs = camera.pixel_rays(v, h)
@@ -288,8 +291,9 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
 
 
 def _undenoised(settings: RenderSettings, caster: RayCaster, camera: CameraGrid, views) -> list:
-    """Per view, the pixels the denoiser must leave alone (None each without denoising)."""
-    if not settings.denoise:
+    """Per view, the pixels the denoiser must leave alone: mirrors and glass where the backend's
+    guides do not see through them (None each otherwise, and without denoising)."""
+    if not settings.denoise or registered_backend(settings.backend).capabilities.specular_guides:
         return [None] * len(views)
     return [specular_pixels(caster, camera, v, h) for v, h in views]
 

@@ -276,8 +276,9 @@ class MitsubaRenderer:
         max_depth: longest light path (glass needs several bounces).
         sampler: Mitsuba sampler plugin name, or a dict of its properties; None =
             :func:`default_sampler`.
-        guides: render the denoiser's guides with every view (first-hit albedo and shading
-            normal, through Mitsuba's ``aov`` integrator around the path tracer).
+        guides: make :meth:`render_guides` available (the denoiser's first-hit albedo and
+            shading normal, from Mitsuba's ``aov`` integrator in a render call of their own:
+            wrapped around the path tracer it doubled the path tracer's time).
     """
 
     name = "mitsuba"
@@ -291,10 +292,13 @@ class MitsubaRenderer:
         self.spp = int(spp)
         self.sampler = sampler
         self.guides = bool(guides)
-        if guides:
-            inner = integrator or {"type": "path", "max_depth": int(max_depth)}
-            integrator = {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal", "integrator": inner}
         self.scene = mi.load_dict(scene_dict(scene, max_depth, integrator))
+        self._guide_integrator = None
+        if guides:
+            from .mitsuba_guides import register
+
+            register()
+            self._guide_integrator = mi.load_dict({"type": "lfsynth_guides"})
 
     def versions(self) -> dict:
         import drjit
@@ -318,19 +322,25 @@ class MitsubaRenderer:
 
     def render_pass(self, views: list[tuple[int, int]], spp: int, seed: int) -> list[dict[str, np.ndarray]]:
         """One pass of ``spp`` samples over ``views`` (one call; a batch sensor for several):
-        per view ``{"color": [Y, X, 3]}``, with ``albedo`` and ``normal`` [Y, X, 3] when the
-        renderer was made with ``guides``; float32, linear."""
+        per view ``{"color": [Y, X, 3]}`` float32 linear radiance."""
         if len(views) == 1:
             sensor = self._mi.load_dict(sensor_dict(self.camera, *views[0], spp, self.sampler))
             images = [np.array(self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)), dtype=np.float32)]
         else:
             images = self._batch(views, spp, seed)
+        return [{"color": image[..., :3]} for image in images]
+
+    def render_guides(self, views: list[tuple[int, int]], seed: int, spp: int = 16) -> list[dict[str, np.ndarray]]:
+        """The denoiser's guides of ``views``: per view ``albedo`` and ``normal`` (world-space
+        shading normal) float32 [Y, X, 3], the means of ``spp`` guide paths per pixel, seen
+        through mirrors and glass (:mod:`lfsynth.render.mitsuba_guides`)."""
+        if self._guide_integrator is None:
+            raise ValueError("this renderer was made without guides=True")
         out = []
-        for image in images:
-            one = {"color": image[..., :3]}
-            if self.guides:  # the aov integrator's film: the path tracer's RGB, then its AOVs in order
-                one = {"color": image[..., 0:3], "albedo": image[..., 3:6], "normal": image[..., 6:9]}
-            out.append(one)
+        for v, h in views:
+            sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, spp, self.sampler))
+            image = np.array(self._mi.render(self.scene, sensor=sensor, integrator=self._guide_integrator, spp=int(spp), seed=int(seed)), dtype=np.float32)
+            out.append({"albedo": image[..., 3:6], "normal": image[..., 6:9]})  # after the (black) RGB
         return out
 
     def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
@@ -352,7 +362,7 @@ class MitsubaRenderer:
         return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]
 
 
-@register_backend("mitsuba", options=MitsubaOptions, capabilities=Capabilities(batch=True, guides=True, depth_pass=False))
+@register_backend("mitsuba", options=MitsubaOptions, capabilities=Capabilities(batch=True, guides=True, depth_pass=False, specular_guides=True))
 def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer:
     """The Mitsuba renderer of a render job's settings (:class:`lfsynth.render.RenderSettings`)."""
     from .devices import resolve

@@ -8,7 +8,8 @@ round the measured noise predicts, by the ``1 / sqrt(samples)`` law of Monte Car
 how many samples the target needs, and the next round renders the difference (at least 25% more,
 at most 16× as many, never beyond ``max_spp``). With denoising the noise is that of the denoised
 image, measured between the two denoised halves; the view is the denoised mean of both halves,
-with the albedo and normal guides averaged alike (:mod:`lfsynth.render.denoise`).
+with the albedo and normal guides rendered once per view, or averaged alike where they come with
+every pass (:mod:`lfsynth.render.denoise`).
 """
 from __future__ import annotations
 
@@ -119,7 +120,7 @@ class _Half:
         return (self.sums[i][key] / self.n).astype(np.float32)
 
 
-def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: SamplingPlan, seed: int, denoiser: Callable | None = None, undenoised: Sequence[np.ndarray | None] | None = None) -> list[ViewImage]:
+def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: SamplingPlan, seed: int, denoiser: Callable | None = None, undenoised: Sequence[np.ndarray | None] | None = None, guides: Sequence[dict] | None = None) -> list[ViewImage]:
     """Render a block of views (one, or a batch row) to the plan.
 
     Args:
@@ -130,6 +131,8 @@ def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: Sampli
         denoiser: ``denoiser(color, albedo, normal) -> color``, used when ``plan.denoise``.
         undenoised: per view, bool [Y, X] pixels that keep the plain mean of their samples when
             denoising (mirrors and glass: the denoiser's guides do not see what they show), or None.
+        guides: per view ``{"albedo", "normal"}`` rendered once for the whole block (both halves
+            and the result are denoised with them); None = the means of the passes' own guides.
 
     Returns:
         A :class:`ViewImage` per view; the block stops when its noisiest view meets the target.
@@ -152,7 +155,7 @@ def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: Sampli
             maps = [None] * count
             break
         keep = list(undenoised) if undenoised is not None else [None] * count
-        pairs = [(_finished(halves[0], i, plan, denoiser, keep[i]), _finished(halves[1], i, plan, denoiser, keep[i])) for i in range(count)]
+        pairs = [(_finished(halves[0], i, plan, denoiser, keep[i], guides), _finished(halves[1], i, plan, denoiser, keep[i], guides)) for i in range(count)]
         maps = [noise_map_dn(a, b, halves[0].n, halves[1].n) for a, b in pairs]
         total = halves[0].n + halves[1].n
         if plan.noise_target is None or total >= plan.max_spp:
@@ -162,15 +165,22 @@ def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: Sampli
             break
         wanted = total * (worst / plan.noise_target) ** 2 * MARGIN
         target_total = min(plan.max_spp, max(math.ceil(total * MIN_GROWTH), min(math.ceil(wanted), int(total * MAX_GROWTH))))
-        # one stratified call per half and round: the same perfect square for both halves
-        side = math.isqrt(max(target_total - total, 2) // 2)
-        side += (side * side) * 2 < target_total - total
+        # one stratified call per half and round: the same perfect square for both halves,
+        # rounded up to the wanted count but never beyond max_spp
+        extra, room = target_total - total, plan.max_spp - total
+        side = math.isqrt(max(extra, 2) // 2)
+        side += 2 * side * side < extra
+        while side > 1 and 2 * side * side > room:
+            side -= 1
         spp_a = spp_b = side * side
+        if 2 * spp_a > room:  # one sample left below max_spp
+            spp_a, spp_b = room, 0
     out = []
     total = halves[0].n + halves[1].n
     keep = list(undenoised) if undenoised is not None else [None] * len(halves[0].sums)
     for i in range(len(halves[0].sums)):
         both = {k: ((halves[0].sums[i][k] + (halves[1].sums[i][k] if halves[1].n else 0.0)) / total).astype(np.float32) for k in halves[0].sums[i]}
+        both.update(guides[i] if guides else {})
         linear = _denoised(both, denoiser, keep[i]) if plan.denoise else both["color"]
         noise = NoiseFigures.of(maps[i]) if maps[i] is not None else NoiseFigures.unknown()
         denoised = None
@@ -180,11 +190,11 @@ def render_block(render_pass: Callable[[int, int], Sequence[dict]], plan: Sampli
     return out
 
 
-def _finished(half: _Half, i: int, plan: SamplingPlan, denoiser, keep) -> np.ndarray:
+def _finished(half: _Half, i: int, plan: SamplingPlan, denoiser, keep, guides) -> np.ndarray:
     """View ``i`` of one half as it would be delivered (denoised when the plan says so)."""
     if not plan.denoise:
         return half.mean(i)
-    return _denoised({k: half.mean(i, k) for k in half.sums[i]}, denoiser, keep)
+    return _denoised({**{k: half.mean(i, k) for k in half.sums[i]}, **(guides[i] if guides else {})}, denoiser, keep)
 
 
 def _denoised(images: dict, denoiser, keep: np.ndarray | None) -> np.ndarray:
