@@ -281,7 +281,10 @@ class _Checker:
                 continue
             if kind == "view":
                 found[name] = ds[()]
-        done = self.f["view_complete"][()] if isinstance(self.f.get("view_complete"), h5py.Dataset) else np.ones(camera.grid, bool)
+        complete = self.f.get("view_complete")
+        done = np.ones(camera.grid, bool)
+        if isinstance(complete, h5py.Dataset) and complete.shape == camera.grid:
+            done = np.asarray(complete[()]).astype(bool)  # a mask, whatever its stored dtype
         if "spp" in found and np.any(found["spp"][done] < 1):
             self.bad("/render/spp: a written view has fewer than 1 sample per pixel")
         for name in ("noise_p99", "noise_median"):
