@@ -153,7 +153,8 @@ class LightField:
 
     @guarded
     def render_data(self, name: str, v: int | None = None, h: int | None = None) -> np.ndarray:
-        """``/render/<name>``: the [V, H] values (or one view's number or [Y, X] map with ``v, h``).
+        """``/render/<name>``: the [V, H] values of a per-view figure (numpy), the h5py dataset
+        [V, H, Y, X] of a per-pixel map (read lazily), or one view's number or [Y, X] map with ``v, h``.
 
         Per-view noise is in 8-bit sRGB DN (docs/format.md, "Image quality")."""
         if name not in self.render_names():

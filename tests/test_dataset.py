@@ -154,9 +154,11 @@ def test_dataset_export_with_splits(tmp_path, cluster):
 
 def test_dataset_cli(tmp_path, capsys):
     out = tmp_path / "cli"
-    args = ["dataset", "generate", "-o", str(out), "--count", "1", "--grid", "2x2", "--resolution", "16x16", "--spp", "1", "--workers", "1", "--disparity-range=-1:1"]
+    args = ["dataset", "generate", "-o", str(out), "--count", "1", "--grid", "2x2", "--resolution", "16x16", "--spp", "2", "--denoise", "--workers", "1", "--disparity-range=-1:1"]
     assert main(args) == 0, capsys.readouterr().err
     assert json.loads((out / "manifest.json").read_text())["scenes"]["scene_00000"]["status"] == "done"
+    with lfsynth.open(out / "scene_00000.h5") as lf:  # denoised, with the noise of every view measured
+        assert lf.image_quality()["denoised"] and lf.render_data("denoised")[()].all() and np.all(lf.render_data("spp") == 2)
     assert main(["dataset", "export", str(out), "--format", "hci2013", str(tmp_path / "x")]) == 0
     assert (tmp_path / "x" / "scene_00000.h5").is_file()
     capsys.readouterr()

@@ -33,7 +33,7 @@ def cmd_dataset(args) -> int:
         raise InputError("--glass-fraction", "mirror and glass fractions add up to more than 1")
     workers = check_workers(args.workers)
     settings = DatasetSettings(
-        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp,
+        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp, denoise=args.denoise,
         disparity_range=parse_range(args.disparity_range), mirror_fraction=args.mirror_fraction, glass_fraction=args.glass_fraction,
         threads_per_task=0 if args.scheduler else max(1, (os.cpu_count() or 1) // (workers or max(1, (os.cpu_count() or 2) // 2))),
     )

@@ -256,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--grid", default="9x9", help="views VxH (default 9x9)")
     gen.add_argument("--resolution", default="512x512", help="image YxX (default 512x512)")
     gen.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
+    gen.add_argument("--denoise", action="store_true", help="OpenImageDenoise on every view (see `lfsynth render --denoise`)")
     gen.add_argument("--mirror-fraction", type=float, default=0.15, help="chance that an object is a mirror (default 0.15)")
     gen.add_argument("--glass-fraction", type=float, default=0.15, help="chance that an object is glass (default 0.15)")
     gen.set_defaults(baseline_mm=None, focus_m=None)

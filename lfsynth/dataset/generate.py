@@ -32,6 +32,7 @@ class DatasetSettings:
     grid: tuple[int, int] = (9, 9)
     resolution: tuple[int, int] = (512, 512)
     spp: int = 16
+    denoise: bool = False  # OpenImageDenoise with see-through guides on every view
     disparity_range: tuple[float, float] = (-2.0, 2.0)
     mirror_fraction: float = 0.15
     glass_fraction: float = 0.15
@@ -79,7 +80,7 @@ def render_task(task: SceneTask) -> dict:
     # complete file; the rerun of its task only reads it back.
     reused = _complete(task.path)
     if not reused:
-        render_lightfield(scene, task.path, RenderSettings(backend=s.backend, spp=s.spp, seed=task.seed % 2**24, linear="float16"), overwrite=False)
+        render_lightfield(scene, task.path, RenderSettings(backend=s.backend, spp=s.spp, denoise=s.denoise, seed=task.seed % 2**24, linear="float16"), overwrite=False)
     t2 = time.perf_counter()
     with LightField(task.path, sandbox=False) as lf:  # just rendered here
         d = lf.gt_all("disparity")
