@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from lfsynth.color import srgb_from_linear  # noqa: E402
 from lfsynth.raycast import RayCaster  # noqa: E402
 from lfsynth.render import RenderSettings  # noqa: E402
-from lfsynth.render.job import make_renderer, render_views, specular_pixels  # noqa: E402
+from lfsynth.render.job import make_renderer, render_views, undenoised_pixels  # noqa: E402
 from lfsynth.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
@@ -28,7 +28,7 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     caster = RayCaster.from_scene(scene)
     settings = RenderSettings(spp=spp, denoise=True)
     with make_renderer(scene, centre, settings) as renderer:
-        (view,) = render_views(renderer, settings, [(0, 0)], 0, [specular_pixels(caster, centre, 0, 0)])
+        (view,) = render_views(renderer, settings, [(0, 0)], 0, undenoised_pixels(settings, caster, centre, [(0, 0)]))
     image = srgb_from_linear(scene.add_sensor_noise(view.linear, 0))
     gt = caster.view(centre, 0, 0)
     disparity = scene.camera.disparity_from_depth(gt["depth"])  # at the scene's own resolution

@@ -290,7 +290,7 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
     return out
 
 
-def _undenoised(settings: RenderSettings, caster: RayCaster, camera: CameraGrid, views) -> list:
+def undenoised_pixels(settings: RenderSettings, caster: RayCaster, camera: CameraGrid, views) -> list:
     """Per view, the pixels the denoiser must leave alone: mirrors and glass where the backend's
     guides do not see through them (None each otherwise, and without denoising)."""
     if not settings.denoise or registered_backend(settings.backend).capabilities.specular_guides:
@@ -306,7 +306,7 @@ def _render_here(renderer, settings: RenderSettings, writer, seeds: np.ndarray, 
         queued: list = []
         for batch in _batches(writer.pending(), "batch" if settings.batch else "loop"):
             with job.timed("render"):
-                undenoised = _undenoised(settings, caster, renderer.camera, batch)
+                undenoised = undenoised_pixels(settings, caster, renderer.camera, batch)
                 images = render_views(renderer, settings, batch, int(seeds[batch[0]]), undenoised)
                 for v, h in batch:  # one seed per batch call: record what was used
                     seeds[v, h] = seeds[batch[0]]
@@ -324,7 +324,7 @@ def _render_on(executor, scene, camera, settings, writer, seeds, finish, caster)
     rows = _batches(writer.pending(), "batch")
     # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
     payload = (scene.script, scene.params) if scene.script else scene
-    futures = {executor.submit(render_row_task, payload, camera, settings, row, [int(seeds[v, h]) for v, h in row], _undenoised(settings, caster, camera, row)): row for row in rows}
+    futures = {executor.submit(render_row_task, payload, camera, settings, row, [int(seeds[v, h]) for v, h in row], undenoised_pixels(settings, caster, camera, row)): row for row in rows}
     for future in cf.as_completed(futures):
         for (v, h), linear in zip(futures[future], future.result()):
             finish(v, h, linear)
