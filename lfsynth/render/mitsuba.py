@@ -30,6 +30,22 @@ FALLBACK_VARIANT = "scalar_rgb"
 GPU_VARIANT = "cuda_ad_rgb"
 
 
+def once_per_variant(register):
+    """Decorator for the functions that register lfsynth's own Mitsuba plugins (their classes
+    derive from the current variant's ``mi.BSDF`` or ``mi.SamplingIntegrator``): run once per variant."""
+    done: set[str] = set()
+
+    @functools.wraps(register)
+    def wrapper() -> None:
+        import mitsuba as mi
+
+        if mi.variant() not in done:
+            register()
+            done.add(mi.variant())
+
+    return wrapper
+
+
 def select_variant(variant: str | None = None) -> str:
     """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
     if variant in (None, PREFERRED_VARIANT) and "DRJIT_LIBLLVM_PATH" not in os.environ and os.path.exists(LIBLLVM19):

@@ -12,16 +12,14 @@ Sampling: the GGX lobe with probability F, else the diffuse lobe; a sampled dire
 """
 from __future__ import annotations
 
-_REGISTERED: set[str] = set()
+from .mitsuba import once_per_variant
 
 
+@once_per_variant
 def register() -> None:
-    """Register the plugin for the current Mitsuba variant (idempotent)."""
+    """Register the plugin for the current Mitsuba variant (once per variant)."""
     import drjit as dr
     import mitsuba as mi
-
-    if mi.variant() in _REGISTERED:
-        return
 
     class FresnelMix(mi.BSDF):
         def __init__(self, props):
@@ -64,4 +62,3 @@ def register() -> None:
             return f"FresnelMix[ior={self.ior}]"
 
     mi.register_bsdf("lfsynth_glossy", lambda props: FresnelMix(props))
-    _REGISTERED.add(mi.variant())

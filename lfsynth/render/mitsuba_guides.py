@@ -14,19 +14,16 @@ normal facing the ray. Paths longer than :data:`MAX_SPECULAR` delta bounces repo
 """
 from __future__ import annotations
 
+from .mitsuba import once_per_variant
+
 #: The most delta bounces followed before a guide ray gives up.
 MAX_SPECULAR = 8
 
-_REGISTERED: set[str] = set()
 
-
+@once_per_variant
 def register() -> None:
-    """Register the integrator for the current Mitsuba variant (idempotent)."""
-    import drjit as dr
+    """Register the integrator for the current Mitsuba variant (once per variant)."""
     import mitsuba as mi
-
-    if mi.variant() in _REGISTERED:
-        return
 
     class SpecularGuides(mi.SamplingIntegrator):
         def __init__(self, props):
@@ -65,4 +62,3 @@ def register() -> None:
             return "SpecularGuides[]"
 
     mi.register_integrator("lfsynth_guides", lambda props: SpecularGuides(props))
-    _REGISTERED.add(mi.variant())

@@ -9,16 +9,14 @@ weight, and the diffuse lobe with cosine-weighted directions and its true pdf fo
 """
 from __future__ import annotations
 
-_REGISTERED: set[str] = set()
+from .mitsuba import once_per_variant
 
 
+@once_per_variant
 def register() -> None:
-    """Register the plugin for the current Mitsuba variant (idempotent)."""
+    """Register the plugin for the current Mitsuba variant (once per variant)."""
     import drjit as dr
     import mitsuba as mi
-
-    if mi.variant() in _REGISTERED:
-        return
 
     class PartialMirror(mi.BSDF):
         def __init__(self, props):
@@ -77,4 +75,3 @@ def register() -> None:
             return f"PartialMirror[alpha={self.alpha}]"
 
     mi.register_bsdf("lfsynth_mirror", lambda props: PartialMirror(props))
-    _REGISTERED.add(mi.variant())
