@@ -6,9 +6,9 @@ floor before a wall, lit by an area light, a point light, a sun (each with a fai
 HDR environment, 40×40 px at 512 spp (1024 under the environment, whose bright sky spots a smooth
 coat reflects: 2.4% apart at 512 spp, 1% at 2048). Asserted: the test object's mean radiance agrees within 2%,
 and the whole 8-bit view has a PSNR of at least 30 dB between the backends (measured 37-53 dB).
-The one exception is the thin pane under the area light: measured 4.9% (Mitsuba's
-``thindielectric`` is a delta BSDF that blocks shadow rays, where Cycles' transparent lobe lets
-direct light through), allowed 6% and documented in docs/rendering.md.
+Thin panes: Mitsuba renders them with ``volpath``, whose shadow rays pass the pane's
+null-transmission lobe as Cycles' transparent shadows do (``path`` would leave what lies behind a
+window dark under point and sun lights: measured 7% under a point light).
 """
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def test_converged_renders_agree(name, light):
     labels = RayCaster.from_scene(scene).view(CAMERA, 0, 0, second_layer=False, edges=False)["labels"]
     region = labels == scene.object("object").label
     assert region.sum() > 100
-    tolerance = 0.06 if (name, light) == ("thin_glass", "area") else 0.02
+    tolerance = 0.02
     ma, mb = a[region].mean(), b[region].mean()
     assert abs(mb / ma - 1) < tolerance, (ma, mb)
     error = np.mean((srgb_from_linear(a).astype(np.float64) - srgb_from_linear(b)) ** 2)

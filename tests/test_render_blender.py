@@ -77,13 +77,12 @@ def glass_mirror_scene(camera: CameraGrid) -> Scene:
 @pytest.mark.parametrize("kind", ["diffuse", "glass_mirror"])
 def test_both_backends_agree(tmp_path, render_camera, kind):
     """Same scene, both renderers: identical GT (one ray caster), and per-object mean radiance
-    within 1%, the thin glass pane within 8%.
+    within 1%, the thin glass pane included.
 
     Justification: at 64 spp over >= 50 pixels the Monte Carlo error of a region mean is well under
-    1%; Lambertian surfaces and the base + alpha mirror are the same model in both renderers
-    (measured differences 0.01-0.5%). Cycles has no thin-dielectric BSDF: lfsynth mixes a
-    transparent and a mirror lobe by the sheet's total reflectance 2R/(1+R), while Mitsuba's
-    thindielectric also tints the light at each inner bounce (measured 5% on the pane)."""
+    1%; Lambertian surfaces, the base + alpha mirror and the thin sheet (transparent and mirror
+    lobes mixed by its total reflectance 2R/(1+R), against Mitsuba's thindielectric) are the same
+    model in both renderers."""
     scene = opaque_scene(render_camera) if kind == "diffuse" else glass_mirror_scene(render_camera)
     files = {}
     for backend in ("mitsuba", "blender"):
@@ -101,7 +100,7 @@ def test_both_backends_agree(tmp_path, render_camera, kind):
             if region.sum() < 50:
                 continue
             ma, mb = la[region].mean(), lb[region].mean()
-            assert abs(ma - mb) / ma < (0.08 if name == "pane" else 0.01), (name, ma, mb)
+            assert abs(ma - mb) / ma < 0.01, (name, ma, mb)
             checked += 1
         assert checked >= 3
 

@@ -271,7 +271,16 @@ def _(mat: m.ThinGlass, nodes: _Nodes):
     nodes.color(transparent.inputs["Color"], mat.tint)
     glossy = nodes.new("ShaderNodeBsdfGlossy", Roughness=0.0)
     glossy.distribution = "GGX"
-    fresnel = nodes.new("ShaderNodeFresnel", IOR=mat.ior)
+    glossy.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)  # the node's default is 0.8 grey
+    fresnel = nodes.new("ShaderNodeFresnel")
+    # a sheet reflects alike from both sides; Cycles' Fresnel node takes 1/IOR on back faces (with
+    # total internal reflection), so a back face gets 1/ior, which the node turns into ior
+    geometry = nodes.new("ShaderNodeNewGeometry")
+    ior = nodes.new("ShaderNodeMath")
+    ior.operation = "MULTIPLY_ADD"
+    ior.inputs[1].default_value, ior.inputs[2].default_value = 1.0 / mat.ior - mat.ior, mat.ior
+    nodes.link(geometry.outputs["Backfacing"], ior.inputs[0])
+    nodes.link(ior.outputs[0], fresnel.inputs["IOR"])
     # a thin sheet reflects R + T^2 R / (1 - R^2) = 2R / (1 + R) over all inner bounces
     twice = nodes.new("ShaderNodeMath")
     twice.operation, twice.inputs[1].default_value = "MULTIPLY", 2.0

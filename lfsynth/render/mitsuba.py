@@ -211,9 +211,19 @@ def _(light: lt.ImageEnvironment) -> dict:
     return {"type": "envmap", "bitmap": mi.Bitmap(light.texture.data), "scale": float(light.scale), "to_world": _transform(light.world_from_env)}
 
 
+def default_integrator(scene: Scene, max_depth: int = 12) -> dict:
+    """``path``, or ``volpath`` for a scene with thin panes: ``path``'s shadow rays stop at every
+    surface, so no point or sun light would reach what lies behind a window, while ``volpath``
+    passes them through the pane's null-transmission lobe, attenuated by ``1 - 2R/(1+R)`` as
+    Cycles' transparent shadows are (about 20% slower, so only where a pane needs it)."""
+    panes = any(isinstance(obj.material, m.ThinGlass) for obj in scene.objects)
+    return {"type": "volpath" if panes else "path", "max_depth": int(max_depth)}
+
+
 def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None) -> dict:
-    """The ``mitsuba.load_dict`` description of a scene (meshes as ready ``mitsuba.Mesh`` objects)."""
-    out = {"type": "scene", "integrator": integrator or {"type": "path", "max_depth": int(max_depth)}}
+    """The ``mitsuba.load_dict`` description of a scene (meshes as ready ``mitsuba.Mesh`` objects);
+    the integrator is :func:`default_integrator` unless given."""
+    out = {"type": "scene", "integrator": integrator or default_integrator(scene, max_depth)}
     for obj in scene.objects:
         out[f"object_{obj.label}"] = mesh_object(obj)
     for i, light in enumerate(scene.lights):
