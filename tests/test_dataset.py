@@ -154,11 +154,13 @@ def test_dataset_export_with_splits(tmp_path, cluster):
 
 def test_dataset_cli(tmp_path, capsys):
     out = tmp_path / "cli"
-    args = ["dataset", "generate", "-o", str(out), "--count", "1", "--grid", "2x2", "--resolution", "16x16", "--spp", "2", "--denoise", "--workers", "1", "--disparity-range=-1:1"]
+    args = ["dataset", "generate", "-o", str(out), "--count", "1", "--grid", "2x2", "--resolution", "16x16", "--spp", "2", "--noise-target", "0.01", "--max-spp", "6", "--denoise", "--workers", "1", "--disparity-range=-1:1"]
     assert main(args) == 0, capsys.readouterr().err
     assert json.loads((out / "manifest.json").read_text())["scenes"]["scene_00000"]["status"] == "done"
-    with lfsynth.open(out / "scene_00000.h5") as lf:  # denoised, with the noise of every view measured
-        assert lf.image_quality()["denoised"] and lf.render_data("denoised")[()].all() and np.all(lf.render_data("spp") == 2)
+    with lfsynth.open(out / "scene_00000.h5") as lf:  # denoised, rendered in rounds towards the target up to --max-spp
+        quality = lf.image_quality()
+        assert quality["denoised"] and lf.render_data("denoised")[()].all() and np.all(lf.render_data("spp") == 6)
+        assert quality["noise_target_dn"] == 0.01 and quality["max_spp"] == 6 and quality["views_over_target"] == 4
     assert main(["dataset", "export", str(out), "--format", "hci2013", str(tmp_path / "x")]) == 0
     assert (tmp_path / "x" / "scene_00000.h5").is_file()
     capsys.readouterr()
@@ -167,6 +169,8 @@ def test_dataset_cli(tmp_path, capsys):
         (["--workers", "0"], "--workers"),
         (["--mirror-fraction", "0.8", "--glass-fraction", "0.5"], "--glass-fraction"),
         (["--grid", "0x3"], "--grid"),
+        (["--noise-target", "0"], "--noise-target"),
+        (["--spp", "8", "--max-spp", "4"], "--max-spp"),
     ):
         assert main(["dataset", "generate", "-o", str(tmp_path / "bad"), "--count", "1", *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()

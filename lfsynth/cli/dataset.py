@@ -6,6 +6,7 @@ import sys
 
 from ..errors import InputError
 from .common import EXIT_CHECK_FAILED, EXIT_OK, camera_from_args, check_workers, default_camera, parse_range, progress
+from .render import check_sampling
 
 
 def cmd_dataset(args) -> int:
@@ -24,8 +25,7 @@ def cmd_dataset(args) -> int:
     camera = camera_from_args(args, default_camera())
     if args.count < 1:
         raise InputError("--count", f"{args.count}: at least one scene")
-    if args.spp < 1:
-        raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
+    check_sampling(args)
     for option, value in (("--mirror-fraction", args.mirror_fraction), ("--glass-fraction", args.glass_fraction)):
         if not 0 <= value <= 1:
             raise InputError(option, f"{value}: a fraction lies in [0, 1]")
@@ -33,7 +33,7 @@ def cmd_dataset(args) -> int:
         raise InputError("--glass-fraction", "mirror and glass fractions add up to more than 1")
     workers = check_workers(args.workers)
     settings = DatasetSettings(
-        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp, denoise=args.denoise,
+        count=args.count, seed=args.seed, backend=args.backend, grid=camera.grid, resolution=camera.resolution, spp=args.spp or 16, noise_target=args.noise_target, max_spp=args.max_spp or 4096, denoise=args.denoise,
         disparity_range=parse_range(args.disparity_range), mirror_fraction=args.mirror_fraction, glass_fraction=args.glass_fraction,
         threads_per_task=0 if args.scheduler else max(1, (os.cpu_count() or 1) // (workers or max(1, (os.cpu_count() or 2) // 2))),
     )

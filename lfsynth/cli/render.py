@@ -16,7 +16,7 @@ def cmd_render(args) -> int:
 
     overrides = parse_assignments(args.set)
     check_workers(args.workers)
-    _check_sampling(args)
+    check_sampling(args)
     if not 0 <= args.seed < 2**24:
         raise InputError("--seed", f"{args.seed}: the seed must lie in 0..{2**24 - 1}")
     out = check_output(args.output, inputs=[args.scene], overwrite=args.overwrite)
@@ -74,7 +74,7 @@ def cmd_render(args) -> int:
     return EXIT_OK
 
 
-def _check_sampling(args) -> None:
+def check_sampling(args) -> None:
     """One line for sample counts, noise targets and a denoiser that cannot work (exit 2)."""
     import math
 

@@ -14,7 +14,7 @@ import logging
 import os
 from contextlib import contextmanager
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -31,7 +31,9 @@ class DatasetSettings:
     backend: str = "mitsuba"
     grid: tuple[int, int] = (9, 9)
     resolution: tuple[int, int] = (512, 512)
-    spp: int = 16
+    spp: int = 16  # samples per pixel, or the first round's with a noise target
+    noise_target: float | None = None  # 8-bit DN for 99% of each view's pixels, or None for spp
+    max_spp: int = 4096  # the cap while aiming at noise_target
     denoise: bool = False  # OpenImageDenoise with see-through guides on every view
     disparity_range: tuple[float, float] = (-2.0, 2.0)
     mirror_fraction: float = 0.15
@@ -80,7 +82,7 @@ def render_task(task: SceneTask) -> dict:
     # complete file; the rerun of its task only reads it back.
     reused = _complete(task.path)
     if not reused:
-        render_lightfield(scene, task.path, RenderSettings(backend=s.backend, spp=s.spp, denoise=s.denoise, seed=task.seed % 2**24, linear="float16"), overwrite=False)
+        render_lightfield(scene, task.path, RenderSettings(backend=s.backend, spp=s.spp, noise_target=s.noise_target, max_spp=s.max_spp, denoise=s.denoise, seed=task.seed % 2**24, linear="float16"), overwrite=False)
     t2 = time.perf_counter()
     with LightField(task.path, sandbox=False) as lf:  # just rendered here
         d = lf.gt_all("disparity")
@@ -159,7 +161,8 @@ def generate(out_dir: str, settings: DatasetSettings, executor: cf.Executor, on_
     manifest = load_manifest(manifest_path)
     shared = {k: v for k, v in asdict(settings).items() if k not in ("count", "threads_per_task")}
     shared = json.loads(json.dumps(shared))  # tuples as lists, as stored
-    if manifest and {k: manifest["settings"].get(k) for k in shared} != shared:
+    defaults = json.loads(json.dumps({f.name: f.default for f in fields(DatasetSettings) if f.name in shared}))
+    if manifest and {k: manifest["settings"].get(k, defaults.get(k)) for k in shared} != shared:
         raise InputError(out_dir, "holds a dataset made with other settings; use another folder")
     manifest = manifest or {"version": MANIFEST_VERSION, "scenes": {}}
     manifest["settings"] = {**shared, "count": max(settings.count, manifest.get("settings", {}).get("count", 0))}
