@@ -3,7 +3,8 @@ all 81 views for the structure tensor), and an accuracy table (MSE×100, BadPix 
 estimator on the scene library, rendered at 9x9 views (``--size``, ``--spp``) and cached, and a
 layer-1 table of the ``double`` estimator on the scenes whose ground truth has a layer 1.
 
-Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16] [--write-docs]``;
+Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16 | --noise-target 0.5 [--max-spp N]]
+[--denoise] [--write-docs]``;
 ``--write-docs`` rewrites docs/estimators.md with the table.
 """
 from __future__ import annotations
@@ -87,16 +88,18 @@ def layer1_cells(lf, views, camera) -> tuple | None:
     return float(100.0 * mask.mean()), astigmatic, cells
 
 
-def accuracy(size: int, spp: int, cache: str, denoise: bool = False) -> tuple[list[tuple], list[tuple]]:
+def accuracy(size: int, spp: int, cache: str, denoise: bool = False, noise_target: float | None = None, max_spp: int = 4096) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
     rows, layer1_rows = [], []
     for name in scene_index():
         if name == "random_objects":
             continue
-        path = os.path.join(cache, f"{name}_{size}_{spp}{'_denoised' if denoise else ''}.h5")
+        quality = f"{spp}" if noise_target is None else f"{spp}-to-{noise_target:g}dn-max{max_spp}"
+        path = os.path.join(cache, f"{name}_{size}_{quality}{'_denoised' if denoise else ''}.h5")
         if not os.path.exists(path):
             scene = build_scene(name)
-            render_lightfield(scene, path, RenderSettings(spp=spp, denoise=denoise, linear="none"), scene.camera.replace(resolution=(size, size)))
+            settings = RenderSettings(spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none")
+            render_lightfield(scene, path, settings, scene.camera.replace(resolution=(size, size)))
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
             d = lf.gt("disparity")
@@ -140,6 +143,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256, help="library render size (default 256)")
     parser.add_argument("--spp", type=int, default=16)
+    parser.add_argument("--noise-target", type=float, help="render the library to this noise (8-bit DN; 0.5: benchmark quality) instead of a fixed --spp (its first round)")
+    parser.add_argument("--max-spp", type=int, default=4096, help="sample cap with --noise-target (default 4096)")
     parser.add_argument("--denoise", action="store_true", help="render the library with --denoise")
     parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes"))
     parser.add_argument("--skip-timings", action="store_true")
@@ -151,9 +156,9 @@ def main() -> None:
             timings(timing_lightfield(tmp))
     if args.skip_accuracy:
         return
-    quality = f"{args.spp} spp{', denoised' if args.denoise else ''}"
+    quality = (f"{args.spp} spp" if args.noise_target is None else f"rendered to {args.noise_target:g} DN noise (at most {args.max_spp} spp)") + (", denoised" if args.denoise else "")
     print(f"accuracy on the scene library (9x9 x {args.size}², {quality}; MSE×100 / BadPix 0.07):")
-    rows, layer1_rows = accuracy(args.size, args.spp, args.cache, args.denoise)
+    rows, layer1_rows = accuracy(args.size, args.spp, args.cache, args.denoise, args.noise_target, args.max_spp)
     text = table(rows, args.size, args.spp)
     text1 = layer1_table(layer1_rows)
     print(text)

@@ -15,6 +15,8 @@ Per scene it prints, for the plain and the denoised render:
 Targets (docs/rendering.md, "Image quality"): PSNR >= 40 dB, photo-consistency within 0.5 dB,
 the metrics within 10% relative. Run: ``.venv/bin/python benchmarks/denoise.py [--scenes ...]
 [--grid 5x5] [--size 128] [--spp 32] [--reference-spp 2048]``; renders are cached in ``--cache``.
+``--noise-target 0.5`` renders at benchmark quality instead of ``--spp`` and the reference with 16×
+the samples the noisiest view needed (``--reference-factor``).
 """
 from __future__ import annotations
 
@@ -81,11 +83,18 @@ def rendered(scene, camera, settings: RenderSettings, path: str) -> str:
     return path
 
 
-def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp: int, cache: str) -> None:
+def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp: int, cache: str, noise_target: float | None = None, reference_factor: int = 16) -> None:
     scene = build_scene(name)
     camera = scene.camera.replace(grid=grid, resolution=(size, size))
     stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}")
-    ref_path = rendered(scene, camera, RenderSettings(spp=reference_spp, linear="none"), f"{stem}_{reference_spp}.h5")
+    if noise_target is not None:  # the renders aim at the target; the reference gets 16x the most any of their views needed
+        most = 0
+        for denoise in (False, True):
+            path = rendered(scene, camera, RenderSettings(spp=16, noise_target=noise_target, max_spp=1 << 20, denoise=denoise, linear="none"), f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5")
+            with lfsynth.open(path) as lf:
+                most = max(most, lf.image_quality()["spp"][1])
+        reference_spp = reference_factor * most
+    ref_path = rendered(scene, camera, RenderSettings(spp=reference_spp, max_spp=max(4096, reference_spp), linear="none"), f"{stem}_{reference_spp}.h5")
     with lfsynth.open(ref_path) as ref:
         ref_views = ref.views()
         ref_pc = photo_consistency(ref)
@@ -99,17 +108,20 @@ def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp
         ref_time = ref.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
     print(f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp ({ref_time:.2f} s/view): photo-consistency {ref_pc:.2f} dB, " + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref_metrics.items()) + f"; mirror/glass {100 * specular.mean():.1f}% of pixels")
     for denoise in (False, True):
-        path = rendered(scene, camera, RenderSettings(spp=spp, denoise=denoise, linear="none"), f"{stem}_{spp}{'_denoised' if denoise else ''}.h5")
+        if noise_target is None:
+            path = rendered(scene, camera, RenderSettings(spp=spp, denoise=denoise, linear="none"), f"{stem}_{spp}{'_denoised' if denoise else ''}.h5")
+        else:
+            path = f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5"
         with lfsynth.open(path) as lf:
             views = lf.views()
             quality = lf.image_quality()
             pc = photo_consistency(lf)
             met = estimator_metrics(lf)
             seconds = lf.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
-        label = f"{spp} spp{' + denoise' if denoise else ''}"
+        label = (f"{spp} spp" if noise_target is None else f"to {noise_target:g} DN ({quality['spp'][0]}-{quality['spp'][1]} spp)") + (" + denoise" if denoise else "")
         regions = f"PSNR all {psnr(views, ref_views):.2f} dB, mirror/glass {psnr(views, ref_views, specular) if specular.any() else float('nan'):.2f}, fine texture {psnr(views, ref_views, fine):.2f}"
         change = ", ".join(f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref_metrics[m][0] - 1):+.0f}% / {100 * (b / ref_metrics[m][1] - 1):+.0f}%)" for m, (a, b) in met.items())
-        print(f"  {label:<18} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}")
+        print(f"  {label:<30} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}")
 
 
 def main() -> None:
@@ -119,12 +131,14 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=128, help="image size in px (default 128)")
     parser.add_argument("--spp", type=int, default=32, help="samples of the plain and denoised renders (default 32)")
     parser.add_argument("--reference-spp", type=int, default=2048, help="samples of the reference (default 2048: halves of 32², stratified)")
+    parser.add_argument("--noise-target", type=float, help="render to this noise (8-bit DN; 0.5: benchmark quality) instead of --spp; the reference gets --reference-factor times the most samples a view needed")
+    parser.add_argument("--reference-factor", type=int, default=16, help="reference samples over the noise-target renders' (default 16)")
     parser.add_argument("--cache", default=os.path.join("benchmarks", ".cache", "denoise"), help="folder of the cached renders")
     args = parser.parse_args()
     os.makedirs(args.cache, exist_ok=True)
     grid = tuple(int(n) for n in args.grid.lower().split("x"))
     for name in args.scenes:
-        compare(name, grid, args.size, args.spp, args.reference_spp, args.cache)
+        compare(name, grid, args.size, args.spp, args.reference_spp, args.cache, args.noise_target, args.reference_factor)
 
 
 if __name__ == "__main__":

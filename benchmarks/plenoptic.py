@@ -7,11 +7,12 @@ decoding cost) and written as LFP containers. Each decode (white-image calibrati
 devignetting, demosaicing, slicing, hexagonal resampling, HDF5 writing) runs in a fresh process
 that reports its own time and peak RSS (``VmHWM``).
 
-Plenoptic 2.0: a Raytrix R29-sized raw (6576×4384 RGB, 23 px micro-lenses, three types) of a
-smooth random scene at one virtual depth, rendered to 3×3 all-in-focus views
-(``lfsynth.capture.raytrix.ingest_raytrix``: patch-size selection over all candidates, three
+Plenoptic 2.0: Raytrix R42-sized (7716×5364 RGB, 34.9 px micro-lenses) and R29-sized (6576×4384,
+23 px) raws, three lens types, of a smooth random scene at one virtual depth, rendered to 3×3
+all-in-focus views a third of the raw's size (``lfsynth.capture.raytrix.ingest_raytrix``: lens
+grid fit, micro-image orientation, patch sizes from neighbouring micro-images, lens types, three
 type images, merging, HDF5 writing), timed the same way.
-Run: ``.venv/bin/python benchmarks/plenoptic.py [--sensors f01 illum raytrix]``.
+Run: ``.venv/bin/python benchmarks/plenoptic.py [--sensors f01 illum r42 r29]``.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from lfsynth.capture.raytrix import ingest_raytrix
 t = time.perf_counter()
 path, provenance = ingest_raytrix(sys.argv[1], sys.argv[2], sys.argv[3], views=3)
 hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
-print(time.perf_counter() - t, hwm, sum(provenance["patch_sizes"].values()), provenance["p_min"], 0)
+print(time.perf_counter() - t, hwm, sum(provenance["patch_sizes"]["histogram_px"].values()), provenance["scale_raw_px_per_output_px"], provenance["lens_grid"]["residual_px"])
 """
 
 CHILD = r"""
@@ -43,28 +44,28 @@ hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.starts
 print(time.perf_counter() - t, hwm, grid["rows"], grid["cols"], provenance["calibration"]["rms_px"])
 """
 
-SIZES = {"f01": ((3280, 3280), 10.0), "illum": ((5368, 7728), 14.0), "raytrix": ((4384, 6576), 23.0)}
+SIZES = {"f01": ((3280, 3280), 10.0), "illum": ((5368, 7728), 14.0), "r42": ((5364, 7716), 34.86), "r29": ((4384, 6576), 23.0)}
 
 
-def make_raytrix(folder: str) -> tuple[str, str]:
+def make_raytrix(folder: str, sensor: str) -> tuple[str, str]:
     from scipy.ndimage import gaussian_filter
 
     from lfsynth.capture.raytrix import write_calibration
     from lfsynth.capture.simulate_raytrix import calibration_for, output_scale, synthesize
     from lfsynth.interop.images import write_image
 
-    (H, W), D = SIZES["raytrix"]
+    (H, W), D = SIZES[sensor]
     rng = np.random.default_rng(0)
     calib = calibration_for(D, 0.2, rng)
-    _, sigma = output_scale(D)
+    sigma = output_scale(D)
     Y, X = int(round(H / sigma)), int(round(W / sigma))
     base = gaussian_filter(rng.random((Y, X, 3)).astype(np.float32), (2, 2, 0))
     base = (base - base.min()) / (base.max() - base.min()) * 0.8 + 0.1
     views = np.broadcast_to(base, (3, 3, Y, X, 3))
     raw, *_ = synthesize(views, np.zeros((3, 3, Y, X)), calib, (H, W), 3.6, sigma, 0.002, rng, defocus=False)
-    raw_path = os.path.join(folder, "raytrix.png")
+    raw_path = os.path.join(folder, f"{sensor}.png")
     write_image(raw_path, np.clip(np.round(raw * 65535), 0, 65535).astype(np.uint16))
-    return raw_path, write_calibration(os.path.join(folder, "raytrix.xml"), calib)
+    return raw_path, write_calibration(os.path.join(folder, f"{sensor}.xml"), calib)
 
 
 def make_raw(folder: str, sensor: str) -> tuple[str, str, int]:
@@ -101,21 +102,24 @@ def run_child(sensor: str, script: str, *paths: str) -> list[str] | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sensors", nargs="+", choices=sorted(SIZES), default=["f01", "illum", "raytrix"])
+    parser.add_argument("--sensors", nargs="+", choices=sorted(SIZES), default=["f01", "illum", "r42", "r29"])
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
         for sensor in args.sensors:
             t = time.perf_counter()
-            if sensor == "raytrix":
-                raw, calib = make_raytrix(folder)
+            if sensor in ("r42", "r29"):
+                raw, calib = make_raytrix(folder, sensor)
                 made = time.perf_counter() - t
-                fields = run_child(sensor, CHILD_RAYTRIX, raw, calib, os.path.join(folder, "raytrix.h5"))
+                fields = run_child(sensor, CHILD_RAYTRIX, raw, calib, os.path.join(folder, f"{sensor}.h5"))
                 if fields is None:
                     continue
-                seconds, rss_kb, lenses, p_min, _ = fields
+                seconds, rss_kb, lenses, scale, residual = fields
                 (H, W), D = SIZES[sensor]
-                print(f"raytrix: {W}x{H} RGB raw, {int(lenses)} micro-lenses of {D:g} px -> 3x3 all-in-focus views at 1/{D / int(p_min):.2f} scale; "
-                      f"render {float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.2f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB (raw made in {made:.0f} s)", flush=True)
+                print(f"raytrix {sensor}: {W}x{H} RGB raw, {int(lenses)} micro-lenses of {D:g} px -> 3x3 all-in-focus views at 1/{float(scale):g} scale; "
+                      f"{float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.2f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB, grid fit residual {float(residual):.3f} px (raw made in {made:.0f} s)", flush=True)
+                for path in (raw, calib, os.path.join(folder, f"{sensor}.h5")):
+                    if os.path.exists(path):
+                        os.remove(path)
                 continue
             raw, white, n = make_raw(folder, sensor)
             made = time.perf_counter() - t

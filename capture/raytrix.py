@@ -26,222 +26,46 @@ from __future__ import annotations
 
 import math
 import os
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
 from lfsynth.errors import InputError
 
-#: Largest calibration XML read (bytes): a real one is a few kB.
-MAX_XML_BYTES = 16 * 2**20
-#: Most micro-lens types (Raytrix cameras have one or three).
-MAX_LENS_TYPES = 3
-
-
-@dataclass(frozen=True)
-class LensType:
-    offset: tuple  # lattice (a, b) of one lens of this type
-    depth_min: float
-    depth_max: float
-
-
-@dataclass(frozen=True)
-class RaytrixCalibration:
-    """Micro-lens layout of a focused plenoptic camera (see the module docstring)."""
-
-    diameter_px: float
-    rotation_rad: float
-    offset_xy: tuple
-    base_x: tuple
-    base_y: tuple
-    types: tuple
-
-    def to_dict(self) -> dict:
-        return {"diameter_px": self.diameter_px, "rotation_rad": self.rotation_rad, "offset_xy": list(self.offset_xy), "base_x": list(self.base_x), "base_y": list(self.base_y),
-                "types": [{"offset": list(t.offset), "depth_range": [t.depth_min, t.depth_max]} for t in self.types]}
-
-    def lenses(self, height: int, width: int, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lenses whose micro-image lies on the ``height × width`` image (``margin`` diameters
-        inside): float64 [K, 2] centres (x, y), int64 [K, 2] lattice (a, b), int64 [K] type."""
-        c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
-        R = np.array([[c, -s], [s, c]])
-        basis = R @ (self.diameter_px * np.array([self.base_x, self.base_y]).T)  # columns: sensor vectors of a, b
-        origin = np.array([(width - 1) / 2.0, (height - 1) / 2.0]) + np.asarray(self.offset_xy)  # pixel centres at integers
-        corners = np.array([[0, 0], [width, 0], [0, height], [width, height]], float) - origin
-        ab = np.linalg.solve(basis, corners.T).T
-        lo, hi = np.floor(ab.min(axis=0)) - 1, np.ceil(ab.max(axis=0)) + 1
-        a, b = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-        lattice = np.stack([a.ravel(), b.ravel()], 1).astype(np.int64)
-        centres = origin + lattice @ basis.T
-        m = margin * self.diameter_px
-        keep = (centres[:, 0] >= m) & (centres[:, 1] >= m) & (centres[:, 0] <= width - 1 - m) & (centres[:, 1] <= height - 1 - m)
-        lattice, centres = lattice[keep], centres[keep]
-        return centres, lattice, self.type_of(lattice)
-
-    def type_of(self, lattice: np.ndarray) -> np.ndarray:
-        """int64 [K] type index of lenses at lattice (a, b) [K, 2]."""
-        if len(self.types) == 1:
-            return np.zeros(len(lattice), np.int64)
-        key = np.mod(lattice[:, 0] - lattice[:, 1], len(self.types))
-        out = np.zeros(len(lattice), np.int64)
-        for t, lens_type in enumerate(self.types):
-            out[key == (lens_type.offset[0] - lens_type.offset[1]) % len(self.types)] = t
-        return out
-
-
-def _number(node, path: str, xml_path: str, field: str) -> float:
-    """The finite number in element ``path`` below ``node``; InputError naming ``field`` in
-    ``xml_path`` where it is missing, not a number, infinite or NaN."""
-    found = node.find(path)
-    if found is None or found.text is None:
-        raise InputError(xml_path, f"calibration lacks <{field}>")
-    text = found.text.strip()
-    shown = repr(text) if len(text) <= 40 else repr(text[:37] + "...")
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(xml_path, f"<{field}> is not a number: {shown}") from None
-    if not math.isfinite(value):
-        raise InputError(xml_path, f"<{field}> is {shown} (a finite number expected)")
-    return value
-
-
-def _integer(node, path: str, xml_path: str, field: str) -> int:
-    """The integer in element ``path`` below ``node`` (an integer-valued number)."""
-    value = _number(node, path, xml_path, field)
-    if not value.is_integer():
-        raise InputError(xml_path, f"<{field}> is {value:g} (an integer lattice index expected)")
-    return int(value)
-
-
-def _parse_xml(path: str) -> ET.Element:
-    """The root element of an XML file of at most :data:`MAX_XML_BYTES`, nested at most
-    :data:`lfsynth.limits.MAX_NESTING` levels (checked while parsing). Entities declared in the
-    file are expanded by expat within its amplification limits; external entities never are."""
-    data = limits.read_bounded(path, MAX_XML_BYTES, "calibration file")
-    parser = ET.XMLPullParser(events=("start", "end"))
-    root, depth = None, 0
-    try:
-        for offset in range(0, max(len(data), 1), 2**16):
-            parser.feed(data[offset:offset + 2**16])
-            for event, element in parser.read_events():
-                depth += 1 if event == "start" else -1
-                root = element if root is None else root
-                if depth > limits.MAX_NESTING:
-                    raise InputError(path, f"XML nested deeper than {limits.MAX_NESTING} levels")
-        parser.close()
-    except ET.ParseError as exc:
-        raise InputError(path, f"not an XML file ({str(exc).splitlines()[0][:120]})") from None
-    return root
-
-
-def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
-    """Read a Raytrix-style calibration XML.
-
-    Raises:
-        InputError: missing or too large a file, not XML, a required field missing, not a
-            finite number (or not an integer lattice offset), depth ranges not ``0 < min < max``,
-            lens bases that are not a hexagonal pair.
-    """
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise InputError(path, "calibration file not found")
-    root = _parse_xml(path)
-    diameter = _number(root, "diameter", path, "diameter")
-    rotation = _number(root, "rotation", path, "rotation")
-    offset = (_number(root, "offset/x", path, "offset/x"), _number(root, "offset/y", path, "offset/y"))
-    base_x = (_number(root, "lens_base_x/x", path, "lens_base_x/x"), _number(root, "lens_base_x/y", path, "lens_base_x/y"))
-    base_y = (_number(root, "lens_base_y/x", path, "lens_base_y/x"), _number(root, "lens_base_y/y", path, "lens_base_y/y"))
-    nodes = root.findall("lens_type")
-    if not nodes:
-        raise InputError(path, "calibration lacks <lens_type> entries")
-    if len(nodes) > MAX_LENS_TYPES:
-        raise InputError(path, f"calibration has {len(nodes)} <lens_type> entries (1 to {MAX_LENS_TYPES} expected)")
-    if diameter <= 2:
-        raise InputError(path, f"<diameter> {diameter} px is too small")
-    if diameter > math.sqrt(limits.MAX_PIXELS):
-        raise InputError(path, f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel limit of {limits.MAX_PIXELS / 1e6:.0f} MP)")
-    types = tuple(_lens_type(node, diameter, path) for node in nodes)
-    with np.errstate(over="ignore"):  # bases of 1e200 overflow to inf: refused as not hexagonal below
-        determinant = np.linalg.det(np.array([base_x, base_y]))
-    if abs(determinant) < 1e-6:
-        raise InputError(path, "<lens_base_x> and <lens_base_y> are parallel")
-    spacing = diameter * min(math.hypot(*base_x), math.hypot(*base_y))
-    if spacing < 2:
-        raise InputError(path, f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart expected)")
-    # the type rule and the six neighbour steps assume a hexagonal basis with base_y at +60°
-    angle = math.degrees(math.atan2(base_x[0] * base_y[1] - base_x[1] * base_y[0], base_x[0] * base_y[0] + base_x[1] * base_y[1]))
-    if abs(angle - 60.0) > 1.0 or abs(math.hypot(*base_x) - math.hypot(*base_y)) > 0.01 * math.hypot(*base_x):
-        raise InputError(path, f"lens bases must be a hexagonal pair (equal length, base_y at +60° from base_x); they are {angle:.1f}° apart")
-    return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, types)
-
-
-def _lens_type(node: ET.Element, diameter: float, path: str) -> LensType:
-    """One ``<lens_type>``: integer lattice offset, virtual depth range ``0 < min < max`` (with
-    ``diameter / min`` finite: the largest patch size)."""
-    offset = (_integer(node, "offset/x", path, "lens_type/offset/x"), _integer(node, "offset/y", path, "lens_type/offset/y"))
-    low = _number(node, "depth_range/min", path, "lens_type/depth_range/min")
-    high = _number(node, "depth_range/max", path, "lens_type/depth_range/max")
-    if not (0 < low < high) or not math.isfinite(diameter / low):
-        raise InputError(path, f"<lens_type/depth_range> is {low:g}..{high:g} (virtual depths 0 < min < max expected)")
-    return LensType(offset, low, high)
-
-
-def write_calibration(path: str | os.PathLike, calib: RaytrixCalibration) -> str:
-    """Write the calibration XML (the fields :func:`read_calibration` needs)."""
-    root = ET.Element("RayCalibData", version="1.0")
-
-    def pair(parent, name, xy):
-        node = ET.SubElement(parent, name)
-        ET.SubElement(node, "x").text = repr(float(xy[0]))
-        ET.SubElement(node, "y").text = repr(float(xy[1]))
-
-    ET.SubElement(root, "diameter").text = repr(calib.diameter_px)
-    ET.SubElement(root, "rotation").text = repr(calib.rotation_rad)
-    pair(root, "offset", calib.offset_xy)
-    pair(root, "lens_base_x", calib.base_x)
-    pair(root, "lens_base_y", calib.base_y)
-    for i, t in enumerate(calib.types):
-        node = ET.SubElement(root, "lens_type", id=str(i))
-        pair(node, "offset", t.offset)
-        rng = ET.SubElement(node, "depth_range")
-        ET.SubElement(rng, "min").text = repr(t.depth_min)
-        ET.SubElement(rng, "max").text = repr(t.depth_max)
-    ET.indent(root)
-    path = os.fspath(path)
-    ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
-    return path
-
+from .raytrix_calibration import LensType, RaytrixCalibration, read_calibration, write_calibration  # noqa: F401 - the calibration API, re-exported
 
 @dataclass
 class Rendering:
     """All-in-focus views of a focused plenoptic raw.
 
     Attributes:
-        views: float32 [V, H, Y, X, C] (V = H = len(offsets)).
-        patch_size: float64 [K] chosen patch size per lens (px); virtual depth = D / patch_size.
+        views: float32 [V, H, Y, X, C] (V = H = ``views``), upright as the raw.
+        patch_size: float64 [K] patch size per lens (px); virtual depth = D / patch_size.
+        measured: bool [K] lenses whose patch size was measured (the rest filled from neighbours).
         centres: float64 [K, 2] lens centres (x, y); types: int64 [K].
         virtual_depth_map: float32 [Y, X] virtual depth of the lens each output pixel comes from.
         shifts: per type the (dx, dy) cross-correlation shift applied before merging (px).
-        p_min: the output scale: ``D / p_min`` raw pixels per output pixel at the lens plane.
+        scale: raw pixels per output pixel at the lens plane.
+        types_from: "raw" (the lens types were identified in the image), or "calibration".
+        type_evidence: what the type identification measured.
+        orientation: whether the micro-images are inverted or upright, and the evidence.
     """
 
     views: np.ndarray
     patch_size: np.ndarray
+    measured: np.ndarray
     centres: np.ndarray
     types: np.ndarray
     virtual_depth_map: np.ndarray
     shifts: list
-    p_min: int
+    scale: float
+    types_from: str = "calibration"
+    type_evidence: dict | None = None
+    orientation: dict | None = None
 
 
-def _neighbours(lattice: np.ndarray) -> np.ndarray:
-    """int64 [K, 6] indices of each lens's six lattice neighbours (-1 where absent)."""
-    index = {tuple(ab): k for k, ab in enumerate(lattice.tolist())}
-    steps = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, -1), (-1, 1))
-    return np.array([[index.get((a + da, b + db), -1) for da, db in steps] for a, b in lattice.tolist()], np.int64)
+#: Default output scale: raw pixels per output pixel (a total-focus image a third of the raw's size).
+DEFAULT_SCALE = 3.0
 
 
 def _blur_level(scale: float) -> float:
@@ -257,19 +81,19 @@ def _prefiltered(gray_or_rgb: np.ndarray, sigma: float) -> np.ndarray:
 
 
 class _Sampler:
-    """Output pixel → raw position for a lens, patch size and patch offset (flipped patches)."""
+    """Output pixel → raw position for a lens, patch size and patch offset; patches flipped
+    (``sign`` +1) where the micro-images are inverted against the raw's upright layout."""
 
-    def __init__(self, centres: np.ndarray, diameter: float, p_min: int, shape_yx: tuple, out_shape: tuple):
-        self.centres, self.D, self.p_min = centres, diameter, p_min
+    def __init__(self, centres: np.ndarray, lens_px: float, diameter: float, shape_yx: tuple, out_shape: tuple, sign: int = 1):
+        self.centres, self.lens_px, self.sign = centres, lens_px, sign
         H, W = shape_yx
         Y, X = out_shape
-        self.scale = p_min / diameter
-        self.positions = (centres - [(W - 1) / 2.0, (H - 1) / 2.0]) * self.scale + [(X - 1) / 2.0, (Y - 1) / 2.0]  # lens centres in output px
+        self.positions = (centres - [(W - 1) / 2.0, (H - 1) / 2.0]) * (lens_px / diameter) + [(X - 1) / 2.0, (Y - 1) / 2.0]  # lens centres in output px
         ys, xs = np.mgrid[0:Y, 0:X]
         self.pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
 
     def raw_xy(self, lens: np.ndarray, patch: np.ndarray, offset, pixels: np.ndarray) -> np.ndarray:
-        return self.centres[lens] + np.asarray(offset) - (pixels - self.positions[lens]) * (patch / self.p_min)[:, None]
+        return self.centres[lens] + np.asarray(offset) - self.sign * (pixels - self.positions[lens]) * (patch / self.lens_px)[:, None]
 
 
 def _sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -302,132 +126,98 @@ def ncc_shift(reference: np.ndarray, image: np.ndarray, search: int = 2, min_pea
     return float(dx), float(dy)
 
 
-def choose_patch_sizes(gray: np.ndarray, calib: RaytrixCalibration, centres: np.ndarray, lattice: np.ndarray, candidates: list[float], p_min: int, out_shape: tuple, texture_threshold: float = 0.003) -> np.ndarray:
-    """float64 [K] patch size per lens (one of ``candidates``).
-
-    For each candidate the image is assembled from all patches (scaled down to the smallest
-    size, with one band limit for all); along every border between two lenses' cells the grey
-    value of a pixel as its own patch shows it is compared with the neighbour's patch extended
-    over it — the same point of the virtual image when the size is right, so the jump across
-    the border vanishes. A lens takes the candidate with the smallest mean jump along its
-    borders; textureless micro-images take the largest; then the median over the lens and its
-    six neighbours."""
-    from scipy.spatial import cKDTree
-
-    import cv2
-
-    sampler = _Sampler(centres, calib.diameter_px, p_min, gray.shape, out_shape)
-    _, owner = cKDTree(sampler.positions).query(sampler.pixels, workers=-1)
-    Y, X = out_shape
-    label = owner.reshape(Y, X)
-    # border pixels: each pixel of a cell next to another lens's cell, with that lens
-    here, there = [], []
-    for shift in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-        other = np.roll(label, shift, axis=(0, 1))
-        border = other != label
-        border[: max(shift[0], 0), :] = border[Y + min(shift[0], 0):, :] = False
-        border[:, : max(shift[1], 0)] = border[:, X + min(shift[1], 0):] = False
-        flat = np.flatnonzero(border.ravel())
-        here.append(flat)
-        there.append(other.ravel()[flat])
-    here, there = np.concatenate(here), np.concatenate(there)
-    own = label.ravel()[here]
-    points = sampler.pixels[here]
-    costs = np.full((len(candidates), len(centres)), np.inf)
-    for ci, P in enumerate(candidates):
-        # the same band limit in the assembled image for every candidate: σ = 0.5 output px
-        image = cv2.GaussianBlur(gray, (0, 0), 0.5 * P / p_min)
-        size = np.full(len(here), P)
-        # the border pixel as its own lens's patch shows it and as the neighbour's patch,
-        # extended over it, would: the same point of the virtual image when P is right
-        mine = _sample(image, sampler.raw_xy(own, size, (0.0, 0.0), points))
-        theirs = _sample(image, sampler.raw_xy(there, size, (0.0, 0.0), points))
-        jump = np.abs(mine - theirs)
-        total = np.bincount(own, weights=jump, minlength=len(centres)) + np.bincount(there, weights=jump, minlength=len(centres))
-        count = np.bincount(own, minlength=len(centres)) + np.bincount(there, minlength=len(centres))
-        costs[ci] = np.where(count > 0, total / np.maximum(count, 1), np.inf)
-    chosen = np.array(candidates)[np.argmin(costs, axis=0)]
-    # textureless micro-images: the largest patch
-    r = 0.35 * calib.diameter_px
-    oy, ox = np.mgrid[-int(r) : int(r) + 1, -int(r) : int(r) + 1]
-    disc = ox**2 + oy**2 <= r**2
-    cx = np.clip(np.round(centres[:, 0]).astype(int)[:, None] + ox[disc][None], 0, gray.shape[1] - 1)
-    cy = np.clip(np.round(centres[:, 1]).astype(int)[:, None] + oy[disc][None], 0, gray.shape[0] - 1)
-    flat = gray[cy, cx].std(axis=1) < texture_threshold
-    chosen[flat] = max(candidates)
-    neighbours = _neighbours(lattice)
-    stacked = np.concatenate([chosen[:, None], np.where(neighbours >= 0, chosen[np.maximum(neighbours, 0)], -1)], axis=1).astype(float)
-    stacked[stacked < 0] = np.nan
-    median = np.nanmedian(stacked, axis=1)
-    return np.array(candidates)[np.argmin(np.abs(median[:, None] - np.array(candidates)[None]), axis=1)]  # back onto the candidates
+def usable_radius(calib: RaytrixCalibration) -> float:
+    """Radius (px) of the part of a micro-image that holds image: half the pitch less the
+    calibration's lens border and one pixel of interpolation."""
+    return calib.diameter_px / 2.0 - calib.lens_border_px - 1.0
 
 
-def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view_step_px: float = 1.0, patch_range: tuple[int, int] | None = None, patch_step: float = 0.5, on_view=None) -> Rendering:
-    """All-in-focus views of a focused plenoptic raw ``image`` (float [H, W] or [H, W, C]).
+def default_patch_range(calib: RaytrixCalibration) -> tuple[int, int]:
+    """Smallest and largest patch size (px): ``D / max depth`` … ``D / min depth`` of the lens
+    types, at least 2 and at most what two neighbouring micro-images can still be compared over
+    (a 2 px window half-way between them)."""
+    D = calib.diameter_px
+    lo = int(math.ceil(D / max(t.depth_max for t in calib.types)))
+    hi = int(math.floor(D / min(t.depth_min for t in calib.types)))
+    return max(lo, 2), min(hi, int(math.floor(2 * (usable_radius(calib) - 2))))
+
+
+def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view_step_px: float = 1.0, scale: float = DEFAULT_SCALE, patch_range: tuple[float, float] | None = None,
+           patch_step: float = 0.5, identify_types: bool = True, on_view=None) -> Rendering:
+    """All-in-focus views of a focused plenoptic raw ``image`` (float [H, W] or [H, W, C], upright
+    as cameras store it: the main lens's inversion undone, micro-images inverted).
 
     Args:
         views: views per axis (odd); view ``(v, h)`` takes its patches displaced by
             ``((c - h)·step, (c - v)·step)`` px inside the micro-images, which orders the views
             like lfsynth's camera grid (``h`` to the right, ``v`` down).
-        patch_range: smallest and largest patch size (px); default from the lens types' depth
-            ranges (``D / max depth`` … ``D / min depth``, at most ``D / 2``).
-        patch_step: spacing of the candidate patch sizes (px); the smallest sets the output scale.
+        scale: raw pixels per output pixel (default 3: a total-focus image a third of the raw).
+        patch_range: smallest and largest patch size (px); default :func:`default_patch_range`.
+        patch_step: spacing of the candidate patch sizes (px).
+        identify_types: tell the lens types apart in the raw (:mod:`lfsynth.capture.raytrix_depth`)
+            instead of trusting the calibration's lattice classes (a crop's are unknown).
     """
     from scipy.spatial import cKDTree
+
+    from .raytrix_depth import estimate_patch_sizes, micro_image_orientation
+    from .raytrix_depth import identify_types as identify
 
     img = np.asarray(image, np.float32)
     if img.ndim == 2:
         img = img[..., None]
     H, W, C = img.shape
     D = calib.diameter_px
+    if not (math.isfinite(scale) and 0.5 <= scale <= D / 2):
+        raise ValueError(f"output scale {scale:g} raw px per output px is outside 0.5..{D / 2:g} (half the micro-lens pitch)")
     centres, lattice, types = calib.lenses(H, W)
     if len(centres) < 20:
         raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
     p_min, p_max = patch_range or default_patch_range(calib)
     if not 2 <= p_min <= p_max:
         raise ValueError(f"no patch size fits: the lens types' depth ranges give {p_min}..{p_max} px for {D:g} px micro-lenses")
-    candidates = [float(p) for p in np.arange(p_min, p_max + 1e-9, patch_step)]
-    out_shape = (int(round(H * p_min / D)), int(round(W * p_min / D)))
-    patch = choose_patch_sizes(img.mean(axis=2), calib, centres, lattice, candidates, p_min, out_shape)
-    sampler = _Sampler(centres, D, p_min, (H, W), out_shape)
-    levels = {P: _blur_level(P / p_min) for P in candidates}
+    candidates = np.arange(p_min, p_max + 1e-9, patch_step)
+    gray = img.mean(axis=2)
+    sign, orientation = micro_image_orientation(gray, centres, lattice, calib.basis(), candidates, usable_radius(calib))
+    patch, measured = estimate_patch_sizes(gray, centres, lattice, calib.basis(), candidates, usable_radius(calib), sign)
+    types_from, evidence = "calibration", None
+    if identify_types and len(calib.types) == 3:
+        classes, evidence = identify(gray, centres, lattice, D / patch, measured, [(t.depth_min, t.depth_max) for t in calib.types], 0.3 * D)
+        if classes is not None:
+            types = np.zeros(len(lattice), np.int64)
+            key = np.mod(lattice[:, 0] - lattice[:, 1], 3)
+            for t, c in enumerate(classes):
+                types[key == c] = t
+            types_from = "raw"
+    lens_px = D / scale
+    out_shape = (int(round(H / scale)), int(round(W / scale)))
+    sampler = _Sampler(centres, lens_px, D, (H, W), out_shape, sign)
+    sizes = sorted(set(np.round(patch * 2) / 2))  # prefilter levels by half-pixel patch size
+    levels = {P: _blur_level(P / lens_px) for P in sizes}
     blurred = {sigma: _prefiltered(img if C > 1 else img[..., 0], sigma) for sigma in sorted(set(levels.values()))}
-    prefiltered = {P: blurred[levels[P]] for P in candidates}
-    # per lens type: its three lenses nearest each output pixel and their weights (the same for every view)
-    per_type = [_type_weights(sampler, np.flatnonzero(types == t), lens_type, D / patch, p_min) for t, lens_type in enumerate(calib.types) if np.any(types == t)]
+    prefiltered = [blurred[levels[P]] for P in sizes]
+    level_of = np.searchsorted(np.array(sizes), np.round(patch * 2) / 2)
+    reach = usable_radius(calib)
+    per_type = [_type_weights(sampler, np.flatnonzero(types == t), lens_type, D / patch, lens_px) for t, lens_type in enumerate(calib.types) if np.any(types == t)]
     n, c = views, (views - 1) / 2
     out = np.zeros((n, n, *out_shape, C), np.float32)
-    shifts = []
-    for v in range(n):
-        for h in range(n):
-            # a patch displaced by +o sees the aperture at -o; the output is flipped once more by
-            # the main lens's inversion, so view h (camera to the right) takes -o
-            offset = ((c - h) * view_step_px, (c - v) * view_step_px)
-            images = [_type_image(sampler, lens, weight, patch, prefiltered, offset, out_shape, C) for lens, weight in per_type]
-            merged, view_shifts = _merge_types(images, [weight.sum(axis=1).reshape(out_shape).astype(np.float32) for _, weight in per_type])
-            out[v, h] = merged[::-1, ::-1]  # the main lens's image is inverted
-            if (v, h) == (int(c), int(c)):
-                shifts = view_shifts
-            if on_view is not None:
-                on_view(v, h)
+    shifts = None  # the lens types' alignment, measured on the centre view and kept for all
+    for v, h in [(int(c), int(c))] + [(v, h) for v in range(n) for h in range(n) if (v, h) != (int(c), int(c))]:
+        # a patch displaced by +o sees the main-lens aperture at -o: view h (camera to the right) takes -o
+        offset = ((c - h) * view_step_px, (c - v) * view_step_px)
+        parts = [_type_image(sampler, lens, weight, patch, level_of, prefiltered, offset, out_shape, C, reach) for lens, weight in per_type]
+        out[v, h], shifts = _merge_types([p[0] for p in parts], [p[1] for p in parts], shifts)
+        if on_view is not None:
+            on_view(v, h)
     _, owner = cKDTree(sampler.positions).query(sampler.pixels, workers=-1)
-    depth_map = (D / patch)[owner].reshape(out_shape)[::-1, ::-1].astype(np.float32)
-    return Rendering(out, patch, centres, types, depth_map, shifts, p_min)
-
-
-def default_patch_range(calib: RaytrixCalibration) -> tuple[int, int]:
-    """Smallest and largest patch size (px) the lens types' depth ranges allow: ``D / max
-    depth`` … ``D / min depth``, at least 2 and at most ``D / 2``."""
-    D = calib.diameter_px
-    lo = int(math.ceil(D / max(t.depth_max for t in calib.types)))
-    hi = int(math.floor(D / min(t.depth_min for t in calib.types)))
-    return max(lo, 2), min(hi, int(D // 2))
+    depth_map = (D / patch)[owner].reshape(out_shape).astype(np.float32)
+    orientation["micro_images"] = "inverted (Keplerian)" if sign > 0 else "upright (Galilean)"
+    return Rendering(out, patch, measured, centres, types, depth_map, shifts, float(scale), types_from, evidence, orientation)
 
 
 def _type_weights(sampler: "_Sampler", members: np.ndarray, lens_type: LensType, depth_of_lens: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """The three lenses of one type nearest each output pixel (int64 [N, 3]) and their weights
     (float64 [N, 3]): a Gaussian of the distance (0.6 lens spacings), ten times lower where the
-    lens's chosen virtual depth lies outside the type's focal range."""
+    lens's virtual depth lies outside the type's focal range."""
     from scipy.spatial import cKDTree
 
     dist, nearest = cKDTree(sampler.positions[members]).query(sampler.pixels, k=3, workers=-1)
@@ -436,51 +226,62 @@ def _type_weights(sampler: "_Sampler", members: np.ndarray, lens_type: LensType,
     return lens, np.exp(-((dist / (0.6 * spacing)) ** 2)) * np.where(in_range, 1.0, 0.1)
 
 
-def _type_image(sampler: "_Sampler", lens: np.ndarray, weight: np.ndarray, patch: np.ndarray, prefiltered: dict, offset, out_shape: tuple, channels: int) -> np.ndarray:
-    """One lens type's image of a view (float32 [Y, X, C]): each output pixel the weighted mean
-    of its three nearest lenses' patches, displaced by ``offset``."""
+def _type_image(sampler: "_Sampler", lens: np.ndarray, weight: np.ndarray, patch: np.ndarray, level_of: np.ndarray, prefiltered: list, offset, out_shape: tuple, channels: int, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """One lens type's image of a view (float32 [Y, X, C]) and its weight (float32 [Y, X]): each
+    output pixel the weighted mean of its three nearest lenses' patches, displaced by ``offset``;
+    a lens counts only where its sample lies within ``reach`` px of its centre."""
     acc = np.zeros((len(sampler.pixels), channels))
+    total = np.zeros(len(sampler.pixels))
     for k in range(3):
         lk = lens[:, k]
         xy = sampler.raw_xy(lk, patch[lk], offset, sampler.pixels)
+        inside = np.linalg.norm(xy - sampler.centres[lk], axis=1) <= reach
+        w = weight[:, k] * inside
         values = np.zeros((len(lk), channels))
-        for P in np.unique(patch[lk]):
-            sel = patch[lk] == P
-            values[sel] = _sample(prefiltered[P], xy[sel]).reshape(sel.sum(), channels)
-        acc += weight[:, k, None] * values
-    return (acc / np.maximum(weight.sum(axis=1), 1e-12)[:, None]).reshape(*out_shape, channels).astype(np.float32)
+        for level in np.unique(level_of[lk]):
+            sel = level_of[lk] == level
+            values[sel] = _sample(prefiltered[level], xy[sel]).reshape(sel.sum(), channels)
+        acc += w[:, None] * values
+        total += w
+    image = (acc / np.maximum(total, 1e-12)[:, None]).reshape(*out_shape, channels).astype(np.float32)
+    return image, total.reshape(out_shape).astype(np.float32)
 
 
-def _merge_types(images: list[np.ndarray], weights: list[np.ndarray]) -> tuple[np.ndarray, list[tuple[float, float]]]:
-    """The lens types' images aligned to the first by normalised cross-correlation and merged by
-    their weights: float32 [Y, X, C] and the (dx, dy) shift applied to each type."""
+def _merge_types(images: list[np.ndarray], weights: list[np.ndarray], shifts: list | None = None) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The lens types' images aligned to the first (by normalised cross-correlation, or by the
+    given ``shifts``) and merged by their weights: float32 [Y, X, C] and the (dx, dy) shift
+    applied to each type."""
     import cv2
 
     Y, X, C = images[0].shape
     reference = images[0].mean(axis=2)
     merged = images[0] * weights[0][..., None]
     total = weights[0].copy()
-    shifts = [(0.0, 0.0)]
-    for image, weight in zip(images[1:], weights[1:]):
-        dx, dy = ncc_shift(reference, image.mean(axis=2))
+    measured = [(0.0, 0.0)]
+    for i, (image, weight) in enumerate(zip(images[1:], weights[1:]), 1):
+        dx, dy = ncc_shift(reference, image.mean(axis=2)) if shifts is None else shifts[i]
         M = np.float32([[1, 0, -dx], [0, 1, -dy]])
         image = cv2.warpAffine(image, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(Y, X, C)
         weight = cv2.warpAffine(weight, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         merged += image * weight[..., None]
         total += weight
-        shifts.append((float(dx), float(dy)))
-    return merged / np.maximum(total, 1e-12)[..., None], shifts
+        measured.append((float(dx), float(dy)))
+    return merged / np.maximum(total, 1e-12)[..., None], measured
 
 
-def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
+def read_raytrix_image(path: str | os.PathLike, bayer: str | None = None) -> np.ndarray:
     """float32 [H, W, C] in [0, 1] from an 8/16-bit (or float, taken as 0–1) grey or RGB PNG/TIFF
-    raw (RGBA: the alpha is dropped). The header's size is checked against
+    raw (RGBA: the alpha is dropped); a one-channel Bayer mosaic is demosaiced with ``bayer``
+    (``rggb``, ``bggr``, ``grbg``, ``gbrg``). The header's size is checked against
     :data:`lfsynth.limits.MAX_PIXELS` before decoding (:func:`lfsynth.interop.images.read_image`).
 
     Raises:
-        InputError: unreadable or too large, not 1, 3 or 4 channels, non-finite float values.
+        InputError: unreadable or too large, not 1, 3 or 4 channels, a Bayer pattern for a
+            colour image, non-finite float values.
     """
     from lfsynth.interop.images import read_image
+
+    from .lytro import BAYER_CODES, demosaic
 
     path = os.fspath(path)
     image = read_image(path)
@@ -491,39 +292,104 @@ def read_raytrix_image(path: str | os.PathLike) -> np.ndarray:
     if image.shape[2] not in (1, 3):
         raise InputError(path, f"a raw image has 1 or 3 channels (or RGBA), got {image.shape[2]}")
     if np.issubdtype(image.dtype, np.integer):
-        return image.astype(np.float32) / float(np.iinfo(image.dtype).max)
+        image = image.astype(np.float32) / float(np.iinfo(image.dtype).max)
     image = image.astype(np.float32)
     if not np.isfinite(image).all():
         raise InputError(path, "the raw holds non-finite values (NaN or infinity)")
+    if bayer not in (None, "none"):
+        if bayer not in BAYER_CODES:
+            raise InputError(path, f"unknown Bayer pattern {bayer!r} ({', '.join(BAYER_CODES)} or none)")
+        if image.shape[2] != 1:
+            raise InputError(path, f"a Bayer mosaic has one channel; this raw has {image.shape[2]} (drop --bayer for a demosaiced raw)")
+        image = demosaic(image[..., 0], bayer)
     return image
 
 
-def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, view_step_px: float = 1.0, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+def devignetted(image: np.ndarray, white: np.ndarray, where: str) -> np.ndarray:
+    """``image`` divided by a white image of the same camera (float [H, W, C] or [H, W, 1]),
+    normalised to its 99th percentile; pixels the white image leaves darker than 5% of that
+    (between micro-images) become 0."""
+    if white.shape[:2] != image.shape[:2]:
+        raise InputError(where, f"the white image is {white.shape[1]}x{white.shape[0]}, the raw {image.shape[1]}x{image.shape[0]}")
+    level = white.mean(axis=2, keepdims=True) if white.shape[2] != image.shape[2] else white
+    level = level / max(float(np.percentile(level, 99)), 1e-6)
+    lit = level > 0.05
+    return np.where(lit, image / np.where(lit, level, 1.0), 0.0).astype(np.float32)
+
+
+#: Ring scores below this mean the raw's micro-images are not where the calibration's pitch puts them.
+MIN_GRID_SCORE = 0.25
+
+
+def fit_calibration(gray: np.ndarray, calib: RaytrixCalibration, where: str) -> tuple[RaytrixCalibration, dict]:
+    """The calibration with its lattice re-fitted on ``gray`` float [H, W] (the raw, or its
+    white image; :func:`lfsynth.capture.lens_grid.fit_lattice`) and what the fit found.
+
+    Raises:
+        InputError: the fit finds no micro-image ring (score below :data:`MIN_GRID_SCORE`).
+    """
+    from .lens_grid import fit_lattice
+
+    H, W = gray.shape
+    try:
+        fit = fit_lattice(gray, calib.origin(H, W), calib.basis(), ring_radius=calib.diameter_px / 2)
+    except ValueError as exc:
+        raise InputError(where, str(exc)) from None
+    report = fit.to_dict()
+    if fit.score < MIN_GRID_SCORE:
+        raise InputError(where, f"no micro-images where the calibration's {calib.diameter_px:g} px lattice puts them (ring score {fit.score:.2f} < {MIN_GRID_SCORE}): calibration and raw do not match")
+    distance = float(np.hypot(*fit.shift_px))
+    report["shift_from_calibration_px"] = round(distance, 3)
+    if distance > 0.25 * calib.diameter_px:
+        report["warning"] = (f"the micro-images lie {distance:.1f} px from where the calibration's offset puts them "
+                             f"({100 * distance / calib.diameter_px:.0f}% of a lens): a crop of the sensor, or an offset written with y down")
+    return calib.with_lattice(fit.origin_xy, fit.basis, H, W), report
+
+
+def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, view_step_px: float = 1.0, scale: float = DEFAULT_SCALE, white_path: str | None = None, bayer: str | None = None,
+                   fit_grid: bool = True, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
     """Render all-in-focus views of a focused plenoptic raw into the lfsynth light field ``out``;
-    returns (path, provenance). Besides the views: ``/capture/virtual_depth`` float32 [Y, X]
-    (the focal-plane map: virtual depth of the lens each output pixel comes from) and
-    ``/capture/lenses`` float64 [K, 4] (x, y, type, chosen patch size px)."""
+    returns (path, provenance). Steps: read (demosaic with ``bayer``), devignette by a white
+    image when given, re-fit the lens grid on the white image or the raw (``fit_grid``), decide
+    micro-image orientation and lens types from the raw, choose patch sizes, render. Besides the
+    views: ``/capture/virtual_depth`` float32 [Y, X] (virtual depth of the lens each output pixel
+    comes from) and ``/capture/lenses`` float64 [K, 5] (x, y, type, patch size px, measured)."""
     from lfsynth.camera import CameraGrid
     from lfsynth.color import srgb_from_linear
     from lfsynth.job import LightFieldJob
 
-    job = LightFieldJob(out, inputs=[raw_path, calib_path], overwrite=overwrite, command="capture raytrix")
+    inputs = [raw_path, calib_path] + ([white_path] if white_path else [])
+    job = LightFieldJob(out, inputs=inputs, overwrite=overwrite, command="capture raytrix")
     with job.timed("read"):
-        calib = read_calibration(calib_path)
-        image = read_raytrix_image(raw_path)
-    check_views(calib, views, view_step_px, calib_path)
+        given = read_calibration(calib_path)
+        image = read_raytrix_image(raw_path, bayer)
+        white = read_raytrix_image(white_path, bayer) if white_path else None
+    check_views(given, views, view_step_px, calib_path)
+    if not (math.isfinite(scale) and 0.5 <= scale <= given.diameter_px / 2):
+        raise InputError("--scale", f"{scale:g}: raw pixels per output pixel between 0.5 and half the micro-lens pitch ({given.diameter_px / 2:g}) expected")
+    if white is not None:
+        image = devignetted(image, white, white_path)
+    calib, grid = given, None
+    if fit_grid:
+        with job.timed("grid fit"):
+            calib, grid = fit_calibration((white if white is not None else image).mean(axis=2), given, white_path or raw_path)
     try:
         with job.timed("render"):
-            result = render(image, calib, views=views, view_step_px=view_step_px, on_view=on_view)
+            result = render(image, calib, views=views, view_step_px=view_step_px, scale=scale, on_view=on_view)
     except ValueError as exc:
         raise InputError(raw_path, str(exc)) from None
     n, _, Y, X, C = result.views.shape
     # views are perspective shifts inside the micro-images; no metric calibration is implied
     camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(1e-3, 1e-3), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=math.inf)
-    sizes, counts = np.unique(result.patch_size, return_counts=True)
-    provenance = {"format": "raytrix", "source": os.path.abspath(raw_path), "calibration_file": os.path.abspath(calib_path), "calibration": calib.to_dict(),
-                  "views": {"patch_offsets_px": [((n - 1) / 2 - i) * view_step_px for i in range(n)]}, "p_min": result.p_min,
-                  "patch_sizes": {f"{s:g}": int(k) for s, k in zip(sizes, counts)}, "type_shifts_px": result.shifts, "camera": "nominal (not a metric calibration)"}
+    edges = np.arange(math.floor(result.patch_size.min()), math.ceil(result.patch_size.max()) + 1.0)
+    counts, _ = np.histogram(result.patch_size, bins=edges if len(edges) > 1 else 1)
+    provenance = {"format": "raytrix", "source": os.path.abspath(raw_path), "calibration_file": os.path.abspath(calib_path), "calibration": given.to_dict(), "calibration_used": calib.to_dict(),
+                  "white_image": os.path.abspath(white_path) if white_path else None, "bayer": bayer or "none", "lens_grid": grid if grid is not None else "as calibrated (not fitted)",
+                  "micro_images": result.orientation, "lens_types": {"from": result.types_from, "evidence": result.type_evidence, "counts": np.bincount(result.types, minlength=len(calib.types)).tolist()},
+                  "views": {"patch_offsets_px": [((n - 1) / 2 - i) * view_step_px for i in range(n)]}, "scale_raw_px_per_output_px": result.scale,
+                  "patch_sizes": {"histogram_px": {f"{lo:g}-{lo + 1:g}": int(k) for lo, k in zip(edges[:-1], counts)}, "measured_share": round(float(result.measured.mean()), 4),
+                                  "median_px": round(float(np.median(result.patch_size)), 3)},
+                  "type_shifts_px": result.shifts, "camera": "nominal (not a metric calibration)"}
     job.provenance.update(provenance)
     with job.writer(camera, source="raytrix", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", channels=3, linear_dtype=np.float16) as writer:
         for v, h in writer.pending():
@@ -531,20 +397,21 @@ def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, 
             view = np.repeat(view, 3, axis=2) if C == 1 else view
             writer.write_view(v, h, srgb_from_linear(view), linear=view)
         writer.write_extra("capture/virtual_depth", result.virtual_depth_map)
-        writer.write_extra("capture/lenses", np.column_stack([result.centres, result.types, result.patch_size]))
+        writer.write_extra("capture/lenses", np.column_stack([result.centres, result.types, result.patch_size, result.measured]))
     return job.out, provenance
 
 
 def check_views(calib: RaytrixCalibration, views: int, view_step_px: float, where: str = "--views") -> None:
     """InputError unless ``views`` per axis (odd) displaced by ``view_step_px`` keep every patch
     inside its micro-image: the outermost displacement ``(views - 1)/2 · step`` must stay below
-    half the micro-lens diameter."""
+    :func:`usable_radius`."""
     if not (isinstance(views, (int, np.integer)) and views >= 1 and views % 2 == 1):
         raise InputError("--views", f"{views}: expected an odd number of views per axis")
     if not (math.isfinite(view_step_px) and view_step_px > 0):
         raise InputError("--view-step-px", f"{view_step_px}: expected a positive number of micro-image pixels")
     reach = (views - 1) / 2 * view_step_px
-    if reach >= calib.diameter_px / 2 - 1:
-        most = 2 * int(math.floor((calib.diameter_px / 2 - 1 - 1e-9) / view_step_px)) + 1
-        raise InputError("--views", f"{views} views of {view_step_px:g} px steps reach {reach:g} px from the micro-image centre, beyond its radius "
-                                    f"({calib.diameter_px / 2:g} px): at most {max(most, 1)} views per axis fit")
+    radius = usable_radius(calib)
+    if reach >= radius:
+        most = 2 * int(math.floor((radius - 1e-9) / view_step_px)) + 1
+        raise InputError("--views", f"{views} views of {view_step_px:g} px steps reach {reach:g} px from the micro-image centre, beyond its usable radius "
+                                    f"({radius:g} px): at most {max(most, 1)} views per axis fit")

@@ -476,7 +476,7 @@ def bad_xmls(valid: str) -> list[tuple[str, bytes]]:
 
     import re
 
-    diameter = re.search(r"<diameter>[^<]*</diameter>", valid).group(0)
+    diameter = re.search(r"<diameter[^>]*>[^<]*</diameter>", valid).group(0)
     cases = [
         ("diameter nan", sub(diameter, "<diameter>nan</diameter>")),
         ("diameter inf", sub(diameter, "<diameter>inf</diameter>")),
@@ -484,11 +484,11 @@ def bad_xmls(valid: str) -> list[tuple[str, bytes]]:
         ("diameter 1e308", sub(diameter, "<diameter>1e308</diameter>")),
         ("diameter text", sub(diameter, "<diameter>sixteen</diameter>")),
         ("diameter missing", sub(diameter, "")),
-        ("rotation nan", re.sub(r"<rotation>[^<]*</rotation>", "<rotation>nan</rotation>", valid, count=1).encode()),
+        ("rotation nan", re.sub(r"<rotation[^>]*>[^<]*</rotation>", "<rotation>nan</rotation>", valid, count=1).encode()),
         ("no lens types", re.sub(r"<lens_type.*?</lens_type>", "", valid, flags=re.S).encode()),
-        ("depth range inverted", re.sub(r"<min>[^<]*</min>", "<min>9</min>", valid, count=1).encode()),
-        ("depth range nan", re.sub(r"<max>[^<]*</max>", "<max>nan</max>", valid, count=1).encode()),
-        ("parallel bases", re.sub(r"(<lens_base_y>\s*<x>)[^<]*(</x>\s*<y>)[^<]*(</y>)", r"\g<1>1.0\g<2>0.0\g<3>", valid, count=1).encode()),
+        ("depth range inverted", re.sub(r"<min[^>]*>[^<]*</min>", "<min>9</min>", valid, count=1).encode()),
+        ("depth range nan", re.sub(r"<max[^>]*>[^<]*</max>", "<max>nan</max>", valid, count=1).encode()),
+        ("parallel bases", re.sub(r"(<lens_base_y[^>]*>\s*<x>)[^<]*(</x>\s*<y>)[^<]*(</y>)", r"\g<1>1.0\g<2>0.0\g<3>", valid, count=1).encode()),
         ("billion laughs", b'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">'
                            b'<!ENTITY c "&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;"><!ENTITY d "&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;"><!ENTITY e "&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;">'
                            b'<!ENTITY f "&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;"><!ENTITY g "&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;">]><RayCalibData><diameter>&g;</diameter></RayCalibData>'),

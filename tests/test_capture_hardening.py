@@ -289,7 +289,7 @@ def _replace_field(text: str, field: str, value: str, count: int = 1) -> str:
     import re
 
     # a function as replacement: the value is literal text (a generated backslash is no group reference)
-    return re.sub(rf"<{field}>[^<]*</{field}>", lambda _: f"<{field}>{value}</{field}>", text, count=count)
+    return re.sub(rf"<{field}(\s[^>]*)?>[^<]*</{field}>", lambda m: f"<{field}{m.group(1) or ''}>{value}</{field}>", text, count=count)
 
 
 @pytest.mark.parametrize("field, value, problem", [
@@ -347,11 +347,11 @@ def test_integer_valued_lens_offsets_are_read(tmp_path, calib_xml):
 
 
 def test_calibration_xml_beyond_the_size_bound_is_refused(tmp_path, calib_xml, monkeypatch):
-    from lfsynth.capture import raytrix
+    from lfsynth.capture import raytrix_calibration
 
     path = tmp_path / "big.xml"
     path.write_text(calib_xml)
-    monkeypatch.setattr(raytrix, "MAX_XML_BYTES", 100)
+    monkeypatch.setattr(raytrix_calibration, "MAX_XML_BYTES", 100)
     with pytest.raises(InputError, match="is larger than the .* such a file may hold"):
         read_calibration(path)
 

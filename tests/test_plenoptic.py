@@ -253,33 +253,43 @@ def test_ncc_shift_recovers_a_subpixel_shift():
 
 
 def test_all_in_focus_rendering_matches_the_pinhole_view_and_virtual_depth(raytrix, tmp_path):
+    """A Galilean raw (upright micro-images, as Raytrix cameras make them) with its white image:
+    the lens grid found to 0.1 px, the centre view within 30 dB of the pinhole view, the per-lens
+    virtual depth, and views whose parallax has the source's sign and half its size (one micro-image
+    pixel per view spans half the source's view step)."""
     from scipy.spatial import cKDTree
-    from skimage.metrics import structural_similarity
 
+    from lfsynth.analysis import ESTIMATORS, load
     from lfsynth.capture.raytrix import ingest_raytrix
     from lfsynth.color import srgb_from_linear
 
     root, truth = raytrix
-    out, provenance = ingest_raytrix(str(root / "raw.png"), str(root / "calib.xml"), str(tmp_path / "aif.h5"), views=3)
+    out, provenance = ingest_raytrix(str(root / "raw.png"), str(root / "calib.xml"), str(tmp_path / "aif.h5"), views=5, white_path=str(root / "white.png"))
     assert validate(out) == []
+    assert provenance["micro_images"]["micro_images"].startswith("upright")
     with LightField(out) as lf, LightField(str(root / "source.h5")) as source:
-        centre = lf.view_linear(1, 1).astype(np.float32)
+        centre = lf.view_linear(2, 2).astype(np.float32)
         reference = source.view_linear(*source.camera.center_view).astype(np.float32)
         assert centre.shape == reference.shape
-        inner = (slice(4, -4), slice(4, -4))
-        ssim = structural_similarity(srgb_from_linear(reference)[inner], srgb_from_linear(centre)[inner], channel_axis=2, data_range=255)
-        assert ssim >= 0.8, ssim
-        # views differ by parallax, not by content
-        assert 0 < np.abs(lf.view_linear(1, 0).astype(float) - lf.view_linear(1, 2).astype(float)).mean() < 0.1
+        inner = (slice(6, -6), slice(6, -6))
+        a, b = (srgb_from_linear(np.clip(x, 0, 1))[inner].astype(np.float64) for x in (reference, centre))
+        assert 10 * math.log10(255.0**2 / np.mean((a - b) ** 2)) >= 30.0
+        views, camera = load(lf)
+        estimate = ESTIMATORS["st"](views, camera).disparity[10:-10, 10:-10].ravel()
+        gt = source.gt("disparity")[10:-10, 10:-10].ravel()
         lenses = lf.file["capture/lenses"][()]
         depth_map = lf.file["capture/virtual_depth"][()]
         assert depth_map.shape == centre.shape[:2]
-    _, index = cKDTree(np.array(truth["lens_centres"])).query(lenses[:, :2])
+    ok = np.isfinite(estimate) & np.isfinite(gt)
+    slope = np.polyfit(gt[ok], estimate[ok], 1)[0]
+    assert np.corrcoef(gt[ok], estimate[ok])[0, 1] > 0.6 and 0.4 < slope < 0.6, slope
+    distance, index = cKDTree(np.array(truth["lens_centres"])).query(lenses[:, :2])
+    assert np.median(distance) < 0.1  # the fitted grid on the true lens centres
     true_depth = np.array(truth["lens_virtual_depth"])[index]
     estimated = truth["diameter_px"] / lenses[:, 3]
     ok = np.isfinite(true_depth)
     relative = np.abs(estimated[ok] - true_depth[ok]) / true_depth[ok]
-    assert np.median(relative) < 0.15 and np.corrcoef(estimated[ok], true_depth[ok])[0, 1] > 0.7, (np.median(relative), np.corrcoef(estimated[ok], true_depth[ok])[0, 1])
+    assert np.median(relative) < 0.1 and np.corrcoef(estimated[ok], true_depth[ok])[0, 1] > 0.7, (np.median(relative), np.corrcoef(estimated[ok], true_depth[ok])[0, 1])
 
 
 def test_raytrix_cli_simulates_and_rejects_a_mismatched_raw(tmp_path, capsys):

@@ -56,11 +56,33 @@ def _raytrix(args) -> int:
     from ..capture.raytrix import ingest_raytrix
 
     with progress(args.views * args.views, "render") as step:
-        path, provenance = ingest_raytrix(args.raw, args.calib, args.output, views=args.views, view_step_px=args.view_step_px, overwrite=args.overwrite, on_view=step)
-    sizes = ", ".join(f"{size} px: {count}" for size, count in provenance["patch_sizes"].items())
-    print(f"patch sizes (lenses): {sizes}")
-    print(f"rendered {args.views}x{args.views} all-in-focus views -> {path} (focal-plane map in /capture/virtual_depth)")
+        path, provenance = ingest_raytrix(args.raw, args.calib, args.output, views=args.views, view_step_px=args.view_step_px, scale=args.scale, white_path=args.white, bayer=args.bayer,
+                                          fit_grid=not args.no_grid_fit, overwrite=args.overwrite, on_view=step)
+    for line in raytrix_decisions(provenance):
+        print(line)
+    print(f"rendered {args.views}x{args.views} all-in-focus views -> {path} (virtual depth in /capture/virtual_depth; decisions in /meta/provenance)")
     return EXIT_OK
+
+
+def raytrix_decisions(provenance: dict) -> list[str]:
+    """What ``capture raytrix`` decided, as lines for the terminal."""
+    lines = []
+    grid = provenance["lens_grid"]
+    if isinstance(grid, dict):
+        lines.append(f"lens grid: pitch {grid['pitch_px'][0]:.3f}/{grid['pitch_px'][1]:.3f} px, rotation {grid['rotation_deg']:.3f} deg, moved {grid['shift_px'][0]:+.2f}, {grid['shift_px'][1]:+.2f} px "
+                     f"from the calibration's offset; fit residual {grid['residual_px']:.3f} px over {grid['tiles']} tiles (ring score {grid['score']:.2f})")
+        if "warning" in grid:
+            lines.append(f"lfsynth: warning: {grid['warning']}")
+    else:
+        lines.append(f"lens grid: {grid}")
+    micro = provenance["micro_images"]
+    lines.append(f"micro-images: {micro['micro_images']} (neighbour match cost {micro['galilean_cost']:.3f} upright, {micro['keplerian_cost']:.3f} inverted)")
+    types = provenance["lens_types"]
+    told = "identified in the raw" if types["from"] == "raw" else f"as in the calibration ({(types['evidence'] or {}).get('reason', 'not identified')})"
+    lines.append(f"lens types: {told}; lenses per type {types['counts']}")
+    patches = provenance["patch_sizes"]
+    lines.append(f"patch sizes: median {patches['median_px']:.2f} px, {100 * patches['measured_share']:.0f}% of lenses measured; histogram " + ", ".join(f"{k} px: {v}" for k, v in patches["histogram_px"].items() if v))
+    return lines
 
 
 def _simulate(args) -> int:
@@ -125,12 +147,16 @@ def add_parser(sub) -> None:
     ly.add_argument("--white-level", type=float, help="white level (default: the metadata's, the format's maximum for images)")
     ly.add_argument("--bayer", choices=["bggr", "rggb", "grbg", "gbrg", "none"], help="Bayer pattern (default: the metadata's, bggr for images)")
     ly.add_argument("--overwrite", action="store_true")
-    rt = actions.add_parser("raytrix", help="all-in-focus views of a focused plenoptic (2.0) raw", description="Render all-in-focus views of a Raytrix-style raw (8/16-bit PNG/TIFF) with its calibration XML: patch size per micro-image from the borders, three lens types merged; the focal-plane map is stored.")
+    rt = actions.add_parser("raytrix", help="all-in-focus views of a focused plenoptic (2.0) raw", description="Render all-in-focus views of a Raytrix raw (8/16-bit PNG/TIFF, RGB or a Bayer mosaic) with its RayCalibData XML: the lens grid re-fitted on the raw, micro-image orientation and lens types decided from it, a patch size per micro-image from its neighbours, the lens types merged; the virtual-depth map is stored.")
     rt.add_argument("raw", help="raw image (.png/.tif, grey or RGB)")
     rt.add_argument("--calib", required=True, help="calibration XML (diameter, rotation, offset, lens bases, lens types)")
     rt.add_argument("-o", "--output", required=True, help="output .h5")
     rt.add_argument("--views", type=int, default=3, help="views per axis (odd, default 3)")
     rt.add_argument("--view-step-px", type=float, default=1.0, help="patch displacement between views in micro-image pixels (default 1)")
+    rt.add_argument("--scale", type=float, default=3.0, help="raw pixels per output pixel (default 3: views a third of the raw's size)")
+    rt.add_argument("--white", help="white image of the same camera and lens (devignetting; the lens grid is fitted on it)")
+    rt.add_argument("--bayer", choices=["rggb", "bggr", "grbg", "gbrg", "none"], help="Bayer pattern of a one-channel mosaic raw (default: none, the raw is demosaiced)")
+    rt.add_argument("--no-grid-fit", action="store_true", help="use the calibration's lens grid as it is (default: re-fit it on the raw)")
     rt.add_argument("--overwrite", action="store_true")
     sim = actions.add_parser("simulate", help="render a synthetic capture with known truth")
     sim.add_argument("kind", choices=["gantry", "lytro", "raytrix"])

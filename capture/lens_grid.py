@@ -1,0 +1,176 @@
+"""Micro-lens lattices fitted to the raw itself: where the micro-images really are.
+
+A calibration file gives the lattice of the sensor it was made for; a crop of that sensor, a
+file in another convention or a lens array that moved since need the lattice re-fitted from
+the image. The micro-image borders carry edge energy in every raw, devignetted or not (the
+image jumps from one micro-image to the next; a vignetted rim or a white image falls off
+there), so the edge energy averaged over a window around every assumed lens centre — the
+*fold* — shows a ring of the micro-image diameter wherever the lattice is right, displaced by
+the lattice's error where it is not. A ring template matched against the fold (normalised
+cross-correlation, sub-pixel by a parabola through the peak) gives that displacement; folds of
+``tiles × tiles`` parts of the image give it locally, and a least-squares affine fit of the
+local displacements refines the bases (pitch, rotation, shear) as well as the origin. The
+residual is the RMS of the local displacements that the fitted lattice leaves.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Most lens windows averaged into one fold (a random, seeded subset beyond it).
+MAX_FOLDED_LENSES = 1500
+
+
+@dataclass(frozen=True)
+class GridFit:
+    """A lattice fitted to a raw.
+
+    Attributes:
+        origin_xy: float64 [2] centre (x, y) of lens (0, 0) (px, image frame).
+        basis: float64 [2, 2] columns: the sensor vectors (px) of one lattice step in a and b.
+        shift_px: float64 [2] the fitted origin minus the initial one (px).
+        residual_px: RMS of the local displacements the fitted lattice leaves (px).
+        score: normalised cross-correlation of the whole fold with the ring (0-1; a real R42
+            raw gives about 0.65, a wrong lattice below 0.3).
+        tiles: local folds used for the fit.
+    """
+
+    origin_xy: np.ndarray
+    basis: np.ndarray
+    shift_px: np.ndarray
+    residual_px: float
+    score: float
+    tiles: int
+
+    def to_dict(self) -> dict:
+        return {"origin_xy": self.origin_xy.tolist(), "basis_px": self.basis.tolist(), "shift_px": self.shift_px.tolist(), "residual_px": self.residual_px, "score": self.score, "tiles": self.tiles,
+                "pitch_px": [float(np.linalg.norm(self.basis[:, 0])), float(np.linalg.norm(self.basis[:, 1]))], "rotation_deg": math.degrees(math.atan2(self.basis[1, 0], self.basis[0, 0]))}
+
+
+def lattice_points(origin_xy, basis: np.ndarray, height: int, width: int, margin_px: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice points at least ``margin_px`` inside a ``height × width`` image: float64 [K, 2]
+    centres (x, y) and int64 [K, 2] lattice indices (a, b)."""
+    origin = np.asarray(origin_xy, np.float64)
+    corners = np.array([[0, 0], [width, 0], [0, height], [width, height]], float) - origin
+    ab = np.linalg.solve(basis, corners.T).T
+    lo, hi = np.floor(ab.min(axis=0)) - 1, np.ceil(ab.max(axis=0)) + 1
+    a, b = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
+    lattice = np.stack([a.ravel(), b.ravel()], 1).astype(np.int64)
+    centres = origin + lattice @ np.asarray(basis).T
+    m = margin_px
+    keep = (centres[:, 0] >= m) & (centres[:, 1] >= m) & (centres[:, 0] <= width - 1 - m) & (centres[:, 1] <= height - 1 - m)
+    return centres[keep], lattice[keep]
+
+
+def edge_energy(gray: np.ndarray) -> np.ndarray:
+    """float32 [H, W] gradient magnitude (Sobel of the image smoothed by σ = 1 px)."""
+    import cv2
+
+    smooth = cv2.GaussianBlur(np.asarray(gray, np.float32), (0, 0), 1.0)
+    return np.hypot(cv2.Sobel(smooth, cv2.CV_32F, 1, 0), cv2.Sobel(smooth, cv2.CV_32F, 0, 1))
+
+
+def fold(energy: np.ndarray, centres: np.ndarray, half: int, seed: int = 0) -> np.ndarray:
+    """float32 [2·half + 1, 2·half + 1] mean of ``energy`` over windows centred on ``centres``
+    ([K, 2] x, y; bilinear, so sub-pixel centres fold exactly)."""
+    from scipy.ndimage import map_coordinates
+
+    if len(centres) > MAX_FOLDED_LENSES:
+        centres = centres[np.random.default_rng(seed).choice(len(centres), MAX_FOLDED_LENSES, replace=False)]
+    oy, ox = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
+    total = np.zeros(oy.shape)
+    for chunk in np.array_split(centres, max(1, len(centres) // 200)):
+        ys = chunk[:, 1, None, None] + oy[None]
+        xs = chunk[:, 0, None, None] + ox[None]
+        total += map_coordinates(energy, [ys.ravel(), xs.ravel()], order=1, mode="nearest").reshape(len(chunk), *oy.shape).sum(axis=0)
+    return (total / max(len(centres), 1)).astype(np.float32)
+
+
+def ring_template(radius: float, half: int, width: float = 1.5) -> np.ndarray:
+    """float32 [2·half + 1]² zero-mean ring of ``radius`` px (Gaussian profile of σ = ``width``)."""
+    oy, ox = np.mgrid[-half : half + 1, -half : half + 1]
+    ring = np.exp(-((np.hypot(ox, oy) - radius) ** 2) / (2 * width**2))
+    return (ring - ring.mean()).astype(np.float32)
+
+
+def ring_offset(folded: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
+    """Where the ring of ``radius`` sits in a fold, from its centre: float64 [2] (dx, dy) px,
+    sub-pixel, and the correlation score at the peak."""
+    import cv2
+
+    half = int(math.ceil(radius + 4.5))
+    template = ring_template(radius, half)
+    scores = cv2.matchTemplate(folded, template, cv2.TM_CCOEFF_NORMED)
+    iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+
+    def vertex(a, b, c):
+        denominator = a - 2 * b + c
+        return 0.0 if denominator >= 0 else 0.5 * (a - c) / denominator
+
+    fx = vertex(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1]) if 0 < ix < scores.shape[1] - 1 else 0.0
+    fy = vertex(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix]) if 0 < iy < scores.shape[0] - 1 else 0.0
+    centre = (np.array(scores.shape[::-1], np.float64) - 1) / 2
+    return np.array([ix + fx, iy + fy]) - centre, float(scores[iy, ix])
+
+
+def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: float | None = None, tiles: int = 3, iterations: int = 3) -> GridFit:
+    """Refine a lattice (lens (0, 0) at ``origin_xy``, bases ``basis`` [2, 2] columns, px) on a
+    grey image ``gray`` float [H, W] (see the module docstring). The initial origin may be off by
+    any amount: the global fold finds the nearest ring; the bases must be within a few per cent.
+
+    Args:
+        ring_radius: radius of a micro-image (px); default half the shorter basis vector.
+        tiles: local folds per axis for the bases (fewer where the tiles would hold < 30 lenses).
+    """
+    H, W = gray.shape
+    energy = edge_energy(gray)
+    basis = np.asarray(basis, np.float64).copy()
+    origin = np.asarray(origin_xy, np.float64).copy()
+    pitch = float(min(np.linalg.norm(basis[:, 0]), np.linalg.norm(basis[:, 1])))
+    radius = 0.5 * pitch if ring_radius is None else float(ring_radius)
+    ring_half = int(math.ceil(radius + 4.5))
+    start = origin.copy()
+    score = 0.0
+    residual = float("nan")
+    per_tile = max(1, tiles)
+    for iteration in range(iterations):
+        search = int(math.ceil(0.6 * pitch)) if iteration == 0 else int(math.ceil(0.2 * pitch))
+        centres, _ = lattice_points(origin, basis, H, W, ring_half + search + 1)
+        if len(centres) < 3:
+            raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
+        shift, score = ring_offset(fold(energy, centres, ring_half + search), radius)
+        origin = origin + shift
+        # local displacements over tiles -> affine correction of origin and bases
+        centres, _ = lattice_points(origin, basis, H, W, ring_half + int(math.ceil(0.2 * pitch)) + 1)
+        n = per_tile
+        while n > 1 and len(centres) / (n * n) < 30:
+            n -= 1
+        if n < 2:
+            residual = 0.0
+            break
+        points, offsets = [], []
+        edges_x, edges_y = np.linspace(0, W, n + 1), np.linspace(0, H, n + 1)
+        for i in range(n):
+            for j in range(n):
+                inside = (centres[:, 0] >= edges_x[j]) & (centres[:, 0] < edges_x[j + 1]) & (centres[:, 1] >= edges_y[i]) & (centres[:, 1] < edges_y[i + 1])
+                if inside.sum() < 5:
+                    continue
+                local, _ = ring_offset(fold(energy, centres[inside], ring_half + int(math.ceil(0.2 * pitch))), radius)
+                points.append(centres[inside].mean(axis=0))
+                offsets.append(local)
+        points, offsets = np.array(points), np.array(offsets)
+        if len(points) < 3:
+            residual = 0.0
+            break
+        design = np.column_stack([np.ones(len(points)), points - origin])  # δ = t + A (x - origin)
+        solution, *_ = np.linalg.lstsq(design, offsets, rcond=None)
+        t, A = solution[0], solution[1:].T
+        residual = float(np.sqrt(np.mean(np.sum((offsets - design @ solution) ** 2, axis=1))))
+        origin = origin + t
+        basis = (np.eye(2) + A) @ basis
+        per_tile = n
+        if np.abs(t).max() < 0.01 and np.abs(A).max() < 1e-5:
+            break
+    return GridFit(origin, basis, origin - start, residual, score, per_tile * per_tile)
