@@ -117,8 +117,20 @@ def cmd_import(args) -> int:
     check_number("--focal-mm", args.focal_mm, above=0)
     check_number("--sensor-mm", args.sensor_mm, above=0)
     check_number("--focus-m", args.focus_m, above=0, allow_inf=True)
-    if fmt == "stanford":
+    if args.baseline_mm is not None:
+        check_number("--baseline-mm", args.baseline_mm, above=0)
+    if fmt in ("stanford", "folder", "eslf"):
         options.update(focal_length_mm=args.focal_mm, sensor_size_mm=args.sensor_mm, focus_distance_m=args.focus_m)
+    if fmt in ("folder", "eslf") and args.baseline_mm is not None:
+        options["baseline_mm"] = args.baseline_mm
+    if fmt == "folder":
+        options.update(pattern=args.pattern, first=args.first)
+    if fmt == "eslf":
+        options.update(views=args.views, central=args.central)
+    for option, value, allowed in (("--pattern", args.pattern, "folder"), ("--first", args.first, "folder"), ("--views", args.views, "eslf"), ("--central", args.central, "eslf"),
+                                   ("--baseline-mm", args.baseline_mm, "folder or eslf")):
+        if value is not None and fmt not in allowed.split(" or "):
+            raise InputError(option, f"applies to --format {allowed}, not {fmt}")
     total = _count_views_hint(args.src, fmt)
     with progress(total, f"import {fmt}") as step:
         out = import_lightfield(args.src, args.output, fmt, on_view=step, **options)
@@ -214,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-views", metavar="N", help="most views of a light field (default 4096; env LFSYNTH_MAX_VIEWS)")
     parser.add_argument("--read-timeout", metavar="S", help="seconds an HDF5 file's structure may take to read (default 60)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    from ..interop import FORMATS
+    from ..interop import FORMATS, IMPORT_FORMATS
     from ..render import BACKENDS
 
     p = sub.add_parser("render", help="render a scene script into a light field", description="Render a scene (a name from scenes/ or a path to a scene script) into lfsynth HDF5 with exact ground truth (ray-cast, incl. layer 1 for mirrors and glass). Resumes an interrupted job with the same settings.")
@@ -319,14 +331,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="lfsynth HDF5 file")
     p.set_defaults(run=cmd_validate)
 
-    p = sub.add_parser("import", help="import HCI 2016 / HCI 2013 / Stanford data", description="Import a light field of another format into lfsynth HDF5 (format detected when omitted).")
-    p.add_argument("src", help="HCI 2016 folder, HCI 2013 lf.h5 or Stanford archive folder")
+    p = sub.add_parser("import", help="import HCI 2016 / HCI 2013 / Stanford / view folders / ESLF", description="Import a light field of another format into lfsynth HDF5 (format detected when omitted; an ESLF image needs --format eslf).")
+    p.add_argument("src", help="HCI 2016 folder, HCI 2013 lf.h5, Stanford archive folder, folder of views (R_C.png, NNNN_RR_CC.png, --pattern) or ESLF image")
     p.add_argument("-o", "--output", required=True, help="output .h5")
-    p.add_argument("--format", choices=FORMATS, help="source format (default: detected)")
+    p.add_argument("--format", choices=IMPORT_FORMATS, help="source format (default: detected)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
-    p.add_argument("--focal-mm", type=float, default=50.0, help="Stanford: focal length in mm (not in the archive; default 50)")
-    p.add_argument("--sensor-mm", type=float, default=36.0, help="Stanford: sensor size of the larger side in mm (default 36)")
-    p.add_argument("--focus-m", type=float, default=math.inf, help="Stanford: zero-disparity distance in m (default inf)")
+    p.add_argument("--pattern", help="folder: view file names with {row}, {col} (and {index}, {ext}), e.g. '{row}_{col}.png' (default: detected)")
+    p.add_argument("--first", type=int, help="folder: the index the full grid starts at (0 or 1), checked and recorded (default: the smallest found)")
+    p.add_argument("--views", type=int, help="eslf: views per axis interleaved in the image (default 14)")
+    p.add_argument("--central", type=int, help="eslf: keep the central NxN views (default all)")
+    p.add_argument("--focal-mm", type=float, default=50.0, help="Stanford, folder, eslf: focal length in mm (not in the files; default 50)")
+    p.add_argument("--sensor-mm", type=float, default=36.0, help="Stanford, folder, eslf: sensor size of the larger side in mm (default 36)")
+    p.add_argument("--focus-m", type=float, default=math.inf, help="Stanford, folder, eslf: zero-disparity distance in m (default inf)")
+    p.add_argument("--baseline-mm", type=float, help="folder, eslf: distance between neighbouring views in mm (default 1 for folders, 0.1 for ESLF)")
     p.set_defaults(run=cmd_import)
 
     p = sub.add_parser("export", help="write a light field in another format", description="Write an lfsynth light field as an HCI 2016 folder, an HCI 2013 lf.h5 or a Stanford folder.")

@@ -1,9 +1,10 @@
-"""The field's formats: HCI 2016 benchmark folders, HCI 2013 ``lf.h5``, Stanford archive folders, PFM.
+"""The field's formats: HCI 2016 benchmark folders, HCI 2013 ``lf.h5``, Stanford archive folders,
+plain folders of views and Lytro ESLF images (import only), PFM.
 
 Each format module has ``import_<format>(src, out_path, ...)`` writing an lfsynth light field and
 ``export_<format>(lf, dst, ...)`` writing the format from an opened :class:`~lfsynth.LightField`.
 :func:`detect_format` tells the format of a path.
 """
-from .detect import FORMATS, detect_format, export_lightfield, import_lightfield
+from .detect import FORMATS, IMPORT_FORMATS, detect_format, export_lightfield, import_lightfield
 
-__all__ = ["FORMATS", "detect_format", "export_lightfield", "import_lightfield"]
+__all__ = ["FORMATS", "IMPORT_FORMATS", "detect_format", "export_lightfield", "import_lightfield"]

@@ -10,15 +10,19 @@ import h5py
 from ..errors import InputError
 from ..hdf5 import file_errors, open_h5
 from ..lightfield import LightField
-from . import hci2013, hci2016, stanford
+from . import folder, hci2013, hci2016, stanford
 
-#: Formats that ``lfsynth import`` reads and ``lfsynth export`` writes.
+#: Formats that ``lfsynth export`` writes.
 FORMATS = ("hci2016", "hci2013", "stanford")
+#: Formats that ``lfsynth import`` reads: those, plain folders of views and Lytro ESLF images.
+IMPORT_FORMATS = FORMATS + ("folder", "eslf")
 
 IMPORTERS: dict[str, Callable] = {
     "hci2016": hci2016.import_hci2016,
     "hci2013": hci2013.import_hci2013,
     "stanford": stanford.import_stanford,
+    "folder": folder.import_folder,
+    "eslf": folder.import_eslf,
 }
 EXPORTERS: dict[str, Callable] = {
     "hci2016": hci2016.export_hci2016,
@@ -28,7 +32,9 @@ EXPORTERS: dict[str, Callable] = {
 
 
 def detect_format(path: str | os.PathLike) -> str:
-    """``"hci2016"``, ``"hci2013"`` or ``"stanford"`` for a path in one of those formats.
+    """``"hci2016"``, ``"hci2013"``, ``"stanford"`` or ``"folder"`` (views named in one of
+    :data:`lfsynth.interop.folder.LAYOUTS`) for a path in one of those formats. (An ESLF image is
+    a plain PNG: name it with ``--format eslf``.)
 
     Raises InputError when the path is none of them.
     """
@@ -40,7 +46,9 @@ def detect_format(path: str | os.PathLike) -> str:
             return "hci2016"
         if stanford.scan_folder(p):
             return "stanford"
-        raise InputError(p, "folder is neither an HCI 2016 scene (parameters.cfg) nor a Stanford archive folder (out_RR_CC_*.png)")
+        if any(folder.scan(p, pattern) for _, pattern in folder.LAYOUTS):
+            return "folder"
+        raise InputError(p, "folder is neither an HCI 2016 scene (parameters.cfg), a Stanford archive folder (out_RR_CC_*.png) nor views named R_C.png or NNNN_RR_CC.png (name others with --format folder --pattern)")
     if _is_hdf5(p):
         with open_h5(p) as f, file_errors(os.fspath(p)):
             if "LF" in f and "focalLength" in f.attrs:
@@ -48,7 +56,7 @@ def detect_format(path: str | os.PathLike) -> str:
             if "lfsynth_format" in f.attrs:
                 raise InputError(p, "is already an lfsynth light field")
         raise InputError(p, "HDF5 file is not an HCI 2013 lf.h5 (dataset LF and attribute focalLength expected)")
-    raise InputError(p, "not a light-field format lfsynth imports (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder)")
+    raise InputError(p, "not a light-field format lfsynth detects (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder, folder of views; an ESLF image needs --format eslf)")
 
 
 def _is_hdf5(path: Path) -> bool:
@@ -64,7 +72,7 @@ def import_lightfield(src: str | os.PathLike, out_path: str | os.PathLike, fmt: 
     """Import ``src`` (format ``fmt`` or detected) into an lfsynth light field at ``out_path``."""
     fmt = fmt or detect_format(src)
     if fmt not in IMPORTERS:
-        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
+        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(IMPORT_FORMATS)}")
     return IMPORTERS[fmt](src, out_path, **options)
 
 

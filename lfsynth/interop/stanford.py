@@ -1,7 +1,8 @@
 """Stanford Light Field Archive rectified folders, both directions.
 
-One image per view named ``out_RR_CC_<y>_<x>_.png``: 0-based grid row ``RR`` and column
-``CC`` and the camera position on the gantry (``y``, ``x``, in the archive's units, taken as mm
+One image per view named ``out_RR_CC_<y>_<x>_.png``: grid row ``RR`` and column ``CC`` (0-based in
+the archive; a crop that starts elsewhere, e.g. rows and columns 5-11, imports as its own grid)
+and the camera position on the gantry (``y``, ``x``, in the archive's units, taken as mm
 here). The archive gives no intrinsics; the importer takes them as options and records that
 they were assumed. The baseline is the median spacing of the positions.
 """
@@ -15,13 +16,13 @@ from typing import Callable
 
 import numpy as np
 
-from .. import limits
 from ..camera import CameraGrid
 from ..errors import InputError, size_text
 from ..job import LightFieldJob
 from ..lightfield import LightField
 from ..outputs import atomic_output
 from ..schema import GZIP_LEVEL
+from .folder import grid_of
 from .images import image_header, read_image, to_uint8, write_image
 
 NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
@@ -65,12 +66,9 @@ def import_stanford(
     found = scan_folder(folder)
     if not found:
         raise InputError(folder, "no images named out_RR_CC_<y>_<x>_.png")
-    V = 1 + max(r for r, _ in found)
-    H = 1 + max(c for _, c in found)
-    limits.check_grid(folder, V, H, "grid of the file names")
-    if len(found) < V * H:
-        first_missing = next((r, c) for r in range(V) for c in range(H) if (r, c) not in found)
-        raise InputError(folder, f"{V * H - len(found)} of {V * H} views of the {V}x{H} grid missing, e.g. row/col {first_missing}")
+    # indices may start anywhere: a crop of the archive's grid (e.g. rows 5-11) is a grid of its own
+    r0, c0, V, H = grid_of(folder, {key: value[0] for key, value in found.items()})
+    found = {(r - r0, c - c0): value for (r, c), value in found.items()}
     ys = np.array([[found[(r, c)][1] for c in range(H)] for r in range(V)])
     xs = np.array([[found[(r, c)][2] for c in range(H)] for r in range(V)])
     bx, by = grid_spacing(folder, xs, ys)
@@ -98,6 +96,8 @@ def import_stanford(
             "format": "stanford",
             "source": str(folder.resolve()),
             "positions_yx": np.stack([ys, xs], axis=-1).tolist(),
+            "first_row": r0,
+            "first_col": c0,
             "position_unit_m": position_unit_m,
             "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m"],
         }
