@@ -5,9 +5,10 @@ file in another convention or a lens array that moved since need the lattice re-
 the image. The micro-image borders carry edge energy in every raw, devignetted or not (the
 image jumps from one micro-image to the next; a vignetted rim or a white image falls off
 there), so the edge energy averaged over a window around every assumed lens centre — the
-*fold* — shows a ring of the micro-image diameter wherever the lattice is right, displaced by
-the lattice's error where it is not. A ring template matched against the fold (normalised
-cross-correlation, sub-pixel by a parabola through the peak) gives that displacement; folds of
+*fold* — shows a ring of the micro-image diameter wherever the lattice is right (with its
+neighbours' rings around it), displaced by the lattice's error where it is not. The same pattern
+of rings matched against the fold (normalised cross-correlation, sub-pixel by a parabola through
+the peak) gives that displacement; folds of
 ``tiles × tiles`` parts of the image give it locally, and a least-squares affine fit of the
 local displacements refines the bases (pitch, rotation, shear) as well as the origin. The
 residual is the RMS of the local displacements that the fitted lattice leaves.
@@ -21,6 +22,9 @@ import numpy as np
 
 #: Most lens windows averaged into one fold (a random, seeded subset beyond it).
 MAX_FOLDED_LENSES = 1500
+#: Fewest lenses a tile's fold averages (fewer tiles otherwise): a real raw's texture inside the
+#: micro-images averages out only over about a hundred (the R42 crop's 530 lenses make 2×2 tiles).
+MIN_TILE_LENSES = 100
 
 
 @dataclass(frozen=True)
@@ -88,20 +92,27 @@ def fold(energy: np.ndarray, centres: np.ndarray, half: int, seed: int = 0) -> n
     return (total / max(len(centres), 1)).astype(np.float32)
 
 
-def ring_template(radius: float, half: int, width: float = 1.5) -> np.ndarray:
-    """float32 [2·half + 1]² zero-mean ring of ``radius`` px (Gaussian profile of σ = ``width``)."""
-    oy, ox = np.mgrid[-half : half + 1, -half : half + 1]
-    ring = np.exp(-((np.hypot(ox, oy) - radius) ** 2) / (2 * width**2))
-    return (ring - ring.mean()).astype(np.float32)
+def ring_template(radius: float, half: int, basis: np.ndarray | None = None, width: float = 1.5) -> np.ndarray:
+    """float32 [2·half + 1]² zero-mean pattern of rings of ``radius`` px (Gaussian profile of
+    σ = ``width``): one at the centre, and one at every lattice point of ``basis`` (columns, px)
+    whose ring reaches the window — micro-images touch, so the neighbours' rings are part of the
+    pattern a fold shows (a lone ring would be pulled towards them)."""
+    oy, ox = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
+    pattern = np.zeros(oy.shape)
+    steps = [np.zeros(2)] if basis is None else [basis @ np.array([a, b], float) for a in range(-3, 4) for b in range(-3, 4)]
+    for p in steps:
+        if np.abs(p).max() <= half + radius + 3 * width:
+            pattern = np.maximum(pattern, np.exp(-((np.hypot(ox - p[0], oy - p[1]) - radius) ** 2) / (2 * width**2)))
+    return (pattern - pattern.mean()).astype(np.float32)
 
 
-def ring_offset(folded: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
-    """Where the ring of ``radius`` sits in a fold, from its centre: float64 [2] (dx, dy) px,
-    sub-pixel, and the correlation score at the peak."""
+def ring_offset(folded: np.ndarray, radius: float, basis: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Where the ring pattern (:func:`ring_template`) sits in a fold, from its centre: float64 [2]
+    (dx, dy) px, sub-pixel, and the correlation score at the peak."""
     import cv2
 
     half = int(math.ceil(radius + 4.5))
-    template = ring_template(radius, half)
+    template = ring_template(radius, half, basis)
     scores = cv2.matchTemplate(folded, template, cv2.TM_CCOEFF_NORMED)
     iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
 
@@ -122,7 +133,8 @@ def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: 
 
     Args:
         ring_radius: radius of a micro-image (px); default half the shorter basis vector.
-        tiles: local folds per axis for the bases (fewer where the tiles would hold < 30 lenses).
+        tiles: local folds per axis for the bases (fewer where a tile would hold fewer than
+            :data:`MIN_TILE_LENSES` lenses).
     """
     H, W = gray.shape
     energy = edge_energy(gray)
@@ -140,12 +152,12 @@ def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: 
         centres, _ = lattice_points(origin, basis, H, W, ring_half + search + 1)
         if len(centres) < 3:
             raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
-        shift, score = ring_offset(fold(energy, centres, ring_half + search), radius)
+        shift, score = ring_offset(fold(energy, centres, ring_half + search), radius, basis)
         origin = origin + shift
         # local displacements over tiles -> affine correction of origin and bases
         centres, _ = lattice_points(origin, basis, H, W, ring_half + int(math.ceil(0.2 * pitch)) + 1)
         n = per_tile
-        while n > 1 and len(centres) / (n * n) < 30:
+        while n > 1 and len(centres) / (n * n) < MIN_TILE_LENSES:
             n -= 1
         if n < 2:
             residual = 0.0
@@ -157,7 +169,7 @@ def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: 
                 inside = (centres[:, 0] >= edges_x[j]) & (centres[:, 0] < edges_x[j + 1]) & (centres[:, 1] >= edges_y[i]) & (centres[:, 1] < edges_y[i + 1])
                 if inside.sum() < 5:
                     continue
-                local, _ = ring_offset(fold(energy, centres[inside], ring_half + int(math.ceil(0.2 * pitch))), radius)
+                local, _ = ring_offset(fold(energy, centres[inside], ring_half + int(math.ceil(0.2 * pitch))), radius, basis)
                 points.append(centres[inside].mean(axis=0))
                 offsets.append(local)
         points, offsets = np.array(points), np.array(offsets)

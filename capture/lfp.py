@@ -134,8 +134,11 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
         pos = start + length
     if not order:
         raise InputError(path, "the LFP file holds no sections (truncated?)")
-    kind, toc_bytes = sections[order[0]]
-    toc = parse_json(toc_bytes, path, where="the first section (the table of contents)")
+    # the table of contents is the metadata (LFM) section: first in F01 files, last in Illum files
+    tables = [ref for ref in order if sections[ref][0] == "LFM"]
+    if not tables:
+        raise InputError(path, "the LFP file holds no table of contents (no LFM section)")
+    toc = parse_json(sections[tables[0]][1], path, where="the table of contents (the LFM section)")
     return LFPFile(path, toc, sections)
 
 
@@ -208,18 +211,44 @@ def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
     return head + data + b"\x00" * pad
 
 
-def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict | None = None) -> str:
-    """Write a raw LFP container: table of contents, frame metadata, private metadata, raw."""
+#: Content sections an Illum ``.lfr`` holds (imageio's reader walks exactly this many; F01 files hold 3).
+ILLUM_CONTENT_SECTIONS = 11
+
+
+def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict | None = None, layout: str = "f01", thumbnail: np.ndarray | None = None) -> str:
+    """Write a raw LFP container as the cameras do: the table of contents as the one metadata
+    (``LFM``) section, then frame metadata, private metadata and raw as content (``LFC``) sections.
+
+    ``layout`` is each camera's arrangement: ``"f01"`` (``.lfp``: the table of contents first, the
+    frame under ``picture/frameArray``, three content sections) or ``"illum"`` (``.lfr``: eleven
+    content sections first, the table of contents last, the frame under ``frames``, a JPEG
+    ``thumbnail`` (uint8 [h, w, 3] RGB; mid-grey 64×64 when None) under ``thumbnails``; the seven
+    sections lfsynth has no data for hold a small JSON object each). An F01 table of contents is
+    padded with spaces so that 5 NUL bytes follow it, as imageio's reader of camera files expects."""
+    if layout not in ("f01", "illum"):
+        raise ValueError(f"unknown LFP layout {layout!r} (f01 or illum)")
     meta_bytes = json.dumps(metadata, indent=1).encode("utf-8")
     private_bytes = json.dumps(private or {}).encode("utf-8")
     refs = {name: reference_of(b) for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))}
-    toc = {"picture": {"frameArray": [{"frame": {"metadataRef": refs["meta"], "privateMetadataRef": refs["private"], "imageRef": refs["raw"]}}]}, "version": 1}
+    frame = {"frame": {"metadataRef": refs["meta"], "privateMetadataRef": refs["private"], "imageRef": refs["raw"]}}
+    contents = [meta_bytes, private_bytes, raw]
+    if layout == "f01":
+        toc = {"picture": {"frameArray": [frame]}, "version": 1}
+    else:
+        import cv2
+
+        image = np.full((64, 64, 3), 128, np.uint8) if thumbnail is None else np.asarray(thumbnail, np.uint8)
+        ok, jpeg = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]))
+        contents.append(jpeg.tobytes())
+        toc = {"frames": [frame], "thumbnails": [{"imageRef": reference_of(contents[-1]), "width": int(image.shape[1]), "height": int(image.shape[0]), "representation": "jpeg"}], "version": 1}
     toc_bytes = json.dumps(toc).encode("utf-8")
-    blob = FILE_MAGIC + b"\x00\x00\x00\x01" + b"\x00\x00\x00\x00"
-    blob += section_bytes(b"\x89LFM\r\n\x1a\n", toc_bytes, reference_of(toc_bytes))
-    blob += section_bytes(b"\x89LFM\r\n\x1a\n", meta_bytes, refs["meta"])
-    blob += section_bytes(b"\x89LFM\r\n\x1a\n", private_bytes, refs["private"])
-    blob += section_bytes(b"\x89LFC\r\n\x1a\n", raw, refs["raw"])
+    if layout == "f01":
+        toc_bytes += b" " * ((11 - len(toc_bytes)) % 16)
+    if layout == "illum":
+        contents += [json.dumps({"section": i}).encode("utf-8") for i in range(ILLUM_CONTENT_SECTIONS - len(contents))]
+    table = section_bytes(b"\x89LFM\r\n\x1a\n", toc_bytes, reference_of(toc_bytes))
+    content = b"".join(section_bytes(b"\x89LFC\r\n\x1a\n", data, reference_of(data)) for data in contents)
+    blob = FILE_MAGIC + b"\x00\x00\x00\x01" + b"\x00\x00\x00\x00" + (table + content if layout == "f01" else content + table)
     path = os.fspath(path)
     tmp = path + ".partial"
     with open(tmp, "wb") as fh:

@@ -28,6 +28,8 @@ SENSORS = {
     "illum": {"bits": 10, "bayer": "grbg", "upper_left": "gr", "black": 42, "white": 1023, "pixel_pitch": 1.4e-6},
 }
 GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
+#: The container each camera writes.
+SENSOR_EXTENSIONS = {"f01": ".lfp", "illum": ".lfr"}
 
 
 def lenslet_grid_for(height: int, width: int, pitch_px: float, rotation_deg: float, seed: int = 0) -> LensletGrid:
@@ -113,7 +115,8 @@ def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
 
 def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int, int] = (480, 480), pitch_px: float = 10.0, rotation_deg: float = 0.4,
                    views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, on_view=None) -> dict:
-    """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp``,
+    """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp`` (F01;
+    ``raw.lfr``, ``white.lfr`` for the Illum),
     ``source.h5`` (the rendered views with GT) and ``truth.json`` into ``out_dir``.
 
     ``disparity_px``: the source camera's baseline is fitted so that the scene's nearest and
@@ -138,9 +141,13 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
         linear = np.stack([[lf.view_linear(v, h) for h in range(views)] for v in range(views)]).astype(np.float64)
     raw, white = synthesize(linear, grid, sensor, seed)
     spec = SENSORS[sensor]
-    write_lfp(os.path.join(out_dir, "raw.lfp"), pack_raw(raw, spec["bits"]), metadata(grid, sensor, camera), {"camera": {"serialNumber": "lfsynth-sim"}})
-    write_lfp(os.path.join(out_dir, "white.lfp"), pack_raw(white, spec["bits"]), metadata(grid, sensor))
-    truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5"}
+    ext = SENSOR_EXTENSIONS[sensor]  # each camera's container: F01 .lfp, Illum .lfr (another layout, a JPEG thumbnail)
+    from lfsynth.color import srgb_from_linear
+
+    thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
+    write_lfp(os.path.join(out_dir, f"raw{ext}"), pack_raw(raw, spec["bits"]), metadata(grid, sensor, camera), {"camera": {"serialNumber": "lfsynth-sim"}}, layout=sensor, thumbnail=thumbnail)
+    write_lfp(os.path.join(out_dir, f"white{ext}"), pack_raw(white, spec["bits"]), metadata(grid, sensor), layout=sensor)
+    truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5", "raw": f"raw{ext}", "white": f"white{ext}"}
     with open(os.path.join(out_dir, "truth.json"), "w") as fh:
         json.dump(truth, fh, indent=1)
     return truth

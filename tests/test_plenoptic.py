@@ -117,9 +117,9 @@ def test_calibration_keeps_every_lenslet_of_a_rotated_grid():
 
 def test_illum_raws_decode(tmp_path):
     truth = simulate_lytro(build_scene("lambertian_large"), str(tmp_path), sensor="illum", size=(300, 360), spp=4, seed=5)
-    raw = read_raw(str(tmp_path / "raw.lfp"))
+    raw = read_raw(str(tmp_path / "raw.lfr"))
     assert raw.bayer == "grbg" and raw.image.shape == (300, 360)
-    lf, weights, grid, _ = decode(raw, read_raw(str(tmp_path / "white.lfp")))
+    lf, weights, grid, _ = decode(raw, read_raw(str(tmp_path / "white.lfr")))
     assert lf.shape[:2] == (9, 9) and abs(grid.pitch_px - truth["grid"]["pitch_px"]) < 0.02
 
 

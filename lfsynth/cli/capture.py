@@ -104,7 +104,7 @@ def _simulate(args) -> int:
         with progress(None, "render") as step, atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
             truth = simulate_lytro(scene, tmp, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
         print(f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
-              f"{args.output}/raw.lfp, white.lfp, source.h5, truth.json")
+              f"{args.output}/{truth['raw']}, {truth['white']}, source.h5, truth.json")
         return EXIT_OK
     if args.kind == "raytrix":
         from ..capture.simulate_raytrix import simulate_raytrix
