@@ -1,15 +1,19 @@
-"""Hexagonal lenslet grids: the layout model and its calibration from a white image.
+"""Lenslet grids, hexagonal or square: the layout model and its calibration from a white image.
 
-Rows of lenslets run along the grid's x axis, alternate rows shifted by half a pitch
-(Lytro's ``hexUniformRowMajor``). The centre of lenslet ``(i, j)`` (row, column) on the sensor,
-in pixels (OpenCV convention, pixel centre at 0.0), is
+Hexagonal (Lytro's ``hexUniformRowMajor``): rows of lenslets run along the grid's x axis,
+alternate rows shifted by half a pitch. The centre of lenslet ``(i, j)`` (row, column) on the
+sensor, in pixels (OpenCV convention, pixel centre at 0.0), is
 
     c(i, j) = offset + R(rotation) · [pitch · (j + ½·parity(i)), pitch · (√3/2) · i]
 
-with ``parity(i) = (i + row_shift) mod 2``. Calibration finds the micro-image centres of a white
-image (peaks of the smoothed image, refined to sub-pixel by intensity centroids), takes the
-rotation and pitch from the nearest-neighbour vectors, indexes every centre on the lattice and
-fits offset, rotation and pitch by least squares, dropping centres off by more than 0.3 pitch.
+with ``parity(i) = (i + row_shift) mod 2``. Square (lab cameras, e.g. a 300 µm array on 6.45 µm
+pixels): ``c(i, j) = offset + R(rotation) · [pitch · j, pitch · i]``.
+
+Calibration finds the micro-image centres of a white image (peaks of the smoothed image,
+refined to sub-pixel by intensity centroids), tells the tiling from the nearest-neighbour
+directions (six-fold or four-fold symmetry), takes the rotation and pitch from them, indexes
+every centre on the lattice and fits offset, rotation and pitch by least squares, dropping
+centres off by more than 0.3 pitch.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ SQRT3_2 = math.sqrt(3.0) / 2.0
 
 @dataclass(frozen=True)
 class LensletGrid:
-    """A hexagonal lenslet layout on a ``height × width`` sensor.
+    """A hexagonal or square lenslet layout on a ``height × width`` sensor.
 
     Attributes:
         pitch_px: lenslet spacing along a row (px).
@@ -37,6 +41,7 @@ class LensletGrid:
             labels so that lenslet (0, 0) is the leftmost of the top two rows, in an unshifted row
             — row 0 or row 1).
         height, width: sensor size (px).
+        tiling: ``"hex"`` or ``"square"`` (``row_shift`` is 0 and unused for square grids).
     """
 
     pitch_px: float
@@ -47,6 +52,7 @@ class LensletGrid:
     row_shift: int = 0
     height: int = 0
     width: int = 0
+    tiling: str = "hex"
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -54,7 +60,12 @@ class LensletGrid:
     @classmethod
     def from_dict(cls, doc: dict) -> "LensletGrid":
         return cls(float(doc["pitch_px"]), float(doc["rotation_rad"]), tuple(float(v) for v in doc["offset_xy"]), int(doc["rows"]), int(doc["cols"]),
-                   int(doc.get("row_shift", 0)), int(doc.get("height", 0)), int(doc.get("width", 0)))
+                   int(doc.get("row_shift", 0)), int(doc.get("height", 0)), int(doc.get("width", 0)), str(doc.get("tiling", "hex")))
+
+    @property
+    def row_spacing(self) -> float:
+        """Distance between lenslet rows (px): pitch·√3/2 (hexagonal) or the pitch (square)."""
+        return self.pitch_px * (SQRT3_2 if self.tiling == "hex" else 1.0)
 
     @property
     def rotation(self) -> np.ndarray:
@@ -64,6 +75,8 @@ class LensletGrid:
     def lattice(self, i, j) -> np.ndarray:
         """float64 [..., 2] grid-frame position (px, unrotated) of lenslet (i, j)."""
         i, j = np.asarray(i, np.float64), np.asarray(j, np.float64)
+        if self.tiling == "square":
+            return np.stack([self.pitch_px * j, self.pitch_px * i], axis=-1)
         parity = np.mod(i + self.row_shift, 2)
         return np.stack([self.pitch_px * (j + 0.5 * parity), self.pitch_px * SQRT3_2 * i], axis=-1)
 
@@ -77,6 +90,10 @@ class LensletGrid:
         """For sensor points [N, 2]: the nearest lenslet's (i, j) (int64, may lie outside the grid)
         and the offset from its centre in the grid frame (float64 [N, 2], px)."""
         q = (np.asarray(xy, np.float64) - np.asarray(self.offset_xy)) @ self.rotation  # grid frame
+        if self.tiling == "square":
+            i = np.round(q[:, 1] / self.pitch_px).astype(np.int64)
+            j = np.round(q[:, 0] / self.pitch_px).astype(np.int64)
+            return i, j, q - self.lattice(i, j)
         i0 = np.floor(q[:, 1] / (self.pitch_px * SQRT3_2)).astype(np.int64)
         best_d = np.full(len(q), np.inf)
         best = np.zeros((len(q), 2), np.int64)
@@ -136,12 +153,13 @@ def _pitch_from_spectrum(img: np.ndarray) -> float:
 
 
 def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[LensletGrid, dict]:
-    """Fit the hexagonal lenslet grid of a white image [H, W] (or [H, W, 3]).
+    """Fit the lenslet grid of a white image [H, W] (or [H, W, 3]), hexagonal or square as the
+    micro-images' neighbour directions show.
 
-    Returns the grid and a report (centres found and used, RMS residual in px).
+    Returns the grid and a report (tiling, centres found and used, RMS residual in px).
 
     Raises:
-        InputError: too few micro-images, or no hexagonal lattice fits them.
+        InputError: too few micro-images, or no lattice fits them.
     """
     from scipy.spatial import cKDTree
 
@@ -153,13 +171,17 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
     dist, idx = tree.query(found, k=7)
     vectors = (found[idx[:, 1:]] - found[:, None]).reshape(-1, 2)
     lengths = dist[:, 1:].ravel()
-    pitch = float(np.median(lengths))
-    near = np.abs(lengths - pitch) < 0.2 * pitch
-    angles = np.mod(np.arctan2(vectors[near, 1], vectors[near, 0]), np.pi / 3)  # hexagonal: 60° symmetry
-    rotation = float(np.angle(np.mean(np.exp(6j * angles))) / 6.0)  # circular mean on the 60° circle
+    pitch = float(np.percentile(lengths, 25))  # the nearest neighbours (a square grid's diagonals are √2 further)
+    near = np.abs(lengths - pitch) < 0.15 * pitch
+    theta = np.arctan2(vectors[near, 1], vectors[near, 0])
+    six, four = abs(np.mean(np.exp(6j * theta))), abs(np.mean(np.exp(4j * theta)))
+    tiling = "hex" if six >= four else "square"
+    fold = 6 if tiling == "hex" else 4
+    rotation = float(np.angle(np.mean(np.exp(fold * 1j * theta))) / fold)  # circular mean on the 60° / 90° circle
+    pitch = float(np.median(lengths[near]))
     # index every centre on the lattice around the one nearest the sensor centre
     origin = found[np.argmin(np.linalg.norm(found - [W / 2, H / 2], axis=1))]
-    grid = LensletGrid(pitch, rotation, tuple(origin), 1, 1)
+    grid = LensletGrid(pitch, rotation, tuple(origin), 1, 1, tiling=tiling)
     # grow the fitted region from the origin outwards (10, 20, 40 … pitches, then all, twice),
     # so a small error of the first pitch never mislabels far lenslets
     reach = np.linalg.norm(found - origin, axis=1)
@@ -173,20 +195,33 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
         good = (np.linalg.norm(off, axis=1) < 0.3 * pitch) & (reach <= radius)
         i, j, pts = i[good], j[good], found[good]
         # least squares for offset, pitch, rotation: c = o + a*[u] + b*[perp u] (similarity)
-        lat = LensletGrid(1.0, 0.0, (0.0, 0.0), 1, 1, grid.row_shift).lattice(i, j)  # unit pitch, unrotated
+        lat = LensletGrid(1.0, 0.0, (0.0, 0.0), 1, 1, grid.row_shift, tiling=tiling).lattice(i, j)  # unit pitch, unrotated
         A = np.zeros((2 * len(pts), 4))
         A[0::2] = np.stack([lat[:, 0], -lat[:, 1], np.ones(len(pts)), np.zeros(len(pts))], 1)
         A[1::2] = np.stack([lat[:, 1], lat[:, 0], np.zeros(len(pts)), np.ones(len(pts))], 1)
         a, b, ox, oy = np.linalg.lstsq(A, pts.ravel(), rcond=None)[0]
-        grid = LensletGrid(float(np.hypot(a, b)), float(np.arctan2(b, a)), (float(ox), float(oy)), 1, 1, grid.row_shift)
+        grid = LensletGrid(float(np.hypot(a, b)), float(np.arctan2(b, a)), (float(ox), float(oy)), 1, 1, grid.row_shift, tiling=tiling)
     i, j, off = grid.nearest(found)
     residual = np.linalg.norm(off, axis=1)
     used = residual < 0.3 * grid.pitch_px
     if used.sum() < 0.8 * len(found):
-        raise InputError(path, f"no hexagonal lattice fits the micro-images ({int(used.sum())} of {len(found)} on the grid)")
-    # canonical labels: row 0 is the top row; lenslet (0, 0) is the leftmost lenslet of the top
-    # two rows and its row is unshifted (the convention the decoder's output lattice follows)
+        raise InputError(path, f"no {'hexagonal' if tiling == 'hex' else 'square'} lattice fits the micro-images ({int(used.sum())} of {len(found)} on the grid)")
     i, j = i[used], j[used]
+    i0 = int(i.min())
+    if tiling == "square":  # lenslet (0, 0) is the top left one
+        base = np.asarray(grid.offset_xy) + grid.rotation @ grid.lattice(i0, int(j.min()))
+        grid = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), int(i.max() - i0 + 1), int(j.max() - j.min() + 1), 0, H, W, "square")
+    else:
+        grid = _canonical_hex(grid, found[used], i, j, H, W)
+    report = {"tiling": tiling, "symmetry": {"six_fold": round(float(six), 3), "four_fold": round(float(four), 3)}, "centres_found": int(len(found)), "centres_used": int(used.sum()),
+              "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))), **grid.to_dict()}
+    return grid, report
+
+
+def _canonical_hex(grid: LensletGrid, centres: np.ndarray, i: np.ndarray, j: np.ndarray, H: int, W: int) -> LensletGrid:
+    """Canonical labels of a hexagonal grid: row 0 is the top row; lenslet (0, 0) is the leftmost
+    lenslet of the top two rows and its row is unshifted (the convention the decoder's output
+    lattice follows)."""
     i0 = int(i.min())
     lattice = grid.lattice(i, j)  # grid frame
     first = {r: lattice[i == r, 0].min() for r in (i0, i0 + 1) if np.any(i == r)}
@@ -195,11 +230,9 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
     origin_grid = np.array([first[start], grid.pitch_px * SQRT3_2 * i0])
     base = np.asarray(grid.offset_xy) + grid.rotation @ origin_grid
     canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
-    ci, cj, _ = canonical.nearest(found[used])
+    ci, cj, _ = canonical.nearest(centres)
     if cj.min() < 0:  # lower rows reach further left (rotation, dark top corners): whole columns more
         base = base + grid.rotation @ [grid.pitch_px * int(cj.min()), 0.0]
         canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
-        ci, cj, _ = canonical.nearest(found[used])
-    grid = LensletGrid(grid.pitch_px, grid.rotation_rad, canonical.offset_xy, int(ci.max() + 1), int(cj.max() + 1), shift, H, W)
-    report = {"centres_found": int(len(found)), "centres_used": int(used.sum()), "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))), **grid.to_dict()}
-    return grid, report
+        ci, cj, _ = canonical.nearest(centres)
+    return LensletGrid(grid.pitch_px, grid.rotation_rad, canonical.offset_xy, int(ci.max() + 1), int(cj.max() + 1), shift, H, W)

@@ -156,24 +156,57 @@ def default_views(grid: LensletGrid) -> int:
     return 2 * int(math.floor(grid.pitch_px / 2 - 0.5 + 1e-3)) + 1
 
 
-def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, grid: LensletGrid | None = None, on_view=None) -> tuple[np.ndarray, np.ndarray, LensletGrid, dict]:
+def dark_corrected(image: np.ndarray, dark: np.ndarray, hot: np.ndarray) -> np.ndarray:
+    """float32 [H, W] mosaic ``image`` less the ``dark`` frame, its ``hot`` pixels (bool [H, W])
+    replaced by the median of their four same-colour neighbours (two pixels away, so the Bayer
+    colour is kept)."""
+    out = np.asarray(image, np.float32) - np.asarray(dark, np.float32)
+    if hot.any():
+        padded = np.pad(out, 2, mode="reflect")
+        H, W = out.shape
+        around = np.stack([padded[2 + dy : 2 + dy + H, 2 + dx : 2 + dx + W] for dy, dx in ((-2, 0), (2, 0), (0, -2), (0, 2))])
+        out[hot] = np.median(around, axis=0)[hot]
+    return out
+
+
+def hot_pixels(dark: np.ndarray) -> np.ndarray:
+    """bool [H, W] pixels of a dark frame (normalised, black = 0) far above the rest: more than
+    ten robust standard deviations, and at least 1% of the range, above the median."""
+    values = np.asarray(dark, np.float32)
+    median = float(np.median(values))
+    spread = 1.4826 * float(np.median(np.abs(values - median)))
+    return values > median + max(10.0 * spread, 0.01)
+
+
+def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, grid: LensletGrid | None = None, on_view=None, dark: Raw | None = None) -> tuple[np.ndarray, np.ndarray, LensletGrid, dict]:
     """Decode a lenslet raw into sub-aperture views.
 
     Returns float32 [V, V, Y, X, 3] linear views (white-normalised), float32 [V, V, Y, X] weights
     (the white image at each sample, 0 outside the micro-images), the lenslet grid and the
-    calibration report.
+    calibration report. A ``dark`` frame (same exposure, lens capped) is subtracted from raw and
+    white image, and its hot pixels are filled from their neighbours in both. Hexagonal grids are
+    resampled onto a rectangular lattice; square grids give one pixel per lenslet as they are.
 
     Raises:
-        InputError: the white image is of another size than the raw, or has no lenslet grid.
+        InputError: the white image or the dark frame is of another size than the raw, or the
+            white image has no lenslet grid.
     """
     from scipy.ndimage import map_coordinates
 
     if raw.image.shape != white.image.shape:
         raise InputError(white.path, f"white image is {size_text(*white.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}")
-    white_mono = demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
     report = {}
+    if dark is not None:
+        if dark.image.shape != raw.image.shape:
+            raise InputError(dark.path, f"dark frame is {size_text(*dark.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}")
+        hot = hot_pixels(dark.image)
+        raw = Raw(dark_corrected(raw.image, dark.image, hot), raw.bayer, raw.metadata, raw.path)
+        white = Raw(dark_corrected(white.image, dark.image, hot), white.bayer, white.metadata, white.path)
+        report["dark"] = {"path": os.path.abspath(dark.path), "hot_pixels": int(hot.sum())}
+    white_mono = demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
     if grid is None:
-        grid, report = calibrate_white(white_mono, white.path)
+        grid, fitted = calibrate_white(white_mono, white.path)
+        report.update(fitted)
     norm = max(float(np.percentile(white.image, 99.5)), 1e-6)
     white_n = white.image / norm
     ratio = np.where(white_n > 0.05, raw.image / np.maximum(white_n, 1e-6), 0.0).astype(np.float32)
@@ -194,8 +227,11 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
             coords = [pos[..., 1].ravel(), pos[..., 0].ravel()]
             samples = np.stack([map_coordinates(plane, coords, order=1, mode="constant", cval=0.0) for plane in planes], -1).reshape(*centres.shape[:2], 3)
             wts = map_coordinates(weight_image, coords, order=1, mode="constant", cval=0.0).reshape(centres.shape[:2])
-            view = np.maximum(hex_to_rect(samples, grid), 0.0)  # cubic splines ring at the sensor edge
-            wv = hex_to_rect(wts[..., None], grid, order=1)[..., 0]  # linear: weights stay in [0, 1]
+            if grid.tiling == "square":
+                view, wv = np.maximum(samples, 0.0), wts
+            else:
+                view = np.maximum(hex_to_rect(samples, grid), 0.0)  # cubic splines ring at the sensor edge
+                wv = hex_to_rect(wts[..., None], grid, order=1)[..., 0]  # linear: weights stay in [0, 1]
             if out is None:
                 out = np.zeros((n, n, *view.shape), np.float32)
                 weights = np.zeros((n, n, *wv.shape), np.float32)
@@ -221,7 +257,7 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
     f_number = _positive_number(meta, "fNumber", 2.0)
     pixel_pitch = _positive_number(meta, "pixelPitch", 1.4e-6)
     Y, X = resolution
-    sample = grid.pitch_px * SQRT3_2 * pixel_pitch  # m on the sensor per output pixel
+    sample = grid.row_spacing * pixel_pitch  # m on the sensor per output pixel
     baseline = focal / f_number / grid.pitch_px  # aperture width per micro-image pixel
     camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(baseline, baseline), focal_length_mm=focal * 1e3, sensor_size_mm=max(X, Y) * sample * 1e3, focus_distance_m=math.inf)
     return camera, "approximate (lens metadata)"
@@ -235,22 +271,25 @@ def _positive_number(meta: dict, key: str, default: float) -> float:
     return default
 
 
-def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None,
+                 dark_path: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
     """Decode a lenslet raw with its white image into the lfsynth light field ``out``; returns
     (path, provenance). Views are sRGB uint8 plus linear float16 (radiance relative to the white
     image's brightest micro-image centre); ``/capture/weight`` float16
-    [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images)."""
+    [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images). A dark
+    frame (``dark_path``) is subtracted from raw and white image, hot pixels filled (:func:`decode`)."""
     from lfsynth.color import srgb_from_linear
     from lfsynth.job import LightFieldJob
 
-    job = LightFieldJob(out, inputs=[raw_path, white_path], overwrite=overwrite, command="capture lytro")
+    job = LightFieldJob(out, inputs=[raw_path, white_path] + ([dark_path] if dark_path else []), overwrite=overwrite, command="capture lytro")
     if views is not None and (views < 1 or views % 2 == 0):
         raise InputError("--views", f"{views}: expected an odd number of views per axis")
     with job.timed("read"):
         raw = read_raw(raw_path, black, white_level, bayer)
         white = read_raw(white_path, black, white_level, bayer)
+        dark = read_raw(dark_path, black, white_level, bayer) if dark_path else None
     with job.timed("decode"):
-        lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view)
+        lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view, dark=dark)
     n = lf.shape[0]
     camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
     if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):

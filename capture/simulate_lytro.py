@@ -26,20 +26,39 @@ from .lytro import rect_columns
 SENSORS = {
     "f01": {"bits": 12, "bayer": "bggr", "upper_left": "b", "black": 168, "white": 4095, "pixel_pitch": 1.4e-6},
     "illum": {"bits": 10, "bayer": "grbg", "upper_left": "gr", "black": 42, "white": 1023, "pixel_pitch": 1.4e-6},
+    # a lab camera behind a square micro-lens array (e.g. 300 µm lenses on 6.45 µm pixels): 16-bit PNGs
+    "lab": {"bits": 16, "bayer": "rggb", "upper_left": "r", "black": 1024, "white": 65535, "pixel_pitch": 6.45e-6},
 }
 GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
 #: The container each camera writes.
-SENSOR_EXTENSIONS = {"f01": ".lfp", "illum": ".lfr"}
+SENSOR_EXTENSIONS = {"f01": ".lfp", "illum": ".lfr", "lab": ".png"}
 
 
-def lenslet_grid_for(height: int, width: int, pitch_px: float, rotation_deg: float, seed: int = 0) -> LensletGrid:
-    """A grid whose lenslets lie on the sensor with half a pitch to spare (for rotations of a
-    few degrees at most: the rotation is not accounted for)."""
+def lenslet_grid_for(height: int, width: int, pitch_px: float, rotation_deg: float, seed: int = 0, tiling: str = "hex") -> LensletGrid:
+    """A grid (``"hex"`` or ``"square"``) whose lenslets lie on the sensor with half a pitch to
+    spare (for rotations of a few degrees at most: the rotation is not accounted for)."""
     rng = np.random.default_rng(seed)
-    rows = int((height - 1.5 * pitch_px) // (pitch_px * SQRT3_2))
+    rows = int((height - 1.5 * pitch_px) // (pitch_px * (SQRT3_2 if tiling == "hex" else 1.0)))
     cols = int((width - 2.0 * pitch_px) // pitch_px)
     offset = (pitch_px * (0.75 + 0.2 * rng.random()), pitch_px * (0.75 + 0.2 * rng.random()))
-    return LensletGrid(pitch_px, math.radians(rotation_deg), offset, rows, cols, int(rng.integers(2)), height, width)
+    shift = int(rng.integers(2))
+    return LensletGrid(pitch_px, math.radians(rotation_deg), offset, rows, cols, shift if tiling == "hex" else 0, height, width, tiling)
+
+
+def output_columns(grid: LensletGrid) -> int:
+    """Columns of the decoded views: the rectangular resampling of a hexagonal grid, one per
+    lenslet of a square one."""
+    return len(rect_columns(grid)) if grid.tiling == "hex" else grid.cols
+
+
+def dark_frame(height: int, width: int, black: float, white: float, rng: np.random.Generator) -> np.ndarray:
+    """float64 [H, W] dark-frame codes of a sensor: the black level, a fixed pattern of dark
+    current (up to 1% of the range) and 0.2% hot pixels (20-40% of the range)."""
+    span = white - black
+    dark = black + span * 0.01 * rng.random((height, width)) ** 2
+    hot = rng.random((height, width)) < 0.002
+    dark[hot] += span * rng.uniform(0.2, 0.4, int(hot.sum()))
+    return dark
 
 
 def bayer_channels(height: int, width: int, pattern: str) -> np.ndarray:
@@ -49,10 +68,11 @@ def bayer_channels(height: int, width: int, pattern: str) -> np.ndarray:
     return np.tile(tile, (height // 2 + 1, width // 2 + 1))[:height, :width]
 
 
-def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01", seed: int = 0, noise: bool = True, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01", seed: int = 0, noise: bool = True, order: int = 3, dark: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """uint16 [H, W] raw and white-image codes from float [n, n, Y, X, 3] linear views on the
-    decoder's rectangular lattice (Y = grid rows, X = len(rect_columns(grid))), sampled by
-    splines of ``order`` (3; 1 is faster for large sensors)."""
+    decoder's rectangular lattice (Y = grid rows, X = :func:`output_columns`), sampled by
+    splines of ``order`` (3; 1 is faster for large sensors). ``dark``: float [H, W] dark-frame
+    codes (:func:`dark_frame`) that replace the black level in both."""
     from scipy.ndimage import map_coordinates
 
     spec = SENSORS[sensor]
@@ -62,8 +82,11 @@ def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01",
     rng = np.random.default_rng(seed)
     ys, xs = np.mgrid[0:H, 0:W]
     i, j, off = grid.nearest(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64))
-    parity = np.mod(i + grid.row_shift, 2)
-    column = (grid.pitch_px * (j + 0.5 * parity) - 0.5 * grid.pitch_px) / (grid.pitch_px * SQRT3_2)
+    if grid.tiling == "square":
+        column = j.astype(np.float64)
+    else:
+        parity = np.mod(i + grid.row_shift, 2)
+        column = (grid.pitch_px * (j + 0.5 * parity) - 0.5 * grid.pitch_px) / (grid.pitch_px * SQRT3_2)
     coords = [np.clip(c + off[:, 1], 0, n - 1), np.clip(c + off[:, 0], 0, n - 1), np.clip(i, 0, grid.rows - 1).astype(np.float64), column]
     channel = bayer_channels(H, W, spec["bayer"]).ravel()
     value = np.zeros(H * W)
@@ -76,13 +99,14 @@ def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01",
     vignette = np.where(inside, np.clip(1 - r**4, 0, 1), 0.0) * (1 - 0.3 * rho2)
     gain = np.array([GAINS["r"], GAINS["g"], GAINS["b"]])[channel]
     black, white = spec["black"], spec["white"]
+    floor = black if dark is None else np.asarray(dark, np.float64).ravel()
 
     def codes(signal: np.ndarray, noise_scale: float) -> np.ndarray:
         x = np.clip(signal, 0, None)
         if noise:
             electrons = rng.poisson(x * 4000.0) / 4000.0
             x = x + noise_scale * (electrons - x) + noise_scale * rng.normal(0, 2.0 / (white - black), x.shape)
-        return np.clip(np.round(black + x * (white - black)), 0, white).astype(np.uint16).reshape(H, W)
+        return np.clip(np.round(floor + x * (white - black)), 0, white).astype(np.uint16).reshape(H, W)
 
     return codes(value * vignette * gain, 1.0), codes(0.9 * vignette * gain, 0.25)
 
@@ -104,7 +128,7 @@ def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
         },
         "devices": {
             "sensor": {"pixelPitch": spec["pixel_pitch"]},
-            "mla": {"tiling": "hexUniformRowMajor", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
+            "mla": {"tiling": "hexUniformRowMajor" if grid.tiling == "hex" else "squareUniform", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
         },
         "lfsynth": {"grid": grid.to_dict()},
     }
@@ -114,10 +138,12 @@ def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
 
 
 def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int, int] = (480, 480), pitch_px: float = 10.0, rotation_deg: float = 0.4,
-                   views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, on_view=None) -> dict:
+                   views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, tiling: str = "hex", dark: bool = False, on_view=None) -> dict:
     """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp`` (F01;
-    ``raw.lfr``, ``white.lfr`` for the Illum),
-    ``source.h5`` (the rendered views with GT) and ``truth.json`` into ``out_dir``.
+    ``raw.lfr``, ``white.lfr`` for the Illum; 16-bit one-channel ``raw.png``, ``white.png`` for the
+    ``lab`` sensor), with ``dark`` also a dark frame ``dark.*`` whose offsets and hot pixels the raw
+    and the white image carry, ``source.h5`` (the rendered views with GT) and ``truth.json`` into
+    ``out_dir``. ``tiling``: ``"hex"`` or ``"square"`` lenslets.
 
     ``disparity_px``: the source camera's baseline is fitted so that the scene's nearest and
     farthest surfaces get ±``disparity_px`` per view step (lenslet cameras see about ±1 px).
@@ -127,8 +153,8 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
 
     os.makedirs(out_dir, exist_ok=True)
     H, W = size
-    grid = lenslet_grid_for(H, W, pitch_px, rotation_deg, seed)
-    resolution = (grid.rows, len(rect_columns(grid)))
+    grid = lenslet_grid_for(H, W, pitch_px, rotation_deg, seed, tiling)
+    resolution = (grid.rows, output_columns(grid))
     camera = scene.camera.replace(grid=(views, views), resolution=resolution)
     depth = RayCaster.from_scene(scene).view(camera.replace(grid=(1, 1)), 0, 0, second_layer=False, edges=False)["depth"]
     z_near, z_far = np.nanpercentile(depth, [1, 99])
@@ -139,15 +165,29 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
 
     with LightField(source) as lf:
         linear = np.stack([[lf.view_linear(v, h) for h in range(views)] for v in range(views)]).astype(np.float64)
-    raw, white = synthesize(linear, grid, sensor, seed)
     spec = SENSORS[sensor]
-    ext = SENSOR_EXTENSIONS[sensor]  # each camera's container: F01 .lfp, Illum .lfr (another layout, a JPEG thumbnail)
-    from lfsynth.color import srgb_from_linear
+    rng = np.random.default_rng(seed + 1)
+    floor = dark_frame(H, W, spec["black"], spec["white"], rng) if dark else None
+    raw, white = synthesize(linear, grid, sensor, seed, dark=floor)
+    ext = SENSOR_EXTENSIONS[sensor]  # each camera's container: F01 .lfp, Illum .lfr (another layout, a JPEG thumbnail), lab PNG
+    files = {"raw": f"raw{ext}", "white": f"white{ext}"}
+    frames = {"raw": raw, "white": white}
+    if dark:
+        files["dark"] = f"dark{ext}"
+        frames["dark"] = np.clip(np.round(floor + rng.normal(0, 2.0, floor.shape)), 0, spec["white"]).astype(np.uint16)
+    if sensor == "lab":
+        from lfsynth.interop.images import write_image
 
-    thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
-    write_lfp(os.path.join(out_dir, f"raw{ext}"), pack_raw(raw, spec["bits"]), metadata(grid, sensor, camera), {"camera": {"serialNumber": "lfsynth-sim"}}, layout=sensor, thumbnail=thumbnail)
-    write_lfp(os.path.join(out_dir, f"white{ext}"), pack_raw(white, spec["bits"]), metadata(grid, sensor), layout=sensor)
-    truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5", "raw": f"raw{ext}", "white": f"white{ext}"}
+        for name, frame in frames.items():
+            write_image(os.path.join(out_dir, files[name]), frame)
+    else:
+        from lfsynth.color import srgb_from_linear
+
+        thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
+        for name, frame in frames.items():
+            write_lfp(os.path.join(out_dir, files[name]), pack_raw(frame, spec["bits"]), metadata(grid, sensor, camera if name == "raw" else None),
+                      {"camera": {"serialNumber": "lfsynth-sim"}} if name == "raw" else None, layout=sensor, thumbnail=thumbnail if name == "raw" else None)
+    truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5", **files}
     with open(os.path.join(out_dir, "truth.json"), "w") as fh:
         json.dump(truth, fh, indent=1)
     return truth

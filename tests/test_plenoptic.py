@@ -302,3 +302,35 @@ def test_raytrix_cli_simulates_and_rejects_a_mismatched_raw(tmp_path, capsys):
     write_image(small, np.zeros((40, 50, 3), np.uint16))
     assert main(["capture", "raytrix", str(small), "--calib", str(tmp_path / "sim" / "calib.xml"), "-o", str(tmp_path / "bad.h5")]) == 2
     assert "micro-images of the calibration lie on the 50x40 raw" in capsys.readouterr().err
+
+
+def test_square_lenslet_array_with_white_and_dark_frames(tmp_path, capsys):
+    """A lab camera: a square micro-lens array, 16-bit PNG raws, a dark frame whose offsets and
+    hot pixels raw and white image carry. The grid is found square, to 0.1 px in pitch and
+    offset, and the views decode to 30 dB."""
+    truth = simulate_lytro(build_scene("lambertian_large"), str(tmp_path / "sim"), sensor="lab", size=(400, 500), pitch_px=10.0, rotation_deg=0.3, spp=32, seed=4, tiling="square", dark=True)
+    root = tmp_path / "sim"
+    out = tmp_path / "square.h5"
+    args = ["capture", "lytro", str(root / "raw.png"), "--white", str(root / "white.png"), "--dark", str(root / "dark.png"), "--bayer", "rggb", "-o", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "lenslet grid: square" in printed and "hot pixels filled" in printed
+    true = LensletGrid.from_dict(truth["grid"])
+    with LightField(str(out)) as decoded, LightField(str(root / "source.h5")) as source:
+        grid = LensletGrid.from_dict(decoded.meta("provenance")["lenslet_grid"])
+        assert grid.tiling == "square" and (grid.rows, grid.cols) == (true.rows, true.cols)
+        assert abs(grid.pitch_px - true.pitch_px) < 0.1 and np.max(np.abs(np.subtract(grid.offset_xy, true.offset_xy))) < 0.1
+        assert decoded.shape == source.shape
+        inner = (slice(2, -2), slice(2, -2))
+        c = (decoded.shape[0] - 1) / 2
+        corrected = {}
+        for v, h in ((int(c), int(c)), (int(c) - 2, int(c) + 1), (int(c) + 1, int(c) - 2)):
+            corrected[v, h] = _psnr(source.view_linear(v, h)[inner].astype(float), decoded.view_linear(v, h)[inner].astype(float))
+            assert corrected[v, h] >= 30.0, (v, h, corrected[v, h])
+        assert abs(decoded.meta("provenance")["calibration"]["dark"]["hot_pixels"] / (400 * 500) - 0.002) < 0.001
+    # without the dark frame its offsets and hot pixels stay in the views
+    plain = tmp_path / "plain.h5"
+    assert main(args[:5] + ["--bayer", "rggb", "-o", str(plain)]) == 0
+    with LightField(str(plain)) as decoded, LightField(str(root / "source.h5")) as source:
+        for (v, h), value in corrected.items():
+            assert _psnr(source.view_linear(v, h)[inner].astype(float), decoded.view_linear(v, h)[inner].astype(float)) < value - 0.5, (v, h)

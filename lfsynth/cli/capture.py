@@ -44,10 +44,15 @@ def _lytro(args) -> int:
     from ..capture.lytro import ingest_lytro
 
     with progress(None, "decode") as step:
-        path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer, overwrite=args.overwrite, on_view=step)
+        path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer,
+                                        dark_path=args.dark, overwrite=args.overwrite, on_view=step)
     grid = provenance["lenslet_grid"]
-    print(f"lenslet grid: pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, "
-          f"{grid['rows']}x{grid['cols']} lenslets, centre fit RMS {provenance['calibration'].get('rms_px', float('nan')):.3f} px")
+    calibration = provenance["calibration"]
+    print(f"lenslet grid: {'square' if grid.get('tiling') == 'square' else 'hexagonal'}, pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, "
+          f"offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, {grid['rows']}x{grid['cols']} lenslets, centre fit RMS {calibration.get('rms_px', float('nan')):.3f} px")
+    if "dark" in calibration:
+        print(f"dark frame: subtracted, {calibration['dark']['hot_pixels']} hot pixels filled")
+    print(f"view order: {'reversed (--flip)' if provenance['flip'] else 'as the micro-images hold them'}")
     print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
     return EXIT_OK
 
@@ -102,9 +107,10 @@ def _simulate(args) -> int:
 
         size = parse_pair("--size", args.size or "480x480", minimum=16)
         with progress(None, "render") as step, atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp:
-            truth = simulate_lytro(scene, tmp, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, on_view=step)
+            truth = simulate_lytro(scene, tmp, sensor=args.sensor, size=size, pitch_px=args.pitch_px, rotation_deg=args.rotation_deg, spp=args.spp, seed=args.seed, tiling=args.tiling,
+                                   dark=args.dark, on_view=step)
         print(f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
-              f"{args.output}/{truth['raw']}, {truth['white']}, source.h5, truth.json")
+              f"{args.output}/" + ", ".join(truth[k] for k in ("raw", "white", "dark") if k in truth) + ", source.h5, truth.json")
         return EXIT_OK
     if args.kind == "raytrix":
         from ..capture.simulate_raytrix import simulate_raytrix
@@ -146,6 +152,7 @@ def add_parser(sub) -> None:
     ly.add_argument("--black", type=float, help="black level (default: the metadata's, 0 for images)")
     ly.add_argument("--white-level", type=float, help="white level (default: the metadata's, the format's maximum for images)")
     ly.add_argument("--bayer", choices=["bggr", "rggb", "grbg", "gbrg", "none"], help="Bayer pattern (default: the metadata's, bggr for images)")
+    ly.add_argument("--dark", help="dark frame of the same exposure (lens capped): subtracted from raw and white image, its hot pixels filled")
     ly.add_argument("--overwrite", action="store_true")
     rt = actions.add_parser("raytrix", help="all-in-focus views of a focused plenoptic (2.0) raw", description="Render all-in-focus views of a Raytrix raw (8/16-bit PNG/TIFF, RGB or a Bayer mosaic) with its RayCalibData XML: the lens grid re-fitted on the raw, micro-image orientation and lens types decided from it, a patch size per micro-image from its neighbours, the lens types merged; the virtual-depth map is stored.")
     rt.add_argument("raw", help="raw image (.png/.tif, grey or RGB)")
@@ -167,7 +174,9 @@ def add_parser(sub) -> None:
     sim.add_argument("--spp", type=int, default=16)
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--jitter-mm", type=float, default=0.0, help="gantry: standard deviation of the stage position error (mm)")
-    sim.add_argument("--sensor", choices=["f01", "illum"], default="f01", help="lytro: 12-bit BGGR (F01) or 10-bit GRBG (Illum) raw")
+    sim.add_argument("--sensor", choices=["f01", "illum", "lab"], default="f01", help="lytro: 12-bit BGGR F01 .lfp, 10-bit GRBG Illum .lfr, or a lab camera's 16-bit RGGB PNG")
+    sim.add_argument("--tiling", choices=["hex", "square"], default="hex", help="lytro: hexagonal or square lenslet array (default hex)")
+    sim.add_argument("--dark", action="store_true", help="lytro: a dark frame too (black-level pattern and hot pixels in raw and white image)")
     sim.add_argument("--size", help="lytro: sensor HxW in px (default 480x480; the F01 is 3280x3280)")
     sim.add_argument("--pitch-px", type=float, default=10.0, help="lytro: lenslet pitch (default 10 px)")
     sim.add_argument("--rotation-deg", type=float, default=0.4, help="lytro: lenslet grid rotation (default 0.4 deg)")
