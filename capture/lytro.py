@@ -244,15 +244,13 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
 def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dict):
     """The camera grid of the decoded views and how it was found.
 
-    Simulated raws carry the true grid in ``lfsynth.camera``; a real camera's is approximated
-    from its metadata (main-lens focal length and f-number, pixel pitch): each view is a pinhole
-    at one sample of the aperture, a pixel is one lenslet row spacing, and zero disparity is put
-    at infinity (the main lens's focus distance is not read from the metadata)."""
+    From the metadata alone (main-lens focal length and f-number, pixel pitch; defaults where a
+    key is missing, named in the second value): each view is a pinhole at one sample of the
+    aperture, a pixel is one lenslet row spacing, and zero disparity is put at infinity (the main
+    lens's focus distance is not read from the metadata)."""
     from lfsynth.camera import CameraGrid
 
-    truth = (meta.get("lfsynth") or {}).get("camera")
-    if truth:
-        return CameraGrid.from_attrs(truth), "simulation"
+    missing = [key for key in ("focalLength", "fNumber", "pixelPitch") if not isinstance(find_key(meta, key), (int, float))]
     focal = _positive_number(meta, "focalLength", 6.45e-3)
     f_number = _positive_number(meta, "fNumber", 2.0)
     pixel_pitch = _positive_number(meta, "pixelPitch", 1.4e-6)
@@ -260,7 +258,7 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
     sample = grid.row_spacing * pixel_pitch  # m on the sensor per output pixel
     baseline = focal / f_number / grid.pitch_px  # aperture width per micro-image pixel
     camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(baseline, baseline), focal_length_mm=focal * 1e3, sensor_size_mm=max(X, Y) * sample * 1e3, focus_distance_m=math.inf)
-    return camera, "approximate (lens metadata)"
+    return camera, "lens metadata" + (f" (defaults for {', '.join(missing)})" if missing else "")
 
 
 def _positive_number(meta: dict, key: str, default: float) -> float:

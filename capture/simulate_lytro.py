@@ -112,7 +112,8 @@ def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01",
 
 
 def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
-    """Frame metadata in Lytro's key names (plus ``lfsynth``: the true grid and camera)."""
+    """Frame metadata in Lytro's key names, as a camera writes it (no truth: that is in
+    ``truth.json``); with ``camera``, the main lens's focal length and f-number."""
     spec = SENSORS[sensor]
     channels = {"r": spec["black"], "gr": spec["black"], "gb": spec["black"], "b": spec["black"]}
     doc = {
@@ -130,10 +131,14 @@ def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
             "sensor": {"pixelPitch": spec["pixel_pitch"]},
             "mla": {"tiling": "hexUniformRowMajor" if grid.tiling == "hex" else "squareUniform", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
         },
-        "lfsynth": {"grid": grid.to_dict()},
     }
     if camera is not None:
-        doc["lfsynth"]["camera"] = {k: np.asarray(v).tolist() for k, v in camera.to_attrs().items()}
+        # the main lens as a camera records it: focal length (m) and f-number, here those of the
+        # source light field (a view pixel spans one lenslet row on the sensor; the aperture spans
+        # one micro-image of ``pitch`` views' worth of baseline)
+        sample = grid.row_spacing * spec["pixel_pitch"]
+        focal = camera.focal_length_px * sample
+        doc["devices"]["lens"] = {"focalLength": focal, "fNumber": focal / (camera.baseline_m[0] * grid.pitch_px)}
     return doc
 
 

@@ -76,8 +76,11 @@ def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_pat
     root, truth = lytro
     out, provenance = ingest_lytro(str(root / "raw.lfp"), str(root / "white.lfp"), str(tmp_path / "decoded.h5"))
     assert validate(out) == []
+    assert provenance["camera_from"] == "lens metadata"  # real files carry no truth: the camera comes from focal length, f-number, pixel pitch
     with LightField(str(root / "source.h5")) as source, LightField(out) as decoded:
-        assert decoded.shape == source.shape and decoded.camera.isclose(source.camera)
+        assert decoded.shape == source.shape
+        assert decoded.camera.focal_length_px == pytest.approx(source.camera.focal_length_px, rel=1e-3)  # through the fitted pitch
+        assert decoded.camera.baseline_m == pytest.approx(source.camera.baseline_m, rel=1e-3)
         n = decoded.shape[0]
         c = (n - 1) / 2
         pitch = truth["grid"]["pitch_px"]
