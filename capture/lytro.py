@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.errors import InputError, size_text
 
 from .lenslet import SQRT3_2, LensletGrid, calibrate_white
@@ -56,7 +57,8 @@ def _bayer_from_metadata(meta: dict, path: str) -> str:
 
 
 def read_raw(path: str | os.PathLike, black: float | None = None, white: float | None = None, bayer: str | None = None) -> Raw:
-    """Read a lenslet raw: an LFP/LFR container, or a 16-bit PNG/TIFF image (then ``black``,
+    """Read a lenslet raw: an LFP/LFR container, a packed ``.RAW`` with its ``.TXT`` metadata (how
+    Lytro cameras keep their white images), or a 16-bit PNG/TIFF image (then ``black``,
     ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code (1.0
     for float images), ``bggr``).
 
@@ -70,6 +72,8 @@ def read_raw(path: str | os.PathLike, black: float | None = None, white: float |
     path = os.fspath(path)
     if path.lower().endswith((".lfp", ".lfr")):
         values, meta, levels, pattern = _read_lfp_raw(path)
+    elif path.lower().endswith(".raw"):
+        values, meta, levels, pattern = _read_raw_txt(path)
     else:
         values, levels = _read_image_raw(path)
         meta, pattern = {}, "bggr"
@@ -96,6 +100,69 @@ def _read_lfp_raw(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str
     levels = (frame_level(meta, "black", 0.0, path), frame_level(meta, "white", 2**bits - 1, path))
     pattern = _bayer_from_metadata(meta, path)
     return unpack_raw(data, width, height, bits, path), meta, levels, pattern
+
+
+def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str]:
+    """A packed ``.RAW`` frame and its ``.TXT`` (JSON frame metadata, the same name beside it):
+    uint16 [H, W] values, the metadata, (black, white) levels and Bayer pattern. The file's size
+    must be what the metadata's width, height and packing declare."""
+    from lfsynth.jsontext import parse_json
+
+    stem = os.path.splitext(path)[0]
+    txt = next((stem + ext for ext in (".TXT", ".txt") if os.path.isfile(stem + ext)), None)
+    if txt is None:
+        raise InputError(path, f"no metadata beside it ({os.path.basename(stem)}.TXT expected)")
+    meta = parse_json(limits.read_bounded(txt, METADATA_TEXT_BYTES, "metadata file"), txt, where="the metadata")
+    meta = find_key(meta, "metadata", max_depth=6) if isinstance(find_key(meta, "metadata", max_depth=6), dict) else meta  # a frame wrapped as in the camera's files
+    height, width, bits = frame_layout(meta, txt)
+    expected = height * width * bits // 8
+    if not os.path.isfile(path):
+        raise InputError(path, "no such file")
+    size = os.path.getsize(path)
+    if size != expected:
+        raise InputError(path, f"is {size} bytes; {os.path.basename(txt)} declares {width}x{height} pixels of {bits} bits, {expected} bytes")
+    with open(path, "rb") as fh:
+        data = fh.read(expected)
+    levels = (frame_level(meta, "black", 0.0, txt), frame_level(meta, "white", 2**bits - 1, txt))
+    return unpack_raw(data, width, height, bits, path), meta, levels, _bayer_from_metadata(meta, txt)
+
+
+#: Largest ``.TXT`` metadata file read (bytes).
+METADATA_TEXT_BYTES = 16 * 2**20
+
+
+def lens_steps(meta: dict) -> tuple[float, float] | None:
+    """The main lens's ``(zoomStep, focusStep)`` from frame metadata, or None without them."""
+    zoom, focus = find_key(meta, "zoomStep"), find_key(meta, "focusStep")
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (zoom, focus)):
+        return float(zoom), float(focus)
+    return None
+
+
+def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
+    """The white image of a folder (``.RAW`` + ``.TXT`` pairs, ``.lfp``, ``.lfr``) taken at the zoom
+    and focus steps nearest the raw's (zoom first: it moves the micro-images more), and what was
+    compared: ``{"raw_steps", "chosen_steps", "candidates"}``.
+
+    Raises:
+        InputError: no white images in the folder, or the raw or a white image without steps.
+    """
+    names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".raw", ".lfp", ".lfr")) and os.path.isfile(os.path.join(folder, n)))
+    if not names:
+        raise InputError(folder, "no white images (.RAW with .TXT, .lfp or .lfr) in the folder")
+    wanted = lens_steps(raw.metadata)
+    if wanted is None:
+        raise InputError(raw.path, "the raw's metadata holds no zoomStep and focusStep to choose a white image by (give --white a file)")
+    steps = {}
+    for name in names:
+        path = os.path.join(folder, name)
+        meta = _read_raw_txt(path)[1] if name.lower().endswith(".raw") else read_lfp(path).raw_frame()[1]
+        found = lens_steps(meta)
+        if found is None:
+            raise InputError(path, "white image metadata without zoomStep and focusStep")
+        steps[name] = found
+    best = min(steps, key=lambda n: (abs(steps[n][0] - wanted[0]), abs(steps[n][1] - wanted[1]), n))
+    return os.path.join(folder, best), {"raw_steps": list(wanted), "chosen": best, "chosen_steps": list(steps[best]), "candidates": {n: list(v) for n, v in steps.items()}}
 
 
 def _read_image_raw(path: str) -> tuple[np.ndarray, tuple[float, float]]:
@@ -280,10 +347,13 @@ def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None 
     from lfsynth.job import LightFieldJob
 
     job = LightFieldJob(out, inputs=[raw_path, white_path] + ([dark_path] if dark_path else []), overwrite=overwrite, command="capture lytro")
+    white_choice = None
     if views is not None and (views < 1 or views % 2 == 0):
         raise InputError("--views", f"{views}: expected an odd number of views per axis")
     with job.timed("read"):
         raw = read_raw(raw_path, black, white_level, bayer)
+        if os.path.isdir(white_path):  # a camera's white-image set: the one of the raw's zoom and focus
+            white_path, white_choice = choose_white(raw, white_path)
         white = read_raw(white_path, black, white_level, bayer)
         dark = read_raw(dark_path, black, white_level, bayer) if dark_path else None
     with job.timed("decode"):
@@ -292,7 +362,7 @@ def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None 
     camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
     if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):
         camera = camera.replace(grid=(n, n), resolution=tuple(lf.shape[2:4]))
-    provenance = {"format": "lytro", "source": os.path.abspath(raw_path), "white": os.path.abspath(white_path), "bayer": raw.bayer, "flip": flip,
+    provenance = {"format": "lytro", "source": os.path.abspath(raw_path), "white": os.path.abspath(white_path), "white_choice": white_choice, "bayer": raw.bayer, "flip": flip,
                   "lenslet_grid": grid.to_dict(), "calibration": report, "camera_from": camera_from}
     job.provenance.update(provenance)
     with job.writer(camera, source="lytro", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", linear_dtype=np.float16) as writer:

@@ -111,7 +111,11 @@ def synthesize(linear_views: np.ndarray, grid: LensletGrid, sensor: str = "f01",
     return codes(value * vignette * gain, 1.0), codes(0.9 * vignette * gain, 0.25)
 
 
-def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
+#: The (zoomStep, focusStep) of simulated raws (a white-image set holds others too).
+LENS_STEPS = (520, 310)
+
+
+def metadata(grid: LensletGrid, sensor: str, camera=None, steps: tuple = LENS_STEPS) -> dict:
     """Frame metadata in Lytro's key names, as a camera writes it (no truth: that is in
     ``truth.json``); with ``camera``, the main lens's focal length and f-number."""
     spec = SENSORS[sensor]
@@ -132,23 +136,25 @@ def metadata(grid: LensletGrid, sensor: str, camera=None) -> dict:
             "mla": {"tiling": "hexUniformRowMajor" if grid.tiling == "hex" else "squareUniform", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
         },
     }
+    doc["devices"]["lens"] = {"zoomStep": steps[0], "focusStep": steps[1]}
     if camera is not None:
         # the main lens as a camera records it: focal length (m) and f-number, here those of the
         # source light field (a view pixel spans one lenslet row on the sensor; the aperture spans
         # one micro-image of ``pitch`` views' worth of baseline)
         sample = grid.row_spacing * spec["pixel_pitch"]
         focal = camera.focal_length_px * sample
-        doc["devices"]["lens"] = {"focalLength": focal, "fNumber": focal / (camera.baseline_m[0] * grid.pitch_px)}
+        doc["devices"]["lens"].update({"focalLength": focal, "fNumber": focal / (camera.baseline_m[0] * grid.pitch_px)})
     return doc
 
 
 def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int, int] = (480, 480), pitch_px: float = 10.0, rotation_deg: float = 0.4,
-                   views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, tiling: str = "hex", dark: bool = False, on_view=None) -> dict:
+                   views: int = 9, spp: int = 16, disparity_px: float = 1.0, seed: int = 0, tiling: str = "hex", dark: bool = False, white_set: int = 0, on_view=None) -> dict:
     """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp`` (F01;
     ``raw.lfr``, ``white.lfr`` for the Illum; 16-bit one-channel ``raw.png``, ``white.png`` for the
     ``lab`` sensor), with ``dark`` also a dark frame ``dark.*`` whose offsets and hot pixels the raw
     and the white image carry, ``source.h5`` (the rendered views with GT) and ``truth.json`` into
-    ``out_dir``. ``tiling``: ``"hex"`` or ``"square"`` lenslets.
+    ``out_dir``. ``tiling``: ``"hex"`` or ``"square"`` lenslets. ``white_set`` > 1 also writes a
+    camera's white-image set (:func:`write_white_set`) into ``whites/``.
 
     ``disparity_px``: the source camera's baseline is fitted so that the scene's nearest and
     farthest surfaces get ±``disparity_px`` per view step (lenslet cameras see about ±1 px).
@@ -193,6 +199,33 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
             write_lfp(os.path.join(out_dir, files[name]), pack_raw(frame, spec["bits"]), metadata(grid, sensor, camera if name == "raw" else None),
                       {"camera": {"serialNumber": "lfsynth-sim"}} if name == "raw" else None, layout=sensor, thumbnail=thumbnail if name == "raw" else None)
     truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5", **files}
+    if white_set > 1:
+        truth["white_set"] = write_white_set(os.path.join(out_dir, "whites"), grid, sensor, white_set, seed)
     with open(os.path.join(out_dir, "truth.json"), "w") as fh:
         json.dump(truth, fh, indent=1)
     return truth
+
+
+def write_white_set(folder: str, grid: LensletGrid, sensor: str, count: int, seed: int = 0) -> dict:
+    """A camera's white-image set: ``count`` packed ``MOD_000k.RAW`` frames with their ``.TXT``
+    metadata (JSON, the frame wrapped as in the cameras' files), at different zoom and focus steps;
+    the one at :data:`LENS_STEPS` has the raw's grid, the others a grid moved as a zoom moves the
+    micro-images (0.4 px and 0.1% of the pitch per 50 zoom steps). Returns ``{file: steps}``."""
+    from dataclasses import replace
+
+    os.makedirs(folder, exist_ok=True)
+    spec = SENSORS[sensor]
+    out = {}
+    for k in range(count):
+        steps = (LENS_STEPS[0] + 50 * (k - 1), LENS_STEPS[1] + 20 * (k - 1))
+        moved = k - 1
+        this = replace(grid, pitch_px=grid.pitch_px * (1 + 0.001 * moved), offset_xy=(grid.offset_xy[0] + 0.4 * moved, grid.offset_xy[1] + 0.3 * moved))
+        views = np.ones((3, 3, grid.rows, output_columns(grid), 3))
+        _, white = synthesize(views, this, sensor, seed + 10 + k, order=1)
+        name = f"MOD_{k:04d}"
+        with open(os.path.join(folder, name + ".RAW"), "wb") as fh:
+            fh.write(pack_raw(white, spec["bits"]))
+        with open(os.path.join(folder, name + ".TXT"), "w") as fh:
+            json.dump({"master": {"picture": {"frameArray": [{"frame": {"metadata": metadata(grid, sensor, steps=steps)}}]}}}, fh, indent=1)
+        out[name + ".RAW"] = list(steps)
+    return out

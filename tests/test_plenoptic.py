@@ -337,3 +337,29 @@ def test_square_lenslet_array_with_white_and_dark_frames(tmp_path, capsys):
     with LightField(str(plain)) as decoded, LightField(str(root / "source.h5")) as source:
         for (v, h), value in corrected.items():
             assert _psnr(source.view_linear(v, h)[inner].astype(float), decoded.view_linear(v, h)[inner].astype(float)) < value - 0.5, (v, h)
+
+
+def test_white_image_sets_as_cameras_keep_them(tmp_path, capsys):
+    """A folder of packed .RAW + .TXT white images at several zoom and focus steps: the one of
+    the raw's steps is chosen (the others have the micro-images moved, as a zoom moves them) and
+    decodes better than a neighbour's; a .RAW of another size than its .TXT declares is refused."""
+    root = tmp_path / "sim"
+    truth = simulate_lytro(build_scene("lambertian_large"), str(root), size=(300, 300), spp=16, seed=6, white_set=3)
+    assert len(truth["white_set"]) == 3
+    out = tmp_path / "set.h5"
+    assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(root / "whites"), "-o", str(out)]) == 0, capsys.readouterr().err
+    assert "white image: MOD_0001.RAW" in capsys.readouterr().out
+    other = tmp_path / "other.h5"
+    assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(root / "whites" / "MOD_0000.RAW"), "-o", str(other)]) == 0
+    with LightField(str(out)) as chosen, LightField(str(other)) as wrong, LightField(str(root / "source.h5")) as source:
+        assert chosen.meta("provenance")["white_choice"]["chosen_steps"] == chosen.meta("provenance")["white_choice"]["raw_steps"]
+        inner = (slice(3, -3), slice(3, -3))
+        good, bad = (_psnr(source.view_linear(4, 4)[inner].astype(float), lf.view_linear(4, 4)[inner].astype(float)) for lf in (chosen, wrong))
+        assert good >= 30.0 and bad < good - 1.0, (good, bad)
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "W.RAW").write_bytes((root / "whites" / "MOD_0001.RAW").read_bytes()[:-3])
+    (cut / "W.TXT").write_text((root / "whites" / "MOD_0001.TXT").read_text())
+    assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(cut / "W.RAW"), "-o", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "W.RAW" in err[0] and "declares 300x300 pixels of 12 bits" in err[0], err

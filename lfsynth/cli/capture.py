@@ -47,6 +47,9 @@ def _lytro(args) -> int:
         path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer,
                                         dark_path=args.dark, overwrite=args.overwrite, on_view=step)
     grid = provenance["lenslet_grid"]
+    if provenance.get("white_choice"):
+        choice = provenance["white_choice"]
+        print(f"white image: {choice['chosen']} (zoom/focus steps {choice['chosen_steps']}; the raw's {choice['raw_steps']}; {len(choice['candidates'])} in the folder)")
     calibration = provenance["calibration"]
     print(f"lenslet grid: {'square' if grid.get('tiling') == 'square' else 'hexagonal'}, pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, "
           f"offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, {grid['rows']}x{grid['cols']} lenslets, centre fit RMS {calibration.get('rms_px', float('nan')):.3f} px")
@@ -144,8 +147,8 @@ def add_parser(sub) -> None:
     gan.add_argument("--calibration", help="calibration .json (default: the manifest's)")
     gan.add_argument("--overwrite", action="store_true")
     ly = actions.add_parser("lytro", help="decode a lenslet (plenoptic 1.0) raw into lfsynth HDF5", description="Decode a Lytro LFP/LFR raw (12-bit F01, 10-bit Illum) or a 16-bit PNG/TIFF lenslet raw with its white image: lenslet grid from the white image, devignetting, demosaicing, slicing, hexagonal-to-rectangular resampling.")
-    ly.add_argument("raw", help="raw .lfp/.lfr, or a one-channel 16-bit .png/.tif")
-    ly.add_argument("--white", required=True, help="white image of the same camera and zoom (.lfp/.lfr/.png/.tif)")
+    ly.add_argument("raw", help="raw .lfp/.lfr, a packed .RAW with its .TXT, or a one-channel 16-bit .png/.tif")
+    ly.add_argument("--white", required=True, help="white image of the same camera and zoom (.lfp/.lfr/.RAW+.TXT/.png/.tif), or a folder of them: the one at the raw's zoom and focus steps is used")
     ly.add_argument("-o", "--output", required=True, help="output .h5")
     ly.add_argument("--views", type=int, help="views per axis (odd; default: what the micro-images hold)")
     ly.add_argument("--flip", action="store_true", help="reverse the view order (lenslet images are inverted against the aperture)")
