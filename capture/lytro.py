@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfsynth import limits
-from lfsynth.errors import InputError, size_text
+from lfsynth.errors import InputError, shown, size_text
 
 from .lenslet import SQRT3_2, LensletGrid, calibrate_white
 from .lfp import find_key, frame_layout, frame_level, read_lfp, unpack_raw
@@ -51,8 +51,7 @@ def _bayer_from_metadata(meta: dict, path: str) -> str:
     # Lytro tiles are "r,gr:gb,b"; the upper-left pixel names the phase
     phases = {"b": "bggr", "r": "rggb", "gr": "grbg", "gb": "gbrg"}
     if not isinstance(upper_left, str) or upper_left.lower() not in phases:
-        shown = repr(upper_left) if len(repr(upper_left)) <= 40 else repr(upper_left)[:37] + "..."
-        raise InputError(path, f"unknown Bayer phase upperLeftPixel={shown} (one of {', '.join(phases)} expected)")
+        raise InputError(path, f"unknown Bayer phase upperLeftPixel={shown(upper_left)} (one of {', '.join(phases)} expected)")
     return phases[upper_left.lower()]
 
 
@@ -163,6 +162,45 @@ def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
         steps[name] = found
     best = min(steps, key=lambda n: (abs(steps[n][0] - wanted[0]), abs(steps[n][1] - wanted[1]), n))
     return os.path.join(folder, best), {"raw_steps": list(wanted), "chosen": best, "chosen_steps": list(steps[best]), "candidates": {n: list(v) for n, v in steps.items()}}
+
+
+def _finite(value) -> bool:
+    """A JSON number (not a bool) with a finite value."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The camera's colour correction from the metadata: the 3×3 matrix from sensor RGB to linear
+    sRGB (``ccmRgbToSrgbArray`` of F01 files, ``ccm`` of Illum files; identity where absent) and the
+    white-balance gains (``whiteBalanceGain`` r, gr, gb, b) of the raw relative to the white
+    image's own (dividing by the white image already balanced the sensor to the white image's
+    light), and a report. The metadata's ``gamma`` is recorded, not applied (lfsynth keeps views
+    linear and writes sRGB itself).
+
+    Raises:
+        InputError: a matrix that is not 9 finite numbers, or gains that are not positive numbers.
+    """
+    found = find_key(raw_meta, "ccmRgbToSrgbArray")
+    found = find_key(raw_meta, "ccm") if found is None else found
+    matrix = np.eye(3)
+    if found is not None:
+        values = np.asarray(found, dtype=object).ravel() if isinstance(found, list) else np.array([], dtype=object)
+        if len(values) != 9 or not all(_finite(v) for v in values):
+            raise InputError(path, f"colour matrix in the metadata is {shown(found)} (9 finite numbers expected)")
+        matrix = np.array([float(v) for v in values]).reshape(3, 3)
+
+    def gains(meta: dict) -> np.ndarray:
+        doc = find_key(meta, "whiteBalanceGain")
+        if doc is None:
+            return np.ones(3)
+        if not isinstance(doc, dict) or not all(_finite(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")):
+            raise InputError(path, f"whiteBalanceGain in the metadata is {shown(doc)} (positive r, gr, gb, b expected)")
+        green = [doc[k] for k in ("gr", "gb") if _finite(doc.get(k)) and doc.get(k) > 0] or [1.0]
+        return np.array([float(doc["r"]), float(np.mean(green)), float(doc["b"])])
+
+    balance = gains(raw_meta) / gains(white_meta)
+    report = {"matrix": matrix.tolist(), "matrix_from": "metadata" if found is not None else "identity", "white_balance": balance.tolist(), "gamma_recorded": find_key(raw_meta, "gamma")}
+    return matrix, balance, report
 
 
 def _read_image_raw(path: str) -> tuple[np.ndarray, tuple[float, float]]:
@@ -337,12 +375,13 @@ def _positive_number(meta: dict, key: str, default: float) -> float:
 
 
 def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None,
-                 dark_path: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+                 dark_path: str | None = None, colour: bool = True, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
     """Decode a lenslet raw with its white image into the lfsynth light field ``out``; returns
     (path, provenance). Views are sRGB uint8 plus linear float16 (radiance relative to the white
     image's brightest micro-image centre); ``/capture/weight`` float16
     [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images). A dark
-    frame (``dark_path``) is subtracted from raw and white image, hot pixels filled (:func:`decode`)."""
+    frame (``dark_path``) is subtracted from raw and white image, hot pixels filled (:func:`decode`).
+    ``colour``: the metadata's colour matrix and white balance (:func:`colour_correction`)."""
     from lfsynth.color import srgb_from_linear
     from lfsynth.job import LightFieldJob
 
@@ -358,6 +397,9 @@ def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None 
         dark = read_raw(dark_path, black, white_level, bayer) if dark_path else None
     with job.timed("decode"):
         lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view, dark=dark)
+    if colour:
+        matrix, balance, report["colour"] = colour_correction(raw.metadata, white.metadata, raw_path)
+        lf = np.maximum(np.einsum("ij,...j->...i", matrix, lf * balance.astype(np.float32)), 0.0).astype(np.float32)
     n = lf.shape[0]
     camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
     if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):

@@ -30,6 +30,9 @@ SENSORS = {
     "lab": {"bits": 16, "bayer": "rggb", "upper_left": "r", "black": 1024, "white": 65535, "pixel_pitch": 6.45e-6},
 }
 GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
+#: Sensor RGB -> linear sRGB, as the cameras' metadata gives it (rows sum to 1: white stays white);
+#: the simulated sensor sees ``inverse(CCM) · rgb``.
+CCM = ((1.60, -0.42, -0.18), (-0.28, 1.48, -0.20), (0.02, -0.52, 1.50))
 #: The container each camera writes.
 SENSOR_EXTENSIONS = {"f01": ".lfp", "illum": ".lfr", "lab": ".png"}
 
@@ -130,6 +133,7 @@ def metadata(grid: LensletGrid, sensor: str, camera=None, steps: tuple = LENS_ST
                 "pixelFormat": {"black": channels, "white": {k: spec["white"] for k in channels}},
                 "mosaic": {"tile": "r,gr:gb,b", "upperLeftPixel": spec["upper_left"]},
             },
+            "color": {"ccmRgbToSrgbArray": [float(v) for row in CCM for v in row], "whiteBalanceGain": {"r": 1.25, "gr": 1.0, "gb": 1.0, "b": 1.43}, "gamma": 0.416},
         },
         "devices": {
             "sensor": {"pixelPitch": spec["pixel_pitch"]},
@@ -179,7 +183,9 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
     spec = SENSORS[sensor]
     rng = np.random.default_rng(seed + 1)
     floor = dark_frame(H, W, spec["black"], spec["white"], rng) if dark else None
-    raw, white = synthesize(linear, grid, sensor, seed, dark=floor)
+    # what the colour filters see; a lab camera's PNGs carry no colour matrix to undo it with
+    sensor_rgb = linear if sensor == "lab" else np.clip(np.einsum("ij,...j->...i", np.linalg.inv(np.array(CCM)), linear), 0.0, None)
+    raw, white = synthesize(sensor_rgb, grid, sensor, seed, dark=floor)
     ext = SENSOR_EXTENSIONS[sensor]  # each camera's container: F01 .lfp, Illum .lfr (another layout, a JPEG thumbnail), lab PNG
     files = {"raw": f"raw{ext}", "white": f"white{ext}"}
     frames = {"raw": raw, "white": white}

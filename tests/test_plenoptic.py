@@ -99,6 +99,19 @@ def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_pat
             estimate = structure_tensor(lf.views()[2:7, 2:7], lf.camera.replace(grid=(5, 5)))
             errors[name] = float(np.nanmedian(np.abs(estimate.disparity - gt)[4:-4, 4:-4]))
         assert errors["decoded"] < 0.15 and errors["decoded"] < errors["source"] + 0.05, errors
+        centre = chroma(source.view_linear(int(c), int(c))[inner])
+        corrected = np.abs(chroma(decoded.view_linear(int(c), int(c))[inner]) - centre).mean()
+    # the metadata's colour matrix is what brings the sensor's colours to sRGB
+    assert provenance["calibration"]["colour"]["matrix_from"] == "metadata"
+    plain, _ = ingest_lytro(str(root / "raw.lfp"), str(root / "white.lfp"), str(tmp_path / "sensor_colours.h5"), colour=False)
+    with LightField(plain) as decoded:
+        assert np.abs(chroma(decoded.view_linear(int(c), int(c))[inner]) - centre).mean() > 1.5 * corrected
+
+
+def chroma(rgb: np.ndarray) -> np.ndarray:
+    """float64 [2]: the image's mean red and blue against green (a mean, so noise averages out)."""
+    rgb = np.asarray(rgb, np.float64).reshape(-1, 3).mean(axis=0)
+    return np.array([rgb[0] - rgb[1], rgb[2] - rgb[1]])
 
 
 def test_calibration_keeps_every_lenslet_of_a_rotated_grid():
@@ -344,7 +357,7 @@ def test_white_image_sets_as_cameras_keep_them(tmp_path, capsys):
     the raw's steps is chosen (the others have the micro-images moved, as a zoom moves them) and
     decodes better than a neighbour's; a .RAW of another size than its .TXT declares is refused."""
     root = tmp_path / "sim"
-    truth = simulate_lytro(build_scene("lambertian_large"), str(root), size=(300, 300), spp=16, seed=6, white_set=3)
+    truth = simulate_lytro(build_scene("lambertian_large"), str(root), size=(300, 300), spp=64, seed=6, white_set=3)  # render noise below the decoding error
     assert len(truth["white_set"]) == 3
     out = tmp_path / "set.h5"
     assert main(["capture", "lytro", str(root / "raw.lfp"), "--white", str(root / "whites"), "-o", str(out)]) == 0, capsys.readouterr().err

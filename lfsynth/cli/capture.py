@@ -45,7 +45,7 @@ def _lytro(args) -> int:
 
     with progress(None, "decode") as step:
         path, provenance = ingest_lytro(args.raw, args.white, args.output, views=args.views, flip=args.flip, black=args.black, white_level=args.white_level, bayer=args.bayer,
-                                        dark_path=args.dark, overwrite=args.overwrite, on_view=step)
+                                        dark_path=args.dark, colour=not args.no_colour, overwrite=args.overwrite, on_view=step)
     grid = provenance["lenslet_grid"]
     if provenance.get("white_choice"):
         choice = provenance["white_choice"]
@@ -56,6 +56,9 @@ def _lytro(args) -> int:
     if "dark" in calibration:
         print(f"dark frame: subtracted, {calibration['dark']['hot_pixels']} hot pixels filled")
     print(f"view order: {'reversed (--flip)' if provenance['flip'] else 'as the micro-images hold them'}")
+    if "colour" in calibration:
+        colour = calibration["colour"]
+        print(f"colour: matrix from the {colour['matrix_from']}, white balance relative to the white image {[round(g, 3) for g in colour['white_balance']]}")
     print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
     return EXIT_OK
 
@@ -155,6 +158,7 @@ def add_parser(sub) -> None:
     ly.add_argument("--black", type=float, help="black level (default: the metadata's, 0 for images)")
     ly.add_argument("--white-level", type=float, help="white level (default: the metadata's, the format's maximum for images)")
     ly.add_argument("--bayer", choices=["bggr", "rggb", "grbg", "gbrg", "none"], help="Bayer pattern (default: the metadata's, bggr for images)")
+    ly.add_argument("--no-colour", action="store_true", help="keep the sensor's colours (default: the metadata's colour matrix and white balance)")
     ly.add_argument("--dark", help="dark frame of the same exposure (lens capped): subtracted from raw and white image, its hot pixels filled")
     ly.add_argument("--overwrite", action="store_true")
     rt = actions.add_parser("raytrix", help="all-in-focus views of a focused plenoptic (2.0) raw", description="Render all-in-focus views of a Raytrix raw (8/16-bit PNG/TIFF, RGB or a Bayer mosaic) with its RayCalibData XML: the lens grid re-fitted on the raw, micro-image orientation and lens types decided from it, a patch size per micro-image from its neighbours, the lens types merged; the virtual-depth map is stored.")
