@@ -1,26 +1,17 @@
-"""Focused plenoptic (2.0, Raytrix-style) raws: calibration XML, micro-lens addressing and
-all-in-focus view rendering without pixel-wise depth.
+"""Focused plenoptic (2.0, Raytrix) raws: all-in-focus views without pixel-wise depth.
 
-Calibration XML (Raytrix-style ``RayCalibData``): ``diameter`` (micro-lens pitch, px),
-``rotation`` (rad), ``offset`` (x, y: the centre of lens (0, 0) from the image centre
-``((W - 1)/2, (H - 1)/2)``, px, pixel centres at integers),
-``lens_base_x``/``lens_base_y`` (lattice bases in units of the diameter) and one ``lens_type``
-per micro-lens type with its lattice ``offset`` and ``depth_range`` (min, max virtual depth).
-Lens ``(a, b)`` sits at ``centre + offset + R·D·(a·base_x + b·base_y)``; on the hexagonal
-lattice with three types, lens ``(a, b)`` has the type ``t`` with ``(a - b) - (a_t - b_t) ≡ 0
-(mod 3)``, so each lens's six neighbours are of the other two types.
+The calibration file and its frame are :mod:`lfsynth.capture.raytrix_calibration`; the lens grid
+is re-fitted on the raw (:mod:`lfsynth.capture.lens_grid`); the micro-images' orientation, each
+lens's patch size and the lens types come from the raw (:mod:`lfsynth.capture.raytrix_depth`).
 
 Rendering (after Lumsdaine & Georgiev's patch rendering): a micro-lens images the main lens's
-virtual image at virtual depth ν demagnified by 1/ν and inverted, so a patch of ``P = D/ν``
-pixels from each micro-image, flipped and laid side by side, tiles the virtual image. Without
-pixel-wise depth the patch size is chosen per micro-image: for every candidate ``P`` the image
-of all patches (each scaled down to the smallest size, which also band-limits them) is
-assembled, and a lens takes the ``P`` that minimises the grey-level jumps across its patch's
-borders; micro-images without texture take the largest patch; a median over each lens and its
-six neighbours cleans the map. Views come from patches displaced inside the micro-images. Each
-lens type renders its own image from its sub-lattice; the type images are aligned by
-normalised cross-correlation (sub-pixel) and merged, each weighted where
-the chosen virtual depth lies in that type's focal range.
+virtual image at virtual depth ν demagnified by 1/ν, upright (Galilean) or inverted
+(Keplerian), so a patch of ``P = D/ν`` pixels from each micro-image (flipped where inverted),
+scaled to the output's lens spacing and laid side by side, tiles the virtual image. Views come
+from patches displaced inside the micro-images. Each lens type renders its own image from its
+sub-lattice (each output pixel from the type's three nearest lenses); the type images are
+aligned by normalised cross-correlation on the centre view (sub-pixel) and merged, each weighted
+where the lens's virtual depth lies in that type's focal range.
 """
 from __future__ import annotations
 

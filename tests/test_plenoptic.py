@@ -196,7 +196,7 @@ def test_cli_simulates_and_decodes_png_raws(tmp_path, capsys):
         write_image(tmp_path / f"{name}.png", codes)
     out = tmp_path / "png.h5"
     assert main(["capture", "lytro", str(tmp_path / "raw.png"), "--white", str(tmp_path / "white.png"), "--black", "168", "--white-level", "4095", "--bayer", "bggr", "-o", str(out), "--views", "7"]) == 0
-    assert "lenslet grid: pitch" in capsys.readouterr().out
+    assert "lenslet grid: hexagonal, pitch" in capsys.readouterr().out
     with LightField(str(out)) as lf:
         assert lf.shape[:2] == (7, 7) and lf.meta("provenance")["format"] == "lytro"
 
