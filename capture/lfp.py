@@ -180,12 +180,12 @@ def frame_level(meta: dict, name: str, default: float, path: str) -> float:
     if found is None:
         return float(default)
     values = list(found.values()) if isinstance(found, dict) else [found]
-    if not values or not all(_finite(v) for v in values):
+    if not values or not all(finite_number(v) for v in values):
         raise InputError(path, f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them per channel, expected)")
     return float(np.mean([float(v) for v in values]))
 
 
-def _finite(value) -> bool:
+def finite_number(value) -> bool:
     """A JSON number (not a bool) that is finite as a float (an int of at most 2**53)."""
     if isinstance(value, bool):
         return False
@@ -196,7 +196,7 @@ def _finite(value) -> bool:
 
 def _integral(value) -> bool:
     """A JSON number (not a bool) with an integer value."""
-    return _finite(value) and float(value).is_integer()
+    return finite_number(value) and float(value).is_integer()
 
 
 def reference_of(data: bytes) -> str:

@@ -26,7 +26,7 @@ from lfsynth import limits
 from lfsynth.errors import InputError, shown, size_text
 
 from .lenslet import SQRT3_2, LensletGrid, calibrate_white
-from .lfp import find_key, frame_layout, frame_level, read_lfp, unpack_raw
+from .lfp import find_key, finite_number, frame_layout, frame_level, read_lfp, unpack_raw
 
 #: OpenCV demosaicing codes by the colour of the top-left pixel and its right neighbour.
 BAYER_CODES = {"bggr": "COLOR_BayerRG2RGB", "rggb": "COLOR_BayerBG2RGB", "grbg": "COLOR_BayerGB2RGB", "gbrg": "COLOR_BayerGR2RGB"}
@@ -133,7 +133,7 @@ METADATA_TEXT_BYTES = 16 * 2**20
 def lens_steps(meta: dict) -> tuple[float, float] | None:
     """The main lens's ``(zoomStep, focusStep)`` from frame metadata, or None without them."""
     zoom, focus = find_key(meta, "zoomStep"), find_key(meta, "focusStep")
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (zoom, focus)):
+    if all(finite_number(v) for v in (zoom, focus)):
         return float(zoom), float(focus)
     return None
 
@@ -164,11 +164,6 @@ def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
     return os.path.join(folder, best), {"raw_steps": list(wanted), "chosen": best, "chosen_steps": list(steps[best]), "candidates": {n: list(v) for n, v in steps.items()}}
 
 
-def _finite(value) -> bool:
-    """A JSON number (not a bool) with a finite value."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.ndarray, np.ndarray, dict]:
     """The camera's colour correction from the metadata: the 3×3 matrix from sensor RGB to linear
     sRGB (``ccmRgbToSrgbArray`` of F01 files, ``ccm`` of Illum files; identity where absent) and the
@@ -185,7 +180,7 @@ def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.n
     matrix = np.eye(3)
     if found is not None:
         values = np.asarray(found, dtype=object).ravel() if isinstance(found, list) else np.array([], dtype=object)
-        if len(values) != 9 or not all(_finite(v) for v in values):
+        if len(values) != 9 or not all(finite_number(v) for v in values):
             raise InputError(path, f"colour matrix in the metadata is {shown(found)} (9 finite numbers expected)")
         matrix = np.array([float(v) for v in values]).reshape(3, 3)
 
@@ -193,9 +188,9 @@ def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.n
         doc = find_key(meta, "whiteBalanceGain")
         if doc is None:
             return np.ones(3)
-        if not isinstance(doc, dict) or not all(_finite(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")):
+        if not isinstance(doc, dict) or not all(finite_number(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")):
             raise InputError(path, f"whiteBalanceGain in the metadata is {shown(doc)} (positive r, gr, gb, b expected)")
-        green = [doc[k] for k in ("gr", "gb") if _finite(doc.get(k)) and doc.get(k) > 0] or [1.0]
+        green = [doc[k] for k in ("gr", "gb") if finite_number(doc.get(k)) and doc.get(k) > 0] or [1.0]
         return np.array([float(doc["r"]), float(np.mean(green)), float(doc["b"])])
 
     balance = gains(raw_meta) / gains(white_meta)
@@ -369,7 +364,7 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
 def _positive_number(meta: dict, key: str, default: float) -> float:
     """The metadata's ``key`` when it is a finite positive number, else ``default``."""
     value = find_key(meta, key)
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0:
+    if finite_number(value) and value > 0:
         return float(value)
     return default
 

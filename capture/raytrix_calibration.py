@@ -94,17 +94,9 @@ class RaytrixCalibration:
     def lenses(self, height: int, width: int, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lenses whose micro-image lies on the ``height × width`` image (``margin`` diameters
         inside): float64 [K, 2] centres (x, y), int64 [K, 2] lattice (a, b), int64 [K] type."""
-        basis = self.basis()
-        origin = self.origin(height, width)
-        corners = np.array([[0, 0], [width, 0], [0, height], [width, height]], float) - origin
-        ab = np.linalg.solve(basis, corners.T).T
-        lo, hi = np.floor(ab.min(axis=0)) - 1, np.ceil(ab.max(axis=0)) + 1
-        a, b = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-        lattice = np.stack([a.ravel(), b.ravel()], 1).astype(np.int64)
-        centres = origin + lattice @ basis.T
-        m = margin * self.diameter_px
-        keep = (centres[:, 0] >= m) & (centres[:, 1] >= m) & (centres[:, 0] <= width - 1 - m) & (centres[:, 1] <= height - 1 - m)
-        lattice, centres = lattice[keep], centres[keep]
+        from .lens_grid import lattice_points
+
+        centres, lattice = lattice_points(self.origin(height, width), self.basis(), height, width, margin * self.diameter_px)
         return centres, lattice, self.type_of(lattice)
 
     def type_of(self, lattice: np.ndarray) -> np.ndarray:

@@ -22,8 +22,8 @@ from ..job import LightFieldJob
 from ..lightfield import LightField
 from ..outputs import atomic_output
 from ..schema import GZIP_LEVEL
-from .folder import grid_of
-from .images import image_header, read_image, to_uint8, write_image
+from .folder import check_sizes, grid_of
+from .images import read_image, to_uint8, write_image
 
 NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
 
@@ -74,11 +74,7 @@ def import_stanford(
     bx, by = grid_spacing(folder, xs, ys)
     bx, by = bx * position_unit_m, by * position_unit_m
     first_path = found[(0, 0)][0]
-    expected = image_header(first_path)
-    for path, _, _ in found.values():  # every view's header before anything is written
-        if image_header(path) != expected:
-            this = image_header(path)
-            raise InputError(path, f"is {size_text(*this[:2])} with {this[2]} channel(s), {first_path.name} is {size_text(*expected[:2])} with {expected[2]}")
+    check_sizes({key: value[0] for key, value in found.items()})  # every view's header before anything is written
     first = read_image(first_path)
     warnings.warn(
         f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a {sensor_size_mm} mm sensor"

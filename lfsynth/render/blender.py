@@ -191,6 +191,15 @@ class _Nodes:
     def color(self, socket, value) -> None:
         _color_input(self.tree, socket, value, self.name)
 
+    def ggx(self, roughness: float, color):
+        """A single-scatter GGX reflection lobe (Cycles' Glossy node) of Mitsuba's ``roughness``
+        (alpha; the node takes its square root) and ``color`` (an RGB triple or a texture; the
+        node's own default is 0.8 grey, so it is always set)."""
+        lobe = self.new("ShaderNodeBsdfGlossy", Roughness=math.sqrt(roughness))
+        lobe.distribution = "GGX"
+        self.color(lobe.inputs["Color"], color)
+        return lobe
+
     def mix(self, factor, first, second):
         """Mix(first, second) by ``factor`` (a socket): ``first`` at 0, ``second`` at 1."""
         mix = self.tree.nodes.new("ShaderNodeMixShader")
@@ -230,9 +239,7 @@ def _(mat: m.Glossy, nodes: _Nodes):
     # (1 - F) diffuse + F GGX reflection, F = Fresnel(IOR) towards the viewer: Mitsuba's lfsynth_glossy
     diffuse = nodes.new("ShaderNodeBsdfDiffuse")
     nodes.color(diffuse.inputs["Color"], mat.color)
-    glossy = nodes.new("ShaderNodeBsdfGlossy", Roughness=math.sqrt(mat.roughness))
-    glossy.distribution = "GGX"
-    glossy.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    glossy = nodes.ggx(mat.roughness, (1.0, 1.0, 1.0))
     fresnel = nodes.new("ShaderNodeFresnel", IOR=mat.ior)
     return nodes.mix(fresnel.outputs[0], diffuse, glossy)
 
@@ -241,9 +248,7 @@ def _(mat: m.Glossy, nodes: _Nodes):
 def _(mat: m.Mirror, nodes: _Nodes):
     diffuse = nodes.new("ShaderNodeBsdfDiffuse")
     nodes.color(diffuse.inputs["Color"], mat.base)
-    glossy = nodes.new("ShaderNodeBsdfGlossy", Roughness=0.0)
-    glossy.distribution = "GGX"
-    glossy.inputs["Color"].default_value = (mat.alpha, mat.alpha, mat.alpha, 1.0)
+    glossy = nodes.ggx(0.0, (mat.alpha, mat.alpha, mat.alpha))
     out = nodes.new("ShaderNodeAddShader")
     nodes.link(diffuse.outputs[0], out.inputs[0])
     nodes.link(glossy.outputs[0], out.inputs[1])
@@ -252,10 +257,7 @@ def _(mat: m.Mirror, nodes: _Nodes):
 
 @shader.register
 def _(mat: m.RoughConductor, nodes: _Nodes):
-    out = nodes.new("ShaderNodeBsdfGlossy", Roughness=math.sqrt(mat.roughness))
-    out.distribution = "GGX"
-    nodes.color(out.inputs["Color"], mat.color)
-    return out
+    return nodes.ggx(mat.roughness, mat.color)
 
 
 @shader.register
@@ -269,9 +271,7 @@ def _(mat: m.Glass, nodes: _Nodes):
 def _(mat: m.ThinGlass, nodes: _Nodes):
     transparent = nodes.new("ShaderNodeBsdfTransparent")
     nodes.color(transparent.inputs["Color"], mat.tint)
-    glossy = nodes.new("ShaderNodeBsdfGlossy", Roughness=0.0)
-    glossy.distribution = "GGX"
-    glossy.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)  # the node's default is 0.8 grey
+    glossy = nodes.ggx(0.0, (1.0, 1.0, 1.0))
     fresnel = nodes.new("ShaderNodeFresnel")
     # a sheet reflects alike from both sides; Cycles' Fresnel node takes 1/IOR on back faces (with
     # total internal reflection), so a back face gets 1/ior, which the node turns into ior
