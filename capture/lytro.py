@@ -101,10 +101,10 @@ def _read_lfp_raw(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str
     return unpack_raw(data, width, height, bits, path), meta, levels, pattern
 
 
-def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str]:
-    """A packed ``.RAW`` frame and its ``.TXT`` (JSON frame metadata, the same name beside it):
-    uint16 [H, W] values, the metadata, (black, white) levels and Bayer pattern. The file's size
-    must be what the metadata's width, height and packing declare."""
+def _raw_txt_metadata(path: str) -> tuple[dict, str, tuple[int, int, int]]:
+    """The frame metadata of a packed ``.RAW`` from the ``.TXT`` beside it (JSON; a frame wrapped
+    as in the camera's files is unwrapped), that file's path, and the frame's (height, width,
+    bits), checked against the ``.RAW``'s size. Nothing of the ``.RAW`` is read."""
     from lfsynth.jsontext import parse_json
 
     stem = os.path.splitext(path)[0]
@@ -112,7 +112,8 @@ def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str
     if txt is None:
         raise InputError(path, f"no metadata beside it ({os.path.basename(stem)}.TXT expected)")
     meta = parse_json(limits.read_bounded(txt, METADATA_TEXT_BYTES, "metadata file"), txt, where="the metadata")
-    meta = find_key(meta, "metadata", max_depth=6) if isinstance(find_key(meta, "metadata", max_depth=6), dict) else meta  # a frame wrapped as in the camera's files
+    frame = find_key(meta, "metadata", max_depth=6)
+    meta = frame if isinstance(frame, dict) else meta
     height, width, bits = frame_layout(meta, txt)
     expected = height * width * bits // 8
     if not os.path.isfile(path):
@@ -120,8 +121,15 @@ def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str
     size = os.path.getsize(path)
     if size != expected:
         raise InputError(path, f"is {size} bytes; {os.path.basename(txt)} declares {width}x{height} pixels of {bits} bits, {expected} bytes")
+    return meta, txt, (height, width, bits)
+
+
+def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str]:
+    """A packed ``.RAW`` frame and its ``.TXT`` (:func:`_raw_txt_metadata`): uint16 [H, W] values,
+    the metadata, (black, white) levels and Bayer pattern."""
+    meta, txt, (height, width, bits) = _raw_txt_metadata(path)
     with open(path, "rb") as fh:
-        data = fh.read(expected)
+        data = fh.read(height * width * bits // 8)
     levels = (frame_level(meta, "black", 0.0, txt), frame_level(meta, "white", 2**bits - 1, txt))
     return unpack_raw(data, width, height, bits, path), meta, levels, _bayer_from_metadata(meta, txt)
 
@@ -155,7 +163,7 @@ def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
     steps = {}
     for name in names:
         path = os.path.join(folder, name)
-        meta = _read_raw_txt(path)[1] if name.lower().endswith(".raw") else read_lfp(path).raw_frame()[1]
+        meta = _raw_txt_metadata(path)[0] if name.lower().endswith(".raw") else read_lfp(path).raw_frame()[1]
         found = lens_steps(meta)
         if found is None:
             raise InputError(path, "white image metadata without zoomStep and focusStep")

@@ -283,8 +283,8 @@ def read_raytrix_image(path: str | os.PathLike, bayer: str | None = None) -> np.
     if image.shape[2] not in (1, 3):
         raise InputError(path, f"a raw image has 1 or 3 channels (or RGBA), got {image.shape[2]}")
     if np.issubdtype(image.dtype, np.integer):
-        image = image.astype(np.float32) / float(np.iinfo(image.dtype).max)
-    image = image.astype(np.float32)
+        image = image.astype(np.float32) / np.float32(np.iinfo(image.dtype).max)
+    image = image.astype(np.float32, copy=False)
     if not np.isfinite(image).all():
         raise InputError(path, "the raw holds non-finite values (NaN or infinity)")
     if bayer not in (None, "none"):
