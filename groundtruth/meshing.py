@@ -45,7 +45,9 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
         lo, hi = np.percentile(scan.points, [0.5, 99.5], axis=0)  # stray points do not count
         extent = float(np.max(hi - lo))
         depth = int(np.clip(np.floor(np.log2(extent / (2.0 * point_spacing(scan.points)))), 5, 11))
-    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(to_open3d(scan), depth=depth, linear_fit=False)
+    # one thread: Open3D's parallel Poisson solve gives a slightly different surface on every run
+    # (measured: same vertex count, other coordinates), and the same scans must give the same GT
+    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(to_open3d(scan), depth=depth, linear_fit=False, n_threads=1)
     vertices = np.asarray(mesh.vertices, np.float64)
     faces = np.asarray(mesh.triangles, np.int64)
     if len(faces) == 0:
