@@ -175,7 +175,8 @@ def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
 def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.ndarray, np.ndarray, dict]:
     """The camera's colour correction from the metadata: the 3×3 matrix from sensor RGB to linear
     sRGB (``ccmRgbToSrgbArray`` of F01 files, ``ccm`` of Illum files; identity where absent) and the
-    white-balance gains (``whiteBalanceGain`` r, gr, gb, b) of the raw relative to the white
+    white-balance gains (r, gr, gb, b: ``whiteBalanceGain`` of F01 files, ``awb/computed/gain`` of
+    Illum files) of the raw relative to the white
     image's own (dividing by the white image already balanced the sensor to the white image's
     light), and a report. The metadata's ``gamma`` is recorded, not applied (lfsynth keeps views
     linear and writes sRGB itself).
@@ -195,9 +196,13 @@ def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.n
     def gains(meta: dict) -> np.ndarray:
         doc = find_key(meta, "whiteBalanceGain")
         if doc is None:
+            awb = find_key(meta, "awb")
+            computed = awb.get("computed") if isinstance(awb, dict) else None
+            doc = computed.get("gain") if isinstance(computed, dict) else None
+        if doc is None:
             return np.ones(3)
         if not isinstance(doc, dict) or not all(finite_number(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")):
-            raise InputError(path, f"whiteBalanceGain in the metadata is {shown(doc)} (positive r, gr, gb, b expected)")
+            raise InputError(path, f"white-balance gains in the metadata are {shown(doc)} (positive r, gr, gb, b expected)")
         green = [doc[k] for k in ("gr", "gb") if finite_number(doc.get(k)) and doc.get(k) > 0] or [1.0]
         return np.array([float(doc["r"]), float(np.mean(green)), float(doc["b"])])
 

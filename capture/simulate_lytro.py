@@ -7,7 +7,7 @@ rendered light field (Mitsuba, with ray-cast GT) of ``n × n`` views at the deco
 lattice is sampled there (cubic splines in v, h, y, x). Vignetting: each micro-image falls off
 as ``1 - (2r/pitch)⁴`` and the sensor as ``1 - 0.3 ρ²`` (ρ = distance from the centre over the
 half diagonal); colour filters have gains (R 0.8, G 1, B 0.7). Shot noise (full well 4000 e⁻)
-and 2 DN read noise; 12-bit (F01, BGGR) or 10-bit (Illum, GRBG) levels with black 168 (42) and
+and 2 DN read noise; 12-bit (F01, BGGR) or 10-bit (Illum, GRBG) levels with black 168 (64) and
 white 4095 (1023), packed into an LFP container. The white image is the same sensor under a
 uniform white field, with a quarter of the noise (real white images are averages).
 """
@@ -25,7 +25,7 @@ from .lytro import rect_columns
 
 SENSORS = {
     "f01": {"bits": 12, "bayer": "bggr", "upper_left": "b", "black": 168, "white": 4095, "pixel_pitch": 1.4e-6},
-    "illum": {"bits": 10, "bayer": "grbg", "upper_left": "gr", "black": 42, "white": 1023, "pixel_pitch": 1.4e-6},
+    "illum": {"bits": 10, "bayer": "grbg", "upper_left": "gr", "black": 64, "white": 1023, "pixel_pitch": 1.4e-6},
     # a lab camera behind a square micro-lens array (e.g. 300 µm lenses on 6.45 µm pixels): 16-bit PNGs
     "lab": {"bits": 16, "bayer": "rggb", "upper_left": "r", "black": 1024, "white": 65535, "pixel_pitch": 6.45e-6},
 }
@@ -33,6 +33,9 @@ GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
 #: Sensor RGB -> linear sRGB, as the cameras' metadata gives it (rows sum to 1: white stays white);
 #: the simulated sensor sees ``inverse(CCM) · rgb``.
 CCM = ((1.60, -0.42, -0.18), (-0.28, 1.48, -0.20), (0.02, -0.52, 1.50))
+#: ``camera/model`` as each camera writes it, and the serial number's first letter (private metadata).
+CAMERA_MODELS = {"f01": "F01", "illum": "ILLUM", "lab": "lab"}
+SERIAL_PREFIXES = {"f01": "A", "illum": "B"}
 #: The container each camera writes.
 SENSOR_EXTENSIONS = {"f01": ".lfp", "illum": ".lfr", "lab": ".png"}
 
@@ -119,27 +122,38 @@ LENS_STEPS = (520, 310)
 
 
 def metadata(grid: LensletGrid, sensor: str, camera=None, steps: tuple = LENS_STEPS) -> dict:
-    """Frame metadata in Lytro's key names, as a camera writes it (no truth: that is in
-    ``truth.json``); with ``camera``, the main lens's focal length and f-number."""
+    """Frame metadata in the key layout of each camera's own files (no truth: that is in
+    ``truth.json``); with ``camera``, the main lens's focal length and f-number.
+
+    F01 files keep packing, levels and mosaic under ``image/rawDetails``, the colour matrix as
+    ``image/color/ccmRgbToSrgbArray`` and the gains as ``image/color/whiteBalanceGain``; Illum
+    files keep them directly under ``image``, the matrix as ``image/color/ccm`` and the gains the
+    camera computed as ``algorithms/awb/computed/gain``. ``camera/model`` names the camera."""
     spec = SENSORS[sensor]
     channels = {"r": spec["black"], "gr": spec["black"], "gb": spec["black"], "b": spec["black"]}
+    raw_details = {
+        "pixelPacking": {"bitsPerPixel": spec["bits"], "endianness": "big" if spec["bits"] == 12 else "little"},
+        "pixelFormat": {"black": channels, "white": {k: spec["white"] for k in channels}},
+        "mosaic": {"tile": "r,gr:gb,b", "upperLeftPixel": spec["upper_left"]},
+    }
+    matrix = [float(v) for row in CCM for v in row]
+    gains = {"r": 1.25, "gr": 1.0, "gb": 1.0, "b": 1.43}
     doc = {
-        "image": {
-            "width": grid.width,
-            "height": grid.height,
-            "representation": "rawPacked",
-            "rawDetails": {
-                "pixelPacking": {"bitsPerPixel": spec["bits"], "endianness": "big" if spec["bits"] == 12 else "little"},
-                "pixelFormat": {"black": channels, "white": {k: spec["white"] for k in channels}},
-                "mosaic": {"tile": "r,gr:gb,b", "upperLeftPixel": spec["upper_left"]},
-            },
-            "color": {"ccmRgbToSrgbArray": [float(v) for row in CCM for v in row], "whiteBalanceGain": {"r": 1.25, "gr": 1.0, "gb": 1.0, "b": 1.43}, "gamma": 0.416},
-        },
+        "camera": {"make": "Lytro, Inc.", "model": CAMERA_MODELS[sensor]},
+        "image": {"width": grid.width, "height": grid.height, "representation": "rawPacked"},
         "devices": {
             "sensor": {"pixelPitch": spec["pixel_pitch"]},
             "mla": {"tiling": "hexUniformRowMajor" if grid.tiling == "hex" else "squareUniform", "lensPitch": grid.pitch_px * spec["pixel_pitch"], "rotation": grid.rotation_rad},
         },
     }
+    if sensor == "illum":
+        doc["image"].update(raw_details)
+        doc["image"]["color"] = {"ccm": matrix, "gamma": 0.416}
+        doc["image"]["modulationExposureBias"] = 0.0
+        doc["algorithms"] = {"awb": {"computed": {"gain": gains}}}
+    else:
+        doc["image"]["rawDetails"] = raw_details
+        doc["image"]["color"] = {"ccmRgbToSrgbArray": matrix, "whiteBalanceGain": gains, "gamma": 0.416}
     doc["devices"]["lens"] = {"zoomStep": steps[0], "focusStep": steps[1]}
     if camera is not None:
         # the main lens as a camera records it: focal length (m) and f-number, here those of the
@@ -203,7 +217,7 @@ def simulate_lytro(scene, out_dir: str, *, sensor: str = "f01", size: tuple[int,
         thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
         for name, frame in frames.items():
             write_lfp(os.path.join(out_dir, files[name]), pack_raw(frame, spec["bits"]), metadata(grid, sensor, camera if name == "raw" else None),
-                      {"camera": {"serialNumber": "lfsynth-sim"}} if name == "raw" else None, layout=sensor, thumbnail=thumbnail if name == "raw" else None)
+                      {"camera": {"serialNumber": f"{SERIAL_PREFIXES[sensor]}{seed:09d}"}} if name == "raw" else None, layout=sensor, thumbnail=thumbnail if name == "raw" else None)
     truth = {"sensor": sensor, "grid": grid.to_dict(), "views": views, "resolution": list(resolution), "disparity_px": disparity_px, "source": "source.h5", **files}
     if white_set > 1:
         truth["white_set"] = write_white_set(os.path.join(out_dir, "whites"), grid, sensor, white_set, seed)

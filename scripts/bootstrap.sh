@@ -2,7 +2,9 @@
 # Bootstraps everything lfsynth needs on Debian 12 with Python 3.11:
 #   1. the system libraries the wheels load (apt-get when root, else the exact command is printed),
 #   2. the virtual environment .venv (re-created when missing, broken or not Python 3.11),
-#   3. the project in editable mode with its dev extra (re-installed when pyproject.toml changed).
+#   3. the project in editable mode with its dev extra (re-installed when pyproject.toml changed),
+#   4. .venv-crosscheck: the third-party decoders the cross-check tests compare lfsynth with
+#      (requirements/crosscheck.txt says why they need an environment of their own).
 # Quiet and quick when everything is already in place; `make demo` and `make test` call it first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -58,4 +60,18 @@ if [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ] || ! "$VENV/bin/python" -c "impo
     "$VENV/bin/python" -m pip install -q --upgrade pip
     "$VENV/bin/python" -m pip install -q -e ".[dev]"
     echo "$want" > "$STAMP"
+fi
+
+# Third-party decoders for the cross-check tests, in their own environment (requirements/crosscheck.txt)
+CROSS=.venv-crosscheck
+CROSS_STAMP=$CROSS/.lfsynth-installed
+want_cross=$(cat requirements/crosscheck.txt requirements/plenopticam.txt | sha256sum | cut -d' ' -f1)
+if [ "$(cat "$CROSS_STAMP" 2>/dev/null)" != "$want_cross" ] || ! "$CROSS/bin/python" -c "import plenopticam" >/dev/null 2>&1; then
+    echo "bootstrap: installing the cross-check decoders (PlenoptiCam) into $CROSS"
+    rm -rf "$CROSS"
+    "$PYTHON" -m venv "$CROSS"
+    "$CROSS/bin/python" -m pip install -q --upgrade pip
+    "$CROSS/bin/python" -m pip install -q -r requirements/crosscheck.txt
+    "$CROSS/bin/python" -m pip install -q --no-deps -r requirements/plenopticam.txt
+    echo "$want_cross" > "$CROSS_STAMP"
 fi

@@ -108,6 +108,27 @@ def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_pat
         assert np.abs(chroma(decoded.view_linear(int(c), int(c))[inner]) - centre).mean() > 1.5 * corrected
 
 
+def test_colour_correction_reads_each_cameras_key_layout():
+    """F01 files keep the matrix and gains under ``image/color`` (``ccmRgbToSrgbArray``,
+    ``whiteBalanceGain``); Illum files as ``image/color/ccm`` and ``algorithms/awb/computed/gain``.
+    Both give the same correction; a raw whose gains differ from its white image's is balanced."""
+    from lfsynth.capture.lytro import colour_correction
+    from lfsynth.capture.simulate_lytro import CCM, lenslet_grid_for, metadata
+
+    grid = lenslet_grid_for(120, 120, 10.0, 0.0)
+    f01, illum = metadata(grid, "f01"), metadata(grid, "illum")
+    assert "whiteBalanceGain" not in json.dumps(illum) and "rawDetails" not in illum["image"]
+    for meta in (f01, illum):
+        matrix, balance, report = colour_correction(meta, meta, "raw")
+        assert np.allclose(matrix, CCM) and np.allclose(balance, 1.0) and report["matrix_from"] == "metadata"
+    warmer = json.loads(json.dumps(illum))
+    warmer["algorithms"]["awb"]["computed"]["gain"]["r"] = 2.5
+    assert colour_correction(warmer, illum, "raw")[1] == pytest.approx([2.0, 1.0, 1.0])
+    warmer["algorithms"]["awb"]["computed"]["gain"]["b"] = -1
+    with pytest.raises(InputError, match="white-balance gains"):
+        colour_correction(warmer, illum, "raw")
+
+
 def chroma(rgb: np.ndarray) -> np.ndarray:
     """float64 [2]: the image's mean red and blue against green (a mean, so noise averages out)."""
     rgb = np.asarray(rgb, np.float64).reshape(-1, 3).mean(axis=0)
