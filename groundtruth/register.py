@@ -22,6 +22,7 @@ from .meshing import fill_holes, mesh_from_points
 from .align import align_scan
 from .picks import Picks, check_picks, read_picks
 from .pose import estimate_pose, finish_pose
+from .scan_formats import load_scans
 from .render import BAND_PX, MATERIAL_CLASSES, MAX_INCIDENCE_DEG, ScanCaster, Uncertainty
 
 GT_NAMES = ("depth", "disparity", "valid", "edges", "normals", "labels", "material", "depth_sigma")
@@ -46,6 +47,7 @@ class RegisterSettings:
             (``/meta/provenance`` of a gantry capture), else zero.
         surface_sigma_m: scan noise along the normal; None: measured on the scans.
         coverage: ``all`` views or ``center`` only.
+        units: what the scans' coordinates are in (``m``, ``mm``, ``cm``, ``in``).
     """
 
     method: str = "pycolmap"
@@ -61,6 +63,7 @@ class RegisterSettings:
     intrinsics_std: tuple | None = None
     surface_sigma_m: float | None = None
     coverage: str = "all"
+    units: str = "m"
 
 
 def _combine(a: Picks, b: Picks) -> Picks:
@@ -141,7 +144,7 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
 
 def _read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings):
     """The scans as read and without outliers, the points removed, and the checked picks."""
-    loaded = [scanlib.load_scan(path, role) for path, role in scan_specs]
+    loaded = [scan for path, role in scan_specs for scan in load_scans(path, role, settings.units)]
     if loaded[0].role == "transparent":
         raise InputError(loaded[0].path, "the first scan holds the picks' frame and must be an opaque object scan")
     picks = read_picks(picks_path)
@@ -157,11 +160,13 @@ def _read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings
 
 
 def _align(cleaned: list[scanlib.Scan], settings: RegisterSettings, say) -> list[dict]:
-    """ICP-align further opaque scans onto the first (in place); the alignment reports."""
+    """ICP-align further opaque scans onto the first (in place); the alignment reports.
+    Stations of the first scan's own file (E57, PTX) are not moved: the file registers them."""
     alignments = []
     reference = cleaned[0]
     for i, scan in enumerate(cleaned[1:], start=1):
-        if scan.role == "object" and settings.align:
+        registered_by_file = scan.path == reference.path and scan.origin is not None
+        if scan.role == "object" and settings.align and not registered_by_file:
             result = align_scan(scan, reference)
             cleaned[i] = scan.transformed(result.target_from_source)
             alignments.append({"scan": scan.path, "target_from_source": result.target_from_source.tolist(), "fitness": result.fitness, "rmse_m": result.rmse_m})
@@ -261,7 +266,8 @@ def _meshes(cleaned: list[scanlib.Scan], settings: RegisterSettings, camera_in_s
     """Mesh surfaces for the ray caster: opaque point clouds merged into one Poisson mesh,
     transparent clouds meshed one by one, mesh scans with their holes closed (fills marked)."""
     meshes = []
-    clouds = [s for s in cleaned if not s.is_mesh and s.role == "object"]
+    # each cloud's normals face its own scanner before the clouds merge
+    clouds = [scanlib.with_station_normals(s, camera_in_scan) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
         merged = scanlib.Scan(
             np.concatenate([s.points for s in clouds]),
@@ -275,5 +281,5 @@ def _meshes(cleaned: list[scanlib.Scan], settings: RegisterSettings, camera_in_s
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))
             meshes.append(fill_holes(scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent))
         elif scan.role == "transparent":
-            meshes.append(mesh_from_points(scan, settings.poisson_depth, toward=camera_in_scan))
+            meshes.append(mesh_from_points(scanlib.with_station_normals(scan, camera_in_scan), settings.poisson_depth, toward=camera_in_scan))
     return meshes

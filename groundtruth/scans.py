@@ -19,7 +19,7 @@ from lfsynth.quiet import native_chatter
 from . import scanheaders
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
-CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".ptx", ".e57")
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,6 +34,10 @@ class Scan:
         filled: bool [F] triangles not backed by scan data (hole fills), or None.
         path: the file it came from.
         role: ``object`` (opaque) or ``transparent`` (a glass surface scanned separately).
+        intensity: float32 [N] return intensity in [0, 1] or None.
+        origin: float64 [3] the position of the scanner that saw these points (scan frame, m),
+            or None (unknown: normals are then oriented towards the light-field camera).
+        station: the station's name in a multi-station file ("" otherwise).
     """
 
     points: np.ndarray
@@ -43,6 +47,9 @@ class Scan:
     filled: np.ndarray | None = None
     path: str = ""
     role: str = "object"
+    intensity: np.ndarray | None = None
+    origin: np.ndarray | None = None
+    station: str = ""
 
     @property
     def is_mesh(self) -> bool:
@@ -50,13 +57,15 @@ class Scan:
 
     @property
     def name(self) -> str:
-        return os.path.splitext(os.path.basename(self.path))[0] or "scan"
+        base = os.path.splitext(os.path.basename(self.path))[0] or "scan"
+        return f"{base} ({self.station})" if self.station else base
 
     def transformed(self, b_from_a: np.ndarray) -> "Scan":
         """The scan with points and normals mapped by the 4×4 rigid transform ``b_from_a``."""
         R, t = b_from_a[:3, :3], b_from_a[:3, 3]
         normals = None if self.normals is None else self.normals @ R.T
-        return replace(self, points=self.points @ R.T + t, normals=normals)
+        origin = None if self.origin is None else R @ self.origin + t
+        return replace(self, points=self.points @ R.T + t, normals=normals, origin=origin)
 
     def select(self, keep: np.ndarray) -> "Scan":
         """The point cloud restricted to the points ``keep`` (bool [N] or indices)."""
@@ -67,11 +76,13 @@ class Scan:
             points=self.points[keep],
             normals=None if self.normals is None else self.normals[keep],
             colors=None if self.colors is None else self.colors[keep],
+            intensity=None if self.intensity is None else self.intensity[keep],
         )
 
 
 def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
-    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ, PTS) with Open3D.
+    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ) with Open3D, or a
+    one-station scanner export (PTS, PTX, E57: :mod:`.scan_formats`).
 
     A PLY with faces is a mesh, without faces a point cloud. What the file declares (header
     counts, its size, its text lines) is checked before Open3D reads it
@@ -89,6 +100,13 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         raise InputError(path, f"unknown scan type {suffix!r}: meshes {'/'.join(MESH_SUFFIXES)}, point clouds {'/'.join(CLOUD_SUFFIXES)}")
     if role not in ("object", "transparent"):
         raise InputError(path, f"scan role must be 'object' or 'transparent', got {role!r}")
+    if suffix in (".pts", ".ptx", ".e57"):  # scanner exports: intensity, colours, stations
+        from .scan_formats import load_scans
+
+        stations = load_scans(path, role)
+        if len(stations) > 1:
+            raise InputError(path, f"holds {len(stations)} stations: read it with load_scans()")
+        return stations[0]
     declared = declared_counts(path, suffix)
     limits.check_memory(path, BYTES_PER_POINT * declared.most_points + BYTES_PER_FACE * (declared.faces or 0), "reading the scan")
     points, normals, colors, faces = _read_open3d(path, suffix, declared)
@@ -317,6 +335,14 @@ def with_normals(scan: Scan, neighbors: int = 30, toward: np.ndarray | None = No
     else:
         cloud.orient_normals_consistent_tangent_plane(min(neighbors, 15))
     return replace(scan, normals=np.asarray(cloud.normals))
+
+
+def with_station_normals(scan: Scan, fallback: np.ndarray, neighbors: int = 30) -> Scan:
+    """The scan with normals oriented towards the scanner that saw it (``scan.origin``), or
+    towards ``fallback`` (float64 [3], scan frame: the light-field camera) when its scanner is
+    unknown. A surface a station saw from behind the camera's objects faces that station."""
+    toward = scan.origin if scan.origin is not None else fallback
+    return with_normals(scan, neighbors, toward=np.asarray(toward, np.float64))
 
 
 def noise_sigma(points: np.ndarray, neighbors: int = 16, sample: int = 5000, seed: int = 0) -> float:

@@ -9,7 +9,9 @@ the centre view with pixel noise. ``truth.json`` holds what registration should 
 from __future__ import annotations
 
 import json
+import math
 import os
+from dataclasses import replace
 
 import numpy as np
 
@@ -18,6 +20,7 @@ from lfsynth.lightfield import LightField
 from .photometric import sample_bilinear
 from .picks import write_picks
 from .pose import from_rvec_tvec
+from .scan_formats import metres_per_unit, scaled, write_e57, write_ptx, write_pts
 from .scans import Scan, save_scan
 
 
@@ -61,6 +64,9 @@ def simulate_scans(
     picks: int = 40,
     pick_noise_px: float = 0.5,
     seed: int = 0,
+    stations: int = 0,
+    scan_format: str = "ply",
+    units: str = "m",
 ) -> dict:
     """Write scans (``scan.ply``, or ``scan_a.ply`` + ``scan_b.ply`` with ``split``; ``glass.ply``
     for ``transparent`` objects), ``picks.csv`` and ``truth.json`` into ``out_dir``.
@@ -73,6 +79,15 @@ def simulate_scans(
         transparent: names of glass objects scanned separately (two-layer ground truth).
         split: two overlapping scans of the opaque objects, the second moved by a further small
             unknown transform that scan-to-scan ICP must recover.
+        stations: > 0: scan the opaque objects from that many scanner stations instead
+            (:func:`station_positions`), each keeping the points it sees (:func:`seen_from`)
+            with noise along its rays growing with range; the stations' poses are known to the
+            file, as a scanner's registered export holds them.
+        scan_format: ``ply`` (one file per station, with normals), ``e57`` or ``ptx`` (all
+            stations in ``scan.e57`` / ``scan.ptx`` with their scanner positions), ``pts`` (one
+            file per station); only ``ply`` without ``stations``.
+        units: what the scan files' coordinates are written in (``m``, ``mm``, ``cm``, ``in``;
+            the picks stay in metres).
     Returns the truth document.
     """
     rng = np.random.default_rng(seed)
@@ -95,14 +110,17 @@ def simulate_scans(
     world_from_center = camera.world_from_camera(cv, ch)
     center_from_scan = np.linalg.inv(world_from_center) @ np.linalg.inv(scan_from_world)
 
-    def scan_of(names: list[str], role: str, with_holes: bool) -> tuple[Scan, list]:
+    def sampled(names: list[str]) -> tuple[np.ndarray, np.ndarray]:
         pts, nrm = [], []
         for name in names:
             p, n = sample_surface(by_name[name].mesh.vertices, by_name[name].mesh.faces, spacing_m, rng)
             pts.append(p)
             nrm.append(n)
-        points, normals = np.concatenate(pts), np.concatenate(nrm)
-        points = points + normals * rng.normal(0.0, noise_m, (len(points), 1))
+        return np.concatenate(pts), np.concatenate(nrm)
+
+    def finished(points: np.ndarray, normals: np.ndarray, role: str, hole_centres: list) -> Scan:
+        """Colours as the scanner's texture camera sees them, holes cut, outliers added, in
+        the scanner frame."""
         pixels, z = camera.project(points, cv, ch)
         x = np.round(pixels[:, 0]).astype(int)
         y = np.round(pixels[:, 1]).astype(int)
@@ -110,14 +128,11 @@ def simulate_scans(
         xs, ys = np.where(inside, x, 0), np.where(inside, y, 0)
         seen = inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
         # the scanner's texture camera: bilinear colour where the centre view sees the point
-        sampled = sample_bilinear(image, np.nan_to_num(pixels[:, 0]), np.nan_to_num(pixels[:, 1]))
-        colors = np.where(seen[:, None], sampled, 0.5).astype(np.float32)
+        sampled_colours = sample_bilinear(image, np.nan_to_num(pixels[:, 0]), np.nan_to_num(pixels[:, 1]))
+        colors = np.where(seen[:, None], sampled_colours, 0.5).astype(np.float32)
         keep = np.ones(len(points), bool)
-        hole_centres = []
-        if with_holes and holes > 0 and seen.any():
-            for i in rng.choice(np.flatnonzero(seen), holes, replace=False):
-                hole_centres.append(points[i].tolist())
-                keep &= np.linalg.norm(points - points[i], axis=1) > hole_radius_m
+        for centre in hole_centres:
+            keep &= np.linalg.norm(points - np.asarray(centre), axis=1) > hole_radius_m
         points, normals, colors = points[keep], normals[keep], colors[keep]
         n_out = int(outlier_fraction * len(points))
         if n_out:
@@ -128,8 +143,24 @@ def simulate_scans(
             points = np.concatenate([points, stray])
             normals = np.concatenate([normals, stray_n / np.linalg.norm(stray_n, axis=1, keepdims=True)])
             colors = np.concatenate([colors, rng.random((n_out, 3)).astype(np.float32)])
-        scan = Scan(points, normals, colors, role=role).transformed(scan_from_world)
-        return scan, hole_centres
+        return Scan(points, normals, colors, role=role).transformed(scan_from_world)
+
+    def holes_in(points: np.ndarray) -> list:
+        """Hole centres on surface points the centre view sees."""
+        if holes <= 0:
+            return []
+        pixels, z = camera.project(points, cv, ch)
+        x, y = np.round(np.nan_to_num(pixels[:, 0])).astype(int), np.round(np.nan_to_num(pixels[:, 1])).astype(int)
+        inside = np.isfinite(z) & (x >= 0) & (y >= 0) & (x < camera.width) & (y < camera.height)
+        xs, ys = np.where(inside, x, 0), np.where(inside, y, 0)
+        seen = inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
+        return [points[i].tolist() for i in rng.choice(np.flatnonzero(seen), holes, replace=False)] if seen.any() else []
+
+    def scan_of(names: list[str], role: str, with_holes: bool) -> tuple[Scan, list]:
+        points, normals = sampled(names)
+        points = points + normals * rng.normal(0.0, noise_m, (len(points), 1))
+        hole_centres = holes_in(points) if with_holes else []
+        return finished(points, normals, role, hole_centres), hole_centres
 
     truth = {
         "center_from_scan": center_from_scan.tolist(),
@@ -142,26 +173,45 @@ def simulate_scans(
         "transparent": transparent,
         "scans": [],
     }
-    scan, hole_centres = scan_of(objects, "object", True)
-    truth["holes_world"] = hole_centres
+    truth["units"] = units
     truth["hole_radius_m"] = hole_radius_m
-    if split:
-        # two overlapping halves along the scan's main axis, the second moved a little
-        axis = np.linalg.svd(scan.points - scan.points.mean(axis=0), full_matrices=False)[2][0]
-        s = (scan.points - scan.points.mean(axis=0)) @ axis
-        overlap = 0.15 * (s.max() - s.min())
-        first, second = scan.select(s < overlap), scan.select(s > -overlap)
-        a_from_b = random_rigid(rng, 1.0, 0.004)
-        path_a, path_b = os.path.join(out_dir, "scan_a.ply"), os.path.join(out_dir, "scan_b.ply")
-        save_scan(first, path_a)
-        save_scan(second.transformed(np.linalg.inv(a_from_b)), path_b)
-        truth["scans"] = [{"path": "scan_a.ply", "role": "object"}, {"path": "scan_b.ply", "role": "object", "scan_a_from_this": a_from_b.tolist()}]
+    to_units = 1.0 / metres_per_unit(units)
+    if scan_format != "ply" and not stations:
+        raise ValueError(f"scan format {scan_format!r} needs stations (the scanner positions it records)")
+    if stations:
+        points, normals = sampled(objects)
+        truth["holes_world"] = holes_in(points)
+        occluders = [o for o in scene.objects if o.material.material_class != "emitter"]
+        positions = station_positions(points.mean(axis=0), world_from_center[:3, 3], -world_from_center[:3, 1], stations, rng)  # camera y points down
+        station_scans = []
+        for k, origin in enumerate(positions):
+            seen = seen_from(origin, points, normals, occluders)
+            rays = points[seen] - origin
+            ranges = np.linalg.norm(rays, axis=1, keepdims=True)
+            # range noise along the ray, growing with range (noise_m at 2 m)
+            noisy = points[seen] + rays / ranges * rng.normal(0.0, 1.0, (int(seen.sum()), 1)) * noise_m * ranges / 2.0
+            scan = finished(noisy, normals[seen], "object", truth["holes_world"])
+            station_scans.append(replace(scan, origin=scan_from_world[:3, :3] @ origin + scan_from_world[:3, 3], station=f"station {k}"))
+        truth["stations"] = [{"origin_world": o.tolist(), "points": len(sc.points)} for o, sc in zip(positions, station_scans)]
+        truth["scans"] = write_stations(out_dir, station_scans, scan_format, units)
     else:
-        save_scan(scan, os.path.join(out_dir, "scan.ply"))
-        truth["scans"] = [{"path": "scan.ply", "role": "object"}]
+        scan, truth["holes_world"] = scan_of(objects, "object", True)
+        if split:
+            # two overlapping halves along the scan's main axis, the second moved a little
+            axis = np.linalg.svd(scan.points - scan.points.mean(axis=0), full_matrices=False)[2][0]
+            s = (scan.points - scan.points.mean(axis=0)) @ axis
+            overlap = 0.15 * (s.max() - s.min())
+            first, second = scan.select(s < overlap), scan.select(s > -overlap)
+            a_from_b = random_rigid(rng, 1.0, 0.004)
+            save_scan(scaled(first, to_units), os.path.join(out_dir, "scan_a.ply"))
+            save_scan(scaled(second.transformed(np.linalg.inv(a_from_b)), to_units), os.path.join(out_dir, "scan_b.ply"))
+            truth["scans"] = [{"path": "scan_a.ply", "role": "object"}, {"path": "scan_b.ply", "role": "object", "scan_a_from_this": a_from_b.tolist()}]
+        else:
+            save_scan(scaled(scan, to_units), os.path.join(out_dir, "scan.ply"))
+            truth["scans"] = [{"path": "scan.ply", "role": "object"}]
     if transparent:
         glass, _ = scan_of(transparent, "transparent", False)
-        save_scan(glass, os.path.join(out_dir, "glass.ply"))
+        save_scan(scaled(glass, to_units), os.path.join(out_dir, "glass.ply"))
         truth["scans"].append({"path": "glass.ply", "role": "transparent"})
     # picks: true points of the scanned opaque objects seen in the centre view, away from edges
     label_of = {o.name: o.label for o in scene.objects}
@@ -177,3 +227,66 @@ def simulate_scans(
     with open(os.path.join(out_dir, "truth.json"), "w") as fh:
         json.dump(truth, fh, indent=1)
     return truth
+
+
+def station_positions(centre: np.ndarray, camera_position: np.ndarray, up: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """float64 [count, 3] scanner positions (world, m) around ``centre``: 2–5 m from it and
+    0–0.5 m above it (``up``: the scene's up direction). The first is within 20° of the
+    light-field camera's direction; the others alternate right and left of it, each 20–35°
+    beyond the last on its side (up to 90° for five stations), so that each sees its own side
+    of the objects and none stands behind the scene's backdrop."""
+    up = np.asarray(up, np.float64) / np.linalg.norm(up)
+    toward = np.asarray(camera_position, np.float64) - centre
+    toward -= up * (toward @ up)
+    toward /= max(np.linalg.norm(toward), 1e-12)
+    side = np.cross(up, toward)
+    first = math.radians(rng.uniform(-20, 20))
+    reached = {1: first, -1: first}
+    positions = []
+    for k in range(count):
+        if k == 0:
+            azimuth = first
+        else:
+            sign = 1 if k % 2 else -1
+            reached[sign] += sign * math.radians(rng.uniform(20, 35))
+            azimuth = reached[sign]
+        direction = math.cos(azimuth) * toward + math.sin(azimuth) * side
+        positions.append(centre + rng.uniform(2.0, 5.0) * direction + rng.uniform(0.0, 0.5) * up)
+    return np.array(positions)
+
+
+def seen_from(origin: np.ndarray, points: np.ndarray, normals: np.ndarray, occluders, max_incidence_deg: float = 80.0) -> np.ndarray:
+    """bool [N]: the surface points (world, with outward unit normals) a scanner at ``origin``
+    records: nothing of ``occluders`` (scene objects) in between (Open3D ray casting), and the
+    ray no more grazing than ``max_incidence_deg`` to the surface (no return beyond)."""
+    import open3d as o3d
+
+    caster = o3d.t.geometry.RaycastingScene()
+    for obj in occluders:
+        caster.add_triangles(o3d.core.Tensor(np.asarray(obj.mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(obj.mesh.faces, np.uint32)))
+    rays = points - origin
+    ranges = np.linalg.norm(rays, axis=1)
+    directions = rays / ranges[:, None]
+    hits = caster.cast_rays(o3d.core.Tensor(np.hstack([np.broadcast_to(origin, points.shape), directions]).astype(np.float32)))["t_hit"].numpy()
+    facing = np.einsum("ij,ij->i", -directions, normals) > math.cos(math.radians(max_incidence_deg))
+    return facing & (hits >= ranges - 2e-3)
+
+
+def write_stations(out_dir: str, scans: list[Scan], scan_format: str, units: str) -> list[dict]:
+    """Write station scans (scanner frame, m) in ``scan_format`` and ``units``; returns the
+    ``scans`` entries of the truth document."""
+    factor = 1.0 / metres_per_unit(units)
+    written = [scaled(scan, factor) for scan in scans]
+    if scan_format in ("e57", "ptx"):
+        name = f"scan.{scan_format}"
+        bare = [replace(scan, normals=None) for scan in written]  # scanners export no normals
+        (write_e57 if scan_format == "e57" else write_ptx)(os.path.join(out_dir, name), bare)
+        return [{"path": name, "role": "object", "stations": len(scans)}]
+    if scan_format not in ("ply", "pts"):
+        raise ValueError(f"unknown scan format {scan_format!r} (ply, e57, ptx, pts)")
+    entries = []
+    for k, scan in enumerate(written):
+        name = f"scan_{k}.{scan_format}"
+        save_scan(scan, os.path.join(out_dir, name)) if scan_format == "ply" else write_pts(os.path.join(out_dir, name), scan)
+        entries.append({"path": name, "role": "object"})
+    return entries

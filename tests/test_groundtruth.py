@@ -20,6 +20,7 @@ from lfsynth.groundtruth.meshing import fill_holes, mesh_from_points
 from lfsynth.groundtruth.picks import Picks, check_picks, read_picks, write_picks
 from lfsynth.groundtruth.pose import estimate_pose, from_rvec_tvec, pose_error, project, rvec_tvec
 from lfsynth.groundtruth.register import RegisterSettings, register
+from lfsynth.groundtruth.scan_formats import load_scans
 from lfsynth.groundtruth.render import ScanCaster, Uncertainty, depth_sigma
 from lfsynth.groundtruth.simulate import simulate_scans
 from lfsynth.lightfield import LightField
@@ -211,6 +212,44 @@ def test_split_scans_are_aligned_by_icp(capture, tmp_path):
         true = ref.gt("depth", *ref.camera.center_view)
         rel = np.abs(lf.gt("depth")[valid] - true[valid]) / true[valid]
         assert valid.sum() > 0.15 * valid.size and np.median(rel) < 1e-3
+
+
+@pytest.mark.parametrize("scan_format", ["e57", "ptx"])
+def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path, scan_format):
+    """Three stations 2-5 m from the objects and 20-35 deg apart, each keeping what it sees
+    (occlusion, grazing angles, range noise), written in millimetres into one E57 / PTX with
+    their scanner positions: registered with --units mm, the pose reprojects the visible surface
+    to within 0.1 px of the truth and the centre view's depth has a median relative error
+    <= 1e-3."""
+    root, scene, _ = capture
+    folder = tmp_path / scan_format
+    truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=4, spacing_m=2e-3, stations=3, scan_format=scan_format, units="mm")
+    assert truth["scans"] == [{"path": f"scan.{scan_format}", "role": "object", "stations": 3}]
+    stations = load_scans(str(folder / f"scan.{scan_format}"), units="mm")
+    assert len(stations) == 3 and all(s.origin is not None and s.normals is None for s in stations)
+    counts = [s["points"] for s in truth["stations"]]
+    assert min(counts) > 0.2 * max(counts)  # each station sees a good part, none all of it
+    in_metres = load_scans(str(folder / f"scan.{scan_format}"), units="m")[0]
+    assert np.allclose(in_metres.points / 1000, stations[0].points)  # the file holds millimetres
+    out = tmp_path / "registered.h5"
+    report = register(str(root / "lf.h5"), [(str(folder / s["path"]), s["role"]) for s in truth["scans"]], str(folder / "picks.csv"), str(out), RegisterSettings(coverage="center", units="mm", auto=True))
+    assert report["alignment"] == []  # stations of one file are registered by the file
+    center_from_scan = np.array(report["pose"]["center_from_scan"])
+    true_pose = np.array(truth["center_from_scan"])
+    with LightField(str(root / "lf.h5")) as lf:
+        cam = lf.camera
+        cv, ch = cam.center_view
+        depth = lf.gt("depth", cv, ch)
+        ys, xs = np.nonzero(np.isfinite(depth) & (lf.gt("labels", cv, ch) > 1))
+    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
+    world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
+    scan_points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ np.linalg.inv(true_pose)[:3, :3].T + np.linalg.inv(true_pose)[:3, 3]
+    offsets = project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+    assert np.mean(np.linalg.norm(offsets, axis=1)) <= 0.1
+    with LightField(str(out)) as lf:
+        valid = lf.gt("valid")
+        rel = np.abs(lf.gt("depth")[valid] - depth[valid]) / depth[valid]
+        assert valid.sum() > 0.15 * valid.size and np.median(rel) <= 1e-3
 
 
 def test_separately_scanned_glass_gives_two_layers(tmp_path):

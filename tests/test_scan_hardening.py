@@ -285,10 +285,11 @@ def test_text_clouds_keep_their_columns_and_comments(tmp_path):
     xyz = tmp_path / "cloud.xyz"
     xyz.write_bytes(b"# x y z\n1 2 3\n\n4 5 6 7\r\n")
     assert scanlib.load_scan(xyz).points.tolist() == [[1, 2, 3], [4, 5, 6]]
-    pts = tmp_path / "cloud.pts"  # a count line, then x y z intensity r g b: read as xyz
+    pts = tmp_path / "cloud.pts"  # a count line, then x y z intensity r g b: all kept
     pts.write_bytes(b"2\n1 2 3 10 255 0 0\n4 5 6 10 0 255 0\n")
     scan = scanlib.load_scan(pts)
-    assert scan.points.tolist() == [[1, 2, 3], [4, 5, 6]] and scan.colors is None
+    assert scan.points.tolist() == [[1, 2, 3], [4, 5, 6]] and scan.colors.tolist() == [[1, 0, 0], [0, 1, 0]]
+    assert np.allclose(scan.intensity, (10 + 2048) / 4095)
     (tmp_path / "bad.pts").write_bytes(b"2\n1 2 3 10 255 0 0\n4 5 six\n")
     _refused(tmp_path / "bad.pts", "line 3")
     (tmp_path / "nan.xyz").write_bytes(b"1 2 3\nnan 5 6\n")

@@ -101,6 +101,7 @@ def cmd_register(args) -> int:
         max_incidence_deg=args.max_incidence_deg,
         intrinsics_std=intrinsics_std,
         surface_sigma_m=None if args.surface_sigma_mm is None else args.surface_sigma_mm / 1000.0,
+        units=args.units,
         coverage="center" if args.center_only else "all",
     )
     specs = [(p, "object") for p in args.scan] + [(p, "transparent") for p in args.transparent or []]
@@ -134,6 +135,11 @@ def cmd_simulate(args) -> int:
 
     check_number("--spp", args.spp, minimum=1)
     check_number("--picks", args.picks, minimum=6)
+    check_number("--stations", args.stations, minimum=0, maximum=5)
+    if args.scan_format != "ply" and args.stations == 0:
+        raise InputError("--scan-format", f"{args.scan_format} records scanner stations: give --stations N")
+    if args.stations and args.split:
+        raise InputError("--stations", "stations replace --split's two scans: give one of them")
     _positive("--noise-mm", args.noise_mm, allow_zero=True)
     _positive("--spacing-mm", args.spacing_mm)
     _positive("--pick-noise-px", args.pick_noise_px, allow_zero=True)
@@ -146,10 +152,12 @@ def cmd_simulate(args) -> int:
         with progress(camera.V * camera.H, "render") as step:
             render_lightfield(scene, os.path.join(tmp, "lf.h5"), RenderSettings(spp=args.spp, seed=args.seed), camera, on_view=step)
         truth = simulate_scans(os.path.join(tmp, "lf.h5"), scene, tmp, objects=args.object or None, transparent=args.transparent or None, spacing_m=args.spacing_mm / 1000.0,
-                               noise_m=args.noise_mm / 1000.0, split=args.split, picks=args.picks, pick_noise_px=args.pick_noise_px, seed=args.seed)
+                               noise_m=args.noise_mm / 1000.0, split=args.split, picks=args.picks, pick_noise_px=args.pick_noise_px, seed=args.seed,
+                               stations=args.stations, scan_format=args.scan_format, units=args.units)
     scans = " ".join(("--transparent " if s["role"] == "transparent" else "--scan ") + os.path.join(args.output, s["path"]) for s in truth["scans"])
     print(f"simulated {len(truth['scans'])} scan(s) of {', '.join(truth['objects'] + truth['transparent'])} and {truth['picks']['count']} picks -> {args.output} (truth.json)")
-    print(f"next: lfsynth groundtruth register {lf_path} {scans} --points {os.path.join(args.output, 'picks.csv')} -o {os.path.join(args.output, 'registered.h5')}")
+    units = f" --units {args.units}" if args.units != "m" else ""
+    print(f"next: lfsynth groundtruth register {lf_path} {scans}{units} --points {os.path.join(args.output, 'picks.csv')} -o {os.path.join(args.output, 'registered.h5')}")
     return EXIT_OK
 
 
@@ -166,7 +174,8 @@ def add_parser(sub) -> None:
 
     reg = actions.add_parser("register", help="register scans and write the GT", description="Estimate one rigid pose for the light field from the picks (optionally with automatic correspondences and photometric refinement), align and mesh the scans, and write a copy of the light field with the registered ground truth and a figure.")
     reg.add_argument("file", help="light field (.h5)")
-    reg.add_argument("--scan", action="append", required=True, help="an opaque scan (mesh PLY/OBJ/STL or cloud PLY/PCD/XYZ); repeat for several; the picks use the first one's frame")
+    reg.add_argument("--scan", action="append", required=True, help="an opaque scan (mesh PLY/OBJ/STL, cloud PLY/PCD/XYZ/PTS, or a scanner's E57/PTX with all its stations); repeat for several; the picks use the first one's frame")
+    reg.add_argument("--units", choices=["m", "mm", "cm", "in"], default="m", help="what the scans' coordinates are in (default m); they are read into metres, the unit of the picks' X_m, Y_m, Z_m")
     reg.add_argument("--transparent", action="append", help="a separately scanned transparent surface (two-layer GT); repeatable")
     reg.add_argument("--points", required=True, help="picks .csv or .json")
     reg.add_argument("-o", "--output", required=True, help="output .h5")
@@ -197,6 +206,9 @@ def add_parser(sub) -> None:
     sim.add_argument("--object", action="append", help="scanned object (default: all but backdrop, floor, emitters)")
     sim.add_argument("--transparent", action="append", help="glass object scanned separately")
     sim.add_argument("--split", action="store_true", help="two overlapping scans with a small unknown offset")
+    sim.add_argument("--stations", type=int, default=0, help="scan from this many scanner stations 2-5 m away, each keeping what it sees (default 0: one scan of every surface)")
+    sim.add_argument("--scan-format", choices=["ply", "e57", "ptx", "pts"], default="ply", help="scan files: ply, or with --stations e57/ptx (all stations in one file) or pts (default ply)")
+    sim.add_argument("--units", choices=["m", "mm", "cm", "in"], default="m", help="units of the scan files' coordinates (default m; picks stay in metres)")
     sim.add_argument("--spacing-mm", type=float, default=1.5, help="scan point spacing (default 1.5 mm)")
     sim.add_argument("--noise-mm", type=float, default=0.2, help="scan noise along the normal (default 0.2 mm)")
     sim.add_argument("--picks", type=int, default=40, help="number of picks (default 40)")
