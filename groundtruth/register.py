@@ -269,13 +269,7 @@ def _meshes(cleaned: list[scanlib.Scan], settings: RegisterSettings, camera_in_s
     # each cloud's normals face its own scanner before the clouds merge
     clouds = [scanlib.with_station_normals(s, camera_in_scan) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
-        merged = scanlib.Scan(
-            np.concatenate([s.points for s in clouds]),
-            None if any(s.normals is None for s in clouds) else np.concatenate([s.normals for s in clouds]),
-            None if any(s.colors is None for s in clouds) else np.concatenate([s.colors for s in clouds]),
-            path=clouds[0].path,
-        )
-        meshes.append(mesh_from_points(merged, settings.poisson_depth, toward=camera_in_scan))
+        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan))
     for scan in cleaned:
         if scan.is_mesh:
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))

@@ -81,8 +81,9 @@ class Scan:
 
 
 def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
-    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ) with Open3D, or a
-    one-station scanner export (PTS, PTX, E57: :mod:`.scan_formats`).
+    """Read a mesh (PLY, OBJ, STL) or a point cloud (PLY, PCD, XYZ) with Open3D, or a scanner
+    export (PTS, PTX, E57: :mod:`.scan_formats`; several stations merged into one cloud, without
+    their scanner positions: :func:`.scan_formats.load_scans` keeps them apart).
 
     A PLY with faces is a mesh, without faces a point cloud. What the file declares (header
     counts, its size, its text lines) is checked before Open3D reads it
@@ -104,9 +105,7 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         from .scan_formats import load_scans
 
         stations = load_scans(path, role)
-        if len(stations) > 1:
-            raise InputError(path, f"holds {len(stations)} stations: read it with load_scans()")
-        return stations[0]
+        return stations[0] if len(stations) == 1 else merged(stations)
     declared = declared_counts(path, suffix)
     limits.check_memory(path, BYTES_PER_POINT * declared.most_points + BYTES_PER_FACE * (declared.faces or 0), "reading the scan")
     points, normals, colors, faces = _read_open3d(path, suffix, declared)
@@ -232,6 +231,16 @@ def _ply_has_faces(path: str) -> bool:
         InputError: a malformed header (see :func:`.scanheaders.read_ply_header`).
     """
     return scanheaders.read_ply_header(path).faces > 0
+
+
+def merged(scans: list[Scan]) -> Scan:
+    """One point cloud of several (same frame): positions, and normals, colours and intensity
+    where every part has them; the scanner positions are dropped."""
+    def joined(name: str):
+        parts = [getattr(s, name) for s in scans]
+        return None if any(p is None for p in parts) else np.concatenate(parts)
+
+    return Scan(joined("points"), joined("normals"), joined("colors"), path=scans[0].path, role=scans[0].role, intensity=joined("intensity"))
 
 
 def save_scan(scan: Scan, path: str | os.PathLike) -> str:

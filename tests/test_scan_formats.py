@@ -155,3 +155,11 @@ def test_normals_face_the_station_that_saw_the_surface():
     # a station's origin moves with the scan
     moved = scanlib.Scan(back, origin=np.array([0.0, 0.0, 4.5])).transformed(np.diag([1.0, -1.0, -1.0, 1.0]))
     assert np.allclose(moved.origin, [0, 0, -4.5])
+
+
+def test_one_scan_reading_merges_the_stations(tmp_path):
+    """``load_scan`` (what ``groundtruth pick`` reads) gives all stations as one cloud."""
+    path = tmp_path / "two.ptx"
+    path.write_text(PTX)
+    scan = scanlib.load_scan(str(path))
+    assert len(scan.points) == 5 and scan.origin is None and len(scan.intensity) == 5
