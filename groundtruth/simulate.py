@@ -121,12 +121,7 @@ def simulate_scans(
     def finished(points: np.ndarray, normals: np.ndarray, role: str, hole_centres: list) -> Scan:
         """Colours as the scanner's texture camera sees them, holes cut, outliers added, in
         the scanner frame."""
-        pixels, z = camera.project(points, cv, ch)
-        x = np.round(pixels[:, 0]).astype(int)
-        y = np.round(pixels[:, 1]).astype(int)
-        inside = np.isfinite(z) & (x >= 0) & (y >= 0) & (x < camera.width) & (y < camera.height)
-        xs, ys = np.where(inside, x, 0), np.where(inside, y, 0)
-        seen = inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
+        pixels, seen = seen_in_centre(points)
         # the scanner's texture camera: bilinear colour where the centre view sees the point
         sampled_colours = sample_bilinear(image, np.nan_to_num(pixels[:, 0]), np.nan_to_num(pixels[:, 1]))
         colors = np.where(seen[:, None], sampled_colours, 0.5).astype(np.float32)
@@ -145,15 +140,20 @@ def simulate_scans(
             colors = np.concatenate([colors, rng.random((n_out, 3)).astype(np.float32)])
         return Scan(points, normals, colors, role=role).transformed(scan_from_world)
 
-    def holes_in(points: np.ndarray) -> list:
-        """Hole centres on surface points the centre view sees."""
-        if holes <= 0:
-            return []
+    def seen_in_centre(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """float64 [N, 2] centre-view pixels of world points, and bool [N] where the centre
+        view sees them (inside the image, at the GT depth there)."""
         pixels, z = camera.project(points, cv, ch)
         x, y = np.round(np.nan_to_num(pixels[:, 0])).astype(int), np.round(np.nan_to_num(pixels[:, 1])).astype(int)
         inside = np.isfinite(z) & (x >= 0) & (y >= 0) & (x < camera.width) & (y < camera.height)
         xs, ys = np.where(inside, x, 0), np.where(inside, y, 0)
-        seen = inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
+        return pixels, inside & (np.abs(depth[ys, xs] - z) < max(10 * noise_m, 2e-3))
+
+    def holes_in(points: np.ndarray) -> list:
+        """Hole centres on surface points the centre view sees."""
+        if holes <= 0:
+            return []
+        seen = seen_in_centre(points)[1]
         return [points[i].tolist() for i in rng.choice(np.flatnonzero(seen), holes, replace=False)] if seen.any() else []
 
     def scan_of(names: list[str], role: str, with_holes: bool) -> tuple[Scan, list]:

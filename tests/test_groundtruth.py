@@ -88,6 +88,21 @@ def _hole_pixels(lf_path, truth):
     return mask
 
 
+def _reprojection_offsets(lf_path, center_from_scan, true_pose):
+    """float64 [N, 2] px: where ``center_from_scan`` projects the visible scanned surface of the
+    centre view (true points taken to the scan frame by ``true_pose``) minus its true pixels."""
+    with LightField(lf_path) as lf:
+        cam = lf.camera
+        cv, ch = cam.center_view
+        depth = lf.gt("depth", cv, ch)
+        ys, xs = np.nonzero(np.isfinite(depth) & (lf.gt("labels", cv, ch) > 1))
+    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
+    world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
+    scan_from_center = np.linalg.inv(true_pose)
+    scan_points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
+    return project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+
+
 def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     root, scene, truth = capture
     out = root / "registered.h5"
@@ -98,21 +113,15 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     rotation_deg, translation_m = pose_error(center_from_scan, true_pose)
     assert rotation_deg < 0.2 and translation_m < 5e-3, (rotation_deg, translation_m)
     # the pose's reprojection error over the visible surface, against the true projection
-    with LightField(str(root / "lf.h5")) as lf:
-        cam = lf.camera
-        cv, ch = cam.center_view
-        depth = lf.gt("depth", cv, ch)
-        ys, xs = np.nonzero(np.isfinite(depth) & (lf.gt("labels", cv, ch) > 1))
-    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
-    world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
-    scan_points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ np.linalg.inv(true_pose)[:3, :3].T + np.linalg.inv(true_pose)[:3, 3]
-    offsets = project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+    offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
     assert np.sqrt(np.mean(np.sum(offsets**2, axis=1))) < 0.15
     valid_fraction, median_rel, inside, _ = _compare(str(root / "lf.h5"), str(out), truth, truth["objects"])
     assert median_rel <= 1e-3
     assert valid_fraction >= 0.9
     assert inside >= 0.9
     with LightField(str(out)) as lf:
+        cam = lf.camera
+        cv, ch = cam.center_view
         holes = _hole_pixels(str(root / "lf.h5"), truth)
         assert holes.sum() > 20 and not lf.gt("valid", cv, ch)[holes].any()
         edges = lf.gt("edges", cv, ch)
@@ -236,16 +245,10 @@ def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path,
     assert report["alignment"] == []  # stations of one file are registered by the file
     center_from_scan = np.array(report["pose"]["center_from_scan"])
     true_pose = np.array(truth["center_from_scan"])
-    with LightField(str(root / "lf.h5")) as lf:
-        cam = lf.camera
-        cv, ch = cam.center_view
-        depth = lf.gt("depth", cv, ch)
-        ys, xs = np.nonzero(np.isfinite(depth) & (lf.gt("labels", cv, ch) > 1))
-    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
-    world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
-    scan_points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ np.linalg.inv(true_pose)[:3, :3].T + np.linalg.inv(true_pose)[:3, 3]
-    offsets = project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+    offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
     assert np.mean(np.linalg.norm(offsets, axis=1)) <= 0.1
+    with LightField(str(root / "lf.h5")) as lf:
+        depth = lf.gt("depth", *lf.camera.center_view)
     with LightField(str(out)) as lf:
         valid = lf.gt("valid")
         rel = np.abs(lf.gt("depth")[valid] - depth[valid]) / depth[valid]
