@@ -13,7 +13,13 @@ picks (``lfsynth.groundtruth.simulate``) and registers them with each option set
 errors, the pose's reprojection error against the true projection, the median relative depth
 error over all views, valid pixels over true surface pixels (outside the simulated holes) and
 the share of valid pixels whose true error is within 2σ.
-Run: ``.venv/bin/python benchmarks/groundtruth.py [--part speed|accuracy|both] [--triangles 5e6] [--size 1024] [--grid 9]``.
+The stations part writes what a terrestrial scanner session exports: ``--stations`` (5) stations
+2–5 m from a relief panel in a room (back wall, floor), each keeping what it sees (Open3D ray
+casting, 80° grazing cut, range noise), ``--points`` (20 M) points in all, in one E57 file in
+millimetres, registered by the file; the light field is 9×9 of 1024² looking at the panel.
+It prints the registration time (reading to the ray caster, from the job's timings), the GT
+time, peak memory and the depth error of the centre view against the true surface.
+Run: ``.venv/bin/python benchmarks/groundtruth.py [--part speed|accuracy|stations|all] [--triangles 5e6] [--size 1024] [--grid 9] [--points 2e7] [--stations 5]``.
 """
 from __future__ import annotations
 
@@ -145,18 +151,113 @@ def accuracy(folder: str) -> None:
               f"{100 * valid_n / surface_n:.1f}% | {100 * inside.mean():.2f}% | {elapsed:.1f} s |")
 
 
+def make_stations(folder: str, points_total: float, stations: int, size: int, grid: int) -> dict:
+    """The stations inputs (see the module docstring): ``{"lf", "scan", "picks", "truth"}``."""
+    from lfsynth.camera import CameraGrid
+    from lfsynth.groundtruth.picks import write_picks
+    from lfsynth.groundtruth.pose import from_rvec_tvec
+    from lfsynth.groundtruth.scan_formats import scaled, write_e57
+    from lfsynth.groundtruth.scans import Scan
+    from lfsynth.groundtruth.simulate import sample_surface, station_positions
+    from lfsynth.raycast import RayCaster, Surface
+    from lfsynth.scene import shapes, transform
+    from lfsynth.scene.mesh import TriMesh
+    from lfsynth.scene.transforms import look_at
+    from lfsynth.writer import LightFieldWriter
+
+    import open3d as o3d
+
+    rng = np.random.default_rng(0)
+    relief = shapes.relief(0.6, 0.6, amplitude=0.02, feature_m=0.05, segments=400, seed=1).mesh
+    parts = [(relief, transform(translate=(0.0, 1.0, 0.0), rotate_deg=(90.0, 0.0, 0.0))),
+             (shapes.rectangle(4.0, 2.5).mesh, transform(translate=(0.0, 2.6, 0.6), rotate_deg=(90.0, 0.0, 0.0))),  # back wall
+             (shapes.rectangle(4.0, 4.0).mesh, transform(translate=(0.0, 0.6, -0.65), rotate_deg=(0.0, 0.0, 0.0)))]  # floor
+    meshes = [TriMesh(m.vertices @ T[:3, :3].T + T[:3, 3], m.faces) for m, T in parts]
+    caster = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        caster.add_triangles(o3d.core.Tensor(m.vertices.astype(np.float32)), o3d.core.Tensor(m.faces.astype(np.uint32)))
+    area = sum(0.5 * np.linalg.norm(np.cross(m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]], m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]]), axis=1).sum() for m in meshes)
+    spacing = np.sqrt(area / (points_total / (0.45 * stations)))  # each station sees about 45% of the surface
+    sampled = [sample_surface(m.vertices, m.faces, spacing, rng) for m in meshes]
+    world = np.concatenate([p for p, _ in sampled])
+    normals = np.concatenate([n for _, n in sampled])
+    camera = CameraGrid(grid=(grid, grid), resolution=(size, size), baseline_m=(0.005, 0.005), focal_length_mm=50.0, sensor_size_mm=36.0,
+                        focus_distance_m=1.0, world_from_center=look_at(eye=(0.0, 0.0, 0.0), target=(0.0, 1.0, 0.0)))
+    positions = station_positions(np.array([0.0, 1.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 1.0]), stations, rng)
+    scan_from_world = from_rvec_tvec([0.3, -0.2, 0.5], [0.1, -0.2, 0.3])
+    scans = []
+    for k, origin in enumerate(positions):
+        rays = world - origin
+        ranges = np.linalg.norm(rays, axis=1)
+        directions = rays / ranges[:, None]
+        hits = caster.cast_rays(o3d.core.Tensor(np.hstack([np.broadcast_to(origin, world.shape), directions]).astype(np.float32)))["t_hit"].numpy()
+        seen = (hits >= ranges - 2e-3) & (np.abs(np.einsum("ij,ij->i", directions, normals)) > np.cos(np.radians(80.0)))
+        noisy = world[seen] + directions[seen] * rng.normal(0.0, 1.0, (int(seen.sum()), 1)) * 1e-4 * ranges[seen, None]
+        scans.append(Scan(noisy, intensity=rng.random(int(seen.sum())).astype(np.float32), origin=origin, station=f"station {k}").transformed(scan_from_world))
+        print(f"  station {k}: {seen.sum() / 1e6:.1f}M points", flush=True)
+    scan_path = os.path.join(folder, "stations.e57")
+    write_e57(scan_path, [scaled(s, 1000.0) for s in scans])
+    # picks on the relief, seen in the centre view
+    cv, ch = camera.center_view
+    origin = camera.world_from_camera(cv, ch)[:3, 3]
+    pixels = rng.uniform(0.3 * size, 0.7 * size, (40, 2))
+    dirs = camera.back_project(pixels, np.ones(len(pixels)), cv, ch) - origin
+    hit = RayCaster([Surface(meshes[0], 1)]).cast(origin, dirs, normals=False)
+    true_points = origin + dirs * hit.t[:, None]
+    picks_path = os.path.join(folder, "picks.csv")
+    write_picks(picks_path, pixels + rng.normal(0, 0.5, pixels.shape), true_points @ scan_from_world[:3, :3].T + scan_from_world[:3, 3])
+    lf_path = os.path.join(folder, "capture.h5")
+    grey = np.full((size, size, 3), 128, np.uint8)
+    with LightFieldWriter(lf_path, camera, source="benchmark", scene="stations", category="capture") as writer:
+        for v, h in writer.pending():
+            writer.write_view(v, h, grey)
+    truth_depth = RayCaster([Surface(m, i + 1) for i, m in enumerate(meshes)]).view(camera, cv, ch, second_layer=False)["depth"]
+    return {"lf": lf_path, "scan": scan_path, "picks": picks_path, "points": int(sum(len(s.points) for s in scans)), "truth_depth": truth_depth}
+
+
+def stations_benchmark(folder: str, points_total: float, stations: int, size: int, grid: int, center_only: bool) -> None:
+    from lfsynth.groundtruth.register import RegisterSettings, register
+    from lfsynth.lightfield import LightField
+
+    t = time.perf_counter()
+    inputs = make_stations(folder, points_total, stations, size, grid)
+    print(f"inputs: {stations} stations, {inputs['points'] / 1e6:.1f}M points in one E57 (mm), {os.path.getsize(inputs['scan']) / 1e9:.2f} GB; "
+          f"{grid}x{grid} views of {size}² ({time.perf_counter() - t:.1f} s to make)", flush=True)
+    out = os.path.join(folder, "stations_gt.h5")
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    report = register(inputs["lf"], [(inputs["scan"], "object")], inputs["picks"], out, RegisterSettings(units="mm", coverage="center" if center_only else "all"), log=lambda m: print("  " + m, flush=True))
+    timings = report["timings_s"]
+    registration = timings["total_s"] - timings["groundtruth_s"]
+    with LightField(out) as lf:
+        cv, ch = lf.camera.center_view
+        valid = lf.gt("valid", cv, ch) if not center_only else lf.gt("valid")
+        depth = lf.gt("depth", cv, ch) if not center_only else lf.gt("depth")
+    true = inputs["truth_depth"]
+    rel = np.abs(depth[valid] - true[valid]) / true[valid]
+    steps = ", ".join(f"{k[:-2]} {v:.1f}" for k, v in timings.items() if k not in ("total_s", "groundtruth_s"))
+    print(f"registration {registration:.1f} s ({steps}); GT of {'the centre view' if center_only else f'{grid * grid} views'} {timings['groundtruth_s']:.1f} s; "
+          f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (before registration {before / 1024:.0f} MB); "
+          f"centre view: {100 * valid.mean():.1f}% valid, median relative depth error {np.median(rel):.1e}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--triangles", type=float, default=5e6)
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--grid", type=int, default=9)
     parser.add_argument("--cloud-points", type=int, default=1_000_000, help="points of the point-cloud scan for the Poisson run (0: skip)")
-    parser.add_argument("--part", choices=["speed", "accuracy", "both"], default="both")
+    parser.add_argument("--points", type=float, default=2e7, help="scan points of the stations part (default 20 M)")
+    parser.add_argument("--stations", type=int, default=5)
+    parser.add_argument("--center-only", action="store_true", help="stations part: GT of the centre view only")
+    parser.add_argument("--part", choices=["speed", "accuracy", "stations", "all"], default="all")
     args = parser.parse_args()
-    if args.part in ("accuracy", "both"):
+    if args.part in ("stations", "all"):
+        with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
+            stations_benchmark(folder, args.points, args.stations, args.size, args.grid, args.center_only)
+    if args.part in ("accuracy", "all"):
         with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
             accuracy(folder)
-    if args.part == "accuracy":
+    if args.part not in ("speed", "all"):
         return
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
         t = time.perf_counter()

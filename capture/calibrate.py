@@ -22,6 +22,13 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 MAX_CALIBRATION_BYTES = 2**20
 #: Distortion coefficient counts OpenCV knows (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
 DIST_COUNTS = (4, 5, 8, 12, 14)
+#: OpenCV distortion models ``calibrate`` fits: name -> (calibrateCamera flags, coefficients kept).
+DISTORTION_MODELS = {
+    # radial k1, k2: tangential terms trade off against the principal point
+    "radial": ("CALIB_FIX_K3 | CALIB_ZERO_TANGENT_DIST", 5),
+    "rational": ("CALIB_RATIONAL_MODEL", 8),  # k1 k2 p1 p2 k3 k4 k5 k6
+    "thin-prism": ("CALIB_RATIONAL_MODEL | CALIB_THIN_PRISM_MODEL", 12),  # + s1 s2 s3 s4
+}
 #: Board squares (or inner corners) per side a board spec may declare.
 BOARD_SIDE = (2, 200)
 
@@ -31,8 +38,10 @@ class Calibration:
     """Pinhole intrinsics with OpenCV distortion (pixel (0, 0) centre at 0.0).
 
     Attributes:
-        K: float64 [3, 3]; dist: float64 [5] (k1, k2, p1, p2, k3); image_size: (width, height);
-        rms: reprojection RMS in px; std_intrinsics: 1-sigma of fx, fy, cx, cy, k1, k2, p1, p2, k3;
+        K: float64 [3, 3]; dist: float64 [5] (k1, k2, p1, p2, k3), [8] (+ k4, k5, k6: the
+        rational model) or [12] (+ s1 … s4: thin prism), OpenCV's order; image_size: (width,
+        height); rms: reprojection RMS in px; std_intrinsics: 1-sigma of fx, fy, cx, cy and then
+        of each coefficient of ``dist``;
         images: number of board images used; board: the spec.
     """
 
@@ -185,19 +194,22 @@ def detect(image: np.ndarray, kind: str, board) -> tuple[np.ndarray, np.ndarray]
     return grid, corners.reshape(-1, 2).astype(np.float32)
 
 
-def calibrate(folder: str, board_spec: str, min_images: int = 4) -> Calibration:
-    """Intrinsics and distortion from the board images in ``folder``."""
+def calibrate(folder: str, board_spec: str, min_images: int = 4, distortion: str = "radial") -> Calibration:
+    """Intrinsics and distortion from the board images in ``folder`` (PNG, JPEG, TIFF or
+    camera raws), with one of :data:`DISTORTION_MODELS`."""
     import cv2
 
-    from lfsynth.interop.images import read_image
+    from .photos import RAW_EXTENSIONS, read_photo
 
+    if distortion not in DISTORTION_MODELS:
+        raise ValueError(f"unknown distortion model {distortion!r} ({', '.join(DISTORTION_MODELS)})")
     kind, board = parse_board(board_spec)
-    paths = sorted(p for p in glob.glob(os.path.join(folder, "*")) if p.lower().endswith(IMAGE_EXTENSIONS))
+    paths = sorted(p for p in glob.glob(os.path.join(folder, "*")) if p.lower().endswith(IMAGE_EXTENSIONS + RAW_EXTENSIONS))
     if not paths:
-        raise InputError(folder, "no calibration images (.png, .jpg, .tif) found")
+        raise InputError(folder, "no calibration images (.png, .jpg, .tif or camera raws) found")
     objects, images, size = [], [], None
     for path in paths:
-        image = read_image(path)
+        image = read_photo(path).display()
         this = (image.shape[1], image.shape[0])
         if size is not None and this != size:
             raise InputError(path, f"calibration image is {this[0]}x{this[1]}, the others {size[0]}x{size[1]}")
@@ -208,11 +220,14 @@ def calibrate(folder: str, board_spec: str, min_images: int = 4) -> Calibration:
             images.append(found[1])
     if len(objects) < min_images:
         raise InputError(folder, f"board found in {len(objects)} of {len(paths)} images; calibration needs >= {min_images}")
-    flags = cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST  # radial k1, k2: tangential terms trade off against the principal point
+    names, kept = DISTORTION_MODELS[distortion]
+    flags = 0
+    for name in names.split("|"):
+        flags |= getattr(cv2, name.strip())
     try:
         rms, K, dist, _, _, std, _, _ = cv2.calibrateCameraExtended(objects, images, size, None, None, flags=flags)
     except cv2.error as exc:
         raise InputError(folder, f"calibration failed ({str(exc).strip().splitlines()[-1]})") from None
     if not np.isfinite(rms) or rms > 5.0:
         raise InputError(folder, f"calibration failed: reprojection RMS {rms:.2f} px")
-    return Calibration(K.tolist(), dist.ravel()[:5].tolist(), size, float(rms), std.ravel()[:9].tolist(), len(objects), board_spec)
+    return Calibration(K.tolist(), dist.ravel()[:kept].tolist(), size, float(rms), std.ravel()[: 4 + kept].tolist(), len(objects), board_spec)

@@ -1,7 +1,10 @@
 """Ingest a gantry capture: calibration, stage rotation, rectification, streaming into lfsynth HDF5.
 
 One view at a time is read, remapped and written (``LightFieldWriter``), so memory does not grow
-with the number of views and an interrupted ingest resumes where it stopped.
+with the number of views and an interrupted ingest resumes where it stopped. Photos may be 8-bit
+sRGB, 16-bit or camera raws (:mod:`.photos`); linear ones are rectified in linear light and
+stored twice: ``/views_linear`` (float32, the photo's linear scale) and ``/views`` (sRGB-encoded
+uint8 of the same).
 """
 from __future__ import annotations
 
@@ -12,34 +15,13 @@ import warnings
 import numpy as np
 
 from lfsynth.camera import CameraGrid, NOMINAL_SENSOR_MM
+from lfsynth.color import srgb_from_linear
 from lfsynth.errors import InputError
-from lfsynth.interop.images import read_image
-
+from lfsynth.interop.images import to_uint8
 from .calibrate import Calibration, calibrate
+from .photos import photo_size, read_photo
 from .rectify import dense_match, normalized, stage_from_camera, translation_direction
 from .rig import Rig, load_rig
-
-
-def image_size(path: str) -> tuple[int, int]:
-    """(width, height) of an image; PNG from its header alone, other formats by decoding."""
-    with open(path, "rb") as f:
-        head = f.read(24)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    image = read_image(path)
-    return image.shape[1], image.shape[0]
-
-
-def _to_uint8(image: np.ndarray) -> np.ndarray:
-    if image.dtype == np.uint8:
-        return image
-    if image.dtype == np.uint16:
-        return (image.astype(np.uint32) * 255 // 65535).astype(np.uint8)
-    return np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
-
-
-def _rgb(image: np.ndarray) -> np.ndarray:
-    return np.repeat(image[..., None], 3, axis=2) if image.ndim == 2 else image[..., :3]
 
 
 def _direction_pairs(rig: Rig):
@@ -64,7 +46,7 @@ def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dic
     centres, rotations, index = [], [], []
     cv, ch = (rig.rows - 1) / 2, (rig.cols - 1) / 2
     for (v, h), path in sorted(rig.stage_board.items()):
-        found = detect(read_image(path), kind, board)
+        found = detect(read_photo(path).display(), kind, board)
         if found is None:
             raise InputError(path, "board not found in this stage-board image")
         ok, rvec, tvec = cv2.solvePnP(found[0], found[1], K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
@@ -96,7 +78,7 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
 
     def image(vh):
         if vh not in cache:
-            cache[vh] = _rgb(read_image(rig.files[vh]))
+            cache[vh] = read_photo(rig.files[vh], rig.encoding).display()
         return cache[vh]
 
     def rays(pairs):
@@ -173,13 +155,13 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     elif rig.calibration_file is not None:
         calib = Calibration.load(rig.calibration_file)
     elif rig.calibration_folder is not None:
-        calib = calibrate(rig.calibration_folder, rig.board)
+        calib = calibrate(rig.calibration_folder, rig.board, distortion=rig.distortion)
     else:
         raise InputError(rig.path, "no calibration: give --calibration or [calibration] file/folder in the manifest")
     size = tuple(calib.image_size)
     sizes = {}
     for vh, path in sorted(rig.files.items()):
-        sizes[path] = image_size(path)
+        sizes[path] = photo_size(path)
     first = sizes[rig.files[min(rig.files)]]
     for path, this in sizes.items():
         if this != first:
@@ -192,9 +174,17 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     job.provenance.update(provenance)
     kept = {}
     cv, ch = camera.center_view
-    with job.writer(camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture") as writer:
+    first_photo = read_photo(rig.files[min(rig.files)], rig.encoding)
+    linear = first_photo.encoding == "linear"
+    provenance["encoding"] = first_photo.encoding
+    provenance["bit_depth"] = int(first_photo.image.dtype.itemsize * 8)
+    job.provenance.update(provenance)
+    with job.writer(camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture", linear_dtype=np.float32 if linear else None) as writer:
         for v, h in writer.pending():
-            raw = _rgb(read_image(rig.files[(v, h)]))
+            photo = read_photo(rig.files[(v, h)], rig.encoding)
+            if photo.encoding != first_photo.encoding:
+                raise InputError(rig.files[(v, h)], f"is {photo.encoding}-encoded ({photo.image.dtype}), the first photo {first_photo.encoding} ({first_photo.image.dtype}); set [images] encoding")
+            raw = photo.linear() if linear else photo.image
             Kv = camera.K(v, h).copy()
             if rig.positions_m is not None and math.isfinite(camera.focus_distance_m):
                 # measured position off the nominal grid: compensate exactly at the focus distance
@@ -207,8 +197,12 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
                 Kv[1, 2] += camera.focal_length_px * ((py - y0) - ny) / camera.focus_distance_m
             map_x, map_y = cv2.initUndistortRectifyMap(K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1)
             view = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            view = _to_uint8(view)
-            writer.write_view(v, h, view)
+            if linear:  # rectified in linear light; /views is its sRGB encoding
+                writer.write_view(v, h, srgb_from_linear(view), linear=view)
+                view = srgb_from_linear(view)
+            else:
+                view = to_uint8(view, rig.files[(v, h)])
+                writer.write_view(v, h, view)
             if (v, h) in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):
                 kept[(v, h)] = view
             if on_view is not None:

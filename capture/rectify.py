@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def _grey_small(image: np.ndarray, max_side: int = 1600) -> tuple[np.ndarray, float]:
+def _grey_small(image: np.ndarray, max_side: int = 1600, blur_px: float = 0.0) -> tuple[np.ndarray, float]:
+    """uint8 grey of ``image`` scaled to at most ``max_side`` pixels (and the scale), blurred by
+    a Gaussian of ``blur_px`` (at that scale) when given."""
     import cv2
 
     if image.ndim == 3 and image.shape[2] == 1:
@@ -22,6 +24,8 @@ def _grey_small(image: np.ndarray, max_side: int = 1600) -> tuple[np.ndarray, fl
     scale = min(1.0, max_side / max(grey.shape))
     if scale < 1.0:
         grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    if blur_px > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), blur_px)
     return grey, scale
 
 
@@ -98,12 +102,22 @@ def stage_from_camera(x_axis: np.ndarray, y_axis: np.ndarray | None) -> np.ndarr
 
 
 def dense_match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600, samples: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Correspondences from dense optical flow (OpenCV DIS, forward-backward checked) on textured
-    pixels: float64 [N, 2] pixel coordinates in each image. Many sub-pixel matches make the
-    direction estimates far more precise than sparse features."""
+    """Correspondences from dense optical flow on textured pixels: float64 [N, 2] pixel
+    coordinates in each image. Many sub-pixel matches make the direction estimates far more
+    precise than sparse features.
+
+    The images are blurred by a 1 px Gaussian; OpenCV's DIS flow (forward-backward checked) gives
+    the start; each sampled pixel is then refined by pyramidal Lucas-Kanade (21 px window, to
+    0.001 px) and kept where the refined match maps back to within 0.05 px. DIS alone is biased
+    by about 0.1 px at motions of a few pixels (measured against a synthetic capture: a 4° error
+    in the stage direction from parallax); the refinement removes most of that.
+    """
     import cv2
 
-    (ga, sa), (gb, _) = _grey_small(image_a, max_side), _grey_small(image_b, max_side)
+    # a 1 px blur first: demosaicing and compression leave pixel-scale patterns that bias
+    # sub-pixel flow (measured: without it 2.2 deg of stage-direction error on DNG raws, 0.56 deg
+    # on PNGs of the same synthetic capture; with it 0.29 and 0.15 deg)
+    (ga, sa), (gb, _) = _grey_small(image_a, max_side, blur_px=1.0), _grey_small(image_b, max_side, blur_px=1.0)
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     forward = dis.calc(ga, gb, None)
     backward = dis.calc(gb, ga, None)
@@ -120,6 +134,16 @@ def dense_match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600, 
     idx = np.flatnonzero(consistent & textured & inside & border)
     if len(idx) > samples:
         idx = np.random.default_rng(seed).choice(idx, samples, replace=False)
-    pa = np.stack([xs.ravel()[idx], ys.ravel()[idx]], -1).astype(np.float64)
-    pb = np.stack([bx.ravel()[idx], by.ravel()[idx]], -1).astype(np.float64)
+    p0 = np.stack([xs.ravel()[idx], ys.ravel()[idx]], -1).astype(np.float32).reshape(-1, 1, 2)
+    start = np.stack([bx.ravel()[idx], by.ravel()[idx]], -1).astype(np.float32).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
+    lk = {"winSize": (21, 21), "maxLevel": 2, "criteria": criteria, "flags": cv2.OPTFLOW_USE_INITIAL_FLOW}
+    if len(idx):
+        p1, ok, _ = cv2.calcOpticalFlowPyrLK(ga, gb, p0, start.copy(), **lk)
+        back, ok_back, _ = cv2.calcOpticalFlowPyrLK(gb, ga, p1, p0.copy(), **lk)
+        keep = (ok.ravel() == 1) & (ok_back.ravel() == 1) & (np.linalg.norm((back - p0).reshape(-1, 2), axis=1) < 0.05)
+    else:
+        p1, keep = start, np.zeros(0, bool)
+    pa = p0.reshape(-1, 2)[keep].astype(np.float64)
+    pb = p1.reshape(-1, 2)[keep].astype(np.float64)
     return (pa + 0.5) / sa - 0.5, (pb + 0.5) / sa - 0.5

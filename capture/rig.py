@@ -11,11 +11,15 @@ order = "row-major"           # or "serpentine", "column-major": the order the i
 pattern = "view_{index:03d}.png"   # {index} = capture order, 0-based; or {row}/{col}
 # files = ["a.png", ...]           # or an explicit list in capture order
 # positions_mm = [[x, y], ...]     # optional measured stage positions, capture order
+# encoding = "linear"              # "srgb" or "linear"; default linear for raws (DNG, NEF, CR2, ...)
+                                   # and 16-bit images, srgb for 8-bit ones
 
 [calibration]                      # optional: a saved calibration, or board images to compute one
 # file = "calibration.json"
 folder = "calibration"
 board = "charuco:7x5:30:22:DICT_5X5_100"   # or "chessboard:9x6:25" (inner corners, square mm)
+# distortion = "radial"            # OpenCV model: radial (k1 k2), rational (k1..k6 p1 p2),
+                                   # thin-prism (rational + s1..s4)
 
 [rectify]
 # focus_m = 2.5                    # zero-disparity distance; default: the median scene disparity
@@ -40,6 +44,9 @@ import numpy as np
 from lfsynth import limits
 from lfsynth.errors import InputError
 from lfsynth.jsontext import nesting
+
+from .calibrate import DISTORTION_MODELS
+from .photos import ENCODINGS
 
 ORDERS = ("row-major", "serpentine", "column-major")
 #: Largest rig manifest read (bytes): a real one is a few kB, with an explicit file list < 1 MB.
@@ -68,6 +75,8 @@ class Rig:
     focus_m: float | None = None
     stage_board: dict[tuple[int, int], str] | None = None  # (v, h) -> board image at that stage position
     stage_from_camera: list | None = None  # a known 3x3 stage orientation (e.g. from an earlier ingest)
+    encoding: str | None = None  # "srgb" | "linear" | None (from each file: capture.photos.default_encoding)
+    distortion: str = "radial"  # the calibration's model (capture.calibrate.DISTORTION_MODELS)
     extra: dict = field(default_factory=dict)
 
 
@@ -110,12 +119,18 @@ def load_rig(path: str | os.PathLike) -> Rig:
     calibration = _table(doc, "calibration", path, required=False)
     rectify = _table(doc, "rectify", path, required=False)
     calib_file, calib_folder, board = (_text(calibration, key, path, "calibration") for key in ("file", "folder", "board"))
+    encoding = _text(images, "encoding", path, "images")
+    if encoding is not None and encoding not in ENCODINGS:
+        raise InputError(path, f"[images] encoding {encoding!r}: expected one of {', '.join(ENCODINGS)}")
+    distortion = _text(calibration, "distortion", path, "calibration") or "radial"
+    if distortion not in DISTORTION_MODELS:
+        raise InputError(path, f"[calibration] distortion {distortion!r}: expected one of {', '.join(DISTORTION_MODELS)}")
     return Rig(
         path=path, rows=rows, cols=cols, step_m=step, order=order, files=files, positions_m=_positions(images, rows, cols, order, path),
         calibration_file=_resolve(base, calib_file, path, "[calibration] file") if calib_file else None,
         calibration_folder=_resolve(base, calib_folder, path, "[calibration] folder") if calib_folder else None,
         board=board, focus_m=_focus(rectify.get("focus_m"), path), stage_board=_stage_board(doc, base, rows, cols, path),
-        stage_from_camera=_rotation(rectify.get("stage_from_camera"), path),
+        stage_from_camera=_rotation(rectify.get("stage_from_camera"), path), encoding=encoding, distortion=distortion,
     )
 
 

@@ -65,6 +65,40 @@ def groundtruth_figure(path: str, view: np.ndarray, depth: np.ndarray, valid: np
     return path
 
 
+def evaluation_figure(path: str, result: dict, valid: np.ndarray) -> str:
+    """Write a PNG: accuracy, completeness and F1 against the tolerance, and (for a depth map)
+    the absolute depth error over the valid pixels (``result`` from
+    :func:`.evaluate.evaluate_depth` or ``evaluate_points``; ``valid`` bool [Y, X] the GT mask)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    error = result.get("error_m")
+    fig, axes = plt.subplots(1, 2 if error is not None else 1, figsize=(11 if error is not None else 5.5, 4), dpi=100, squeeze=False)
+    ax = axes[0, 0]
+    tau = [r["tolerance_m"] * 1e3 for r in result["tolerances"]]
+    for key in ("accuracy", "completeness", "f1"):
+        ax.plot(tau, [r[key] for r in result["tolerances"]], marker="o", label=key)
+    ax.set_xscale("log")
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("tolerance (mm)")
+    ax.set_title(f"view {result['view'][0]},{result['view'][1]}: {result['points']} points, {result['truth_points']} GT points")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    if error is not None:
+        ax = axes[0, 1]
+        top = float(np.nanpercentile(error, 90)) * 1e3 if np.isfinite(error).any() else 1.0  # strays would flatten the rest
+        shown = ax.imshow(error * 1e3, cmap="magma", vmin=0, vmax=max(top, 1e-3), interpolation="nearest")
+        ax.imshow(np.where(valid, np.nan, 1.0), cmap="gray", vmin=0, vmax=2, interpolation="nearest")
+        fig.colorbar(shown, ax=ax, label="|depth error| (mm)")
+        ax.set_title("depth error where the GT is valid (grey: invalid)")
+        ax.set_axis_off()
+    fig.tight_layout()
+    _save(fig, path)
+    return path
+
+
 def _save(fig, path: str, **options) -> None:
     """Save ``fig`` as PNG beside ``path``, then rename (the caller checked the output policy)."""
     import matplotlib.pyplot as plt

@@ -22,7 +22,8 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
 
     Args:
         depth: octree depth (resolution ≈ scan extent / 2**depth); default: the depth whose
-            cell is about twice the median point spacing (at most 11).
+            cell is about twice the median point spacing, however deep that is (crop the scan
+            to the views first: :mod:`.crop`), at least 5.
         fill_distance: a triangle whose centroid lies farther than this (m) from every scan point
             is a gap (default: the 99th percentile of the nearest-neighbour spacing, at least
             half the mean Poisson edge length). It is also how far a surface may extend past the
@@ -33,7 +34,8 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
             hole. Holes up to about this size stay bridged and marked.
         toward: orient estimated normals toward this point (scan frame).
 
-    Returns a mesh scan whose vertex colours are those of the nearest scan point.
+    Returns a mesh scan whose vertex colours are those of the nearest scan point and whose
+    vertex ``sigma`` (when the points have one) is the mean of the 8 nearest points'.
     """
     import open3d as o3d
     from scipy.spatial import cKDTree
@@ -41,10 +43,9 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     if scan.is_mesh:
         return scan
     scan = with_normals(scan, toward=toward)
+    extent = _extent(scan.points)
     if depth is None:
-        lo, hi = np.percentile(scan.points, [0.5, 99.5], axis=0)  # stray points do not count
-        extent = float(np.max(hi - lo))
-        depth = int(np.clip(np.floor(np.log2(extent / (2.0 * point_spacing(scan.points)))), 5, 11))
+        depth = poisson_depth(scan.points)
     # one thread: Open3D's parallel Poisson solve gives a slightly different surface on every run
     # (measured: same vertex count, other coordinates), and the same scans must give the same GT
     mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(to_open3d(scan), depth=depth, linear_fit=False, n_threads=1)
@@ -81,11 +82,44 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     remap[used] = np.arange(len(used))
     vertices = vertices[used]
     faces = remap[faces]
-    colors = None
+    colors = sigma = None
     if scan.colors is not None:
         _, nearest = tree.query(vertices, workers=-1)
         colors = scan.colors[nearest]
-    return Scan(vertices, None, colors, faces, filled, scan.path, scan.role)
+    if scan.sigma is not None:
+        sigma = _surface_sigma(tree, scan.sigma, vertices, cell=extent / 2**depth)
+    return Scan(vertices, None, colors, faces, filled, scan.path, scan.role, sigma=sigma)
+
+
+def _extent(points: np.ndarray) -> float:
+    """The largest side (m) of the points' bounding box, stray points (0.5 %) aside."""
+    lo, hi = np.percentile(points, [0.5, 99.5], axis=0)
+    return float(np.max(hi - lo))
+
+
+def poisson_depth(points: np.ndarray) -> int:
+    """The octree depth whose cell is about twice the median point spacing of ``points``
+    (float64 [N, 3], m) over their extent — no upper cap, so the mesh follows the scan — and
+    at least 5."""
+    return max(int(np.floor(np.log2(_extent(points) / (2.0 * point_spacing(points))))), 5)
+
+
+def _surface_sigma(tree, point_sigma: np.ndarray, vertices: np.ndarray, cell: float) -> np.ndarray:
+    """float32 [V] 1-sigma (m) of the Poisson surface at each vertex along its normal: the RMS
+    sigma of the ``n`` scan points within one octree ``cell`` of it, over ``√n`` (the surface
+    is a local least-squares fit to about those points), from the nearest 8 points where fewer
+    than 2 lie that close."""
+    near = tree.query_ball_point(vertices, r=cell, workers=-1, return_sorted=False)
+    count = np.array([len(n) for n in near])
+    flat = np.concatenate([np.asarray(n, np.int64) for n in near]) if count.sum() else np.zeros(0, np.int64)
+    owner = np.repeat(np.arange(len(vertices)), count)
+    mean_sq = np.bincount(owner, weights=point_sigma[flat].astype(np.float64) ** 2, minlength=len(vertices)) / np.maximum(count, 1)
+    sigma = np.sqrt(mean_sq / np.maximum(count, 1))
+    sparse = count < 2
+    if sparse.any():
+        _, idx = tree.query(vertices[sparse], k=min(8, tree.n), workers=-1)
+        sigma[sparse] = np.sqrt(np.mean(point_sigma[idx.reshape(int(sparse.sum()), -1)].astype(np.float64) ** 2, axis=1))
+    return sigma.astype(np.float32)
 
 
 def _gap_regions(faces: np.ndarray, gap: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:

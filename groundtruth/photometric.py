@@ -1,17 +1,26 @@
-"""Photometric refinement of the pose: align the scan's colours with the reference view.
+"""Photometric refinement of the pose: align the scan's colours with several views.
 
 Direct alignment on an image pyramid. Samples are scan surface points visible at the initial
 pose, away from the scan's silhouette and on texture; each is projected with the pose
-``θ = (rvec, tvec)`` and its residual is the reference view's grey value there minus an affine
-brightness model ``a·c + b`` of the sample's grey value ``c`` (fitted robustly per level at the
-level's starting pose, then held, so it cannot absorb the texture). On coarse levels the
-samples are pixels of the scan rendered at the initial pose, passed through the same pyramid
-as the view, so both are blurred alike; on the finest level they are the scan's own coloured
-points, at the scanner's resolution. A Huber loss (scipy
+``θ = (rvec, tvec)`` into every refined view (the centre and the corner views) and its residual
+is that view's grey value there minus a **transfer** ``f(c)`` of the sample's scanner colour
+``c``. A scanner's colour camera has another exposure, white balance and tone curve than the
+light field's camera, and an intensity-only scan another spectrum altogether, so ``f`` is a
+cubic polynomial per channel, ``f(c) = b₀ + Σ_k (b_k1 c_k + b_k2 c_k² + b_k3 c_k³)`` — it takes
+gain, bias, per-channel gains and gamma curves alike — fitted robustly (Huber-weighted least
+squares) per level at the level's starting pose, then held, so it cannot absorb the texture.
+On coarse levels the samples are pixels of the scan rendered at the initial pose, passed
+through the same pyramid as the view, so both are blurred alike; on the finest level they are
+the scan's own coloured points, at the scanner's resolution. A Huber loss (scipy
 ``least_squares``) keeps specular spots, shadows and occluders from pulling the pose. Coarse
 levels widen the basin of convergence; the finest level sets the result.
+
+Scans with intensity but no colours take the intensity as a grey colour
+(:func:`.scans.appearance`).
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -20,7 +29,7 @@ from lfsynth.camera import CameraGrid
 from .autopick import scan_image
 from .pose import from_rvec_tvec, rvec_tvec
 from .render import ScanCaster
-from .scans import Scan
+from .scans import Scan, appearance
 
 
 def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -44,7 +53,7 @@ def _gray01(rgb: np.ndarray) -> np.ndarray:
 
 
 def refine_photometric(
-    view: np.ndarray,
+    views: dict[tuple[int, int], np.ndarray],
     caster: ScanCaster,
     meshes: list[Scan],
     scans: list[Scan],
@@ -56,63 +65,89 @@ def refine_photometric(
     loss_scale: float = 0.03,
     seed: int = 0,
 ) -> tuple[np.ndarray, dict]:
-    """Refine ``center_from_scan`` (float64 [4, 4]) against the uint8 [Y, X, 3] reference view.
+    """Refine ``center_from_scan`` (float64 [4, 4]) against views of the light field.
 
     Args:
+        views: ``{(v, h): uint8 [Y, X, 3]}`` the views to align with; the centre view must be
+            among them (the samples are chosen there).
         caster: ``meshes`` (scan frame, vertex colours) placed at the initial pose.
         scans: the coloured scans (point clouds, or meshes whose vertices carry colours) in the
             scan frame, for the finest level.
 
-    Returns the refined pose and a report (per level: samples, gain and bias, median absolute
-    grey residual before and after).
+    Returns the refined pose and a report (per level: samples, the transfer's coefficients,
+    median absolute grey residual before and after).
     """
     import cv2
     from scipy.optimize import least_squares
 
     v, h = camera.center_view
     K = camera.K(v, h)
-    coloured = [s for s in scans if s.colors is not None]
+    if (v, h) not in views:
+        raise ValueError("the centre view must be among the refined views")
+    coloured = [replace(s, colors=appearance(s)) for s in scans if appearance(s) is not None]
     if not coloured:
-        return center_from_scan, {"skipped": "the scans carry no colours"}
+        return center_from_scan, {"skipped": "the scans carry no colours or intensity"}
     colors, depth = scan_image(caster, meshes, camera, v, h)
     hit = np.isfinite(depth)
     inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
     step = np.maximum(np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1)))
     steady = cv2.erode((hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8))
-    observed = _gray01(np.asarray(view, np.float32) / 255.0)
-    rendered = _gray01(colors)
+    observed = {key: _gray01(np.asarray(image, np.float32) / 255.0) for key, image in views.items()}
+    center_from_view = {key: np.linalg.inv(camera.world_from_camera(*camera.center_view)) @ camera.world_from_camera(*key) for key in views}
+    rendered = np.nan_to_num(colors, nan=0.0).astype(np.float32)
     rng = np.random.default_rng(seed)
     scan_from_center = np.linalg.inv(center_from_scan)
     rvec, tvec = rvec_tvec(center_from_scan)
     params = np.concatenate([rvec, tvec])
-    report = {"levels": []}
+    report = {"views": [list(key) for key in views], "levels": []}
     for level in reversed(range(levels)):
-        image, model, mask = observed, rendered, steady
+        images, model, mask = dict(observed), rendered, steady
         for _ in range(level):
-            image, model = cv2.pyrDown(image), cv2.pyrDown(model)
-            mask = cv2.erode(cv2.resize(mask, (image.shape[1], image.shape[0]), interpolation=cv2.INTER_NEAREST), np.ones((3, 3), np.uint8))
+            images = {key: cv2.pyrDown(image) for key, image in images.items()}
+            model = cv2.pyrDown(model)
+            mask = cv2.erode(cv2.resize(mask, (model.shape[1], model.shape[0]), interpolation=cv2.INTER_NEAREST), np.ones((3, 3), np.uint8))
         s = 0.5**level
-        Kl = np.array([[K[0, 0] * s, 0.0, (K[0, 2] + 0.5) * s - 0.5], [0.0, K[1, 1] * s, (K[1, 2] + 0.5) * s - 0.5], [0.0, 0.0, 1.0]])
+        Kl = {key: _level_K(camera.K(*key), s) for key in views}
         if level > 0:
-            points, c = _pixel_samples(model, mask.astype(bool), depth, Kl, s, scan_from_center, max_points, rng)
+            points, c = _pixel_samples(model, mask.astype(bool), depth, Kl[(v, h)], s, scan_from_center, max_points, rng)
         else:
-            points, c = _point_samples(coloured, depth, steady.astype(bool), observed, K, center_from_scan, max_points, rng)
+            points, c = _point_samples(coloured, depth, steady.astype(bool), observed[(v, h)], K, center_from_scan, max_points, rng)
         if len(points) < 50:
             report["levels"].append({"level": level, "skipped": f"{len(points)} textured samples"})
             continue
 
-        def sample(p, image=image, Kl=Kl, points=points):
+        def sample(p, images=images, Kl=Kl, points=points):
+            """Grey values [views × N] of the samples under pose parameters ``p``."""
             T = from_rvec_tvec(p[:3], p[3:6])
-            q = points @ T[:3, :3].T + T[:3, 3]
-            # border pixels repeat outside the image, so leaving it never lowers the cost
-            return sample_bilinear(image, Kl[0, 0] * q[:, 0] / q[:, 2] + Kl[0, 2], Kl[1, 1] * q[:, 1] / q[:, 2] + Kl[1, 2])
+            out = []
+            for key, image in images.items():
+                view_from_scan = np.linalg.inv(center_from_view[key]) @ T
+                q = points @ view_from_scan[:3, :3].T + view_from_scan[:3, 3]
+                k = Kl[key]
+                # border pixels repeat outside the image, so leaving it never lowers the cost
+                out.append(sample_bilinear(image, k[0, 0] * q[:, 0] / q[:, 2] + k[0, 2], k[1, 1] * q[:, 1] / q[:, 2] + k[1, 2]))
+            return np.concatenate(out)
 
-        gain, bias = _gain_bias(sample(params), c, loss_scale)
-        before = sample(params) - (gain * c + bias)
-        fit = least_squares(lambda p: sample(p) - (gain * c + bias), params, loss="huber", f_scale=loss_scale, diff_step=1e-6, x_scale=1e-3, max_nfev=200)
-        report["levels"].append({"level": level, "samples": int(len(points)), "gain_bias": [gain, bias], "median_abs_residual_before": float(np.median(np.abs(before))), "median_abs_residual_after": float(np.median(np.abs(fit.fun))), "evaluations": int(fit.nfev)})
+        design = np.tile(transfer_design(c), (len(images), 1))
+        coefficients = _robust_fit(sample(params), design, loss_scale)
+        predicted = design @ coefficients
+        before = sample(params) - predicted
+        fit = least_squares(lambda p: sample(p) - predicted, params, loss="huber", f_scale=loss_scale, diff_step=1e-6, x_scale=1e-3, max_nfev=200)
+        report["levels"].append({"level": level, "samples": int(len(points)), "transfer": coefficients.tolist(), "median_abs_residual_before": float(np.median(np.abs(before))), "median_abs_residual_after": float(np.median(np.abs(fit.fun))), "evaluations": int(fit.nfev)})
         params = fit.x
     return from_rvec_tvec(params[:3], params[3:6]), report
+
+
+def _level_K(K: np.ndarray, scale: float) -> np.ndarray:
+    """The 3×3 intrinsics of a pyramid level ``scale`` (0.5 per level; pixel centres kept)."""
+    return np.array([[K[0, 0] * scale, 0.0, (K[0, 2] + 0.5) * scale - 0.5], [0.0, K[1, 1] * scale, (K[1, 2] + 0.5) * scale - 0.5], [0.0, 0.0, 1.0]])
+
+
+def transfer_design(colors: np.ndarray) -> np.ndarray:
+    """float64 [N, 10] design matrix of the colour transfer: 1, then ``c_k, c_k², c_k³`` of each
+    channel of ``colors`` [N, 3] in [0, 1]."""
+    c = np.asarray(colors, np.float64)
+    return np.concatenate([np.ones((len(c), 1)), c, c**2, c**3], axis=1)
 
 
 def _textured(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -124,8 +159,8 @@ def _textured(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _pixel_samples(model, mask, depth, Kl, scale, scan_from_center, max_points, rng):
-    """Scan-frame points [N, 3] and grey values [N] of textured pixels of the pyramid level."""
-    ys, xs = np.nonzero(_textured(model, mask))
+    """Scan-frame points [N, 3] and colours [N, 3] of textured pixels of the pyramid level."""
+    ys, xs = np.nonzero(_textured(_gray01(model), mask))
     if len(ys) > max_points:
         keep = rng.choice(len(ys), max_points, replace=False)
         ys, xs = ys[keep], xs[keep]
@@ -139,10 +174,10 @@ def _pixel_samples(model, mask, depth, Kl, scale, scan_from_center, max_points, 
 
 
 def _point_samples(coloured, depth, steady, observed, K, center_from_scan, max_points, rng):
-    """The scans' own coloured points [N, 3] (scan frame) and grey values [N] that the initial
+    """The scans' own coloured points [N, 3] (scan frame) and colours [N, 3] that the initial
     pose shows on the rendered surface (not behind it), away from silhouettes, on texture."""
     points = np.concatenate([s.points for s in coloured])
-    c = _gray01(np.concatenate([s.colors for s in coloured]).astype(np.float64))
+    c = np.concatenate([s.colors for s in coloured]).astype(np.float64)
     cam = points @ center_from_scan[:3, :3].T + center_from_scan[:3, 3]
     z = cam[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -160,13 +195,13 @@ def _point_samples(coloured, depth, steady, observed, K, center_from_scan, max_p
     return points[index], c[index]
 
 
-def _gain_bias(observed: np.ndarray, model: np.ndarray, scale: float) -> tuple[float, float]:
-    """Robust (Huber-weighted) affine fit ``observed ≈ gain·model + bias``."""
-    weights = np.ones_like(model)
-    gain, bias = 1.0, 0.0
+def _robust_fit(observed: np.ndarray, design: np.ndarray, scale: float) -> np.ndarray:
+    """Coefficients [P] of the Huber-weighted least-squares fit ``observed ≈ design @ b``
+    (minimum norm where the design is rank-deficient, e.g. grey colours)."""
+    weights = np.ones(len(observed))
+    coefficients = np.zeros(design.shape[1])
     for _ in range(5):
-        A = np.stack([model, np.ones_like(model)], 1) * weights[:, None]
-        gain, bias = np.linalg.lstsq(A, observed * weights, rcond=None)[0]
-        r = np.abs(observed - gain * model - bias)
+        coefficients = np.linalg.lstsq(design * weights[:, None], observed * weights, rcond=1e-10)[0]
+        r = np.abs(observed - design @ coefficients)
         weights = np.sqrt(np.where(r <= scale, 1.0, scale / np.maximum(r, 1e-12)))
-    return float(gain), float(bias)
+    return coefficients

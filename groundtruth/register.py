@@ -1,10 +1,21 @@
 """Register scans to a light field and write its ground truth: the ``groundtruth register`` job.
 
-Order of work: read the light field and the scans → clean point clouds (outlier removal) →
-pose from the picks → align further scans to the first (point-to-plane ICP) and merge point
-clouds → mesh them (Poisson, hole fills marked) or close the holes of mesh scans → optionally
-automatic correspondences from the rendered scan (pose re-estimated) and photometric
-refinement → ground truth of every view (:mod:`.render`) into a copy of the light field.
+The steps, each a function of this module:
+
+1. :func:`read_inputs`: the scans (every station of an E57/PTX, in metres), point clouds
+   without outliers, and the checked picks.
+2. The pose of the light field's centre view in the first scan's frame, from the picks
+   (:func:`.pose.estimate_pose`).
+3. :func:`align_stations`: every further opaque scan placed onto the first (the file's
+   registration checked, ICP, or global registration; a pose graph over the overlaps; gated, see
+   :mod:`.stations`).
+4. :func:`build_meshes`: point clouds cropped to what the views see (:mod:`.crop`), each
+   oriented towards its scanner, merged and meshed (Poisson at the depth the point spacing
+   supports, hole fills marked); holes of mesh scans closed.
+5. :func:`refine_pose`: optionally automatic correspondences from the rendered scan (pose
+   re-estimated) and photometric refinement.
+6. The ground truth of every view (:mod:`.render`) with its uncertainty, written into a copy of
+   the light field (:func:`write_groundtruth`).
 """
 from __future__ import annotations
 
@@ -18,8 +29,10 @@ from lfsynth.errors import InputError
 from lfsynth.lightfield import LightField
 
 from . import scans as scanlib
+from .crop import cropped
 from .meshing import fill_holes, mesh_from_points
-from .align import align_scan
+from .noise import fit_range_noise, with_point_sigma
+from .stations import Gates, register_stations
 from .picks import Picks, check_picks, read_picks
 from .pose import estimate_pose, finish_pose
 from .scan_formats import load_scans
@@ -38,7 +51,11 @@ class RegisterSettings:
         auto: add automatic correspondences (rendered scan ↔ centre view) and re-estimate.
         refine: ``none`` or ``photometric``.
         outliers: point-cloud outlier removal, ``statistical``, ``radius``, ``density`` or ``none``.
-        align: ICP-align further opaque scans onto the first.
+        align: place further opaque scans onto the first (:mod:`.stations`); False: take
+            them as they are.
+        min_overlap: least fraction of a placed scan's points that must overlap the scans
+            placed before it (:class:`.stations.Gates`).
+        crop: crop point clouds to what the views see before meshing (:mod:`.crop`).
         poisson_depth: octree depth of Poisson meshing (None: from the point spacing).
         max_hole_m: holes of mesh scans up to this size (m) are closed by marked triangles
             (None: a tenth of the scan's extent).
@@ -56,6 +73,8 @@ class RegisterSettings:
     refine: str = "none"
     outliers: str = "statistical"
     align: bool = True
+    min_overlap: float = Gates.min_fitness
+    crop: bool = True
     poisson_depth: int | None = None
     max_hole_m: float | None = None
     band_px: int = BAND_PX
@@ -96,20 +115,22 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             view = lf.center
             if view.shape[-1] == 1:
                 view = np.repeat(view, 3, axis=-1)
-            loaded, cleaned, removed, picks = _read_inputs(scan_specs, picks_path, camera, settings)
+            loaded, cleaned, removed, picks = read_inputs(scan_specs, picks_path, camera, settings)
         K = camera.K(*camera.center_view)
         with job.timed("pose"):
             pose = estimate_pose(picks, K, camera.resolution, settings.method, settings.max_error_px)
         say(f"pose from {len(picks)} picks ({settings.method}): reprojection RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers")
+        camera_in_scan = np.linalg.inv(pose.center_from_scan)[:3, 3]
         with job.timed("align"):
-            alignments = _align(cleaned, settings, say)
+            cleaned, alignments = align_stations(cleaned, camera_in_scan, settings, say)
         with job.timed("mesh"):
             sigma = settings.surface_sigma_m
             if sigma is None:
                 sigma = max(scanlib.noise_sigma(s.points) for s in cleaned)
-            meshes = _meshes(cleaned, settings, np.linalg.inv(pose.center_from_scan)[:3, 3])
+            world_from_scan = camera.world_from_camera(*camera.center_view) @ pose.center_from_scan
+            cleaned, meshes, noise_models = build_meshes(cleaned, camera, world_from_scan, settings)
         say(f"meshed {len(meshes)} surface(s): {sum(len(m.faces) for m in meshes)} triangles, {sum(int(m.filled.sum()) for m in meshes)} hole fills; scan noise {sigma * 1e3:.3f} mm")
-        pose, report_auto, report_photo = _refine(pose, picks, view, meshes, cleaned, camera, settings, job, say)
+        pose, report_auto, report_photo = refine_pose(pose, picks, view, meshes, cleaned, camera, settings, job, say, lf.view)
 
         intrinsics_std = settings.intrinsics_std
         if intrinsics_std is None:
@@ -126,6 +147,7 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             "automatic": report_auto,
             "photometric": report_photo,
             "surface_sigma_m": float(sigma),
+            "range_noise": noise_models,
             "intrinsics_std_px": list(uncertainty.intrinsics_std),
             "world_from_scan": world_from_scan.tolist(),
             "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in settings.__dict__.items()},
@@ -136,14 +158,20 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             job.provenance["source_job"] = job.provenance.pop("job")
         job.provenance["groundtruth"] = report
         with job.timed("groundtruth"):
-            fractions = _write(lf, job, caster, uncertainty, report, settings, on_view)
+            fractions = write_groundtruth(lf, job, caster, uncertainty, report, settings, on_view)
     report.update(fractions)
     report["timings_s"] = {**job.timings, "total_s": sum(job.timings.values())}
     return report
 
 
-def _read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings):
-    """The scans as read and without outliers, the points removed, and the checked picks."""
+def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings):
+    """The scans as read (one per station, metres), the same without outliers, the points
+    removed from each, and the checked picks.
+
+    Raises:
+        InputError: an unreadable scan or picks file, a transparent first scan, picks outside
+            the image, or a scan with fewer than 100 points left.
+    """
     loaded = [scan for path, role in scan_specs for scan in load_scans(path, role, settings.units)]
     if loaded[0].role == "transparent":
         raise InputError(loaded[0].path, "the first scan holds the picks' frame and must be an opaque object scan")
@@ -159,24 +187,42 @@ def _read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings
     return loaded, cleaned, removed, picks
 
 
-def _align(cleaned: list[scanlib.Scan], settings: RegisterSettings, say) -> list[dict]:
-    """ICP-align further opaque scans onto the first (in place); the alignment reports.
-    Stations of the first scan's own file (E57, PTX) are not moved: the file registers them."""
-    alignments = []
-    reference = cleaned[0]
-    for i, scan in enumerate(cleaned[1:], start=1):
-        registered_by_file = scan.path == reference.path and scan.origin is not None
-        if scan.role == "object" and settings.align and not registered_by_file:
-            result = align_scan(scan, reference)
-            cleaned[i] = scan.transformed(result.target_from_source)
-            alignments.append({"scan": scan.path, "target_from_source": result.target_from_source.tolist(), "fitness": result.fitness, "rmse_m": result.rmse_m})
-            say(f"aligned {os.path.basename(scan.path)} to {os.path.basename(reference.path)}: fitness {result.fitness:.3f}, RMSE {result.rmse_m * 1e3:.3f} mm")
-    return alignments
+def align_stations(cleaned: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
+    """The scans with every further opaque one placed in the first scan's frame
+    (:func:`.stations.register_stations`; ``camera_in_scan`` float64 [3] orients the normals of
+    scans without a scanner position), and one report per placed scan.
+
+    Raises:
+        InputError: a scan that cannot be registered (names it and its overlap).
+    """
+    objects = [i for i, s in enumerate(cleaned) if s.role == "object"]
+    if not settings.align or len(objects) < 2:
+        return cleaned, []
+    scans = [cleaned[i] for i in objects]
+    by_file = [s.origin is not None and any(t.path == s.path for t in scans[:k]) for k, s in enumerate(scans)]
+    placements = register_stations(scans, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
+    placed = list(cleaned)
+    for i, placement in zip(objects, placements):
+        placed[i] = cleaned[i].transformed(placement.reference_from_station)
+    return placed, [p.report(s) for s, p in zip(scans[1:], placements[1:])]
 
 
-def _refine(pose, picks: Picks, view, meshes, cleaned, camera, settings: RegisterSettings, job, say):
-    """Automatic correspondences and photometric refinement, as the settings ask: the refined
-    pose and the two reports (None when not run)."""
+def photometric_views(lf_views, camera) -> dict[tuple[int, int], np.ndarray]:
+    """``{(v, h): uint8 [Y, X, 3]}``: the centre and the corner views that photometric
+    refinement aligns with (``lf_views(v, h)`` reads one)."""
+    V, H = camera.grid
+    keys = dict.fromkeys([camera.center_view, (0, 0), (0, H - 1), (V - 1, 0), (V - 1, H - 1)])
+    views = {}
+    for key in keys:
+        image = lf_views(*key)
+        views[key] = np.repeat(image, 3, axis=-1) if image.shape[-1] == 1 else image
+    return views
+
+
+def refine_pose(pose, picks: Picks, view, meshes, cleaned, camera, settings: RegisterSettings, job, say, lf_views):
+    """Automatic correspondences (against the centre ``view``) and photometric refinement
+    (against the views ``lf_views(v, h)`` reads, :func:`photometric_views`), as the settings
+    ask: the refined :class:`.pose.Pose` and the two reports (None when not run)."""
     K = camera.K(*camera.center_view)
     world_from_center = camera.world_from_camera(*camera.center_view)
     report_auto = report_photo = None
@@ -200,14 +246,14 @@ def _refine(pose, picks: Picks, view, meshes, cleaned, camera, settings: Registe
 
         with job.timed("photometric"):
             caster = ScanCaster(meshes, world_from_center @ pose.center_from_scan)
-            refined, report_photo = refine_photometric(view, caster, meshes, [s for s in cleaned if s.role == "object"], camera, pose.center_from_scan)
+            refined, report_photo = refine_photometric(photometric_views(lf_views, camera), caster, meshes, [s for s in cleaned if s.role == "object"], camera, pose.center_from_scan)
             # the geometric covariance stays (conservative); residuals are those of the refined pose
             pose = replace(finish_pose(refined, used.pixels, used.points, K, pose.inliers, pose.method + " + photometric"), covariance=pose.covariance, sigma_px=pose.sigma_px)
         say(f"photometric refinement: reprojection RMS of the picks {pose.rms_px:.3f} px")
     return pose, report_auto, report_photo
 
 
-def _write(lf: LightField, job, caster: ScanCaster, uncertainty: Uncertainty, report: dict, settings: RegisterSettings, on_view) -> dict:
+def write_groundtruth(lf: LightField, job, caster: ScanCaster, uncertainty: Uncertainty, report: dict, settings: RegisterSettings, on_view) -> dict:
     """Write the light field with the registered GT (the job's skeleton); returns the valid
     fractions. The next view's GT is cast in a worker thread while this one is written."""
     camera = lf.camera
@@ -262,12 +308,39 @@ def _write(lf: LightField, job, caster: ScanCaster, uncertainty: Uncertainty, re
     return fractions
 
 
-def _meshes(cleaned: list[scanlib.Scan], settings: RegisterSettings, camera_in_scan: np.ndarray) -> list[scanlib.Scan]:
-    """Mesh surfaces for the ray caster: opaque point clouds merged into one Poisson mesh,
-    transparent clouds meshed one by one, mesh scans with their holes closed (fills marked)."""
+def build_meshes(cleaned: list[scanlib.Scan], camera, world_from_scan: np.ndarray, settings: RegisterSettings) -> tuple[list[scanlib.Scan], list[scanlib.Scan], list[dict]]:
+    """The point clouds cropped to the views (``settings.crop``; ``world_from_scan`` float64
+    [4, 4] places the first scan's frame in the light field's world); the mesh surfaces for the
+    ray caster: opaque clouds, each oriented towards its own scanner and with its per-point
+    noise (:mod:`.noise`, unless the settings fix it), merged into one Poisson mesh; transparent
+    clouds meshed one by one; mesh scans with their holes closed (fills marked); and the noise
+    model fitted to each station that records its scanner.
+
+    Raises:
+        InputError: a cloud with fewer than 100 points in the views.
+    """
+    camera_in_scan = (np.linalg.inv(world_from_scan) @ np.append(camera.world_from_camera(*camera.center_view)[:3, 3], 1.0))[:3]
+    if settings.crop:
+        kept = [cropped(s, camera, world_from_scan) for s in cleaned]
+        for before, after in zip(cleaned, kept):
+            if len(after.points) < 100:
+                raise InputError(before.path, f"{before.name}: only {len(after.points)} of its {len(before.points)} points lie in the light field's views; is the pose (the picks) right?")
+        cleaned = kept
+    models = []
+
+    def prepared(scan: scanlib.Scan) -> scanlib.Scan:
+        """Normals towards its scanner, intensity as grey colour where it has no colours, and,
+        unless the settings fix the noise, per-point sigma."""
+        scan = replace(scanlib.with_station_normals(scan, camera_in_scan), colors=scanlib.appearance(scan))
+        if settings.surface_sigma_m is not None:
+            return scan
+        model = fit_range_noise(scan)
+        if model is not None:
+            models.append({"scan": scan.path, "station": scan.station, **model.report()})
+        return with_point_sigma(scan, model)
+
     meshes = []
-    # each cloud's normals face its own scanner before the clouds merge
-    clouds = [scanlib.with_station_normals(s, camera_in_scan) for s in cleaned if not s.is_mesh and s.role == "object"]
+    clouds = [prepared(s) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
         meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan))
     for scan in cleaned:
@@ -275,5 +348,5 @@ def _meshes(cleaned: list[scanlib.Scan], settings: RegisterSettings, camera_in_s
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))
             meshes.append(fill_holes(scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent))
         elif scan.role == "transparent":
-            meshes.append(mesh_from_points(scanlib.with_station_normals(scan, camera_in_scan), settings.poisson_depth, toward=camera_in_scan))
-    return meshes
+            meshes.append(mesh_from_points(prepared(scan), settings.poisson_depth, toward=camera_in_scan))
+    return cleaned, meshes, models

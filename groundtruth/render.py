@@ -14,7 +14,8 @@ its own mask.
 Uncertainty (first-order propagation): the depth of the pixel's ray on the local tangent plane
 of the surface is differentiated with respect to the six pose parameters (covariance from
 :mod:`.pose`), the intrinsics ``fx, fy, cx, cy`` (standard deviations from the calibration) and
-an offset of the surface along its normal (scan noise, m):
+an offset of the surface along its normal (scan noise, m; per hit triangle from the scan's
+per-point noise, :mod:`.noise`, where the scan records its scanners):
 ``σ_Z² = J_pose Σ J_poseᵀ + Σ_k (∂Z/∂k σ_k)² + (σ_s / (n·r))²`` with ``r = K⁻¹(x, y, 1)``.
 """
 from __future__ import annotations
@@ -46,7 +47,8 @@ class Uncertainty:
         center_from_scan: float64 [4, 4] estimated pose.
         pose_covariance: float64 [6, 6] of (rvec rad, tvec m) of ``center_from_scan``.
         intrinsics_std: 1-sigma of (fx, fy, cx, cy) in px.
-        surface_sigma_m: 1-sigma of the scan surface along its normal (m).
+        surface_sigma_m: 1-sigma of the scan surface along its normal (m), where a mesh
+            carries no per-vertex ``sigma``.
     """
 
     center_from_scan: np.ndarray
@@ -66,6 +68,7 @@ class ScanCaster:
     def __init__(self, scans: list[Scan], world_from_scan: np.ndarray):
         surfaces = []
         self.filled = []
+        self.face_sigma = []  # float32 [F] per mesh: mean of its vertices' sigma (NaN: none)
         for i, scan in enumerate(scans):
             if not scan.is_mesh:
                 raise ValueError(f"{scan.path}: mesh the point cloud first (meshing.mesh_from_points)")
@@ -73,6 +76,7 @@ class ScanCaster:
             cls = "glass" if scan.role == "transparent" else "diffuse"
             surfaces.append(Surface(TriMesh(world.points, scan.faces), i + 1, cls, scan.name))
             self.filled.append(scan.filled if scan.filled is not None else np.zeros(len(scan.faces), bool))
+            self.face_sigma.append(scan.sigma[scan.faces].mean(axis=1).astype(np.float32) if scan.sigma is not None else np.full(len(scan.faces), np.nan, np.float32))
         self.caster = RayCaster(surfaces, MATERIAL_CLASSES)
         opaque = [i for i, s in enumerate(scans) if s.role != "transparent"]
         self.opaque_index = np.array(opaque, np.int64)
@@ -81,6 +85,7 @@ class ScanCaster:
             raise ValueError("two-layer ground truth needs an opaque scan behind the transparent one")
         self.opaque = RayCaster([surfaces[i] for i in opaque], MATERIAL_CLASSES) if self.two_layer else self.caster
         self._filled_all = np.concatenate(self.filled)
+        self._sigma_all = np.concatenate(self.face_sigma)
         self._filled_offset = np.concatenate([[0], np.cumsum([len(f) for f in self.filled])[:-1]]).astype(np.int64)
 
     @property
@@ -93,6 +98,14 @@ class ScanCaster:
         if surface_index is not None:
             s = surface_index[s]
         return hit & self._filled_all[np.where(hit, self._filled_offset[s] + face, 0)]
+
+    def _surface_sigma(self, surface: np.ndarray, face: np.ndarray, default: float) -> np.ndarray:
+        """float64 [Y, X] 1-sigma along the normal (m) of the hit triangles, ``default`` where
+        their mesh carries none (and where nothing is hit)."""
+        hit = surface >= 0
+        s = np.maximum(surface, 0)
+        sigma = self._sigma_all[np.where(hit, self._filled_offset[s] + face, 0)].astype(np.float64)
+        return np.where(hit & np.isfinite(sigma), sigma, default)
 
     def view(self, camera: CameraGrid, v: int, h: int, uncertainty: Uncertainty | None = None, band_px: int = BAND_PX, max_incidence_deg: float = MAX_INCIDENCE_DEG) -> dict:
         """GT of view ``(v, h)``: a dict for :meth:`lfsynth.writer.LightFieldWriter.write_view`.
@@ -107,7 +120,8 @@ class ScanCaster:
         out = {k: gt[k] for k in ("depth", "normals", "labels", "material", "edges")}
         out["valid"] = valid
         if uncertainty is not None:
-            sigma = depth_sigma(camera, v, h, gt["depth"], gt["normals"], uncertainty)
+            surface = self._surface_sigma(gt["surface"], gt["face"], uncertainty.surface_sigma_m)
+            sigma = depth_sigma(camera, v, h, gt["depth"], gt["normals"], uncertainty, surface)
             out["depth_sigma"] = np.where(valid, sigma, np.nan).astype(np.float32)
         if self.two_layer:
             behind = self.opaque.view(camera, v, h, second_layer=False, indices=True)
@@ -161,11 +175,13 @@ def _left_from_params(center_from_scan: np.ndarray, step: float = 1e-7) -> np.nd
     return jac
 
 
-def depth_sigma(camera: CameraGrid, v: int, h: int, depth: np.ndarray, normals: np.ndarray, u: Uncertainty) -> np.ndarray:
+def depth_sigma(camera: CameraGrid, v: int, h: int, depth: np.ndarray, normals: np.ndarray, u: Uncertainty, surface_sigma_m: np.ndarray | None = None) -> np.ndarray:
     """float64 [Y, X] depth 1-sigma (m) of view ``(v, h)`` (see the module docstring).
 
     Args:
         depth: [Y, X] planar depth (m, NaN = none); normals: [Y, X, 3] camera-frame unit normals.
+        surface_sigma_m: [Y, X] the hit surface's 1-sigma along its normal (m; from the scan's
+            per-point noise); default ``u.surface_sigma_m`` everywhere.
 
     The depth of pixel ray ``r`` on the tangent plane ``(n, X)`` is ``Z = n·(X − o) / (n·r)``
     (``o`` the view's centre in the reference camera frame). Moving the scan by a small rotation
@@ -193,5 +209,6 @@ def depth_sigma(camera: CameraGrid, v: int, h: int, depth: np.ndarray, normals: 
     for std, ndr in zip(u.intrinsics_std[:4], n_dot_dr):
         if std > 0:
             var += (z * ndr / safe * std) ** 2
-    var += (u.surface_sigma_m / safe) ** 2
+    surface = u.surface_sigma_m if surface_sigma_m is None else np.asarray(surface_sigma_m, np.float64)
+    var += (surface / safe) ** 2
     return np.where(hit, np.sqrt(var), np.nan)

@@ -38,6 +38,9 @@ class Scan:
         origin: float64 [3] the position of the scanner that saw these points (scan frame, m),
             or None (unknown: normals are then oriented towards the light-field camera).
         station: the station's name in a multi-station file ("" otherwise).
+        sigma: float32 [N] (per point; per vertex of a mesh made from points) 1-sigma of the
+            surface along its normal (m), or None: the scan's single noise figure applies
+            (:mod:`.noise`).
     """
 
     points: np.ndarray
@@ -50,6 +53,7 @@ class Scan:
     intensity: np.ndarray | None = None
     origin: np.ndarray | None = None
     station: str = ""
+    sigma: np.ndarray | None = None
 
     @property
     def is_mesh(self) -> bool:
@@ -77,6 +81,7 @@ class Scan:
             normals=None if self.normals is None else self.normals[keep],
             colors=None if self.colors is None else self.colors[keep],
             intensity=None if self.intensity is None else self.intensity[keep],
+            sigma=None if self.sigma is None else self.sigma[keep],
         )
 
 
@@ -234,13 +239,23 @@ def _ply_has_faces(path: str) -> bool:
 
 
 def merged(scans: list[Scan]) -> Scan:
-    """One point cloud of several (same frame): positions, and normals, colours and intensity
-    where every part has them; the scanner positions are dropped."""
+    """One point cloud of several (same frame): positions, and normals, colours, intensity and
+    point sigmas where every part has them; the scanner positions are dropped."""
     def joined(name: str):
         parts = [getattr(s, name) for s in scans]
         return None if any(p is None for p in parts) else np.concatenate(parts)
 
-    return Scan(joined("points"), joined("normals"), joined("colors"), path=scans[0].path, role=scans[0].role, intensity=joined("intensity"))
+    return Scan(joined("points"), joined("normals"), joined("colors"), path=scans[0].path, role=scans[0].role, intensity=joined("intensity"), sigma=joined("sigma"))
+
+
+def appearance(scan: Scan) -> np.ndarray | None:
+    """float32 [N, 3] what the scan shows of its surface: its colours, else its intensity as
+    grey, else None."""
+    if scan.colors is not None:
+        return scan.colors
+    if scan.intensity is not None:
+        return np.repeat(np.asarray(scan.intensity, np.float32)[:, None], 3, axis=1)
+    return None
 
 
 def save_scan(scan: Scan, path: str | os.PathLike) -> str:

@@ -67,6 +67,9 @@ def simulate_scans(
     stations: int = 0,
     scan_format: str = "ply",
     units: str = "m",
+    aligned: bool = True,
+    scanner_colors: bool = False,
+    intensity_only: bool = False,
 ) -> dict:
     """Write scans (``scan.ply``, or ``scan_a.ply`` + ``scan_b.ply`` with ``split``; ``glass.ply``
     for ``transparent`` objects), ``picks.csv`` and ``truth.json`` into ``out_dir``.
@@ -88,6 +91,16 @@ def simulate_scans(
             file per station); only ``ply`` without ``stations``.
         units: what the scan files' coordinates are written in (``m``, ``mm``, ``cm``, ``in``;
             the picks stay in metres).
+        aligned: False: every station in its own scanner frame (origin at the scanner, a
+            random heading about the up direction and up to 2° of tilt), as an unregistered
+            export or separate station files hold them; the picks are in the first station's
+            frame and ``truth["stations"][k]["scan_from_station"]`` places station ``k``.
+        scanner_colors: colours as a scanner's own camera records them (:func:`scanner_colours`:
+            another exposure, white balance and tone curve than the light field's), not the
+            light field's.
+        intensity_only: no colours; an intensity in [0, 1] per point instead
+            (:func:`return_intensity`), as a scanner without a camera records; needs an E57,
+            PTX or PTS file (PLY holds no intensity).
     Returns the truth document.
     """
     rng = np.random.default_rng(seed)
@@ -125,10 +138,17 @@ def simulate_scans(
         # the scanner's texture camera: bilinear colour where the centre view sees the point
         sampled_colours = sample_bilinear(image, np.nan_to_num(pixels[:, 0]), np.nan_to_num(pixels[:, 1]))
         colors = np.where(seen[:, None], sampled_colours, 0.5).astype(np.float32)
+        intensity = None
+        if intensity_only:
+            colors, intensity = None, return_intensity(colors)
+        elif scanner_colors:
+            colors = scanner_colours(colors)
         keep = np.ones(len(points), bool)
         for centre in hole_centres:
             keep &= np.linalg.norm(points - np.asarray(centre), axis=1) > hole_radius_m
-        points, normals, colors = points[keep], normals[keep], colors[keep]
+        points, normals = points[keep], normals[keep]
+        colors = None if colors is None else colors[keep]
+        intensity = None if intensity is None else intensity[keep]
         n_out = int(outlier_fraction * len(points))
         if n_out:
             lo, hi = points.min(axis=0), points.max(axis=0)
@@ -137,8 +157,9 @@ def simulate_scans(
             stray_n = rng.normal(size=(n_out, 3))
             points = np.concatenate([points, stray])
             normals = np.concatenate([normals, stray_n / np.linalg.norm(stray_n, axis=1, keepdims=True)])
-            colors = np.concatenate([colors, rng.random((n_out, 3)).astype(np.float32)])
-        return Scan(points, normals, colors, role=role).transformed(scan_from_world)
+            colors = None if colors is None else np.concatenate([colors, rng.random((n_out, 3)).astype(np.float32)])
+            intensity = None if intensity is None else np.concatenate([intensity, rng.random(n_out).astype(np.float32)])
+        return Scan(points, normals, colors, role=role, intensity=intensity).transformed(scan_from_world)
 
     def seen_in_centre(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """float64 [N, 2] centre-view pixels of world points, and bool [N] where the centre
@@ -176,6 +197,9 @@ def simulate_scans(
     truth["units"] = units
     truth["hole_radius_m"] = hole_radius_m
     to_units = 1.0 / metres_per_unit(units)
+    if intensity_only and scan_format == "ply":
+        raise ValueError("intensity-only scans need a format that holds intensity (e57, ptx, pts)")
+    truth["colours"] = "intensity" if intensity_only else "scanner" if scanner_colors else "light field"
     if scan_format != "ply" and not stations:
         raise ValueError(f"scan format {scan_format!r} needs stations (the scanner positions it records)")
     if stations:
@@ -183,7 +207,13 @@ def simulate_scans(
         truth["holes_world"] = holes_in(points)
         occluders = [o for o in scene.objects if o.material.material_class != "emitter"]
         positions = station_positions(points.mean(axis=0), world_from_center[:3, 3], -world_from_center[:3, 1], stations, rng)  # camera y points down
-        station_scans = []
+        up = -world_from_center[:3, 1]
+        station_from_world = [station_frame(origin, up, rng) for origin in positions]
+        if not aligned:  # the picks' frame is the first station's
+            scan_from_world = station_from_world[0]
+            center_from_scan = np.linalg.inv(world_from_center) @ np.linalg.inv(scan_from_world)
+            truth["center_from_scan"], truth["scan_from_world"] = center_from_scan.tolist(), scan_from_world.tolist()
+        station_scans, scan_from_station = [], []
         for k, origin in enumerate(positions):
             seen = seen_from(origin, points, normals, occluders)
             rays = points[seen] - origin
@@ -191,8 +221,12 @@ def simulate_scans(
             # range noise along the ray, growing with range (noise_m at 2 m)
             noisy = points[seen] + rays / ranges * rng.normal(0.0, 1.0, (int(seen.sum()), 1)) * noise_m * ranges / 2.0
             scan = finished(noisy, normals[seen], "object", truth["holes_world"])
-            station_scans.append(replace(scan, origin=scan_from_world[:3, :3] @ origin + scan_from_world[:3, 3], station=f"station {k}"))
-        truth["stations"] = [{"origin_world": o.tolist(), "points": len(sc.points)} for o, sc in zip(positions, station_scans)]
+            scan = replace(scan, origin=scan_from_world[:3, :3] @ origin + scan_from_world[:3, 3], station=f"station {k}")
+            placed = np.eye(4) if aligned else scan_from_world @ np.linalg.inv(station_from_world[k])
+            station_scans.append(scan.transformed(np.linalg.inv(placed)))
+            scan_from_station.append(placed)
+        truth["stations"] = [{"origin_world": o.tolist(), "points": len(sc.points), "scan_from_station": t.tolist()} for o, sc, t in zip(positions, station_scans, scan_from_station)]
+        truth["aligned"] = aligned
         truth["scans"] = write_stations(out_dir, station_scans, scan_format, units)
     else:
         scan, truth["holes_world"] = scan_of(objects, "object", True)
@@ -229,6 +263,31 @@ def simulate_scans(
     return truth
 
 
+#: The simulated scanner camera: exposure, white balance (R, G, B gains) and tone-curve gamma.
+SCANNER_CAMERA = {"exposure": 1.5, "white_balance": (0.8, 1.0, 1.3), "gamma": 1.0 / 1.6}
+
+
+def scanner_colours(srgb: np.ndarray) -> np.ndarray:
+    """float32 [N, 3] colours a scanner's own camera records of surface points the light field
+    shows as ``srgb`` [N, 3] in [0, 1]: linear light times :data:`SCANNER_CAMERA`'s exposure and
+    white balance, clipped, under its power-law tone curve instead of sRGB."""
+    from lfsynth.color import linear_from_srgb
+
+    linear = linear_from_srgb(np.asarray(srgb, np.float32))
+    cam = SCANNER_CAMERA
+    return (np.clip(linear * cam["exposure"] * np.asarray(cam["white_balance"], np.float32), 0.0, 1.0) ** cam["gamma"]).astype(np.float32)
+
+
+def return_intensity(srgb: np.ndarray) -> np.ndarray:
+    """float32 [N] return intensity in [0, 1] of surface points the light field shows as
+    ``srgb`` [N, 3]: a laser's return follows the surface's reflectance at its own wavelength,
+    modelled as the linear luminance, compressed (``0.1 + 0.8 · Y^0.7``)."""
+    from lfsynth.color import linear_from_srgb
+
+    luminance = linear_from_srgb(np.asarray(srgb, np.float32)) @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    return (0.1 + 0.8 * np.clip(luminance, 0.0, 1.0) ** 0.7).astype(np.float32)
+
+
 def station_positions(centre: np.ndarray, camera_position: np.ndarray, up: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """float64 [count, 3] scanner positions (world, m) around ``centre``: 2–5 m from it and
     0–0.5 m above it (``up``: the scene's up direction). The first is within 20° of the
@@ -253,6 +312,21 @@ def station_positions(centre: np.ndarray, camera_position: np.ndarray, up: np.nd
         direction = math.cos(azimuth) * toward + math.sin(azimuth) * side
         positions.append(centre + rng.uniform(2.0, 5.0) * direction + rng.uniform(0.0, 0.5) * up)
     return np.array(positions)
+
+
+def station_frame(origin: np.ndarray, up: np.ndarray, rng: np.random.Generator, max_tilt_deg: float = 2.0) -> np.ndarray:
+    """float64 [4, 4] ``station_from_world`` of a levelled scanner at ``origin`` (world, m): its
+    z axis within ``max_tilt_deg`` of ``up``, a random heading about it, its origin at the
+    scanner."""
+    up = np.asarray(up, np.float64) / np.linalg.norm(up)
+    x = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    world_from_level = np.eye(4)
+    world_from_level[:3, :3] = np.stack([x, np.cross(up, x), up], axis=1)
+    heading = from_rvec_tvec(np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)]), np.zeros(3))
+    world_from_station = world_from_level @ heading @ random_rigid(rng, max_tilt_deg, 0.0)
+    world_from_station[:3, 3] = origin
+    return np.linalg.inv(world_from_station)
 
 
 def seen_from(origin: np.ndarray, points: np.ndarray, normals: np.ndarray, occluders, max_incidence_deg: float = 80.0) -> np.ndarray:

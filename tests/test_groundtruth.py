@@ -185,22 +185,67 @@ def test_depth_sigma_matches_monte_carlo_of_the_pose(capture):
     assert np.allclose(direct[valid], base["depth_sigma"][valid], rtol=1e-5)
 
 
-def test_photometric_refinement_improves_a_rough_pose(capture):
+def test_depth_sigma_is_calibrated_over_repeated_registrations(capture, tmp_path):
+    """Sixteen registrations of the same capture, each from new scans (two E57 stations, range
+    noise) and new picks: the spread of each centre-view pixel's registered depth matches the
+    depth_sigma those registrations write — >= 90 % of the depths lie within 2 sigma of the
+    pixel's mean (and of the truth), and the median ratio of spread to sigma is between 0.5
+    and 1.5, so sigma neither hides the spread nor drowns it."""
+    root, scene, _ = capture
+    depths, sigmas = [], []
+    for r in range(16):
+        folder = tmp_path / f"run{r}"
+        truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=100 + r, spacing_m=3e-3, stations=2, scan_format="e57")
+        register(str(root / "lf.h5"), _scans(tmp_path, truth, f"run{r}"), str(folder / "picks.csv"), str(folder / "out.h5"), RegisterSettings(coverage="center", poisson_depth=8))
+        with LightField(str(folder / "out.h5")) as lf:
+            valid = lf.gt("valid")
+            depths.append(np.where(valid, lf.gt("depth"), np.nan))
+            sigmas.append(np.where(valid, lf.gt("depth_sigma"), np.nan))
+    with LightField(str(root / "lf.h5")) as lf:
+        true = lf.gt("depth", *lf.camera.center_view)
+    depths, sigmas = np.array(depths), np.array(sigmas)
+    every = np.all(np.isfinite(depths), axis=0)
+    assert every.sum() > 0.1 * every.size
+    depths, sigmas, true = depths[:, every], sigmas[:, every], true[every]
+    n = len(depths)
+    z = (depths - depths.mean(axis=0)) / sigmas * np.sqrt(n / (n - 1))
+    assert np.mean(np.abs(z) <= 2) >= 0.9
+    assert np.mean(np.abs(depths - true) <= 2 * sigmas) >= 0.9
+    ratio = depths.std(axis=0, ddof=1) / sigmas.mean(axis=0)
+    assert 0.5 < np.median(ratio) < 1.5, np.median(ratio)
+
+
+@pytest.mark.parametrize("colours", ["light field", "scanner", "intensity"])
+def test_photometric_refinement_improves_a_rough_pose(capture, colours):
+    """From a pose 0.08 deg and 5 mm off, photometric refinement against the centre and corner
+    views comes within a fifth of that — with the light field's own colours, with a scanner
+    camera's (another exposure, white balance and tone curve), and with a return intensity
+    instead of colours."""
+    from dataclasses import replace
+
     from lfsynth.groundtruth.photometric import refine_photometric
+    from lfsynth.groundtruth.register import photometric_views
+    from lfsynth.groundtruth.simulate import return_intensity, scanner_colours
 
     root, _, truth = capture
     true_pose = np.array(truth["center_from_scan"])
     with LightField(str(root / "lf.h5")) as lf:
-        cam, view = lf.camera, lf.center
+        cam = lf.camera
+        views = photometric_views(lf.view, cam)
+    assert len(views) == 5
     scan = scanlib.remove_outliers(scanlib.load_scan(str(root / "sim" / "scan.ply")))[0]
-    mesh = mesh_from_points(scan)
+    if colours == "scanner":
+        scan = replace(scan, colors=scanner_colours(scan.colors))
+    elif colours == "intensity":
+        scan = replace(scan, colors=None, intensity=return_intensity(scan.colors))
+    mesh = mesh_from_points(replace(scan, colors=scanlib.appearance(scan)))
     rvec, tvec = rvec_tvec(true_pose)
     start = from_rvec_tvec(rvec + np.array([1e-3, -8e-4, 5e-4]), tvec + np.array([3e-3, -2e-3, 4e-3]))
     caster = ScanCaster([mesh], cam.world_from_camera(*cam.center_view) @ start)
-    refined, report = refine_photometric(view, caster, [mesh], [scan], cam, start)
+    refined, report = refine_photometric(views, caster, [mesh], [scan], cam, start)
     before, after = pose_error(start, true_pose), pose_error(refined, true_pose)
     assert after[0] < before[0] / 5 and after[1] < before[1] / 5, (before, after, report)
-    assert report["levels"][-1]["median_abs_residual_after"] < report["levels"][0]["median_abs_residual_before"]
+    assert all(l["median_abs_residual_after"] < l["median_abs_residual_before"] for l in report["levels"])
 
 
 def test_split_scans_are_aligned_by_icp(capture, tmp_path):
@@ -223,26 +268,45 @@ def test_split_scans_are_aligned_by_icp(capture, tmp_path):
         assert valid.sum() > 0.15 * valid.size and np.median(rel) < 1e-3
 
 
-@pytest.mark.parametrize("scan_format", ["e57", "ptx"])
-def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path, scan_format):
+@pytest.mark.parametrize("scan_format, aligned, colours, refine", [("e57", True, "scanner", "none"), ("ptx", False, "intensity", "photometric"), ("e57", False, "scanner", "photometric")])
+def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path, scan_format, aligned, colours, refine):
     """Three stations 2-5 m from the objects and 20-35 deg apart, each keeping what it sees
     (occlusion, grazing angles, range noise), written in millimetres into one E57 / PTX with
-    their scanner positions: registered with --units mm, the pose reprojects the visible surface
-    to within 0.1 px of the truth and the centre view's depth has a median relative error
-    <= 1e-3."""
+    their scanner positions — registered by the file, or each in its own scanner frame with a
+    random heading (an unregistered export) — with a scanner camera's colours (another
+    exposure, white balance and tone curve) or only a return intensity: registered with
+    --units mm --auto, with and without --refine photometric, the pose reprojects the visible
+    surface to within 0.1 px of the truth and the centre view's depth has a median relative
+    error <= 1e-3."""
     root, scene, _ = capture
     folder = tmp_path / scan_format
-    truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=4, spacing_m=2e-3, stations=3, scan_format=scan_format, units="mm")
+    truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=4, spacing_m=2e-3, stations=3, scan_format=scan_format, units="mm", aligned=aligned,
+                           scanner_colors=colours == "scanner", intensity_only=colours == "intensity")
     assert truth["scans"] == [{"path": f"scan.{scan_format}", "role": "object", "stations": 3}]
     stations = load_scans(str(folder / f"scan.{scan_format}"), units="mm")
     assert len(stations) == 3 and all(s.origin is not None and s.normals is None for s in stations)
+    if colours == "intensity":
+        assert all(s.colors is None and s.intensity is not None for s in stations)
+    else:  # not the light field's colours: the scanner camera is brighter and bluer
+        with LightField(str(root / "lf.h5")) as lf:
+            mean_view = lf.center.reshape(-1, 3).mean(axis=0) / 255
+        mean_scan = np.concatenate([s.colors for s in stations]).mean(axis=0)
+        assert mean_scan[2] / mean_scan[0] > 1.2 * mean_view[2] / mean_view[0]
     counts = [s["points"] for s in truth["stations"]]
     assert min(counts) > 0.2 * max(counts)  # each station sees a good part, none all of it
     in_metres = load_scans(str(folder / f"scan.{scan_format}"), units="m")[0]
     assert np.allclose(in_metres.points / 1000, stations[0].points)  # the file holds millimetres
     out = tmp_path / "registered.h5"
-    report = register(str(root / "lf.h5"), [(str(folder / s["path"]), s["role"]) for s in truth["scans"]], str(folder / "picks.csv"), str(out), RegisterSettings(coverage="center", units="mm", auto=True))
-    assert report["alignment"] == []  # stations of one file are registered by the file
+    report = register(str(root / "lf.h5"), [(str(folder / s["path"]), s["role"]) for s in truth["scans"]], str(folder / "picks.csv"), str(out), RegisterSettings(coverage="center", units="mm", auto=True, refine=refine))
+    if refine == "photometric":
+        assert report["photometric"]["views"] and "skipped" not in report["photometric"]
+    if aligned:  # the file registers its stations: checked, not moved
+        assert [a["method"] for a in report["alignment"]] == ["file", "file"]
+    else:  # metres and tens of degrees apart: only global registration finds them
+        for placed, station in zip(report["alignment"], truth["stations"][1:]):
+            assert placed["method"].startswith("global"), placed
+            rotation_deg, translation_m = pose_error(np.array(placed["target_from_source"]), np.array(station["scan_from_station"]))
+            assert rotation_deg < 0.05 and translation_m < 1e-3, (rotation_deg, translation_m)
     center_from_scan = np.array(report["pose"]["center_from_scan"])
     true_pose = np.array(truth["center_from_scan"])
     offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
@@ -253,6 +317,24 @@ def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path,
         valid = lf.gt("valid")
         rel = np.abs(lf.gt("depth")[valid] - depth[valid]) / depth[valid]
         assert valid.sum() > 0.15 * valid.size and np.median(rel) <= 1e-3
+
+
+def test_a_station_of_other_objects_is_refused_by_name(capture, tmp_path):
+    """Two unaligned stations of the objects and a third file scanning another surface (a
+    rippled patch at their range): the two are placed, the third is refused with one line that
+    names it, and no output is written."""
+    root, scene, _ = capture
+    truth = simulate_scans(str(root / "lf.h5"), scene, str(tmp_path / "sim"), seed=6, spacing_m=3e-3, stations=2, scan_format="ply", aligned=False)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.3, 0.3, (30000, 2))
+    other = scanlib.Scan(np.c_[xy, 0.03 * np.sin(40 * xy[:, 0]) * np.cos(25 * xy[:, 1]) + 3.0], origin=np.zeros(3))
+    scanlib.save_scan(other, str(tmp_path / "other.ply"))
+    specs = [(str(tmp_path / "sim" / s["path"]), s["role"]) for s in truth["scans"]] + [(str(tmp_path / "other.ply"), "object")]
+    out = tmp_path / "registered.h5"
+    with pytest.raises(InputError) as caught:
+        register(str(root / "lf.h5"), specs, str(tmp_path / "sim" / "picks.csv"), str(out), RegisterSettings(coverage="center", poisson_depth=7))
+    assert caught.value.path.endswith("other.ply") and "cannot be registered to scan_0, scan_1" in str(caught.value) and "\n" not in str(caught.value)
+    assert not out.exists()
 
 
 def test_separately_scanned_glass_gives_two_layers(tmp_path):

@@ -19,7 +19,7 @@ def _calibrate(args) -> int:
     if not os.path.isdir(args.dir):
         raise InputError(args.dir, "calibration folder not found")
     check_output(args.output, inputs=[args.dir], overwrite=args.overwrite)
-    calibration = calibrate(args.dir, args.board)
+    calibration = calibrate(args.dir, args.board, distortion=args.distortion)
     calibration.save(args.output, overwrite=args.overwrite, inputs=[args.dir])
     print(f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, {calibration.K[1][1]:.2f} px, "
           f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} px -> {args.output}")
@@ -142,6 +142,7 @@ def add_parser(sub) -> None:
     cal = actions.add_parser("calibrate", help="intrinsics and distortion from board images")
     cal.add_argument("dir", help="folder of board images")
     cal.add_argument("--board", required=True, help="charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM")
+    cal.add_argument("--distortion", choices=["radial", "rational", "thin-prism"], default="radial", help="OpenCV distortion model: radial k1 k2 (default), rational k1..k6 p1 p2, thin-prism (rational + s1..s4)")
     cal.add_argument("-o", "--output", required=True, help="calibration .json")
     cal.add_argument("--overwrite", action="store_true", help="replace an existing calibration file")
     gan = actions.add_parser("gantry", help="rectify a gantry capture into lfsynth HDF5")

@@ -1,11 +1,11 @@
-"""``lfsynth groundtruth pick | register | simulate``: ground truth of captures from scans."""
+"""``lfsynth groundtruth pick | register | evaluate | simulate``: ground truth of captures from scans."""
 from __future__ import annotations
 
 import os
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, size_text
 from ..outputs import atomic_output, check_output
 from .common import EXIT_OK, check_number, progress
 
@@ -76,6 +76,7 @@ def cmd_register(args) -> int:
         _positive(option, value, allow_zero=True)
     _positive("--max-error-px", args.max_error_px)
     check_number("--poisson-depth", args.poisson_depth, minimum=4, maximum=14)
+    check_number("--min-overlap", args.min_overlap, minimum=0, maximum=1)
     if not 0 < args.max_incidence_deg <= 90:
         raise InputError("--max-incidence-deg", f"{args.max_incidence_deg}: expected an angle in (0, 90]")
     if args.band_px < 0:
@@ -95,6 +96,8 @@ def cmd_register(args) -> int:
         refine=args.refine,
         outliers=args.outliers,
         align=not args.no_align,
+        min_overlap=args.min_overlap,
+        crop=not args.no_crop,
         poisson_depth=args.poisson_depth,
         max_hole_m=None if args.max_hole_mm is None else args.max_hole_mm / 1000.0,
         band_px=args.band_px,
@@ -127,6 +130,63 @@ def cmd_register(args) -> int:
     return EXIT_OK
 
 
+def cmd_evaluate(args) -> int:
+    import json
+
+    from ..groundtruth.evaluate import evaluate_depth, evaluate_points, read_truth
+    from ..groundtruth.figures import evaluation_figure
+    from ..interop.pfm import read_pfm
+
+    given = [name for name in ("depth", "disparity", "points") if getattr(args, name)]
+    if len(given) != 1:
+        raise InputError(args.file, "give exactly one of --depth, --disparity or --points")
+    view = None
+    if args.view:
+        try:
+            view = tuple(int(t) for t in args.view.split(","))
+        except ValueError:
+            view = ()
+        if len(view) != 2:
+            raise InputError("--view", f"{args.view!r}: expected V,H")
+    try:
+        tolerances = tuple(float(t) / 1000.0 for t in args.tolerances_mm.split(","))
+    except ValueError:
+        tolerances = ()
+    if not tolerances or not all(np.isfinite(t) and t > 0 for t in tolerances):
+        raise InputError("--tolerances-mm", f"{args.tolerances_mm!r}: expected positive tolerances in mm, e.g. 1,2,5")
+    source = getattr(args, given[0])
+    report_path = args.output or _sibling(source, "_eval.json")
+    figure = _sibling(report_path, ".png")
+    for out in (report_path, figure):
+        check_output(out, inputs=[args.file, source], overwrite=args.overwrite)
+    truth = read_truth(args.file, view)
+    if args.points:
+        from ..groundtruth.scan_formats import load_scans
+
+        points = np.concatenate([s.points for s in load_scans(args.points, units=args.units)])
+        result = evaluate_points(truth, points, tolerances)
+    else:
+        image = read_pfm(source)
+        if image.ndim == 3:
+            image = image[..., 0]
+        if image.shape != truth.depth.shape:
+            raise InputError(source, f"is {size_text(*image.shape)}, the view {size_text(*truth.depth.shape)}")
+        depth = image if args.depth else truth.camera.depth_from_disparity(image)
+        result = evaluate_depth(truth, depth, tolerances)
+    error = result.pop("error_m", None)
+    result.update({"truth": os.path.abspath(args.file), "reconstruction": os.path.abspath(source), "kind": given[0]})
+    with atomic_output(report_path, overwrite=args.overwrite) as tmp:
+        with open(tmp, "w") as fh:
+            json.dump(result, fh, indent=1)
+    evaluation_figure(figure, {**result, "error_m": error}, truth.valid)
+    print(f"{given[0]} {source} against {args.file} (view {truth.view[0]},{truth.view[1]}; {result['points']} points on {result['truth_points']} valid GT pixels):")
+    print("  tolerance (mm)  accuracy  completeness     F1")
+    for row in result["tolerances"]:
+        print(f"  {row['tolerance_m'] * 1e3:14g}  {row['accuracy']:8.3f}  {row['completeness']:12.3f}  {row['f1']:5.3f}")
+    print(f"-> {report_path}, {figure}")
+    return EXIT_OK
+
+
 def cmd_simulate(args) -> int:
     from ..groundtruth.simulate import simulate_scans
     from ..render.job import RenderSettings, render_lightfield
@@ -138,6 +198,12 @@ def cmd_simulate(args) -> int:
     check_number("--stations", args.stations, minimum=0, maximum=5)
     if args.scan_format != "ply" and args.stations == 0:
         raise InputError("--scan-format", f"{args.scan_format} records scanner stations: give --stations N")
+    if args.intensity_only and args.scan_format == "ply":
+        raise InputError("--intensity-only", "PLY holds no intensity: give --stations N --scan-format e57, ptx or pts")
+    if args.intensity_only and args.scanner_colors:
+        raise InputError("--intensity-only", "an intensity-only scan has no colours: give one of --intensity-only and --scanner-colors")
+    if args.unaligned and not args.stations:
+        raise InputError("--unaligned", "needs --stations N (the stations to leave unaligned)")
     if args.stations and args.split:
         raise InputError("--stations", "stations replace --split's two scans: give one of them")
     _positive("--noise-mm", args.noise_mm, allow_zero=True)
@@ -153,7 +219,8 @@ def cmd_simulate(args) -> int:
             render_lightfield(scene, os.path.join(tmp, "lf.h5"), RenderSettings(spp=args.spp, seed=args.seed), camera, on_view=step)
         truth = simulate_scans(os.path.join(tmp, "lf.h5"), scene, tmp, objects=args.object or None, transparent=args.transparent or None, spacing_m=args.spacing_mm / 1000.0,
                                noise_m=args.noise_mm / 1000.0, split=args.split, picks=args.picks, pick_noise_px=args.pick_noise_px, seed=args.seed,
-                               stations=args.stations, scan_format=args.scan_format, units=args.units)
+                               stations=args.stations, scan_format=args.scan_format, units=args.units, aligned=not args.unaligned,
+                               scanner_colors=args.scanner_colors, intensity_only=args.intensity_only)
     scans = " ".join(("--transparent " if s["role"] == "transparent" else "--scan ") + os.path.join(args.output, s["path"]) for s in truth["scans"])
     print(f"simulated {len(truth['scans'])} scan(s) of {', '.join(truth['objects'] + truth['transparent'])} and {truth['picks']['count']} picks -> {args.output} (truth.json)")
     units = f" --units {args.units}" if args.units != "m" else ""
@@ -184,7 +251,9 @@ def add_parser(sub) -> None:
     reg.add_argument("--auto", action="store_true", help="add automatic correspondences (rendered scan vs centre view)")
     reg.add_argument("--refine", choices=["none", "photometric"], default="none", help="photometric pose refinement against the scan colours")
     reg.add_argument("--outliers", choices=["statistical", "radius", "density", "none"], default="statistical", help="point-cloud outlier removal (default statistical)")
-    reg.add_argument("--no-align", action="store_true", help="do not ICP-align further scans onto the first")
+    reg.add_argument("--no-align", action="store_true", help="take further scans as they are, not placed onto the first (by the file's registration, ICP or global registration)")
+    reg.add_argument("--min-overlap", type=float, default=0.15, help="least fraction of a further scan's points that must overlap the scans placed before it, else it is refused (default 0.15)")
+    reg.add_argument("--no-crop", action="store_true", help="mesh the whole scans, not only what the views see")
     reg.add_argument("--poisson-depth", type=int, help="octree depth of Poisson meshing (default: from the point spacing)")
     reg.add_argument("--max-hole-mm", type=float, help="close holes of mesh scans up to this size (default a tenth of the scan)")
     reg.add_argument("--band-px", type=int, default=1, help="invalid band around depth edges and hole fills, beyond the edge pixels themselves (default 1 px)")
@@ -194,6 +263,18 @@ def add_parser(sub) -> None:
     reg.add_argument("--center-only", action="store_true", help="GT for the centre view only")
     reg.add_argument("--overwrite", action="store_true")
     reg.set_defaults(run=cmd_register)
+
+    ev = actions.add_parser("evaluate", help="accuracy, completeness and F1 of a depth map or point cloud against registered GT", description="ETH3D's accuracy (reconstruction points within a tolerance of the GT), completeness (GT points within it of the reconstruction) and F1 at several tolerances, against the registered ground truth of one view (its valid pixels); writes a JSON report and a figure.")
+    ev.add_argument("file", help="light field with registered ground truth (lfsynth groundtruth register)")
+    ev.add_argument("--depth", help="depth map of the view (.pfm, m)")
+    ev.add_argument("--disparity", help="disparity map of the view (.pfm, px; an estimator's output)")
+    ev.add_argument("--points", help="point cloud in the light field's world frame (PLY/PCD/XYZ/PTS/E57/PTX)")
+    ev.add_argument("--units", choices=["m", "mm", "cm", "in"], default="m", help="units of --points (default m)")
+    ev.add_argument("--view", help="V,H (default the centre view)")
+    ev.add_argument("--tolerances-mm", default="1,2,5,10,20,50", help="tolerances in mm (default 1,2,5,10,20,50)")
+    ev.add_argument("-o", "--output", help="report .json (default beside the reconstruction, _eval.json; the figure beside it as .png)")
+    ev.add_argument("--overwrite", action="store_true")
+    ev.set_defaults(run=cmd_evaluate)
 
     sim = actions.add_parser("simulate", help="render a scene and simulate scans and picks with known truth", description="Render SCENE with Mitsuba and write scans of its objects (resampled, noisy, with outliers and holes, in an unknown frame), picks with pixel noise and truth.json.")
     sim.add_argument("scene", help="scene name or script (e.g. scanned_objects)")
@@ -207,6 +288,9 @@ def add_parser(sub) -> None:
     sim.add_argument("--transparent", action="append", help="glass object scanned separately")
     sim.add_argument("--split", action="store_true", help="two overlapping scans with a small unknown offset")
     sim.add_argument("--stations", type=int, default=0, help="scan from this many scanner stations 2-5 m away, each keeping what it sees (default 0: one scan of every surface)")
+    sim.add_argument("--unaligned", action="store_true", help="with --stations: each station in its own scanner frame (an unregistered export; register places them by global registration)")
+    sim.add_argument("--scanner-colors", action="store_true", help="scan colours from the scanner's own camera (another exposure, white balance and tone curve than the light field's)")
+    sim.add_argument("--intensity-only", action="store_true", help="no scan colours, a return intensity per point (needs --scan-format e57, ptx or pts)")
     sim.add_argument("--scan-format", choices=["ply", "e57", "ptx", "pts"], default="ply", help="scan files: ply, or with --stations e57/ptx (all stations in one file) or pts (default ply)")
     sim.add_argument("--units", choices=["m", "mm", "cm", "in"], default="m", help="units of the scan files' coordinates (default m; picks stay in metres)")
     sim.add_argument("--spacing-mm", type=float, default=1.5, help="scan point spacing (default 1.5 mm)")

@@ -1,0 +1,125 @@
+"""Per-point scan noise, the frustum crop and the Poisson depth: analytic cases.
+
+The noise model is checked against a scanner whose noise is known in closed form: a plane seen
+from a scanner position with range noise along each ray growing linearly with range, whose
+component along the normal is ``b · R · cos(incidence)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfsynth.groundtruth.crop import cropped, in_views
+from lfsynth.groundtruth.meshing import mesh_from_points, poisson_depth
+from lfsynth.groundtruth.noise import RangeNoise, fit_range_noise, with_point_sigma
+from lfsynth.groundtruth.register import RegisterSettings, align_stations, build_meshes
+from lfsynth.groundtruth.scans import Scan
+from lfsynth.scene.scripts import build_scene
+
+
+def _scanned_planes(rng, b=1e-4, spacing=0.01):
+    """Three 2 x 2 m planes 1.5, 3 and 4.5 m from a scanner at the origin, tilted 0, 40 and
+    60 deg to its view axis, with range noise ``b · R`` along each ray (one plane alone would
+    not do: on a plane ``R · cos`` is its distance, the same everywhere); outward normals face
+    the scanner. Returns the scan, and each point's range and |cos| of incidence."""
+    points, normals = [], []
+    for distance, tilt_deg in ((1.5, 0.0), (3.0, 40.0), (4.5, 60.0)):
+        n = int((2.0 / spacing) ** 2)
+        u, w = rng.uniform(-1.0, 1.0, (2, n))
+        tilt = np.radians(tilt_deg)
+        normal = np.array([0.0, -np.sin(tilt), -np.cos(tilt)])
+        e1 = np.array([1.0, 0.0, 0.0])
+        e2 = np.cross(normal, e1)
+        points.append(np.array([0.0, 0.0, distance]) + u[:, None] * e1 + w[:, None] * e2)
+        normals.append(np.broadcast_to(normal, (n, 3)))
+    points, normals = np.concatenate(points), np.concatenate(normals)
+    ranges = np.linalg.norm(points, axis=1)
+    rays = points / ranges[:, None]
+    noisy = points + rays * rng.normal(0.0, 1.0, (len(points), 1)) * b * ranges[:, None]
+    return Scan(noisy, normals.copy(), origin=np.zeros(3)), ranges, np.abs(np.einsum("ij,ij->i", rays, normals))
+
+
+def test_range_noise_model_recovers_a_known_scanner():
+    rng = np.random.default_rng(0)
+    scan, ranges, cos = _scanned_planes(rng)
+    assert ranges.min() < 2.0 and ranges.max() > 4.0 and cos.min() < 0.5 < cos.max()  # the fit sees a spread
+    model = fit_range_noise(scan)
+    assert model.b == pytest.approx(1e-4, rel=0.15) and model.gamma == pytest.approx(1.0, abs=0.25) and model.a_m < 3e-5, model
+    sigma = with_point_sigma(scan, model).sigma
+    assert np.median(np.abs(sigma / (1e-4 * ranges * cos) - 1)) < 0.15
+
+
+def test_point_sigma_falls_back_to_one_figure_without_a_scanner():
+    rng = np.random.default_rng(1)
+    scan, _, _ = _scanned_planes(rng, spacing=0.02)
+    assert fit_range_noise(Scan(scan.points)) is None
+    flat = with_point_sigma(Scan(scan.points, scan.normals), None).sigma
+    assert np.ptp(flat) == 0 and flat[0] > 0
+    assert RangeNoise(1e-4, 0.0, 1.0).sigma(np.array([2.0]), np.array([-0.5]))[0] == pytest.approx(5e-5)
+
+
+def test_poisson_mesh_sigma_is_the_local_mean_over_root_n():
+    """A noisy plane of 2 mm spacing with a uniform point sigma: the mesh's vertex sigma is
+    the point sigma over the root of the points within one octree cell (a cell of ~4 mm holds
+    about 12 points here), so well below the point sigma and above zero."""
+    rng = np.random.default_rng(2)
+    n = 40000
+    points = np.c_[rng.uniform(-0.2, 0.2, (n, 2)), rng.normal(0, 2e-4, n)]
+    scan = Scan(points, np.tile([0.0, 0.0, 1.0], (n, 1)), sigma=np.full(n, 2e-4, np.float32))
+    mesh = mesh_from_points(scan, depth=7)
+    cell = 0.4 / 2**7
+    expected = 2e-4 / np.sqrt(n / 0.16 * np.pi * cell**2)
+    assert np.median(mesh.sigma) == pytest.approx(expected, rel=0.3)
+
+
+def test_poisson_depth_follows_the_spacing_without_a_cap():
+    rng = np.random.default_rng(3)
+    strip = np.c_[rng.uniform(0, 10.0, 200000), rng.uniform(0, 0.02, 200000), np.zeros(200000)]  # 10 m at ~1 mm
+    assert poisson_depth(strip) >= 12  # the old cap was 11
+    assert poisson_depth(strip[:2000]) < poisson_depth(strip)
+
+
+def _camera():
+    return build_scene("scanned_objects").camera.replace(grid=(3, 3), resolution=(48, 64))
+
+
+def test_crop_keeps_what_the_views_see():
+    camera = _camera()
+    world_from_scan = np.eye(4)
+    # the camera looks along +y from (0, -3, 1); points in front, far to the side, and behind
+    inside = np.array([[0.0, 1.0, 1.0], [0.3, 0.0, 1.2]])
+    outside = np.array([[5.0, 0.0, 1.0], [0.0, -5.0, 1.0], [0.0, 0.0, 8.0]])
+    keep = in_views(np.vstack([inside, outside]), camera, world_from_scan)
+    assert keep.tolist() == [True, True, False, False, False]
+    scan = Scan(np.vstack([inside, outside]), colors=np.zeros((5, 3), np.float32))
+    assert len(cropped(scan, camera, world_from_scan).points) == 2
+    mesh = Scan(np.vstack([inside, outside]), faces=np.array([[0, 2, 3]]))
+    assert cropped(mesh, camera, world_from_scan) is mesh
+
+
+def test_build_meshes_crops_and_refuses_a_scan_outside_the_views():
+    camera = _camera()
+    rng = np.random.default_rng(4)
+    n = 20000
+    # a 1 x 1 m wall 2 m in front of the camera, and a second wall 30 m to its side
+    wall = np.c_[rng.uniform(-0.5, 0.5, n), np.full(n, -1.0), rng.uniform(0.5, 1.5, n)]
+    far = wall + [30.0, 0.0, 0.0]
+    both = Scan(np.vstack([wall, far]), path="both.ply")
+    kept, meshes, models = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6))
+    assert len(kept[0].points) == n and len(meshes) == 1 and models == []
+    assert meshes[0].points[:, 0].max() < 1.0  # nothing meshed near the far wall
+    uncropped, _, _ = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6, crop=False))
+    assert len(uncropped[0].points) == 2 * n
+    from lfsynth.errors import InputError
+
+    with pytest.raises(InputError, match="far.ply: far: only 0 of its 20000 points lie in the light field's views"):
+        build_meshes([Scan(far, path="far.ply")], camera, np.eye(4), RegisterSettings(poisson_depth=6))
+
+
+def test_align_stations_leaves_scans_alone_when_told_or_alone():
+    scan = Scan(np.random.default_rng(5).normal(size=(200, 3)), path="a.ply")
+    other = Scan(scan.points + 5.0, path="b.ply")
+    same, reports = align_stations([scan, other], np.zeros(3), RegisterSettings(align=False), print)
+    assert same[1] is other and reports == []
+    same, reports = align_stations([scan, Scan(other.points, role="transparent")], np.zeros(3), RegisterSettings(), print)
+    assert reports == []  # a transparent scan is not placed onto the opaque one
