@@ -103,15 +103,17 @@ def accuracy(folder: str) -> None:
         ("--refine photometric", False, {}, {"refine": "photometric"}),
         ("--split --auto (ICP)", False, {"split": True}, {"auto": True}),
         ("glass --transparent --auto", True, {"transparent": ["pane"]}, {"auto": True}),
+        ("3 stations, E57 in mm, scanner colours, --auto", False, {"stations": 3, "scan_format": "e57", "units": "mm", "scanner_colors": True}, {"auto": True, "units": "mm"}),
+        ("3 unaligned stations, PTX in mm, intensity only, --auto --refine photometric", False, {"stations": 3, "scan_format": "ptx", "units": "mm", "aligned": False, "intensity_only": True}, {"auto": True, "refine": "photometric", "units": "mm"}),
     ]
     print("| run | rotation error | translation error | reprojection vs truth | median rel. depth error | valid / surface | error <= 2 sigma | time |")
     print("|---|---|---|---|---|---|---|---|")
-    for name, glass, sim, options in runs:
+    for index, (name, glass, sim, options) in enumerate(runs):
         scene = build_scene("scanned_objects", {"glass": "true"} if glass else None)
         lf_path = os.path.join(folder, f"lf_{glass}.h5")
         if not os.path.exists(lf_path):
             render_lightfield(scene, lf_path, RenderSettings(spp=16), scene.camera.replace(grid=(3, 3), resolution=(384, 512)))
-        sim_dir = os.path.join(folder, name.split()[0].strip("-") + str(len(sim)))
+        sim_dir = os.path.join(folder, f"run{index}")
         truth = simulate_scans(lf_path, scene, sim_dir, seed=1, **sim)
         out = os.path.join(folder, "accuracy.h5")
         t = time.perf_counter()
@@ -177,16 +179,16 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
     for m in meshes:
         caster.add_triangles(o3d.core.Tensor(m.vertices.astype(np.float32)), o3d.core.Tensor(m.faces.astype(np.uint32)))
     area = sum(0.5 * np.linalg.norm(np.cross(m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]], m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]]), axis=1).sum() for m in meshes)
-    spacing = np.sqrt(area / (points_total / (0.45 * stations)))  # each station sees about 45% of the surface
-    sampled = [sample_surface(m.vertices, m.faces, spacing, rng) for m in meshes]
-    world = np.concatenate([p for p, _ in sampled])
-    normals = np.concatenate([n for _, n in sampled])
+    spacing = np.sqrt(area / (points_total / (0.8 * stations)))  # each station sees about 80% of the surface
     camera = CameraGrid(grid=(grid, grid), resolution=(size, size), baseline_m=(0.005, 0.005), focal_length_mm=50.0, sensor_size_mm=36.0,
                         focus_distance_m=1.0, world_from_center=look_at(eye=(0.0, 0.0, 0.0), target=(0.0, 1.0, 0.0)))
     positions = station_positions(np.array([0.0, 1.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 1.0]), stations, rng)
     scan_from_world = from_rvec_tvec([0.3, -0.2, 0.5], [0.1, -0.2, 0.3])
     scans = []
     for k, origin in enumerate(positions):
+        sampled = [sample_surface(m.vertices, m.faces, spacing, rng) for m in meshes]  # every station samples anew
+        world = np.concatenate([p for p, _ in sampled])
+        normals = np.concatenate([n for _, n in sampled])
         rays = world - origin
         ranges = np.linalg.norm(rays, axis=1)
         directions = rays / ranges[:, None]

@@ -2,16 +2,18 @@
 
 The steps, each a function of this module:
 
-1. :func:`read_inputs`: the scans (every station of an E57/PTX, in metres), point clouds
-   without outliers, and the checked picks.
+1. :func:`read_inputs`: the scans (every station of an E57/PTX, in metres) and the checked
+   picks.
 2. The pose of the light field's centre view in the first scan's frame, from the picks
    (:func:`.pose.estimate_pose`).
 3. :func:`align_stations`: every further opaque scan placed onto the first (the file's
    registration checked, ICP, or global registration; a pose graph over the overlaps; gated, see
-   :mod:`.stations`).
-4. :func:`build_meshes`: point clouds cropped to what the views see (:mod:`.crop`), each
-   oriented towards its scanner, merged and meshed (Poisson at the depth the point spacing
-   supports, hole fills marked); holes of mesh scans closed.
+   :mod:`.stations`), computed on thinned copies without outliers and applied to the scans.
+4. :func:`build_meshes`: point clouds cropped to what the views see (:mod:`.crop`), thinned
+   to half the views' pixel footprint at each point's depth (finer detail no view resolves),
+   without outliers, each oriented towards its scanner with its per-point noise, merged and
+   meshed (Poisson at the depth the point spacing supports, hole fills marked); holes of mesh
+   scans closed.
 5. :func:`refine_pose`: optionally automatic correspondences from the rendered scan (pose
    re-estimated) and photometric refinement.
 6. The ground truth of every view (:mod:`.render`) with its uncertainty, written into a copy of
@@ -56,6 +58,8 @@ class RegisterSettings:
         min_overlap: least fraction of a placed scan's points that must overlap the scans
             placed before it (:class:`.stations.Gates`).
         crop: crop point clouds to what the views see before meshing (:mod:`.crop`).
+        thin: average point clouds on voxels of half the centre view's pixel footprint at
+            their depth before meshing (:func:`.scans.thinned`).
         poisson_depth: octree depth of Poisson meshing (None: from the point spacing).
         max_hole_m: holes of mesh scans up to this size (m) are closed by marked triangles
             (None: a tenth of the scan's extent).
@@ -75,6 +79,7 @@ class RegisterSettings:
     align: bool = True
     min_overlap: float = Gates.min_fitness
     crop: bool = True
+    thin: bool = True
     poisson_depth: int | None = None
     max_hole_m: float | None = None
     band_px: int = BAND_PX
@@ -115,20 +120,21 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             view = lf.center
             if view.shape[-1] == 1:
                 view = np.repeat(view, 3, axis=-1)
-            loaded, cleaned, removed, picks = read_inputs(scan_specs, picks_path, camera, settings)
+            loaded, picks = read_inputs(scan_specs, picks_path, camera, settings)
         K = camera.K(*camera.center_view)
         with job.timed("pose"):
             pose = estimate_pose(picks, K, camera.resolution, settings.method, settings.max_error_px)
         say(f"pose from {len(picks)} picks ({settings.method}): reprojection RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers")
         camera_in_scan = np.linalg.inv(pose.center_from_scan)[:3, 3]
         with job.timed("align"):
-            cleaned, alignments = align_stations(cleaned, camera_in_scan, settings, say)
+            placed, alignments = align_stations(loaded, camera_in_scan, settings, say)
         with job.timed("mesh"):
+            world_from_scan = camera.world_from_camera(*camera.center_view) @ pose.center_from_scan
+            cleaned, meshes, noise_models, removed = build_meshes(placed, camera, world_from_scan, settings)
+            del placed
             sigma = settings.surface_sigma_m
             if sigma is None:
                 sigma = max(scanlib.noise_sigma(s.points) for s in cleaned)
-            world_from_scan = camera.world_from_camera(*camera.center_view) @ pose.center_from_scan
-            cleaned, meshes, noise_models = build_meshes(cleaned, camera, world_from_scan, settings)
         say(f"meshed {len(meshes)} surface(s): {sum(len(m.faces) for m in meshes)} triangles, {sum(int(m.filled.sum()) for m in meshes)} hole fills; scan noise {sigma * 1e3:.3f} mm")
         pose, report_auto, report_photo = refine_pose(pose, picks, view, meshes, cleaned, camera, settings, job, say, lf.view)
 
@@ -140,7 +146,7 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
         caster = ScanCaster(meshes, world_from_scan)
         report = {
             "input": os.path.abspath(lf_path),
-            "scans": [{"path": s.path, "role": s.role, "points": int(len(s.points)), "outliers_removed": n} for s, n in zip(loaded, removed)],
+            "scans": [{"path": s.path, "station": s.station, "role": s.role, "points": int(len(s.points)), "points_meshed": int(len(c.points)), "outliers_removed": n} for s, c, n in zip(loaded, cleaned, removed)],
             "picks": {"path": picks.path, "count": len(picks)},
             "pose": pose.report(),
             "alignment": alignments,
@@ -164,47 +170,70 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
     return report
 
 
-def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings):
-    """The scans as read (one per station, metres), the same without outliers, the points
-    removed from each, and the checked picks.
+def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings) -> tuple[list[scanlib.Scan], Picks]:
+    """The scans as read (one per station, metres) and the checked picks.
 
     Raises:
         InputError: an unreadable scan or picks file, a transparent first scan, picks outside
-            the image, or a scan with fewer than 100 points left.
+            the image, or a scan of fewer than 100 points.
     """
     loaded = [scan for path, role in scan_specs for scan in load_scans(path, role, settings.units)]
     if loaded[0].role == "transparent":
         raise InputError(loaded[0].path, "the first scan holds the picks' frame and must be an opaque object scan")
+    for scan in loaded:
+        if len(scan.points) < 100:
+            raise InputError(scan.path, f"{scan.name}: only {len(scan.points)} points")
     picks = read_picks(picks_path)
     check_picks(picks, camera.resolution)
-    cleaned, removed = [], []
-    for scan in loaded:
-        clean, n = scanlib.remove_outliers(scan, settings.outliers)
-        if len(clean.points) < 100:
-            raise InputError(scan.path, f"only {len(clean.points)} points left after outlier removal")
-        cleaned.append(clean)
-        removed.append(n)
-    return loaded, cleaned, removed, picks
+    return loaded, picks
 
 
-def align_stations(cleaned: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
-    """The scans with every further opaque one placed in the first scan's frame
-    (:func:`.stations.register_stations`; ``camera_in_scan`` float64 [3] orients the normals of
-    scans without a scanner position), and one report per placed scan.
+def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
+    """The scans with every further opaque one placed in the first scan's frame, and one report
+    per placed scan. The placements (:func:`.stations.register_stations`; ``camera_in_scan``
+    float64 [3] orients the normals of scans without a scanner position) are computed on copies
+    thinned to :func:`registration_voxel` and without outliers, then applied to the scans.
 
     Raises:
         InputError: a scan that cannot be registered (names it and its overlap).
     """
-    objects = [i for i, s in enumerate(cleaned) if s.role == "object"]
+    objects = [i for i, s in enumerate(scans) if s.role == "object"]
     if not settings.align or len(objects) < 2:
-        return cleaned, []
-    scans = [cleaned[i] for i in objects]
-    by_file = [s.origin is not None and any(t.path == s.path for t in scans[:k]) for k, s in enumerate(scans)]
-    placements = register_stations(scans, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
-    placed = list(cleaned)
+        return scans, []
+    voxel = registration_voxel([scans[i] for i in objects])
+    copies = []
+    for i in objects:
+        scan = scans[i]
+        if not scan.is_mesh:  # positions only: registration estimates its own normals
+            bare = replace(scan, normals=None, colors=None, intensity=None, sigma=None)
+            scan = scanlib.remove_outliers(scanlib.thinned(bare, voxel), settings.outliers)[0]
+        copies.append(scan)
+    by_file = [s.origin is not None and any(t.path == s.path for t in copies[:k]) for k, s in enumerate(copies)]
+    placements = register_stations(copies, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
+    placed = list(scans)
     for i, placement in zip(objects, placements):
-        placed[i] = cleaned[i].transformed(placement.reference_from_station)
-    return placed, [p.report(s) for s, p in zip(scans[1:], placements[1:])]
+        placed[i] = scans[i].transformed(placement.reference_from_station)
+    return placed, [p.report(s) for s, p in zip(copies[1:], placements[1:])]
+
+
+def registration_voxel(scans: list[scanlib.Scan]) -> float:
+    """The voxel (m) station registration works on: the first scan's median point spacing, or
+    1/1500 of its extent where that is coarser (millions of points add nothing to a rigid
+    fit; the spacing from :func:`sampled_spacing`)."""
+    reference = scans[0].points
+    n = min(len(reference), 200000)
+    sample = reference[np.random.default_rng(0).choice(len(reference), n, replace=False)]
+    extent = float(np.max(np.percentile(sample, 99.5, axis=0) - np.percentile(sample, 0.5, axis=0)))
+    return max(sampled_spacing(reference), extent / 1500.0)
+
+
+def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:
+    """The median point spacing (m) of a surface's points (float64 [N, 3]), measured on a random
+    sample of at most ``most`` and scaled to all of them by the root of their ratio (a surface's
+    spacing goes as one over the root of its point count)."""
+    n = min(len(points), most)
+    sample = points[np.random.default_rng(0).choice(len(points), n, replace=False)] if n < len(points) else points
+    return scanlib.point_spacing(sample) * float(np.sqrt(n / len(points)))
 
 
 def photometric_views(lf_views, camera) -> dict[tuple[int, int], np.ndarray]:
@@ -308,24 +337,39 @@ def write_groundtruth(lf: LightField, job, caster: ScanCaster, uncertainty: Unce
     return fractions
 
 
-def build_meshes(cleaned: list[scanlib.Scan], camera, world_from_scan: np.ndarray, settings: RegisterSettings) -> tuple[list[scanlib.Scan], list[scanlib.Scan], list[dict]]:
-    """The point clouds cropped to the views (``settings.crop``; ``world_from_scan`` float64
-    [4, 4] places the first scan's frame in the light field's world); the mesh surfaces for the
-    ray caster: opaque clouds, each oriented towards its own scanner and with its per-point
-    noise (:mod:`.noise`, unless the settings fix it), merged into one Poisson mesh; transparent
-    clouds meshed one by one; mesh scans with their holes closed (fills marked); and the noise
-    model fitted to each station that records its scanner.
+def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray, settings: RegisterSettings) -> tuple[list[scanlib.Scan], list[scanlib.Scan], list[dict], list[int]]:
+    """Returns the point clouds as meshed — cropped to the views (``settings.crop``;
+    ``world_from_scan`` float64 [4, 4] places the first scan's frame in the light field's
+    world), thinned to half the centre view's pixel footprint at their depth
+    (``settings.thin``), without outliers —; the mesh surfaces for the ray caster: opaque
+    clouds, each oriented towards its own scanner and with its per-point noise (:mod:`.noise`,
+    unless the settings fix it), merged into one Poisson mesh; transparent clouds meshed one by
+    one; mesh scans with their holes closed (fills marked); the noise model fitted to each
+    station that records its scanner; and the outliers removed from each scan.
 
     Raises:
-        InputError: a cloud with fewer than 100 points in the views.
+        InputError: a cloud with fewer than 100 points in the views or left after outlier
+            removal.
     """
     camera_in_scan = (np.linalg.inv(world_from_scan) @ np.append(camera.world_from_camera(*camera.center_view)[:3, 3], 1.0))[:3]
-    if settings.crop:
-        kept = [cropped(s, camera, world_from_scan) for s in cleaned]
-        for before, after in zip(cleaned, kept):
-            if len(after.points) < 100:
-                raise InputError(before.path, f"{before.name}: only {len(after.points)} of its {len(before.points)} points lie in the light field's views; is the pose (the picks) right?")
-        cleaned = kept
+    cleaned, removed = [], []
+    for scan in scans:
+        if scan.is_mesh:
+            cleaned.append(scan)
+            removed.append(0)
+            continue
+        kept = cropped(scan, camera, world_from_scan) if settings.crop else scan
+        if len(kept.points) < 100:
+            raise InputError(scan.path, f"{scan.name}: only {len(kept.points)} of its {len(scan.points)} points lie in the light field's views; is the pose (the picks) right?")
+        if settings.thin:
+            voxel = footprint_voxel(kept.points, camera, world_from_scan)
+            if sampled_spacing(kept.points) < 0.5 * np.median(voxel):  # else averaging gains little and coarsens the spacing Poisson's depth follows
+                kept = scanlib.thinned(kept, voxel)
+        clean, n = scanlib.remove_outliers(kept, settings.outliers)
+        if len(clean.points) < 100:
+            raise InputError(scan.path, f"{scan.name}: only {len(clean.points)} points left after outlier removal")
+        cleaned.append(clean)
+        removed.append(n)
     models = []
 
     def prepared(scan: scanlib.Scan) -> scanlib.Scan:
@@ -349,4 +393,13 @@ def build_meshes(cleaned: list[scanlib.Scan], camera, world_from_scan: np.ndarra
             meshes.append(fill_holes(scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent))
         elif scan.role == "transparent":
             meshes.append(mesh_from_points(prepared(scan), settings.poisson_depth, toward=camera_in_scan))
-    return cleaned, meshes, models
+    return cleaned, meshes, models, removed
+
+
+def footprint_voxel(points_scan: np.ndarray, camera, world_from_scan: np.ndarray) -> np.ndarray:
+    """float64 [N] m: half the centre view's pixel footprint (depth / focal length) at each
+    scan-frame point (float64 [N, 3]); points behind the camera get the largest."""
+    center_from_scan = np.linalg.inv(camera.world_from_camera(*camera.center_view)) @ world_from_scan
+    z = points_scan @ center_from_scan[2, :3] + center_from_scan[2, 3]
+    z = np.where(z > 0, z, np.max(z, initial=1.0))
+    return 0.5 * np.maximum(z, 1e-3) / camera.focal_length_px

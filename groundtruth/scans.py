@@ -290,6 +290,54 @@ def to_open3d(scan: Scan):
     return cloud
 
 
+def thinned(scan: Scan, voxel_m: float | np.ndarray) -> Scan:
+    """The point cloud averaged on a voxel grid: one point per occupied voxel, its position,
+    colour, intensity and sigma the means of the points inside, its normal their normalised
+    sum; the scanner position kept.
+
+    Args:
+        voxel_m: the voxel side (m), or float [N] one per point: points are then grouped in
+            half-octave bands of voxel size, each band on its own grid (the band's smallest
+            size), so resolution can follow e.g. each point's pixel footprint.
+    """
+    if scan.is_mesh:
+        raise ValueError("thinned() works on point clouds")
+    n = len(scan.points)
+    sizes = np.broadcast_to(np.asarray(voxel_m, np.float64), (n,))
+    if n == 0 or not np.all(np.isfinite(sizes) & (sizes > 0)):
+        raise ValueError("voxel sizes must be finite and positive")
+    smallest = float(sizes.min())
+    band = np.floor(2.0 * np.log2(sizes / smallest)).astype(np.int64)
+    side = smallest * 2.0 ** (band / 2.0)
+    cells = np.floor(scan.points / side[:, None]).astype(np.int64)
+    keys = np.concatenate([band[:, None], cells], axis=1)
+    keys -= keys.min(axis=0)
+    ranges = keys.max(axis=0) + 1
+    if np.prod(ranges.astype(np.float64)) < 2.0**62:  # one int64 per voxel: a 1-D sort, not a row sort
+        code = keys[:, 0]
+        for k in range(1, 4):
+            code = code * ranges[k] + keys[:, k]
+        _, inverse, counts = np.unique(code, return_inverse=True, return_counts=True)
+    else:
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+
+    def mean(values: np.ndarray | None):
+        if values is None:
+            return None
+        values = np.asarray(values)
+        flat = values.reshape(n, -1).astype(np.float64)
+        sums = np.stack([np.bincount(inverse, weights=flat[:, k], minlength=len(counts)) for k in range(flat.shape[1])], axis=1)
+        out = sums / counts[:, None]
+        return out if values.ndim == 2 else out[:, 0]
+
+    normals = mean(scan.normals)
+    if normals is not None:
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+    as32 = lambda a: None if a is None else a.astype(np.float32)  # noqa: E731
+    return replace(scan, points=mean(scan.points), normals=normals, colors=as32(mean(scan.colors)), intensity=as32(mean(scan.intensity)), sigma=as32(mean(scan.sigma)))
+
+
 def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> float:
     """Median distance (m) from a point to its nearest neighbour (on a random sample)."""
     from scipy.spatial import cKDTree

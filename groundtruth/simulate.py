@@ -215,6 +215,8 @@ def simulate_scans(
             truth["center_from_scan"], truth["scan_from_world"] = center_from_scan.tolist(), scan_from_world.tolist()
         station_scans, scan_from_station = [], []
         for k, origin in enumerate(positions):
+            if k:  # every station samples the surface anew, as a scanner does
+                points, normals = sampled(objects)
             seen = seen_from(origin, points, normals, occluders)
             rays = points[seen] - origin
             ranges = np.linalg.norm(rays, axis=1, keepdims=True)

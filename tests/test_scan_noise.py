@@ -105,15 +105,40 @@ def test_build_meshes_crops_and_refuses_a_scan_outside_the_views():
     wall = np.c_[rng.uniform(-0.5, 0.5, n), np.full(n, -1.0), rng.uniform(0.5, 1.5, n)]
     far = wall + [30.0, 0.0, 0.0]
     both = Scan(np.vstack([wall, far]), path="both.ply")
-    kept, meshes, models = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6))
-    assert len(kept[0].points) == n and len(meshes) == 1 and models == []
+    kept, meshes, models, removed = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6, thin=False, outliers="none"))
+    assert len(kept[0].points) == n and len(meshes) == 1 and models == [] and removed == [0]
     assert meshes[0].points[:, 0].max() < 1.0  # nothing meshed near the far wall
-    uncropped, _, _ = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6, crop=False))
+    uncropped, _, _, _ = build_meshes([both], camera, np.eye(4), RegisterSettings(poisson_depth=6, crop=False, thin=False, outliers="none"))
     assert len(uncropped[0].points) == 2 * n
     from lfsynth.errors import InputError
 
     with pytest.raises(InputError, match="far.ply: far: only 0 of its 20000 points lie in the light field's views"):
         build_meshes([Scan(far, path="far.ply")], camera, np.eye(4), RegisterSettings(poisson_depth=6))
+
+
+def test_thinning_follows_the_pixel_footprint():
+    """A wall 2 m and one 4 m in front of the camera, both scanned at 0.5 mm: thinned to half
+    the pixel footprint (depth / focal length / 2), the near wall keeps about (0.5 mm / its
+    voxel)² of its points and the far wall a quarter of that; a cloud already coarser than
+    the footprint is left as it is."""
+    from lfsynth.groundtruth.register import footprint_voxel
+    from lfsynth.groundtruth.scans import thinned
+
+    camera = _camera().replace(resolution=(480, 640))  # 1.4 mm voxels 2 m away
+    rng = np.random.default_rng(6)
+    g = np.arange(-0.1, 0.1, 0.0005)
+    u, w = (a.ravel() for a in np.meshgrid(g, g))
+    near = np.c_[u, np.full(u.shape, -1.0), 1.0 + w]  # 2 m from the camera at (0, -3, 1)
+    far = np.c_[u, np.full(u.shape, 1.0), 1.0 + w]  # 4 m
+    points = np.vstack([near, far]) + rng.normal(0, 1e-5, (2 * len(u), 3))
+    voxel = footprint_voxel(points, camera, np.eye(4))
+    assert voxel[0] == pytest.approx(0.5 * 2.0 / camera.focal_length_px, rel=1e-4) and voxel[-1] == pytest.approx(2 * voxel[0], rel=1e-4)
+    out = thinned(Scan(points, origin=np.zeros(3)), voxel)
+    kept_near = np.sum(out.points[:, 1] < 0)
+    kept_far = np.sum(out.points[:, 1] > 0)
+    assert kept_near == pytest.approx(len(u) * (0.0005 / voxel[0]) ** 2, rel=0.3) and kept_far == pytest.approx(kept_near / 4, rel=0.3)
+    coarse = Scan(points[::97] * [1, 1, 1])
+    assert len(thinned(coarse, 1e-5).points) == len(coarse.points)
 
 
 def test_align_stations_leaves_scans_alone_when_told_or_alone():

@@ -98,6 +98,7 @@ def cmd_register(args) -> int:
         align=not args.no_align,
         min_overlap=args.min_overlap,
         crop=not args.no_crop,
+        thin=not args.no_thin,
         poisson_depth=args.poisson_depth,
         max_hole_m=None if args.max_hole_mm is None else args.max_hole_mm / 1000.0,
         band_px=args.band_px,
@@ -254,6 +255,7 @@ def add_parser(sub) -> None:
     reg.add_argument("--no-align", action="store_true", help="take further scans as they are, not placed onto the first (by the file's registration, ICP or global registration)")
     reg.add_argument("--min-overlap", type=float, default=0.15, help="least fraction of a further scan's points that must overlap the scans placed before it, else it is refused (default 0.15)")
     reg.add_argument("--no-crop", action="store_true", help="mesh the whole scans, not only what the views see")
+    reg.add_argument("--no-thin", action="store_true", help="mesh every point, not points averaged to half the views' pixel footprint")
     reg.add_argument("--poisson-depth", type=int, help="octree depth of Poisson meshing (default: from the point spacing)")
     reg.add_argument("--max-hole-mm", type=float, help="close holes of mesh scans up to this size (default a tenth of the scan)")
     reg.add_argument("--band-px", type=int, default=1, help="invalid band around depth edges and hole fills, beyond the edge pixels themselves (default 1 px)")
