@@ -96,9 +96,57 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
     exact = json.loads((tmp_path / "rendered.json").read_text())
     at_5mm = next(r for r in exact["tolerances"] if r["tolerance_m"] == 0.005)
     assert at_5mm["f1"] >= 0.95 and at_5mm["f1"] > next(r for r in scored["tolerances"] if r["tolerance_m"] == 0.005)["f1"]
+    # the evaluation report scores an estimator against the registered GT the same way
+    assert main(["evaluate", str(tmp_path / "gt.h5"), "--method", "st", "-o", str(tmp_path / "report")]) == 0
+    capsys.readouterr()
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    entry = next(iter(metrics["scenes"].values()))["accuracy_completeness"]
+    assert [r["tolerance_m"] for r in entry["tolerances"]] == [r["tolerance_m"] for r in scored["tolerances"]] and entry["truth_points"] == scored["truth_points"]
+    assert "Against the registered scans" in (tmp_path / "report" / "index.html").read_text()
     # bad input: one line, non-zero exit, nothing written
     write_pfm(str(tmp_path / "small.pfm"), np.zeros((10, 10), np.float32))
     assert main(["groundtruth", "evaluate", str(tmp_path / "gt.h5"), "--depth", str(tmp_path / "small.pfm")]) != 0
     err = capsys.readouterr().err
     assert "small.pfm" in err and "10x10 px" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "small_eval.json").exists()
+
+
+@pytest.mark.parametrize("argv, named, problem", [
+    (["groundtruth", "simulate", "scanned_objects", "--intensity-only"], "--intensity-only", "PLY holds no intensity"),
+    (["groundtruth", "simulate", "scanned_objects", "--stations", "2", "--scan-format", "e57", "--intensity-only", "--scanner-colors"], "--intensity-only", "has no colours"),
+    (["groundtruth", "simulate", "scanned_objects", "--unaligned"], "--unaligned", "needs --stations"),
+    (["groundtruth", "evaluate", "gt.h5"], "gt.h5", "exactly one of --depth, --disparity or --points"),
+    (["groundtruth", "evaluate", "gt.h5", "--depth", "d.pfm", "--tolerances-mm", "1,-2"], "--tolerances-mm", "positive tolerances"),
+    (["groundtruth", "evaluate", "gt.h5", "--depth", "d.pfm", "--view", "1"], "--view", "expected V,H"),
+    (["groundtruth", "register", "lf.h5", "--scan", "s.ply", "--points", "p.csv", "--min-overlap", "1.5"], "--min-overlap", "<= 1"),
+])
+def test_bad_new_options_are_one_line(tmp_path, capsys, monkeypatch, argv, named, problem):
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv, "-o", str(tmp_path / "out")]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lfsynth:")]
+    assert len(lines) == 1 and named in lines[0] and problem in lines[0], lines
+    assert not (tmp_path / "out").exists()
+
+
+def test_evaluate_scores_rendered_truth_and_refuses_a_file_without_ground_truth(tmp_path, capsys):
+    """A rendered light field's own GT (depth and validity) scores its depth at F1 = 1; a
+    capture without GT is refused with one line naming it, and nothing is written."""
+    from lfsynth.interop.pfm import write_pfm
+    from lfsynth.lightfield import LightField
+    from lfsynth.render.job import RenderSettings, render_lightfield
+    from lfsynth.writer import LightFieldWriter
+
+    scene = build_scene("scanned_objects")
+    camera = scene.camera.replace(grid=(3, 3), resolution=(24, 32))
+    render_lightfield(scene, str(tmp_path / "lf.h5"), RenderSettings(spp=1), camera)
+    with LightField(str(tmp_path / "lf.h5")) as lf:
+        write_pfm(str(tmp_path / "d.pfm"), lf.gt("depth", *camera.center_view).astype(np.float32))
+    assert main(["groundtruth", "evaluate", str(tmp_path / "lf.h5"), "--depth", str(tmp_path / "d.pfm"), "--tolerances-mm", "0.1"]) == 0
+    assert json.loads((tmp_path / "d_eval.json").read_text())["tolerances"][0]["f1"] == 1.0
+    with LightFieldWriter(str(tmp_path / "capture.h5"), camera, source="test", scene="grey", category="capture") as writer:
+        for v, h in writer.pending():
+            writer.write_view(v, h, np.full((24, 32, 3), 128, np.uint8))
+    capsys.readouterr()
+    assert main(["groundtruth", "evaluate", str(tmp_path / "capture.h5"), "--depth", str(tmp_path / "d.pfm"), "-o", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert "capture.h5: holds no registered ground truth" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "c.json").exists()

@@ -70,7 +70,10 @@ def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
 
 
 def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
-    """``{"scenes": {name: {"file", "metrics", "seconds"}}}`` for every GT file."""
+    """``{"scenes": {name: {"file", "metrics", "seconds"}}}`` for every GT file; a capture with
+    registered ground truth (``lfsynth groundtruth register``) also gets ``accuracy_completeness``:
+    ETH3D's accuracy, completeness and F1 of the estimate's centre-view depth against the
+    registered scan (:func:`accuracy_completeness`)."""
     import time
 
     from ..lightfield import LightField
@@ -91,9 +94,26 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
             except ValueError as exc:
                 raise InputError(path, str(exc)) from None
             out["scenes"][name] = {"file": os.path.abspath(path), "metrics": scores, "seconds": round(seconds, 3)}
+            if "groundtruth" in (lf.meta("provenance") or {}):
+                out["scenes"][name]["accuracy_completeness"] = accuracy_completeness(lf, estimate)
             if on_scene is not None:
                 on_scene(name, lf, estimate, scores)
     return out
+
+
+def accuracy_completeness(lf, estimate: Estimate) -> dict:
+    """ETH3D accuracy, completeness and F1 at the default tolerances
+    (:mod:`lfsynth.groundtruth.evaluate`) of the estimate's centre-view disparity, as depth,
+    against the light field's (registered) centre-view depth and validity."""
+    from lfsynth.groundtruth.evaluate import ViewTruth, evaluate_depth
+
+    camera = lf.camera
+    cv, ch = camera.center_view
+    disparity = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[cv, ch]
+    truth = ViewTruth(lf.gt("depth", cv, ch), lf.gt("valid", cv, ch), camera, (cv, ch))
+    result = evaluate_depth(truth, camera.depth_from_disparity(disparity))
+    result.pop("error_m")
+    return result
 
 
 def _flat(report: dict) -> dict[tuple[str, str], float]:
@@ -184,11 +204,25 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
     cells = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(f'{v:.3f}' if isinstance(v, float) else str(v))}</td>" for v in r) + "</tr>" for r in rows)
     figures = "".join(f'<h2>{html.escape(s)}</h2><img src="{html.escape(s)}.png" style="max-width:100%">' for s in report["scenes"] if os.path.exists(os.path.join(out_dir, f"{s}.png")))
+    registered = {s: e["accuracy_completeness"] for s, e in report["scenes"].items() if "accuracy_completeness" in e}
+    eth3d = ""
+    if registered:
+        tolerances = [r["tolerance_m"] for r in next(iter(registered.values()))["tolerances"]]
+        head = "".join(f"<th>F1 / acc / comp @ {t * 1e3:g} mm</th>" for t in tolerances)
+        rows_html = "".join(
+            f"<tr><td>{html.escape(s)}</td>" + "".join(f"<td>{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}</td>" for r in e["tolerances"]) + "</tr>"
+            for s, e in registered.items()
+        )
+        eth3d = f"<h2>Against the registered scans: F1 / accuracy / completeness (ETH3D)</h2><table><tr><th>scene</th>{head}</tr>{rows_html}</table>"
+        lines += ["", "## Against the registered scans (ETH3D F1 / accuracy / completeness)", ""]
+        lines += [f"- {s}: " + ", ".join(f"{r['tolerance_m'] * 1e3:g} mm {r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}" for r in e["tolerances"]) for s, e in registered.items()]
+        with open(paths["summary"], "w", encoding="utf-8") as f:
+            f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
     regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
     page = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: {html.escape(method)}</title>"
         "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}</style></head><body>"
-        f"<h1>{html.escape(method)}</h1><table><tr>{cells}</tr>{body}</table>"
+        f"<h1>{html.escape(method)}</h1><table><tr>{cells}</tr>{body}</table>{eth3d}"
         + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
         + f"{figures}</body></html>"
     )
