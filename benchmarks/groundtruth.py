@@ -32,15 +32,38 @@ import time
 import numpy as np
 
 
+def picks_and_capture(folder: str, camera, surface, scan_from_world: np.ndarray, rng: np.random.Generator, spread: tuple[float, float], scene: str) -> tuple[str, str]:
+    """Write ``picks.csv`` (40 true points of ``surface`` (world) seen in the centre view, at
+    pixels uniform in ``spread`` × the image size, with 0.5 px noise; points in the scan frame)
+    and ``capture.h5`` (flat grey views: their content does not change the cost of geometric
+    registration); returns their paths."""
+    from lfsynth.groundtruth.picks import write_picks
+    from lfsynth.raycast import RayCaster, Surface
+    from lfsynth.writer import LightFieldWriter
+
+    size = camera.width
+    cv, ch = camera.center_view
+    pixels = rng.uniform(spread[0] * size, spread[1] * size, (40, 2))
+    origin = camera.world_from_camera(cv, ch)[:3, 3]
+    dirs = camera.back_project(pixels, np.ones(len(pixels)), cv, ch) - origin
+    hits = RayCaster([Surface(surface, 1)]).cast(origin, dirs, normals=False)
+    world = origin + dirs * hits.t[:, None]
+    picks_path = os.path.join(folder, "picks.csv")
+    write_picks(picks_path, pixels + rng.normal(0, 0.5, pixels.shape), world @ scan_from_world[:3, :3].T + scan_from_world[:3, 3])
+    lf_path = os.path.join(folder, "capture.h5")
+    grey = np.full((camera.height, camera.width, 3), 128, np.uint8)
+    with LightFieldWriter(lf_path, camera, source="benchmark", scene=scene, category="capture") as writer:
+        for v, h in writer.pending():
+            writer.write_view(v, h, grey)
+    return picks_path, lf_path
+
+
 def make_inputs(folder: str, triangles: float, size: int, grid: int, cloud_points: int) -> dict:
     from lfsynth.camera import CameraGrid
-    from lfsynth.groundtruth.picks import write_picks
     from lfsynth.groundtruth.pose import from_rvec_tvec
     from lfsynth.groundtruth.scans import Scan, save_scan
-    from lfsynth.raycast import RayCaster, Surface
     from lfsynth.scene import shapes, transform
     from lfsynth.scene.transforms import look_at
-    from lfsynth.writer import LightFieldWriter
 
     segments = int(np.sqrt(triangles / 2))
     relief = shapes.relief(0.6, 0.6, amplitude=0.02, feature_m=0.05, segments=segments, seed=1).mesh
@@ -51,22 +74,8 @@ def make_inputs(folder: str, triangles: float, size: int, grid: int, cloud_point
     scan_from_world = from_rvec_tvec([0.3, -0.2, 0.5], [0.1, -0.2, 0.3])
     scan_path = os.path.join(folder, "relief.ply")
     save_scan(Scan(vertices @ scan_from_world[:3, :3].T + scan_from_world[:3, 3], faces=relief.faces), scan_path)
-    # picks: true surface points of the centre view, 0.5 px noise
     rng = np.random.default_rng(0)
-    cv, ch = camera.center_view
-    caster = RayCaster([Surface(relief.__class__(vertices, relief.faces), 1)])
-    pixels = rng.uniform(0.2 * size, 0.8 * size, (40, 2))
-    origin = camera.world_from_camera(cv, ch)[:3, 3]
-    dirs = camera.back_project(pixels, np.ones(len(pixels)), cv, ch) - origin
-    hits = caster.cast(origin, dirs, normals=False)
-    world = origin + dirs * hits.t[:, None]
-    picks_path = os.path.join(folder, "picks.csv")
-    write_picks(picks_path, pixels + rng.normal(0, 0.5, pixels.shape), world @ scan_from_world[:3, :3].T + scan_from_world[:3, 3])
-    lf_path = os.path.join(folder, "capture.h5")
-    grey = np.full((size, size, 3), 128, np.uint8)
-    with LightFieldWriter(lf_path, camera, source="benchmark", scene="relief", category="capture") as writer:
-        for v, h in writer.pending():
-            writer.write_view(v, h, grey)
+    picks_path, lf_path = picks_and_capture(folder, camera, relief.__class__(vertices, relief.faces), scan_from_world, rng, (0.2, 0.8), "relief")
     cloud_path = os.path.join(folder, "relief_cloud.ply")
     if cloud_points:
         from lfsynth.groundtruth.simulate import sample_surface
@@ -156,7 +165,6 @@ def accuracy(folder: str) -> None:
 def make_stations(folder: str, points_total: float, stations: int, size: int, grid: int) -> dict:
     """The stations inputs (see the module docstring): ``{"lf", "scan", "picks", "truth"}``."""
     from lfsynth.camera import CameraGrid
-    from lfsynth.groundtruth.picks import write_picks
     from lfsynth.groundtruth.pose import from_rvec_tvec
     from lfsynth.groundtruth.scan_formats import scaled, write_e57
     from lfsynth.groundtruth.scans import Scan
@@ -165,7 +173,6 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
     from lfsynth.scene import shapes, transform
     from lfsynth.scene.mesh import TriMesh
     from lfsynth.scene.transforms import look_at
-    from lfsynth.writer import LightFieldWriter
 
     import open3d as o3d
 
@@ -199,20 +206,8 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
         print(f"  station {k}: {seen.sum() / 1e6:.1f}M points", flush=True)
     scan_path = os.path.join(folder, "stations.e57")
     write_e57(scan_path, [scaled(s, 1000.0) for s in scans])
-    # picks on the relief, seen in the centre view
+    picks_path, lf_path = picks_and_capture(folder, camera, meshes[0], scan_from_world, rng, (0.3, 0.7), "stations")  # picks on the relief
     cv, ch = camera.center_view
-    origin = camera.world_from_camera(cv, ch)[:3, 3]
-    pixels = rng.uniform(0.3 * size, 0.7 * size, (40, 2))
-    dirs = camera.back_project(pixels, np.ones(len(pixels)), cv, ch) - origin
-    hit = RayCaster([Surface(meshes[0], 1)]).cast(origin, dirs, normals=False)
-    true_points = origin + dirs * hit.t[:, None]
-    picks_path = os.path.join(folder, "picks.csv")
-    write_picks(picks_path, pixels + rng.normal(0, 0.5, pixels.shape), true_points @ scan_from_world[:3, :3].T + scan_from_world[:3, 3])
-    lf_path = os.path.join(folder, "capture.h5")
-    grey = np.full((size, size, 3), 128, np.uint8)
-    with LightFieldWriter(lf_path, camera, source="benchmark", scene="stations", category="capture") as writer:
-        for v, h in writer.pending():
-            writer.write_view(v, h, grey)
     truth_depth = RayCaster([Surface(m, i + 1) for i, m in enumerate(meshes)]).view(camera, cv, ch, second_layer=False)["depth"]
     return {"lf": lf_path, "scan": scan_path, "picks": picks_path, "points": int(sum(len(s.points) for s in scans)), "truth_depth": truth_depth}
 
