@@ -35,7 +35,8 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
         toward: orient estimated normals toward this point (scan frame).
 
     Returns a mesh scan whose vertex colours are those of the nearest scan point and whose
-    vertex ``sigma`` (when the points have one) is the mean of the 8 nearest points'.
+    vertex ``sigma`` (when the points have one) is that of the surface there
+    (:func:`_surface_sigma`).
     """
     import open3d as o3d
     from scipy.spatial import cKDTree
@@ -83,11 +84,14 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     vertices = vertices[used]
     faces = remap[faces]
     colors = sigma = None
-    if scan.colors is not None:
-        _, nearest = tree.query(vertices, workers=-1)
-        colors = scan.colors[nearest]
-    if scan.sigma is not None:
-        sigma = _surface_sigma(tree, scan.sigma, vertices, cell=extent / 2**depth)
+    if scan.colors is not None or scan.sigma is not None:
+        k = min(8, len(scan.points)) if scan.sigma is not None else 1
+        dist, near = tree.query(vertices, k=k, workers=-1)
+        dist, near = dist.reshape(len(vertices), -1), near.reshape(len(vertices), -1)
+        if scan.colors is not None:
+            colors = scan.colors[near[:, 0]]
+        if scan.sigma is not None:
+            sigma = _surface_sigma(scan.sigma, dist, near, cell=extent / 2**depth)
     return Scan(vertices, None, colors, faces, filled, scan.path, scan.role, sigma=sigma)
 
 
@@ -104,22 +108,16 @@ def poisson_depth(points: np.ndarray) -> int:
     return max(int(np.floor(np.log2(_extent(points) / (2.0 * point_spacing(points))))), 5)
 
 
-def _surface_sigma(tree, point_sigma: np.ndarray, vertices: np.ndarray, cell: float) -> np.ndarray:
-    """float32 [V] 1-sigma (m) of the Poisson surface at each vertex along its normal: the RMS
-    sigma of the ``n`` scan points within one octree ``cell`` of it, over ``√n`` (the surface
-    is a local least-squares fit to about those points), from the nearest 8 points where fewer
-    than 2 lie that close."""
-    near = tree.query_ball_point(vertices, r=cell, workers=-1, return_sorted=False)
-    count = np.array([len(n) for n in near])
-    flat = np.concatenate([np.asarray(n, np.int64) for n in near]) if count.sum() else np.zeros(0, np.int64)
-    owner = np.repeat(np.arange(len(vertices)), count)
-    mean_sq = np.bincount(owner, weights=point_sigma[flat].astype(np.float64) ** 2, minlength=len(vertices)) / np.maximum(count, 1)
-    sigma = np.sqrt(mean_sq / np.maximum(count, 1))
-    sparse = count < 2
-    if sparse.any():
-        _, idx = tree.query(vertices[sparse], k=min(8, tree.n), workers=-1)
-        sigma[sparse] = np.sqrt(np.mean(point_sigma[idx.reshape(int(sparse.sum()), -1)].astype(np.float64) ** 2, axis=1))
-    return sigma.astype(np.float32)
+def _surface_sigma(point_sigma: np.ndarray, dist: np.ndarray, near: np.ndarray, cell: float) -> np.ndarray:
+    """float32 [V] 1-sigma (m) of the Poisson surface at each vertex along its normal, from the
+    distances and indices [V, k] of its ``k`` nearest scan points: their RMS sigma over ``√n``,
+    ``n`` the points within one octree ``cell`` (the surface is a local least-squares fit to
+    about those), estimated from the surface density the ``k``-th neighbour gives:
+    ``n = k (cell / d_k)²``, at least 1."""
+    k = dist.shape[1]
+    count = np.maximum(k * (cell / np.maximum(dist[:, -1], 1e-12)) ** 2, 1.0)
+    mean_sq = np.mean(point_sigma[near].astype(np.float64) ** 2, axis=1)
+    return np.sqrt(mean_sq / count).astype(np.float32)
 
 
 def _gap_regions(faces: np.ndarray, gap: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
