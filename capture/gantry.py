@@ -198,8 +198,8 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
             map_x, map_y = cv2.initUndistortRectifyMap(K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1)
             view = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             if linear:  # rectified in linear light; /views is its sRGB encoding
-                writer.write_view(v, h, srgb_from_linear(view), linear=view)
-                view = srgb_from_linear(view)
+                rectified, view = view, srgb_from_linear(view)
+                writer.write_view(v, h, view, linear=rectified)
             else:
                 view = to_uint8(view, rig.files[(v, h)])
                 writer.write_view(v, h, view)

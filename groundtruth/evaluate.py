@@ -56,6 +56,11 @@ class ViewTruth:
     camera: CameraGrid
     view: tuple[int, int]
 
+    @classmethod
+    def of(cls, lf, view: tuple[int, int]) -> "ViewTruth":
+        """The GT of ``view`` of an open :class:`lfsynth.lightfield.LightField`."""
+        return cls(lf.gt("depth", *view), lf.gt("valid", *view), lf.camera, tuple(view))
+
     def points(self, mask: np.ndarray | None = None) -> np.ndarray:
         """float64 [M, 3] world points (m) of the valid pixels (and ``mask``)."""
         keep = self.valid if mask is None else self.valid & mask
@@ -76,7 +81,7 @@ def read_truth(path: str, view: tuple[int, int] | None = None) -> ViewTruth:
             raise InputError(path, f"has no view {view[0]},{view[1]} (grid {camera.grid[0]}x{camera.grid[1]})")
         if lf.gt_coverage("depth") == "reference" and view != camera.center_view:
             raise InputError(path, f"holds ground truth for the centre view {camera.center_view[0]},{camera.center_view[1]} only")
-        return ViewTruth(lf.gt("depth", *view), lf.gt("valid", *view), camera, view)
+        return ViewTruth.of(lf, view)
 
 
 def evaluate_depth(truth: ViewTruth, depth: np.ndarray, tolerances_m=TOLERANCES_M) -> dict:

@@ -14,7 +14,7 @@ import numpy as np
 
 from lfsynth.errors import InputError
 
-from .scans import Scan, to_open3d, point_spacing, with_normals
+from .scans import Scan, point_spacing, to_open3d, with_normals, extent as scan_extent
 
 
 def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None) -> Scan:
@@ -44,7 +44,7 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     if scan.is_mesh:
         return scan
     scan = with_normals(scan, toward=toward)
-    extent = _extent(scan.points)
+    extent = scan_extent(scan.points)
     if depth is None:
         depth = poisson_depth(scan.points)
     # one thread: Open3D's parallel Poisson solve gives a slightly different surface on every run
@@ -95,17 +95,11 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     return Scan(vertices, None, colors, faces, filled, scan.path, scan.role, sigma=sigma)
 
 
-def _extent(points: np.ndarray) -> float:
-    """The largest side (m) of the points' bounding box, stray points (0.5 %) aside."""
-    lo, hi = np.percentile(points, [0.5, 99.5], axis=0)
-    return float(np.max(hi - lo))
-
-
 def poisson_depth(points: np.ndarray) -> int:
     """The octree depth whose cell is about twice the median point spacing of ``points``
     (float64 [N, 3], m) over their extent — no upper cap, so the mesh follows the scan — and
     at least 5."""
-    return max(int(np.floor(np.log2(_extent(points) / (2.0 * point_spacing(points))))), 5)
+    return max(int(np.floor(np.log2(scan_extent(points) / (2.0 * point_spacing(points))))), 5)
 
 
 def _surface_sigma(point_sigma: np.ndarray, dist: np.ndarray, near: np.ndarray, cell: float) -> np.ndarray:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .scans import Scan, noise_sigma
+from .scans import Scan, local_scatter, noise_sigma
 
 
 @dataclass(frozen=True)
@@ -35,20 +35,6 @@ class RangeNoise:
 
     def report(self) -> dict:
         return {"a_m": self.a_m, "b_m_per_m": self.b, "gamma": self.gamma}
-
-
-def local_scatter(points: np.ndarray, neighbors: int = 16, sample: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For a random sample of points: indices int64 [M], the variance of each one's
-    ``neighbors`` nearest points about their least-squares plane (m², corrected for the fit's
-    degrees of freedom) and that plane's unit normal float64 [M, 3]."""
-    from scipy.spatial import cKDTree
-
-    rng = np.random.default_rng(seed)
-    index = rng.choice(len(points), min(sample, len(points)), replace=False)
-    _, idx = cKDTree(points).query(points[index], k=neighbors, workers=-1)
-    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
-    return index, values[:, 0] / max(neighbors - 3, 1), vectors[:, :, 0]
 
 
 def fit_range_noise(scan: Scan, neighbors: int = 16, bins: tuple[int, int] = (5, 3)) -> RangeNoise | None:

@@ -129,9 +129,10 @@ def refine_photometric(
             return np.concatenate(out)
 
         design = np.tile(transfer_design(c), (len(images), 1))
-        coefficients = _robust_fit(sample(params), design, loss_scale)
+        at_start = sample(params)
+        coefficients = _robust_fit(at_start, design, loss_scale)
         predicted = design @ coefficients
-        before = sample(params) - predicted
+        before = at_start - predicted
         fit = least_squares(lambda p: sample(p) - predicted, params, loss="huber", f_scale=loss_scale, diff_step=1e-6, x_scale=1e-3, max_nfev=200)
         report["levels"].append({"level": level, "samples": int(len(points)), "transfer": coefficients.tolist(), "median_abs_residual_before": float(np.median(np.abs(before))), "median_abs_residual_after": float(np.median(np.abs(fit.fun))), "evaluations": int(fit.nfev)})
         params = fit.x

@@ -221,10 +221,8 @@ def registration_voxel(scans: list[scanlib.Scan]) -> float:
     1/1500 of its extent where that is coarser (millions of points add nothing to a rigid
     fit; the spacing from :func:`sampled_spacing`)."""
     reference = scans[0].points
-    n = min(len(reference), 200000)
-    sample = reference[np.random.default_rng(0).choice(len(reference), n, replace=False)]
-    extent = float(np.max(np.percentile(sample, 99.5, axis=0) - np.percentile(sample, 0.5, axis=0)))
-    return max(sampled_spacing(reference), extent / 1500.0)
+    sample = reference[np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)]
+    return max(sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
 
 
 def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:

@@ -92,20 +92,25 @@ class ScanCaster:
     def label_names(self) -> dict[int, str]:
         return self.caster.label_names
 
-    def _filled(self, surface: np.ndarray, face: np.ndarray, surface_index: np.ndarray | None = None) -> np.ndarray:
+    def _per_face(self, table: np.ndarray, surface: np.ndarray, face: np.ndarray, surface_index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """bool [Y, X] where a triangle is hit, and ``table`` (one value per triangle of all
+        meshes) at the hit triangles (its first entry elsewhere); ``surface_index`` maps the
+        caster's surface numbers to the meshes."""
         hit = surface >= 0
         s = np.maximum(surface, 0)
         if surface_index is not None:
             s = surface_index[s]
-        return hit & self._filled_all[np.where(hit, self._filled_offset[s] + face, 0)]
+        return hit, table[np.where(hit, self._filled_offset[s] + face, 0)]
+
+    def _filled(self, surface: np.ndarray, face: np.ndarray, surface_index: np.ndarray | None = None) -> np.ndarray:
+        hit, filled = self._per_face(self._filled_all, surface, face, surface_index)
+        return hit & filled
 
     def _surface_sigma(self, surface: np.ndarray, face: np.ndarray, default: float) -> np.ndarray:
         """float64 [Y, X] 1-sigma along the normal (m) of the hit triangles, ``default`` where
         their mesh carries none (and where nothing is hit)."""
-        hit = surface >= 0
-        s = np.maximum(surface, 0)
-        sigma = self._sigma_all[np.where(hit, self._filled_offset[s] + face, 0)].astype(np.float64)
-        return np.where(hit & np.isfinite(sigma), sigma, default)
+        hit, sigma = self._per_face(self._sigma_all, surface, face)
+        return np.where(hit & np.isfinite(sigma), sigma.astype(np.float64), default)
 
     def view(self, camera: CameraGrid, v: int, h: int, uncertainty: Uncertainty | None = None, band_px: int = BAND_PX, max_incidence_deg: float = MAX_INCIDENCE_DEG) -> dict:
         """GT of view ``(v, h)``: a dict for :meth:`lfsynth.writer.LightFieldWriter.write_view`.

@@ -420,12 +420,28 @@ def with_station_normals(scan: Scan, fallback: np.ndarray, neighbors: int = 30) 
 def noise_sigma(points: np.ndarray, neighbors: int = 16, sample: int = 5000, seed: int = 0) -> float:
     """Scan noise (m, 1-sigma along the normal): the median RMS distance of a point's
     ``neighbors`` nearest points from their least-squares plane, corrected for the fit's lost
-    degrees of freedom; smooth curvature at the neighbourhood scale adds a little."""
+    degrees of freedom (:func:`local_scatter`); smooth curvature at the neighbourhood scale adds
+    a little."""
+    _, variance, _ = local_scatter(points, neighbors, sample, seed)
+    return float(np.sqrt(np.median(variance)))
+
+
+def local_scatter(points: np.ndarray, neighbors: int = 16, sample: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For a random sample of points (float64 [N, 3], m): indices int64 [M], the variance of
+    each one's ``neighbors`` nearest points about their least-squares plane (m², corrected for
+    the fit's degrees of freedom) and that plane's unit normal float64 [M, 3]."""
     from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(seed)
-    probe = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
-    _, idx = cKDTree(points).query(probe, k=neighbors)
+    index = rng.choice(len(points), min(sample, len(points)), replace=False)
+    _, idx = cKDTree(points).query(points[index], k=neighbors, workers=-1)
     nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))[:, 0]
-    return float(np.sqrt(np.median(smallest) / max(neighbors - 3, 1)))
+    values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
+    return index, values[:, 0] / max(neighbors - 3, 1), vectors[:, :, 0]
+
+
+def extent(points: np.ndarray) -> float:
+    """The largest side (m) of the points' (float64 [N, 3]) bounding box, stray points (0.5 %
+    at each end) aside."""
+    lo, hi = np.percentile(points, [0.5, 99.5], axis=0)
+    return float(np.max(hi - lo))

@@ -27,7 +27,7 @@ import numpy as np
 from lfsynth.errors import InputError
 
 from .align import align_scan
-from .scans import Scan, merged, point_spacing, to_open3d, with_station_normals
+from .scans import Scan, extent, merged, point_spacing, to_open3d, with_station_normals
 
 
 @dataclass(frozen=True)
@@ -147,8 +147,7 @@ def global_alignment(source: Scan, target: Scan, voxel_m: float, seed: int = 0) 
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    extent = float(np.max(np.percentile(target.points, 99.5, axis=0) - np.percentile(target.points, 0.5, axis=0)))
-    size = max(5.0 * voxel_m, extent / 150.0)
+    size = max(5.0 * voxel_m, extent(target.points) / 150.0)
     clouds, features = [], []
     for scan in (source, target):
         cloud = to_open3d(scan).voxel_down_sample(size)

@@ -110,7 +110,7 @@ def accuracy_completeness(lf, estimate: Estimate) -> dict:
     camera = lf.camera
     cv, ch = camera.center_view
     disparity = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[cv, ch]
-    truth = ViewTruth(lf.gt("depth", cv, ch), lf.gt("valid", cv, ch), camera, (cv, ch))
+    truth = ViewTruth.of(lf, (cv, ch))
     result = evaluate_depth(truth, camera.depth_from_disparity(disparity))
     result.pop("error_m")
     return result
