@@ -15,16 +15,22 @@ from .scans import Scan
 def in_views(points_scan: np.ndarray, camera: CameraGrid, world_from_scan: np.ndarray, margin: float = 0.15) -> np.ndarray:
     """bool [N]: the scan-frame points (float64 [N, 3], m) in front of the corner or centre
     views and inside their images enlarged by ``margin`` × the image size on every side (a
-    margin for the pose refinements that follow and for surfaces just outside the frame)."""
-    points = points_scan @ world_from_scan[:3, :3].T + world_from_scan[:3, 3]
+    margin for the pose refinements that follow and for surfaces just outside the frame).
+
+    Each view's projection ``K · camera_from_world · world_from_scan`` is applied in float32
+    (tens of millions of points; the margin dwarfs its rounding)."""
     V, H = camera.grid
     Y, X = camera.resolution
+    points = np.asarray(points_scan, np.float32)
     keep = np.zeros(len(points), bool)
     for v, h in {(0, 0), (0, H - 1), (V - 1, 0), (V - 1, H - 1), camera.center_view}:
-        pixels, z = camera.project(points, v, h)
-        x, y = pixels[:, 0], pixels[:, 1]
-        with np.errstate(invalid="ignore"):
-            keep |= (z > 0) & (x >= -margin * X) & (x <= (1 + margin) * X) & (y >= -margin * Y) & (y <= (1 + margin) * Y)
+        pixel_from_scan = (camera.K(v, h) @ (camera.camera_from_world(v, h) @ world_from_scan)[:3]).astype(np.float32)
+        uvw = points @ pixel_from_scan[:, :3].T
+        uvw += pixel_from_scan[:, 3]
+        w = uvw[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x, y = uvw[:, 0] / w, uvw[:, 1] / w
+            keep |= (w > 0) & (x >= -margin * X) & (x <= (1 + margin) * X) & (y >= -margin * Y) & (y <= (1 + margin) * Y)
     return keep
 
 

@@ -14,7 +14,14 @@ import numpy as np
 
 from lfsynth.errors import InputError
 
-from .scans import Scan, point_spacing, to_open3d, with_normals, extent as scan_extent
+from .scans import QUICK_TREE, Scan, point_spacing, thinned_with_groups, with_normals, extent as scan_extent
+
+#: The bounding cube of Open3D's Poisson solve, as a multiple of the points' largest side
+#: (Open3D's default).
+POISSON_SCALE = 1.1
+#: Clouds of more points are averaged to the octree's cells before the solve
+#: (:func:`_averaged_to_cells`).
+AVERAGED_ABOVE = 1_000_000
 
 
 def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None) -> Scan:
@@ -38,7 +45,6 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     vertex ``sigma`` (when the points have one) is that of the surface there
     (:func:`_surface_sigma`).
     """
-    import open3d as o3d
     from scipy.spatial import cKDTree
 
     if scan.is_mesh:
@@ -47,16 +53,13 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     extent = scan_extent(scan.points)
     if depth is None:
         depth = poisson_depth(scan.points)
-    # one thread: Open3D's parallel Poisson solve gives a slightly different surface on every run
-    # (measured: same vertex count, other coordinates), and the same scans must give the same GT
-    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(to_open3d(scan), depth=depth, linear_fit=False, n_threads=1)
-    vertices = np.asarray(mesh.vertices, np.float64)
-    faces = np.asarray(mesh.triangles, np.int64)
+    solved = _averaged_to_cells(scan, POISSON_SCALE * float(np.max(np.ptp(scan.points, axis=0))) / 2**depth)
+    vertices, faces = _poisson(solved.points, solved.normals, depth)
     if len(faces) == 0:
         raise InputError(scan.path, "Poisson meshing produced no surface")
     # Poisson closes the surface far beyond the data: drop triangles far from every point, mark
     # those not backed by points as filled.
-    tree = cKDTree(scan.points)
+    tree = cKDTree(scan.points, **QUICK_TREE)
     if fill_distance is None:
         probe = scan.points[np.random.default_rng(0).choice(len(scan.points), min(20000, len(scan.points)), replace=False)]
         gaps = tree.query(probe, k=2)[0][:, 1]
@@ -84,15 +87,52 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     vertices = vertices[used]
     faces = remap[faces]
     colors = sigma = None
-    if scan.colors is not None or scan.sigma is not None:
-        k = min(8, len(scan.points)) if scan.sigma is not None else 1
-        dist, near = tree.query(vertices, k=k, workers=-1)
+    if solved.colors is not None or solved.sigma is not None:  # from the points Poisson solved: fewer, the same statistics
+        k = min(8, len(solved.points)) if solved.sigma is not None else 1
+        dist, near = (tree if solved is scan else cKDTree(solved.points, **QUICK_TREE)).query(vertices, k=k, workers=-1)
         dist, near = dist.reshape(len(vertices), -1), near.reshape(len(vertices), -1)
-        if scan.colors is not None:
-            colors = scan.colors[near[:, 0]]
-        if scan.sigma is not None:
-            sigma = _surface_sigma(scan.sigma, dist, near, cell=extent / 2**depth)
+        if solved.colors is not None:
+            colors = solved.colors[near[:, 0]]
+        if solved.sigma is not None:
+            sigma = _surface_sigma(solved.sigma, dist, near, cell=extent / 2**depth)
     return Scan(vertices, None, colors, faces, filled, scan.path, scan.role, sigma=sigma)
+
+
+def _averaged_to_cells(scan: Scan, cell: float, above: int | None = None) -> Scan:
+    """The point cloud averaged on voxels of the octree's finest ``cell`` (m) where it has more
+    than ``above`` points (default :data:`AVERAGED_ABOVE`), more than three to a cell, else as
+    it is (averaging can move a surface's edge by up to half a cell, which a small cloud need
+    not pay for). Poisson fits about one cell's points anyway (measured on a 5.7 M-point room
+    scan at depth 10: the surface moved 34 µm median, 0.2 mm at the 99th percentile, against
+    0.2 mm scan noise; the solve went from 78 s to 52 s), and the vertex colours and sigmas
+    look up fewer points. The trimming of :func:`mesh_from_points` still measures against
+    every scan point, so the surface ends where the scan does. An averaged point's ``sigma`` is
+    that of the mean of its ``m`` points, their RMS sigma over √m, so the surface sigma
+    (:func:`_surface_sigma`) still counts every scan point."""
+    if len(scan.points) <= (AVERAGED_ABOVE if above is None else above):
+        return scan
+    averaged, group = thinned_with_groups(scan, cell)
+    if 3 * len(averaged.points) > len(scan.points):
+        return scan
+    if scan.sigma is not None:
+        count = np.bincount(group, minlength=len(averaged.points))
+        mean_sq = np.bincount(group, weights=scan.sigma.astype(np.float64) ** 2, minlength=len(averaged.points)) / count
+        averaged = replace(averaged, sigma=np.sqrt(mean_sq / count).astype(np.float32))
+    return averaged
+
+
+def _poisson(points: np.ndarray, normals: np.ndarray, depth: int, scale: float = POISSON_SCALE) -> tuple[np.ndarray, np.ndarray]:
+    """Screened Poisson surface (Open3D) of points and unit normals (float64 [N, 3]) at octree
+    ``depth`` in a cube ``scale`` × the points' largest side: (vertices float64 [V, 3], faces
+    int64 [F, 3])."""
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    # one thread: Open3D's parallel Poisson solve gives a slightly different surface on every run
+    # (measured: same vertex count, other coordinates), and the same scans must give the same GT
+    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth, scale=scale, linear_fit=False, n_threads=1)
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)
 
 
 def poisson_depth(points: np.ndarray) -> int:

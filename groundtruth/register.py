@@ -188,11 +188,16 @@ def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings)
     return loaded, picks
 
 
+#: About how many points of each station the station registration keeps (:func:`registration_voxel`).
+REGISTRATION_POINTS = 300_000
+
+
 def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
     """The scans with every further opaque one placed in the first scan's frame, and one report
     per placed scan. The placements (:func:`.stations.register_stations`; ``camera_in_scan``
     float64 [3] orients the normals of scans without a scanner position) are computed on copies
-    thinned to :func:`registration_voxel` and without outliers, then applied to the scans.
+    thinned to :func:`registration_voxel` (from a random share of the points where a station
+    has more than ten for each point it keeps) and without outliers, then applied to the scans.
 
     Raises:
         InputError: a scan that cannot be registered (names it and its overlap).
@@ -200,14 +205,17 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
     objects = [i for i, s in enumerate(scans) if s.role == "object"]
     if not settings.align or len(objects) < 2:
         return scans, []
-    voxel = registration_voxel([scans[i] for i in objects])
+    rng = np.random.default_rng(0)
     copies = []
     for i in objects:
         scan = scans[i]
         if not scan.is_mesh:  # positions only: registration estimates its own normals
-            bare = replace(scan, normals=None, colors=None, intensity=None, sigma=None)
-            scan = scanlib.remove_outliers(scanlib.thinned(bare, voxel), settings.outliers)[0]
+            scan = replace(scan, normals=None, colors=None, intensity=None, sigma=None)
+            if len(scan.points) > 10 * REGISTRATION_POINTS:  # a random share, about ten points to each voxel of the grid below
+                scan = scan.select(np.flatnonzero(rng.random(len(scan.points)) < 10 * REGISTRATION_POINTS / len(scan.points)))
         copies.append(scan)
+    voxel = registration_voxel(copies)
+    copies = [s if s.is_mesh else scanlib.remove_outliers(scanlib.thinned(s, voxel), settings.outliers)[0] for s in copies]
     by_file = [s.origin is not None and any(t.path == s.path for t in copies[:k]) for k, s in enumerate(copies)]
     placements = register_stations(copies, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
     placed = list(scans)
@@ -216,13 +224,16 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
     return placed, [p.report(s) for s, p in zip(copies[1:], placements[1:])]
 
 
-def registration_voxel(scans: list[scanlib.Scan]) -> float:
-    """The voxel (m) station registration works on: the first scan's median point spacing, or
-    1/1500 of its extent where that is coarser (millions of points add nothing to a rigid
-    fit; the spacing from :func:`sampled_spacing`)."""
+def registration_voxel(scans: list[scanlib.Scan], most_points: int = REGISTRATION_POINTS) -> float:
+    """The voxel (m) station registration works on: the first scan's median point spacing
+    (:func:`sampled_spacing`), coarsened to 1/1500 of its extent, and further until the largest
+    scan keeps about ``most_points`` (:func:`.scans.voxel_for`): millions of points add nothing
+    to a rigid fit, and every step of the registration is linear in them or worse."""
     reference = scans[0].points
     sample = reference[np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)]
-    return max(sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
+    finest = max(sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
+    largest = max(scans, key=lambda s: len(s.points)).points
+    return scanlib.voxel_for(largest, most_points, finest)
 
 
 def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:
@@ -363,7 +374,7 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
             voxel = footprint_voxel(kept.points, camera, world_from_scan)
             if sampled_spacing(kept.points) < 0.5 * np.median(voxel):  # else averaging gains little and coarsens the spacing Poisson's depth follows
                 kept = scanlib.thinned(kept, voxel)
-        clean, n = scanlib.remove_outliers(kept, settings.outliers)
+        clean, n = scanlib.cleaned_with_normals(kept, settings.outliers, camera_in_scan)
         if len(clean.points) < 100:
             raise InputError(scan.path, f"{scan.name}: only {len(clean.points)} points left after outlier removal")
         cleaned.append(clean)
@@ -371,9 +382,9 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
     models = []
 
     def prepared(scan: scanlib.Scan) -> scanlib.Scan:
-        """Normals towards its scanner, intensity as grey colour where it has no colours, and,
-        unless the settings fix the noise, per-point sigma."""
-        scan = replace(scanlib.with_station_normals(scan, camera_in_scan), colors=scanlib.appearance(scan))
+        """Intensity as grey colour where it has no colours and, unless the settings fix the
+        noise, per-point sigma."""
+        scan = replace(scan, colors=scanlib.appearance(scan))
         if settings.surface_sigma_m is not None:
             return scan
         model = fit_range_noise(scan)

@@ -22,6 +22,11 @@ MESH_SUFFIXES = (".ply", ".obj", ".stl")
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".ptx", ".e57")
 
 
+#: scipy k-d tree options for a tree built over millions of points and queried once: built
+#: on the sliding midpoint without compacting, it builds in a third of the time (1.6 s against
+#: 4.2 s for 5.7 M points) and answers as fast.
+QUICK_TREE = {"balanced_tree": False, "compact_nodes": False}
+
 @dataclass(frozen=True, eq=False)
 class Scan:
     """One scan in its scanner frame.
@@ -300,6 +305,11 @@ def thinned(scan: Scan, voxel_m: float | np.ndarray) -> Scan:
             half-octave bands of voxel size, each band on its own grid (the band's smallest
             size), so resolution can follow e.g. each point's pixel footprint.
     """
+    return thinned_with_groups(scan, voxel_m)[0]
+
+
+def thinned_with_groups(scan: Scan, voxel_m: float | np.ndarray) -> tuple[Scan, np.ndarray]:
+    """:func:`thinned` and int64 [N], the thinned point each of the scan's points went into."""
     if scan.is_mesh:
         raise ValueError("thinned() works on point clouds")
     n = len(scan.points)
@@ -335,7 +345,75 @@ def thinned(scan: Scan, voxel_m: float | np.ndarray) -> Scan:
     if normals is not None:
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     as32 = lambda a: None if a is None else a.astype(np.float32)  # noqa: E731
-    return replace(scan, points=mean(scan.points), normals=normals, colors=as32(mean(scan.colors)), intensity=as32(mean(scan.intensity)), sigma=as32(mean(scan.sigma)))
+    out = replace(scan, points=mean(scan.points), normals=normals, colors=as32(mean(scan.colors)), intensity=as32(mean(scan.intensity)), sigma=as32(mean(scan.sigma)))
+    return out, inverse
+
+
+def cleaned_with_normals(scan: Scan, method: str, toward: np.ndarray, most_points: int = 300_000) -> tuple[Scan, int]:
+    """The point cloud without outliers (:func:`remove_outliers` ``method``) and with normals
+    oriented towards its scanner (:func:`with_station_normals`, ``toward`` where it records
+    none); returns it and the number of points removed.
+
+    A cloud of more than ``most_points`` is judged on its averages over voxels that leave about
+    that many (:func:`voxel_for`): each point takes its voxel's normal and, with the
+    ``statistical`` method, its voxel's fate, the statistic's mean and spread taken over the
+    points (a voxel counts as often as it holds points: strays, one to a voxel, would
+    otherwise weigh ten times more). Both are neighbourhood statistics, which a voxel's average
+    carries at a fraction of the cost (the k-nearest searches dominate, at about 10 µs a
+    point on 2 cores). Other methods judge every point.
+    """
+    if len(scan.points) <= most_points:
+        clean, removed = remove_outliers(scan, method)
+        return with_station_normals(clean, toward), removed
+    voxel = voxel_for(scan.points, most_points, point_spacing(scan.points))
+    coarse, group = thinned_with_groups(replace(scan, normals=None, colors=None, intensity=None, sigma=None), voxel)
+    if method == "statistical":
+        keep = _statistical_inliers(coarse.points, np.bincount(group, minlength=len(coarse.points)))
+        kept = np.flatnonzero(keep[group])
+    else:
+        kept = outlier_free(scan, method)
+        keep = np.zeros(len(coarse.points), bool)
+        keep[group[kept]] = True
+    coarse_normals = np.zeros_like(coarse.points)
+    coarse_normals[keep] = with_station_normals(coarse.select(keep), toward).normals
+    return replace(scan.select(kept), normals=coarse_normals[group[kept]]), len(scan.points) - len(kept)
+
+
+def _statistical_inliers(points: np.ndarray, weights: np.ndarray, neighbors: int = 20, std_ratio: float = 2.5) -> np.ndarray:
+    """bool [N]: the points (float64 [N, 3], m) whose mean distance to their ``neighbors``
+    nearest is at most ``std_ratio`` standard deviations above the mean, both over the points
+    weighted by ``weights`` (int [N]); the statistic of :func:`remove_outliers`."""
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(points, **QUICK_TREE).query(points, k=min(neighbors + 1, len(points)), workers=-1)
+    mean = dist[:, 1:].mean(axis=1)
+    centre = np.average(mean, weights=weights)
+    spread = np.sqrt(np.average((mean - centre) ** 2, weights=weights))
+    return mean <= centre + std_ratio * spread
+
+
+def occupied_voxels(points: np.ndarray, voxel_m: float) -> int:
+    """How many cubes of side ``voxel_m`` (m) on the grid through the origin hold at least one
+    of the points (float64 [N, 3], m)."""
+    cells = np.floor(points / voxel_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    ranges = cells.max(axis=0) + 1
+    if np.prod(ranges.astype(np.float64)) >= 2.0**62:
+        return len(np.unique(cells, axis=0))
+    return len(np.unique((cells[:, 0] * ranges[1] + cells[:, 1]) * ranges[2] + cells[:, 2]))
+
+
+def voxel_for(points: np.ndarray, most: int, smallest: float) -> float:
+    """The voxel side (m), at least ``smallest``, at which the points (float64 [N, 3], m) occupy
+    about ``most`` voxels (within 20%): a surface's count goes as 1 / side², so the side is
+    corrected by the root of the measured ratio until it fits (three counts at most)."""
+    voxel = smallest
+    for _ in range(3):
+        count = occupied_voxels(points, voxel)
+        if count <= 1.2 * most:
+            break
+        voxel *= float(np.sqrt(count / most))
+    return voxel
 
 
 def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> float:
@@ -344,7 +422,7 @@ def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> flo
 
     rng = np.random.default_rng(seed)
     probe = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
-    dist, _ = cKDTree(points).query(probe, k=2)
+    dist, _ = cKDTree(points, **QUICK_TREE).query(probe, k=2)
     return float(np.median(dist[:, 1]))
 
 
@@ -361,10 +439,16 @@ def remove_outliers(scan: Scan, method: str = "statistical", *, neighbors: int =
             points — more than ``density_ratio`` times marks an outlier, so regions the scanner
             sampled sparsely (far, oblique) survive while strays near dense surface go.
     """
-    if scan.is_mesh:
+    if scan.is_mesh or method == "none":
         return scan, 0
+    keep = outlier_free(scan, method, neighbors=neighbors, std_ratio=std_ratio, radius=radius, min_points=min_points, density_ratio=density_ratio)
+    return scan.select(keep), len(scan.points) - len(keep)
+
+
+def outlier_free(scan: Scan, method: str = "statistical", *, neighbors: int = 20, std_ratio: float = 2.5, radius: float | None = None, min_points: int = 6, density_ratio: float = 3.0) -> np.ndarray:
+    """int64 [K]: the indices of the point cloud's points that :func:`remove_outliers` keeps."""
     if method == "none":
-        return scan, 0
+        return np.arange(len(scan.points))
     cloud = to_open3d(scan)
     if method == "statistical":
         _, keep = cloud.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
@@ -380,8 +464,7 @@ def remove_outliers(scan: Scan, method: str = "statistical", *, neighbors: int =
         keep = np.flatnonzero(own <= density_ratio * region)
     else:
         raise ValueError(f"unknown outlier method {method!r} (statistical, radius, density, none)")
-    keep = np.asarray(keep, np.int64)
-    return scan.select(keep), len(scan.points) - len(keep)
+    return np.asarray(keep, np.int64)
 
 
 def with_normals(scan: Scan, neighbors: int = 30, toward: np.ndarray | None = None) -> Scan:
@@ -434,7 +517,7 @@ def local_scatter(points: np.ndarray, neighbors: int = 16, sample: int = 20000, 
 
     rng = np.random.default_rng(seed)
     index = rng.choice(len(points), min(sample, len(points)), replace=False)
-    _, idx = cKDTree(points).query(points[index], k=neighbors, workers=-1)
+    _, idx = cKDTree(points, **QUICK_TREE).query(points[index], k=neighbors, workers=-1)
     nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
     values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
     return index, values[:, 0] / max(neighbors - 3, 1), vectors[:, :, 0]

@@ -148,3 +148,84 @@ def test_align_stations_leaves_scans_alone_when_told_or_alone():
     assert same[1] is other and reports == []
     same, reports = align_stations([scan, Scan(other.points, role="transparent")], np.zeros(3), RegisterSettings(), print)
     assert reports == []  # a transparent scan is not placed onto the opaque one
+
+
+def test_dense_points_are_averaged_to_cells_and_the_sigma_still_counts_every_point(monkeypatch):
+    """A plane of 0.5 mm spacing meshed at depth 7 (3.4 mm cells, ~45 points a cell): Poisson
+    runs on the cells' averages, each with its points' sigma over √m, so the vertex sigma is
+    still σ over the root of all the points within one cell (as the sparse case above), and the
+    surface lies on the plane."""
+    from lfsynth.groundtruth import meshing
+    from lfsynth.groundtruth.meshing import POISSON_SCALE, _averaged_to_cells
+
+    rng = np.random.default_rng(7)
+    n = 640000
+    middle = 0.5 * POISSON_SCALE * 0.4 / 2**7  # of a layer of voxels: one voxel a cell across
+    points = np.c_[rng.uniform(-0.2, 0.2, (n, 2)), middle + rng.normal(0, 2e-4, n)]
+    scan = Scan(points, np.tile([0.0, 0.0, 1.0], (n, 1)), sigma=np.full(n, 2e-4, np.float32))
+    averaged = _averaged_to_cells(scan, POISSON_SCALE * 0.4 / 2**7, above=1000)
+    assert len(averaged.points) < n / 20
+    assert np.median(averaged.sigma) == pytest.approx(2e-4 / np.sqrt(n / 0.16 * (POISSON_SCALE * 0.4 / 2**7) ** 2), rel=0.3)
+    assert _averaged_to_cells(Scan(points[::50], sigma=scan.sigma[::50]), 0.4 / 2**7, above=1000).points.shape == (n // 50, 3)  # sparse: as it is
+    assert _averaged_to_cells(scan, POISSON_SCALE * 0.4 / 2**7, above=n) is scan  # small: as it is
+    monkeypatch.setattr(meshing, "AVERAGED_ABOVE", 1000)
+    mesh = mesh_from_points(scan, depth=7)
+    cell = 0.4 / 2**7
+    assert np.median(mesh.sigma) == pytest.approx(2e-4 / np.sqrt(n / 0.16 * np.pi * cell**2), rel=0.3)
+    inner = np.all(np.abs(mesh.points[:, :2]) < 0.15, axis=1)
+    assert np.percentile(np.abs(mesh.points[inner, 2] - middle), 99) < 1e-4
+
+
+def test_large_clouds_are_cleaned_and_oriented_on_voxel_statistics():
+    """A noisy plane scanned from above with 300 strays 2–8 cm off it: judged on its voxel
+    averages (a cap of 20 000), the cloud loses the strays and keeps the plane as when judged
+    point by point, and every kept point's normal faces the scanner."""
+    from lfsynth.groundtruth.scans import cleaned_with_normals
+
+    rng = np.random.default_rng(9)
+    n = 200000
+    plane = np.c_[rng.uniform(-0.5, 0.5, (n, 2)), rng.normal(0, 2e-4, n)]
+    strays = np.c_[rng.uniform(-0.5, 0.5, (300, 2)), rng.choice([-1, 1], 300) * rng.uniform(0.02, 0.08, 300)]
+    scan = Scan(np.vstack([plane, strays]), origin=np.array([0.3, 0.0, 2.0]))
+    for cap in (10**9, 20000):
+        clean, removed = cleaned_with_normals(scan, "statistical", np.zeros(3), most_points=cap)
+        is_stray = np.abs(clean.points[:, 2]) > 0.01
+        assert is_stray.sum() <= 6, cap
+        assert len(clean.points) - is_stray.sum() > 0.97 * n and removed == len(scan.points) - len(clean.points)
+        assert np.all(clean.normals[:, 2] > 0.9), cap
+
+
+def test_voxel_for_leaves_about_the_points_asked_for():
+    from lfsynth.groundtruth.register import registration_voxel
+    from lfsynth.groundtruth.scans import occupied_voxels, thinned, voxel_for
+
+    rng = np.random.default_rng(10)
+    sheet = np.c_[rng.uniform(0, 2.0, (10**6, 2)), np.zeros(10**6)] @ np.array([[1, 0, 0], [0, 0.6, 0.8], [0, -0.8, 0.6]])  # tilted
+    voxel = voxel_for(sheet, 30000, 1e-4)
+    assert 0.7 * 30000 < occupied_voxels(sheet, voxel) <= 1.2 * 30000 and occupied_voxels(sheet, voxel) == len(thinned(Scan(sheet), voxel).points)
+    assert voxel_for(sheet, 10**7, 0.01) == 0.01  # already fewer: the smallest
+    assert 0.7 * 30000 < len(thinned(Scan(sheet), registration_voxel([Scan(sheet)], most_points=30000)).points) <= 1.2 * 30000
+
+
+def test_crop_projection_agrees_with_the_cameras_own():
+    """The crop's single float32 matrix per view keeps the points the camera's own projection
+    puts inside the enlarged image, but for those within a thousandth of a pixel of its edge."""
+    from lfsynth.groundtruth.pose import from_rvec_tvec
+
+    camera = _camera()
+    world_from_scan = from_rvec_tvec([0.2, -0.1, 0.3], [0.5, -0.2, 0.1])
+    rng = np.random.default_rng(11)
+    points = rng.uniform(-4, 4, (200000, 3))
+    keep = in_views(points, camera, world_from_scan)
+    world = points @ world_from_scan[:3, :3].T + world_from_scan[:3, 3]
+    V, H = camera.grid
+    Y, X = camera.resolution
+    expected, edge = np.zeros(len(points), bool), np.zeros(len(points), bool)
+    for v, h in {(0, 0), (0, H - 1), (V - 1, 0), (V - 1, H - 1), camera.center_view}:
+        pixels, depth = camera.project(world, v, h)
+        with np.errstate(invalid="ignore"):
+            bounds = np.c_[pixels[:, 0] + 0.15 * X, (1.15 * X) - pixels[:, 0], pixels[:, 1] + 0.15 * Y, (1.15 * Y) - pixels[:, 1]]
+            expected |= (depth > 0) & np.all(bounds >= 0, axis=1)
+            edge |= (depth > 0) & np.any(np.abs(bounds) < 1e-3, axis=1)
+    assert 0.05 < expected.mean() < 0.95
+    assert np.array_equal(keep[~edge], expected[~edge])
