@@ -61,6 +61,8 @@ class RegisterSettings:
         thin: average point clouds on voxels of half the centre view's pixel footprint at
             their depth before meshing (:func:`.scans.thinned`).
         poisson_depth: octree depth of Poisson meshing (None: from the point spacing).
+        poisson_threads: threads of the Poisson solve (None: every core; 1: the same bits on
+            every run, else within a micrometre: :func:`.meshing._poisson`).
         max_hole_m: holes of mesh scans up to this size (m) are closed by marked triangles
             (None: a tenth of the scan's extent).
         band_px, max_incidence_deg: validity mask (see :mod:`.render`).
@@ -81,6 +83,7 @@ class RegisterSettings:
     crop: bool = True
     thin: bool = True
     poisson_depth: int | None = None
+    poisson_threads: int | None = None
     max_hole_m: float | None = None
     band_px: int = BAND_PX
     max_incidence_deg: float = MAX_INCIDENCE_DEG
@@ -226,23 +229,14 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
 
 def registration_voxel(scans: list[scanlib.Scan], most_points: int = REGISTRATION_POINTS) -> float:
     """The voxel (m) station registration works on: the first scan's median point spacing
-    (:func:`sampled_spacing`), coarsened to 1/1500 of its extent, and further until the largest
-    scan keeps about ``most_points`` (:func:`.scans.voxel_for`): millions of points add nothing
-    to a rigid fit, and every step of the registration is linear in them or worse."""
+    (:func:`.scans.sampled_spacing`), coarsened to 1/1500 of its extent, and further until the
+    largest scan keeps about ``most_points`` (:func:`.scans.voxel_for`): millions of points add
+    nothing to a rigid fit, and every step of the registration is linear in them or worse."""
     reference = scans[0].points
     sample = reference[np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)]
-    finest = max(sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
+    finest = max(scanlib.sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
     largest = max(scans, key=lambda s: len(s.points)).points
     return scanlib.voxel_for(largest, most_points, finest)
-
-
-def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:
-    """The median point spacing (m) of a surface's points (float64 [N, 3]), measured on a random
-    sample of at most ``most`` and scaled to all of them by the root of their ratio (a surface's
-    spacing goes as one over the root of its point count)."""
-    n = min(len(points), most)
-    sample = points[np.random.default_rng(0).choice(len(points), n, replace=False)] if n < len(points) else points
-    return scanlib.point_spacing(sample) * float(np.sqrt(n / len(points)))
 
 
 def photometric_views(lf_views, camera) -> dict[tuple[int, int], np.ndarray]:
@@ -372,7 +366,7 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
             raise InputError(scan.path, f"{scan.name}: only {len(kept.points)} of its {len(scan.points)} points lie in the light field's views; is the pose (the picks) right?")
         if settings.thin:
             voxel = footprint_voxel(kept.points, camera, world_from_scan)
-            if sampled_spacing(kept.points) < 0.5 * np.median(voxel):  # else averaging gains little and coarsens the spacing Poisson's depth follows
+            if scanlib.sampled_spacing(kept.points) < 0.5 * np.median(voxel):  # else averaging gains little and coarsens the spacing Poisson's depth follows
                 kept = scanlib.thinned(kept, voxel)
         clean, n = scanlib.cleaned_with_normals(kept, settings.outliers, camera_in_scan)
         if len(clean.points) < 100:
@@ -395,13 +389,13 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
     meshes = []
     clouds = [prepared(s) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
-        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan))
+        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads))
     for scan in cleaned:
         if scan.is_mesh:
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))
             meshes.append(fill_holes(scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent))
         elif scan.role == "transparent":
-            meshes.append(mesh_from_points(prepared(scan), settings.poisson_depth, toward=camera_in_scan))
+            meshes.append(mesh_from_points(prepared(scan), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads))
     return cleaned, meshes, models, removed
 
 

@@ -365,7 +365,7 @@ def cleaned_with_normals(scan: Scan, method: str, toward: np.ndarray, most_point
     if len(scan.points) <= most_points:
         clean, removed = remove_outliers(scan, method)
         return with_station_normals(clean, toward), removed
-    voxel = voxel_for(scan.points, most_points, point_spacing(scan.points))
+    voxel = voxel_for(scan.points, most_points, sampled_spacing(scan.points))  # voxel_for counts: a sampled start serves
     coarse, group = thinned_with_groups(replace(scan, normals=None, colors=None, intensity=None, sigma=None), voxel)
     if method == "statistical":
         keep = _statistical_inliers(coarse.points, np.bincount(group, minlength=len(coarse.points)))
@@ -414,6 +414,15 @@ def voxel_for(points: np.ndarray, most: int, smallest: float) -> float:
             break
         voxel *= float(np.sqrt(count / most))
     return voxel
+
+
+def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:
+    """The median point spacing (m) of a surface's points (float64 [N, 3]), measured on a random
+    sample of at most ``most`` and scaled to all of them by the root of their ratio (a surface's
+    spacing goes as one over the root of its point count)."""
+    n = min(len(points), most)
+    sample = points[np.random.default_rng(0).choice(len(points), n, replace=False)] if n < len(points) else points
+    return point_spacing(sample) * float(np.sqrt(n / len(points)))
 
 
 def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> float:

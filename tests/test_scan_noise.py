@@ -229,3 +229,23 @@ def test_crop_projection_agrees_with_the_cameras_own():
             edge |= (depth > 0) & np.any(np.abs(bounds) < 1e-3, axis=1)
     assert 0.05 < expected.mean() < 0.95
     assert np.array_equal(keep[~edge], expected[~edge])
+
+
+def test_poisson_on_one_thread_repeats_bit_for_bit_and_on_two_within_a_micrometre():
+    import open3d as o3d
+
+    from lfsynth.groundtruth.meshing import _poisson
+
+    rng = np.random.default_rng(8)
+    n = 60000
+    x, y = rng.uniform(-0.4, 0.4, (2, n))
+    k1, k2 = 2 * np.pi / 0.3, 2 * np.pi / 0.4
+    gradient = np.c_[-0.02 * k1 * np.cos(k1 * x) * np.cos(k2 * y), 0.02 * k2 * np.sin(k1 * x) * np.sin(k2 * y), np.ones(n)]
+    points, normals = np.c_[x, y, 0.02 * np.sin(k1 * x) * np.cos(k2 * y)], gradient / np.linalg.norm(gradient, axis=1, keepdims=True)
+    one, again = _poisson(points, normals, 8, threads=1), _poisson(points, normals, 8, threads=1)
+    assert np.array_equal(one[0], again[0]) and np.array_equal(one[1], again[1])
+    two = _poisson(points, normals, 8, threads=2)
+    assert len(two[0]) == len(one[0]) and len(two[1]) == len(one[1])
+    caster = o3d.t.geometry.RaycastingScene()
+    caster.add_triangles(o3d.core.Tensor(one[0].astype(np.float32)), o3d.core.Tensor(one[1].astype(np.uint32)))
+    assert caster.compute_distance(o3d.core.Tensor(two[0].astype(np.float32))).numpy().max() < 1e-6

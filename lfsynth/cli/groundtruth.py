@@ -76,6 +76,7 @@ def cmd_register(args) -> int:
         _positive(option, value, allow_zero=True)
     _positive("--max-error-px", args.max_error_px)
     check_number("--poisson-depth", args.poisson_depth, minimum=4, maximum=14)
+    check_number("--poisson-threads", args.poisson_threads, minimum=1, maximum=1024)
     check_number("--min-overlap", args.min_overlap, minimum=0, maximum=1)
     if not 0 < args.max_incidence_deg <= 90:
         raise InputError("--max-incidence-deg", f"{args.max_incidence_deg}: expected an angle in (0, 90]")
@@ -100,6 +101,7 @@ def cmd_register(args) -> int:
         crop=not args.no_crop,
         thin=not args.no_thin,
         poisson_depth=args.poisson_depth,
+        poisson_threads=args.poisson_threads,
         max_hole_m=None if args.max_hole_mm is None else args.max_hole_mm / 1000.0,
         band_px=args.band_px,
         max_incidence_deg=args.max_incidence_deg,
@@ -257,6 +259,7 @@ def add_parser(sub) -> None:
     reg.add_argument("--no-crop", action="store_true", help="mesh the whole scans, not only what the views see")
     reg.add_argument("--no-thin", action="store_true", help="mesh every point, not points averaged to half the views' pixel footprint")
     reg.add_argument("--poisson-depth", type=int, help="octree depth of Poisson meshing (default: from the point spacing)")
+    reg.add_argument("--poisson-threads", type=int, help="threads of the Poisson solve (default: every core; 1 gives the same bits on every run, more agree to within a micrometre)")
     reg.add_argument("--max-hole-mm", type=float, help="close holes of mesh scans up to this size (default a tenth of the scan)")
     reg.add_argument("--band-px", type=int, default=1, help="invalid band around depth edges and hole fills, beyond the edge pixels themselves (default 1 px)")
     reg.add_argument("--max-incidence-deg", type=float, default=80.0, help="grazing limit between ray and normal (default 80 deg)")
