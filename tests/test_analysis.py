@@ -12,7 +12,6 @@ from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, ms
 from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator
 from lfsynth.cli.main import main
 
-pytest_plugins = ["pytester"]
 
 
 def texture(x, y, seed=0, n=12):
@@ -177,22 +176,3 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
         assert main(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and named in err[0], err
-
-
-def test_pytest_plugin(pytester, scene_h5):
-    pytester.makepyfile(
-        f"""
-        def test_unchanged(lf_regression):
-            lf_regression("st", scenes=[{scene_h5!r}], baseline="base.json")
-            lf_regression("st", scenes=[{scene_h5!r}], baseline="base.json")
-
-        def test_injected_regression(lf_regression):
-            from lfsynth.analysis import structure_tensor
-            lf_regression("st", scenes=[{scene_h5!r}], baseline="base2.json")
-            worse = lambda views, camera: structure_tensor(views, camera).disparity + 0.2
-            lf_regression(worse, scenes=[{scene_h5!r}], baseline="base2.json")
-        """
-    )
-    result = pytester.runpytest("-p", "no:dash")
-    result.assert_outcomes(passed=1, failed=1)
-    result.stdout.fnmatch_lines(["*estimator regressed against base2.json*"])

@@ -13,8 +13,6 @@ import numpy as np
 BORDER = 15
 BADPIX_THRESHOLDS = (0.01, 0.03, 0.07)
 BUMPINESS_CLIP = 0.05
-#: metric name -> True when larger is better (for regression checks)
-HIGHER_IS_BETTER = {"rel_depth_under_1pct": True}
 
 
 def border_mask(shape: tuple[int, int], border: int = BORDER) -> np.ndarray:

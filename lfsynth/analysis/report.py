@@ -5,7 +5,6 @@ from __future__ import annotations
 import html
 import importlib
 import json
-import math
 import os
 from typing import Callable
 
@@ -13,7 +12,9 @@ import numpy as np
 
 from ..errors import InputError
 from .estimate import Estimate, load
-from .metrics import HIGHER_IS_BETTER, evaluate
+from .baseline import gt_digest, with_baseline_info
+from .baseline import regressions  # noqa: F401  (the harness's check, long imported from here)
+from .metrics import evaluate
 
 #: metrics shown in the summary table
 SUMMARY = ("mse100", "badpix_0.07", "badpix_0.03", "q25", "bumpiness", "discontinuities", "rel_depth_under_1pct")
@@ -70,10 +71,11 @@ def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
 
 
 def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
-    """``{"scenes": {name: {"file", "metrics", "seconds"}}}`` for every GT file; a capture with
-    registered ground truth (``lfsynth groundtruth register``) also gets ``accuracy_completeness``:
-    ETH3D's accuracy, completeness and F1 of the estimate's centre-view depth against the
-    registered scan (:func:`accuracy_completeness`)."""
+    """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file
+    (``gt_digest``: :func:`.baseline.gt_digest`); a capture with registered ground truth
+    (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
+    completeness and F1 of the estimate's centre-view depth against the registered scan
+    (:func:`accuracy_completeness`)."""
     import time
 
     from ..lightfield import LightField
@@ -93,7 +95,7 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
                 scores = evaluate(lf, estimate, hci=hci)
             except ValueError as exc:
                 raise InputError(path, str(exc)) from None
-            out["scenes"][name] = {"file": os.path.abspath(path), "metrics": scores, "seconds": round(seconds, 3)}
+            out["scenes"][name] = {"file": os.path.abspath(path), "gt_digest": gt_digest(lf), "metrics": scores, "seconds": round(seconds, 3)}
             if "groundtruth" in (lf.meta("provenance") or {}):
                 out["scenes"][name]["accuracy_completeness"] = accuracy_completeness(lf, estimate)
             if on_scene is not None:
@@ -114,40 +116,6 @@ def accuracy_completeness(lf, estimate: Estimate) -> dict:
     result = evaluate_depth(truth, camera.depth_from_disparity(disparity))
     result.pop("error_m")
     return result
-
-
-def _flat(report: dict) -> dict[tuple[str, str], float]:
-    """``{(scene, "layer0.all.mse100"): value}`` of every numeric metric."""
-    flat = {}
-    for scene, entry in report["scenes"].items():
-        stack = [(entry["metrics"], "")]
-        while stack:
-            node, prefix = stack.pop()
-            for key, value in node.items():
-                if isinstance(value, dict):
-                    stack.append((value, f"{prefix}{key}."))
-                elif isinstance(value, (int, float)) and key not in ("pixels",):
-                    flat[(scene, prefix + key)] = float(value)
-    return flat
-
-
-def regressions(report: dict, baseline: dict, tolerance: float = 0.02, absolute: float = 1e-3) -> list[str]:
-    """Every metric of ``report`` worse than ``baseline`` by more than ``tolerance`` (relative)
-    and ``absolute``; a scene missing from the report is listed too."""
-    now, before = _flat(report), _flat(baseline)
-    problems = []
-    for scene in baseline["scenes"]:
-        if scene not in report["scenes"]:
-            problems.append(f"{scene}: missing from this run")
-    for (scene, key), old in sorted(before.items()):
-        if (scene, key) not in now or not math.isfinite(old):
-            continue
-        new = now[(scene, key)]
-        higher = HIGHER_IS_BETTER.get(key.rsplit(".", 1)[-1], False)
-        worse = (old - new) if higher else (new - old)
-        if not math.isfinite(new) or worse > max(absolute, tolerance * abs(old)):
-            problems.append(f"{scene}: {key} {old:.4g} -> {new:.4g}")
-    return problems
 
 
 def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07) -> None:
@@ -185,10 +153,12 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     plt.close(fig)
 
 
-def write_report(out_dir: str, report: dict, method: str, problems: list[str] | None = None) -> dict[str, str]:
-    """metrics.json, summary.md and index.html in ``out_dir`` (figures already there); their paths."""
+def write_report(out_dir: str, report: dict, method: str, problems: list[str] | None = None, options: dict | None = None) -> dict[str, str]:
+    """metrics.json (which serves as a baseline: :func:`.baseline.with_baseline_info`, the
+    estimator's ``options``), summary.md and index.html in ``out_dir`` (figures already
+    there); their paths."""
     os.makedirs(out_dir, exist_ok=True)
-    report = {**report, "method": method, "regressions": problems or []}
+    report = {**with_baseline_info(report, method, options), "method": method, "regressions": problems or []}
     paths = {"metrics": os.path.join(out_dir, "metrics.json"), "summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
     with open(paths["metrics"], "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1, sort_keys=True, default=float)

@@ -89,13 +89,14 @@ def cmd_evaluate(args) -> int:
     chosen = [x for x in (args.method, args.estimator, args.predictions) if x]
     if len(chosen) != 1:
         raise InputError("evaluate", "give exactly one of --method, --estimator, --predictions")
-    estimator = None
+    estimator, options = None, {}
     if args.predictions:
         if not os.path.exists(args.predictions):
             raise InputError(args.predictions, "predictions not found")
         name = f"predictions {args.predictions}"
     else:
-        name, estimator = resolve_estimator(args.method, args.estimator, tvl1=args.tvl1, **_estimator_options(args))
+        options = _estimator_options(args)
+        name, estimator = resolve_estimator(args.method, args.estimator, tvl1=args.tvl1, **options)
     baseline = None
     if args.baseline:
         try:
@@ -113,14 +114,14 @@ def cmd_evaluate(args) -> int:
 
             report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
         problems = regressions(report, baseline, args.tolerance) if baseline else []
-        paths = write_report(tmp, report, name, problems)
+        paths = write_report(tmp, report, name, problems, {**options, "tvl1": bool(args.tvl1), "hci": bool(args.hci)})
     paths = {k: os.path.join(args.output, os.path.basename(v)) for k, v in paths.items()}
     for scene, entry in report["scenes"].items():
         m = entry["metrics"]["layer0"]["all"]
         print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({entry['seconds']:.2f} s)")
     print(f"report: {paths['html']}")
     if problems:
-        print(f"{len(problems)} metric(s) regressed beyond tolerance {args.tolerance:g}:")
+        print(f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):")
         for p in problems:
             print(f"  - {p}")
         return EXIT_CHECK_FAILED

@@ -310,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tvl1", action="store_true")
     p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo")
     p.add_argument("--baseline", help="metrics.json of an earlier run to compare with")
-    p.add_argument("--tolerance", type=float, default=0.02, help="relative worsening allowed before a metric counts as regressed (default 0.02)")
+    p.add_argument("--tolerance", type=float, default=None, help="relative worsening allowed for every metric (default: each metric's own tolerance, docs/estimators.md)")
     p.add_argument("--hci", action="store_true", help="HCI toolkit treatment of NaN estimates")
     p.add_argument("--overwrite", action="store_true", help="replace an existing report folder (one lfsynth evaluate wrote)")
     p.add_argument("-o", "--output", required=True, help="report folder")
