@@ -102,12 +102,30 @@ def test_metrics_by_hand():
     assert badpix(est, gt, mask, 0.07, hci=True) == pytest.approx(100 * 1 / 16)
     m = metrics(est, gt, mask)
     assert m["invalid_pct"] == pytest.approx(100 / 16) and m["pixels"] == 16
-    # bumpiness: zero for a plane, 100 * 2k for a parabola k x^2 (interior), clipped at 0.05
+    # bumpiness on the toolkit's scale (derivatives 2 on a unit ramp): zero for a plane,
+    # 100 * 4 * 2k for a parabola k x^2 (interior), clipped at 0.05: 0.01 x^2 scores 5.0
     ys, xs = np.mgrid[0:30, 0:30].astype(np.float32)
     inner = border_mask((30, 30), 5)
     assert bumpiness(0.01 * xs + 0.02 * ys + 3, np.zeros((30, 30)), inner) == pytest.approx(0.0, abs=1e-5)  # float32 input
-    assert bumpiness(0.01 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(2.0, rel=1e-6)
-    assert bumpiness(0.1 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(5.0, rel=1e-6)
+    assert bumpiness(0.001 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(0.8, rel=1e-5)
+    assert bumpiness(0.01 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(5.0, rel=1e-6)
+    holed = 0.001 * xs**2
+    holed[15, 15] = np.nan  # its 5 x 5 stencil scores the clip, not a smooth zero
+    assert bumpiness(holed, np.zeros((30, 30)), inner) == pytest.approx((0.8 * (400 - 25) + 5.0 * 25) / 400, rel=1e-5)
+
+
+def test_q25_and_infinite_estimates_follow_the_toolkit():
+    """Q25 is the sorted error at index floor(0.25 n), not an interpolated percentile; in hci
+    mode a NaN estimate is good in BadPix and dropped, an infinite one is bad."""
+    gt = np.zeros(10)
+    est = np.arange(1, 11) / 10.0  # errors 0.1 .. 1.0
+    mask = np.ones(10, bool)
+    assert q25(est, gt, mask) == pytest.approx(30.0)  # sorted[2]; np.percentile would give 32.5
+    est[9] = np.inf
+    est[8] = np.nan
+    assert badpix(est, gt, mask, 0.85) == pytest.approx(20.0) and badpix(est, gt, mask, 0.85, hci=True) == pytest.approx(10.0)
+    assert mse100(est, gt, mask, hci=True) == np.inf and np.isfinite(mse100(est, gt, mask))
+    assert q25(est, gt, mask, hci=True) == pytest.approx(30.0)  # nine errors, sorted[2]
 
 
 def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):

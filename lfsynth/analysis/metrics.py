@@ -3,7 +3,8 @@
 All metrics compare an estimated disparity map with the ground truth on an evaluation mask:
 valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as bad pixels
 (BadPix, Q25) and reports their share; ``hci`` mode reproduces the toolkit's treatment (NaN
-counts as good in BadPix and is dropped from MSE). Masks derived from the GT ``edges``:
+counts as good in BadPix and is dropped from MSE and Q25; ±inf is bad, and makes the MSE
+infinite). Masks derived from the GT ``edges``:
 discontinuities = edges dilated by 1 px; smooth = valid minus edges dilated by 5 px.
 """
 from __future__ import annotations
@@ -30,20 +31,23 @@ def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def abs_error(est: np.ndarray, gt: np.ndarray, hci: bool) -> np.ndarray:
-    """|est - gt| with non-finite estimates as inf (lfsynth) or NaN (hci mode)."""
+    """|est - gt| with non-finite estimates as inf, but NaN kept as NaN in hci mode (the
+    toolkit counts a NaN estimate as good and an infinite one as bad)."""
     err = np.abs(est.astype(np.float64) - gt.astype(np.float64))
-    return np.where(np.isfinite(est), err, np.nan if hci else np.inf)
+    return np.where(np.isfinite(est), err, np.where(np.isnan(est) & hci, np.nan, np.inf))
 
 
 def mse100(est, gt, mask, hci: bool = False) -> float:
-    """100 × mean squared error over the finite estimates in ``mask``."""
+    """100 × mean squared error over ``mask``: the finite estimates (lfsynth), or every one but
+    NaN (hci mode: an infinite estimate makes it infinite, as in the toolkit)."""
     err = abs_error(est, gt, hci)[mask]
-    err = err[np.isfinite(err)]
+    err = err[~np.isnan(err)] if hci else err[np.isfinite(err)]
     return float(100.0 * np.mean(err**2)) if err.size else float("nan")
 
 
 def badpix(est, gt, mask, threshold: float, hci: bool = False) -> float:
-    """Percentage of pixels in ``mask`` with |est - gt| > threshold (NaN: bad, or good in hci mode)."""
+    """Percentage of pixels in ``mask`` with |est - gt| > threshold (inf: bad; NaN: bad, or good
+    in hci mode)."""
     err = abs_error(est, gt, hci)[mask]
     if err.size == 0:
         return float("nan")
@@ -51,24 +55,30 @@ def badpix(est, gt, mask, threshold: float, hci: bool = False) -> float:
 
 
 def q25(est, gt, mask, hci: bool = False) -> float:
-    """25th percentile of 100·|est - gt| over ``mask`` (NaN estimates dropped in hci mode)."""
+    """100·|est - gt| of the sorted errors over ``mask`` at index ⌊0.25·n⌋ (0-based, no
+    interpolation, as the toolkit takes it); non-finite estimates sort last (NaN dropped in
+    hci mode)."""
     err = abs_error(est, gt, hci)[mask]
-    err = err[~np.isnan(err)]
-    with np.errstate(invalid="ignore"):  # inf errors (missing estimates) may sit at the quantile
-        return float(100.0 * np.percentile(err, 25)) if err.size else float("nan")
+    err = np.sort(err[~np.isnan(err)])
+    return float(100.0 * err[int(np.floor(0.25 * err.size))]) if err.size else float("nan")
 
 
 def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:
-    """mean over ``mask`` of clip(‖Hessian of (est - gt)‖_F, 0, clip) × 100, second derivatives by
-    normalised Scharr kernels (derivative of a unit ramp = 1)."""
+    """100 × mean over ``mask`` of clip(‖H‖_F, 0, clip), H the Hessian of (est - gt), on the
+    toolkit's scale: each derivative by a Scharr kernel over 16 (2 on a unit ramp), so
+    0.01·x² scores 100 · min(4 · 0.02, 0.05) = 5. A pixel whose 5×5 stencil holds a
+    non-finite estimate scores the clip (the worst)."""
     import cv2
 
-    diff = np.nan_to_num(est.astype(np.float64) - gt.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 32.0  # noqa: E731
+    finite = np.isfinite(est)
+    diff = np.where(finite, est.astype(np.float64) - gt.astype(np.float64), 0.0)
+    diff = np.nan_to_num(diff, nan=0.0, posinf=0.0, neginf=0.0)  # non-finite GT: outside any mask
+    scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 16.0  # noqa: E731
     dx, dy = scharr(diff, 1, 0), scharr(diff, 0, 1)
     dxx, dxy, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 0, 1)
     norm = np.sqrt(dxx**2 + 2 * dxy**2 + dyy**2)
-    values = np.clip(norm, 0, clip)[mask]
+    touched = cv2.dilate((~finite).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask]
     return float(100.0 * values.mean()) if values.size else float("nan")
 
 
