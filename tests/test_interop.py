@@ -9,6 +9,7 @@ import pytest
 
 import lfsynth
 from lfsynth import validate
+from lfsynth.errors import InputError
 from lfsynth.interop import detect_format, export_lightfield, import_lightfield
 from lfsynth.interop.images import read_image
 from lfsynth.interop.pfm import read_pfm, write_pfm
@@ -176,3 +177,32 @@ def test_stanford_round_trip(plates_h5, tmp_path):
         # re-export keeps the archive's own positions
         export_lightfield(b, "stanford", tmp_path / "st2")
     assert sorted(p.name for p in (tmp_path / "st2").iterdir() if not p.name.startswith(".")) == names
+
+
+def test_pfm_scale_and_comment_lines_follow_the_netpbm_definition(tmp_path):
+    """|scale| is the unit of the samples (Netpbm's PFM page; the HCI toolkit multiplies by
+    it): 'Pf', '3 2', '-2.0' over little-endian samples 0..5 reads as 0..10; '#' lines between
+    the header lines are skipped; a comment before the magic is not a PFM."""
+    samples = np.arange(6, dtype="<f4").reshape(2, 3)
+    path = tmp_path / "scaled.pfm"
+    path.write_bytes(b"Pf\n# written by a tool\n3 2\n#\n-2.0\n" + samples[::-1].tobytes())
+    np.testing.assert_array_equal(read_pfm(path), 2.0 * samples)
+    big = tmp_path / "big.pfm"
+    big.write_bytes(b"Pf\n3 2\n0.5\n" + samples[::-1].astype(">f4").tobytes())
+    np.testing.assert_array_equal(read_pfm(big), 0.5 * samples)
+    first = tmp_path / "comment_first.pfm"
+    first.write_bytes(b"# no\nPf\n3 2\n-1\n" + samples[::-1].tobytes())
+    with pytest.raises(InputError, match="not a PFM file"):
+        read_pfm(first)
+
+
+def test_pfm_agrees_with_opencv_at_unit_scale(tmp_path):
+    """OpenCV's PFM codec (a reader and writer lfsynth did not write) and lfsynth's agree on
+    each other's files, rows and byte order included."""
+    import cv2
+
+    image = np.random.default_rng(0).normal(size=(5, 7)).astype(np.float32)
+    write_pfm(tmp_path / "ours.pfm", image)
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "ours.pfm"), cv2.IMREAD_UNCHANGED), image)
+    assert cv2.imwrite(str(tmp_path / "theirs.pfm"), image)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "theirs.pfm"), image)

@@ -56,9 +56,12 @@ def test_pfm_reader_returns_a_consistent_image_or_input_error(tmp_path, data, he
 
 
 def _header_bytes(data: bytes) -> int:
-    pos = 0
-    for _ in range(3):
-        pos = data.index(b"\n", pos) + 1
+    """Bytes of the three header lines and the ``#`` comment lines between them."""
+    pos, lines = 0, 0
+    while lines < 3:
+        end = data.index(b"\n", pos)
+        lines += not (lines and data[pos:end].strip().startswith(b"#"))
+        pos = end + 1
     return pos
 
 

@@ -1,9 +1,11 @@
 """PFM (portable float map) reader and writer.
 
 Format: a text header ``Pf`` (1 channel) or ``PF`` (3 channels), then ``width height``, then a
-scale whose sign gives the byte order (negative = little-endian), each on its own line; then
-float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom, float32 [Y, X] or
-[Y, X, 3].
+scale whose sign gives the byte order (negative = little-endian) and whose absolute value is
+the unit of the samples (the Netpbm definition; the HCI benchmark toolkit multiplies by it, as
+:func:`read_pfm` does — OpenCV divides), each on its own line, with ``#`` comment lines allowed
+between them; then float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom,
+float32 [Y, X] or [Y, X, 3]; :func:`write_pfm` writes a scale of ±1.
 """
 from __future__ import annotations
 
@@ -14,21 +16,30 @@ import numpy as np
 
 from ..errors import InputError
 
+#: Comment lines read between header lines, at most, and their longest (bytes).
+MAX_COMMENT_LINES = 64
+MAX_COMMENT_BYTES = 1024
+
 
 def read_pfm(path: str | os.PathLike) -> np.ndarray:
-    """Read a PFM file: float32 [Y, X] (``Pf``) or [Y, X, 3] (``PF``), top row first."""
+    """Read a PFM file: float32 [Y, X] (``Pf``) or [Y, X, 3] (``PF``), top row first, the
+    samples times the header's |scale|."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as fh:
             data = fh.read()
     except OSError as exc:
         raise InputError(path, exc.strerror or "cannot read file") from None
-    fields, pos = [], 0
-    for _ in range(3):
+    fields, pos, comments = [], 0, 0
+    while len(fields) < 3:
         end = data.find(b"\n", pos)
-        if end < 0 or end - pos > 64:
+        line = data[pos:end].strip() if end >= 0 else b""
+        if end >= 0 and line.startswith(b"#") and fields and comments < MAX_COMMENT_LINES and end - pos <= MAX_COMMENT_BYTES:
+            comments += 1  # a comment line between header lines: skipped
+        elif end < 0 or end - pos > 64:
             raise InputError(path, "not a PFM file (header lines 'Pf|PF', 'width height', 'scale' missing)")
-        fields.append(data[pos:end].strip())
+        else:
+            fields.append(line)
         pos = end + 1
     magic, dims, scale_text = fields
     if magic not in (b"Pf", b"PF"):
@@ -49,6 +60,9 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
         )
     dtype = "<f4" if scale < 0 else ">f4"
     image = np.frombuffer(data, dtype=dtype, offset=pos).astype(np.float32)
+    if abs(scale) != 1.0:  # the samples are in units of |scale|
+        with np.errstate(over="ignore", invalid="ignore"):
+            image *= np.float32(abs(scale))
     image = image.reshape((height, width, channels) if channels == 3 else (height, width))
     return np.ascontiguousarray(image[::-1])
 
