@@ -3,6 +3,7 @@ HCI backgammon GT, and the regression harness (CLI, report, pytest plugin)."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from lfsynth.analysis import double_orientation, stereo, structure_tensor, struc
 from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, mse100, q25
 from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator
 from lfsynth.cli.main import main
+from lfsynth.errors import InputError
 
 
 
@@ -194,3 +196,41 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
         assert main(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and named in err[0], err
+
+
+def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, tmp_path):
+    """``disp_maps/<scene>.pfm``, ``disp_maps/<scene>_layer1.pfm`` and ``runtimes/<scene>.txt``:
+    the runtime reported is the one the submission states, and the second layer is scored
+    against the GT's layer 1; a runtime file that is not a number is refused by name."""
+    import h5py
+
+    from lfsynth.interop.pfm import write_pfm
+    from lfsynth.lightfield import LightField
+
+    two_layer = tmp_path / "two_layer.h5"
+    shutil.copy(scene_h5, two_layer)
+    with h5py.File(two_layer, "r+") as f:  # a second layer: the first pushed back by 0.5 px
+        layer1 = f.require_group("gt/layers/1")
+        for name in ("disparity", "valid"):
+            f.copy(f[f"gt/{name}"], layer1, name)
+        layer1["disparity"][...] = layer1["disparity"][...] - 0.5
+    with LightField(str(two_layer)) as lf:
+        scene, gt, gt1 = lf.scene or "two_layer", lf.gt("disparity"), lf.gt("disparity", layer=1)
+    submission = tmp_path / "method"
+    (submission / "disp_maps").mkdir(parents=True)
+    (submission / "runtimes").mkdir()
+    write_pfm(submission / "disp_maps" / f"{scene}.pfm", gt)
+    found = np.where(np.arange(gt1.shape[1])[None, :] < gt1.shape[1] // 2, gt1 + 0.1, np.nan).astype(np.float32)  # left half found, 0.1 px off
+    write_pfm(submission / "disp_maps" / f"{scene}_layer1.pfm", found)
+    (submission / "runtimes" / f"{scene}.txt").write_text("12.5\n")
+    report = evaluate_scenes([str(two_layer)], predictions=str(submission))
+    entry = report["scenes"][scene]
+    assert entry["seconds"] == 12.5 and entry["metrics"]["layer0"]["all"]["mse100"] == 0.0
+    layer1_metrics = entry["metrics"]["layer1"]["all"]
+    assert layer1_metrics["found_pct"] == pytest.approx(50.0, abs=2.0) and layer1_metrics["badpix_0.07"] == pytest.approx(100.0)
+    (submission / "runtimes" / f"{scene}.txt").write_text("fast\n")
+    with pytest.raises(InputError) as caught:
+        evaluate_scenes([str(two_layer)], predictions=str(submission))
+    assert caught.value.path.endswith(f"runtimes/{scene}.txt")
+    (submission / "runtimes" / f"{scene}.txt").unlink()
+    assert evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"][scene]["seconds"] is None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import html
 import importlib
 import json
+import math
 import os
 from typing import Callable
 
@@ -60,19 +61,58 @@ def read_prediction(path: str) -> np.ndarray:
 
 
 def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
-    """The prediction file of a scene: ``predictions`` itself (a .pfm) or ``DIR/<scene>.pfm``."""
+    """The prediction file of a scene: ``predictions`` itself (a .pfm), or in the folder
+    ``predictions`` the benchmark's ``disp_maps/<scene>.pfm`` or a plain ``<scene>.pfm``
+    (``<scene>``: the file's scene name, else the GT file's stem)."""
     if predictions.lower().endswith(".pfm"):
         return predictions
     for name in (scene, os.path.splitext(os.path.basename(gt_path))[0]):
-        path = os.path.join(predictions, f"{name}.pfm")
-        if os.path.isfile(path):
-            return path
-    raise InputError(predictions, f"no prediction {scene}.pfm for {gt_path}")
+        for folder in (os.path.join(predictions, "disp_maps"), predictions):
+            path = os.path.join(folder, f"{name}.pfm")
+            if os.path.isfile(path):
+                return path
+    raise InputError(predictions, f"no prediction disp_maps/{scene}.pfm or {scene}.pfm for {gt_path}")
+
+
+def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimate, float | None]:
+    """A scene's submitted estimate and its runtime (s; None when the submission gives none).
+
+    The layout is the HCI benchmark's: ``disp_maps/<scene>.pfm`` (or ``<scene>.pfm``, or the
+    single PFM ``predictions``), its layer 1 beside it as ``<scene>_layer1.pfm`` (NaN where the
+    method found no second layer), and ``runtimes/<scene>.txt`` holding the method's runtime
+    in seconds.
+
+    Raises:
+        InputError: a missing prediction, an unreadable PFM, or a runtime file that is not one
+            non-negative number.
+    """
+    path = prediction_for(predictions, scene, gt_path)
+    estimate = Estimate(read_prediction(path), None, method="predictions")
+    layer1 = os.path.splitext(path)[0] + "_layer1.pfm"
+    if os.path.isfile(layer1):
+        second = read_prediction(layer1)
+        estimate.layers[1] = second
+        estimate.layer_valid[1] = np.isfinite(second)
+    stem = os.path.splitext(os.path.basename(path))[0]
+    root = os.path.dirname(os.path.dirname(path)) if os.path.basename(os.path.dirname(path)) == "disp_maps" else os.path.dirname(path)
+    runtime_path = os.path.join(root, "runtimes", f"{stem}.txt")
+    if not os.path.isfile(runtime_path):
+        return estimate, None
+    try:
+        with open(runtime_path, "rb") as f:
+            text = f.read(256).decode("ascii").strip()
+        runtime = float(text)
+    except (OSError, UnicodeDecodeError, ValueError):
+        raise InputError(runtime_path, "not a runtime (one number of seconds)") from None
+    if not (math.isfinite(runtime) and runtime >= 0):
+        raise InputError(runtime_path, f"runtime {runtime}: expected a finite number of seconds >= 0")
+    return estimate, runtime
 
 
 def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
     """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file
-    (``gt_digest``: :func:`.baseline.gt_digest`); a capture with registered ground truth
+    (``gt_digest``: :func:`.baseline.gt_digest`; ``seconds``: the estimator's runtime, or the
+    one a submission states, None when it states none); a capture with registered ground truth
     (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
     completeness and F1 of the estimate's centre-view depth against the registered scan
     (:func:`accuracy_completeness`)."""
@@ -84,18 +124,18 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
     for path in gt_paths:
         with LightField(path) as lf:
             name = lf.scene or os.path.splitext(os.path.basename(path))[0]
-            t = time.perf_counter()
-            if predictions is not None:
-                estimate = Estimate(read_prediction(prediction_for(predictions, name, path)), None, method="predictions")
+            if predictions is not None:  # the runtime the submission states, not the reading
+                estimate, seconds = read_submission(predictions, name, path)
             else:
                 views, camera = load(lf)
+                t = time.perf_counter()
                 estimate = estimator(views, camera)
-            seconds = time.perf_counter() - t
+                seconds = time.perf_counter() - t
             try:
                 scores = evaluate(lf, estimate, hci=hci)
             except ValueError as exc:
                 raise InputError(path, str(exc)) from None
-            out["scenes"][name] = {"file": os.path.abspath(path), "gt_digest": gt_digest(lf), "metrics": scores, "seconds": round(seconds, 3)}
+            out["scenes"][name] = {"file": os.path.abspath(path), "gt_digest": gt_digest(lf), "metrics": scores, "seconds": None if seconds is None else round(seconds, 3)}
             if "groundtruth" in (lf.meta("provenance") or {}):
                 out["scenes"][name]["accuracy_completeness"] = accuracy_completeness(lf, estimate)
             if on_scene is not None:
@@ -165,7 +205,7 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
     rows = []
     for scene, entry in report["scenes"].items():
         m = entry["metrics"]["layer0"]["all"]
-        rows.append([scene] + [m.get(k, float("nan")) for k in SUMMARY] + [entry["seconds"]])
+        rows.append([scene] + [m.get(k, float("nan")) for k in SUMMARY] + ["–" if entry["seconds"] is None else entry["seconds"]])
     header = ["scene", *SUMMARY, "seconds"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join([r[0]] + [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r[1:]]) + " |" for r in rows]

@@ -118,7 +118,8 @@ def cmd_evaluate(args) -> int:
     paths = {k: os.path.join(args.output, os.path.basename(v)) for k, v in paths.items()}
     for scene, entry in report["scenes"].items():
         m = entry["metrics"]["layer0"]["all"]
-        print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({entry['seconds']:.2f} s)")
+        runtime = "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
+        print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})")
     print(f"report: {paths['html']}")
     if problems:
         print(f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):")
