@@ -206,3 +206,31 @@ def test_pfm_agrees_with_opencv_at_unit_scale(tmp_path):
     np.testing.assert_array_equal(cv2.imread(str(tmp_path / "ours.pfm"), cv2.IMREAD_UNCHANGED), image)
     assert cv2.imwrite(str(tmp_path / "theirs.pfm"), image)
     np.testing.assert_array_equal(read_pfm(tmp_path / "theirs.pfm"), image)
+
+
+def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(plates_h5, tmp_path):
+    """Every key all twelve of the benchmark's own cfg files carry (``[meta] depth_map_scale``,
+    which the toolkit reads unconditionally, among them) is in the export of a generated
+    scene, and its objectids_highres.png is depth_map_scale times the views' size."""
+    from conftest import SHARED
+
+    with lfsynth.open(plates_h5) as lf:
+        export_lightfield(lf, "hci2016", tmp_path / "folder")
+        resolution = lf.camera.resolution
+    ours = configparser.ConfigParser()
+    ours.read(tmp_path / "folder" / "parameters.cfg")
+    official = sorted((SHARED / "hci" / "parameters_cfg_all").glob("*.cfg"))
+    if not official:
+        pytest.skip("../shared/data/hci/parameters_cfg_all not present")
+    common = None
+    for path in official:
+        cfg = configparser.ConfigParser()
+        cfg.read(path)
+        keys = {(section, key) for section in cfg.sections() for key in cfg[section]}
+        common = keys if common is None else common & keys
+    assert ("meta", "depth_map_scale") in common and len(official) == 12
+    assert not common - {(section, key) for section in ours.sections() for key in ours[section]}
+    scale = ours.getfloat("meta", "depth_map_scale")
+    assert ours.getfloat("meta", "frustum_disp_min") <= ours.getfloat("meta", "disp_min") < ours.getfloat("meta", "disp_max") <= ours.getfloat("meta", "frustum_disp_max")
+    ids = read_image(tmp_path / "folder" / "objectids_highres.png")
+    assert ids.shape[:2] == (int(scale * resolution[0]), int(scale * resolution[1]))

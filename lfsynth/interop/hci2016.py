@@ -298,6 +298,8 @@ def cfg_text(lf: LightField) -> str:
                 parser.set(section, key, format_value(params[key], given.get(key)))
             elif key in given:
                 parser.set(section, key, given[key])
+            elif key == "fstop":  # lfsynth's cameras are pinholes: the benchmark's all-in-focus value
+                parser.set(section, key, "100.0")
         for key, text in given.items():  # keys of newer writers, kept verbatim
             if not parser.has_option(section, key):
                 parser.set(section, key, text)
@@ -310,6 +312,13 @@ def cfg_text(lf: LightField) -> str:
             if np.isfinite(d).any():
                 meta["disp_min"] = repr(float(np.nanmin(d)))
                 meta["disp_max"] = repr(float(np.nanmax(d)))
+                # the range an estimator should search: the GT's, widened to whole half pixels
+                meta["frustum_disp_min"] = repr(float(np.floor(2.0 * np.nanmin(d)) / 2.0))
+                meta["frustum_disp_max"] = repr(float(np.ceil(2.0 * np.nanmax(d)) / 2.0))
+        meta.update(authors="lfsynth", contact="")
+    # the benchmark's toolkit reads the high-res GT's scale unconditionally; lfsynth writes its
+    # "highres" object ids at the views' own resolution
+    meta.setdefault("depth_map_scale", "1.0")
     parser.add_section("meta")
     for key, text in meta.items():
         parser.set("meta", key, text)
@@ -356,6 +365,20 @@ def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
         valid = lf.gt("valid", *ref)
         if not valid.all():
             write_image(tmp / "valid_mask.png", valid.astype(np.uint8) * 255)
-    if "labels" in names:
+    if "labels" in names:  # at the cfg's depth_map_scale (each id repeated over its high-res block)
         labels = lf.gt("labels", *ref)
+        k = _ids_scale(cfg)
+        labels = np.repeat(np.repeat(labels, k, axis=0), k, axis=1)
         write_image(tmp / "objectids_highres.png", labels.astype(np.uint8 if labels.max() < 256 else np.uint16))
+
+
+def _ids_scale(cfg: str) -> int:
+    """The integer ``[meta] depth_map_scale`` of a cfg text (1 where it is missing or not a
+    whole number)."""
+    parser = configparser.ConfigParser(interpolation=None)
+    parser.read_string(cfg)
+    try:
+        scale = float(parser.get("meta", "depth_map_scale", fallback="1"))
+    except ValueError:
+        return 1
+    return int(scale) if scale >= 1 and scale == int(scale) else 1
