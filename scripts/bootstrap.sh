@@ -15,9 +15,10 @@ STAMP=$VENV/.lfsynth-installed
 
 # Shared libraries the wheels link against (checked with ldd on bpy, open3d, mitsuba, cv2, pycolmap):
 # libusb for open3d, libLLVM 19 for Mitsuba's LLVM backend (Debian's 14-16 crash it), X11/GL
-# client libraries for bpy and open3d (no display is needed), and venv support for Python.
+# client libraries for bpy and open3d (no display is needed), and venv support for Python;
+# chromium opens the evaluation report in a real (headless) browser in the tests.
 SYSTEM_PACKAGES=(libusb-1.0-0 libllvm19 libegl1 libgl1 libglx0 libglvnd0 libice6 libsm6
-                 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1)
+                 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1 chromium)
 
 missing=()
 if command -v dpkg-query >/dev/null 2>&1; then

@@ -14,6 +14,8 @@ import numpy as np
 BORDER = 15
 BADPIX_THRESHOLDS = (0.01, 0.03, 0.07)
 BUMPINESS_CLIP = 0.05
+#: thresholds (px) of the BadPix curve every evaluation reports (``badpix_curve``)
+CURVE_THRESHOLDS = tuple(float(t) for t in np.round(np.geomspace(0.005, 0.5, 21), 5))
 
 
 def border_mask(shape: tuple[int, int], border: int = BORDER) -> np.ndarray:
@@ -63,6 +65,17 @@ def q25(est, gt, mask, hci: bool = False) -> float:
     return float(100.0 * err[int(np.floor(0.25 * err.size))]) if err.size else float("nan")
 
 
+def badpix_curve(est, gt, mask, thresholds=CURVE_THRESHOLDS, hci: bool = False) -> dict:
+    """``{"threshold_px": [...], "percent": [...]}``: :func:`badpix` at each threshold (one sort
+    of the errors for all of them)."""
+    err = abs_error(est, gt, hci)[mask]
+    if err.size == 0:
+        return {"threshold_px": list(thresholds), "percent": [float("nan")] * len(thresholds)}
+    ordered = np.sort(np.nan_to_num(err, nan=0.0))
+    good = np.searchsorted(ordered, np.asarray(thresholds, np.float64), side="right")  # |err| <= t
+    return {"threshold_px": list(thresholds), "percent": [float(100.0 * (err.size - g) / err.size) for g in good]}
+
+
 def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:
     """100 × mean over ``mask`` of clip(‖H‖_F, 0, clip), H the Hessian of (est - gt), on the
     toolkit's scale: each derivative by a Scharr kernel over 16 (2 on a unit ramp), so
@@ -87,6 +100,7 @@ def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, de
     out = {"mse100": mse100(est, gt, mask, hci), "q25": q25(est, gt, mask, hci)}
     for t in BADPIX_THRESHOLDS:
         out[f"badpix_{t:g}"] = badpix(est, gt, mask, t, hci)
+    out["badpix_curve"] = badpix_curve(est, gt, mask, hci=hci)
     out["invalid_pct"] = float(100.0 * np.mean(~np.isfinite(est[mask]))) if mask.any() else float("nan")
     out["pixels"] = int(mask.sum())
     if edges is not None:

@@ -193,27 +193,93 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     plt.close(fig)
 
 
+def curve_figure(path: str, scores: dict, title: str = "") -> None:
+    """BadPix against its threshold (log scale) for all pixels, each material class and layer 1
+    of one scene's scores (:func:`.metrics.badpix_curve`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
+    lines = [("all pixels", scores["layer0"]["all"], "-")]
+    lines += [(f"{name}", m, "--") for name, m in scores["layer0"].get("by_material", {}).items()]
+    if "layer1" in scores:
+        lines.append(("layer 1", scores["layer1"]["all"], ":"))
+    for label, m, style in lines:
+        curve = m.get("badpix_curve")
+        if curve:
+            ax.plot(curve["threshold_px"], curve["percent"], style, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("threshold [px]")
+    ax.set_ylabel("BadPix [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "BadPix against threshold")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _table(rows: dict[str, dict], keys) -> tuple[str, list[str]]:
+    """An HTML table and its Markdown lines: one row per name, one column per metric key."""
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in ("", *keys))
+    cell = lambda v: f"{v:.3f}" if isinstance(v, float) else ("–" if v is None else str(v))  # noqa: E731
+    body = "".join("<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{html.escape(cell(m.get(k)))}</td>" for k in keys) + "</tr>" for name, m in rows.items())
+    markdown = ["| | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
+    markdown += ["| " + name + " | " + " | ".join(cell(m.get(k)) for k in keys) + " |" for name, m in rows.items()]
+    return f"<table class='sortable'><tr>{head}</tr>{body}</table>", markdown
+
+
+#: The page's script: click a column header to sort its table; after loading, mark figures
+#: that failed and record ``loaded/total`` in ``body[data-figures]``.
+_PAGE_SCRIPT = (
+    "document.querySelectorAll('table.sortable').forEach(t=>t.querySelectorAll('th').forEach((th,i)=>th.onclick=()=>{"
+    "const rows=[...t.rows].slice(1),up=th.dataset.up!=='1';th.dataset.up=up?'1':'0';"
+    "const v=r=>{const x=parseFloat(r.cells[i].textContent);return isNaN(x)?r.cells[i].textContent:x};"
+    "rows.sort((a,b)=>(v(a)>v(b)?1:v(a)<v(b)?-1:0)*(up?1:-1)).forEach(r=>t.appendChild(r))}));"
+    "window.addEventListener('load',()=>{const imgs=[...document.images];let ok=0;"
+    "imgs.forEach(im=>{if(im.complete&&im.naturalWidth>0){ok++}else{im.classList.add('missing');"
+    "im.insertAdjacentText('afterend',' missing figure: '+im.getAttribute('src'))}});"
+    "document.body.dataset.figures=ok+'/'+imgs.length});"
+)
+#: columns of the per-material and layer-1 tables
+DETAIL = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "invalid_pct")
+LAYER1 = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "found_pct")
+
+
 def write_report(out_dir: str, report: dict, method: str, problems: list[str] | None = None, options: dict | None = None) -> dict[str, str]:
     """metrics.json (which serves as a baseline: :func:`.baseline.with_baseline_info`, the
-    estimator's ``options``), summary.md and index.html in ``out_dir`` (figures already
-    there); their paths."""
+    estimator's ``options``), summary.md and index.html in ``out_dir`` (figures already there:
+    ``<scene>.png`` from :func:`scene_figure`, ``<scene>_badpix.png`` from
+    :func:`curve_figure`); their paths. The page's tables sort by a click on a column, and a
+    figure that does not load is marked on the page (``data-figures`` on its body says how many
+    of how many loaded)."""
     os.makedirs(out_dir, exist_ok=True)
     report = {**with_baseline_info(report, method, options), "method": method, "regressions": problems or []}
     paths = {"metrics": os.path.join(out_dir, "metrics.json"), "summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
     with open(paths["metrics"], "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1, sort_keys=True, default=float)
-    rows = []
+    summary = {scene: {**entry["metrics"]["layer0"]["all"], "seconds": entry["seconds"]} for scene, entry in report["scenes"].items()}
+    table, lines = _table(summary, (*SUMMARY, "seconds"))
+    sections = []
     for scene, entry in report["scenes"].items():
-        m = entry["metrics"]["layer0"]["all"]
-        rows.append([scene] + [m.get(k, float("nan")) for k in SUMMARY] + ["–" if entry["seconds"] is None else entry["seconds"]])
-    header = ["scene", *SUMMARY, "seconds"]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join([r[0]] + [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r[1:]]) + " |" for r in rows]
-    with open(paths["summary"], "w", encoding="utf-8") as f:
-        f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
-    cells = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(f'{v:.3f}' if isinstance(v, float) else str(v))}</td>" for v in r) + "</tr>" for r in rows)
-    figures = "".join(f'<h2>{html.escape(s)}</h2><img src="{html.escape(s)}.png" style="max-width:100%">' for s in report["scenes"] if os.path.exists(os.path.join(out_dir, f"{s}.png")))
+        scores = entry["metrics"]
+        part = [f"<h2>{html.escape(scene)}</h2>"]
+        lines += ["", f"## {scene}"]
+        for stem in (scene, f"{scene}_badpix"):
+            if os.path.exists(os.path.join(out_dir, f"{stem}.png")):
+                part.append(f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" style="max-width:100%">')
+        if scores["layer0"].get("by_material"):
+            html_table, md = _table(scores["layer0"]["by_material"], DETAIL)
+            part += ["<h3>by material (layer 0)</h3>", html_table]
+            lines += ["", "By material (layer 0):", "", *md]
+        if "layer1" in scores:
+            html_table, md = _table({"all pixels": scores["layer1"]["all"]}, LAYER1)
+            part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
+            lines += ["", "Layer 1:", "", *md]
+        sections.append("".join(part))
     registered = {s: e["accuracy_completeness"] for s, e in report["scenes"].items() if "accuracy_completeness" in e}
     eth3d = ""
     if registered:
@@ -226,15 +292,17 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
         eth3d = f"<h2>Against the registered scans: F1 / accuracy / completeness (ETH3D)</h2><table><tr><th>scene</th>{head}</tr>{rows_html}</table>"
         lines += ["", "## Against the registered scans (ETH3D F1 / accuracy / completeness)", ""]
         lines += [f"- {s}: " + ", ".join(f"{r['tolerance_m'] * 1e3:g} mm {r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}" for r in e["tolerances"]) for s, e in registered.items()]
-        with open(paths["summary"], "w", encoding="utf-8") as f:
-            f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
+    with open(paths["summary"], "w", encoding="utf-8") as f:
+        f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
     regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
     page = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: {html.escape(method)}</title>"
-        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}</style></head><body>"
-        f"<h1>{html.escape(method)}</h1><table><tr>{cells}</tr>{body}</table>{eth3d}"
+        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}th{cursor:pointer}"
+        "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
+        f"<h1>{html.escape(method)}</h1>{table}{eth3d}"
         + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
-        + f"{figures}</body></html>"
+        + "".join(sections)
+        + f"<script>{_PAGE_SCRIPT}</script></body></html>"
     )
     with open(paths["html"], "w", encoding="utf-8") as f:
         f.write(page)

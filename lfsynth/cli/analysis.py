@@ -82,7 +82,7 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..analysis.report import evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
+    from ..analysis.report import curve_figure, evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
     from ..outputs import atomic_output
 
     check_number("--tolerance", args.tolerance, minimum=0)
@@ -110,6 +110,7 @@ def cmd_evaluate(args) -> int:
         with progress(len(args.files), f"evaluate {name}", "scene") as step:
             def figure(scene, lf, estimate, scores):
                 scene_figure(os.path.join(tmp, f"{scene}.png"), lf, estimate, scores)
+                curve_figure(os.path.join(tmp, f"{scene}_badpix.png"), scores, f"{scene}: BadPix against threshold")
                 step()
 
             report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
