@@ -189,7 +189,8 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
     assert "regressed" in capsys.readouterr().out
     for args, named in (
         (["estimate", scene_h5, "-o", str(tmp_path / "x.txt")], "x.txt"),
-        (["evaluate", scene_h5, "--method", "st", "--predictions", str(predictions), "-o", str(tmp_path / "r5")], "exactly one"),
+        (["evaluate", scene_h5, "-o", str(tmp_path / "r5")], "give one of"),
+        (["evaluate", scene_h5, "--method", "st", "--method", "st", "-o", str(tmp_path / "r8")], "twice"),
         (["evaluate", scene_h5, "--estimator", "no_such_module:f", "-o", str(tmp_path / "r6")], "no_such_module"),
         (["evaluate", scene_h5, "--method", "st", "--baseline", str(tmp_path / "est.png"), "-o", str(tmp_path / "r7")], "est.png"),
     ):

@@ -76,3 +76,21 @@ def test_the_report_page_renders_in_a_real_browser_with_every_figure_and_table(p
     (report / f"{name}_badpix.png").unlink()
     dom, _ = opened()
     assert 'data-figures="1/2"' in dom and f"missing figure: {name}_badpix.png" in dom
+
+
+def test_several_methods_get_a_folder_each_and_one_comparison_page(plates_h5, tmp_path):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.fail("chromium not found: scripts/bootstrap.sh installs it (Debian package chromium)")
+    report = tmp_path / "compared"
+    assert main(["evaluate", str(plates_h5), "--method", "st", "--method", "stereo", "--range=-1:1.5", "-o", str(report)]) == 0
+    each = {name: json.loads((report / name / "metrics.json").read_text()) for name in ("st", "stereo")}
+    (scene, st_entry), = each["st"]["scenes"].items()
+    assert each["stereo"]["scenes"][scene]["metrics"]["layer0"]["all"]["mse100"] != st_entry["metrics"]["layer0"]["all"]["mse100"]
+    assert (report / f"{scene}_badpix_methods.png").is_file() and (report / "st" / "index.html").is_file()
+    run = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000", "--dump-dom", (report / "index.html").as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert 'data-figures="1/1"' in run.stdout and 'href="st/index.html"' in run.stdout and 'href="stereo/index.html"' in run.stdout
+    summary = (report / "summary.md").read_text()
+    assert f"{st_entry['metrics']['layer0']['all']['mse100']:.3f}" in summary
+    assert main(["evaluate", str(plates_h5), "--method", "st", "--method", "stereo", "--baseline", str(report / "st" / "metrics.json"), "-o", str(tmp_path / "x")]) == 2

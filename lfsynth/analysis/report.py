@@ -307,3 +307,49 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
     with open(paths["html"], "w", encoding="utf-8") as f:
         f.write(page)
     return paths
+
+
+def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict[str, str]:
+    """The page comparing several methods, each already reported in its own folder
+    (``reports``: method name -> (its report, its index.html relative to ``out_dir``)):
+    ``summary.md`` and ``index.html`` with, per scene, one row per method (the summary metrics
+    and runtime, sortable) and every method's BadPix curve on one figure
+    (``<scene>_badpix_methods.png``); their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = {"summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
+    scenes = list(dict.fromkeys(scene for report, _ in reports.values() for scene in report["scenes"]))
+    links = "".join(f'<li><a href="{html.escape(link)}">{html.escape(name)}</a></li>' for name, (_, link) in reports.items())
+    sections, lines = [], [f"# {len(reports)} methods compared", ""] + [f"- {name}: {link}" for name, (_, link) in reports.items()]
+    for scene in scenes:
+        rows = {name: {**r["scenes"][scene]["metrics"]["layer0"]["all"], "seconds": r["scenes"][scene]["seconds"]} for name, (r, _) in reports.items() if scene in r["scenes"]}
+        table, md = _table(rows, (*SUMMARY, "seconds"))
+        fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
+        for name, m in rows.items():
+            ax.plot(m["badpix_curve"]["threshold_px"], m["badpix_curve"]["percent"], label=name)
+        ax.set_xscale("log")
+        ax.set_xlabel("threshold [px]")
+        ax.set_ylabel("BadPix [%]")
+        ax.set_ylim(0, 100)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(f"{scene}: BadPix against threshold")
+        fig.tight_layout()
+        fig.savefig(os.path.join(out_dir, f"{scene}_badpix_methods.png"))
+        plt.close(fig)
+        sections.append(f"<h2>{html.escape(scene)}</h2>{table}<img src=\"{html.escape(scene)}_badpix_methods.png\" alt=\"{html.escape(scene)} curves\">")
+        lines += ["", f"## {scene}", "", *md]
+    with open(paths["summary"], "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+    page = (
+        "<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: methods compared</title>"
+        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}th{cursor:pointer}"
+        "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
+        f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>" + "".join(sections) + f"<script>{_PAGE_SCRIPT}</script></body></html>"
+    )
+    with open(paths["html"], "w", encoding="utf-8") as f:
+        f.write(page)
+    return paths

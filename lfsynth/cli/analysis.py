@@ -10,13 +10,18 @@ from ..errors import InputError
 from .common import EXIT_CHECK_FAILED, EXIT_OK, check_number, parse_range, progress
 
 
-def _estimator_options(args) -> dict:
+def _estimator_options(args, method: str | None = None) -> dict:
+    """The estimator options the flags give (``method``: the one they apply to, default
+    ``args.method``)."""
+    method = args.method if method is None else method
     options = {}
     if getattr(args, "range", None):
-        options["disparity_range"] = parse_range(args.range, "--range")
+        disparity_range = parse_range(args.range, "--range")  # checked whichever method takes it
+        if method in ("st-refocus", "stereo", ""):  # "": a module:function estimator
+            options["disparity_range"] = disparity_range
     if getattr(args, "all_views", False):
-        if args.method not in ("st",):
-            raise InputError("--all-views", f"only the st method estimates all views, not {args.method}")
+        if method not in ("st",):
+            raise InputError("--all-views", f"only the st method estimates all views, not {method}")
         options["all_views"] = True
     return options
 
@@ -82,45 +87,61 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..analysis.report import curve_figure, evaluate_scenes, regressions, resolve_estimator, scene_figure, write_report
+    from ..analysis.report import curve_figure, evaluate_scenes, regressions, resolve_estimator, scene_figure, write_comparison, write_report
     from ..outputs import atomic_output
 
     check_number("--tolerance", args.tolerance, minimum=0)
-    chosen = [x for x in (args.method, args.estimator, args.predictions) if x]
-    if len(chosen) != 1:
-        raise InputError("evaluate", "give exactly one of --method, --estimator, --predictions")
-    estimator, options = None, {}
-    if args.predictions:
-        if not os.path.exists(args.predictions):
-            raise InputError(args.predictions, "predictions not found")
-        name = f"predictions {args.predictions}"
-    else:
-        options = _estimator_options(args)
-        name, estimator = resolve_estimator(args.method, args.estimator, tvl1=args.tvl1, **options)
+    methods = [("method", m) for m in args.method or []] + [("estimator", e) for e in args.estimator or []] + [("predictions", p) for p in args.predictions or []]
+    if not methods:
+        raise InputError("evaluate", "give one of --method, --estimator, --predictions (or several, to compare them)")
+    runs = []  # (name, estimator, predictions, options)
+    for kind, value in methods:
+        if kind == "predictions":
+            if not os.path.exists(value):
+                raise InputError(value, "predictions not found")
+            runs.append((f"predictions {value}", None, value, {}))
+        else:
+            options = _estimator_options(args, value if kind == "method" else "")
+            name, estimator = resolve_estimator(value if kind == "method" else None, value if kind == "estimator" else None, tvl1=args.tvl1, **options)
+            runs.append((name, estimator, None, options))
+    if len({name for name, *_ in runs}) != len(runs):
+        raise InputError("evaluate", "the same method is given twice")
     baseline = None
     if args.baseline:
+        if len(runs) > 1:
+            raise InputError(args.baseline, "--baseline checks one method; give one")
         try:
             with open(args.baseline, encoding="utf-8") as f:
                 baseline = json.load(f)
             baseline["scenes"]
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InputError(args.baseline, f"not a metrics.json of lfsynth evaluate ({exc})") from None
-    inputs = [*args.files, args.predictions, args.baseline]
+    inputs = [*args.files, *(p for _, _, p, _ in runs if p), args.baseline]
+    problems, reports = [], {}
     with atomic_output(args.output, overwrite=args.overwrite, kind="evaluate", inputs=[p for p in inputs if p]) as tmp:
-        with progress(len(args.files), f"evaluate {name}", "scene") as step:
-            def figure(scene, lf, estimate, scores):
-                scene_figure(os.path.join(tmp, f"{scene}.png"), lf, estimate, scores)
-                curve_figure(os.path.join(tmp, f"{scene}_badpix.png"), scores, f"{scene}: BadPix against threshold")
-                step()
+        for name, estimator, predictions, options in runs:
+            folder = tmp if len(runs) == 1 else os.path.join(tmp, _slug(name))
+            os.makedirs(folder, exist_ok=True)
+            with progress(len(args.files), f"evaluate {name}", "scene") as step:
+                def figure(scene, lf, estimate, scores, folder=folder):
+                    scene_figure(os.path.join(folder, f"{scene}.png"), lf, estimate, scores)
+                    curve_figure(os.path.join(folder, f"{scene}_badpix.png"), scores, f"{scene}: BadPix against threshold")
+                    step()
 
-            report = evaluate_scenes(args.files, estimator, args.predictions, hci=args.hci, on_scene=figure)
-        problems = regressions(report, baseline, args.tolerance) if baseline else []
-        paths = write_report(tmp, report, name, problems, {**options, "tvl1": bool(args.tvl1), "hci": bool(args.hci)})
-    paths = {k: os.path.join(args.output, os.path.basename(v)) for k, v in paths.items()}
-    for scene, entry in report["scenes"].items():
-        m = entry["metrics"]["layer0"]["all"]
-        runtime = "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
-        print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})")
+                report = evaluate_scenes(args.files, estimator, predictions, hci=args.hci, on_scene=figure)
+            problems = regressions(report, baseline, args.tolerance) if baseline else []
+            paths = write_report(folder, report, name, problems, {**options, "tvl1": bool(args.tvl1), "hci": bool(args.hci)})
+            reports[name] = (report, os.path.relpath(paths["html"], tmp))
+        if len(runs) > 1:
+            paths = write_comparison(tmp, reports)
+    paths = {k: os.path.join(args.output, os.path.relpath(v, tmp)) for k, v in paths.items()}
+    for name, (report, _) in reports.items():
+        if len(reports) > 1:
+            print(name)
+        for scene, entry in report["scenes"].items():
+            m = entry["metrics"]["layer0"]["all"]
+            runtime = "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
+            print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})")
     print(f"report: {paths['html']}")
     if problems:
         print(f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):")
@@ -128,3 +149,11 @@ def cmd_evaluate(args) -> int:
             print(f"  - {p}")
         return EXIT_CHECK_FAILED
     return EXIT_OK
+
+
+def _slug(name: str) -> str:
+    """A folder name for a method's report: its name with every run of other characters than
+    letters, digits, ``.``, ``+`` and ``-`` as one ``_``."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", name).strip("_") or "method"
