@@ -128,15 +128,17 @@ def _poisson(points: np.ndarray, normals: np.ndarray, depth: int, scale: float =
     ``depth`` in a cube ``scale`` × the points' largest side: (vertices float64 [V, 3], faces
     int64 [F, 3]).
 
-    ``threads``: of the solve, default one per core this process may use. Only one thread gives
-    the same bits on every run; more sum in another order (measured on a room scan at depth 10,
-    1.3 M points: the same vertices and triangles, placed within 0.3 µm of the one-thread
-    surface; 25 s on two threads against 39 s on one)."""
+    ``threads``: of the solve; default one per core this process may use for more than
+    :data:`AVERAGED_ABOVE` points, else one. Only one thread gives the same bits on every run:
+    more sum in another order. Measured on a room scan at depth 10 (1.3 M points): the same
+    vertices and triangles, within 0.3 µm of the one-thread surface, in 25 s on two threads
+    against 39 s on one. Small solves take seconds and moved more (a test's glass pane, depth
+    6: its layer-1 depth error went from under 1e-3 to 1.1e-3), so they keep one thread."""
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
-    threads = threads or len(os.sched_getaffinity(0))
+    threads = threads or (len(os.sched_getaffinity(0)) if len(points) > AVERAGED_ABOVE else 1)
     mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth, scale=scale, linear_fit=False, n_threads=threads)
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)
 

@@ -61,8 +61,9 @@ class RegisterSettings:
         thin: average point clouds on voxels of half the centre view's pixel footprint at
             their depth before meshing (:func:`.scans.thinned`).
         poisson_depth: octree depth of Poisson meshing (None: from the point spacing).
-        poisson_threads: threads of the Poisson solve (None: every core; 1: the same bits on
-            every run, else within a micrometre: :func:`.meshing._poisson`).
+        poisson_threads: threads of the Poisson solve (None: every core for more than a
+            million points, else one; one gives the same bits on every run:
+            :func:`.meshing._poisson`).
         max_hole_m: holes of mesh scans up to this size (m) are closed by marked triangles
             (None: a tenth of the scan's extent).
         band_px, max_incidence_deg: validity mask (see :mod:`.render`).
@@ -230,13 +231,14 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
 def registration_voxel(scans: list[scanlib.Scan], most_points: int = REGISTRATION_POINTS) -> float:
     """The voxel (m) station registration works on: the first scan's median point spacing
     (:func:`.scans.sampled_spacing`), coarsened to 1/1500 of its extent, and further until the
-    largest scan keeps about ``most_points`` (:func:`.scans.voxel_for`): millions of points add
-    nothing to a rigid fit, and every step of the registration is linear in them or worse."""
+    largest point cloud keeps about ``most_points`` (:func:`.scans.voxel_for`): millions of
+    points add nothing to a rigid fit, and every step of the registration is linear in them or
+    worse."""
     reference = scans[0].points
     sample = reference[np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)]
     finest = max(scanlib.sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
-    largest = max(scans, key=lambda s: len(s.points)).points
-    return scanlib.voxel_for(largest, most_points, finest)
+    clouds = [s.points for s in scans if not s.is_mesh]  # meshes are registered as they are
+    return scanlib.voxel_for(max(clouds, key=len), most_points, finest) if clouds else finest
 
 
 def photometric_views(lf_views, camera) -> dict[tuple[int, int], np.ndarray]:

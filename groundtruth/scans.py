@@ -27,6 +27,7 @@ CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".ptx", ".
 #: 4.2 s for 5.7 M points) and answers as fast.
 QUICK_TREE = {"balanced_tree": False, "compact_nodes": False}
 
+
 @dataclass(frozen=True, eq=False)
 class Scan:
     """One scan in its scanner frame.

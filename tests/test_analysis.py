@@ -114,11 +114,13 @@ def test_metrics_by_hand():
     holed = 0.001 * xs**2
     holed[15, 15] = np.nan  # its 5 x 5 stencil scores the clip, not a smooth zero
     assert bumpiness(holed, np.zeros((30, 30)), inner) == pytest.approx((0.8 * (400 - 25) + 5.0 * 25) / 400, rel=1e-5)
+    assert bumpiness(holed, np.zeros((30, 30)), inner, hci=True) == pytest.approx(0.8, rel=1e-5)  # the toolkit drops them
 
 
 def test_q25_and_infinite_estimates_follow_the_toolkit():
     """Q25 is the sorted error at index floor(0.25 n), not an interpolated percentile; in hci
-    mode a NaN estimate is good in BadPix and dropped, an infinite one is bad."""
+    mode a NaN estimate is good in BadPix, an infinite one bad, and both are left out of MSE
+    and Q25 (the toolkit's rules)."""
     gt = np.zeros(10)
     est = np.arange(1, 11) / 10.0  # errors 0.1 .. 1.0
     mask = np.ones(10, bool)
@@ -126,8 +128,10 @@ def test_q25_and_infinite_estimates_follow_the_toolkit():
     est[9] = np.inf
     est[8] = np.nan
     assert badpix(est, gt, mask, 0.85) == pytest.approx(20.0) and badpix(est, gt, mask, 0.85, hci=True) == pytest.approx(10.0)
-    assert mse100(est, gt, mask, hci=True) == np.inf and np.isfinite(mse100(est, gt, mask))
-    assert q25(est, gt, mask, hci=True) == pytest.approx(30.0)  # nine errors, sorted[2]
+    assert mse100(est, gt, mask, hci=True) == mse100(est, gt, mask) == pytest.approx(100 * np.mean((np.arange(1, 9) / 10.0) ** 2))
+    assert q25(est, gt, mask, hci=True) == pytest.approx(30.0)  # eight finite errors, sorted[2]
+    assert q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask) == np.inf  # lfsynth: missing is worst
+    assert q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask, hci=True) == pytest.approx(10.0)
 
 
 def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):

@@ -181,8 +181,9 @@ def test_stanford_round_trip(plates_h5, tmp_path):
 
 def test_pfm_scale_and_comment_lines_follow_the_netpbm_definition(tmp_path):
     """|scale| is the unit of the samples (Netpbm's PFM page; the HCI toolkit multiplies by
-    it): 'Pf', '3 2', '-2.0' over little-endian samples 0..5 reads as 0..10; '#' lines between
-    the header lines are skipped; a comment before the magic is not a PFM."""
+    it): 'Pf', '3 2', '-2.0' over little-endian samples 0..5 reads as 0..10; '#' lines before
+    any header line are skipped (as the toolkit's reader does); a header line that is not one
+    still fails."""
     samples = np.arange(6, dtype="<f4").reshape(2, 3)
     path = tmp_path / "scaled.pfm"
     path.write_bytes(b"Pf\n# written by a tool\n3 2\n#\n-2.0\n" + samples[::-1].tobytes())
@@ -191,8 +192,10 @@ def test_pfm_scale_and_comment_lines_follow_the_netpbm_definition(tmp_path):
     big.write_bytes(b"Pf\n3 2\n0.5\n" + samples[::-1].astype(">f4").tobytes())
     np.testing.assert_array_equal(read_pfm(big), 0.5 * samples)
     first = tmp_path / "comment_first.pfm"
-    first.write_bytes(b"# no\nPf\n3 2\n-1\n" + samples[::-1].tobytes())
-    with pytest.raises(InputError, match="not a PFM file"):
+    first.write_bytes(b"# a comment first\nPf\n3 2\n-1\n" + samples[::-1].tobytes())
+    np.testing.assert_array_equal(read_pfm(first), samples)
+    first.write_bytes(b"Pf\nthree two\n-1\n" + samples[::-1].tobytes())
+    with pytest.raises(InputError, match="bad PFM header"):
         read_pfm(first)
 
 

@@ -56,11 +56,11 @@ def test_pfm_reader_returns_a_consistent_image_or_input_error(tmp_path, data, he
 
 
 def _header_bytes(data: bytes) -> int:
-    """Bytes of the three header lines and the ``#`` comment lines between them."""
+    """Bytes of the three header lines and the ``#`` comment lines before them."""
     pos, lines = 0, 0
     while lines < 3:
         end = data.index(b"\n", pos)
-        lines += not (lines and data[pos:end].strip().startswith(b"#"))
+        lines += not data[pos:end].strip().startswith(b"#")
         pos = end + 1
     return pos
 

@@ -232,6 +232,7 @@ def test_crop_projection_agrees_with_the_cameras_own():
 
 
 def test_poisson_on_one_thread_repeats_bit_for_bit_and_on_two_within_a_micrometre():
+    """On this smooth sheet; the default keeps one thread below a million points."""
     import open3d as o3d
 
     from lfsynth.groundtruth.meshing import _poisson

@@ -3,8 +3,8 @@
 All metrics compare an estimated disparity map with the ground truth on an evaluation mask:
 valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as bad pixels
 (BadPix, Q25) and reports their share; ``hci`` mode reproduces the toolkit's treatment (NaN
-counts as good in BadPix and is dropped from MSE and Q25; ±inf is bad, and makes the MSE
-infinite). Masks derived from the GT ``edges``:
+counts as good in BadPix; ±inf is bad in BadPix; both are left out of MSE, Q25 and
+bumpiness). Masks derived from the GT ``edges``:
 discontinuities = edges dilated by 1 px; smooth = valid minus edges dilated by 5 px.
 """
 from __future__ import annotations
@@ -40,10 +40,10 @@ def abs_error(est: np.ndarray, gt: np.ndarray, hci: bool) -> np.ndarray:
 
 
 def mse100(est, gt, mask, hci: bool = False) -> float:
-    """100 × mean squared error over ``mask``: the finite estimates (lfsynth), or every one but
-    NaN (hci mode: an infinite estimate makes it infinite, as in the toolkit)."""
+    """100 × mean squared error over the finite estimates in ``mask`` (in both modes, as the
+    toolkit does)."""
     err = abs_error(est, gt, hci)[mask]
-    err = err[~np.isnan(err)] if hci else err[np.isfinite(err)]
+    err = err[np.isfinite(err)]
     return float(100.0 * np.mean(err**2)) if err.size else float("nan")
 
 
@@ -58,10 +58,10 @@ def badpix(est, gt, mask, threshold: float, hci: bool = False) -> float:
 
 def q25(est, gt, mask, hci: bool = False) -> float:
     """100·|est - gt| of the sorted errors over ``mask`` at index ⌊0.25·n⌋ (0-based, no
-    interpolation, as the toolkit takes it); non-finite estimates sort last (NaN dropped in
-    hci mode)."""
+    interpolation, as the toolkit takes it); non-finite estimates sort last as infinite errors
+    (lfsynth) or are left out (hci mode, as the toolkit does)."""
     err = abs_error(est, gt, hci)[mask]
-    err = np.sort(err[~np.isnan(err)])
+    err = np.sort(err[np.isfinite(err)] if hci else err)
     return float(100.0 * err[int(np.floor(0.25 * err.size))]) if err.size else float("nan")
 
 
@@ -76,11 +76,12 @@ def badpix_curve(est, gt, mask, thresholds=CURVE_THRESHOLDS, hci: bool = False) 
     return {"threshold_px": list(thresholds), "percent": [float(100.0 * (err.size - g) / err.size) for g in good]}
 
 
-def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:
+def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP, hci: bool = False) -> float:
     """100 × mean over ``mask`` of clip(‖H‖_F, 0, clip), H the Hessian of (est - gt), on the
     toolkit's scale: each derivative by a Scharr kernel over 16 (2 on a unit ramp), so
     0.01·x² scores 100 · min(4 · 0.02, 0.05) = 5. A pixel whose 5×5 stencil holds a
-    non-finite estimate scores the clip (the worst)."""
+    non-finite estimate scores the clip, the worst (lfsynth), or is left out (hci mode: the
+    toolkit drops the pixels a missing estimate spreads to)."""
     import cv2
 
     finite = np.isfinite(est)
@@ -88,10 +89,10 @@ def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP) -> float:
     diff = np.nan_to_num(diff, nan=0.0, posinf=0.0, neginf=0.0)  # non-finite GT: outside any mask
     scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 16.0  # noqa: E731
     dx, dy = scharr(diff, 1, 0), scharr(diff, 0, 1)
-    dxx, dxy, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 0, 1)
-    norm = np.sqrt(dxx**2 + 2 * dxy**2 + dyy**2)
+    dxx, dxy, dyx, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 1, 0), scharr(dy, 0, 1)
+    norm = np.sqrt(dxx**2 + dxy**2 + dyx**2 + dyy**2)
     touched = cv2.dilate((~finite).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask]
+    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask & ~touched if hci else mask]
     return float(100.0 * values.mean()) if values.size else float("nan")
 
 
@@ -107,7 +108,7 @@ def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, de
         discontinuity = mask & _dilate(edges, 1)
         smooth = mask & ~_dilate(edges, 5)
         out["discontinuities"] = badpix(est, gt, discontinuity, 0.07, hci)
-        out["bumpiness"] = bumpiness(est, gt, smooth)
+        out["bumpiness"] = bumpiness(est, gt, smooth, hci=hci)
     if depth_gt is not None and camera is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             depth_est = camera.depth_from_disparity(est.astype(np.float64))

@@ -100,9 +100,9 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
         return estimate, None
     try:
         with open(runtime_path, "rb") as f:
-            text = f.read(256).decode("ascii").strip()
-        runtime = float(text)
-    except (OSError, UnicodeDecodeError, ValueError):
+            text = f.read(256).decode("ascii").strip().splitlines()
+        runtime = float(text[0])  # its first line, as the benchmark reads it
+    except (OSError, UnicodeDecodeError, ValueError, IndexError):
         raise InputError(runtime_path, "not a runtime (one number of seconds)") from None
     if not (math.isfinite(runtime) and runtime >= 0):
         raise InputError(runtime_path, f"runtime {runtime}: expected a finite number of seconds >= 0")

@@ -259,7 +259,7 @@ def add_parser(sub) -> None:
     reg.add_argument("--no-crop", action="store_true", help="mesh the whole scans, not only what the views see")
     reg.add_argument("--no-thin", action="store_true", help="mesh every point, not points averaged to half the views' pixel footprint")
     reg.add_argument("--poisson-depth", type=int, help="octree depth of Poisson meshing (default: from the point spacing)")
-    reg.add_argument("--poisson-threads", type=int, help="threads of the Poisson solve (default: every core; 1 gives the same bits on every run, more agree to within a micrometre)")
+    reg.add_argument("--poisson-threads", type=int, help="threads of the Poisson solve (default: every core for more than a million points, else 1; 1 gives the same bits on every run)")
     reg.add_argument("--max-hole-mm", type=float, help="close holes of mesh scans up to this size (default a tenth of the scan)")
     reg.add_argument("--band-px", type=int, default=1, help="invalid band around depth edges and hole fills, beyond the edge pixels themselves (default 1 px)")
     reg.add_argument("--max-incidence-deg", type=float, default=80.0, help="grazing limit between ray and normal (default 80 deg)")

@@ -4,7 +4,7 @@ Format: a text header ``Pf`` (1 channel) or ``PF`` (3 channels), then ``width he
 scale whose sign gives the byte order (negative = little-endian) and whose absolute value is
 the unit of the samples (the Netpbm definition; the HCI benchmark toolkit multiplies by it, as
 :func:`read_pfm` does — OpenCV divides), each on its own line, with ``#`` comment lines allowed
-between them; then float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom,
+before each; then float32 samples, rows stored bottom-to-top. Arrays here are top-to-bottom,
 float32 [Y, X] or [Y, X, 3]; :func:`write_pfm` writes a scale of ±1.
 """
 from __future__ import annotations
@@ -34,8 +34,8 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
     while len(fields) < 3:
         end = data.find(b"\n", pos)
         line = data[pos:end].strip() if end >= 0 else b""
-        if end >= 0 and line.startswith(b"#") and fields and comments < MAX_COMMENT_LINES and end - pos <= MAX_COMMENT_BYTES:
-            comments += 1  # a comment line between header lines: skipped
+        if end >= 0 and line.startswith(b"#") and comments < MAX_COMMENT_LINES and end - pos <= MAX_COMMENT_BYTES:
+            comments += 1  # a comment line before a header line: skipped, as the HCI toolkit reads
         elif end < 0 or end - pos > 64:
             raise InputError(path, "not a PFM file (header lines 'Pf|PF', 'width height', 'scale' missing)")
         else:
