@@ -196,27 +196,30 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
 def curve_figure(path: str, scores: dict, title: str = "") -> None:
     """BadPix against its threshold (log scale) for all pixels, each material class and layer 1
     of one scene's scores (:func:`.metrics.badpix_curve`)."""
+    lines = [("all pixels", scores["layer0"]["all"], "-")]
+    lines += [(name, m, "--") for name, m in scores["layer0"].get("by_material", {}).items()]
+    if "layer1" in scores:
+        lines.append(("layer 1", scores["layer1"]["all"], ":"))
+    _curves(path, [(label, m["badpix_curve"], style) for label, m, style in lines if m.get("badpix_curve")], title or "BadPix against threshold")
+
+
+def _curves(path: str, curves: list[tuple[str, dict, str]], title: str) -> None:
+    """A figure of BadPix curves (``(label, badpix_curve, line style)``) over a log threshold axis."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
-    lines = [("all pixels", scores["layer0"]["all"], "-")]
-    lines += [(f"{name}", m, "--") for name, m in scores["layer0"].get("by_material", {}).items()]
-    if "layer1" in scores:
-        lines.append(("layer 1", scores["layer1"]["all"], ":"))
-    for label, m, style in lines:
-        curve = m.get("badpix_curve")
-        if curve:
-            ax.plot(curve["threshold_px"], curve["percent"], style, label=label)
+    for label, curve, style in curves:
+        ax.plot(curve["threshold_px"], curve["percent"], style, label=label)
     ax.set_xscale("log")
     ax.set_xlabel("threshold [px]")
     ax.set_ylabel("BadPix [%]")
     ax.set_ylim(0, 100)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(title or "BadPix against threshold")
+    ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -315,11 +318,6 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
     ``summary.md`` and ``index.html`` with, per scene, one row per method (the summary metrics
     and runtime, sortable) and every method's BadPix curve on one figure
     (``<scene>_badpix_methods.png``); their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     paths = {"summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
     scenes = list(dict.fromkeys(scene for report, _ in reports.values() for scene in report["scenes"]))
     links = "".join(f'<li><a href="{html.escape(link)}">{html.escape(name)}</a></li>' for name, (_, link) in reports.items())
@@ -327,19 +325,7 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
     for scene in scenes:
         rows = {name: {**r["scenes"][scene]["metrics"]["layer0"]["all"], "seconds": r["scenes"][scene]["seconds"]} for name, (r, _) in reports.items() if scene in r["scenes"]}
         table, md = _table(rows, (*SUMMARY, "seconds"))
-        fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
-        for name, m in rows.items():
-            ax.plot(m["badpix_curve"]["threshold_px"], m["badpix_curve"]["percent"], label=name)
-        ax.set_xscale("log")
-        ax.set_xlabel("threshold [px]")
-        ax.set_ylabel("BadPix [%]")
-        ax.set_ylim(0, 100)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        ax.set_title(f"{scene}: BadPix against threshold")
-        fig.tight_layout()
-        fig.savefig(os.path.join(out_dir, f"{scene}_badpix_methods.png"))
-        plt.close(fig)
+        _curves(os.path.join(out_dir, f"{scene}_badpix_methods.png"), [(name, m["badpix_curve"], "-") for name, m in rows.items()], f"{scene}: BadPix against threshold")
         sections.append(f"<h2>{html.escape(scene)}</h2>{table}<img src=\"{html.escape(scene)}_badpix_methods.png\" alt=\"{html.escape(scene)} curves\">")
         lines += ["", f"## {scene}", "", *md]
     with open(paths["summary"], "w", encoding="utf-8") as f:
