@@ -35,6 +35,12 @@ def plates_h5(tmp_path, small_camera) -> Path:
 
 
 @pytest.fixture
+def scene_h5(plates_h5) -> str:
+    """plates.h5 as a path string: an analytic light field with exact GT (fast to estimate)."""
+    return str(plates_h5)
+
+
+@pytest.fixture
 def backgammon() -> Path:
     if not (BACKGAMMON / "parameters.cfg").is_file():
         pytest.skip("../shared/data/hci/backgammon not present")

@@ -148,12 +148,6 @@ def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):
     assert metrics(gt, gt, mask)["mse100"] == 0.0
 
 
-@pytest.fixture
-def scene_h5(plates_h5):
-    """An analytic light field with exact GT (fast to estimate)."""
-    return str(plates_h5)
-
-
 def test_harness_catches_a_regression_and_passes_an_unchanged_estimator(scene_h5, tmp_path):
     _, st = resolve_estimator("st")
     baseline = evaluate_scenes([scene_h5], st)

@@ -58,11 +58,6 @@ def test_tolerances_are_per_metric_and_widen_with_the_repeated_spread():
     assert len(regressions(_report(layer0={"all": {"mse100": 11.1, "badpix_0.07": 1.0}}), noisy)) == 1
 
 
-@pytest.fixture
-def scene_h5(plates_h5):
-    return str(plates_h5)
-
-
 def test_a_baseline_records_its_ground_truth_and_a_changed_one_fails(scene_h5, tmp_path):
     _, st = resolve_estimator("st")
     report = evaluate_scenes([scene_h5], st)
