@@ -46,7 +46,7 @@ RULES = {
     "found_pct": Rule(higher_is_better=True, absolute=0.05),
 }
 #: Counts, not scores: never a regression.
-NOT_SCORED = ("pixels",)
+NOT_SCORED = ("pixels", "runtime", "runtime_log")
 
 
 def metric_name(key: str) -> str:
@@ -89,6 +89,14 @@ def gt_digest(lf) -> str:
                 continue
             digest.update(f"{layer}/{name}/{values.dtype.str}/{values.shape}".encode())
             digest.update(values.tobytes())
+    group = lf.file.get("benchmark")  # the high-resolution GT and region masks (lfsynth.regions)
+    if group is not None:
+        digest.update(f"benchmark/{group.attrs.get('scale')}/{group.attrs.get('stratified')}".encode())
+        for resolution in sorted(group):
+            for stem in sorted(group[resolution]):
+                values = np.ascontiguousarray(group[resolution][stem][()])
+                digest.update(f"{resolution}/{stem}/{values.dtype.str}/{values.shape}".encode())
+                digest.update(values.tobytes())
     return digest.hexdigest()
 
 

@@ -118,13 +118,19 @@ def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, de
     return out
 
 
-def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False) -> dict:
+def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: float | None = None) -> dict:
     """Metrics of an :class:`~lfsynth.analysis.estimate.Estimate` (or a centre-view disparity array)
     against an open light field's reference-view GT.
 
-    Returns ``{"layer0": {"all": {...}, "by_material": {class: {...}}}, "layer1": {...}}``; layer 1
-    only when both the file and the estimate have it.
+    Returns ``{"layer0": {"all": {...}, "by_material": {class: {...}}}, "layer1": {...},
+    "benchmark": {...}}``; layer 1 only when both the file and the estimate have it;
+    ``benchmark``: the HCI benchmark's protocol by its metric ids
+    (:func:`lfsynth.analysis.benchmark.scores`, with the file's high-resolution GT and region
+    masks where it has them, and ``runtime`` in s when given).
     """
+    from .. import regions
+    from . import benchmark
+
     disparity = estimate.disparity if hasattr(estimate, "disparity") else np.asarray(estimate)
     if disparity.ndim == 4:
         v, h = lf.reference_view
@@ -139,6 +145,7 @@ def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False) -> dict:
     base = border_mask(gt.shape, border)
     mask = base & valid & np.isfinite(gt)
     out = {"layer0": {"all": metrics(disparity, gt, mask, edges=edges, depth_gt=depth, camera=lf.camera, hci=hci)}}
+    out["benchmark"] = benchmark.scores(disparity, gt, valid, lf.camera, regions.read(lf), runtime=runtime, hci=hci, border=border)
     if "material" in names:
         material = lf.gt("material")
         classes = lf.material_classes

@@ -132,7 +132,7 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
                 estimate = estimator(views, camera)
                 seconds = time.perf_counter() - t
             try:
-                scores = evaluate(lf, estimate, hci=hci)
+                scores = evaluate(lf, estimate, hci=hci, runtime=seconds)
             except ValueError as exc:
                 raise InputError(path, str(exc)) from None
             out["scenes"][name] = {"file": os.path.abspath(path), "gt_digest": gt_digest(lf), "metrics": scores, "seconds": None if seconds is None else round(seconds, 3)}

@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from .. import limits
+from .. import limits, regions
 from ..camera import CameraGrid
 from ..errors import InputError, size_text
 from ..job import LightFieldJob
@@ -137,6 +137,8 @@ def import_hci2016(
             raise InputError(folder / name, f"is {size_text(height, width)}, expected {size_text(*camera.resolution)} from {CFG_NAME}")
     gt = _read_gt(folder, camera, raw)
     per_view = gt.pop("per_view")
+    scene = raw.get("meta", {}).get("scene", folder.name)
+    benchmark = regions.read_hci_folder(folder, camera.resolution, values.get("depth_map_scale", regions.HIGHRES_SCALE), scene)
     first = read_image(folder / names[0])
     channels = first.shape[2]
     meta = {
@@ -169,6 +171,8 @@ def import_hci2016(
             writer.write_view(v, h, image, **per_view(v, h))
             if on_view:
                 on_view(v, h)
+        if benchmark is not None:
+            regions.write(writer.file, benchmark, compression)
     return job.out
 
 
@@ -316,9 +320,10 @@ def cfg_text(lf: LightField) -> str:
                 meta["frustum_disp_min"] = repr(float(np.floor(2.0 * np.nanmin(d)) / 2.0))
                 meta["frustum_disp_max"] = repr(float(np.ceil(2.0 * np.nanmax(d)) / 2.0))
         meta.update(authors="lfsynth", contact="")
-    # the benchmark's toolkit reads the high-res GT's scale unconditionally; lfsynth writes its
-    # "highres" object ids at the views' own resolution
-    meta.setdefault("depth_map_scale", "1.0")
+    # the benchmark's toolkit reads the high-res GT's scale unconditionally: the scale of the
+    # light field's high-resolution GT (lfsynth.regions), else 1 (the object ids at the views' size)
+    benchmark = regions.read(lf)
+    meta["depth_map_scale"] = repr(float(benchmark.scale)) if benchmark is not None else meta.get("depth_map_scale", "1.0")
     parser.add_section("meta")
     for key, text in meta.items():
         parser.set("meta", key, text)
@@ -365,6 +370,9 @@ def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
         valid = lf.gt("valid", *ref)
         if not valid.all():
             write_image(tmp / "valid_mask.png", valid.astype(np.uint8) * 255)
+    benchmark = regions.read(lf)
+    if benchmark is not None:
+        regions.write_hci_folder(benchmark, tmp)
     if "labels" in names:  # at the cfg's depth_map_scale (each id repeated over its high-res block)
         labels = lf.gt("labels", *ref)
         k = _ids_scale(cfg)

@@ -14,6 +14,7 @@ import os
 
 import numpy as np
 
+from .. import limits
 from ..errors import InputError
 
 #: Comment lines read between header lines, at most, and their longest (bytes).
@@ -21,13 +22,18 @@ MAX_COMMENT_LINES = 64
 MAX_COMMENT_BYTES = 1024
 
 
-def read_pfm(path: str | os.PathLike) -> np.ndarray:
-    """Read a PFM file: float32 [Y, X] (``Pf``) or [Y, X, 3] (``PF``), top row first, the
-    samples times the header's |scale|."""
+def pfm_header(path: str | os.PathLike) -> tuple[int, int, int, float, int]:
+    """``(Y, X, C, scale, data_offset)`` a PFM file declares, read from its first bytes (nothing
+    decoded); the file's size is checked against them.
+
+    Raises:
+        InputError: missing or unreadable file, a bad header, or a size that does not match it.
+    """
     path = os.fspath(path)
     try:
         with open(path, "rb") as fh:
-            data = fh.read()
+            data = fh.read(MAX_COMMENT_LINES * (MAX_COMMENT_BYTES + 1) + 3 * 65)
+            size = os.fstat(fh.fileno()).st_size
     except OSError as exc:
         raise InputError(path, exc.strerror or "cannot read file") from None
     fields, pos, comments = [], 0, 0
@@ -53,13 +59,28 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
         raise InputError(path, f"bad PFM header (size {width}x{height}, scale {scale})")
     channels = 3 if magic == b"PF" else 1
     expected = width * height * channels * 4
-    payload = len(data) - pos
-    if payload != expected:
-        raise InputError(
-            path, f"PFM data is {payload} bytes, expected {expected} for {width}x{height}x{channels} float32"
-        )
+    if size - pos != expected:
+        raise InputError(path, f"PFM data is {size - pos} bytes, expected {expected} for {width}x{height}x{channels} float32")
+    return height, width, channels, scale, pos
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM file: float32 [Y, X] (``Pf``) or [Y, X, 3] (``PF``), top row first, the
+    samples times the header's |scale|. The declared size is checked (:func:`pfm_header`,
+    ``lfsynth.limits``) before the samples are read."""
+    path = os.fspath(path)
+    height, width, channels, scale, pos = pfm_header(path)
+    limits.check_pixels(path, height, width)
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(pos)
+            data = fh.read(width * height * channels * 4)
+    except OSError as exc:
+        raise InputError(path, exc.strerror or "cannot read file") from None
+    if len(data) != width * height * channels * 4:
+        raise InputError(path, "PFM data changed while it was read")
     dtype = "<f4" if scale < 0 else ">f4"
-    image = np.frombuffer(data, dtype=dtype, offset=pos).astype(np.float32)
+    image = np.frombuffer(data, dtype=dtype).astype(np.float32)
     if abs(scale) != 1.0:  # the samples are in units of |scale|
         with np.errstate(over="ignore", invalid="ignore"):
             image *= np.float32(abs(scale))

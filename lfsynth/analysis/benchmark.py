@@ -1,0 +1,271 @@
+"""The HCI 4D benchmark's evaluation protocol, by the toolkit's metric ids (docs/estimators.md,
+"The benchmark protocol": every definition written out, reimplemented from it).
+
+:func:`scores` scores one centre-view disparity estimate the way the benchmark's evaluation does:
+
+- general metrics ``mse_100``, ``badpix_0010``/``0030``/``0070``, ``q_25_100``: at low
+  resolution, or for the stratified scenes backgammon, dots and stripes against the high-resolution
+  GT (``lfsynth.regions``) with the estimate upsampled by nearest neighbour;
+- region metrics, where the masks exist: ``discontinuities_0070``, ``fine_fattening_0150`` and
+  ``fine_thinning_0150`` at high resolution; ``bumpiness_planes_100_0050``,
+  ``bumpiness_contin_surfaces_100_0050``, ``mae_planes`` and ``mae_contin_surfaces`` at low
+  resolution;
+- the stratified metrics of the scene's kind (backgammon fattening/thinning, pyramids' slanted and
+  parallel bumpiness, dots' background MSE and missed dots, stripes' low texture, dark and bright
+  stripes);
+- ``runtime`` (s) and ``runtime_log`` (log10 of it) when the method states its runtime.
+
+Every mask is cut by a border of 15 px at low resolution and of 15·scale px at high resolution
+(missed dots excepted, as in the benchmark). ``hci=True`` treats non-finite estimates as the
+toolkit does (NaN good and ±inf bad in BadPix-like counts, both left out of MSE, Q25, bumpiness and
+MAE); by default every non-finite estimate is a bad pixel (``lfsynth.analysis.metrics``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..regions import RegionData, upsampled
+from . import metrics as m
+
+BORDER = m.BORDER
+#: The general metrics' BadPix thresholds (px), as ids ``badpix_0010`` …
+GENERAL_THRESHOLDS = (0.01, 0.03, 0.07)
+DISCONTINUITY_THRESHOLD = 0.07
+FINE_THRESHOLD = 0.15
+MISSED_DOT_THRESHOLD = 0.4
+MISSED_DOT_PERCENT = 50
+#: Dot sizes scored by the missed-dots metric: labels 1..8 of ``mask_dots_by_size``.
+DOT_LABELS = range(1, 9)
+#: Backgammon's extrapolated fore- and background: GT columns int(14·scale) and width-11 at the
+#: evaluation's resolution.
+FOREGROUND_COLUMN = 14
+BACKGROUND_COLUMN_FROM_RIGHT = 11
+
+
+def metric_id(name: str, threshold: float) -> str:
+    """``badpix_0070`` from ("badpix", 0.07): the threshold with three decimals, point removed."""
+    return f"{name}_{threshold:0.3f}".replace(".", "")
+
+
+def percentage(flags: np.ndarray, mask: np.ndarray) -> float:
+    """100 · (flags & mask).sum() / mask.sum(); NaN for an empty mask."""
+    n = int(mask.sum())
+    return float(100.0 * np.count_nonzero(flags & mask) / n) if n else math.nan
+
+
+def depth_normals(depth: np.ndarray, sensor_over_focal: float) -> np.ndarray:
+    """float64 [Y, X, 3] unit normals of a depth map (m), the benchmark's construction: points
+    ``(c/(X-1)·0.5·s·z, r/(Y-1)·0.5·s·z, z)`` with ``s`` = sensor size / focal length, both
+    derivatives by the kernel [[3, 10, 3], [0, 0, 0], [-3, -10, -3]] / 64 (a convolution along
+    rows and its transpose along columns, wrapping at the image border), the normal their cross
+    product (the toolkit's components are a fixed rotation of it: the same angles). NaN where a
+    3×3 neighbourhood holds a NaN depth."""
+    from scipy import ndimage
+
+    Y, X = depth.shape
+    z = depth.astype(np.float64)
+    rows, cols = np.mgrid[0:Y, 0:X].astype(np.float64)
+    points = (cols / max(X - 1, 1) * 0.5 * sensor_over_focal * z, rows / max(Y - 1, 1) * 0.5 * sensor_over_focal * z, z)
+    kernel = np.array([[3.0, 10.0, 3.0], [0.0, 0.0, 0.0], [-3.0, -10.0, -3.0]]) / 64.0
+    along_rows = np.stack([ndimage.convolve(p, kernel, mode="wrap") for p in points], axis=-1)
+    along_cols = np.stack([ndimage.convolve(p, kernel.T, mode="wrap") for p in points], axis=-1)
+    normal = np.cross(along_rows, along_cols)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return normal / np.linalg.norm(normal, axis=-1, keepdims=True)
+
+
+def angular_error(est: np.ndarray, gt: np.ndarray, camera) -> np.ndarray:
+    """float64 [Y, X] angle (degrees) between the normals of the estimate's and the GT's depth
+    (disparity -> depth by the camera model, the benchmark's ``disp2depth``)."""
+    ratio = max(camera.resolution) / camera.focal_length_px  # sensor size / focal length
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n_est = depth_normals(camera.depth_from_disparity(est.astype(np.float64)), ratio)
+        n_gt = depth_normals(camera.depth_from_disparity(gt.astype(np.float64)), ratio)
+        cosine = np.clip(np.sum(n_est * n_gt, axis=-1), -1.0, 1.0)
+    return np.degrees(np.arccos(cosine))
+
+
+def mae(est, gt, mask, camera, hci: bool = False) -> float:
+    """Median angular error (degrees) of the surface normals over ``mask``: pixels whose GT
+    normal is undefined are left out; an undefined estimate normal (a non-finite estimate in its
+    3×3 neighbourhood) is left out in hci mode and counts as 180° otherwise."""
+    angle = angular_error(est, gt, camera)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gt_defined = np.isfinite(depth_normals(camera.depth_from_disparity(gt.astype(np.float64)), 1.0)[..., 0])
+    keep = mask & gt_defined
+    if hci:
+        keep &= np.isfinite(est) & np.isfinite(angle)
+    values = np.where(np.isfinite(angle), angle, 180.0)[keep]
+    return float(np.median(values)) if values.size else math.nan
+
+
+def _signed(est, gt, hci: bool) -> np.ndarray:
+    """gt - est, with a non-finite estimate as a value that trips every test (lfsynth) or as
+    NaN / ∓inf as computed (hci: a NaN trips none, +inf fattens, -inf thins)."""
+    diff = gt.astype(np.float64) - est.astype(np.float64)
+    if hci:
+        return diff
+    return np.where(np.isfinite(est), diff, np.nan)
+
+
+def fattening(est, gt, mask, threshold: float = FINE_THRESHOLD, hci: bool = False) -> float:
+    """Percentage of ``mask`` with gt - est < -threshold (the estimate in front of the GT)."""
+    diff = _signed(est, gt, hci)
+    with np.errstate(invalid="ignore"):
+        flags = diff < -threshold
+    if not hci:
+        flags |= np.isnan(diff)
+    return percentage(flags, mask)
+
+
+def thinning(est, gt, mask, threshold: float = FINE_THRESHOLD, hci: bool = False) -> float:
+    """Percentage of ``mask`` with gt - est > threshold (the estimate behind the GT)."""
+    diff = _signed(est, gt, hci)
+    with np.errstate(invalid="ignore"):
+        flags = diff > threshold
+    if not hci:
+        flags |= np.isnan(diff)
+    return percentage(flags, mask)
+
+
+def closer_than_half(est, gt, other, mask, towards_larger: bool, hci: bool = False) -> float:
+    """Percentage of ``mask`` where the estimate passes the halfway point between the GT and
+    ``other`` (the extrapolated fore- or background): est > (gt + other)/2 for fattening
+    (``towards_larger``), est < (gt + other)/2 for thinning. Non-finite estimates: NaN never
+    passes (hci), every one passes (lfsynth)."""
+    half = 0.5 * (np.asarray(other, np.float64) + gt.astype(np.float64))
+    with np.errstate(invalid="ignore"):
+        flags = est > half if towards_larger else est < half
+    if not hci:
+        flags |= ~np.isfinite(est)
+    return percentage(flags, mask)
+
+
+def missed_dots(est, gt, boxes: np.ndarray, dots_by_size: np.ndarray, hci: bool = False) -> float:
+    """Percentage of dots missed: for every box (non-zero label of ``boxes``) and every dot size
+    present (labels 1..8 of ``dots_by_size``), the dot is missed when BadPix(0.4) over its
+    pixels is >= 50 %, or when it has no pixels; no border."""
+    box_ids = [int(b) for b in np.unique(boxes) if b != 0]
+    sizes = [int(d) for d in np.unique(dots_by_size) if d in DOT_LABELS]
+    total = len(box_ids) * len(sizes)
+    if not total:
+        return math.nan
+    missed = 0
+    for box in box_ids:
+        in_box = boxes == box
+        for size in sizes:
+            dot = in_box & (dots_by_size == size)
+            score = m.badpix(est, gt, dot, MISSED_DOT_THRESHOLD, hci) if dot.any() else math.nan
+            missed += not score < MISSED_DOT_PERCENT
+    return float(100.0 * missed / total)
+
+
+class _Levels:
+    """The GT, estimate and evaluation mask (border and valid GT) at low and high resolution."""
+
+    def __init__(self, est, gt, valid, regions: RegionData | None, border: int):
+        self.regions = regions
+        self.low = (est, gt, m.border_mask(gt.shape, border) & valid & np.isfinite(gt))
+        self.high = None
+        if regions is not None and "gt_disp" in regions.highres:
+            s = regions.scale
+            gt_high = regions.highres["gt_disp"]
+            valid_high = upsampled(valid, s) & np.isfinite(gt_high)
+            self.high = (upsampled(est, s), gt_high, m.border_mask(gt_high.shape, border * s) & valid_high)
+
+    def at(self, highres: bool):
+        """(est, gt, base mask, resolution name): high resolution where asked and available."""
+        if highres and self.high is not None:
+            return (*self.high, "highres")
+        return (*self.low, "lowres")
+
+    def mask(self, name: str, highres: bool) -> np.ndarray | None:
+        if self.regions is None:
+            return None
+        return self.regions.mask(name, highres and self.high is not None)
+
+
+def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: RegionData | None = None, *, runtime: float | None = None, hci: bool = False, border: int = BORDER) -> dict:
+    """The benchmark's metrics of a centre-view estimate (float [Y, X], px) against the
+    low-resolution GT ``gt`` (float [Y, X]) and ``valid`` (bool [Y, X]), with the light field's
+    ``regions`` (high-resolution GT and masks; None: general metrics at low resolution only).
+
+    Returns ``{"<toolkit id>": value, …, "resolution": {"<id>": "lowres"|"highres"}}``; a metric
+    whose masks are missing is left out, one whose mask is empty inside the border is NaN.
+    """
+    est = np.asarray(est)
+    levels = _Levels(est, gt, valid, regions, border)
+    out: dict = {}
+    where: dict[str, str] = {}
+
+    def put(key: str, value: float, resolution: str) -> None:
+        out[key], where[key] = value, resolution
+
+    general_high = regions is not None and regions.general_highres
+    e, g, base, res = levels.at(general_high)
+    put("mse_100", m.mse100(e, g, base, hci), res)
+    for t in GENERAL_THRESHOLDS:
+        put(metric_id("badpix", t), m.badpix(e, g, base, t, hci), res)
+    put("q_25_100", m.q25(e, g, base, hci), res)
+
+    e, g, base, res = levels.at(True)
+    for name, key, fn in (
+        ("discontinuities", metric_id("discontinuities", DISCONTINUITY_THRESHOLD), lambda msk: m.badpix(e, g, msk, DISCONTINUITY_THRESHOLD, hci)),
+        ("fine_surrounding", metric_id("fine_fattening", FINE_THRESHOLD), lambda msk: fattening(e, g, msk, FINE_THRESHOLD, hci)),
+        ("fine", metric_id("fine_thinning", FINE_THRESHOLD), lambda msk: thinning(e, g, msk, FINE_THRESHOLD, hci)),
+    ):
+        mask = levels.mask(name, True)
+        if mask is not None:
+            put(key, fn(mask & base), res)
+
+    e, g, base, res = levels.at(False)
+    for name, suffix in (("planes", "planes"), ("smooth_surfaces", "contin_surfaces")):
+        mask = levels.mask(name, False)
+        if mask is not None:
+            put(f"bumpiness_{suffix}_100_0050", m.bumpiness(e, g, mask & base, hci=hci), res)
+            put(f"mae_{suffix}", mae(e, g, mask & base, camera, hci), res)
+
+    kind = regions.stratified if regions is not None else ""
+    if kind == "backgammon":
+        e, g, base, res = levels.at(True)
+        width = g.shape[1]
+        s = regions.scale if res == "highres" else 1
+        fg = regions.foreground_disparity if math.isfinite(regions.foreground_disparity) else g[:, int(FOREGROUND_COLUMN * s)][:, None]
+        bg = regions.background_disparity if math.isfinite(regions.background_disparity) else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
+        for name, key, other, larger in (
+            ("foreground_fattening", "backgammon_fattening_0070", fg, True),
+            ("foreground_thinning", "backgammon_thinning_0070", bg, False),
+        ):
+            mask = levels.mask(name, True)
+            if mask is not None:
+                put(key, closer_than_half(e, g, other, mask & base, larger, hci), res)
+    elif kind == "pyramids":
+        e, g, base, res = levels.at(False)
+        objects = [levels.mask(n, False) for n in ("sphere_in", "sphere_out", "pyramids")]
+        objects = [o for o in objects if o is not None]
+        if objects:
+            put("bumpiness_slanted_100_0050", m.bumpiness(e, g, np.logical_or.reduce(objects) & base, hci=hci), res)
+        plane = levels.mask("plane", False)
+        if plane is not None:
+            put("bumpiness_parallel_100_0050", m.bumpiness(e, g, plane & base, hci=hci), res)
+    elif kind == "dots":
+        e, g, base, res = levels.at(True)
+        background = levels.mask("background", True)
+        if background is not None:
+            put("background_mse_100", m.mse100(e, g, background & base, hci), res)
+        boxes, dots = levels.mask("boxes", True), levels.mask("dots_by_size", True)
+        if boxes is not None and dots is not None:
+            put("missed_dots_50_0400", missed_dots(e, g, boxes, dots, hci), res)
+    elif kind == "stripes":
+        e, g, base, res = levels.at(True)
+        for name, key in (("low_texture", "low_texture_0070"), ("high_contrast", "dark_stripes_0070"), ("low_contrast", "bright_stripes_0070")):
+            mask = levels.mask(name, True)
+            if mask is not None:
+                put(key, m.badpix(e, g, mask & base, 0.07, hci), res)
+    if runtime is not None:
+        out["runtime"] = float(runtime)
+        out["runtime_log"] = float(math.log10(runtime)) if runtime > 0 else math.nan
+    out["resolution"] = where
+    return out
