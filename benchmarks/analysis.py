@@ -4,7 +4,8 @@ estimator on the scene library, rendered at 9x9 views (``--size``, ``--spp``) an
 layer-1 table of the ``double`` estimator on the scenes whose ground truth has a layer 1.
 
 Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16 | --noise-target 0.5 [--max-spp N]]
-[--denoise] [--write-docs]``;
+[--denoise] [--write-docs]``; ``--protocol`` times instead the whole evaluation (the benchmark
+protocol against 10× GT and region masks included) of 12 library scenes × 3 methods;
 ``--write-docs`` rewrites docs/estimators.md with the table.
 """
 from __future__ import annotations
@@ -119,6 +120,45 @@ def accuracy(size: int, spp: int, cache: str, denoise: bool = False, noise_targe
     return rows, layer1_rows
 
 
+PROTOCOL_METHODS = ("st", "st-refocus", "stereo")
+
+
+def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
+    """Time of the whole evaluation (every metric block, the benchmark protocol against the 10×
+    GT and region masks included) of ``scenes`` library scenes × 3 methods; the estimates are
+    made first and not timed."""
+    from lfsynth import regions
+
+    os.makedirs(cache, exist_ok=True)
+    names = [n for n in scene_index() if n != "random_objects"][:scenes]
+    total, count = 0.0, 0
+    print(f"evaluation with the benchmark protocol, {len(names)} scenes x {len(PROTOCOL_METHODS)} methods (9x9 x {size}², 10x GT):")
+    for name in names:
+        path = os.path.join(cache, f"{name}_{size}_{spp}_highres.h5")
+        if not os.path.exists(path):
+            scene = build_scene(name)
+            render_lightfield(scene, path, RenderSettings(spp=spp, linear="none"), scene.camera.replace(resolution=(size, size)))
+        with lfsynth.open(path) as lf:
+            views, camera = load(lf)
+            d = lf.gt("disparity")
+            span = (np.floor(np.nanmin(d)) - 1, np.ceil(np.nanmax(d)) + 1)
+            estimates = [ESTIMATORS[m](views, camera, **({"disparity_range": span} if m != "st" else {})) for m in PROTOCOL_METHODS]
+            data = regions.read(lf)
+            seconds, shown = [], []
+            for est in estimates:
+                t = time.perf_counter()
+                block = evaluate(lf, est, runtime=1.0)["benchmark"]
+                seconds.append(time.perf_counter() - t)
+                shown.append(block)
+        total += sum(seconds)
+        count += len(seconds)
+        ids = [k for k in shown[0] if k not in ("resolution", "runtime", "runtime_log") and not k.startswith(("mse_", "badpix_", "q_"))]
+        print(f"  {name:<18} {data.scale}x GT {data.highres['gt_disp'].shape[0]}x{data.highres['gt_disp'].shape[1]}, {len(data.mask_names())} masks, "
+              f"{data.stratified or 'photorealistic'}: " + " ".join(f"{s:.2f}" for s in seconds) + " s; "
+              + ", ".join(f"{k} {shown[0][k]:.2f}" for k in ids[:4]))
+    print(f"  total {total:.1f} s for {count} evaluations ({total / max(count, 1):.2f} s each)")
+
+
 def table(rows: list[tuple], size: int, spp: int) -> str:
     header = "| scene | category | GT disparity (px) | " + " | ".join(f"{m} MSE×100 / BadPix0.07" for m in METHODS) + " |"
     lines = [header, "|" + "---|" * (3 + len(METHODS))]
@@ -149,8 +189,12 @@ def main() -> None:
     parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes"))
     parser.add_argument("--skip-timings", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
+    parser.add_argument("--protocol", action="store_true", help="only time the evaluation with the benchmark protocol (12 library scenes x 3 methods, 10x GT and masks)")
     parser.add_argument("--write-docs", action="store_true", help="rewrite docs/estimators.md with the accuracy table")
     args = parser.parse_args()
+    if args.protocol:
+        protocol_timing(args.size, args.spp, args.cache)
+        return
     if not args.skip_timings:
         with tempfile.TemporaryDirectory() as tmp:
             timings(timing_lightfield(tmp))

@@ -112,7 +112,8 @@ def downsampled(image: np.ndarray, scale: int) -> np.ndarray:
 
 # ----- HDF5 --------------------------------------------------------------------------------------
 def write(f, data: RegionData, compression: int = 4) -> None:
-    """Write (replace) ``/benchmark`` of an open, writable h5py file."""
+    """Write (replace) ``/benchmark`` of an open, writable h5py file (gzip ``compression``
+    level, 0 = none)."""
     if GROUP in f:
         del f[GROUP]
     group = f.create_group(GROUP)
@@ -124,7 +125,8 @@ def write(f, data: RegionData, compression: int = 4) -> None:
         sub = group.create_group(resolution)
         for stem, array in getattr(data, resolution).items():
             dtype = np.float32 if stem == "gt_disp" else np.uint8
-            sub.create_dataset(stem, data=np.asarray(array, dtype), compression="gzip", compression_opts=compression)
+            options = {"compression": "gzip", "compression_opts": compression} if compression > 0 else {}
+            sub.create_dataset(stem, data=np.asarray(array, dtype), **options)
 
 
 def read(lf) -> RegionData | None:
@@ -156,7 +158,8 @@ def read(lf) -> RegionData | None:
 # ----- HCI 2016 folders --------------------------------------------------------------------------
 def read_hci_folder(folder: str | os.PathLike, shape: tuple[int, int], scale: float, scene: str) -> RegionData | None:
     """``gt_disp_highres.pfm`` and every ``mask_*_lowres.png`` / ``mask_*_highres.png`` of an HCI
-    2016 folder (None when it has none of them); ``scale`` is the cfg's ``depth_map_scale``.
+    2016 folder (None when it has none of them); ``scale`` is the cfg's ``depth_map_scale``,
+    ``scene`` the benchmark scene it is (or is an analogue of: ``[meta] stratified``).
     Every file's size is checked from its header before it is decoded.
 
     Raises:
@@ -193,7 +196,8 @@ def read_hci_folder(folder: str | os.PathLike, shape: tuple[int, int], scale: fl
                 raise InputError(path, f"holds labels up to {int(data.max())}, more than 255")
         (highres if resolution == "highres" else lowres)[stem] = data
     lowres.pop("gt_disp", None)  # the low-resolution GT is the light field's /gt/disparity
-    return RegionData(shape=tuple(shape), scale=k, lowres=lowres, highres=highres, stratified=scene if scene in STRATIFIED else "")
+    stratified = scene if scene in STRATIFIED else ""
+    return RegionData(shape=tuple(shape), scale=k, lowres=lowres, highres=highres, stratified=stratified)
 
 
 def _stem_of(name: str) -> tuple[str, str] | None:

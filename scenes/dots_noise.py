@@ -26,5 +26,13 @@ def build(columns: int = 8, rows: int = 5, max_noise: float = 0.08, dot_depth: f
             up = ((rows - 1) / 2 - r) * spacing
             scene.add(f"dot_{r}_{c}", shapes.cylinder(radius, 0.01, 48), dark, fronto(dot_depth, x=x, up=up))
     scene.sensor_noise = tuple(float(x) for x in np.linspace(0.0, max_noise, rows))
+    # the benchmark's dots: one box per noise row, dots by size (1 = smallest), the background
+    # farther than 1 px from any dot
+    scene.stratified = "dots"
+    scene.region_masks = {
+        "mask_boxes": [[f"dot_{r}_*", r + 1] for r in range(rows)],
+        "mask_dots_by_size": [[f"dot_*_{c}", c + 1] for c in range(columns)],
+        "mask_background": [["backdrop", 1, ["dot_*", -1.0]]],
+    }
     studio(scene)
     return scene

@@ -21,5 +21,9 @@ def build(bars: int = 10, bar_depth: float = 2.4, background_depth: float = 3.6,
     for i, width in enumerate(widths):
         x = -span / 2 + span * (i + 0.5) / len(widths)
         scene.add(f"bar_{i}", shapes.rectangle(width, 3.0), materials.Diffuse(bar_texture), fronto(bar_depth, x=x))
+    # the benchmark's backgammon: thinning on the bars, fattening on the background within 3 px
+    # of them
+    scene.stratified = "backgammon"
+    scene.region_masks = {"mask_foreground_thinning": [["bar_*", 1]], "mask_foreground_fattening": [["backdrop", 1, ["bar_*", 3.0]]]}
     studio(scene)
     return scene

@@ -31,5 +31,8 @@ def build(height: float = 0.25, depth: float = 3.0, seed: int = 0) -> Scene:
     # heightfield +z = towards the camera after turning it to face -y
     scene.add("pyramids", plate, texture, transform(translate=at(depth), rotate_deg=(90.0, 0.0, 0.0)))
     backdrop(scene, depth + height + 0.6, materials.Diffuse(textures.stripes(512, 20, 45.0, ((0.2, 0.25, 0.3), (0.6, 0.6, 0.55)))))
+    # the benchmark's pyramids: slanted facets, and the fronto-parallel plane behind them
+    scene.stratified = "pyramids"
+    scene.region_masks = {"mask_pyramids": [["pyramids", 1]], "mask_plane": [["backdrop", 1]]}
     studio(scene)
     return scene

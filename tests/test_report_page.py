@@ -67,9 +67,9 @@ def test_the_report_page_renders_in_a_real_browser_with_every_figure_and_table(p
     dom, log = opened()
     assert 'data-figures="2/2"' in dom, dom[-2000:]
     assert not re.search(r"Uncaught|CONSOLE.*[Ee]rror", log), log[-2000:]
-    for heading in ("by material (layer 0)", "layer 1 (what mirrors and glass show)"):
+    for heading in ("by material (layer 0)", "layer 1 (what mirrors and glass show)", "HCI benchmark protocol (the toolkit's metric ids)"):
         assert heading in dom
-    assert dom.count("<table") == 3 and "glossy" in dom and "found_pct" in dom
+    assert dom.count("<table") == 4 and "glossy" in dom and "found_pct" in dom and "q_25_100" in dom
     summary = (report / "summary.md").read_text()
     assert "By material (layer 0):" in summary and "Layer 1:" in summary
     # a figure that fails to load is counted and marked on the page

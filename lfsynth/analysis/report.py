@@ -110,22 +110,25 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
 
 
 def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
-    """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file
-    (``gt_digest``: :func:`.baseline.gt_digest`; ``seconds``: the estimator's runtime, or the
+    """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file or
+    folder (a folder is imported first; a second file of one scene is named ``scene (file)``;
+    ``gt_digest``: :func:`.baseline.gt_digest`; ``seconds``: the estimator's runtime, or the
     one a submission states, None when it states none); a capture with registered ground truth
     (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
     completeness and F1 of the estimate's centre-view depth against the registered scan
     (:func:`accuracy_completeness`)."""
+    import tempfile
     import time
 
     from ..lightfield import LightField
 
     out = {"scenes": {}, "hci_mode": hci}
     for path in gt_paths:
-        with LightField(path) as lf:
-            name = lf.scene or os.path.splitext(os.path.basename(path))[0]
+        with tempfile.TemporaryDirectory(prefix="lfsynth-evaluate-") as tmp, LightField(_as_lightfield(path, tmp)) as lf:
+            scene = lf.scene or os.path.splitext(os.path.basename(path))[0]
+            name = scene if scene not in out["scenes"] else f"{scene} ({os.path.basename(os.path.normpath(path))})"  # two files of one scene
             if predictions is not None:  # the runtime the submission states, not the reading
-                estimate, seconds = read_submission(predictions, name, path)
+                estimate, seconds = read_submission(predictions, scene, path)
             else:
                 views, camera = load(lf)
                 t = time.perf_counter()
@@ -141,6 +144,16 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
             if on_scene is not None:
                 on_scene(name, lf, estimate, scores)
     return out
+
+
+def _as_lightfield(path: str, tmp: str) -> str:
+    """``path`` itself for a file (an lfsynth light field); a folder (an HCI 2016 scene with its
+    high-resolution GT and masks, a Stanford folder …) imported into ``tmp`` first."""
+    from ..interop import detect_format, import_lightfield
+
+    if not os.path.isdir(path):
+        return path
+    return import_lightfield(path, os.path.join(tmp, "scene.h5"), fmt=detect_format(path))
 
 
 def accuracy_completeness(lf, estimate: Estimate) -> dict:
@@ -193,6 +206,40 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     plt.close(fig)
 
 
+def regions_figure(path: str, lf) -> bool:
+    """The light field's region masks (``/benchmark``, :mod:`lfsynth.regions`) over its centre
+    view, one panel per mask (the low-resolution mask, else the high-resolution one sampled at
+    the pixel centres; labels coloured by value); False, and nothing written, when it has none."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .. import regions
+
+    data = regions.read(lf)
+    names = data.mask_names() if data is not None else []
+    if not names:
+        return False
+    grey = lf.center.astype(np.float64).mean(axis=2) / 255.0
+    cols = min(4, len(names))
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), dpi=80, squeeze=False)
+    for ax, name in zip(axes.ravel(), names):
+        mask = data.mask(name, highres=False)
+        ax.imshow(grey, cmap="gray", vmin=0, vmax=1)
+        shown = np.ma.masked_equal(mask.astype(np.float64), 0)
+        ax.imshow(shown, cmap="tab10" if name in regions.LABEL_MASKS else "autumn", alpha=0.6, interpolation="nearest")
+        ax.set_title(f"{name} ({int(np.count_nonzero(mask))} px)", fontsize=9)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    fig.suptitle(f"{lf.scene}: region masks" + (f" (stratified: {data.stratified})" if data.stratified else ""))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return True
+
+
 def curve_figure(path: str, scores: dict, title: str = "") -> None:
     """BadPix against its threshold (log scale) for all pixels, each material class and layer 1
     of one scene's scores (:func:`.metrics.badpix_curve`)."""
@@ -235,6 +282,14 @@ def _table(rows: dict[str, dict], keys) -> tuple[str, list[str]]:
     return f"<table class='sortable'><tr>{head}</tr>{body}</table>", markdown
 
 
+def _benchmark_table(scores: dict) -> tuple[str, list[str]]:
+    """The benchmark block's table (:func:`.benchmark.scores`): one row per metric id with its
+    value and the resolution it was scored at."""
+    where = scores.get("resolution", {})
+    rows = {key: {"value": value, "resolution": where.get(key, "")} for key, value in scores.items() if key != "resolution"}
+    return _table(rows, ("value", "resolution"))
+
+
 #: The page's script: click a column header to sort its table; after loading, mark figures
 #: that failed and record ``loaded/total`` in ``body[data-figures]``.
 _PAGE_SCRIPT = (
@@ -271,9 +326,13 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
         scores = entry["metrics"]
         part = [f"<h2>{html.escape(scene)}</h2>"]
         lines += ["", f"## {scene}"]
-        for stem in (scene, f"{scene}_badpix"):
+        for stem in (scene, f"{scene}_badpix", f"{scene}_regions"):
             if os.path.exists(os.path.join(out_dir, f"{stem}.png")):
                 part.append(f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" style="max-width:100%">')
+        if scores.get("benchmark"):
+            html_table, md = _benchmark_table(scores["benchmark"])
+            part += ["<h3>HCI benchmark protocol (the toolkit's metric ids)</h3>", html_table]
+            lines += ["", "HCI benchmark protocol:", "", *md]
         if scores["layer0"].get("by_material"):
             html_table, md = _table(scores["layer0"]["by_material"], DETAIL)
             part += ["<h3>by material (layer 0)</h3>", html_table]

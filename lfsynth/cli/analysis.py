@@ -87,7 +87,7 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..analysis.report import curve_figure, evaluate_scenes, regressions, resolve_estimator, scene_figure, write_comparison, write_report
+    from ..analysis.report import curve_figure, evaluate_scenes, regions_figure, regressions, resolve_estimator, scene_figure, write_comparison, write_report
     from ..outputs import atomic_output
 
     check_number("--tolerance", args.tolerance, minimum=0)
@@ -126,6 +126,7 @@ def cmd_evaluate(args) -> int:
                 def figure(scene, lf, estimate, scores, folder=folder):
                     scene_figure(os.path.join(folder, f"{scene}.png"), lf, estimate, scores)
                     curve_figure(os.path.join(folder, f"{scene}_badpix.png"), scores, f"{scene}: BadPix against threshold")
+                    regions_figure(os.path.join(folder, f"{scene}_regions.png"), lf)
                     step()
 
                 report = evaluate_scenes(args.files, estimator, predictions, hci=args.hci, on_scene=figure)

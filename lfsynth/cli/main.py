@@ -247,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter of the scene's build() (repeatable)")
     p.add_argument("--mode", choices=("loop", "batch"), default="loop", help="one render call per view, or one per row of views (default loop)")
     p.add_argument("--linear", choices=("float16", "float32", "none"), default="float16", help="dtype of /views_linear (default float16)")
+    p.add_argument("--highres-scale", type=int, default=10, metavar="S", help="the reference view's high-resolution GT and region masks at S times the views' size, as the HCI benchmark's (default 10; 0: none)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on every view, guided by the albedo and normals of what it shows (also in mirrors and through glass)")
     p.add_argument("--blender-mode", choices=("per-view", "keyframed"), default="per-view", help="Blender: move one camera per view, or one keyframed camera (default per-view)")
@@ -303,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_estimate)
 
     p = sub.add_parser("evaluate", help="score an estimator against GT, with regression checks", description="Score an estimator (built-in, module:function, or a folder of <scene>.pfm predictions) on GT light fields; write metrics.json, figures per scene, summary.md and index.html. Several methods (repeat the options) get a folder each and a comparison page. With --baseline, exit 1 and list every regression.")
-    p.add_argument("files", nargs="+", help="GT light fields (.h5)")
+    p.add_argument("files", nargs="+", help="GT light fields (.h5), or folders of another format (an HCI 2016 scene with its gt_disp_highres.pfm and mask_*.png is scored by the benchmark's protocol), imported first")
     p.add_argument("--method", choices=list(ESTIMATORS), action="append", help="a built-in estimator (repeat to compare several)")
     p.add_argument("--estimator", action="append", help="module:function taking (views, camera) and returning an Estimate or a disparity array (repeatable)")
     p.add_argument("--predictions", action="append", help="a .pfm or a submission folder (disp_maps/, runtimes/; repeatable)")

@@ -61,7 +61,7 @@ def cmd_render(args) -> int:
     from ..render.devices import resolve
 
     resolve(args.device, backend)  # --device gpu without a GPU: one line, before any work
-    settings = RenderSettings(backend=backend, device=args.device, spp=args.spp or 16, noise_target=args.noise_target, max_spp=args.max_spp or max(4096, args.spp or 16), denoise=args.denoise, noise_map=args.noise_map, seed=args.seed, linear=args.linear, options=options)
+    settings = RenderSettings(backend=backend, device=args.device, spp=args.spp or 16, noise_target=args.noise_target, max_spp=args.max_spp or max(4096, args.spp or 16), denoise=args.denoise, noise_map=args.noise_map, seed=args.seed, linear=args.linear, highres_scale=args.highres_scale, options=options)
     with ExitStack() as stack:
         executor = None
         if args.scheduler or check_workers(args.workers) is not None:

@@ -46,7 +46,7 @@ REQUIRED_KEYS = {
 NUMERIC_OPTIONAL = {
     "intrinsics": ("fstop",),
     "extrinsics": ("offset",),
-    "meta": ("cycles_seed", "disp_min", "disp_max", "frustum_disp_min", "frustum_disp_max", "depth_map_scale"),
+    "meta": ("cycles_seed", "disp_min", "disp_max", "frustum_disp_min", "frustum_disp_max", "depth_map_scale", "foreground_disparity", "background_disparity"),
 }
 INTEGER_KEYS = {"image_resolution_x_px", "image_resolution_y_px", "num_cams_x", "num_cams_y"}
 
@@ -138,7 +138,10 @@ def import_hci2016(
     gt = _read_gt(folder, camera, raw)
     per_view = gt.pop("per_view")
     scene = raw.get("meta", {}).get("scene", folder.name)
-    benchmark = regions.read_hci_folder(folder, camera.resolution, values.get("depth_map_scale", regions.HIGHRES_SCALE), scene)
+    benchmark = regions.read_hci_folder(folder, camera.resolution, values.get("depth_map_scale", regions.HIGHRES_SCALE), raw.get("meta", {}).get("stratified", scene))
+    if benchmark is not None:
+        benchmark.foreground_disparity = values.get("foreground_disparity", math.nan)
+        benchmark.background_disparity = values.get("background_disparity", math.nan)
     first = read_image(folder / names[0])
     channels = first.shape[2]
     meta = {
@@ -324,6 +327,12 @@ def cfg_text(lf: LightField) -> str:
     # light field's high-resolution GT (lfsynth.regions), else 1 (the object ids at the views' size)
     benchmark = regions.read(lf)
     meta["depth_map_scale"] = repr(float(benchmark.scale)) if benchmark is not None else meta.get("depth_map_scale", "1.0")
+    if benchmark is not None and benchmark.stratified and benchmark.stratified != meta.get("scene"):
+        # lfsynth's analogue of a stratified benchmark scene (keys the toolkit does not read)
+        meta["stratified"] = benchmark.stratified
+        for key in ("foreground_disparity", "background_disparity"):
+            if math.isfinite(getattr(benchmark, key)):
+                meta[key] = repr(float(getattr(benchmark, key)))
     parser.add_section("meta")
     for key, text in meta.items():
         parser.set("meta", key, text)

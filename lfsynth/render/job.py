@@ -18,10 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from .. import regions
 from ..camera import CameraGrid
 from ..color import srgb_from_linear
-from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from ..job import LightFieldJob
+from ..raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
+from ..region_masks import region_data
+from ..regions import HIGHRES_SCALE
 from ..scene.model import Scene
 from .backends import Renderer
 from .backends import backend as registered_backend
@@ -51,6 +54,9 @@ class RenderSettings:
         max_depth: longest light path (Mitsuba's ``max_depth``: the camera ray counts).
         linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
         edge_threshold, edge_subsamples: the ray caster's edge test.
+        highres_scale: the reference view's high-resolution GT and region masks
+            (``/benchmark``, :mod:`lfsynth.region_masks`) at this many times the views' size;
+            0 writes none.
         options: the backend's own options (:class:`~lfsynth.render.mitsuba.MitsubaOptions`:
             variant, loop or batch mode; :class:`~lfsynth.render.blender.BlenderOptions`: per-view
             or keyframed camera); None = the backend's defaults.
@@ -68,6 +74,7 @@ class RenderSettings:
     linear: str = "float16"
     edge_threshold: float = EDGE_THRESHOLD
     edge_subsamples: int = EDGE_SUBSAMPLES
+    highres_scale: int = HIGHRES_SCALE
     options: Any = None
 
     def __post_init__(self):
@@ -81,6 +88,8 @@ class RenderSettings:
             raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
         if self.linear not in ("float16", "float32", "none"):
             raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
+        if int(self.highres_scale) != self.highres_scale or not 0 <= self.highres_scale <= 16:
+            raise ValueError(f"highres_scale must be an integer in 0..16, got {self.highres_scale}")
         if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
             raise ValueError(f"seed must be an integer in 0..{2**24 - 1}, got {self.seed}")
 
@@ -271,6 +280,9 @@ def render_lightfield(
             finally:
                 renderer.close()
         render_meta["view_seeds"] = seeds.tolist()
+        if settings.highres_scale:
+            with job.timed("benchmark_gt"):
+                write_region_data(writer, caster, camera, scene, settings.highres_scale)
         if settings.backend == "blender":
             total = sum(disagreements.values())
             render_meta["z_pass_disagreements"] = {"tolerance": Z_PASS_TOLERANCE, "pixels": total, "views": disagreements, "views_checked": len(checked)}
@@ -278,6 +290,15 @@ def render_lightfield(
                 warnings.warn(f"{output}: {total} pixel(s) where Cycles' Z pass disagrees with the ground truth by more than {Z_PASS_TOLERANCE:.1%} (in {len(disagreements)} view(s)); they are marked invalid")
         writer.set_meta("render", render_meta)
     return job.out
+
+
+def write_region_data(writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int) -> None:
+    """``/benchmark`` of the reference view (:func:`lfsynth.region_masks.region_data`) from its
+    ground truth and image as written."""
+    v, h = writer.file["gt"].attrs["reference_view"]
+    gt = {name: writer.file["gt"][name][v, h] for name in ("valid", "edges", "normals", "labels", "material")}
+    data = region_data(caster, camera, (int(v), int(h)), gt, writer.read_view(v, h), scene, scale)
+    regions.write(writer.file, data, writer.compression)
 
 
 def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:

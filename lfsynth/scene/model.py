@@ -63,6 +63,14 @@ class Scene:
     script: str = ""
     #: A user .blend file this scene stands for (the Blender backend renders that file itself).
     blend_file: str = ""
+    #: The HCI benchmark's stratified scene this one is an analogue of, whose metrics apply
+    #: (``""``, ``"backgammon"``, ``"dots"``, ``"pyramids"``, ``"stripes"``; lfsynth.regions).
+    stratified: str = ""
+    #: Region masks from the objects (lfsynth.region_masks): mask stem (e.g. ``"mask_boxes"``) ->
+    #: list of ``[name pattern (fnmatch), value]`` or ``[pattern, value, [near pattern,
+    #: radius px]]`` (only pixels within ``radius`` low-resolution px of objects matching ``near``;
+    #: a negative radius: only those farther than ``-radius``).
+    region_masks: dict = field(default_factory=dict)
 
     def add(self, name: str, shape: Shape, material: _Material, world_from_object=None, label: int | None = None) -> SceneObject:
         """Add an object and return it; raises ValueError for a duplicate name or label."""
@@ -138,4 +146,5 @@ class Scene:
             "lights": [describe_light(light) for light in self.lights],
             "triangles": int(sum(len(o.shape.mesh.faces) for o in self.objects)),
             "sensor_noise": [float(x) for x in self.sensor_noise],
+            **({"stratified": self.stratified, "region_masks": self.region_masks} if self.stratified or self.region_masks else {}),
         }

@@ -1,0 +1,132 @@
+"""High-resolution GT and region masks of generated scenes (lfsynth.region_masks): against the
+scenes' analytic geometry, through a real Mitsuba render, HCI 2016 export and ``lfsynth evaluate``."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lfsynth import regions
+from lfsynth.raycast import RayCaster
+from lfsynth.region_masks import highres_gt, region_data
+from lfsynth.scene.scripts import build_scene
+
+
+def caster_gt(name: str, resolution=(64, 96)):
+    scene = build_scene(name)
+    camera = scene.camera.replace(grid=(3, 3), resolution=resolution)
+    caster = RayCaster.from_scene(scene)
+    gt = caster.view(camera, 1, 1, second_layer=False)
+    gt["valid"] = np.isfinite(gt["depth"])
+    return scene, camera, caster, gt
+
+
+def test_highres_gt_samples_the_pixel_centres_exactly():
+    """At scale 1 the high-resolution GT is the ray caster's GT; at scale 3 (odd) every third
+    sample, from the middle one, lies on a low-resolution pixel centre."""
+    scene, camera, caster, gt = caster_gt("pyramids")
+    low = camera.disparity_from_depth(gt["depth"])
+    one, labels = highres_gt(caster, camera, 1, 1, 1)
+    assert np.allclose(one, low, atol=1e-5, equal_nan=True)
+    assert np.array_equal(labels, gt["labels"])
+    three, _ = highres_gt(caster, camera, 1, 1, 3)
+    assert np.allclose(regions.downsampled(three, 3), low, atol=1e-5, equal_nan=True)
+
+
+def test_comb_bars_are_as_wide_as_built_at_ten_times_the_resolution():
+    """The occlusion comb's bars are 1, 1.5, 2, 3, … px wide at the scene's own 512 px: at 96 px
+    and 10× they cover width·96/512·10 high-resolution columns, ±1."""
+    scene, camera, caster, gt = caster_gt("occlusion_comb")
+    _, labels = highres_gt(caster, camera, 1, 1, 10)
+    names = {n: i for i, n in scene.label_names.items()}
+    ratio = camera.focal_length_px / scene.camera.focal_length_px
+    row = labels[labels.shape[0] // 2]
+    for i, width in enumerate((1, 1.5, 2, 3, 4, 5, 6, 8, 10, 12)):
+        assert abs(np.count_nonzero(row == names[f"bar_{i}"]) - width * ratio * 10) <= 1, f"bar_{i}"
+
+
+def test_comb_masks_fine_bars_thinning_and_fattening():
+    scene, camera, caster, gt = caster_gt("occlusion_comb", (96, 96))
+    data = region_data(caster, camera, (1, 1), gt, np.zeros((96, 96, 3), np.uint8), scene)
+    assert data.stratified == "backgammon"
+    d = data.highres["gt_disp"]
+    fine = data.highres["mask_fine"] > 0
+    _, labels = highres_gt(caster, camera, 1, 1, 10)
+    names = {n: i for i, n in scene.label_names.items()}
+    thin, wide = labels == names["bar_0"], labels == names["bar_9"]  # 1 px (0.19 at 96) and 12 px (2.25) wide
+    assert fine[thin].mean() > 0.9 and fine[wide].mean() > 0.9  # both narrower than 3 px here
+    assert not (fine & (labels == names["backdrop"])).any()
+    # fore- and background of the fattening metric: the bars' and the backdrop's disparity
+    assert data.foreground_disparity == pytest.approx(float(np.nanmax(d)), abs=1e-4)
+    assert data.background_disparity == pytest.approx(float(np.nanmin(d)), abs=1e-4)
+    fattening = data.highres["mask_foreground_fattening"] > 0
+    assert not (fattening & (labels != names["backdrop"])).any() and fattening.any()
+    # the discontinuity band follows the bars' edges: every bar edge column is in it
+    edges = np.nonzero(np.diff((labels[480] != names["backdrop"]).astype(int)))[0]
+    assert all(data.highres["mask_discontinuities"][480, e] for e in edges)
+
+
+def test_pyramid_facets_are_planes_and_the_plane_behind_is_parallel():
+    scene, camera, caster, gt = caster_gt("pyramids")
+    data = region_data(caster, camera, (1, 1), gt, np.zeros((64, 96, 3), np.uint8), scene)
+    planes = data.lowres["mask_planes"] > 0
+    names = {n: i for i, n in scene.label_names.items()}
+    pyramid = gt["labels"] == names["pyramids"]
+    assert planes[pyramid].mean() > 0.3  # facets, away from the creases and rims
+    assert (data.lowres["mask_pyramids"] > 0).sum() == pyramid.sum()
+    # facet normals are constant: on the planes mask every normal is within 1° of its 5×5 window
+    n = gt["normals"]
+    ys, xs = np.nonzero(planes & pyramid)
+    y, x = ys[len(ys) // 2], xs[len(xs) // 2]
+    window = n[y - 2 : y + 3, x - 2 : x + 3].reshape(-1, 3)
+    assert np.degrees(np.arccos(np.clip(window @ n[y, x], -1, 1))).max() < 1.0
+
+
+def test_stripes_contrast_masks():
+    scene, camera, caster, gt = caster_gt("stripes")
+    data = region_data(caster, camera, (1, 1), gt, np.zeros((64, 96, 3), np.uint8), scene)
+    names = {n: i for i, n in scene.label_names.items()}
+    high = np.isin(gt["labels"], [names[f"stripes_{i}_2"] for i in range(3)])
+    assert np.array_equal(data.lowres["mask_high_contrast"] > 0, high)
+    assert (data.lowres["mask_low_contrast"] > 0).any()
+    # an untextured image is low texture wherever there is a surface
+    assert np.array_equal(data.lowres["mask_low_texture"] > 0, gt["valid"])
+
+
+def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path):
+    """A real Mitsuba render of the dots analogue: /benchmark written and valid, exported with
+    the benchmark's file names and cfg keys, and ``lfsynth evaluate`` on the exported folder scores
+    missed dots: none for the GT itself, all for an estimate without the dots."""
+    from lfsynth.cli.main import main
+    from lfsynth.interop.hci2016 import read_cfg
+    from lfsynth.interop.pfm import write_pfm
+    from lfsynth.lightfield import LightField
+    from lfsynth.render.job import RenderSettings, render_lightfield
+    from lfsynth.validate import validate
+
+    scene = build_scene("dots_noise")
+    camera = scene.camera.replace(grid=(3, 3), resolution=(128, 192))
+    h5 = render_lightfield(scene, str(tmp_path / "dots.h5"), RenderSettings(spp=1, linear="none"), camera)
+    assert validate(h5) == []
+    with LightField(h5) as lf:
+        data = regions.read(lf)
+        gt = lf.gt("disparity")
+    assert data.stratified == "dots" and data.scale == 10
+    assert set(np.unique(data.highres["mask_boxes"])) == {0, 1, 2, 3, 4, 5}
+    assert set(np.unique(data.highres["mask_dots_by_size"])) == set(range(9))
+    folder = tmp_path / "dots_hci"
+    assert main(["export", h5, str(folder), "--format", "hci2016"]) == 0
+    assert {"gt_disp_highres.pfm", "mask_boxes_highres.png", "mask_dots_by_size_highres.png", "mask_background_highres.png"} <= {p.name for p in folder.iterdir()}
+    raw, values = read_cfg(folder / "parameters.cfg")
+    assert values["depth_map_scale"] == 10.0 and raw["meta"]["stratified"] == "dots"
+    for method, disparity in (("gt", gt), ("plane", np.full_like(gt, float(np.nanmin(gt))))):
+        submission = tmp_path / method
+        (submission / "disp_maps").mkdir(parents=True)
+        write_pfm(submission / "disp_maps" / "dots_noise.pfm", disparity)
+        out = tmp_path / f"report_{method}"
+        assert main(["evaluate", str(folder), "--predictions", str(submission), "-o", str(out)]) == 0
+        scores = json.loads((out / "metrics.json").read_text())["scenes"]["dots_noise"]["metrics"]["benchmark"]
+        assert scores["resolution"]["missed_dots_50_0400"] == "highres"
+        assert scores["missed_dots_50_0400"] == (0.0 if method == "gt" else 100.0)
+        assert "background_mse_100" in scores and (out / "dots_noise_regions.png").is_file()
