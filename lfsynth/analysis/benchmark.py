@@ -152,13 +152,17 @@ def missed_dots(est, gt, boxes: np.ndarray, dots_by_size: np.ndarray, hci: bool 
     total = len(box_ids) * len(sizes)
     if not total:
         return math.nan
+    # every dot's pixel count and bad-pixel count in one pass (BadPix(0.4) as metrics.badpix)
+    on_dot = (boxes > 0) & np.isin(dots_by_size, sizes)
+    bad = np.nan_to_num(m.abs_error(est[on_dot], gt[on_dot], hci), nan=0.0) > MISSED_DOT_THRESHOLD
+    key = boxes[on_dot].astype(np.int64) * 256 + dots_by_size[on_dot]
+    pixels = np.bincount(key, minlength=256 * (max(box_ids) + 1))
+    bads = np.bincount(key, weights=bad, minlength=len(pixels))
     missed = 0
     for box in box_ids:
-        in_box = boxes == box
         for size in sizes:
-            dot = in_box & (dots_by_size == size)
-            score = m.badpix(est, gt, dot, MISSED_DOT_THRESHOLD, hci) if dot.any() else math.nan
-            missed += not score < MISSED_DOT_PERCENT
+            n = pixels[box * 256 + size]
+            missed += n == 0 or 100.0 * bads[box * 256 + size] / n >= MISSED_DOT_PERCENT
     return float(100.0 * missed / total)
 
 
