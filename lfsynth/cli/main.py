@@ -61,6 +61,7 @@ def cmd_info(args) -> int:
             "labels": {str(k): v for k, v in lf.label_names.items()},
             "meta": [k for k in ("scene", "render", "provenance") if lf.meta(k)],
             "image_quality": lf.image_quality(),
+            "benchmark": _benchmark_info(lf),
         }
     if args.json:
         print(json.dumps(info, indent=2))
@@ -85,7 +86,20 @@ def cmd_info(args) -> int:
         from .render import quality_text
 
         print(f"  quality    {quality_text(args.file)}")
+    if info["benchmark"]:
+        b = info["benchmark"]
+        print(f"  benchmark  {b['scale']}x GT {'yes' if b['highres_gt'] else 'no'}, {len(b['masks'])} region mask(s){', stratified: ' + b['stratified'] if b['stratified'] else ''}")
     return EXIT_OK
+
+
+def _benchmark_info(lf) -> dict | None:
+    """What ``/benchmark`` holds (lfsynth.regions), for ``info``."""
+    from .. import regions
+
+    data = regions.read(lf)
+    if data is None:
+        return None
+    return {"scale": data.scale, "highres_gt": "gt_disp" in data.highres, "masks": data.mask_names(), "stratified": data.stratified}
 
 
 def cmd_validate(args) -> int:
