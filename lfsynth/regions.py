@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, size_text
+from .errors import InputError, shown, size_text
 
 GROUP = "benchmark"
 #: The benchmark's high-resolution factor.
@@ -59,7 +59,7 @@ class RegionData:
 
     def __post_init__(self):
         if self.stratified not in ("", *STRATIFIED):
-            raise ValueError(f"stratified {self.stratified!r}: expected '' or one of {', '.join(STRATIFIED)}")
+            raise ValueError(f"stratified {shown(self.stratified)}: expected '' or one of {', '.join(STRATIFIED)}")
         if self.scale < 1:
             raise ValueError(f"scale {self.scale} < 1")
         for resolution in RESOLUTIONS:
@@ -139,20 +139,53 @@ def read(lf) -> RegionData | None:
     if group is None:
         return None
     try:
-        arrays = {}
-        for resolution in RESOLUTIONS:
-            sub = group.get(resolution, {})
-            arrays[resolution] = {stem: sub[stem][()] for stem in sub}
-        return RegionData(
-            shape=lf.camera.resolution,
-            scale=int(group.attrs.get("scale", HIGHRES_SCALE)),
-            stratified=str(group.attrs.get("stratified", "")),
-            foreground_disparity=float(group.attrs.get("foreground_disparity", math.nan)),
-            background_disparity=float(group.attrs.get("background_disparity", math.nan)),
-            **arrays,
-        )
-    except (ValueError, TypeError, KeyError) as exc:
+        declared = layout(group, lf.camera.resolution)  # shapes checked before anything is read
+        arrays = {r: {stem: group[r][stem][()] for stem in declared[r]} for r in RESOLUTIONS}
+        return replace(declared["data"], **arrays)
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
         raise InputError(lf.path, f"/benchmark: {exc}") from None
+
+
+def layout(group, shape: tuple[int, int]) -> dict:
+    """Check an HDF5 ``/benchmark`` group without reading its datasets: ``{"lowres": [stems],
+    "highres": [stems], "data": RegionData with the attributes and no arrays}``.
+
+    Raises:
+        ValueError: an unknown member, a dataset of the wrong dtype or shape, bad attributes.
+    """
+    import h5py
+
+    scale = group.attrs.get("scale", HIGHRES_SCALE)
+    if not (isinstance(scale, (int, np.integer)) and 1 <= scale <= 64):
+        raise ValueError(f"scale {scale!r} is not an integer in 1..64")
+    data = RegionData(
+        shape=tuple(shape),
+        scale=int(scale),
+        stratified=str(group.attrs.get("stratified", "")),
+        foreground_disparity=float(group.attrs.get("foreground_disparity", math.nan)),
+        background_disparity=float(group.attrs.get("background_disparity", math.nan)),
+    )
+    unknown = sorted(set(group) - set(RESOLUTIONS))
+    if unknown:
+        raise ValueError(f"unknown member(s) {', '.join(shown(u) for u in unknown[:5])} (known: {', '.join(RESOLUTIONS)})")
+    out: dict = {"data": data}
+    for resolution in RESOLUTIONS:
+        sub = group.get(resolution)
+        if sub is not None and not isinstance(sub, h5py.Group):
+            raise ValueError(f"{resolution} is not a group")
+        stems = list(sub) if sub is not None else []
+        expected = data.shape_at(resolution == "highres")
+        for stem in stems:
+            ds = sub[stem]
+            dtype = np.float32 if stem == "gt_disp" else np.uint8
+            if not isinstance(ds, h5py.Dataset) or not (stem == "gt_disp" or stem.startswith("mask_")) or ds.dtype != dtype:
+                raise ValueError(f"{resolution}/{shown(stem)}: expected float32 gt_disp or a uint8 mask_<name>")
+            if ds.shape != expected:
+                raise ValueError(f"{resolution}/{shown(stem)}: shape {ds.shape}, expected {expected}")
+            if stem == "gt_disp" and resolution == "lowres":
+                raise ValueError("the low-resolution gt_disp is the light field's /gt/disparity")
+        out[resolution] = stems
+    return out
 
 
 # ----- HCI 2016 folders --------------------------------------------------------------------------

@@ -309,31 +309,18 @@ class _Checker:
 
     def check_benchmark(self, camera: CameraGrid) -> None:
         """``/benchmark`` (lfsynth.regions): datasets at the views' size or ``scale`` times it,
-        float32 ``gt_disp`` at high resolution only, uint8 masks, a known stratified scene."""
+        float32 ``gt_disp`` at high resolution only, uint8 masks, a known stratified scene
+        (nothing is read but the attributes)."""
         from . import regions
 
         group = self.f.get(regions.GROUP)
         if group is None:
             return
-        if not isinstance(group, h5py.Group) or not all(isinstance(group.get(r), h5py.Group) for r in group):
-            self.bad(f"/{regions.GROUP} is not a group of groups")
+        if not isinstance(group, h5py.Group):
+            self.bad(f"/{regions.GROUP} is not a group")
             return
-        unknown = sorted(set(group) - set(regions.RESOLUTIONS))
-        if unknown:
-            self.bad(f"/{regions.GROUP}: unknown group(s) {', '.join(shown(u) for u in unknown)} (known: {', '.join(regions.RESOLUTIONS)})")
-        for resolution in regions.RESOLUTIONS:
-            for stem in group.get(resolution, {}):
-                ds = group[resolution][stem]
-                dtype = np.float32 if stem == "gt_disp" else np.uint8
-                if not isinstance(ds, h5py.Dataset) or ds.dtype != dtype or not (stem == "gt_disp" or stem.startswith("mask_")):
-                    self.bad(f"/{regions.GROUP}/{resolution}/{shown(stem)}: expected float32 gt_disp or uint8 mask_<name>")
         try:
-            regions.RegionData(
-                shape=camera.resolution,
-                scale=int(group.attrs.get("scale", regions.HIGHRES_SCALE)),
-                stratified=str(group.attrs.get("stratified", "")),
-                **{r: {stem: np.empty(group[r][stem].shape, np.uint8) for stem in group.get(r, {})} for r in regions.RESOLUTIONS},
-            )
+            regions.layout(group, camera.resolution)
         except (ValueError, TypeError) as exc:
             self.bad(f"/{regions.GROUP}: {exc}")
 

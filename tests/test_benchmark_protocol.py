@@ -3,6 +3,7 @@ written definitions (docs/estimators.md), and high-resolution GT and masks throu
 from __future__ import annotations
 
 import math
+import re
 
 import h5py
 import numpy as np
@@ -260,7 +261,7 @@ def test_export_writes_benchmark_files_and_import_reads_them(tmp_path, benchmark
     assert validate(out) == []
     with LightField(out) as lf:
         back = regions.read(lf)
-        assert back.stratified == "" and back.scale == S  # the exported scene is not named stripes
+        assert back.stratified == "stripes" and back.scale == S  # from [meta] stratified: the scene is not named stripes
         assert np.array_equal(back.highres["gt_disp"], regions.read(LightField(benchmark_h5)).highres["gt_disp"])
         scored = evaluate(lf, est)["benchmark"]
     assert scored["resolution"]["discontinuities_0070"] == "highres"
@@ -280,3 +281,26 @@ def test_a_mask_of_the_wrong_size_is_refused_before_decoding(tmp_path, benchmark
     with pytest.raises(InputError, match=r"mask_fine_highres\.png.*41x40 px.*expected 400x400 px"):
         import_lightfield(folder, tmp_path / "x.h5", fmt="hci2016")
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_a_bad_benchmark_group_is_reported_without_reading_it(tmp_path, benchmark_h5):
+    """A mask of the wrong shape, an unknown member and a wrong dtype: validate names each, and
+    reading the file's benchmark data is one InputError naming the file."""
+    from lfsynth.analysis.metrics import evaluate
+    from lfsynth.lightfield import LightField
+    from lfsynth.validate import validate
+
+    for change, expected in (
+        (lambda g: g["highres"].create_dataset("mask_fine", data=np.zeros((40, 40), np.uint8)), r"highres/'?mask_fine'?: shape \(40, 40\), expected \(400, 400\)"),
+        (lambda g: g.create_group("extra"), r"unknown member\(s\) 'extra'"),
+        (lambda g: g["lowres"].create_dataset("mask_x", data=np.zeros((40, 40), np.float64)), r"lowres/'mask_x': expected float32 gt_disp or a uint8"),
+        (lambda g: g.attrs.__setitem__("scale", 1e9), r"scale .* is not an integer in 1\.\.64"),
+    ):
+        path = tmp_path / "bad.h5"
+        path.write_bytes(benchmark_h5.read_bytes())
+        with h5py.File(path, "r+") as f:
+            change(f["benchmark"])
+        problems = validate(path)
+        assert len(problems) == 1 and re.search(expected, problems[0]), problems
+        with LightField(path) as lf, pytest.raises(InputError, match=r"bad\.h5.*/benchmark"):
+            evaluate(lf, lf.gt("disparity"))

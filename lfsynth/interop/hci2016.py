@@ -4,7 +4,9 @@ A folder holds ``input_CamNNN.png`` (8-bit RGB, ``NNN = v*H + h``), ``parameters
 (configparser, ``=``), and optionally ``gt_disp_lowres.pfm`` / ``gt_depth_lowres.pfm`` (centre
 view), ``gt_disp_lowres_CamNNN.pfm`` / ``gt_depth_lowres_CamNNN.pfm`` (every view),
 ``valid_mask.png`` and ``objectids_highres.png`` (centre view; the high-resolution ids are
-``depth_map_scale`` times the image size and are sampled at the low-resolution pixel centres).
+``depth_map_scale`` times the image size and are sampled at the low-resolution pixel centres),
+and the benchmark's evaluation data ``gt_disp_highres.pfm``, ``mask_<name>_lowres.png`` and
+``mask_<name>_highres.png`` (kept as they are in ``/benchmark``, :mod:`lfsynth.regions`).
 """
 from __future__ import annotations
 
