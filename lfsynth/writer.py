@@ -380,6 +380,20 @@ class LightFieldWriter:
         self.file.create_dataset(name, data=data, **kwargs)
         self.file.flush()
 
+    def write_benchmark(self, data) -> None:
+        """Write (or replace) ``/benchmark``: the high-resolution GT and region masks of a
+        :class:`lfsynth.regions.RegionData`, compressed like the views."""
+        from . import regions
+
+        regions.write(self.file, data, self.compression)
+        self.file.flush()
+
+    def read_gt(self, name: str, v: int, h: int) -> np.ndarray:
+        """Layer-0 GT ``name`` of view ``(v, h)`` as written so far (a dataset covering every
+        view, or the reference view's)."""
+        ds = self.file["gt"][name]
+        return ds[v, h] if ds.attrs.get("coverage") == schema.COVERAGE_ALL else ds[()]
+
     def read_view(self, v: int, h: int) -> np.ndarray:
         """View ``(v, h)`` as written so far (uint8 [Y, X, C]); e.g. views of an earlier,
         interrupted run that a job needs again."""

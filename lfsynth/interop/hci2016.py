@@ -177,7 +177,7 @@ def import_hci2016(
             if on_view:
                 on_view(v, h)
         if benchmark is not None:
-            regions.write(writer.file, benchmark, compression)
+            writer.write_benchmark(benchmark)
     return job.out
 
 

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from .. import regions
 from ..camera import CameraGrid
 from ..color import srgb_from_linear
 from ..job import LightFieldJob
@@ -295,10 +294,9 @@ def render_lightfield(
 def write_region_data(writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int) -> None:
     """``/benchmark`` of the reference view (:func:`lfsynth.region_masks.region_data`) from its
     ground truth and image as written."""
-    v, h = writer.file["gt"].attrs["reference_view"]
-    gt = {name: writer.file["gt"][name][v, h] for name in ("valid", "edges", "normals", "labels", "material")}
-    data = region_data(caster, camera, (int(v), int(h)), gt, writer.read_view(v, h), scene, scale)
-    regions.write(writer.file, data, writer.compression)
+    v, h = writer.reference_view
+    gt = {name: writer.read_gt(name, v, h) for name in ("valid", "edges", "normals", "labels", "material")}
+    writer.write_benchmark(region_data(caster, camera, (v, h), gt, writer.read_view(v, h), scene, scale))
 
 
 def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
