@@ -183,6 +183,14 @@ class LightField:
             out["views_over_target"] = int(np.count_nonzero(finite > target)) if isinstance(target, (int, float)) else None
         return out
 
+    @cached_property
+    def benchmark(self):
+        """The high-resolution GT and region masks (``/benchmark``) as a
+        :class:`lfsynth.regions.RegionData`, read once; None when the file has none."""
+        from . import regions
+
+        return regions.read(self)
+
     # ----- context manager --------------------------------------------------------------------
     def close(self) -> None:
         """Close the underlying HDF5 file."""

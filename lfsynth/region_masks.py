@@ -180,14 +180,14 @@ def region_data(caster, camera, view: tuple[int, int], gt: dict, image: np.ndarr
     names = scene.label_names
     low.update(label_masks(scene.region_masks, gt["labels"], names, 1))
     high.update(label_masks(scene.region_masks, labels_high, names, scale))
-    fg = bg = math.nan
-    if scene.stratified == "backgammon":
-        for stem, target in (("mask_foreground_thinning", "fg"), ("mask_foreground_fattening", "bg")):
-            values = disparity[(high.get(stem, 0) > 0) & np.isfinite(disparity)]
-            if values.size:
-                if target == "fg":
-                    fg = float(np.median(values))
-                else:
-                    bg = float(np.median(values))
+
+    def median_over(stem: str) -> float:
+        """The high-resolution GT's median over a mask of the scene (NaN: none, or empty)."""
+        values = disparity[(high.get(stem, 0) > 0) & np.isfinite(disparity)]
+        return float(np.median(values)) if values.size else math.nan
+
+    backgammon = scene.stratified == "backgammon"
+    fg = median_over("mask_foreground_thinning") if backgammon else math.nan
+    bg = median_over("mask_foreground_fattening") if backgammon else math.nan
     as_stored = lambda d: {k: (v if k == "gt_disp" else np.asarray(v, np.uint8)) for k, v in d.items()}  # noqa: E731
     return RegionData(shape=camera.resolution, scale=scale, lowres=as_stored(low), highres=as_stored(high), stratified=scene.stratified, foreground_disparity=fg, background_disparity=bg)

@@ -146,6 +146,19 @@ def read(lf) -> RegionData | None:
         raise InputError(lf.path, f"/benchmark: {exc}") from None
 
 
+def attributes(lf) -> RegionData | None:
+    """The ``/benchmark`` attributes of an open light field (scale, stratified scene, fore- and
+    background disparity) as a RegionData without arrays, nothing read but them; None when
+    the file has none. Raises InputError like :func:`read`."""
+    group = lf.file.get(GROUP)
+    if group is None:
+        return None
+    try:
+        return layout(group, lf.camera.resolution)["data"]
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise InputError(lf.path, f"/benchmark: {exc}") from None
+
+
 def layout(group, shape: tuple[int, int]) -> dict:
     """Check an HDF5 ``/benchmark`` group without reading its datasets: ``{"lowres": [stems],
     "highres": [stems], "data": RegionData with the attributes and no arrays}``.

@@ -89,12 +89,13 @@ def gt_digest(lf) -> str:
                 continue
             digest.update(f"{layer}/{name}/{values.dtype.str}/{values.shape}".encode())
             digest.update(values.tobytes())
-    group = lf.file.get("benchmark")  # the high-resolution GT and region masks (lfsynth.regions)
-    if group is not None:
-        digest.update(f"benchmark/{group.attrs.get('scale')}/{group.attrs.get('stratified')}".encode())
-        for resolution in sorted(group):
-            for stem in sorted(group[resolution]):
-                values = np.ascontiguousarray(group[resolution][stem][()])
+    data = lf.benchmark  # the high-resolution GT and region masks (lfsynth.regions)
+    if data is not None:
+        digest.update(f"benchmark/{data.scale}/{data.stratified}".encode())
+        for resolution in ("highres", "lowres"):
+            arrays = getattr(data, resolution)
+            for stem in sorted(arrays):
+                values = np.ascontiguousarray(arrays[stem])
                 digest.update(f"{resolution}/{stem}/{values.dtype.str}/{values.shape}".encode())
                 digest.update(values.tobytes())
     return digest.hexdigest()

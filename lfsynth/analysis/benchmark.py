@@ -76,25 +76,23 @@ def depth_normals(depth: np.ndarray, sensor_over_focal: float) -> np.ndarray:
         return normal / np.linalg.norm(normal, axis=-1, keepdims=True)
 
 
-def angular_error(est: np.ndarray, gt: np.ndarray, camera) -> np.ndarray:
-    """float64 [Y, X] angle (degrees) between the normals of the estimate's and the GT's depth
-    (disparity -> depth by the camera model, the benchmark's ``disp2depth``)."""
+def surface_normals(disparity: np.ndarray, camera) -> np.ndarray:
+    """float64 [Y, X, 3] :func:`depth_normals` of a disparity map's depth (disparity -> depth by
+    the camera model, the benchmark's ``disp2depth``; sensor size / focal length from it)."""
     ratio = max(camera.resolution) / camera.focal_length_px  # sensor size / focal length
     with np.errstate(divide="ignore", invalid="ignore"):
-        n_est = depth_normals(camera.depth_from_disparity(est.astype(np.float64)), ratio)
-        n_gt = depth_normals(camera.depth_from_disparity(gt.astype(np.float64)), ratio)
-        cosine = np.clip(np.sum(n_est * n_gt, axis=-1), -1.0, 1.0)
-    return np.degrees(np.arccos(cosine))
+        return depth_normals(camera.depth_from_disparity(disparity.astype(np.float64)), ratio)
 
 
 def mae(est, gt, mask, camera, hci: bool = False) -> float:
-    """Median angular error (degrees) of the surface normals over ``mask``: pixels whose GT
-    normal is undefined are left out; an undefined estimate normal (a non-finite estimate in its
-    3×3 neighbourhood) is left out in hci mode and counts as 180° otherwise."""
-    angle = angular_error(est, gt, camera)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gt_defined = np.isfinite(depth_normals(camera.depth_from_disparity(gt.astype(np.float64)), 1.0)[..., 0])
-    keep = mask & gt_defined
+    """Median angle (degrees) between the normals of the estimate's and the GT's depth
+    (:func:`surface_normals`) over ``mask``: pixels whose GT normal is undefined are left out;
+    an undefined estimate normal (a non-finite estimate in its 3×3 neighbourhood) is left out in
+    hci mode and counts as 180° otherwise."""
+    n_gt = surface_normals(gt, camera)
+    with np.errstate(invalid="ignore"):
+        angle = np.degrees(np.arccos(np.clip(np.sum(surface_normals(est, camera) * n_gt, axis=-1), -1.0, 1.0)))
+    keep = mask & np.isfinite(n_gt[..., 0])
     if hci:
         keep &= np.isfinite(est) & np.isfinite(angle)
     values = np.where(np.isfinite(angle), angle, 180.0)[keep]

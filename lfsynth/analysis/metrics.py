@@ -128,7 +128,6 @@ def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: 
     (:func:`lfsynth.analysis.benchmark.scores`, with the file's high-resolution GT and region
     masks where it has them, and ``runtime`` in s when given).
     """
-    from .. import regions
     from . import benchmark
 
     disparity = estimate.disparity if hasattr(estimate, "disparity") else np.asarray(estimate)
@@ -145,7 +144,7 @@ def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: 
     base = border_mask(gt.shape, border)
     mask = base & valid & np.isfinite(gt)
     out = {"layer0": {"all": metrics(disparity, gt, mask, edges=edges, depth_gt=depth, camera=lf.camera, hci=hci)}}
-    out["benchmark"] = benchmark.scores(disparity, gt, valid, lf.camera, regions.read(lf), runtime=runtime, hci=hci, border=border)
+    out["benchmark"] = benchmark.scores(disparity, gt, valid, lf.camera, lf.benchmark, runtime=runtime, hci=hci, border=border)
     if "material" in names:
         material = lf.gt("material")
         classes = lf.material_classes

@@ -217,7 +217,7 @@ def regions_figure(path: str, lf) -> bool:
 
     from .. import regions
 
-    data = regions.read(lf)
+    data = lf.benchmark
     names = data.mask_names() if data is not None else []
     if not names:
         return False

@@ -94,9 +94,7 @@ def cmd_info(args) -> int:
 
 def _benchmark_info(lf) -> dict | None:
     """What ``/benchmark`` holds (lfsynth.regions), for ``info``."""
-    from .. import regions
-
-    data = regions.read(lf)
+    data = lf.benchmark
     if data is None:
         return None
     return {"scale": data.scale, "highres_gt": "gt_disp" in data.highres, "masks": data.mask_names(), "stratified": data.stratified}

@@ -327,7 +327,7 @@ def cfg_text(lf: LightField) -> str:
         meta.update(authors="lfsynth", contact="")
     # the benchmark's toolkit reads the high-res GT's scale unconditionally: the scale of the
     # light field's high-resolution GT (lfsynth.regions), else 1 (the object ids at the views' size)
-    benchmark = regions.read(lf)
+    benchmark = regions.attributes(lf)
     meta["depth_map_scale"] = repr(float(benchmark.scale)) if benchmark is not None else meta.get("depth_map_scale", "1.0")
     if benchmark is not None and benchmark.stratified and benchmark.stratified != meta.get("scene"):
         # lfsynth's analogue of a stratified benchmark scene (keys the toolkit does not read)
@@ -381,9 +381,8 @@ def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
         valid = lf.gt("valid", *ref)
         if not valid.all():
             write_image(tmp / "valid_mask.png", valid.astype(np.uint8) * 255)
-    benchmark = regions.read(lf)
-    if benchmark is not None:
-        regions.write_hci_folder(benchmark, tmp)
+    if lf.benchmark is not None:
+        regions.write_hci_folder(lf.benchmark, tmp)
     if "labels" in names:  # at the cfg's depth_map_scale (each id repeated over its high-res block)
         labels = lf.gt("labels", *ref)
         k = _ids_scale(cfg)
