@@ -5,6 +5,10 @@ trimmed boundary extrapolate an open surface past its edge (the closing "balloon
 removed, so they never occlude other objects; enclosed gap regions bridge holes of the scan and
 are kept and marked ``filled`` for the validity mask. Holes of mesh scans are closed by new
 triangles marked the same way.
+
+A cloud seen from a light-field camera is meshed in octaves of distance from it
+(:func:`distance_bands`), each octave in its own octree whose cell doubles with the distance:
+the same relative depth resolution as the nearest surfaces, far walls at a quarter of the cost.
 """
 from __future__ import annotations
 
@@ -23,9 +27,11 @@ POISSON_SCALE = 1.1
 #: Clouds of more points are averaged to the octree's cells before the solve
 #: (:func:`_averaged_to_cells`).
 AVERAGED_ABOVE = 1_000_000
+#: Solves this deep (tens of seconds) run on every core by default (:func:`_poisson`).
+THREADED_DEPTH = 9
 
 
-def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None, threads: int | None = None) -> Scan:
+def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None, threads: int | None = None, viewpoint: np.ndarray | None = None) -> Scan:
     """Screened Poisson surface of a point-cloud scan (Open3D), with hole fills marked.
 
     Args:
@@ -42,21 +48,91 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
             hole. Holes up to about this size stay bridged and marked.
         toward: orient estimated normals toward this point (scan frame).
         threads: of the Poisson solve (:func:`_poisson`).
+        viewpoint: float64 [3], the light-field camera in the scan frame. With the default
+            ``depth``, the points are then meshed in octaves of distance from it, the cell
+            doubling with each (:func:`distance_bands`): relative depth resolution everywhere
+            at least that of the nearest surfaces, at a fraction of the solve.
 
     Returns a mesh scan whose vertex colours are those of the nearest scan point and whose
     vertex ``sigma`` (when the points have one) is that of the surface there
     (:func:`_surface_sigma`).
     """
-    from scipy.spatial import cKDTree
-
     if scan.is_mesh:
         return scan
     scan = with_normals(scan, toward=toward)
-    extent = scan_extent(scan.points)
+    bands = [(np.arange(len(scan.points)), 1.0)]
     if depth is None:
         depth = poisson_depth(scan.points)
-    solved = _averaged_to_cells(scan, POISSON_SCALE * float(np.max(np.ptp(scan.points, axis=0))) / 2**depth)
-    vertices, faces = _poisson(solved.points, solved.normals, depth, threads=threads)
+        if viewpoint is not None:
+            cell = POISSON_SCALE * _largest_side(scan.points) / 2**depth  # of the one octree, now the nearest band's
+            bands = distance_bands(scan.points, viewpoint, cell)
+    nominal = scan_extent(scan.points) / 2**depth  # the cell of the surface sigma (as the depth's doc has it)
+    parts = []
+    for index, growth in bands:
+        part = scan if len(bands) == 1 else scan.select(index)
+        side = _largest_side(part.points)
+        if len(bands) == 1:
+            band_depth, scale = depth, POISSON_SCALE
+        else:  # the band's cell exactly growth × the nearest band's: the depth that reaches it, the cube that makes it exact
+            band_depth = max(int(np.ceil(np.log2(POISSON_SCALE * side / (growth * cell)))), 1)
+            scale = growth * cell * 2**band_depth / side
+        parts.append(_solved(part, band_depth, scale * side, growth * nominal, fill_distance, trim_factor, threads))
+    if len(parts) == 1:
+        return parts[0]
+    offsets = np.cumsum([0] + [len(p.points) for p in parts[:-1]])
+    joined = lambda name: None if getattr(parts[0], name) is None else np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    return Scan(joined("points"), None, joined("colors"), np.concatenate([p.faces + o for p, o in zip(parts, offsets)]), joined("filled"), scan.path, scan.role, sigma=joined("sigma"))
+
+
+#: Distance bands of fewer points join the band before them (:func:`distance_bands`).
+BAND_POINTS = 20_000
+#: Each band takes in this many of its cells beyond its ends, so neighbouring bands' surfaces
+#: overlap rather than leave a crack (:func:`distance_bands`).
+BAND_OVERLAP_CELLS = 4.0
+
+
+def distance_bands(points: np.ndarray, viewpoint: np.ndarray, cell: float) -> list[tuple[np.ndarray, float]]:
+    """The points (float64 [N, 3], m) in octaves of distance from ``viewpoint`` (float64 [3]):
+    ``[(indices int64 [K], growth)]``, band ``k`` the distances ``[d0·2**k, d0·2**(k+1))`` from
+    the nearest (``d0`` the 0.5th percentile of the distances) and ``growth = 2**k`` its cell
+    over ``cell`` (m), the nearest band's. A depth error is judged relative to the depth, so
+    a surface twice as far needs a cell twice as large for the same relative resolution;
+    the solve's cost goes as the surface area over the cell squared. Each band takes in
+    :data:`BAND_OVERLAP_CELLS` of its own cells beyond its ends; a band of fewer than
+    :data:`BAND_POINTS` points joins the band before it."""
+    dist = np.linalg.norm(points - np.asarray(viewpoint, np.float64), axis=1)
+    d0 = max(float(np.percentile(dist, 0.5)), 1e-9)
+    octave = np.floor(np.log2(np.maximum(dist / d0, 1.0))).astype(np.int64)
+    counts = np.bincount(octave)
+    ends, k = [], 0  # [first octave, last octave] of each band
+    while k < len(counts):
+        last = k
+        while last + 1 < len(counts) and counts[k : last + 1].sum() < BAND_POINTS:
+            last += 1
+        if ends and counts[k : last + 1].sum() < BAND_POINTS:
+            ends[-1][1] = last
+        else:
+            ends.append([k, last])
+        k = last + 1
+    bands = []
+    for first, last in ends:
+        growth = 2.0**first
+        margin = BAND_OVERLAP_CELLS * growth * cell
+        lo = 0.0 if first == 0 else d0 * 2.0**first - margin
+        hi = np.inf if last == len(counts) - 1 else d0 * 2.0 ** (last + 1) + margin
+        bands.append((np.flatnonzero((dist >= lo) & (dist < hi)), growth))
+    return bands
+
+
+def _solved(scan: Scan, depth: int, cube: float, sigma_cell: float, fill_distance: float | None, trim_factor: float, threads: int | None) -> Scan:
+    """The trimmed Poisson mesh of one octree (:func:`mesh_from_points`, whose arguments these
+    are; each band of distance its own, its gaps measured against its own points): ``depth``
+    in a cube of side ``cube`` (m) about the points' bounding box; ``sigma_cell`` (m) the cell
+    of :func:`_surface_sigma`."""
+    from scipy.spatial import cKDTree
+
+    solved = _averaged_to_cells(scan, cube / 2**depth)
+    vertices, faces = _poisson(solved.points, solved.normals, depth, scale=cube / _largest_side(solved.points), threads=threads)
     if len(faces) == 0:
         raise InputError(scan.path, "Poisson meshing produced no surface")
     # Poisson closes the surface far beyond the data: drop triangles far from every point, mark
@@ -96,8 +172,13 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
         if solved.colors is not None:
             colors = solved.colors[near[:, 0]]
         if solved.sigma is not None:
-            sigma = _surface_sigma(solved.sigma, dist, near, cell=extent / 2**depth)
+            sigma = _surface_sigma(solved.sigma, dist, near, cell=sigma_cell)
     return Scan(vertices, None, colors, faces, filled, scan.path, scan.role, sigma=sigma)
+
+
+def _largest_side(points: np.ndarray) -> float:
+    """The largest side (m) of the bounding box of the points (float64 [N, 3])."""
+    return float(np.max(points.max(axis=0) - points.min(axis=0)))
 
 
 def _averaged_to_cells(scan: Scan, cell: float, above: int | None = None) -> Scan:
@@ -128,17 +209,18 @@ def _poisson(points: np.ndarray, normals: np.ndarray, depth: int, scale: float =
     ``depth`` in a cube ``scale`` × the points' largest side: (vertices float64 [V, 3], faces
     int64 [F, 3]).
 
-    ``threads``: of the solve; default one per core this process may use for more than
-    :data:`AVERAGED_ABOVE` points, else one. Only one thread gives the same bits on every run:
-    more sum in another order. Measured on a room scan at depth 10 (1.3 M points): the same
-    vertices and triangles, within 0.3 µm of the one-thread surface, in 25 s on two threads
-    against 39 s on one. Small solves take seconds and moved more (a test's glass pane, depth
-    6: its layer-1 depth error went from under 1e-3 to 1.1e-3), so they keep one thread."""
+    ``threads``: of the solve; default one per core this process may use at depth
+    :data:`THREADED_DEPTH` or deeper or for more than :data:`AVERAGED_ABOVE` points, else one.
+    Only one thread gives the same bits on every run: more sum in another order. Measured on a
+    room scan at depth 10 (1.3 M points): the same vertices and triangles, within 0.3 µm of the
+    one-thread surface, in 25 s on two threads against 39 s on one. Small solves take seconds
+    and moved more (a test's glass pane, depth 6: its layer-1 depth error went from under 1e-3
+    to 1.1e-3), so they keep one thread."""
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
-    threads = threads or (len(os.sched_getaffinity(0)) if len(points) > AVERAGED_ABOVE else 1)
+    threads = threads or (len(os.sched_getaffinity(0)) if depth >= THREADED_DEPTH or len(points) > AVERAGED_ABOVE else 1)
     mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth, scale=scale, linear_fit=False, n_threads=threads)
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)
 

@@ -194,6 +194,10 @@ def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings)
 
 #: About how many points of each station the station registration keeps (:func:`registration_voxel`).
 REGISTRATION_POINTS = 300_000
+#: Points of a station registration averages into each point it keeps, at most: a random share
+#: of a denser station goes in (the averages only steady the fit; sorting every point into its
+#: voxel cost seconds a station).
+REGISTRATION_SHARE = 4
 
 
 def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
@@ -201,7 +205,8 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
     per placed scan. The placements (:func:`.stations.register_stations`; ``camera_in_scan``
     float64 [3] orients the normals of scans without a scanner position) are computed on copies
     thinned to :func:`registration_voxel` (from a random share of the points where a station
-    has more than ten for each point it keeps) and without outliers, then applied to the scans.
+    has more than :data:`REGISTRATION_SHARE` for each point it keeps) and without outliers,
+    then applied to the scans.
 
     Raises:
         InputError: a scan that cannot be registered (names it and its overlap).
@@ -215,8 +220,8 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
         scan = scans[i]
         if not scan.is_mesh:  # positions only: registration estimates its own normals
             scan = replace(scan, normals=None, colors=None, intensity=None, sigma=None)
-            if len(scan.points) > 10 * REGISTRATION_POINTS:  # a random share, about ten points to each voxel of the grid below
-                scan = scan.select(np.flatnonzero(rng.random(len(scan.points)) < 10 * REGISTRATION_POINTS / len(scan.points)))
+            if len(scan.points) > REGISTRATION_SHARE * REGISTRATION_POINTS:  # a random share, a few points to each voxel of the grid below
+                scan = scan.select(np.flatnonzero(rng.random(len(scan.points)) < REGISTRATION_SHARE * REGISTRATION_POINTS / len(scan.points)))
         copies.append(scan)
     voxel = registration_voxel(copies)
     copies = [s if s.is_mesh else scanlib.remove_outliers(scanlib.thinned(s, voxel), settings.outliers)[0] for s in copies]
@@ -224,7 +229,8 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
     placements = register_stations(copies, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
     placed = list(scans)
     for i, placement in zip(objects, placements):
-        placed[i] = scans[i].transformed(placement.reference_from_station)
+        if not np.array_equal(placement.reference_from_station, np.eye(4)):  # stations a file registers mostly stay
+            placed[i] = scans[i].transformed(placement.reference_from_station)
     return placed, [p.report(s) for s, p in zip(copies[1:], placements[1:])]
 
 
@@ -391,7 +397,7 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
     meshes = []
     clouds = [prepared(s) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
-        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads))
+        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads, viewpoint=camera_in_scan))
     for scan in cleaned:
         if scan.is_mesh:
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))

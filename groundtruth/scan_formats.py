@@ -111,11 +111,15 @@ def read_e57(path: str) -> list[Scan]:
         limits.check_memory(path, BYTES_PER_POINT * total, "reading the scan")
         scans = []
         for i, header in enumerate(headers):
+            cartesian = "cartesianX" in header.point_fields  # placed here (pye57's own placement copies twice); spherical ones by pye57
             try:
-                data = e57.read_scan(i, intensity=True, colors=True, ignore_missing_fields=True, transform=True)
+                data = e57.read_scan(i, intensity=True, colors=True, ignore_missing_fields=True, transform=not cartesian)
             except Exception as exc:
                 raise InputError(path, f"scan {i} cannot be read ({_first_line(exc)})") from None
             points = np.stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]], 1).astype(np.float64)
+            if cartesian and header.has_pose():
+                points = points @ header.rotation_matrix.T
+                points += header.translation
             intensity = colors = None
             if "intensity" in data:
                 lo, hi = _limits(header, "intensityLimits", "intensityMinimum", "intensityMaximum", data["intensity"])

@@ -78,7 +78,13 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
     say = say or (lambda message: None)
     registered_by_file = registered_by_file or [False] * len(scans)
     voxel = voxel_m if voxel_m is not None else 2.0 * point_spacing(scans[0].points)
-    with_normals = [with_station_normals(s, camera_in_reference) for s in scans]
+    oriented: dict[int, Scan] = {}  # normals only where ICP or the pose graph needs them
+
+    def with_normals(j: int) -> Scan:
+        if j not in oriented:
+            oriented[j] = with_station_normals(scans[j], camera_in_reference)
+        return oriented[j]
+
     placements: dict[int, Placement] = {0: Placement(np.eye(4), "reference", 1.0, 0.0)}
     waiting = list(range(1, len(scans)))
     best: dict[int, tuple[float, float]] = {}
@@ -89,10 +95,16 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
             # a station its file registers goes where that file's placed stations went
             same_file = [j for j in sorted(placements) if registered_by_file[i] and scans[j].path == scans[i].path]
             start = placements[same_file[0]].reference_from_station if same_file else np.eye(4)
-            placed = merged([with_normals[j].transformed(placements[j].reference_from_station) for j in sorted(placements)])
-            placement, overlap = _place(with_normals[i], placed, start, bool(same_file), voxel, gates)
+            placement, seen = None, []
+            if same_file:  # positions only
+                placement, overlap = _checked(scans[i], merged([scans[j].transformed(placements[j].reference_from_station) for j in sorted(placements)]), start, voxel, gates)
+                seen.append(overlap)
             if placement is None:
-                best[i] = max(best.get(i, (0.0, np.inf)), overlap)
+                placed = merged([with_normals(j).transformed(placements[j].reference_from_station) for j in sorted(placements)])
+                placement, overlap = _place(with_normals(i), placed, start, voxel, gates)
+                seen.append(overlap)
+            if placement is None:
+                best[i] = max(best.get(i, (0.0, np.inf)), *seen)
                 continue
             placements[i] = placement
             waiting.remove(i)
@@ -107,24 +119,27 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
     ordered = [placements[i] for i in range(len(scans))]
     movable = [i for i in range(1, len(scans)) if ordered[i].method != "file"]
     if len(scans) >= 3 and movable:
-        ordered = _pose_graph(with_normals, ordered, voxel, gates)
+        ordered = _pose_graph([with_normals(j) for j in range(len(scans))], ordered, voxel, gates)
     return ordered
 
 
-def _place(scan: Scan, placed: Scan, start: np.ndarray, by_file: bool, voxel: float, gates: Gates) -> tuple[Placement | None, tuple[float, float]]:
-    """A gated placement of ``scan`` onto ``placed`` (reference frame) — at ``start`` when its
-    file registers it (``by_file``), else by ICP from ``start``, else by global registration —
-    or None and the best (fitness, RMSE) seen."""
+def _checked(scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates) -> tuple[Placement | None, tuple[float, float]]:
+    """The placement its file gives ``scan`` (``start``), evaluated against ``placed``
+    (reference frame) and gated, or None; and its (fitness, RMSE)."""
     import open3d as o3d
 
     threshold = 3.0 * voxel
+    result = o3d.pipelines.registration.evaluate_registration(to_open3d(scan), to_open3d(placed), threshold, start)
+    fitness, rmse = float(result.fitness), float(result.inlier_rmse)
+    return (Placement(start, "file", fitness, rmse) if _passes(fitness, rmse, threshold, gates) else None), (fitness, rmse)
+
+
+def _place(scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates) -> tuple[Placement | None, tuple[float, float]]:
+    """A gated placement of ``scan`` onto ``placed`` (reference frame; both with normals) by
+    ICP from ``start``, else by global registration, or None; and the best (fitness, RMSE)
+    seen."""
+    threshold = 3.0 * voxel
     seen = []
-    if by_file:
-        result = o3d.pipelines.registration.evaluate_registration(to_open3d(scan), to_open3d(placed), threshold, start)
-        fitness, rmse = float(result.fitness), float(result.inlier_rmse)
-        if _passes(fitness, rmse, threshold, gates):
-            return Placement(start, "file", fitness, rmse), (fitness, rmse)
-        seen.append((fitness, rmse))
     icp = align_scan(scan, placed, init=start, voxel_m=voxel)
     if _passes(icp.fitness, icp.rmse_m, threshold, gates):
         return Placement(icp.target_from_source, "icp", icp.fitness, icp.rmse_m), (icp.fitness, icp.rmse_m)
