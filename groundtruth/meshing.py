@@ -60,7 +60,7 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     if scan.is_mesh:
         return scan
     scan = with_normals(scan, toward=toward)
-    bands = [(np.arange(len(scan.points)), 1.0)]
+    bands = [(None, 1.0)]  # one octree over every point
     if depth is None:
         depth = poisson_depth(scan.points)
         if viewpoint is not None:
@@ -72,11 +72,11 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
         part = scan if len(bands) == 1 else scan.select(index)
         side = _largest_side(part.points)
         if len(bands) == 1:
-            band_depth, scale = depth, POISSON_SCALE
+            band_depth, cube = depth, POISSON_SCALE * side
         else:  # the band's cell exactly growth × the nearest band's: the depth that reaches it, the cube that makes it exact
             band_depth = max(int(np.ceil(np.log2(POISSON_SCALE * side / (growth * cell)))), 1)
-            scale = growth * cell * 2**band_depth / side
-        parts.append(_solved(part, band_depth, scale * side, growth * nominal, fill_distance, trim_factor, threads))
+            cube = growth * cell * 2**band_depth
+        parts.append(_solved(part, band_depth, cube, growth * nominal, fill_distance, trim_factor, threads))
     if len(parts) == 1:
         return parts[0]
     offsets = np.cumsum([0] + [len(p.points) for p in parts[:-1]])

@@ -135,26 +135,28 @@ def read(lf) -> RegionData | None:
     Raises:
         InputError: a ``/benchmark`` group whose datasets do not fit its scale or the views.
     """
-    group = lf.file.get(GROUP)
-    if group is None:
-        return None
-    try:
-        declared = layout(group, lf.camera.resolution)  # shapes checked before anything is read
-        arrays = {r: {stem: group[r][stem][()] for stem in declared[r]} for r in RESOLUTIONS}
-        return replace(declared["data"], **arrays)
-    except (ValueError, TypeError, KeyError, AttributeError) as exc:
-        raise InputError(lf.path, f"/benchmark: {exc}") from None
+    return _checked(lf, with_arrays=True)
 
 
 def attributes(lf) -> RegionData | None:
     """The ``/benchmark`` attributes of an open light field (scale, stratified scene, fore- and
     background disparity) as a RegionData without arrays, nothing read but them; None when
     the file has none. Raises InputError like :func:`read`."""
+    return _checked(lf, with_arrays=False)
+
+
+def _checked(lf, with_arrays: bool) -> RegionData | None:
+    """:func:`layout` of the light field's ``/benchmark`` (None without one), its datasets read
+    after the check where ``with_arrays``; a bad group is an InputError naming the file."""
     group = lf.file.get(GROUP)
     if group is None:
         return None
     try:
-        return layout(group, lf.camera.resolution)["data"]
+        declared = layout(group, lf.camera.resolution)  # shapes checked before anything is read
+        if not with_arrays:
+            return declared["data"]
+        arrays = {r: {stem: group[r][stem][()] for stem in declared[r]} for r in RESOLUTIONS}
+        return replace(declared["data"], **arrays)
     except (ValueError, TypeError, KeyError, AttributeError) as exc:
         raise InputError(lf.path, f"/benchmark: {exc}") from None
 

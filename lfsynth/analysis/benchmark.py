@@ -110,19 +110,20 @@ def _signed(est, gt, hci: bool) -> np.ndarray:
 
 def fattening(est, gt, mask, threshold: float = FINE_THRESHOLD, hci: bool = False) -> float:
     """Percentage of ``mask`` with gt - est < -threshold (the estimate in front of the GT)."""
-    diff = _signed(est, gt, hci)
-    with np.errstate(invalid="ignore"):
-        flags = diff < -threshold
-    if not hci:
-        flags |= np.isnan(diff)
-    return percentage(flags, mask)
+    return _off_by_more(est, gt, mask, threshold, hci, in_front=True)
 
 
 def thinning(est, gt, mask, threshold: float = FINE_THRESHOLD, hci: bool = False) -> float:
     """Percentage of ``mask`` with gt - est > threshold (the estimate behind the GT)."""
+    return _off_by_more(est, gt, mask, threshold, hci, in_front=False)
+
+
+def _off_by_more(est, gt, mask, threshold: float, hci: bool, in_front: bool) -> float:
+    """Percentage of ``mask`` where the estimate lies more than ``threshold`` in front of the GT
+    (``in_front``) or behind it; a non-finite estimate counts as :func:`_signed` says."""
     diff = _signed(est, gt, hci)
     with np.errstate(invalid="ignore"):
-        flags = diff > threshold
+        flags = diff < -threshold if in_front else diff > threshold
     if not hci:
         flags |= np.isnan(diff)
     return percentage(flags, mask)
