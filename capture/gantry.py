@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 
+from lfsynth import limits
 from lfsynth.camera import CameraGrid, NOMINAL_SENSOR_MM
 from lfsynth.color import srgb_from_linear
 from lfsynth.errors import InputError
@@ -163,6 +164,7 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     for vh, path in sorted(rig.files.items()):
         sizes[path] = photo_size(path)
     first = sizes[rig.files[min(rig.files)]]
+    limits.check_total_pixels(rig.path, sum(w * h for w, h in sizes.values()), len(sizes), "photos")
     for path, this in sizes.items():
         if this != first:
             raise InputError(path, f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image sizes)")

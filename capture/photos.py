@@ -17,6 +17,7 @@ import numpy as np
 from lfsynth import limits
 from lfsynth.errors import InputError
 from lfsynth.interop.images import read_image, read_image_size
+from lfsynth.quiet import native_chatter
 
 #: File extensions read as camera raws (rawpy / LibRaw).
 RAW_EXTENSIONS = (".dng", ".nef", ".nrw", ".cr2", ".cr3", ".crw", ".arw", ".srf", ".sr2", ".raf", ".orf", ".rw2", ".pef", ".srw", ".3fr", ".iiq", ".erf", ".kdc", ".mos", ".x3f")
@@ -99,7 +100,8 @@ def _open_raw(path: str):
     if size > MAX_RAW_BYTES:
         raise InputError(path, f"raw file of {size} bytes is larger than the {MAX_RAW_BYTES} bytes lfsynth reads")
     try:
-        raw = rawpy.imread(path)
+        with native_chatter():  # LibRaw prints "Unexpected end of file" and the like itself
+            raw = rawpy.imread(path)
     except (rawpy.LibRawError, OSError, ValueError) as exc:
         raise InputError(path, f"not a readable camera raw ({type(exc).__name__}: {str(exc).strip() or 'LibRaw refused it'})") from None
     limits.check_pixels(path, int(raw.sizes.raw_height), int(raw.sizes.raw_width), "raw image")
@@ -112,9 +114,10 @@ def _decode_raw(path: str) -> np.ndarray:
 
     with _open_raw(path) as raw:
         try:
-            return raw.postprocess(
-                gamma=(1.0, 1.0), no_auto_bright=True, output_bps=16, use_camera_wb=True, adjust_maximum_thr=0.0,
-                output_color=rawpy.ColorSpace.sRGB, demosaic_algorithm=rawpy.DemosaicAlgorithm.AHD, user_flip=0,
-            )
+            with native_chatter():
+                return raw.postprocess(
+                    gamma=(1.0, 1.0), no_auto_bright=True, output_bps=16, use_camera_wb=True, adjust_maximum_thr=0.0,
+                    output_color=rawpy.ColorSpace.sRGB, demosaic_algorithm=rawpy.DemosaicAlgorithm.AHD, user_flip=0,
+                )
         except (rawpy.LibRawError, OSError, ValueError) as exc:
             raise InputError(path, f"raw data cannot be decoded ({type(exc).__name__}: {str(exc).strip() or 'truncated?'})") from None

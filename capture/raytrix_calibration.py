@@ -203,22 +203,22 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
 
 
 def _check_distortion(root: ET.Element, path: str) -> None:
-    """Refuse a ``<distortion>`` block other than the identity: lfsynth does not know the
-    parameterisation of Raytrix's other distortion functions."""
-    node = root.find("distortion")
-    if node is None:
-        return
-    function = (node.findtext("function") or "").strip()
-    parameter = node.find("parameter")
-    count = 0
-    if parameter is not None:
-        try:
-            count = int(float(parameter.get("count", "0")))
-        except ValueError:
-            raise InputError(path, f"<distortion/parameter count> is not a number: {parameter.get('count')!r}") from None
-    if function.lower() not in IDENTITY_DISTORTIONS or count != 0:
-        shown = function if len(function) <= 40 else function[:37] + "..."
-        raise InputError(path, f"<distortion> function {shown!r} with {count} parameter(s) is not supported (lfsynth reads the identity: 'constant' with no parameters)")
+    """Refuse any ``<distortion>`` block (every one of them, however many the file has) other
+    than the identity: lfsynth does not know the parameterisation of Raytrix's other distortion
+    functions."""
+    for number, node in enumerate(root.findall("distortion"), 1):
+        where = "<distortion>" if number == 1 else f"<distortion> block {number}"
+        functions = [(f.text or "").strip() for f in node.findall("function")] or [""]
+        count = 0
+        for parameter in node.findall("parameter"):
+            try:
+                count += int(float(parameter.get("count", "0")))
+            except (ValueError, OverflowError):
+                raise InputError(path, f"{where}: parameter count is not a number: {parameter.get('count')!r}") from None
+        for function in functions:
+            if function.lower() not in IDENTITY_DISTORTIONS or count != 0:
+                shown = function if len(function) <= 40 else function[:37] + "..."
+                raise InputError(path, f"{where} function {shown!r} with {count} parameter(s) is not supported (lfsynth reads the identity: 'constant' with no parameters)")
 
 
 def _lens_type(node: ET.Element, diameter: float, path: str) -> LensType:

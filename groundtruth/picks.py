@@ -20,6 +20,8 @@ from lfsynth import limits
 from lfsynth.errors import InputError
 from lfsynth.jsontext import parse_json
 
+from .scans import check_coordinates
+
 COLUMNS = ("name", "x_px", "y_px", "X_m", "Y_m", "Z_m")
 #: Fewest picks accepted: a pose has 6 degrees of freedom and its covariance needs redundancy.
 MIN_PICKS = 6
@@ -53,7 +55,8 @@ def read_picks(path: str | os.PathLike) -> Picks:
     Raises:
         InputError: missing file, unknown type, a file larger than :data:`MAX_PICKS_BYTES` or
             with more than :data:`MAX_PICK_ROWS` rows, text that is not UTF-8, malformed JSON
-            or CSV, a malformed row or point, a number that is not finite.
+            or CSV, a malformed row or point, a number that is not finite or, like any scan
+            coordinate, beyond :data:`.scans.MAX_COORDINATE` (pose arithmetic would overflow).
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -65,6 +68,8 @@ def read_picks(path: str | os.PathLike) -> Picks:
     rows = _csv_rows(path, text) if suffix == ".csv" else _json_rows(path, text)
     pixels = np.array([r[1] for r in rows], np.float64).reshape(-1, 2)
     points = np.array([r[2] for r in rows], np.float64).reshape(-1, 3)
+    check_coordinates(path, pixels, "picks file (pixels)")
+    check_coordinates(path, points, "picks file (scan points)")
     return Picks(pixels, points, tuple(r[0] for r in rows), path)
 
 
@@ -147,26 +152,29 @@ def _short(text: str, size: int = 60) -> str:
     return text if len(text) <= size else text[: size - 3] + "..."
 
 
-def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray | None = None, names=None) -> str:
-    """Write picks (or, with ``points`` None, a template with empty scan columns) as CSV/JSON."""
+def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray | None = None, names=None, *, overwrite: bool = True, inputs=()) -> str:
+    """Write picks (or, with ``points`` None, a template with empty scan columns) as CSV/JSON,
+    under the output policy of :mod:`lfsynth.outputs` (an existing file replaced only with
+    ``overwrite``, never one of ``inputs``, never anything but a regular file)."""
+    from lfsynth.outputs import atomic_output
+
     path = os.fspath(path)
     pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
     names = list(names) if names is not None else [f"p{i + 1}" for i in range(len(pixels))]
-    tmp = path + ".partial"
-    if path.lower().endswith(".json"):
-        doc = {"convention": "pixel (x, y) in the reference view, pixel centre at 0.0; scan point in metres", "points": [
-            {"name": n, "pixel": p.tolist(), "scan": None if points is None else np.asarray(points)[i].tolist()} for i, (n, p) in enumerate(zip(names, pixels))
-        ]}
-        with open(tmp, "w") as fh:
-            json.dump(doc, fh, indent=1)
-    else:
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(COLUMNS)
-            for i, (n, p) in enumerate(zip(names, pixels)):
-                scan = ["", "", ""] if points is None else [f"{c:.6f}" for c in np.asarray(points)[i]]
-                writer.writerow([n, f"{p[0]:.3f}", f"{p[1]:.3f}", *scan])
-    os.replace(tmp, path)
+    with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
+        if path.lower().endswith(".json"):
+            doc = {"convention": "pixel (x, y) in the reference view, pixel centre at 0.0; scan point in metres", "points": [
+                {"name": n, "pixel": p.tolist(), "scan": None if points is None else np.asarray(points)[i].tolist()} for i, (n, p) in enumerate(zip(names, pixels))
+            ]}
+            with open(tmp, "w") as fh:
+                json.dump(doc, fh, indent=1)
+        else:
+            with open(tmp, "w", newline="") as fh:
+                writer = csv.writer(fh)
+                writer.writerow(COLUMNS)
+                for i, (n, p) in enumerate(zip(names, pixels)):
+                    scan = ["", "", ""] if points is None else [f"{c:.6f}" for c in np.asarray(points)[i]]
+                    writer.writerow([n, f"{p[0]:.3f}", f"{p[1]:.3f}", *scan])
     return path
 
 

@@ -5,6 +5,7 @@ a ``filled`` mark per triangle (hole fills, see :mod:`.meshing`).
 """
 from __future__ import annotations
 
+import math
 import os
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -102,7 +103,8 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
 
     Raises:
         InputError: missing, of an unknown type, unreadable, truncated, malformed, declaring
-            more than :data:`lfsynth.limits.MAX_SCAN_POINTS` points, empty or non-finite.
+            more than :data:`lfsynth.limits.MAX_SCAN_POINTS` points, empty, non-finite or
+            beyond :data:`MAX_COORDINATE` (:func:`check_coordinates`).
     """
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
@@ -127,8 +129,7 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         raise InputError(path, "no points could be read (empty or not a scan file)")
     if declared.points is not None and len(points) != declared.points:
         raise InputError(path, f"{len(points)} points could be read ({declared.points} declared)")
-    if not np.all(np.isfinite(points)):
-        raise InputError(path, "scan holds non-finite coordinates")
+    check_coordinates(path, points)
     for what, values in (("normals", normals), ("colours", colors)):
         if values is not None and not np.all(np.isfinite(values)):
             raise InputError(path, f"scan holds non-finite {what}")
@@ -141,6 +142,74 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         if len(faces) == 0:
             raise InputError(path, "all triangles are degenerate")
     return Scan(points, normals, colors, faces, None if faces is None else np.zeros(len(faces), bool), path, role)
+
+
+# ----- what a scan may hold: one check of coordinates and one of station poses for every format --
+#: Largest magnitude of a scan coordinate (in the file's units, and so in metres once read: no
+#: unit of ``--units`` is longer than a metre): :data:`lfsynth.limits.MAX_SCAN_COORDINATE`, so
+#: that distances, normals, covariances, k-d trees and projections cannot overflow.
+MAX_COORDINATE = limits.MAX_SCAN_COORDINATE
+#: Tolerance of a station pose: the singular values of its rotation must lie within this of 1
+#: (no scale, no shear), and so must a quaternion's norm (PTX writes 6 decimals: errors of 1e-6).
+POSE_TOLERANCE = 1e-4
+#: Rows checked at a time by :func:`check_coordinates` (so no copy of a whole scan is made).
+CHECK_ROWS = 1 << 20
+
+
+def check_coordinates(path: str, points: np.ndarray, what: str = "scan") -> None:
+    """InputError unless every coordinate of ``points`` (float [N, 3], file units or m) is
+    finite and at most :data:`MAX_COORDINATE` in magnitude; ``what`` names the scan or station.
+
+    Every reader (Open3D's formats, E57, PTX, PTS) calls this on the coordinates it read before
+    any arithmetic on them, so NaN, inf and values that would overflow later never pass.
+    """
+    for start in range(0, len(points), CHECK_ROWS):
+        part = np.abs(points[start : start + CHECK_ROWS])
+        if part.size == 0 or part.max() <= MAX_COORDINATE:  # NaN fails the comparison
+            continue
+        i = int(np.argmax(~np.all(part <= MAX_COORDINATE, axis=1)))
+        row = points[start + i]
+        kind = "non-finite coordinates" if not np.all(np.isfinite(row)) else f"coordinates beyond +-{MAX_COORDINATE:g}"
+        raise InputError(path, f"{what} holds {kind} (point {start + i}: {' '.join(f'{v:g}' for v in row)})")
+
+
+def check_pose(path: str, rotation: np.ndarray, translation: np.ndarray, what: str) -> None:
+    """InputError unless a station pose is rigid: ``rotation`` float [3, 3] finite, its singular
+    values within :data:`POSE_TOLERANCE` of 1 (no scale, no shear) and its determinant +1 (no
+    mirror); ``translation`` float [3] (file units) within :func:`check_coordinates`' bound.
+    ``what`` names the pose (and where it is written) for the message."""
+    R = np.asarray(rotation, np.float64)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InputError(path, f"{what} has a non-finite rotation (a station pose must be a rotation and a translation)")
+    s = np.linalg.svd(R, compute_uv=False)
+    if np.max(np.abs(s - 1.0)) > POSE_TOLERANCE:
+        kind = f"scales by {s.mean():.6g}" if s[0] - s[2] <= POSE_TOLERANCE else f"scales or shears (singular values {s[0]:.6g} {s[1]:.6g} {s[2]:.6g}, a rotation has 1 1 1)"
+        raise InputError(path, f"{what} is not a rigid transform: its rotation {kind}")
+    if np.linalg.det(R) < 0:
+        raise InputError(path, f"{what} is not a rigid transform: its rotation mirrors (determinant -1)")
+    t = np.asarray(translation, np.float64).reshape(-1)
+    if t.shape != (3,) or not np.all(np.abs(t) <= MAX_COORDINATE):  # NaN fails the comparison
+        raise InputError(path, f"{what} has a translation that is not finite or beyond +-{MAX_COORDINATE:g} ({' '.join(f'{v:g}' for v in t)})")
+
+
+def quaternion_rotation(path: str, quaternion, what: str) -> np.ndarray:
+    """float64 [3, 3]: the rotation of the unit quaternion ``(w, x, y, z)`` (Hamilton's, as E57
+    writes it: ``p' = q p q*``), normalised.
+
+    Raises:
+        InputError: a non-finite quaternion, or one whose norm is not 1 within
+            :data:`POSE_TOLERANCE` (a zero quaternion would put every point on the station).
+    """
+    q = np.asarray(quaternion, np.float64).reshape(-1)
+    norm = math.hypot(*q) if q.size == 4 and np.all(np.isfinite(q)) else math.nan
+    if not abs(norm - 1.0) <= POSE_TOLERANCE:
+        raise InputError(path, f"{what}: rotation (w x y z) {' '.join(f'{v:g}' for v in q)} is not a unit quaternion (norm {norm:g})")
+    w, x, y, z = q / norm
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 #: Memory estimates for :func:`lfsynth.limits.check_memory` (bytes): a point in Open3D and its
@@ -275,10 +344,12 @@ def save_scan(scan: Scan, path: str | os.PathLike) -> str:
             mesh.vertex_colors = o3d.utility.Vector3dVector(scan.colors.astype(np.float64))
         if path.lower().endswith(".stl"):
             mesh.compute_triangle_normals()
-        ok = o3d.io.write_triangle_mesh(path, mesh, write_ascii=False, print_progress=False)
+        with native_chatter():  # RPly prints a line per failed write (a full disk: tens of thousands)
+            ok = o3d.io.write_triangle_mesh(path, mesh, write_ascii=False, print_progress=False)
     else:
         cloud = to_open3d(scan)
-        ok = o3d.io.write_point_cloud(path, cloud, print_progress=False)
+        with native_chatter():
+            ok = o3d.io.write_point_cloud(path, cloud, print_progress=False)
     if not ok:
         raise InputError(path, "could not write the scan")
     return path

@@ -10,7 +10,14 @@ the file:
 * datasets with external raw storage (``H5Pset_external``) are refused;
 * virtual datasets whose sources lie in another file are refused;
 * soft links must resolve inside the file (a loop is refused);
-* at most :data:`lfsynth.limits.MAX_HDF5_OBJECTS` objects.
+* at most :data:`lfsynth.limits.MAX_HDF5_OBJECTS` objects, nested at most
+  :data:`lfsynth.limits.MAX_HDF5_DEPTH` groups deep (the walk never descends further);
+* every chunked dataset's chunk at most :func:`lfsynth.limits.max_chunk_bytes` before
+  compression and no larger than the dataset in any axis, so reading one view decodes one
+  bounded chunk.
+
+The structure is walked once, in that bounded pass (:func:`check_structure`): no reader walks it
+again.
 
 :func:`file_errors` turns the HDF5 library's errors while data is read (a corrupt chunk) into
 :class:`InputError` naming the file.
@@ -19,6 +26,7 @@ from __future__ import annotations
 
 import faulthandler
 import functools
+import math
 import os
 import select
 import signal
@@ -56,18 +64,20 @@ def open_h5(path: str | os.PathLike, mode: str = "r", *, sandbox: bool | None = 
             raise InputError(path, "not an HDF5 file")
     except OSError as exc:
         raise InputError(path, f"cannot read the file ({exc.strerror or exc})") from None
-    if SANDBOX if sandbox is None else sandbox:
-        check_in_child(path)
+    in_child = SANDBOX if sandbox is None else sandbox
+    if in_child:
+        check_in_child(path)  # runs check_structure there: the structure is not walked twice
     try:
         f = h5py.File(path, mode)
     except OSError as exc:
         raise InputError(path, _open_problem(exc)) from None
-    try:
-        with file_errors(path):
-            check_structure(f, path)
-    except BaseException:
-        f.close()
-        raise
+    if not in_child:
+        try:
+            with file_errors(path):
+                check_structure(f, path)
+        except BaseException:
+            f.close()
+            raise
     return f
 
 
@@ -80,53 +90,71 @@ def _open_problem(exc: Exception) -> str:
     return f"cannot open HDF5 file ({text})"
 
 
-def check_structure(f: h5py.File, path: str) -> None:
-    """Walk every link and object of ``f`` without following links out of the file.
+def check_structure(f: h5py.File, path: str, *, thorough: bool = False) -> None:
+    """Walk every link and object of ``f`` once, iteratively, without following links out of
+    the file and without descending below :data:`lfsynth.limits.MAX_HDF5_DEPTH` groups.
+
+    ``thorough`` (the child process of :func:`check_in_child`): also decode every attribute,
+    dataspace, datatype and chunk index, what can loop or crash the library on a corrupt file.
 
     Raises:
         InputError: an external link, external storage, a virtual dataset with sources in
-            another file, a soft link that does not resolve (or loops), too many objects.
+            another file, a soft link that does not resolve (or loops), too many objects, groups
+            nested too deeply, a chunk too large (:func:`check_chunks`).
     """
     seen: set = set()
     count = 0
-    stack: list[h5py.Group] = [f]
+    stack: list[tuple[h5py.Group, int]] = [(f, 0)]  # (group, its depth: 0 for the root)
+    _check_attributes(f, path, "/", thorough)
     while stack:
-        group = stack.pop()
+        group, depth = stack.pop()
         for name in group:
             count += 1
             if count > limits.MAX_HDF5_OBJECTS:
                 raise InputError(path, f"holds more than {limits.MAX_HDF5_OBJECTS} HDF5 objects; not a light field")
             where = f"{group.name.rstrip('/')}/{name}"
-            link = group.get(name, getlink=True)
-            if isinstance(link, h5py.ExternalLink):
-                raise InputError(path, f"{where} is an external link to {link.filename}:{link.path}; lfsynth does not follow links out of a file")
-            if isinstance(link, h5py.SoftLink):
-                try:
-                    target = group.get(name)
-                except (KeyError, RuntimeError, OSError, ValueError):
-                    target = None
-                if target is None:
-                    raise InputError(path, f"{where} is a soft link to {link.path} that does not resolve (a loop or a dangling link)")
-                continue  # the target is walked where it is hard-linked
-            obj = group.get(name)
-            _check_attributes(obj, path, where)
+            if depth + 1 > limits.MAX_HDF5_DEPTH:
+                at = where if len(where) <= 60 else where[:57] + "..."
+                raise InputError(path, f"groups nested more than {limits.MAX_HDF5_DEPTH} levels deep (at {at}); not a light field")
+            obj = _member(group, name, path, where)
+            if obj is None:
+                continue  # a soft link: its target is walked where it is hard-linked
             key = hash(obj.id)
             if key in seen:
                 continue
             seen.add(key)
+            _check_attributes(obj, path, where, thorough)
             if isinstance(obj, h5py.Group):
-                stack.append(obj)
+                stack.append((obj, depth + 1))
             elif isinstance(obj, h5py.Dataset):
-                _check_dataset(obj, path, where)
-    _check_attributes(f, path, "/")
+                _check_dataset(obj, path, where, thorough)
 
 
-def _check_attributes(obj, path: str, where: str) -> None:
+def _member(group: h5py.Group, name: str, path: str, where: str):
+    """The object ``group[name]`` links to by a hard link; None for a soft link that resolves."""
+    link = group.get(name, getlink=True)
+    if isinstance(link, h5py.ExternalLink):
+        raise InputError(path, f"{where} is an external link to {link.filename}:{link.path}; lfsynth does not follow links out of a file")
+    if isinstance(link, h5py.SoftLink):
+        try:
+            target = group.get(name)
+        except (KeyError, RuntimeError, OSError, ValueError):
+            target = None
+        if target is None:
+            raise InputError(path, f"{where} is a soft link to {link.path} that does not resolve (a loop or a dangling link)")
+        return None
+    return group.get(name)
+
+
+def _check_attributes(obj, path: str, where: str, thorough: bool = False) -> None:
     if len(obj.attrs) > 1000:
         raise InputError(path, f"{where} has {len(obj.attrs)} attributes; not a light field")
+    if thorough:
+        for key in obj.attrs:
+            obj.attrs.get(key)
 
 
-def _check_dataset(ds: h5py.Dataset, path: str, where: str) -> None:
+def _check_dataset(ds: h5py.Dataset, path: str, where: str, thorough: bool = False) -> None:
     plist = ds.id.get_create_plist()
     if plist.get_external_count() > 0:
         name = plist.get_external(0)[0].decode("utf-8", "replace")
@@ -135,11 +163,34 @@ def _check_dataset(ds: h5py.Dataset, path: str, where: str) -> None:
         for source in ds.virtual_sources():
             if source.file_name not in (".", "", os.path.basename(path)) and os.path.abspath(source.file_name) != os.path.abspath(path):
                 raise InputError(path, f"{where} is a virtual dataset with data in {source.file_name}; lfsynth reads data from inside the file only")
+    check_chunks(ds, path, where)
+    if thorough:
+        ds.dtype  # noqa: B018 - decodes the datatype message
+        if ds.chunks is not None:
+            ds.id.get_num_chunks()  # walks the chunk index
+
+
+def check_chunks(ds: h5py.Dataset, path: str, where: str) -> None:
+    """InputError when a chunk of ``ds`` holds more than :func:`lfsynth.limits.max_chunk_bytes`
+    before compression (chunk shape times the datatype's size in bytes) or is larger than the
+    dataset's shape in any axis: reading one element decodes a whole chunk."""
+    chunks = ds.chunks
+    if chunks is None:
+        return
+    nbytes = math.prod(chunks) * ds.id.get_type().get_size()
+    if nbytes > limits.max_chunk_bytes():
+        raise InputError(path, f"{where} is stored in chunks {chunks} of {limits.byte_text(nbytes)} each, more than the "
+                               f"{limits.byte_text(limits.max_chunk_bytes())} lfsynth decodes at once (one image at --max-pixels); not a light field")
+    if nbytes > 1 << 28:  # a large chunk must also fit the memory there is
+        limits.check_memory(path, nbytes, f"decoding one chunk of {where}")
+    shape = ds.shape
+    if len(shape) != len(chunks) or any(c > max(n, 1) for c, n in zip(chunks, shape)):
+        raise InputError(path, f"{where} is stored in chunks {chunks} larger than the dataset's shape {shape}; not a light field")
 
 
 # ----- the child process -------------------------------------------------------------------------
 def check_in_child(path: str, timeout_s: float | None = None) -> None:
-    """Run :func:`check_structure` (plus reading every attribute and chunk index) in a child
+    """Run :func:`check_structure` (thorough: every attribute and chunk index decoded) in a child
     process; InputError when it reports a problem, crashes or exceeds ``timeout_s``."""
     timeout_s = limits.READ_TIMEOUT_S if timeout_s is None else timeout_s
     if threading.active_count() == 1 and hasattr(os, "fork"):
@@ -159,8 +210,7 @@ def _child_main(path: str) -> tuple[str, str]:
     try:
         with h5py.File(path, "r") as f:
             with file_errors(path):
-                check_structure(f, path)
-                _touch_everything(f)
+                check_structure(f, path, thorough=True)
     except InputError as exc:
         return "error", exc.problem
     except OSError as exc:
@@ -168,22 +218,6 @@ def _child_main(path: str) -> tuple[str, str]:
     except Exception as exc:  # noqa: BLE001 - whatever the library raises on a corrupt file
         return "error", f"corrupt HDF5 file ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
     return "ok", ""
-
-
-def _touch_everything(f: h5py.File) -> None:
-    """Decode every attribute and walk every chunk index once (what can loop on a corrupt file)."""
-    def visit(name, obj):
-        for key in obj.attrs:
-            obj.attrs.get(key)
-        if isinstance(obj, h5py.Dataset):
-            obj.shape, obj.dtype  # noqa: B018 - decodes the dataspace and datatype messages
-            if obj.chunks is not None:
-                obj.id.get_num_chunks()
-        return None
-
-    for key in f.attrs:
-        f.attrs.get(key)
-    f.visititems(visit)
 
 
 def _forked(path: str, timeout_s: float) -> tuple[str, str]:
@@ -270,8 +304,12 @@ def file_errors(path: str) -> Iterator[None]:
     except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:
         if not is_library_error(exc):
             raise
-        text = str(exc).strip("'\"").splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(path, f"corrupt HDF5 file ({text})") from None
+        raise InputError(path, f"corrupt HDF5 file ({library_message(exc)})") from None
+
+
+def library_message(exc: BaseException) -> str:
+    """The first line of an HDF5 library error, for a one-line message."""
+    return str(exc).strip("'\"").splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def guarded(method):

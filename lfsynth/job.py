@@ -19,7 +19,10 @@ all run the same way::
 3. When the ``with`` block completes, the writer records ``/meta/provenance``: the job's
    ``provenance`` plus a ``job`` entry (command, inputs, lfsynth version, start and end, the
    ``timings_s`` gathered with :meth:`LightFieldJob.timed`); then renames the file into place.
-   An exception leaves ``OUT.partial`` for a later resume and releases the lock.
+   An exception leaves ``OUT.partial`` for a later resume and releases the lock. A write that
+   fails (a full disk …) raises :class:`~lfsynth.outputs.WriteFailed` at once, one line naming
+   the output, and keeps ``OUT.partial`` only when it reads back and the job does not
+   overwrite (:mod:`lfsynth.writer`).
 """
 from __future__ import annotations
 

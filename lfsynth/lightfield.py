@@ -80,6 +80,8 @@ class LightField:
                 count = f" ({int(np.count_nonzero(done[()]))} of {done.size} views written)"
             raise InputError(path, f"incomplete light field: its writer was interrupted{count}; re-run it to resume")
         self.camera = camera_of(f, path)
+        (V, H), (Y, X) = self.camera.grid, self.camera.resolution
+        limits.check_total_pixels(path, V * H * Y * X, V * H, "views")
         views = _dataset(f, "views", path)
         expected = (*self.camera.grid, *self.camera.resolution)
         if views.ndim != 5 or views.shape[:4] != expected or views.shape[4] not in (1, 3, 4):

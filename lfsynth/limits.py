@@ -10,6 +10,8 @@ for real data (a Lytro Illum raw is 40 MP, a Raytrix R42 raw 42 MP, the largest 
   view, in pixels (default 2**28 = 268 MP).
 * ``LFSYNTH_MAX_VIEWS`` or ``lfsynth --max-views N``: the most views of one light field
   (default 4096, a 64×64 grid).
+* ``LFSYNTH_MAX_TOTAL_PIXELS`` or ``lfsynth --max-total-pixels N``: the most pixels of all the
+  images one input declares together, e.g. every view of a folder (default 2**30 = 1.07 GP).
 * ``LFSYNTH_READ_TIMEOUT_S`` or ``lfsynth --read-timeout S``: how long the structure of an
   untrusted HDF5 file may take to read (default 60 s; see :mod:`lfsynth.hdf5`).
 """
@@ -34,18 +36,31 @@ MAX_HDF5_OBJECTS = 10_000
 READ_TIMEOUT_S = float(os.environ.get("LFSYNTH_READ_TIMEOUT_S", 60.0))
 #: Most points of a scan (a 300 M-point terrestrial scan is about 7 GB in float64).
 MAX_SCAN_POINTS = 300_000_000
+#: Largest magnitude of a scan coordinate, in the file's units (a million kilometres in metres):
+#: far below float64's 1.8e308, so that products and sums of squares of coordinates cannot
+#: overflow.
+MAX_SCAN_COORDINATE = 1e12
+#: Most pixels of all images one input declares together (every view of a folder, every frame
+#: of a capture): ``Σ Y * X``, never less than :data:`MAX_PIXELS` (default 2**30 = 1.07 GP,
+#: 3.2 GB as 8-bit RGB; a 17×17 Stanford grid of 1400×1024 views is 0.41 GP).
+MAX_TOTAL_PIXELS = int(os.environ.get("LFSYNTH_MAX_TOTAL_PIXELS", 2**30))
+#: Deepest nesting of groups in an HDF5 file lfsynth reads (lfsynth writes four levels).
+MAX_HDF5_DEPTH = 32
 
 
-_DEFAULTS = (MAX_PIXELS, MAX_VIEWS, READ_TIMEOUT_S)
+_DEFAULTS = (MAX_PIXELS, MAX_VIEWS, READ_TIMEOUT_S, MAX_TOTAL_PIXELS)
 
 
-def configure(max_pixels: int | None = None, max_views: int | None = None, read_timeout_s: float | None = None) -> None:
+def configure(max_pixels: int | None = None, max_views: int | None = None, read_timeout_s: float | None = None,
+              max_total_pixels: int | None = None) -> None:
     """Set the bounds for this process (the CLI's ``--max-pixels``, ``--max-views``,
-    ``--read-timeout``); None restores a bound's default (from the environment or built in)."""
-    global MAX_PIXELS, MAX_VIEWS, READ_TIMEOUT_S
+    ``--read-timeout``, ``--max-total-pixels``); None restores a bound's default (from the
+    environment or built in)."""
+    global MAX_PIXELS, MAX_VIEWS, READ_TIMEOUT_S, MAX_TOTAL_PIXELS
     MAX_PIXELS = int(max_pixels) if max_pixels is not None else _DEFAULTS[0]
     MAX_VIEWS = int(max_views) if max_views is not None else _DEFAULTS[1]
     READ_TIMEOUT_S = float(read_timeout_s) if read_timeout_s is not None else _DEFAULTS[2]
+    MAX_TOTAL_PIXELS = int(max_total_pixels) if max_total_pixels is not None else _DEFAULTS[3]
 
 
 def check_grid(path: str | os.PathLike, rows: int, cols: int, what: str = "grid") -> None:
@@ -63,6 +78,23 @@ def check_pixels(path: str | os.PathLike, height: int, width: int, what: str = "
     if height * width > MAX_PIXELS:
         raise InputError(path, f"{what} of {height}x{width} px (height x width) is {height * width / 1e6:.0f} MP, more than the limit of "
                                f"{MAX_PIXELS / 1e6:.0f} MP (raise it with --max-pixels)")
+
+
+def check_total_pixels(path: str | os.PathLike, total: int, count: int, what: str = "images") -> None:
+    """InputError when ``count`` images of ``total`` pixels together (``Σ Y * X``, from their
+    headers, before any is decoded) exceed :data:`MAX_TOTAL_PIXELS` (never below
+    :data:`MAX_PIXELS`)."""
+    most = max(MAX_TOTAL_PIXELS, MAX_PIXELS)
+    if total > most:
+        raise InputError(path, f"{count} {what} of {total / 1e6:.0f} MP together are more than the limit of {most / 1e6:.0f} MP for one input "
+                               f"(raise it with --max-total-pixels)")
+
+
+def max_chunk_bytes() -> int:
+    """Largest chunk of an HDF5 dataset lfsynth reads, in bytes before compression: one image at
+    :data:`MAX_PIXELS` of :data:`MAX_CHANNELS` float32 channels (lfsynth writes one view per
+    chunk; 4.3 GB at the default bound, 17 MB at ``--max-pixels 1048576``)."""
+    return MAX_PIXELS * MAX_CHANNELS * 4
 
 
 def check_memory(path: str | os.PathLike, nbytes: float, what: str) -> None:

@@ -15,17 +15,31 @@ One policy for every file and folder lfsynth writes (docs/format.md, "Outputs"):
    writer of the same output fails at once with one line naming the process that holds it.
    The kernel releases the lock of a process that dies, so an interrupted job's ``.partial`` is
    resumed by the next run.
+6. Only regular files (and lfsynth's folders) are written or replaced: an output, ``OUT.partial``
+   or ``OUT.lock`` that is a device, a FIFO, a socket or a symbolic link is refused, with or
+   without ``overwrite``, without being opened (so nothing blocks on a FIFO or writes through a
+   link); ``OUT.partial`` and ``OUT.lock`` must also have no other name (a hard link).
+7. A write that fails (a full disk, a quota, a file size limit, an I/O error) ends the command
+   with one line naming the output (:class:`WriteFailed`); the partial output is removed (a
+   light field's ``OUT.partial`` is kept when it can be resumed, :mod:`lfsynth.writer`). HDF5
+   files are written through :class:`GuardedFile` (:func:`h5_output`), so that the HDF5 library
+   never sees a failed write, which leaves it unable to close the file and crashes the process.
 """
 from __future__ import annotations
 
 import datetime as _dt
 import errno
 import fcntl
+import functools
 import json
 import os
+import re
 import shutil
+import signal
 import socket
+import stat
 import sys
+import threading
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,6 +49,34 @@ from .errors import InputError
 
 #: Name of the marker file in every folder lfsynth writes.
 MARKER = ".lfsynth-output"
+
+#: errno values of a write that failed for want of room: a full disk, a quota, a size limit.
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+class WriteFailed(InputError):
+    """Writing the output ``path`` failed: ``reason`` (e.g. "no space left on device") and
+    ``outcome``, what is left (the partial output removed, or kept for a resume)."""
+
+    def __init__(self, path: str | os.PathLike, reason: str, outcome: str):
+        self.reason = reason
+        self.outcome = outcome
+        super().__init__(path, f"{reason} while writing; {outcome}")
+
+
+def write_reason(exc: BaseException) -> str:
+    """The one-line reason of a failed write, e.g. ``"no space left on device"``."""
+    if isinstance(exc, OSError) and exc.errno:
+        text = os.strerror(exc.errno)
+    else:
+        text = (str(exc).splitlines() or [type(exc).__name__])[0]
+    return text[:1].lower() + text[1:]
+
+
+def removed_outcome(path: str | os.PathLike) -> str:
+    """The outcome of a failed write whose partial output was removed."""
+    old = os.path.lexists(os.fspath(path))
+    return "the partial output was removed" + (" and the existing output is unchanged" if old else "")
 
 
 def partial_path(path: str | os.PathLike) -> str:
@@ -60,7 +102,8 @@ def check_output(path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike]
     Raises:
         InputError: the output exists (and ``overwrite`` is False), is an input or holds one,
             is a folder where a file is written (or the reverse), holds files that are not a
-            previous output of ``kind``, or its parent folder does not exist.
+            previous output of ``kind``, or its parent folder does not exist; the output,
+            ``OUT.partial`` or ``OUT.lock`` is a device, FIFO, socket or link (rule 6).
     """
     text = os.fspath(path)
     if not text:
@@ -79,25 +122,77 @@ def check_output(path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike]
             raise InputError(text, f"is also an input of this command ({source}); write the output elsewhere")
         if os.path.isdir(out) and _inside(source, out):
             raise InputError(text, f"holds the input {source}, which replacing the folder would delete; write the output elsewhere")
-    if not os.path.lexists(out):
-        return out
+    _check_existing(out, text, overwrite, kind)
+    check_companion(partial_path(out), "folder" if kind is not None else "file", "a partial output")
+    check_companion(lock_path(out), "file", "a lock file")
+    return out
+
+
+def _check_existing(out: str, text: str, overwrite: bool, kind: str | None) -> None:
+    """Rules 1, 4 and 6 for an output that exists (nothing for one that does not)."""
+    try:
+        st = os.lstat(out)
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(st.st_mode):
+        raise InputError(text, f"is {node_kind(out, st)}; lfsynth never writes through or replaces a link, with or without --overwrite (write to its target or elsewhere)")
+    if not (stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+        raise InputError(text, f"is {node_kind(out, st)}, not a regular file; lfsynth never writes to or replaces one, with or without --overwrite")
     if kind is None:
-        if os.path.isdir(out) and not os.path.islink(out):
+        if stat.S_ISDIR(st.st_mode):
             raise InputError(text, "is a folder; the output is a file")
         if not overwrite:
             raise InputError(text, "already exists (use --overwrite to replace it)")
-        return out
-    if not os.path.isdir(out) or os.path.islink(out):
+        return
+    if not stat.S_ISDIR(st.st_mode):
         raise InputError(text, f"exists and is not a folder; the output is a {kind} folder")
     if not os.listdir(out):
-        return out  # an empty folder is taken as it is
+        return  # an empty folder is taken as it is
     foreign = foreign_entries(out, kind)
     if not overwrite:
         raise InputError(text, "already exists (use --overwrite to replace it)")
     if foreign:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
         raise InputError(text, f"holds {shown}, which a previous {kind} output of lfsynth did not write; refusing to replace the folder")
-    return out
+
+
+def check_companion(path: str, expected: str, role: str) -> None:
+    """Rule 6 for ``OUT.partial`` and ``OUT.lock``: absent, or a ``"file"`` (regular, no other
+    name) or a ``"folder"`` (a real one) that lfsynth left there; anything else is refused
+    without being opened.
+
+    Raises:
+        InputError: naming ``path``: a device, FIFO, socket, link, or the wrong kind of entry.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if expected == "folder" and stat.S_ISDIR(st.st_mode):
+        return
+    if expected == "file" and stat.S_ISREG(st.st_mode) and st.st_nlink == 1:
+        return
+    what = node_kind(path, st)
+    if stat.S_ISREG(st.st_mode) and st.st_nlink > 1:
+        what = f"a file with {st.st_nlink - 1} other name(s) (hard links)"
+    raise InputError(path, f"is {what}, not {role} that lfsynth left; lfsynth neither opens nor removes it (remove it, then run again)")
+
+
+def node_kind(path: str, st: os.stat_result | None = None) -> str:
+    """What a directory entry is, for messages: "a FIFO (named pipe)", "a character device" …
+    (``st``: its ``lstat``)."""
+    st = os.lstat(path) if st is None else st
+    mode = st.st_mode
+    if stat.S_ISLNK(mode):
+        try:
+            return f"a symbolic link (to {os.readlink(path)})"
+        except OSError:
+            return "a symbolic link"
+    for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
 
 
 def foreign_entries(folder: str | os.PathLike, kind: str) -> list[str]:
@@ -174,12 +269,10 @@ class OutputLock:
         self.fd: int | None = None
 
     def acquire(self) -> "OutputLock":
-        """Take the lock; InputError naming the holder when another process has it."""
+        """Take the lock; InputError naming the holder when another process has it, or naming
+        ``OUT.lock`` when it is not a lock file (rule 6 of the module: never opened then)."""
         for _ in range(10):  # the holder may remove the file between our open and our flock
-            try:
-                fd = os.open(self.lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-            except OSError as exc:
-                raise InputError(self.path, f"cannot create the lock file {self.lock}: {exc.strerror}") from None
+            fd = self._open()
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -195,12 +288,38 @@ class OutputLock:
             if not same:  # the file we locked was removed by its previous holder: try again
                 os.close(fd)
                 continue
-            os.ftruncate(fd, 0)
-            started = _dt.datetime.now().isoformat(timespec="seconds")
-            os.write(fd, f"pid {os.getpid()} on {socket.gethostname()}, {_command()}, since {started}\n".encode("utf-8", "replace"))
             self.fd = fd
+            self._write_holder()
             return self
         raise InputError(self.path, f"cannot take the lock {self.lock} (it keeps being replaced)")
+
+    def _open(self) -> int:
+        """Open (or create) ``OUT.lock`` without following a link or blocking on a FIFO; a
+        file descriptor of a regular file with no other name."""
+        check_companion(self.lock, "file", "a lock file")
+        try:
+            fd = os.open(self.lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:  # a link put there since the check
+                check_companion(self.lock, "file", "a lock file")
+            raise InputError(self.path, f"cannot create the lock file {self.lock}: {exc.strerror}") from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:  # replaced since the check
+            os.close(fd)
+            check_companion(self.lock, "file", "a lock file")
+            raise InputError(self.lock, "changed while it was opened; not a lock file that lfsynth left there")
+        return fd
+
+    def _write_holder(self) -> None:
+        """Write the holder line; WriteFailed (lock released) when the disk is full."""
+        started = _dt.datetime.now().isoformat(timespec="seconds")
+        line = f"pid {os.getpid()} on {socket.gethostname()}, {_command()}, since {started}\n".encode("utf-8", "replace")
+        try:
+            os.ftruncate(self.fd, 0)
+            os.write(self.fd, line)
+        except OSError as exc:
+            self.release()
+            raise WriteFailed(self.path, write_reason(exc), f"the lock file {self.lock} could not be written; nothing was written") from None
 
     def release(self) -> None:
         """Remove the lock file and release the lock (idempotent)."""
@@ -240,31 +359,103 @@ def atomic_output(dst: str | os.PathLike, *, overwrite: bool = False, kind: str 
 
     ``kind`` None writes a file; a string writes a folder of that kind (created empty, given the
     marker when complete). The policy of :func:`check_output` applies and ``dst`` is locked
-    throughout. On an exception the partial output is removed and ``dst`` is left as it was.
+    throughout. On an exception the partial output is removed and ``dst`` is left as it was; a
+    failed write (rule 7 of the module) becomes one :class:`WriteFailed` naming ``dst``.
     """
     out = check_output(dst, inputs=inputs, overwrite=overwrite, kind=kind)
     with OutputLock(out):
         check_output(dst, inputs=inputs, overwrite=overwrite, kind=kind)  # again, now that we hold the lock
         tmp = Path(partial_path(out))
-        _remove(tmp)
-        if kind is not None:
-            tmp.mkdir()
         try:
+            _remove(tmp)  # what an interrupted run left (check_output vouched for what it is)
+            if kind is not None:
+                tmp.mkdir()
             yield tmp
             if kind is not None:
                 write_marker(tmp, kind)
+            elif tmp.is_file():
+                _fsync_file(tmp)  # a write the file system accepted but cannot store fails here
             replace(tmp, Path(out))
-        except BaseException:
+        except BaseException as exc:
             _remove(tmp)
-            raise
+            failure = _write_failure(exc, tmp, out)
+            if failure is None:
+                raise
+            raise failure from None
+
+
+def _write_failure(exc: BaseException, tmp: Path, out: str) -> WriteFailed | None:
+    """The one-line error of ``exc``, raised while ``tmp`` (the partial ``out``) was written, when
+    it is a failed write: an errno of :data:`NO_ROOM` anywhere, any OSError naming a file in
+    ``tmp``, a :class:`WriteFailed` of a file in it (a light field inside a folder output) or
+    another InputError naming one (a writer that could not write it: no input lies there).
+    None for anything else (bad input, an interruption, a bug)."""
+    if isinstance(exc, WriteFailed):
+        return WriteFailed(out, exc.reason, removed_outcome(out)) if _within(exc.path, tmp) else None
+    if isinstance(exc, InputError):
+        return WriteFailed(out, _errno_less_reason(OSError(exc.problem), tmp), removed_outcome(out)) if _within(exc.path, tmp) else None
+    code = getattr(exc, "errno", None) if isinstance(exc, OSError) else None
+    code = code or _hdf5_errno(exc)
+    if code in NO_ROOM:
+        return WriteFailed(out, os.strerror(code)[:1].lower() + os.strerror(code)[1:], removed_outcome(out))
+    if not isinstance(exc, OSError):
+        return None
+    named = [os.fsdecode(n) for n in (exc.filename, exc.filename2) if isinstance(n, (str, bytes, os.PathLike))]
+    if any(_within(n, tmp) for n in named):
+        return WriteFailed(out, write_reason(exc), removed_outcome(out))
+    if not named and not exc.errno and os.fspath(tmp) in str(exc):  # a library that says only "could not write" (OpenCV)
+        return WriteFailed(out, _errno_less_reason(exc, tmp), removed_outcome(out))
+    return None
+
+
+def _hdf5_errno(exc: BaseException) -> int | None:
+    """The errno an error of the HDF5 library quotes in its text (``errno = 28``), if any."""
+    if not isinstance(exc, (OSError, RuntimeError)):
+        return None
+    found = re.search(r"errno = (\d+)", str(exc))
+    return int(found.group(1)) if found else None
+
+
+def _errno_less_reason(exc: OSError, tmp: Path) -> str:
+    """The reason of a failed write reported without an errno: "no space left on device" when
+    the file system has (almost) nothing left, else the library's words, relative to ``tmp``."""
+    try:
+        st = os.statvfs(tmp.parent)
+        if st.f_bavail * st.f_frsize < (1 << 20):
+            return os.strerror(errno.ENOSPC)[:1].lower() + os.strerror(errno.ENOSPC)[1:]
+    except OSError:
+        pass
+    text = str(exc).replace(os.fspath(tmp) + os.sep, "").replace(os.fspath(tmp), tmp.name)
+    return write_reason(OSError(text))
+
+
+def _within(path: str | os.PathLike, folder: Path) -> bool:
+    path, folder = os.path.abspath(os.fspath(path)), os.fspath(folder)
+    return path == folder or path.startswith(folder + os.sep)
+
+
+def _fsync_file(path: Path) -> None:
+    """fsync ``path``; an OSError naming it when the file system cannot store what it accepted."""
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK)
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, os.fspath(path)) from None
+    finally:
+        os.close(fd)
 
 
 def replace(tmp: Path, dst: Path) -> None:
-    """Move the finished ``tmp`` over ``dst``; a folder ``dst`` is swapped out, then removed."""
+    """Move the finished ``tmp`` over ``dst``; a folder ``dst`` is swapped out, then removed (and
+    moved back when ``tmp`` cannot take its place)."""
     if dst.is_dir() and not dst.is_symlink():
         old = dst.with_name(f"{dst.name}.old-{uuid.uuid4().hex[:8]}")
         dst.rename(old)
-        tmp.rename(dst)
+        try:
+            tmp.rename(dst)
+        except BaseException:
+            old.rename(dst)
+            raise
         shutil.rmtree(old, ignore_errors=True)
     else:
         os.replace(tmp, dst)
@@ -289,3 +480,204 @@ def _remove(path: Path) -> None:
         shutil.rmtree(path)
     elif path.exists() or path.is_symlink():
         path.unlink()
+
+
+# ----- HDF5 outputs ------------------------------------------------------------------------------
+class GuardedFile:
+    """A file the HDF5 library writes through (h5py's ``fileobj`` driver) that never reports a
+    failed write to the library.
+
+    HDF5 cannot recover from a failed write: closing the file then fails half-way, and the
+    second close that h5py attempts when the process exits crashes it (a segfault). Here the
+    first failed write (ENOSPC, EDQUOT, EFBIG, EIO …) is kept in :attr:`error` (an OSError
+    naming the file) and it and every later write are dropped as if done, so that the library
+    stays consistent and closes the file; on disk the file holds what was written before the
+    failure. Whoever writes checks :attr:`error` after each step (:func:`h5_output`,
+    :class:`lfsynth.writer.LightFieldWriter`). Reads and writes go to explicit offsets
+    (``pread``, ``pwrite``); once :meth:`close` d, writes are dropped and reads find nothing,
+    so that a library that closes the file later (at exit) finds nothing to fail on either.
+
+    Python code now runs inside the library's calls, so an exception that a signal handler
+    raises there (Ctrl-C's KeyboardInterrupt, SIGTERM's) would reach the library as a failed
+    write too: while a GuardedFile is open, such a signal is handed on until it is handled
+    outside these calls (:func:`_handed_on`).
+
+    Args:
+        path: the file; opened without following a link or blocking on a FIFO, and refused
+            unless it is a regular file.
+        mode: ``"w"`` creates a new file (it must not exist), ``"r+"`` opens an existing one.
+    """
+
+    def __init__(self, path: str | os.PathLike, mode: str = "w"):
+        self.path = os.fspath(path)
+        self.error: OSError | None = None
+        self.pos = 0
+        flags = os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK | (os.O_CREAT | os.O_EXCL if mode == "w" else 0)
+        self.fd: int | None = os.open(self.path, flags, 0o644)
+        if not stat.S_ISREG(os.fstat(self.fd).st_mode):
+            self.close()
+            raise InputError(self.path, "is not a regular file; lfsynth writes HDF5 files only to regular files")
+        self._signals = _hand_signals_on()
+
+    # the file-object methods h5py's driver calls
+    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        if whence == os.SEEK_END:
+            offset += self.pos if self.fd is None else os.fstat(self.fd).st_size
+        elif whence == os.SEEK_CUR:
+            offset += self.pos
+        self.pos = offset
+        return offset
+
+    def tell(self) -> int:
+        return self.pos
+
+    def readinto(self, buffer) -> int:
+        count = 0 if self.fd is None else os.preadv(self.fd, [buffer], self.pos)
+        self.pos += count
+        return count
+
+    def read(self, size: int = -1) -> bytes:
+        if self.fd is None:
+            return b""
+        if size is None or size < 0:
+            size = max(0, os.fstat(self.fd).st_size - self.pos)
+        data = os.pread(self.fd, size, self.pos)
+        self.pos += len(data)
+        return data
+
+    def write(self, data) -> int:
+        """Write all of ``data`` at the current position; after a failure, drop it."""
+        view = memoryview(data).cast("B")
+        start, size = self.pos, len(view)
+        self.pos = start + size
+        done = 0 if self.fd is not None else size
+        try:
+            while self.error is None and done < size:
+                done += os.pwrite(self.fd, view[done:], start + done)
+        except OSError as exc:
+            self.error = OSError(exc.errno, exc.strerror, self.path)
+        return size
+
+    def truncate(self, size: int | None = None) -> int:
+        """Truncate (or extend) the file; after a failure, do nothing."""
+        size = self.pos if size is None else size
+        if self.error is None and self.fd is not None:
+            try:
+                os.ftruncate(self.fd, size)
+            except OSError as exc:
+                self.error = OSError(exc.errno, exc.strerror, self.path)
+        return size
+
+    def flush(self) -> None:
+        """Nothing is buffered here (:meth:`sync` makes the data durable)."""
+
+    # for the writer
+    def sync(self) -> None:
+        """fsync; a failure is kept in :attr:`error` like a failed write."""
+        if self.error is None and self.fd is not None:
+            try:
+                os.fsync(self.fd)
+            except OSError as exc:
+                self.error = OSError(exc.errno, exc.strerror, self.path)
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def close(self) -> None:
+        """Close the file descriptor (idempotent)."""
+        fd, self.fd = self.fd, None
+        if fd is not None:
+            os.close(fd)
+        if getattr(self, "_signals", False):
+            self._signals = False
+            _hand_signals_on(release=True)
+
+
+#: Signals whose Python handlers :func:`_hand_signals_on` wraps, and how many GuardedFiles are open.
+_HANDED_ON = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM", "SIGUSR1", "SIGUSR2") if hasattr(signal, name))
+_handing = {"open": 0, "saved": {}}
+
+
+def _hand_signals_on(release: bool = False) -> bool:
+    """Count a GuardedFile opened (or, ``release``, closed) in the main thread; the first one
+    wraps the Python handlers of :data:`_HANDED_ON` with :func:`_handed_on`, the last one puts
+    them back. False (nothing done) outside the main thread, where no handler runs."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if release:
+        _handing["open"] -= 1
+        if _handing["open"] == 0:
+            for sig, (handler, wrapper) in _handing["saved"].items():
+                if signal.getsignal(sig) is wrapper:  # not replaced meanwhile
+                    signal.signal(sig, handler)
+            _handing["saved"] = {}
+        return True
+    _handing["open"] += 1
+    if _handing["open"] == 1:
+        for sig in _HANDED_ON:
+            handler = signal.getsignal(sig)
+            if callable(handler):
+                wrapper = functools.partial(_handed_on, handler)
+                signal.signal(sig, wrapper)
+                _handing["saved"][sig] = (handler, wrapper)
+    return True
+
+
+def _handed_on(handler, signum: int, frame) -> None:
+    """Run ``handler``, unless the signal arrived inside a call of a :class:`GuardedFile` (the
+    HDF5 library between): then send it again a moment later, from another thread (sent from
+    here, it would be handled again at once, still inside), until the library has returned."""
+    caller = frame
+    while caller is not None:
+        if caller.f_code.co_filename == __file__ and caller.f_code.co_qualname.startswith("GuardedFile."):
+            again = threading.Timer(0.005, signal.pthread_kill, (threading.main_thread().ident, signum))
+            again.daemon = True
+            again.start()
+            return None
+        caller = caller.f_back
+    return handler(signum, frame)
+
+
+@contextmanager
+def h5_output(path: str | os.PathLike, mode: str = "w"):
+    """An ``h5py.File`` at ``path`` written through a :class:`GuardedFile` (``mode`` ``"w"``: a
+    new file, ``"r+"``: an existing one), closed when the block ends.
+
+    A failed write raises its OSError (naming ``path``; errno ENOSPC …) once the file is closed,
+    in place of whatever the block raised after it; nothing is written after the failure. Use it
+    inside :func:`atomic_output`, which turns that error into one line naming the output.
+    """
+    import h5py
+
+    guard = GuardedFile(path, mode)
+    try:
+        f = h5py.File(guard, mode)
+    except BaseException:
+        guard.close()
+        raise
+    try:
+        yield f
+    except BaseException:
+        close_h5(f, guard)
+        if guard.error is not None:
+            raise guard.error from None
+        raise
+    close_h5(f, guard)
+    if guard.error is not None:
+        raise guard.error
+
+
+def close_h5(f, guard: GuardedFile) -> None:
+    """Close the h5py file ``f`` written through ``guard``, then ``guard``; never raises (a
+    failed write is in ``guard.error``)."""
+    try:
+        if f is not None and f.id.valid:
+            f.close()
+    except Exception as exc:  # noqa: BLE001 - the library's words on a file it could not close
+        if guard.error is None:
+            guard.error = OSError(errno.EIO, write_reason(exc), guard.path)
+    try:
+        guard.close()
+    except OSError as exc:
+        if guard.error is None:
+            guard.error = OSError(exc.errno, exc.strerror, guard.path)

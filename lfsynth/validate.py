@@ -1,8 +1,9 @@
 """Check an lfsynth HDF5 file against the format spec (docs/format.md) and list every problem.
 
-:func:`validate` reads one view at a time, so memory stays at a few images whatever the size
-of the light field. A file that is not HDF5 at all raises :class:`InputError`; everything else
-comes back as a list of one-line problems (empty = valid).
+:func:`validate` decodes every chunk of the view and GT data, one view at a time, so memory
+stays at a few images whatever the size of the light field. A file that is not HDF5 at all (or
+whose structure :mod:`lfsynth.hdf5` refuses) raises :class:`InputError`; everything else, a
+corrupt chunk included, comes back as a list of one-line problems (empty = valid).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from . import limits, schema
 from .camera import CameraGrid
-from .hdf5 import attr_text, file_errors, open_h5
+from .hdf5 import attr_text, file_errors, is_library_error, library_message, open_h5
 from .jsontext import parse_json
 from .lightfield import written_images
 from .errors import InputError, shown
@@ -26,9 +27,13 @@ def validate(path: str | os.PathLike, progress: Callable[[int], None] | None = N
 
     ``progress`` (optional) is called with the number of views checked so far.
 
+    Every chunk of the view and GT data is decoded, one view at a time; a chunk that fails to
+    decompress or fails its checksum is a problem naming the dataset and the view.
+
     Raises:
-        InputError: the file is not HDF5, is corrupt (the HDF5 library cannot read it), or its
-            structure leaves the file (external links or storage; see :mod:`lfsynth.hdf5`).
+        InputError: the file is not HDF5, its structure is corrupt (the HDF5 library cannot read
+            it), leaves the file (external links or storage) or exceeds the bounds of
+            :mod:`lfsynth.hdf5` (nesting depth, chunk size).
     """
     path = os.fspath(path)
     with open_h5(path) as f, file_errors(path):
@@ -339,38 +344,74 @@ class _Checker:
 
     # ----- pixel data -------------------------------------------------------------------------
     def check_pixels(self, camera: CameraGrid) -> None:
-        """Per view: NaN policy, masks consistent, disparity equal to the conversion of depth."""
-        if "gt" not in self.f:
-            return
-        groups = self.gt_groups()
-        ref = tuple(int(i) for i in self.f["gt"].attrs["reference_view"])
-        self.check_gt_view(camera, groups, schema.COVERAGE_REFERENCE, (), ref)
+        """Per view: every chunk of the view data and the GT decoded (a chunk that fails to
+        decompress or fails its checksum is a problem naming the dataset and the view), then the
+        NaN policy, masks consistent, disparity equal to the conversion of depth. Memory: one
+        view of each dataset at a time."""
+        groups = self.gt_groups() if "gt" in self.f else []
+        if groups:
+            ref = tuple(int(i) for i in self.f["gt"].attrs["reference_view"])
+            self.check_gt_view(camera, groups, schema.COVERAGE_REFERENCE, (), ref)
+        images = self.view_datasets()
         for n, (v, h) in enumerate(camera.views(), 1):
-            self.check_gt_view(camera, groups, schema.COVERAGE_ALL, (v, h), (v, h))
+            for ds in images:
+                self.decoded(ds, (v, h), f"view {(v, h)}")
+            if groups:
+                self.check_gt_view(camera, groups, schema.COVERAGE_ALL, (v, h), (v, h))
             self.progress(n)
             if len(self.problems) > 50:
                 self.bad("more than 50 problems; stopped checking")
                 return
 
-    def check_gt_view(self, camera: CameraGrid, groups, coverage: str, index: tuple, view: tuple) -> None:
-        """Check the GT datasets of one coverage at one view (``index`` () for reference-only)."""
-        where = f"view {view}"
+    def view_datasets(self) -> list[h5py.Dataset]:
+        """The per-view image datasets besides GT: ``/views``, ``/views_linear``, the per-pixel
+        ``/render`` maps (their shapes were checked before)."""
+        found = [self.f["views"]] + ([self.f["views_linear"]] if "views_linear" in self.f else [])
+        render = self.f.get("render")
+        for name in render if isinstance(render, h5py.Group) else ():
+            if schema.RENDER_DATASETS.get(name, (None, "view"))[1] == "image":
+                found.append(render[name])
+        return found
 
-        def read(group, name):
-            if name in group and attr_text(group[name].attrs.get("coverage")) == coverage:
-                return group[name][index]
+    def decoded(self, ds: h5py.Dataset, index: tuple, where: str) -> np.ndarray | None:
+        """``ds[index]`` (one view: one chunk), or None after listing a chunk the HDF5 library
+        cannot decode (failed decompression or checksum) as a problem."""
+        try:
+            return ds[index]
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:
+            if not is_library_error(exc):
+                raise
+            self.bad(f"{ds.name} {where}: corrupt chunk, the HDF5 library cannot decode it ({library_message(exc)})")
             return None
 
-        for layer, group in groups:
+    def decoded_gt(self, groups, coverage: str, index: tuple, where: str) -> list[dict[str, np.ndarray]]:
+        """Every GT dataset of ``coverage`` at one view, per layer of ``groups``: ``{name: array}``
+        (a dataset whose chunk cannot be decoded is listed as a problem and left out)."""
+        out = []
+        for _, group in groups:
+            found = {}
+            for name in group:
+                ds = group[name]
+                if isinstance(ds, h5py.Dataset) and attr_text(ds.attrs.get("coverage")) == coverage:
+                    found[name] = self.decoded(ds, index, where)
+            out.append({k: a for k, a in found.items() if a is not None})
+        return out
+
+    def check_gt_view(self, camera: CameraGrid, groups, coverage: str, index: tuple, view: tuple) -> None:
+        """Decode the GT datasets of one coverage at one view (``index`` () for reference-only)
+        and check them."""
+        where = f"view {view}"
+        data = self.decoded_gt(groups, coverage, index, where)
+        for (_, group), found in zip(groups, data):
             label = group.name
-            depth, disparity, valid = (read(group, n) for n in schema.LAYER_NAMES)
+            depth, disparity, valid = (found.get(n) for n in schema.LAYER_NAMES)
             if depth is None or disparity is None or valid is None:
                 continue
             if np.any(depth <= 0):
                 self.bad(f"{label}/depth {where}: {int(np.sum(depth <= 0))} pixel(s) <= 0 (depth is planar z > 0, NaN = no hit)")
             if np.any(np.isnan(depth) != np.isnan(disparity)):
                 self.bad(f"{label}/disparity {where}: NaN where depth is not (or the reverse)")
-            vertical = read(group, "disparity_vertical")
+            vertical = found.get("disparity_vertical")
             if vertical is not None and np.any(np.isnan(vertical) != np.isnan(disparity)):
                 self.bad(f"{label}/disparity_vertical {where}: NaN where disparity is not (or the reverse)")
             if np.any(valid & ~np.isfinite(depth)):
@@ -384,23 +425,23 @@ class _Checker:
                     f"{label}/disparity {where}: differs from the conversion of depth by up to {err.max():.3g} px "
                     f"at {int(np.sum(err > tol))} pixel(s)"
                 )
-        gt = groups[0][1]
-        normals = read(gt, "normals")
+        gt, read = groups[0][1], data[0].get
+        normals = read("normals")
         if normals is not None:
             finite = np.all(np.isfinite(normals), axis=-1)
             if np.any(np.abs(np.linalg.norm(normals[finite], axis=-1) - 1) > 1e-3):
                 self.bad(f"/gt/normals {where}: normals that are not unit length (NaN = no hit)")
-        material = read(gt, "material")
+        material = read("material")
         if material is not None and material.size:
             classes = parse_json(gt["material"].attrs.get("classes", "[]"), "", "", expect=list)
             if int(material.max()) >= len(classes):
                 self.bad(f"/gt/material {where}: value {int(material.max())} has no class (classes: {classes})")
-        labels = read(gt, "labels")
+        labels = read("labels")
         if labels is not None:
             known = {int(k) for k in parse_json(gt["labels"].attrs.get("names", "{}"), "", "")}
             unnamed = sorted(set(np.unique(labels).tolist()) - {0} - known)
             if known and unnamed:
                 self.bad(f"/gt/labels {where}: label(s) {unnamed[:5]} have no name in the 'names' attribute")
-        sigma = read(gt, "depth_sigma")
+        sigma = read("depth_sigma")
         if sigma is not None and np.any(sigma < 0):
             self.bad(f"/gt/depth_sigma {where}: negative uncertainty")

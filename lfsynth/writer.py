@@ -5,7 +5,11 @@ The writer fills ``OUT.h5.partial`` view by view and records each finished view 
 ground truth) is written does :meth:`LightFieldWriter.finalize` mark the file complete, fsync it
 and rename it to ``OUT.h5``. A writer killed mid-way therefore leaves only the ``.partial`` file,
 which never opens as a complete light field; running the same job again reopens it and skips
-the views already written::
+the views already written. A write that fails (a full disk, a quota, a file size limit) stops the
+writer at once (:class:`~lfsynth.outputs.WriteFailed`, one line naming the output): the
+``.partial`` file is kept when it still opens with the views written so far (the next run
+resumes it) and removed otherwise; HDF5 writes go through :class:`~lfsynth.outputs.GuardedFile`,
+so the library never sees the failure and closes the file cleanly::
 
     with LightFieldWriter("out.h5", camera, gt=("depth", "normals")) as w:
         for v, h in w.pending():
@@ -14,9 +18,11 @@ the views already written::
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import os
 import warnings
+from contextlib import contextmanager
 from typing import Iterable, Mapping
 
 import h5py
@@ -26,7 +32,7 @@ from . import schema
 from .camera import CameraGrid
 from .errors import InputError
 from .job import LightFieldJob
-from .outputs import OutputLock, partial_path
+from .outputs import NO_ROOM, GuardedFile, OutputLock, WriteFailed, close_h5, partial_path, removed_outcome, write_reason
 
 __all__ = ["LightFieldWriter", "library_versions", "partial_path"]
 
@@ -41,6 +47,18 @@ def library_versions() -> dict[str, str]:
         "hdf5": h5py.version.hdf5_version,
         "numpy": np.__version__,
     }
+
+
+def _step(method):
+    """A method of :class:`LightFieldWriter` that touches the file: refused once a write has
+    failed, and ended by a write that fails in it (:meth:`LightFieldWriter._writing`)."""
+
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with self._writing():
+            return method(self, *args, **kwargs)
+
+    return run
 
 
 class LightFieldWriter:
@@ -77,7 +95,9 @@ class LightFieldWriter:
     Raises:
         InputError: the output policy refuses ``path`` (it exists and ``overwrite`` is False, it
             is an input of the job, it is a folder …), another process is writing it, or it
-            cannot be created.
+            cannot be created. :class:`~lfsynth.outputs.WriteFailed` (an InputError) from this
+            or any later method: a write failed (see the module docstring); the writer is then
+            closed, its lock released, and every later call raises the same error.
     """
 
     def __init__(
@@ -151,33 +171,53 @@ class LightFieldWriter:
         meta = dict(meta or {})
         if "provenance" in meta:
             self.job.provenance.update(meta.pop("provenance"))
+        self.file: h5py.File | None = None
+        self._guard: GuardedFile | None = None
+        self._failure: tuple[str, str] | None = None  # (reason, outcome) once a write failed
         self.lock = OutputLock(self.path).acquire()
         try:
             self.job.check()  # again, now that no other writer can create the output
-            if overwrite and os.path.exists(self.partial):
+            if overwrite and os.path.lexists(self.partial):
                 os.remove(self.partial)
             try:
-                self.file = self._resume() or self._create(source, scene, category, meta, label_names, material_classes)
+                with self._writing():
+                    self.file = self._resume() or self._create(source, scene, category, meta, label_names, material_classes)
             except OSError as exc:
                 raise InputError(self.partial, f"cannot write the light field ({exc.strerror or str(exc).splitlines()[0]})") from None
         except BaseException:
+            if self._guard is not None:
+                close_h5(self.file, self._guard)
             self.lock.release()
             raise
 
     # ----- set-up -----------------------------------------------------------------------------
+    def _open(self, mode: str) -> h5py.File:
+        """``OUT.partial`` as an h5py file written through a :class:`GuardedFile` (``"w"``: a
+        new file, ``"r+"``: the existing one)."""
+        self._guard = GuardedFile(self.partial, mode)
+        try:
+            self.file = h5py.File(self._guard, mode)
+        except BaseException:
+            self._guard.close()
+            raise
+        return self.file
+
     def _resume(self) -> h5py.File | None:
         if not os.path.exists(self.partial):
             return None
+        from .hdf5 import check_in_child
+
         try:
-            f = h5py.File(self.partial, "r+")
-        except OSError:
+            check_in_child(self.partial)  # a partial left by a crash mid-write may be corrupt
+            f = self._open("r+")
+        except (InputError, OSError):
             warnings.warn(f"{self.partial}: unreadable partial file (killed during a write?); starting over")
             os.remove(self.partial)
             return None
         same = f.attrs.get("writer_layout") == json.dumps(self.layout, sort_keys=True)
         if same and "view_complete" in f:
             return f
-        f.close()
+        close_h5(f, self._guard)
         warnings.warn(f"{self.partial}: partial file was written with other settings; starting over")
         os.remove(self.partial)
         return None
@@ -186,7 +226,7 @@ class LightFieldWriter:
         cam = self.camera
         V, H = cam.grid
         Y, X = cam.resolution
-        f = h5py.File(self.partial, "w")
+        f = self._open("w")
         f.attrs.update(
             {
                 "lfsynth_format": schema.FORMAT_VERSION,
@@ -258,22 +298,92 @@ class LightFieldWriter:
         fill = np.nan if dtype.kind == "f" else 0
         return group.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, fillvalue=fill, **kwargs)
 
+    # ----- failed writes ----------------------------------------------------------------------
+    @contextmanager
+    def _writing(self):
+        """Run a step that writes or reads the file: refused after a failed write; a write that
+        fails in it ends the writer (:meth:`_fail`), whatever else the step raised after it."""
+        self._check_failed()
+        try:
+            yield
+        except Exception:
+            self._check_writes()
+            raise
+        self._check_writes()
+
+    def _check_writes(self) -> None:
+        """End the writer (:meth:`_fail`) when a write has failed and it is not ended yet."""
+        if self._failure is None and self._guard is not None and self._guard.error is not None:
+            self._fail(self._guard.error)
+
+    def _check_failed(self) -> None:
+        if self._failure is not None:
+            raise WriteFailed(self.path, *self._failure)
+
+    def _fail(self, error: BaseException) -> None:
+        """After a failed write: close the file (nothing more reaches the disk), keep the
+        ``.partial`` file when the same command resumes it (it reads back, and the job is not
+        one with ``overwrite``, which starts afresh), else remove it; release the lock; raise."""
+        close_h5(self.file, self._guard)
+        kept = 0 if self.job.overwrite else self._resumable_views()  # --overwrite starts afresh: nothing to resume
+        if kept:
+            total = self.camera.V * self.camera.H
+            again = "once there is room" if getattr(error, "errno", None) in NO_ROOM else "once the problem is fixed"
+            outcome = f"the {kept} of {total} views written so far are kept in {self.partial}; run the same command again {again}: it resumes them"
+        else:
+            try:
+                os.remove(self.partial)
+            except FileNotFoundError:
+                pass
+            outcome = removed_outcome(self.path)
+        self.lock.release()
+        self._failure = (write_reason(error), outcome)
+        raise WriteFailed(self.path, *self._failure) from None
+
+    def _resumable_views(self) -> int:
+        """How many views the ``.partial`` file on disk holds, checked readable, when it is a
+        file that the next run of this job resumes; 0 when it is not (or holds none)."""
+        from .hdf5 import check_in_child
+
+        if not os.path.isfile(self.partial):
+            return 0
+        try:
+            check_in_child(self.partial)  # what a failed flush left may be corrupt: a crash stays there
+            with h5py.File(self.partial, "r") as f:
+                if f.attrs.get("writer_layout") != json.dumps(self.layout, sort_keys=True):
+                    return 0
+                done = np.asarray(f["view_complete"][()], dtype=bool)
+                if done.shape != tuple(self.camera.grid):
+                    return 0
+                per_view = []
+                f.visititems(lambda name, obj: per_view.append(obj) if isinstance(obj, h5py.Dataset) and obj.shape[:2] == done.shape and obj.ndim > 2 else None)
+                for v, h in zip(*np.nonzero(done)):
+                    for ds in per_view:
+                        ds[v, h]  # noqa: B018 - every chunk of a finished view must read back
+                return int(done.sum())
+        except Exception:  # noqa: BLE001 - whatever a partly written file makes the library raise
+            return 0
+
     # ----- progress ---------------------------------------------------------------------------
+    @_step
     def is_done(self, v: int, h: int) -> bool:
         """True when view ``(v, h)`` is already written (also in an earlier, interrupted run)."""
         return bool(self.file["view_complete"][v, h])
 
+    @_step
     def pending(self) -> list[tuple[int, int]]:
         """Views still to write, in row-major order."""
         done = self.file["view_complete"][()]
         return [(v, h) for v, h in self.camera.views() if not done[v, h]]
 
     @property
+    @_step
     def reference_pending(self) -> bool:
         """True while reference-view GT is declared but not yet written."""
         return "gt" in self.file and not bool(self.file["gt"].attrs["reference_written"])
 
     # ----- writing ----------------------------------------------------------------------------
+    @_step
     def write_view(self, v: int, h: int, image, *, linear=None, layers: Mapping[int, Mapping] | None = None, render: Mapping | None = None, **gt) -> None:
         """Write view ``(v, h)`` and its per-view GT, then mark the view complete.
 
@@ -310,6 +420,7 @@ class LightFieldWriter:
         self.file["view_complete"][v, h] = True
         self.file.flush()
 
+    @_step
     def write_reference_gt(self, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
         """Write the reference-only GT (``reference_gt``, ``reference_layers``), [Y, X] arrays."""
         if not (self.reference_names or self.reference_layers):
@@ -359,6 +470,7 @@ class LightFieldWriter:
             raise ValueError(f"GT {name}: shape {data.shape}, expected {shape}")
         ds[index] = data.astype(ds.dtype, copy=False)
 
+    @_step
     def write_extra(self, name: str, data) -> None:
         """Write (or replace) an extra dataset declared in :data:`schema.EXTRA_DATASETS`, e.g.
         ``capture/weight``; its dtype and number of axes are checked against the declaration."""
@@ -380,6 +492,7 @@ class LightFieldWriter:
         self.file.create_dataset(name, data=data, **kwargs)
         self.file.flush()
 
+    @_step
     def write_benchmark(self, data) -> None:
         """Write (or replace) ``/benchmark``: the high-resolution GT and region masks of a
         :class:`lfsynth.regions.RegionData`, compressed like the views."""
@@ -388,17 +501,20 @@ class LightFieldWriter:
         regions.write(self.file, data, self.compression)
         self.file.flush()
 
+    @_step
     def read_gt(self, name: str, v: int, h: int) -> np.ndarray:
         """Layer-0 GT ``name`` of view ``(v, h)`` as written so far (a dataset covering every
         view, or the reference view's)."""
         ds = self.file["gt"][name]
         return ds[v, h] if ds.attrs.get("coverage") == schema.COVERAGE_ALL else ds[()]
 
+    @_step
     def read_view(self, v: int, h: int) -> np.ndarray:
         """View ``(v, h)`` as written so far (uint8 [Y, X, C]); e.g. views of an earlier,
         interrupted run that a job needs again."""
         return self.file["views"][v, h]
 
+    @_step
     def set_meta(self, name: str, doc: Mapping) -> None:
         """Write or replace the JSON document ``/meta/<name>``; ``provenance`` replaces the
         job's provenance, which is written when the file is finalized."""
@@ -414,42 +530,58 @@ class LightFieldWriter:
     def finalize(self) -> str:
         """Mark the file complete, fsync it and rename it to its final name; returns that name.
 
-        Raises ValueError when views or reference GT are still missing.
+        Raises ValueError when views or reference GT are still missing; WriteFailed when a
+        write, the fsync or the rename fails (see :meth:`_fail`).
         """
-        pending = self.pending()
-        if pending:
-            raise ValueError(f"{self.partial}: {len(pending)} view(s) not written yet, e.g. {pending[0]}")
-        if self.reference_pending:
-            raise ValueError(f"{self.partial}: reference-view ground truth not written yet")
-        group = self.file["meta"]
-        if "provenance" in group:
-            del group["provenance"]
-        group.create_dataset("provenance", data=json.dumps({**self.job.provenance, "job": self.job.record()}, default=_json_default))
-        self.file.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        self.file.attrs["complete"] = True
-        self.file.flush()
-        self.file.close()
-        with os.fdopen(os.open(self.partial, os.O_RDONLY)) as fh:
-            os.fsync(fh.fileno())
-        os.replace(self.partial, self.path)
-        directory = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
+        with self._writing():
+            pending = self.pending()
+            if pending:
+                raise ValueError(f"{self.partial}: {len(pending)} view(s) not written yet, e.g. {pending[0]}")
+            if self.reference_pending:
+                raise ValueError(f"{self.partial}: reference-view ground truth not written yet")
+            group = self.file["meta"]
+            if "provenance" in group:
+                del group["provenance"]
+            group.create_dataset("provenance", data=json.dumps({**self.job.provenance, "job": self.job.record()}, default=_json_default))
+            self.file.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            self.file.attrs["complete"] = True
+            self.file.flush()
+            self.file.close()
+            self._guard.sync()  # a write the file system accepted but cannot store fails here
+        close_h5(None, self._guard)
+        self._check_writes()
         try:
-            os.fsync(directory)  # make the rename itself durable
-        finally:
-            os.close(directory)
+            os.replace(self.partial, self.path)
+        except OSError as exc:
+            self._fail(exc)
+        try:
+            directory = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
+            try:
+                os.fsync(directory)  # make the rename itself durable
+            finally:
+                os.close(directory)
+        except OSError:
+            pass  # the file is complete and in place; only the rename's durability is unsure
         self.lock.release()
         return self.path
 
     def close(self) -> None:
-        """Close without finalizing: the ``.partial`` file stays for a later resume."""
-        if self.file.id.valid:
-            self.file.close()
+        """Close without finalizing: the ``.partial`` file stays for a later resume (unless a
+        write failed while closing and it can no longer be resumed)."""
+        if self._failure is not None:
+            return
+        close_h5(self.file, self._guard)
+        try:
+            self._check_writes()
+        except WriteFailed:
+            return  # the caller is handling another exception: keep that one
         self.lock.release()
 
     def discard(self) -> None:
         """Close and remove the ``.partial`` file (the job met bad input: nothing to resume)."""
-        if self.file.id.valid:
-            self.file.close()
+        if self._failure is not None:
+            return
+        close_h5(self.file, self._guard)
         try:
             os.remove(self.partial)
         except FileNotFoundError:
@@ -461,7 +593,10 @@ class LightFieldWriter:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         """Finalize on success; on bad input (InputError) discard the partial file; on anything
-        else (an interruption, a crash) keep it for a resume."""
+        else (an interruption, a crash) keep it for a resume. After a failed write there is
+        nothing left to do (see :meth:`_fail`)."""
+        if self._failure is not None:
+            return
         if exc_type is None:
             self.finalize()
         elif issubclass(exc_type, InputError):

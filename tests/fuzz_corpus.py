@@ -33,6 +33,12 @@ class Case:
     outputs: list = field(default_factory=list)
     must_fail: bool = False
     allowed: tuple = (0, 2)
+    #: ``OUT.partial`` may stay after a failure (a light field that a later run resumes); the
+    #: error line must then name it.
+    keeps_partial: bool = False
+    #: ``(signal name, seconds)``: the runner sends this signal to itself that long after the
+    #: case started (e.g. ``("SIGTERM", 1.0)``).
+    signal: tuple | None = None
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -582,6 +588,13 @@ def build(root: Path) -> list[Case]:
     cases += _plenoptic_cases(root, base)
     cases += _scan_cases(root, base)
     cases += _cli_cases(root, base)
+    import fuzz_cases_hdf5
+    import fuzz_cases_names
+    import fuzz_cases_outputs
+    import fuzz_cases_scans
+
+    for module in (fuzz_cases_names, fuzz_cases_outputs, fuzz_cases_scans, fuzz_cases_hdf5):
+        cases += module.cases(root / module.__name__, base)
     return cases
 
 

@@ -16,8 +16,10 @@ import hashlib
 import json
 import os
 import resource
+import signal
 import sys
 import tempfile
+import threading
 import time
 
 
@@ -65,6 +67,11 @@ def run_case(case: dict, main) -> dict:
     os.dup2(out_fd.fileno(), 1)
     os.dup2(err_fd.fileno(), 2)
     peak_rss_reset()
+    timer = None
+    if case.get("signal"):  # a signal that arrives while the command runs, as from kill or Ctrl-C
+        name, after_s = case["signal"]
+        timer = threading.Timer(float(after_s), os.kill, (os.getpid(), getattr(signal, name)))
+        timer.start()
     t0 = time.perf_counter()
     escaped = ""
     try:
@@ -74,6 +81,9 @@ def run_case(case: dict, main) -> dict:
     except BaseException as exc:  # noqa: BLE001 - record what escaped the CLI's own handler
         code = -1
         escaped = f"{type(exc).__name__}: {exc}"
+    finally:
+        if timer is not None:
+            timer.cancel()
     seconds = time.perf_counter() - t0
     peak = peak_rss_mb()
     sys.stdout.flush()
@@ -88,8 +98,10 @@ def run_case(case: dict, main) -> dict:
         texts.append(fd.read(20000).decode("utf-8", "replace"))
         fd.close()
     changed = [p for p, d in before.items() if digest(p) != d]
-    left = [p for p in case["outputs"] if any(os.path.lexists(p + s) for s in ("", ".partial", ".lock"))]
-    return {"code": code, "stdout": texts[0], "stderr": texts[1], "escaped": escaped, "seconds": seconds, "peak_mb": peak, "inputs_changed": changed, "outputs_left": left}
+    suffixes = ("", ".lock") if case.get("keeps_partial") else ("", ".partial", ".lock")
+    left = [p for p in case["outputs"] if any(os.path.lexists(p + s) for s in suffixes)]
+    kept = [p + ".partial" for p in case["outputs"] if os.path.lexists(p + ".partial")]
+    return {"partials_kept": kept, "code": code, "stdout": texts[0], "stderr": texts[1], "escaped": escaped, "seconds": seconds, "peak_mb": peak, "inputs_changed": changed, "outputs_left": left}
 
 
 def main() -> None:

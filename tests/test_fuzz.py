@@ -28,6 +28,9 @@ CASE_TIMEOUT_S = 60.0
 MAX_CASE_SECONDS = 30.0
 MAX_CASE_PEAK_MB = 2500.0
 SHARDS = 2
+#: Every class of input the corpus holds; each has at least three cases.
+KINDS = ("hdf5", "hdf5 (HCI 2013)", "pfm", "cfg", "png/tiff", "stanford names", "lfp", "xml", "scans", "picks", "cli values",
+         "input names", "outputs", "scan counts", "hdf5 structure", "totals", "signals")
 
 #: Filled by the corpus fixture; printed in the terminal summary (tests/conftest.py).
 SUMMARY: dict = {}
@@ -112,6 +115,12 @@ def problems_of(case: fuzz_corpus.Case, result: dict) -> list[str]:
             out.append(f"{len(lines)} lines on stderr, expected one: {lines[:4]}")
         elif not lines[0].startswith("lfsynth: error: "):
             out.append(f"stderr line does not start with 'lfsynth: error: ': {lines[0][:200]}")
+    if case.signal:
+        if len(lines) != 1 or not lines[0].startswith(("lfsynth: terminated by ", "lfsynth: interrupted")):
+            out.append(f"stopped by {case.signal[0]}: expected one line saying so, got {lines[:4]}")
+        for kept in result.get("partials_kept", []):
+            if kept not in err:
+                out.append(f"{kept} left without the last line naming it: {lines[:2]}")
     if result["inputs_changed"]:
         out.append(f"inputs changed: {result['inputs_changed']}")
     if code != 0 and result["outputs_left"]:
@@ -126,11 +135,11 @@ def problems_of(case: fuzz_corpus.Case, result: dict) -> list[str]:
 def test_corpus_covers_every_input_kind(fuzz_results):
     kinds = Counter(case.kind for case, _ in fuzz_results)
     assert len(fuzz_results) >= 400, kinds
-    for kind in ("hdf5", "hdf5 (HCI 2013)", "pfm", "cfg", "png/tiff", "stanford names", "lfp", "xml", "scans", "picks", "cli values"):
+    for kind in KINDS:
         assert kinds[kind] >= 3, (kind, kinds)
 
 
-@pytest.mark.parametrize("kind", ["hdf5", "hdf5 (HCI 2013)", "pfm", "cfg", "png/tiff", "stanford names", "lfp", "xml", "scans", "picks", "cli values"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_bad_input_of_each_kind_fails_cleanly(fuzz_results, kind):
     failures = []
     for case, result in fuzz_results:

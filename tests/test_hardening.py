@@ -402,9 +402,9 @@ def test_declared_sizes_are_checked_before_anything_is_allocated(small_h5, tmp_p
     grid = edited(small_h5, tmp_path / "grid.h5", lambda f: f["camera"].attrs.__setitem__("grid", np.array([100000, 100000])))
 
     def never_written(f):
-        f["camera"].attrs["resolution"] = np.array([16384, 16384])
+        f["camera"].attrs["resolution"] = np.array([8192, 8192])  # 0.6 GP in all: within --max-total-pixels
         del f["views"]
-        f.create_dataset("views", shape=(3, 3, 16384, 16384, 3), dtype=np.uint8, chunks=(1, 1, 2048, 2048, 3))
+        f.create_dataset("views", shape=(3, 3, 8192, 8192, 3), dtype=np.uint8, chunks=(1, 1, 2048, 2048, 3))
 
     huge = edited(small_h5, tmp_path / "huge.h5", never_written)
     result = limited(["validate", grid])  # a problem of the file: listed, exit 1

@@ -49,6 +49,27 @@ RULES = {
 NOT_SCORED = ("pixels", "runtime", "runtime_log")
 
 
+#: Largest metrics.json read as a baseline (a report of hundreds of scenes is a few MB).
+MAX_BASELINE_BYTES = 64 << 20
+
+
+def read_baseline(path: str) -> dict:
+    """The report stored in a baseline ``metrics.json`` (``{"scenes": {...}, ...}``).
+
+    Raises:
+        InputError: naming ``path``: missing, larger than :data:`MAX_BASELINE_BYTES`, not
+            JSON, nested deeper than :data:`lfsynth.limits.MAX_NESTING`, or without ``scenes``.
+    """
+    from ..errors import InputError
+    from ..jsontext import parse_json
+    from ..limits import read_bounded
+
+    doc = parse_json(read_bounded(path, MAX_BASELINE_BYTES, "baseline metrics.json"), path, "the baseline")
+    if not isinstance(doc.get("scenes"), dict):
+        raise InputError(path, "not a metrics.json of lfsynth evaluate (no scenes)")
+    return doc
+
+
 def metric_name(key: str) -> str:
     """The metric of a flattened key: ``layer0.by_material.glass.badpix_0.07`` -> ``badpix_0.07``."""
     found = re.search(r"(badpix_[0-9.]+)$", key)

@@ -40,7 +40,8 @@ def lf_regression(request):
     (``seed``, ``seed + 1``, ...): the baseline stores each metric's spread and a later run may
     be worse by twice that. ``options`` are recorded with the baseline.
     """
-    from .baseline import regressions, seeded, spreads, with_baseline_info
+    from ..errors import InputError
+    from .baseline import read_baseline, regressions, seeded, spreads, with_baseline_info
     from .report import evaluate_scenes, resolve_estimator
 
     update = request.config.getoption("--lf-update-baselines", default=False)
@@ -60,8 +61,11 @@ def lf_regression(request):
             return report
         if not exists:
             pytest.fail(f"{baseline}: no baseline; run pytest --lf-update-baselines to write it", pytrace=False)
-        with open(baseline, encoding="utf-8") as f:
-            problems = regressions(report, json.load(f), tolerance)
+        try:
+            stored = read_baseline(baseline)
+        except InputError as exc:
+            pytest.fail(str(exc), pytrace=False)
+        problems = regressions(report, stored, tolerance)
         if problems:
             pytest.fail(f"estimator regressed against {baseline}:\n  " + "\n  ".join(problems), pytrace=False)
         return report

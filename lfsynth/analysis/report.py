@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
+from ..paths import inside, plain_name
 from .estimate import Estimate, load
 from .baseline import gt_digest, with_baseline_info
 from .baseline import regressions  # noqa: F401  (the harness's check, long imported from here)
@@ -39,7 +40,7 @@ def resolve_estimator(method: str | None = None, spec: str | None = None, tvl1: 
         fn, name = ESTIMATORS[method], method
 
     def run(views, camera):
-        result = fn(views, camera, **options)
+        result = fn(views, camera, **options) if not spec else _user_estimate(spec, fn, views, camera, options)
         if not isinstance(result, Estimate):  # a plain disparity array
             d = np.asarray(result, np.float32)
             result = Estimate(d, np.ones_like(d), method=name)
@@ -51,6 +52,28 @@ def resolve_estimator(method: str | None = None, spec: str | None = None, tvl1: 
         return result
 
     return (name + ("+tvl1" if tvl1 else "")), run
+
+
+def _user_estimate(spec: str, fn: Callable, views: np.ndarray, camera, options: dict):
+    """What a ``module:function`` estimator returns, checked: an :class:`Estimate`, or a real
+    disparity array of 2 (centre view) or 4 (every view) axes.
+
+    Raises:
+        InputError: naming ``spec``, when the estimator raises or returns anything else (its
+            code is the user's, so its failure is reported as the input's, in one line).
+    """
+    try:
+        result = fn(views, camera, **options)
+    except Exception as exc:  # noqa: BLE001 - the user's code may raise anything
+        text = str(exc).splitlines()[0][:160] if str(exc) else ""
+        raise InputError(spec, f"the estimator raised {type(exc).__name__}{': ' + text if text else ''}") from None
+    if isinstance(result, Estimate):
+        return result
+    array = np.asarray(result) if isinstance(result, (np.ndarray, list, tuple)) else None
+    if array is None or array.ndim not in (2, 4) or not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+        kind = type(result).__name__ if array is None else f"an array of {array.ndim} axes of {array.dtype}"
+        raise InputError(spec, f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats expected")
+    return array
 
 
 def read_prediction(path: str) -> np.ndarray:
@@ -69,6 +92,8 @@ def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
     for name in (scene, os.path.splitext(os.path.basename(gt_path))[0]):
         for folder in (os.path.join(predictions, "disp_maps"), predictions):
             path = os.path.join(folder, f"{name}.pfm")
+            if os.path.lexists(path):
+                inside(predictions, path, what="prediction")  # a link out of the submission is refused
             if os.path.isfile(path):
                 return path
     raise InputError(predictions, f"no prediction disp_maps/{scene}.pfm or {scene}.pfm for {gt_path}")
@@ -87,8 +112,11 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
             non-negative number.
     """
     path = prediction_for(predictions, scene, gt_path)
+    submission = os.path.dirname(path) if predictions.lower().endswith(".pfm") else predictions
     estimate = Estimate(read_prediction(path), None, method="predictions")
     layer1 = os.path.splitext(path)[0] + "_layer1.pfm"
+    if os.path.lexists(layer1):
+        inside(submission, layer1, what="prediction of layer 1")
     if os.path.isfile(layer1):
         second = read_prediction(layer1)
         estimate.layers[1] = second
@@ -96,6 +124,8 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
     stem = os.path.splitext(os.path.basename(path))[0]
     root = os.path.dirname(os.path.dirname(path)) if os.path.basename(os.path.dirname(path)) == "disp_maps" else os.path.dirname(path)
     runtime_path = os.path.join(root, "runtimes", f"{stem}.txt")
+    if os.path.lexists(runtime_path):
+        inside(submission, runtime_path, what="runtime file")
     if not os.path.isfile(runtime_path):
         return estimate, None
     try:
@@ -125,7 +155,9 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
     out = {"scenes": {}, "hci_mode": hci}
     for path in gt_paths:
         with tempfile.TemporaryDirectory(prefix="lfsynth-evaluate-") as tmp, LightField(_as_lightfield(path, tmp)) as lf:
-            scene = lf.scene or os.path.splitext(os.path.basename(path))[0]
+            if "disparity" not in lf.gt_names():
+                raise InputError(path, "has no ground-truth disparity to score against")
+            scene = plain_name(lf.scene, path, "scene name") if lf.scene else os.path.splitext(os.path.basename(path))[0]
             name = scene if scene not in out["scenes"] else f"{scene} ({os.path.basename(os.path.normpath(path))})"  # two files of one scene
             if predictions is not None:  # the runtime the submission states, not the reading
                 estimate, seconds = read_submission(predictions, scene, path)

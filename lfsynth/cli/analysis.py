@@ -53,9 +53,9 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
             ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
             tmp.write_bytes(data.tobytes())
         else:
-            import h5py
+            from ..outputs import h5_output
 
-            with h5py.File(tmp, "w") as f:
+            with h5_output(tmp) as f:
                 f["disparity"] = estimate.disparity
                 f["confidence"] = estimate.confidence
                 for k, layer in estimate.layers.items():
@@ -110,12 +110,9 @@ def cmd_evaluate(args) -> int:
     if args.baseline:
         if len(runs) > 1:
             raise InputError(args.baseline, "--baseline checks one method; give one")
-        try:
-            with open(args.baseline, encoding="utf-8") as f:
-                baseline = json.load(f)
-            baseline["scenes"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise InputError(args.baseline, f"not a metrics.json of lfsynth evaluate ({exc})") from None
+        from ..analysis.baseline import read_baseline
+
+        baseline = read_baseline(args.baseline)
     inputs = [*args.files, *(p for _, _, p, _ in runs if p), args.baseline]
     problems, reports = [], {}
     with atomic_output(args.output, overwrite=args.overwrite, kind="evaluate", inputs=[p for p in inputs if p]) as tmp:

@@ -31,6 +31,8 @@ def cmd_pick(args) -> int:
     # template written here; the overlay is redrawn on every run
     inputs = [args.file, args.scan] + ([args.output] if os.path.exists(args.output) else [])
     check_output(overlay, inputs=inputs, overwrite=True)
+    if not os.path.exists(args.output):
+        check_output(args.output, inputs=inputs)  # the template's place, before any work
     with LightField(args.file) as lf:
         camera = lf.camera
         view = lf.center
@@ -59,7 +61,7 @@ def cmd_pick(args) -> int:
     corners = cv2.goodFeaturesToTrack(gray, maxCorners=args.count, qualityLevel=0.01, minDistance=max(gray.shape) / (2.0 * np.sqrt(args.count)))
     corners = np.zeros((0, 2)) if corners is None else cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)).reshape(-1, 2)
     names = [f"p{i + 1}" for i in range(len(corners))]
-    write_picks(args.output, corners, None, names)
+    write_picks(args.output, corners, None, names, overwrite=False, inputs=[args.file, args.scan])
     picks_overlay(overlay, view, corners, names)
     print(f"wrote a template of {len(corners)} suggested picks -> {args.output} (fill X_m,Y_m,Z_m from the scan; "
           f"scan {os.path.basename(scan.path)} spans {np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()} m), overlay -> {overlay}")

@@ -1,7 +1,9 @@
 """``lfsynth`` command line: render, scenes, dataset, estimate, evaluate, capture, groundtruth, info, validate, import, export, preview, demo.
 
 Exit codes: 0 ok, 1 a check failed (validate), 2 bad usage or bad input (one line on stderr,
-no traceback).
+no traceback), 3 an internal error, 130 interrupted (Ctrl-C, SIGINT), 143 terminated (SIGTERM;
+129 for SIGHUP): the last line then says what was left (a light field's ``OUT.partial`` that
+the same command resumes, or nothing).
 """
 from __future__ import annotations
 
@@ -10,10 +12,13 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 import warnings
 
+from .. import signals
 from ..errors import InputError, size_text
+from ..outputs import NO_ROOM
 from .analysis import cmd_estimate, cmd_evaluate
 from .common import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_INTERNAL, EXIT_OK, check_number, progress
 from .dataset import cmd_dataset
@@ -139,6 +144,7 @@ def cmd_import(args) -> int:
         options.update(pattern=args.pattern, first=args.first)
     if fmt == "eslf":
         options.update(views=args.views, central=args.central)
+    options = {key: value for key, value in options.items() if value is not None}  # an option not given: the importer's default
     for option, value, allowed in (("--pattern", args.pattern, "folder"), ("--first", args.first, "folder"), ("--views", args.views, "eslf"), ("--central", args.central, "eslf"),
                                    ("--baseline-mm", args.baseline_mm, "folder or eslf")):
         if value is not None and fmt not in allowed.split(" or "):
@@ -236,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--verbose", action="store_true", help="let libraries (libpng, Open3D, Dr.Jit) print their warnings")
     parser.add_argument("--max-pixels", metavar="N", help="largest image, raw or view in pixels (default 2**28; env LFSYNTH_MAX_PIXELS)")
     parser.add_argument("--max-views", metavar="N", help="most views of a light field (default 4096; env LFSYNTH_MAX_VIEWS)")
+    parser.add_argument("--max-total-pixels", metavar="N", help="most pixels of all the images of one input together (default 2**30; env LFSYNTH_MAX_TOTAL_PIXELS)")
     parser.add_argument("--read-timeout", metavar="S", help="seconds an HDF5 file's structure may take to read (default 60)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from ..interop import FORMATS, IMPORT_FORMATS
@@ -388,6 +395,58 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"lfsynth: warning: {message}", file=sys.stderr)
 
 
+def _stopped(args, signum: int, before) -> int:
+    """The last line and exit code (128 + the signal's number) of a command stopped by a signal
+    (``before``: :func:`_output_state` when it started)."""
+    if signum == signal.SIGINT:
+        print(f"lfsynth: interrupted{_left_behind(args, before)}", file=sys.stderr)
+    else:
+        print(f"lfsynth: terminated by {signal.Signals(signum).name}{_left_behind(args, before)}", file=sys.stderr)
+    return 128 + signum
+
+
+def _output_state(args) -> tuple | None:
+    """``(exists, mtime_ns)`` of the command's output, None when it has none."""
+    output = getattr(args, "output", None)
+    if not (isinstance(output, str) and output):
+        return None
+    try:
+        return True, os.lstat(output).st_mtime_ns
+    except OSError:
+        return False, 0
+
+
+def _left_behind(args, before) -> str:
+    """What a stopped command leaves, for its last line: the partial light field that the same
+    command resumes, an output folder it was filling (a dataset, resumed the same way), or
+    nothing."""
+    if before is None:
+        return ""
+    output = args.output
+    if os.path.isfile(output + ".partial"):
+        return f"; {output}.partial holds what was written and the same command resumes it"
+    if _output_state(args) != before:
+        return f"; {output} holds what was written so far and the same command resumes it"
+    return "; nothing was written"
+
+
+def _run_with_warnings(args, verbose: bool) -> int:
+    """Run the command; its warnings are shown (one line each) only when it succeeds, after
+    it, so that a failure is one line. Floating-point warnings of numerical libraries are shown
+    only with ``--verbose``."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        code = args.run(args)
+    seen = set()
+    for w in caught:
+        text = str(w.message)
+        if text in seen or (issubclass(w.category, RuntimeWarning) and not verbose):
+            continue
+        seen.add(text)
+        _one_line_warning(text, w.category, w.filename, w.lineno)
+    return code
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (the usage itself is ``--help``)."""
 
@@ -398,7 +457,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: Options of the top-level command, accepted anywhere on the command line.
 GLOBAL_FLAGS = ("--debug", "--verbose")
-GLOBAL_VALUES = ("--max-pixels", "--max-views", "--read-timeout")
+GLOBAL_VALUES = ("--max-pixels", "--max-views", "--read-timeout", "--max-total-pixels")
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
@@ -449,7 +508,7 @@ def _configure(options: dict) -> None:
 
     quiet.VERBOSE = bool(options.get("verbose"))
     values = {}
-    for key, kind, minimum in (("max_pixels", int, 1), ("max_views", int, 1), ("read_timeout", float, 1e-9)):
+    for key, kind, minimum in (("max_pixels", int, 1), ("max_views", int, 1), ("read_timeout", float, 1e-9), ("max_total_pixels", int, 1)):
         if key in options:
             option = "--" + key.replace("_", "-")
             try:
@@ -459,7 +518,7 @@ def _configure(options: dict) -> None:
             except (TypeError, ValueError):
                 raise InputError(option, f"{options[key]!r}: expected a positive {'integer' if kind is int else 'number'}") from None
             values[key] = value
-    limits.configure(values.get("max_pixels"), values.get("max_views"), values.get("read_timeout"))
+    limits.configure(values.get("max_pixels"), values.get("max_views"), values.get("read_timeout"), values.get("max_total_pixels"))
 
 
 def _internal_error(exc: BaseException) -> int:
@@ -479,7 +538,8 @@ def main(argv: list[str] | None = None) -> int:
 
     Every failure ends in one line on stderr: ``lfsynth: error: <path>: <problem>`` (exit 2)
     for bad input or bad usage, ``lfsynth: internal error: ...`` (exit 3) for a bug, with the
-    traceback under ``--debug``.
+    traceback under ``--debug``; ``lfsynth: interrupted; ...`` (130) or ``lfsynth: terminated by
+    SIGTERM; ...`` (143) when stopped, naming what was left.
     """
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -493,36 +553,42 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, usage errors (one line, see _Parser)
         return int(exc.code or 0)
     warnings.showwarning = _one_line_warning
+    before = _output_state(args)
     try:
-        _configure(options)
-        return args.run(args)
-    except InputError as exc:
-        print(f"lfsynth: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        with signals.unwind():
+            _configure(options)
+            return _run_with_warnings(args, bool(options.get("verbose")))
     except KeyboardInterrupt:
-        print("lfsynth: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # e.g. `lfsynth info x.h5 | head -1`: the reader went away
-        _silence_stdout()
-        return EXIT_OK
-    except OSError as exc:
-        if debug:
-            raise
-        if exc.filename:
-            print(f"lfsynth: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-        return _internal_error(exc)
-    except MemoryError:
-        if debug:
-            raise
-        print("lfsynth: error: out of memory: the input needs more memory than this machine has (see --max-pixels, --max-views)", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except Exception as exc:  # noqa: BLE001 - the one place where every other failure ends
-        if debug:
-            raise
-        return _internal_error(exc)
+        return _stopped(args, signal.SIGINT, before)
+    except signals.Terminated as exc:
+        return _stopped(args, exc.signum, before)
+    except BaseException as exc:  # noqa: BLE001 - a signal's exception wrapped by a library
+        if signals.stopped_by is not None:
+            return _stopped(args, signals.stopped_by, before)
+        return _failed(exc, debug, getattr(args, "output", None))
     finally:
         _configure({})  # the process-wide bounds and chatter setting are this command's only
+
+
+def _failed(exc: BaseException, debug: bool, output: str | None = None) -> int:
+    """The one line and exit code of a command that raised ``exc``; with ``debug`` an internal
+    error is raised again (its traceback shown). Exceptions that are not errors (SystemExit)
+    pass on. A write that found no room and named no file is the command's ``output``'s."""
+    if isinstance(exc, InputError):
+        print(f"lfsynth: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if isinstance(exc, BrokenPipeError):  # e.g. `lfsynth info x.h5 | head -1`: the reader went away
+        _silence_stdout()
+        return EXIT_OK
+    if not isinstance(exc, Exception) or debug:
+        raise exc
+    if isinstance(exc, OSError) and (exc.filename or (exc.errno in NO_ROOM and output)):
+        print(f"lfsynth: error: {exc.filename or output}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if isinstance(exc, MemoryError):
+        print("lfsynth: error: out of memory: the input needs more memory than this machine has (see --max-pixels, --max-views)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return _internal_error(exc)
 
 
 def _silence_stdout() -> None:

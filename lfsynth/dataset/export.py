@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..outputs import atomic_output
+from ..paths import inside, plain_name
 from .generate import MANIFEST, load_manifest
 
 
@@ -52,16 +53,28 @@ def export_dataset(src: str, fmt: str, out: str, split: str | None = None, overw
     manifest = load_manifest(os.path.join(src, MANIFEST))
     if not manifest:
         raise InputError(src, f"no {MANIFEST}: not a generated dataset")
+    manifest_path = os.path.join(src, MANIFEST)
+    for name, record in manifest["scenes"].items():
+        plain_name(name, manifest_path, "scene name")  # each becomes <split>/<scene> in the export
+        if not isinstance(record, dict):
+            raise InputError(manifest_path, f"scene {name!r}: its record is not a JSON object")
     done = sorted(n for n, r in manifest["scenes"].items() if r.get("status") == "done")
     if not done:
         raise InputError(src, "the dataset has no finished scenes")
-    splits = assign_splits(done, split, int(manifest["settings"].get("seed", 0)))
+    settings = manifest.get("settings", {})
+    seed = settings.get("seed", 0) if isinstance(settings, dict) else None
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise InputError(manifest_path, f"settings.seed {seed!r} is not an integer")
+    splits = assign_splits(done, split, seed)
     suffix = ".h5" if fmt == "hci2013" else ""
     with atomic_output(out, overwrite=overwrite, kind=f"dataset export {fmt}", inputs=[src]) as tmp:
         for name in done:
             target = os.path.join(tmp, splits[name], name + suffix)
             os.makedirs(os.path.dirname(target), exist_ok=True)
-            with LightField(os.path.join(src, manifest["scenes"][name].get("file", f"{name}.h5"))) as lf:
+            file = manifest["scenes"][name].get("file", f"{name}.h5")
+            if not isinstance(file, str):
+                raise InputError(manifest_path, f"scene {name!r}: file {file!r} is not a path")
+            with LightField(inside(src, file, manifest_path, f"scene {name!r} file")) as lf:
                 export_lightfield(lf, fmt, target)
             if on_scene is not None:
                 on_scene(name)

@@ -18,6 +18,8 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from .. import signals
+
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
 
@@ -139,6 +141,7 @@ def _complete(path: str) -> bool:
         with LightField(path, sandbox=False):  # a file this generator wrote
             return True
     except Exception:  # noqa: BLE001 - missing, partial or broken: render it again
+        signals.raise_if_stopped()
         return False
 
 
@@ -188,6 +191,7 @@ def generate(out_dir: str, settings: DatasetSettings, executor: cf.Executor, on_
                 record = future.result()
                 record["attempts"] = failures.get(task.name, 0) + 1
             except Exception as exc:  # noqa: BLE001 - a scene's failure is recorded, the run goes on
+                signals.raise_if_stopped()
                 failures[task.name] = failures.get(task.name, 0) + 1
                 if failures[task.name] < attempts:
                     pending[executor.submit(render_task, task)] = task

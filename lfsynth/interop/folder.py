@@ -29,6 +29,7 @@ from .. import limits
 from ..camera import CameraGrid
 from ..errors import InputError, size_text
 from ..job import LightFieldJob
+from ..paths import check_links
 from ..schema import GZIP_LEVEL
 from .images import image_header, read_image, to_uint8
 
@@ -130,6 +131,8 @@ def check_sizes(found: dict) -> tuple[int, int, int]:
     """
     paths = [found[k] for k in sorted(found)]
     expected = image_header(paths[0])
+    limits.check_pixels(paths[0], expected[0], expected[1], "view")
+    limits.check_total_pixels(paths[0].parent, len(paths) * expected[0] * expected[1], len(paths), "views")  # all alike, or refused below
     for path in paths[1:]:
         this = image_header(path)
         if this != expected:
@@ -139,7 +142,11 @@ def check_sizes(found: dict) -> tuple[int, int, int]:
 
 def _camera(folder, grid, resolution, focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm) -> CameraGrid:
     warnings.warn(f"{folder}: the views carry no intrinsics or baseline; assuming {focal_length_mm:g} mm on a {sensor_size_mm:g} mm sensor, a {baseline_mm:g} mm baseline, zero disparity at {focus_distance_m:g} m")
-    return CameraGrid(grid=grid, resolution=resolution, baseline_m=(baseline_mm * 1e-3, baseline_mm * 1e-3), focal_length_mm=focal_length_mm, sensor_size_mm=sensor_size_mm, focus_distance_m=focus_distance_m)
+    try:
+        return CameraGrid(grid=grid, resolution=resolution, baseline_m=(baseline_mm * 1e-3, baseline_mm * 1e-3), focal_length_mm=focal_length_mm, sensor_size_mm=sensor_size_mm,
+                          focus_distance_m=focus_distance_m)
+    except ValueError as exc:
+        raise InputError(folder, str(exc)) from None
 
 
 def import_folder(src: str | os.PathLike, out_path: str | os.PathLike, *, pattern: str | None = None, first: int | None = None, focal_length_mm: float = 50.0, sensor_size_mm: float = 36.0,
@@ -152,6 +159,8 @@ def import_folder(src: str | os.PathLike, out_path: str | os.PathLike, *, patter
     """
     folder = Path(src)
     job = LightFieldJob(out_path, inputs=[folder], overwrite=overwrite, command="import folder")
+    if folder.is_dir():
+        check_links(folder, "folder of views")
     layout, pattern = ("pattern", pattern) if pattern else detect_layout(folder)
     found = scan(folder, pattern)
     if not found:

@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..hdf5 import file_errors
 from ..job import LightFieldJob
 from ..lightfield import LightField, open_h5
-from ..outputs import atomic_output
+from ..outputs import atomic_output, h5_output
 from ..schema import GZIP_LEVEL
 
 REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
@@ -178,7 +178,7 @@ def export_hci2013(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = 
     """
     camera = lf.camera
     original = lf.meta("provenance").get("attrs", {}) if lf.meta("provenance").get("format") == "hci2013" else {}
-    with atomic_output(dst, overwrite=overwrite, inputs=[lf.path]) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_output(dst, overwrite=overwrite, inputs=[lf.path]) as tmp, h5_output(tmp) as f:
         attrs = camera.to_hci2013()
         attrs["channels"] = lf.shape[4]
         for key in PASSTHROUGH_ATTRS:

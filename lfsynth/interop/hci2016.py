@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import configparser
 import io
-import json
 import math
 import os
 import warnings
@@ -25,8 +24,10 @@ from .. import limits, regions
 from ..camera import CameraGrid
 from ..errors import InputError, size_text
 from ..job import LightFieldJob
+from ..jsontext import parse_json
 from ..lightfield import LightField
 from ..outputs import atomic_output
+from ..paths import check_links
 from ..schema import GZIP_LEVEL
 from .images import image_header, read_image, write_image
 from .pfm import read_pfm, write_pfm
@@ -123,12 +124,14 @@ def import_hci2016(
     if not folder.is_dir():
         raise InputError(folder, "no such folder")
     job = LightFieldJob(out_path, inputs=[folder], overwrite=overwrite, command="import hci2016")
+    check_links(folder, "HCI 2016 folder")
     raw, values = read_cfg(folder / CFG_NAME)
     try:
         camera = CameraGrid.from_hci2016(values)
     except ValueError as exc:
         raise InputError(folder / CFG_NAME, str(exc)) from None
     V, H = camera.grid
+    limits.check_total_pixels(folder / CFG_NAME, V * H * camera.resolution[0] * camera.resolution[1], V * H, "views")
     names = [view_name(i) for i in range(V * H)]
     missing = [n for n in names if not (folder / n).is_file()]
     if missing:
@@ -314,7 +317,8 @@ def cfg_text(lf: LightField) -> str:
                 parser.set(section, key, text)
     meta = dict(original.get("meta", {}))
     if not meta:
-        version = json.loads(lf.attrs.get("versions", "{}")).get("lfsynth", "")
+        versions = parse_json(lf.attrs.get("versions", "{}"), lf.path, "the versions attribute")
+        version = versions.get("lfsynth", "")
         meta = {"scene": lf.scene, "category": lf.category, "date": str(lf.attrs.get("created", ""))[:10], "version": f"lfsynth {version}"}
         if "disparity" in lf.gt_names():
             d = lf.gt("disparity")

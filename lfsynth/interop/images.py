@@ -6,6 +6,7 @@ anything is decoded, so a small file that declares a huge image is refused at on
 """
 from __future__ import annotations
 
+import errno
 import os
 import struct
 
@@ -27,7 +28,7 @@ def image_header(path: str | os.PathLike) -> tuple[int, int, int]:
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise InputError(path, "no such file")
+        raise InputError(path, "is a folder, not an image" if os.path.isdir(path) else "no such file" if not os.path.lexists(path) else "is not a regular file")
     try:
         with open(path, "rb") as fh:
             head = fh.read(33)
@@ -129,7 +130,10 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
         image = image[..., ::-1]
     elif image.ndim == 3 and image.shape[2] == 4:
         image = image[..., [2, 1, 0, 3]]
+    path = os.fspath(path)
     with native_chatter():
-        ok = cv2.imwrite(os.fspath(path), np.ascontiguousarray(image))
+        ok, data = cv2.imencode(os.path.splitext(path)[1] or ".png", np.ascontiguousarray(image))
     if not ok:
-        raise OSError(f"{path}: could not write image")
+        raise OSError(errno.EINVAL, "the image could not be encoded", path)
+    with open(path, "wb") as fh:  # a failed write raises with its errno (a full disk: ENOSPC)
+        fh.write(data.tobytes())

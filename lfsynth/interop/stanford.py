@@ -21,6 +21,7 @@ from ..errors import InputError, size_text
 from ..job import LightFieldJob
 from ..lightfield import LightField
 from ..outputs import atomic_output
+from ..paths import check_links
 from ..schema import GZIP_LEVEL
 from .folder import check_sizes, grid_of
 from .images import read_image, to_uint8, write_image
@@ -33,6 +34,7 @@ def scan_folder(folder: str | os.PathLike) -> dict[tuple[int, int], tuple[Path, 
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(folder, "no such folder")
+    check_links(folder, "Stanford folder")
     found = {}
     for path in sorted(folder.iterdir()):
         m = NAME.match(path.name)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import signals
+
 
 def denoise(color: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndarray | None = None) -> np.ndarray:
     """float32 [Y, X, 3] denoised linear radiance.
@@ -39,5 +41,6 @@ def available() -> str | None:
     try:
         import pyoidn  # noqa: F401
     except Exception as exc:  # noqa: BLE001 - any failure to load the native library
+        signals.raise_if_stopped()
         return f"OpenImageDenoise (pyoidn) cannot be loaded: {exc}"
     return None

@@ -50,7 +50,7 @@ def select_variant(variant: str | None = None) -> str:
     """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
     if variant in (None, PREFERRED_VARIANT) and "DRJIT_LIBLLVM_PATH" not in os.environ and os.path.exists(LIBLLVM19):
         os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM19
-    from .. import quiet
+    from .. import quiet, signals
 
     with quiet.native_chatter():  # Dr.Jit reports a missing libLLVM on import
         import drjit as dr
@@ -67,6 +67,7 @@ def select_variant(variant: str | None = None) -> str:
             dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
         return PREFERRED_VARIANT
     except Exception as exc:  # noqa: BLE001 - any failure of the LLVM backend means: fall back
+        signals.raise_if_stopped()  # unless it failed because the command was stopped
         warnings.warn(f"Mitsuba {PREFERRED_VARIANT} unavailable ({exc}); rendering with {FALLBACK_VARIANT}, about 2x slower")
         mi.set_variant(FALLBACK_VARIANT)
         return FALLBACK_VARIANT
