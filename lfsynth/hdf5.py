@@ -268,7 +268,9 @@ def _collect(pid: int, read_fd: int, timeout_s: float) -> tuple[str, str]:
 def _spawned(path: str, timeout_s: float) -> tuple[str, str]:
     try:
         code = "import sys; from lfsynth.hdf5 import _child_main; print(*_child_main(sys.argv[1]), sep='\\n')"
-        run = subprocess.run([sys.executable, "-c", code, path], capture_output=True, timeout=timeout_s, text=True)
+        bounds = {"LFSYNTH_MAX_PIXELS": limits.MAX_PIXELS, "LFSYNTH_MAX_VIEWS": limits.MAX_VIEWS, "LFSYNTH_MAX_TOTAL_PIXELS": limits.MAX_TOTAL_PIXELS}
+        env = {**os.environ, **{key: str(value) for key, value in bounds.items()}}  # this process's bounds (--max-pixels …), not the defaults
+        run = subprocess.run([sys.executable, "-c", code, path], capture_output=True, timeout=timeout_s, text=True, env=env)
     except subprocess.TimeoutExpired:
         return "timeout", ""
     if run.returncode < 0:

@@ -8,7 +8,7 @@ which never opens as a complete light field; running the same job again reopens 
 the views already written. A write that fails (a full disk, a quota, a file size limit) stops the
 writer at once (:class:`~lfsynth.outputs.WriteFailed`, one line naming the output): the
 ``.partial`` file is kept when it still opens with the views written so far (the next run
-resumes it) and removed otherwise; HDF5 writes go through :class:`~lfsynth.outputs.GuardedFile`,
+resumes it) and removed otherwise; HDF5 writes go through :class:`~lfsynth.h5write.GuardedFile`,
 so the library never sees the failure and closes the file cleanly::
 
     with LightFieldWriter("out.h5", camera, gt=("depth", "normals")) as w:
@@ -32,7 +32,8 @@ from . import schema
 from .camera import CameraGrid
 from .errors import InputError
 from .job import LightFieldJob
-from .outputs import NO_ROOM, GuardedFile, OutputLock, WriteFailed, close_h5, partial_path, removed_outcome, write_reason
+from .h5write import GuardedFile, close_h5
+from .outputs import NO_ROOM, OutputLock, WriteFailed, partial_path, removed_outcome, write_reason
 
 __all__ = ["LightFieldWriter", "library_versions", "partial_path"]
 

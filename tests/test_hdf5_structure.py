@@ -225,3 +225,15 @@ def test_hci2013_import_refuses_chunks_larger_than_its_images(plates, tmp_path, 
     assert code == 2 and len(lines) == 1 and "LF is stored in chunks (1, 1, 1024, 1024, 3) larger than" in lines[0], lines
     assert not (tmp_path / "out.h5").exists()
 
+
+
+def test_a_fresh_child_checks_with_this_process_bounds(plates, tmp_path, monkeypatch):
+    """Where the structure is checked in a fresh interpreter (the process has threads), the
+    bounds set here (``--max-pixels``) reach it."""
+    def declared(f):
+        f.create_dataset("junk", shape=(8192, 8192), dtype=np.float32, chunks=(8192, 4096))
+
+    bad = edited(plates, tmp_path / "junk.h5", declared)
+    monkeypatch.setattr(limits, "MAX_PIXELS", 2**22)
+    code, message = hdf5._spawned(str(bad), 60.0)
+    assert code == "error" and "more than the 67.1 MB" in message, (code, message)

@@ -248,7 +248,7 @@ def test_ctrl_c_inside_an_hdf5_write_is_raised_after_the_library_returns(tmp_pat
     import h5py
     import numpy as np
 
-    from lfsynth import outputs
+    from lfsynth import h5write
 
     real, sent, after = os.pwrite, [], []
 
@@ -259,9 +259,9 @@ def test_ctrl_c_inside_an_hdf5_write_is_raised_after_the_library_returns(tmp_pat
         return real(fd, data, offset)
 
     with pytest.raises(KeyboardInterrupt):
-        with outputs.h5_output(tmp_path / "x.h5") as f:
+        with h5write.h5_output(tmp_path / "x.h5") as f:
             f["a"] = np.arange(1000)
-            monkeypatch.setattr(outputs.os, "pwrite", interrupting_once)
+            monkeypatch.setattr(h5write.os, "pwrite", interrupting_once)
             f.flush()  # the library sees no failure; the interrupt comes once it has returned
             time.sleep(2)
             after.append(True)  # not reached

@@ -53,7 +53,7 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
             ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
             tmp.write_bytes(data.tobytes())
         else:
-            from ..outputs import h5_output
+            from ..h5write import h5_output
 
             with h5_output(tmp) as f:
                 f["disparity"] = estimate.disparity

@@ -22,7 +22,8 @@ from ..errors import InputError
 from ..hdf5 import file_errors
 from ..job import LightFieldJob
 from ..lightfield import LightField, open_h5
-from ..outputs import atomic_output, h5_output
+from ..h5write import h5_output
+from ..outputs import atomic_output
 from ..schema import GZIP_LEVEL
 
 REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
