@@ -39,6 +39,9 @@ class Case:
     #: ``(signal name, seconds)``: the runner sends this signal to itself that long after the
     #: case started (e.g. ``("SIGTERM", 1.0)``).
     signal: tuple | None = None
+    #: ``RLIMIT_FSIZE`` in bytes while the case runs: a write past it fails with EFBIG, as on a
+    #: full disk.
+    file_size_limit: int | None = None
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -588,12 +591,13 @@ def build(root: Path) -> list[Case]:
     cases += _plenoptic_cases(root, base)
     cases += _scan_cases(root, base)
     cases += _cli_cases(root, base)
+    import fuzz_cases_disk
     import fuzz_cases_hdf5
     import fuzz_cases_names
     import fuzz_cases_outputs
     import fuzz_cases_scans
 
-    for module in (fuzz_cases_names, fuzz_cases_outputs, fuzz_cases_scans, fuzz_cases_hdf5):
+    for module in (fuzz_cases_names, fuzz_cases_outputs, fuzz_cases_disk, fuzz_cases_scans, fuzz_cases_hdf5):
         cases += module.cases(root / module.__name__, base)
     return cases
 

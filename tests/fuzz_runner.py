@@ -72,6 +72,11 @@ def run_case(case: dict, main) -> dict:
         name, after_s = case["signal"]
         timer = threading.Timer(float(after_s), os.kill, (os.getpid(), getattr(signal, name)))
         timer.start()
+    limit = case.get("file_size_limit")
+    saved_limit = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if limit:  # writes past it fail with EFBIG (SIGXFSZ ignored), as on a full disk
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (int(limit), saved_limit[1]))
     t0 = time.perf_counter()
     escaped = ""
     try:
@@ -84,6 +89,8 @@ def run_case(case: dict, main) -> dict:
     finally:
         if timer is not None:
             timer.cancel()
+        if limit:
+            resource.setrlimit(resource.RLIMIT_FSIZE, saved_limit)
     seconds = time.perf_counter() - t0
     peak = peak_rss_mb()
     sys.stdout.flush()

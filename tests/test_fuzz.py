@@ -3,7 +3,11 @@
 The corpus (tests/fuzz_corpus.py) holds truncated and bit-flipped files, readable but malformed
 structures, huge declared sizes, links and external storage, for lfsynth HDF5, HCI 2013 lf.h5,
 PFM, parameters.cfg, PNG/TIFF, Stanford folders, LFP, calibration XML, scans, picks and
-command-line values. Two runner processes (tests/fuzz_runner.py, 6 GB address-space limit) work
+command-line values; and, from the second hardening pass (tests/fuzz_cases_*.py), names from
+inputs used as paths and links out of the folder given, outputs that are devices, FIFOs,
+sockets or links, writes that find no room (a file size limit, a full tmpfs where one can be
+mounted), declared scan counts against the bytes present and non-rigid poses, HDF5 nesting
+depth, chunk sizes and corrupt chunks, totals over many images, and signals while writing. Two runner processes (tests/fuzz_runner.py, 6 GB address-space limit) work
 through it; a case that does not finish within CASE_TIMEOUT_S is a hang. Every case must end
 with exit 0 or one line ``lfsynth: error: <path or option>: <problem>`` and exit 2 (validate
 may also report problems with exit 1): no traceback, no internal error, its inputs unchanged,
@@ -21,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+import fuzz_cases_disk
 import fuzz_corpus
 
 RUNNER = Path(__file__).with_name("fuzz_runner.py")
@@ -30,7 +35,7 @@ MAX_CASE_PEAK_MB = 2500.0
 SHARDS = 2
 #: Every class of input the corpus holds; each has at least three cases.
 KINDS = ("hdf5", "hdf5 (HCI 2013)", "pfm", "cfg", "png/tiff", "stanford names", "lfp", "xml", "scans", "picks", "cli values",
-         "input names", "outputs", "scan counts", "hdf5 structure", "totals", "signals")
+         "input names", "outputs", "disk full", "scan counts", "hdf5 structure", "totals", "signals")
 
 #: Filled by the corpus fixture; printed in the terminal summary (tests/conftest.py).
 SUMMARY: dict = {}
@@ -75,6 +80,14 @@ def _run_shard(cases_path: Path, results_path: Path, count: int, indices_offset:
 @pytest.fixture(scope="module")
 def fuzz_results(tmp_path_factory):
     root = tmp_path_factory.mktemp("fuzz")
+    try:
+        yield _run_corpus(root)
+    finally:
+        fuzz_cases_disk.unmount(root / "fuzz_cases_disk")
+
+
+def _run_corpus(root: Path) -> list:
+    """Build the corpus under ``root`` and run it: ``[(case, result)]``."""
     cases = fuzz_corpus.build(root)
     shards = [cases[i::SHARDS] for i in range(SHARDS)]
     procs = []
@@ -115,12 +128,11 @@ def problems_of(case: fuzz_corpus.Case, result: dict) -> list[str]:
             out.append(f"{len(lines)} lines on stderr, expected one: {lines[:4]}")
         elif not lines[0].startswith("lfsynth: error: "):
             out.append(f"stderr line does not start with 'lfsynth: error: ': {lines[0][:200]}")
-    if case.signal:
-        if len(lines) != 1 or not lines[0].startswith(("lfsynth: terminated by ", "lfsynth: interrupted")):
-            out.append(f"stopped by {case.signal[0]}: expected one line saying so, got {lines[:4]}")
-        for kept in result.get("partials_kept", []):
-            if kept not in err:
-                out.append(f"{kept} left without the last line naming it: {lines[:2]}")
+    if case.signal and (len(lines) != 1 or not lines[0].startswith(("lfsynth: terminated by ", "lfsynth: interrupted"))):
+        out.append(f"stopped by {case.signal[0]}: expected one line saying so, got {lines[:4]}")
+    for kept in result.get("partials_kept", []) if code != 0 else []:
+        if kept not in err:
+            out.append(f"{kept} left without the last line naming it: {lines[:2]}")
     if result["inputs_changed"]:
         out.append(f"inputs changed: {result['inputs_changed']}")
     if code != 0 and result["outputs_left"]:
