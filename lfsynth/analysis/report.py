@@ -69,7 +69,7 @@ def _user_estimate(spec: str, fn: Callable, views: np.ndarray, camera, options: 
         raise InputError(spec, f"the estimator raised {type(exc).__name__}{': ' + text if text else ''}") from None
     if isinstance(result, Estimate):
         return result
-    array = np.asarray(result) if isinstance(result, (np.ndarray, list, tuple)) else None
+    array = np.asarray(result) if isinstance(result, (np.ndarray, list, tuple)) or hasattr(result, "__array__") else None  # torch, dask …
     if array is None or array.ndim not in (2, 4) or not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
         kind = type(result).__name__ if array is None else f"an array of {array.ndim} axes of {array.dtype}"
         raise InputError(spec, f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats expected")
