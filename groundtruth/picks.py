@@ -19,6 +19,7 @@ import numpy as np
 from lfsynth import limits
 from lfsynth.errors import InputError
 from lfsynth.jsontext import parse_json
+from lfsynth.outputs import atomic_output
 
 from .scans import check_coordinates
 
@@ -156,8 +157,6 @@ def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray 
     """Write picks (or, with ``points`` None, a template with empty scan columns) as CSV/JSON,
     under the output policy of :mod:`lfsynth.outputs` (an existing file replaced only with
     ``overwrite``, never one of ``inputs``, never anything but a regular file)."""
-    from lfsynth.outputs import atomic_output
-
     path = os.fspath(path)
     pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
     names = list(names) if names is not None else [f"p{i + 1}" for i in range(len(pixels))]

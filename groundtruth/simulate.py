@@ -16,21 +16,12 @@ from dataclasses import replace
 import numpy as np
 
 from lfsynth.lightfield import LightField
-from lfsynth.quiet import native_chatter
 
 from .photometric import sample_bilinear
 from .picks import write_picks
 from .pose import from_rvec_tvec
 from .scan_formats import metres_per_unit, scaled, write_e57, write_ptx, write_pts
 from .scans import Scan, save_scan
-
-
-def _write_scan(scan: Scan, path: str) -> str:
-    """Write a simulated scan (:func:`groundtruth.scans.save_scan`) with Open3D's own messages
-    kept off stderr: on a full disk its PLY writer prints an error line per point; the failure
-    itself still ends the command (one line, :func:`lfsynth.outputs.atomic_output`)."""
-    with native_chatter():
-        return save_scan(scan, path)
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, spacing_m: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -248,15 +239,15 @@ def simulate_scans(
             overlap = 0.15 * (s.max() - s.min())
             first, second = scan.select(s < overlap), scan.select(s > -overlap)
             a_from_b = random_rigid(rng, 1.0, 0.004)
-            _write_scan(scaled(first, to_units), os.path.join(out_dir, "scan_a.ply"))
-            _write_scan(scaled(second.transformed(np.linalg.inv(a_from_b)), to_units), os.path.join(out_dir, "scan_b.ply"))
+            save_scan(scaled(first, to_units), os.path.join(out_dir, "scan_a.ply"))
+            save_scan(scaled(second.transformed(np.linalg.inv(a_from_b)), to_units), os.path.join(out_dir, "scan_b.ply"))
             truth["scans"] = [{"path": "scan_a.ply", "role": "object"}, {"path": "scan_b.ply", "role": "object", "scan_a_from_this": a_from_b.tolist()}]
         else:
-            _write_scan(scaled(scan, to_units), os.path.join(out_dir, "scan.ply"))
+            save_scan(scaled(scan, to_units), os.path.join(out_dir, "scan.ply"))
             truth["scans"] = [{"path": "scan.ply", "role": "object"}]
     if transparent:
         glass, _ = scan_of(transparent, "transparent", False)
-        _write_scan(scaled(glass, to_units), os.path.join(out_dir, "glass.ply"))
+        save_scan(scaled(glass, to_units), os.path.join(out_dir, "glass.ply"))
         truth["scans"].append({"path": "glass.ply", "role": "transparent"})
     # picks: true points of the scanned opaque objects seen in the centre view, away from edges
     label_of = {o.name: o.label for o in scene.objects}
@@ -372,6 +363,6 @@ def write_stations(out_dir: str, scans: list[Scan], scan_format: str, units: str
     entries = []
     for k, scan in enumerate(written):
         name = f"scan_{k}.{scan_format}"
-        _write_scan(scan, os.path.join(out_dir, name)) if scan_format == "ply" else write_pts(os.path.join(out_dir, name), scan)
+        save_scan(scan, os.path.join(out_dir, name)) if scan_format == "ply" else write_pts(os.path.join(out_dir, name), scan)
         entries.append({"path": name, "role": "object"})
     return entries

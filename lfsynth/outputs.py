@@ -394,14 +394,12 @@ def _write_failure(exc: BaseException, tmp: Path, out: str) -> WriteFailed | Non
     code = getattr(exc, "errno", None) if isinstance(exc, OSError) else None
     code = code or _hdf5_errno(exc)
     if code in NO_ROOM:
-        return WriteFailed(out, os.strerror(code)[:1].lower() + os.strerror(code)[1:], removed_outcome(out))
+        return WriteFailed(out, write_reason(OSError(code, "")), removed_outcome(out))
     if not isinstance(exc, OSError):
         return None
     named = [os.fsdecode(n) for n in (exc.filename, exc.filename2) if isinstance(n, (str, bytes, os.PathLike))]
     if any(_within(n, tmp) for n in named):
         return WriteFailed(out, write_reason(exc), removed_outcome(out))
-    if not named and not exc.errno and os.fspath(tmp) in str(exc):  # a library that says only "could not write" (OpenCV)
-        return WriteFailed(out, _errno_less_reason(exc, tmp), removed_outcome(out))
     return None
 
 
@@ -419,7 +417,7 @@ def _errno_less_reason(exc: OSError, tmp: Path) -> str:
     try:
         st = os.statvfs(tmp.parent)
         if st.f_bavail * st.f_frsize < (1 << 20):
-            return os.strerror(errno.ENOSPC)[:1].lower() + os.strerror(errno.ENOSPC)[1:]
+            return write_reason(OSError(errno.ENOSPC, ""))
     except OSError:
         pass
     text = str(exc).replace(os.fspath(tmp) + os.sep, "").replace(os.fspath(tmp), tmp.name)

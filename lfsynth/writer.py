@@ -31,8 +31,9 @@ import numpy as np
 from . import schema
 from .camera import CameraGrid
 from .errors import InputError
-from .job import LightFieldJob
 from .h5write import GuardedFile, close_h5
+from .hdf5 import check_in_child
+from .job import LightFieldJob
 from .outputs import NO_ROOM, OutputLock, WriteFailed, partial_path, removed_outcome, write_reason
 
 __all__ = ["LightFieldWriter", "library_versions", "partial_path"]
@@ -206,8 +207,6 @@ class LightFieldWriter:
     def _resume(self) -> h5py.File | None:
         if not os.path.exists(self.partial):
             return None
-        from .hdf5 import check_in_child
-
         try:
             check_in_child(self.partial)  # a partial left by a crash mid-write may be corrupt
             f = self._open("r+")
@@ -344,8 +343,6 @@ class LightFieldWriter:
     def _resumable_views(self) -> int:
         """How many views the ``.partial`` file on disk holds, checked readable, when it is a
         file that the next run of this job resumes; 0 when it is not (or holds none)."""
-        from .hdf5 import check_in_child
-
         if not os.path.isfile(self.partial):
             return 0
         try:

@@ -41,19 +41,23 @@ def corrupt_chunk(path: Path, dataset: str, coord: tuple) -> Path:
     return path
 
 
-def _stored_again(name: str, **create):
-    """An edit writing dataset ``name`` again with other storage (``create``: h5py options)."""
+def stored_again(name: str, write: bool = True, **create):
+    """An edit writing dataset ``name`` again with other storage (``create``: h5py options; its
+    chunks by default), its data too unless not ``write``."""
     def edit(f):
         old = f[name]
         data, attrs = old[()], dict(old.attrs)
+        options = {"chunks": old.chunks, **create}
         del f[name]
-        new = f.create_dataset(name, shape=data.shape, dtype=data.dtype, **create)
-        new[...] = data
+        new = f.create_dataset(name, shape=data.shape, dtype=data.dtype, **options)
+        if write:
+            new[...] = data
         new.attrs.update(attrs)
     return edit
 
 
-def _nested(depth: int):
+def nested(depth: int):
+    """An edit adding ``depth`` groups, each inside the one before."""
     def edit(f):
         g = f
         for i in range(depth):
@@ -90,7 +94,7 @@ def _inputs(root: Path, base: dict) -> list[tuple[str, Path, tuple]]:
     """``(name, file, commands that read the damaged part)``."""
     h5 = base["h5"]
     views = corrupt_chunk(_copy(h5, root / "views_gzip.h5"), "views", (1, 1, 0, 0, 0))
-    fletcher = _copy(h5, root / "views_fletcher.h5", _stored_again("views", chunks=(1, 1, 24, 32, 3), fletcher32=True))
+    fletcher = _copy(h5, root / "views_fletcher.h5", stored_again("views", chunks=(1, 1, 24, 32, 3), fletcher32=True))
     corrupt_chunk(fletcher, "views", (2, 0, 0, 0, 0))
     gt = corrupt_chunk(_copy(h5, root / "gt_gzip.h5"), "gt/disparity", (1, 1, 0, 0))  # the reference view: info reads it
     every = ("info", "validate", "export", "estimate")
@@ -98,8 +102,8 @@ def _inputs(root: Path, base: dict) -> list[tuple[str, Path, tuple]]:
         ("views chunk that fails to decompress", views, ("validate", "export", "estimate")),
         ("views chunk that fails Fletcher-32", fletcher, ("validate", "export", "estimate")),
         ("gt disparity chunk that fails to decompress", gt, ("info", "validate", "export")),  # estimate reads no GT
-        ("2000 nested groups", _copy(h5, root / "deep2000.h5", _nested(2000)), every + ("preview",)),
-        ("40 nested groups", _copy(h5, root / "deep40.h5", _nested(40)), every),
+        ("2000 nested groups", _copy(h5, root / "deep2000.h5", nested(2000)), every + ("preview",)),
+        ("40 nested groups", _copy(h5, root / "deep40.h5", nested(40)), every),
         ("views chunks 4096 square (48 MiB, larger than the views)", _copy(h5, root / "views_chunks.h5", _huge_chunks("views", (1, 1, 4096, 4096, 3))), every),
         ("views chunks 8192 square (192 MiB)", _copy(h5, root / "views_chunks_huge.h5", _huge_chunks("views", (1, 1, 8192, 8192, 3))), every),
         ("gt disparity chunks 16384 square (1 GiB)", _copy(h5, root / "gt_chunks.h5", _huge_chunks("gt/disparity", (1, 1, 16384, 16384))), every),
@@ -127,7 +131,7 @@ def _hci2013_cases(root: Path, base: dict) -> list[Case]:
     """``import --format hci2013`` of an ``lf.h5`` nested too deeply or chunked beyond its images."""
     src = base["hci2013"]
     files = [
-        ("HCI 2013 with 2000 nested groups", _copy(src, root / "in" / "h13_deep.h5", _nested(2000))),
+        ("HCI 2013 with 2000 nested groups", _copy(src, root / "in" / "h13_deep.h5", nested(2000))),
         ("HCI 2013 LF chunks 2048 square", _copy(src, root / "in" / "h13_chunks.h5", _huge_chunks("LF", (1, 1, 2048, 2048, 3)))),
         ("HCI 2013 GT_DEPTH chunks 16384 square", _copy(src, root / "in" / "h13_gt_chunks.h5", _huge_chunks("GT_DEPTH", (1, 1, 16384, 16384)))),
     ]

@@ -141,7 +141,8 @@ def bit_flips(data: bytes, seeds: range, span: int | None = None, count: int = 2
 
 
 # ----- lfsynth HDF5 ------------------------------------------------------------------------------
-def _edited(base: Path, target: Path, edit) -> Path:
+def edited_copy(base: Path, target: Path, edit) -> Path:
+    """A copy of the HDF5 file ``base`` at ``target``, changed by ``edit(h5py.File)``."""
     shutil.copy(base, target)
     with h5py.File(target, "r+") as f:
         edit(f)
@@ -306,7 +307,7 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
     ]
     out = []
     for i, (name, edit, must_fail) in enumerate(edits):
-        out.append((name, _edited(base, root / f"malformed_{i:02d}.h5", edit), must_fail))
+        out.append((name, edited_copy(base, root / f"malformed_{i:02d}.h5", edit), must_fail))
     return out
 
 
@@ -643,7 +644,7 @@ def _hci2013_cases(root: Path, base: dict) -> list[Case]:
 
     def edited(name, edit, must_fail=True):
         path = root / "h13" / f"e{len(files):02d}.h5"
-        files.append((name, _edited(src, path, edit), must_fail))
+        files.append((name, edited_copy(src, path, edit), must_fail))
 
     def set_attr(key, value):
         return lambda f: f.attrs.__setitem__(key, value)

@@ -7,7 +7,6 @@ before any data is read.
 """
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
@@ -21,7 +20,8 @@ from lfsynth.interop import export_lightfield
 from lfsynth.lightfield import LightField
 from lfsynth.testpattern import write_test_pattern
 
-from fuzz_cases_hdf5 import corrupt_chunk
+from fuzz_cases_hdf5 import corrupt_chunk, nested, stored_again
+from fuzz_corpus import edited_copy
 
 
 @pytest.fixture(scope="module")
@@ -30,31 +30,6 @@ def plates(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("plates") / "plates.h5"
     write_test_pattern(str(path), CameraGrid(grid=(3, 3), resolution=(24, 32), baseline_m=(0.01, 0.01), focus_distance_m=2.0))
     return path
-
-
-def edited(src: Path, dst: Path, edit) -> Path:
-    shutil.copy(src, dst)
-    with h5py.File(dst, "r+") as f:
-        edit(f)
-    return dst
-
-
-def with_fletcher32(name: str):
-    """An edit storing ``name`` again uncompressed with a Fletcher-32 checksum per chunk."""
-    def edit(f):
-        old = f[name]
-        data, chunks, attrs = old[()], old.chunks, dict(old.attrs)
-        del f[name]
-        f.create_dataset(name, data=data, chunks=chunks, fletcher32=True).attrs.update(attrs)
-    return edit
-
-
-def nested(depth: int):
-    def edit(f):
-        g = f
-        for i in range(depth):
-            g = g.create_group(f"g{i}")
-    return edit
 
 
 def run(argv, capsys) -> tuple[int, list[str], str]:
@@ -81,7 +56,7 @@ def readers(path: Path, out: Path) -> dict[str, list]:
     ("gt/edges", (0, 2, 0, 0), True),         # a GT dataset no pixel check reads
 ])
 def test_validate_lists_a_chunk_that_cannot_be_decoded(plates, tmp_path, capsys, dataset, coord, fletcher):
-    bad = edited(plates, tmp_path / "bad.h5", with_fletcher32(dataset) if fletcher else lambda f: None)
+    bad = edited_copy(plates, tmp_path / "bad.h5", stored_again(dataset, fletcher32=True) if fletcher else lambda f: None)
     assert validate(bad) == []
     corrupt_chunk(bad, dataset, coord)
     problems = validate(bad)
@@ -119,7 +94,7 @@ def test_validate_decodes_one_view_at_a_time_and_reports_progress(plates, monkey
 # ----- item 7: nesting depth ---------------------------------------------------------------------
 @pytest.mark.parametrize("depth", [40, 2000])
 def test_deep_nesting_is_refused_quickly_by_every_reader(plates, tmp_path, capsys, depth):
-    deep = edited(plates, tmp_path / "deep.h5", nested(depth))
+    deep = edited_copy(plates, tmp_path / "deep.h5", nested(depth))
     for command, argv in readers(deep, tmp_path).items():
         t0 = time.perf_counter()
         code, lines, _ = run(argv, capsys)
@@ -146,16 +121,16 @@ def test_nesting_up_to_the_bound_is_read(plates, tmp_path):
             f["/".join(f"g{i}" for i in range(levels - 1)) + "/data"] = np.zeros(3)
         return edit
 
-    ok = edited(plates, tmp_path / "ok.h5", at_depth(limits.MAX_HDF5_DEPTH))
+    ok = edited_copy(plates, tmp_path / "ok.h5", at_depth(limits.MAX_HDF5_DEPTH))
     with LightField(ok) as lf:
         assert lf.shape[:2] == (3, 3)
-    too_deep = edited(plates, tmp_path / "deep.h5", at_depth(limits.MAX_HDF5_DEPTH + 1))
+    too_deep = edited_copy(plates, tmp_path / "deep.h5", at_depth(limits.MAX_HDF5_DEPTH + 1))
     with pytest.raises(InputError, match="nested more than 32 levels deep"):
         LightField(too_deep)
 
 
 def test_the_walk_never_descends_below_the_bound(plates, tmp_path, monkeypatch):
-    deep = edited(plates, tmp_path / "deep.h5", nested(2000))
+    deep = edited_copy(plates, tmp_path / "deep.h5", nested(2000))
     listed = []
     original = h5py.Group.__iter__
     monkeypatch.setattr(h5py.Group, "__iter__", lambda self: (listed.append(self.name), original(self))[1])
@@ -185,19 +160,11 @@ def test_the_structure_is_walked_once_in_the_bounded_pass(plates, monkeypatch):
 # ----- item 10: chunk shapes ---------------------------------------------------------------------
 def rechunked(name: str, chunks: tuple, write: bool = True):
     """An edit storing ``name`` again (resizable, so any chunk shape is allowed) with ``chunks``."""
-    def edit(f):
-        old = f[name]
-        data, attrs = old[()], dict(old.attrs)
-        del f[name]
-        new = f.create_dataset(name, shape=data.shape, dtype=data.dtype, maxshape=(None,) * data.ndim, chunks=chunks, compression="gzip")
-        if write:
-            new[...] = data
-        new.attrs.update(attrs)
-    return edit
+    return stored_again(name, write, maxshape=(None,) * len(chunks), chunks=chunks, compression="gzip")
 
 
 def test_chunks_larger_than_the_dataset_are_refused_by_every_reader(plates, tmp_path, capsys):
-    bad = edited(plates, tmp_path / "chunky.h5", rechunked("gt/disparity", (1, 1, 256, 256)))
+    bad = edited_copy(plates, tmp_path / "chunky.h5", rechunked("gt/disparity", (1, 1, 256, 256)))
     for command, argv in readers(bad, tmp_path).items():
         code, lines, _ = run(argv, capsys)
         assert code == 2, (command, lines)
@@ -208,7 +175,7 @@ def test_chunks_over_the_byte_bound_are_refused_before_anything_is_read(plates, 
     def declared(f):  # 128 MiB chunks of a large dataset that nothing reads, never written
         f.create_dataset("junk", shape=(8192, 8192), dtype=np.float32, chunks=(8192, 4096))
 
-    bad = edited(plates, tmp_path / "junk.h5", declared)
+    bad = edited_copy(plates, tmp_path / "junk.h5", declared)
     monkeypatch.setattr(h5py.Dataset, "__getitem__", lambda *a: pytest.fail("data read before the chunks were checked"))
     monkeypatch.setattr(limits, "MAX_PIXELS", 2**22)  # one image of 4 MP in 4 float32 channels: 67.1 MB
     for sandbox in (True, False):
@@ -233,7 +200,7 @@ def test_a_fresh_child_checks_with_this_process_bounds(plates, tmp_path, monkeyp
     def declared(f):
         f.create_dataset("junk", shape=(8192, 8192), dtype=np.float32, chunks=(8192, 4096))
 
-    bad = edited(plates, tmp_path / "junk.h5", declared)
+    bad = edited_copy(plates, tmp_path / "junk.h5", declared)
     monkeypatch.setattr(limits, "MAX_PIXELS", 2**22)
     code, message = hdf5._spawned(str(bad), 60.0)
     assert code == "error" and "more than the 67.1 MB" in message, (code, message)

@@ -19,10 +19,10 @@ import numpy as np
 from .. import limits
 from ..camera import CameraGrid
 from ..errors import InputError
+from ..h5write import h5_output
 from ..hdf5 import file_errors
 from ..job import LightFieldJob
 from ..lightfield import LightField, open_h5
-from ..h5write import h5_output
 from ..outputs import atomic_output
 from ..schema import GZIP_LEVEL
 
