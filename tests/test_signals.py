@@ -54,12 +54,8 @@ def test_a_stopped_folder_output_leaves_nothing(tmp_path):
     partial nor its lock, and says so."""
     out = str(tmp_path / "sim")
     proc = _start(["groundtruth", "simulate", "scanned_objects", "--grid", "5x5", "--resolution", "48x48", "--spp", "64", "-o", out])
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not os.path.exists(out + ".partial"):
-        time.sleep(0.1)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143, err
+    # stopped while its light field renders (a view written, 24 to go), not at a moment guessed by a clock
+    rc, err = _stop_after_first_view(proc, os.path.join(out + ".partial", "lf.h5.partial"), signal.SIGTERM)
+    assert rc == 143, err
     assert err.strip().splitlines()[-1] == "lfsynth: terminated by SIGTERM; nothing was written"
     assert not any(os.path.lexists(out + s) for s in ("", ".partial", ".lock"))
