@@ -8,6 +8,7 @@ Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16 | --noise-
 protocol against 10× GT and region masks included) of 12 library scenes × 3 methods;
 ``--write-docs`` rewrites docs/estimators.md with the table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,8 +22,8 @@ import numpy as np
 import lfsynth
 from lfsynth.analysis import ESTIMATORS, evaluate, load, tv_l1
 from lfsynth.analysis.metrics import border_mask, metrics
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.scene.scripts import build_scene, scene_index
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.scene.scripts import build_scene, scene_index
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKGAMMON = ROOT.parent / "shared" / "data" / "hci" / "backgammon"
@@ -39,7 +40,12 @@ def timing_lightfield(tmp: str) -> str:
         import_lightfield(str(BACKGAMMON), out, "hci2016")
         return out
     scene = build_scene("default")
-    render_lightfield(scene, out, RenderSettings(spp=4, linear="none"), scene.camera.replace(resolution=(512, 512)))
+    render_lightfield(
+        scene,
+        out,
+        RenderSettings(spp=4, linear="none"),
+        scene.camera.replace(resolution=(512, 512)),
+    )
     return out
 
 
@@ -47,7 +53,9 @@ def timings(path: str) -> None:
     with lfsynth.open(path) as lf:
         views, camera = load(lf)
         scene = lf.scene
-    print(f"timings on {scene} ({views.shape[0]}x{views.shape[1]}x{views.shape[2]}x{views.shape[3]}), {os.cpu_count()} cores:")
+    print(
+        f"timings on {scene} ({views.shape[0]}x{views.shape[1]}x{views.shape[2]}x{views.shape[3]}), {os.cpu_count()} cores:"
+    )
     for name in METHODS:
         fn = ESTIMATORS[name]
         fn(views[:, :, :64, :64], camera)  # warm-up
@@ -78,18 +86,33 @@ def layer1_cells(lf, views, camera) -> tuple | None:
     if "disparity_vertical" in lf.gt_names(layer=1):
         vertical = lf.gt("disparity_vertical", layer=1)
         both = mask & np.isfinite(vertical)
-        astigmatic = float(100.0 * np.mean(np.abs(vertical[both] - gt1[both]) > 0.07)) if both.any() else 0.0
+        astigmatic = (
+            float(100.0 * np.mean(np.abs(vertical[both] - gt1[both]) > 0.07)) if both.any() else 0.0
+        )
     cells = []
     for options in DOUBLE_SETTINGS:
         est = ESTIMATORS["double"](views, camera, **options)
         found = mask & est.layer_valid[1]
         error = np.abs(est.layers[1][found].astype(np.float64) - gt1[found])
         badpix = metrics(est.layers[1], gt1, found)["badpix_0.07"]
-        cells.append((float(100.0 * found.sum() / mask.sum()), float(np.median(error)) if error.size else float("nan"), badpix))
+        cells.append(
+            (
+                float(100.0 * found.sum() / mask.sum()),
+                float(np.median(error)) if error.size else float("nan"),
+                badpix,
+            )
+        )
     return float(100.0 * mask.mean()), astigmatic, cells
 
 
-def accuracy(size: int, spp: int, cache: str, denoise: bool = False, noise_target: float | None = None, max_spp: int = 4096) -> tuple[list[tuple], list[tuple]]:
+def accuracy(
+    size: int,
+    spp: int,
+    cache: str,
+    denoise: bool = False,
+    noise_target: float | None = None,
+    max_spp: int = 4096,
+) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
     rows, layer1_rows = [], []
     for name in scene_index():
@@ -99,7 +122,9 @@ def accuracy(size: int, spp: int, cache: str, denoise: bool = False, noise_targe
         path = os.path.join(cache, f"{name}_{size}_{quality}{'_denoised' if denoise else ''}.h5")
         if not os.path.exists(path):
             scene = build_scene(name)
-            settings = RenderSettings(spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none")
+            settings = RenderSettings(
+                spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none"
+            )
             render_lightfield(scene, path, settings, scene.camera.replace(resolution=(size, size)))
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
@@ -107,16 +132,28 @@ def accuracy(size: int, spp: int, cache: str, denoise: bool = False, noise_targe
             lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
             cells = []
             for method in METHODS:
-                options = {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)} if method in ("st-refocus", "stereo") else {}
+                options = (
+                    {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)}
+                    if method in ("st-refocus", "stereo")
+                    else {}
+                )
                 est = ESTIMATORS[method](views, camera, **options)
                 m = evaluate(lf, est)["layer0"]["all"]
                 cells.append((m["mse100"], m["badpix_0.07"]))
             rows.append((name, lf.category, f"{lo:.2f}..{hi:.2f}", cells))
             layer1 = layer1_cells(lf, views, camera)
-        print(f"  {name:<18} " + "  ".join(f"{mth} {c[0]:7.3f}/{c[1]:5.1f}%" for mth, c in zip(METHODS, cells)))
+        print(
+            f"  {name:<18} "
+            + "  ".join(f"{mth} {c[0]:7.3f}/{c[1]:5.1f}%" for mth, c in zip(METHODS, cells))
+        )
         if layer1 is not None:
             layer1_rows.append((name, *layer1))
-            print(f"  {'':<18} layer 1 on {layer1[0]:.1f}% (astigmatic {layer1[1]:.1f}%): " + "  ".join(f"found {c[0]:.1f}% median {c[1]:.3f} px / {c[2]:.1f}%" for c in layer1[2]))
+            print(
+                f"  {'':<18} layer 1 on {layer1[0]:.1f}% (astigmatic {layer1[1]:.1f}%): "
+                + "  ".join(
+                    f"found {c[0]:.1f}% median {c[1]:.3f} px / {c[2]:.1f}%" for c in layer1[2]
+                )
+            )
     return rows, layer1_rows
 
 
@@ -127,22 +164,32 @@ def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
     """Time of the whole evaluation (every metric block, the benchmark protocol against the 10×
     GT and region masks included) of ``scenes`` library scenes × 3 methods; the estimates are
     made first and not timed."""
-    from lfsynth import regions
+    from lfsynth.core import regions
 
     os.makedirs(cache, exist_ok=True)
     names = [n for n in scene_index() if n != "random_objects"][:scenes]
     total, count = 0.0, 0
-    print(f"evaluation with the benchmark protocol, {len(names)} scenes x {len(PROTOCOL_METHODS)} methods (9x9 x {size}², 10x GT):")
+    print(
+        f"evaluation with the benchmark protocol, {len(names)} scenes x {len(PROTOCOL_METHODS)} methods (9x9 x {size}², 10x GT):"
+    )
     for name in names:
         path = os.path.join(cache, f"{name}_{size}_{spp}_highres.h5")
         if not os.path.exists(path):
             scene = build_scene(name)
-            render_lightfield(scene, path, RenderSettings(spp=spp, linear="none"), scene.camera.replace(resolution=(size, size)))
+            render_lightfield(
+                scene,
+                path,
+                RenderSettings(spp=spp, linear="none"),
+                scene.camera.replace(resolution=(size, size)),
+            )
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
             d = lf.gt("disparity")
             span = (np.floor(np.nanmin(d)) - 1, np.ceil(np.nanmax(d)) + 1)
-            estimates = [ESTIMATORS[m](views, camera, **({"disparity_range": span} if m != "st" else {})) for m in PROTOCOL_METHODS]
+            estimates = [
+                ESTIMATORS[m](views, camera, **({"disparity_range": span} if m != "st" else {}))
+                for m in PROTOCOL_METHODS
+            ]
             data = regions.read(lf)
             seconds, shown = [], []
             for est in estimates:
@@ -152,29 +199,58 @@ def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
                 shown.append(block)
         total += sum(seconds)
         count += len(seconds)
-        ids = [k for k in shown[0] if k not in ("resolution", "runtime", "runtime_log") and not k.startswith(("mse_", "badpix_", "q_"))]
-        print(f"  {name:<18} {data.scale}x GT {data.highres['gt_disp'].shape[0]}x{data.highres['gt_disp'].shape[1]}, {len(data.mask_names())} masks, "
-              f"{data.stratified or 'photorealistic'}: " + " ".join(f"{s:.2f}" for s in seconds) + " s; "
-              + ", ".join(f"{k} {shown[0][k]:.2f}" for k in ids[:4]))
+        ids = [
+            k
+            for k in shown[0]
+            if k not in ("resolution", "runtime", "runtime_log")
+            and not k.startswith(("mse_", "badpix_", "q_"))
+        ]
+        print(
+            f"  {name:<18} {data.scale}x GT {data.highres['gt_disp'].shape[0]}x{data.highres['gt_disp'].shape[1]}, {len(data.mask_names())} masks, "
+            f"{data.stratified or 'photorealistic'}: "
+            + " ".join(f"{s:.2f}" for s in seconds)
+            + " s; "
+            + ", ".join(f"{k} {shown[0][k]:.2f}" for k in ids[:4])
+        )
     print(f"  total {total:.1f} s for {count} evaluations ({total / max(count, 1):.2f} s each)")
 
 
 def table(rows: list[tuple], size: int, spp: int) -> str:
-    header = "| scene | category | GT disparity (px) | " + " | ".join(f"{m} MSE×100 / BadPix0.07" for m in METHODS) + " |"
+    header = (
+        "| scene | category | GT disparity (px) | "
+        + " | ".join(f"{m} MSE×100 / BadPix0.07" for m in METHODS)
+        + " |"
+    )
     lines = [header, "|" + "---|" * (3 + len(METHODS))]
     for name, category, span, cells in rows:
-        lines.append(f"| {name} | {category} | {span} | " + " | ".join(f"{c[0]:.3f} / {c[1]:.1f}%" for c in cells) + " |")
-    means = [(np.mean([r[3][i][0] for r in rows]), np.mean([r[3][i][1] for r in rows])) for i in range(len(METHODS))]
-    lines.append("| **mean** | | | " + " | ".join(f"**{a:.3f} / {b:.1f}%**" for a, b in means) + " |")
+        lines.append(
+            f"| {name} | {category} | {span} | "
+            + " | ".join(f"{c[0]:.3f} / {c[1]:.1f}%" for c in cells)
+            + " |"
+        )
+    means = [
+        (np.mean([r[3][i][0] for r in rows]), np.mean([r[3][i][1] for r in rows]))
+        for i in range(len(METHODS))
+    ]
+    lines.append(
+        "| **mean** | | | " + " | ".join(f"**{a:.3f} / {b:.1f}%**" for a, b in means) + " |"
+    )
     return "\n".join(lines)
 
 
 def layer1_table(rows: list[tuple]) -> str:
     settings = [", ".join(f"{k}={v}" for k, v in o.items()) or "defaults" for o in DOUBLE_SETTINGS]
-    header = "| scene | GT layer 1 (% of image) | astigmatic (% of it) | " + " | ".join(f"double ({s}) found / median abs. error (px) / BadPix0.07" for s in settings) + " |"
+    header = (
+        "| scene | GT layer 1 (% of image) | astigmatic (% of it) | "
+        + " | ".join(f"double ({s}) found / median abs. error (px) / BadPix0.07" for s in settings)
+        + " |"
+    )
     lines = [header, "|" + "---|" * (3 + len(settings))]
     for name, share, astigmatic, cells in rows:
-        shown = [f"{c[0]:.1f}% / {c[1]:.3f} / {c[2]:.1f}%" if c[0] > 0 else f"{c[0]:.1f}% / — / —" for c in cells]
+        shown = [
+            f"{c[0]:.1f}% / {c[1]:.3f} / {c[2]:.1f}%" if c[0] > 0 else f"{c[0]:.1f}% / — / —"
+            for c in cells
+        ]
         lines.append(f"| {name} | {share:.1f} | {astigmatic:.1f} | " + " | ".join(shown) + " |")
     return "\n".join(lines)
 
@@ -183,14 +259,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256, help="library render size (default 256)")
     parser.add_argument("--spp", type=int, default=16)
-    parser.add_argument("--noise-target", type=float, help="render the library to this noise (8-bit DN; 0.5: benchmark quality) instead of a fixed --spp (its first round)")
-    parser.add_argument("--max-spp", type=int, default=4096, help="sample cap with --noise-target (default 4096)")
+    parser.add_argument(
+        "--noise-target",
+        type=float,
+        help="render the library to this noise (8-bit DN; 0.5: benchmark quality) instead of a fixed --spp (its first round)",
+    )
+    parser.add_argument(
+        "--max-spp", type=int, default=4096, help="sample cap with --noise-target (default 4096)"
+    )
     parser.add_argument("--denoise", action="store_true", help="render the library with --denoise")
-    parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes"))
+    parser.add_argument(
+        "--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes")
+    )
     parser.add_argument("--skip-timings", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
-    parser.add_argument("--protocol", action="store_true", help="only time the evaluation with the benchmark protocol (12 library scenes x 3 methods, 10x GT and masks)")
-    parser.add_argument("--write-docs", action="store_true", help="rewrite docs/estimators.md with the accuracy table")
+    parser.add_argument(
+        "--protocol",
+        action="store_true",
+        help="only time the evaluation with the benchmark protocol (12 library scenes x 3 methods, 10x GT and masks)",
+    )
+    parser.add_argument(
+        "--write-docs",
+        action="store_true",
+        help="rewrite docs/estimators.md with the accuracy table",
+    )
     args = parser.parse_args()
     if args.protocol:
         protocol_timing(args.size, args.spp, args.cache)
@@ -200,9 +292,15 @@ def main() -> None:
             timings(timing_lightfield(tmp))
     if args.skip_accuracy:
         return
-    quality = (f"{args.spp} spp" if args.noise_target is None else f"rendered to {args.noise_target:g} DN noise (at most {args.max_spp} spp)") + (", denoised" if args.denoise else "")
+    quality = (
+        f"{args.spp} spp"
+        if args.noise_target is None
+        else f"rendered to {args.noise_target:g} DN noise (at most {args.max_spp} spp)"
+    ) + (", denoised" if args.denoise else "")
     print(f"accuracy on the scene library (9x9 x {args.size}², {quality}; MSE×100 / BadPix 0.07):")
-    rows, layer1_rows = accuracy(args.size, args.spp, args.cache, args.denoise, args.noise_target, args.max_spp)
+    rows, layer1_rows = accuracy(
+        args.size, args.spp, args.cache, args.denoise, args.noise_target, args.max_spp
+    )
     text = table(rows, args.size, args.spp)
     text1 = layer1_table(layer1_rows)
     print(text)
@@ -210,8 +308,11 @@ def main() -> None:
     if args.write_docs:
         doc = ROOT / "docs" / "estimators.md"
         body = doc.read_text().split("<!-- table -->")[0] if doc.exists() else ""
-        doc.write_text(body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {quality} (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
-                       f"Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected or refracted image), the share of it that the `double` estimator finds, and its error there.\n\n{text1}\n")
+        doc.write_text(
+            body
+            + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {quality} (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
+            f"Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected or refracted image), the share of it that the `double` estimator finds, and its error there.\n\n{text1}\n"
+        )
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ undistorting, remapping and writing); the rig manifest gives the orientation and
 the streaming rectification is timed. Each run is a fresh process reporting its own peak RSS.
 Run: ``.venv/bin/python benchmarks/capture.py [--counts 25 81]``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,13 +35,23 @@ def make_capture(folder: str, count: int, image: str, size: tuple[int, int]) -> 
         os.link(image, os.path.join(folder, f"v{i:03d}.png"))
     W, H = size
     f = W * 50.0 / 36.0
-    calibration = {"K": [[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1]], "dist": [-0.05, 0.01, 0, 0, 0], "image_size": [W, H], "rms": 0.1, "std_intrinsics": [0] * 9, "images": 10, "board": "chessboard:9x6:25"}
+    calibration = {
+        "K": [[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1]],
+        "dist": [-0.05, 0.01, 0, 0, 0],
+        "image_size": [W, H],
+        "rms": 0.1,
+        "std_intrinsics": [0] * 9,
+        "images": 10,
+        "board": "chessboard:9x6:25",
+    }
     with open(os.path.join(folder, "calib.json"), "w") as fh:
         json.dump(calibration, fh)
     rig = os.path.join(folder, "rig.toml")
     with open(rig, "w") as fh:
-        fh.write(f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 10]\n\n[images]\npattern = "v{{index:03d}}.png"\n\n[calibration]\nfile = "calib.json"\n\n'
-                 '[rectify]\nfocus_m = 3.0\nstage_from_camera = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n')
+        fh.write(
+            f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 10]\n\n[images]\npattern = "v{{index:03d}}.png"\n\n[calibration]\nfile = "calib.json"\n\n'
+            "[rectify]\nfocus_m = 3.0\nstage_from_camera = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n"
+        )
     return rig
 
 
@@ -55,20 +66,30 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         small = np.random.default_rng(0).integers(0, 255, (H // 8, W // 8, 3), dtype=np.uint8)
         image = os.path.join(tmp, "source.png")
-        cv2.imwrite(image, cv2.resize(small, (W, H), interpolation=cv2.INTER_CUBIC), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        cv2.imwrite(
+            image,
+            cv2.resize(small, (W, H), interpolation=cv2.INTER_CUBIC),
+            [cv2.IMWRITE_PNG_COMPRESSION, 1],
+        )
         for count in args.counts:
             folder = os.path.join(tmp, f"c{count}")
             os.mkdir(folder)
             rig = make_capture(folder, count, image, (W, H))
             t = time.perf_counter()
-            result = subprocess.run([sys.executable, "-c", CHILD, rig, os.path.join(folder, "out.h5")], capture_output=True, text=True)
+            result = subprocess.run(
+                [sys.executable, "-c", CHILD, rig, os.path.join(folder, "out.h5")],
+                capture_output=True,
+                text=True,
+            )
             if result.returncode != 0:
                 print(result.stderr[-2000:])
                 raise SystemExit(1)
             seconds, rss_kb = (float(x) for x in result.stdout.split()[-2:])
             views = len([f for f in os.listdir(folder) if f.startswith("v")])
             mp = views * W * H / 1e6
-            print(f"{views} views of {W * H / 1e6:.0f} MP: {seconds:.1f} s ingest ({time.perf_counter() - t:.1f} s with start-up) -> {mp / seconds:.1f} MP/s, peak RSS {rss_kb / 1024:.0f} MiB")
+            print(
+                f"{views} views of {W * H / 1e6:.0f} MP: {seconds:.1f} s ingest ({time.perf_counter() - t:.1f} s with start-up) -> {mp / seconds:.1f} MP/s, peak RSS {rss_kb / 1024:.0f} MiB"
+            )
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 Each configuration renders ``--count`` random scenes into a fresh folder; renderer threads per
 task = CPU cores / workers. Run: ``.venv/bin/python benchmarks/dataset.py [--count 4]``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -10,19 +11,28 @@ import os
 import tempfile
 import time
 
-from lfsynth.dataset.generate import DatasetSettings, dask_executor, generate
+from lfsynth.synthesis.dataset.generate import DatasetSettings, dask_executor, generate
 
 
 def run(workers: int, count: int, resolution: int, spp: int) -> float:
     threads = max(1, (os.cpu_count() or 1) // workers)
-    settings = DatasetSettings(count=count, seed=11, grid=(9, 9), resolution=(resolution, resolution), spp=spp, threads_per_task=threads)
+    settings = DatasetSettings(
+        count=count,
+        seed=11,
+        grid=(9, 9),
+        resolution=(resolution, resolution),
+        spp=spp,
+        threads_per_task=threads,
+    )
     with tempfile.TemporaryDirectory() as tmp, dask_executor(workers=workers) as (_, executor):
         t = time.perf_counter()
         manifest = generate(tmp, settings, executor)
         elapsed = time.perf_counter() - t
     done = sum(1 for r in manifest["scenes"].values() if r["status"] == "done")
     rate = done / elapsed * 3600
-    print(f"{workers} worker(s) x {threads} thread(s): {done} scenes of 9x9x{resolution}² at {spp} spp in {elapsed:.1f} s -> {rate:.0f} scenes/hour")
+    print(
+        f"{workers} worker(s) x {threads} thread(s): {done} scenes of 9x9x{resolution}² at {spp} spp in {elapsed:.1f} s -> {rate:.0f} scenes/hour"
+    )
     return rate
 
 

@@ -18,6 +18,7 @@ the metrics within 10% relative. Run: ``.venv/bin/python benchmarks/denoise.py [
 ``--noise-target 0.5`` renders at benchmark quality instead of ``--spp`` and the reference with 16×
 the samples the noisiest view needed (``--reference-factor``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,8 +29,8 @@ import numpy as np
 
 import lfsynth
 from lfsynth.analysis import ESTIMATORS, evaluate, load
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.scene.scripts import build_scene
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.scene.scripts import build_scene
 
 METHODS = ("st", "stereo")
 
@@ -50,7 +51,11 @@ def photo_consistency(lf) -> float:
     d = np.nan_to_num(lf.gt("disparity", cv, ch))
     classes = lf.material_classes
     material = lf.gt("material", cv, ch)
-    mask = lf.gt("valid", cv, ch) & ~lf.gt("edges", cv, ch) & np.isin(material, [classes.index("diffuse"), classes.index("glossy")])
+    mask = (
+        lf.gt("valid", cv, ch)
+        & ~lf.gt("edges", cv, ch)
+        & np.isin(material, [classes.index("diffuse"), classes.index("glossy")])
+    )
     mask = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     centre = lf.view(cv, ch).astype(np.float32)
     ys, xs = np.mgrid[0 : cam.height, 0 : cam.width].astype(np.float32)
@@ -60,7 +65,13 @@ def photo_consistency(lf) -> float:
             continue
         map_x = (xs - d * (h - ch)).astype(np.float32)
         map_y = (ys - d * (v - cv)).astype(np.float32)
-        warped = cv2.remap(lf.view(v, h).astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        warped = cv2.remap(
+            lf.view(v, h).astype(np.float32),
+            map_x,
+            map_y,
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REFLECT,
+        )
         errors.append(((warped - centre)[mask] ** 2).mean())
     return float(10 * np.log10(255.0**2 / np.mean(errors)))
 
@@ -71,7 +82,9 @@ def estimator_metrics(lf) -> dict[str, tuple[float, float]]:
     lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
     out = {}
     for method in METHODS:
-        options = {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)} if method == "stereo" else {}
+        options = (
+            {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)} if method == "stereo" else {}
+        )
         m = evaluate(lf, ESTIMATORS[method](views, camera, **options))["layer0"]["all"]
         out[method] = (m["mse100"], m["badpix_0.07"])
     return out
@@ -83,33 +96,75 @@ def rendered(scene, camera, settings: RenderSettings, path: str) -> str:
     return path
 
 
-def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp: int, cache: str, noise_target: float | None = None, reference_factor: int = 16) -> None:
+def compare(
+    name: str,
+    grid: tuple[int, int],
+    size: int,
+    spp: int,
+    reference_spp: int,
+    cache: str,
+    noise_target: float | None = None,
+    reference_factor: int = 16,
+) -> None:
     scene = build_scene(name)
     camera = scene.camera.replace(grid=grid, resolution=(size, size))
     stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}")
-    if noise_target is not None:  # the renders aim at the target; the reference gets 16x the most any of their views needed
+    if (
+        noise_target is not None
+    ):  # the renders aim at the target; the reference gets 16x the most any of their views needed
         most = 0
         for denoise in (False, True):
-            path = rendered(scene, camera, RenderSettings(spp=16, noise_target=noise_target, max_spp=1 << 20, denoise=denoise, linear="none"), f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5")
+            path = rendered(
+                scene,
+                camera,
+                RenderSettings(
+                    spp=16,
+                    noise_target=noise_target,
+                    max_spp=1 << 20,
+                    denoise=denoise,
+                    linear="none",
+                ),
+                f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5",
+            )
             with lfsynth.open(path) as lf:
                 most = max(most, lf.image_quality()["spp"][1])
         reference_spp = reference_factor * most
-    ref_path = rendered(scene, camera, RenderSettings(spp=reference_spp, max_spp=max(4096, reference_spp), linear="none"), f"{stem}_{reference_spp}.h5")
+    ref_path = rendered(
+        scene,
+        camera,
+        RenderSettings(spp=reference_spp, max_spp=max(4096, reference_spp), linear="none"),
+        f"{stem}_{reference_spp}.h5",
+    )
     with lfsynth.open(ref_path) as ref:
         ref_views = ref.views()
         ref_pc = photo_consistency(ref)
         ref_metrics = estimator_metrics(ref)
         classes = ref.material_classes
         material = ref.gt_all("material")
-        specular = np.isin(material, [classes.index(c) for c in ("mirror", "glass") if c in classes])
+        specular = np.isin(
+            material, [classes.index(c) for c in ("mirror", "glass") if c in classes]
+        )
         grey = ref_views.astype(np.float32).mean(axis=-1)
         gradient = np.hypot(np.gradient(grey, axis=-1), np.gradient(grey, axis=-2))
         fine = gradient >= np.quantile(gradient, 0.9)
-        ref_time = ref.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
-    print(f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp ({ref_time:.2f} s/view): photo-consistency {ref_pc:.2f} dB, " + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref_metrics.items()) + f"; mirror/glass {100 * specular.mean():.1f}% of pixels")
+        ref_time = (
+            ref.meta("provenance")["job"]["timings_s"].get("render_s", float("nan"))
+            / camera.V
+            / camera.H
+        )
+    print(
+        f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp ({ref_time:.2f} s/view): photo-consistency {ref_pc:.2f} dB, "
+        + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref_metrics.items())
+        + f"; mirror/glass {100 * specular.mean():.1f}% of pixels"
+    )
     for denoise in (False, True):
         if noise_target is None:
-            path = rendered(scene, camera, RenderSettings(spp=spp, denoise=denoise, linear="none"), f"{stem}_{spp}{'_denoised' if denoise else ''}.h5")
+            path = rendered(
+                scene,
+                camera,
+                RenderSettings(spp=spp, denoise=denoise, linear="none"),
+                f"{stem}_{spp}{'_denoised' if denoise else ''}.h5",
+            )
         else:
             path = f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5"
         with lfsynth.open(path) as lf:
@@ -117,11 +172,24 @@ def compare(name: str, grid: tuple[int, int], size: int, spp: int, reference_spp
             quality = lf.image_quality()
             pc = photo_consistency(lf)
             met = estimator_metrics(lf)
-            seconds = lf.meta("provenance")["job"]["timings_s"].get("render_s", float("nan")) / camera.V / camera.H
-        label = (f"{spp} spp" if noise_target is None else f"to {noise_target:g} DN ({quality['spp'][0]}-{quality['spp'][1]} spp)") + (" + denoise" if denoise else "")
+            seconds = (
+                lf.meta("provenance")["job"]["timings_s"].get("render_s", float("nan"))
+                / camera.V
+                / camera.H
+            )
+        label = (
+            f"{spp} spp"
+            if noise_target is None
+            else f"to {noise_target:g} DN ({quality['spp'][0]}-{quality['spp'][1]} spp)"
+        ) + (" + denoise" if denoise else "")
         regions = f"PSNR all {psnr(views, ref_views):.2f} dB, mirror/glass {psnr(views, ref_views, specular) if specular.any() else float('nan'):.2f}, fine texture {psnr(views, ref_views, fine):.2f}"
-        change = ", ".join(f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref_metrics[m][0] - 1):+.0f}% / {100 * (b / ref_metrics[m][1] - 1):+.0f}%)" for m, (a, b) in met.items())
-        print(f"  {label:<30} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}")
+        change = ", ".join(
+            f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref_metrics[m][0] - 1):+.0f}% / {100 * (b / ref_metrics[m][1] - 1):+.0f}%)"
+            for m, (a, b) in met.items()
+        )
+        print(
+            f"  {label:<30} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}"
+        )
 
 
 def main() -> None:
@@ -129,16 +197,45 @@ def main() -> None:
     parser.add_argument("--scenes", nargs="+", default=["lambertian_small", "default"])
     parser.add_argument("--grid", default="5x5", help="views VxH (default 5x5)")
     parser.add_argument("--size", type=int, default=128, help="image size in px (default 128)")
-    parser.add_argument("--spp", type=int, default=32, help="samples of the plain and denoised renders (default 32)")
-    parser.add_argument("--reference-spp", type=int, default=2048, help="samples of the reference (default 2048: halves of 32², stratified)")
-    parser.add_argument("--noise-target", type=float, help="render to this noise (8-bit DN; 0.5: benchmark quality) instead of --spp; the reference gets --reference-factor times the most samples a view needed")
-    parser.add_argument("--reference-factor", type=int, default=16, help="reference samples over the noise-target renders' (default 16)")
-    parser.add_argument("--cache", default=os.path.join("benchmarks", ".cache", "denoise"), help="folder of the cached renders")
+    parser.add_argument(
+        "--spp", type=int, default=32, help="samples of the plain and denoised renders (default 32)"
+    )
+    parser.add_argument(
+        "--reference-spp",
+        type=int,
+        default=2048,
+        help="samples of the reference (default 2048: halves of 32², stratified)",
+    )
+    parser.add_argument(
+        "--noise-target",
+        type=float,
+        help="render to this noise (8-bit DN; 0.5: benchmark quality) instead of --spp; the reference gets --reference-factor times the most samples a view needed",
+    )
+    parser.add_argument(
+        "--reference-factor",
+        type=int,
+        default=16,
+        help="reference samples over the noise-target renders' (default 16)",
+    )
+    parser.add_argument(
+        "--cache",
+        default=os.path.join("benchmarks", ".cache", "denoise"),
+        help="folder of the cached renders",
+    )
     args = parser.parse_args()
     os.makedirs(args.cache, exist_ok=True)
     grid = tuple(int(n) for n in args.grid.lower().split("x"))
     for name in args.scenes:
-        compare(name, grid, args.size, args.spp, args.reference_spp, args.cache, args.noise_target, args.reference_factor)
+        compare(
+            name,
+            grid,
+            args.size,
+            args.spp,
+            args.reference_spp,
+            args.cache,
+            args.noise_target,
+            args.reference_factor,
+        )
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ disparity and valid GT is written, then read in fresh processes — every view o
 all views at once (``LightField.views()``), and ``lfsynth validate`` — each reporting its peak
 resident memory (``VmHWM``). Target: under 1.5 GB each.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,30 +26,49 @@ import numpy as np
 
 import lfsynth
 from lfsynth import CameraGrid, LightFieldWriter
-from lfsynth.interop.images import read_image
-from lfsynth.testpattern import default_plates, render_view
+from lfsynth.core.images import read_image
+from lfsynth.simulation.testpattern import default_plates, render_view
 
 BACKGAMMON = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "hci" / "backgammon"
 
 
 def load_views(camera: CameraGrid) -> tuple[np.ndarray, str]:
     if (BACKGAMMON / "input_Cam000.png").is_file():
-        views = np.stack([read_image(BACKGAMMON / f"input_Cam{i:03d}.png") for i in range(81)]).reshape(9, 9, 512, 512, 3)
+        views = np.stack(
+            [read_image(BACKGAMMON / f"input_Cam{i:03d}.png") for i in range(81)]
+        ).reshape(9, 9, 512, 512, 3)
         return views, "HCI backgammon views"
     plates = default_plates(camera)
-    views = np.stack([render_view(camera, plates, v, h)["image"] for v, h in camera.views()]).reshape(9, 9, 512, 512, 3)
+    views = np.stack(
+        [render_view(camera, plates, v, h)["image"] for v, h in camera.views()]
+    ).reshape(9, 9, 512, 512, 3)
     return views, "analytic test pattern"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 4], help="gzip levels to measure (default 0 1 4; lfsynth writes 1)")
+    parser.add_argument(
+        "--levels",
+        type=int,
+        nargs="+",
+        default=[0, 1, 4],
+        help="gzip levels to measure (default 0 1 4; lfsynth writes 1)",
+    )
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    camera = CameraGrid(grid=(9, 9), resolution=(512, 512), baseline_m=(0.03, 0.03), focal_length_mm=100, sensor_size_mm=35, focus_distance_m=8.3)
+    camera = CameraGrid(
+        grid=(9, 9),
+        resolution=(512, 512),
+        baseline_m=(0.03, 0.03),
+        focal_length_mm=100,
+        sensor_size_mm=35,
+        focus_distance_m=8.3,
+    )
     views, what = load_views(camera)
     mb = views.nbytes / 1e6
-    print(f"light field: 9x9x512x512x3 uint8 = {mb:.1f} MB ({what}); {args.repeats} repeats, median")
+    print(
+        f"light field: 9x9x512x512x3 uint8 = {mb:.1f} MB ({what}); {args.repeats} repeats, median"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for level in args.levels:
             path = os.path.join(tmp, f"lf{level}.h5")
@@ -89,7 +109,7 @@ MEMORY_TARGET_GB = 1.5
 CHILD = """
 import sys
 import lfsynth
-from lfsynth.validate import validate
+from lfsynth.core.validate import validate
 path, what = sys.argv[1], sys.argv[2]
 if what == "views one by one":
     with lfsynth.open(path) as lf:
@@ -108,13 +128,20 @@ print(hwm / 1e6)
 
 def write_large(path: str) -> float:
     """A 9x9 light field of 2048x2048 RGB views with per-view GT; returns its pixel bytes (GB)."""
-    camera = CameraGrid(grid=(9, 9), resolution=(2048, 2048), baseline_m=(0.01, 0.01), focal_length_mm=50, sensor_size_mm=36, focus_distance_m=3.0)
+    camera = CameraGrid(
+        grid=(9, 9),
+        resolution=(2048, 2048),
+        baseline_m=(0.01, 0.01),
+        focal_length_mm=50,
+        sensor_size_mm=36,
+        focus_distance_m=3.0,
+    )
     rng = np.random.default_rng(0)
     texture = rng.integers(0, 256, (2048, 2048 + 64, 3), dtype=np.uint8)
     ramp = np.linspace(2.0, 4.0, 2048, dtype=np.float32)[None, :].repeat(2048, 0)
     with LightFieldWriter(path, camera, gt=("depth",), overwrite=True) as w:
         for v, h in w.pending():
-            w.write_view(v, h, texture[:, 4 * h:4 * h + 2048], depth=ramp)
+            w.write_view(v, h, texture[:, 4 * h : 4 * h + 2048], depth=ramp)
     return 9 * 9 * 2048 * 2048 * 3 / 1e9
 
 
@@ -122,10 +149,14 @@ def memory_check(tmp: str) -> None:
     path = os.path.join(tmp, "large.h5")
     t = time.perf_counter()
     gb = write_large(path)
-    print(f"memory: a light field of {gb:.2f} GB of pixels plus per-view GT ({os.path.getsize(path) / 1e9:.2f} GB on disk, written in {time.perf_counter() - t:.0f} s)")
+    print(
+        f"memory: a light field of {gb:.2f} GB of pixels plus per-view GT ({os.path.getsize(path) / 1e9:.2f} GB on disk, written in {time.perf_counter() - t:.0f} s)"
+    )
     for what in ("views one by one", "all views at once", "validate"):
         t = time.perf_counter()
-        out = subprocess.run([sys.executable, "-c", CHILD, path, what], capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, "-c", CHILD, path, what], capture_output=True, text=True, check=True
+        )
         peak = float(out.stdout.strip())
         verdict = "ok" if peak < MEMORY_TARGET_GB else f"ABOVE the {MEMORY_TARGET_GB} GB target"
         print(f"memory: {what}: peak {peak:.2f} GB in {time.perf_counter() - t:.1f} s ({verdict})")

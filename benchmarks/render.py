@@ -9,6 +9,7 @@ and without denoising, measured on ``--views`` views and scaled to the 9x9 grid.
 Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
 views; ``--full`` renders all 81. Run: ``.venv/bin/python benchmarks/render.py`` (``make bench``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,11 +19,11 @@ import time
 
 import numpy as np
 
-from lfsynth.raycast import RayCaster
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.render.job import view_seed
-from lfsynth.render.mitsuba import MitsubaRenderer
-from lfsynth.scene.scripts import build_scene
+from lfsynth.core.raycast import RayCaster
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+from lfsynth.synthesis.render.pipeline import view_seed
+from lfsynth.synthesis.scene.scripts import build_scene
 
 
 def render_times(scene, camera, spp: int, views: list, mode: str) -> float:
@@ -43,17 +44,25 @@ def render_times(scene, camera, spp: int, views: list, mode: str) -> float:
 def ground_truth(scene, camera) -> None:
     caster = RayCaster.from_scene(scene)
     caster.view(camera, 0, 0)
-    for label, options in (("layer 0 only", {"second_layer": False, "edges": False}), ("layer 0 + layer 1", {"edges": False}), ("layer 0 + layer 1 + edges", {})):
+    for label, options in (
+        ("layer 0 only", {"second_layer": False, "edges": False}),
+        ("layer 0 + layer 1", {"edges": False}),
+        ("layer 0 + layer 1 + edges", {}),
+    ):
         t = time.perf_counter()
         for v, h in camera.views():
             caster.view(camera, v, h, **options)
         dt = time.perf_counter() - t
-        print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view, one thread)")
+        print(
+            f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view, one thread)"
+        )
     t = time.perf_counter()
     for _ in caster.views(camera, workers=os.cpu_count()):
         pass
     dt = time.perf_counter() - t
-    print(f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {'all, RayCaster.views':<26} {dt:6.2f} s  ({os.cpu_count()} threads; target 10 s)")
+    print(
+        f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {'all, RayCaster.views':<26} {dt:6.2f} s  ({os.cpu_count()} threads; target 10 s)"
+    )
     origin, dirs = camera.pixel_rays(4, 4)
     dirs = np.tile(dirs.reshape(-1, 3), (4, 1))
     caster.cast(origin, dirs, normals=False)
@@ -63,7 +72,9 @@ def ground_truth(scene, camera) -> None:
     t = time.perf_counter()
     caster.cast(origin, dirs)
     dn = time.perf_counter() - t
-    print(f"ray caster: {len(dirs) / dt / 1e6:.1f} M rays/s (hits only), {len(dirs) / dn / 1e6:.1f} M rays/s with shading normals, {len(scene.describe()['objects'])} objects / {scene.describe()['triangles']} triangles")
+    print(
+        f"ray caster: {len(dirs) / dt / 1e6:.1f} M rays/s (hits only), {len(dirs) / dn / 1e6:.1f} M rays/s with shading normals, {len(scene.describe()['objects'])} objects / {scene.describe()['triangles']} triangles"
+    )
 
 
 def overhead(scene, camera, spp: int) -> None:
@@ -80,13 +91,15 @@ def overhead(scene, camera, spp: int) -> None:
         render_lightfield(scene, out, RenderSettings(spp=spp), camera)
         job = time.perf_counter() - t
         size = os.path.getsize(out) / 1e6
-    print(f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%")
+    print(
+        f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%"
+    )
 
 
 def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
     """Blender per-view time (per-view camera with and without persistent data, keyframed camera)
     against Mitsuba's on the same views, resolution and spp."""
-    from lfsynth.render.blender import BlenderRenderer
+    from lfsynth.synthesis.render.blender import BlenderRenderer
 
     camera = scene.camera.replace(resolution=(size, size))
     views = camera.views()[:count]
@@ -104,7 +117,9 @@ def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
     plain = BlenderRenderer(scene, camera, spp=spp)
     plain.bscene.render.use_persistent_data = False
     fresh = per_view(plain)
-    print(f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; {fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}")
+    print(
+        f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; {fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}"
+    )
 
 
 def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> None:
@@ -114,7 +129,9 @@ def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> No
     sub = camera.replace(grid=(1, count))
     views = sub.views()
     for denoise in (False, True):
-        settings = RenderSettings(spp=16, noise_target=target, max_spp=max_spp, denoise=denoise, linear="none")
+        settings = RenderSettings(
+            spp=16, noise_target=target, max_spp=max_spp, denoise=denoise, linear="none"
+        )
         with tempfile.TemporaryDirectory() as tmp:
             out = os.path.join(tmp, "q.h5")
             t = time.perf_counter()
@@ -126,7 +143,9 @@ def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> No
                 spp, p99 = lf.render_data("spp"), lf.render_data("noise_p99")
         met = int((p99 <= target).sum())
         label = "denoised" if denoise else "plain"
-        print(f"quality {camera.height}² to {target} DN ({label:>8}): {seconds:.1f} s/view -> {camera.V * camera.H} views {camera.V * camera.H * seconds / 60:.1f} min; spp {spp.min()}-{spp.max()} (max {max_spp}); noise p99 {p99.min():.2f}-{p99.max():.2f} DN; target met in {met}/{len(views)} views")
+        print(
+            f"quality {camera.height}² to {target} DN ({label:>8}): {seconds:.1f} s/view -> {camera.V * camera.H} views {camera.V * camera.H * seconds / 60:.1f} min; spp {spp.min()}-{spp.max()} (max {max_spp}); noise p99 {p99.min():.2f}-{p99.max():.2f} DN; target met in {met}/{len(views)} views"
+        )
 
 
 def ground_truth_of_library() -> None:
@@ -140,26 +159,51 @@ def ground_truth_of_library() -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only-ground-truth", action="store_true", help="only the ground-truth times (default, mirror_curved, glass_thick)")
-    parser.add_argument("--views", type=int, default=9, help="views per render measurement (default 9: one row)")
+    parser.add_argument(
+        "--only-ground-truth",
+        action="store_true",
+        help="only the ground-truth times (default, mirror_curved, glass_thick)",
+    )
+    parser.add_argument(
+        "--views", type=int, default=9, help="views per render measurement (default 9: one row)"
+    )
     parser.add_argument("--full", action="store_true", help="render all 81 views per configuration")
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
     parser.add_argument("--spp", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--skip-render", action="store_true", help="only ground truth and overhead")
     parser.add_argument("--only-overhead", action="store_true", help="only the job overhead")
     parser.add_argument("--only-blender", action="store_true", help="only Blender against Mitsuba")
-    parser.add_argument("--quality", action="store_true", help="only the time to a noise target (default scene)")
-    parser.add_argument("--target", type=float, default=0.5, help="noise target of --quality in 8-bit DN (default 0.5)")
-    parser.add_argument("--max-spp", type=int, default=4096, help="sample cap of --quality (default 4096)")
-    parser.add_argument("--quality-size", type=int, default=512, help="image size of --quality (default 512)")
+    parser.add_argument(
+        "--quality", action="store_true", help="only the time to a noise target (default scene)"
+    )
+    parser.add_argument(
+        "--target",
+        type=float,
+        default=0.5,
+        help="noise target of --quality in 8-bit DN (default 0.5)",
+    )
+    parser.add_argument(
+        "--max-spp", type=int, default=4096, help="sample cap of --quality (default 4096)"
+    )
+    parser.add_argument(
+        "--quality-size", type=int, default=512, help="image size of --quality (default 512)"
+    )
     args = parser.parse_args()
     scene = build_scene("default")
-    print(f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores")
+    print(
+        f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores"
+    )
     if args.only_blender:
         blender_vs_mitsuba(scene, 256, 16, args.views)
         return
     if args.quality:
-        time_to_target(scene, scene.camera.replace(resolution=(args.quality_size, args.quality_size)), args.target, args.max_spp, args.views)
+        time_to_target(
+            scene,
+            scene.camera.replace(resolution=(args.quality_size, args.quality_size)),
+            args.target,
+            args.max_spp,
+            args.views,
+        )
         return
     if args.only_ground_truth:
         ground_truth_of_library()
@@ -171,7 +215,9 @@ def main() -> None:
             for spp in args.spp:
                 loop = render_times(scene, camera, spp, views, "loop")
                 batch = render_times(scene, camera, spp, views, "batch")
-                print(f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s")
+                print(
+                    f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s"
+                )
     if not args.only_overhead:
         blender_vs_mitsuba(scene, 256, 16, args.views)
         ground_truth_of_library()

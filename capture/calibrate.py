@@ -3,6 +3,7 @@
 Board specs: ``charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICTIONARY`` (squares) or
 ``chessboard:COLSxROWS:SQUARE_MM`` (inner corners).
 """
+
 from __future__ import annotations
 
 import glob
@@ -13,9 +14,9 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-from lfsynth.jsontext import parse_json
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.core.jsontext import parse_json
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 #: Largest calibration JSON read (bytes): a real one is about 1 kB.
@@ -54,15 +55,15 @@ class Calibration:
     board: str
 
     def save(self, path: str, *, overwrite: bool = True, inputs=()) -> str:
-        """Write the calibration JSON (beside ``path``, then renamed; see :mod:`lfsynth.outputs`)."""
-        from lfsynth.outputs import atomic_output
+        """Write the calibration JSON (beside ``path``, then renamed; see :mod:`lfsynth.core.outputs`)."""
+        from lfsynth.core.outputs import atomic_output
 
         with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
             tmp.write_text(json.dumps(asdict(self), indent=1))
         return path
 
     @classmethod
-    def load(cls, path: str) -> "Calibration":
+    def load(cls, path: str) -> Calibration:
         """Read a calibration JSON written by :meth:`save`, checked field by field: ``K`` a 3x3
         matrix of finite numbers with positive focal lengths, ``dist`` 4, 5, 8, 12 or 14 finite
         numbers, ``image_size`` two positive integers (width, height).
@@ -72,18 +73,31 @@ class Calibration:
                 not JSON, a field missing, unknown or malformed.
         """
         path = os.fspath(path)
-        doc = parse_json(limits.read_bounded(path, MAX_CALIBRATION_BYTES, "calibration file"), path, where="calibration file")
+        doc = parse_json(
+            limits.read_bounded(path, MAX_CALIBRATION_BYTES, "calibration file"),
+            path,
+            where="calibration file",
+        )
         names = [f.name for f in fields(cls)]
         missing, unknown = [n for n in names if n not in doc], sorted(set(doc) - set(names))
         if missing or unknown:
-            raise InputError(path, f"not an lfsynth calibration file ({'missing ' + ', '.join(missing) if missing else 'unknown ' + ', '.join(unknown)})")
+            raise InputError(
+                path,
+                f"not an lfsynth calibration file ({'missing ' + ', '.join(missing) if missing else 'unknown ' + ', '.join(unknown)})",
+            )
         return cls(**_checked_fields(doc, path))
 
 
 def _finite_list(value, length=None) -> bool:
     """A list of finite JSON numbers (not bools), of ``length`` items where given."""
-    return (isinstance(value, list) and (length is None or len(value) == length)
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value))
+    return (
+        isinstance(value, list)
+        and (length is None or len(value) == length)
+        and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        )
+    )
 
 
 def _checked_fields(doc: dict, path: str) -> dict:
@@ -92,21 +106,40 @@ def _checked_fields(doc: dict, path: str) -> dict:
     if not (isinstance(K, list) and len(K) == 3 and all(_finite_list(row, 3) for row in K)):
         raise InputError(path, "calibration K is not a 3x3 matrix of finite numbers")
     if not (K[0][0] > 0 and K[1][1] > 0):
-        raise InputError(path, f"calibration K has focal lengths {K[0][0]:g}, {K[1][1]:g} px (positive expected)")
+        raise InputError(
+            path, f"calibration K has focal lengths {K[0][0]:g}, {K[1][1]:g} px (positive expected)"
+        )
     if not (_finite_list(dist) and len(dist) in DIST_COUNTS):
-        raise InputError(path, f"calibration dist is not {', '.join(map(str, DIST_COUNTS))} finite numbers")
+        raise InputError(
+            path, f"calibration dist is not {', '.join(map(str, DIST_COUNTS))} finite numbers"
+        )
     if not (_finite_list(size, 2) and all(float(v).is_integer() and v >= 1 for v in size)):
-        raise InputError(path, "calibration image_size is not two positive integers (width, height)")
+        raise InputError(
+            path, "calibration image_size is not two positive integers (width, height)"
+        )
     rms, std, images, board = doc["rms"], doc["std_intrinsics"], doc["images"], doc["board"]
     if not (_finite_list([rms]) and rms >= 0):
-        raise InputError(path, f"calibration rms is {rms!r}"[:120] + " (a finite number of px expected)")
-    if not (isinstance(std, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in std)):
+        raise InputError(
+            path, f"calibration rms is {rms!r}"[:120] + " (a finite number of px expected)"
+        )
+    if not (
+        isinstance(std, list)
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in std)
+    ):
         raise InputError(path, "calibration std_intrinsics is not a list of numbers")
     if not (_finite_list([images]) and float(images).is_integer() and images >= 0):
         raise InputError(path, f"calibration images is {images!r}"[:120] + " (a count expected)")
     if not isinstance(board, str):
         raise InputError(path, "calibration board is not a board spec string")
-    return {"K": K, "dist": dist, "image_size": (int(size[0]), int(size[1])), "rms": float(rms), "std_intrinsics": std, "images": int(images), "board": board}
+    return {
+        "K": K,
+        "dist": dist,
+        "image_size": (int(size[0]), int(size[1])),
+        "rms": float(rms),
+        "std_intrinsics": std,
+        "images": int(images),
+        "board": board,
+    }
 
 
 def parse_board(spec: str):
@@ -127,24 +160,36 @@ def parse_board(spec: str):
     if not ((kind == "charuco" and len(parts) == 5) or (kind == "chessboard" and len(parts) == 3)):
         raise InputError(where, usage)
     cols, rows = _board_sides(parts[1], where, usage)
-    sizes = [_board_mm(text, where, usage) for text in parts[2:4 if kind == "charuco" else 3]]
+    sizes = [_board_mm(text, where, usage) for text in parts[2 : 4 if kind == "charuco" else 3]]
     if kind == "chessboard":
         return "chessboard", ((cols, rows), sizes[0] / 1000.0)
     square, marker = sizes
     if marker >= square:
-        raise InputError(where, f"board marker of {marker:g} mm is not smaller than its square of {square:g} mm")
+        raise InputError(
+            where, f"board marker of {marker:g} mm is not smaller than its square of {square:g} mm"
+        )
     name = parts[4]
     code = getattr(cv2.aruco, name, None) if name.startswith("DICT_") else None
     if not isinstance(code, int):
-        raise InputError(where, f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)")
+        raise InputError(
+            where,
+            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)",
+        )
     try:
         dictionary = cv2.aruco.getPredefinedDictionary(code)
     except cv2.error:
-        raise InputError(where, f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)") from None
+        raise InputError(
+            where,
+            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)",
+        ) from None
     markers, available = cols * rows // 2, len(dictionary.bytesList)
     if markers > available:
-        raise InputError(where, f"a {cols}x{rows} ChArUco board needs {markers} markers, {name} has {available}")
-    return "charuco", cv2.aruco.CharucoBoard((cols, rows), square / 1000.0, marker / 1000.0, dictionary)
+        raise InputError(
+            where, f"a {cols}x{rows} ChArUco board needs {markers} markers, {name} has {available}"
+        )
+    return "charuco", cv2.aruco.CharucoBoard(
+        (cols, rows), square / 1000.0, marker / 1000.0, dictionary
+    )
 
 
 def _board_sides(text: str, where: str, usage: str) -> tuple[int, int]:
@@ -155,7 +200,9 @@ def _board_sides(text: str, where: str, usage: str) -> tuple[int, int]:
     cols, rows = (int(p) for p in pieces)
     low, high = BOARD_SIDE
     if not (low <= cols <= high and low <= rows <= high):
-        raise InputError(where, f"board of {cols}x{rows} (columns x rows): each side must be {low} to {high}")
+        raise InputError(
+            where, f"board of {cols}x{rows} (columns x rows): each side must be {low} to {high}"
+        )
     return cols, rows
 
 
@@ -176,7 +223,11 @@ def detect(image: np.ndarray, kind: str, board) -> tuple[np.ndarray, np.ndarray]
 
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[..., 0]
-    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+    grey = (
+        image
+        if image.ndim == 2
+        else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+    )
     if grey.dtype != np.uint8:
         grey = (grey / max(1, grey.max()) * 255).astype(np.uint8)
     if kind == "charuco":
@@ -194,17 +245,25 @@ def detect(image: np.ndarray, kind: str, board) -> tuple[np.ndarray, np.ndarray]
     return grid, corners.reshape(-1, 2).astype(np.float32)
 
 
-def calibrate(folder: str, board_spec: str, min_images: int = 4, distortion: str = "radial") -> Calibration:
+def calibrate(
+    folder: str, board_spec: str, min_images: int = 4, distortion: str = "radial"
+) -> Calibration:
     """Intrinsics and distortion from the board images in ``folder`` (PNG, JPEG, TIFF or
     camera raws), with one of :data:`DISTORTION_MODELS`."""
     import cv2
 
-    from .photos import RAW_EXTENSIONS, read_photo
+    from lfsynth.capture.photos import RAW_EXTENSIONS, read_photo
 
     if distortion not in DISTORTION_MODELS:
-        raise ValueError(f"unknown distortion model {distortion!r} ({', '.join(DISTORTION_MODELS)})")
+        raise ValueError(
+            f"unknown distortion model {distortion!r} ({', '.join(DISTORTION_MODELS)})"
+        )
     kind, board = parse_board(board_spec)
-    paths = sorted(p for p in glob.glob(os.path.join(folder, "*")) if p.lower().endswith(IMAGE_EXTENSIONS + RAW_EXTENSIONS))
+    paths = sorted(
+        p
+        for p in glob.glob(os.path.join(folder, "*"))
+        if p.lower().endswith(IMAGE_EXTENSIONS + RAW_EXTENSIONS)
+    )
     if not paths:
         raise InputError(folder, "no calibration images (.png, .jpg, .tif or camera raws) found")
     objects, images, size = [], [], None
@@ -212,22 +271,39 @@ def calibrate(folder: str, board_spec: str, min_images: int = 4, distortion: str
         image = read_photo(path).display()
         this = (image.shape[1], image.shape[0])
         if size is not None and this != size:
-            raise InputError(path, f"calibration image is {this[0]}x{this[1]}, the others {size[0]}x{size[1]}")
+            raise InputError(
+                path, f"calibration image is {this[0]}x{this[1]}, the others {size[0]}x{size[1]}"
+            )
         size = this
         found = detect(image, kind, board)
         if found is not None:
             objects.append(found[0])
             images.append(found[1])
     if len(objects) < min_images:
-        raise InputError(folder, f"board found in {len(objects)} of {len(paths)} images; calibration needs >= {min_images}")
+        raise InputError(
+            folder,
+            f"board found in {len(objects)} of {len(paths)} images; calibration needs >= {min_images}",
+        )
     names, kept = DISTORTION_MODELS[distortion]
     flags = 0
     for name in names.split("|"):
         flags |= getattr(cv2, name.strip())
     try:
-        rms, K, dist, _, _, std, _, _ = cv2.calibrateCameraExtended(objects, images, size, None, None, flags=flags)
+        rms, K, dist, _, _, std, _, _ = cv2.calibrateCameraExtended(
+            objects, images, size, None, None, flags=flags
+        )
     except cv2.error as exc:
-        raise InputError(folder, f"calibration failed ({str(exc).strip().splitlines()[-1]})") from None
+        raise InputError(
+            folder, f"calibration failed ({str(exc).strip().splitlines()[-1]})"
+        ) from None
     if not np.isfinite(rms) or rms > 5.0:
         raise InputError(folder, f"calibration failed: reprojection RMS {rms:.2f} px")
-    return Calibration(K.tolist(), dist.ravel()[:kept].tolist(), size, float(rms), std.ravel()[: 4 + kept].tolist(), len(objects), board_spec)
+    return Calibration(
+        K.tolist(),
+        dist.ravel()[:kept].tolist(),
+        size,
+        float(rms),
+        std.ravel()[: 4 + kept].tolist(),
+        len(objects),
+        board_spec,
+    )

@@ -6,6 +6,7 @@ sRGB, 16-bit or camera raws (:mod:`.photos`); linear ones are rectified in linea
 stored twice: ``/views_linear`` (float32, the photo's linear scale) and ``/views`` (sRGB-encoded
 uint8 of the same).
 """
+
 from __future__ import annotations
 
 import math
@@ -14,15 +15,20 @@ import warnings
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.camera import CameraGrid, NOMINAL_SENSOR_MM
-from lfsynth.color import srgb_from_linear
-from lfsynth.errors import InputError
-from lfsynth.interop.images import to_uint8
-from .calibrate import Calibration, calibrate
-from .photos import photo_size, read_photo
-from .rectify import dense_match, normalized, stage_from_camera, translation_direction
-from .rig import Rig, load_rig
+from lfsynth.capture.calibrate import Calibration, calibrate
+from lfsynth.capture.photos import photo_size, read_photo
+from lfsynth.capture.rectify import (
+    dense_match,
+    normalized,
+    stage_from_camera,
+    translation_direction,
+)
+from lfsynth.capture.rig import Rig, load_rig
+from lfsynth.core import limits
+from lfsynth.core.camera import NOMINAL_SENSOR_MM, CameraGrid
+from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.errors import InputError
+from lfsynth.core.images import to_uint8
 
 
 def _direction_pairs(rig: Rig):
@@ -40,7 +46,7 @@ def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dic
     centre in the board frame; their fit against the grid indices gives the stage axes."""
     import cv2
 
-    from .calibrate import detect, parse_board
+    from lfsynth.capture.calibrate import detect, parse_board
 
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
     kind, board = parse_board(rig.board or calib.board)
@@ -58,16 +64,25 @@ def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dic
         rotations.append(R)
         index.append((h - ch, v - cv))
     index = np.asarray(index, float)
-    if len(centres) < 3 or np.linalg.matrix_rank(index) < (2 if rig.rows > 1 and rig.cols > 1 else 1):
-        raise InputError(rig.path, "[stage_board] needs >= 3 positions spanning both grid directions")
+    if len(centres) < 3 or np.linalg.matrix_rank(index) < (
+        2 if rig.rows > 1 and rig.cols > 1 else 1
+    ):
+        raise InputError(
+            rig.path, "[stage_board] needs >= 3 positions spanning both grid directions"
+        )
     design = np.concatenate([np.ones((len(index), 1)), index], axis=1)
-    coef, *_ = np.linalg.lstsq(design, np.asarray(centres), rcond=None)  # c0, a_x, a_y (board frame)
+    coef, *_ = np.linalg.lstsq(
+        design, np.asarray(centres), rcond=None
+    )  # c0, a_x, a_y (board frame)
     u, _, vt = np.linalg.svd(sum(rotations))
     camera_from_board = u @ vt
     x_axis = camera_from_board @ coef[1]
     y_axis = camera_from_board @ coef[2] if rig.rows > 1 else None
     fit = np.asarray(centres) - design @ coef
-    info = {"stage_board_step_m": [float(np.linalg.norm(coef[1])), float(np.linalg.norm(coef[2]))], "stage_board_fit_rms_m": float(np.sqrt(np.mean(fit**2)))}
+    info = {
+        "stage_board_step_m": [float(np.linalg.norm(coef[1])), float(np.linalg.norm(coef[2]))],
+        "stage_board_fit_rms_m": float(np.sqrt(np.mean(fit**2))),
+    }
     return stage_from_camera(x_axis, y_axis), info
 
 
@@ -98,7 +113,11 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
         residual_h = residual_v = None
     else:  # from parallax alone: the roll is well determined, yaw and pitch only weakly
         try:
-            t_h, residual_h = translation_direction(rays(horizontal), 0) if horizontal else (np.array([1.0, 0, 0]), 0.0)
+            t_h, residual_h = (
+                translation_direction(rays(horizontal), 0)
+                if horizontal
+                else (np.array([1.0, 0, 0]), 0.0)
+            )
             t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
         except ValueError as exc:
             raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
@@ -107,10 +126,23 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
     f = float((K[0, 0] + K[1, 1]) / 2)
     step = rig.step_m
     if rig.positions_m is not None:
-        xs = np.array([[rig.positions_m[(v, h)][0] for h in range(rig.cols)] for v in range(rig.rows)])
-        ys = np.array([[rig.positions_m[(v, h)][1] for h in range(rig.cols)] for v in range(rig.rows)])
-        step = (float(np.mean(np.diff(xs, axis=1))) if rig.cols > 1 else step[0], float(np.mean(np.diff(ys, axis=0))) if rig.rows > 1 else step[1])
-    base = CameraGrid(grid=(rig.rows, rig.cols), resolution=(H, W), baseline_m=step, focal_length_mm=f * NOMINAL_SENSOR_MM / max(W, H), sensor_size_mm=NOMINAL_SENSOR_MM)
+        xs = np.array(
+            [[rig.positions_m[(v, h)][0] for h in range(rig.cols)] for v in range(rig.rows)]
+        )
+        ys = np.array(
+            [[rig.positions_m[(v, h)][1] for h in range(rig.cols)] for v in range(rig.rows)]
+        )
+        step = (
+            float(np.mean(np.diff(xs, axis=1))) if rig.cols > 1 else step[0],
+            float(np.mean(np.diff(ys, axis=0))) if rig.rows > 1 else step[1],
+        )
+    base = CameraGrid(
+        grid=(rig.rows, rig.cols),
+        resolution=(H, W),
+        baseline_m=step,
+        focal_length_mm=f * NOMINAL_SENSOR_MM / max(W, H),
+        sensor_size_mm=NOMINAL_SENSOR_MM,
+    )
     focus = rig.focus_m
     median_disparity = None
     if horizontal:
@@ -120,9 +152,24 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
         d = f * (ra[:, 0] / ra[:, 2] - rb[:, 0] / rb[:, 2]) / (b[1] - a[1])  # px per view step
         median_disparity = float(np.median(d)) if len(d) else None
     if focus is None:
-        focus = base.focal_length_px * step[0] / median_disparity if median_disparity and median_disparity > 0 else math.inf
+        focus = (
+            base.focal_length_px * step[0] / median_disparity
+            if median_disparity and median_disparity > 0
+            else math.inf
+        )
     camera = base.replace(focus_distance_m=focus)
-    info = {**board_info, "orientation_from": "manifest" if rig.stage_from_camera is not None else "stage_board" if rig.stage_board else "parallax", "stage_from_camera": rotation.tolist(), "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))), "direction_residual": [residual_h, residual_v], "median_disparity_px_at_infinity_focus": median_disparity}
+    info = {
+        **board_info,
+        "orientation_from": "manifest"
+        if rig.stage_from_camera is not None
+        else "stage_board"
+        if rig.stage_board
+        else "parallax",
+        "stage_from_camera": rotation.tolist(),
+        "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))),
+        "direction_residual": [residual_h, residual_v],
+        "median_disparity_px_at_infinity_focus": median_disparity,
+    }
     return camera, rotation, info
 
 
@@ -132,25 +179,46 @@ def qa_residuals(views: dict, camera: CameraGrid) -> dict:
     between vertical neighbours (signed median, median |.| and RMS, px)."""
     cv, ch = camera.center_view
     out = {}
-    for name, other, axis in (("vertical_disparity_horizontal_pairs", (cv, ch + 1), 1), ("horizontal_disparity_vertical_pairs", (cv + 1, ch), 0)):
+    for name, other, axis in (
+        ("vertical_disparity_horizontal_pairs", (cv, ch + 1), 1),
+        ("horizontal_disparity_vertical_pairs", (cv + 1, ch), 0),
+    ):
         if other not in views:
             continue
         pa, pb = dense_match(views[(cv, ch)], views[other])
         if len(pa) < 8:
             continue
         err = pb[:, axis] - pa[:, axis]
-        out[name] = {"median_px": float(np.median(err)), "median_abs_px": float(np.median(np.abs(err))), "rms_px": float(np.sqrt(np.mean(err**2))), "samples": int(len(err))}
+        out[name] = {
+            "median_px": float(np.median(err)),
+            "median_abs_px": float(np.median(np.abs(err))),
+            "rms_px": float(np.sqrt(np.mean(err**2))),
+            "samples": int(len(err)),
+        }
     return out
 
 
-def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+def ingest(
+    rig_path: str, out: str, calibration: str | None = None, overwrite: bool = False, on_view=None
+) -> tuple[str, dict]:
     """Rectify a gantry capture into ``out`` (lfsynth HDF5); returns (path, provenance)."""
     import cv2
 
-    from lfsynth.job import LightFieldJob
+    from lfsynth.core.job import LightFieldJob
 
     rig = load_rig(rig_path)
-    job = LightFieldJob(out, inputs=[rig.path, calibration, rig.calibration_file, rig.calibration_folder, *rig.files.values()], overwrite=overwrite, command="capture gantry")
+    job = LightFieldJob(
+        out,
+        inputs=[
+            rig.path,
+            calibration,
+            rig.calibration_file,
+            rig.calibration_folder,
+            *rig.files.values(),
+        ],
+        overwrite=overwrite,
+        command="capture gantry",
+    )
     if calibration is not None:
         calib = Calibration.load(calibration)
     elif rig.calibration_file is not None:
@@ -158,7 +226,10 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     elif rig.calibration_folder is not None:
         calib = calibrate(rig.calibration_folder, rig.board, distortion=rig.distortion)
     else:
-        raise InputError(rig.path, "no calibration: give --calibration or [calibration] file/folder in the manifest")
+        raise InputError(
+            rig.path,
+            "no calibration: give --calibration or [calibration] file/folder in the manifest",
+        )
     size = tuple(calib.image_size)
     sizes = {}
     for vh, path in sorted(rig.files.items()):
@@ -167,12 +238,24 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     limits.check_total_pixels(rig.path, sum(w * h for w, h in sizes.values()), len(sizes), "photos")
     for path, this in sizes.items():
         if this != first:
-            raise InputError(path, f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image sizes)")
+            raise InputError(
+                path,
+                f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image sizes)",
+            )
     if first != size:
-        raise InputError(rig.files[min(rig.files)], f"images are {first[0]}x{first[1]}, the calibration is for {size[0]}x{size[1]}")
+        raise InputError(
+            rig.files[min(rig.files)],
+            f"images are {first[0]}x{first[1]}, the calibration is for {size[0]}x{size[1]}",
+        )
     camera, rotation, info = estimate_rig(rig, calib)
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
-    provenance = {"format": "gantry", "source": rig.path, "calibration": calib.__dict__, "rig": {"rows": rig.rows, "cols": rig.cols, "step_m": list(rig.step_m), "order": rig.order}, **info}
+    provenance = {
+        "format": "gantry",
+        "source": rig.path,
+        "calibration": calib.__dict__,
+        "rig": {"rows": rig.rows, "cols": rig.cols, "step_m": list(rig.step_m), "order": rig.order},
+        **info,
+    }
     job.provenance.update(provenance)
     kept = {}
     cv, ch = camera.center_view
@@ -181,11 +264,20 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
     provenance["encoding"] = first_photo.encoding
     provenance["bit_depth"] = int(first_photo.image.dtype.itemsize * 8)
     job.provenance.update(provenance)
-    with job.writer(camera, source="gantry", scene=os.path.splitext(os.path.basename(rig.path))[0], category="capture", linear_dtype=np.float32 if linear else None) as writer:
+    with job.writer(
+        camera,
+        source="gantry",
+        scene=os.path.splitext(os.path.basename(rig.path))[0],
+        category="capture",
+        linear_dtype=np.float32 if linear else None,
+    ) as writer:
         for v, h in writer.pending():
             photo = read_photo(rig.files[(v, h)], rig.encoding)
             if photo.encoding != first_photo.encoding:
-                raise InputError(rig.files[(v, h)], f"is {photo.encoding}-encoded ({photo.image.dtype}), the first photo {first_photo.encoding} ({first_photo.image.dtype}); set [images] encoding")
+                raise InputError(
+                    rig.files[(v, h)],
+                    f"is {photo.encoding}-encoded ({photo.image.dtype}), the first photo {first_photo.encoding} ({first_photo.image.dtype}); set [images] encoding",
+                )
             raw = photo.linear() if linear else photo.image
             Kv = camera.K(v, h).copy()
             if rig.positions_m is not None and math.isfinite(camera.focus_distance_m):
@@ -197,7 +289,9 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
                 y0 = np.mean([p[1] for p in rig.positions_m.values()])
                 Kv[0, 2] += camera.focal_length_px * ((px - x0) - nx) / camera.focus_distance_m
                 Kv[1, 2] += camera.focal_length_px * ((py - y0) - ny) / camera.focus_distance_m
-            map_x, map_y = cv2.initUndistortRectifyMap(K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1)
+            map_x, map_y = cv2.initUndistortRectifyMap(
+                K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1
+            )
             view = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             if linear:  # rectified in linear light; /views is its sRGB encoding
                 rectified, view = view, srgb_from_linear(view)
@@ -209,12 +303,18 @@ def ingest(rig_path: str, out: str, calibration: str | None = None, overwrite: b
                 kept[(v, h)] = view
             if on_view is not None:
                 on_view(v, h)
-        for vh in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):  # resumed: the QA views may be in the file already
+        for vh in (
+            (cv, ch),
+            (cv, ch + 1),
+            (cv + 1, ch),
+        ):  # resumed: the QA views may be in the file already
             if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
                 kept[vh] = writer.read_view(*vh)
         provenance["qa"] = qa_residuals(kept, camera)
         for name, values in provenance["qa"].items():
             if abs(values["median_px"]) > 0.1:
-                warnings.warn(f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} px; check the calibration and the stage-board images")
+                warnings.warn(
+                    f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} px; check the calibration and the stage-board images"
+                )
         job.provenance["qa"] = provenance["qa"]
     return job.out, provenance

@@ -13,6 +13,7 @@ the peak) gives that displacement; folds of
 local displacements refines the bases (pitch, rotation, shear) as well as the origin. The
 residual is the RMS of the local displacements that the fitted lattice leaves.
 """
+
 from __future__ import annotations
 
 import math
@@ -49,11 +50,24 @@ class GridFit:
     tiles: int
 
     def to_dict(self) -> dict:
-        return {"origin_xy": self.origin_xy.tolist(), "basis_px": self.basis.tolist(), "shift_px": self.shift_px.tolist(), "residual_px": self.residual_px, "score": self.score, "tiles": self.tiles,
-                "pitch_px": [float(np.linalg.norm(self.basis[:, 0])), float(np.linalg.norm(self.basis[:, 1]))], "rotation_deg": math.degrees(math.atan2(self.basis[1, 0], self.basis[0, 0]))}
+        return {
+            "origin_xy": self.origin_xy.tolist(),
+            "basis_px": self.basis.tolist(),
+            "shift_px": self.shift_px.tolist(),
+            "residual_px": self.residual_px,
+            "score": self.score,
+            "tiles": self.tiles,
+            "pitch_px": [
+                float(np.linalg.norm(self.basis[:, 0])),
+                float(np.linalg.norm(self.basis[:, 1])),
+            ],
+            "rotation_deg": math.degrees(math.atan2(self.basis[1, 0], self.basis[0, 0])),
+        }
 
 
-def lattice_points(origin_xy, basis: np.ndarray, height: int, width: int, margin_px: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def lattice_points(
+    origin_xy, basis: np.ndarray, height: int, width: int, margin_px: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Lattice points at least ``margin_px`` inside a ``height × width`` image: float64 [K, 2]
     centres (x, y) and int64 [K, 2] lattice indices (a, b)."""
     origin = np.asarray(origin_xy, np.float64)
@@ -64,7 +78,12 @@ def lattice_points(origin_xy, basis: np.ndarray, height: int, width: int, margin
     lattice = np.stack([a.ravel(), b.ravel()], 1).astype(np.int64)
     centres = origin + lattice @ np.asarray(basis).T
     m = margin_px
-    keep = (centres[:, 0] >= m) & (centres[:, 1] >= m) & (centres[:, 0] <= width - 1 - m) & (centres[:, 1] <= height - 1 - m)
+    keep = (
+        (centres[:, 0] >= m)
+        & (centres[:, 1] >= m)
+        & (centres[:, 0] <= width - 1 - m)
+        & (centres[:, 1] <= height - 1 - m)
+    )
     return centres[keep], lattice[keep]
 
 
@@ -82,31 +101,47 @@ def fold(energy: np.ndarray, centres: np.ndarray, half: int, seed: int = 0) -> n
     from scipy.ndimage import map_coordinates
 
     if len(centres) > MAX_FOLDED_LENSES:
-        centres = centres[np.random.default_rng(seed).choice(len(centres), MAX_FOLDED_LENSES, replace=False)]
+        centres = centres[
+            np.random.default_rng(seed).choice(len(centres), MAX_FOLDED_LENSES, replace=False)
+        ]
     oy, ox = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
     total = np.zeros(oy.shape)
     for chunk in np.array_split(centres, max(1, len(centres) // 200)):
         ys = chunk[:, 1, None, None] + oy[None]
         xs = chunk[:, 0, None, None] + ox[None]
-        total += map_coordinates(energy, [ys.ravel(), xs.ravel()], order=1, mode="nearest").reshape(len(chunk), *oy.shape).sum(axis=0)
+        total += (
+            map_coordinates(energy, [ys.ravel(), xs.ravel()], order=1, mode="nearest")
+            .reshape(len(chunk), *oy.shape)
+            .sum(axis=0)
+        )
     return (total / max(len(centres), 1)).astype(np.float32)
 
 
-def ring_template(radius: float, half: int, basis: np.ndarray | None = None, width: float = 1.5) -> np.ndarray:
+def ring_template(
+    radius: float, half: int, basis: np.ndarray | None = None, width: float = 1.5
+) -> np.ndarray:
     """float32 [2·half + 1]² zero-mean pattern of rings of ``radius`` px (Gaussian profile of
     σ = ``width``): one at the centre, and one at every lattice point of ``basis`` (columns, px)
     whose ring reaches the window — micro-images touch, so the neighbours' rings are part of the
     pattern a fold shows (a lone ring would be pulled towards them)."""
     oy, ox = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
     pattern = np.zeros(oy.shape)
-    steps = [np.zeros(2)] if basis is None else [basis @ np.array([a, b], float) for a in range(-3, 4) for b in range(-3, 4)]
+    steps = (
+        [np.zeros(2)]
+        if basis is None
+        else [basis @ np.array([a, b], float) for a in range(-3, 4) for b in range(-3, 4)]
+    )
     for p in steps:
         if np.abs(p).max() <= half + radius + 3 * width:
-            pattern = np.maximum(pattern, np.exp(-((np.hypot(ox - p[0], oy - p[1]) - radius) ** 2) / (2 * width**2)))
+            pattern = np.maximum(
+                pattern, np.exp(-((np.hypot(ox - p[0], oy - p[1]) - radius) ** 2) / (2 * width**2))
+            )
     return (pattern - pattern.mean()).astype(np.float32)
 
 
-def ring_offset(folded: np.ndarray, radius: float, basis: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+def ring_offset(
+    folded: np.ndarray, radius: float, basis: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Where the ring pattern (:func:`ring_template`) sits in a fold, from its centre: float64 [2]
     (dx, dy) px, sub-pixel, and the correlation score at the peak."""
     import cv2
@@ -120,13 +155,29 @@ def ring_offset(folded: np.ndarray, radius: float, basis: np.ndarray | None = No
         denominator = a - 2 * b + c
         return 0.0 if denominator >= 0 else 0.5 * (a - c) / denominator
 
-    fx = vertex(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1]) if 0 < ix < scores.shape[1] - 1 else 0.0
-    fy = vertex(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix]) if 0 < iy < scores.shape[0] - 1 else 0.0
+    fx = (
+        vertex(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1])
+        if 0 < ix < scores.shape[1] - 1
+        else 0.0
+    )
+    fy = (
+        vertex(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix])
+        if 0 < iy < scores.shape[0] - 1
+        else 0.0
+    )
     centre = (np.array(scores.shape[::-1], np.float64) - 1) / 2
     return np.array([ix + fx, iy + fy]) - centre, float(scores[iy, ix])
 
 
-def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: float | None = None, tiles: int = 3, iterations: int = 3) -> GridFit:
+def fit_lattice(
+    gray: np.ndarray,
+    origin_xy,
+    basis: np.ndarray,
+    *,
+    ring_radius: float | None = None,
+    tiles: int = 3,
+    iterations: int = 3,
+) -> GridFit:
     """Refine a lattice (lens (0, 0) at ``origin_xy``, bases ``basis`` [2, 2] columns, px) on a
     grey image ``gray`` float [H, W] (see the module docstring). The initial origin may be off by
     any amount: the global fold finds the nearest ring; the bases must be within a few per cent.
@@ -151,11 +202,15 @@ def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: 
         search = int(math.ceil(0.6 * pitch)) if iteration == 0 else int(math.ceil(0.2 * pitch))
         centres, _ = lattice_points(origin, basis, H, W, ring_half + search + 1)
         if len(centres) < 3:
-            raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
+            raise ValueError(
+                f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match"
+            )
         shift, score = ring_offset(fold(energy, centres, ring_half + search), radius, basis)
         origin = origin + shift
         # local displacements over tiles -> affine correction of origin and bases
-        centres, _ = lattice_points(origin, basis, H, W, ring_half + int(math.ceil(0.2 * pitch)) + 1)
+        centres, _ = lattice_points(
+            origin, basis, H, W, ring_half + int(math.ceil(0.2 * pitch)) + 1
+        )
         n = per_tile
         while n > 1 and len(centres) / (n * n) < MIN_TILE_LENSES:
             n -= 1
@@ -166,10 +221,19 @@ def fit_lattice(gray: np.ndarray, origin_xy, basis: np.ndarray, *, ring_radius: 
         edges_x, edges_y = np.linspace(0, W, n + 1), np.linspace(0, H, n + 1)
         for i in range(n):
             for j in range(n):
-                inside = (centres[:, 0] >= edges_x[j]) & (centres[:, 0] < edges_x[j + 1]) & (centres[:, 1] >= edges_y[i]) & (centres[:, 1] < edges_y[i + 1])
+                inside = (
+                    (centres[:, 0] >= edges_x[j])
+                    & (centres[:, 0] < edges_x[j + 1])
+                    & (centres[:, 1] >= edges_y[i])
+                    & (centres[:, 1] < edges_y[i + 1])
+                )
                 if inside.sum() < 5:
                     continue
-                local, _ = ring_offset(fold(energy, centres[inside], ring_half + int(math.ceil(0.2 * pitch))), radius, basis)
+                local, _ = ring_offset(
+                    fold(energy, centres[inside], ring_half + int(math.ceil(0.2 * pitch))),
+                    radius,
+                    basis,
+                )
                 points.append(centres[inside].mean(axis=0))
                 offsets.append(local)
         points, offsets = np.array(points), np.array(offsets)

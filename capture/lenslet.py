@@ -15,6 +15,7 @@ directions (six-fold or four-fold symmetry), takes the rotation and pitch from t
 every centre on the lattice and fits offset, rotation and pitch by least squares, dropping
 centres off by more than 0.3 pitch.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,7 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from lfsynth.errors import InputError
+from lfsynth.core.errors import InputError
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
@@ -58,9 +59,18 @@ class LensletGrid:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, doc: dict) -> "LensletGrid":
-        return cls(float(doc["pitch_px"]), float(doc["rotation_rad"]), tuple(float(v) for v in doc["offset_xy"]), int(doc["rows"]), int(doc["cols"]),
-                   int(doc.get("row_shift", 0)), int(doc.get("height", 0)), int(doc.get("width", 0)), str(doc.get("tiling", "hex")))
+    def from_dict(cls, doc: dict) -> LensletGrid:
+        return cls(
+            float(doc["pitch_px"]),
+            float(doc["rotation_rad"]),
+            tuple(float(v) for v in doc["offset_xy"]),
+            int(doc["rows"]),
+            int(doc["cols"]),
+            int(doc.get("row_shift", 0)),
+            int(doc.get("height", 0)),
+            int(doc.get("width", 0)),
+            str(doc.get("tiling", "hex")),
+        )
 
     @property
     def row_spacing(self) -> float:
@@ -123,7 +133,9 @@ def micro_image_centres(white: np.ndarray, pitch_guess: float | None = None) -> 
     sigma = max(pitch_guess / 4.0, 1.0)
     smooth = cv2.GaussianBlur(img, (0, 0), sigma)
     k = max(int(round(pitch_guess * 0.6)) | 1, 3)
-    peaks = (smooth == cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (smooth > 0.3 * smooth.max())
+    peaks = (smooth == cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (
+        smooth > 0.3 * smooth.max()
+    )
     ys, xs = np.nonzero(peaks)
     # centroid refinement of the raw intensities in a window of ~half a pitch
     r = max(int(pitch_guess * 0.35), 1)
@@ -171,13 +183,17 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
     dist, idx = tree.query(found, k=7)
     vectors = (found[idx[:, 1:]] - found[:, None]).reshape(-1, 2)
     lengths = dist[:, 1:].ravel()
-    pitch = float(np.percentile(lengths, 25))  # the nearest neighbours (a square grid's diagonals are √2 further)
+    pitch = float(
+        np.percentile(lengths, 25)
+    )  # the nearest neighbours (a square grid's diagonals are √2 further)
     near = np.abs(lengths - pitch) < 0.15 * pitch
     theta = np.arctan2(vectors[near, 1], vectors[near, 0])
     six, four = abs(np.mean(np.exp(6j * theta))), abs(np.mean(np.exp(4j * theta)))
     tiling = "hex" if six >= four else "square"
     fold = 6 if tiling == "hex" else 4
-    rotation = float(np.angle(np.mean(np.exp(fold * 1j * theta))) / fold)  # circular mean on the 60° / 90° circle
+    rotation = float(
+        np.angle(np.mean(np.exp(fold * 1j * theta))) / fold
+    )  # circular mean on the 60° / 90° circle
     pitch = float(np.median(lengths[near]))
     # index every centre on the lattice around the one nearest the sensor centre
     origin = found[np.argmin(np.linalg.norm(found - [W / 2, H / 2], axis=1))]
@@ -195,30 +211,61 @@ def calibrate_white(white: np.ndarray, path: str = "white image") -> tuple[Lensl
         good = (np.linalg.norm(off, axis=1) < 0.3 * pitch) & (reach <= radius)
         i, j, pts = i[good], j[good], found[good]
         # least squares for offset, pitch, rotation: c = o + a*[u] + b*[perp u] (similarity)
-        lat = LensletGrid(1.0, 0.0, (0.0, 0.0), 1, 1, grid.row_shift, tiling=tiling).lattice(i, j)  # unit pitch, unrotated
+        lat = LensletGrid(1.0, 0.0, (0.0, 0.0), 1, 1, grid.row_shift, tiling=tiling).lattice(
+            i, j
+        )  # unit pitch, unrotated
         A = np.zeros((2 * len(pts), 4))
         A[0::2] = np.stack([lat[:, 0], -lat[:, 1], np.ones(len(pts)), np.zeros(len(pts))], 1)
         A[1::2] = np.stack([lat[:, 1], lat[:, 0], np.zeros(len(pts)), np.ones(len(pts))], 1)
         a, b, ox, oy = np.linalg.lstsq(A, pts.ravel(), rcond=None)[0]
-        grid = LensletGrid(float(np.hypot(a, b)), float(np.arctan2(b, a)), (float(ox), float(oy)), 1, 1, grid.row_shift, tiling=tiling)
+        grid = LensletGrid(
+            float(np.hypot(a, b)),
+            float(np.arctan2(b, a)),
+            (float(ox), float(oy)),
+            1,
+            1,
+            grid.row_shift,
+            tiling=tiling,
+        )
     i, j, off = grid.nearest(found)
     residual = np.linalg.norm(off, axis=1)
     used = residual < 0.3 * grid.pitch_px
     if used.sum() < 0.8 * len(found):
-        raise InputError(path, f"no {'hexagonal' if tiling == 'hex' else 'square'} lattice fits the micro-images ({int(used.sum())} of {len(found)} on the grid)")
+        raise InputError(
+            path,
+            f"no {'hexagonal' if tiling == 'hex' else 'square'} lattice fits the micro-images ({int(used.sum())} of {len(found)} on the grid)",
+        )
     i, j = i[used], j[used]
     i0 = int(i.min())
     if tiling == "square":  # lenslet (0, 0) is the top left one
         base = np.asarray(grid.offset_xy) + grid.rotation @ grid.lattice(i0, int(j.min()))
-        grid = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), int(i.max() - i0 + 1), int(j.max() - j.min() + 1), 0, H, W, "square")
+        grid = LensletGrid(
+            grid.pitch_px,
+            grid.rotation_rad,
+            (float(base[0]), float(base[1])),
+            int(i.max() - i0 + 1),
+            int(j.max() - j.min() + 1),
+            0,
+            H,
+            W,
+            "square",
+        )
     else:
         grid = _canonical_hex(grid, found[used], i, j, H, W)
-    report = {"tiling": tiling, "symmetry": {"six_fold": round(float(six), 3), "four_fold": round(float(four), 3)}, "centres_found": int(len(found)), "centres_used": int(used.sum()),
-              "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))), **grid.to_dict()}
+    report = {
+        "tiling": tiling,
+        "symmetry": {"six_fold": round(float(six), 3), "four_fold": round(float(four), 3)},
+        "centres_found": int(len(found)),
+        "centres_used": int(used.sum()),
+        "rms_px": float(np.sqrt(np.mean(residual[used] ** 2))),
+        **grid.to_dict(),
+    }
     return grid, report
 
 
-def _canonical_hex(grid: LensletGrid, centres: np.ndarray, i: np.ndarray, j: np.ndarray, H: int, W: int) -> LensletGrid:
+def _canonical_hex(
+    grid: LensletGrid, centres: np.ndarray, i: np.ndarray, j: np.ndarray, H: int, W: int
+) -> LensletGrid:
     """Canonical labels of a hexagonal grid: row 0 is the top row; lenslet (0, 0) is the leftmost
     lenslet of the top two rows and its row is unshifted (the convention the decoder's output
     lattice follows)."""
@@ -229,10 +276,25 @@ def _canonical_hex(grid: LensletGrid, centres: np.ndarray, i: np.ndarray, j: np.
     shift = (start - i0) % 2
     origin_grid = np.array([first[start], grid.pitch_px * SQRT3_2 * i0])
     base = np.asarray(grid.offset_xy) + grid.rotation @ origin_grid
-    canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
+    canonical = LensletGrid(
+        grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift
+    )
     ci, cj, _ = canonical.nearest(centres)
-    if cj.min() < 0:  # lower rows reach further left (rotation, dark top corners): whole columns more
+    if (
+        cj.min() < 0
+    ):  # lower rows reach further left (rotation, dark top corners): whole columns more
         base = base + grid.rotation @ [grid.pitch_px * int(cj.min()), 0.0]
-        canonical = LensletGrid(grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift)
+        canonical = LensletGrid(
+            grid.pitch_px, grid.rotation_rad, (float(base[0]), float(base[1])), 1, 1, shift
+        )
         ci, cj, _ = canonical.nearest(centres)
-    return LensletGrid(grid.pitch_px, grid.rotation_rad, canonical.offset_xy, int(ci.max() + 1), int(cj.max() + 1), shift, H, W)
+    return LensletGrid(
+        grid.pitch_px,
+        grid.rotation_rad,
+        canonical.offset_xy,
+        int(ci.max() + 1),
+        int(cj.max() + 1),
+        shift,
+        H,
+        W,
+    )

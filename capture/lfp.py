@@ -12,6 +12,7 @@ Raw packing: 12 bit (Lytro F01: 2 pixels in 3 bytes, big-endian: ``12 34 56`` â†
 and 10 bit (Illum: 4 pixels in 5 bytes, the four high bytes then one byte of their low bits,
 pixel ``k`` in bits ``2k..2k+1``).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -23,9 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError, shown, size_text
-from lfsynth.jsontext import parse_json
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError, shown, size_text
+from lfsynth.core.jsontext import parse_json
 
 FILE_MAGIC = b"\x89LFP\r\n\x1a\n"
 SECTION_MAGICS = {b"\x89LFM\r\n\x1a\n": "LFM", b"\x89LFC\r\n\x1a\n": "LFC"}
@@ -37,7 +38,7 @@ PACKINGS = (12, 10)
 
 
 def max_file_bytes() -> int:
-    """The largest LFP file read: a raw of :data:`lfsynth.limits.MAX_PIXELS` 16-bit pixels plus
+    """The largest LFP file read: a raw of :data:`lfsynth.core.limits.MAX_PIXELS` 16-bit pixels plus
     :data:`METADATA_BYTES` (bytes; follows ``--max-pixels``)."""
     return 2 * limits.MAX_PIXELS + METADATA_BYTES
 
@@ -52,15 +53,21 @@ class LFPFile:
     sections: dict = field(default_factory=dict)
 
     def json(self, reference: str) -> dict:
-        """The JSON object in section ``reference`` (nesting bounded by :mod:`lfsynth.jsontext`)."""
+        """The JSON object in section ``reference`` (nesting bounded by :mod:`lfsynth.core.jsontext`)."""
         kind, data = self._get(reference)
         return parse_json(data, self.path, where=f"section {shown(reference)}")
 
     def _get(self, reference) -> tuple[str, bytes]:
         if not isinstance(reference, str):
-            raise InputError(self.path, f"the table of contents names a section by a {type(reference).__name__} (a sha1-... reference string expected)")
+            raise InputError(
+                self.path,
+                f"the table of contents names a section by a {type(reference).__name__} (a sha1-... reference string expected)",
+            )
         if reference not in self.sections:
-            raise InputError(self.path, f"the table of contents names {shown(reference)}, which the file does not contain (truncated?)")
+            raise InputError(
+                self.path,
+                f"the table of contents names {shown(reference)}, which the file does not contain (truncated?)",
+            )
         return self.sections[reference]
 
     def raw_frame(self) -> tuple[bytes, dict]:
@@ -68,7 +75,10 @@ class LFPFile:
         image_ref = find_key(self.toc, "imageRef")
         meta_ref = find_key(self.toc, "metadataRef")
         if image_ref is None or meta_ref is None:
-            raise InputError(self.path, "the table of contents names no raw frame (imageRef/metadataRef): not a raw LFP")
+            raise InputError(
+                self.path,
+                "the table of contents names no raw frame (imageRef/metadataRef): not a raw LFP",
+            )
         return self._get(image_ref)[1], self.json(meta_ref)
 
 
@@ -77,7 +87,7 @@ def find_key(doc, key: str, max_depth: int | None = None):
     keys before its children), or None.
 
     Iterative; containers nested deeper than ``max_depth`` levels (default
-    :data:`lfsynth.limits.MAX_NESTING`) are not searched.
+    :data:`lfsynth.core.limits.MAX_NESTING`) are not searched.
     """
     max_depth = limits.MAX_NESTING if max_depth is None else max_depth
     stack = [(doc, 1)]
@@ -92,7 +102,11 @@ def find_key(doc, key: str, max_depth: int | None = None):
         else:
             continue
         if depth < max_depth:
-            stack.extend((child, depth + 1) for child in reversed(children) if isinstance(child, (dict, list)))
+            stack.extend(
+                (child, depth + 1)
+                for child in reversed(children)
+                if isinstance(child, (dict, list))
+            )
     return None
 
 
@@ -106,30 +120,37 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
     path = os.fspath(path)
     data = _read_bounded(path)
     if data[:8] != FILE_MAGIC:
-        raise InputError(path, f"not an LFP file (magic {data[:8].hex(' ')}, expected {FILE_MAGIC.hex(' ')})")
+        raise InputError(
+            path, f"not an LFP file (magic {data[:8].hex(' ')}, expected {FILE_MAGIC.hex(' ')})"
+        )
     if len(data) < 16:
         raise InputError(path, "truncated LFP header")
     (header_length,) = struct.unpack(">I", data[12:16])
     pos = 16 + header_length
     sections, order = {}, []
     while pos < len(data):
-        if data[pos:pos + 1] == b"\x00":  # padding between sections
+        if data[pos : pos + 1] == b"\x00":  # padding between sections
             nxt = data.find(b"\x89LF", pos)
             if nxt < 0:
                 break
             pos = nxt
             continue
-        magic = data[pos:pos + 8]
+        magic = data[pos : pos + 8]
         if magic not in SECTION_MAGICS:
             raise InputError(path, f"unknown section magic {magic.hex(' ')} at byte {pos}")
         if pos + 16 + REFERENCE_BYTES > len(data):
             raise InputError(path, f"truncated section header at byte {pos}")
-        (length,) = struct.unpack(">I", data[pos + 12:pos + 16])
-        reference = data[pos + 16:pos + 16 + REFERENCE_BYTES].rstrip(b"\x00").decode("ascii", "replace")
+        (length,) = struct.unpack(">I", data[pos + 12 : pos + 16])
+        reference = (
+            data[pos + 16 : pos + 16 + REFERENCE_BYTES].rstrip(b"\x00").decode("ascii", "replace")
+        )
         start = pos + 16 + REFERENCE_BYTES
         if start + length > len(data):
-            raise InputError(path, f"truncated: section {shown(reference)} needs {length} bytes, {len(data) - start} remain")
-        sections[reference] = (SECTION_MAGICS[magic], data[start:start + length])
+            raise InputError(
+                path,
+                f"truncated: section {shown(reference)} needs {length} bytes, {len(data) - start} remain",
+            )
+        sections[reference] = (SECTION_MAGICS[magic], data[start : start + length])
         order.append(reference)
         pos = start + length
     if not order:
@@ -144,13 +165,18 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
 
 def _read_bounded(path: str) -> bytes:
     """The whole file, after checking its size against :func:`max_file_bytes`."""
-    return limits.read_bounded(path, max_file_bytes(), "LFP file", " (a raw of the pixel limit; raise it with --max-pixels)")
+    return limits.read_bounded(
+        path,
+        max_file_bytes(),
+        "LFP file",
+        " (a raw of the pixel limit; raise it with --max-pixels)",
+    )
 
 
 def frame_layout(meta: dict, path: str) -> tuple[int, int, int]:
     """``(height, width, bits)`` of the raw frame from its metadata (``width``, ``height``,
     ``bitsPerPixel`` anywhere in it), checked: integers (int or integer-valued float), a size
-    within :data:`lfsynth.limits.MAX_PIXELS`, a known packing.
+    within :data:`lfsynth.core.limits.MAX_PIXELS`, a known packing.
 
     Raises:
         InputError: a missing or bad value.
@@ -159,13 +185,19 @@ def frame_layout(meta: dict, path: str) -> tuple[int, int, int]:
     for name in ("height", "width", "bitsPerPixel"):
         value = find_key(meta, name)
         if value is None:
-            raise InputError(path, f"frame metadata lacks {name} (image width, height and pixelPacking.bitsPerPixel expected)")
+            raise InputError(
+                path,
+                f"frame metadata lacks {name} (image width, height and pixelPacking.bitsPerPixel expected)",
+            )
         if not _integral(value):
             raise InputError(path, f"frame metadata {name} is {shown(value)} (an integer expected)")
         values[name] = int(value)
     limits.check_pixels(path, values["height"], values["width"], what="raw frame")
     if values["bitsPerPixel"] not in PACKINGS:
-        raise InputError(path, f"unknown pixel packing: {values['bitsPerPixel']} bits per pixel (12-bit F01 and 10-bit Illum raws are known)")
+        raise InputError(
+            path,
+            f"unknown pixel packing: {values['bitsPerPixel']} bits per pixel (12-bit F01 and 10-bit Illum raws are known)",
+        )
     return values["height"], values["width"], values["bitsPerPixel"]
 
 
@@ -181,7 +213,10 @@ def frame_level(meta: dict, name: str, default: float, path: str) -> float:
         return float(default)
     values = list(found.values()) if isinstance(found, dict) else [found]
     if not values or not all(finite_number(v) for v in values):
-        raise InputError(path, f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them per channel, expected)")
+        raise InputError(
+            path,
+            f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them per channel, expected)",
+        )
     return float(np.mean([float(v) for v in values]))
 
 
@@ -206,7 +241,12 @@ def reference_of(data: bytes) -> str:
 
 def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
     """One section: magic ``kind``, version 0, big-endian length, reference, data, NUL padding to 16 bytes."""
-    head = kind + b"\x00\x00\x00\x00" + struct.pack(">I", len(data)) + reference.encode("ascii").ljust(REFERENCE_BYTES, b"\x00")
+    head = (
+        kind
+        + b"\x00\x00\x00\x00"
+        + struct.pack(">I", len(data))
+        + reference.encode("ascii").ljust(REFERENCE_BYTES, b"\x00")
+    )
     pad = (-len(data)) % 16
     return head + data + b"\x00" * pad
 
@@ -215,7 +255,14 @@ def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
 ILLUM_CONTENT_SECTIONS = 11
 
 
-def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict | None = None, layout: str = "f01", thumbnail: np.ndarray | None = None) -> str:
+def write_lfp(
+    path: str | os.PathLike,
+    raw: bytes,
+    metadata: dict,
+    private: dict | None = None,
+    layout: str = "f01",
+    thumbnail: np.ndarray | None = None,
+) -> str:
     """Write a raw LFP container as the cameras do: the table of contents as the one metadata
     (``LFM``) section, then frame metadata, private metadata and raw as content (``LFC``) sections.
 
@@ -229,26 +276,60 @@ def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict
         raise ValueError(f"unknown LFP layout {layout!r} (f01 or illum)")
     meta_bytes = json.dumps(metadata, indent=1).encode("utf-8")
     private_bytes = json.dumps(private or {}).encode("utf-8")
-    refs = {name: reference_of(b) for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))}
-    frame = {"frame": {"metadataRef": refs["meta"], "privateMetadataRef": refs["private"], "imageRef": refs["raw"]}}
+    refs = {
+        name: reference_of(b)
+        for name, b in (("meta", meta_bytes), ("private", private_bytes), ("raw", raw))
+    }
+    frame = {
+        "frame": {
+            "metadataRef": refs["meta"],
+            "privateMetadataRef": refs["private"],
+            "imageRef": refs["raw"],
+        }
+    }
     contents = [meta_bytes, private_bytes, raw]
     if layout == "f01":
         toc = {"picture": {"frameArray": [frame]}, "version": 1}
     else:
         import cv2
 
-        image = np.full((64, 64, 3), 128, np.uint8) if thumbnail is None else np.asarray(thumbnail, np.uint8)
+        image = (
+            np.full((64, 64, 3), 128, np.uint8)
+            if thumbnail is None
+            else np.asarray(thumbnail, np.uint8)
+        )
         ok, jpeg = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]))
         contents.append(jpeg.tobytes())
-        toc = {"frames": [frame], "thumbnails": [{"imageRef": reference_of(contents[-1]), "width": int(image.shape[1]), "height": int(image.shape[0]), "representation": "jpeg"}], "version": 1}
+        toc = {
+            "frames": [frame],
+            "thumbnails": [
+                {
+                    "imageRef": reference_of(contents[-1]),
+                    "width": int(image.shape[1]),
+                    "height": int(image.shape[0]),
+                    "representation": "jpeg",
+                }
+            ],
+            "version": 1,
+        }
     toc_bytes = json.dumps(toc).encode("utf-8")
     if layout == "f01":
         toc_bytes += b" " * ((11 - len(toc_bytes)) % 16)
     if layout == "illum":
-        contents += [json.dumps({"section": i}).encode("utf-8") for i in range(ILLUM_CONTENT_SECTIONS - len(contents))]
+        contents += [
+            json.dumps({"section": i}).encode("utf-8")
+            for i in range(ILLUM_CONTENT_SECTIONS - len(contents))
+        ]
     table = section_bytes(b"\x89LFM\r\n\x1a\n", toc_bytes, reference_of(toc_bytes))
-    content = b"".join(section_bytes(b"\x89LFC\r\n\x1a\n", data, reference_of(data)) for data in contents)
-    blob = FILE_MAGIC + b"\x00\x00\x00\x01" + b"\x00\x00\x00\x00" + (table + content if layout == "f01" else content + table)
+    content = b"".join(
+        section_bytes(b"\x89LFC\r\n\x1a\n", data, reference_of(data)) for data in contents
+    )
+    blob = (
+        FILE_MAGIC
+        + b"\x00\x00\x00\x01"
+        + b"\x00\x00\x00\x00"
+        + (table + content if layout == "f01" else content + table)
+    )
     path = os.fspath(path)
     tmp = path + ".partial"
     with open(tmp, "wb") as fh:
@@ -261,7 +342,7 @@ def write_lfp(path: str | os.PathLike, raw: bytes, metadata: dict, private: dict
 def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw") -> np.ndarray:
     """uint16 [height, width] sensor values from packed ``bits``-bit data (12 or 10).
 
-    The size is checked (positive integers within :data:`lfsynth.limits.MAX_PIXELS`) before
+    The size is checked (positive integers within :data:`lfsynth.core.limits.MAX_PIXELS`) before
     anything is allocated.
 
     Raises:
@@ -271,11 +352,17 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
     width, height = int(width), int(height)
     n = width * height
     if bits in (12, 10) and n % (2 if bits == 12 else 4):
-        raise InputError(path, f"a {size_text(height, width)} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}")
+        raise InputError(
+            path,
+            f"a {size_text(height, width)} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}",
+        )
     if bits == 12:
         need = n * 3 // 2
         if len(data) < need:
-            raise InputError(path, f"raw holds {len(data)} bytes, a 12-bit {size_text(height, width)} image needs {need}")
+            raise InputError(
+                path,
+                f"raw holds {len(data)} bytes, a 12-bit {size_text(height, width)} image needs {need}",
+            )
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 3).astype(np.uint16)
         out = np.empty((len(b), 2), np.uint16)
         out[:, 0] = (b[:, 0] << 4) | (b[:, 1] >> 4)
@@ -283,13 +370,19 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
     elif bits == 10:
         need = n * 5 // 4
         if len(data) < need:
-            raise InputError(path, f"raw holds {len(data)} bytes, a 10-bit {size_text(height, width)} image needs {need}")
+            raise InputError(
+                path,
+                f"raw holds {len(data)} bytes, a 10-bit {size_text(height, width)} image needs {need}",
+            )
         b = np.frombuffer(data, np.uint8, need).reshape(-1, 5).astype(np.uint16)
         out = np.empty((len(b), 4), np.uint16)
         for k in range(4):
             out[:, k] = (b[:, k] << 2) | ((b[:, 4] >> (2 * k)) & 0x03)
     else:
-        raise InputError(path, f"unknown pixel packing: {bits} bits per pixel (12-bit F01 and 10-bit Illum raws are known)")
+        raise InputError(
+            path,
+            f"unknown pixel packing: {bits} bits per pixel (12-bit F01 and 10-bit Illum raws are known)",
+        )
     return out.reshape(height, width)
 
 
@@ -298,8 +391,12 @@ def pack_raw(values: np.ndarray, bits: int) -> bytes:
 
     Raises ValueError for values above ``2**bits - 1`` or a pixel count the packing cannot hold."""
     v = np.asarray(values, np.uint16).ravel()
-    if bits in (12, 10) and (v.size % (2 if bits == 12 else 4) or (v.size and int(v.max()) >= 2**bits)):
-        raise ValueError(f"{bits}-bit packing needs values below {2**bits} and a pixel count divisible by {2 if bits == 12 else 4}")
+    if bits in (12, 10) and (
+        v.size % (2 if bits == 12 else 4) or (v.size and int(v.max()) >= 2**bits)
+    ):
+        raise ValueError(
+            f"{bits}-bit packing needs values below {2**bits} and a pixel count divisible by {2 if bits == 12 else 4}"
+        )
     if bits == 12:
         p = v.reshape(-1, 2)
         out = np.empty((len(p), 3), np.uint8)
@@ -310,7 +407,9 @@ def pack_raw(values: np.ndarray, bits: int) -> bytes:
         p = v.reshape(-1, 4)
         out = np.empty((len(p), 5), np.uint8)
         out[:, :4] = p >> 2
-        out[:, 4] = (p[:, 0] & 3) | ((p[:, 1] & 3) << 2) | ((p[:, 2] & 3) << 4) | ((p[:, 3] & 3) << 6)
+        out[:, 4] = (
+            (p[:, 0] & 3) | ((p[:, 1] & 3) << 2) | ((p[:, 2] & 3) << 4) | ((p[:, 3] & 3) << 6)
+        )
     else:
         raise ValueError(f"unknown packing {bits}")
     return out.tobytes()

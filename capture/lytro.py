@@ -14,6 +14,7 @@ Views are ordered so that ``h`` grows with the micro-image x offset and ``v`` wi
 real lenslet images are inverted against the main lens aperture, so ``flip=True`` reverses both
 (a real camera's sign is a property of its optics: check it with one capture of known depth).
 """
+
 from __future__ import annotations
 
 import math
@@ -22,14 +23,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError, shown, size_text
-
-from .lenslet import SQRT3_2, LensletGrid, calibrate_white
-from .lfp import find_key, finite_number, frame_layout, frame_level, read_lfp, unpack_raw
+from lfsynth.capture.lenslet import SQRT3_2, LensletGrid, calibrate_white
+from lfsynth.capture.lfp import (
+    find_key,
+    finite_number,
+    frame_layout,
+    frame_level,
+    read_lfp,
+    unpack_raw,
+)
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError, shown, size_text
 
 #: OpenCV demosaicing codes by the colour of the top-left pixel and its right neighbour.
-BAYER_CODES = {"bggr": "COLOR_BayerRG2RGB", "rggb": "COLOR_BayerBG2RGB", "grbg": "COLOR_BayerGB2RGB", "gbrg": "COLOR_BayerGR2RGB"}
+BAYER_CODES = {
+    "bggr": "COLOR_BayerRG2RGB",
+    "rggb": "COLOR_BayerBG2RGB",
+    "grbg": "COLOR_BayerGB2RGB",
+    "gbrg": "COLOR_BayerGR2RGB",
+}
 
 
 @dataclass
@@ -51,18 +63,26 @@ def _bayer_from_metadata(meta: dict, path: str) -> str:
     # Lytro tiles are "r,gr:gb,b"; the upper-left pixel names the phase
     phases = {"b": "bggr", "r": "rggb", "gr": "grbg", "gb": "gbrg"}
     if not isinstance(upper_left, str) or upper_left.lower() not in phases:
-        raise InputError(path, f"unknown Bayer phase upperLeftPixel={shown(upper_left)} (one of {', '.join(phases)} expected)")
+        raise InputError(
+            path,
+            f"unknown Bayer phase upperLeftPixel={shown(upper_left)} (one of {', '.join(phases)} expected)",
+        )
     return phases[upper_left.lower()]
 
 
-def read_raw(path: str | os.PathLike, black: float | None = None, white: float | None = None, bayer: str | None = None) -> Raw:
+def read_raw(
+    path: str | os.PathLike,
+    black: float | None = None,
+    white: float | None = None,
+    bayer: str | None = None,
+) -> Raw:
     """Read a lenslet raw: an LFP/LFR container, a packed ``.RAW`` with its ``.TXT`` metadata (how
     Lytro cameras keep their white images), or a 16-bit PNG/TIFF image (then ``black``,
     ``white`` and ``bayer`` come from the arguments; defaults 0, the image's maximum code (1.0
     for float images), ``bggr``).
 
     Every declared size (LFP frame metadata, PNG/TIFF header) is checked against
-    :data:`lfsynth.limits.MAX_PIXELS` before pixels are unpacked or decoded.
+    :data:`lfsynth.core.limits.MAX_PIXELS` before pixels are unpacked or decoded.
 
     Raises:
         InputError: unreadable file, wrong magic, truncated sections, unknown pixel format,
@@ -80,7 +100,9 @@ def read_raw(path: str | os.PathLike, black: float | None = None, white: float |
     white = levels[1] if white is None else white
     pattern = bayer or pattern
     if pattern not in BAYER_CODES and pattern != "none":
-        raise InputError(path, f"unknown Bayer pattern {pattern!r} ({', '.join(BAYER_CODES)} or none)")
+        raise InputError(
+            path, f"unknown Bayer pattern {pattern!r} ({', '.join(BAYER_CODES)} or none)"
+        )
     for name, level in (("black", black), ("white", white)):
         if not (isinstance(level, (int, float, np.number)) and math.isfinite(level)):
             raise InputError(path, f"{name} level {level!r} is not a finite number")
@@ -105,13 +127,15 @@ def _raw_txt_metadata(path: str) -> tuple[dict, str, tuple[int, int, int]]:
     """The frame metadata of a packed ``.RAW`` from the ``.TXT`` beside it (JSON; a frame wrapped
     as in the camera's files is unwrapped), that file's path, and the frame's (height, width,
     bits), checked against the ``.RAW``'s size. Nothing of the ``.RAW`` is read."""
-    from lfsynth.jsontext import parse_json
+    from lfsynth.core.jsontext import parse_json
 
     stem = os.path.splitext(path)[0]
     txt = next((stem + ext for ext in (".TXT", ".txt") if os.path.isfile(stem + ext)), None)
     if txt is None:
         raise InputError(path, f"no metadata beside it ({os.path.basename(stem)}.TXT expected)")
-    meta = parse_json(limits.read_bounded(txt, METADATA_TEXT_BYTES, "metadata file"), txt, where="the metadata")
+    meta = parse_json(
+        limits.read_bounded(txt, METADATA_TEXT_BYTES, "metadata file"), txt, where="the metadata"
+    )
     frame = find_key(meta, "metadata", max_depth=6)
     meta = frame if isinstance(frame, dict) else meta
     height, width, bits = frame_layout(meta, txt)
@@ -120,7 +144,10 @@ def _raw_txt_metadata(path: str) -> tuple[dict, str, tuple[int, int, int]]:
         raise InputError(path, "no such file")
     size = os.path.getsize(path)
     if size != expected:
-        raise InputError(path, f"is {size} bytes; {os.path.basename(txt)} declares {width}x{height} pixels of {bits} bits, {expected} bytes")
+        raise InputError(
+            path,
+            f"is {size} bytes; {os.path.basename(txt)} declares {width}x{height} pixels of {bits} bits, {expected} bytes",
+        )
     return meta, txt, (height, width, bits)
 
 
@@ -131,7 +158,12 @@ def _read_raw_txt(path: str) -> tuple[np.ndarray, dict, tuple[float, float], str
     with open(path, "rb") as fh:
         data = fh.read(height * width * bits // 8)
     levels = (frame_level(meta, "black", 0.0, txt), frame_level(meta, "white", 2**bits - 1, txt))
-    return unpack_raw(data, width, height, bits, path), meta, levels, _bayer_from_metadata(meta, txt)
+    return (
+        unpack_raw(data, width, height, bits, path),
+        meta,
+        levels,
+        _bayer_from_metadata(meta, txt),
+    )
 
 
 #: Largest ``.TXT`` metadata file read (bytes).
@@ -154,25 +186,43 @@ def choose_white(raw: Raw, folder: str) -> tuple[str, dict]:
     Raises:
         InputError: no white images in the folder, or the raw or a white image without steps.
     """
-    names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".raw", ".lfp", ".lfr")) and os.path.isfile(os.path.join(folder, n)))
+    names = sorted(
+        n
+        for n in os.listdir(folder)
+        if n.lower().endswith((".raw", ".lfp", ".lfr")) and os.path.isfile(os.path.join(folder, n))
+    )
     if not names:
         raise InputError(folder, "no white images (.RAW with .TXT, .lfp or .lfr) in the folder")
     wanted = lens_steps(raw.metadata)
     if wanted is None:
-        raise InputError(raw.path, "the raw's metadata holds no zoomStep and focusStep to choose a white image by (give --white a file)")
+        raise InputError(
+            raw.path,
+            "the raw's metadata holds no zoomStep and focusStep to choose a white image by (give --white a file)",
+        )
     steps = {}
     for name in names:
         path = os.path.join(folder, name)
-        meta = _raw_txt_metadata(path)[0] if name.lower().endswith(".raw") else read_lfp(path).raw_frame()[1]
+        meta = (
+            _raw_txt_metadata(path)[0]
+            if name.lower().endswith(".raw")
+            else read_lfp(path).raw_frame()[1]
+        )
         found = lens_steps(meta)
         if found is None:
             raise InputError(path, "white image metadata without zoomStep and focusStep")
         steps[name] = found
     best = min(steps, key=lambda n: (abs(steps[n][0] - wanted[0]), abs(steps[n][1] - wanted[1]), n))
-    return os.path.join(folder, best), {"raw_steps": list(wanted), "chosen": best, "chosen_steps": list(steps[best]), "candidates": {n: list(v) for n, v in steps.items()}}
+    return os.path.join(folder, best), {
+        "raw_steps": list(wanted),
+        "chosen": best,
+        "chosen_steps": list(steps[best]),
+        "candidates": {n: list(v) for n, v in steps.items()},
+    }
 
 
-def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.ndarray, np.ndarray, dict]:
+def colour_correction(
+    raw_meta: dict, white_meta: dict, path: str
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """The camera's colour correction from the metadata: the 3×3 matrix from sensor RGB to linear
     sRGB (``ccmRgbToSrgbArray`` of F01 files, ``ccm`` of Illum files; identity where absent) and the
     white-balance gains (r, gr, gb, b: ``whiteBalanceGain`` of F01 files, ``awb/computed/gain`` of
@@ -188,9 +238,15 @@ def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.n
     found = find_key(raw_meta, "ccm") if found is None else found
     matrix = np.eye(3)
     if found is not None:
-        values = np.asarray(found, dtype=object).ravel() if isinstance(found, list) else np.array([], dtype=object)
+        values = (
+            np.asarray(found, dtype=object).ravel()
+            if isinstance(found, list)
+            else np.array([], dtype=object)
+        )
         if len(values) != 9 or not all(finite_number(v) for v in values):
-            raise InputError(path, f"colour matrix in the metadata is {shown(found)} (9 finite numbers expected)")
+            raise InputError(
+                path, f"colour matrix in the metadata is {shown(found)} (9 finite numbers expected)"
+            )
         matrix = np.array([float(v) for v in values]).reshape(3, 3)
 
     def gains(meta: dict) -> np.ndarray:
@@ -201,25 +257,40 @@ def colour_correction(raw_meta: dict, white_meta: dict, path: str) -> tuple[np.n
             doc = computed.get("gain") if isinstance(computed, dict) else None
         if doc is None:
             return np.ones(3)
-        if not isinstance(doc, dict) or not all(finite_number(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")):
-            raise InputError(path, f"white-balance gains in the metadata are {shown(doc)} (positive r, gr, gb, b expected)")
-        green = [doc[k] for k in ("gr", "gb") if finite_number(doc.get(k)) and doc.get(k) > 0] or [1.0]
+        if not isinstance(doc, dict) or not all(
+            finite_number(doc.get(k)) and doc.get(k) > 0 for k in ("r", "b")
+        ):
+            raise InputError(
+                path,
+                f"white-balance gains in the metadata are {shown(doc)} (positive r, gr, gb, b expected)",
+            )
+        green = [doc[k] for k in ("gr", "gb") if finite_number(doc.get(k)) and doc.get(k) > 0] or [
+            1.0
+        ]
         return np.array([float(doc["r"]), float(np.mean(green)), float(doc["b"])])
 
     balance = gains(raw_meta) / gains(white_meta)
-    report = {"matrix": matrix.tolist(), "matrix_from": "metadata" if found is not None else "identity", "white_balance": balance.tolist(), "gamma_recorded": find_key(raw_meta, "gamma")}
+    report = {
+        "matrix": matrix.tolist(),
+        "matrix_from": "metadata" if found is not None else "identity",
+        "white_balance": balance.tolist(),
+        "gamma_recorded": find_key(raw_meta, "gamma"),
+    }
     return matrix, balance, report
 
 
 def _read_image_raw(path: str) -> tuple[np.ndarray, tuple[float, float]]:
     """[H, W] values of a one-channel PNG/TIFF raw (its header checked before decoding) and the
     default (black, white) levels: 0 and the dtype's largest code (1.0 for float images)."""
-    from lfsynth.interop.images import read_image
+    from lfsynth.core.images import read_image
 
     values = read_image(path)
     if values.ndim == 3:
         if values.shape[2] != 1:
-            raise InputError(path, f"a lenslet raw is one channel (a Bayer mosaic), got {values.shape[2]} channels")
+            raise InputError(
+                path,
+                f"a lenslet raw is one channel (a Bayer mosaic), got {values.shape[2]} channels",
+            )
         values = values[..., 0]
     if np.issubdtype(values.dtype, np.integer):
         return values, (0.0, float(np.iinfo(values.dtype).max))
@@ -234,7 +305,9 @@ def demosaic(mosaic: np.ndarray, bayer: str) -> np.ndarray:
 
     if bayer == "none":
         return np.repeat(np.asarray(mosaic, np.float32)[..., None], 3, axis=2)
-    scaled = np.clip(np.asarray(mosaic, np.float32) / 4.0 * 65535.0, 0, 65535).astype(np.uint16)  # headroom for values above 1
+    scaled = np.clip(np.asarray(mosaic, np.float32) / 4.0 * 65535.0, 0, 65535).astype(
+        np.uint16
+    )  # headroom for values above 1
     rgb = cv2.cvtColor(scaled, getattr(cv2, BAYER_CODES[bayer]))
     return rgb.astype(np.float32) * (4.0 / 65535.0)
 
@@ -256,10 +329,18 @@ def hex_to_rect(samples: np.ndarray, grid: LensletGrid, order: int = 3) -> np.nd
     x = rect_columns(grid)
     rows = samples.shape[0]
     parity = np.mod(np.arange(rows) + grid.row_shift, 2)
-    j = x[None, :] / grid.pitch_px - 0.5 * parity[:, None]  # fractional column of every output sample
+    j = (
+        x[None, :] / grid.pitch_px - 0.5 * parity[:, None]
+    )  # fractional column of every output sample
     i = np.broadcast_to(np.arange(rows, dtype=np.float64)[:, None], j.shape)
     flat = samples.reshape(rows, samples.shape[1], -1)
-    out = np.stack([map_coordinates(flat[..., c], [i, j], order=order, mode="nearest") for c in range(flat.shape[2])], axis=-1)
+    out = np.stack(
+        [
+            map_coordinates(flat[..., c], [i, j], order=order, mode="nearest")
+            for c in range(flat.shape[2])
+        ],
+        axis=-1,
+    )
     return out.reshape(rows, len(x), *samples.shape[2:])
 
 
@@ -277,7 +358,12 @@ def dark_corrected(image: np.ndarray, dark: np.ndarray, hot: np.ndarray) -> np.n
     if hot.any():
         padded = np.pad(out, 2, mode="reflect")
         H, W = out.shape
-        around = np.stack([padded[2 + dy : 2 + dy + H, 2 + dx : 2 + dx + W] for dy, dx in ((-2, 0), (2, 0), (0, -2), (0, 2))])
+        around = np.stack(
+            [
+                padded[2 + dy : 2 + dy + H, 2 + dx : 2 + dx + W]
+                for dy, dx in ((-2, 0), (2, 0), (0, -2), (0, 2))
+            ]
+        )
         out[hot] = np.median(around, axis=0)[hot]
     return out
 
@@ -291,7 +377,15 @@ def hot_pixels(dark: np.ndarray) -> np.ndarray:
     return values > median + max(10.0 * spread, 0.01)
 
 
-def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, grid: LensletGrid | None = None, on_view=None, dark: Raw | None = None) -> tuple[np.ndarray, np.ndarray, LensletGrid, dict]:
+def decode(
+    raw: Raw,
+    white: Raw,
+    views: int | None = None,
+    flip: bool = False,
+    grid: LensletGrid | None = None,
+    on_view=None,
+    dark: Raw | None = None,
+) -> tuple[np.ndarray, np.ndarray, LensletGrid, dict]:
     """Decode a lenslet raw into sub-aperture views.
 
     Returns float32 [V, V, Y, X, 3] linear views (white-normalised), float32 [V, V, Y, X] weights
@@ -307,28 +401,43 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
     from scipy.ndimage import map_coordinates
 
     if raw.image.shape != white.image.shape:
-        raise InputError(white.path, f"white image is {size_text(*white.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}")
+        raise InputError(
+            white.path,
+            f"white image is {size_text(*white.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}",
+        )
     report = {}
     if dark is not None:
         if dark.image.shape != raw.image.shape:
-            raise InputError(dark.path, f"dark frame is {size_text(*dark.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}")
+            raise InputError(
+                dark.path,
+                f"dark frame is {size_text(*dark.image.shape[:2])}, the raw {size_text(*raw.image.shape[:2])}",
+            )
         hot = hot_pixels(dark.image)
         raw = Raw(dark_corrected(raw.image, dark.image, hot), raw.bayer, raw.metadata, raw.path)
-        white = Raw(dark_corrected(white.image, dark.image, hot), white.bayer, white.metadata, white.path)
+        white = Raw(
+            dark_corrected(white.image, dark.image, hot), white.bayer, white.metadata, white.path
+        )
         report["dark"] = {"path": os.path.abspath(dark.path), "hot_pixels": int(hot.sum())}
-    white_mono = demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
+    white_mono = (
+        demosaic(white.image, white.bayer).mean(axis=2) if white.bayer != "none" else white.image
+    )
     if grid is None:
         grid, fitted = calibrate_white(white_mono, white.path)
         report.update(fitted)
     norm = max(float(np.percentile(white.image, 99.5)), 1e-6)
     white_n = white.image / norm
     ratio = np.where(white_n > 0.05, raw.image / np.maximum(white_n, 1e-6), 0.0).astype(np.float32)
-    planes = [np.ascontiguousarray(plane) for plane in np.moveaxis(demosaic(ratio, raw.bayer), 2, 0)]  # one copy, not one per view
+    planes = [
+        np.ascontiguousarray(plane) for plane in np.moveaxis(demosaic(ratio, raw.bayer), 2, 0)
+    ]  # one copy, not one per view
     del ratio
     weight_image = np.clip(white_mono / max(float(np.percentile(white_mono, 99.5)), 1e-6), 0, 1)
     n = views or default_views(grid)
     if n < 1 or n % 2 == 0 or n > grid.pitch_px:
-        raise InputError(raw.path, f"{n} views per axis: expected an odd number up to the lenslet pitch ({grid.pitch_px:.1f} px)")
+        raise InputError(
+            raw.path,
+            f"{n} views per axis: expected an odd number up to the lenslet pitch ({grid.pitch_px:.1f} px)",
+        )
     c = (n - 1) / 2
     centres = grid.centres()  # [rows, cols, 2]
     out = None
@@ -338,13 +447,25 @@ def decode(raw: Raw, white: Raw, views: int | None = None, flip: bool = False, g
             dv, dh = (c - v, c - h) if flip else (v - c, h - c)
             pos = centres + np.array([dh, dv]) @ grid.rotation.T
             coords = [pos[..., 1].ravel(), pos[..., 0].ravel()]
-            samples = np.stack([map_coordinates(plane, coords, order=1, mode="constant", cval=0.0) for plane in planes], -1).reshape(*centres.shape[:2], 3)
-            wts = map_coordinates(weight_image, coords, order=1, mode="constant", cval=0.0).reshape(centres.shape[:2])
+            samples = np.stack(
+                [
+                    map_coordinates(plane, coords, order=1, mode="constant", cval=0.0)
+                    for plane in planes
+                ],
+                -1,
+            ).reshape(*centres.shape[:2], 3)
+            wts = map_coordinates(weight_image, coords, order=1, mode="constant", cval=0.0).reshape(
+                centres.shape[:2]
+            )
             if grid.tiling == "square":
                 view, wv = np.maximum(samples, 0.0), wts
             else:
-                view = np.maximum(hex_to_rect(samples, grid), 0.0)  # cubic splines ring at the sensor edge
-                wv = hex_to_rect(wts[..., None], grid, order=1)[..., 0]  # linear: weights stay in [0, 1]
+                view = np.maximum(
+                    hex_to_rect(samples, grid), 0.0
+                )  # cubic splines ring at the sensor edge
+                wv = hex_to_rect(wts[..., None], grid, order=1)[
+                    ..., 0
+                ]  # linear: weights stay in [0, 1]
             if out is None:
                 out = np.zeros((n, n, *view.shape), np.float32)
                 weights = np.zeros((n, n, *wv.shape), np.float32)
@@ -361,16 +482,27 @@ def camera_for(grid: LensletGrid, n: int, resolution: tuple[int, int], meta: dic
     key is missing, named in the second value): each view is a pinhole at one sample of the
     aperture, a pixel is one lenslet row spacing, and zero disparity is put at infinity (the main
     lens's focus distance is not read from the metadata)."""
-    from lfsynth.camera import CameraGrid
+    from lfsynth.core.camera import CameraGrid
 
-    missing = [key for key in ("focalLength", "fNumber", "pixelPitch") if not isinstance(find_key(meta, key), (int, float))]
+    missing = [
+        key
+        for key in ("focalLength", "fNumber", "pixelPitch")
+        if not isinstance(find_key(meta, key), (int, float))
+    ]
     focal = _positive_number(meta, "focalLength", 6.45e-3)
     f_number = _positive_number(meta, "fNumber", 2.0)
     pixel_pitch = _positive_number(meta, "pixelPitch", 1.4e-6)
     Y, X = resolution
     sample = grid.row_spacing * pixel_pitch  # m on the sensor per output pixel
     baseline = focal / f_number / grid.pitch_px  # aperture width per micro-image pixel
-    camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(baseline, baseline), focal_length_mm=focal * 1e3, sensor_size_mm=max(X, Y) * sample * 1e3, focus_distance_m=math.inf)
+    camera = CameraGrid(
+        grid=(n, n),
+        resolution=(Y, X),
+        baseline_m=(baseline, baseline),
+        focal_length_mm=focal * 1e3,
+        sensor_size_mm=max(X, Y) * sample * 1e3,
+        focus_distance_m=math.inf,
+    )
     return camera, "lens metadata" + (f" (defaults for {', '.join(missing)})" if missing else "")
 
 
@@ -382,40 +514,79 @@ def _positive_number(meta: dict, key: str, default: float) -> float:
     return default
 
 
-def ingest_lytro(raw_path: str, white_path: str, out: str, *, views: int | None = None, flip: bool = False, black: float | None = None, white_level: float | None = None, bayer: str | None = None,
-                 dark_path: str | None = None, colour: bool = True, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+def ingest_lytro(
+    raw_path: str,
+    white_path: str,
+    out: str,
+    *,
+    views: int | None = None,
+    flip: bool = False,
+    black: float | None = None,
+    white_level: float | None = None,
+    bayer: str | None = None,
+    dark_path: str | None = None,
+    colour: bool = True,
+    overwrite: bool = False,
+    on_view=None,
+) -> tuple[str, dict]:
     """Decode a lenslet raw with its white image into the lfsynth light field ``out``; returns
     (path, provenance). Views are sRGB uint8 plus linear float16 (radiance relative to the white
     image's brightest micro-image centre); ``/capture/weight`` float16
     [V, H, Y, X] holds each sample's white-image weight (0 = outside the micro-images). A dark
     frame (``dark_path``) is subtracted from raw and white image, hot pixels filled (:func:`decode`).
     ``colour``: the metadata's colour matrix and white balance (:func:`colour_correction`)."""
-    from lfsynth.color import srgb_from_linear
-    from lfsynth.job import LightFieldJob
+    from lfsynth.core.color import srgb_from_linear
+    from lfsynth.core.job import LightFieldJob
 
-    job = LightFieldJob(out, inputs=[raw_path, white_path] + ([dark_path] if dark_path else []), overwrite=overwrite, command="capture lytro")
+    job = LightFieldJob(
+        out,
+        inputs=[raw_path, white_path] + ([dark_path] if dark_path else []),
+        overwrite=overwrite,
+        command="capture lytro",
+    )
     white_choice = None
     if views is not None and (views < 1 or views % 2 == 0):
         raise InputError("--views", f"{views}: expected an odd number of views per axis")
     with job.timed("read"):
         raw = read_raw(raw_path, black, white_level, bayer)
-        if os.path.isdir(white_path):  # a camera's white-image set: the one of the raw's zoom and focus
+        if os.path.isdir(
+            white_path
+        ):  # a camera's white-image set: the one of the raw's zoom and focus
             white_path, white_choice = choose_white(raw, white_path)
         white = read_raw(white_path, black, white_level, bayer)
         dark = read_raw(dark_path, black, white_level, bayer) if dark_path else None
     with job.timed("decode"):
         lf, weights, grid, report = decode(raw, white, views, flip, on_view=on_view, dark=dark)
     if colour:
-        matrix, balance, report["colour"] = colour_correction(raw.metadata, white.metadata, raw_path)
-        lf = np.maximum(np.einsum("ij,...j->...i", matrix, lf * balance.astype(np.float32)), 0.0).astype(np.float32)
+        matrix, balance, report["colour"] = colour_correction(
+            raw.metadata, white.metadata, raw_path
+        )
+        lf = np.maximum(
+            np.einsum("ij,...j->...i", matrix, lf * balance.astype(np.float32)), 0.0
+        ).astype(np.float32)
     n = lf.shape[0]
     camera, camera_from = camera_for(grid, n, lf.shape[2:4], raw.metadata)
     if tuple(camera.resolution) != tuple(lf.shape[2:4]) or camera.grid != (n, n):
         camera = camera.replace(grid=(n, n), resolution=tuple(lf.shape[2:4]))
-    provenance = {"format": "lytro", "source": os.path.abspath(raw_path), "white": os.path.abspath(white_path), "white_choice": white_choice, "bayer": raw.bayer, "flip": flip,
-                  "lenslet_grid": grid.to_dict(), "calibration": report, "camera_from": camera_from}
+    provenance = {
+        "format": "lytro",
+        "source": os.path.abspath(raw_path),
+        "white": os.path.abspath(white_path),
+        "white_choice": white_choice,
+        "bayer": raw.bayer,
+        "flip": flip,
+        "lenslet_grid": grid.to_dict(),
+        "calibration": report,
+        "camera_from": camera_from,
+    }
     job.provenance.update(provenance)
-    with job.writer(camera, source="lytro", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", linear_dtype=np.float16) as writer:
+    with job.writer(
+        camera,
+        source="lytro",
+        scene=os.path.splitext(os.path.basename(raw_path))[0],
+        category="capture",
+        linear_dtype=np.float16,
+    ) as writer:
         for v, h in writer.pending():
             writer.write_view(v, h, srgb_from_linear(lf[v, h]), linear=lf[v, h])
         writer.write_extra("capture/weight", weights)

@@ -4,9 +4,10 @@ Raw photos (DNG and the makers' own formats) are decoded with rawpy (LibRaw): de
 camera's white balance and colour matrix applied into linear sRGB primaries, no tone curve, no
 automatic brightening, black and white levels from the file (LibRaw's adjustment of the white
 level to the data's maximum is off, so the scale is the sensor's own), 16 bits. The image size
-LibRaw reads from the file's metadata is checked against :data:`lfsynth.limits.MAX_PIXELS`
+LibRaw reads from the file's metadata is checked against :data:`lfsynth.core.limits.MAX_PIXELS`
 before anything is demosaiced.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,13 +15,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-from lfsynth.interop.images import read_image, read_image_size
-from lfsynth.quiet import native_chatter
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.core.images import read_image, read_image_size
+from lfsynth.core.quiet import native_chatter
 
 #: File extensions read as camera raws (rawpy / LibRaw).
-RAW_EXTENSIONS = (".dng", ".nef", ".nrw", ".cr2", ".cr3", ".crw", ".arw", ".srf", ".sr2", ".raf", ".orf", ".rw2", ".pef", ".srw", ".3fr", ".iiq", ".erf", ".kdc", ".mos", ".x3f")
+RAW_EXTENSIONS = (
+    ".dng",
+    ".nef",
+    ".nrw",
+    ".cr2",
+    ".cr3",
+    ".crw",
+    ".arw",
+    ".srf",
+    ".sr2",
+    ".raf",
+    ".orf",
+    ".rw2",
+    ".pef",
+    ".srw",
+    ".3fr",
+    ".iiq",
+    ".erf",
+    ".kdc",
+    ".mos",
+    ".x3f",
+)
 #: How a photo's code values relate to light: ``srgb`` (the sRGB transfer curve) or ``linear``.
 ENCODINGS = ("srgb", "linear")
 #: Largest raw file read (bytes): a 150 MP medium-format raw is about 300 MB.
@@ -36,14 +58,14 @@ class Photo:
 
     def linear(self) -> np.ndarray:
         """float32 [Y, X, 3] linear values in [0, 1]."""
-        from lfsynth.color import linear_from_srgb
+        from lfsynth.core.color import linear_from_srgb
 
         scaled = self.image.astype(np.float32) / float(np.iinfo(self.image.dtype).max)
         return scaled if self.encoding == "linear" else linear_from_srgb(scaled)
 
     def display(self) -> np.ndarray:
         """uint8 [Y, X, 3] sRGB for viewing and feature detection."""
-        from lfsynth.color import srgb_from_linear
+        from lfsynth.core.color import srgb_from_linear
 
         if self.encoding == "srgb" and self.image.dtype == np.uint8:
             return self.image
@@ -98,12 +120,17 @@ def _open_raw(path: str):
     if size < 0:
         raise InputError(path, "no such raw file")
     if size > MAX_RAW_BYTES:
-        raise InputError(path, f"raw file of {size} bytes is larger than the {MAX_RAW_BYTES} bytes lfsynth reads")
+        raise InputError(
+            path, f"raw file of {size} bytes is larger than the {MAX_RAW_BYTES} bytes lfsynth reads"
+        )
     try:
         with native_chatter():  # LibRaw prints "Unexpected end of file" and the like itself
             raw = rawpy.imread(path)
     except (rawpy.LibRawError, OSError, ValueError) as exc:
-        raise InputError(path, f"not a readable camera raw ({type(exc).__name__}: {str(exc).strip() or 'LibRaw refused it'})") from None
+        raise InputError(
+            path,
+            f"not a readable camera raw ({type(exc).__name__}: {str(exc).strip() or 'LibRaw refused it'})",
+        ) from None
     limits.check_pixels(path, int(raw.sizes.raw_height), int(raw.sizes.raw_width), "raw image")
     return raw
 
@@ -116,8 +143,17 @@ def _decode_raw(path: str) -> np.ndarray:
         try:
             with native_chatter():
                 return raw.postprocess(
-                    gamma=(1.0, 1.0), no_auto_bright=True, output_bps=16, use_camera_wb=True, adjust_maximum_thr=0.0,
-                    output_color=rawpy.ColorSpace.sRGB, demosaic_algorithm=rawpy.DemosaicAlgorithm.AHD, user_flip=0,
+                    gamma=(1.0, 1.0),
+                    no_auto_bright=True,
+                    output_bps=16,
+                    use_camera_wb=True,
+                    adjust_maximum_thr=0.0,
+                    output_color=rawpy.ColorSpace.sRGB,
+                    demosaic_algorithm=rawpy.DemosaicAlgorithm.AHD,
+                    user_flip=0,
                 )
         except (rawpy.LibRawError, OSError, ValueError) as exc:
-            raise InputError(path, f"raw data cannot be decoded ({type(exc).__name__}: {str(exc).strip() or 'truncated?'})") from None
+            raise InputError(
+                path,
+                f"raw data cannot be decoded ({type(exc).__name__}: {str(exc).strip() or 'truncated?'})",
+            ) from None

@@ -13,6 +13,7 @@ sub-lattice (each output pixel from the type's three nearest lenses); the type i
 aligned by normalised cross-correlation on the centre view (sub-pixel) and merged, each weighted
 where the lens's virtual depth lies in that type's focal range.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,9 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth.errors import InputError
+from lfsynth.capture.raytrix_calibration import (
+    LensType,
+    RaytrixCalibration,
+    read_calibration,
+)  # noqa: F401 - the calibration API, re-exported
+from lfsynth.core.errors import InputError
 
-from .raytrix_calibration import LensType, RaytrixCalibration, read_calibration, write_calibration  # noqa: F401 - the calibration API, re-exported
 
 @dataclass
 class Rendering:
@@ -75,16 +80,31 @@ class _Sampler:
     """Output pixel → raw position for a lens, patch size and patch offset; patches flipped
     (``sign`` +1) where the micro-images are inverted against the raw's upright layout."""
 
-    def __init__(self, centres: np.ndarray, lens_px: float, diameter: float, shape_yx: tuple, out_shape: tuple, sign: int = 1):
+    def __init__(
+        self,
+        centres: np.ndarray,
+        lens_px: float,
+        diameter: float,
+        shape_yx: tuple,
+        out_shape: tuple,
+        sign: int = 1,
+    ):
         self.centres, self.lens_px, self.sign = centres, lens_px, sign
         H, W = shape_yx
         Y, X = out_shape
-        self.positions = (centres - [(W - 1) / 2.0, (H - 1) / 2.0]) * (lens_px / diameter) + [(X - 1) / 2.0, (Y - 1) / 2.0]  # lens centres in output px
+        self.positions = (centres - [(W - 1) / 2.0, (H - 1) / 2.0]) * (lens_px / diameter) + [
+            (X - 1) / 2.0,
+            (Y - 1) / 2.0,
+        ]  # lens centres in output px
         ys, xs = np.mgrid[0:Y, 0:X]
         self.pixels = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
 
     def raw_xy(self, lens: np.ndarray, patch: np.ndarray, offset, pixels: np.ndarray) -> np.ndarray:
-        return self.centres[lens] + np.asarray(offset) - self.sign * (pixels - self.positions[lens]) * (patch / self.lens_px)[:, None]
+        return (
+            self.centres[lens]
+            + np.asarray(offset)
+            - self.sign * (pixels - self.positions[lens]) * (patch / self.lens_px)[:, None]
+        )
 
 
 def _sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -92,10 +112,18 @@ def _sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
     if image.ndim == 2:
         return map_coordinates(image, [xy[:, 1], xy[:, 0]], order=1, mode="nearest")
-    return np.stack([map_coordinates(image[..., k], [xy[:, 1], xy[:, 0]], order=1, mode="nearest") for k in range(image.shape[2])], -1)
+    return np.stack(
+        [
+            map_coordinates(image[..., k], [xy[:, 1], xy[:, 0]], order=1, mode="nearest")
+            for k in range(image.shape[2])
+        ],
+        -1,
+    )
 
 
-def ncc_shift(reference: np.ndarray, image: np.ndarray, search: int = 2, min_peak: float = 0.9) -> tuple[float, float]:
+def ncc_shift(
+    reference: np.ndarray, image: np.ndarray, search: int = 2, min_peak: float = 0.9
+) -> tuple[float, float]:
     """Sub-pixel shift (dx, dy) that maps ``image`` onto ``reference``: the peak of their
     normalised cross-correlation over ±``search`` px, refined by a parabola through its
     neighbours; (0, 0) unless the peak is above ``min_peak`` and inside the search window."""
@@ -103,7 +131,9 @@ def ncc_shift(reference: np.ndarray, image: np.ndarray, search: int = 2, min_pea
 
     s = search
     template = np.ascontiguousarray(reference[s:-s, s:-s], np.float32)
-    scores = cv2.matchTemplate(np.ascontiguousarray(image, np.float32), template, cv2.TM_CCOEFF_NORMED)  # [2s+1, 2s+1]
+    scores = cv2.matchTemplate(
+        np.ascontiguousarray(image, np.float32), template, cv2.TM_CCOEFF_NORMED
+    )  # [2s+1, 2s+1]
     iy, ix = np.unravel_index(np.argmax(scores), scores.shape)
     if scores[iy, ix] < min_peak or not (0 < ix < 2 * s and 0 < iy < 2 * s):
         return 0.0, 0.0
@@ -133,8 +163,18 @@ def default_patch_range(calib: RaytrixCalibration) -> tuple[int, int]:
     return max(lo, 2), min(hi, int(math.floor(2 * (usable_radius(calib) - 2))))
 
 
-def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view_step_px: float = 1.0, scale: float = DEFAULT_SCALE, patch_range: tuple[float, float] | None = None,
-           patch_step: float = 0.5, identify_types: bool = True, on_view=None) -> Rendering:
+def render(
+    image: np.ndarray,
+    calib: RaytrixCalibration,
+    *,
+    views: int = 3,
+    view_step_px: float = 1.0,
+    scale: float = DEFAULT_SCALE,
+    patch_range: tuple[float, float] | None = None,
+    patch_step: float = 0.5,
+    identify_types: bool = True,
+    on_view=None,
+) -> Rendering:
     """All-in-focus views of a focused plenoptic raw ``image`` (float [H, W] or [H, W, C], upright
     as cameras store it: the main lens's inversion undone, micro-images inverted).
 
@@ -150,8 +190,8 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
     """
     from scipy.spatial import cKDTree
 
-    from .raytrix_depth import estimate_patch_sizes, micro_image_orientation
-    from .raytrix_depth import identify_types as identify
+    from lfsynth.capture.raytrix_depth import estimate_patch_sizes, micro_image_orientation
+    from lfsynth.capture.raytrix_depth import identify_types as identify
 
     img = np.asarray(image, np.float32)
     if img.ndim == 2:
@@ -159,20 +199,38 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
     H, W, C = img.shape
     D = calib.diameter_px
     if not (math.isfinite(scale) and 0.5 <= scale <= D / 2):
-        raise ValueError(f"output scale {scale:g} raw px per output px is outside 0.5..{D / 2:g} (half the micro-lens pitch)")
+        raise ValueError(
+            f"output scale {scale:g} raw px per output px is outside 0.5..{D / 2:g} (half the micro-lens pitch)"
+        )
     centres, lattice, types = calib.lenses(H, W)
     if len(centres) < 20:
-        raise ValueError(f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match")
+        raise ValueError(
+            f"only {len(centres)} micro-images of the calibration lie on the {W}x{H} raw: calibration and image do not match"
+        )
     p_min, p_max = patch_range or default_patch_range(calib)
     if not 2 <= p_min <= p_max:
-        raise ValueError(f"no patch size fits: the lens types' depth ranges give {p_min}..{p_max} px for {D:g} px micro-lenses")
+        raise ValueError(
+            f"no patch size fits: the lens types' depth ranges give {p_min}..{p_max} px for {D:g} px micro-lenses"
+        )
     candidates = np.arange(p_min, p_max + 1e-9, patch_step)
     gray = img.mean(axis=2)
-    sign, orientation = micro_image_orientation(gray, centres, lattice, calib.basis(), candidates, usable_radius(calib))
-    patch, measured = estimate_patch_sizes(gray, centres, lattice, calib.basis(), candidates, usable_radius(calib), sign)
+    sign, orientation = micro_image_orientation(
+        gray, centres, lattice, calib.basis(), candidates, usable_radius(calib)
+    )
+    patch, measured = estimate_patch_sizes(
+        gray, centres, lattice, calib.basis(), candidates, usable_radius(calib), sign
+    )
     types_from, evidence = "calibration", None
     if identify_types and len(calib.types) == 3:
-        classes, evidence = identify(gray, centres, lattice, D / patch, measured, [(t.depth_min, t.depth_max) for t in calib.types], 0.3 * D)
+        classes, evidence = identify(
+            gray,
+            centres,
+            lattice,
+            D / patch,
+            measured,
+            [(t.depth_min, t.depth_max) for t in calib.types],
+            0.3 * D,
+        )
         if classes is not None:
             types = np.zeros(len(lattice), np.int64)
             key = np.mod(lattice[:, 0] - lattice[:, 1], 3)
@@ -184,28 +242,60 @@ def render(image: np.ndarray, calib: RaytrixCalibration, *, views: int = 3, view
     sampler = _Sampler(centres, lens_px, D, (H, W), out_shape, sign)
     sizes = sorted(set(np.round(patch * 2) / 2))  # prefilter levels by half-pixel patch size
     levels = {P: _blur_level(P / lens_px) for P in sizes}
-    blurred = {sigma: _prefiltered(img if C > 1 else img[..., 0], sigma) for sigma in sorted(set(levels.values()))}
+    blurred = {
+        sigma: _prefiltered(img if C > 1 else img[..., 0], sigma)
+        for sigma in sorted(set(levels.values()))
+    }
     prefiltered = [blurred[levels[P]] for P in sizes]
     level_of = np.searchsorted(np.array(sizes), np.round(patch * 2) / 2)
     reach = usable_radius(calib)
-    per_type = [_type_weights(sampler, np.flatnonzero(types == t), lens_type, D / patch, lens_px) for t, lens_type in enumerate(calib.types) if np.any(types == t)]
+    per_type = [
+        _type_weights(sampler, np.flatnonzero(types == t), lens_type, D / patch, lens_px)
+        for t, lens_type in enumerate(calib.types)
+        if np.any(types == t)
+    ]
     n, c = views, (views - 1) / 2
     out = np.zeros((n, n, *out_shape, C), np.float32)
     shifts = None  # the lens types' alignment, measured on the centre view and kept for all
-    for v, h in [(int(c), int(c))] + [(v, h) for v in range(n) for h in range(n) if (v, h) != (int(c), int(c))]:
+    for v, h in [(int(c), int(c))] + [
+        (v, h) for v in range(n) for h in range(n) if (v, h) != (int(c), int(c))
+    ]:
         # a patch displaced by +o sees the main-lens aperture at -o: view h (camera to the right) takes -o
         offset = ((c - h) * view_step_px, (c - v) * view_step_px)
-        parts = [_type_image(sampler, lens, weight, patch, level_of, prefiltered, offset, out_shape, C, reach) for lens, weight in per_type]
+        parts = [
+            _type_image(
+                sampler, lens, weight, patch, level_of, prefiltered, offset, out_shape, C, reach
+            )
+            for lens, weight in per_type
+        ]
         out[v, h], shifts = _merge_types([p[0] for p in parts], [p[1] for p in parts], shifts)
         if on_view is not None:
             on_view(v, h)
     _, owner = cKDTree(sampler.positions).query(sampler.pixels, workers=-1)
     depth_map = (D / patch)[owner].reshape(out_shape).astype(np.float32)
     orientation["micro_images"] = "inverted (Keplerian)" if sign > 0 else "upright (Galilean)"
-    return Rendering(out, patch, measured, centres, types, depth_map, shifts, float(scale), types_from, evidence, orientation)
+    return Rendering(
+        out,
+        patch,
+        measured,
+        centres,
+        types,
+        depth_map,
+        shifts,
+        float(scale),
+        types_from,
+        evidence,
+        orientation,
+    )
 
 
-def _type_weights(sampler: "_Sampler", members: np.ndarray, lens_type: LensType, depth_of_lens: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def _type_weights(
+    sampler: _Sampler,
+    members: np.ndarray,
+    lens_type: LensType,
+    depth_of_lens: np.ndarray,
+    spacing: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """The three lenses of one type nearest each output pixel (int64 [N, 3]) and their weights
     (float64 [N, 3]): a Gaussian of the distance (0.6 lens spacings), ten times lower where the
     lens's virtual depth lies outside the type's focal range."""
@@ -213,11 +303,24 @@ def _type_weights(sampler: "_Sampler", members: np.ndarray, lens_type: LensType,
 
     dist, nearest = cKDTree(sampler.positions[members]).query(sampler.pixels, k=3, workers=-1)
     lens = members[nearest]
-    in_range = (depth_of_lens[lens] >= lens_type.depth_min) & (depth_of_lens[lens] <= lens_type.depth_max)
+    in_range = (depth_of_lens[lens] >= lens_type.depth_min) & (
+        depth_of_lens[lens] <= lens_type.depth_max
+    )
     return lens, np.exp(-((dist / (0.6 * spacing)) ** 2)) * np.where(in_range, 1.0, 0.1)
 
 
-def _type_image(sampler: "_Sampler", lens: np.ndarray, weight: np.ndarray, patch: np.ndarray, level_of: np.ndarray, prefiltered: list, offset, out_shape: tuple, channels: int, reach: float) -> tuple[np.ndarray, np.ndarray]:
+def _type_image(
+    sampler: _Sampler,
+    lens: np.ndarray,
+    weight: np.ndarray,
+    patch: np.ndarray,
+    level_of: np.ndarray,
+    prefiltered: list,
+    offset,
+    out_shape: tuple,
+    channels: int,
+    reach: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """One lens type's image of a view (float32 [Y, X, C]) and its weight (float32 [Y, X]): each
     output pixel the weighted mean of its three nearest lenses' patches, displaced by ``offset``;
     a lens counts only where its sample lies within ``reach`` px of its centre."""
@@ -234,11 +337,15 @@ def _type_image(sampler: "_Sampler", lens: np.ndarray, weight: np.ndarray, patch
             values[sel] = _sample(prefiltered[level], xy[sel]).reshape(sel.sum(), channels)
         acc += w[:, None] * values
         total += w
-    image = (acc / np.maximum(total, 1e-12)[:, None]).reshape(*out_shape, channels).astype(np.float32)
+    image = (
+        (acc / np.maximum(total, 1e-12)[:, None]).reshape(*out_shape, channels).astype(np.float32)
+    )
     return image, total.reshape(out_shape).astype(np.float32)
 
 
-def _merge_types(images: list[np.ndarray], weights: list[np.ndarray], shifts: list | None = None) -> tuple[np.ndarray, list[tuple[float, float]]]:
+def _merge_types(
+    images: list[np.ndarray], weights: list[np.ndarray], shifts: list | None = None
+) -> tuple[np.ndarray, list[tuple[float, float]]]:
     """The lens types' images aligned to the first (by normalised cross-correlation, or by the
     given ``shifts``) and merged by their weights: float32 [Y, X, C] and the (dx, dy) shift
     applied to each type."""
@@ -252,8 +359,12 @@ def _merge_types(images: list[np.ndarray], weights: list[np.ndarray], shifts: li
     for i, (image, weight) in enumerate(zip(images[1:], weights[1:]), 1):
         dx, dy = ncc_shift(reference, image.mean(axis=2)) if shifts is None else shifts[i]
         M = np.float32([[1, 0, -dx], [0, 1, -dy]])
-        image = cv2.warpAffine(image, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(Y, X, C)
-        weight = cv2.warpAffine(weight, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        image = cv2.warpAffine(
+            image, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).reshape(Y, X, C)
+        weight = cv2.warpAffine(
+            weight, M, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
         merged += image * weight[..., None]
         total += weight
         measured.append((float(dx), float(dy)))
@@ -264,15 +375,14 @@ def read_raytrix_image(path: str | os.PathLike, bayer: str | None = None) -> np.
     """float32 [H, W, C] in [0, 1] from an 8/16-bit (or float, taken as 0–1) grey or RGB PNG/TIFF
     raw (RGBA: the alpha is dropped); a one-channel Bayer mosaic is demosaiced with ``bayer``
     (``rggb``, ``bggr``, ``grbg``, ``gbrg``). The header's size is checked against
-    :data:`lfsynth.limits.MAX_PIXELS` before decoding (:func:`lfsynth.interop.images.read_image`).
+    :data:`lfsynth.core.limits.MAX_PIXELS` before decoding (:func:`lfsynth.core.images.read_image`).
 
     Raises:
         InputError: unreadable or too large, not 1, 3 or 4 channels, a Bayer pattern for a
             colour image, non-finite float values.
     """
-    from lfsynth.interop.images import read_image
-
-    from .lytro import BAYER_CODES, demosaic
+    from lfsynth.capture.lytro import BAYER_CODES, demosaic
+    from lfsynth.core.images import read_image
 
     path = os.fspath(path)
     image = read_image(path)
@@ -289,9 +399,14 @@ def read_raytrix_image(path: str | os.PathLike, bayer: str | None = None) -> np.
         raise InputError(path, "the raw holds non-finite values (NaN or infinity)")
     if bayer not in (None, "none"):
         if bayer not in BAYER_CODES:
-            raise InputError(path, f"unknown Bayer pattern {bayer!r} ({', '.join(BAYER_CODES)} or none)")
+            raise InputError(
+                path, f"unknown Bayer pattern {bayer!r} ({', '.join(BAYER_CODES)} or none)"
+            )
         if image.shape[2] != 1:
-            raise InputError(path, f"a Bayer mosaic has one channel; this raw has {image.shape[2]} (drop --bayer for a demosaiced raw)")
+            raise InputError(
+                path,
+                f"a Bayer mosaic has one channel; this raw has {image.shape[2]} (drop --bayer for a demosaiced raw)",
+            )
         image = demosaic(image[..., 0], bayer)
     return image
 
@@ -301,7 +416,10 @@ def devignetted(image: np.ndarray, white: np.ndarray, where: str) -> np.ndarray:
     normalised to its 99th percentile; pixels the white image leaves darker than 5% of that
     (between micro-images) become 0."""
     if white.shape[:2] != image.shape[:2]:
-        raise InputError(where, f"the white image is {white.shape[1]}x{white.shape[0]}, the raw {image.shape[1]}x{image.shape[0]}")
+        raise InputError(
+            where,
+            f"the white image is {white.shape[1]}x{white.shape[0]}, the raw {image.shape[1]}x{image.shape[0]}",
+        )
     level = white.mean(axis=2, keepdims=True) if white.shape[2] != image.shape[2] else white
     level = level / max(float(np.percentile(level, 99)), 1e-6)
     lit = level > 0.05
@@ -312,42 +430,63 @@ def devignetted(image: np.ndarray, white: np.ndarray, where: str) -> np.ndarray:
 MIN_GRID_SCORE = 0.25
 
 
-def fit_calibration(gray: np.ndarray, calib: RaytrixCalibration, where: str) -> tuple[RaytrixCalibration, dict]:
+def fit_calibration(
+    gray: np.ndarray, calib: RaytrixCalibration, where: str
+) -> tuple[RaytrixCalibration, dict]:
     """The calibration with its lattice re-fitted on ``gray`` float [H, W] (the raw, or its
     white image; :func:`lfsynth.capture.lens_grid.fit_lattice`) and what the fit found.
 
     Raises:
         InputError: the fit finds no micro-image ring (score below :data:`MIN_GRID_SCORE`).
     """
-    from .lens_grid import fit_lattice
+    from lfsynth.capture.lens_grid import fit_lattice
 
     H, W = gray.shape
     try:
-        fit = fit_lattice(gray, calib.origin(H, W), calib.basis(), ring_radius=calib.diameter_px / 2)
+        fit = fit_lattice(
+            gray, calib.origin(H, W), calib.basis(), ring_radius=calib.diameter_px / 2
+        )
     except ValueError as exc:
         raise InputError(where, str(exc)) from None
     report = fit.to_dict()
     if fit.score < MIN_GRID_SCORE:
-        raise InputError(where, f"no micro-images where the calibration's {calib.diameter_px:g} px lattice puts them (ring score {fit.score:.2f} < {MIN_GRID_SCORE}): calibration and raw do not match")
+        raise InputError(
+            where,
+            f"no micro-images where the calibration's {calib.diameter_px:g} px lattice puts them (ring score {fit.score:.2f} < {MIN_GRID_SCORE}): calibration and raw do not match",
+        )
     distance = float(np.hypot(*fit.shift_px))
     report["shift_from_calibration_px"] = round(distance, 3)
     if distance > 0.25 * calib.diameter_px:
-        report["warning"] = (f"the micro-images lie {distance:.1f} px from where the calibration's offset puts them "
-                             f"({100 * distance / calib.diameter_px:.0f}% of a lens): a crop of the sensor, or an offset written with y down")
+        report["warning"] = (
+            f"the micro-images lie {distance:.1f} px from where the calibration's offset puts them "
+            f"({100 * distance / calib.diameter_px:.0f}% of a lens): a crop of the sensor, or an offset written with y down"
+        )
     return calib.with_lattice(fit.origin_xy, fit.basis, H, W), report
 
 
-def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, view_step_px: float = 1.0, scale: float = DEFAULT_SCALE, white_path: str | None = None, bayer: str | None = None,
-                   fit_grid: bool = True, overwrite: bool = False, on_view=None) -> tuple[str, dict]:
+def ingest_raytrix(
+    raw_path: str,
+    calib_path: str,
+    out: str,
+    *,
+    views: int = 3,
+    view_step_px: float = 1.0,
+    scale: float = DEFAULT_SCALE,
+    white_path: str | None = None,
+    bayer: str | None = None,
+    fit_grid: bool = True,
+    overwrite: bool = False,
+    on_view=None,
+) -> tuple[str, dict]:
     """Render all-in-focus views of a focused plenoptic raw into the lfsynth light field ``out``;
     returns (path, provenance). Steps: read (demosaic with ``bayer``), devignette by a white
     image when given, re-fit the lens grid on the white image or the raw (``fit_grid``), decide
     micro-image orientation and lens types from the raw, choose patch sizes, render. Besides the
     views: ``/capture/virtual_depth`` float32 [Y, X] (virtual depth of the lens each output pixel
     comes from) and ``/capture/lenses`` float64 [K, 5] (x, y, type, patch size px, measured)."""
-    from lfsynth.camera import CameraGrid
-    from lfsynth.color import srgb_from_linear
-    from lfsynth.job import LightFieldJob
+    from lfsynth.core.camera import CameraGrid
+    from lfsynth.core.color import srgb_from_linear
+    from lfsynth.core.job import LightFieldJob
 
     inputs = [raw_path, calib_path] + ([white_path] if white_path else [])
     job = LightFieldJob(out, inputs=inputs, overwrite=overwrite, command="capture raytrix")
@@ -357,52 +496,101 @@ def ingest_raytrix(raw_path: str, calib_path: str, out: str, *, views: int = 3, 
         white = read_raytrix_image(white_path, bayer) if white_path else None
     check_views(given, views, view_step_px, calib_path)
     if not (math.isfinite(scale) and 0.5 <= scale <= given.diameter_px / 2):
-        raise InputError("--scale", f"{scale:g}: raw pixels per output pixel between 0.5 and half the micro-lens pitch ({given.diameter_px / 2:g}) expected")
+        raise InputError(
+            "--scale",
+            f"{scale:g}: raw pixels per output pixel between 0.5 and half the micro-lens pitch ({given.diameter_px / 2:g}) expected",
+        )
     if white is not None:
         image = devignetted(image, white, white_path)
     calib, grid = given, None
     if fit_grid:
         with job.timed("grid fit"):
-            calib, grid = fit_calibration((white if white is not None else image).mean(axis=2), given, white_path or raw_path)
+            calib, grid = fit_calibration(
+                (white if white is not None else image).mean(axis=2), given, white_path or raw_path
+            )
     try:
         with job.timed("render"):
-            result = render(image, calib, views=views, view_step_px=view_step_px, scale=scale, on_view=on_view)
+            result = render(
+                image, calib, views=views, view_step_px=view_step_px, scale=scale, on_view=on_view
+            )
     except ValueError as exc:
         raise InputError(raw_path, str(exc)) from None
     n, _, Y, X, C = result.views.shape
     # views are perspective shifts inside the micro-images; no metric calibration is implied
-    camera = CameraGrid(grid=(n, n), resolution=(Y, X), baseline_m=(1e-3, 1e-3), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=math.inf)
+    camera = CameraGrid(
+        grid=(n, n),
+        resolution=(Y, X),
+        baseline_m=(1e-3, 1e-3),
+        focal_length_mm=50.0,
+        sensor_size_mm=36.0,
+        focus_distance_m=math.inf,
+    )
     edges = np.arange(math.floor(result.patch_size.min()), math.ceil(result.patch_size.max()) + 1.0)
     counts, _ = np.histogram(result.patch_size, bins=edges if len(edges) > 1 else 1)
-    provenance = {"format": "raytrix", "source": os.path.abspath(raw_path), "calibration_file": os.path.abspath(calib_path), "calibration": given.to_dict(), "calibration_used": calib.to_dict(),
-                  "white_image": os.path.abspath(white_path) if white_path else None, "bayer": bayer or "none", "lens_grid": grid if grid is not None else "as calibrated (not fitted)",
-                  "micro_images": result.orientation, "lens_types": {"from": result.types_from, "evidence": result.type_evidence, "counts": np.bincount(result.types, minlength=len(calib.types)).tolist()},
-                  "views": {"patch_offsets_px": [((n - 1) / 2 - i) * view_step_px for i in range(n)]}, "scale_raw_px_per_output_px": result.scale,
-                  "patch_sizes": {"histogram_px": {f"{lo:g}-{lo + 1:g}": int(k) for lo, k in zip(edges[:-1], counts)}, "measured_share": round(float(result.measured.mean()), 4),
-                                  "median_px": round(float(np.median(result.patch_size)), 3)},
-                  "type_shifts_px": result.shifts, "camera": "nominal (not a metric calibration)"}
+    provenance = {
+        "format": "raytrix",
+        "source": os.path.abspath(raw_path),
+        "calibration_file": os.path.abspath(calib_path),
+        "calibration": given.to_dict(),
+        "calibration_used": calib.to_dict(),
+        "white_image": os.path.abspath(white_path) if white_path else None,
+        "bayer": bayer or "none",
+        "lens_grid": grid if grid is not None else "as calibrated (not fitted)",
+        "micro_images": result.orientation,
+        "lens_types": {
+            "from": result.types_from,
+            "evidence": result.type_evidence,
+            "counts": np.bincount(result.types, minlength=len(calib.types)).tolist(),
+        },
+        "views": {"patch_offsets_px": [((n - 1) / 2 - i) * view_step_px for i in range(n)]},
+        "scale_raw_px_per_output_px": result.scale,
+        "patch_sizes": {
+            "histogram_px": {f"{lo:g}-{lo + 1:g}": int(k) for lo, k in zip(edges[:-1], counts)},
+            "measured_share": round(float(result.measured.mean()), 4),
+            "median_px": round(float(np.median(result.patch_size)), 3),
+        },
+        "type_shifts_px": result.shifts,
+        "camera": "nominal (not a metric calibration)",
+    }
     job.provenance.update(provenance)
-    with job.writer(camera, source="raytrix", scene=os.path.splitext(os.path.basename(raw_path))[0], category="capture", channels=3, linear_dtype=np.float16) as writer:
+    with job.writer(
+        camera,
+        source="raytrix",
+        scene=os.path.splitext(os.path.basename(raw_path))[0],
+        category="capture",
+        channels=3,
+        linear_dtype=np.float16,
+    ) as writer:
         for v, h in writer.pending():
             view = result.views[v, h]
             view = np.repeat(view, 3, axis=2) if C == 1 else view
             writer.write_view(v, h, srgb_from_linear(view), linear=view)
         writer.write_extra("capture/virtual_depth", result.virtual_depth_map)
-        writer.write_extra("capture/lenses", np.column_stack([result.centres, result.types, result.patch_size, result.measured]))
+        writer.write_extra(
+            "capture/lenses",
+            np.column_stack([result.centres, result.types, result.patch_size, result.measured]),
+        )
     return job.out, provenance
 
 
-def check_views(calib: RaytrixCalibration, views: int, view_step_px: float, where: str = "--views") -> None:
+def check_views(
+    calib: RaytrixCalibration, views: int, view_step_px: float, where: str = "--views"
+) -> None:
     """InputError unless ``views`` per axis (odd) displaced by ``view_step_px`` keep every patch
     inside its micro-image: the outermost displacement ``(views - 1)/2 · step`` must stay below
     :func:`usable_radius`."""
     if not (isinstance(views, (int, np.integer)) and views >= 1 and views % 2 == 1):
         raise InputError("--views", f"{views}: expected an odd number of views per axis")
     if not (math.isfinite(view_step_px) and view_step_px > 0):
-        raise InputError("--view-step-px", f"{view_step_px}: expected a positive number of micro-image pixels")
+        raise InputError(
+            "--view-step-px", f"{view_step_px}: expected a positive number of micro-image pixels"
+        )
     reach = (views - 1) / 2 * view_step_px
     radius = usable_radius(calib)
     if reach >= radius:
         most = 2 * int(math.floor((radius - 1e-9) / view_step_px)) + 1
-        raise InputError("--views", f"{views} views of {view_step_px:g} px steps reach {reach:g} px from the micro-image centre, beyond its usable radius "
-                                    f"({radius:g} px): at most {max(most, 1)} views per axis fit")
+        raise InputError(
+            "--views",
+            f"{views} views of {view_step_px:g} px steps reach {reach:g} px from the micro-image centre, beyond its usable radius "
+            f"({radius:g} px): at most {max(most, 1)} views per axis fit",
+        )

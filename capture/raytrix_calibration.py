@@ -20,6 +20,7 @@ lens are then ``(±1, 0), (0, ±1), ±(1, -1)`` either way, and with three types
 has the type ``t`` with ``(a - b) - (a_t - b_t) ≡ 0 (mod 3)``, so each lens's neighbours are of
 the other two types.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
 
 #: Largest calibration XML read (bytes): a real one is a few kB.
 MAX_XML_BYTES = 16 * 2**20
@@ -70,33 +71,61 @@ class RaytrixCalibration:
     lens_border_px: float = 0.0
 
     def to_dict(self) -> dict:
-        return {"diameter_px": self.diameter_px, "rotation_rad": self.rotation_rad, "offset_xy": list(self.offset_xy), "base_x": list(self.base_x), "base_y": list(self.base_y),
-                "lens_border_px": self.lens_border_px, "types": [{"offset": list(t.offset), "depth_range": [t.depth_min, t.depth_max]} for t in self.types], "frame": "image (y down)"}
+        return {
+            "diameter_px": self.diameter_px,
+            "rotation_rad": self.rotation_rad,
+            "offset_xy": list(self.offset_xy),
+            "base_x": list(self.base_x),
+            "base_y": list(self.base_y),
+            "lens_border_px": self.lens_border_px,
+            "types": [
+                {"offset": list(t.offset), "depth_range": [t.depth_min, t.depth_max]}
+                for t in self.types
+            ],
+            "frame": "image (y down)",
+        }
 
     def basis(self) -> np.ndarray:
         """float64 [2, 2] whose columns are the sensor vectors (px) of one step in a and in b."""
         c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
-        return np.array([[c, -s], [s, c]]) @ (self.diameter_px * np.array([self.base_x, self.base_y]).T)
+        return np.array([[c, -s], [s, c]]) @ (
+            self.diameter_px * np.array([self.base_x, self.base_y]).T
+        )
 
     def origin(self, height: int, width: int) -> np.ndarray:
         """float64 [2] centre (x, y) of lens (0, 0) on a ``height × width`` image."""
-        return np.array([(width - 1) / 2.0, (height - 1) / 2.0]) + np.asarray(self.offset_xy, np.float64)
+        return np.array([(width - 1) / 2.0, (height - 1) / 2.0]) + np.asarray(
+            self.offset_xy, np.float64
+        )
 
-    def with_lattice(self, origin_xy, basis: np.ndarray, height: int, width: int, types: tuple | None = None) -> "RaytrixCalibration":
+    def with_lattice(
+        self, origin_xy, basis: np.ndarray, height: int, width: int, types: tuple | None = None
+    ) -> RaytrixCalibration:
         """The same camera with another lattice: lens (0, 0) at ``origin_xy`` (px) and bases
         ``basis`` (columns, px), e.g. refined from the raw (:mod:`lfsynth.capture.lens_grid`)."""
         basis = np.asarray(basis, np.float64)
         diameter = float(np.linalg.norm(basis[:, 0]))
         offset = np.asarray(origin_xy, np.float64) - [(width - 1) / 2.0, (height - 1) / 2.0]
-        return RaytrixCalibration(diameter, 0.0, (float(offset[0]), float(offset[1])), tuple(float(v) for v in basis[:, 0] / diameter), tuple(float(v) for v in basis[:, 1] / diameter),
-                                  self.types if types is None else types, self.lens_border_px)
+        return RaytrixCalibration(
+            diameter,
+            0.0,
+            (float(offset[0]), float(offset[1])),
+            tuple(float(v) for v in basis[:, 0] / diameter),
+            tuple(float(v) for v in basis[:, 1] / diameter),
+            self.types if types is None else types,
+            self.lens_border_px,
+        )
 
-    def lenses(self, height: int, width: int, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def lenses(
+        self, height: int, width: int, margin: float = 0.5
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lenses whose micro-image lies on the ``height × width`` image (``margin`` diameters
         inside): float64 [K, 2] centres (x, y), int64 [K, 2] lattice (a, b), int64 [K] type."""
-        from .lens_grid import lattice_points
+        from lfsynth.capture.lens_grid import lattice_points
 
-        centres, lattice = lattice_points(self.origin(height, width), self.basis(), height, width, margin * self.diameter_px)
+        centres, lattice = lattice_points(
+            self.origin(height, width), self.basis(), height, width, margin * self.diameter_px
+        )
         return centres, lattice, self.type_of(lattice)
 
     def type_of(self, lattice: np.ndarray) -> np.ndarray:
@@ -137,14 +166,14 @@ def _integer(node, path: str, xml_path: str, field: str) -> int:
 
 def _parse_xml(path: str) -> ET.Element:
     """The root element of an XML file of at most :data:`MAX_XML_BYTES`, nested at most
-    :data:`lfsynth.limits.MAX_NESTING` levels (checked while parsing). Entities declared in the
+    :data:`lfsynth.core.limits.MAX_NESTING` levels (checked while parsing). Entities declared in the
     file are expanded by expat within its amplification limits; external entities never are."""
     data = limits.read_bounded(path, MAX_XML_BYTES, "calibration file")
     parser = ET.XMLPullParser(events=("start", "end"))
     root, depth = None, 0
     try:
         for offset in range(0, max(len(data), 1), 2**16):
-            parser.feed(data[offset:offset + 2**16])
+            parser.feed(data[offset : offset + 2**16])
             for event, element in parser.read_events():
                 depth += 1 if event == "start" else -1
                 root = element if root is None else root
@@ -171,34 +200,71 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
     root = _parse_xml(path)
     diameter = _number(root, "diameter", path, "diameter")
     rotation = -_number(root, "rotation", path, "rotation")  # y up in the file, y down here
-    offset = (_number(root, "offset/x", path, "offset/x"), -_number(root, "offset/y", path, "offset/y"))
-    base_x = (_number(root, "lens_base_x/x", path, "lens_base_x/x"), -_number(root, "lens_base_x/y", path, "lens_base_x/y"))
-    base_y = (_number(root, "lens_base_y/x", path, "lens_base_y/x"), -_number(root, "lens_base_y/y", path, "lens_base_y/y"))
-    border = _number(root, "lens_border", path, "lens_border") if root.find("lens_border") is not None else 0.0
+    offset = (
+        _number(root, "offset/x", path, "offset/x"),
+        -_number(root, "offset/y", path, "offset/y"),
+    )
+    base_x = (
+        _number(root, "lens_base_x/x", path, "lens_base_x/x"),
+        -_number(root, "lens_base_x/y", path, "lens_base_x/y"),
+    )
+    base_y = (
+        _number(root, "lens_base_y/x", path, "lens_base_y/x"),
+        -_number(root, "lens_base_y/y", path, "lens_base_y/y"),
+    )
+    border = (
+        _number(root, "lens_border", path, "lens_border")
+        if root.find("lens_border") is not None
+        else 0.0
+    )
     _check_distortion(root, path)
     nodes = root.findall("lens_type")
     if not nodes:
         raise InputError(path, "calibration lacks <lens_type> entries")
     if len(nodes) > MAX_LENS_TYPES:
-        raise InputError(path, f"calibration has {len(nodes)} <lens_type> entries (1 to {MAX_LENS_TYPES} expected)")
+        raise InputError(
+            path,
+            f"calibration has {len(nodes)} <lens_type> entries (1 to {MAX_LENS_TYPES} expected)",
+        )
     if diameter <= 2:
         raise InputError(path, f"<diameter> {diameter} px is too small")
     if diameter > math.sqrt(limits.MAX_PIXELS):
-        raise InputError(path, f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel limit of {limits.MAX_PIXELS / 1e6:.0f} MP)")
+        raise InputError(
+            path,
+            f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel limit of {limits.MAX_PIXELS / 1e6:.0f} MP)",
+        )
     if not 0 <= border < diameter / 2 - 1:
-        raise InputError(path, f"<lens_border> {border:g} px leaves nothing of a {diameter:g} px micro-image (0 <= border < diameter/2 - 1 expected)")
+        raise InputError(
+            path,
+            f"<lens_border> {border:g} px leaves nothing of a {diameter:g} px micro-image (0 <= border < diameter/2 - 1 expected)",
+        )
     types = tuple(_lens_type(node, diameter, path) for node in nodes)
-    with np.errstate(over="ignore"):  # bases of 1e200 overflow to inf: refused as not hexagonal below
+    with np.errstate(
+        over="ignore"
+    ):  # bases of 1e200 overflow to inf: refused as not hexagonal below
         determinant = np.linalg.det(np.array([base_x, base_y]))
     if abs(determinant) < 1e-6:
         raise InputError(path, "<lens_base_x> and <lens_base_y> are parallel")
     spacing = diameter * min(math.hypot(*base_x), math.hypot(*base_y))
     if spacing < 2:
-        raise InputError(path, f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart expected)")
+        raise InputError(
+            path,
+            f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart expected)",
+        )
     # the type rule and the six neighbour steps hold for a hexagonal pair 60° apart either way
-    angle = math.degrees(math.atan2(base_x[0] * base_y[1] - base_x[1] * base_y[0], base_x[0] * base_y[0] + base_x[1] * base_y[1]))
-    if abs(abs(angle) - 60.0) > 1.0 or abs(math.hypot(*base_x) - math.hypot(*base_y)) > 0.01 * math.hypot(*base_x):
-        raise InputError(path, f"lens bases must be a hexagonal pair (equal length, 60° apart); they are {angle:.1f}° apart")
+    angle = math.degrees(
+        math.atan2(
+            base_x[0] * base_y[1] - base_x[1] * base_y[0],
+            base_x[0] * base_y[0] + base_x[1] * base_y[1],
+        )
+    )
+    if abs(abs(angle) - 60.0) > 1.0 or abs(
+        math.hypot(*base_x) - math.hypot(*base_y)
+    ) > 0.01 * math.hypot(*base_x):
+        raise InputError(
+            path,
+            f"lens bases must be a hexagonal pair (equal length, 60° apart); they are {angle:.1f}° apart",
+        )
     return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, types, border)
 
 
@@ -214,21 +280,32 @@ def _check_distortion(root: ET.Element, path: str) -> None:
             try:
                 count += int(float(parameter.get("count", "0")))
             except (ValueError, OverflowError):
-                raise InputError(path, f"{where}: parameter count is not a number: {parameter.get('count')!r}") from None
+                raise InputError(
+                    path, f"{where}: parameter count is not a number: {parameter.get('count')!r}"
+                ) from None
         for function in functions:
             if function.lower() not in IDENTITY_DISTORTIONS or count != 0:
                 shown = function if len(function) <= 40 else function[:37] + "..."
-                raise InputError(path, f"{where} function {shown!r} with {count} parameter(s) is not supported (lfsynth reads the identity: 'constant' with no parameters)")
+                raise InputError(
+                    path,
+                    f"{where} function {shown!r} with {count} parameter(s) is not supported (lfsynth reads the identity: 'constant' with no parameters)",
+                )
 
 
 def _lens_type(node: ET.Element, diameter: float, path: str) -> LensType:
     """One ``<lens_type>``: integer lattice offset, virtual depth range ``0 < min < max`` (with
     ``diameter / min`` finite: the largest patch size)."""
-    offset = (_integer(node, "offset/x", path, "lens_type/offset/x"), _integer(node, "offset/y", path, "lens_type/offset/y"))
+    offset = (
+        _integer(node, "offset/x", path, "lens_type/offset/x"),
+        _integer(node, "offset/y", path, "lens_type/offset/y"),
+    )
     low = _number(node, "depth_range/min", path, "lens_type/depth_range/min")
     high = _number(node, "depth_range/max", path, "lens_type/depth_range/max")
     if not (0 < low < high) or not math.isfinite(diameter / low):
-        raise InputError(path, f"<lens_type/depth_range> is {low:g}..{high:g} (virtual depths 0 < min < max expected)")
+        raise InputError(
+            path,
+            f"<lens_type/depth_range> is {low:g}..{high:g} (virtual depths 0 < min < max expected)",
+        )
     return LensType(offset, low, high)
 
 
@@ -247,7 +324,9 @@ def write_calibration(path: str | os.PathLike, calib: RaytrixCalibration) -> str
 
     pair(root, "offset", flip(calib.offset_xy), "pix")
     ET.SubElement(root, "diameter", units="pix").text = repr(calib.diameter_px)
-    ET.SubElement(root, "rotation", units="rad").text = repr(-calib.rotation_rad if calib.rotation_rad else 0.0)
+    ET.SubElement(root, "rotation", units="rad").text = repr(
+        -calib.rotation_rad if calib.rotation_rad else 0.0
+    )
     ET.SubElement(root, "lens_border", units="pix").text = repr(float(calib.lens_border_px))
     pair(root, "lens_base_x", flip(calib.base_x), "lens")
     pair(root, "lens_base_y", flip(calib.base_y), "lens")

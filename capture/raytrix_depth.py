@@ -21,6 +21,7 @@ range; the assignment of classes to types that makes each type sharpest in its o
 A crop's calibration cannot say which class is which, since its offset belongs to the full
 sensor.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -41,7 +42,10 @@ def neighbours(lattice: np.ndarray) -> np.ndarray:
     """int64 [K, 6] indices of each lens's six lattice neighbours (-1 where absent)."""
     index = {tuple(ab): k for k, ab in enumerate(lattice.tolist())}
     steps = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, -1), (-1, 1))
-    return np.array([[index.get((a + da, b + db), -1) for da, db in steps] for a, b in lattice.tolist()], np.int64).reshape(len(lattice), 6)
+    return np.array(
+        [[index.get((a + da, b + db), -1) for da, db in steps] for a, b in lattice.tolist()],
+        np.int64,
+    ).reshape(len(lattice), 6)
 
 
 def _window(radius: float) -> np.ndarray:
@@ -55,7 +59,15 @@ def _window(radius: float) -> np.ndarray:
     return np.stack([xs[keep], ys[keep]], 1)
 
 
-def pair_costs(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis: np.ndarray, candidates: np.ndarray, usable_radius: float, sign: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def pair_costs(
+    gray: np.ndarray,
+    centres: np.ndarray,
+    lattice: np.ndarray,
+    basis: np.ndarray,
+    candidates: np.ndarray,
+    usable_radius: float,
+    sign: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
     """Cost of every candidate patch size for every lens: float64 [C, K] mean of ``1 − NCC``
     over the lens's textured neighbour pairs (NaN without one), and int64 [K] their count.
     ``sign`` +1: micro-images inverted (Keplerian), −1: upright (Galilean)."""
@@ -68,7 +80,10 @@ def pair_costs(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis
     count = np.zeros((len(candidates), len(centres)))
     pairs_per_lens = np.zeros(len(centres), np.int64)
     for step in PAIR_STEPS:
-        k = np.array([i for i, (a, b) in enumerate(lattice.tolist()) if (a + step[0], b + step[1]) in index], np.int64)
+        k = np.array(
+            [i for i, (a, b) in enumerate(lattice.tolist()) if (a + step[0], b + step[1]) in index],
+            np.int64,
+        )
         if not len(k):
             continue
         j = np.array([index[(a + step[0], b + step[1])] for a, b in lattice[k].tolist()], np.int64)
@@ -78,8 +93,12 @@ def pair_costs(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis
             w = _window(min(usable_radius - P / 2.0, 0.3 * np.linalg.norm(vector)))
             here = centres[k, None, :] - P / 2.0 * e + w[None]
             there = centres[j, None, :] + P / 2.0 * e + w[None]
-            a = map_coordinates(smooth, [here[..., 1].ravel(), here[..., 0].ravel()], order=1, mode="nearest").reshape(len(k), len(w))
-            b = map_coordinates(smooth, [there[..., 1].ravel(), there[..., 0].ravel()], order=1, mode="nearest").reshape(len(k), len(w))
+            a = map_coordinates(
+                smooth, [here[..., 1].ravel(), here[..., 0].ravel()], order=1, mode="nearest"
+            ).reshape(len(k), len(w))
+            b = map_coordinates(
+                smooth, [there[..., 1].ravel(), there[..., 0].ravel()], order=1, mode="nearest"
+            ).reshape(len(k), len(w))
             a = a - a.mean(axis=1, keepdims=True)
             b = b - b.mean(axis=1, keepdims=True)
             sa, sb = np.sqrt((a * a).mean(axis=1)), np.sqrt((b * b).mean(axis=1))
@@ -95,7 +114,15 @@ def pair_costs(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis
     return mean, count.min(axis=0).astype(np.int64)
 
 
-def micro_image_orientation(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis: np.ndarray, candidates: np.ndarray, usable_radius: float, most: int = 400) -> tuple[int, dict]:
+def micro_image_orientation(
+    gray: np.ndarray,
+    centres: np.ndarray,
+    lattice: np.ndarray,
+    basis: np.ndarray,
+    candidates: np.ndarray,
+    usable_radius: float,
+    most: int = 400,
+) -> tuple[int, dict]:
     """+1 when the micro-images are inverted (Keplerian), −1 when upright (Galilean): the sign
     whose best neighbour comparisons cost less, over at most ``most`` lenses near the image
     centre (1 px candidate steps); and the two median costs."""
@@ -103,7 +130,9 @@ def micro_image_orientation(gray: np.ndarray, centres: np.ndarray, lattice: np.n
     coarse = np.arange(np.min(candidates), np.max(candidates) + 1e-9, 1.0)
     medians = {}
     for sign in (1, -1):
-        costs, _ = pair_costs(gray, centres[order], lattice[order], basis, coarse, usable_radius, sign)
+        costs, _ = pair_costs(
+            gray, centres[order], lattice[order], basis, coarse, usable_radius, sign
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             medians[sign] = float(np.nanmedian(np.nanmin(costs, axis=0)))
@@ -111,7 +140,16 @@ def micro_image_orientation(gray: np.ndarray, centres: np.ndarray, lattice: np.n
     return sign, {"keplerian_cost": round(medians[1], 4), "galilean_cost": round(medians[-1], 4)}
 
 
-def estimate_patch_sizes(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, basis: np.ndarray, candidates: np.ndarray, usable_radius: float, sign: int = 1, min_pairs: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def estimate_patch_sizes(
+    gray: np.ndarray,
+    centres: np.ndarray,
+    lattice: np.ndarray,
+    basis: np.ndarray,
+    candidates: np.ndarray,
+    usable_radius: float,
+    sign: int = 1,
+    min_pairs: int = 2,
+) -> tuple[np.ndarray, np.ndarray]:
     """float64 [K] patch size per lens (px) and bool [K] where it was measured (the rest are
     filled from neighbours); see the module docstring."""
     candidates = np.asarray(candidates, np.float64)
@@ -123,7 +161,11 @@ def estimate_patch_sizes(gray: np.ndarray, centres: np.ndarray, lattice: np.ndar
     # parabola through the minimum and its neighbours
     refined = candidates[best].copy()
     inner = (best > 0) & (best < len(candidates) - 1)
-    a, b, c = costs[np.maximum(best - 1, 0), rows], lowest, costs[np.minimum(best + 1, len(candidates) - 1), rows]
+    a, b, c = (
+        costs[np.maximum(best - 1, 0), rows],
+        lowest,
+        costs[np.minimum(best + 1, len(candidates) - 1), rows],
+    )
     denominator = a - 2 * b + c
     ok = inner & np.isfinite(denominator) & (denominator > 1e-9)
     step = np.diff(candidates).mean() if len(candidates) > 1 else 0.0
@@ -132,11 +174,15 @@ def estimate_patch_sizes(gray: np.ndarray, centres: np.ndarray, lattice: np.ndar
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # lenses without a textured pair
         typical = np.nanmedian(costs, axis=0)
-    measured = (pairs >= min_pairs) & np.isfinite(lowest) & (typical - lowest > 0.1) & (lowest < 0.5)
+    measured = (
+        (pairs >= min_pairs) & np.isfinite(lowest) & (typical - lowest > 0.1) & (lowest < 0.5)
+    )
     return fill_and_smooth(refined, measured, neighbours(lattice)), measured
 
 
-def fill_and_smooth(values: np.ndarray, measured: np.ndarray, neighbour_index: np.ndarray, rounds: int = 50) -> np.ndarray:
+def fill_and_smooth(
+    values: np.ndarray, measured: np.ndarray, neighbour_index: np.ndarray, rounds: int = 50
+) -> np.ndarray:
     """``values`` with unmeasured lenses filled by the median of measured (then filled)
     neighbours, round by round, then a median over each lens and its six neighbours. Lenses no
     round reaches take the median of all measured values."""
@@ -154,7 +200,10 @@ def fill_and_smooth(values: np.ndarray, measured: np.ndarray, neighbour_index: n
             break
         out[newly] = fill[newly]
     out[np.isnan(out)] = np.nanmedian(values[measured]) if measured.any() else np.nanmedian(values)
-    stacked = np.concatenate([out[:, None], np.where(neighbour_index >= 0, out[np.maximum(neighbour_index, 0)], np.nan)], axis=1)
+    stacked = np.concatenate(
+        [out[:, None], np.where(neighbour_index >= 0, out[np.maximum(neighbour_index, 0)], np.nan)],
+        axis=1,
+    )
     return np.nanmedian(stacked, axis=1)
 
 
@@ -166,14 +215,28 @@ def sharpness(gray: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarra
     image = np.asarray(gray, np.float32)
     laplacian = np.abs(cv2.Laplacian(image, cv2.CV_32F, ksize=3))
     w = _window(radius)
-    ys, xs = (centres[:, None, 1] + w[None, :, 1]).ravel(), (centres[:, None, 0] + w[None, :, 0]).ravel()
-    lap = map_coordinates(laplacian, [ys, xs], order=1, mode="nearest").reshape(len(centres), len(w))
+    ys, xs = (
+        (centres[:, None, 1] + w[None, :, 1]).ravel(),
+        (centres[:, None, 0] + w[None, :, 0]).ravel(),
+    )
+    lap = map_coordinates(laplacian, [ys, xs], order=1, mode="nearest").reshape(
+        len(centres), len(w)
+    )
     values = map_coordinates(image, [ys, xs], order=1, mode="nearest").reshape(len(centres), len(w))
     return lap.mean(axis=1) / np.maximum(values.std(axis=1), 1e-6)
 
 
-def identify_types(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, virtual_depth: np.ndarray, measured: np.ndarray, depth_ranges: list[tuple[float, float]], radius: float,
-                   min_lenses: int = 10, min_z: float = 3.0) -> tuple[list[int] | None, dict]:
+def identify_types(
+    gray: np.ndarray,
+    centres: np.ndarray,
+    lattice: np.ndarray,
+    virtual_depth: np.ndarray,
+    measured: np.ndarray,
+    depth_ranges: list[tuple[float, float]],
+    radius: float,
+    min_lenses: int = 10,
+    min_z: float = 3.0,
+) -> tuple[list[int] | None, dict]:
     """Which lattice class ``(a − b) mod 3`` each lens type is: ``classes[t]`` for type ``t``, or
     None where the raw cannot tell; and the evidence (mean relative log-sharpness per class and
     type range, the margin of the best assignment over the second and its z-score).
@@ -190,9 +253,13 @@ def identify_types(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, v
     around = neighbours(lattice)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # lenses without neighbours
-        relative = log_sharp - np.nanmean(np.where(around >= 0, log_sharp[np.maximum(around, 0)], np.nan), axis=1)
+        relative = log_sharp - np.nanmean(
+            np.where(around >= 0, log_sharp[np.maximum(around, 0)], np.nan), axis=1
+        )
     cls = np.mod(lattice[:, 0] - lattice[:, 1], 3)
-    rank = np.argsort(np.argsort([lo for lo, _ in depth_ranges]))  # type -> its place in depth order
+    rank = np.argsort(
+        np.argsort([lo for lo, _ in depth_ranges])
+    )  # type -> its place in depth order
     table = np.full((3, n), np.nan)
     error = np.full((3, n), np.nan)
     for t, (lo, hi) in enumerate(depth_ranges):
@@ -202,7 +269,12 @@ def identify_types(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, v
             table[:, t] = [m.mean() for m in members]
             error[:, t] = [m.std(ddof=1) / math.sqrt(len(m)) for m in members]
     usable = np.flatnonzero(np.isfinite(table).all(axis=0))
-    evidence = {"relative_log_sharpness": [[None if not np.isfinite(v) else round(float(v), 4) for v in row] for row in table], "ranges_used": usable.tolist()}
+    evidence = {
+        "relative_log_sharpness": [
+            [None if not np.isfinite(v) else round(float(v), 4) for v in row] for row in table
+        ],
+        "ranges_used": usable.tolist(),
+    }
     if not len(usable):
         evidence["reason"] = "no lens type's depth range holds enough textured lenses"
         return None, evidence
@@ -214,12 +286,21 @@ def identify_types(gray: np.ndarray, centres: np.ndarray, lattice: np.ndarray, v
                 w[p[other], t] += 1.0 - abs(int(rank[other]) - int(rank[t]))
         return w
 
-    scored = sorted(((float(np.nansum(weights(p) * table)), p) for p in itertools.permutations(range(3))), reverse=True)
+    scored = sorted(
+        ((float(np.nansum(weights(p) * table)), p) for p in itertools.permutations(range(3))),
+        reverse=True,
+    )
     margin = scored[0][0] - scored[1][0]
-    spread = math.sqrt(float(np.nansum((weights(scored[0][1]) - weights(scored[1][1])) ** 2 * error**2)))
+    spread = math.sqrt(
+        float(np.nansum((weights(scored[0][1]) - weights(scored[1][1])) ** 2 * error**2))
+    )
     z = margin / max(spread, 1e-12)
-    evidence.update({"margin": round(margin, 4), "z": round(z, 2), "classes_of_types": list(scored[0][1])})
+    evidence.update(
+        {"margin": round(margin, 4), "z": round(z, 2), "classes_of_types": list(scored[0][1])}
+    )
     if z < min_z:
-        evidence["reason"] = f"the best assignment of lens types is only {z:.1f} standard errors ahead of the next (at least {min_z:g} needed)"
+        evidence["reason"] = (
+            f"the best assignment of lens types is only {z:.1f} standard errors ahead of the next (at least {min_z:g} needed)"
+        )
         return None, evidence
     return list(scored[0][1]), evidence

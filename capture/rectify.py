@@ -1,24 +1,31 @@
 """Rectification of gantry views: undistort, rotate onto an image plane parallel to the stage,
-shift for zero disparity — so that the views follow :class:`lfsynth.camera.CameraGrid` exactly.
+shift for zero disparity — so that the views follow :class:`lfsynth.core.camera.CameraGrid` exactly.
 
 The stage only translates the camera. With pure translation t between two views, normalized
 image points p1, p2 (undistorted, camera frame) are coplanar with t: (p1 × p2) · t = 0. The
 horizontal steps give the stage x axis in the camera frame, the vertical steps its y axis (least
 squares over all feature matches, outliers trimmed); together they give ``stage_from_camera``.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def _grey_small(image: np.ndarray, max_side: int = 1600, blur_px: float = 0.0) -> tuple[np.ndarray, float]:
+def _grey_small(
+    image: np.ndarray, max_side: int = 1600, blur_px: float = 0.0
+) -> tuple[np.ndarray, float]:
     """uint8 grey of ``image`` scaled to at most ``max_side`` pixels (and the scale), blurred by
     a Gaussian of ``blur_px`` (at that scale) when given."""
     import cv2
 
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[..., 0]
-    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+    grey = (
+        image
+        if image.ndim == 2
+        else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+    )
     if grey.dtype != np.uint8:
         grey = (grey.astype(np.float32) / max(1.0, float(grey.max())) * 255).astype(np.uint8)
     scale = min(1.0, max_side / max(grey.shape))
@@ -29,7 +36,9 @@ def _grey_small(image: np.ndarray, max_side: int = 1600, blur_px: float = 0.0) -
     return grey, scale
 
 
-def match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600) -> tuple[np.ndarray, np.ndarray]:
+def match(
+    image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600
+) -> tuple[np.ndarray, np.ndarray]:
     """SIFT matches (Lowe ratio 0.75) between two images: float64 [N, 2] pixel coordinates each."""
     import cv2
 
@@ -57,7 +66,9 @@ def normalized(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarra
     return np.concatenate([und, np.ones((len(und), 1))], axis=1)
 
 
-def translation_direction(pairs: list[tuple[np.ndarray, np.ndarray]], axis: int) -> tuple[np.ndarray, float]:
+def translation_direction(
+    pairs: list[tuple[np.ndarray, np.ndarray]], axis: int
+) -> tuple[np.ndarray, float]:
     """Unit direction t of a pure translation along image ``axis`` (0 = x: horizontal steps,
     1 = y: vertical steps) from rays (p1, p2) with (p1 × p2)·t = 0, and the RMS of the
     constraint; the sign makes image points move against t.
@@ -73,7 +84,11 @@ def translation_direction(pairs: list[tuple[np.ndarray, np.ndarray]], axis: int)
         across = motion[:, 1 - axis]
         mad = np.median(np.abs(across - np.median(across))) * 1.4826 + 1e-9
         along = motion[:, axis]
-        keep = (np.abs(across - np.median(across)) < 4 * mad) & (np.sign(along) == np.sign(np.median(along))) & (np.abs(along) > 1e-9)
+        keep = (
+            (np.abs(across - np.median(across)) < 4 * mad)
+            & (np.sign(along) == np.sign(np.median(along)))
+            & (np.abs(along) > 1e-9)
+        )
         rows.append(np.cross(a[keep], b[keep]))
         motions.append(motion[keep])
     rows = np.concatenate(rows) if rows else np.zeros((0, 3))
@@ -101,7 +116,13 @@ def stage_from_camera(x_axis: np.ndarray, y_axis: np.ndarray | None) -> np.ndarr
     return np.stack([x, y, z])
 
 
-def dense_match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600, samples: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def dense_match(
+    image_a: np.ndarray,
+    image_b: np.ndarray,
+    max_side: int = 1600,
+    samples: int = 20000,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Correspondences from dense optical flow on textured pixels: float64 [N, 2] pixel
     coordinates in each image. Many sub-pixel matches make the direction estimates far more
     precise than sparse features.
@@ -117,14 +138,19 @@ def dense_match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600, 
     # a 1 px blur first: demosaicing and compression leave pixel-scale patterns that bias
     # sub-pixel flow (measured: without it 2.2 deg of stage-direction error on DNG raws, 0.56 deg
     # on PNGs of the same synthetic capture; with it 0.29 and 0.15 deg)
-    (ga, sa), (gb, _) = _grey_small(image_a, max_side, blur_px=1.0), _grey_small(image_b, max_side, blur_px=1.0)
+    (ga, sa), (gb, _) = (
+        _grey_small(image_a, max_side, blur_px=1.0),
+        _grey_small(image_b, max_side, blur_px=1.0),
+    )
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     forward = dis.calc(ga, gb, None)
     backward = dis.calc(gb, ga, None)
     h, w = ga.shape
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
     bx, by = xs + forward[..., 0], ys + forward[..., 1]
-    back = cv2.remap(backward, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    back = cv2.remap(
+        backward, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+    )
     consistent = np.hypot(forward[..., 0] + back[..., 0], forward[..., 1] + back[..., 1]) < 0.1
     gx, gy = cv2.Sobel(ga, cv2.CV_32F, 1, 0), cv2.Sobel(ga, cv2.CV_32F, 0, 1)
     textured = np.hypot(gx, gy) > np.percentile(np.hypot(gx, gy), 50)
@@ -137,11 +163,20 @@ def dense_match(image_a: np.ndarray, image_b: np.ndarray, max_side: int = 1600, 
     p0 = np.stack([xs.ravel()[idx], ys.ravel()[idx]], -1).astype(np.float32).reshape(-1, 1, 2)
     start = np.stack([bx.ravel()[idx], by.ravel()[idx]], -1).astype(np.float32).reshape(-1, 1, 2)
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
-    lk = {"winSize": (21, 21), "maxLevel": 2, "criteria": criteria, "flags": cv2.OPTFLOW_USE_INITIAL_FLOW}
+    lk = {
+        "winSize": (21, 21),
+        "maxLevel": 2,
+        "criteria": criteria,
+        "flags": cv2.OPTFLOW_USE_INITIAL_FLOW,
+    }
     if len(idx):
         p1, ok, _ = cv2.calcOpticalFlowPyrLK(ga, gb, p0, start.copy(), **lk)
         back, ok_back, _ = cv2.calcOpticalFlowPyrLK(gb, ga, p1, p0.copy(), **lk)
-        keep = (ok.ravel() == 1) & (ok_back.ravel() == 1) & (np.linalg.norm((back - p0).reshape(-1, 2), axis=1) < 0.05)
+        keep = (
+            (ok.ravel() == 1)
+            & (ok_back.ravel() == 1)
+            & (np.linalg.norm((back - p0).reshape(-1, 2), axis=1) < 0.05)
+        )
     else:
         p1, keep = start, np.zeros(0, bool)
     pa = p0.reshape(-1, 2)[keep].astype(np.float64)

@@ -29,6 +29,7 @@ board = "charuco:7x5:30:22:DICT_5X5_100"   # or "chessboard:9x6:25" (inner corne
 views = [[0, 0, "board_0_0.png"], [0, 8, "board_0_8.png"], [8, 0, "board_8_0.png"]]  # stage positions
 ```
 """
+
 from __future__ import annotations
 
 import math
@@ -41,12 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-from lfsynth.jsontext import nesting
-
-from .calibrate import DISTORTION_MODELS
-from .photos import ENCODINGS
+from lfsynth.capture.calibrate import DISTORTION_MODELS
+from lfsynth.capture.photos import ENCODINGS
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.core.jsontext import nesting
 
 ORDERS = ("row-major", "serpentine", "column-major")
 #: Largest rig manifest read (bytes): a real one is a few kB, with an explicit file list < 1 MB.
@@ -73,9 +73,15 @@ class Rig:
     calibration_folder: str | None = None
     board: str | None = None
     focus_m: float | None = None
-    stage_board: dict[tuple[int, int], str] | None = None  # (v, h) -> board image at that stage position
-    stage_from_camera: list | None = None  # a known 3x3 stage orientation (e.g. from an earlier ingest)
-    encoding: str | None = None  # "srgb" | "linear" | None (from each file: capture.photos.default_encoding)
+    stage_board: dict[tuple[int, int], str] | None = (
+        None  # (v, h) -> board image at that stage position
+    )
+    stage_from_camera: list | None = (
+        None  # a known 3x3 stage orientation (e.g. from an earlier ingest)
+    )
+    encoding: str | None = (
+        None  # "srgb" | "linear" | None (from each file: capture.photos.default_encoding)
+    )
     distortion: str = "radial"  # the calibration's model (capture.calibrate.DISTORTION_MODELS)
     extra: dict = field(default_factory=dict)
 
@@ -93,7 +99,7 @@ def grid_position(index: int, rows: int, cols: int, order: str) -> tuple[int, in
 def load_rig(path: str | os.PathLike) -> Rig:
     """Parse and check a rig manifest; InputError naming the file and the problem.
 
-    The grid (``rows × cols`` within :data:`lfsynth.limits.MAX_VIEWS`) is checked before any
+    The grid (``rows × cols`` within :data:`lfsynth.core.limits.MAX_VIEWS`) is checked before any
     list of files is built; every image named must exist (InputError naming the missing image).
     """
     path = os.path.abspath(os.fspath(path))
@@ -118,25 +124,46 @@ def load_rig(path: str | os.PathLike) -> Rig:
         raise InputError(path, "the same image file is listed for two grid positions")
     calibration = _table(doc, "calibration", path, required=False)
     rectify = _table(doc, "rectify", path, required=False)
-    calib_file, calib_folder, board = (_text(calibration, key, path, "calibration") for key in ("file", "folder", "board"))
+    calib_file, calib_folder, board = (
+        _text(calibration, key, path, "calibration") for key in ("file", "folder", "board")
+    )
     encoding = _text(images, "encoding", path, "images")
     if encoding is not None and encoding not in ENCODINGS:
-        raise InputError(path, f"[images] encoding {encoding!r}: expected one of {', '.join(ENCODINGS)}")
+        raise InputError(
+            path, f"[images] encoding {encoding!r}: expected one of {', '.join(ENCODINGS)}"
+        )
     distortion = _text(calibration, "distortion", path, "calibration") or "radial"
     if distortion not in DISTORTION_MODELS:
-        raise InputError(path, f"[calibration] distortion {distortion!r}: expected one of {', '.join(DISTORTION_MODELS)}")
+        raise InputError(
+            path,
+            f"[calibration] distortion {distortion!r}: expected one of {', '.join(DISTORTION_MODELS)}",
+        )
     return Rig(
-        path=path, rows=rows, cols=cols, step_m=step, order=order, files=files, positions_m=_positions(images, rows, cols, order, path),
-        calibration_file=_resolve(base, calib_file, path, "[calibration] file") if calib_file else None,
-        calibration_folder=_resolve(base, calib_folder, path, "[calibration] folder") if calib_folder else None,
-        board=board, focus_m=_focus(rectify.get("focus_m"), path), stage_board=_stage_board(doc, base, rows, cols, path),
-        stage_from_camera=_rotation(rectify.get("stage_from_camera"), path), encoding=encoding, distortion=distortion,
+        path=path,
+        rows=rows,
+        cols=cols,
+        step_m=step,
+        order=order,
+        files=files,
+        positions_m=_positions(images, rows, cols, order, path),
+        calibration_file=_resolve(base, calib_file, path, "[calibration] file")
+        if calib_file
+        else None,
+        calibration_folder=_resolve(base, calib_folder, path, "[calibration] folder")
+        if calib_folder
+        else None,
+        board=board,
+        focus_m=_focus(rectify.get("focus_m"), path),
+        stage_board=_stage_board(doc, base, rows, cols, path),
+        stage_from_camera=_rotation(rectify.get("stage_from_camera"), path),
+        encoding=encoding,
+        distortion=distortion,
     )
 
 
 def _read_toml(path: str) -> dict:
     """The TOML document of a manifest of at most :data:`MAX_MANIFEST_BYTES`, nested at most
-    :data:`lfsynth.limits.MAX_NESTING` levels (checked before parsing)."""
+    :data:`lfsynth.core.limits.MAX_NESTING` levels (checked before parsing)."""
     raw = limits.read_bounded(path, MAX_MANIFEST_BYTES, "rig manifest")
     try:
         text = raw.decode("utf-8")
@@ -147,7 +174,9 @@ def _read_toml(path: str) -> dict:
     try:
         return tomllib.loads(text)
     except (tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise InputError(path, f"malformed TOML ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise InputError(
+            path, f"malformed TOML ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
 
 
 def _table(doc: dict, name: str, path: str, required: bool = True) -> dict:
@@ -157,7 +186,10 @@ def _table(doc: dict, name: str, path: str, required: bool = True) -> dict:
     if name not in doc:
         raise InputError(path, f"malformed manifest: missing [{name}]")
     if not isinstance(doc[name], dict):
-        raise InputError(path, f"malformed manifest: {name} = {repr(doc[name])[:40]} is not a table ([{name}] expected)")
+        raise InputError(
+            path,
+            f"malformed manifest: {name} = {repr(doc[name])[:40]} is not a table ([{name}] expected)",
+        )
     return doc[name]
 
 
@@ -176,8 +208,14 @@ def _count(grid: dict, key: str, path: str) -> int:
 
 def _steps(value, path: str) -> tuple[float, float]:
     """(x, y) stage step in m from ``step_mm``: two finite positive numbers."""
-    if not (isinstance(value, list) and len(value) == 2 and all(_number(v) and math.isfinite(v) and v > 0 for v in value)):
-        raise InputError(path, f"[grid] step_mm is {value!r} (two finite positive numbers, mm, expected)")
+    if not (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(_number(v) and math.isfinite(v) and v > 0 for v in value)
+    ):
+        raise InputError(
+            path, f"[grid] step_mm is {value!r} (two finite positive numbers, mm, expected)"
+        )
     return value[0] / 1000.0, value[1] / 1000.0
 
 
@@ -206,17 +244,33 @@ def _check_pattern(pattern, path: str) -> None:
     """InputError unless ``pattern`` is a str.format template of {index}, {row} and {col} only,
     with plain integer specs (``03d``: at most 99 wide, no attribute or item access)."""
     if not isinstance(pattern, str):
-        raise InputError(path, f"[images] pattern is {repr(pattern)[:40]} (a file name template string expected)")
+        raise InputError(
+            path, f"[images] pattern is {repr(pattern)[:40]} (a file name template string expected)"
+        )
     if len(pattern) > MAX_PATTERN_CHARS:
-        raise InputError(path, f"[images] pattern of {len(pattern)} characters is too long (at most {MAX_PATTERN_CHARS}, a path, expected)")
+        raise InputError(
+            path,
+            f"[images] pattern of {len(pattern)} characters is too long (at most {MAX_PATTERN_CHARS}, a path, expected)",
+        )
     try:
-        fields = [(name, spec, conversion) for _, name, spec, conversion in string.Formatter().parse(pattern) if name is not None]
+        fields = [
+            (name, spec, conversion)
+            for _, name, spec, conversion in string.Formatter().parse(pattern)
+            if name is not None
+        ]
     except ValueError as exc:
         raise InputError(path, f"bad file pattern {pattern!r} ({exc})") from None
     for name, spec, conversion in fields:
-        if name not in PATTERN_FIELDS or conversion is not None or not _PATTERN_SPEC.fullmatch(spec or ""):
-            raise InputError(path, f"bad file pattern {pattern!r}: {{{name}{'!' + conversion if conversion else ''}{':' + spec if spec else ''}}} "
-                                   f"(fields {{index}}, {{row}}, {{col}} with an integer format such as :03d expected)")
+        if (
+            name not in PATTERN_FIELDS
+            or conversion is not None
+            or not _PATTERN_SPEC.fullmatch(spec or "")
+        ):
+            raise InputError(
+                path,
+                f"bad file pattern {pattern!r}: {{{name}{'!' + conversion if conversion else ''}{':' + spec if spec else ''}}} "
+                f"(fields {{index}}, {{row}}, {{col}} with an integer format such as :03d expected)",
+            )
 
 
 def _resolve(base: Path, name: str, path: str, what: str) -> str:
@@ -241,9 +295,16 @@ def _positions(images: dict, rows: int, cols: int, order: str, path: str) -> dic
         return None
     n = rows * cols
     raw = images["positions_mm"]
-    if not (isinstance(raw, list) and all(isinstance(p, list) and all(_number(x) for x in p) for p in raw)):
+    if not (
+        isinstance(raw, list)
+        and all(isinstance(p, list) and all(_number(x) for x in p) for p in raw)
+    ):
         raise InputError(path, f"positions_mm must be {n} pairs of numbers (mm)")
-    raw = np.asarray(raw, dtype=float) if raw and len({len(p) for p in raw}) == 1 else np.zeros((len(raw), 0))
+    raw = (
+        np.asarray(raw, dtype=float)
+        if raw and len({len(p) for p in raw}) == 1
+        else np.zeros((len(raw), 0))
+    )
     if raw.shape != (n, 2):
         raise InputError(path, f"positions_mm must be {n} pairs, got shape {raw.shape}")
     if not np.isfinite(raw).all():
@@ -251,7 +312,10 @@ def _positions(images: dict, rows: int, cols: int, order: str, path: str) -> dic
     rounded = {tuple(np.round(p, 3)) for p in raw}
     if len(rounded) != n:
         raise InputError(path, "duplicate stage positions in positions_mm")
-    return {grid_position(i, rows, cols, order): (raw[i, 0] / 1000.0, raw[i, 1] / 1000.0) for i in range(n)}
+    return {
+        grid_position(i, rows, cols, order): (raw[i, 0] / 1000.0, raw[i, 1] / 1000.0)
+        for i in range(n)
+    }
 
 
 def _focus(value, path: str) -> float | None:
@@ -259,7 +323,9 @@ def _focus(value, path: str) -> float | None:
     if value is None:
         return None
     if not (_number(value) and value > 0):
-        raise InputError(path, f"[rectify] focus_m is {value!r} (a positive distance in m expected)")
+        raise InputError(
+            path, f"[rectify] focus_m is {value!r} (a positive distance in m expected)"
+        )
     return float(value)
 
 
@@ -267,9 +333,17 @@ def _rotation(value, path: str) -> list | None:
     """``[rectify] stage_from_camera``: a 3x3 rotation matrix, or None."""
     if value is None:
         return None
-    ok = isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) and len(r) == 3 and all(_number(x) for x in r) for r in value)
+    ok = (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(r, list) and len(r) == 3 and all(_number(x) for x in r) for r in value)
+    )
     rotation = np.asarray(value, dtype=float) if ok else None
-    if rotation is None or not np.isfinite(rotation).all() or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6):
+    if (
+        rotation is None
+        or not np.isfinite(rotation).all()
+        or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)
+    ):
         raise InputError(path, "[rectify] stage_from_camera must be a 3x3 rotation matrix")
     return value
 
@@ -284,11 +358,18 @@ def _stage_board(doc: dict, base: Path, rows: int, cols: int, path: str) -> dict
         raise InputError(path, f"{entry} (at most one per grid position)")
     stage_board = {}
     for item in views:
-        if not (isinstance(item, list) and len(item) == 3 and all(isinstance(x, int) and not isinstance(x, bool) for x in item[:2]) and isinstance(item[2], str)):
+        if not (
+            isinstance(item, list)
+            and len(item) == 3
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in item[:2])
+            and isinstance(item[2], str)
+        ):
             raise InputError(path, f"{entry}, got {item!r}"[:200])
         v, h, name = item
         if not (0 <= v < rows and 0 <= h < cols):
-            raise InputError(path, f"[stage_board] position ({v}, {h}) is outside the {rows}x{cols} grid")
+            raise InputError(
+                path, f"[stage_board] position ({v}, {h}) is outside the {rows}x{cols} grid"
+            )
         stage_board[(v, h)] = _resolve(base, name, path, "[stage_board] file")
     for full in stage_board.values():
         if not os.path.isfile(full):

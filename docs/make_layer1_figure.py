@@ -6,6 +6,7 @@ refracted texture), and the layer-1 disparity map.
 
 Run: ``.venv/bin/python docs/make_layer1_figure.py [--size 192] [--spp 32]``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,10 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lfsynth import CameraGrid  # noqa: E402
-from lfsynth.color import srgb_from_linear  # noqa: E402
-from lfsynth.raycast import RayCaster  # noqa: E402
-from lfsynth.render.mitsuba import MitsubaRenderer  # noqa: E402
-from lfsynth.scene import Scene, lights, materials, shapes, textures, transform  # noqa: E402
+from lfsynth.core.color import srgb_from_linear  # noqa: E402
+from lfsynth.core.raycast import RayCaster  # noqa: E402
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer  # noqa: E402
+from lfsynth.synthesis.scene import Scene, lights, materials, shapes, textures, transform  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
 FLIP = (180.0, 0.0, 0.0)  # a rectangle turned to face the camera
@@ -30,22 +31,53 @@ FLIP = (180.0, 0.0, 0.0)  # a rectangle turned to face the camera
 def optic_scene(kind: str, camera: CameraGrid) -> Scene:
     """A mirror ball and a wall behind the camera, or a glass ball and a wall behind it."""
     scene = Scene(kind, camera=camera)
-    texture = textures.stripes(1024, 90 if kind == "mirror" else 10)  # vertical stripes: clean EPI lines
+    texture = textures.stripes(
+        1024, 90 if kind == "mirror" else 10
+    )  # vertical stripes: clean EPI lines
     if kind == "mirror":
-        scene.add("optic", shapes.sphere(0.35, (128, 256)), materials.Mirror(1.0), transform(translate=(0.0, 0.0, 2.6)))
-        scene.add("wall", shapes.rectangle(30.0, 30.0), materials.Diffuse(texture), transform(translate=(0.0, 0.0, -1.5)))
+        scene.add(
+            "optic",
+            shapes.sphere(0.35, (128, 256)),
+            materials.Mirror(1.0),
+            transform(translate=(0.0, 0.0, 2.6)),
+        )
+        scene.add(
+            "wall",
+            shapes.rectangle(30.0, 30.0),
+            materials.Diffuse(texture),
+            transform(translate=(0.0, 0.0, -1.5)),
+        )
     else:
-        scene.add("optic", shapes.sphere(0.4, (128, 256)), materials.Glass(1.5), transform(translate=(0.0, 0.0, 2.4)))
-        scene.add("wall", shapes.rectangle(3.0, 3.0), materials.Diffuse(texture), transform(translate=(0.0, 0.0, 4.6), rotate_deg=FLIP))
+        scene.add(
+            "optic",
+            shapes.sphere(0.4, (128, 256)),
+            materials.Glass(1.5),
+            transform(translate=(0.0, 0.0, 2.4)),
+        )
+        scene.add(
+            "wall",
+            shapes.rectangle(3.0, 3.0),
+            materials.Diffuse(texture),
+            transform(translate=(0.0, 0.0, 4.6), rotate_deg=FLIP),
+        )
     scene.add_light(lights.ConstantEnvironment((1.0, 1.0, 1.0)))
     return scene
 
 
 def panels(axes, kind: str, size: int, spp: int) -> None:
-    camera = CameraGrid(grid=(1, 9), resolution=(size, size), baseline_m=(0.03, 0.03), focal_length_mm=120, sensor_size_mm=36, focus_distance_m=3.0)
+    camera = CameraGrid(
+        grid=(1, 9),
+        resolution=(size, size),
+        baseline_m=(0.03, 0.03),
+        focal_length_mm=120,
+        sensor_size_mm=36,
+        focus_distance_m=3.0,
+    )
     scene = optic_scene(kind, camera)
     renderer = MitsubaRenderer(scene, camera, spp=spp)
-    views = np.stack([srgb_from_linear(renderer.render_view(0, h, h)) for h in range(camera.H)])  # [H, Y, X, 3]
+    views = np.stack(
+        [srgb_from_linear(renderer.render_view(0, h, h)) for h in range(camera.H)]
+    )  # [H, Y, X, 3]
     gt = RayCaster.from_scene(scene).view(camera, 0, camera.H // 2)
     layer1 = np.where(gt["layer1_valid"], gt["layer1_disparity"], np.nan)
     row = size // 2 + size // 16  # a row a little below the optic's centre
@@ -54,7 +86,9 @@ def panels(axes, kind: str, size: int, spp: int) -> None:
     axes[0].axhline(row, color="red", lw=0.8)
     axes[0].set_title(f"{kind}: centre view, EPI row in red")
     stretch = 6
-    epi = np.repeat(views[:, row], stretch, axis=0)  # [H·stretch, X, 3]: view h on rows h·stretch ...
+    epi = np.repeat(
+        views[:, row], stretch, axis=0
+    )  # [H·stretch, X, 3]: view h on rows h·stretch ...
     axes[1].imshow(epi, aspect="auto", extent=(-0.5, size - 0.5, camera.H - 0.5, -0.5))
     inside = np.flatnonzero(np.isfinite(layer1[row]))
     lo, hi = (inside.min(), inside.max()) if inside.size else (0, size - 1)

@@ -2,6 +2,7 @@
 GT layer-1 disparity) for every bundled scene and write docs/scenes.md. The views are rendered
 the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised). Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -13,30 +14,40 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from lfsynth.color import srgb_from_linear  # noqa: E402
-from lfsynth.raycast import RayCaster  # noqa: E402
-from lfsynth.render import RenderSettings  # noqa: E402
-from lfsynth.render.job import make_renderer, render_views, undenoised_pixels  # noqa: E402
-from lfsynth.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
+from lfsynth.core.color import srgb_from_linear  # noqa: E402
+from lfsynth.core.raycast import RayCaster  # noqa: E402
+from lfsynth.synthesis.render import RenderSettings  # noqa: E402
+from lfsynth.synthesis.render.pipeline import make_renderer, render_views, undenoised_pixels  # noqa: E402
+from lfsynth.synthesis.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
 
 
 def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     scene = build_scene(name)
-    centre = scene.camera.replace(resolution=(size, size), grid=(1, 1))  # the centre view of an odd grid has no sensor shift
+    centre = scene.camera.replace(
+        resolution=(size, size), grid=(1, 1)
+    )  # the centre view of an odd grid has no sensor shift
     caster = RayCaster.from_scene(scene)
     settings = RenderSettings(spp=spp, denoise=True)
     with make_renderer(scene, centre, settings) as renderer:
-        (view,) = render_views(renderer, settings, [(0, 0)], 0, undenoised_pixels(settings, caster, centre, [(0, 0)]))
+        (view,) = render_views(
+            renderer, settings, [(0, 0)], 0, undenoised_pixels(settings, caster, centre, [(0, 0)])
+        )
     image = srgb_from_linear(scene.add_sensor_noise(view.linear, 0))
     gt = caster.view(centre, 0, 0)
     disparity = scene.camera.disparity_from_depth(gt["depth"])  # at the scene's own resolution
-    layer1 = np.where(gt["layer1_valid"], scene.camera.disparity_from_depth(gt["layer1_depth"]), np.nan)
+    layer1 = np.where(
+        gt["layer1_valid"], scene.camera.disparity_from_depth(gt["layer1_depth"]), np.nan
+    )
     has_layer1 = bool(np.isfinite(layer1).any())
-    fig, axes = plt.subplots(1, 3 if has_layer1 else 2, figsize=(12 if has_layer1 else 8, 3.6), dpi=100)
+    fig, axes = plt.subplots(
+        1, 3 if has_layer1 else 2, figsize=(12 if has_layer1 else 8, 3.6), dpi=100
+    )
     axes[0].imshow(image)
-    axes[0].set_title(f"centre view\n{view.spp} spp denoised, noise p99 {view.noise.p99:.1f} DN", fontsize=10)
+    axes[0].set_title(
+        f"centre view\n{view.spp} spp denoised, noise p99 {view.noise.p99:.1f} DN", fontsize=10
+    )
     shown = axes[1].imshow(disparity, cmap="viridis")
     axes[1].set_title(f"GT disparity [px] at {scene.camera.width}²")
     fig.colorbar(shown, ax=axes[1], fraction=0.046)

@@ -1,11 +1,12 @@
 """Scan-to-scan alignment: point-to-plane ICP, coarse to fine, with a robust (Tukey) kernel."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .scans import Scan, point_spacing, to_open3d, with_normals
+from lfsynth.groundtruth.scans import Scan, point_spacing, to_open3d, with_normals
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,14 @@ class Alignment:
     levels: list
 
 
-def align_scan(source: Scan, target: Scan, init: np.ndarray | None = None, voxel_m: float | None = None, levels: int = 3, iterations: int = 60) -> Alignment:
+def align_scan(
+    source: Scan,
+    target: Scan,
+    init: np.ndarray | None = None,
+    voxel_m: float | None = None,
+    levels: int = 3,
+    iterations: int = 60,
+) -> Alignment:
     """Align ``source`` onto ``target`` by point-to-plane ICP on a voxel pyramid.
 
     Args:
@@ -52,10 +60,16 @@ def align_scan(source: Scan, target: Scan, init: np.ndarray | None = None, voxel
         s = src.voxel_down_sample(size)
         d = dst.voxel_down_sample(size)
         estimation = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=size))
-        result = reg.registration_icp(s, d, 3.0 * size, transform, estimation, reg.ICPConvergenceCriteria(max_iteration=iterations))
+        result = reg.registration_icp(
+            s,
+            d,
+            3.0 * size,
+            transform,
+            estimation,
+            reg.ICPConvergenceCriteria(max_iteration=iterations),
+        )
         transform = np.asarray(result.transformation)
         history.append((size, float(result.fitness), float(result.inlier_rmse)))
     # report on the full-resolution clouds at the finest threshold
     final = reg.evaluate_registration(src, dst, 3.0 * voxel, transform)
     return Alignment(transform, float(final.fitness), float(final.inlier_rmse), history)
-

@@ -1,10 +1,19 @@
 """Pictures of registration: the picks overlay and the registered ground truth."""
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def picks_overlay(path: str, view: np.ndarray, pixels: np.ndarray, names, reprojected: np.ndarray | None = None, scan_pixels: np.ndarray | None = None, scan_depth: np.ndarray | None = None) -> str:
+def picks_overlay(
+    path: str,
+    view: np.ndarray,
+    pixels: np.ndarray,
+    names,
+    reprojected: np.ndarray | None = None,
+    scan_pixels: np.ndarray | None = None,
+    scan_depth: np.ndarray | None = None,
+) -> str:
     """Write a PNG: the view with the picks (numbered circles), their reprojections under the
     estimated pose (crosses joined to the picks), and scan points projected as dots coloured by
     depth. Arrays are pixels (x, y) [N, 2]."""
@@ -17,10 +26,27 @@ def picks_overlay(path: str, view: np.ndarray, pixels: np.ndarray, names, reproj
     fig, ax = plt.subplots(figsize=(max(6.0, X / 100), max(6.0, X / 100) * Y / X), dpi=100)
     ax.imshow(view, interpolation="nearest")
     if scan_pixels is not None and len(scan_pixels):
-        ax.scatter(scan_pixels[:, 0], scan_pixels[:, 1], s=0.3, c=scan_depth, cmap="viridis", alpha=0.5, linewidths=0)
-    ax.scatter(pixels[:, 0], pixels[:, 1], s=60, facecolors="none", edgecolors="lime", linewidths=1.2)
+        ax.scatter(
+            scan_pixels[:, 0],
+            scan_pixels[:, 1],
+            s=0.3,
+            c=scan_depth,
+            cmap="viridis",
+            alpha=0.5,
+            linewidths=0,
+        )
+    ax.scatter(
+        pixels[:, 0], pixels[:, 1], s=60, facecolors="none", edgecolors="lime", linewidths=1.2
+    )
     for (x, y), name in zip(pixels, names):
-        ax.annotate(str(name), (x, y), xytext=(5, -5), textcoords="offset points", color="yellow", fontsize=7)
+        ax.annotate(
+            str(name),
+            (x, y),
+            xytext=(5, -5),
+            textcoords="offset points",
+            color="yellow",
+            fontsize=7,
+        )
     if reprojected is not None:
         ax.scatter(reprojected[:, 0], reprojected[:, 1], s=40, marker="+", c="red", linewidths=1.0)
         for a, b in zip(pixels, reprojected):
@@ -33,7 +59,14 @@ def picks_overlay(path: str, view: np.ndarray, pixels: np.ndarray, names, reproj
     return path
 
 
-def groundtruth_figure(path: str, view: np.ndarray, depth: np.ndarray, valid: np.ndarray, sigma: np.ndarray, layer1: np.ndarray | None = None) -> str:
+def groundtruth_figure(
+    path: str,
+    view: np.ndarray,
+    depth: np.ndarray,
+    valid: np.ndarray,
+    sigma: np.ndarray,
+    layer1: np.ndarray | None = None,
+) -> str:
     """Write a PNG of the reference view's registered GT: view, depth (m), validity, depth
     1-sigma (mm) and, with two layers, the layer-1 depth."""
     import matplotlib
@@ -42,7 +75,9 @@ def groundtruth_figure(path: str, view: np.ndarray, depth: np.ndarray, valid: np
     import matplotlib.pyplot as plt
 
     panels = 5 if layer1 is not None else 4
-    fig, axes = plt.subplots(1, panels, figsize=(4 * panels, 4 * view.shape[0] / view.shape[1] + 0.6))
+    fig, axes = plt.subplots(
+        1, panels, figsize=(4 * panels, 4 * view.shape[0] / view.shape[1] + 0.6)
+    )
     axes[0].imshow(view)
     axes[0].set_title("reference view")
     shown = np.where(valid, depth, np.nan)
@@ -75,7 +110,13 @@ def evaluation_figure(path: str, result: dict, valid: np.ndarray) -> str:
     import matplotlib.pyplot as plt
 
     error = result.get("error_m")
-    fig, axes = plt.subplots(1, 2 if error is not None else 1, figsize=(11 if error is not None else 5.5, 4), dpi=100, squeeze=False)
+    fig, axes = plt.subplots(
+        1,
+        2 if error is not None else 1,
+        figsize=(11 if error is not None else 5.5, 4),
+        dpi=100,
+        squeeze=False,
+    )
     ax = axes[0, 0]
     tau = [r["tolerance_m"] * 1e3 for r in result["tolerances"]]
     for key in ("accuracy", "completeness", "f1"):
@@ -83,14 +124,22 @@ def evaluation_figure(path: str, result: dict, valid: np.ndarray) -> str:
     ax.set_xscale("log")
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("tolerance (mm)")
-    ax.set_title(f"view {result['view'][0]},{result['view'][1]}: {result['points']} points, {result['truth_points']} GT points")
+    ax.set_title(
+        f"view {result['view'][0]},{result['view'][1]}: {result['points']} points, {result['truth_points']} GT points"
+    )
     ax.grid(True, alpha=0.3)
     ax.legend()
     if error is not None:
         ax = axes[0, 1]
-        top = float(np.nanpercentile(error, 90)) * 1e3 if np.isfinite(error).any() else 1.0  # strays would flatten the rest
-        shown = ax.imshow(error * 1e3, cmap="magma", vmin=0, vmax=max(top, 1e-3), interpolation="nearest")
-        ax.imshow(np.where(valid, np.nan, 1.0), cmap="gray", vmin=0, vmax=2, interpolation="nearest")
+        top = (
+            float(np.nanpercentile(error, 90)) * 1e3 if np.isfinite(error).any() else 1.0
+        )  # strays would flatten the rest
+        shown = ax.imshow(
+            error * 1e3, cmap="magma", vmin=0, vmax=max(top, 1e-3), interpolation="nearest"
+        )
+        ax.imshow(
+            np.where(valid, np.nan, 1.0), cmap="gray", vmin=0, vmax=2, interpolation="nearest"
+        )
         fig.colorbar(shown, ax=ax, label="|depth error| (mm)")
         ax.set_title("depth error where the GT is valid (grey: invalid)")
         ax.set_axis_off()
@@ -103,7 +152,7 @@ def _save(fig, path: str, **options) -> None:
     """Save ``fig`` as PNG beside ``path``, then rename (the caller checked the output policy)."""
     import matplotlib.pyplot as plt
 
-    from lfsynth.outputs import atomic_output
+    from lfsynth.core.outputs import atomic_output
 
     try:
         with atomic_output(path, overwrite=True) as tmp:

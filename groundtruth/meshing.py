@@ -10,6 +10,7 @@ A cloud seen from a light-field camera is meshed in octaves of distance from it
 (:func:`distance_bands`), each octave in its own octree whose cell doubles with the distance:
 the same relative depth resolution as the nearest surfaces, far walls at a quarter of the cost.
 """
+
 from __future__ import annotations
 
 import os
@@ -17,9 +18,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from lfsynth.errors import InputError
-
-from .scans import QUICK_TREE, Scan, point_spacing, thinned_with_groups, with_normals, extent as scan_extent
+from lfsynth.core.errors import InputError
+from lfsynth.groundtruth.scans import (
+    QUICK_TREE,
+    Scan,
+    point_spacing,
+    thinned_with_groups,
+    with_normals,
+)
+from lfsynth.groundtruth.scans import extent as scan_extent
 
 #: The bounding cube of Open3D's Poisson solve, as a multiple of the points' largest side
 #: (Open3D's default).
@@ -31,7 +38,15 @@ AVERAGED_ABOVE = 1_000_000
 THREADED_DEPTH = 9
 
 
-def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float | None = None, trim_factor: float = 30.0, toward: np.ndarray | None = None, threads: int | None = None, viewpoint: np.ndarray | None = None) -> Scan:
+def mesh_from_points(
+    scan: Scan,
+    depth: int | None = None,
+    fill_distance: float | None = None,
+    trim_factor: float = 30.0,
+    toward: np.ndarray | None = None,
+    threads: int | None = None,
+    viewpoint: np.ndarray | None = None,
+) -> Scan:
     """Screened Poisson surface of a point-cloud scan (Open3D), with hole fills marked.
 
     Args:
@@ -64,9 +79,13 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
     if depth is None:
         depth = poisson_depth(scan.points)
         if viewpoint is not None:
-            cell = POISSON_SCALE * _largest_side(scan.points) / 2**depth  # of the one octree, now the nearest band's
+            cell = (
+                POISSON_SCALE * _largest_side(scan.points) / 2**depth
+            )  # of the one octree, now the nearest band's
             bands = distance_bands(scan.points, viewpoint, cell)
-    nominal = scan_extent(scan.points) / 2**depth  # the cell of the surface sigma (as the depth's doc has it)
+    nominal = (
+        scan_extent(scan.points) / 2**depth
+    )  # the cell of the surface sigma (as the depth's doc has it)
     parts = []
     for index, growth in bands:
         part = scan if len(bands) == 1 else scan.select(index)
@@ -76,12 +95,27 @@ def mesh_from_points(scan: Scan, depth: int | None = None, fill_distance: float 
         else:  # the band's cell exactly growth × the nearest band's: the depth that reaches it, the cube that makes it exact
             band_depth = max(int(np.ceil(np.log2(POISSON_SCALE * side / (growth * cell)))), 1)
             cube = growth * cell * 2**band_depth
-        parts.append(_solved(part, band_depth, cube, growth * nominal, fill_distance, trim_factor, threads))
+        parts.append(
+            _solved(part, band_depth, cube, growth * nominal, fill_distance, trim_factor, threads)
+        )
     if len(parts) == 1:
         return parts[0]
     offsets = np.cumsum([0] + [len(p.points) for p in parts[:-1]])
-    joined = lambda name: None if getattr(parts[0], name) is None else np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
-    return Scan(joined("points"), None, joined("colors"), np.concatenate([p.faces + o for p, o in zip(parts, offsets)]), joined("filled"), scan.path, scan.role, sigma=joined("sigma"))
+    joined = lambda name: (
+        None
+        if getattr(parts[0], name) is None
+        else np.concatenate([getattr(p, name) for p in parts])
+    )  # noqa: E731
+    return Scan(
+        joined("points"),
+        None,
+        joined("colors"),
+        np.concatenate([p.faces + o for p, o in zip(parts, offsets)]),
+        joined("filled"),
+        scan.path,
+        scan.role,
+        sigma=joined("sigma"),
+    )
 
 
 #: Distance bands of fewer points join the band before them (:func:`distance_bands`).
@@ -91,7 +125,9 @@ BAND_POINTS = 20_000
 BAND_OVERLAP_CELLS = 4.0
 
 
-def distance_bands(points: np.ndarray, viewpoint: np.ndarray, cell: float) -> list[tuple[np.ndarray, float]]:
+def distance_bands(
+    points: np.ndarray, viewpoint: np.ndarray, cell: float
+) -> list[tuple[np.ndarray, float]]:
     """The points (float64 [N, 3], m) in octaves of distance from ``viewpoint`` (float64 [3]):
     ``[(indices int64 [K], growth)]``, band ``k`` the distances ``[d0·2**k, d0·2**(k+1))`` from
     the nearest (``d0`` the 0.5th percentile of the distances) and ``growth = 2**k`` its cell
@@ -124,7 +160,15 @@ def distance_bands(points: np.ndarray, viewpoint: np.ndarray, cell: float) -> li
     return bands
 
 
-def _solved(scan: Scan, depth: int, cube: float, sigma_cell: float, fill_distance: float | None, trim_factor: float, threads: int | None) -> Scan:
+def _solved(
+    scan: Scan,
+    depth: int,
+    cube: float,
+    sigma_cell: float,
+    fill_distance: float | None,
+    trim_factor: float,
+    threads: int | None,
+) -> Scan:
     """The trimmed Poisson mesh of one octree (:func:`mesh_from_points`, whose arguments these
     are; each band of distance its own, its gaps measured against its own points): ``depth``
     in a cube of side ``cube`` (m) about the points' bounding box; ``sigma_cell`` (m) the cell
@@ -132,14 +176,24 @@ def _solved(scan: Scan, depth: int, cube: float, sigma_cell: float, fill_distanc
     from scipy.spatial import cKDTree
 
     solved = _averaged_to_cells(scan, cube / 2**depth)
-    vertices, faces = _poisson(solved.points, solved.normals, depth, scale=cube / _largest_side(solved.points), threads=threads)
+    vertices, faces = _poisson(
+        solved.points,
+        solved.normals,
+        depth,
+        scale=cube / _largest_side(solved.points),
+        threads=threads,
+    )
     if len(faces) == 0:
         raise InputError(scan.path, "Poisson meshing produced no surface")
     # Poisson closes the surface far beyond the data: drop triangles far from every point, mark
     # those not backed by points as filled.
     tree = cKDTree(scan.points, **QUICK_TREE)
     if fill_distance is None:
-        probe = scan.points[np.random.default_rng(0).choice(len(scan.points), min(20000, len(scan.points)), replace=False)]
+        probe = scan.points[
+            np.random.default_rng(0).choice(
+                len(scan.points), min(20000, len(scan.points)), replace=False
+            )
+        ]
         gaps = tree.query(probe, k=2)[0][:, 1]
         edge = np.linalg.norm(vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1).mean()
         fill_distance = max(float(np.percentile(gaps, 99)), 0.5 * float(edge))
@@ -165,9 +219,13 @@ def _solved(scan: Scan, depth: int, cube: float, sigma_cell: float, fill_distanc
     vertices = vertices[used]
     faces = remap[faces]
     colors = sigma = None
-    if solved.colors is not None or solved.sigma is not None:  # from the points Poisson solved: fewer, the same statistics
+    if (
+        solved.colors is not None or solved.sigma is not None
+    ):  # from the points Poisson solved: fewer, the same statistics
         k = min(8, len(solved.points)) if solved.sigma is not None else 1
-        dist, near = (tree if solved is scan else cKDTree(solved.points, **QUICK_TREE)).query(vertices, k=k, workers=-1)
+        dist, near = (tree if solved is scan else cKDTree(solved.points, **QUICK_TREE)).query(
+            vertices, k=k, workers=-1
+        )
         dist, near = dist.reshape(len(vertices), -1), near.reshape(len(vertices), -1)
         if solved.colors is not None:
             colors = solved.colors[near[:, 0]]
@@ -199,12 +257,23 @@ def _averaged_to_cells(scan: Scan, cell: float, above: int | None = None) -> Sca
         return scan
     if scan.sigma is not None:
         count = np.bincount(group, minlength=len(averaged.points))
-        mean_sq = np.bincount(group, weights=scan.sigma.astype(np.float64) ** 2, minlength=len(averaged.points)) / count
+        mean_sq = (
+            np.bincount(
+                group, weights=scan.sigma.astype(np.float64) ** 2, minlength=len(averaged.points)
+            )
+            / count
+        )
         averaged = replace(averaged, sigma=np.sqrt(mean_sq / count).astype(np.float32))
     return averaged
 
 
-def _poisson(points: np.ndarray, normals: np.ndarray, depth: int, scale: float = POISSON_SCALE, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _poisson(
+    points: np.ndarray,
+    normals: np.ndarray,
+    depth: int,
+    scale: float = POISSON_SCALE,
+    threads: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Screened Poisson surface (Open3D) of points and unit normals (float64 [N, 3]) at octree
     ``depth`` in a cube ``scale`` × the points' largest side: (vertices float64 [V, 3], faces
     int64 [F, 3]).
@@ -220,8 +289,14 @@ def _poisson(points: np.ndarray, normals: np.ndarray, depth: int, scale: float =
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
-    threads = threads or (len(os.sched_getaffinity(0)) if depth >= THREADED_DEPTH or len(points) > AVERAGED_ABOVE else 1)
-    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth, scale=scale, linear_fit=False, n_threads=threads)
+    threads = threads or (
+        len(os.sched_getaffinity(0))
+        if depth >= THREADED_DEPTH or len(points) > AVERAGED_ABOVE
+        else 1
+    )
+    mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
+        cloud, depth=depth, scale=scale, linear_fit=False, n_threads=threads
+    )
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)
 
 
@@ -232,7 +307,9 @@ def poisson_depth(points: np.ndarray) -> int:
     return max(int(np.floor(np.log2(scan_extent(points) / (2.0 * point_spacing(points))))), 5)
 
 
-def _surface_sigma(point_sigma: np.ndarray, dist: np.ndarray, near: np.ndarray, cell: float) -> np.ndarray:
+def _surface_sigma(
+    point_sigma: np.ndarray, dist: np.ndarray, near: np.ndarray, cell: float
+) -> np.ndarray:
     """float32 [V] 1-sigma (m) of the Poisson surface at each vertex along its normal, from the
     distances and indices [V, k] of its ``k`` nearest scan points: their RMS sigma over ``√n``,
     ``n`` the points within one octree ``cell`` (the surface is a local least-squares fit to
@@ -244,13 +321,17 @@ def _surface_sigma(point_sigma: np.ndarray, dist: np.ndarray, near: np.ndarray, 
     return np.sqrt(mean_sq / count).astype(np.float32)
 
 
-def _gap_regions(faces: np.ndarray, gap: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def _gap_regions(
+    faces: np.ndarray, gap: np.ndarray, n_vertices: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Connected regions of gap triangles (sharing edges): int64 [F] region of each triangle
     and bool [R] whether the region touches the mesh boundary (an edge of one triangle only)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    edges = np.sort(np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1), axis=2)
+    edges = np.sort(
+        np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1), axis=2
+    )
     key = (edges[..., 0] * np.int64(n_vertices) + edges[..., 1]).ravel()
     _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     on_boundary = (counts[inverse] == 1).reshape(-1, 3).any(axis=1)
@@ -277,10 +358,17 @@ def fill_holes(scan: Scan, max_hole_m: float = 1e6) -> Scan:
     mesh = o3d.t.geometry.TriangleMesh()
     mesh.vertex.positions = o3d.core.Tensor(scan.points)
     mesh.triangle.indices = o3d.core.Tensor(scan.faces)
-    closed = mesh.fill_holes(hole_size=max_hole_m / 2.0)  # VTK's hole size is the bounding sphere's radius
+    closed = mesh.fill_holes(
+        hole_size=max_hole_m / 2.0
+    )  # VTK's hole size is the bounding sphere's radius
     faces = closed.triangle.indices.numpy().astype(np.int64)
     points = closed.vertex.positions.numpy().astype(np.float64)
     if len(points) != len(scan.points) or not np.array_equal(faces[: len(scan.faces)], scan.faces):
         raise RuntimeError("hole filling changed the original triangles")
-    filled = np.concatenate([scan.filled if scan.filled is not None else np.zeros(len(scan.faces), bool), np.ones(len(faces) - len(scan.faces), bool)])
+    filled = np.concatenate(
+        [
+            scan.filled if scan.filled is not None else np.zeros(len(scan.faces), bool),
+            np.ones(len(faces) - len(scan.faces), bool),
+        ]
+    )
     return replace(scan, faces=faces, filled=filled, normals=None)

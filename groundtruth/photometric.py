@@ -18,18 +18,18 @@ levels widen the basin of convergence; the finest level sets the result.
 Scans with intensity but no colours take the intensity as a grey colour
 (:func:`.scans.appearance`).
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
 
 import numpy as np
 
-from lfsynth.camera import CameraGrid
-
-from .autopick import scan_image
-from .pose import from_rvec_tvec, rvec_tvec
-from .render import ScanCaster
-from .scans import Scan, appearance
+from lfsynth.core.camera import CameraGrid
+from lfsynth.groundtruth.autopick import scan_image
+from lfsynth.groundtruth.pose import from_rvec_tvec, rvec_tvec
+from lfsynth.groundtruth.scan_truth import ScanCaster
+from lfsynth.groundtruth.scans import Scan, appearance
 
 
 def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -45,7 +45,13 @@ def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarr
     coords = np.stack([np.asarray(y, np.float64), np.asarray(x, np.float64)])
     if image.ndim == 2:
         return map_coordinates(image, coords, order=1, mode="nearest")
-    return np.stack([map_coordinates(image[..., k], coords, order=1, mode="nearest") for k in range(image.shape[2])], axis=-1)
+    return np.stack(
+        [
+            map_coordinates(image[..., k], coords, order=1, mode="nearest")
+            for k in range(image.shape[2])
+        ],
+        axis=-1,
+    )
 
 
 def _gray01(rgb: np.ndarray) -> np.ndarray:
@@ -90,10 +96,18 @@ def refine_photometric(
     colors, depth = scan_image(caster, meshes, camera, v, h)
     hit = np.isfinite(depth)
     inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
-    step = np.maximum(np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1)))
-    steady = cv2.erode((hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8))
+    step = np.maximum(
+        np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1))
+    )
+    steady = cv2.erode(
+        (hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8)
+    )
     observed = {key: _gray01(np.asarray(image, np.float32) / 255.0) for key, image in views.items()}
-    center_from_view = {key: np.linalg.inv(camera.world_from_camera(*camera.center_view)) @ camera.world_from_camera(*key) for key in views}
+    center_from_view = {
+        key: np.linalg.inv(camera.world_from_camera(*camera.center_view))
+        @ camera.world_from_camera(*key)
+        for key in views
+    }
     rendered = np.nan_to_num(colors, nan=0.0).astype(np.float32)
     rng = np.random.default_rng(seed)
     scan_from_center = np.linalg.inv(center_from_scan)
@@ -105,13 +119,27 @@ def refine_photometric(
         for _ in range(level):
             images = {key: cv2.pyrDown(image) for key, image in images.items()}
             model = cv2.pyrDown(model)
-            mask = cv2.erode(cv2.resize(mask, (model.shape[1], model.shape[0]), interpolation=cv2.INTER_NEAREST), np.ones((3, 3), np.uint8))
+            mask = cv2.erode(
+                cv2.resize(mask, (model.shape[1], model.shape[0]), interpolation=cv2.INTER_NEAREST),
+                np.ones((3, 3), np.uint8),
+            )
         s = 0.5**level
         Kl = {key: _level_K(camera.K(*key), s) for key in views}
         if level > 0:
-            points, c = _pixel_samples(model, mask.astype(bool), depth, Kl[(v, h)], s, scan_from_center, max_points, rng)
+            points, c = _pixel_samples(
+                model, mask.astype(bool), depth, Kl[(v, h)], s, scan_from_center, max_points, rng
+            )
         else:
-            points, c = _point_samples(coloured, depth, steady.astype(bool), observed[(v, h)], K, center_from_scan, max_points, rng)
+            points, c = _point_samples(
+                coloured,
+                depth,
+                steady.astype(bool),
+                observed[(v, h)],
+                K,
+                center_from_scan,
+                max_points,
+                rng,
+            )
         if len(points) < 50:
             report["levels"].append({"level": level, "skipped": f"{len(points)} textured samples"})
             continue
@@ -125,7 +153,13 @@ def refine_photometric(
                 q = points @ view_from_scan[:3, :3].T + view_from_scan[:3, 3]
                 k = Kl[key]
                 # border pixels repeat outside the image, so leaving it never lowers the cost
-                out.append(sample_bilinear(image, k[0, 0] * q[:, 0] / q[:, 2] + k[0, 2], k[1, 1] * q[:, 1] / q[:, 2] + k[1, 2]))
+                out.append(
+                    sample_bilinear(
+                        image,
+                        k[0, 0] * q[:, 0] / q[:, 2] + k[0, 2],
+                        k[1, 1] * q[:, 1] / q[:, 2] + k[1, 2],
+                    )
+                )
             return np.concatenate(out)
 
         design = np.tile(transfer_design(c), (len(images), 1))
@@ -133,15 +167,38 @@ def refine_photometric(
         coefficients = _robust_fit(at_start, design, loss_scale)
         predicted = design @ coefficients
         before = at_start - predicted
-        fit = least_squares(lambda p: sample(p) - predicted, params, loss="huber", f_scale=loss_scale, diff_step=1e-6, x_scale=1e-3, max_nfev=200)
-        report["levels"].append({"level": level, "samples": int(len(points)), "transfer": coefficients.tolist(), "median_abs_residual_before": float(np.median(np.abs(before))), "median_abs_residual_after": float(np.median(np.abs(fit.fun))), "evaluations": int(fit.nfev)})
+        fit = least_squares(
+            lambda p: sample(p) - predicted,
+            params,
+            loss="huber",
+            f_scale=loss_scale,
+            diff_step=1e-6,
+            x_scale=1e-3,
+            max_nfev=200,
+        )
+        report["levels"].append(
+            {
+                "level": level,
+                "samples": int(len(points)),
+                "transfer": coefficients.tolist(),
+                "median_abs_residual_before": float(np.median(np.abs(before))),
+                "median_abs_residual_after": float(np.median(np.abs(fit.fun))),
+                "evaluations": int(fit.nfev),
+            }
+        )
         params = fit.x
     return from_rvec_tvec(params[:3], params[3:6]), report
 
 
 def _level_K(K: np.ndarray, scale: float) -> np.ndarray:
     """The 3×3 intrinsics of a pyramid level ``scale`` (0.5 per level; pixel centres kept)."""
-    return np.array([[K[0, 0] * scale, 0.0, (K[0, 2] + 0.5) * scale - 0.5], [0.0, K[1, 1] * scale, (K[1, 2] + 0.5) * scale - 0.5], [0.0, 0.0, 1.0]])
+    return np.array(
+        [
+            [K[0, 0] * scale, 0.0, (K[0, 2] + 0.5) * scale - 0.5],
+            [0.0, K[1, 1] * scale, (K[1, 2] + 0.5) * scale - 0.5],
+            [0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def transfer_design(colors: np.ndarray) -> np.ndarray:
@@ -167,11 +224,16 @@ def _pixel_samples(model, mask, depth, Kl, scale, scan_from_center, max_points, 
         ys, xs = ys[keep], xs[keep]
     # the level's pixel centre in full-resolution pixels; depth there (nearest)
     fx_full, fy_full = (xs + 0.5) / scale - 0.5, (ys + 0.5) / scale - 0.5
-    z = depth[np.clip(np.round(fy_full).astype(int), 0, depth.shape[0] - 1), np.clip(np.round(fx_full).astype(int), 0, depth.shape[1] - 1)]
+    z = depth[
+        np.clip(np.round(fy_full).astype(int), 0, depth.shape[0] - 1),
+        np.clip(np.round(fx_full).astype(int), 0, depth.shape[1] - 1),
+    ]
     ok = np.isfinite(z)
     xs, ys, z = xs[ok], ys[ok], z[ok]
     cam = np.stack([(xs - Kl[0, 2]) / Kl[0, 0] * z, (ys - Kl[1, 2]) / Kl[1, 1] * z, z], axis=1)
-    return cam @ scan_from_center[:3, :3].T + scan_from_center[:3, 3], model[ys, xs].astype(np.float64)
+    return cam @ scan_from_center[:3, :3].T + scan_from_center[:3, 3], model[ys, xs].astype(
+        np.float64
+    )
 
 
 def _point_samples(coloured, depth, steady, observed, K, center_from_scan, max_points, rng):
@@ -202,7 +264,9 @@ def _robust_fit(observed: np.ndarray, design: np.ndarray, scale: float) -> np.nd
     weights = np.ones(len(observed))
     coefficients = np.zeros(design.shape[1])
     for _ in range(5):
-        coefficients = np.linalg.lstsq(design * weights[:, None], observed * weights, rcond=1e-10)[0]
+        coefficients = np.linalg.lstsq(design * weights[:, None], observed * weights, rcond=1e-10)[
+            0
+        ]
         r = np.abs(observed - design @ coefficients)
         weights = np.sqrt(np.where(r <= scale, 1.0, scale / np.maximum(r, 1e-12)))
     return coefficients

@@ -5,6 +5,7 @@ CSV: a header ``name,x_px,y_px,X_m,Y_m,Z_m`` and one row per pick: the pixel in 
 the scan frame (first scan's frame, metres). Rows with any empty field are unfilled template
 rows and are skipped. JSON: ``{"points": [{"name": "p1", "pixel": [x, y], "scan": [X, Y, Z]}, ...]}``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -16,12 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-from lfsynth.jsontext import parse_json
-from lfsynth.outputs import atomic_output
-
-from .scans import check_coordinates
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.core.jsontext import parse_json
+from lfsynth.core.outputs import atomic_output
+from lfsynth.groundtruth.scans import check_coordinates
 
 COLUMNS = ("name", "x_px", "y_px", "X_m", "Y_m", "Z_m")
 #: Fewest picks accepted: a pose has 6 degrees of freedom and its covariance needs redundancy.
@@ -79,11 +79,15 @@ def _read_text(path: str) -> str:
     raw = limits.read_bounded(path, MAX_PICKS_BYTES, "picks file")
     rows = max(raw.count(b"\n"), raw.count(b"\r"))
     if rows > MAX_PICK_ROWS:
-        raise InputError(path, f"picks file has {rows} lines, more than the limit of {MAX_PICK_ROWS}")
+        raise InputError(
+            path, f"picks file has {rows} lines, more than the limit of {MAX_PICK_ROWS}"
+        )
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise InputError(path, f"picks file is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x})") from None
+        raise InputError(
+            path, f"picks file is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x})"
+        ) from None
 
 
 def _csv_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]]]:
@@ -93,7 +97,10 @@ def _csv_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]]
         reader = csv.DictReader(io.StringIO(text, newline=""))
         missing = [c for c in COLUMNS[1:] if c not in (reader.fieldnames or [])]
         if missing:
-            raise InputError(path, f"CSV header lacks column(s) {', '.join(missing)} (expected {','.join(COLUMNS)})")
+            raise InputError(
+                path,
+                f"CSV header lacks column(s) {', '.join(missing)} (expected {','.join(COLUMNS)})",
+            )
         for row in reader:
             values = [_text(row.get(c)) for c in COLUMNS[1:]]
             if any(v == "" for v in values):
@@ -110,15 +117,26 @@ def _json_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]
     doc = parse_json(text, path)
     points = doc.get("points")
     if not isinstance(points, list):
-        raise InputError(path, f"JSON 'points' is {type(points).__name__ if 'points' in doc else 'missing'} (a list of {{\"name\", \"pixel\", \"scan\"}} expected)")
+        raise InputError(
+            path,
+            f'JSON \'points\' is {type(points).__name__ if "points" in doc else "missing"} (a list of {{"name", "pixel", "scan"}} expected)',
+        )
     rows = []
     for i, item in enumerate(points):
         if not isinstance(item, dict):
-            raise InputError(path, f"point {i} is a JSON {type(item).__name__} (an object with 'pixel' and 'scan' expected)")
+            raise InputError(
+                path,
+                f"point {i} is a JSON {type(item).__name__} (an object with 'pixel' and 'scan' expected)",
+            )
         if item.get("pixel") is None or item.get("scan") is None:
             continue
         pixel, point = item["pixel"], item["scan"]
-        if not (isinstance(pixel, list) and isinstance(point, list) and len(pixel) == 2 and len(point) == 3):
+        if not (
+            isinstance(pixel, list)
+            and isinstance(point, list)
+            and len(pixel) == 2
+            and len(point) == 3
+        ):
             raise InputError(path, f"point {i}: 'pixel' needs 2 numbers and 'scan' 3")
         numbers = [_number(path, v, f"point {i}") for v in pixel + point]
         rows.append((_text(item.get("name")) or f"p{i + 1}", numbers[:2], numbers[2:]))
@@ -153,18 +171,34 @@ def _short(text: str, size: int = 60) -> str:
     return text if len(text) <= size else text[: size - 3] + "..."
 
 
-def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray | None = None, names=None, *, overwrite: bool = True, inputs=()) -> str:
+def write_picks(
+    path: str | os.PathLike,
+    pixels: np.ndarray,
+    points: np.ndarray | None = None,
+    names=None,
+    *,
+    overwrite: bool = True,
+    inputs=(),
+) -> str:
     """Write picks (or, with ``points`` None, a template with empty scan columns) as CSV/JSON,
-    under the output policy of :mod:`lfsynth.outputs` (an existing file replaced only with
+    under the output policy of :mod:`lfsynth.core.outputs` (an existing file replaced only with
     ``overwrite``, never one of ``inputs``, never anything but a regular file)."""
     path = os.fspath(path)
     pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
     names = list(names) if names is not None else [f"p{i + 1}" for i in range(len(pixels))]
     with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
         if path.lower().endswith(".json"):
-            doc = {"convention": "pixel (x, y) in the reference view, pixel centre at 0.0; scan point in metres", "points": [
-                {"name": n, "pixel": p.tolist(), "scan": None if points is None else np.asarray(points)[i].tolist()} for i, (n, p) in enumerate(zip(names, pixels))
-            ]}
+            doc = {
+                "convention": "pixel (x, y) in the reference view, pixel centre at 0.0; scan point in metres",
+                "points": [
+                    {
+                        "name": n,
+                        "pixel": p.tolist(),
+                        "scan": None if points is None else np.asarray(points)[i].tolist(),
+                    }
+                    for i, (n, p) in enumerate(zip(names, pixels))
+                ],
+            }
             with open(tmp, "w") as fh:
                 json.dump(doc, fh, indent=1)
         else:
@@ -172,7 +206,11 @@ def write_picks(path: str | os.PathLike, pixels: np.ndarray, points: np.ndarray 
                 writer = csv.writer(fh)
                 writer.writerow(COLUMNS)
                 for i, (n, p) in enumerate(zip(names, pixels)):
-                    scan = ["", "", ""] if points is None else [f"{c:.6f}" for c in np.asarray(points)[i]]
+                    scan = (
+                        ["", "", ""]
+                        if points is None
+                        else [f"{c:.6f}" for c in np.asarray(points)[i]]
+                    )
                     writer.writerow([n, f"{p[0]:.3f}", f"{p[1]:.3f}", *scan])
     return path
 
@@ -188,15 +226,30 @@ def check_picks(picks: Picks, image_size_yx: tuple[int, int], minimum: int = MIN
     Y, X = image_size_yx
     n = len(picks)
     if picks.pixels.shape != (n, 2) or picks.points.shape != (n, 3) or len(picks.names) != n:
-        raise InputError(picks.path, f"picks of shapes {picks.pixels.shape} and {picks.points.shape} with {len(picks.names)} names (pixels [N, 2], points [N, 3], N names expected)")
+        raise InputError(
+            picks.path,
+            f"picks of shapes {picks.pixels.shape} and {picks.points.shape} with {len(picks.names)} names (pixels [N, 2], points [N, 3], N names expected)",
+        )
     if not (np.all(np.isfinite(picks.pixels)) and np.all(np.isfinite(picks.points))):
-        raise InputError(picks.path, "picks hold non-finite numbers (finite pixels and scan points expected)")
+        raise InputError(
+            picks.path, "picks hold non-finite numbers (finite pixels and scan points expected)"
+        )
     if n < minimum:
-        raise InputError(picks.path, f"{n} filled correspondence(s); a pose needs at least {minimum}")
-    outside = np.flatnonzero((picks.pixels[:, 0] < -0.5) | (picks.pixels[:, 0] > X - 0.5) | (picks.pixels[:, 1] < -0.5) | (picks.pixels[:, 1] > Y - 0.5))
+        raise InputError(
+            picks.path, f"{n} filled correspondence(s); a pose needs at least {minimum}"
+        )
+    outside = np.flatnonzero(
+        (picks.pixels[:, 0] < -0.5)
+        | (picks.pixels[:, 0] > X - 0.5)
+        | (picks.pixels[:, 1] < -0.5)
+        | (picks.pixels[:, 1] > Y - 0.5)
+    )
     if len(outside):
         i = outside[0]
-        raise InputError(picks.path, f"pick {_short(repr(picks.names[i]))} at pixel ({picks.pixels[i, 0]:g}, {picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image")
+        raise InputError(
+            picks.path,
+            f"pick {_short(repr(picks.names[i]))} at pixel ({picks.pixels[i, 0]:g}, {picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image",
+        )
     for what, values in (("pixels", picks.pixels), ("scan points", picks.points)):
         if len(np.unique(np.round(values, 9), axis=0)) < n:
             raise InputError(picks.path, f"duplicate {what} among the picks")

@@ -9,15 +9,15 @@ Rodrigues vector (rad) and translation (m) of ``center_from_scan``.
 
 Pixels follow lfsynth/OpenCV (pixel centre at 0.0); pycolmap puts it at 0.5, converted here.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfsynth.errors import InputError
-
-from .picks import Picks
+from lfsynth.core.errors import InputError
+from lfsynth.groundtruth.picks import Picks
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,9 @@ def rvec_tvec(a_from_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rodrigues vector (rad) and translation of a 4×4 rigid transform."""
     import cv2
 
-    return cv2.Rodrigues(np.asarray(a_from_b[:3, :3], np.float64))[0].ravel(), np.asarray(a_from_b[:3, 3], np.float64).copy()
+    return cv2.Rodrigues(np.asarray(a_from_b[:3, :3], np.float64))[0].ravel(), np.asarray(
+        a_from_b[:3, 3], np.float64
+    ).copy()
 
 
 def from_rvec_tvec(rvec, tvec) -> np.ndarray:
@@ -81,7 +83,13 @@ def project(points: np.ndarray, center_from_scan: np.ndarray, K: np.ndarray) -> 
     """float64 [N, 2] pixels (x, y) of scan points [N, 3] (NaN behind the camera)."""
     cam = points @ center_from_scan[:3, :3].T + center_from_scan[:3, 3]
     z = np.where(cam[:, 2] > 0, cam[:, 2], np.nan)
-    return np.stack([K[0, 0] * cam[:, 0] / z + K[0, 1] * cam[:, 1] / z + K[0, 2], K[1, 1] * cam[:, 1] / z + K[1, 2]], axis=1)
+    return np.stack(
+        [
+            K[0, 0] * cam[:, 0] / z + K[0, 1] * cam[:, 1] / z + K[0, 2],
+            K[1, 1] * cam[:, 1] / z + K[1, 2],
+        ],
+        axis=1,
+    )
 
 
 def pose_error(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -91,7 +99,14 @@ def pose_error(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(angle), float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]))
 
 
-def estimate_pose(picks: Picks, K: np.ndarray, image_size_yx: tuple[int, int], method: str = "pycolmap", max_error_px: float = 4.0, seed: int = 0) -> Pose:
+def estimate_pose(
+    picks: Picks,
+    K: np.ndarray,
+    image_size_yx: tuple[int, int],
+    method: str = "pycolmap",
+    max_error_px: float = 4.0,
+    seed: int = 0,
+) -> Pose:
     """Robust pose from picks (RANSAC, then non-linear least-squares refinement on the inliers).
 
     Args:
@@ -109,32 +124,70 @@ def estimate_pose(picks: Picks, K: np.ndarray, image_size_yx: tuple[int, int], m
         import pycolmap
 
         Y, W = image_size_yx
-        camera = pycolmap.Camera(model="PINHOLE", width=int(W), height=int(Y), params=[K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5])
+        camera = pycolmap.Camera(
+            model="PINHOLE",
+            width=int(W),
+            height=int(Y),
+            params=[K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5],
+        )
         options = pycolmap.AbsolutePoseEstimationOptions()
         options.ransac.max_error = float(max_error_px)
         options.ransac.random_seed = int(seed)
-        result = pycolmap.estimate_and_refine_absolute_pose(x + 0.5, X, camera, estimation_options=options)
+        result = pycolmap.estimate_and_refine_absolute_pose(
+            x + 0.5, X, camera, estimation_options=options
+        )
         if result is None:
-            raise InputError(picks.path, "pycolmap found no pose consistent with the correspondences")
+            raise InputError(
+                picks.path, "pycolmap found no pose consistent with the correspondences"
+            )
         center_from_scan = np.eye(4)
         center_from_scan[:3] = result["cam_from_world"].matrix()
         inliers = np.asarray(result["inlier_mask"], bool).ravel()
     elif method == "opencv":
-        ok, rvec, tvec, idx = cv2.solvePnPRansac(X, x, K, None, reprojectionError=float(max_error_px), iterationsCount=2000, confidence=0.9999, flags=cv2.SOLVEPNP_SQPNP)
+        ok, rvec, tvec, idx = cv2.solvePnPRansac(
+            X,
+            x,
+            K,
+            None,
+            reprojectionError=float(max_error_px),
+            iterationsCount=2000,
+            confidence=0.9999,
+            flags=cv2.SOLVEPNP_SQPNP,
+        )
         if not ok or idx is None:
             raise InputError(picks.path, "OpenCV found no pose consistent with the correspondences")
         inliers = np.zeros(len(x), bool)
         inliers[idx.ravel()] = True
-        rvec, tvec = cv2.solvePnPRefineLM(X[inliers], x[inliers], K, None, rvec, tvec, (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 200, 1e-12))
+        rvec, tvec = cv2.solvePnPRefineLM(
+            X[inliers],
+            x[inliers],
+            K,
+            None,
+            rvec,
+            tvec,
+            (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 200, 1e-12),
+        )
         center_from_scan = from_rvec_tvec(rvec, tvec)
     else:
         raise ValueError(f"unknown pose method {method!r} (pycolmap, opencv)")
     if inliers.sum() < 6:
-        raise InputError(picks.path, f"only {int(inliers.sum())} of {len(x)} correspondences agree on a pose (need 6); check the picks")
+        raise InputError(
+            picks.path,
+            f"only {int(inliers.sum())} of {len(x)} correspondences agree on a pose (need 6); check the picks",
+        )
     return finish_pose(center_from_scan, x, X, K, inliers, method, path=picks.path)
 
 
-def finish_pose(center_from_scan: np.ndarray, pixels: np.ndarray, points: np.ndarray, K: np.ndarray, inliers: np.ndarray, method: str, extra: dict | None = None, path: str = "picks") -> Pose:
+def finish_pose(
+    center_from_scan: np.ndarray,
+    pixels: np.ndarray,
+    points: np.ndarray,
+    K: np.ndarray,
+    inliers: np.ndarray,
+    method: str,
+    extra: dict | None = None,
+    path: str = "picks",
+) -> Pose:
     """Residuals, RMS and covariance of a final pose (see the module docstring)."""
     import cv2
 
@@ -149,7 +202,9 @@ def finish_pose(center_from_scan: np.ndarray, pixels: np.ndarray, points: np.nda
     try:
         covariance = sigma2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
-        raise InputError(path, "the correspondences do not constrain all six pose parameters (degenerate)") from None
+        raise InputError(
+            path, "the correspondences do not constrain all six pose parameters (degenerate)"
+        ) from None
     rms = float(np.sqrt(np.mean(errors[inliers] ** 2)))
     # position 1-sigma of the picks' centroid in the camera frame (free of the scan origin's lever arm)
     centroid = points[inliers].mean(axis=0)
@@ -159,6 +214,10 @@ def finish_pose(center_from_scan: np.ndarray, pixels: np.ndarray, points: np.nda
         step[k] = 1e-7
         plus = from_rvec_tvec(rvec + step[:3], tvec + step[3:])
         minus = from_rvec_tvec(rvec - step[:3], tvec - step[3:])
-        jc[:, k] = (plus[:3, :3] @ centroid + plus[:3, 3] - minus[:3, :3] @ centroid - minus[:3, 3]) / 2e-7
+        jc[:, k] = (
+            plus[:3, :3] @ centroid + plus[:3, 3] - minus[:3, :3] @ centroid - minus[:3, 3]
+        ) / 2e-7
     extra = {"centroid_std_m": np.sqrt(np.diag(jc @ covariance @ jc.T)).tolist(), **(extra or {})}
-    return Pose(center_from_scan, covariance, float(np.sqrt(sigma2)), rms, errors, inliers, method, extra)
+    return Pose(
+        center_from_scan, covariance, float(np.sqrt(sigma2)), rms, errors, inliers, method, extra
+    )

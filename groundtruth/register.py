@@ -19,6 +19,7 @@ The steps, each a function of this module:
 6. The ground truth of every view (:mod:`.render`) with its uncertainty, written into a copy of
    the light field (:func:`write_groundtruth`).
 """
+
 from __future__ import annotations
 
 import os
@@ -27,18 +28,23 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from lfsynth.errors import InputError
-from lfsynth.lightfield import LightField
-
-from . import scans as scanlib
-from .crop import cropped
-from .meshing import fill_holes, mesh_from_points
-from .noise import fit_range_noise, with_point_sigma
-from .stations import Gates, register_stations
-from .picks import Picks, check_picks, read_picks
-from .pose import estimate_pose, finish_pose
-from .scan_formats import load_scans
-from .render import BAND_PX, MATERIAL_CLASSES, MAX_INCIDENCE_DEG, ScanCaster, Uncertainty
+from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
+from lfsynth.groundtruth import scans as scanlib
+from lfsynth.groundtruth.crop import cropped
+from lfsynth.groundtruth.meshing import fill_holes, mesh_from_points
+from lfsynth.groundtruth.picks import Picks, check_picks, read_picks
+from lfsynth.groundtruth.pose import estimate_pose, finish_pose
+from lfsynth.groundtruth.scan_formats import load_scans
+from lfsynth.groundtruth.scan_noise import fit_range_noise, with_point_sigma
+from lfsynth.groundtruth.scan_truth import (
+    BAND_PX,
+    MATERIAL_CLASSES,
+    MAX_INCIDENCE_DEG,
+    ScanCaster,
+    Uncertainty,
+)
+from lfsynth.groundtruth.stations import Gates, register_stations
 
 GT_NAMES = ("depth", "disparity", "valid", "edges", "normals", "labels", "material", "depth_sigma")
 
@@ -95,10 +101,25 @@ class RegisterSettings:
 
 
 def _combine(a: Picks, b: Picks) -> Picks:
-    return Picks(np.concatenate([a.pixels, b.pixels]), np.concatenate([a.points, b.points]), a.names + b.names, a.path)
+    return Picks(
+        np.concatenate([a.pixels, b.pixels]),
+        np.concatenate([a.points, b.points]),
+        a.names + b.names,
+        a.path,
+    )
 
 
-def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, out: str, settings: RegisterSettings = RegisterSettings(), *, overwrite: bool = False, log=None, on_view=None) -> dict:
+def register(
+    lf_path: str,
+    scan_specs: list[tuple[str, str]],
+    picks_path: str,
+    out: str,
+    settings: RegisterSettings = RegisterSettings(),
+    *,
+    overwrite: bool = False,
+    log=None,
+    on_view=None,
+) -> dict:
     """Register ``scan_specs`` (``(path, role)``, role ``object`` or ``transparent``; the picks'
     3-D points are in the first scan's frame) to the light field ``lf_path`` and write it with
     the registered ground truth to ``out``. Returns the report (also in ``/meta/provenance``
@@ -108,7 +129,7 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
         InputError: the output may not be written; unreadable light field, scans or picks; too
             few, degenerate or outside picks.
     """
-    from lfsynth.job import LightFieldJob
+    from lfsynth.core.job import LightFieldJob
 
     say = log or (lambda message: None)
     if not scan_specs:
@@ -117,7 +138,12 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
         raise ValueError(f"coverage must be 'all' or 'center', got {settings.coverage!r}")
     if settings.refine not in ("none", "photometric"):
         raise ValueError(f"unknown refinement {settings.refine!r} (none, photometric)")
-    job = LightFieldJob(out, inputs=[lf_path, picks_path, *(path for path, _ in scan_specs)], overwrite=overwrite, command="groundtruth register")
+    job = LightFieldJob(
+        out,
+        inputs=[lf_path, picks_path, *(path for path, _ in scan_specs)],
+        overwrite=overwrite,
+        command="groundtruth register",
+    )
     with LightField(lf_path) as lf:
         with job.timed("read"):
             camera = lf.camera
@@ -127,30 +153,59 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             loaded, picks = read_inputs(scan_specs, picks_path, camera, settings)
         K = camera.K(*camera.center_view)
         with job.timed("pose"):
-            pose = estimate_pose(picks, K, camera.resolution, settings.method, settings.max_error_px)
-        say(f"pose from {len(picks)} picks ({settings.method}): reprojection RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers")
+            pose = estimate_pose(
+                picks, K, camera.resolution, settings.method, settings.max_error_px
+            )
+        say(
+            f"pose from {len(picks)} picks ({settings.method}): reprojection RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers"
+        )
         camera_in_scan = np.linalg.inv(pose.center_from_scan)[:3, 3]
         with job.timed("align"):
             placed, alignments = align_stations(loaded, camera_in_scan, settings, say)
         with job.timed("mesh"):
             world_from_scan = camera.world_from_camera(*camera.center_view) @ pose.center_from_scan
-            cleaned, meshes, noise_models, removed = build_meshes(placed, camera, world_from_scan, settings)
+            cleaned, meshes, noise_models, removed = build_meshes(
+                placed, camera, world_from_scan, settings
+            )
             del placed
             sigma = settings.surface_sigma_m
             if sigma is None:
                 sigma = max(scanlib.noise_sigma(s.points) for s in cleaned)
-        say(f"meshed {len(meshes)} surface(s): {sum(len(m.faces) for m in meshes)} triangles, {sum(int(m.filled.sum()) for m in meshes)} hole fills; scan noise {sigma * 1e3:.3f} mm")
-        pose, report_auto, report_photo = refine_pose(pose, picks, view, meshes, cleaned, camera, settings, job, say, lf.view)
+        say(
+            f"meshed {len(meshes)} surface(s): {sum(len(m.faces) for m in meshes)} triangles, {sum(int(m.filled.sum()) for m in meshes)} hole fills; scan noise {sigma * 1e3:.3f} mm"
+        )
+        pose, report_auto, report_photo = refine_pose(
+            pose, picks, view, meshes, cleaned, camera, settings, job, say, lf.view
+        )
 
         intrinsics_std = settings.intrinsics_std
         if intrinsics_std is None:
-            intrinsics_std = tuple(((lf.meta("provenance") or {}).get("calibration") or {}).get("std_intrinsics", [0.0] * 4)[:4])
-        uncertainty = Uncertainty(pose.center_from_scan, pose.covariance, tuple(float(s) for s in intrinsics_std), float(sigma))
+            intrinsics_std = tuple(
+                ((lf.meta("provenance") or {}).get("calibration") or {}).get(
+                    "std_intrinsics", [0.0] * 4
+                )[:4]
+            )
+        uncertainty = Uncertainty(
+            pose.center_from_scan,
+            pose.covariance,
+            tuple(float(s) for s in intrinsics_std),
+            float(sigma),
+        )
         world_from_scan = camera.world_from_camera(*camera.center_view) @ pose.center_from_scan
         caster = ScanCaster(meshes, world_from_scan)
         report = {
             "input": os.path.abspath(lf_path),
-            "scans": [{"path": s.path, "station": s.station, "role": s.role, "points": int(len(s.points)), "points_meshed": int(len(c.points)), "outliers_removed": n} for s, c, n in zip(loaded, cleaned, removed)],
+            "scans": [
+                {
+                    "path": s.path,
+                    "station": s.station,
+                    "role": s.role,
+                    "points": int(len(s.points)),
+                    "points_meshed": int(len(c.points)),
+                    "outliers_removed": n,
+                }
+                for s, c, n in zip(loaded, cleaned, removed)
+            ],
             "picks": {"path": picks.path, "count": len(picks)},
             "pose": pose.report(),
             "alignment": alignments,
@@ -160,8 +215,13 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
             "range_noise": noise_models,
             "intrinsics_std_px": list(uncertainty.intrinsics_std),
             "world_from_scan": world_from_scan.tolist(),
-            "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in settings.__dict__.items()},
-            "validity": {"band_px": settings.band_px, "max_incidence_deg": settings.max_incidence_deg},
+            "settings": {
+                k: (list(v) if isinstance(v, tuple) else v) for k, v in settings.__dict__.items()
+            },
+            "validity": {
+                "band_px": settings.band_px,
+                "max_incidence_deg": settings.max_incidence_deg,
+            },
         }
         job.provenance.update(lf.meta("provenance") or {})
         if "job" in job.provenance:  # how the capture itself was made
@@ -174,7 +234,9 @@ def register(lf_path: str, scan_specs: list[tuple[str, str]], picks_path: str, o
     return report
 
 
-def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings) -> tuple[list[scanlib.Scan], Picks]:
+def read_inputs(
+    scan_specs, picks_path: str, camera, settings: RegisterSettings
+) -> tuple[list[scanlib.Scan], Picks]:
     """The scans as read (one per station, metres) and the checked picks.
 
     Raises:
@@ -183,7 +245,10 @@ def read_inputs(scan_specs, picks_path: str, camera, settings: RegisterSettings)
     """
     loaded = [scan for path, role in scan_specs for scan in load_scans(path, role, settings.units)]
     if loaded[0].role == "transparent":
-        raise InputError(loaded[0].path, "the first scan holds the picks' frame and must be an opaque object scan")
+        raise InputError(
+            loaded[0].path,
+            "the first scan holds the picks' frame and must be an opaque object scan",
+        )
     for scan in loaded:
         if len(scan.points) < 100:
             raise InputError(scan.path, f"{scan.name}: only {len(scan.points)} points")
@@ -200,7 +265,9 @@ REGISTRATION_POINTS = 300_000
 REGISTRATION_SHARE = 4
 
 
-def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say) -> tuple[list[scanlib.Scan], list[dict]]:
+def align_stations(
+    scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settings: RegisterSettings, say
+) -> tuple[list[scanlib.Scan], list[dict]]:
     """The scans with every further opaque one placed in the first scan's frame, and one report
     per placed scan. The placements (:func:`.stations.register_stations`; ``camera_in_scan``
     float64 [3] orients the normals of scans without a scanner position) are computed on copies
@@ -220,16 +287,37 @@ def align_stations(scans: list[scanlib.Scan], camera_in_scan: np.ndarray, settin
         scan = scans[i]
         if not scan.is_mesh:  # positions only: registration estimates its own normals
             scan = replace(scan, normals=None, colors=None, intensity=None, sigma=None)
-            if len(scan.points) > REGISTRATION_SHARE * REGISTRATION_POINTS:  # a random share, a few points to each voxel of the grid below
-                scan = scan.select(np.flatnonzero(rng.random(len(scan.points)) < REGISTRATION_SHARE * REGISTRATION_POINTS / len(scan.points)))
+            if (
+                len(scan.points) > REGISTRATION_SHARE * REGISTRATION_POINTS
+            ):  # a random share, a few points to each voxel of the grid below
+                scan = scan.select(
+                    np.flatnonzero(
+                        rng.random(len(scan.points))
+                        < REGISTRATION_SHARE * REGISTRATION_POINTS / len(scan.points)
+                    )
+                )
         copies.append(scan)
     voxel = registration_voxel(copies)
-    copies = [s if s.is_mesh else scanlib.remove_outliers(scanlib.thinned(s, voxel), settings.outliers)[0] for s in copies]
-    by_file = [s.origin is not None and any(t.path == s.path for t in copies[:k]) for k, s in enumerate(copies)]
-    placements = register_stations(copies, camera_in_scan, Gates(min_fitness=settings.min_overlap), registered_by_file=by_file, say=say)
+    copies = [
+        s if s.is_mesh else scanlib.remove_outliers(scanlib.thinned(s, voxel), settings.outliers)[0]
+        for s in copies
+    ]
+    by_file = [
+        s.origin is not None and any(t.path == s.path for t in copies[:k])
+        for k, s in enumerate(copies)
+    ]
+    placements = register_stations(
+        copies,
+        camera_in_scan,
+        Gates(min_fitness=settings.min_overlap),
+        registered_by_file=by_file,
+        say=say,
+    )
     placed = list(scans)
     for i, placement in zip(objects, placements):
-        if not np.array_equal(placement.reference_from_station, np.eye(4)):  # stations a file registers mostly stay
+        if not np.array_equal(
+            placement.reference_from_station, np.eye(4)
+        ):  # stations a file registers mostly stay
             placed[i] = scans[i].transformed(placement.reference_from_station)
     return placed, [p.report(s) for s, p in zip(copies[1:], placements[1:])]
 
@@ -241,7 +329,9 @@ def registration_voxel(scans: list[scanlib.Scan], most_points: int = REGISTRATIO
     points add nothing to a rigid fit, and every step of the registration is linear in them or
     worse."""
     reference = scans[0].points
-    sample = reference[np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)]
+    sample = reference[
+        np.random.default_rng(0).choice(len(reference), min(len(reference), 200000), replace=False)
+    ]
     finest = max(scanlib.sampled_spacing(reference), scanlib.extent(sample) / 1500.0)
     clouds = [s.points for s in scans if not s.is_mesh]  # meshes are registered as they are
     return scanlib.voxel_for(max(clouds, key=len), most_points, finest) if clouds else finest
@@ -259,7 +349,18 @@ def photometric_views(lf_views, camera) -> dict[tuple[int, int], np.ndarray]:
     return views
 
 
-def refine_pose(pose, picks: Picks, view, meshes, cleaned, camera, settings: RegisterSettings, job, say, lf_views):
+def refine_pose(
+    pose,
+    picks: Picks,
+    view,
+    meshes,
+    cleaned,
+    camera,
+    settings: RegisterSettings,
+    job,
+    say,
+    lf_views,
+):
     """Automatic correspondences (against the centre ``view``) and photometric refinement
     (against the views ``lf_views(v, h)`` reads, :func:`photometric_views`), as the settings
     ask: the refined :class:`.pose.Pose` and the two reports (None when not run)."""
@@ -268,39 +369,79 @@ def refine_pose(pose, picks: Picks, view, meshes, cleaned, camera, settings: Reg
     report_auto = report_photo = None
     used = picks  # the correspondences behind the current pose
     if settings.auto:
-        from .autopick import auto_correspondences
+        from lfsynth.groundtruth.autopick import auto_correspondences
 
         with job.timed("auto"):
             for attempt in range(2):
                 caster = ScanCaster(meshes, world_from_center @ pose.center_from_scan)
-                auto = auto_correspondences(view, caster, meshes, camera, world_from_center @ pose.center_from_scan)
+                auto = auto_correspondences(
+                    view, caster, meshes, camera, world_from_center @ pose.center_from_scan
+                )
                 if len(auto) < 12:
-                    say(f"automatic correspondences: only {len(auto)} matches, kept the pose from {'the picks' if attempt == 0 else 'the first round'}")
+                    say(
+                        f"automatic correspondences: only {len(auto)} matches, kept the pose from {'the picks' if attempt == 0 else 'the first round'}"
+                    )
                     break
                 used = _combine(picks, auto)
-                pose = estimate_pose(used, K, camera.resolution, settings.method, settings.max_error_px)
-        report_auto = {"matches": len(auto), "inliers": int(pose.inliers.sum()), "rms_px": pose.rms_px}
-        say(f"pose with {len(auto)} automatic correspondences: RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers")
+                pose = estimate_pose(
+                    used, K, camera.resolution, settings.method, settings.max_error_px
+                )
+        report_auto = {
+            "matches": len(auto),
+            "inliers": int(pose.inliers.sum()),
+            "rms_px": pose.rms_px,
+        }
+        say(
+            f"pose with {len(auto)} automatic correspondences: RMS {pose.rms_px:.3f} px, {int(pose.inliers.sum())} inliers"
+        )
     if settings.refine == "photometric":
-        from .photometric import refine_photometric
+        from lfsynth.groundtruth.photometric import refine_photometric
 
         with job.timed("photometric"):
             caster = ScanCaster(meshes, world_from_center @ pose.center_from_scan)
-            refined, report_photo = refine_photometric(photometric_views(lf_views, camera), caster, meshes, [s for s in cleaned if s.role == "object"], camera, pose.center_from_scan)
+            refined, report_photo = refine_photometric(
+                photometric_views(lf_views, camera),
+                caster,
+                meshes,
+                [s for s in cleaned if s.role == "object"],
+                camera,
+                pose.center_from_scan,
+            )
             # the geometric covariance stays (conservative); residuals are those of the refined pose
-            pose = replace(finish_pose(refined, used.pixels, used.points, K, pose.inliers, pose.method + " + photometric"), covariance=pose.covariance, sigma_px=pose.sigma_px)
+            pose = replace(
+                finish_pose(
+                    refined,
+                    used.pixels,
+                    used.points,
+                    K,
+                    pose.inliers,
+                    pose.method + " + photometric",
+                ),
+                covariance=pose.covariance,
+                sigma_px=pose.sigma_px,
+            )
         say(f"photometric refinement: reprojection RMS of the picks {pose.rms_px:.3f} px")
     return pose, report_auto, report_photo
 
 
-def write_groundtruth(lf: LightField, job, caster: ScanCaster, uncertainty: Uncertainty, report: dict, settings: RegisterSettings, on_view) -> dict:
+def write_groundtruth(
+    lf: LightField,
+    job,
+    caster: ScanCaster,
+    uncertainty: Uncertainty,
+    report: dict,
+    settings: RegisterSettings,
+    on_view,
+) -> dict:
     """Write the light field with the registered GT (the job's skeleton); returns the valid
     fractions. The next view's GT is cast in a worker thread while this one is written."""
     camera = lf.camera
     cv, ch = camera.center_view
     per_view = settings.coverage == "all"
     two_layer = caster.two_layer
-    cast = lambda v, h: caster.view(camera, v, h, uncertainty, settings.band_px, settings.max_incidence_deg)  # noqa: E731
+    cast = lambda v, h: caster.view(
+        camera, v, h, uncertainty, settings.band_px, settings.max_incidence_deg
+    )  # noqa: E731
     valid_fraction, hits = [], []
 
     def measured(gt: dict) -> dict:
@@ -322,7 +463,13 @@ def write_groundtruth(lf: LightField, job, caster: ScanCaster, uncertainty: Unce
         meta={k: doc for k in ("scene", "render") if (doc := lf.meta(k))},
         label_names=caster.label_names,
         material_classes=MATERIAL_CLASSES,
-        fingerprint={"input": report["input"], "scans": report["scans"], "picks": report["picks"], "settings": report["settings"], "world_from_scan": report["world_from_scan"]},
+        fingerprint={
+            "input": report["input"],
+            "scans": report["scans"],
+            "picks": report["picks"],
+            "settings": report["settings"],
+            "world_from_scan": report["world_from_scan"],
+        },
     ) as writer:
         if not per_view and writer.reference_pending:
             gt = measured(cast(cv, ch))
@@ -336,19 +483,26 @@ def write_groundtruth(lf: LightField, job, caster: ScanCaster, uncertainty: Unce
                     gt = measured(ahead.result())
                     if i + 1 < len(pending):
                         ahead = pool.submit(cast, *pending[i + 1])
-                    writer.write_view(v, h, lf.view(v, h), linear=linear, layers=gt.pop("layers", None), **gt)
+                    writer.write_view(
+                        v, h, lf.view(v, h), linear=linear, layers=gt.pop("layers", None), **gt
+                    )
                 else:
                     writer.write_view(v, h, lf.view(v, h), linear=linear)
                 if on_view is not None:
                     on_view(v, h)
         fractions = {}
         if valid_fraction:
-            fractions = {"valid_fraction_mean": float(np.mean(valid_fraction)), "valid_fraction_of_hits": float(np.sum(valid_fraction) / max(np.sum(hits), 1e-12))}
+            fractions = {
+                "valid_fraction_mean": float(np.mean(valid_fraction)),
+                "valid_fraction_of_hits": float(np.sum(valid_fraction) / max(np.sum(hits), 1e-12)),
+            }
         report.update(fractions)
     return fractions
 
 
-def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray, settings: RegisterSettings) -> tuple[list[scanlib.Scan], list[scanlib.Scan], list[dict], list[int]]:
+def build_meshes(
+    scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray, settings: RegisterSettings
+) -> tuple[list[scanlib.Scan], list[scanlib.Scan], list[dict], list[int]]:
     """Returns the point clouds as meshed — cropped to the views (``settings.crop``;
     ``world_from_scan`` float64 [4, 4] places the first scan's frame in the light field's
     world), thinned to half the centre view's pixel footprint at their depth
@@ -362,7 +516,10 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
         InputError: a cloud with fewer than 100 points in the views or left after outlier
             removal.
     """
-    camera_in_scan = (np.linalg.inv(world_from_scan) @ np.append(camera.world_from_camera(*camera.center_view)[:3, 3], 1.0))[:3]
+    camera_in_scan = (
+        np.linalg.inv(world_from_scan)
+        @ np.append(camera.world_from_camera(*camera.center_view)[:3, 3], 1.0)
+    )[:3]
     cleaned, removed = [], []
     for scan in scans:
         if scan.is_mesh:
@@ -371,14 +528,22 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
             continue
         kept = cropped(scan, camera, world_from_scan) if settings.crop else scan
         if len(kept.points) < 100:
-            raise InputError(scan.path, f"{scan.name}: only {len(kept.points)} of its {len(scan.points)} points lie in the light field's views; is the pose (the picks) right?")
+            raise InputError(
+                scan.path,
+                f"{scan.name}: only {len(kept.points)} of its {len(scan.points)} points lie in the light field's views; is the pose (the picks) right?",
+            )
         if settings.thin:
             voxel = footprint_voxel(kept.points, camera, world_from_scan)
-            if scanlib.sampled_spacing(kept.points) < 0.5 * np.median(voxel):  # else averaging gains little and coarsens the spacing Poisson's depth follows
+            if scanlib.sampled_spacing(kept.points) < 0.5 * np.median(
+                voxel
+            ):  # else averaging gains little and coarsens the spacing Poisson's depth follows
                 kept = scanlib.thinned(kept, voxel)
         clean, n = scanlib.cleaned_with_normals(kept, settings.outliers, camera_in_scan)
         if len(clean.points) < 100:
-            raise InputError(scan.path, f"{scan.name}: only {len(clean.points)} points left after outlier removal")
+            raise InputError(
+                scan.path,
+                f"{scan.name}: only {len(clean.points)} points left after outlier removal",
+            )
         cleaned.append(clean)
         removed.append(n)
     models = []
@@ -397,20 +562,41 @@ def build_meshes(scans: list[scanlib.Scan], camera, world_from_scan: np.ndarray,
     meshes = []
     clouds = [prepared(s) for s in cleaned if not s.is_mesh and s.role == "object"]
     if clouds:
-        meshes.append(mesh_from_points(scanlib.merged(clouds), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads, viewpoint=camera_in_scan))
+        meshes.append(
+            mesh_from_points(
+                scanlib.merged(clouds),
+                settings.poisson_depth,
+                toward=camera_in_scan,
+                threads=settings.poisson_threads,
+                viewpoint=camera_in_scan,
+            )
+        )
     for scan in cleaned:
         if scan.is_mesh:
             extent = float(np.linalg.norm(scan.points.max(axis=0) - scan.points.min(axis=0)))
-            meshes.append(fill_holes(scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent))
+            meshes.append(
+                fill_holes(
+                    scan, settings.max_hole_m if settings.max_hole_m is not None else 0.1 * extent
+                )
+            )
         elif scan.role == "transparent":
-            meshes.append(mesh_from_points(prepared(scan), settings.poisson_depth, toward=camera_in_scan, threads=settings.poisson_threads))
+            meshes.append(
+                mesh_from_points(
+                    prepared(scan),
+                    settings.poisson_depth,
+                    toward=camera_in_scan,
+                    threads=settings.poisson_threads,
+                )
+            )
     return cleaned, meshes, models, removed
 
 
 def footprint_voxel(points_scan: np.ndarray, camera, world_from_scan: np.ndarray) -> np.ndarray:
     """float64 [N] m: half the centre view's pixel footprint (depth / focal length) at each
     scan-frame point (float64 [N, 3]); points behind the camera get the largest."""
-    center_from_scan = np.linalg.inv(camera.world_from_camera(*camera.center_view)) @ world_from_scan
+    center_from_scan = (
+        np.linalg.inv(camera.world_from_camera(*camera.center_view)) @ world_from_scan
+    )
     z = points_scan @ center_from_scan[2, :3] + center_from_scan[2, 3]
     z = np.where(z > 0, z, np.max(z, initial=1.0))
     return 0.5 * np.maximum(z, 1e-3) / camera.focal_length_px

@@ -21,6 +21,7 @@ Formats:
 - **PTS** (Leica, text): an optional point-count line, then ``x y z [intensity] [r g b]`` lines;
   intensity as written by scanners (−2048 … 2047, mapped to [0, 1]) or already in [0, 1].
 """
+
 from __future__ import annotations
 
 import itertools
@@ -29,10 +30,16 @@ import os
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-
-from .scans import BYTES_PER_POINT, MAX_COORDINATE, Scan, check_coordinates, check_pose, quaternion_rotation
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.groundtruth.scans import (
+    BYTES_PER_POINT,
+    MAX_COORDINATE,
+    Scan,
+    check_coordinates,
+    check_pose,
+    quaternion_rotation,
+)
 
 #: Metres per unit of ``--units``.
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
@@ -59,7 +66,11 @@ def scaled(scan: Scan, factor: float) -> Scan:
 
     if factor == 1.0:
         return scan
-    return replace(scan, points=scan.points * factor, origin=None if scan.origin is None else scan.origin * factor)
+    return replace(
+        scan,
+        points=scan.points * factor,
+        origin=None if scan.origin is None else scan.origin * factor,
+    )
 
 
 def load_scans(path: str | os.PathLike, role: str = "object", units: str = "m") -> list[Scan]:
@@ -71,7 +82,7 @@ def load_scans(path: str | os.PathLike, role: str = "object", units: str = "m") 
     """
     from dataclasses import replace
 
-    from .scans import load_scan
+    from lfsynth.groundtruth.scans import load_scan
 
     path = os.fspath(path)
     factor = metres_per_unit(units)
@@ -82,7 +93,13 @@ def load_scans(path: str | os.PathLike, role: str = "object", units: str = "m") 
         raise InputError(path, "scan file not found")
     if role not in ("object", "transparent"):
         raise InputError(path, f"scan role must be 'object' or 'transparent', got {role!r}")
-    scans = read_e57(path) if suffix == ".e57" else read_ptx(path) if suffix == ".ptx" else [read_pts(path)]
+    scans = (
+        read_e57(path)
+        if suffix == ".e57"
+        else read_ptx(path)
+        if suffix == ".ptx"
+        else [read_pts(path)]
+    )
     return [scaled(replace(scan, role=role), factor) for scan in scans]
 
 
@@ -104,14 +121,14 @@ def read_e57(path: str) -> list[Scan]:
 
     Raises:
         InputError: not an E57 file, XML nested too deep, no scans, a scan declaring more than
-            :data:`lfsynth.limits.MAX_SCAN_POINTS` points, more than fits in memory or than its
+            :data:`lfsynth.core.limits.MAX_SCAN_POINTS` points, more than fits in memory or than its
             data holds, fewer points read than declared, non-finite or huge coordinates,
             intensities or colours, a pose that is not rigid (a quaternion that is not a unit
             one), no valid points.
     """
     import pye57
 
-    from . import scanheaders
+    from lfsynth.groundtruth import scanheaders
 
     declared = scanheaders.check_e57_xml(path)
     try:
@@ -128,7 +145,7 @@ def read_e57(path: str) -> list[Scan]:
 def _e57_headers(path: str, e57, declared: list) -> list:
     """pye57's scan headers once the point counts they declare are bounded (limit, memory, the
     bytes of each scan's binary section) and agree with lfsynth's pass over the XML."""
-    from . import scanheaders
+    from lfsynth.groundtruth import scanheaders
 
     try:
         headers = [e57.get_header(i) for i in range(e57.scan_count)]
@@ -138,12 +155,22 @@ def _e57_headers(path: str, e57, declared: list) -> list:
     if not headers:
         raise InputError(path, "the E57 file holds no scans")
     if len(counts) != len(declared) or counts != [d.records for d in declared]:
-        i = next((i for i, (c, d) in enumerate(zip(counts, declared)) if c != d.records), min(len(counts), len(declared)))
-        raise InputError(path, f"E57 XML and libE57Format disagree on scan {i} of {len(counts)} (its points' recordCount; a malformed data3D section)")
+        i = next(
+            (i for i, (c, d) in enumerate(zip(counts, declared)) if c != d.records),
+            min(len(counts), len(declared)),
+        )
+        raise InputError(
+            path,
+            f"E57 XML and libE57Format disagree on scan {i} of {len(counts)} (its points' recordCount; a malformed data3D section)",
+        )
     if sum(counts) > limits.MAX_SCAN_POINTS:
-        raise InputError(path, f"declares {sum(counts)} points (the limit is {limits.MAX_SCAN_POINTS})")
+        raise InputError(
+            path, f"declares {sum(counts)} points (the limit is {limits.MAX_SCAN_POINTS})"
+        )
     for i, (header, points) in enumerate(zip(headers, declared)):
-        scanheaders.check_e57_records(path, points, _field_bits(header.points.prototype()), f"scan {i} ({_name(header, i)})")
+        scanheaders.check_e57_records(
+            path, points, _field_bits(header.points.prototype()), f"scan {i} ({_name(header, i)})"
+        )
     limits.check_memory(path, BYTES_PER_POINT * sum(counts), "reading the scan")
     return headers
 
@@ -156,13 +183,30 @@ def _field_bits(node) -> list[tuple[str, int]]:
 
     kind = node.type()
     if kind in (libe57.NodeType.E57_STRUCTURE, libe57.NodeType.E57_VECTOR):
-        parent = libe57.StructureNode(node) if kind == libe57.NodeType.E57_STRUCTURE else libe57.VectorNode(node)
+        parent = (
+            libe57.StructureNode(node)
+            if kind == libe57.NodeType.E57_STRUCTURE
+            else libe57.VectorNode(node)
+        )
         return [field for k in range(parent.childCount()) for field in _field_bits(parent.get(k))]
     if kind in (libe57.NodeType.E57_INTEGER, libe57.NodeType.E57_SCALED_INTEGER):
-        number = libe57.IntegerNode(node) if kind == libe57.NodeType.E57_INTEGER else libe57.ScaledIntegerNode(node)
-        return [(node.elementName(), max(int(number.maximum()) - int(number.minimum()), 0).bit_length())]
+        number = (
+            libe57.IntegerNode(node)
+            if kind == libe57.NodeType.E57_INTEGER
+            else libe57.ScaledIntegerNode(node)
+        )
+        return [
+            (node.elementName(), max(int(number.maximum()) - int(number.minimum()), 0).bit_length())
+        ]
     if kind == libe57.NodeType.E57_FLOAT:
-        return [(node.elementName(), 32 if libe57.FloatNode(node).precision() == libe57.FloatPrecision.E57_SINGLE else 64)]
+        return [
+            (
+                node.elementName(),
+                32
+                if libe57.FloatNode(node).precision() == libe57.FloatPrecision.E57_SINGLE
+                else 64,
+            )
+        ]
     return [(node.elementName(), 0)]
 
 
@@ -176,14 +220,24 @@ def _e57_scan(path: str, e57, index: int, header) -> Scan:
     what = f"scan {index} ({name})"
     fields = header.point_fields
     cartesian = all(f"cartesian{c}" in fields for c in "XYZ")
-    if not cartesian and not all(f in fields for f in ("sphericalRange", "sphericalAzimuth", "sphericalElevation")):
-        raise InputError(path, f"{what} has neither cartesianX/Y/Z nor sphericalRange/Azimuth/Elevation fields")
-    coords = ("cartesianX", "cartesianY", "cartesianZ") if cartesian else ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
+    if not cartesian and not all(
+        f in fields for f in ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
+    ):
+        raise InputError(
+            path, f"{what} has neither cartesianX/Y/Z nor sphericalRange/Azimuth/Elevation fields"
+        )
+    coords = (
+        ("cartesianX", "cartesianY", "cartesianZ")
+        if cartesian
+        else ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
+    )
     state = "cartesianInvalidState" if cartesian else "sphericalInvalidState"
     wanted = list(coords) + [f for f in E57_EXTRA_FIELDS + (state,) if f in fields]
     data = _read_e57_fields(path, e57, header, wanted, what)
     if state in data:
-        data = {k: v[data[state] == 0] for k, v in data.items() if k != state}  # 1, 2: direction only, no return
+        data = {
+            k: v[data[state] == 0] for k, v in data.items() if k != state
+        }  # 1, 2: direction only, no return
     local = np.stack([data[c] for c in coords], 1)
     check_coordinates(path, local, what)
     if not cartesian:
@@ -192,11 +246,30 @@ def _e57_scan(path: str, e57, index: int, header) -> Scan:
     points = local @ rotation.T + translation
     intensity = colors = None
     if "intensity" in data:
-        lo, hi = _limits(path, header, "intensityLimits", "intensityMinimum", "intensityMaximum", data["intensity"], "intensity", what)
+        lo, hi = _limits(
+            path,
+            header,
+            "intensityLimits",
+            "intensityMinimum",
+            "intensityMaximum",
+            data["intensity"],
+            "intensity",
+            what,
+        )
         intensity = np.clip((data["intensity"] - lo) / max(hi - lo, 1e-12), 0, 1).astype(np.float32)
     if all(c in data for c in ("colorRed", "colorGreen", "colorBlue")):
         rgb = np.stack([data["colorRed"], data["colorGreen"], data["colorBlue"]], 1)
-        lo, hi = _limits(path, header, "colorLimits", "colorRedMinimum", "colorRedMaximum", rgb, "colorRed", what, default=(0.0, 255.0))
+        lo, hi = _limits(
+            path,
+            header,
+            "colorLimits",
+            "colorRedMinimum",
+            "colorRedMaximum",
+            rgb,
+            "colorRed",
+            what,
+            default=(0.0, 255.0),
+        )
         colors = np.clip((rgb - lo) / max(hi - lo, 1e-12), 0, 1).astype(np.float32)
     return _station(path, index, points, intensity, colors, translation, name)
 
@@ -213,7 +286,9 @@ def _read_e57_fields(path: str, e57, header, names: list[str], what: str) -> dic
     buffers = libe57.VectorSourceDestBuffer()
     try:
         for name in names:
-            buffers.append(libe57.SourceDestBuffer(e57.image_file, name, data[name], count, True, True))
+            buffers.append(
+                libe57.SourceDestBuffer(e57.image_file, name, data[name], count, True, True)
+            )
         reader = header.points.reader(buffers)
         try:
             got = reader.read()
@@ -222,7 +297,9 @@ def _read_e57_fields(path: str, e57, header, names: list[str], what: str) -> dic
     except Exception as exc:
         raise InputError(path, f"{what} cannot be read ({_first_line(exc)})") from None
     if got != count:
-        raise InputError(path, f"{what} declares {count} points, its data holds {got} (truncated or corrupt)")
+        raise InputError(
+            path, f"{what} declares {count} points, its data holds {got} (truncated or corrupt)"
+        )
     return data
 
 
@@ -243,18 +320,35 @@ def _e57_pose(path: str, header, what: str) -> tuple[np.ndarray, np.ndarray]:
     pose = header.node["pose"]
     try:
         if pose.isDefined("rotation"):
-            rotation = quaternion_rotation(path, [_node_number(pose["rotation"][k]) for k in "wxyz"], f"{what}'s pose")
+            rotation = quaternion_rotation(
+                path, [_node_number(pose["rotation"][k]) for k in "wxyz"], f"{what}'s pose"
+            )
         if pose.isDefined("translation"):
-            translation = np.array([_node_number(pose["translation"][k]) for k in "xyz"], np.float64)
+            translation = np.array(
+                [_node_number(pose["translation"][k]) for k in "xyz"], np.float64
+            )
     except InputError:
         raise
     except Exception as exc:  # a missing component, a string where a number belongs
-        raise InputError(path, f"{what}'s pose is malformed ({_first_line(exc)}): rotation w x y z and translation x y z expected") from None
+        raise InputError(
+            path,
+            f"{what}'s pose is malformed ({_first_line(exc)}): rotation w x y z and translation x y z expected",
+        ) from None
     check_pose(path, rotation, translation, f"{what}'s pose")
     return rotation, translation
 
 
-def _limits(path: str, header, group: str, lo_key: str, hi_key: str, values: np.ndarray, field: str, what: str, default=None) -> tuple[float, float]:
+def _limits(
+    path: str,
+    header,
+    group: str,
+    lo_key: str,
+    hi_key: str,
+    values: np.ndarray,
+    field: str,
+    what: str,
+    default=None,
+) -> tuple[float, float]:
     """(minimum, maximum) that map ``values`` (float64; finite and within
     :data:`.scans.MAX_COORDINATE`, or InputError) to [0, 1]: the scan header's ``group``, else
     the bounds of an integer ``field`` of its prototype, else ``default``, else the values' own
@@ -262,7 +356,9 @@ def _limits(path: str, header, group: str, lo_key: str, hi_key: str, values: np.
     from pye57 import libe57
 
     if not np.all(np.abs(values) <= MAX_COORDINATE):  # NaN fails the comparison
-        raise InputError(path, f"{what} holds non-finite {field} values or values beyond +-{MAX_COORDINATE:g}")
+        raise InputError(
+            path, f"{what} holds non-finite {field} values or values beyond +-{MAX_COORDINATE:g}"
+        )
     found = []
     try:
         node = header.node[group]
@@ -272,14 +368,27 @@ def _limits(path: str, header, group: str, lo_key: str, hi_key: str, values: np.
     try:
         proto = libe57.StructureNode(header.points.prototype()).get(field)
         if proto.type() == libe57.NodeType.E57_INTEGER:
-            found.append((float(libe57.IntegerNode(proto).minimum()), float(libe57.IntegerNode(proto).maximum())))
+            found.append(
+                (
+                    float(libe57.IntegerNode(proto).minimum()),
+                    float(libe57.IntegerNode(proto).maximum()),
+                )
+            )
         elif proto.type() == libe57.NodeType.E57_SCALED_INTEGER:
-            found.append((float(libe57.ScaledIntegerNode(proto).scaledMinimum()), float(libe57.ScaledIntegerNode(proto).scaledMaximum())))
+            found.append(
+                (
+                    float(libe57.ScaledIntegerNode(proto).scaledMinimum()),
+                    float(libe57.ScaledIntegerNode(proto).scaledMaximum()),
+                )
+            )
     except Exception:
         pass
     found += [default] if default is not None else []
     found.append((float(np.min(values)), float(np.max(values))) if values.size else (0.0, 1.0))
-    return next(((lo, hi) for lo, hi in found if abs(lo) <= MAX_COORDINATE and abs(hi) <= MAX_COORDINATE), (0.0, 1.0))
+    return next(
+        ((lo, hi) for lo, hi in found if abs(lo) <= MAX_COORDINATE and abs(hi) <= MAX_COORDINATE),
+        (0.0, 1.0),
+    )
 
 
 def _node_number(node) -> float:
@@ -311,7 +420,12 @@ def write_e57(path: str, scans: list[Scan]) -> str:
             if scan.colors is not None:
                 rgb = np.clip(np.round(scan.colors * 255), 0, 255).astype(np.uint8)
                 data.update(colorRed=rgb[:, 0], colorGreen=rgb[:, 1], colorBlue=rgb[:, 2])
-            e57.write_scan_raw(data, name=scan.station or f"station {i}", rotation=np.array([1.0, 0.0, 0.0, 0.0]), translation=origin)
+            e57.write_scan_raw(
+                data,
+                name=scan.station or f"station {i}",
+                rotation=np.array([1.0, 0.0, 0.0, 0.0]),
+                translation=origin,
+            )
     finally:
         e57.close()
     return path
@@ -329,10 +443,10 @@ def read_ptx(path: str) -> list[Scan]:
         InputError: a malformed header (naming the line), a matrix or registered position and
             axes that are not rigid (:func:`.scans.check_pose`) or not related by one transform
             for the whole file (:func:`_check_ptx_frames`), a station declaring more points
-            than the file can hold or than :data:`lfsynth.limits.MAX_SCAN_POINTS`,
+            than the file can hold or than :data:`lfsynth.core.limits.MAX_SCAN_POINTS`,
             a point line of another column count, non-finite or huge coordinates, no points.
     """
-    from . import scanheaders
+    from lfsynth.groundtruth import scanheaders
 
     scans, frames = [], []
     line_no = total = 0
@@ -343,14 +457,30 @@ def read_ptx(path: str) -> list[Scan]:
             if not header or all(not line.strip() for line in header):
                 break
             k, start = len(scans), line_no
-            cols, rows = (_header_int(path, header[j] if j < len(header) else b"", start + j + 1) for j in (0, 1))
+            cols, rows = (
+                _header_int(path, header[j] if j < len(header) else b"", start + j + 1)
+                for j in (0, 1)
+            )
             if len(header) < 10:
-                raise InputError(path, f"line {line_no + len(header) + 1}: the file ends inside a station header (10 lines expected)")
+                raise InputError(
+                    path,
+                    f"line {line_no + len(header) + 1}: the file ends inside a station header (10 lines expected)",
+                )
             n = cols * rows
             total += n
-            scanheaders.check_fits(path, n, 8 * PTX_MIN_LINE_BYTES, size, f"line {start + 1}: station {k} ({cols} x {rows})", "file")
+            scanheaders.check_fits(
+                path,
+                n,
+                8 * PTX_MIN_LINE_BYTES,
+                size,
+                f"line {start + 1}: station {k} ({cols} x {rows})",
+                "file",
+            )
             if total > limits.MAX_SCAN_POINTS:
-                raise InputError(path, f"line {start + 1}: station {k} declares {cols} x {rows} points, {total} in all, more than the limit of {limits.MAX_SCAN_POINTS}")
+                raise InputError(
+                    path,
+                    f"line {start + 1}: station {k} declares {cols} x {rows} points, {total} in all, more than the limit of {limits.MAX_SCAN_POINTS}",
+                )
             matrix, registered = _ptx_poses(path, header, start, k)
             frames.append((matrix, registered, start))
             _check_ptx_frames(path, frames)
@@ -372,11 +502,17 @@ def _ptx_station(path: str, index: int, values: np.ndarray, matrix: np.ndarray) 
     check_coordinates(path, local, f"station {index}")
     points = local @ matrix[:3, :3].T + matrix[:3, 3]
     intensity = np.clip(values[:, 3], 0, 1).astype(np.float32)
-    colors = np.clip(values[:, 4:7] / 255.0, 0, 1).astype(np.float32) if values.shape[1] >= 7 else None
-    return _station(path, index, points, intensity, colors, matrix[:3, 3].copy(), f"station {index}")
+    colors = (
+        np.clip(values[:, 4:7] / 255.0, 0, 1).astype(np.float32) if values.shape[1] >= 7 else None
+    )
+    return _station(
+        path, index, points, intensity, colors, matrix[:3, 3].copy(), f"station {index}"
+    )
 
 
-def _ptx_poses(path: str, header: list[bytes], start: int, index: int) -> tuple[np.ndarray, np.ndarray]:
+def _ptx_poses(
+    path: str, header: list[bytes], start: int, index: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(matrix, registered), float64 [4, 4] each, of a station header (its lines ``start + 1``
     on): the 4×4 matrix of lines 7–10 (written transposed: the last line is the translation),
     which maps the station's points to the file frame, and the pose of lines 3–6, the scanner's
@@ -385,9 +521,17 @@ def _ptx_poses(path: str, header: list[bytes], start: int, index: int) -> tuple[
     axes = np.array([_header_numbers(path, header[3 + j], start + 4 + j, 3) for j in range(3)]).T
     matrix = np.array([_header_numbers(path, header[6 + j], start + 7 + j, 4) for j in range(4)]).T
     if not np.allclose(matrix[3], [0, 0, 0, 1], atol=1e-6):
-        raise InputError(path, f"line {start + 7}: station {index}'s matrix is not a rigid transform (the 4th number of lines {start + 7}-{start + 10} must be 0 0 0 1)")
+        raise InputError(
+            path,
+            f"line {start + 7}: station {index}'s matrix is not a rigid transform (the 4th number of lines {start + 7}-{start + 10} must be 0 0 0 1)",
+        )
     check_pose(path, matrix[:3, :3], matrix[:3, 3], f"line {start + 7}: station {index}'s matrix")
-    check_pose(path, axes, position, f"lines {start + 3}-{start + 6}: station {index}'s registered pose (position and axes)")
+    check_pose(
+        path,
+        axes,
+        position,
+        f"lines {start + 3}-{start + 6}: station {index}'s registered pose (position and axes)",
+    )
     registered = np.eye(4)
     registered[:3, :3], registered[:3, 3] = axes, position
     return matrix, registered
@@ -405,6 +549,7 @@ def _check_ptx_frames(path: str, frames: list[tuple[np.ndarray, np.ndarray, int]
     non-identity UCS when the PTX was exported, the numbers will look different"). So
     ``matrix = UCS @ registered`` with one rigid UCS for the whole file; each station's UCS
     (``frames``: (matrix, registered, first line) per station so far) must be the first's."""
+
     def ucs(matrix, registered):
         inverse = np.eye(4)
         inverse[:3, :3] = registered[:3, :3].T
@@ -413,10 +558,21 @@ def _check_ptx_frames(path: str, frames: list[tuple[np.ndarray, np.ndarray, int]
 
     (m0, r0, _), (m, r, start) = frames[0], frames[-1]
     first, this = ucs(m0, r0), ucs(m, r)
-    scale = 1.0 + max(np.abs(m0[:3, 3]).max(), np.abs(r0[:3, 3]).max(), np.abs(m[:3, 3]).max(), np.abs(r[:3, 3]).max())
-    if np.abs(this[:3, :3] - first[:3, :3]).max() > PTX_FRAME_TOLERANCE or np.abs(this[:3, 3] - first[:3, 3]).max() > PTX_FRAME_TOLERANCE * scale:
-        raise InputError(path, f"lines {start + 3}-{start + 10}: station {len(frames) - 1}'s registered pose (position and axes) and its matrix do not differ by "
-                               f"the transform (user coordinate system) they differ by in station 0 (an inconsistent header)")
+    scale = 1.0 + max(
+        np.abs(m0[:3, 3]).max(),
+        np.abs(r0[:3, 3]).max(),
+        np.abs(m[:3, 3]).max(),
+        np.abs(r[:3, 3]).max(),
+    )
+    if (
+        np.abs(this[:3, :3] - first[:3, :3]).max() > PTX_FRAME_TOLERANCE
+        or np.abs(this[:3, 3] - first[:3, 3]).max() > PTX_FRAME_TOLERANCE * scale
+    ):
+        raise InputError(
+            path,
+            f"lines {start + 3}-{start + 10}: station {len(frames) - 1}'s registered pose (position and axes) and its matrix do not differ by "
+            f"the transform (user coordinate system) they differ by in station 0 (an inconsistent header)",
+        )
 
 
 def _header_int(path: str, line: bytes, line_no: int) -> int:
@@ -425,7 +581,10 @@ def _header_int(path: str, line: bytes, line_no: int) -> int:
     except ValueError:
         value = -1
     if value < 1:
-        raise InputError(path, f"line {line_no}: expected a positive whole number (a PTX station's column or row count), got {line[:40]!r}")
+        raise InputError(
+            path,
+            f"line {line_no}: expected a positive whole number (a PTX station's column or row count), got {line[:40]!r}",
+        )
     return value
 
 
@@ -435,7 +594,10 @@ def _header_numbers(path: str, line: bytes, line_no: int, count: int) -> list[fl
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise InputError(path, f"line {line_no}: expected {count} finite numbers (a PTX station header), got {line[:60]!r}")
+        raise InputError(
+            path,
+            f"line {line_no}: expected {count} finite numbers (a PTX station header), got {line[:60]!r}",
+        )
     return values
 
 
@@ -443,13 +605,22 @@ def _point_lines(path: str, fh, n: int, first_line: int) -> np.ndarray:
     """float64 [n, C] of the next ``n`` lines (C = 4 or 7, the same on every line)."""
     lines = list(itertools.islice(fh, n))
     if len(lines) < n:
-        raise InputError(path, f"line {first_line + len(lines) + 1}: the file ends after {len(lines)} of a station's {n} points")
+        raise InputError(
+            path,
+            f"line {first_line + len(lines) + 1}: the file ends after {len(lines)} of a station's {n} points",
+        )
     try:
         values = np.loadtxt(lines, dtype=np.float64, ndmin=2)
     except ValueError as exc:
-        raise InputError(path, f"near line {first_line + 1}: point lines must be 'x y z intensity [r g b]' ({_first_line(exc)})") from None
+        raise InputError(
+            path,
+            f"near line {first_line + 1}: point lines must be 'x y z intensity [r g b]' ({_first_line(exc)})",
+        ) from None
     if values.shape[1] not in (4, 7) or not np.all(np.isfinite(values)):
-        raise InputError(path, f"line {first_line + 1}: point lines must hold 4 or 7 finite numbers (x y z intensity [r g b]), got {values.shape[1]}")
+        raise InputError(
+            path,
+            f"line {first_line + 1}: point lines must hold 4 or 7 finite numbers (x y z intensity [r g b]), got {values.shape[1]}",
+        )
     return values
 
 
@@ -469,7 +640,10 @@ def write_ptx(path: str, scans: list[Scan]) -> str:
             matrix[:3, 3] = origin
             for row in matrix.T:
                 fh.write(" ".join(f"{v:.9g}" for v in row) + "\n")
-            columns = [local, (scan.intensity if scan.intensity is not None else np.full(n, 0.5))[:, None]]
+            columns = [
+                local,
+                (scan.intensity if scan.intensity is not None else np.full(n, 0.5))[:, None],
+            ]
             if scan.colors is not None:
                 columns.append(np.round(scan.colors * 255))
             np.savetxt(fh, np.hstack(columns), fmt="%.6f")
@@ -488,15 +662,20 @@ def read_pts(path: str) -> Scan:
             or of different column counts; non-finite or huge coordinates
             (:func:`.scans.check_coordinates`), non-finite intensity or colours.
     """
-    from . import scanheaders
+    from lfsynth.groundtruth import scanheaders
 
     declared = scanheaders.check_text_cloud(path, ".pts")
     limits.check_memory(path, BYTES_PER_POINT * declared, "reading the scan")
     with open(path, "rb") as fh:
-        lines = [line for line in fh if len(line.split()) > 1 and not line.lstrip().startswith(b"#")]
+        lines = [
+            line for line in fh if len(line.split()) > 1 and not line.lstrip().startswith(b"#")
+        ]
     widths = {len(line.split()) for line in lines}
     if len(widths) != 1 or next(iter(widths)) not in (3, 4, 6, 7):
-        raise InputError(path, f"PTS lines must all hold 3, 4, 6 or 7 numbers (x y z [intensity] [r g b]), found {sorted(widths)}")
+        raise InputError(
+            path,
+            f"PTS lines must all hold 3, 4, 6 or 7 numbers (x y z [intensity] [r g b]), found {sorted(widths)}",
+        )
     values = np.loadtxt(lines, dtype=np.float64, ndmin=2)
     check_coordinates(path, values[:, :3])
     if not np.all(np.isfinite(values[:, 3:])):
@@ -505,7 +684,11 @@ def read_pts(path: str) -> Scan:
     intensity = colors = None
     if width in (4, 7):
         raw = values[:, 3]
-        intensity = (raw if raw.min() >= 0 and raw.max() <= 1 else (raw + 2048) / 4095).clip(0, 1).astype(np.float32)
+        intensity = (
+            (raw if raw.min() >= 0 and raw.max() <= 1 else (raw + 2048) / 4095)
+            .clip(0, 1)
+            .astype(np.float32)
+        )
     if width >= 6:
         colors = np.clip(values[:, width - 3 :] / 255.0, 0, 1).astype(np.float32)
     return Scan(values[:, :3].copy(), None, colors, path=path, intensity=intensity)

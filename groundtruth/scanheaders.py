@@ -8,7 +8,7 @@ definitions, without decoding its data:
 * **PLY** (Greg Turk's format): the header (``ply``, ``format ascii|binary_little_endian|
   binary_big_endian 1.0``, ``element NAME COUNT``, ``property TYPE NAME``, ``property list CTYPE
   ITYPE NAME``, ``end_header``; at most :data:`MAX_HEADER_BYTES`) is parsed; counts above
-  :data:`lfsynth.limits.MAX_SCAN_POINTS` are refused; a binary file must hold at least the bytes
+  :data:`lfsynth.core.limits.MAX_SCAN_POINTS` are refused; a binary file must hold at least the bytes
   its records need (a list: its length, plus 3 indices for a face), an ASCII file one line of
   numbers per record. The lists are walked (with numpy where all have one length): a face
   must list 3 or more vertex indices, all in range, and Open3D's vertex properties (x y z,
@@ -26,8 +26,9 @@ definitions, without decoding its data:
 * **XYZ / PTS / OBJ** declare no counts: their lines are checked to be numbers (``v``/``f``
   statements for OBJ), and the points they hold bounded by the limit.
 
-Every problem is an :class:`lfsynth.errors.InputError` naming the file, in one line.
+Every problem is an :class:`lfsynth.core.errors.InputError` naming the file, in one line.
 """
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
 
 #: Longest PLY or PCD header read (bytes).
 MAX_HEADER_BYTES = 65536
@@ -51,10 +52,22 @@ MAX_PCD_VALUES = 4096
 
 #: PLY scalar types and their sizes (bytes), both spellings of the specification.
 PLY_TYPES = {
-    "char": 1, "uchar": 1, "int8": 1, "uint8": 1,
-    "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
-    "int": 4, "uint": 4, "int32": 4, "uint32": 4,
-    "float": 4, "float32": 4, "double": 8, "float64": 8,
+    "char": 1,
+    "uchar": 1,
+    "int8": 1,
+    "uint8": 1,
+    "short": 2,
+    "ushort": 2,
+    "int16": 2,
+    "uint16": 2,
+    "int": 4,
+    "uint": 4,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
 }
 PLY_INTEGER_TYPES = {name for name in PLY_TYPES if "float" not in name and name != "double"}
 PLY_FORMATS = ("ascii", "binary_little_endian", "binary_big_endian")
@@ -92,7 +105,13 @@ class LinePattern:
             raise InputError(path, f"line {number} is not {self.what}: {_excerpt(found.group())}")
 
 
-def scan_lines(path: str, offset: int, pattern: LinePattern, count: re.Pattern | None = None, first_line: int = 1) -> int:
+def scan_lines(
+    path: str,
+    offset: int,
+    pattern: LinePattern,
+    count: re.Pattern | None = None,
+    first_line: int = 1,
+) -> int:
     """Check that every line of ``path`` from byte ``offset`` on matches ``pattern``, chunk by
     chunk; returns how many lines ``count`` (a MULTILINE regex) matches, or without it how
     many lines are not blank.
@@ -135,7 +154,10 @@ def _line_chunks(path: str, offset: int, first_line: int):
             rest = data[cut:]
             if len(rest) > MAX_LINE_BYTES:
                 number = line_no + data.count(b"\n", 0, cut)
-                raise InputError(path, f"line {number} is longer than {MAX_LINE_BYTES} bytes (a text scan expected)")
+                raise InputError(
+                    path,
+                    f"line {number} is longer than {MAX_LINE_BYTES} bytes (a text scan expected)",
+                )
             if cut:
                 line_no += data.count(b"\n", 0, cut)
                 yield data[:cut]
@@ -188,9 +210,11 @@ def _count_int(path: str, text: str, what: str) -> int:
 
 
 def check_points(path: str, points: int, what: str = "points") -> None:
-    """InputError when a declared number of points exceeds :data:`lfsynth.limits.MAX_SCAN_POINTS`."""
+    """InputError when a declared number of points exceeds :data:`lfsynth.core.limits.MAX_SCAN_POINTS`."""
     if points > limits.MAX_SCAN_POINTS:
-        raise InputError(path, f"declares {points} {what}, more than the limit of {limits.MAX_SCAN_POINTS}")
+        raise InputError(
+            path, f"declares {points} {what}, more than the limit of {limits.MAX_SCAN_POINTS}"
+        )
 
 
 # ----- PLY ---------------------------------------------------------------------------------
@@ -220,7 +244,9 @@ class PlyElement:
             if prop.count_type is None:
                 nbytes += PLY_TYPES[prop.type]
             else:
-                nbytes += PLY_TYPES[prop.count_type] + (3 * PLY_TYPES[prop.type] if _is_face_list(self, prop) else 0)
+                nbytes += PLY_TYPES[prop.count_type] + (
+                    3 * PLY_TYPES[prop.type] if _is_face_list(self, prop) else 0
+                )
         return nbytes
 
     @property
@@ -265,7 +291,10 @@ def read_ply_header(path: str) -> PlyHeader:
     while True:
         end = _line_end(head, offset)
         if end < 0:
-            raise InputError(path, f"PLY header has no end_header line in its first {MAX_HEADER_BYTES // 1024} KB (truncated or not a PLY file)")
+            raise InputError(
+                path,
+                f"PLY header has no end_header line in its first {MAX_HEADER_BYTES // 1024} KB (truncated or not a PLY file)",
+            )
         line, offset, number = head[offset:end].decode("latin-1"), end + 1, number + 1
         words = line.split()
         if number == 1 or not words or words[0] in ("comment", "obj_info"):
@@ -280,11 +309,19 @@ def read_ply_header(path: str) -> PlyHeader:
             if not elements:
                 raise InputError(path, f"PLY header line {number}: a property before any element")
             last = elements[-1]
-            elements[-1] = PlyElement(last.name, last.count, last.properties + (_ply_property(path, words, number),))
+            elements[-1] = PlyElement(
+                last.name, last.count, last.properties + (_ply_property(path, words, number),)
+            )
         else:
-            raise InputError(path, f"PLY header line {number}: unknown keyword {words[0][:20]!r} (format, element, property, comment, end_header expected)")
+            raise InputError(
+                path,
+                f"PLY header line {number}: unknown keyword {words[0][:20]!r} (format, element, property, comment, end_header expected)",
+            )
     if fmt is None:
-        raise InputError(path, "PLY header has no format line (ascii, binary_little_endian or binary_big_endian expected)")
+        raise InputError(
+            path,
+            "PLY header has no format line (ascii, binary_little_endian or binary_big_endian expected)",
+        )
     header = PlyHeader(fmt, tuple(elements), offset, number)
     _check_ply_elements(path, header)
     return header
@@ -292,29 +329,53 @@ def read_ply_header(path: str) -> PlyHeader:
 
 def _ply_format(path: str, words: list[str], number: int) -> str:
     if len(words) != 3 or words[1] not in PLY_FORMATS:
-        raise InputError(path, f"PLY header line {number}: format {' '.join(words[1:])[:40]!r} ({', '.join(PLY_FORMATS)} expected)")
+        raise InputError(
+            path,
+            f"PLY header line {number}: format {' '.join(words[1:])[:40]!r} ({', '.join(PLY_FORMATS)} expected)",
+        )
     if words[2] not in ("1.0", "1"):
-        raise InputError(path, f"PLY header line {number}: version {words[2][:20]!r} (1.0 expected)")
+        raise InputError(
+            path, f"PLY header line {number}: version {words[2][:20]!r} (1.0 expected)"
+        )
     return words[1]
 
 
 def _ply_element(path: str, words: list[str], number: int) -> PlyElement:
     if len(words) != 3:
-        raise InputError(path, f"PLY header line {number}: malformed element line ('element NAME COUNT' expected)")
-    return PlyElement(words[1], _count_int(path, words[2], f"PLY header line {number}: element {words[1][:20]!r} count"), ())
+        raise InputError(
+            path,
+            f"PLY header line {number}: malformed element line ('element NAME COUNT' expected)",
+        )
+    return PlyElement(
+        words[1],
+        _count_int(path, words[2], f"PLY header line {number}: element {words[1][:20]!r} count"),
+        (),
+    )
 
 
 def _ply_property(path: str, words: list[str], number: int) -> PlyProperty:
     if len(words) == 3 and words[1] in PLY_TYPES:
         return PlyProperty(words[2], words[1])
-    if len(words) == 5 and words[1] == "list" and words[2] in PLY_INTEGER_TYPES and words[3] in PLY_TYPES:
+    if (
+        len(words) == 5
+        and words[1] == "list"
+        and words[2] in PLY_INTEGER_TYPES
+        and words[3] in PLY_TYPES
+    ):
         return PlyProperty(words[4], words[3], words[2])
-    raise InputError(path, f"PLY header line {number}: malformed property {' '.join(words[1:])[:40]!r} "
-                           "('property TYPE NAME' or 'property list INTTYPE TYPE NAME' with PLY types expected)")
+    raise InputError(
+        path,
+        f"PLY header line {number}: malformed property {' '.join(words[1:])[:40]!r} "
+        "('property TYPE NAME' or 'property list INTTYPE TYPE NAME' with PLY types expected)",
+    )
 
 
 #: Vertex properties Open3D reads, in threes it fills one array from (in this order).
-VERTEX_TRIPLES = {"points": ("x", "y", "z"), "normals": ("nx", "ny", "nz"), "colors": ("red", "green", "blue")}
+VERTEX_TRIPLES = {
+    "points": ("x", "y", "z"),
+    "normals": ("nx", "ny", "nz"),
+    "colors": ("red", "green", "blue"),
+}
 
 
 def _check_ply_elements(path: str, header: PlyHeader) -> None:
@@ -329,10 +390,16 @@ def _check_ply_elements(path: str, header: PlyHeader) -> None:
         if names.count(element.name) > 1:
             raise InputError(path, f"PLY header declares the element {element.name[:20]!r} twice")
         if element.count and not element.properties:
-            raise InputError(path, f"PLY element {element.name[:20]!r} has {element.count} records but no properties")
+            raise InputError(
+                path,
+                f"PLY element {element.name[:20]!r} has {element.count} records but no properties",
+            )
         limit = limits.MAX_SCAN_POINTS if element.name == "vertex" else 2 * limits.MAX_SCAN_POINTS
         if element.count > limit:
-            raise InputError(path, f"PLY declares {element.count} {element.name[:20]} records, more than the limit of {limit}")
+            raise InputError(
+                path,
+                f"PLY declares {element.count} {element.name[:20]} records, more than the limit of {limit}",
+            )
     if "vertex" not in names:
         raise InputError(path, "PLY header declares no vertex element")
     _check_vertex_properties(path, header.elements[names.index("vertex")])
@@ -341,7 +408,10 @@ def _check_ply_elements(path: str, header: PlyHeader) -> None:
         index = {p.name: p for p in face.properties}
         prop = index.get("vertex_indices", index.get("vertex_index"))
         if face.count and (prop is None or prop.count_type is None):
-            raise InputError(path, "PLY face element has no 'vertex_indices' list ('property list uchar int vertex_indices' expected)")
+            raise InputError(
+                path,
+                "PLY face element has no 'vertex_indices' list ('property list uchar int vertex_indices' expected)",
+            )
 
 
 def _check_vertex_properties(path: str, vertex: PlyElement) -> None:
@@ -349,14 +419,22 @@ def _check_vertex_properties(path: str, vertex: PlyElement) -> None:
     read = {name for triple in VERTEX_TRIPLES.values() for name in triple}
     for prop in vertex.properties:
         if prop.name in read and (prop.count_type is not None or order.count(prop.name) > 1):
-            raise InputError(path, f"PLY vertex property {prop.name!r} is a list or declared twice (one scalar property expected)")
+            raise InputError(
+                path,
+                f"PLY vertex property {prop.name!r} is a list or declared twice (one scalar property expected)",
+            )
     missing = [c for c in "xyz" if c not in order]
     if missing:
-        raise InputError(path, f"PLY vertex element lacks the property {', '.join(missing)} (x, y, z expected)")
+        raise InputError(
+            path, f"PLY vertex element lacks the property {', '.join(missing)} (x, y, z expected)"
+        )
     for triple in VERTEX_TRIPLES.values():
         present = [name for name in triple if name in order]
         if sorted(present, key=order.index) != present:
-            raise InputError(path, f"PLY vertex properties {', '.join(present)} are out of order (declared as {' '.join(n for n in order if n in triple)}; {' '.join(triple)} expected)")
+            raise InputError(
+                path,
+                f"PLY vertex properties {', '.join(present)} are out of order (declared as {' '.join(n for n in order if n in triple)}; {' '.join(triple)} expected)",
+            )
 
 
 def vertex_attributes(header: PlyHeader) -> frozenset[str]:
@@ -364,7 +442,9 @@ def vertex_attributes(header: PlyHeader) -> frozenset[str]:
     properties of (Open3D fills the others from uninitialised memory)."""
     vertex = next(e for e in header.elements if e.name == "vertex")
     names = {p.name for p in vertex.properties}
-    return frozenset(k for k, triple in VERTEX_TRIPLES.items() if k != "points" and set(triple) <= names)
+    return frozenset(
+        k for k, triple in VERTEX_TRIPLES.items() if k != "points" and set(triple) <= names
+    )
 
 
 def check_ply(path: str) -> PlyHeader:
@@ -385,7 +465,10 @@ def check_ply(path: str) -> PlyHeader:
     have = _size(path) - header.data_offset
     need = sum(e.count * e.min_record_bytes() for e in header.elements)
     if have < need:
-        raise InputError(path, f"binary PLY is truncated: {have} bytes after the header ({_records(header)} need at least {need})")
+        raise InputError(
+            path,
+            f"binary PLY is truncated: {have} bytes after the header ({_records(header)} need at least {need})",
+        )
     _check_ply_binary(path, header)
     return header
 
@@ -395,22 +478,32 @@ def _is_face_list(element: PlyElement, prop: PlyProperty) -> bool:
     return element.name == "face" and prop.name in FACE_INDEX_LISTS and prop.count_type is not None
 
 
-def _check_list_length(path: str, element: PlyElement, prop: PlyProperty, length: int, index: int, where: str = "") -> None:
+def _check_list_length(
+    path: str, element: PlyElement, prop: PlyProperty, length: int, index: int, where: str = ""
+) -> None:
     """InputError for a negative list length, or fewer than 3 indices of a face."""
     minimum = 3 if _is_face_list(element, prop) else 0
     if length < minimum:
-        raise InputError(path, f"{element.name[:20]} {index}{where} has a '{prop.name[:20]}' list of {length} (at least {minimum} expected)")
+        raise InputError(
+            path,
+            f"{element.name[:20]} {index}{where} has a '{prop.name[:20]}' list of {length} (at least {minimum} expected)",
+        )
 
 
 def _check_indices(path: str, indices, vertices: int, index: int, where: str = "") -> None:
     """InputError unless the vertex ``indices`` of face ``index`` lie in [0, vertices)."""
     for i in indices:
         if not 0 <= i < vertices or i != int(i):
-            raise InputError(path, f"face {index}{where} refers to vertex {i} (indices 0 to {vertices - 1} of the {vertices} vertices expected)")
+            raise InputError(
+                path,
+                f"face {index}{where} refers to vertex {i} (indices 0 to {vertices - 1} of the {vertices} vertices expected)",
+            )
 
 
 # ASCII PLY: the records of each element, one line each, in file order.
-_NUMBER_LINES = LinePattern(rb"(?:" + _NUMS + rb"|" + _BLANK + rb")", "numbers (an ASCII PLY record)")
+_NUMBER_LINES = LinePattern(
+    rb"(?:" + _NUMS + rb"|" + _BLANK + rb")", "numbers (an ASCII PLY record)"
+)
 _INT = rb"[-+]?+\d++"
 
 
@@ -422,14 +515,21 @@ def _check_ply_ascii(path: str, header: PlyHeader) -> None:
     for chunk in _line_chunks(path, header.data_offset, line_no):
         k = _element_at(ends, record)
         lines = nonblank_lines(chunk)
-        if k is not None and record + lines <= ends[k] and _uniform_chunk(header.elements[k], chunk, header.vertices):
+        if (
+            k is not None
+            and record + lines <= ends[k]
+            and _uniform_chunk(header.elements[k], chunk, header.vertices)
+        ):
             record += lines
         else:
             _NUMBER_LINES.check(path, chunk, line_no)
             record = _check_ascii_lines(path, header, ends, chunk, record, line_no)
         line_no += chunk.count(b"\n")
     if record != (ends[-1] if ends else 0):
-        raise InputError(path, f"ASCII PLY has {record} data line(s) ({_records(header)} expected, one line each)")
+        raise InputError(
+            path,
+            f"ASCII PLY has {record} data line(s) ({_records(header)} expected, one line each)",
+        )
 
 
 def _element_at(ends: list[int], record: int) -> int | None:
@@ -455,7 +555,9 @@ def _uniform_chunk(element: PlyElement, chunk: bytes, vertices: int) -> bool:
             at += lengths[-1]
         at += 1
     line = rb"[ \t]*+" + rb"[ \t]++".join(_record_parts(element, lengths)) + rb"[ \t]*+"
-    if not re.fullmatch(rb"(?:(?:" + line + rb"|[ \t]*+)\r?\n)*+(?:(?:" + line + rb"|[ \t]*+)\r?)?+", chunk):
+    if not re.fullmatch(
+        rb"(?:(?:" + line + rb"|[ \t]*+)\r?\n)*+(?:(?:" + line + rb"|[ \t]*+)\r?)?+", chunk
+    ):
         return False
     if not any(_is_face_list(element, p) for p in element.properties):
         return True
@@ -484,7 +586,9 @@ def _record_parts(element: PlyElement, lengths: list[int]) -> list[bytes]:
     return parts
 
 
-def _check_ascii_lines(path: str, header: PlyHeader, ends: list[int], chunk: bytes, record: int, line_no: int) -> int:
+def _check_ascii_lines(
+    path: str, header: PlyHeader, ends: list[int], chunk: bytes, record: int, line_no: int
+) -> int:
     """Check the records of ``chunk`` line by line (lists, element boundaries); returns the
     next record's index."""
     for offset, line in enumerate(chunk.split(b"\n")):
@@ -494,12 +598,21 @@ def _check_ascii_lines(path: str, header: PlyHeader, ends: list[int], chunk: byt
         k = _element_at(ends, record)
         if k is not None:
             element = header.elements[k]
-            _check_ascii_record(path, element, words, record - (ends[k] - element.count), line_no + offset, header.vertices)
+            _check_ascii_record(
+                path,
+                element,
+                words,
+                record - (ends[k] - element.count),
+                line_no + offset,
+                header.vertices,
+            )
         record += 1
     return record
 
 
-def _check_ascii_record(path: str, element: PlyElement, words: list[bytes], index: int, line_no: int, vertices: int) -> None:
+def _check_ascii_record(
+    path: str, element: PlyElement, words: list[bytes], index: int, line_no: int, vertices: int
+) -> None:
     """InputError unless ``words`` (one line) are exactly one record of ``element`` (a face's
     vertex indices: integers in [0, vertices))."""
     at = 0
@@ -508,22 +621,46 @@ def _check_ascii_record(path: str, element: PlyElement, words: list[bytes], inde
             at += 1
             continue
         if at >= len(words) or not re.fullmatch(rb"\+?\d{1,9}", words[at]):
-            raise InputError(path, f"line {line_no}: {element.name[:20]} {index} lacks the integer length of its '{prop.name[:20]}' list")
+            raise InputError(
+                path,
+                f"line {line_no}: {element.name[:20]} {index} lacks the integer length of its '{prop.name[:20]}' list",
+            )
         length = int(words[at])
         _check_list_length(path, element, prop, length, index, f" (line {line_no})")
         if _is_face_list(element, prop):
             items = words[at + 1 : at + 1 + length]
             if not all(re.fullmatch(_INT, w) for w in items):
-                raise InputError(path, f"line {line_no}: face {index} has vertex indices that are not integers")
+                raise InputError(
+                    path, f"line {line_no}: face {index} has vertex indices that are not integers"
+                )
             _check_indices(path, [int(w) for w in items], vertices, index, f" (line {line_no})")
         at += 1 + length
     if at != len(words):
-        raise InputError(path, f"line {line_no} holds {len(words)} numbers ({element.name[:20]} {index}: {at} expected)")
+        raise InputError(
+            path,
+            f"line {line_no} holds {len(words)} numbers ({element.name[:20]} {index}: {at} expected)",
+        )
 
 
 # Binary PLY: lists are walked; fixed-size elements are skipped by their size.
-_NUMPY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-                "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_NUMPY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _check_ply_binary(path: str, header: PlyHeader) -> None:
@@ -535,10 +672,15 @@ def _check_ply_binary(path: str, header: PlyHeader) -> None:
         else:
             offset += element.count * element.min_record_bytes()
     if offset > size:
-        raise InputError(path, f"binary PLY is truncated: {size - header.data_offset} bytes after the header ({offset - header.data_offset} expected)")
+        raise InputError(
+            path,
+            f"binary PLY is truncated: {size - header.data_offset} bytes after the header ({offset - header.data_offset} expected)",
+        )
 
 
-def _walk_list_element(path: str, element: PlyElement, offset: int, size: int, order: str, vertices: int) -> int:
+def _walk_list_element(
+    path: str, element: PlyElement, offset: int, size: int, order: str, vertices: int
+) -> int:
     """Byte just past the records of ``element`` (which has lists) starting at ``offset``;
     a face's vertex indices must lie in [0, vertices).
 
@@ -573,7 +715,15 @@ def _record_dtype(element: PlyElement, lengths: list[int], order: str) -> np.dty
     return np.dtype(fields)
 
 
-def _uniform_records(path: str, element: PlyElement, dtype: np.dtype, lengths: list[int], offset: int, records: int, vertices: int) -> int:
+def _uniform_records(
+    path: str,
+    element: PlyElement,
+    dtype: np.dtype,
+    lengths: list[int],
+    offset: int,
+    records: int,
+    vertices: int,
+) -> int:
     """How many of the first ``records`` records (from byte ``offset``) have lists of
     ``lengths``; InputError for a face among them with indices outside [0, vertices)."""
     if records == 0:
@@ -593,7 +743,9 @@ def _uniform_records(path: str, element: PlyElement, dtype: np.dtype, lengths: l
         same = int(np.argmax(differs)) if differs.any() else len(part)
         for name in faces:
             indices = part[name][:same]
-            outside = np.any((indices < 0) | (indices >= vertices) | (indices != np.floor(indices)), axis=1)
+            outside = np.any(
+                (indices < 0) | (indices >= vertices) | (indices != np.floor(indices)), axis=1
+            )
             if outside.any():
                 k = int(np.argmax(outside))
                 _check_indices(path, indices[k].tolist(), vertices, start + k)
@@ -614,7 +766,10 @@ class _Reader:
         """Advance ``nbytes``; returns the buffer index where they start."""
         if self.at + nbytes > len(self.buffer):
             if self.position + nbytes > self.size:
-                raise InputError(self.path, f"binary PLY is truncated: {what} ends at byte {self.position + nbytes}, the file has {self.size}")
+                raise InputError(
+                    self.path,
+                    f"binary PLY is truncated: {what} ends at byte {self.position + nbytes}, the file has {self.size}",
+                )
             with _open(self.path) as fh:
                 fh.seek(self.position)
                 self.buffer, self.at = fh.read(max(nbytes, 1 << 20)), 0
@@ -632,18 +787,38 @@ class _Reader:
                 self.take(PLY_TYPES[prop.type], what)
                 continue
             start = self.take(PLY_TYPES[prop.count_type], what)
-            length = struct.unpack_from(order + _STRUCT_TYPES[prop.count_type], self.buffer, start)[0]
+            length = struct.unpack_from(order + _STRUCT_TYPES[prop.count_type], self.buffer, start)[
+                0
+            ]
             _check_list_length(self.path, element, prop, length, index)
             start = self.take(length * PLY_TYPES[prop.type], what)
             if _is_face_list(element, prop):
-                indices = struct.unpack_from(f"{order}{length}{_STRUCT_TYPES[prop.type]}", self.buffer, start)
+                indices = struct.unpack_from(
+                    f"{order}{length}{_STRUCT_TYPES[prop.type]}", self.buffer, start
+                )
                 _check_indices(self.path, indices, self.vertices, index)
             lengths.append(length)
         return lengths
 
 
-_STRUCT_TYPES = {"char": "b", "int8": "b", "uchar": "B", "uint8": "B", "short": "h", "int16": "h", "ushort": "H", "uint16": "H",
-                 "int": "i", "int32": "i", "uint": "I", "uint32": "I", "float": "f", "float32": "f", "double": "d", "float64": "d"}
+_STRUCT_TYPES = {
+    "char": "b",
+    "int8": "b",
+    "uchar": "B",
+    "uint8": "B",
+    "short": "h",
+    "int16": "h",
+    "ushort": "H",
+    "uint16": "H",
+    "int": "i",
+    "int32": "i",
+    "uint": "I",
+    "uint32": "I",
+    "float": "f",
+    "float32": "f",
+    "double": "d",
+    "float64": "d",
+}
 
 
 def _records(header: PlyHeader) -> str:
@@ -653,14 +828,23 @@ def _records(header: PlyHeader) -> str:
 # ----- STL ---------------------------------------------------------------------------------
 _STL_LINE = (
     rb"[ \t]*(?i:solid|endsolid)(?:[ \t].*)?"
-    rb"|[ \t]*(?i:facet[ \t]+normal)[ \t]+" + _NUM + rb"[ \t]+" + _NUM + rb"[ \t]+" + _NUM + rb"[ \t]*"
+    rb"|[ \t]*(?i:facet[ \t]+normal)[ \t]+"
+    + _NUM
+    + rb"[ \t]+"
+    + _NUM
+    + rb"[ \t]+"
+    + _NUM
+    + rb"[ \t]*"
     rb"|[ \t]*(?i:vertex)[ \t]+" + _NUM + rb"[ \t]+" + _NUM + rb"[ \t]+" + _NUM + rb"[ \t]*"
     rb"|[ \t]*(?i:outer[ \t]+loop|endloop|endfacet)[ \t]*"
     rb"|" + _BLANK
 )
 _STL_FACET = re.compile(rb"^[ \t]*(?i:facet)[ \t]", re.M)
 _STL_VERTEX = re.compile(rb"^[ \t]*(?i:vertex)[ \t]", re.M)
-_STL_LINES = LinePattern(_STL_LINE, "an ASCII STL line (solid, facet normal N N N, outer loop, vertex X Y Z, endloop, endfacet, endsolid)")
+_STL_LINES = LinePattern(
+    _STL_LINE,
+    "an ASCII STL line (solid, facet normal N N N, outer loop, vertex X Y Z, endloop, endfacet, endsolid)",
+)
 
 
 def check_stl(path: str) -> int:
@@ -679,11 +863,19 @@ def check_stl(path: str) -> int:
     if declared is not None and size == 84 + 50 * declared:
         check_points(path, 3 * declared, "triangle corners")
         return declared
-    if head.lstrip()[:5].lower() == b"solid" and (declared is None or b"facet" in _head(path, 1024).lower()):
+    if head.lstrip()[:5].lower() == b"solid" and (
+        declared is None or b"facet" in _head(path, 1024).lower()
+    ):
         return _check_stl_ascii(path)
     if declared is None:
-        raise InputError(path, f"binary STL of {size} bytes is shorter than its 84-byte header (80 bytes and a uint32 triangle count expected)")
-    raise InputError(path, f"binary STL of {size} bytes declares {declared} triangles (84 + 50 x {declared} = {84 + 50 * declared} bytes expected)")
+        raise InputError(
+            path,
+            f"binary STL of {size} bytes is shorter than its 84-byte header (80 bytes and a uint32 triangle count expected)",
+        )
+    raise InputError(
+        path,
+        f"binary STL of {size} bytes declares {declared} triangles (84 + 50 x {declared} = {84 + 50 * declared} bytes expected)",
+    )
 
 
 def _check_stl_ascii(path: str) -> int:
@@ -695,7 +887,10 @@ def _check_stl_ascii(path: str) -> int:
         vertices += len(_STL_VERTEX.findall(chunk))
         line_no += chunk.count(b"\n")
     if vertices != 3 * facets:
-        raise InputError(path, f"ASCII STL has {vertices} vertex lines for {facets} facets (3 per facet expected)")
+        raise InputError(
+            path,
+            f"ASCII STL has {vertices} vertex lines for {facets} facets (3 per facet expected)",
+        )
     check_points(path, vertices, "triangle corners")
     return facets
 
@@ -729,7 +924,18 @@ class PcdHeader:
         return sum(self.counts)
 
 
-_PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+_PCD_KEYS = (
+    "VERSION",
+    "FIELDS",
+    "SIZE",
+    "TYPE",
+    "COUNT",
+    "WIDTH",
+    "HEIGHT",
+    "VIEWPOINT",
+    "POINTS",
+    "DATA",
+)
 
 
 def read_pcd_header(path: str) -> PcdHeader:
@@ -745,12 +951,18 @@ def read_pcd_header(path: str) -> PcdHeader:
     while "DATA" not in keys:
         end = _line_end(head, offset)
         if end < 0:
-            raise InputError(path, f"PCD header has no DATA line in its first {MAX_HEADER_BYTES // 1024} KB (truncated or not a PCD file)")
+            raise InputError(
+                path,
+                f"PCD header has no DATA line in its first {MAX_HEADER_BYTES // 1024} KB (truncated or not a PCD file)",
+            )
         words, offset, number = head[offset:end].decode("latin-1").split(), end + 1, number + 1
         if not words or words[0].startswith("#"):
             continue
         if words[0] not in _PCD_KEYS:
-            raise InputError(path, f"PCD header line {number}: unknown keyword {words[0][:20]!r} ({', '.join(_PCD_KEYS)} expected)")
+            raise InputError(
+                path,
+                f"PCD header line {number}: unknown keyword {words[0][:20]!r} ({', '.join(_PCD_KEYS)} expected)",
+            )
         keys[words[0]] = words[1:]
     return _pcd_header(path, keys, offset, number)
 
@@ -758,25 +970,46 @@ def read_pcd_header(path: str) -> PcdHeader:
 def _pcd_header(path: str, keys: dict, offset: int, lines: int) -> PcdHeader:
     fields = tuple(keys.get("FIELDS", ()))
     n = len(fields)
-    if not n or any(len(keys.get(k, ())) != n for k in ("SIZE", "TYPE")) or len(keys.get("COUNT", fields)) != n:
-        raise InputError(path, "PCD header: FIELDS, SIZE, TYPE and COUNT must list one entry per field")
+    if (
+        not n
+        or any(len(keys.get(k, ())) != n for k in ("SIZE", "TYPE"))
+        or len(keys.get("COUNT", fields)) != n
+    ):
+        raise InputError(
+            path, "PCD header: FIELDS, SIZE, TYPE and COUNT must list one entry per field"
+        )
     sizes = tuple(_count_int(path, s, "PCD SIZE") for s in keys["SIZE"])
     types = tuple(keys["TYPE"])
     counts = tuple(_count_int(path, c, "PCD COUNT") for c in keys.get("COUNT", ["1"] * n))
     for field, size, kind, count in zip(fields, sizes, types, counts):
-        if kind not in ("I", "U", "F") or size not in ((4, 8) if kind == "F" else (1, 2, 4, 8)) or count < 1:
-            raise InputError(path, f"PCD field {field[:20]!r}: TYPE {kind[:4]!r} SIZE {size} COUNT {count} (TYPE I/U with SIZE 1, 2, 4, 8 or F with 4, 8; COUNT >= 1 expected)")
+        if (
+            kind not in ("I", "U", "F")
+            or size not in ((4, 8) if kind == "F" else (1, 2, 4, 8))
+            or count < 1
+        ):
+            raise InputError(
+                path,
+                f"PCD field {field[:20]!r}: TYPE {kind[:4]!r} SIZE {size} COUNT {count} (TYPE I/U with SIZE 1, 2, 4, 8 or F with 4, 8; COUNT >= 1 expected)",
+            )
     if sum(counts) > MAX_PCD_VALUES:
-        raise InputError(path, f"PCD points have {sum(counts)} values each, more than the limit of {MAX_PCD_VALUES}")
+        raise InputError(
+            path,
+            f"PCD points have {sum(counts)} values each, more than the limit of {MAX_PCD_VALUES}",
+        )
     _check_pcd_fields(path, fields, sizes, counts)
     width, height, points = (_pcd_number(path, keys, k) for k in ("WIDTH", "HEIGHT", "POINTS"))
     for what, value in (("WIDTH", width), ("HEIGHT", height), ("POINTS", points)):
         check_points(path, value, f"points ({what})")
     if points != width * height:
-        raise InputError(path, f"PCD declares POINTS {points} (WIDTH x HEIGHT = {width} x {height} = {width * height} expected)")
+        raise InputError(
+            path,
+            f"PCD declares POINTS {points} (WIDTH x HEIGHT = {width} x {height} = {width * height} expected)",
+        )
     data = keys["DATA"][0] if len(keys["DATA"]) == 1 else " ".join(keys["DATA"])
     if data not in ("ascii", "binary", "binary_compressed"):
-        raise InputError(path, f"PCD DATA {data[:30]!r} (ascii, binary or binary_compressed expected)")
+        raise InputError(
+            path, f"PCD DATA {data[:30]!r} (ascii, binary or binary_compressed expected)"
+        )
     return PcdHeader(fields, sizes, types, counts, width, height, points, data, offset, lines)
 
 
@@ -787,12 +1020,18 @@ def _check_pcd_fields(path: str, fields: tuple, sizes: tuple, counts: tuple) -> 
         raise InputError(path, f"PCD has no x, y, z fields (FIELDS {' '.join(fields)[:60]})")
     normals = [n for n in ("normal_x", "normal_y", "normal_z") if n in fields]
     if normals and len(normals) != 3:
-        raise InputError(path, f"PCD has the field(s) {', '.join(normals)} (normal_x, normal_y, normal_z all or none expected)")
+        raise InputError(
+            path,
+            f"PCD has the field(s) {', '.join(normals)} (normal_x, normal_y, normal_z all or none expected)",
+        )
     for field, size, count in zip(fields, sizes, counts):
         if field in ("x", "y", "z", "normal_x", "normal_y", "normal_z") and count != 1:
             raise InputError(path, f"PCD field {field!r} has COUNT {count} (1 expected)")
         if field in ("rgb", "rgba") and (size, count) != (4, 1):
-            raise InputError(path, f"PCD field {field!r} has SIZE {size} COUNT {count} (a colour packed in SIZE 4 COUNT 1 expected)")
+            raise InputError(
+                path,
+                f"PCD field {field!r} has SIZE {size} COUNT {count} (a colour packed in SIZE 4 COUNT 1 expected)",
+            )
 
 
 def _pcd_number(path: str, keys: dict, key: str) -> int:
@@ -816,14 +1055,22 @@ def check_pcd(path: str) -> PcdHeader:
     have = _size(path) - header.data_offset
     need = header.points * header.record_bytes
     if header.data == "binary" and have < need:
-        raise InputError(path, f"binary PCD is truncated: {have} bytes after the header ({header.points} points x {header.record_bytes} bytes = {need} expected)")
+        raise InputError(
+            path,
+            f"binary PCD is truncated: {have} bytes after the header ({header.points} points x {header.record_bytes} bytes = {need} expected)",
+        )
     if header.data == "binary_compressed":
         _check_pcd_compressed(path, header, have, need)
     if header.data == "ascii":
-        pattern = LinePattern(_columns_pattern(header.values, exact=True) + rb"|" + _BLANK, f"{header.values} numbers (an ASCII PCD point of {' '.join(header.fields)[:40]})")
+        pattern = LinePattern(
+            _columns_pattern(header.values, exact=True) + rb"|" + _BLANK,
+            f"{header.values} numbers (an ASCII PCD point of {' '.join(header.fields)[:40]})",
+        )
         lines = scan_lines(path, header.data_offset, pattern, None, header.lines + 1)
         if lines != header.points:
-            raise InputError(path, f"ASCII PCD has {lines} line(s) of points (POINTS {header.points} expected)")
+            raise InputError(
+                path, f"ASCII PCD has {lines} line(s) of points (POINTS {header.points} expected)"
+            )
     return header
 
 
@@ -832,12 +1079,20 @@ def _check_pcd_compressed(path: str, header: PcdHeader, have: int, need: int) ->
         fh.seek(header.data_offset)
         sizes = fh.read(8)
     if len(sizes) < 8:
-        raise InputError(path, "binary_compressed PCD is truncated (two uint32 sizes expected after the header)")
+        raise InputError(
+            path, "binary_compressed PCD is truncated (two uint32 sizes expected after the header)"
+        )
     compressed, uncompressed = struct.unpack("<II", sizes)
     if uncompressed != need:
-        raise InputError(path, f"binary_compressed PCD declares {uncompressed} bytes uncompressed ({header.points} points x {header.record_bytes} bytes = {need} expected)")
+        raise InputError(
+            path,
+            f"binary_compressed PCD declares {uncompressed} bytes uncompressed ({header.points} points x {header.record_bytes} bytes = {need} expected)",
+        )
     if compressed > have - 8:
-        raise InputError(path, f"binary_compressed PCD is truncated: {have - 8} bytes of compressed data ({compressed} declared)")
+        raise InputError(
+            path,
+            f"binary_compressed PCD is truncated: {have - 8} bytes of compressed data ({compressed} declared)",
+        )
 
 
 # ----- XYZ / PTS / OBJ text ----------------------------------------------------------------
@@ -897,7 +1152,10 @@ def check_obj(path: str) -> int:
 
 
 _OBJ_MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+)", re.M)
-_MTL_MAP = re.compile(rb"^[ \t]*(?:map_\w+|bump|disp|decal|refl)[ \t]+(?:-\w+(?:[ \t]+[-+.\w]+)*?[ \t]+)*?([^\s]+)[ \t]*\r?$", re.M)
+_MTL_MAP = re.compile(
+    rb"^[ \t]*(?:map_\w+|bump|disp|decal|refl)[ \t]+(?:-\w+(?:[ \t]+[-+.\w]+)*?[ \t]+)*?([^\s]+)[ \t]*\r?$",
+    re.M,
+)
 
 
 def check_obj_references(path: str) -> None:
@@ -913,7 +1171,10 @@ def check_obj_references(path: str) -> None:
         text = name.decode("utf-8", "replace").strip()
         target = os.path.realpath(os.path.join(folder, text))
         if os.path.commonpath([target, folder]) != folder:
-            raise InputError(path, f"{where} names {text[:80]!r} outside the scan's folder; lfsynth reads no file a scan points to outside its folder")
+            raise InputError(
+                path,
+                f"{where} names {text[:80]!r} outside the scan's folder; lfsynth reads no file a scan points to outside its folder",
+            )
         return target
 
     for chunk in _line_chunks(path, 0, 1):
@@ -927,13 +1188,18 @@ def check_obj_references(path: str) -> None:
 
 
 # ----- declared records against the bytes that hold them -----------------------------------
-def check_fits(path: str, records: int, record_bits: int, have_bytes: int, what: str, where: str) -> None:
+def check_fits(
+    path: str, records: int, record_bits: int, have_bytes: int, what: str, where: str
+) -> None:
     """InputError when ``records`` records (points) of at least ``record_bits`` bits each cannot
     fit in the ``have_bytes`` bytes of ``where`` (e.g. "file", "file's cartesianX data"):
     a count a file declares is bounded by what the file holds before anything is allocated."""
     if records * record_bits > 8 * have_bytes:
-        raise InputError(path, f"{what} declares {records} points, more than the {where} ({limits.byte_text(have_bytes)}) can hold "
-                               f"at {record_bits} bits or more each")
+        raise InputError(
+            path,
+            f"{what} declares {records} points, more than the {where} ({limits.byte_text(have_bytes)}) can hold "
+            f"at {record_bits} bits or more each",
+        )
 
 
 # ----- E57 (ASTM E2807) --------------------------------------------------------------------
@@ -968,16 +1234,23 @@ class _E57Reader:
     def __init__(self, path: str, fh):
         self.path, self.fh = path, fh
         size = os.fstat(fh.fileno()).st_size
-        self.logical_size = size // E57_PAGE_BYTES * E57_PAGE_DATA + min(size % E57_PAGE_BYTES, E57_PAGE_DATA)
+        self.logical_size = size // E57_PAGE_BYTES * E57_PAGE_DATA + min(
+            size % E57_PAGE_BYTES, E57_PAGE_DATA
+        )
         self.block_at, self.block = 0, b""
 
     def logical(self, physical: int, what: str) -> int:
         """The logical offset of the physical byte ``physical`` (InputError on a CRC or past the end)."""
         if physical < 0 or physical % E57_PAGE_BYTES >= E57_PAGE_DATA:
-            raise InputError(self.path, f"E57 {what} offset {physical} points into a page checksum (corrupt file)")
+            raise InputError(
+                self.path,
+                f"E57 {what} offset {physical} points into a page checksum (corrupt file)",
+            )
         at = physical // E57_PAGE_BYTES * E57_PAGE_DATA + physical % E57_PAGE_BYTES
         if at > self.logical_size:
-            raise InputError(self.path, f"E57 {what} offset {physical} lies past the end of the file")
+            raise InputError(
+                self.path, f"E57 {what} offset {physical} lies past the end of the file"
+            )
         return at
 
     def read(self, at: int, size: int, what: str) -> bytes:
@@ -985,7 +1258,10 @@ class _E57Reader:
         if at + size > self.logical_size:
             raise InputError(self.path, f"E57 {what} runs past the end of the file (truncated)")
         if not (self.block_at <= at and at + size <= self.block_at + len(self.block)):
-            self.block_at, self.block = at, self._load(at, max(size, min(E57_XML_CHUNK, self.logical_size - at)))
+            self.block_at, self.block = (
+                at,
+                self._load(at, max(size, min(E57_XML_CHUNK, self.logical_size - at))),
+            )
         return self.block[at - self.block_at : at - self.block_at + size]
 
     def _load(self, at: int, size: int) -> bytes:
@@ -993,7 +1269,9 @@ class _E57Reader:
         page, inside = divmod(at, E57_PAGE_DATA)
         self.fh.seek(page * E57_PAGE_BYTES)
         raw = self.fh.read(-(-(inside + size) // E57_PAGE_DATA) * E57_PAGE_BYTES)
-        data = b"".join(raw[i : i + E57_PAGE_DATA] for i in range(0, len(raw), E57_PAGE_BYTES))[inside : inside + size]
+        data = b"".join(raw[i : i + E57_PAGE_DATA] for i in range(0, len(raw), E57_PAGE_BYTES))[
+            inside : inside + size
+        ]
         if len(data) < size:
             raise InputError(self.path, "E57 file ends early (truncated while being read)")
         return data
@@ -1003,7 +1281,7 @@ def check_e57_xml(path: str) -> list[E57Points]:
     """lfsynth's own pass over an E57 file before libE57Format parses it: the 48-byte header
     (signature, page size, file length, an XML section inside the file) and the XML section,
     streamed through expat: no DOCTYPE (E57 XML has none, so no entities), elements nested at
-    most :data:`lfsynth.limits.MAX_NESTING` deep (deeper, libE57Format's parser hangs). Returns
+    most :data:`lfsynth.core.limits.MAX_NESTING` deep (deeper, libE57Format's parser hangs). Returns
     the points each ``data3D`` scan declares, in file order.
 
     Raises:
@@ -1025,11 +1303,16 @@ def _e57_header(path: str, reader: _E57Reader) -> tuple[int, int]:
     _, major, _, length, xml_offset, xml_size, page = struct.unpack("<8sIIQQQQ", head)
     size = os.fstat(reader.fh.fileno()).st_size
     if page != E57_PAGE_BYTES or major != 1 or length != size:
-        raise InputError(path, f"not a readable E57 file (header: version {major}, page size {page}, length {length} of a {size}-byte file; "
-                               f"version 1, pages of {E57_PAGE_BYTES} bytes and the file's length expected)")
+        raise InputError(
+            path,
+            f"not a readable E57 file (header: version {major}, page size {page}, length {length} of a {size}-byte file; "
+            f"version 1, pages of {E57_PAGE_BYTES} bytes and the file's length expected)",
+        )
     xml_at = reader.logical(xml_offset, "XML section")
     if xml_at + xml_size > reader.logical_size:
-        raise InputError(path, f"E57 XML section of {xml_size} bytes runs past the end of the file (truncated)")
+        raise InputError(
+            path, f"E57 XML section of {xml_size} bytes runs past the end of the file (truncated)"
+        )
     return xml_at, xml_size
 
 
@@ -1051,23 +1334,35 @@ class _E57Xml:
         parser.StartDoctypeDeclHandler = self.doctype
         try:
             for offset in range(at, at + size, E57_XML_CHUNK):
-                parser.Parse(reader.read(offset, min(E57_XML_CHUNK, at + size - offset), "XML section"), False)
+                parser.Parse(
+                    reader.read(offset, min(E57_XML_CHUNK, at + size - offset), "XML section"),
+                    False,
+                )
             parser.Parse(b"", True)
         except _Refused as exc:
             raise InputError(self.path, str(exc)) from None
         except expat.ExpatError as exc:
-            raise InputError(self.path, f"E57 XML section is not well-formed XML (line {exc.lineno}: {expat.ErrorString(exc.code)})") from None
+            raise InputError(
+                self.path,
+                f"E57 XML section is not well-formed XML (line {exc.lineno}: {expat.ErrorString(exc.code)})",
+            ) from None
         return self.points
 
     def start(self, name: str, attrs: dict) -> None:
         uri, _, local = name.rpartition(" ")
         self.stack.append(local if uri == E57_NAMESPACE else name)
         if len(self.stack) > limits.MAX_NESTING:
-            raise _Refused(f"E57 XML section nests elements deeper than {limits.MAX_NESTING} levels")
+            raise _Refused(
+                f"E57 XML section nests elements deeper than {limits.MAX_NESTING} levels"
+            )
         if tuple(self.stack) == E57_POINTS_PATH and attrs.get("type") == "CompressedVector":
             where = f"E57 scan {len(self.points)}'s points"
-            self.points.append(E57Points(_count_int(self.path, attrs.get("recordCount", ""), f"{where} recordCount"),
-                                         _count_int(self.path, attrs.get("fileOffset", ""), f"{where} fileOffset")))
+            self.points.append(
+                E57Points(
+                    _count_int(self.path, attrs.get("recordCount", ""), f"{where} recordCount"),
+                    _count_int(self.path, attrs.get("fileOffset", ""), f"{where} fileOffset"),
+                )
+            )
 
     def end(self, name: str) -> None:
         self.stack.pop()
@@ -1076,7 +1371,9 @@ class _E57Xml:
         raise _Refused("E57 XML section has a DOCTYPE declaration (E57 XML has none)")
 
 
-def check_e57_records(path: str, points: E57Points, fields: list[tuple[str, int]], what: str) -> None:
+def check_e57_records(
+    path: str, points: E57Points, fields: list[tuple[str, int]], what: str
+) -> None:
     """The records a scan declares against the bytes of its binary section, before any is read:
     each field's bytestream, summed over the section's data packets, must hold ``records ×
     bits`` of that field (``fields``: (name, least bits per record) in prototype order, which
@@ -1087,21 +1384,40 @@ def check_e57_records(path: str, points: E57Points, fields: list[tuple[str, int]
             (every point would be the same), a corrupt section header or data packet.
     """
     if points.records and not any(bits for _, bits in fields):
-        raise InputError(path, f"{what} declares {points.records} points whose fields take no bits (every point would be the same)")
+        raise InputError(
+            path,
+            f"{what} declares {points.records} points whose fields take no bits (every point would be the same)",
+        )
     with _open(path) as fh:
         reader = _E57Reader(path, fh)
         start = reader.logical(points.offset, f"{what} binary section")
-        kind, length, data = struct.unpack("<B7xQQ", reader.read(start, 24, f"{what} binary section header"))
+        kind, length, data = struct.unpack(
+            "<B7xQQ", reader.read(start, 24, f"{what} binary section header")
+        )
         if kind != 1 or length < 32 or start + length > reader.logical_size:
-            raise InputError(path, f"{what}'s binary section (type {kind}, {length} bytes) is not a compressed vector inside the file (corrupt or truncated)")
-        check_fits(path, points.records, sum(bits for _, bits in fields), length, what, "file's binary section")
+            raise InputError(
+                path,
+                f"{what}'s binary section (type {kind}, {length} bytes) is not a compressed vector inside the file (corrupt or truncated)",
+            )
+        check_fits(
+            path,
+            points.records,
+            sum(bits for _, bits in fields),
+            length,
+            what,
+            "file's binary section",
+        )
         need = [-(-points.records * bits // 8) for _, bits in fields]
-        have = _e57_stream_bytes(path, reader, reader.logical(data, f"{what} data"), start + length, need, what)
+        have = _e57_stream_bytes(
+            path, reader, reader.logical(data, f"{what} data"), start + length, need, what
+        )
     for (name, bits), count in zip(fields, have):
         check_fits(path, points.records, bits, count, what, f"file's {name} data")
 
 
-def _e57_stream_bytes(path: str, reader: _E57Reader, at: int, end: int, need: list[int], what: str) -> list[int]:
+def _e57_stream_bytes(
+    path: str, reader: _E57Reader, at: int, end: int, need: list[int], what: str
+) -> list[int]:
     """Bytes per bytestream in the data packets from logical ``at`` to ``end``, walked until
     every stream holds its ``need`` (or the section ends); index and empty packets skipped, at
     most :data:`E57_MAX_PACKETS` packets walked."""
@@ -1113,23 +1429,34 @@ def _e57_stream_bytes(path: str, reader: _E57Reader, at: int, end: int, need: li
         kind, _, size = _E57_PACKET.unpack(reader.read(at, 4, f"{what} data packet"))
         size += 1
         if kind not in (0, 1, 2) or size < 4 or at + size > end:
-            raise InputError(path, f"{what} has a corrupt data packet at logical byte {at} (type {kind}, {size} bytes in a section ending at {end})")
+            raise InputError(
+                path,
+                f"{what} has a corrupt data packet at logical byte {at} (type {kind}, {size} bytes in a section ending at {end})",
+            )
         if kind == 1:
             lengths = _e57_packet_streams(path, reader, at, size, len(need), what)
             have = [h + n for h, n in zip(have, lengths)]
             short = sum(h < n for h, n in zip(have, need))
         at += size
     if at < end and short:
-        raise InputError(path, f"{what}'s binary section has more than {E57_MAX_PACKETS} packets (E57 packets hold up to 64 kB each)")
+        raise InputError(
+            path,
+            f"{what}'s binary section has more than {E57_MAX_PACKETS} packets (E57 packets hold up to 64 kB each)",
+        )
     return have
 
 
-def _e57_packet_streams(path: str, reader: _E57Reader, at: int, size: int, streams: int, what: str) -> tuple[int, ...]:
+def _e57_packet_streams(
+    path: str, reader: _E57Reader, at: int, size: int, streams: int, what: str
+) -> tuple[int, ...]:
     """The bytestream lengths a data packet of ``size`` bytes at logical ``at`` declares (one per
     field, all inside the packet)."""
     count = struct.unpack("<H", reader.read(at + 4, 2, f"{what} data packet"))[0]
     lengths = struct.unpack(f"<{count}H", reader.read(at + 6, 2 * count, f"{what} data packet"))
     if count != streams or 6 + 2 * count + sum(lengths) > size:
-        raise InputError(path, f"{what} has a corrupt data packet at logical byte {at} ({count} bytestreams of {sum(lengths)} bytes "
-                               f"in {size} bytes; {streams} fields declared)")
+        raise InputError(
+            path,
+            f"{what} has a corrupt data packet at logical byte {at} ({count} bytestreams of {sum(lengths)} bytes "
+            f"in {size} bytes; {streams} fields declared)",
+        )
     return lengths

@@ -3,21 +3,21 @@
 A :class:`Scan` is a point set in its scanner's frame (metres), optionally with triangles and
 a ``filled`` mark per triangle (hole fills, see :mod:`.meshing`).
 """
+
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Iterator
 
 import numpy as np
 
-from lfsynth import limits
-from lfsynth.errors import InputError
-from lfsynth.quiet import native_chatter
-
-from . import scanheaders
+from lfsynth.core import limits
+from lfsynth.core.errors import InputError
+from lfsynth.core.quiet import native_chatter
+from lfsynth.groundtruth import scanheaders
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".ptx", ".e57")
@@ -71,14 +71,14 @@ class Scan:
         base = os.path.splitext(os.path.basename(self.path))[0] or "scan"
         return f"{base} ({self.station})" if self.station else base
 
-    def transformed(self, b_from_a: np.ndarray) -> "Scan":
+    def transformed(self, b_from_a: np.ndarray) -> Scan:
         """The scan with points and normals mapped by the 4×4 rigid transform ``b_from_a``."""
         R, t = b_from_a[:3, :3], b_from_a[:3, 3]
         normals = None if self.normals is None else self.normals @ R.T
         origin = None if self.origin is None else R @ self.origin + t
         return replace(self, points=self.points @ R.T + t, normals=normals, origin=origin)
 
-    def select(self, keep: np.ndarray) -> "Scan":
+    def select(self, keep: np.ndarray) -> Scan:
         """The point cloud restricted to the points ``keep`` (bool [N] or indices)."""
         if self.is_mesh:
             raise ValueError("select() works on point clouds; meshes keep their vertices")
@@ -103,7 +103,7 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
 
     Raises:
         InputError: missing, of an unknown type, unreadable, truncated, malformed, declaring
-            more than :data:`lfsynth.limits.MAX_SCAN_POINTS` points, empty, non-finite or
+            more than :data:`lfsynth.core.limits.MAX_SCAN_POINTS` points, empty, non-finite or
             beyond :data:`MAX_COORDINATE` (:func:`check_coordinates`).
     """
     path = os.fspath(path)
@@ -111,16 +111,23 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
     if not os.path.isfile(path):
         raise InputError(path, "scan file not found")
     if suffix not in MESH_SUFFIXES + CLOUD_SUFFIXES:
-        raise InputError(path, f"unknown scan type {suffix!r}: meshes {'/'.join(MESH_SUFFIXES)}, point clouds {'/'.join(CLOUD_SUFFIXES)}")
+        raise InputError(
+            path,
+            f"unknown scan type {suffix!r}: meshes {'/'.join(MESH_SUFFIXES)}, point clouds {'/'.join(CLOUD_SUFFIXES)}",
+        )
     if role not in ("object", "transparent"):
         raise InputError(path, f"scan role must be 'object' or 'transparent', got {role!r}")
     if suffix in (".pts", ".ptx", ".e57"):  # scanner exports: intensity, colours, stations
-        from .scan_formats import load_scans
+        from lfsynth.groundtruth.scan_formats import load_scans
 
         stations = load_scans(path, role)
         return stations[0] if len(stations) == 1 else merged(stations)
     declared = declared_counts(path, suffix)
-    limits.check_memory(path, BYTES_PER_POINT * declared.most_points + BYTES_PER_FACE * (declared.faces or 0), "reading the scan")
+    limits.check_memory(
+        path,
+        BYTES_PER_POINT * declared.most_points + BYTES_PER_FACE * (declared.faces or 0),
+        "reading the scan",
+    )
     points, normals, colors, faces = _read_open3d(path, suffix, declared)
     if declared.attributes is not None:
         normals = normals if "normals" in declared.attributes else None
@@ -141,12 +148,20 @@ def load_scan(path: str | os.PathLike, role: str = "object") -> Scan:
         faces = faces[area > 0]
         if len(faces) == 0:
             raise InputError(path, "all triangles are degenerate")
-    return Scan(points, normals, colors, faces, None if faces is None else np.zeros(len(faces), bool), path, role)
+    return Scan(
+        points,
+        normals,
+        colors,
+        faces,
+        None if faces is None else np.zeros(len(faces), bool),
+        path,
+        role,
+    )
 
 
 # ----- what a scan may hold: one check of coordinates and one of station poses for every format --
 #: Largest magnitude of a scan coordinate (in the file's units, and so in metres once read: no
-#: unit of ``--units`` is longer than a metre): :data:`lfsynth.limits.MAX_SCAN_COORDINATE`, so
+#: unit of ``--units`` is longer than a metre): :data:`lfsynth.core.limits.MAX_SCAN_COORDINATE`, so
 #: that distances, normals, covariances, k-d trees and projections cannot overflow.
 MAX_COORDINATE = limits.MAX_SCAN_COORDINATE
 #: Tolerance of a station pose: the singular values of its rotation must lie within this of 1
@@ -169,8 +184,14 @@ def check_coordinates(path: str, points: np.ndarray, what: str = "scan") -> None
             continue
         i = int(np.argmax(~np.all(part <= MAX_COORDINATE, axis=1)))
         row = points[start + i]
-        kind = "non-finite coordinates" if not np.all(np.isfinite(row)) else f"coordinates beyond +-{MAX_COORDINATE:g}"
-        raise InputError(path, f"{what} holds {kind} (point {start + i}: {' '.join(f'{v:g}' for v in row)})")
+        kind = (
+            "non-finite coordinates"
+            if not np.all(np.isfinite(row))
+            else f"coordinates beyond +-{MAX_COORDINATE:g}"
+        )
+        raise InputError(
+            path, f"{what} holds {kind} (point {start + i}: {' '.join(f'{v:g}' for v in row)})"
+        )
 
 
 def check_pose(path: str, rotation: np.ndarray, translation: np.ndarray, what: str) -> None:
@@ -180,16 +201,28 @@ def check_pose(path: str, rotation: np.ndarray, translation: np.ndarray, what: s
     ``what`` names the pose (and where it is written) for the message."""
     R = np.asarray(rotation, np.float64)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise InputError(path, f"{what} has a non-finite rotation (a station pose must be a rotation and a translation)")
+        raise InputError(
+            path,
+            f"{what} has a non-finite rotation (a station pose must be a rotation and a translation)",
+        )
     s = np.linalg.svd(R, compute_uv=False)
     if np.max(np.abs(s - 1.0)) > POSE_TOLERANCE:
-        kind = f"scales by {s.mean():.6g}" if s[0] - s[2] <= POSE_TOLERANCE else f"scales or shears (singular values {s[0]:.6g} {s[1]:.6g} {s[2]:.6g}, a rotation has 1 1 1)"
+        kind = (
+            f"scales by {s.mean():.6g}"
+            if s[0] - s[2] <= POSE_TOLERANCE
+            else f"scales or shears (singular values {s[0]:.6g} {s[1]:.6g} {s[2]:.6g}, a rotation has 1 1 1)"
+        )
         raise InputError(path, f"{what} is not a rigid transform: its rotation {kind}")
     if np.linalg.det(R) < 0:
-        raise InputError(path, f"{what} is not a rigid transform: its rotation mirrors (determinant -1)")
+        raise InputError(
+            path, f"{what} is not a rigid transform: its rotation mirrors (determinant -1)"
+        )
     t = np.asarray(translation, np.float64).reshape(-1)
     if t.shape != (3,) or not np.all(np.abs(t) <= MAX_COORDINATE):  # NaN fails the comparison
-        raise InputError(path, f"{what} has a translation that is not finite or beyond +-{MAX_COORDINATE:g} ({' '.join(f'{v:g}' for v in t)})")
+        raise InputError(
+            path,
+            f"{what} has a translation that is not finite or beyond +-{MAX_COORDINATE:g} ({' '.join(f'{v:g}' for v in t)})",
+        )
 
 
 def quaternion_rotation(path: str, quaternion, what: str) -> np.ndarray:
@@ -203,16 +236,21 @@ def quaternion_rotation(path: str, quaternion, what: str) -> np.ndarray:
     q = np.asarray(quaternion, np.float64).reshape(-1)
     norm = math.hypot(*q) if q.size == 4 and np.all(np.isfinite(q)) else math.nan
     if not abs(norm - 1.0) <= POSE_TOLERANCE:
-        raise InputError(path, f"{what}: rotation (w x y z) {' '.join(f'{v:g}' for v in q)} is not a unit quaternion (norm {norm:g})")
+        raise InputError(
+            path,
+            f"{what}: rotation (w x y z) {' '.join(f'{v:g}' for v in q)} is not a unit quaternion (norm {norm:g})",
+        )
     w, x, y, z = q / norm
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
-#: Memory estimates for :func:`lfsynth.limits.check_memory` (bytes): a point in Open3D and its
+#: Memory estimates for :func:`lfsynth.core.limits.check_memory` (bytes): a point in Open3D and its
 #: numpy copies (positions, normals, colours); a triangle likewise (indices, area test).
 BYTES_PER_POINT = 160
 BYTES_PER_FACE = 200
@@ -241,14 +279,24 @@ def declared_counts(path: str, suffix: str) -> Declared:
     """
     if suffix == ".ply":
         header = scanheaders.check_ply(path)
-        return Declared(header.vertices, header.faces, header.faces > 0, scanheaders.vertex_attributes(header), header.vertices)
+        return Declared(
+            header.vertices,
+            header.faces,
+            header.faces > 0,
+            scanheaders.vertex_attributes(header),
+            header.vertices,
+        )
     if suffix == ".stl":
         triangles = scanheaders.check_stl(path)
         return Declared(None, triangles, True, most_points=3 * triangles)
     if suffix == ".obj":
         vertices = scanheaders.check_obj(path)
         return Declared(None, None, vertices > 0, most_points=vertices)
-    points = scanheaders.check_pcd(path).points if suffix == ".pcd" else scanheaders.check_text_cloud(path, suffix)
+    points = (
+        scanheaders.check_pcd(path).points
+        if suffix == ".pcd"
+        else scanheaders.check_text_cloud(path, suffix)
+    )
     return Declared(points, 0, False, most_points=points)
 
 
@@ -260,10 +308,15 @@ def _read_open3d(path: str, suffix: str, declared: Declared):
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     if declared.mesh:
         with native_chatter(), _open3d_errors(path):
-            mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
+            mesh = o3d.io.read_triangle_mesh(
+                path, enable_post_processing=False, print_progress=False
+            )
         if len(mesh.triangles):
             if suffix == ".stl" and len(mesh.triangles) != declared.faces:
-                raise InputError(path, f"{len(mesh.triangles)} triangles could be read ({declared.faces} declared)")
+                raise InputError(
+                    path,
+                    f"{len(mesh.triangles)} triangles could be read ({declared.faces} declared)",
+                )
             points = np.asarray(mesh.vertices, np.float64)
             normals = np.asarray(mesh.vertex_normals) if mesh.has_vertex_normals() else None
             colors = _float32(mesh.vertex_colors) if mesh.has_vertex_colors() else None
@@ -271,9 +324,14 @@ def _read_open3d(path: str, suffix: str, declared: Declared):
     if suffix == ".stl" or suffix == ".obj":
         raise InputError(path, "no triangles could be read")
     if declared.mesh:
-        raise InputError(path, f"none of the {declared.faces} faces could be read as triangles (polygons that cannot be triangulated?)")
+        raise InputError(
+            path,
+            f"none of the {declared.faces} faces could be read as triangles (polygons that cannot be triangulated?)",
+        )
     with native_chatter(), _open3d_errors(path):
-        cloud = o3d.io.read_point_cloud(path, format="xyz" if suffix == ".pts" else "auto", print_progress=False)
+        cloud = o3d.io.read_point_cloud(
+            path, format="xyz" if suffix == ".pts" else "auto", print_progress=False
+        )
     points = np.asarray(cloud.points, np.float64)
     normals = np.asarray(cloud.normals) if cloud.has_normals() else None
     colors = _float32(cloud.colors) if cloud.has_colors() else None
@@ -301,7 +359,10 @@ def _check_faces(path: str, faces: np.ndarray, vertices: int) -> None:
     bad = np.flatnonzero(np.any((faces < 0) | (faces >= vertices), axis=1))
     if len(bad):
         i = bad[0]
-        raise InputError(path, f"triangle {i} refers to vertex {faces[i].tolist()} of {vertices} (indices 0 to {vertices - 1} expected)")
+        raise InputError(
+            path,
+            f"triangle {i} refers to vertex {faces[i].tolist()} of {vertices} (indices 0 to {vertices - 1} expected)",
+        )
 
 
 def _ply_has_faces(path: str) -> bool:
@@ -316,11 +377,20 @@ def _ply_has_faces(path: str) -> bool:
 def merged(scans: list[Scan]) -> Scan:
     """One point cloud of several (same frame): positions, and normals, colours, intensity and
     point sigmas where every part has them; the scanner positions are dropped."""
+
     def joined(name: str):
         parts = [getattr(s, name) for s in scans]
         return None if any(p is None for p in parts) else np.concatenate(parts)
 
-    return Scan(joined("points"), joined("normals"), joined("colors"), path=scans[0].path, role=scans[0].role, intensity=joined("intensity"), sigma=joined("sigma"))
+    return Scan(
+        joined("points"),
+        joined("normals"),
+        joined("colors"),
+        path=scans[0].path,
+        role=scans[0].role,
+        intensity=joined("intensity"),
+        sigma=joined("sigma"),
+    )
 
 
 def appearance(scan: Scan) -> np.ndarray | None:
@@ -339,12 +409,17 @@ def save_scan(scan: Scan, path: str | os.PathLike) -> str:
 
     path = os.fspath(path)
     if scan.is_mesh:
-        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(scan.points), o3d.utility.Vector3iVector(scan.faces.astype(np.int32)))
+        mesh = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(scan.points),
+            o3d.utility.Vector3iVector(scan.faces.astype(np.int32)),
+        )
         if scan.colors is not None:
             mesh.vertex_colors = o3d.utility.Vector3dVector(scan.colors.astype(np.float64))
         if path.lower().endswith(".stl"):
             mesh.compute_triangle_normals()
-        with native_chatter():  # RPly prints a line per failed write (a full disk: tens of thousands)
+        with (
+            native_chatter()
+        ):  # RPly prints a line per failed write (a full disk: tens of thousands)
             ok = o3d.io.write_triangle_mesh(path, mesh, write_ascii=False, print_progress=False)
     else:
         cloud = to_open3d(scan)
@@ -395,7 +470,9 @@ def thinned_with_groups(scan: Scan, voxel_m: float | np.ndarray) -> tuple[Scan, 
     keys = np.concatenate([band[:, None], cells], axis=1)
     keys -= keys.min(axis=0)
     ranges = keys.max(axis=0) + 1
-    if np.prod(ranges.astype(np.float64)) < 2.0**62:  # one int64 per voxel: a 1-D sort, not a row sort
+    if (
+        np.prod(ranges.astype(np.float64)) < 2.0**62
+    ):  # one int64 per voxel: a 1-D sort, not a row sort
         code = keys[:, 0]
         for k in range(1, 4):
             code = code * ranges[k] + keys[:, k]
@@ -409,7 +486,13 @@ def thinned_with_groups(scan: Scan, voxel_m: float | np.ndarray) -> tuple[Scan, 
             return None
         values = np.asarray(values)
         flat = values.reshape(n, -1).astype(np.float64)
-        sums = np.stack([np.bincount(inverse, weights=flat[:, k], minlength=len(counts)) for k in range(flat.shape[1])], axis=1)
+        sums = np.stack(
+            [
+                np.bincount(inverse, weights=flat[:, k], minlength=len(counts))
+                for k in range(flat.shape[1])
+            ],
+            axis=1,
+        )
         out = sums / counts[:, None]
         return out if values.ndim == 2 else out[:, 0]
 
@@ -417,11 +500,20 @@ def thinned_with_groups(scan: Scan, voxel_m: float | np.ndarray) -> tuple[Scan, 
     if normals is not None:
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     as32 = lambda a: None if a is None else a.astype(np.float32)  # noqa: E731
-    out = replace(scan, points=mean(scan.points), normals=normals, colors=as32(mean(scan.colors)), intensity=as32(mean(scan.intensity)), sigma=as32(mean(scan.sigma)))
+    out = replace(
+        scan,
+        points=mean(scan.points),
+        normals=normals,
+        colors=as32(mean(scan.colors)),
+        intensity=as32(mean(scan.intensity)),
+        sigma=as32(mean(scan.sigma)),
+    )
     return out, inverse
 
 
-def cleaned_with_normals(scan: Scan, method: str, toward: np.ndarray, most_points: int = 300_000) -> tuple[Scan, int]:
+def cleaned_with_normals(
+    scan: Scan, method: str, toward: np.ndarray, most_points: int = 300_000
+) -> tuple[Scan, int]:
     """The point cloud without outliers (:func:`remove_outliers` ``method``) and with normals
     oriented towards its scanner (:func:`with_station_normals`, ``toward`` where it records
     none); returns it and the number of points removed.
@@ -437,8 +529,12 @@ def cleaned_with_normals(scan: Scan, method: str, toward: np.ndarray, most_point
     if len(scan.points) <= most_points:
         clean, removed = remove_outliers(scan, method)
         return with_station_normals(clean, toward), removed
-    voxel = voxel_for(scan.points, most_points, sampled_spacing(scan.points))  # voxel_for counts: a sampled start serves
-    coarse, group = thinned_with_groups(replace(scan, normals=None, colors=None, intensity=None, sigma=None), voxel)
+    voxel = voxel_for(
+        scan.points, most_points, sampled_spacing(scan.points)
+    )  # voxel_for counts: a sampled start serves
+    coarse, group = thinned_with_groups(
+        replace(scan, normals=None, colors=None, intensity=None, sigma=None), voxel
+    )
     if method == "statistical":
         keep = _statistical_inliers(coarse.points, np.bincount(group, minlength=len(coarse.points)))
         kept = np.flatnonzero(keep[group])
@@ -448,16 +544,22 @@ def cleaned_with_normals(scan: Scan, method: str, toward: np.ndarray, most_point
         keep[group[kept]] = True
     coarse_normals = np.zeros_like(coarse.points)
     coarse_normals[keep] = with_station_normals(coarse.select(keep), toward).normals
-    return replace(scan.select(kept), normals=coarse_normals[group[kept]]), len(scan.points) - len(kept)
+    return replace(scan.select(kept), normals=coarse_normals[group[kept]]), len(scan.points) - len(
+        kept
+    )
 
 
-def _statistical_inliers(points: np.ndarray, weights: np.ndarray, neighbors: int = 20, std_ratio: float = 2.5) -> np.ndarray:
+def _statistical_inliers(
+    points: np.ndarray, weights: np.ndarray, neighbors: int = 20, std_ratio: float = 2.5
+) -> np.ndarray:
     """bool [N]: the points (float64 [N, 3], m) whose mean distance to their ``neighbors``
     nearest is at most ``std_ratio`` standard deviations above the mean, both over the points
     weighted by ``weights`` (int [N]); the statistic of :func:`remove_outliers`."""
     from scipy.spatial import cKDTree
 
-    dist, _ = cKDTree(points, **QUICK_TREE).query(points, k=min(neighbors + 1, len(points)), workers=-1)
+    dist, _ = cKDTree(points, **QUICK_TREE).query(
+        points, k=min(neighbors + 1, len(points)), workers=-1
+    )
     mean = dist[:, 1:].mean(axis=1)
     centre = np.average(mean, weights=weights)
     spread = np.sqrt(np.average((mean - centre) ** 2, weights=weights))
@@ -493,7 +595,11 @@ def sampled_spacing(points: np.ndarray, most: int = 200000) -> float:
     sample of at most ``most`` and scaled to all of them by the root of their ratio (a surface's
     spacing goes as one over the root of its point count)."""
     n = min(len(points), most)
-    sample = points[np.random.default_rng(0).choice(len(points), n, replace=False)] if n < len(points) else points
+    sample = (
+        points[np.random.default_rng(0).choice(len(points), n, replace=False)]
+        if n < len(points)
+        else points
+    )
     return point_spacing(sample) * float(np.sqrt(n / len(points)))
 
 
@@ -507,7 +613,16 @@ def point_spacing(points: np.ndarray, sample: int = 20000, seed: int = 0) -> flo
     return float(np.median(dist[:, 1]))
 
 
-def remove_outliers(scan: Scan, method: str = "statistical", *, neighbors: int = 20, std_ratio: float = 2.5, radius: float | None = None, min_points: int = 6, density_ratio: float = 3.0) -> tuple[Scan, int]:
+def remove_outliers(
+    scan: Scan,
+    method: str = "statistical",
+    *,
+    neighbors: int = 20,
+    std_ratio: float = 2.5,
+    radius: float | None = None,
+    min_points: int = 6,
+    density_ratio: float = 3.0,
+) -> tuple[Scan, int]:
     """Remove stray points from a point-cloud scan; returns (cleaned scan, points removed).
 
     Methods:
@@ -522,11 +637,28 @@ def remove_outliers(scan: Scan, method: str = "statistical", *, neighbors: int =
     """
     if scan.is_mesh or method == "none":
         return scan, 0
-    keep = outlier_free(scan, method, neighbors=neighbors, std_ratio=std_ratio, radius=radius, min_points=min_points, density_ratio=density_ratio)
+    keep = outlier_free(
+        scan,
+        method,
+        neighbors=neighbors,
+        std_ratio=std_ratio,
+        radius=radius,
+        min_points=min_points,
+        density_ratio=density_ratio,
+    )
     return scan.select(keep), len(scan.points) - len(keep)
 
 
-def outlier_free(scan: Scan, method: str = "statistical", *, neighbors: int = 20, std_ratio: float = 2.5, radius: float | None = None, min_points: int = 6, density_ratio: float = 3.0) -> np.ndarray:
+def outlier_free(
+    scan: Scan,
+    method: str = "statistical",
+    *,
+    neighbors: int = 20,
+    std_ratio: float = 2.5,
+    radius: float | None = None,
+    min_points: int = 6,
+    density_ratio: float = 3.0,
+) -> np.ndarray:
     """int64 [K]: the indices of the point cloud's points that :func:`remove_outliers` keeps."""
     if method == "none":
         return np.arange(len(scan.points))
@@ -581,7 +713,9 @@ def with_station_normals(scan: Scan, fallback: np.ndarray, neighbors: int = 30) 
     return with_normals(scan, neighbors, toward=np.asarray(toward, np.float64))
 
 
-def noise_sigma(points: np.ndarray, neighbors: int = 16, sample: int = 5000, seed: int = 0) -> float:
+def noise_sigma(
+    points: np.ndarray, neighbors: int = 16, sample: int = 5000, seed: int = 0
+) -> float:
     """Scan noise (m, 1-sigma along the normal): the median RMS distance of a point's
     ``neighbors`` nearest points from their least-squares plane, corrected for the fit's lost
     degrees of freedom (:func:`local_scatter`); smooth curvature at the neighbourhood scale adds
@@ -590,7 +724,9 @@ def noise_sigma(points: np.ndarray, neighbors: int = 16, sample: int = 5000, see
     return float(np.sqrt(np.median(variance)))
 
 
-def local_scatter(points: np.ndarray, neighbors: int = 16, sample: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def local_scatter(
+    points: np.ndarray, neighbors: int = 16, sample: int = 20000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For a random sample of points (float64 [N, 3], m): indices int64 [M], the variance of
     each one's ``neighbors`` nearest points about their least-squares plane (m², corrected for
     the fit's degrees of freedom) and that plane's unit normal float64 [M, 3]."""

@@ -18,16 +18,23 @@ degrees apart). Each further station is placed onto those already placed:
 
 The first scan holds the picks' frame and never moves.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from lfsynth.errors import InputError
-
-from .align import align_scan
-from .scans import Scan, extent, merged, point_spacing, to_open3d, with_station_normals
+from lfsynth.core.errors import InputError
+from lfsynth.groundtruth.align import align_scan
+from lfsynth.groundtruth.scans import (
+    Scan,
+    extent,
+    merged,
+    point_spacing,
+    to_open3d,
+    with_station_normals,
+)
 
 
 @dataclass(frozen=True)
@@ -57,10 +64,25 @@ class Placement:
     rmse_m: float
 
     def report(self, scan: Scan) -> dict:
-        return {"scan": scan.path, "station": scan.station, "method": self.method, "target_from_source": self.reference_from_station.tolist(), "fitness": self.fitness, "rmse_m": self.rmse_m}
+        return {
+            "scan": scan.path,
+            "station": scan.station,
+            "method": self.method,
+            "target_from_source": self.reference_from_station.tolist(),
+            "fitness": self.fitness,
+            "rmse_m": self.rmse_m,
+        }
 
 
-def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates: Gates = Gates(), *, registered_by_file: list[bool] | None = None, voxel_m: float | None = None, say=None) -> list[Placement]:
+def register_stations(
+    scans: list[Scan],
+    camera_in_reference: np.ndarray,
+    gates: Gates = Gates(),
+    *,
+    registered_by_file: list[bool] | None = None,
+    voxel_m: float | None = None,
+    say=None,
+) -> list[Placement]:
     """Place every scan in the frame of ``scans[0]``; returns one :class:`Placement` per scan.
 
     Args:
@@ -93,14 +115,34 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
         progress = False
         for i in list(waiting):
             # a station its file registers goes where that file's placed stations went
-            same_file = [j for j in sorted(placements) if registered_by_file[i] and scans[j].path == scans[i].path]
+            same_file = [
+                j
+                for j in sorted(placements)
+                if registered_by_file[i] and scans[j].path == scans[i].path
+            ]
             start = placements[same_file[0]].reference_from_station if same_file else np.eye(4)
             placement, seen = None, []
             if same_file:  # positions only
-                placement, overlap = _checked(scans[i], merged([scans[j].transformed(placements[j].reference_from_station) for j in sorted(placements)]), start, voxel, gates)
+                placement, overlap = _checked(
+                    scans[i],
+                    merged(
+                        [
+                            scans[j].transformed(placements[j].reference_from_station)
+                            for j in sorted(placements)
+                        ]
+                    ),
+                    start,
+                    voxel,
+                    gates,
+                )
                 seen.append(overlap)
             if placement is None:
-                placed = merged([with_normals(j).transformed(placements[j].reference_from_station) for j in sorted(placements)])
+                placed = merged(
+                    [
+                        with_normals(j).transformed(placements[j].reference_from_station)
+                        for j in sorted(placements)
+                    ]
+                )
                 placement, overlap = _place(with_normals(i), placed, start, voxel, gates)
                 seen.append(overlap)
             if placement is None:
@@ -109,13 +151,18 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
             placements[i] = placement
             waiting.remove(i)
             progress = True
-            say(f"placed {scans[i].name} ({placement.method}): overlap {placement.fitness:.2f}, RMSE {placement.rmse_m * 1e3:.2f} mm")
+            say(
+                f"placed {scans[i].name} ({placement.method}): overlap {placement.fitness:.2f}, RMSE {placement.rmse_m * 1e3:.2f} mm"
+            )
     if waiting:
         i = waiting[0]
         fitness, rmse = best[i]
         others = ", ".join(scans[j].name for j in sorted(placements))
         threshold = 3.0 * voxel
-        raise InputError(scans[i].path, f"{scans[i].name} cannot be registered to {others}: at best {fitness:.0%} of its points lie within {threshold * 1e3:.1f} mm of them, RMSE {rmse * 1e3:.1f} mm (a placement needs {gates.min_fitness:.0%} and at most {gates.max_rmse_ratio * threshold * 1e3:.1f} mm); is it a scan of the same objects?")
+        raise InputError(
+            scans[i].path,
+            f"{scans[i].name} cannot be registered to {others}: at best {fitness:.0%} of its points lie within {threshold * 1e3:.1f} mm of them, RMSE {rmse * 1e3:.1f} mm (a placement needs {gates.min_fitness:.0%} and at most {gates.max_rmse_ratio * threshold * 1e3:.1f} mm); is it a scan of the same objects?",
+        )
     ordered = [placements[i] for i in range(len(scans))]
     movable = [i for i in range(1, len(scans)) if ordered[i].method != "file"]
     if len(scans) >= 3 and movable:
@@ -123,18 +170,28 @@ def register_stations(scans: list[Scan], camera_in_reference: np.ndarray, gates:
     return ordered
 
 
-def _checked(scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates) -> tuple[Placement | None, tuple[float, float]]:
+def _checked(
+    scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates
+) -> tuple[Placement | None, tuple[float, float]]:
     """The placement its file gives ``scan`` (``start``), evaluated against ``placed``
     (reference frame) and gated, or None; and its (fitness, RMSE)."""
     import open3d as o3d
 
     threshold = 3.0 * voxel
-    result = o3d.pipelines.registration.evaluate_registration(to_open3d(scan), to_open3d(placed), threshold, start)
+    result = o3d.pipelines.registration.evaluate_registration(
+        to_open3d(scan), to_open3d(placed), threshold, start
+    )
     fitness, rmse = float(result.fitness), float(result.inlier_rmse)
-    return (Placement(start, "file", fitness, rmse) if _passes(fitness, rmse, threshold, gates) else None), (fitness, rmse)
+    return (
+        Placement(start, "file", fitness, rmse)
+        if _passes(fitness, rmse, threshold, gates)
+        else None
+    ), (fitness, rmse)
 
 
-def _place(scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates) -> tuple[Placement | None, tuple[float, float]]:
+def _place(
+    scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gates
+) -> tuple[Placement | None, tuple[float, float]]:
     """A gated placement of ``scan`` onto ``placed`` (reference frame; both with normals) by
     ICP from ``start``, else by global registration, or None; and the best (fitness, RMSE)
     seen."""
@@ -142,11 +199,17 @@ def _place(scan: Scan, placed: Scan, start: np.ndarray, voxel: float, gates: Gat
     seen = []
     icp = align_scan(scan, placed, init=start, voxel_m=voxel)
     if _passes(icp.fitness, icp.rmse_m, threshold, gates):
-        return Placement(icp.target_from_source, "icp", icp.fitness, icp.rmse_m), (icp.fitness, icp.rmse_m)
+        return Placement(icp.target_from_source, "icp", icp.fitness, icp.rmse_m), (
+            icp.fitness,
+            icp.rmse_m,
+        )
     seen.append((icp.fitness, icp.rmse_m))
     refined = align_scan(scan, placed, init=global_alignment(scan, placed, voxel), voxel_m=voxel)
     if _passes(refined.fitness, refined.rmse_m, threshold, gates):
-        return Placement(refined.target_from_source, "global", refined.fitness, refined.rmse_m), (refined.fitness, refined.rmse_m)
+        return Placement(refined.target_from_source, "global", refined.fitness, refined.rmse_m), (
+            refined.fitness,
+            refined.rmse_m,
+        )
     seen.append((refined.fitness, refined.rmse_m))
     return None, max(seen)
 
@@ -168,20 +231,37 @@ def global_alignment(source: Scan, target: Scan, voxel_m: float, seed: int = 0) 
         cloud = to_open3d(scan).voxel_down_sample(size)
         cloud.normalize_normals()
         clouds.append(cloud)
-        features.append(reg.compute_fpfh_feature(cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * size, max_nn=100)))
+        features.append(
+            reg.compute_fpfh_feature(
+                cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * size, max_nn=100)
+            )
+        )
     o3d.utility.random.seed(seed)  # RANSAC's samples: the same scans give the same start
     distance = 1.5 * size
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):  # "too few correspondences" is the gates' call
+    with o3d.utility.VerbosityContextManager(
+        o3d.utility.VerbosityLevel.Error
+    ):  # "too few correspondences" is the gates' call
         result = reg.registration_ransac_based_on_feature_matching(
-            clouds[0], clouds[1], features[0], features[1], True, distance,
-            reg.TransformationEstimationPointToPoint(False), 3,
-            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(distance)],
+            clouds[0],
+            clouds[1],
+            features[0],
+            features[1],
+            True,
+            distance,
+            reg.TransformationEstimationPointToPoint(False),
+            3,
+            [
+                reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                reg.CorrespondenceCheckerBasedOnDistance(distance),
+            ],
             reg.RANSACConvergenceCriteria(100000, 0.999),
         )
     return np.asarray(result.transformation, np.float64)
 
 
-def _pose_graph(scans: list[Scan], placements: list[Placement], voxel: float, gates: Gates) -> list[Placement]:
+def _pose_graph(
+    scans: list[Scan], placements: list[Placement], voxel: float, gates: Gates
+) -> list[Placement]:
     """Multiway refinement: a pose graph over every overlapping pair (pairwise ICP edges),
     optimised with the first scan fixed (stations registered by their file are nodes like the
     rest)."""
@@ -196,23 +276,43 @@ def _pose_graph(scans: list[Scan], placements: list[Placement], voxel: float, ga
     edges = 0
     for i in range(len(scans)):
         for j in range(i + 1, len(scans)):
-            j_from_i_start = np.linalg.inv(placements[j].reference_from_station) @ placements[i].reference_from_station
+            j_from_i_start = (
+                np.linalg.inv(placements[j].reference_from_station)
+                @ placements[i].reference_from_station
+            )
             pair = align_scan(scans[i], scans[j], init=j_from_i_start, voxel_m=voxel, levels=1)
             if not _passes(pair.fitness, pair.rmse_m, threshold, gates):
                 continue
-            information = reg.get_information_matrix_from_point_clouds(clouds[i], clouds[j], threshold, pair.target_from_source)
+            information = reg.get_information_matrix_from_point_clouds(
+                clouds[i], clouds[j], threshold, pair.target_from_source
+            )
             # neighbours in the station order are the odometry; other pairs close loops and may be pruned
-            graph.edges.append(reg.PoseGraphEdge(i, j, pair.target_from_source, information, uncertain=j != i + 1))
+            graph.edges.append(
+                reg.PoseGraphEdge(i, j, pair.target_from_source, information, uncertain=j != i + 1)
+            )
             edges += 1
     if edges < len(scans) - 1:
         return placements  # too few overlaps for a graph: the sequential placements stand
-    option = reg.GlobalOptimizationOption(max_correspondence_distance=threshold, edge_prune_threshold=0.25, reference_node=0)
+    option = reg.GlobalOptimizationOption(
+        max_correspondence_distance=threshold, edge_prune_threshold=0.25, reference_node=0
+    )
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        reg.global_optimization(graph, reg.GlobalOptimizationLevenbergMarquardt(), reg.GlobalOptimizationConvergenceCriteria(), option)
+        reg.global_optimization(
+            graph,
+            reg.GlobalOptimizationLevenbergMarquardt(),
+            reg.GlobalOptimizationConvergenceCriteria(),
+            option,
+        )
     reference_from_first = np.linalg.inv(np.asarray(graph.nodes[0].pose))
     refined = []
     for p, node in zip(placements, graph.nodes):
         pose = reference_from_first @ np.asarray(node.pose)
-        refined.append(Placement(pose, p.method if p.method == "reference" else p.method + " + pose graph", p.fitness, p.rmse_m))
+        refined.append(
+            Placement(
+                pose,
+                p.method if p.method == "reference" else p.method + " + pose graph",
+                p.fitness,
+                p.rmse_m,
+            )
+        )
     return refined
-

@@ -4,12 +4,21 @@ The core: :class:`CameraGrid` (camera-grid model), :func:`open` / :class:`LightF
 reader), :class:`LightFieldWriter` (atomic, resumable writer), :func:`validate`. Renderer
 backends (bpy, Mitsuba) load lazily; importing lfsynth imports neither.
 """
-__version__ = "0.1.0"
 
-from .camera import CameraGrid
-from .errors import InputError
-from .lightfield import LightField, open
-from .validate import validate
-from .writer import LightFieldWriter
+from lfsynth import _renamed
+from lfsynth.core import __version__
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField, open
+from lfsynth.core.validate import validate
+from lfsynth.core.writer import LightFieldWriter
 
-__all__ = ["CameraGrid", "InputError", "LightField", "LightFieldWriter", "open", "validate", "__version__"]
+__all__ = [
+    "CameraGrid",
+    "InputError",
+    "LightField",
+    "LightFieldWriter",
+    "open",
+    "validate",
+    "__version__",
+]

@@ -4,11 +4,11 @@ World frame: z up, metres. The centre camera sits at ``(0, -distance, height)`` 
 +y, so a point's planar depth is ``y + distance`` and a rectangle turned by :data:`FACE` at
 ``y = z - distance`` is a fronto-parallel plane at planar depth ``z``.
 """
+
 from __future__ import annotations
 
-from lfsynth.camera import CameraGrid
-from lfsynth.scene import Scene, look_at, transform
-from lfsynth.scene import lights, materials, shapes, textures
+from lfsynth.core.camera import CameraGrid
+from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
 
 #: turns a rectangle (normal +z, texture up +y) to face the camera (-y), texture up = +z
 FACE = (90.0, 0.0, 0.0)
@@ -16,7 +16,14 @@ DISTANCE = 3.0
 HEIGHT = 1.0
 
 
-def rig(z_near: float, z_far: float, d_near: float, d_far: float, resolution=(512, 512), focal_length_mm: float = 40.0) -> CameraGrid:
+def rig(
+    z_near: float,
+    z_far: float,
+    d_near: float,
+    d_far: float,
+    resolution=(512, 512),
+    focal_length_mm: float = 40.0,
+) -> CameraGrid:
     """9×9 views whose baseline and focus map planar depths z_near/z_far to d_near/d_far px."""
     camera = CameraGrid(
         grid=(9, 9),
@@ -38,23 +45,40 @@ def fronto(z: float, x: float = 0.0, up: float = 0.0, roll_deg: float = 0.0):
     return transform(translate=at(z, x, up), rotate_deg=(90.0, roll_deg, 0.0))
 
 
-def backdrop(scene: Scene, z: float, material, width: float = 8.0, height: float = 6.0, name: str = "backdrop"):
+def backdrop(
+    scene: Scene,
+    z: float,
+    material,
+    width: float = 8.0,
+    height: float = 6.0,
+    name: str = "backdrop",
+):
     """A large fronto-parallel plane at planar depth ``z``."""
     return scene.add(name, shapes.rectangle(width, height), material, fronto(z))
 
 
 def studio(scene: Scene, strength: float = 6.0, sky: float = 0.3) -> None:
     """An area light above and behind the camera plus a dim uniform sky."""
-    scene.add_area_light("light", (strength, strength, strength), 2.0, 2.0, transform(translate=(0.0, -DISTANCE + 0.5, HEIGHT + 2.5), rotate_deg=(180.0, 0.0, 0.0)))
+    scene.add_area_light(
+        "light",
+        (strength, strength, strength),
+        2.0,
+        2.0,
+        transform(translate=(0.0, -DISTANCE + 0.5, HEIGHT + 2.5), rotate_deg=(180.0, 0.0, 0.0)),
+    )
     scene.add_light(lights.ConstantEnvironment((sky, sky, sky)))
 
 
 def floor(scene: Scene, material=None, name: str = "floor"):
     """A floor at z = 0 under the stage (default: a grey-brown checkerboard)."""
-    material = material or materials.Diffuse(textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5))))
+    material = material or materials.Diffuse(
+        textures.checker(512, 24, ((0.15, 0.15, 0.15), (0.6, 0.55, 0.5)))
+    )
     return scene.add(name, shapes.rectangle(12.0, 12.0), material)
 
 
 def noise_backdrop(scene: Scene, z: float, seed: int, name: str = "backdrop"):
     """The usual background: a fronto-parallel plane of colourful value noise at planar depth z."""
-    return backdrop(scene, z, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)), name=name)
+    return backdrop(
+        scene, z, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)), name=name
+    )

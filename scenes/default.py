@@ -6,13 +6,13 @@ in view — Lambertian texture (box, floor, wall), glossy plastic (sphere), a pa
 is the printed panel behind it. GT: depth, disparity, normals, labels, material classes, edges,
 layer 1 in the mirror and through the pane. World frame: z up, metres; the camera looks along +y.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from lfsynth.camera import CameraGrid
-from lfsynth.scene import Scene, look_at, transform
-from lfsynth.scene import lights, materials, shapes, textures
+from lfsynth.core.camera import CameraGrid
+from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
 
 CATEGORY = "demo"
 
@@ -42,10 +42,26 @@ def build(
     sphere_segments: int = 48,
 ) -> Scene:
     """The default scene; ``seed`` varies every texture, the rest the materials and the light."""
-    scene = Scene("default", camera=camera_grid(), category=CATEGORY, description=__doc__.splitlines()[0])
-    scene.add("floor", shapes.rectangle(6.0, 6.0), materials.Diffuse(textures.checker(512, 24, ((0.12, 0.12, 0.12), (0.55, 0.5, 0.45)))))
-    scene.add("wall", shapes.rectangle(6.0, 3.0), materials.Diffuse(textures.noise(1024, cells=24, seed=seed)), transform(translate=(0.0, 1.8, 1.5), rotate_deg=FACE_CAMERA))
-    scene.add("side_wall", shapes.rectangle(6.0, 3.0), materials.Diffuse(textures.stripes(512, 20, 30.0, ((0.1, 0.3, 0.15), (0.7, 0.65, 0.4)))), transform(translate=(-1.9, 0.0, 1.5), rotate_deg=(90.0, 0.0, 90.0)))
+    scene = Scene(
+        "default", camera=camera_grid(), category=CATEGORY, description=__doc__.splitlines()[0]
+    )
+    scene.add(
+        "floor",
+        shapes.rectangle(6.0, 6.0),
+        materials.Diffuse(textures.checker(512, 24, ((0.12, 0.12, 0.12), (0.55, 0.5, 0.45)))),
+    )
+    scene.add(
+        "wall",
+        shapes.rectangle(6.0, 3.0),
+        materials.Diffuse(textures.noise(1024, cells=24, seed=seed)),
+        transform(translate=(0.0, 1.8, 1.5), rotate_deg=FACE_CAMERA),
+    )
+    scene.add(
+        "side_wall",
+        shapes.rectangle(6.0, 3.0),
+        materials.Diffuse(textures.stripes(512, 20, 30.0, ((0.1, 0.3, 0.15), (0.7, 0.65, 0.4)))),
+        transform(translate=(-1.9, 0.0, 1.5), rotate_deg=(90.0, 0.0, 90.0)),
+    )
     scene.add(
         "box",
         shapes.box((0.5, 0.5, 0.5)),
@@ -64,10 +80,37 @@ def build(
         materials.Mirror(alpha=mirror_alpha, base=(0.05, 0.05, 0.05)),
         transform(translate=(0.85, 0.35, 0.6), rotate_deg=(90.0, 0.0, -40.0)),
     )
-    scene.add("panel", shapes.rectangle(0.9, 0.9), materials.Diffuse(textures.print_like(1024, seed=seed + 2)), transform(translate=(0.05, 1.1, 0.75), rotate_deg=FACE_CAMERA))
+    scene.add(
+        "panel",
+        shapes.rectangle(0.9, 0.9),
+        materials.Diffuse(textures.print_like(1024, seed=seed + 2)),
+        transform(translate=(0.05, 1.1, 0.75), rotate_deg=FACE_CAMERA),
+    )
     dirt = textures.noise_field((512, 512), cells=10, octaves=3, seed=seed + 3)
-    tint = 1.0 - pane_dirt * np.clip(dirt - 0.3, 0.0, 1.0)[..., None] * np.array([1.0, 1.0, 1.1], np.float32) / 0.7
-    scene.add("pane", shapes.rectangle(0.7, 0.7), materials.ThinGlass(1.5, textures.Texture(np.clip(tint, 0, 1), {"kind": "dirt", "amount": pane_dirt, "seed": seed + 3})), transform(translate=(0.1, 0.6, 0.75), rotate_deg=FACE_CAMERA))
-    scene.add_area_light("light", (light, light, light), 1.5, 1.5, transform(translate=(0.0, -1.0, 3.2), rotate_deg=(180.0, 0.0, 0.0)))
+    tint = (
+        1.0
+        - pane_dirt
+        * np.clip(dirt - 0.3, 0.0, 1.0)[..., None]
+        * np.array([1.0, 1.0, 1.1], np.float32)
+        / 0.7
+    )
+    scene.add(
+        "pane",
+        shapes.rectangle(0.7, 0.7),
+        materials.ThinGlass(
+            1.5,
+            textures.Texture(
+                np.clip(tint, 0, 1), {"kind": "dirt", "amount": pane_dirt, "seed": seed + 3}
+            ),
+        ),
+        transform(translate=(0.1, 0.6, 0.75), rotate_deg=FACE_CAMERA),
+    )
+    scene.add_area_light(
+        "light",
+        (light, light, light),
+        1.5,
+        1.5,
+        transform(translate=(0.0, -1.0, 3.2), rotate_deg=(180.0, 0.0, 0.0)),
+    )
     scene.add_light(lights.ConstantEnvironment((0.25, 0.25, 0.28)))
     return scene

@@ -3,16 +3,18 @@
 Difficulty: smoothly curved surfaces, convex and concave, whose disparity is not planar. GT: depth,
 disparity, smooth normals, labels, edges at the rims.
 """
+
 import numpy as np
 
-from lfsynth.scene import Scene, materials, shapes, textures, transform
-
 from lfsynth.scenes._stage import at, backdrop, rig, studio
+from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
 
 CATEGORY = "stratified"
 
 
-def dome_heights(radii, spacing: float, samples_per_m: int = 160) -> tuple[np.ndarray, float, float]:
+def dome_heights(
+    radii, spacing: float, samples_per_m: int = 160
+) -> tuple[np.ndarray, float, float]:
     """Heights of a plate with hemispheres of ``radii`` (m, negative = dish) in a row."""
     width, height = spacing * len(radii), spacing
     xs = np.linspace(0.0, width, int(width * samples_per_m) + 1)
@@ -28,10 +30,23 @@ def dome_heights(radii, spacing: float, samples_per_m: int = 160) -> tuple[np.nd
 
 def build(radius: float = 0.2, depth: float = 3.2, seed: int = 0) -> Scene:
     camera = rig(depth - radius - 0.05, depth + radius + 0.6, 1.2, -1.2)
-    scene = Scene("hemispheres", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    heights, width, height = dome_heights([radius, -radius, radius * 0.6, -radius * 0.6, radius * 0.35], spacing=2.2 * radius)
+    scene = Scene(
+        "hemispheres", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
+    )
+    heights, width, height = dome_heights(
+        [radius, -radius, radius * 0.6, -radius * 0.6, radius * 0.35], spacing=2.2 * radius
+    )
     texture = materials.Diffuse(textures.noise(1024, cells=40, seed=seed))
-    scene.add("plate", shapes.heightfield(heights, width, height), texture, transform(translate=at(depth), rotate_deg=(90.0, 0.0, 0.0)))
-    backdrop(scene, depth + radius + 0.6, materials.Diffuse(textures.stripes(512, 20, 45.0, ((0.2, 0.25, 0.3), (0.6, 0.6, 0.55)))))
+    scene.add(
+        "plate",
+        shapes.heightfield(heights, width, height),
+        texture,
+        transform(translate=at(depth), rotate_deg=(90.0, 0.0, 0.0)),
+    )
+    backdrop(
+        scene,
+        depth + radius + 0.6,
+        materials.Diffuse(textures.stripes(512, 20, 45.0, ((0.2, 0.25, 0.3), (0.6, 0.6, 0.55)))),
+    )
     studio(scene)
     return scene

@@ -3,12 +3,14 @@
 Difficulty: disparities beyond the +-1 px that many EPI estimators assume, so they must refocus
 or search wider. GT: depth, disparity (within +-3 px), normals, labels, edges.
 """
-from lfsynth.scene import Scene
 
 from lfsynth.scenes.lambertian_small import lambertian_scene
+from lfsynth.synthesis.scene import Scene
 
 CATEGORY = "lambertian"
 
 
 def build(seed: int = 0, near: float = 2.3, far: float = 4.0, max_disparity: float = 3.0) -> Scene:
-    return lambertian_scene("lambertian_large", __doc__.splitlines()[0], max_disparity, seed, near, far)
+    return lambertian_scene(
+        "lambertian_large", __doc__.splitlines()[0], max_disparity, seed, near, far
+    )

@@ -3,16 +3,20 @@
 Difficulty: occlusion boundaries at many scales; estimators fatten foreground bars or lose the
 thinnest ones. GT: depth, disparity, normals, labels (one per bar), edges along every bar.
 """
-from lfsynth.scene import Scene, materials, shapes, textures
 
 from lfsynth.scenes._stage import backdrop, fronto, rig, studio
+from lfsynth.synthesis.scene import Scene, materials, shapes, textures
 
 CATEGORY = "stratified"
 
 
-def build(bars: int = 10, bar_depth: float = 2.4, background_depth: float = 3.6, seed: int = 0) -> Scene:
+def build(
+    bars: int = 10, bar_depth: float = 2.4, background_depth: float = 3.6, seed: int = 0
+) -> Scene:
     camera = rig(bar_depth, background_depth, 1.5, -1.5)
-    scene = Scene("occlusion_comb", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
+    scene = Scene(
+        "occlusion_comb", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
+    )
     backdrop(scene, background_depth, materials.Diffuse(textures.noise(1024, cells=40, seed=seed)))
     pixel_m = bar_depth / camera.focal_length_px  # one pixel at the bars' depth
     widths = [pixel_m * w for w in (1, 1.5, 2, 3, 4, 5, 6, 8, 10, 12)[:bars]]
@@ -20,10 +24,18 @@ def build(bars: int = 10, bar_depth: float = 2.4, background_depth: float = 3.6,
     bar_texture = textures.stripes(256, 24, 90.0, ((0.6, 0.15, 0.1), (0.9, 0.8, 0.3)))
     for i, width in enumerate(widths):
         x = -span / 2 + span * (i + 0.5) / len(widths)
-        scene.add(f"bar_{i}", shapes.rectangle(width, 3.0), materials.Diffuse(bar_texture), fronto(bar_depth, x=x))
+        scene.add(
+            f"bar_{i}",
+            shapes.rectangle(width, 3.0),
+            materials.Diffuse(bar_texture),
+            fronto(bar_depth, x=x),
+        )
     # the benchmark's backgammon: thinning on the bars, fattening on the background within 3 px
     # of them
     scene.stratified = "backgammon"
-    scene.region_masks = {"mask_foreground_thinning": [["bar_*", 1]], "mask_foreground_fattening": [["backdrop", 1, ["bar_*", 3.0]]]}
+    scene.region_masks = {
+        "mask_foreground_thinning": [["bar_*", 1]],
+        "mask_foreground_fattening": [["backdrop", 1, ["bar_*", 3.0]]],
+    }
     studio(scene)
     return scene

@@ -1,4 +1,5 @@
 """Shared fixtures: small camera grids, analytic light fields, the HCI benchmark scene."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from lfsynth import CameraGrid
-from lfsynth.testpattern import write_test_pattern
+from lfsynth.simulation.testpattern import write_test_pattern
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 BACKGAMMON = SHARED / "hci" / "backgammon"
@@ -17,13 +18,27 @@ CFG_ALL = SHARED / "hci" / "parameters_cfg_all"
 @pytest.fixture
 def small_camera() -> CameraGrid:
     """5x5 views of 48x64 px (Y x X), 10 mm baseline, focus at 2 m."""
-    return CameraGrid(grid=(5, 5), resolution=(48, 64), baseline_m=(0.01, 0.01), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+    return CameraGrid(
+        grid=(5, 5),
+        resolution=(48, 64),
+        baseline_m=(0.01, 0.01),
+        focal_length_mm=50.0,
+        sensor_size_mm=36.0,
+        focus_distance_m=2.0,
+    )
 
 
 @pytest.fixture
 def render_camera() -> CameraGrid:
     """3x3 views of 48x64 px (Y x X), 30 mm baseline, 40 mm lens, focus at 2.5 m: small renders."""
-    return CameraGrid(grid=(3, 3), resolution=(48, 64), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5)
+    return CameraGrid(
+        grid=(3, 3),
+        resolution=(48, 64),
+        baseline_m=(0.03, 0.03),
+        focal_length_mm=40,
+        sensor_size_mm=36,
+        focus_distance_m=2.5,
+    )
 
 
 @pytest.fixture
@@ -52,11 +67,13 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
     w, x, y, z = q
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     pose = np.eye(4)
     pose[:3, :3] = r
     pose[:3, 3] = rng.normal(size=3)

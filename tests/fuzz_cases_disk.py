@@ -6,6 +6,7 @@ set by the runner for the case alone) and, where the test may mount one, on a fu
 (ENOSPC). Each must end in one line naming the output, leave no lock and no partial output —
 except a light field's ``OUT.partial`` that the same command resumes, which the line names.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,14 +28,33 @@ def cases(root: Path, base: dict) -> list[Case]:
     root.mkdir(parents=True, exist_ok=True)
     found = []
     for i, (name, argv, resumable) in enumerate(_commands(base, root / "limit")):
-        found.append(Case(KIND, f"file size limit / {name}", argv, [str(base["h5"]), str(base["hci2016"])], [argv_output(argv)], must_fail=True,
-                          keeps_partial=resumable, file_size_limit=FILE_SIZE_LIMIT))
+        found.append(
+            Case(
+                KIND,
+                f"file size limit / {name}",
+                argv,
+                [str(base["h5"]), str(base["hci2016"])],
+                [argv_output(argv)],
+                must_fail=True,
+                keeps_partial=resumable,
+                file_size_limit=FILE_SIZE_LIMIT,
+            )
+        )
     disk = root / "small_disk"
     if _mount(disk):
         (disk / "filler").write_bytes(b"\0" * (36 << 10))  # what is left holds no output
         for name, argv, resumable in _commands(base, disk):
-            found.append(Case(KIND, f"full tmpfs / {name}", argv, [str(base["h5"]), str(base["hci2016"])], [argv_output(argv)], must_fail=True,
-                              keeps_partial=resumable))
+            found.append(
+                Case(
+                    KIND,
+                    f"full tmpfs / {name}",
+                    argv,
+                    [str(base["h5"]), str(base["hci2016"])],
+                    [argv_output(argv)],
+                    must_fail=True,
+                    keeps_partial=resumable,
+                )
+            )
     return found
 
 
@@ -48,10 +68,22 @@ def _commands(base: dict, out: Path) -> list[tuple[str, list[str], bool]]:
     out.mkdir(parents=True, exist_ok=True)
     h5 = str(base["h5"])
     return [
-        ("import hci2016 (light field)", ["import", str(base["hci2016"]), "--format", "hci2016", "-o", str(out / "imported.h5")], True),
+        (
+            "import hci2016 (light field)",
+            ["import", str(base["hci2016"]), "--format", "hci2016", "-o", str(out / "imported.h5")],
+            True,
+        ),
         ("export hci2016 (folder)", ["export", h5, "--format", "hci2016", str(out / "hci")], False),
-        ("export hci2013 (HDF5 file)", ["export", h5, "--format", "hci2013", str(out / "lf2013.h5")], False),
-        ("estimate -o .h5", ["estimate", h5, "--method", "st", "-o", str(out / "estimate.h5")], False),
+        (
+            "export hci2013 (HDF5 file)",
+            ["export", h5, "--format", "hci2013", str(out / "lf2013.h5")],
+            False,
+        ),
+        (
+            "estimate -o .h5",
+            ["estimate", h5, "--method", "st", "-o", str(out / "estimate.h5")],
+            False,
+        ),
         ("preview (PNG)", ["preview", h5, "-o", str(out / "sheet.png")], False),
     ]
 
@@ -60,7 +92,11 @@ def _mount(where: Path) -> bool:
     """Mount a tmpfs of :data:`SMALL_DISK` at ``where``; False where that is not permitted."""
     where.mkdir(parents=True, exist_ok=True)
     try:
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={SMALL_DISK}", "tmpfs", str(where)], capture_output=True, timeout=30)
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={SMALL_DISK}", "tmpfs", str(where)],
+            capture_output=True,
+            timeout=30,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
     return done.returncode == 0

@@ -8,6 +8,7 @@ digest them, which would block) nor as outputs (they stay where they are); the v
 link points to are inputs, so a write through the link shows. tests/test_write_failures.py
 checks the types of the nodes afterwards.
 """
+
 from __future__ import annotations
 
 import os
@@ -23,7 +24,11 @@ def cases(root: Path, base: dict) -> list[Case]:
     """The cases of this class, their inputs written under ``root`` (``base``: the corpus's
     small valid inputs, :func:`fuzz_corpus.base_inputs`)."""
     root.mkdir(parents=True, exist_ok=True)
-    return _dev_null_cases(base) + _node_cases(root / "nodes", base) + _planted_cases(root / "planted", base)
+    return (
+        _dev_null_cases(base)
+        + _node_cases(root / "nodes", base)
+        + _planted_cases(root / "planted", base)
+    )
 
 
 def _commands(base: dict, out: str) -> dict[str, list[str]]:
@@ -37,7 +42,18 @@ def _commands(base: dict, out: str) -> dict[str, list[str]]:
         "export hci2013": ["export", h5, "--format", "hci2013", out],
         "export hci2016": ["export", h5, "--format", "hci2016", out],
         "import": ["import", str(base["hci2016"]), "-o", out],
-        "render": ["render", "lambertian_small", "--grid", "1x1", "--resolution", "8x8", "--spp", "1", "-o", out],
+        "render": [
+            "render",
+            "lambertian_small",
+            "--grid",
+            "1x1",
+            "--resolution",
+            "8x8",
+            "--spp",
+            "1",
+            "-o",
+            out,
+        ],
     }
 
 
@@ -46,7 +62,11 @@ def _dev_null_cases(base: dict) -> list[Case]:
     found = []
     for name, argv in _commands(base, "/dev/null").items():
         if name != "estimate":  # estimate wants .pfm/.png/.h5: its device case is in _node_cases
-            found.append(Case(KIND, f"/dev/null --overwrite / {name}", argv + ["--overwrite"], must_fail=True))
+            found.append(
+                Case(
+                    KIND, f"/dev/null --overwrite / {name}", argv + ["--overwrite"], must_fail=True
+                )
+            )
     return found
 
 
@@ -55,18 +75,49 @@ def _node_cases(root: Path, base: dict) -> list[Case]:
     root.mkdir(parents=True)
     victim = root / "victim.pfm"
     victim.write_bytes(b"Pf\n1 1\n-1\n\0\0\0\0")
-    nodes = {"fifo": _fifo(root / "fifo.pfm"), "socket": _socket(root / "socket.pfm"), "device": _device(root / "device.pfm"),
-             "link": _link(root / "link.pfm", victim)}
+    nodes = {
+        "fifo": _fifo(root / "fifo.pfm"),
+        "socket": _socket(root / "socket.pfm"),
+        "device": _device(root / "device.pfm"),
+        "link": _link(root / "link.pfm", victim),
+    }
     found = []
     for kind, node in nodes.items():
         if node is None:
             continue
-        for name, overwrite in (("estimate", []), ("estimate", ["--overwrite"]), ("preview", ["--overwrite"]), ("export hci2013", ["--overwrite"])):
+        for name, overwrite in (
+            ("estimate", []),
+            ("estimate", ["--overwrite"]),
+            ("preview", ["--overwrite"]),
+            ("export hci2013", ["--overwrite"]),
+        ):
             label = f"{kind} as the output{' --overwrite' if overwrite else ''} / {name}"
-            found.append(Case(KIND, label, _commands(base, str(node))[name] + overwrite, [str(victim)], must_fail=True))
+            found.append(
+                Case(
+                    KIND,
+                    label,
+                    _commands(base, str(node))[name] + overwrite,
+                    [str(victim)],
+                    must_fail=True,
+                )
+            )
     folder_fifo = _fifo(root / "fifo_folder")  # where a folder goes
-    found.append(Case(KIND, "fifo as the output folder --overwrite / export hci2016", _commands(base, str(folder_fifo))["export hci2016"] + ["--overwrite"], must_fail=True))
-    found.append(Case(KIND, "fifo as the light field --overwrite / import", _commands(base, str(nodes["fifo"]))["import"] + ["--overwrite"], must_fail=True))
+    found.append(
+        Case(
+            KIND,
+            "fifo as the output folder --overwrite / export hci2016",
+            _commands(base, str(folder_fifo))["export hci2016"] + ["--overwrite"],
+            must_fail=True,
+        )
+    )
+    found.append(
+        Case(
+            KIND,
+            "fifo as the light field --overwrite / import",
+            _commands(base, str(nodes["fifo"]))["import"] + ["--overwrite"],
+            must_fail=True,
+        )
+    )
     return found
 
 
@@ -78,16 +129,37 @@ def _planted_cases(root: Path, base: dict) -> list[Case]:
     victim = root / "victim.txt"
     victim.write_text("precious\n")
     found = []
-    every = {"fifo": _fifo, "socket": _socket, "device": _device, "link": lambda p: _link(p, victim), "hard link": lambda p: _hard_link(p, victim)}
+    every = {
+        "fifo": _fifo,
+        "socket": _socket,
+        "device": _device,
+        "link": lambda p: _link(p, victim),
+        "hard link": lambda p: _hard_link(p, victim),
+    }
     some = {kind: every[kind] for kind in ("fifo", "link")}
-    for i, (name, ext, plants) in enumerate((("estimate", ".pfm", every), ("import", ".h5", every), ("preview", ".png", some), ("export hci2013", ".h5", some),
-                                            ("export hci2016", "", some))):
+    for i, (name, ext, plants) in enumerate(
+        (
+            ("estimate", ".pfm", every),
+            ("import", ".h5", every),
+            ("preview", ".png", some),
+            ("export hci2013", ".h5", some),
+            ("export hci2016", "", some),
+        )
+    ):
         for suffix in (".partial", ".lock"):
             for kind, plant in plants.items():
                 out = root / f"{i}_{kind.replace(' ', '_')}{suffix.replace('.', '_')}{ext}"
                 if plant(Path(str(out) + suffix)) is None:
                     continue
-                found.append(Case(KIND, f"{kind} at OUT{suffix} / {name}", _commands(base, str(out))[name], [str(victim)], must_fail=True))
+                found.append(
+                    Case(
+                        KIND,
+                        f"{kind} at OUT{suffix} / {name}",
+                        _commands(base, str(out))[name],
+                        [str(victim)],
+                        must_fail=True,
+                    )
+                )
     return found
 
 

@@ -6,6 +6,7 @@ A :class:`Case` is one command line on one generated input. Every case must end 
 traceback, an internal error, a hang, a blow-up of memory, a changed input or a left-behind
 output. ``must_fail`` cases (inputs that are wrong by construction) may not exit 0.
 """
+
 from __future__ import annotations
 
 import json
@@ -51,12 +52,19 @@ class Case:
 def base_inputs(root: Path) -> dict[str, Path]:
     """Small valid inputs of every kind, written once into ``root``."""
     from lfsynth import CameraGrid
+    from lfsynth.core.lightfield import LightField
     from lfsynth.interop import export_lightfield
-    from lfsynth.lightfield import LightField
-    from lfsynth.testpattern import write_test_pattern
+    from lfsynth.simulation.testpattern import write_test_pattern
 
     root.mkdir(parents=True, exist_ok=True)
-    camera = CameraGrid(grid=(3, 3), resolution=(24, 32), baseline_m=(0.01, 0.01), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+    camera = CameraGrid(
+        grid=(3, 3),
+        resolution=(24, 32),
+        baseline_m=(0.01, 0.01),
+        focal_length_mm=50.0,
+        sensor_size_mm=36.0,
+        focus_distance_m=2.0,
+    )
     base = {"h5": root / "plates.h5"}
     write_test_pattern(str(base["h5"]), camera)
     with LightField(base["h5"]) as lf:
@@ -82,8 +90,17 @@ def _lytro_inputs(root: Path) -> dict[str, Path]:
             white += np.exp(-((ys - cy) ** 2 + (xs - cx) ** 2) / (2 * 2.5**2))
     white = 168 + np.clip(white, 0, 1) * 3500
     raw = 168 + (white - 168) * (0.5 + 0.4 * np.sin(xs / 7) * np.cos(ys / 5))
-    meta = {"image": {"width": W, "height": H, "rawDetails": {"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": 168, "white": 4095},
-                                                              "mosaic": {"upperLeftPixel": "b"}}}}
+    meta = {
+        "image": {
+            "width": W,
+            "height": H,
+            "rawDetails": {
+                "pixelPacking": {"bitsPerPixel": 12},
+                "pixelFormat": {"black": 168, "white": 4095},
+                "mosaic": {"upperLeftPixel": "b"},
+            },
+        }
+    }
     write_lfp(root / "raw.lfp", pack_raw(np.round(raw).astype(np.uint16), 12), meta)
     write_lfp(root / "white.lfp", pack_raw(np.round(white).astype(np.uint16), 12), meta)
     return {"lfp_raw": root / "raw.lfp", "lfp_white": root / "white.lfp"}
@@ -92,10 +109,16 @@ def _lytro_inputs(root: Path) -> dict[str, Path]:
 def _raytrix_inputs(root: Path) -> dict[str, Path]:
     """A small focused-plenoptic raw (PNG) and its calibration XML (16 px micro-lenses)."""
     from lfsynth.capture.raytrix import LensType, RaytrixCalibration, write_calibration
-    from lfsynth.interop.images import write_image
+    from lfsynth.core.images import write_image
 
-    calib = RaytrixCalibration(16.0, 0.0, (0.0, 0.0), (1.0, 0.0), (0.5, math.sqrt(3) / 2),
-                               (LensType((0, 0), 2.0, 4.0), LensType((1, 0), 3.0, 6.0), LensType((2, 0), 5.0, 8.0)))
+    calib = RaytrixCalibration(
+        16.0,
+        0.0,
+        (0.0, 0.0),
+        (1.0, 0.0),
+        (0.5, math.sqrt(3) / 2),
+        (LensType((0, 0), 2.0, 4.0), LensType((1, 0), 3.0, 6.0), LensType((2, 0), 5.0, 8.0)),
+    )
     write_calibration(root / "calib.xml", calib)
     ys, xs = np.mgrid[0:160, 0:192]
     image = (127 + 100 * np.sin(xs / 5.0) * np.cos(ys / 7.0)).astype(np.uint8)
@@ -109,33 +132,68 @@ def _scan_inputs(root: Path, camera) -> dict[str, Path]:
     from lfsynth.groundtruth.scans import Scan, save_scan
 
     rng = np.random.default_rng(0)
-    points = np.column_stack([rng.uniform(-0.3, 0.3, 3000), rng.uniform(-0.2, 0.2, 3000), np.full(3000, 2.0)])
+    points = np.column_stack(
+        [rng.uniform(-0.3, 0.3, 3000), rng.uniform(-0.2, 0.2, 3000), np.full(3000, 2.0)]
+    )
     save_scan(Scan(points), root / "scan.ply")
     with open(root / "scan_ascii.ply", "w") as fh:
-        fh.write("ply\nformat ascii 1.0\nelement vertex 200\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
+        fh.write(
+            "ply\nformat ascii 1.0\nelement vertex 200\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+        )
         for p in points[:200]:
             fh.write(f"{p[0]:.5f} {p[1]:.5f} {p[2]:.5f}\n")
-    pix = np.column_stack([rng.uniform(2, camera.width - 2, 8), rng.uniform(2, camera.height - 2, 8)])
-    pts = np.column_stack([rng.uniform(-0.2, 0.2, 8), rng.uniform(-0.1, 0.1, 8), rng.uniform(1.9, 2.1, 8)])
+    pix = np.column_stack(
+        [rng.uniform(2, camera.width - 2, 8), rng.uniform(2, camera.height - 2, 8)]
+    )
+    pts = np.column_stack(
+        [rng.uniform(-0.2, 0.2, 8), rng.uniform(-0.1, 0.1, 8), rng.uniform(1.9, 2.1, 8)]
+    )
     write_picks(str(root / "picks.csv"), pix, pts, [f"p{i}" for i in range(8)])
-    return {"scan": root / "scan.ply", "scan_ascii": root / "scan_ascii.ply", "picks": root / "picks.csv"}
+    return {
+        "scan": root / "scan.ply",
+        "scan_ascii": root / "scan_ascii.ply",
+        "picks": root / "picks.csv",
+    }
 
 
 # ----- byte-level mutations ----------------------------------------------------------------------
 def truncations(data: bytes) -> list[tuple[str, bytes]]:
     n = len(data)
-    cuts = sorted({0, 1, 8, 16, 100, 512, 1024, 2048, 4096, n // 10, n // 4, n // 2, 3 * n // 4, 9 * n // 10, n - 100, n - 1})
+    cuts = sorted(
+        {
+            0,
+            1,
+            8,
+            16,
+            100,
+            512,
+            1024,
+            2048,
+            4096,
+            n // 10,
+            n // 4,
+            n // 2,
+            3 * n // 4,
+            9 * n // 10,
+            n - 100,
+            n - 1,
+        }
+    )
     return [(f"truncated at {c}", data[:c]) for c in cuts if 0 <= c < n]
 
 
-def bit_flips(data: bytes, seeds: range, span: int | None = None, count: int = 24, mode: str = "xor") -> list[tuple[str, bytes]]:
+def bit_flips(
+    data: bytes, seeds: range, span: int | None = None, count: int = 24, mode: str = "xor"
+) -> list[tuple[str, bytes]]:
     out = []
     for seed in seeds:
         rng = np.random.default_rng(seed)
         d = bytearray(data)
         limit = min(span or len(d), len(d))
         for pos in rng.choice(limit, min(count, limit), replace=False):
-            d[pos] = d[pos] ^ (1 << int(rng.integers(8))) if mode == "xor" else int(rng.integers(256))
+            d[pos] = (
+                d[pos] ^ (1 << int(rng.integers(8))) if mode == "xor" else int(rng.integers(256))
+            )
         out.append((f"{mode} {count} bytes in the first {limit} (seed {seed})", bytes(d)))
     return out
 
@@ -162,28 +220,35 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
     def attr(path, name, value):
         def edit(f):
             f[path].attrs[name] = value
+
         return edit
 
     def delete(path):
         def edit(f):
             del f[path]
+
         return edit
 
     def replace_views(make):
         def edit(f):
             del f["views"]
             make(f)
+
         return edit
 
     def external_views(f):
         shape = f["views"].shape
         del f["views"]
-        f.create_dataset("views", shape=shape, dtype=np.uint8, external=[(passwd, 0, h5py.h5f.UNLIMITED)])
+        f.create_dataset(
+            "views", shape=shape, dtype=np.uint8, external=[(passwd, 0, h5py.h5f.UNLIMITED)]
+        )
 
     def external_secret(f):
         shape = f["views"].shape
         del f["views"]
-        f.create_dataset("views", shape=shape, dtype=np.uint8, external=[(str(secret), 0, h5py.h5f.UNLIMITED)])
+        f.create_dataset(
+            "views", shape=shape, dtype=np.uint8, external=[(str(secret), 0, h5py.h5f.UNLIMITED)]
+        )
 
     def virtual_views(f):
         shape = f["views"].shape
@@ -205,7 +270,9 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
     def huge_declared(f):  # a consistent camera of 16384² views (within no limit), never written
         f["camera"].attrs["resolution"] = np.array([16384, 16384])
         del f["views"]
-        f.create_dataset("views", shape=(3, 3, 16384, 16384, 3), dtype=np.uint8, chunks=(1, 1, 1024, 1024, 3))
+        f.create_dataset(
+            "views", shape=(3, 3, 16384, 16384, 3), dtype=np.uint8, chunks=(1, 1, 1024, 1024, 3)
+        )
 
     def huge_grid(f):
         f["camera"].attrs["grid"] = np.array([100000, 100000])
@@ -269,18 +336,44 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
         ("camera a dataset", replace_group_with_dataset("camera"), True),
         ("views missing", delete("views"), True),
         ("views a group", replace_views(lambda f: f.create_group("views")), True),
-        ("views wrong dtype", replace_views(lambda f: f.create_dataset("views", data=np.zeros((3, 3, 24, 32, 3), np.float32))), True),
-        ("views wrong shape", replace_views(lambda f: f.create_dataset("views", data=np.zeros((3, 2, 24, 32, 3), np.uint8))), True),
-        ("views 5 channels", replace_views(lambda f: f.create_dataset("views", data=np.zeros((3, 3, 24, 32, 5), np.uint8))), True),
+        (
+            "views wrong dtype",
+            replace_views(
+                lambda f: f.create_dataset("views", data=np.zeros((3, 3, 24, 32, 3), np.float32))
+            ),
+            True,
+        ),
+        (
+            "views wrong shape",
+            replace_views(
+                lambda f: f.create_dataset("views", data=np.zeros((3, 2, 24, 32, 3), np.uint8))
+            ),
+            True,
+        ),
+        (
+            "views 5 channels",
+            replace_views(
+                lambda f: f.create_dataset("views", data=np.zeros((3, 3, 24, 32, 5), np.uint8))
+            ),
+            True,
+        ),
         ("views never written", views_never_written, True),
         ("views declared 16384 square, never written", huge_declared, True),
         ("views in /etc/passwd (external storage)", external_views, True),
         ("views in a file beside (external storage)", external_secret, True),
         ("views virtual from another file", virtual_views, True),
         ("external link", lambda f: f.__setitem__("gt/ext", h5py.ExternalLink(passwd, "/x")), True),
-        ("external link to an HDF5 file", lambda f: f.__setitem__("meta/ext", h5py.ExternalLink(str(other), "/data")), True),
+        (
+            "external link to an HDF5 file",
+            lambda f: f.__setitem__("meta/ext", h5py.ExternalLink(str(other), "/data")),
+            True,
+        ),
         ("soft-link loop", soft_loop, True),
-        ("dangling soft link", lambda f: f.__setitem__("gt/dangling", h5py.SoftLink("/nowhere")), True),
+        (
+            "dangling soft link",
+            lambda f: f.__setitem__("gt/dangling", h5py.SoftLink("/nowhere")),
+            True,
+        ),
         ("reference_view outside", attr("gt", "reference_view", np.array([7, 7])), True),
         ("reference_view a string", attr("gt", "reference_view", "centre"), True),
         ("labels names bad JSON", attr("gt/labels", "names", "{not json"), True),
@@ -294,10 +387,22 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
         ("layer 1 a dataset", layer_dataset, True),
         ("meta missing", delete("meta"), False),
         ("meta a dataset", replace_group_with_dataset("meta"), True),
-        ("meta scene not JSON", lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", "{bad")), True),
-        ("meta scene a number", lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", 42)), True),
+        (
+            "meta scene not JSON",
+            lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", "{bad")),
+            True,
+        ),
+        (
+            "meta scene a number",
+            lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", 42)),
+            True,
+        ),
         ("meta scene deep JSON", deep_json, True),
-        ("meta provenance a group", lambda f: (f["meta"].__delitem__("provenance"), f["meta"].create_group("provenance")), True),
+        (
+            "meta provenance a group",
+            lambda f: (f["meta"].__delitem__("provenance"), f["meta"].create_group("provenance")),
+            True,
+        ),
         ("view_complete declared 1e10", view_complete_huge, True),
         ("1500 attributes", many_attrs, False),
         ("200 nested groups", deep_groups, False),
@@ -314,6 +419,7 @@ def malformed_h5(base: Path, root: Path) -> list[tuple[str, Path, bool]]:
 def delete_attr(path, name):
     def edit(f):
         del f[path].attrs[name]
+
     return edit
 
 
@@ -321,19 +427,32 @@ def replace_group_with_dataset(name):
     def edit(f):
         del f[name]
         f[name] = np.zeros(3)
+
     return edit
 
 
 # ----- PNG ---------------------------------------------------------------------------------------
 def png_chunk(kind: bytes, data: bytes) -> bytes:
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    return (
+        struct.pack(">I", len(data))
+        + kind
+        + data
+        + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    )
 
 
-def png_declaring(width: int, height: int, depth: int = 8, colour: int = 2, idat: bytes | None = None) -> bytes:
+def png_declaring(
+    width: int, height: int, depth: int = 8, colour: int = 2, idat: bytes | None = None
+) -> bytes:
     """A PNG whose header declares ``width × height`` but holds a tiny (or no) image."""
     ihdr = struct.pack(">IIBBBBB", width, height, depth, colour, 0, 0, 0)
     body = zlib.compress(b"\x00" * 64) if idat is None else idat
-    return b"\x89PNG\r\n\x1a\n" + png_chunk(b"IHDR", ihdr) + png_chunk(b"IDAT", body) + png_chunk(b"IEND", b"")
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + png_chunk(b"IHDR", ihdr)
+        + png_chunk(b"IDAT", body)
+        + png_chunk(b"IEND", b"")
+    )
 
 
 def bad_pngs(valid: bytes) -> list[tuple[str, bytes]]:
@@ -360,8 +479,22 @@ def bad_pngs(valid: bytes) -> list[tuple[str, bytes]]:
 
 def _tiff_declaring(width: int, height: int) -> bytes:
     """A baseline TIFF header (one IFD) declaring a ``width × height`` grey image, no data."""
-    entries = [(256, 4, 1, width), (257, 4, 1, height), (258, 3, 1, 8), (259, 3, 1, 1), (262, 3, 1, 1), (273, 4, 1, 8), (277, 3, 1, 1), (278, 4, 1, height), (279, 4, 1, width * height)]
-    ifd = struct.pack("<H", len(entries)) + b"".join(struct.pack("<HHII", *e) for e in entries) + struct.pack("<I", 0)
+    entries = [
+        (256, 4, 1, width),
+        (257, 4, 1, height),
+        (258, 3, 1, 8),
+        (259, 3, 1, 1),
+        (262, 3, 1, 1),
+        (273, 4, 1, 8),
+        (277, 3, 1, 1),
+        (278, 4, 1, height),
+        (279, 4, 1, width * height),
+    ]
+    ifd = (
+        struct.pack("<H", len(entries))
+        + b"".join(struct.pack("<HHII", *e) for e in entries)
+        + struct.pack("<I", 0)
+    )
     return b"II*\x00" + struct.pack("<I", 8) + ifd
 
 
@@ -428,7 +561,7 @@ def bad_cfgs(valid: str) -> list[tuple[str, bytes]]:
 
 # ----- LFP ---------------------------------------------------------------------------------------
 def bad_lfps(raw_path: Path) -> list[tuple[str, bytes]]:
-    from lfsynth.capture.lfp import FILE_MAGIC, section_bytes, reference_of
+    from lfsynth.capture.lfp import FILE_MAGIC, reference_of, section_bytes
 
     data = raw_path.read_bytes()
     cases = truncations(data)[:10] + bit_flips(data, range(6), span=2048, count=12)
@@ -446,7 +579,14 @@ def bad_lfps(raw_path: Path) -> list[tuple[str, bytes]]:
     toc = b'{"picture": {"frameArray": [{"frame": {"metadataRef": "META", "imageRef": "RAW"}}]}}'
 
     def meta(**image):
-        base = {"width": 40, "height": 25, "rawDetails": {"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": 0, "white": 4095}}}
+        base = {
+            "width": 40,
+            "height": 25,
+            "rawDetails": {
+                "pixelPacking": {"bitsPerPixel": 12},
+                "pixelFormat": {"black": 0, "white": 4095},
+            },
+        }
         base.update(image)
         return {"image": base}
 
@@ -460,19 +600,59 @@ def bad_lfps(raw_path: Path) -> list[tuple[str, bytes]]:
         ("width a list", container(toc, meta(width=[40]))),
         ("bits 14", container(toc, meta(rawDetails={"pixelPacking": {"bitsPerPixel": 14}}))),
         ("bits abc", container(toc, meta(rawDetails={"pixelPacking": {"bitsPerPixel": "abc"}}))),
-        ("black level text", container(toc, meta(rawDetails={"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": "low", "white": 4095}}))),
-        ("white level nan", container(toc, meta(rawDetails={"pixelPacking": {"bitsPerPixel": 12}, "pixelFormat": {"black": 0, "white": float("nan")}}))),
+        (
+            "black level text",
+            container(
+                toc,
+                meta(
+                    rawDetails={
+                        "pixelPacking": {"bitsPerPixel": 12},
+                        "pixelFormat": {"black": "low", "white": 4095},
+                    }
+                ),
+            ),
+        ),
+        (
+            "white level nan",
+            container(
+                toc,
+                meta(
+                    rawDetails={
+                        "pixelPacking": {"bitsPerPixel": 12},
+                        "pixelFormat": {"black": 0, "white": float("nan")},
+                    }
+                ),
+            ),
+        ),
         ("raw too short", container(toc, meta(width=4000, height=4000))),
         ("TOC 100000 deep", container(b"[" * 100000 + b"]" * 100000, meta())),
         ("metadata 100000 deep", container(toc, b"[" * 100000 + b"]" * 100000)),
         ("TOC not JSON", container(b"{not json", meta())),
         ("TOC a list", container(b"[1, 2, 3]", meta())),
         ("TOC without imageRef", container(b'{"picture": {}}', meta())),
-        ("TOC names missing section", container(b'{"picture": {"frameArray": [{"frame": {"metadataRef": "sha1-0", "imageRef": "RAW"}}]}}', meta())),
+        (
+            "TOC names missing section",
+            container(
+                b'{"picture": {"frameArray": [{"frame": {"metadataRef": "sha1-0", "imageRef": "RAW"}}]}}',
+                meta(),
+            ),
+        ),
         ("metadata not UTF-8", container(toc, b"\xff\xfe\x00")),
-        ("section length 4 GB", FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + b"\x89LFM\r\n\x1a\n" + b"\x00" * 4 + b"\xff\xff\xff\xff" + b"sha1-x".ljust(80, b"\x00") + b"{}"),
+        (
+            "section length 4 GB",
+            FILE_MAGIC
+            + b"\x00\x00\x00\x01\x00\x00\x00\x00"
+            + b"\x89LFM\r\n\x1a\n"
+            + b"\x00" * 4
+            + b"\xff\xff\xff\xff"
+            + b"sha1-x".ljust(80, b"\x00")
+            + b"{}",
+        ),
         ("header length huge", FILE_MAGIC + b"\x00\x00\x00\x01\xff\xff\xff\xff"),
-        ("unknown section magic", FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + b"\x89XYZ\r\n\x1a\n" + b"\x00" * 100),
+        (
+            "unknown section magic",
+            FILE_MAGIC + b"\x00\x00\x00\x01\x00\x00\x00\x00" + b"\x89XYZ\r\n\x1a\n" + b"\x00" * 100,
+        ),
         ("wrong magic", b"\x89LFX\r\n\x1a\n" + data[8:]),
         ("empty", b""),
     ]
@@ -494,21 +674,51 @@ def bad_xmls(valid: str) -> list[tuple[str, bytes]]:
         ("diameter 1e308", sub(diameter, "<diameter>1e308</diameter>")),
         ("diameter text", sub(diameter, "<diameter>sixteen</diameter>")),
         ("diameter missing", sub(diameter, "")),
-        ("rotation nan", re.sub(r"<rotation[^>]*>[^<]*</rotation>", "<rotation>nan</rotation>", valid, count=1).encode()),
+        (
+            "rotation nan",
+            re.sub(
+                r"<rotation[^>]*>[^<]*</rotation>", "<rotation>nan</rotation>", valid, count=1
+            ).encode(),
+        ),
         ("no lens types", re.sub(r"<lens_type.*?</lens_type>", "", valid, flags=re.S).encode()),
-        ("depth range inverted", re.sub(r"<min[^>]*>[^<]*</min>", "<min>9</min>", valid, count=1).encode()),
-        ("depth range nan", re.sub(r"<max[^>]*>[^<]*</max>", "<max>nan</max>", valid, count=1).encode()),
-        ("parallel bases", re.sub(r"(<lens_base_y[^>]*>\s*<x>)[^<]*(</x>\s*<y>)[^<]*(</y>)", r"\g<1>1.0\g<2>0.0\g<3>", valid, count=1).encode()),
-        ("billion laughs", b'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">'
-                           b'<!ENTITY c "&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;"><!ENTITY d "&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;"><!ENTITY e "&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;">'
-                           b'<!ENTITY f "&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;"><!ENTITY g "&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;">]><RayCalibData><diameter>&g;</diameter></RayCalibData>'),
-        ("external entity", b'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><RayCalibData><diameter>&x;</diameter></RayCalibData>'),
+        (
+            "depth range inverted",
+            re.sub(r"<min[^>]*>[^<]*</min>", "<min>9</min>", valid, count=1).encode(),
+        ),
+        (
+            "depth range nan",
+            re.sub(r"<max[^>]*>[^<]*</max>", "<max>nan</max>", valid, count=1).encode(),
+        ),
+        (
+            "parallel bases",
+            re.sub(
+                r"(<lens_base_y[^>]*>\s*<x>)[^<]*(</x>\s*<y>)[^<]*(</y>)",
+                r"\g<1>1.0\g<2>0.0\g<3>",
+                valid,
+                count=1,
+            ).encode(),
+        ),
+        (
+            "billion laughs",
+            b'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">'
+            b'<!ENTITY c "&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;"><!ENTITY d "&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;"><!ENTITY e "&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;">'
+            b'<!ENTITY f "&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;"><!ENTITY g "&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;">]><RayCalibData><diameter>&g;</diameter></RayCalibData>',
+        ),
+        (
+            "external entity",
+            b'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><RayCalibData><diameter>&x;</diameter></RayCalibData>',
+        ),
         ("10000 deep", b"<RayCalibData>" + b"<a>" * 10000 + b"</a>" * 10000 + b"</RayCalibData>"),
         ("not XML", b"diameter = 16\n"),
         ("truncated", valid.encode()[: len(valid) // 2]),
         ("empty", b""),
         ("binary", bytes(range(256)) * 4),
-        ("20 MB", valid.encode().replace(b"</RayCalibData>", b"<pad>" + b"x" * (20 << 20) + b"</pad></RayCalibData>")),
+        (
+            "20 MB",
+            valid.encode().replace(
+                b"</RayCalibData>", b"<pad>" + b"x" * (20 << 20) + b"</pad></RayCalibData>"
+            ),
+        ),
     ]
     return cases
 
@@ -521,26 +731,74 @@ def bad_scans() -> list[tuple[str, str, bytes]]:
     pts = rng.uniform(-1, 1, (500, 3)).astype("<f4")
     good = head.format(n=500).encode() + pts.tobytes()
     cases = [
-        ("header claims 2e9 vertices", ".ply", head.format(n=2_000_000_000).encode() + pts.tobytes()),
+        (
+            "header claims 2e9 vertices",
+            ".ply",
+            head.format(n=2_000_000_000).encode() + pts.tobytes(),
+        ),
         ("header claims 2^63 vertices", ".ply", head.format(n=2**63).encode() + pts.tobytes()),
         ("truncated binary", ".ply", good[: len(good) - 600]),
         ("header only", ".ply", head.format(n=500).encode()),
         ("negative count", ".ply", head.format(n=-5).encode() + pts.tobytes()),
-        ("no end_header", ".ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n" + b"1\n" * 3),
-        ("unknown format", ".ply", b"ply\nformat binary_middle_endian 1.0\nelement vertex 3\nproperty float x\nend_header\n" + bytes(12)),
-        ("ascii garbage", ".ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\na b c\nd e f\n"),
-        ("ascii short", ".ply", b"ply\nformat ascii 1.0\nelement vertex 300\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"),
-        ("nan coordinates", ".ply", head.format(n=500).encode() + np.full((500, 3), np.nan, "<f4").tobytes()),
-        ("faces point outside", ".ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 99\n"),
-        ("faces 2e9", ".ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2000000000\nproperty list uchar int vertex_indices\nend_header\n" + bytes(36 + 13)),
-        ("header 1 MB", ".ply", b"ply\nformat ascii 1.0\ncomment " + b"x" * (1 << 20) + b"\nend_header\n"),
+        (
+            "no end_header",
+            ".ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n" + b"1\n" * 3,
+        ),
+        (
+            "unknown format",
+            ".ply",
+            b"ply\nformat binary_middle_endian 1.0\nelement vertex 3\nproperty float x\nend_header\n"
+            + bytes(12),
+        ),
+        (
+            "ascii garbage",
+            ".ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\na b c\nd e f\n",
+        ),
+        (
+            "ascii short",
+            ".ply",
+            b"ply\nformat ascii 1.0\nelement vertex 300\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n",
+        ),
+        (
+            "nan coordinates",
+            ".ply",
+            head.format(n=500).encode() + np.full((500, 3), np.nan, "<f4").tobytes(),
+        ),
+        (
+            "faces point outside",
+            ".ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 99\n",
+        ),
+        (
+            "faces 2e9",
+            ".ply",
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2000000000\nproperty list uchar int vertex_indices\nend_header\n"
+            + bytes(36 + 13),
+        ),
+        (
+            "header 1 MB",
+            ".ply",
+            b"ply\nformat ascii 1.0\ncomment " + b"x" * (1 << 20) + b"\nend_header\n",
+        ),
         ("empty", ".ply", b""),
         ("not a scan", ".ply", b"hello\n"),
         ("binary STL count 1e9", ".stl", b"\x00" * 80 + struct.pack("<I", 10**9) + bytes(100)),
         ("binary STL truncated", ".stl", b"\x00" * 80 + struct.pack("<I", 10) + bytes(100)),
         ("ascii STL garbage", ".stl", b"solid x\nfacet normal a b c\nendsolid\n"),
-        ("PCD points 1e12", ".pcd", b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000000\nHEIGHT 1\nPOINTS 1000000000000\nDATA binary\n" + bytes(120)),
-        ("PCD truncated", ".pcd", b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 500\nHEIGHT 1\nPOINTS 500\nDATA binary\n" + bytes(120)),
+        (
+            "PCD points 1e12",
+            ".pcd",
+            b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000000\nHEIGHT 1\nPOINTS 1000000000000\nDATA binary\n"
+            + bytes(120),
+        ),
+        (
+            "PCD truncated",
+            ".pcd",
+            b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 500\nHEIGHT 1\nPOINTS 500\nDATA binary\n"
+            + bytes(120),
+        ),
         ("PCD garbage", ".pcd", b"VERSION\nFIELDS\nDATA ascii\n1 2\n"),
         ("XYZ garbage", ".xyz", b"one two three\nfour five six\n"),
         ("XYZ empty", ".xyz", b""),
@@ -598,19 +856,30 @@ def build(root: Path) -> list[Case]:
     import fuzz_cases_outputs
     import fuzz_cases_scans
 
-    for module in (fuzz_cases_names, fuzz_cases_outputs, fuzz_cases_disk, fuzz_cases_scans, fuzz_cases_hdf5):
+    for module in (
+        fuzz_cases_names,
+        fuzz_cases_outputs,
+        fuzz_cases_disk,
+        fuzz_cases_scans,
+        fuzz_cases_hdf5,
+    ):
         cases += module.cases(root / module.__name__, base)
     return cases
 
 
-def _h5_commands(path: Path, out: Path, commands=("info", "validate", "export", "preview", "estimate")) -> list[tuple[str, list, list]]:
+def _h5_commands(
+    path: Path, out: Path, commands=("info", "validate", "export", "preview", "estimate")
+) -> list[tuple[str, list, list]]:
     """``(command, argv, outputs)`` of every command that reads an lfsynth file."""
     table = {
         "info": (["info", str(path)], []),
         "validate": (["validate", str(path)], []),
         "export": (["export", str(path), "--format", "hci2016", str(out / "hci")], [out / "hci"]),
         "preview": (["preview", str(path), "-o", str(out / "sheet.png")], [out / "sheet.png"]),
-        "estimate": (["estimate", str(path), "--method", "st", "-o", str(out / "d.pfm")], [out / "d.pfm"]),
+        "estimate": (
+            ["estimate", str(path), "--method", "st", "-o", str(out / "d.pfm")],
+            [out / "d.pfm"],
+        ),
     }
     return [(c, *table[c]) for c in commands]
 
@@ -620,27 +889,48 @@ def _h5_cases(root: Path, base: dict) -> list[Case]:
     cases = []
     mutated = [(n, d, False) for n, d in truncations(data)]
     mutated += [(n, d, False) for n, d in bit_flips(data, range(24), span=4096, count=24)]
-    mutated += [(n, d, False) for n, d in bit_flips(data, range(100, 106), span=4096, count=24, mode="random")]
+    mutated += [
+        (n, d, False)
+        for n, d in bit_flips(data, range(100, 106), span=4096, count=24, mode="random")
+    ]
     mutated += [(n, d, False) for n, d in bit_flips(data, range(200, 206), count=64)]
     files = [(n, write(root / "h5" / f"m{i:03d}.h5", d), f) for i, (n, d, f) in enumerate(mutated)]
     files += malformed_h5(base["h5"], root / "h5m")
     for i, (name, path, must_fail) in enumerate(files):
-        commands = ("info", "validate", "export", "preview") if i % 3 == 0 else ("info", "validate", "export")
+        commands = (
+            ("info", "validate", "export", "preview")
+            if i % 3 == 0
+            else ("info", "validate", "export")
+        )
         if name.startswith(("views", "grid", "external", "soft", "reference")):
             commands = ("info", "validate", "export", "preview", "estimate")
         out = root / "h5out" / f"{i:03d}"
         out.mkdir(parents=True, exist_ok=True)
         for command, argv, outputs in _h5_commands(path, out, commands):
             fail = must_fail and not (command == "info" and name in ("meta missing",))
-            cases.append(Case("hdf5", f"{name} / {command}", argv, [str(path)], [str(o) for o in outputs], must_fail=fail,
-                              allowed=(0, 1, 2) if command == "validate" else (0, 2)))
+            cases.append(
+                Case(
+                    "hdf5",
+                    f"{name} / {command}",
+                    argv,
+                    [str(path)],
+                    [str(o) for o in outputs],
+                    must_fail=fail,
+                    allowed=(0, 1, 2) if command == "validate" else (0, 2),
+                )
+            )
     return cases
 
 
 def _hci2013_cases(root: Path, base: dict) -> list[Case]:
     src = base["hci2013"]
     data = src.read_bytes()
-    files = [(n, write(root / "h13" / f"t{i:02d}.h5", d), False) for i, (n, d) in enumerate(truncations(data)[:8] + bit_flips(data, range(8), span=4096, count=16))]
+    files = [
+        (n, write(root / "h13" / f"t{i:02d}.h5", d), False)
+        for i, (n, d) in enumerate(
+            truncations(data)[:8] + bit_flips(data, range(8), span=4096, count=16)
+        )
+    ]
 
     def edited(name, edit, must_fail=True):
         path = root / "h13" / f"e{len(files):02d}.h5"
@@ -659,17 +949,62 @@ def _hci2013_cases(root: Path, base: dict) -> list[Case]:
     edited("shift negative", set_attr("shift", -1.0))
     edited("yRes missing", lambda f: f.attrs.__delitem__("yRes"))
     edited("LF a group", lambda f: (f.__delitem__("LF"), f.create_group("LF")))
-    edited("LF float", lambda f: (f.__delitem__("LF"), f.create_dataset("LF", data=np.zeros((3, 3, 24, 32, 3), np.float32))))
-    edited("LF in /etc/passwd", lambda f: (f.__delitem__("LF"), f.create_dataset("LF", shape=(3, 3, 24, 32, 3), dtype=np.uint8, external=[("/etc/passwd", 0, h5py.h5f.UNLIMITED)])))
-    edited("GT_DEPTH a group", lambda f: (f.__delitem__("GT_DEPTH"), f.create_group("GT_DEPTH")) if "GT_DEPTH" in f else f.create_group("GT_DEPTH"))
-    edited("GT_DEPTH wrong shape", lambda f: (f.__delitem__("GT_DEPTH") if "GT_DEPTH" in f else None, f.__setitem__("GT_DEPTH", np.zeros((5, 5), np.float32))))
-    edited("GT_DEPTH strings", lambda f: (f.__delitem__("GT_DEPTH") if "GT_DEPTH" in f else None, f.__setitem__("GT_DEPTH", np.array([b"a", b"b"]))))
+    edited(
+        "LF float",
+        lambda f: (
+            f.__delitem__("LF"),
+            f.create_dataset("LF", data=np.zeros((3, 3, 24, 32, 3), np.float32)),
+        ),
+    )
+    edited(
+        "LF in /etc/passwd",
+        lambda f: (
+            f.__delitem__("LF"),
+            f.create_dataset(
+                "LF",
+                shape=(3, 3, 24, 32, 3),
+                dtype=np.uint8,
+                external=[("/etc/passwd", 0, h5py.h5f.UNLIMITED)],
+            ),
+        ),
+    )
+    edited(
+        "GT_DEPTH a group",
+        lambda f: (
+            (f.__delitem__("GT_DEPTH"), f.create_group("GT_DEPTH"))
+            if "GT_DEPTH" in f
+            else f.create_group("GT_DEPTH")
+        ),
+    )
+    edited(
+        "GT_DEPTH wrong shape",
+        lambda f: (
+            f.__delitem__("GT_DEPTH") if "GT_DEPTH" in f else None,
+            f.__setitem__("GT_DEPTH", np.zeros((5, 5), np.float32)),
+        ),
+    )
+    edited(
+        "GT_DEPTH strings",
+        lambda f: (
+            f.__delitem__("GT_DEPTH") if "GT_DEPTH" in f else None,
+            f.__setitem__("GT_DEPTH", np.array([b"a", b"b"])),
+        ),
+    )
     edited("external link", lambda f: f.__setitem__("ext", h5py.ExternalLink("/etc/passwd", "/")))
     cases = []
     for i, (name, path, must_fail) in enumerate(files):
         out = root / "h13out" / f"{i:02d}.h5"
         out.parent.mkdir(parents=True, exist_ok=True)
-        cases.append(Case("hdf5 (HCI 2013)", f"{name} / import", ["import", str(path), "--format", "hci2013", "-o", str(out)], [str(path)], [str(out)], must_fail=must_fail))
+        cases.append(
+            Case(
+                "hdf5 (HCI 2013)",
+                f"{name} / import",
+                ["import", str(path), "--format", "hci2013", "-o", str(out)],
+                [str(path)],
+                [str(out)],
+                must_fail=must_fail,
+            )
+        )
     return cases
 
 
@@ -686,10 +1021,21 @@ def _folder_cases(root: Path, base: dict) -> list[Case]:
         write(folder / filename, data)
         out = root / "folders_out" / f"{n:03d}.h5"
         out.parent.mkdir(parents=True, exist_ok=True)
-        cases.append(Case(kind, f"{name} / import hci2016", ["import", str(folder), "--format", "hci2016", "-o", str(out)], [str(folder)], [str(out)], must_fail=must_fail))
+        cases.append(
+            Case(
+                kind,
+                f"{name} / import hci2016",
+                ["import", str(folder), "--format", "hci2016", "-o", str(out)],
+                [str(folder)],
+                [str(out)],
+                must_fail=must_fail,
+            )
+        )
         n += 1
 
-    pfm = (hci / "gt_disp_lowres_Cam004.pfm").read_bytes()  # per-view GT: the importer reads every view's PFM
+    pfm = (
+        hci / "gt_disp_lowres_Cam004.pfm"
+    ).read_bytes()  # per-view GT: the importer reads every view's PFM
     for name, data in bad_pfms(pfm, (24, 32)):
         variant("pfm", name, "gt_disp_lowres_Cam004.pfm", data)
     cfg = (hci / "parameters.cfg").read_text()
@@ -706,24 +1052,56 @@ def _folder_cases(root: Path, base: dict) -> list[Case]:
         shutil.copytree(st, folder)
         write(folder / names[4], data)
         out = root / "folders_out" / f"{n:03d}.h5"
-        cases.append(Case("png/tiff", f"{name} / import stanford", ["import", str(folder), "--format", "stanford", "-o", str(out)], [str(folder)], [str(out)], must_fail=not name.startswith("xor")))
+        cases.append(
+            Case(
+                "png/tiff",
+                f"{name} / import stanford",
+                ["import", str(folder), "--format", "stanford", "-o", str(out)],
+                [str(folder)],
+                [str(out)],
+                must_fail=not name.startswith("xor"),
+            )
+        )
         n += 1
-    for name, extra in (("stray 99999_99999", "out_99999_99999_0.0_0.0_.png"), ("stray 2x0 beyond grid", "out_05_00_0.0_0.0_.png"),
-                        ("second image for a grid position", "out_00_00_0.0_0.0_.png")):
+    for name, extra in (
+        ("stray 99999_99999", "out_99999_99999_0.0_0.0_.png"),
+        ("stray 2x0 beyond grid", "out_05_00_0.0_0.0_.png"),
+        ("second image for a grid position", "out_00_00_0.0_0.0_.png"),
+    ):
         folder = root / "stanford" / f"{n:03d}"
         shutil.copytree(st, folder)
         write(folder / extra, png)
         out = root / "folders_out" / f"{n:03d}.h5"
-        cases.append(Case("stanford names", f"{name} / import stanford", ["import", str(folder), "--format", "stanford", "-o", str(out)], [str(folder)], [str(out)], must_fail=True))
+        cases.append(
+            Case(
+                "stanford names",
+                f"{name} / import stanford",
+                ["import", str(folder), "--format", "stanford", "-o", str(out)],
+                [str(folder)],
+                [str(out)],
+                must_fail=True,
+            )
+        )
         n += 1
     folder = root / "stanford" / f"{n:03d}"
     shutil.copytree(st, folder)
-    for p in sorted(folder.iterdir()):  # positions that contradict the grid: view (0, 0) moved far right
+    for p in sorted(
+        folder.iterdir()
+    ):  # positions that contradict the grid: view (0, 0) moved far right
         if p.name.startswith("out_00_00_"):
             y = p.name.split("_")[3]
             p.rename(folder / f"out_00_00_{y}_777.000000_.png")
     out = root / "folders_out" / f"{n:03d}.h5"
-    cases.append(Case("stanford names", "positions contradict the grid / import stanford", ["import", str(folder), "--format", "stanford", "-o", str(out)], [str(folder)], [str(out)], must_fail=True))
+    cases.append(
+        Case(
+            "stanford names",
+            "positions contradict the grid / import stanford",
+            ["import", str(folder), "--format", "stanford", "-o", str(out)],
+            [str(folder)],
+            [str(out)],
+            must_fail=True,
+        )
+    )
     return cases
 
 
@@ -734,28 +1112,76 @@ def _plenoptic_cases(root: Path, base: dict) -> list[Case]:
     for i, (name, data) in enumerate(bad_lfps(base["lfp_raw"])):
         path = write(root / "lfp" / f"{i:02d}.lfp", data)
         out = out_dir / f"lytro_{i:02d}.h5"
-        cases.append(Case("lfp", f"{name} / capture lytro", ["capture", "lytro", str(path), "--white", str(base["lfp_white"]), "-o", str(out)],
-                          [str(path), str(base["lfp_white"])], [str(out)], must_fail=not name.startswith("xor")))
+        cases.append(
+            Case(
+                "lfp",
+                f"{name} / capture lytro",
+                ["capture", "lytro", str(path), "--white", str(base["lfp_white"]), "-o", str(out)],
+                [str(path), str(base["lfp_white"])],
+                [str(out)],
+                must_fail=not name.startswith("xor"),
+            )
+        )
     for i, (name, data) in enumerate(bad_lfps(base["lfp_white"])[-12:]):
         path = write(root / "lfp" / f"w{i:02d}.lfp", data)
         out = out_dir / f"lytro_w{i:02d}.h5"
-        cases.append(Case("lfp", f"white {name} / capture lytro", ["capture", "lytro", str(base["lfp_raw"]), "--white", str(path), "-o", str(out)],
-                          [str(path), str(base["lfp_raw"])], [str(out)], must_fail=True))
+        cases.append(
+            Case(
+                "lfp",
+                f"white {name} / capture lytro",
+                ["capture", "lytro", str(base["lfp_raw"]), "--white", str(path), "-o", str(out)],
+                [str(path), str(base["lfp_raw"])],
+                [str(out)],
+                must_fail=True,
+            )
+        )
     valid = base["xml"].read_text()
     for i, (name, data) in enumerate(bad_xmls(valid)):
         path = write(root / "xml" / f"{i:02d}.xml", data)
         out = out_dir / f"raytrix_{i:02d}.h5"
-        cases.append(Case("xml", f"{name} / capture raytrix", ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(path), "-o", str(out)],
-                          [str(path), str(base["raytrix_raw"])], [str(out)], must_fail=True))
+        cases.append(
+            Case(
+                "xml",
+                f"{name} / capture raytrix",
+                [
+                    "capture",
+                    "raytrix",
+                    str(base["raytrix_raw"]),
+                    "--calib",
+                    str(path),
+                    "-o",
+                    str(out),
+                ],
+                [str(path), str(base["raytrix_raw"])],
+                [str(out)],
+                must_fail=True,
+            )
+        )
     png = base["raytrix_raw"].read_bytes()
     for i, (name, data) in enumerate(bad_pngs(png)[10:]):
         path = write(root / "rawpng" / f"{i:02d}.png", data)
         out = out_dir / f"raytrix_png_{i:02d}.h5"
-        cases.append(Case("png/tiff", f"{name} / capture raytrix", ["capture", "raytrix", str(path), "--calib", str(base["xml"]), "-o", str(out)],
-                          [str(path), str(base["xml"])], [str(out)], must_fail=not name.startswith("xor")))
+        cases.append(
+            Case(
+                "png/tiff",
+                f"{name} / capture raytrix",
+                ["capture", "raytrix", str(path), "--calib", str(base["xml"]), "-o", str(out)],
+                [str(path), str(base["xml"])],
+                [str(out)],
+                must_fail=not name.startswith("xor"),
+            )
+        )
         out = out_dir / f"lytro_png_{i:02d}.h5"
-        cases.append(Case("png/tiff", f"{name} / capture lytro", ["capture", "lytro", str(path), "--white", str(path), "-o", str(out)],
-                          [str(path)], [str(out)], must_fail=True))
+        cases.append(
+            Case(
+                "png/tiff",
+                f"{name} / capture lytro",
+                ["capture", "lytro", str(path), "--white", str(path), "-o", str(out)],
+                [str(path)],
+                [str(out)],
+                must_fail=True,
+            )
+        )
     return cases
 
 
@@ -766,13 +1192,39 @@ def _scan_cases(root: Path, base: dict) -> list[Case]:
     for i, (name, suffix, data) in enumerate(bad_scans()):
         path = write(root / "scans" / f"{i:02d}{suffix}", data)
         out = out_dir / f"picks_{i:02d}.csv"
-        cases.append(Case("scans", f"{name} / groundtruth pick", ["groundtruth", "pick", str(base["h5"]), "--scan", str(path), "-o", str(out)],
-                          [str(path), str(base["h5"])], [str(out), str(out_dir / f"picks_{i:02d}_overlay.png")], must_fail=True))
+        cases.append(
+            Case(
+                "scans",
+                f"{name} / groundtruth pick",
+                ["groundtruth", "pick", str(base["h5"]), "--scan", str(path), "-o", str(out)],
+                [str(path), str(base["h5"])],
+                [str(out), str(out_dir / f"picks_{i:02d}_overlay.png")],
+                must_fail=True,
+            )
+        )
     for i, (name, suffix, data) in enumerate(bad_picks()):
         path = write(root / "picks" / f"{i:02d}{suffix}", data)
         out = out_dir / f"registered_{i:02d}.h5"
-        cases.append(Case("picks", f"{name} / groundtruth register", ["groundtruth", "register", str(base["h5"]), "--scan", str(base["scan"]), "--points", str(path), "-o", str(out)],
-                          [str(path), str(base["h5"]), str(base["scan"])], [str(out), str(out_dir / f"registered_{i:02d}_gt.png")], must_fail=True))
+        cases.append(
+            Case(
+                "picks",
+                f"{name} / groundtruth register",
+                [
+                    "groundtruth",
+                    "register",
+                    str(base["h5"]),
+                    "--scan",
+                    str(base["scan"]),
+                    "--points",
+                    str(path),
+                    "-o",
+                    str(out),
+                ],
+                [str(path), str(base["h5"]), str(base["scan"])],
+                [str(out), str(out_dir / f"registered_{i:02d}_gt.png")],
+                must_fail=True,
+            )
+        )
     return cases
 
 
@@ -783,41 +1235,270 @@ def _cli_cases(root: Path, base: dict) -> list[Case]:
     h5, x = str(base["h5"]), str(out / "x.h5")
     render = ["render", "lambertian_small", "-o", x]
     values = [
-        (render + ["--grid", "-3x3"]), (render + ["--grid", "0x3"]), (render + ["--grid", "3x"]), (render + ["--grid", "abc"]),
-        (render + ["--grid", "100000x100000"]), (render + ["--grid", "3.5x3"]), (render + ["--resolution", "100000x100000"]),
-        (render + ["--resolution", "-64x64"]), (render + ["--resolution", "64"]), (render + ["--spp", "0"]), (render + ["--spp", "-1"]),
-        (render + ["--spp", "abc"]), (render + ["--seed", "-1"]), (render + ["--seed", str(2**40)]), (render + ["--baseline-mm", "nan"]),
-        (render + ["--baseline-mm", "-1"]), (render + ["--baseline-mm", "inf"]), (render + ["--focus-m", "0"]), (render + ["--focus-m", "nan"]),
-        (render + ["--focus-m", "-2"]), (render + ["--set", "nonsense"]), (render + ["--set", "no_such_param=1"]), (render + ["--mode", "batch", "--backend", "blender"]),
+        (render + ["--grid", "-3x3"]),
+        (render + ["--grid", "0x3"]),
+        (render + ["--grid", "3x"]),
+        (render + ["--grid", "abc"]),
+        (render + ["--grid", "100000x100000"]),
+        (render + ["--grid", "3.5x3"]),
+        (render + ["--resolution", "100000x100000"]),
+        (render + ["--resolution", "-64x64"]),
+        (render + ["--resolution", "64"]),
+        (render + ["--spp", "0"]),
+        (render + ["--spp", "-1"]),
+        (render + ["--spp", "abc"]),
+        (render + ["--seed", "-1"]),
+        (render + ["--seed", str(2**40)]),
+        (render + ["--baseline-mm", "nan"]),
+        (render + ["--baseline-mm", "-1"]),
+        (render + ["--baseline-mm", "inf"]),
+        (render + ["--focus-m", "0"]),
+        (render + ["--focus-m", "nan"]),
+        (render + ["--focus-m", "-2"]),
+        (render + ["--set", "nonsense"]),
+        (render + ["--set", "no_such_param=1"]),
+        (render + ["--mode", "batch", "--backend", "blender"]),
         (render + ["--workers", "0"]),
-        ["render", "lambertian_small", "-o", "/proc/x.h5", "--grid", "3x3", "--resolution", "16x16"],
+        [
+            "render",
+            "lambertian_small",
+            "-o",
+            "/proc/x.h5",
+            "--grid",
+            "3x3",
+            "--resolution",
+            "16x16",
+        ],
         ["render", "lambertian_small", "-o", str(out / "existing_dir"), "--overwrite"],
         ["render", "lambertian_small", "-o", str(out / "missing" / "x.h5")],
         ["render", "no_such_scene", "-o", x],
         ["render", h5, "-o", x],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--views", "99"],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--views", "2"],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--views", "-1"],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--view-step-px", "nan"],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--view-step-px", "0"],
-        ["capture", "raytrix", str(base["raytrix_raw"]), "--calib", str(base["xml"]), "-o", x, "--view-step-px", "-inf"],
-        ["capture", "lytro", str(base["lfp_raw"]), "--white", str(base["lfp_white"]), "-o", x, "--views", "4"],
-        ["capture", "lytro", str(base["lfp_raw"]), "--white", str(base["lfp_white"]), "-o", x, "--views", "99"],
-        ["capture", "lytro", str(base["lfp_raw"]), "--white", str(base["lfp_white"]), "-o", x, "--black", "nan"],
-        ["capture", "lytro", str(base["lfp_raw"]), "--white", str(base["lfp_white"]), "-o", x, "--white-level", "-5"],
-        ["capture", "simulate", "lytro", "lambertian_small", "-o", str(out / "s1"), "--size", "0x0"],
-        ["capture", "simulate", "lytro", "lambertian_small", "-o", str(out / "s2"), "--pitch-px", "nan"],
-        ["capture", "simulate", "lytro", "lambertian_small", "-o", str(out / "s3"), "--rotation-deg", "inf"],
-        ["capture", "simulate", "raytrix", "lambertian_small", "-o", str(out / "s4"), "--diameter-px", "0"],
-        ["capture", "simulate", "gantry", "lambertian_small", "-o", str(out / "s5"), "--jitter-mm", "-1"],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--views",
+            "99",
+        ],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--views",
+            "2",
+        ],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--views",
+            "-1",
+        ],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--view-step-px",
+            "nan",
+        ],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--view-step-px",
+            "0",
+        ],
+        [
+            "capture",
+            "raytrix",
+            str(base["raytrix_raw"]),
+            "--calib",
+            str(base["xml"]),
+            "-o",
+            x,
+            "--view-step-px",
+            "-inf",
+        ],
+        [
+            "capture",
+            "lytro",
+            str(base["lfp_raw"]),
+            "--white",
+            str(base["lfp_white"]),
+            "-o",
+            x,
+            "--views",
+            "4",
+        ],
+        [
+            "capture",
+            "lytro",
+            str(base["lfp_raw"]),
+            "--white",
+            str(base["lfp_white"]),
+            "-o",
+            x,
+            "--views",
+            "99",
+        ],
+        [
+            "capture",
+            "lytro",
+            str(base["lfp_raw"]),
+            "--white",
+            str(base["lfp_white"]),
+            "-o",
+            x,
+            "--black",
+            "nan",
+        ],
+        [
+            "capture",
+            "lytro",
+            str(base["lfp_raw"]),
+            "--white",
+            str(base["lfp_white"]),
+            "-o",
+            x,
+            "--white-level",
+            "-5",
+        ],
+        [
+            "capture",
+            "simulate",
+            "lytro",
+            "lambertian_small",
+            "-o",
+            str(out / "s1"),
+            "--size",
+            "0x0",
+        ],
+        [
+            "capture",
+            "simulate",
+            "lytro",
+            "lambertian_small",
+            "-o",
+            str(out / "s2"),
+            "--pitch-px",
+            "nan",
+        ],
+        [
+            "capture",
+            "simulate",
+            "lytro",
+            "lambertian_small",
+            "-o",
+            str(out / "s3"),
+            "--rotation-deg",
+            "inf",
+        ],
+        [
+            "capture",
+            "simulate",
+            "raytrix",
+            "lambertian_small",
+            "-o",
+            str(out / "s4"),
+            "--diameter-px",
+            "0",
+        ],
+        [
+            "capture",
+            "simulate",
+            "gantry",
+            "lambertian_small",
+            "-o",
+            str(out / "s5"),
+            "--jitter-mm",
+            "-1",
+        ],
         ["capture", "simulate", "gantry", "lambertian_small", "-o", str(out / "s6"), "--spp", "0"],
         ["groundtruth", "simulate", "scanned_objects", "-o", str(out / "s7"), "--spacing-mm", "0"],
         ["groundtruth", "simulate", "scanned_objects", "-o", str(out / "s8"), "--picks", "-3"],
-        ["groundtruth", "register", h5, "--scan", str(base["scan"]), "--points", str(base["picks"]), "-o", x, "--max-incidence-deg", "nan"],
-        ["groundtruth", "register", h5, "--scan", str(base["scan"]), "--points", str(base["picks"]), "-o", x, "--band-px", "-1"],
-        ["groundtruth", "register", h5, "--scan", str(base["scan"]), "--points", str(base["picks"]), "-o", x, "--intrinsics-std", "a,b"],
-        ["groundtruth", "register", h5, "--scan", str(base["scan"]), "--points", str(base["picks"]), "-o", x, "--poisson-depth", "99"],
-        ["groundtruth", "pick", h5, "--scan", str(base["scan"]), "-o", str(out / "p.csv"), "--count", "0"],
+        [
+            "groundtruth",
+            "register",
+            h5,
+            "--scan",
+            str(base["scan"]),
+            "--points",
+            str(base["picks"]),
+            "-o",
+            x,
+            "--max-incidence-deg",
+            "nan",
+        ],
+        [
+            "groundtruth",
+            "register",
+            h5,
+            "--scan",
+            str(base["scan"]),
+            "--points",
+            str(base["picks"]),
+            "-o",
+            x,
+            "--band-px",
+            "-1",
+        ],
+        [
+            "groundtruth",
+            "register",
+            h5,
+            "--scan",
+            str(base["scan"]),
+            "--points",
+            str(base["picks"]),
+            "-o",
+            x,
+            "--intrinsics-std",
+            "a,b",
+        ],
+        [
+            "groundtruth",
+            "register",
+            h5,
+            "--scan",
+            str(base["scan"]),
+            "--points",
+            str(base["picks"]),
+            "-o",
+            x,
+            "--poisson-depth",
+            "99",
+        ],
+        [
+            "groundtruth",
+            "pick",
+            h5,
+            "--scan",
+            str(base["scan"]),
+            "-o",
+            str(out / "p.csv"),
+            "--count",
+            "0",
+        ],
         ["estimate", h5, "-o", str(out / "e.txt")],
         ["estimate", h5, "-o", str(out / "e.pfm"), "--range", "nan:1"],
         ["estimate", h5, "-o", str(out / "e.pfm"), "--range", "1:0"],
@@ -831,7 +1512,16 @@ def _cli_cases(root: Path, base: dict) -> list[Case]:
         ["preview", h5, "-o", str(out / "s.png"), "--row", "-1"],
         ["preview", h5, "-o", str(out / "s.png"), "--col", "100000"],
         ["dataset", "generate", "-o", str(out / "ds"), "--count", "0"],
-        ["dataset", "generate", "-o", str(out / "ds"), "--count", "1", "--disparity-range", "nan:1"],
+        [
+            "dataset",
+            "generate",
+            "-o",
+            str(out / "ds"),
+            "--count",
+            "1",
+            "--disparity-range",
+            "nan:1",
+        ],
         ["dataset", "generate", "-o", str(out / "ds"), "--count", "1", "--mirror-fraction", "2"],
         ["dataset", "generate", "-o", str(out / "ds"), "--count", "1", "--glass-fraction", "nan"],
         ["dataset", "generate", "-o", str(out / "ds"), "--count", "1", "--grid", "0x0"],
@@ -857,9 +1547,20 @@ def _cli_cases(root: Path, base: dict) -> list[Case]:
         ["render"],
         ["nosuchcommand"],
     ]
-    inputs = [h5, str(base["hci2016"]), str(base["stanford"]), str(base["picks"]), str(base["scan"]), str(base["xml"]), str(base["raytrix_raw"]), str(base["lfp_raw"])]
+    inputs = [
+        h5,
+        str(base["hci2016"]),
+        str(base["stanford"]),
+        str(base["picks"]),
+        str(base["scan"]),
+        str(base["xml"]),
+        str(base["raytrix_raw"]),
+        str(base["lfp_raw"]),
+    ]
     cases = []
     for argv in values:
-        outputs = sorted({a for a in argv if a.startswith(str(out) + os.sep) and "existing_dir" not in a} | {x})
+        outputs = sorted(
+            {a for a in argv if a.startswith(str(out) + os.sep) and "existing_dir" not in a} | {x}
+        )
         cases.append(Case("cli values", " ".join(argv), argv, inputs, outputs, must_fail=True))
     return cases

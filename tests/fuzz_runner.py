@@ -10,6 +10,7 @@ it through ``/proc/self/clear_refs``), and whether its inputs changed or its out
 case that hangs never writes its line; the parent kills this process and starts it again after
 that case.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -108,7 +109,17 @@ def run_case(case: dict, main) -> dict:
     suffixes = ("", ".lock") if case.get("keeps_partial") else ("", ".partial", ".lock")
     left = [p for p in case["outputs"] if any(os.path.lexists(p + s) for s in suffixes)]
     kept = [p + ".partial" for p in case["outputs"] if os.path.lexists(p + ".partial")]
-    return {"partials_kept": kept, "code": code, "stdout": texts[0], "stderr": texts[1], "escaped": escaped, "seconds": seconds, "peak_mb": peak, "inputs_changed": changed, "outputs_left": left}
+    return {
+        "partials_kept": kept,
+        "code": code,
+        "stdout": texts[0],
+        "stderr": texts[1],
+        "escaped": escaped,
+        "seconds": seconds,
+        "peak_mb": peak,
+        "inputs_changed": changed,
+        "outputs_left": left,
+    }
 
 
 def main() -> None:

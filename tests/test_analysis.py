@@ -1,5 +1,6 @@
 """Estimators on synthetic EPIs with known slopes, the metrics on hand-computed cases and on the
 HCI backgammon GT, and the regression harness (CLI, report, pytest plugin)."""
+
 from __future__ import annotations
 
 import json
@@ -8,12 +9,17 @@ import shutil
 import numpy as np
 import pytest
 
-from lfsynth.analysis import double_orientation, stereo, structure_tensor, structure_tensor_refocus, tv_l1
+from lfsynth.analysis import (
+    double_orientation,
+    stereo,
+    structure_tensor,
+    structure_tensor_refocus,
+    tv_l1,
+)
 from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, mse100, q25
 from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator
 from lfsynth.cli.main import main
-from lfsynth.errors import InputError
-
+from lfsynth.core.errors import InputError
 
 
 def texture(x, y, seed=0, n=12):
@@ -34,7 +40,9 @@ def synthetic(d, second=None, V=9, H=9, Y=48, X=64, alpha=0.5):
         for h in range(H):
             img = texture(xs + d * (h - H // 2), ys + d * (v - V // 2))
             if second is not None:
-                img = (1 - alpha) * img + alpha * texture(xs + second * (h - H // 2), ys + second * (v - V // 2), seed=7)
+                img = (1 - alpha) * img + alpha * texture(
+                    xs + second * (h - H // 2), ys + second * (v - V // 2), seed=7
+                )
             views[v, h, ..., 0] = img
     return views
 
@@ -67,7 +75,10 @@ def test_double_orientation_separates_two_layers():
     found = est.layer_valid[1][8:-8, 8:-8]
     assert found.mean() > 0.9
     front, back = est.disparity[8:-8, 8:-8][found], est.layers[1][8:-8, 8:-8][found]
-    assert np.percentile(np.abs(front - 0.4), 90) < 0.05 and np.percentile(np.abs(back + 0.6), 90) < 0.05
+    assert (
+        np.percentile(np.abs(front - 0.4), 90) < 0.05
+        and np.percentile(np.abs(back + 0.6), 90) < 0.05
+    )
     single = double_orientation(synthetic(0.3))  # one layer only: no second layer claimed
     assert single.layer_valid[1][8:-8, 8:-8].mean() < 0.2
     assert np.abs(single.disparity[8:-8, 8:-8] - 0.3).max() < 0.01
@@ -95,7 +106,9 @@ def test_metrics_by_hand():
     est[1, 0] = np.nan
     mask = np.ones((4, 4), bool)
     # lfsynth mode: NaN is bad and left out of the MSE
-    assert mse100(est, gt, mask) == pytest.approx(100 * (0.005**2 + 0.02**2 + 0.05**2 + 0.1**2) / 15)
+    assert mse100(est, gt, mask) == pytest.approx(
+        100 * (0.005**2 + 0.02**2 + 0.05**2 + 0.1**2) / 15
+    )
     assert badpix(est, gt, mask, 0.01) == pytest.approx(100 * 4 / 16)
     assert badpix(est, gt, mask, 0.03) == pytest.approx(100 * 3 / 16)
     assert badpix(est, gt, mask, 0.07) == pytest.approx(100 * 2 / 16)
@@ -108,13 +121,19 @@ def test_metrics_by_hand():
     # 100 * 4 * 2k for a parabola k x^2 (interior), clipped at 0.05: 0.01 x^2 scores 5.0
     ys, xs = np.mgrid[0:30, 0:30].astype(np.float32)
     inner = border_mask((30, 30), 5)
-    assert bumpiness(0.01 * xs + 0.02 * ys + 3, np.zeros((30, 30)), inner) == pytest.approx(0.0, abs=1e-5)  # float32 input
+    assert bumpiness(0.01 * xs + 0.02 * ys + 3, np.zeros((30, 30)), inner) == pytest.approx(
+        0.0, abs=1e-5
+    )  # float32 input
     assert bumpiness(0.001 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(0.8, rel=1e-5)
     assert bumpiness(0.01 * xs**2, np.zeros((30, 30)), inner) == pytest.approx(5.0, rel=1e-6)
     holed = 0.001 * xs**2
     holed[15, 15] = np.nan  # its 5 x 5 stencil scores the clip, not a smooth zero
-    assert bumpiness(holed, np.zeros((30, 30)), inner) == pytest.approx((0.8 * (400 - 25) + 5.0 * 25) / 400, rel=1e-5)
-    assert bumpiness(holed, np.zeros((30, 30)), inner, hci=True) == pytest.approx(0.8, rel=1e-5)  # the toolkit drops them
+    assert bumpiness(holed, np.zeros((30, 30)), inner) == pytest.approx(
+        (0.8 * (400 - 25) + 5.0 * 25) / 400, rel=1e-5
+    )
+    assert bumpiness(holed, np.zeros((30, 30)), inner, hci=True) == pytest.approx(
+        0.8, rel=1e-5
+    )  # the toolkit drops them
 
 
 def test_q25_and_infinite_estimates_follow_the_toolkit():
@@ -127,15 +146,25 @@ def test_q25_and_infinite_estimates_follow_the_toolkit():
     assert q25(est, gt, mask) == pytest.approx(30.0)  # sorted[2]; np.percentile would give 32.5
     est[9] = np.inf
     est[8] = np.nan
-    assert badpix(est, gt, mask, 0.85) == pytest.approx(20.0) and badpix(est, gt, mask, 0.85, hci=True) == pytest.approx(10.0)
-    assert mse100(est, gt, mask, hci=True) == mse100(est, gt, mask) == pytest.approx(100 * np.mean((np.arange(1, 9) / 10.0) ** 2))
+    assert badpix(est, gt, mask, 0.85) == pytest.approx(20.0) and badpix(
+        est, gt, mask, 0.85, hci=True
+    ) == pytest.approx(10.0)
+    assert (
+        mse100(est, gt, mask, hci=True)
+        == mse100(est, gt, mask)
+        == pytest.approx(100 * np.mean((np.arange(1, 9) / 10.0) ** 2))
+    )
     assert q25(est, gt, mask, hci=True) == pytest.approx(30.0)  # eight finite errors, sorted[2]
-    assert q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask) == np.inf  # lfsynth: missing is worst
-    assert q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask, hci=True) == pytest.approx(10.0)
+    assert (
+        q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask) == np.inf
+    )  # lfsynth: missing is worst
+    assert q25(np.r_[np.full(8, np.inf), est[:2]], np.zeros(10), mask, hci=True) == pytest.approx(
+        10.0
+    )
 
 
 def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):
-    from lfsynth.interop.pfm import read_pfm
+    from lfsynth.core.pfm import read_pfm
 
     gt = read_pfm(backgammon / "gt_disp_lowres.pfm")
     mask = border_mask(gt.shape)
@@ -164,33 +193,89 @@ def test_harness_catches_a_regression_and_passes_an_unchanged_estimator(scene_h5
 
 def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
     for ext in ("pfm", "png", "h5"):
-        assert main(["estimate", scene_h5, "--method", "st", "-o", str(tmp_path / f"est.{ext}")]) == 0
-    assert main(["estimate", scene_h5, "--method", "double", "-o", str(tmp_path / "double.h5")]) == 0
+        assert (
+            main(["estimate", scene_h5, "--method", "st", "-o", str(tmp_path / f"est.{ext}")]) == 0
+        )
+    assert (
+        main(["estimate", scene_h5, "--method", "double", "-o", str(tmp_path / "double.h5")]) == 0
+    )
     report = tmp_path / "report"
     assert main(["evaluate", scene_h5, "--method", "st", "-o", str(report)]) == 0
     for name in ("metrics.json", "summary.md", "index.html"):
         assert (report / name).is_file()
     scene = json.loads((report / "metrics.json").read_text())
-    (name, entry), = scene["scenes"].items()
+    ((name, entry),) = scene["scenes"].items()
     assert (report / f"{name}.png").is_file()
     # the same estimate as a benchmark-style submission scores the same
     predictions = tmp_path / "submission"
     predictions.mkdir()
     (tmp_path / "est.pfm").rename(predictions / f"{name}.pfm")
-    assert main(["evaluate", scene_h5, "--predictions", str(predictions), "-o", str(tmp_path / "r2")]) == 0
-    again = json.loads((tmp_path / "r2" / "metrics.json").read_text())["scenes"][name]["metrics"]["layer0"]["all"]
+    assert (
+        main(["evaluate", scene_h5, "--predictions", str(predictions), "-o", str(tmp_path / "r2")])
+        == 0
+    )
+    again = json.loads((tmp_path / "r2" / "metrics.json").read_text())["scenes"][name]["metrics"][
+        "layer0"
+    ]["all"]
     assert again["mse100"] == pytest.approx(entry["metrics"]["layer0"]["all"]["mse100"], rel=1e-6)
     # an unchanged method passes its baseline; a worse one (stereo on a tiny range) exits 1
-    assert main(["evaluate", scene_h5, "--method", "st", "--baseline", str(report / "metrics.json"), "-o", str(tmp_path / "r3")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                scene_h5,
+                "--method",
+                "st",
+                "--baseline",
+                str(report / "metrics.json"),
+                "-o",
+                str(tmp_path / "r3"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert main(["evaluate", scene_h5, "--method", "stereo", "--range=0:0.1", "--baseline", str(report / "metrics.json"), "-o", str(tmp_path / "r4")]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                scene_h5,
+                "--method",
+                "stereo",
+                "--range=0:0.1",
+                "--baseline",
+                str(report / "metrics.json"),
+                "-o",
+                str(tmp_path / "r4"),
+            ]
+        )
+        == 1
+    )
     assert "regressed" in capsys.readouterr().out
     for args, named in (
         (["estimate", scene_h5, "-o", str(tmp_path / "x.txt")], "x.txt"),
         (["evaluate", scene_h5, "-o", str(tmp_path / "r5")], "give one of"),
-        (["evaluate", scene_h5, "--method", "st", "--method", "st", "-o", str(tmp_path / "r8")], "twice"),
-        (["evaluate", scene_h5, "--estimator", "no_such_module:f", "-o", str(tmp_path / "r6")], "no_such_module"),
-        (["evaluate", scene_h5, "--method", "st", "--baseline", str(tmp_path / "est.png"), "-o", str(tmp_path / "r7")], "est.png"),
+        (
+            ["evaluate", scene_h5, "--method", "st", "--method", "st", "-o", str(tmp_path / "r8")],
+            "twice",
+        ),
+        (
+            ["evaluate", scene_h5, "--estimator", "no_such_module:f", "-o", str(tmp_path / "r6")],
+            "no_such_module",
+        ),
+        (
+            [
+                "evaluate",
+                scene_h5,
+                "--method",
+                "st",
+                "--baseline",
+                str(tmp_path / "est.png"),
+                "-o",
+                str(tmp_path / "r7"),
+            ],
+            "est.png",
+        ),
     ):
         assert main(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -203,8 +288,8 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
     against the GT's layer 1; a runtime file that is not a number is refused by name."""
     import h5py
 
-    from lfsynth.interop.pfm import write_pfm
-    from lfsynth.lightfield import LightField
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.pfm import write_pfm
 
     two_layer = tmp_path / "two_layer.h5"
     shutil.copy(scene_h5, two_layer)
@@ -219,17 +304,24 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
     (submission / "disp_maps").mkdir(parents=True)
     (submission / "runtimes").mkdir()
     write_pfm(submission / "disp_maps" / f"{scene}.pfm", gt)
-    found = np.where(np.arange(gt1.shape[1])[None, :] < gt1.shape[1] // 2, gt1 + 0.1, np.nan).astype(np.float32)  # left half found, 0.1 px off
+    found = np.where(
+        np.arange(gt1.shape[1])[None, :] < gt1.shape[1] // 2, gt1 + 0.1, np.nan
+    ).astype(np.float32)  # left half found, 0.1 px off
     write_pfm(submission / "disp_maps" / f"{scene}_layer1.pfm", found)
     (submission / "runtimes" / f"{scene}.txt").write_text("12.5\n")
     report = evaluate_scenes([str(two_layer)], predictions=str(submission))
     entry = report["scenes"][scene]
     assert entry["seconds"] == 12.5 and entry["metrics"]["layer0"]["all"]["mse100"] == 0.0
     layer1_metrics = entry["metrics"]["layer1"]["all"]
-    assert layer1_metrics["found_pct"] == pytest.approx(50.0, abs=2.0) and layer1_metrics["badpix_0.07"] == pytest.approx(100.0)
+    assert layer1_metrics["found_pct"] == pytest.approx(50.0, abs=2.0) and layer1_metrics[
+        "badpix_0.07"
+    ] == pytest.approx(100.0)
     (submission / "runtimes" / f"{scene}.txt").write_text("fast\n")
     with pytest.raises(InputError) as caught:
         evaluate_scenes([str(two_layer)], predictions=str(submission))
     assert caught.value.path.endswith(f"runtimes/{scene}.txt")
     (submission / "runtimes" / f"{scene}.txt").unlink()
-    assert evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"][scene]["seconds"] is None
+    assert (
+        evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"][scene]["seconds"]
+        is None
+    )

@@ -10,20 +10,29 @@ Thin panes: Mitsuba renders them with ``volpath``, whose shadow rays pass the pa
 null-transmission lobe as Cycles' transparent shadows do (``path`` would leave what lies behind a
 window dark under point and sun lights: measured 7% under a point light).
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from lfsynth import CameraGrid
-from lfsynth.color import srgb_from_linear
-from lfsynth.raycast import RayCaster
-from lfsynth.render.blender import BlenderRenderer
-from lfsynth.render.mitsuba import MitsubaRenderer
-from lfsynth.scene import Scene, lights, look_at, materials, shapes, textures, transform
-from lfsynth.scene.environments import environment
+from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.raycast import RayCaster
+from lfsynth.synthesis.render.blender import BlenderRenderer
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.environments import environment
 
-CAMERA = CameraGrid(grid=(1, 1), resolution=(40, 40), baseline_m=(0.01, 0.01), focal_length_mm=35, sensor_size_mm=36, focus_distance_m=3.0, world_from_center=look_at((0, -3, 1.0), (0, 0, 0.5)))
+CAMERA = CameraGrid(
+    grid=(1, 1),
+    resolution=(40, 40),
+    baseline_m=(0.01, 0.01),
+    focal_length_mm=35,
+    sensor_size_mm=36,
+    focus_distance_m=3.0,
+    world_from_center=look_at((0, -3, 1.0), (0, 0, 0.5)),
+)
 
 MATERIALS = {
     "diffuse": materials.Diffuse((0.7, 0.5, 0.3)),
@@ -39,14 +48,35 @@ LIGHTS = ("area", "point", "sun", "image")
 
 def scene_of(material, light: str) -> Scene:
     scene = Scene("agreement", camera=CAMERA)
-    scene.add("floor", shapes.rectangle(6, 6), materials.Diffuse(textures.checker(64, 8)), transform(translate=(0, 0, 0)))
-    scene.add("wall", shapes.rectangle(6, 3), materials.Diffuse((0.5, 0.6, 0.7)), transform(translate=(0, 1.5, 1.5), rotate_deg=(90, 0, 0)))
+    scene.add(
+        "floor",
+        shapes.rectangle(6, 6),
+        materials.Diffuse(textures.checker(64, 8)),
+        transform(translate=(0, 0, 0)),
+    )
+    scene.add(
+        "wall",
+        shapes.rectangle(6, 3),
+        materials.Diffuse((0.5, 0.6, 0.7)),
+        transform(translate=(0, 1.5, 1.5), rotate_deg=(90, 0, 0)),
+    )
     pane = isinstance(material, materials.ThinGlass)
     shape = shapes.rectangle(0.9, 0.9) if pane else shapes.sphere(0.45)
-    scene.add("object", shape, material, transform(translate=(0, 0, 0.5), rotate_deg=(90, 0, 0) if pane else (0, 0, 0)))
+    scene.add(
+        "object",
+        shape,
+        material,
+        transform(translate=(0, 0, 0.5), rotate_deg=(90, 0, 0) if pane else (0, 0, 0)),
+    )
     sky = lights.ConstantEnvironment((0.05, 0.05, 0.05))
     if light == "area":
-        scene.add_area_light("lamp", (8, 8, 8), 1.0, 1.0, transform(translate=(0.5, -0.5, 2.5), rotate_deg=(180, 0, 0)))
+        scene.add_area_light(
+            "lamp",
+            (8, 8, 8),
+            1.0,
+            1.0,
+            transform(translate=(0.5, -0.5, 2.5), rotate_deg=(180, 0, 0)),
+        )
         scene.add_light(sky)
     elif light == "point":
         scene.add_light(lights.PointLight((1.0, -1.5, 2.5), (6, 6, 6)))
@@ -67,7 +97,9 @@ def test_converged_renders_agree(name, light):
     (a,) = MitsubaRenderer(scene, CAMERA).render_pass([(0, 0)], spp, 1)
     (b,) = BlenderRenderer(scene, CAMERA).render_pass([(0, 0)], spp, 1)
     a, b = a["color"], b["color"]
-    labels = RayCaster.from_scene(scene).view(CAMERA, 0, 0, second_layer=False, edges=False)["labels"]
+    labels = RayCaster.from_scene(scene).view(CAMERA, 0, 0, second_layer=False, edges=False)[
+        "labels"
+    ]
     region = labels == scene.object("object").label
     assert region.sum() > 100
     tolerance = 0.02

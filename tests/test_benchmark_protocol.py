@@ -1,5 +1,6 @@
 """The HCI benchmark's protocol (lfsynth.analysis.benchmark) against hand-worked values of its
 written definitions (docs/estimators.md), and high-resolution GT and masks through HCI folders."""
+
 from __future__ import annotations
 
 import math
@@ -9,16 +10,24 @@ import h5py
 import numpy as np
 import pytest
 
-from lfsynth import CameraGrid, regions
+from lfsynth import CameraGrid
 from lfsynth.analysis import benchmark
-from lfsynth.errors import InputError
-from lfsynth.regions import RegionData
+from lfsynth.core import regions
+from lfsynth.core.errors import InputError
+from lfsynth.core.regions import RegionData
 
 S = 10  # the benchmark's high-resolution factor
 
 
 #: 9×9 views of 40×40 px: an inner 10×10 px inside the 15 px border.
-CAMERA = CameraGrid(grid=(9, 9), resolution=(40, 40), baseline_m=(0.01, 0.01), focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+CAMERA = CameraGrid(
+    grid=(9, 9),
+    resolution=(40, 40),
+    baseline_m=(0.01, 0.01),
+    focal_length_mm=50.0,
+    sensor_size_mm=36.0,
+    focus_distance_m=2.0,
+)
 
 
 @pytest.fixture
@@ -32,12 +41,21 @@ def region(stratified="", **masks) -> RegionData:
     lowres = {}
     for name, mask in masks.items():
         (highres if mask.shape[0] == 40 * S else lowres)[f"mask_{name}"] = mask.astype(np.uint8)
-    return RegionData(shape=(40, 40), scale=S, lowres=lowres, highres=highres, stratified=stratified)
+    return RegionData(
+        shape=(40, 40), scale=S, lowres=lowres, highres=highres, stratified=stratified
+    )
 
 
 def score(est, regions_data=None, gt=None, **kw) -> dict:
     gt = np.zeros((40, 40), np.float32) if gt is None else gt
-    return benchmark.scores(np.asarray(est, np.float32), gt, np.ones((40, 40), bool), kw.pop("camera", CAMERA), regions_data, **kw)
+    return benchmark.scores(
+        np.asarray(est, np.float32),
+        gt,
+        np.ones((40, 40), bool),
+        kw.pop("camera", CAMERA),
+        regions_data,
+        **kw,
+    )
 
 
 def test_metric_ids_follow_the_toolkit():
@@ -65,7 +83,13 @@ def test_general_metrics_at_high_resolution_for_backgammon_dots_stripes_only():
     gt_high = np.zeros((400, 400), np.float32)
     gt_high[:, 150:155] = 1.0
     est = np.zeros((40, 40))
-    for kind, expected, where in (("backgammon", 5.0, "highres"), ("dots", 5.0, "highres"), ("stripes", 5.0, "highres"), ("pyramids", 0.0, "lowres"), ("", 0.0, "lowres")):
+    for kind, expected, where in (
+        ("backgammon", 5.0, "highres"),
+        ("dots", 5.0, "highres"),
+        ("stripes", 5.0, "highres"),
+        ("pyramids", 0.0, "lowres"),
+        ("", 0.0, "lowres"),
+    ):
         out = score(est, region(kind, gt_disp=gt_high), gt=regions.downsampled(gt_high, S))
         assert out["badpix_0070"] == pytest.approx(expected), kind
         assert out["resolution"]["badpix_0070"] == where
@@ -137,7 +161,9 @@ def test_mae_of_a_slanted_estimate_on_a_fronto_parallel_plane(camera):
     out = score(est, region(planes=planes), gt=gt, camera=camera)
     inner = slice(15, 25)
     assert out["mae_planes"] == pytest.approx(np.median(expected[inner, inner]), rel=1e-6)
-    assert score(gt, region(planes=planes), gt=gt, camera=camera)["mae_planes"] == pytest.approx(0.0, abs=1e-6)
+    assert score(gt, region(planes=planes), gt=gt, camera=camera)["mae_planes"] == pytest.approx(
+        0.0, abs=1e-6
+    )
 
 
 def test_fine_fattening_and_thinning_at_high_resolution():
@@ -207,7 +233,10 @@ def test_stripes_masks_and_dots_background():
     est[:, 15:17] = 1.0
     low = np.zeros((400, 400))
     low[:, 150:250] = 1
-    out = score(est, region("stripes", low_texture=low, high_contrast=low, low_contrast=np.zeros((400, 400))))
+    out = score(
+        est,
+        region("stripes", low_texture=low, high_contrast=low, low_contrast=np.zeros((400, 400))),
+    )
     assert out["low_texture_0070"] == pytest.approx(20.0) == out["dark_stripes_0070"]
     assert math.isnan(out["bright_stripes_0070"])  # an empty mask
     background = score(est, region("dots", background=low))
@@ -223,7 +252,7 @@ def test_runtime_ids():
 @pytest.fixture
 def benchmark_h5(tmp_path, camera):
     """An analytic light field of 40×40 views with a high-res GT and masks written into it."""
-    from lfsynth.testpattern import write_test_pattern
+    from lfsynth.simulation.testpattern import write_test_pattern
 
     path = tmp_path / "scene.h5"
     write_test_pattern(str(path), camera)
@@ -234,7 +263,13 @@ def benchmark_h5(tmp_path, camera):
     planes[15:25, 15:25] = 1
     discont = np.zeros((400, 400), np.uint8)
     discont[150:250, 150:200] = 1
-    data = RegionData(shape=(40, 40), scale=S, lowres={"mask_planes": planes}, highres={"gt_disp": gt_high, "mask_discontinuities": discont}, stratified="stripes")
+    data = RegionData(
+        shape=(40, 40),
+        scale=S,
+        lowres={"mask_planes": planes},
+        highres={"gt_disp": gt_high, "mask_discontinuities": discont},
+        stratified="stripes",
+    )
     with h5py.File(path, "r+") as f:
         regions.write(f, data)
     return path
@@ -242,10 +277,10 @@ def benchmark_h5(tmp_path, camera):
 
 def test_export_writes_benchmark_files_and_import_reads_them(tmp_path, benchmark_h5):
     from lfsynth.analysis.metrics import evaluate
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.validate import validate
     from lfsynth.interop import export_lightfield, import_lightfield
     from lfsynth.interop.hci2016 import read_cfg
-    from lfsynth.lightfield import LightField
-    from lfsynth.validate import validate
 
     folder = tmp_path / "hci"
     with LightField(benchmark_h5) as lf:
@@ -254,15 +289,23 @@ def test_export_writes_benchmark_files_and_import_reads_them(tmp_path, benchmark
         est = gt + np.where(np.arange(40) % 3 == 0, 0.1, 0.0)[None, :]
         direct = evaluate(lf, est)["benchmark"]
     names = {p.name for p in folder.iterdir()}
-    assert {"gt_disp_highres.pfm", "mask_planes_lowres.png", "mask_discontinuities_highres.png"} <= names
+    assert {
+        "gt_disp_highres.pfm",
+        "mask_planes_lowres.png",
+        "mask_discontinuities_highres.png",
+    } <= names
     assert read_cfg(folder / "parameters.cfg")[1]["depth_map_scale"] == 10.0
     out = tmp_path / "back.h5"
     import_lightfield(folder, out, fmt="hci2016")
     assert validate(out) == []
     with LightField(out) as lf:
         back = regions.read(lf)
-        assert back.stratified == "stripes" and back.scale == S  # from [meta] stratified: the scene is not named stripes
-        assert np.array_equal(back.highres["gt_disp"], regions.read(LightField(benchmark_h5)).highres["gt_disp"])
+        assert (
+            back.stratified == "stripes" and back.scale == S
+        )  # from [meta] stratified: the scene is not named stripes
+        assert np.array_equal(
+            back.highres["gt_disp"], regions.read(LightField(benchmark_h5)).highres["gt_disp"]
+        )
         scored = evaluate(lf, est)["benchmark"]
     assert scored["resolution"]["discontinuities_0070"] == "highres"
     for key in ("discontinuities_0070", "bumpiness_planes_100_0050", "mae_planes", "badpix_0070"):
@@ -270,9 +313,9 @@ def test_export_writes_benchmark_files_and_import_reads_them(tmp_path, benchmark
 
 
 def test_a_mask_of_the_wrong_size_is_refused_before_decoding(tmp_path, benchmark_h5):
+    from lfsynth.core.images import write_image
+    from lfsynth.core.lightfield import LightField
     from lfsynth.interop import export_lightfield, import_lightfield
-    from lfsynth.interop.images import write_image
-    from lfsynth.lightfield import LightField
 
     folder = tmp_path / "hci"
     with LightField(benchmark_h5) as lf:
@@ -287,13 +330,19 @@ def test_a_bad_benchmark_group_is_reported_without_reading_it(tmp_path, benchmar
     """A mask of the wrong shape, an unknown member and a wrong dtype: validate names each, and
     reading the file's benchmark data is one InputError naming the file."""
     from lfsynth.analysis.metrics import evaluate
-    from lfsynth.lightfield import LightField
-    from lfsynth.validate import validate
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.validate import validate
 
     for change, expected in (
-        (lambda g: g["highres"].create_dataset("mask_fine", data=np.zeros((40, 40), np.uint8)), r"highres/'?mask_fine'?: shape \(40, 40\), expected \(400, 400\)"),
+        (
+            lambda g: g["highres"].create_dataset("mask_fine", data=np.zeros((40, 40), np.uint8)),
+            r"highres/'?mask_fine'?: shape \(40, 40\), expected \(400, 400\)",
+        ),
         (lambda g: g.create_group("extra"), r"unknown member\(s\) 'extra'"),
-        (lambda g: g["lowres"].create_dataset("mask_x", data=np.zeros((40, 40), np.float64)), r"lowres/'mask_x': expected float32 gt_disp or a uint8"),
+        (
+            lambda g: g["lowres"].create_dataset("mask_x", data=np.zeros((40, 40), np.float64)),
+            r"lowres/'mask_x': expected float32 gt_disp or a uint8",
+        ),
         (lambda g: g.attrs.__setitem__("scale", 1e9), r"scale .* is not an integer in 1\.\.64"),
     ):
         path = tmp_path / "bad.h5"

@@ -1,4 +1,5 @@
 """The camera-grid model: check values, projection geometry, renderer parameters, HCI mappings."""
+
 from __future__ import annotations
 
 import configparser
@@ -6,13 +7,19 @@ import math
 
 import numpy as np
 import pytest
-
-from lfsynth import CameraGrid
-from lfsynth.camera import blender_from_world_from_center, world_from_center_from_blender
-
 from conftest import CFG_ALL, random_pose
 
-DINO = CameraGrid(grid=(9, 9), resolution=(512, 512), baseline_m=(0.06, 0.06), focal_length_mm=100.0, sensor_size_mm=35.0, focus_distance_m=6.9)
+from lfsynth import CameraGrid
+from lfsynth.core.camera import blender_from_world_from_center, world_from_center_from_blender
+
+DINO = CameraGrid(
+    grid=(9, 9),
+    resolution=(512, 512),
+    baseline_m=(0.06, 0.06),
+    focal_length_mm=100.0,
+    sensor_size_mm=35.0,
+    focus_distance_m=6.9,
+)
 
 
 def test_dino_check_values():
@@ -42,16 +49,27 @@ def test_infinite_focus_and_beyond_infinity():
     assert np.isnan(DINO.disparity_from_depth(np.nan))
 
 
-@pytest.mark.parametrize("grid,baseline", [((9, 9), (0.06, 0.06)), ((7, 5), (0.02, 0.035)), ((4, 6), (0.01, 0.01))])
+@pytest.mark.parametrize(
+    "grid,baseline", [((9, 9), (0.06, 0.06)), ((7, 5), (0.02, 0.035)), ((4, 6), (0.01, 0.01))]
+)
 def test_point_lands_where_disparity_says(grid, baseline):
     """A 3-D point projected into every view lands at (y - d*(by/bx)*(v-cv), x - d*(h-ch))."""
     rng = np.random.default_rng(1)
-    cam = CameraGrid(grid=grid, resolution=(300, 400), baseline_m=baseline, focal_length_mm=35.0, sensor_size_mm=24.0,
-                     focus_distance_m=3.0, world_from_center=random_pose(rng))
+    cam = CameraGrid(
+        grid=grid,
+        resolution=(300, 400),
+        baseline_m=baseline,
+        focal_length_mm=35.0,
+        sensor_size_mm=24.0,
+        focus_distance_m=3.0,
+        world_from_center=random_pose(rng),
+    )
     cv, ch = cam.center
     centre = cam.world_from_center
     # points in front of the centre camera at 1..10 m, inside the image
-    pc = np.column_stack([rng.uniform(-0.3, 0.3, 50), rng.uniform(-0.2, 0.2, 50), np.ones(50)]) * rng.uniform(1, 10, (50, 1))
+    pc = np.column_stack(
+        [rng.uniform(-0.3, 0.3, 50), rng.uniform(-0.2, 0.2, 50), np.ones(50)]
+    ) * rng.uniform(1, 10, (50, 1))
     pw = pc @ centre[:3, :3].T + centre[:3, 3]
     xy_c, z = cam.project(pw, cv, ch)  # the (possibly virtual) centre view
     d = cam.disparity_from_depth(z)
@@ -76,8 +94,15 @@ def test_zero_disparity_at_focus_distance():
 
 def test_back_project_inverts_project_and_rays_hit_points():
     rng = np.random.default_rng(3)
-    cam = CameraGrid(grid=(3, 3), resolution=(20, 30), baseline_m=(0.1, 0.1), focal_length_mm=20, sensor_size_mm=36,
-                     focus_distance_m=5.0, world_from_center=random_pose(rng))
+    cam = CameraGrid(
+        grid=(3, 3),
+        resolution=(20, 30),
+        baseline_m=(0.1, 0.1),
+        focal_length_mm=20,
+        sensor_size_mm=36,
+        focus_distance_m=5.0,
+        world_from_center=random_pose(rng),
+    )
     origin, dirs = cam.pixel_rays(2, 0)
     depth = rng.uniform(1, 9, size=(20, 30))
     points = origin + dirs * depth[..., None]  # one unit along a ray = one metre of planar depth
@@ -93,7 +118,9 @@ def test_per_view_K_and_poses():
     cam = DINO
     Ks, poses = cam.Ks(), cam.world_from_cameras()
     assert Ks.shape == (9, 9, 3, 3) and poses.shape == (9, 9, 4, 4)
-    np.testing.assert_allclose(Ks[4, 4], [[cam.focal_length_px, 0, 255.5], [0, cam.focal_length_px, 255.5], [0, 0, 1]])
+    np.testing.assert_allclose(
+        Ks[4, 4], [[cam.focal_length_px, 0, 255.5], [0, cam.focal_length_px, 255.5], [0, 0, 1]]
+    )
     # moving right by one step shifts the principal point right by the disparity offset
     assert Ks[4, 5, 0, 2] - Ks[4, 4, 0, 2] == pytest.approx(12.72, abs=5e-3)
     assert poses[4, 5, 0, 3] - poses[4, 4, 0, 3] == pytest.approx(0.06)
@@ -148,29 +175,59 @@ def test_hci2016_params_round_trip(name):
         if key == "fstop":
             continue  # no pinhole quantity; the HCI interop keeps it verbatim
         assert back[key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
-    assert back["offset"] == pytest.approx(cam.focal_length_px * cam.baseline_m[0] / cam.focus_distance_m)
+    assert back["offset"] == pytest.approx(
+        cam.focal_length_px * cam.baseline_m[0] / cam.focus_distance_m
+    )
 
 
 def test_hci2013_both_variants():
-    std = {"yRes": 768, "xRes": 768, "vRes": 9, "hRes": 9, "focalLength": 1200.0, "dH": 0.05, "dV": 0.05, "shift": 15.0}
+    std = {
+        "yRes": 768,
+        "xRes": 768,
+        "vRes": 9,
+        "hRes": 9,
+        "focalLength": 1200.0,
+        "dH": 0.05,
+        "dV": 0.05,
+        "shift": 15.0,
+    }
     cam = CameraGrid.from_hci2013(std)
     z = np.array([2.0, 4.0, 8.0])
     np.testing.assert_allclose(cam.disparity_from_depth(z), 0.05 * 1200.0 / z - 15.0, rtol=1e-12)
     back = cam.to_hci2013()
     for key, value in std.items():
         assert back[key] == pytest.approx(value, rel=1e-12)
-    fov = {"yRes": 500, "xRes": 600, "vRes": 7, "hRes": 9, "focalLength": 0.6, "dH": 0.02, "dV": 0.02, "camDistance": 3.0}
+    fov = {
+        "yRes": 500,
+        "xRes": 600,
+        "vRes": 7,
+        "hRes": 9,
+        "focalLength": 0.6,
+        "dH": 0.02,
+        "dV": 0.02,
+        "camDistance": 3.0,
+    }
     cam = CameraGrid.from_hci2013(fov)
     f = 600 / (2 * math.tan(0.3))
-    np.testing.assert_allclose(cam.disparity_from_depth(z), 0.02 * f * (1 / z - 1 / 3.0), rtol=1e-12)
+    np.testing.assert_allclose(
+        cam.disparity_from_depth(z), 0.02 * f * (1 / z - 1 / 3.0), rtol=1e-12
+    )
     assert cam.grid == (7, 9) and cam.resolution == (500, 600)
     assert CameraGrid.from_hci2013({**std, "shift": 0.0}).focus_distance_m == math.inf
 
 
-@pytest.mark.parametrize("bad", [
-    {"grid": (0, 9)}, {"resolution": (512,)}, {"baseline_m": (-0.1, 0.1)}, {"focal_length_mm": 0},
-    {"sensor_size_mm": float("nan")}, {"focus_distance_m": -1.0}, {"world_from_center": np.ones((4, 4))},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"grid": (0, 9)},
+        {"resolution": (512,)},
+        {"baseline_m": (-0.1, 0.1)},
+        {"focal_length_mm": 0},
+        {"sensor_size_mm": float("nan")},
+        {"focus_distance_m": -1.0},
+        {"world_from_center": np.ones((4, 4))},
+    ],
+)
 def test_invalid_models_are_rejected(bad):
     with pytest.raises(ValueError):
         CameraGrid(**bad)

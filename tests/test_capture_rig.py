@@ -1,5 +1,6 @@
 """Gantry capture inputs (work in progress for the capture issue): the rig manifest and board
 calibration input checks."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +8,8 @@ import pytest
 
 from lfsynth.capture.calibrate import calibrate, detect, parse_board
 from lfsynth.capture.rig import grid_position, load_rig
-from lfsynth.errors import InputError
-from lfsynth.interop.images import write_image
+from lfsynth.core.errors import InputError
+from lfsynth.core.images import write_image
 
 
 def _capture(tmp_path, rows=2, cols=3, extra="", images=True):
@@ -16,29 +17,57 @@ def _capture(tmp_path, rows=2, cols=3, extra="", images=True):
         if images:
             write_image(tmp_path / f"img_{i:02d}.png", np.full((8, 10, 3), i, np.uint8))
     rig = tmp_path / "rig.toml"
-    rig.write_text(f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 12]\norder = "serpentine"\n\n[images]\npattern = "img_{{index:02d}}.png"\n{extra}')
+    rig.write_text(
+        f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 12]\norder = "serpentine"\n\n[images]\npattern = "img_{{index:02d}}.png"\n{extra}'
+    )
     return rig
 
 
 def test_traversal_orders():
-    assert [grid_position(i, 2, 3, "row-major") for i in range(6)] == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
-    assert [grid_position(i, 2, 3, "serpentine") for i in range(6)] == [(0, 0), (0, 1), (0, 2), (1, 2), (1, 1), (1, 0)]
-    assert [grid_position(i, 2, 3, "column-major") for i in range(6)] == [(0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2)]
+    assert [grid_position(i, 2, 3, "row-major") for i in range(6)] == [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+    ]
+    assert [grid_position(i, 2, 3, "serpentine") for i in range(6)] == [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 2),
+        (1, 1),
+        (1, 0),
+    ]
+    assert [grid_position(i, 2, 3, "column-major") for i in range(6)] == [
+        (0, 0),
+        (1, 0),
+        (0, 1),
+        (1, 1),
+        (0, 2),
+        (1, 2),
+    ]
 
 
 def test_manifest_maps_images_to_grid_positions(tmp_path):
-    rig = load_rig(_capture(tmp_path, extra="positions_mm = [[0,0],[10,0],[20,0],[20,12],[10,12],[0,12]]\n"))
+    rig = load_rig(
+        _capture(tmp_path, extra="positions_mm = [[0,0],[10,0],[20,0],[20,12],[10,12],[0,12]]\n")
+    )
     assert rig.step_m == (0.01, 0.012) and rig.files[(1, 2)].endswith("img_03.png")
     assert rig.positions_m[(1, 0)] == (0.0, 0.012)
 
 
-@pytest.mark.parametrize("case, problem", [
-    ("malformed", "malformed TOML"),
-    ("missing image", "image missing"),
-    ("duplicate positions", "duplicate stage positions"),
-    ("bad order", "unknown order"),
-    ("wrong count", "positions_mm must be 6 pairs"),
-])
+@pytest.mark.parametrize(
+    "case, problem",
+    [
+        ("malformed", "malformed TOML"),
+        ("missing image", "image missing"),
+        ("duplicate positions", "duplicate stage positions"),
+        ("bad order", "unknown order"),
+        ("wrong count", "positions_mm must be 6 pairs"),
+    ],
+)
 def test_bad_manifests(tmp_path, case, problem):
     if case == "malformed":
         path = tmp_path / "rig.toml"
@@ -47,7 +76,9 @@ def test_bad_manifests(tmp_path, case, problem):
         path = _capture(tmp_path)
         (tmp_path / "img_04.png").unlink()
     elif case == "duplicate positions":
-        path = _capture(tmp_path, extra="positions_mm = [[0,0],[10,0],[20,0],[20,12],[10,12],[10,12]]\n")
+        path = _capture(
+            tmp_path, extra="positions_mm = [[0,0],[10,0],[20,0],[20,12],[10,12],[10,12]]\n"
+        )
     elif case == "bad order":
         path = _capture(tmp_path)
         path.write_text(path.read_text().replace("serpentine", "spiral"))
@@ -79,7 +110,9 @@ def test_board_detection_and_calibration_errors(tmp_path):
 
 def test_stage_board_entries(tmp_path):
     write_image(tmp_path / "b.png", np.zeros((8, 10, 3), np.uint8))
-    rig = load_rig(_capture(tmp_path, extra='\n[stage_board]\nviews = [[0, 0, "b.png"], [1, 2, "b.png"]]\n'))
+    rig = load_rig(
+        _capture(tmp_path, extra='\n[stage_board]\nviews = [[0, 0, "b.png"], [1, 2, "b.png"]]\n')
+    )
     assert set(rig.stage_board) == {(0, 0), (1, 2)}
     with pytest.raises(InputError, match="outside the 2x3 grid"):
         load_rig(_capture(tmp_path, extra='\n[stage_board]\nviews = [[5, 0, "b.png"]]\n'))

@@ -1,4 +1,5 @@
 """The lfsynth command: each subcommand end to end, exit codes, help everywhere."""
+
 from __future__ import annotations
 
 import json
@@ -18,7 +19,17 @@ def run(*argv):
 
 
 def test_help_everywhere():
-    for command in ([], ["render"], ["scenes"], ["info"], ["validate"], ["import"], ["export"], ["preview"], ["demo"]):
+    for command in (
+        [],
+        ["render"],
+        ["scenes"],
+        ["info"],
+        ["validate"],
+        ["import"],
+        ["export"],
+        ["preview"],
+        ["demo"],
+    ):
         result = run(*command, "--help")
         assert result.returncode == 0 and "usage: lfsynth" in result.stdout
 
@@ -65,21 +76,33 @@ def test_import_export_preview(backgammon, tmp_path):
 
 def test_preview_with_layers(tmp_path, small_camera):
     import numpy as np
+
     from lfsynth import LightFieldWriter
 
     path = tmp_path / "two.h5"
     with LightFieldWriter(str(path), small_camera, gt=("depth", "edges"), layers=(1,)) as w:
         for v, h in w.pending():
             depth = np.full((48, 64), 2.0, np.float32)
-            w.write_view(v, h, np.zeros((48, 64, 3), np.uint8), depth=depth, edges=np.zeros((48, 64), bool),
-                         layers={1: {"depth": depth + 1}})
-    assert main(["preview", str(path), "-o", str(tmp_path / "p.png"), "--row", "3", "--col", "60"]) == 0
+            w.write_view(
+                v,
+                h,
+                np.zeros((48, 64, 3), np.uint8),
+                depth=depth,
+                edges=np.zeros((48, 64), bool),
+                layers={1: {"depth": depth + 1}},
+            )
+    assert (
+        main(["preview", str(path), "-o", str(tmp_path / "p.png"), "--row", "3", "--col", "60"])
+        == 0
+    )
     assert (tmp_path / "p.png").stat().st_size > 10_000
     assert main(["preview", str(path), "-o", str(tmp_path / "q.png"), "--row", "480"]) == 2
 
 
 def test_demo(tmp_path):
-    result = run("demo", "-o", tmp_path / "d", "--grid", "3x3", "--resolution", "32x32", "--spp", "2")
+    result = run(
+        "demo", "-o", tmp_path / "d", "--grid", "3x3", "--resolution", "32x32", "--spp", "2"
+    )
     assert result.returncode == 0, result.stderr
     assert "validate: ok" in result.stdout
     files = set(os.listdir(tmp_path / "d"))

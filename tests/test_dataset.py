@@ -1,5 +1,6 @@
 """Randomized scenes, the Dask dataset generator (worker deaths, idempotence, failures), a light
 field spread over a cluster, and the dataset export."""
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -12,36 +13,48 @@ import pytest
 
 import lfsynth
 from lfsynth.cli.main import main
-from lfsynth.dataset.export import assign_splits, export_dataset
-from lfsynth.dataset.generate import DatasetSettings, dask_executor, generate, scene_seed
-from lfsynth.dataset.random_scene import random_scene
-from lfsynth.raycast import RayCaster
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.scene.scripts import build_scene
-from lfsynth.validate import validate
+from lfsynth.core.raycast import RayCaster
+from lfsynth.core.validate import validate
+from lfsynth.synthesis.dataset.export import assign_splits, export_dataset
+from lfsynth.synthesis.dataset.generate import DatasetSettings, dask_executor, generate, scene_seed
+from lfsynth.synthesis.dataset.random_scene import random_scene
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.scene.scripts import build_scene
 
 TINY = dict(grid=(3, 3), resolution=(24, 24), spp=2, threads_per_task=1)
 
 
 def test_random_scene_is_seeded_and_hits_the_disparity_range():
-    a, b, c = random_scene(5, (-1.5, 2.5), resolution=(64, 64)), random_scene(5, (-1.5, 2.5), resolution=(64, 64)), random_scene(6, (-1.5, 2.5), resolution=(64, 64))
+    a, b, c = (
+        random_scene(5, (-1.5, 2.5), resolution=(64, 64)),
+        random_scene(5, (-1.5, 2.5), resolution=(64, 64)),
+        random_scene(6, (-1.5, 2.5), resolution=(64, 64)),
+    )
     assert a.describe() == b.describe() and a.describe() != c.describe()
     centre = a.camera.replace(grid=(1, 1))
     d = a.camera.disparity_from_depth(RayCaster.from_scene(a).view(centre, 0, 0)["depth"])
-    assert np.nanmin(d) == pytest.approx(-1.5, abs=1e-4) and np.nanmax(d) == pytest.approx(2.5, abs=1e-4)
+    assert np.nanmin(d) == pytest.approx(-1.5, abs=1e-4) and np.nanmax(d) == pytest.approx(
+        2.5, abs=1e-4
+    )
     only_mirrors = random_scene(1, mirror_fraction=1.0, glass_fraction=0.0, resolution=(32, 32))
     classes = {o.material.material_class for o in only_mirrors.objects}
-    assert "mirror" in classes and classes <= {"diffuse", "mirror", "emitter"}  # floor, backdrop, lights
+    assert "mirror" in classes and classes <= {
+        "diffuse",
+        "mirror",
+        "emitter",
+    }  # floor, backdrop, lights
     with pytest.raises(ValueError, match="sum to"):
         random_scene(1, mirror_fraction=0.7, glass_fraction=0.6)
-    assert scene_seed(1, 0) != scene_seed(1, 1) and scene_seed(1, 0) == scene_seed(1, 0) != scene_seed(2, 0)
+    assert scene_seed(1, 0) != scene_seed(1, 1) and scene_seed(1, 0) == scene_seed(
+        1, 0
+    ) != scene_seed(2, 0)
 
 
 def test_random_scenes_sample_light_and_surfaces_widely():
     """Over 24 seeds: named HDR environments and uniform skies, 0-2 area lights, photo textures;
     every scene has light (an environment, or a lamp under a plain sky)."""
-    from lfsynth.scene import lights
-    from lfsynth.scene.materials import Emitter
+    from lfsynth.synthesis.scene import lights
+    from lfsynth.synthesis.scene.materials import Emitter
 
     environments, lamps, photos = set(), set(), 0
     for seed in range(24):
@@ -53,7 +66,10 @@ def test_random_scenes_sample_light_and_surfaces_widely():
         assert count >= 1 or image
         lamps.add(count)
         environments |= {light.texture.params["name"] for light in image}
-        photos += sum(getattr(getattr(o.material, "color", None), "params", {}).get("kind") == "photo" for o in scene.objects)
+        photos += sum(
+            getattr(getattr(o.material, "color", None), "params", {}).get("kind") == "photo"
+            for o in scene.objects
+        )
     assert len(environments) >= 4 and lamps == {0, 1, 2} and photos >= 3
 
 
@@ -71,7 +87,9 @@ def test_killing_a_worker_still_renders_every_scene_once(tmp_path):
         def kill_one(name, record):
             """After the first scene, SIGKILL the other worker: it is busy with the next scene."""
             if not killed:
-                pids = [pid for pid in client.run(os.getpid).values() if pid != record["worker_pid"]]
+                pids = [
+                    pid for pid in client.run(os.getpid).values() if pid != record["worker_pid"]
+                ]
                 os.kill(pids[0], signal.SIGKILL)
                 killed.append(pids[0])
 
@@ -80,14 +98,18 @@ def test_killing_a_worker_still_renders_every_scene_once(tmp_path):
     scenes = manifest["scenes"]
     assert sorted(scenes) == [f"scene_{i:05d}" for i in range(5)]
     assert all(r["status"] == "done" for r in scenes.values()), scenes
-    assert sorted(f for f in os.listdir(tmp_path) if f.endswith(".h5")) == [f"scene_{i:05d}.h5" for i in range(5)]
+    assert sorted(f for f in os.listdir(tmp_path) if f.endswith(".h5")) == [
+        f"scene_{i:05d}.h5" for i in range(5)
+    ]
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".partial")]
     for name in scenes:
         assert validate(str(tmp_path / f"{name}.h5")) == []
     on_disk = json.loads((tmp_path / "manifest.json").read_text())
     assert on_disk["scenes"] == json.loads(json.dumps(scenes)) and on_disk["settings"]["count"] == 5
     for record in scenes.values():
-        lo, hi = record["centre_disparity_range_px"]  # the centre view of an odd grid is the fitted one
+        lo, hi = record[
+            "centre_disparity_range_px"
+        ]  # the centre view of an odd grid is the fitted one
         assert lo == pytest.approx(-2.0, abs=1e-3) and hi == pytest.approx(2.0, abs=1e-3)
         all_lo, all_hi = record["disparity_range_px"]
         assert all_lo <= lo and all_hi >= hi
@@ -98,7 +120,11 @@ def test_rerun_renders_nothing_and_same_seed_same_scenes(tmp_path, cluster):
     _, executor = cluster
     settings = DatasetSettings(count=2, seed=9, **TINY)
     generate(str(tmp_path / "a"), settings, executor)
-    stamps = {f: os.path.getmtime(tmp_path / "a" / f) for f in os.listdir(tmp_path / "a") if f.endswith(".h5")}
+    stamps = {
+        f: os.path.getmtime(tmp_path / "a" / f)
+        for f in os.listdir(tmp_path / "a")
+        if f.endswith(".h5")
+    }
     again = []
     generate(str(tmp_path / "a"), settings, executor, on_scene=lambda n, r: again.append(n))
     assert again == []
@@ -154,13 +180,46 @@ def test_dataset_export_with_splits(tmp_path, cluster):
 
 def test_dataset_cli(tmp_path, capsys):
     out = tmp_path / "cli"
-    args = ["dataset", "generate", "-o", str(out), "--count", "1", "--grid", "2x2", "--resolution", "16x16", "--spp", "2", "--noise-target", "0.01", "--max-spp", "6", "--denoise", "--workers", "1", "--disparity-range=-1:1"]
+    args = [
+        "dataset",
+        "generate",
+        "-o",
+        str(out),
+        "--count",
+        "1",
+        "--grid",
+        "2x2",
+        "--resolution",
+        "16x16",
+        "--spp",
+        "2",
+        "--noise-target",
+        "0.01",
+        "--max-spp",
+        "6",
+        "--denoise",
+        "--workers",
+        "1",
+        "--disparity-range=-1:1",
+    ]
     assert main(args) == 0, capsys.readouterr().err
-    assert json.loads((out / "manifest.json").read_text())["scenes"]["scene_00000"]["status"] == "done"
-    with lfsynth.open(out / "scene_00000.h5") as lf:  # denoised, rendered in rounds towards the target up to --max-spp
+    assert (
+        json.loads((out / "manifest.json").read_text())["scenes"]["scene_00000"]["status"] == "done"
+    )
+    with lfsynth.open(
+        out / "scene_00000.h5"
+    ) as lf:  # denoised, rendered in rounds towards the target up to --max-spp
         quality = lf.image_quality()
-        assert quality["denoised"] and lf.render_data("denoised")[()].all() and np.all(lf.render_data("spp") == 6)
-        assert quality["noise_target_dn"] == 0.01 and quality["max_spp"] == 6 and quality["views_over_target"] == 4
+        assert (
+            quality["denoised"]
+            and lf.render_data("denoised")[()].all()
+            and np.all(lf.render_data("spp") == 6)
+        )
+        assert (
+            quality["noise_target_dn"] == 0.01
+            and quality["max_spp"] == 6
+            and quality["views_over_target"] == 4
+        )
     assert main(["dataset", "export", str(out), "--format", "hci2013", str(tmp_path / "x")]) == 0
     assert (tmp_path / "x" / "scene_00000.h5").is_file()
     capsys.readouterr()
@@ -175,5 +234,17 @@ def test_dataset_cli(tmp_path, capsys):
         assert main(["dataset", "generate", "-o", str(tmp_path / "bad"), "--count", "1", *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and named in err[0], err
-    assert main(["dataset", "export", str(tmp_path / "nothing"), "--format", "hci2016", str(tmp_path / "y")]) == 2
+    assert (
+        main(
+            [
+                "dataset",
+                "export",
+                str(tmp_path / "nothing"),
+                "--format",
+                "hci2016",
+                str(tmp_path / "y"),
+            ]
+        )
+        == 2
+    )
     assert "manifest.json" in capsys.readouterr().err

@@ -1,14 +1,15 @@
 """``--device auto|cpu|gpu``: a GPU when there is one, the same images as the CPU within noise."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from lfsynth.cli.main import main
-from lfsynth.render import RenderSettings
-from lfsynth.render.devices import mitsuba_has_gpu, resolve
-from lfsynth.render.job import make_renderer
-from lfsynth.scene.scripts import build_scene
+from lfsynth.synthesis.render import RenderSettings
+from lfsynth.synthesis.render.devices import mitsuba_has_gpu, resolve
+from lfsynth.synthesis.render.pipeline import make_renderer
+from lfsynth.synthesis.scene.scripts import build_scene
 
 GPU = mitsuba_has_gpu()
 
@@ -17,9 +18,31 @@ GPU = mitsuba_has_gpu()
 @pytest.mark.parametrize("backend", ["mitsuba", "blender"])
 def test_gpu_without_a_gpu_is_one_line(tmp_path, capsys, backend):
     out = tmp_path / "g.h5"
-    assert main(["render", "lambertian_small", "-o", str(out), "--backend", backend, "--device", "gpu", "--grid", "1x1", "--resolution", "8x8", "--spp", "2"]) == 2
+    assert (
+        main(
+            [
+                "render",
+                "lambertian_small",
+                "-o",
+                str(out),
+                "--backend",
+                backend,
+                "--device",
+                "gpu",
+                "--grid",
+                "1x1",
+                "--resolution",
+                "8x8",
+                "--spp",
+                "2",
+            ]
+        )
+        == 2
+    )
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("lfsynth: error: --device: gpu: no GPU to render on"), lines
+    assert len(lines) == 1 and lines[0].startswith(
+        "lfsynth: error: --device: gpu: no GPU to render on"
+    ), lines
     assert not out.exists()
     assert resolve("auto", backend) == "cpu" and resolve("cpu", backend) == "cpu"
 

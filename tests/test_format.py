@@ -1,4 +1,5 @@
 """The HDF5 format: round trips, laziness, EPIs, coverage, and the validator catching defects."""
+
 from __future__ import annotations
 
 import json
@@ -9,16 +10,27 @@ import numpy as np
 import pytest
 
 import lfsynth
-from lfsynth import InputError, LightFieldWriter, validate
-from lfsynth.testpattern import default_plates, render_view
+from lfsynth import InputError, LightFieldWriter
+from lfsynth.core.validate import validate
+from lfsynth.simulation.testpattern import default_plates, render_view
 
 
 def _write_random(path, camera, rng, **kw):
     """A light field of random views with per-view depth GT, a reference label map, layer 1."""
     views, depths, layer1 = {}, {}, {}
-    with LightFieldWriter(path, camera, gt=("depth", "normals"), reference_gt=("labels",), layers=(1,),
-                          linear_dtype=np.float16, label_names={1: "a", 2: "b"}, scene="random", category="test",
-                          meta={"scene": {"seed": 7}}, **kw) as w:
+    with LightFieldWriter(
+        path,
+        camera,
+        gt=("depth", "normals"),
+        reference_gt=("labels",),
+        layers=(1,),
+        linear_dtype=np.float16,
+        label_names={1: "a", 2: "b"},
+        scene="random",
+        category="test",
+        meta={"scene": {"seed": 7}},
+        **kw,
+    ) as w:
         labels = rng.integers(0, 3, camera.resolution).astype(np.uint16)
         w.write_reference_gt(labels=labels)
         for v, h in w.pending():
@@ -29,7 +41,15 @@ def _write_random(path, camera, rng, **kw):
             normals[..., 2] = -1
             normals[0, :3] = np.nan
             d1 = (depth + 1).astype(np.float32)
-            w.write_view(v, h, img, linear=img / 255.0, depth=depth, normals=normals, layers={1: {"depth": d1}})
+            w.write_view(
+                v,
+                h,
+                img,
+                linear=img / 255.0,
+                depth=depth,
+                normals=normals,
+                layers={1: {"depth": d1}},
+            )
             views[v, h], depths[v, h], layer1[v, h] = img, depth, d1
     return views, depths, layer1, labels
 
@@ -46,7 +66,9 @@ def test_write_read_round_trip(tmp_path, small_camera):
         np.testing.assert_array_equal(lf.center, views[2, 2])
         np.testing.assert_array_equal(lf.views()[4, 0], views[4, 0])
         np.testing.assert_array_equal(lf.gt("depth", 3, 1), depths[3, 1])
-        np.testing.assert_allclose(lf.gt("disparity", 3, 1), small_camera.disparity_from_depth(depths[3, 1]), rtol=1e-6)
+        np.testing.assert_allclose(
+            lf.gt("disparity", 3, 1), small_camera.disparity_from_depth(depths[3, 1]), rtol=1e-6
+        )
         assert not lf.gt("valid", 3, 1)[0, :3].any() and lf.gt("valid", 3, 1)[1:].all()
         np.testing.assert_array_equal(lf.gt("depth", 0, 4, layer=1), layer1[0, 4])
         assert lf.layers == [0, 1]
@@ -88,7 +110,9 @@ def test_analytic_light_field_obeys_the_disparity_convention(plates_h5, small_ca
             xv = np.round(xs - d * (h - 2)).astype(int)
             inside = (yv >= 0) & (yv < 48) & (xv >= 0) & (xv < 64) & ~lf.gt("edges", 2, 2)
             # the same object is seen there (occlusions aside, handled by requiring depth to agree)
-            same_depth = np.isclose(lf.gt("depth", v, h)[yv.clip(0, 47), xv.clip(0, 63)], lf.gt("depth", 2, 2))
+            same_depth = np.isclose(
+                lf.gt("depth", v, h)[yv.clip(0, 47), xv.clip(0, 63)], lf.gt("depth", 2, 2)
+            )
             ok = inside & same_depth
             assert ok.mean() > 0.8
             assert (labels_view[yv[ok], xv[ok]] == labels[ok]).all()
@@ -124,24 +148,44 @@ def _tamper(path, fn):
         fn(f)
 
 
-@pytest.mark.parametrize("defect,message", [
-    (lambda f: f["gt/disparity"].__setitem__((1, 1, 5, 5), 9.0), "differs from the conversion of depth"),
-    (lambda f: f["gt/valid"].__setitem__((0, 0, 0, 0), True) or f["gt/depth"].__setitem__((0, 0, 0, 0), np.nan)
-     or f["gt/disparity"].__setitem__((0, 0, 0, 0), np.nan), "without finite depth"),
-    (lambda f: f["gt/disparity"].__setitem__((0, 0, 0, 0), np.nan), "NaN where depth is not"),
-    (lambda f: f["gt/depth"].__setitem__((0, 0, 3, 3), -1.0), "<= 0"),
-    (lambda f: f["gt/normals"].__setitem__((0, 0, 3, 3), [0, 0, 3]), "unit length"),
-    (lambda f: f["gt/labels"].__setitem__((0, 0, 3, 3), 99), "no name"),
-    (lambda f: f["camera"].attrs.__setitem__("focal_length_px", 1.0), "focal_length_px"),
-    (lambda f: f["camera/K"].__setitem__((0, 0, 0, 2), 0.0), "/camera/K"),
-    (lambda f: f.attrs.__delitem__("scene"), "'scene' missing"),
-    (lambda f: f.attrs.__setitem__("complete", False), "incomplete"),
-    (lambda f: f["view_complete"].__setitem__((1, 1), False), "24 of 25 views"),
-    (lambda f: f["gt/depth"].attrs.__setitem__("coverage", "some"), "coverage"),
-    (lambda f: (f["gt"].__delitem__("edges"), f["gt"].create_dataset("edges", data=np.zeros((5, 5, 48, 64), np.uint8))) and
-     f["gt/edges"].attrs.__setitem__("coverage", "all"), "dtype uint8"),
-    (lambda f: f["gt"].__delitem__("valid"), "valid missing"),
-])
+@pytest.mark.parametrize(
+    "defect,message",
+    [
+        (
+            lambda f: f["gt/disparity"].__setitem__((1, 1, 5, 5), 9.0),
+            "differs from the conversion of depth",
+        ),
+        (
+            lambda f: (
+                f["gt/valid"].__setitem__((0, 0, 0, 0), True)
+                or f["gt/depth"].__setitem__((0, 0, 0, 0), np.nan)
+                or f["gt/disparity"].__setitem__((0, 0, 0, 0), np.nan)
+            ),
+            "without finite depth",
+        ),
+        (lambda f: f["gt/disparity"].__setitem__((0, 0, 0, 0), np.nan), "NaN where depth is not"),
+        (lambda f: f["gt/depth"].__setitem__((0, 0, 3, 3), -1.0), "<= 0"),
+        (lambda f: f["gt/normals"].__setitem__((0, 0, 3, 3), [0, 0, 3]), "unit length"),
+        (lambda f: f["gt/labels"].__setitem__((0, 0, 3, 3), 99), "no name"),
+        (lambda f: f["camera"].attrs.__setitem__("focal_length_px", 1.0), "focal_length_px"),
+        (lambda f: f["camera/K"].__setitem__((0, 0, 0, 2), 0.0), "/camera/K"),
+        (lambda f: f.attrs.__delitem__("scene"), "'scene' missing"),
+        (lambda f: f.attrs.__setitem__("complete", False), "incomplete"),
+        (lambda f: f["view_complete"].__setitem__((1, 1), False), "24 of 25 views"),
+        (lambda f: f["gt/depth"].attrs.__setitem__("coverage", "some"), "coverage"),
+        (
+            lambda f: (
+                (
+                    f["gt"].__delitem__("edges"),
+                    f["gt"].create_dataset("edges", data=np.zeros((5, 5, 48, 64), np.uint8)),
+                )
+                and f["gt/edges"].attrs.__setitem__("coverage", "all")
+            ),
+            "dtype uint8",
+        ),
+        (lambda f: f["gt"].__delitem__("valid"), "valid missing"),
+    ],
+)
 def test_validate_reports_defects(plates_h5, defect, message):
     assert validate(plates_h5) == []
     _tamper(plates_h5, defect)
@@ -163,12 +207,16 @@ def test_writer_refuses_to_overwrite_and_checks_shapes(plates_h5, small_camera):
     # nothing lost: the old file stays until a new one is complete; the new one is only partial
     with lfsynth.open(plates_h5) as lf:
         assert lf.scene == "plates"
-    assert os.path.exists(str(plates_h5) + ".partial") and not os.path.exists(str(plates_h5) + ".lock")
+    assert os.path.exists(str(plates_h5) + ".partial") and not os.path.exists(
+        str(plates_h5) + ".lock"
+    )
 
 
 def test_render_view_is_exact(small_camera):
     out = render_view(small_camera, default_plates(small_camera), 0, 4)
     finite = np.isfinite(out["depth"])
     assert finite.all()  # the background plate is infinite
-    assert set(np.unique(out["depth"])) <= {np.float32(p.depth_m) for p in default_plates(small_camera)}
+    assert set(np.unique(out["depth"])) <= {
+        np.float32(p.depth_m) for p in default_plates(small_camera)
+    }
     assert out["edges"].any() and not out["edges"].all()

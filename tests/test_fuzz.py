@@ -13,6 +13,7 @@ with exit 0 or one line ``lfsynth: error: <path or option>: <problem>`` and exit
 may also report problems with exit 1): no traceback, no internal error, its inputs unchanged,
 nothing left at its outputs, bounded memory and time.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,10 +24,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import pytest
-
 import fuzz_cases_disk
 import fuzz_corpus
+import pytest
 
 RUNNER = Path(__file__).with_name("fuzz_runner.py")
 CASE_TIMEOUT_S = 60.0
@@ -34,21 +34,48 @@ MAX_CASE_SECONDS = 30.0
 MAX_CASE_PEAK_MB = 2500.0
 SHARDS = 2
 #: Every class of input the corpus holds; each has at least three cases.
-KINDS = ("hdf5", "hdf5 (HCI 2013)", "pfm", "cfg", "png/tiff", "stanford names", "lfp", "xml", "scans", "picks", "cli values",
-         "input names", "outputs", "disk full", "scan counts", "hdf5 structure", "totals", "signals")
+KINDS = (
+    "hdf5",
+    "hdf5 (HCI 2013)",
+    "pfm",
+    "cfg",
+    "png/tiff",
+    "stanford names",
+    "lfp",
+    "xml",
+    "scans",
+    "picks",
+    "cli values",
+    "input names",
+    "outputs",
+    "disk full",
+    "scan counts",
+    "hdf5 structure",
+    "totals",
+    "signals",
+)
 
 #: Filled by the corpus fixture; printed in the terminal summary (tests/conftest.py).
 SUMMARY: dict = {}
 
 
-def _run_shard(cases_path: Path, results_path: Path, count: int, indices_offset: int = 0) -> dict[int, dict]:
+def _run_shard(
+    cases_path: Path, results_path: Path, count: int, indices_offset: int = 0
+) -> dict[int, dict]:
     """Run one shard to the end, restarting the runner after a case that hangs."""
     results: dict[int, dict] = {}
     first = 0
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(RUNNER.parent), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(RUNNER.parent), os.environ.get("PYTHONPATH", "")]),
+    }
     while first < count:
-        proc = subprocess.Popen([sys.executable, str(RUNNER), str(cases_path), str(results_path), str(first)], env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(
+            [sys.executable, str(RUNNER), str(cases_path), str(results_path), str(first)],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         started, last_change = None, time.monotonic()
         seen = 0
         while True:
@@ -64,13 +91,21 @@ def _run_shard(cases_path: Path, results_path: Path, count: int, indices_offset:
                         results[entry["index"]] = entry
             if proc.poll() is not None:
                 break
-            if started is not None and started not in results and time.monotonic() - last_change > CASE_TIMEOUT_S:
+            if (
+                started is not None
+                and started not in results
+                and time.monotonic() - last_change > CASE_TIMEOUT_S
+            ):
                 proc.kill()
                 proc.wait()
                 break
         if started is not None and started not in results:
             err = proc.stderr.read().decode("utf-8", "replace")[-2000:] if proc.stderr else ""
-            results[started] = {"index": started, "code": None, "hang_or_crash": f"runner returned {proc.returncode}: {err}"}
+            results[started] = {
+                "index": started,
+                "code": None,
+                "hang_or_crash": f"runner returned {proc.returncode}: {err}",
+            }
             first = started + 1
         else:
             first = count
@@ -101,10 +136,17 @@ def _run_corpus(root: Path) -> list:
     t0 = time.perf_counter()
     with ThreadPoolExecutor(SHARDS) as pool:
         outcomes = list(pool.map(lambda p: _run_shard(*p), paths))
-    SUMMARY.update(cases=len(cases), kinds=dict(Counter(c.kind for c in cases)), seconds=round(time.perf_counter() - t0, 1))
+    SUMMARY.update(
+        cases=len(cases),
+        kinds=dict(Counter(c.kind for c in cases)),
+        seconds=round(time.perf_counter() - t0, 1),
+    )
     pairs = []
     for shard, outcome in zip(shards, outcomes):
-        pairs += [(case, outcome.get(i, {"code": None, "hang_or_crash": "no result"})) for i, case in enumerate(shard)]
+        pairs += [
+            (case, outcome.get(i, {"code": None, "hang_or_crash": "no result"}))
+            for i, case in enumerate(shard)
+        ]
     return pairs
 
 
@@ -117,18 +159,27 @@ def problems_of(case: fuzz_corpus.Case, result: dict) -> list[str]:
     if result["escaped"]:
         out.append(f"exception escaped main(): {result['escaped']}")
     if "Traceback" in err or "internal error" in err:
-        out.append(f"traceback or internal error: {err.strip().splitlines()[-1][:300] if err.strip() else ''}")
+        out.append(
+            f"traceback or internal error: {err.strip().splitlines()[-1][:300] if err.strip() else ''}"
+        )
     if code not in case.allowed:
         out.append(f"exit {code}, allowed {case.allowed}")
     if case.must_fail and code == 0:
         out.append("exit 0 on input that must be refused")
-    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("lfsynth: warning:")]
+    lines = [
+        line
+        for line in err.splitlines()
+        if line.strip() and not line.startswith("lfsynth: warning:")
+    ]
     if code == 2:
         if len(lines) != 1:
             out.append(f"{len(lines)} lines on stderr, expected one: {lines[:4]}")
         elif not lines[0].startswith("lfsynth: error: "):
             out.append(f"stderr line does not start with 'lfsynth: error: ': {lines[0][:200]}")
-    if case.signal and (len(lines) != 1 or not lines[0].startswith(("lfsynth: terminated by ", "lfsynth: interrupted"))):
+    if case.signal and (
+        len(lines) != 1
+        or not lines[0].startswith(("lfsynth: terminated by ", "lfsynth: interrupted"))
+    ):
         out.append(f"stopped by {case.signal[0]}: expected one line saying so, got {lines[:4]}")
     for kept in result.get("partials_kept", []) if code != 0 else []:
         if kept not in err:

@@ -5,6 +5,7 @@ A Mitsuba render of ``scanned_objects`` with a known camera is the capture; its 
 with 0.5 px noise. Registration must recover the pose, the renderer's ground truth, masks and
 calibrated uncertainty.
 """
+
 from __future__ import annotations
 
 import json
@@ -13,7 +14,9 @@ import numpy as np
 import pytest
 
 from lfsynth.cli.main import main
-from lfsynth.errors import InputError
+from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.validate import validate as validate_file
 from lfsynth.groundtruth import scans as scanlib
 from lfsynth.groundtruth.align import align_scan
 from lfsynth.groundtruth.meshing import fill_holes, mesh_from_points
@@ -21,12 +24,10 @@ from lfsynth.groundtruth.picks import Picks, check_picks, read_picks, write_pick
 from lfsynth.groundtruth.pose import estimate_pose, from_rvec_tvec, pose_error, project, rvec_tvec
 from lfsynth.groundtruth.register import RegisterSettings, register
 from lfsynth.groundtruth.scan_formats import load_scans
-from lfsynth.groundtruth.render import ScanCaster, Uncertainty, depth_sigma
-from lfsynth.groundtruth.simulate import simulate_scans
-from lfsynth.lightfield import LightField
-from lfsynth.render.job import RenderSettings, render_lightfield
-from lfsynth.scene.scripts import build_scene
-from lfsynth.validate import validate as validate_file
+from lfsynth.groundtruth.scan_truth import ScanCaster, Uncertainty, depth_sigma
+from lfsynth.simulation.scanner import simulate_scans
+from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
+from lfsynth.synthesis.scene.scripts import build_scene
 
 
 def _render(path, glass: bool):
@@ -69,7 +70,12 @@ def _compare(lf_path, out_path, truth, names):
             stats["rel"].append(err / true[valid])
             stats["inside_2sigma"].append(err <= 2 * b.gt("depth_sigma", v, h)[valid])
     rel, inside = np.concatenate(stats["rel"]), np.concatenate(stats["inside_2sigma"])
-    return stats["valid"] / stats["surface"], float(np.median(rel)), float(inside.mean()), float(np.max(rel))
+    return (
+        stats["valid"] / stats["surface"],
+        float(np.median(rel)),
+        float(inside.mean()),
+        float(np.max(rel)),
+    )
 
 
 def _hole_pixels(lf_path, truth):
@@ -99,14 +105,22 @@ def _reprojection_offsets(lf_path, center_from_scan, true_pose):
     center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
     world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
     scan_from_center = np.linalg.inv(true_pose)
-    scan_points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
+    scan_points = (
+        world @ center_from_world[:3, :3].T + center_from_world[:3, 3]
+    ) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
     return project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
 
 
 def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     root, scene, truth = capture
     out = root / "registered.h5"
-    report = register(str(root / "lf.h5"), _scans(root, truth), str(root / "sim" / "picks.csv"), str(out), RegisterSettings(auto=True))
+    report = register(
+        str(root / "lf.h5"),
+        _scans(root, truth),
+        str(root / "sim" / "picks.csv"),
+        str(out),
+        RegisterSettings(auto=True),
+    )
     assert validate_file(str(out)) == []
     center_from_scan = np.array(report["pose"]["center_from_scan"])
     true_pose = np.array(truth["center_from_scan"])
@@ -115,7 +129,9 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     # the pose's reprojection error over the visible surface, against the true projection
     offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
     assert np.sqrt(np.mean(np.sum(offsets**2, axis=1))) < 0.15
-    valid_fraction, median_rel, inside, _ = _compare(str(root / "lf.h5"), str(out), truth, truth["objects"])
+    valid_fraction, median_rel, inside, _ = _compare(
+        str(root / "lf.h5"), str(out), truth, truth["objects"]
+    )
     assert median_rel <= 1e-3
     assert valid_fraction >= 0.9
     assert inside >= 0.9
@@ -127,11 +143,18 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
         edges = lf.gt("edges", cv, ch)
         assert edges.any() and not (lf.gt("valid", cv, ch) & edges).any()
         sigma = lf.gt("depth_sigma", cv, ch)
-        assert np.all(np.isfinite(sigma[lf.gt("valid", cv, ch)])) and np.all(sigma[lf.gt("valid", cv, ch)] > 0)
+        assert np.all(np.isfinite(sigma[lf.gt("valid", cv, ch)])) and np.all(
+            sigma[lf.gt("valid", cv, ch)] > 0
+        )
         disparity = lf.gt("disparity", cv, ch)
-        assert np.allclose(disparity, cam.disparity_from_depth(lf.gt("depth", cv, ch)), equal_nan=True, atol=1e-4)
+        assert np.allclose(
+            disparity, cam.disparity_from_depth(lf.gt("depth", cv, ch)), equal_nan=True, atol=1e-4
+        )
         provenance = lf.meta("provenance")["groundtruth"]
-        assert provenance["pose"]["reprojection_rms_px"] < 1.0 and provenance["automatic"]["matches"] >= 12
+        assert (
+            provenance["pose"]["reprojection_rms_px"] < 1.0
+            and provenance["automatic"]["matches"] >= 12
+        )
 
 
 def test_pycolmap_and_opencv_agree_and_covariance_is_calibrated(capture):
@@ -152,7 +175,9 @@ def test_pycolmap_and_opencv_agree_and_covariance_is_calibrated(capture):
     true_pixels = np.array(truth["picks"]["true_pixels"])
     samples = []
     for _ in range(150):
-        noisy = Picks(true_pixels + rng.normal(0, 0.5, true_pixels.shape), picks.points, picks.names)
+        noisy = Picks(
+            true_pixels + rng.normal(0, 0.5, true_pixels.shape), picks.points, picks.names
+        )
         pose = estimate_pose(noisy, K, cam.resolution, "opencv")
         samples.append(np.concatenate(rvec_tvec(pose.center_from_scan)))
     spread = np.std(samples, axis=0)
@@ -165,16 +190,22 @@ def test_depth_sigma_matches_monte_carlo_of_the_pose(capture):
     with LightField(str(root / "lf.h5")) as lf:
         cam = lf.camera.replace(resolution=(72, 96))  # the same camera at a quarter of the pixels
     cv, ch = cam.center_view
-    scan = mesh_from_points(scanlib.remove_outliers(scanlib.load_scan(str(root / "sim" / "scan.ply")))[0])
+    scan = mesh_from_points(
+        scanlib.remove_outliers(scanlib.load_scan(str(root / "sim" / "scan.ply")))[0]
+    )
     pose = np.array(truth["center_from_scan"])
     rng = np.random.default_rng(0)
     covariance = np.diag([2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]) ** 2
-    base = ScanCaster([scan], cam.world_from_camera(cv, ch) @ pose).view(cam, 2, 0, Uncertainty(pose, covariance))
+    base = ScanCaster([scan], cam.world_from_camera(cv, ch) @ pose).view(
+        cam, 2, 0, Uncertainty(pose, covariance)
+    )
     depths = []
     for _ in range(40):
         params = np.concatenate(rvec_tvec(pose)) + rng.multivariate_normal(np.zeros(6), covariance)
         moved = from_rvec_tvec(params[:3], params[3:])
-        depths.append(ScanCaster([scan], cam.world_from_camera(cv, ch) @ moved).view(cam, 2, 0)["depth"])
+        depths.append(
+            ScanCaster([scan], cam.world_from_camera(cv, ch) @ moved).view(cam, 2, 0)["depth"]
+        )
     valid = base["valid"]
     spread = np.nanstd(np.array(depths)[:, valid], axis=0)
     ratio = spread / base["depth_sigma"][valid]
@@ -195,8 +226,22 @@ def test_depth_sigma_is_calibrated_over_repeated_registrations(capture, tmp_path
     depths, sigmas = [], []
     for r in range(16):
         folder = tmp_path / f"run{r}"
-        truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=100 + r, spacing_m=3e-3, stations=2, scan_format="e57")
-        register(str(root / "lf.h5"), _scans(tmp_path, truth, f"run{r}"), str(folder / "picks.csv"), str(folder / "out.h5"), RegisterSettings(coverage="center", poisson_depth=8))
+        truth = simulate_scans(
+            str(root / "lf.h5"),
+            scene,
+            str(folder),
+            seed=100 + r,
+            spacing_m=3e-3,
+            stations=2,
+            scan_format="e57",
+        )
+        register(
+            str(root / "lf.h5"),
+            _scans(tmp_path, truth, f"run{r}"),
+            str(folder / "picks.csv"),
+            str(folder / "out.h5"),
+            RegisterSettings(coverage="center", poisson_depth=8),
+        )
         with LightField(str(folder / "out.h5")) as lf:
             valid = lf.gt("valid")
             depths.append(np.where(valid, lf.gt("depth"), np.nan))
@@ -225,7 +270,7 @@ def test_photometric_refinement_improves_a_rough_pose(capture, colours):
 
     from lfsynth.groundtruth.photometric import refine_photometric
     from lfsynth.groundtruth.register import photometric_views
-    from lfsynth.groundtruth.simulate import return_intensity, scanner_colours
+    from lfsynth.simulation.scanner import return_intensity, scanner_colours
 
     root, _, truth = capture
     true_pose = np.array(truth["center_from_scan"])
@@ -240,25 +285,39 @@ def test_photometric_refinement_improves_a_rough_pose(capture, colours):
         scan = replace(scan, colors=None, intensity=return_intensity(scan.colors))
     mesh = mesh_from_points(replace(scan, colors=scanlib.appearance(scan)))
     rvec, tvec = rvec_tvec(true_pose)
-    start = from_rvec_tvec(rvec + np.array([1e-3, -8e-4, 5e-4]), tvec + np.array([3e-3, -2e-3, 4e-3]))
+    start = from_rvec_tvec(
+        rvec + np.array([1e-3, -8e-4, 5e-4]), tvec + np.array([3e-3, -2e-3, 4e-3])
+    )
     caster = ScanCaster([mesh], cam.world_from_camera(*cam.center_view) @ start)
     refined, report = refine_photometric(views, caster, [mesh], [scan], cam, start)
     before, after = pose_error(start, true_pose), pose_error(refined, true_pose)
     assert after[0] < before[0] / 5 and after[1] < before[1] / 5, (before, after, report)
-    assert all(l["median_abs_residual_after"] < l["median_abs_residual_before"] for l in report["levels"])
+    assert all(
+        l["median_abs_residual_after"] < l["median_abs_residual_before"] for l in report["levels"]
+    )
 
 
 def test_split_scans_are_aligned_by_icp(capture, tmp_path):
     root, scene, _ = capture
-    truth = simulate_scans(str(root / "lf.h5"), scene, str(tmp_path / "split"), seed=2, split=True, spacing_m=2e-3)
+    truth = simulate_scans(
+        str(root / "lf.h5"), scene, str(tmp_path / "split"), seed=2, split=True, spacing_m=2e-3
+    )
     a = scanlib.remove_outliers(scanlib.load_scan(str(tmp_path / "split" / "scan_a.ply")))[0]
     b = scanlib.remove_outliers(scanlib.load_scan(str(tmp_path / "split" / "scan_b.ply")))[0]
     result = align_scan(b, a)
-    rotation_deg, translation_m = pose_error(result.target_from_source, np.array(truth["scans"][1]["scan_a_from_this"]))
+    rotation_deg, translation_m = pose_error(
+        result.target_from_source, np.array(truth["scans"][1]["scan_a_from_this"])
+    )
     assert rotation_deg < 0.05 and translation_m < 3e-4, (rotation_deg, translation_m)
     assert result.rmse_m < 1e-3 and result.fitness > 0.3
     out = tmp_path / "split.h5"
-    report = register(str(root / "lf.h5"), [(str(tmp_path / "split" / s["path"]), s["role"]) for s in truth["scans"]], str(tmp_path / "split" / "picks.csv"), str(out), RegisterSettings(coverage="center", poisson_depth=8))
+    report = register(
+        str(root / "lf.h5"),
+        [(str(tmp_path / "split" / s["path"]), s["role"]) for s in truth["scans"]],
+        str(tmp_path / "split" / "picks.csv"),
+        str(out),
+        RegisterSettings(coverage="center", poisson_depth=8),
+    )
     assert len(report["alignment"]) == 1
     with LightField(str(out)) as lf, LightField(str(root / "lf.h5")) as ref:
         assert lf.gt_coverage("depth") == "reference"
@@ -268,8 +327,17 @@ def test_split_scans_are_aligned_by_icp(capture, tmp_path):
         assert valid.sum() > 0.15 * valid.size and np.median(rel) < 1e-3
 
 
-@pytest.mark.parametrize("scan_format, aligned, colours, refine", [("e57", True, "scanner", "none"), ("ptx", False, "intensity", "photometric"), ("e57", False, "scanner", "photometric")])
-def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path, scan_format, aligned, colours, refine):
+@pytest.mark.parametrize(
+    "scan_format, aligned, colours, refine",
+    [
+        ("e57", True, "scanner", "none"),
+        ("ptx", False, "intensity", "photometric"),
+        ("e57", False, "scanner", "photometric"),
+    ],
+)
+def test_stations_in_one_scanner_file_in_millimetres_register(
+    capture, tmp_path, scan_format, aligned, colours, refine
+):
     """Three stations 2-5 m from the objects and 20-35 deg apart, each keeping what it sees
     (occlusion, grazing angles, range noise), written in millimetres into one E57 / PTX with
     their scanner positions — registered by the file, or each in its own scanner frame with a
@@ -280,8 +348,19 @@ def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path,
     error <= 1e-3."""
     root, scene, _ = capture
     folder = tmp_path / scan_format
-    truth = simulate_scans(str(root / "lf.h5"), scene, str(folder), seed=4, spacing_m=2e-3, stations=3, scan_format=scan_format, units="mm", aligned=aligned,
-                           scanner_colors=colours == "scanner", intensity_only=colours == "intensity")
+    truth = simulate_scans(
+        str(root / "lf.h5"),
+        scene,
+        str(folder),
+        seed=4,
+        spacing_m=2e-3,
+        stations=3,
+        scan_format=scan_format,
+        units="mm",
+        aligned=aligned,
+        scanner_colors=colours == "scanner",
+        intensity_only=colours == "intensity",
+    )
     assert truth["scans"] == [{"path": f"scan.{scan_format}", "role": "object", "stations": 3}]
     stations = load_scans(str(folder / f"scan.{scan_format}"), units="mm")
     assert len(stations) == 3 and all(s.origin is not None and s.normals is None for s in stations)
@@ -297,7 +376,13 @@ def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path,
     in_metres = load_scans(str(folder / f"scan.{scan_format}"), units="m")[0]
     assert np.allclose(in_metres.points / 1000, stations[0].points)  # the file holds millimetres
     out = tmp_path / "registered.h5"
-    report = register(str(root / "lf.h5"), [(str(folder / s["path"]), s["role"]) for s in truth["scans"]], str(folder / "picks.csv"), str(out), RegisterSettings(coverage="center", units="mm", auto=True, refine=refine))
+    report = register(
+        str(root / "lf.h5"),
+        [(str(folder / s["path"]), s["role"]) for s in truth["scans"]],
+        str(folder / "picks.csv"),
+        str(out),
+        RegisterSettings(coverage="center", units="mm", auto=True, refine=refine),
+    )
     if refine == "photometric":
         assert report["photometric"]["views"] and "skipped" not in report["photometric"]
     if aligned:  # the file registers its stations: checked, not moved
@@ -305,7 +390,9 @@ def test_stations_in_one_scanner_file_in_millimetres_register(capture, tmp_path,
     else:  # metres and tens of degrees apart: only global registration finds them
         for placed, station in zip(report["alignment"], truth["stations"][1:]):
             assert placed["method"].startswith("global"), placed
-            rotation_deg, translation_m = pose_error(np.array(placed["target_from_source"]), np.array(station["scan_from_station"]))
+            rotation_deg, translation_m = pose_error(
+                np.array(placed["target_from_source"]), np.array(station["scan_from_station"])
+            )
             assert rotation_deg < 0.05 and translation_m < 1e-3, (rotation_deg, translation_m)
     center_from_scan = np.array(report["pose"]["center_from_scan"])
     true_pose = np.array(truth["center_from_scan"])
@@ -324,24 +411,60 @@ def test_a_station_of_other_objects_is_refused_by_name(capture, tmp_path):
     rippled patch at their range): the two are placed, the third is refused with one line that
     names it, and no output is written."""
     root, scene, _ = capture
-    truth = simulate_scans(str(root / "lf.h5"), scene, str(tmp_path / "sim"), seed=6, spacing_m=3e-3, stations=2, scan_format="ply", aligned=False)
+    truth = simulate_scans(
+        str(root / "lf.h5"),
+        scene,
+        str(tmp_path / "sim"),
+        seed=6,
+        spacing_m=3e-3,
+        stations=2,
+        scan_format="ply",
+        aligned=False,
+    )
     rng = np.random.default_rng(0)
     xy = rng.uniform(-0.3, 0.3, (30000, 2))
-    other = scanlib.Scan(np.c_[xy, 0.03 * np.sin(40 * xy[:, 0]) * np.cos(25 * xy[:, 1]) + 3.0], origin=np.zeros(3))
+    other = scanlib.Scan(
+        np.c_[xy, 0.03 * np.sin(40 * xy[:, 0]) * np.cos(25 * xy[:, 1]) + 3.0], origin=np.zeros(3)
+    )
     scanlib.save_scan(other, str(tmp_path / "other.ply"))
-    specs = [(str(tmp_path / "sim" / s["path"]), s["role"]) for s in truth["scans"]] + [(str(tmp_path / "other.ply"), "object")]
+    specs = [(str(tmp_path / "sim" / s["path"]), s["role"]) for s in truth["scans"]] + [
+        (str(tmp_path / "other.ply"), "object")
+    ]
     out = tmp_path / "registered.h5"
     with pytest.raises(InputError) as caught:
-        register(str(root / "lf.h5"), specs, str(tmp_path / "sim" / "picks.csv"), str(out), RegisterSettings(coverage="center", poisson_depth=7))
-    assert caught.value.path.endswith("other.ply") and "cannot be registered to scan_0, scan_1" in str(caught.value) and "\n" not in str(caught.value)
+        register(
+            str(root / "lf.h5"),
+            specs,
+            str(tmp_path / "sim" / "picks.csv"),
+            str(out),
+            RegisterSettings(coverage="center", poisson_depth=7),
+        )
+    assert (
+        caught.value.path.endswith("other.ply")
+        and "cannot be registered to scan_0, scan_1" in str(caught.value)
+        and "\n" not in str(caught.value)
+    )
     assert not out.exists()
 
 
 def test_separately_scanned_glass_gives_two_layers(tmp_path):
     scene = _render(tmp_path / "lf.h5", glass=True)
-    truth = simulate_scans(str(tmp_path / "lf.h5"), scene, str(tmp_path / "sim"), seed=3, transparent=["pane"], spacing_m=2e-3)
+    truth = simulate_scans(
+        str(tmp_path / "lf.h5"),
+        scene,
+        str(tmp_path / "sim"),
+        seed=3,
+        transparent=["pane"],
+        spacing_m=2e-3,
+    )
     out = tmp_path / "two_layer.h5"
-    register(str(tmp_path / "lf.h5"), _scans(tmp_path, truth), str(tmp_path / "sim" / "picks.csv"), str(out), RegisterSettings(auto=True))
+    register(
+        str(tmp_path / "lf.h5"),
+        _scans(tmp_path, truth),
+        str(tmp_path / "sim" / "picks.csv"),
+        str(out),
+        RegisterSettings(auto=True),
+    )
     assert validate_file(str(out)) == []
     with LightField(str(tmp_path / "lf.h5")) as a, LightField(str(out)) as b:
         cv, ch = a.camera.center_view
@@ -358,7 +481,12 @@ def test_separately_scanned_glass_gives_two_layers(tmp_path):
     import h5py
 
     with h5py.File(export) as f:
-        assert {"GT_DEPTH_FOREGROUND", "GT_DEPTH_BACKGROUND", "GT_DEPTH_FOREGROUND_MASK", "GT_DEPTH_BACKGROUND_MASK"} <= set(f)
+        assert {
+            "GT_DEPTH_FOREGROUND",
+            "GT_DEPTH_BACKGROUND",
+            "GT_DEPTH_FOREGROUND_MASK",
+            "GT_DEPTH_BACKGROUND_MASK",
+        } <= set(f)
 
 
 # ----- scans ------------------------------------------------------------------------------------
@@ -378,13 +506,24 @@ def test_point_cloud_formats_round_trip(tmp_path, suffix):
 
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".stl"])
 def test_mesh_formats_round_trip(tmp_path, suffix):
-    from lfsynth.scene import shapes
+    from lfsynth.synthesis.scene import shapes
 
     mesh = shapes.box((0.1, 0.2, 0.3)).mesh
-    path = scanlib.save_scan(scanlib.Scan(mesh.vertices, faces=mesh.faces), tmp_path / f"box{suffix}")
+    path = scanlib.save_scan(
+        scanlib.Scan(mesh.vertices, faces=mesh.faces), tmp_path / f"box{suffix}"
+    )
     back = scanlib.load_scan(path)
     assert back.is_mesh and len(back.faces) == len(mesh.faces)
-    area = lambda s: 0.5 * np.linalg.norm(np.cross(s.points[s.faces[:, 1]] - s.points[s.faces[:, 0]], s.points[s.faces[:, 2]] - s.points[s.faces[:, 0]]), axis=1).sum()  # noqa: E731
+    area = lambda s: (
+        0.5
+        * np.linalg.norm(
+            np.cross(
+                s.points[s.faces[:, 1]] - s.points[s.faces[:, 0]],
+                s.points[s.faces[:, 2]] - s.points[s.faces[:, 0]],
+            ),
+            axis=1,
+        ).sum()
+    )  # noqa: E731
     assert area(back) == pytest.approx(2 * (0.02 + 0.03 + 0.06), rel=1e-5)
 
 
@@ -396,7 +535,11 @@ def test_outlier_removal_drops_strays_and_keeps_the_surface(method):
     scan = scanlib.Scan(np.concatenate([surface, strays]))
     clean, removed = scanlib.remove_outliers(scan, method)
     kept_strays = np.sum(clean.points[:, 2] > 0.004)
-    assert kept_strays < 20 and len(clean.points) - kept_strays > 0.97 * len(surface), (method, kept_strays, removed)
+    assert kept_strays < 20 and len(clean.points) - kept_strays > 0.97 * len(surface), (
+        method,
+        kept_strays,
+        removed,
+    )
 
 
 def test_noise_sigma_measures_scan_noise():
@@ -419,14 +562,20 @@ def test_poisson_marks_hole_fills_and_drops_balloons():
 
 
 def test_fill_holes_marks_new_triangles():
-    from lfsynth.scene import shapes
+    from lfsynth.synthesis.scene import shapes
 
     sphere = shapes.sphere(0.1, (16, 32)).mesh
     keep = np.ones(len(sphere.faces), bool)
     keep[100:110] = False
-    scan = scanlib.Scan(sphere.vertices, faces=sphere.faces[keep], filled=np.zeros(keep.sum(), bool))
+    scan = scanlib.Scan(
+        sphere.vertices, faces=sphere.faces[keep], filled=np.zeros(keep.sum(), bool)
+    )
     closed = fill_holes(scan)
-    assert len(closed.faces) > len(scan.faces) and closed.filled[len(scan.faces):].all() and not closed.filled[: len(scan.faces)].any()
+    assert (
+        len(closed.faces) > len(scan.faces)
+        and closed.filled[len(scan.faces) :].all()
+        and not closed.filled[: len(scan.faces)].any()
+    )
 
 
 # ----- picks and bad input -----------------------------------------------------------------
@@ -436,7 +585,9 @@ def test_picks_round_trip_csv_and_json(tmp_path):
     for name in ("p.csv", "p.json"):
         write_picks(tmp_path / name, pixels, points)
         back = read_picks(tmp_path / name)
-        assert np.allclose(back.pixels, pixels, atol=1e-3) and np.allclose(back.points, points, atol=1e-6)
+        assert np.allclose(back.pixels, pixels, atol=1e-3) and np.allclose(
+            back.points, points, atol=1e-6
+        )
     write_picks(tmp_path / "template.csv", pixels)  # unfilled rows are skipped
     assert len(read_picks(tmp_path / "template.csv")) == 0
 
@@ -462,25 +613,49 @@ def test_bad_picks_are_rejected(case, message):
     elif case == "duplicate":
         pixels[5] = pixels[2]
     with pytest.raises(InputError, match=message):
-        check_picks(Picks(pixels, points, tuple(f"p{i}" for i in range(len(pixels))), "picks.csv"), (48, 64))
+        check_picks(
+            Picks(pixels, points, tuple(f"p{i}" for i in range(len(pixels))), "picks.csv"), (48, 64)
+        )
 
 
 def test_cli_pick_register_and_bad_input(capture, tmp_path, capsys):
     root, _, truth = capture
     lf, scan = str(root / "lf.h5"), str(root / "sim" / "scan.ply")
     template = tmp_path / "picks.csv"
-    assert main(["groundtruth", "pick", lf, "--scan", scan, "-o", str(template), "--count", "12"]) == 0
+    assert (
+        main(["groundtruth", "pick", lf, "--scan", scan, "-o", str(template), "--count", "12"]) == 0
+    )
     assert (tmp_path / "picks_overlay.png").stat().st_size > 1000
     header = template.read_text().splitlines()
     assert header[0] == "name,x_px,y_px,X_m,Y_m,Z_m" and len(header) > 6
-    assert main(["groundtruth", "pick", lf, "--scan", scan, "-o", str(template)]) == 2  # unfilled: kept, not rewritten
+    assert (
+        main(["groundtruth", "pick", lf, "--scan", scan, "-o", str(template)]) == 2
+    )  # unfilled: kept, not rewritten
     assert "filled yet" in capsys.readouterr().err and template.read_text().splitlines() == header
     # a filled file is checked: pose, residuals, overlay with reprojections
     filled = root / "sim" / "picks.csv"
     assert main(["groundtruth", "pick", lf, "--scan", scan, "-o", str(filled)]) == 0
     assert "reprojection RMS" in capsys.readouterr().out
     out = tmp_path / "out.h5"
-    assert main(["groundtruth", "register", lf, "--scan", scan, "--points", str(filled), "-o", str(out), "--center-only", "--method", "opencv"]) == 0
+    assert (
+        main(
+            [
+                "groundtruth",
+                "register",
+                lf,
+                "--scan",
+                scan,
+                "--points",
+                str(filled),
+                "-o",
+                str(out),
+                "--center-only",
+                "--method",
+                "opencv",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "out_gt.png").stat().st_size > 1000
     with LightField(str(out)) as f:
         assert f.gt_coverage("depth_sigma") == "reference"
@@ -489,7 +664,11 @@ def test_cli_pick_register_and_bad_input(capture, tmp_path, capsys):
     bad_scan = tmp_path / "broken.ply"
     bad_scan.write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
     few = tmp_path / "few.csv"
-    write_picks(few, np.array(truth["picks"]["true_pixels"])[:4], np.zeros((4, 3)) + np.arange(4)[:, None] * [1, 0.5, 0.2])
+    write_picks(
+        few,
+        np.array(truth["picks"]["true_pixels"])[:4],
+        np.zeros((4, 3)) + np.arange(4)[:, None] * [1, 0.5, 0.2],
+    )
     outside = tmp_path / "outside.csv"
     rows = read_picks(str(filled))
     write_picks(outside, rows.pixels + [[1e4, 0]], rows.points)

@@ -4,6 +4,7 @@ Each test reproduces a reported failure (data loss, a followed link, a traceback
 blow-up of memory or time, a wrong acceptance) and checks the fixed behaviour; the generated
 corpus of tests/test_fuzz.py keeps the general rule true.
 """
+
 from __future__ import annotations
 
 import os
@@ -21,11 +22,12 @@ import numpy as np
 import pytest
 
 import lfsynth
-from lfsynth import CameraGrid, InputError, validate
+from lfsynth import CameraGrid, InputError
 from lfsynth.cli.main import main
+from lfsynth.core.images import write_image
+from lfsynth.core.validate import validate
 from lfsynth.interop import export_lightfield
-from lfsynth.interop.images import write_image
-from lfsynth.testpattern import write_test_pattern
+from lfsynth.simulation.testpattern import write_test_pattern
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,7 +36,15 @@ def run(argv, capsys) -> tuple[int, list[str], str]:
     """``main(argv)``: exit code, the stderr lines that are not warnings, stdout."""
     code = main([str(a) for a in argv])
     captured = capsys.readouterr()
-    return code, [line for line in captured.err.splitlines() if line.strip() and not line.startswith("lfsynth: warning:")], captured.out
+    return (
+        code,
+        [
+            line
+            for line in captured.err.splitlines()
+            if line.strip() and not line.startswith("lfsynth: warning:")
+        ],
+        captured.out,
+    )
 
 
 def one_error(lines: list[str], path, *words) -> str:
@@ -46,17 +56,31 @@ def one_error(lines: list[str], path, *words) -> str:
 
 
 def digest(path: Path) -> bytes:
-    return path.read_bytes() if path.is_file() else b"".join(sorted(p.name.encode() + p.read_bytes() for p in path.rglob("*") if p.is_file()))
+    return (
+        path.read_bytes()
+        if path.is_file()
+        else b"".join(
+            sorted(p.name.encode() + p.read_bytes() for p in path.rglob("*") if p.is_file())
+        )
+    )
 
 
 def lfsynth_cli(*argv, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)], capture_output=True, text=True, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        **kwargs,
+    )
 
 
 @pytest.fixture
 def small_h5(tmp_path) -> Path:
     path = tmp_path / "in.h5"
-    write_test_pattern(str(path), CameraGrid(grid=(3, 3), resolution=(24, 32), baseline_m=(0.01, 0.01), focus_distance_m=2.0))
+    write_test_pattern(
+        str(path),
+        CameraGrid(grid=(3, 3), resolution=(24, 32), baseline_m=(0.01, 0.01), focus_distance_m=2.0),
+    )
     return path
 
 
@@ -69,7 +93,9 @@ def edited(src: Path, dst: Path, edit) -> Path:
 
 # ----- data loss ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("command", [["preview"], ["estimate", "--method", "st"]])
-def test_an_output_is_never_the_input_and_never_replaced_unasked(small_h5, tmp_path, capsys, command):
+def test_an_output_is_never_the_input_and_never_replaced_unasked(
+    small_h5, tmp_path, capsys, command
+):
     before = small_h5.read_bytes()
     for extra in ([], ["--overwrite"]):
         code, lines, _ = run([command[0], small_h5, *command[1:], "-o", small_h5, *extra], capsys)
@@ -96,7 +122,7 @@ def test_export_never_deletes_the_folder_holding_its_input(small_h5, tmp_path, c
 
 
 def test_export_replaces_only_its_own_previous_export(small_h5, tmp_path, capsys):
-    from lfsynth.outputs import MARKER
+    from lfsynth.core.outputs import MARKER
 
     out = tmp_path / "hci"
     assert run(["export", small_h5, "--format", "hci2016", out], capsys)[0] == 0
@@ -117,7 +143,9 @@ def test_export_replaces_only_its_own_previous_export(small_h5, tmp_path, capsys
 
 def test_hci2013_export_never_replaces_its_input(small_h5, capsys):
     before = small_h5.read_bytes()
-    code, lines, _ = run(["export", small_h5, "--format", "hci2013", small_h5, "--overwrite"], capsys)
+    code, lines, _ = run(
+        ["export", small_h5, "--format", "hci2013", small_h5, "--overwrite"], capsys
+    )
     assert code == 2
     one_error(lines, small_h5, "is also an input")
     assert small_h5.read_bytes() == before
@@ -127,20 +155,27 @@ def test_hci2013_export_never_replaces_its_input(small_h5, capsys):
     assert code == 2 and small_h5.read_bytes() == before
 
 
-@pytest.mark.parametrize("argv", [
-    ["capture", "simulate", "gantry", "lambertian_small"],
-    ["capture", "simulate", "lytro", "lambertian_small"],
-    ["capture", "simulate", "raytrix", "lambertian_small"],
-    ["groundtruth", "simulate", "scanned_objects"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["capture", "simulate", "gantry", "lambertian_small"],
+        ["capture", "simulate", "lytro", "lambertian_small"],
+        ["capture", "simulate", "raytrix", "lambertian_small"],
+        ["groundtruth", "simulate", "scanned_objects"],
+    ],
+)
 def test_simulators_never_write_into_an_existing_folder_unasked(tmp_path, capsys, argv):
     out = tmp_path / "capture"
     out.mkdir()
-    (out / "picks.csv").write_text("name,x_px,y_px,X_m,Y_m,Z_m\np1,1,2,0.1,0.2,1.5\n")  # hand-edited
+    (out / "picks.csv").write_text(
+        "name,x_px,y_px,X_m,Y_m,Z_m\np1,1,2,0.1,0.2,1.5\n"
+    )  # hand-edited
     t0 = time.perf_counter()
     code, lines, _ = run([*argv, "-o", out], capsys)
     one_error(lines, out, "already exists", "--overwrite")
-    code, lines, _ = run([*argv, "-o", out, "--overwrite"], capsys)  # not an earlier simulate's folder
+    code, lines, _ = run(
+        [*argv, "-o", out, "--overwrite"], capsys
+    )  # not an earlier simulate's folder
     one_error(lines, out, "picks.csv", "refusing")
     assert time.perf_counter() - t0 < 20  # refused before rendering anything
     assert sorted(p.name for p in out.iterdir()) == ["picks.csv"]
@@ -149,7 +184,7 @@ def test_simulators_never_write_into_an_existing_folder_unasked(tmp_path, capsys
 
 HOLD = """
 import sys, time
-from lfsynth.outputs import OutputLock
+from lfsynth.core.outputs import OutputLock
 lock = OutputLock(sys.argv[1]).acquire()
 print("locked", flush=True)
 time.sleep(60)
@@ -157,10 +192,12 @@ time.sleep(60)
 
 
 def test_a_second_writer_fails_at_once_naming_the_first(small_h5, tmp_path, capsys):
-    from lfsynth.outputs import OutputLock
+    from lfsynth.core.outputs import OutputLock
 
     out = tmp_path / "busy.h5"
-    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         t0 = time.perf_counter()
@@ -182,8 +219,8 @@ def test_a_second_writer_fails_at_once_naming_the_first(small_h5, tmp_path, caps
 RENDER = ["render", "lambertian_small", "--grid", "3x3", "--resolution", "32x32", "--spp", "4"]
 SLOW_RENDER = """
 import sys, time
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.scene.scripts import build_scene
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.scene.scripts import build_scene
 scene = build_scene("lambertian_small")
 camera = scene.camera.replace(grid=(3, 3), resolution=(32, 32))
 render_lightfield(scene, sys.argv[1], RenderSettings(spp=4), camera, on_view=lambda v, h: time.sleep(1.0))
@@ -192,9 +229,18 @@ render_lightfield(scene, sys.argv[1], RenderSettings(spp=4), camera, on_view=lam
 
 def test_two_renders_of_one_output_at_once(tmp_path):
     out = tmp_path / "same.h5"
-    first = subprocess.Popen([sys.executable, "-c", SLOW_RENDER, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen(
+        [sys.executable, "-c", SLOW_RENDER, str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
-    while not Path(str(out) + ".lock").exists() and first.poll() is None and time.monotonic() < deadline:
+    while (
+        not Path(str(out) + ".lock").exists()
+        and first.poll() is None
+        and time.monotonic() < deadline
+    ):
         time.sleep(0.05)
     t0 = time.perf_counter()
     second = lfsynth_cli(*RENDER, "-o", out, timeout=60)
@@ -202,7 +248,11 @@ def test_two_renders_of_one_output_at_once(tmp_path):
     assert first.wait(timeout=300) == 0, first.stderr.read()
     assert second.returncode == 2
     lines = [line for line in second.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "being written by another process" in lines[0] and f"pid {first.pid}" in lines[0], second.stderr
+    assert (
+        len(lines) == 1
+        and "being written by another process" in lines[0]
+        and f"pid {first.pid}" in lines[0]
+    ), second.stderr
     assert "Traceback" not in first.stderr.read()
     assert validate(out) == [] and not Path(str(out) + ".lock").exists()
 
@@ -215,10 +265,17 @@ def test_external_raw_storage_is_refused_not_read(small_h5, tmp_path, capsys):
     def external(f):
         shape = f["views"].shape
         del f["views"]
-        f.create_dataset("views", shape=shape, dtype=np.uint8, external=[(str(secret), 0, h5py.h5f.UNLIMITED)])
+        f.create_dataset(
+            "views", shape=shape, dtype=np.uint8, external=[(str(secret), 0, h5py.h5f.UNLIMITED)]
+        )
 
     bad = edited(small_h5, tmp_path / "external.h5", external)
-    for argv in (["export", bad, "--format", "hci2016", tmp_path / "out"], ["validate", bad], ["info", bad], ["preview", bad, "-o", tmp_path / "p.png"]):
+    for argv in (
+        ["export", bad, "--format", "hci2016", tmp_path / "out"],
+        ["validate", bad],
+        ["info", bad],
+        ["preview", bad, "-o", tmp_path / "p.png"],
+    ):
         code, lines, _ = run(argv, capsys)
         assert code == 2
         one_error(lines, bad, "external file", "secret.bin")
@@ -233,7 +290,9 @@ def test_hci2013_with_external_storage_is_refused(small_h5, tmp_path, capsys):
     def external(f):
         shape = f["LF"].shape
         del f["LF"]
-        f.create_dataset("LF", shape=shape, dtype=np.uint8, external=[("/etc/passwd", 0, h5py.h5f.UNLIMITED)])
+        f.create_dataset(
+            "LF", shape=shape, dtype=np.uint8, external=[("/etc/passwd", 0, h5py.h5f.UNLIMITED)]
+        )
 
     with h5py.File(lf2013, "r+") as f:
         external(f)
@@ -276,21 +335,48 @@ def test_docs_say_that_scene_scripts_and_blend_files_run_code():
 
 
 def test_project_files_cite_their_own_docs():
-    for path in [*REPO.glob("lfsynth/**/*.py"), *REPO.glob("capture/*.py"), *REPO.glob("groundtruth/*.py"), *REPO.glob("docs/*.md"), *REPO.glob("tests/*.py")]:
+    for path in [
+        *REPO.glob("lfsynth/**/*.py"),
+        *REPO.glob("capture/*.py"),
+        *REPO.glob("groundtruth/*.py"),
+        *REPO.glob("docs/*.md"),
+        *REPO.glob("tests/*.py"),
+    ]:
         if path.name != "test_hardening.py":
             assert "DESIGN" + ".md" not in path.read_text(), path
 
 
 # ----- one line instead of a traceback -----------------------------------------------------------
 MALFORMED = {
-    "lfsynth_format a string": (lambda f: f.attrs.__setitem__("lfsynth_format", "one"), "lfsynth_format"),
-    "grid of strings": (lambda f: f["camera"].attrs.__setitem__("grid", np.array([b"3", b"3"])), "grid"),
+    "lfsynth_format a string": (
+        lambda f: f.attrs.__setitem__("lfsynth_format", "one"),
+        "lfsynth_format",
+    ),
+    "grid of strings": (
+        lambda f: f["camera"].attrs.__setitem__("grid", np.array([b"3", b"3"])),
+        "grid",
+    ),
     "views a group": (lambda f: (f.__delitem__("views"), f.create_group("views")), "/views"),
-    "soft-link loop": (lambda f: (f.__setitem__("gt/a", h5py.SoftLink("/gt/b")), f.__setitem__("gt/b", h5py.SoftLink("/gt/a"))), "soft link"),
-    "reference view outside the grid": (lambda f: f["gt"].attrs.__setitem__("reference_view", np.array([5, 5])), "reference_view"),
+    "soft-link loop": (
+        lambda f: (
+            f.__setitem__("gt/a", h5py.SoftLink("/gt/b")),
+            f.__setitem__("gt/b", h5py.SoftLink("/gt/a")),
+        ),
+        "soft link",
+    ),
+    "reference view outside the grid": (
+        lambda f: f["gt"].attrs.__setitem__("reference_view", np.array([5, 5])),
+        "reference_view",
+    ),
     "label names bad JSON": (lambda f: f["gt/labels"].attrs.__setitem__("names", "{1: x"), "names"),
-    "meta not JSON": (lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", "{oops")), "/meta/scene"),
-    "meta a dataset": (lambda f: (f.__delitem__("meta"), f.__setitem__("meta", np.zeros(3))), "/meta"),
+    "meta not JSON": (
+        lambda f: (f["meta"].__delitem__("scene"), f["meta"].__setitem__("scene", "{oops")),
+        "/meta/scene",
+    ),
+    "meta a dataset": (
+        lambda f: (f.__delitem__("meta"), f.__setitem__("meta", np.zeros(3))),
+        "/meta",
+    ),
     "layer named x": (lambda f: f["gt"].create_group("layers/x"), "layers"),
 }
 
@@ -300,7 +386,11 @@ MALFORMED = {
 def test_readable_but_malformed_files_give_one_line(small_h5, tmp_path, capsys, name, command):
     edit, word = MALFORMED[name]
     bad = edited(small_h5, tmp_path / "bad.h5", edit)
-    argv = {"info": ["info", bad], "validate": ["validate", bad], "export": ["export", bad, "--format", "hci2016", tmp_path / "out"]}[command]
+    argv = {
+        "info": ["info", bad],
+        "validate": ["validate", bad],
+        "export": ["export", bad, "--format", "hci2016", tmp_path / "out"],
+    }[command]
     code, lines, out = run(argv, capsys)
     if command == "validate" and code == 1:  # a list of problems, one naming the defect
         assert word in out, out
@@ -318,7 +408,11 @@ def test_bit_flipped_files_give_one_line(small_h5, tmp_path, capsys, seed):
         data[pos] ^= 1 << int(rng.integers(8))
     bad = tmp_path / "flipped.h5"
     bad.write_bytes(bytes(data))
-    for argv in (["validate", bad], ["info", bad], ["export", bad, "--format", "hci2016", tmp_path / "out"]):
+    for argv in (
+        ["validate", bad],
+        ["info", bad],
+        ["export", bad, "--format", "hci2016", tmp_path / "out"],
+    ):
         code, lines, _ = run(argv, capsys)
         assert code in (0, 1, 2)
         if code == 2:
@@ -328,10 +422,44 @@ def test_bit_flipped_files_give_one_line(small_h5, tmp_path, capsys, seed):
 def test_render_output_problems_are_one_line(tmp_path, capsys):
     (tmp_path / "folder").mkdir()
     for argv, path, word in (
-        (["render", "lambertian_small", "-o", "/proc/x.h5", "--grid", "1x1", "--resolution", "8x8", "--spp", "1"], "/proc/x.h5", ""),
-        (["render", "lambertian_small", "-o", tmp_path / "folder", "--overwrite"], tmp_path / "folder", "is a folder"),
-        (["render", "lambertian_small", "-o", tmp_path / "big.h5", "--resolution", "100000x100000"], "--resolution", "limit"),
-        (["render", "lambertian_small", "-o", tmp_path / "many.h5", "--grid", "100000x100000"], "--grid", "limit"),
+        (
+            [
+                "render",
+                "lambertian_small",
+                "-o",
+                "/proc/x.h5",
+                "--grid",
+                "1x1",
+                "--resolution",
+                "8x8",
+                "--spp",
+                "1",
+            ],
+            "/proc/x.h5",
+            "",
+        ),
+        (
+            ["render", "lambertian_small", "-o", tmp_path / "folder", "--overwrite"],
+            tmp_path / "folder",
+            "is a folder",
+        ),
+        (
+            [
+                "render",
+                "lambertian_small",
+                "-o",
+                tmp_path / "big.h5",
+                "--resolution",
+                "100000x100000",
+            ],
+            "--resolution",
+            "limit",
+        ),
+        (
+            ["render", "lambertian_small", "-o", tmp_path / "many.h5", "--grid", "100000x100000"],
+            "--grid",
+            "limit",
+        ),
     ):
         t0 = time.perf_counter()
         code, lines, _ = run(argv, capsys)
@@ -341,7 +469,11 @@ def test_render_output_problems_are_one_line(tmp_path, capsys):
 
 
 def test_a_closed_pipe_is_quiet(small_h5):
-    proc = subprocess.Popen([sys.executable, "-m", "lfsynth.cli.main", "info", str(small_h5)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lfsynth.cli.main", "info", str(small_h5)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     proc.stdout.close()  # `lfsynth info x.h5 | true`
     err = proc.stderr.read().decode()
     proc.wait(timeout=60)
@@ -358,7 +490,10 @@ def test_an_internal_error_is_one_line_and_debug_shows_the_traceback(small_h5, c
     monkeypatch.setattr(cli, "cmd_info", broken)
     code, lines, _ = run(["info", small_h5], capsys)
     assert code == 3 and len(lines) == 1
-    assert lines[0].startswith("lfsynth: internal error: RuntimeError: a bug") and "--debug" in lines[0]
+    assert (
+        lines[0].startswith("lfsynth: internal error: RuntimeError: a bug")
+        and "--debug" in lines[0]
+    )
     with pytest.raises(RuntimeError, match="a bug"):
         main(["--debug", "info", str(small_h5)])
 
@@ -372,9 +507,11 @@ def test_reading_an_hdf5_structure_is_bounded_in_time(small_h5, capsys):
 
 
 def test_a_child_that_loops_or_crashes_on_a_file_is_bounded(small_h5, monkeypatch):
-    from lfsynth import hdf5
+    from lfsynth.core import hdf5
 
-    monkeypatch.setattr(hdf5.threading, "active_count", lambda: 1)  # the forked child, whatever pytest runs
+    monkeypatch.setattr(
+        hdf5.threading, "active_count", lambda: 1
+    )  # the forked child, whatever pytest runs
     monkeypatch.setattr(hdf5, "_child_main", lambda path: time.sleep(3600))
     t0 = time.perf_counter()
     with pytest.raises(InputError, match="did not finish within 0.5 s"):
@@ -391,41 +528,79 @@ def test_a_child_that_loops_or_crashes_on_a_file_is_bounded(small_h5, monkeypatc
 # ----- memory and time ---------------------------------------------------------------------------
 def limited(argv, limit_gb: float = 1.5) -> subprocess.CompletedProcess:
     """lfsynth in a child with ``RLIMIT_AS`` of ``limit_gb`` on top of what the imports need."""
+
     def cap():
-        soft = int((limit_gb + 1.5) * 2**30)  # ~1.4 GB of address space are the libraries themselves
+        soft = int(
+            (limit_gb + 1.5) * 2**30
+        )  # ~1.4 GB of address space are the libraries themselves
         resource.setrlimit(resource.RLIMIT_AS, (soft, soft))
 
-    return subprocess.run([sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)], capture_output=True, text=True, preexec_fn=cap, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        preexec_fn=cap,
+        timeout=120,
+    )
 
 
 def test_declared_sizes_are_checked_before_anything_is_allocated(small_h5, tmp_path):
-    grid = edited(small_h5, tmp_path / "grid.h5", lambda f: f["camera"].attrs.__setitem__("grid", np.array([100000, 100000])))
+    grid = edited(
+        small_h5,
+        tmp_path / "grid.h5",
+        lambda f: f["camera"].attrs.__setitem__("grid", np.array([100000, 100000])),
+    )
 
     def never_written(f):
-        f["camera"].attrs["resolution"] = np.array([8192, 8192])  # 0.6 GP in all: within --max-total-pixels
+        f["camera"].attrs["resolution"] = np.array(
+            [8192, 8192]
+        )  # 0.6 GP in all: within --max-total-pixels
         del f["views"]
-        f.create_dataset("views", shape=(3, 3, 8192, 8192, 3), dtype=np.uint8, chunks=(1, 1, 2048, 2048, 3))
+        f.create_dataset(
+            "views", shape=(3, 3, 8192, 8192, 3), dtype=np.uint8, chunks=(1, 1, 2048, 2048, 3)
+        )
 
     huge = edited(small_h5, tmp_path / "huge.h5", never_written)
     result = limited(["validate", grid])  # a problem of the file: listed, exit 1
     assert result.returncode == 1 and "limit" in result.stdout, result.stdout + result.stderr
     cases = [(["info", grid], grid, "limit")]
-    cases += [([c, huge, *rest], huge, "were ever written") for c, *rest in (["export", "--format", "hci2016", tmp_path / "x"], ["preview", "-o", tmp_path / "p.png"], ["estimate", "-o", tmp_path / "d.pfm"])]
+    cases += [
+        ([c, huge, *rest], huge, "were ever written")
+        for c, *rest in (
+            ["export", "--format", "hci2016", tmp_path / "x"],
+            ["preview", "-o", tmp_path / "p.png"],
+            ["estimate", "-o", tmp_path / "d.pfm"],
+        )
+    ]
     for argv, path, word in cases:
         t0 = time.perf_counter()
         result = limited(argv)
         assert result.returncode == 2, result.stderr
         assert time.perf_counter() - t0 < 30
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith(f"lfsynth: error: {path}: ") and word in lines[0], result.stderr
+        assert (
+            len(lines) == 1
+            and lines[0].startswith(f"lfsynth: error: {path}: ")
+            and word in lines[0]
+        ), result.stderr
 
 
 def _png_declaring(width: int, height: int) -> bytes:
     def chunk(kind, data):
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        return (
+            struct.pack(">I", len(data))
+            + kind
+            + data
+            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        )
 
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\x00" * (1 << 20), 9)) + chunk(b"IEND", b"")
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(b"\x00" * (1 << 20), 9))
+        + chunk(b"IEND", b"")
+    )
 
 
 def test_a_small_png_declaring_a_huge_image_is_not_decoded(small_h5, tmp_path):
@@ -439,12 +614,18 @@ def test_a_small_png_declaring_a_huge_image_is_not_decoded(small_h5, tmp_path):
     raw.write_bytes(bomb)
     xml = tmp_path / "calib.xml"
     xml.write_text("<RayCalibData><diameter>16</diameter></RayCalibData>")
-    for argv, path in ((["import", hci, "-o", tmp_path / "o.h5"], hci / "input_Cam004.png"),
-                       (["capture", "lytro", raw, "--white", raw, "-o", tmp_path / "l.h5"], raw)):
+    for argv, path in (
+        (["import", hci, "-o", tmp_path / "o.h5"], hci / "input_Cam004.png"),
+        (["capture", "lytro", raw, "--white", raw, "-o", tmp_path / "l.h5"], raw),
+    ):
         result = limited(argv, limit_gb=0.5)
         assert result.returncode == 2, result.stderr
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith(f"lfsynth: error: {path}: ") and "30000x30000 px" in lines[0], result.stderr
+        assert (
+            len(lines) == 1
+            and lines[0].startswith(f"lfsynth: error: {path}: ")
+            and "30000x30000 px" in lines[0]
+        ), result.stderr
 
 
 def test_huge_declared_grids_are_refused_before_lists_are_built(small_h5, tmp_path, capsys):
@@ -455,7 +636,10 @@ def test_huge_declared_grids_are_refused_before_lists_are_built(small_h5, tmp_pa
     cfg = hci / "parameters.cfg"
     cfg.write_text(cfg.read_text().replace("num_cams_x = 3", "num_cams_x = 100000"))
     write_image(tmp_path / "st" / "out_99999_99999_0.0_0.0_.png", np.zeros((24, 32, 3), np.uint8))
-    for argv, path in ((["import", hci, "-o", tmp_path / "a.h5"], cfg), (["import", tmp_path / "st", "-o", tmp_path / "b.h5"], tmp_path / "st")):
+    for argv, path in (
+        (["import", hci, "-o", tmp_path / "a.h5"], cfg),
+        (["import", tmp_path / "st", "-o", tmp_path / "b.h5"], tmp_path / "st"),
+    ):
         t0 = time.perf_counter()
         code, lines, _ = run(argv, capsys)
         assert code == 2 and time.perf_counter() - t0 < 10
@@ -465,18 +649,43 @@ def test_huge_declared_grids_are_refused_before_lists_are_built(small_h5, tmp_pa
 def test_raytrix_views_beyond_the_micro_image_are_refused_at_once(tmp_path, capsys):
     from lfsynth.capture.raytrix import LensType, RaytrixCalibration, write_calibration
 
-    write_calibration(tmp_path / "calib.xml", RaytrixCalibration(16.0, 0.0, (0.0, 0.0), (1.0, 0.0), (0.5, 3**0.5 / 2), (LensType((0, 0), 2.0, 8.0),)))
+    write_calibration(
+        tmp_path / "calib.xml",
+        RaytrixCalibration(
+            16.0, 0.0, (0.0, 0.0), (1.0, 0.0), (0.5, 3**0.5 / 2), (LensType((0, 0), 2.0, 8.0),)
+        ),
+    )
     write_image(tmp_path / "raw.png", np.full((160, 192), 128, np.uint8))
-    for extra, option in ((["--views", "99"], "--views"), (["--view-step-px", "nan"], "--view-step-px"), (["--views", "4"], "--views")):
+    for extra, option in (
+        (["--views", "99"], "--views"),
+        (["--view-step-px", "nan"], "--view-step-px"),
+        (["--views", "4"], "--views"),
+    ):
         t0 = time.perf_counter()
-        code, lines, _ = run(["capture", "raytrix", tmp_path / "raw.png", "--calib", tmp_path / "calib.xml", "-o", tmp_path / "o.h5", *extra], capsys)
+        code, lines, _ = run(
+            [
+                "capture",
+                "raytrix",
+                tmp_path / "raw.png",
+                "--calib",
+                tmp_path / "calib.xml",
+                "-o",
+                tmp_path / "o.h5",
+                *extra,
+            ],
+            capsys,
+        )
         assert code == 2 and time.perf_counter() - t0 < 10
         one_error(lines, option)
 
 
 # ----- wrong acceptance and unclear messages -----------------------------------------------------
 def test_validate_refuses_fractional_grids_and_a_missing_meta(small_h5, tmp_path):
-    fractional = edited(small_h5, tmp_path / "frac.h5", lambda f: f["camera"].attrs.__setitem__("grid", np.array([3.5, 3.5])))
+    fractional = edited(
+        small_h5,
+        tmp_path / "frac.h5",
+        lambda f: f["camera"].attrs.__setitem__("grid", np.array([3.5, 3.5])),
+    )
     assert any("grid" in p for p in validate(fractional))
     no_meta = edited(small_h5, tmp_path / "nometa.h5", lambda f: f.__delitem__("meta"))
     assert any("/meta missing" in p for p in validate(no_meta))
@@ -522,16 +731,32 @@ def test_native_libraries_stay_quiet_unless_verbose(small_h5, tmp_path):
 
 
 def test_bad_values_get_one_short_line(capsys, tmp_path):
-    for argv, option in ((["render", "default", "-o", tmp_path / "x.h5", "--grid", "-3x3"], "--grid"),
-                         (["estimate", "x.h5", "-o", tmp_path / "x.pfm", "--range", "-4"], "--range"),
-                         (["render", "default", "-o", tmp_path / "x.h5", "--spp", "many"], "")):
+    for argv, option in (
+        (["render", "default", "-o", tmp_path / "x.h5", "--grid", "-3x3"], "--grid"),
+        (["estimate", "x.h5", "-o", tmp_path / "x.pfm", "--range", "-4"], "--range"),
+        (["render", "default", "-o", tmp_path / "x.h5", "--spp", "many"], ""),
+    ):
         code, lines, _ = run(argv, capsys)
         assert code == 2 and len(lines) == 1, lines
         assert "usage:" not in lines[0] and option in lines[0]
 
 
 def test_sizes_are_written_height_first(tmp_path, capsys):
-    code, _, out = run(["render", "lambertian_small", "-o", tmp_path / "x.h5", "--grid", "1x1", "--resolution", "32x16", "--spp", "1"], capsys)
+    code, _, out = run(
+        [
+            "render",
+            "lambertian_small",
+            "-o",
+            tmp_path / "x.h5",
+            "--grid",
+            "1x1",
+            "--resolution",
+            "32x16",
+            "--spp",
+            "1",
+        ],
+        capsys,
+    )
     assert code == 0
     assert "32x16 px (height x width)" in out
     with lfsynth.open(tmp_path / "x.h5") as lf:
@@ -551,7 +776,7 @@ def test_jobs_record_provenance_and_timings_in_one_place(small_h5, tmp_path):
 
 
 def test_extra_datasets_go_through_declared_writer_methods(small_h5, tmp_path):
-    from lfsynth.writer import LightFieldWriter
+    from lfsynth.core.writer import LightFieldWriter
 
     camera = CameraGrid(grid=(1, 1), resolution=(4, 4))
     with LightFieldWriter(tmp_path / "x.h5", camera) as writer:
@@ -561,6 +786,14 @@ def test_extra_datasets_go_through_declared_writer_methods(small_h5, tmp_path):
         writer.write_extra("capture/virtual_depth", np.ones((4, 4)))
     with h5py.File(tmp_path / "x.h5") as f:
         assert f["capture/virtual_depth"].dtype == np.float32
-    for path in [*REPO.glob("capture/*.py"), *REPO.glob("groundtruth/*.py"), *REPO.glob("lfsynth/render/*.py"), *REPO.glob("lfsynth/interop/*.py")]:
+    for path in [
+        *REPO.glob("capture/*.py"),
+        *REPO.glob("groundtruth/*.py"),
+        *REPO.glob("lfsynth/render/*.py"),
+        *REPO.glob("lfsynth/interop/*.py"),
+    ]:
         text = path.read_text()
-        assert "writer.file" not in text and "except BaseException:\n        writer.close()" not in text, path
+        assert (
+            "writer.file" not in text
+            and "except BaseException:\n        writer.close()" not in text
+        ), path

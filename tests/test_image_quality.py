@@ -4,6 +4,7 @@ References here are not lfsynth's own numbers: Gaussian noise of a known sigma (
 the error against a render with hundreds of times the samples (Monte Carlo truth), and the
 ``1 / sqrt(samples)`` law of Monte Carlo estimates.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -14,13 +15,13 @@ import pytest
 
 import lfsynth
 from lfsynth.cli.main import main
-from lfsynth.color import srgb_encoded
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.render.mitsuba import MitsubaRenderer
-from lfsynth.render.noise import WINDOW, NoiseFigures, noise_map_dn
-from lfsynth.render.sampling import SamplingPlan, render_block
-from lfsynth.scene.scripts import build_scene
-from lfsynth.validate import validate
+from lfsynth.core.color import srgb_encoded
+from lfsynth.core.validate import validate
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.render.mc_noise import WINDOW, NoiseFigures, noise_map_dn
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+from lfsynth.synthesis.render.sampling import SamplingPlan, render_block
+from lfsynth.synthesis.scene.scripts import build_scene
 
 
 def _small(name: str, grid=(2, 2), resolution=(32, 32)):
@@ -73,7 +74,9 @@ def test_noise_falls_at_least_as_one_over_root_spp(tmp_path):
     scene, camera = _small("lambertian_small", (1, 2))
     figures = {}
     for spp in (16, 256):
-        path = render_lightfield(scene, str(tmp_path / f"{spp}.h5"), RenderSettings(spp=spp, linear="none"), camera)
+        path = render_lightfield(
+            scene, str(tmp_path / f"{spp}.h5"), RenderSettings(spp=spp, linear="none"), camera
+        )
         with lfsynth.open(path) as lf:
             assert np.all(lf.render_data("spp") == spp)
             figures[spp] = lf.render_data("noise_median")
@@ -84,7 +87,12 @@ def test_noise_falls_at_least_as_one_over_root_spp(tmp_path):
 def test_noise_target_is_met_and_recorded(tmp_path, capsys):
     scene, camera = _small("lambertian_small")
     target = 3.0
-    path = render_lightfield(scene, str(tmp_path / "t.h5"), RenderSettings(spp=8, noise_target=target, max_spp=2048, linear="none"), camera)
+    path = render_lightfield(
+        scene,
+        str(tmp_path / "t.h5"),
+        RenderSettings(spp=8, noise_target=target, max_spp=2048, linear="none"),
+        camera,
+    )
     assert validate(path) == []
     with lfsynth.open(path) as lf:
         spp, p99 = lf.render_data("spp"), lf.render_data("noise_p99")
@@ -92,7 +100,9 @@ def test_noise_target_is_met_and_recorded(tmp_path, capsys):
     assert np.all(p99 <= target) and np.all(spp > 8) and np.all(spp < 2048)
     assert quality["views_over_target"] == 0 and quality["noise_target_dn"] == target
     # the first round's 8 spp would have been far over the target: the views needed more
-    fixed = render_lightfield(scene, str(tmp_path / "f.h5"), RenderSettings(spp=8, linear="none"), camera)
+    fixed = render_lightfield(
+        scene, str(tmp_path / "f.h5"), RenderSettings(spp=8, linear="none"), camera
+    )
     with lfsynth.open(fixed) as lf:
         assert np.all(lf.render_data("noise_p99") > 2 * target)
     assert main(["info", path]) == 0
@@ -103,7 +113,12 @@ def test_noise_target_is_met_and_recorded(tmp_path, capsys):
 
 def test_max_spp_caps_the_samples_and_validate_flags_an_early_stop(tmp_path):
     scene, camera = _small("lambertian_small", (1, 2))
-    path = render_lightfield(scene, str(tmp_path / "c.h5"), RenderSettings(spp=8, noise_target=0.01, max_spp=40, linear="none"), camera)
+    path = render_lightfield(
+        scene,
+        str(tmp_path / "c.h5"),
+        RenderSettings(spp=8, noise_target=0.01, max_spp=40, linear="none"),
+        camera,
+    )
     assert validate(path) == []  # over the target, but at max_spp: a valid file
     with lfsynth.open(path) as lf:
         assert np.all(lf.render_data("spp") == 40)
@@ -124,7 +139,9 @@ def test_sampling_rounds_keep_the_halves_balanced():
         calls.append(spp)
         return [{"color": 0.2 + rng.normal(0, 0.05 / np.sqrt(spp), (24, 24, 3))}]
 
-    (image,) = render_block(render_pass, SamplingPlan(spp=8, noise_target=0.5, max_spp=100000), seed=0)
+    (image,) = render_block(
+        render_pass, SamplingPlan(spp=8, noise_target=0.5, max_spp=100000), seed=0
+    )
     halves = np.array(calls).reshape(-1, 2).sum(axis=0)
     assert abs(halves[0] - halves[1]) <= 1 and image.spp == halves.sum()
     assert image.noise.p99 <= 0.5 and image.rounds <= 4
@@ -132,7 +149,9 @@ def test_sampling_rounds_keep_the_halves_balanced():
     needed = (0.05 * slope / 0.5) ** 2  # samples for a per-pixel sigma of 0.5 DN
     assert needed < image.spp < 3 * needed
     for max_spp in (41, 100, 2048):  # rounds of perfect squares never pass max_spp
-        (capped,) = render_block(render_pass, SamplingPlan(spp=8, noise_target=0.01, max_spp=max_spp), seed=0)
+        (capped,) = render_block(
+            render_pass, SamplingPlan(spp=8, noise_target=0.01, max_spp=max_spp), seed=0
+        )
         assert capped.spp == max_spp
 
 
@@ -143,7 +162,12 @@ def test_denoising_moves_views_towards_the_converged_render_also_in_mirrors(tmp_
     reference = _dn(MitsubaRenderer(scene, camera).render_pass([(0, 0)], 4096, 7)[0]["color"])
     errors = {}
     for denoise in (False, True):
-        path = render_lightfield(scene, str(tmp_path / f"{denoise}.h5"), RenderSettings(spp=16, denoise=denoise, linear="float32"), camera)
+        path = render_lightfield(
+            scene,
+            str(tmp_path / f"{denoise}.h5"),
+            RenderSettings(spp=16, denoise=denoise, linear="float32"),
+            camera,
+        )
         assert validate(path) == []
         with lfsynth.open(path) as lf:
             linear = np.asarray(lf.view_linear(0, 0), np.float32)
@@ -163,8 +187,8 @@ def test_mitsuba_guides_show_what_mirrors_and_glass_show():
     """At a mirror the guide albedo is base + alpha × the albedo it reflects, not the mirror's own
     dark base; through a pane, the albedo of what lies behind (both checked against Cycles'
     denoising albedo, which passes through specular surfaces too)."""
-    from lfsynth.raycast import RayCaster
-    from lfsynth.render.blender import BlenderRenderer
+    from lfsynth.core.raycast import RayCaster
+    from lfsynth.synthesis.render.blender import BlenderRenderer
 
     scene, camera = _small("default", (1, 1), (48, 48))
     (mitsuba,) = MitsubaRenderer(scene, camera, guides=True).render_guides([(0, 0)], 1, spp=64)
@@ -183,13 +207,19 @@ def test_undenoised_pixels_keep_the_plain_mean():
     rng = np.random.default_rng(3)
     keep = np.zeros((16, 16), bool)
     keep[4:8, 4:8] = True
-    (image,) = render_block(lambda spp, seed: [{"color": 0.3 + rng.normal(0, 0.05, (16, 16, 3)).astype(np.float32)}], SamplingPlan(spp=2, denoise=True), 0, denoiser=lambda c, a, n: np.zeros_like(c), undenoised=[keep])
+    (image,) = render_block(
+        lambda spp, seed: [{"color": 0.3 + rng.normal(0, 0.05, (16, 16, 3)).astype(np.float32)}],
+        SamplingPlan(spp=2, denoise=True),
+        0,
+        denoiser=lambda c, a, n: np.zeros_like(c),
+        undenoised=[keep],
+    )
     assert np.all(image.linear[~keep] == 0) and np.all(image.linear[keep] > 0.1)
     assert np.array_equal(image.denoised, ~keep)
 
 
 def test_blender_passes_carry_denoising_guides(render_camera):
-    from lfsynth.render.blender import BlenderRenderer
+    from lfsynth.synthesis.render.blender import BlenderRenderer
 
     scene, camera = _small("lambertian_small", (1, 1), (24, 32))
     (one,) = BlenderRenderer(scene, camera, guides=True).render_pass([(0, 0)], 4, 3)
@@ -201,31 +231,51 @@ def test_blender_passes_carry_denoising_guides(render_camera):
 
 def test_blender_render_with_a_noise_target(tmp_path):
     scene, camera = _small("lambertian_small", (1, 2), (24, 32))
-    path = render_lightfield(scene, str(tmp_path / "b.h5"), RenderSettings(backend="blender", spp=4, noise_target=2.0, max_spp=512, denoise=True, linear="none"), camera)
+    path = render_lightfield(
+        scene,
+        str(tmp_path / "b.h5"),
+        RenderSettings(
+            backend="blender", spp=4, noise_target=2.0, max_spp=512, denoise=True, linear="none"
+        ),
+        camera,
+    )
     assert validate(path) == []
     with lfsynth.open(path) as lf:  # 4 spp measured 4.6-5.5 DN
         assert np.all(lf.render_data("noise_p99") <= 2.0) and np.all(lf.render_data("spp") > 4)
 
 
 def test_figures_of_a_one_sample_view_are_unknown():
-    (image,) = render_block(lambda spp, seed: [{"color": np.full((8, 8, 3), 0.5)}], SamplingPlan(spp=1), seed=0)
+    (image,) = render_block(
+        lambda spp, seed: [{"color": np.full((8, 8, 3), 0.5)}], SamplingPlan(spp=1), seed=0
+    )
     assert image.spp == 1 and image.noise_map is None and np.isnan(image.noise.p99)
     assert np.isnan(NoiseFigures.unknown().median)
 
 
 def test_every_backend_converts_every_material_and_light_class():
     """The singledispatch conversions: each registered backend has a function for each class of
-    lfsynth.scene.materials and .lights (a new class without one fails here, not in a render)."""
+    lfsynth.synthesis.scene.materials and .lights (a new class without one fails here, not in a render)."""
     import inspect
 
-    from lfsynth.render import blender, mitsuba
-    from lfsynth.render.backends import Renderer, backend, backend_names
-    from lfsynth.scene import lights, materials
+    from lfsynth.synthesis.render import blender, mitsuba
+    from lfsynth.synthesis.render.backends import Renderer, backend, backend_names
+    from lfsynth.synthesis.scene import lights, materials
 
-    material_classes = [c for _, c in inspect.getmembers(materials, inspect.isclass) if issubclass(c, materials._Material) and c is not materials._Material]
-    light_classes = [c for _, c in inspect.getmembers(lights, inspect.isclass) if c.__module__ == lights.__name__ and not c.__name__.startswith("_")]
+    material_classes = [
+        c
+        for _, c in inspect.getmembers(materials, inspect.isclass)
+        if issubclass(c, materials._Material) and c is not materials._Material
+    ]
+    light_classes = [
+        c
+        for _, c in inspect.getmembers(lights, inspect.isclass)
+        if c.__module__ == lights.__name__ and not c.__name__.startswith("_")
+    ]
     assert len(material_classes) >= 7 and len(light_classes) >= 4
-    conversions = {"mitsuba": (mitsuba.bsdf_dict, mitsuba.light_dict), "blender": (blender.shader, blender.add_light)}
+    conversions = {
+        "mitsuba": (mitsuba.bsdf_dict, mitsuba.light_dict),
+        "blender": (blender.shader, blender.add_light),
+    }
     assert set(backend_names()) == set(conversions)
     for name, (for_material, for_light) in conversions.items():
         for cls in material_classes:
@@ -249,12 +299,14 @@ def dataclasses_fields(cls):
 
 
 def test_backend_options_are_checked():
-    from lfsynth.render.blender import BlenderOptions
-    from lfsynth.render.mitsuba import MitsubaOptions
+    from lfsynth.synthesis.render.blender import BlenderOptions
+    from lfsynth.synthesis.render.mitsuba import MitsubaOptions
 
     assert RenderSettings().options == MitsubaOptions()
     assert RenderSettings(backend="blender").options == BlenderOptions()
-    with pytest.raises(ValueError, match="the blender backend takes BlenderOptions, got MitsubaOptions"):
+    with pytest.raises(
+        ValueError, match="the blender backend takes BlenderOptions, got MitsubaOptions"
+    ):
         RenderSettings(backend="blender", options=MitsubaOptions())
     with pytest.raises(ValueError, match="mode must be loop or batch"):
         MitsubaOptions(mode="row")

@@ -1,6 +1,7 @@
-"""Names and paths that come from inputs (lfsynth.paths): a scene name never becomes a path
+"""Names and paths that come from inputs (lfsynth.core.paths): a scene name never becomes a path
 outside the report or the submission, a link never leads out of the folder the user named, a
 manifest names only files inside its dataset."""
+
 from __future__ import annotations
 
 import json
@@ -12,10 +13,10 @@ import h5py
 import pytest
 
 from lfsynth.cli.main import main
-from lfsynth.errors import InputError
+from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.paths import check_links, inside, plain_name
 from lfsynth.interop import export_lightfield
-from lfsynth.lightfield import LightField
-from lfsynth.paths import check_links, inside, plain_name
 
 
 @pytest.fixture
@@ -70,17 +71,26 @@ def test_predictions_are_read_only_inside_the_submission(tmp_path, hci, capsys):
     linked_folder = tmp_path / "s2"
     linked_folder.mkdir()
     os.symlink(elsewhere, linked_folder / "disp_maps")
-    assert "outside" in _fails(capsys, ["evaluate", hci, "--predictions", linked_folder, "-o", tmp_path / "r2"])
+    assert "outside" in _fails(
+        capsys, ["evaluate", hci, "--predictions", linked_folder, "-o", tmp_path / "r2"]
+    )
     runtime_linked = tmp_path / "s3"
     (runtime_linked / "disp_maps").mkdir(parents=True)
     (runtime_linked / "runtimes").mkdir()
     shutil.copy(hci / "gt_disp_lowres.pfm", runtime_linked / "disp_maps" / "plates.pfm")
     (elsewhere / "plates.txt").write_text("1.5\n")
     os.symlink(elsewhere / "plates.txt", runtime_linked / "runtimes" / "plates.txt")
-    assert "runtime file" in _fails(capsys, ["evaluate", hci, "--predictions", runtime_linked, "-o", tmp_path / "r3"])
+    assert "runtime file" in _fails(
+        capsys, ["evaluate", hci, "--predictions", runtime_linked, "-o", tmp_path / "r3"]
+    )
     # the same submission with real files is scored
     os.remove(runtime_linked / "runtimes" / "plates.txt")
-    assert main(["evaluate", str(hci), "--predictions", str(runtime_linked), "-o", str(tmp_path / "r4")]) == 0
+    assert (
+        main(
+            ["evaluate", str(hci), "--predictions", str(runtime_linked), "-o", str(tmp_path / "r4")]
+        )
+        == 0
+    )
 
 
 @pytest.mark.parametrize("which", ["input_Cam004.png", "parameters.cfg", "gt_disp_lowres.pfm"])
@@ -99,36 +109,53 @@ def test_links_inside_the_folder_are_followed(tmp_path, hci):
     assert main(["import", str(hci), "--format", "hci2016", "-o", str(tmp_path / "x.h5")]) == 0
 
 
-def test_a_view_folder_and_a_stanford_folder_with_a_link_out_are_refused(tmp_path, plates_h5, capsys):
+def test_a_view_folder_and_a_stanford_folder_with_a_link_out_are_refused(
+    tmp_path, plates_h5, capsys
+):
     with LightField(plates_h5) as lf:
         export_lightfield(lf, "stanford", tmp_path / "st")
     views = sorted((tmp_path / "st").glob("out_*.png"))
     outside = tmp_path / "outside.png"
     shutil.move(views[3], outside)
     os.symlink(os.path.relpath(outside, views[3].parent), views[3])
-    assert "outside" in _fails(capsys, ["import", tmp_path / "st", "--format", "stanford", "-o", tmp_path / "s.h5"])
+    assert "outside" in _fails(
+        capsys, ["import", tmp_path / "st", "--format", "stanford", "-o", tmp_path / "s.h5"]
+    )
     folder = tmp_path / "views"
     folder.mkdir()
     for i, path in enumerate(views):
         if path != views[3]:
             shutil.copy(path, folder / f"{i // 5}_{i % 5}.png")
     os.symlink(outside, folder / f"{3 // 5}_{3 % 5}.png")
-    assert "outside" in _fails(capsys, ["import", folder, "--format", "folder", "-o", tmp_path / "f.h5"])
+    assert "outside" in _fails(
+        capsys, ["import", folder, "--format", "folder", "-o", tmp_path / "f.h5"]
+    )
 
 
 def test_a_dataset_manifest_names_only_plain_scenes_and_files_inside(tmp_path, plates_h5, capsys):
     dataset = tmp_path / "ds"
     dataset.mkdir()
     shutil.copy(plates_h5, dataset / "s0.h5")
-    for scenes, says in (({"../../escaped": {"status": "done"}}, "scene name"), ({"s0": {"status": "done", "file": "/etc/passwd"}}, "outside"),
-                         ({"s0": {"status": "done", "file": "../s0.h5"}}, "outside"), ({"s0": "done"}, "not a JSON object")):
-        (dataset / "manifest.json").write_text(json.dumps({"version": 1, "settings": {"seed": 0}, "scenes": scenes}))
-        assert says in _fails(capsys, ["dataset", "export", dataset, "--format", "hci2016", tmp_path / "out"])
+    for scenes, says in (
+        ({"../../escaped": {"status": "done"}}, "scene name"),
+        ({"s0": {"status": "done", "file": "/etc/passwd"}}, "outside"),
+        ({"s0": {"status": "done", "file": "../s0.h5"}}, "outside"),
+        ({"s0": "done"}, "not a JSON object"),
+    ):
+        (dataset / "manifest.json").write_text(
+            json.dumps({"version": 1, "settings": {"seed": 0}, "scenes": scenes})
+        )
+        assert says in _fails(
+            capsys, ["dataset", "export", dataset, "--format", "hci2016", tmp_path / "out"]
+        )
         assert not list(tmp_path.glob("escaped*")) and not os.path.exists(tmp_path / "out")
 
 
 def test_plain_name_and_inside_by_hand(tmp_path):
-    assert plain_name("backgammon", "x") == "backgammon" and plain_name("my scene (2)", "x") == "my scene (2)"
+    assert (
+        plain_name("backgammon", "x") == "backgammon"
+        and plain_name("my scene (2)", "x") == "my scene (2)"
+    )
     for bad in ("", " ", "a/b", "..", ".", ".x", "a\x00b", "a\nb", "/abs", 7, None):
         with pytest.raises(InputError):
             plain_name(bad, "src")

@@ -1,4 +1,5 @@
 """Interop round trips: PFM, HCI 2016 (on the real benchmark scene), HCI 2013, Stanford."""
+
 from __future__ import annotations
 
 import configparser
@@ -8,11 +9,11 @@ import numpy as np
 import pytest
 
 import lfsynth
-from lfsynth import validate
-from lfsynth.errors import InputError
+from lfsynth.core.errors import InputError
+from lfsynth.core.images import read_image
+from lfsynth.core.pfm import read_pfm, write_pfm
+from lfsynth.core.validate import validate
 from lfsynth.interop import detect_format, export_lightfield, import_lightfield
-from lfsynth.interop.images import read_image
-from lfsynth.interop.pfm import read_pfm, write_pfm
 
 
 @pytest.mark.parametrize("shape", [(7, 5), (6, 4, 3)])
@@ -50,8 +51,12 @@ def test_backgammon_import_is_exact(backgammon, tmp_path):
         assert cam.focus_distance_m == float(parser["extrinsics"]["focus_distance_m"])
         for index in (0, 40, 44, 80):
             v, h = divmod(index, 9)
-            np.testing.assert_array_equal(lf.view(v, h), read_image(backgammon / f"input_Cam{index:03d}.png"))
-        np.testing.assert_array_equal(lf.gt("disparity"), read_pfm(backgammon / "gt_disp_lowres.pfm"))
+            np.testing.assert_array_equal(
+                lf.view(v, h), read_image(backgammon / f"input_Cam{index:03d}.png")
+            )
+        np.testing.assert_array_equal(
+            lf.gt("disparity"), read_pfm(backgammon / "gt_disp_lowres.pfm")
+        )
         assert lf.reference_view == (4, 4) and lf.gt_coverage("disparity") == "reference"
         assert lf.scene == "backgammon" and lf.category == "stratified"
 
@@ -87,8 +92,13 @@ def test_backgammon_export_reproduces_cfg_and_pfm(backgammon, tmp_path):
     a.read(backgammon / "parameters.cfg")
     b.read(tmp_path / "bg_hci" / "parameters.cfg")
     assert {s: dict(a[s]) for s in a.sections()} == {s: dict(b[s]) for s in b.sections()}
-    assert (tmp_path / "bg_hci" / "gt_disp_lowres.pfm").read_bytes() == (backgammon / "gt_disp_lowres.pfm").read_bytes()
-    np.testing.assert_array_equal(read_image(tmp_path / "bg_hci" / "input_Cam017.png"), read_image(backgammon / "input_Cam017.png"))
+    assert (tmp_path / "bg_hci" / "gt_disp_lowres.pfm").read_bytes() == (
+        backgammon / "gt_disp_lowres.pfm"
+    ).read_bytes()
+    np.testing.assert_array_equal(
+        read_image(tmp_path / "bg_hci" / "input_Cam017.png"),
+        read_image(backgammon / "input_Cam017.png"),
+    )
     # and the exported folder imports to the same light field
     import_lightfield(tmp_path / "bg_hci", tmp_path / "again.h5")
     with lfsynth.open(out) as x, lfsynth.open(tmp_path / "again.h5") as y:
@@ -100,7 +110,9 @@ def test_hci2016_all_view_gt_and_masks_round_trip(plates_h5, tmp_path):
     with lfsynth.open(plates_h5) as lf:
         export_lightfield(lf, "hci2016", tmp_path / "folder")
     folder = tmp_path / "folder"
-    assert (folder / "gt_disp_lowres_Cam024.pfm").is_file() and (folder / "gt_depth_lowres.pfm").is_file()
+    assert (folder / "gt_disp_lowres_Cam024.pfm").is_file() and (
+        folder / "gt_depth_lowres.pfm"
+    ).is_file()
     assert (folder / "objectids_highres.png").is_file()
     import_lightfield(folder, tmp_path / "back.h5")
     assert validate(tmp_path / "back.h5") == []
@@ -117,8 +129,19 @@ def _hci2013_file(path, variant, two_layer, all_views):
     rng = np.random.default_rng(5)
     V, H, Y, X = 5, 7, 24, 32
     with h5py.File(path, "w") as f:
-        f.attrs.update({"yRes": Y, "xRes": X, "vRes": V, "hRes": H, "channels": 3, "vSampling": 1.0, "hSampling": 1.0,
-                        "dH": 0.04, "dV": 0.04})
+        f.attrs.update(
+            {
+                "yRes": Y,
+                "xRes": X,
+                "vRes": V,
+                "hRes": H,
+                "channels": 3,
+                "vSampling": 1.0,
+                "hSampling": 1.0,
+                "dH": 0.04,
+                "dV": 0.04,
+            }
+        )
         if variant == "fov":
             f.attrs.update({"focalLength": 0.7, "camDistance": 2.5})
         else:
@@ -146,14 +169,21 @@ def test_hci2013_round_trip(tmp_path, variant, two_layer, all_views):
     with lfsynth.open(tmp_path / "in.h5") as lf:
         cam = lf.camera
         if variant == "standard":
-            np.testing.assert_allclose(lf.gt("disparity", *lf.reference_view), 0.04 * 300 / (depth if not all_views else depth[2, 3]) - 4.0, rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(
+                lf.gt("disparity", *lf.reference_view),
+                0.04 * 300 / (depth if not all_views else depth[2, 3]) - 4.0,
+                rtol=1e-5,
+                atol=1e-5,
+            )
         assert lf.layers == ([0, 1] if two_layer else [0])
         export_lightfield(lf, "hci2013", tmp_path / "out.h5")
     with h5py.File(src, "r") as a, h5py.File(tmp_path / "out.h5", "r") as b:
         np.testing.assert_array_equal(a["LF"][()], b["LF"][()])
-        for name in (["GT_DEPTH_FOREGROUND", "GT_DEPTH_BACKGROUND"] if two_layer else ["GT_DEPTH"]):
+        for name in ["GT_DEPTH_FOREGROUND", "GT_DEPTH_BACKGROUND"] if two_layer else ["GT_DEPTH"]:
             np.testing.assert_array_equal(a[name][()], b[name][()])
-            np.testing.assert_array_equal(a[name + "_MASK"][()].astype(bool), b[name + "_MASK"][()].astype(bool))
+            np.testing.assert_array_equal(
+                a[name + "_MASK"][()].astype(bool), b[name + "_MASK"][()].astype(bool)
+            )
         # camera round trip: the standard-variant attributes describe the same disparities
         back = lfsynth.CameraGrid.from_hci2013({k: float(v) for k, v in b.attrs.items()})
         assert back.isclose(cam)
@@ -167,7 +197,13 @@ def test_stanford_round_trip(plates_h5, tmp_path):
     assert len(names) == 25 and names[0].startswith("out_00_00_")
     assert detect_format(tmp_path / "st") == "stanford"
     with pytest.warns(UserWarning, match="no intrinsics"):
-        import_lightfield(tmp_path / "st", tmp_path / "st.h5", focal_length_mm=50.0, sensor_size_mm=36.0, focus_distance_m=2.0)
+        import_lightfield(
+            tmp_path / "st",
+            tmp_path / "st.h5",
+            focal_length_mm=50.0,
+            sensor_size_mm=36.0,
+            focus_distance_m=2.0,
+        )
     assert validate(tmp_path / "st.h5") == []
     with lfsynth.open(plates_h5) as a, lfsynth.open(tmp_path / "st.h5") as b:
         np.testing.assert_array_equal(a.views(), b.views())
@@ -176,7 +212,9 @@ def test_stanford_round_trip(plates_h5, tmp_path):
         assert b.camera.isclose(a.camera, rtol=1e-6)
         # re-export keeps the archive's own positions
         export_lightfield(b, "stanford", tmp_path / "st2")
-    assert sorted(p.name for p in (tmp_path / "st2").iterdir() if not p.name.startswith(".")) == names
+    assert (
+        sorted(p.name for p in (tmp_path / "st2").iterdir() if not p.name.startswith(".")) == names
+    )
 
 
 def test_pfm_scale_and_comment_lines_follow_the_netpbm_definition(tmp_path):
@@ -206,12 +244,16 @@ def test_pfm_agrees_with_opencv_at_unit_scale(tmp_path):
 
     image = np.random.default_rng(0).normal(size=(5, 7)).astype(np.float32)
     write_pfm(tmp_path / "ours.pfm", image)
-    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "ours.pfm"), cv2.IMREAD_UNCHANGED), image)
+    np.testing.assert_array_equal(
+        cv2.imread(str(tmp_path / "ours.pfm"), cv2.IMREAD_UNCHANGED), image
+    )
     assert cv2.imwrite(str(tmp_path / "theirs.pfm"), image)
     np.testing.assert_array_equal(read_pfm(tmp_path / "theirs.pfm"), image)
 
 
-def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(plates_h5, tmp_path):
+def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(
+    plates_h5, tmp_path
+):
     """Every key all twelve of the benchmark's own cfg files carry (``[meta] depth_map_scale``,
     which the toolkit reads unconditionally, among them) is in the export of a generated
     scene, and its objectids_highres.png is depth_map_scale times the views' size."""
@@ -234,6 +276,11 @@ def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(
     assert ("meta", "depth_map_scale") in common and len(official) == 12
     assert not common - {(section, key) for section in ours.sections() for key in ours[section]}
     scale = ours.getfloat("meta", "depth_map_scale")
-    assert ours.getfloat("meta", "frustum_disp_min") <= ours.getfloat("meta", "disp_min") < ours.getfloat("meta", "disp_max") <= ours.getfloat("meta", "frustum_disp_max")
+    assert (
+        ours.getfloat("meta", "frustum_disp_min")
+        <= ours.getfloat("meta", "disp_min")
+        < ours.getfloat("meta", "disp_max")
+        <= ours.getfloat("meta", "frustum_disp_max")
+    )
     ids = read_image(tmp_path / "folder" / "objectids_highres.png")
     assert ids.shape[:2] == (int(scale * resolution[0]), int(scale * resolution[1]))

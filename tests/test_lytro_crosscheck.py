@@ -1,6 +1,7 @@
 """Lytro containers against an independent reader: imageio's Lytro plugins (F01 ``.lfp`` with
 12-bit packing, Illum ``.lfr`` with 10-bit packing, at the cameras' full sensor sizes, which is
 all imageio reads) give the same raw pixels and frame metadata as lfsynth's reader."""
+
 from __future__ import annotations
 
 import json
@@ -10,7 +11,7 @@ import pytest
 
 from lfsynth.capture import lfp
 from lfsynth.capture.lytro import read_raw
-from lfsynth.capture.simulate_lytro import SENSOR_EXTENSIONS, SENSORS, lenslet_grid_for, metadata
+from lfsynth.simulation.lytro import SENSOR_EXTENSIONS, SENSORS, lenslet_grid_for, metadata
 
 imageio = pytest.importorskip("imageio.v2")
 
@@ -25,7 +26,13 @@ def test_imageio_reads_the_same_raw_pixels_and_metadata(tmp_path, sensor):
     rng = np.random.default_rng(7)
     codes = rng.integers(0, 2**bits, size=(H, W), dtype=np.uint16)
     meta = metadata(lenslet_grid_for(H, W, 10.0, 0.2), sensor)
-    path = lfp.write_lfp(tmp_path / f"raw{SENSOR_EXTENSIONS[sensor]}", lfp.pack_raw(codes, bits), meta, {"camera": {"serialNumber": "x"}}, layout=sensor)
+    path = lfp.write_lfp(
+        tmp_path / f"raw{SENSOR_EXTENSIONS[sensor]}",
+        lfp.pack_raw(codes, bits),
+        meta,
+        {"camera": {"serialNumber": "x"}},
+        layout=sensor,
+    )
     theirs = imageio.imread(path, format=FORMAT[sensor])
     their_meta = imageio.get_reader(path, format=FORMAT[sensor]).get_meta_data()
     assert theirs.shape == (H, W)
@@ -37,4 +44,6 @@ def test_imageio_reads_the_same_raw_pixels_and_metadata(tmp_path, sensor):
     raw = read_raw(path)
     black, white = SENSORS[sensor]["black"], SENSORS[sensor]["white"]
     expected = (codes.astype(np.float64) - black) / (white - black)
-    assert np.allclose(raw.image, np.clip(expected, 0, None) if raw.image.min() >= 0 else expected, atol=1e-5)
+    assert np.allclose(
+        raw.image, np.clip(expected, 0, None) if raw.image.min() >= 0 else expected, atol=1e-5
+    )

@@ -1,5 +1,6 @@
-"""High-resolution GT and region masks of generated scenes (lfsynth.region_masks): against the
+"""High-resolution GT and region masks of generated scenes (lfsynth.synthesis.scene_regions): against the
 scenes' analytic geometry, through a real Mitsuba render, HCI 2016 export and ``lfsynth evaluate``."""
+
 from __future__ import annotations
 
 import json
@@ -7,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from lfsynth import regions
-from lfsynth.raycast import RayCaster
-from lfsynth.region_masks import highres_gt, region_data
-from lfsynth.scene.scripts import build_scene
+from lfsynth.core import regions
+from lfsynth.core.raycast import RayCaster
+from lfsynth.synthesis.scene.scripts import build_scene
+from lfsynth.synthesis.scene_regions import highres_gt, region_data
 
 
 def caster_gt(name: str, resolution=(64, 96)):
@@ -54,7 +55,10 @@ def test_comb_masks_fine_bars_thinning_and_fattening():
     fine = data.highres["mask_fine"] > 0
     _, labels = highres_gt(caster, camera, 1, 1, 10)
     names = {n: i for i, n in scene.label_names.items()}
-    thin, wide = labels == names["bar_0"], labels == names["bar_9"]  # 1 px (0.19 at 96) and 12 px (2.25) wide
+    thin, wide = (
+        labels == names["bar_0"],
+        labels == names["bar_9"],
+    )  # 1 px (0.19 at 96) and 12 px (2.25) wide
     assert fine[thin].mean() > 0.9 and fine[wide].mean() > 0.9  # both narrower than 3 px here
     assert not (fine & (labels == names["backdrop"])).any()
     # fore- and background of the fattening metric: the bars' and the backdrop's disparity
@@ -99,15 +103,17 @@ def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path)
     the benchmark's file names and cfg keys, and ``lfsynth evaluate`` on the exported folder scores
     missed dots: none for the GT itself, all for an estimate without the dots."""
     from lfsynth.cli.main import main
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.pfm import write_pfm
+    from lfsynth.core.validate import validate
     from lfsynth.interop.hci2016 import read_cfg
-    from lfsynth.interop.pfm import write_pfm
-    from lfsynth.lightfield import LightField
-    from lfsynth.render.job import RenderSettings, render_lightfield
-    from lfsynth.validate import validate
+    from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
 
     scene = build_scene("dots_noise")
     camera = scene.camera.replace(grid=(3, 3), resolution=(128, 192))
-    h5 = render_lightfield(scene, str(tmp_path / "dots.h5"), RenderSettings(spp=1, linear="none"), camera)
+    h5 = render_lightfield(
+        scene, str(tmp_path / "dots.h5"), RenderSettings(spp=1, linear="none"), camera
+    )
     assert validate(h5) == []
     with LightField(h5) as lf:
         data = regions.read(lf)
@@ -117,7 +123,12 @@ def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path)
     assert set(np.unique(data.highres["mask_dots_by_size"])) == set(range(9))
     folder = tmp_path / "dots_hci"
     assert main(["export", h5, str(folder), "--format", "hci2016"]) == 0
-    assert {"gt_disp_highres.pfm", "mask_boxes_highres.png", "mask_dots_by_size_highres.png", "mask_background_highres.png"} <= {p.name for p in folder.iterdir()}
+    assert {
+        "gt_disp_highres.pfm",
+        "mask_boxes_highres.png",
+        "mask_dots_by_size_highres.png",
+        "mask_background_highres.png",
+    } <= {p.name for p in folder.iterdir()}
     raw, values = read_cfg(folder / "parameters.cfg")
     assert values["depth_map_scale"] == 10.0 and raw["meta"]["stratified"] == "dots"
     for method, disparity in (("gt", gt), ("plane", np.full_like(gt, float(np.nanmin(gt))))):
@@ -125,8 +136,12 @@ def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path)
         (submission / "disp_maps").mkdir(parents=True)
         write_pfm(submission / "disp_maps" / "dots_noise.pfm", disparity)
         out = tmp_path / f"report_{method}"
-        assert main(["evaluate", str(folder), "--predictions", str(submission), "-o", str(out)]) == 0
-        scores = json.loads((out / "metrics.json").read_text())["scenes"]["dots_noise"]["metrics"]["benchmark"]
+        assert (
+            main(["evaluate", str(folder), "--predictions", str(submission), "-o", str(out)]) == 0
+        )
+        scores = json.loads((out / "metrics.json").read_text())["scenes"]["dots_noise"]["metrics"][
+            "benchmark"
+        ]
         assert scores["resolution"]["missed_dots_50_0400"] == "highres"
         assert scores["missed_dots_50_0400"] == (0.0 if method == "gt" else 100.0)
         assert "background_mse_100" in scores and (out / "dots_noise_regions.png").is_file()

@@ -1,5 +1,6 @@
 """The Blender backend: Cycles renders against the ray caster, cross-renderer validation with
 Mitsuba, user .blend files, bad input."""
+
 from __future__ import annotations
 
 import subprocess
@@ -8,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
 
 import lfsynth
 from lfsynth import CameraGrid
 from lfsynth.cli.main import main
-from lfsynth.raycast import RayCaster
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.render.blender import BlenderRenderer
-from lfsynth.scene import Scene, lights, materials, shapes, textures, transform
-from lfsynth.validate import validate
-from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
+from lfsynth.core.raycast import RayCaster
+from lfsynth.core.validate import validate
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.render.blender import BlenderRenderer
+from lfsynth.synthesis.scene import Scene, lights, materials, shapes, textures, transform
 
 FLIP = (180.0, 0.0, 0.0)
 
@@ -53,7 +54,11 @@ def test_non_square_views_match_the_ray_caster(render_camera, resolution):
 
 def test_photo_consistency_of_blender_renders(tmp_path, render_camera):
     path = tmp_path / "lambert.h5"
-    render_lightfield(opaque_scene(render_camera), str(path), RenderSettings(backend="blender", spp=256, linear="none"))
+    render_lightfield(
+        opaque_scene(render_camera),
+        str(path),
+        RenderSettings(backend="blender", spp=256, linear="none"),
+    )
     with lfsynth.open(path) as lf:
         centre = lf.center
         for v, h in lf.camera.views():
@@ -66,10 +71,30 @@ def test_photo_consistency_of_blender_renders(tmp_path, render_camera):
 
 def glass_mirror_scene(camera: CameraGrid) -> Scene:
     scene = Scene("glass_mirror", camera=camera)
-    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.noise(256, cells=8, seed=1)), transform(translate=(0, 0, 3.0), rotate_deg=FLIP))
-    scene.add("mirror", shapes.rectangle(0.6, 0.6), materials.Mirror(0.7, (0.1, 0.1, 0.1)), transform(translate=(-0.35, 0, 2.0), rotate_deg=(180, 20, 0)))
-    scene.add("pane", shapes.rectangle(0.5, 0.5), materials.ThinGlass(1.5, (0.9, 0.9, 0.9)), transform(translate=(0.35, 0, 1.8), rotate_deg=FLIP))
-    scene.add("side", shapes.rectangle(8, 8), materials.Diffuse((0.6, 0.3, 0.2)), transform(translate=(2.0, 0, 1.5), rotate_deg=(0, -90, 0)))
+    scene.add(
+        "wall",
+        shapes.rectangle(8, 8),
+        materials.Diffuse(textures.noise(256, cells=8, seed=1)),
+        transform(translate=(0, 0, 3.0), rotate_deg=FLIP),
+    )
+    scene.add(
+        "mirror",
+        shapes.rectangle(0.6, 0.6),
+        materials.Mirror(0.7, (0.1, 0.1, 0.1)),
+        transform(translate=(-0.35, 0, 2.0), rotate_deg=(180, 20, 0)),
+    )
+    scene.add(
+        "pane",
+        shapes.rectangle(0.5, 0.5),
+        materials.ThinGlass(1.5, (0.9, 0.9, 0.9)),
+        transform(translate=(0.35, 0, 1.8), rotate_deg=FLIP),
+    )
+    scene.add(
+        "side",
+        shapes.rectangle(8, 8),
+        materials.Diffuse((0.6, 0.3, 0.2)),
+        transform(translate=(2.0, 0, 1.5), rotate_deg=(0, -90, 0)),
+    )
     scene.add_light(lights.ConstantEnvironment((0.6, 0.6, 0.6)))
     return scene
 
@@ -87,11 +112,15 @@ def test_both_backends_agree(tmp_path, render_camera, kind):
     files = {}
     for backend in ("mitsuba", "blender"):
         files[backend] = str(tmp_path / f"{backend}.h5")
-        render_lightfield(scene, files[backend], RenderSettings(backend=backend, spp=64, linear="float32"))
+        render_lightfield(
+            scene, files[backend], RenderSettings(backend=backend, spp=64, linear="float32")
+        )
     with lfsynth.open(files["mitsuba"]) as a, lfsynth.open(files["blender"]) as b:
         for name in ("depth", "normals", "labels", "edges", "material"):
             assert np.array_equal(a.gt_all(name), b.gt_all(name), equal_nan=True)
-        assert np.array_equal(a.gt_all("depth", layer=1), b.gt_all("depth", layer=1), equal_nan=True)
+        assert np.array_equal(
+            a.gt_all("depth", layer=1), b.gt_all("depth", layer=1), equal_nan=True
+        )
         la, lb = a.file["views_linear"][()], b.file["views_linear"][()]
         labels, edges = a.gt_all("labels"), a.gt_all("edges")
         checked = 0
@@ -106,12 +135,25 @@ def test_both_backends_agree(tmp_path, render_camera, kind):
 
 
 def test_mirror_model_in_cycles():
-    cam = CameraGrid(grid=(1, 1), resolution=(16, 16), baseline_m=(0.0, 0.0), focal_length_mm=50, sensor_size_mm=36)
+    cam = CameraGrid(
+        grid=(1, 1),
+        resolution=(16, 16),
+        baseline_m=(0.0, 0.0),
+        focal_length_mm=50,
+        sensor_size_mm=36,
+    )
     for alpha, base in ((1.0, 0.0), (0.6, 0.2), (0.3, 0.0)):
         scene = Scene("mirror", camera=cam)
-        scene.add("mirror", shapes.rectangle(4, 4), materials.Mirror(alpha, (base, base, base)), transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)))
+        scene.add(
+            "mirror",
+            shapes.rectangle(4, 4),
+            materials.Mirror(alpha, (base, base, base)),
+            transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)),
+        )
         scene.add_light(lights.ConstantEnvironment((0.5, 0.5, 0.5)))
-        assert BlenderRenderer(scene, cam, spp=64).render_view(0, 0, 0).mean() == pytest.approx((base + alpha) * 0.5, rel=0.02)
+        assert BlenderRenderer(scene, cam, spp=64).render_view(0, 0, 0).mean() == pytest.approx(
+            (base + alpha) * 0.5, rel=0.02
+        )
 
 
 def test_keyframed_camera_equals_per_view_and_seeds_repeat(render_camera):
@@ -123,7 +165,7 @@ def test_keyframed_camera_equals_per_view_and_seeds_repeat(render_camera):
     assert np.allclose(keyframed.render_view(2, 0, 5), a, atol=1e-6)
 
 
-MAKE_BLEND = r'''
+MAKE_BLEND = r"""
 import bpy, sys
 kind, out = sys.argv[-2], sys.argv[-1]
 bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -170,14 +212,16 @@ if kind != "no_camera":
     if kind == "ortho":
         cam.data.type = "ORTHO"
 bpy.ops.wm.save_as_mainfile(filepath=out)
-'''
+"""
 
 
 def make_blend(tmp_path: Path, kind: str = "ok") -> Path:
     out = tmp_path / f"{kind}.blend"
     script = tmp_path / "make_blend.py"
     script.write_text(MAKE_BLEND)
-    result = subprocess.run([sys.executable, str(script), kind, str(out)], capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, str(script), kind, str(out)], capture_output=True, text=True
+    )
     assert result.returncode == 0 and out.is_file(), result.stderr
     return out
 
@@ -185,7 +229,9 @@ def make_blend(tmp_path: Path, kind: str = "ok") -> Path:
 def test_user_blend_file_to_light_field(tmp_path, capsys):
     blend = make_blend(tmp_path)
     out = tmp_path / "blend.h5"
-    assert main(["render", str(blend), "-o", str(out), "--grid", "3x3", "--spp", "4"]) == 0, capsys.readouterr().err
+    assert main(["render", str(blend), "-o", str(out), "--grid", "3x3", "--spp", "4"]) == 0, (
+        capsys.readouterr().err
+    )
     assert validate(out) == []
     with lfsynth.open(out) as lf:
         assert lf.camera.resolution == (32, 40) and lf.camera.focal_length_mm == 50
@@ -194,7 +240,9 @@ def test_user_blend_file_to_light_field(tmp_path, capsys):
         assert {"glass", "mirror", "diffuse"} <= set(classes)
         assert lf.gt_all("valid", layer=1).any()
         d = lf.gt("disparity")
-        assert np.nanmax(d) == pytest.approx(1.0, abs=0.02)  # default baseline: 1 px at the nearest surface
+        assert np.nanmax(d) == pytest.approx(
+            1.0, abs=0.02
+        )  # default baseline: 1 px at the nearest surface
         cube = next(o for o in lf.meta("scene")["objects"] if o["name"] == "cube")
         assert cube["shape"]["triangles"] > 12  # the bevel modifier was applied
         assert lf.meta("render")["renderer"]["blender"].startswith("5.")
@@ -218,17 +266,43 @@ def test_blend_ground_truth_is_what_cycles_renders(tmp_path, capsys):
     cut-outs: the GT follows what Cycles renders, checked against Cycles' own passes."""
     blend = make_blend(tmp_path, "render_settings")
     out = tmp_path / "render_settings.h5"
-    assert main(["render", str(blend), "-o", str(out), "--grid", "3x3", "--resolution", "64x80", "--spp", "4"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(blend),
+                "-o",
+                str(out),
+                "--grid",
+                "3x3",
+                "--resolution",
+                "64x80",
+                "--spp",
+                "4",
+            ]
+        )
+        == 0
+    )
     messages = capsys.readouterr().err
-    assert "lfsynth: warning:" in messages and "alpha" in messages and "Z pass disagrees" in messages
+    assert (
+        "lfsynth: warning:" in messages and "alpha" in messages and "Z pass disagrees" in messages
+    )
     assert "2 view layers are enabled" in messages
     with lfsynth.open(out) as lf:
         names = set(lf.label_names.values())
         assert {"hidden_ball", "leaf", "cube/paint", "cube/chrome_half"} <= names
         objects = {o["name"]: o for o in lf.meta("scene")["objects"]}
-        rendered = objects["cube/paint"]["shape"]["triangles"] + objects["cube/chrome_half"]["shape"]["triangles"]
-        assert rendered > 8 * viewport_triangles(blend, "cube")  # subdivision at render level 2, not the viewport's 0
-        assert objects["cube/chrome_half"]["material"]["class"] == "mirror" and objects["cube/paint"]["material"]["class"] == "diffuse"
+        rendered = (
+            objects["cube/paint"]["shape"]["triangles"]
+            + objects["cube/chrome_half"]["shape"]["triangles"]
+        )
+        assert rendered > 8 * viewport_triangles(
+            blend, "cube"
+        )  # subdivision at render level 2, not the viewport's 0
+        assert (
+            objects["cube/chrome_half"]["material"]["class"] == "mirror"
+            and objects["cube/paint"]["material"]["class"] == "diffuse"
+        )
         assert objects["floor"]["shape"]["triangles"] == 2  # not once per view layer
         report = lf.meta("render")["z_pass_disagreements"]
         assert report["pixels"] > 0 and report["tolerance"] == 1e-3
@@ -242,7 +316,9 @@ def test_blend_ground_truth_is_what_cycles_renders(tmp_path, capsys):
         # smooth shading kept: the ball's normals vary within its triangles
         ball = labels == next(k for k, n in lf.label_names.items() if n == "hidden_ball")
         normals = lf.gt("normals", cv, ch)[ball]
-        assert len(np.unique(np.round(normals, 3), axis=0)) > 0.8 * ball.sum()  # flat: one normal per triangle (60 here)
+        assert (
+            len(np.unique(np.round(normals, 3), axis=0)) > 0.8 * ball.sum()
+        )  # flat: one normal per triangle (60 here)
 
 
 def test_bad_blend_input(tmp_path, capsys):
@@ -256,20 +332,26 @@ def test_bad_blend_input(tmp_path, capsys):
         (str(corrupt), [], "cannot read"),
         (str(make_blend(tmp_path, "no_camera")), [], "no active camera"),
         (str(make_blend(tmp_path, "ortho")), [], "only perspective cameras"),
-        (str(make_blend(tmp_path, "zero_ior")), [], "material 'glass' has IOR 0; an index of refraction must be > 0"),
+        (
+            str(make_blend(tmp_path, "zero_ior")),
+            [],
+            "material 'glass' has IOR 0; an index of refraction must be > 0",
+        ),
         (str(make_blend(tmp_path)), ["--backend", "mitsuba"], "--backend blender"),
     ]
     for path, extra, problem in cases:
         out = tmp_path / "bad.h5"
         assert main(["render", path, "-o", str(out), *extra]) == 2, path
-        lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lfsynth:")]
+        lines = [
+            line for line in capsys.readouterr().err.splitlines() if line.startswith("lfsynth:")
+        ]
         assert len(lines) == 1 and path in lines[0] and problem in lines[0], lines
         assert not out.exists()
 
 
 def test_denoising_brings_a_noisy_view_closer_to_the_converged_one(render_camera):
     """lfsynth's denoiser on a Cycles pass with Cycles' own albedo and normal guides."""
-    from lfsynth.render.denoise import denoise
+    from lfsynth.synthesis.render.denoise import denoise
 
     scene = opaque_scene(render_camera)
     reference = BlenderRenderer(scene, render_camera, spp=256).render_view(1, 1, 1)

@@ -1,4 +1,5 @@
 """``lfsynth render`` and ``lfsynth scenes``: a real render, and bad input (one line, exit 2, no file)."""
+
 from __future__ import annotations
 
 import os
@@ -8,14 +9,30 @@ import pytest
 
 import lfsynth
 from lfsynth.cli.main import main
-from lfsynth.validate import validate
+from lfsynth.core.validate import validate
 
 TINY = ["--grid", "2x3", "--resolution", "16x20", "--spp", "2"]
 
 
 def test_render_default_scene_from_the_cli(tmp_path, capsys):
     out = tmp_path / "d.h5"
-    code = main(["render", "default", "-o", str(out), *TINY, "--baseline-mm", "15", "--focus-m", "2.5", "--seed", "3", "--set", "mirror_alpha=0.5"])
+    code = main(
+        [
+            "render",
+            "default",
+            "-o",
+            str(out),
+            *TINY,
+            "--baseline-mm",
+            "15",
+            "--focus-m",
+            "2.5",
+            "--seed",
+            "3",
+            "--set",
+            "mirror_alpha=0.5",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     assert validate(out) == []
     with lfsynth.open(out) as lf:
@@ -38,58 +55,158 @@ def test_scenes_list_and_show(capsys):
 
 def _script(tmp_path: Path, name: str, body: str) -> str:
     path = tmp_path / f"{name}.py"
-    path.write_text("from lfsynth.scene import Scene, shapes, materials\n\n\ndef build():\n    s = Scene('x')\n" + body + "    return s\n")
+    path.write_text(
+        "from lfsynth.synthesis.scene import Scene, shapes, materials\n\n\ndef build():\n    s = Scene('x')\n"
+        + body
+        + "    return s\n"
+    )
     return str(path)
 
 
 def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
     """name -> (render arguments after the output, what the line must name, words of the problem)."""
     raising = _script(tmp_path, "raising", "    raise RuntimeError('the table has no legs')\n")
-    no_mesh = _script(tmp_path, "no_mesh", f"    s.add('m', shapes.mesh_file({str(tmp_path / 'missing.ply')!r}), materials.Diffuse())\n")
-    bad_param = _script(tmp_path, "bad_param", "    s.add('p', shapes.rectangle(), materials.Diffuse(colour=(1, 0, 0)))\n")
+    no_mesh = _script(
+        tmp_path,
+        "no_mesh",
+        f"    s.add('m', shapes.mesh_file({str(tmp_path / 'missing.ply')!r}), materials.Diffuse())\n",
+    )
+    bad_param = _script(
+        tmp_path,
+        "bad_param",
+        "    s.add('p', shapes.rectangle(), materials.Diffuse(colour=(1, 0, 0)))\n",
+    )
     empty = _script(tmp_path, "empty", "")
-    open_glass = _script(tmp_path, "open_glass", "    s.add('bowl', shapes.spherical_cap(0.5, 60.0), materials.Glass(1.5))\n")
-    bad_ior = _script(tmp_path, "bad_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(-1.5))\n")
-    zero_ior = _script(tmp_path, "zero_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(0.0))\n")
+    open_glass = _script(
+        tmp_path,
+        "open_glass",
+        "    s.add('bowl', shapes.spherical_cap(0.5, 60.0), materials.Glass(1.5))\n",
+    )
+    bad_ior = _script(
+        tmp_path, "bad_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(-1.5))\n"
+    )
+    zero_ior = _script(
+        tmp_path, "zero_ior", "    s.add('ball', shapes.sphere(0.5), materials.Glass(0.0))\n"
+    )
     syntax = tmp_path / "syntax.py"
     syntax.write_text("def build(:\n")
     return {
         "script raises": ([raising], raising, "build() raised RuntimeError: the table has no legs"),
         "missing mesh file": ([no_mesh], str(tmp_path / "missing.ply"), "mesh file not found"),
-        "unknown material parameter": ([bad_param], bad_param, "unexpected keyword argument 'colour'"),
+        "unknown material parameter": (
+            [bad_param],
+            bad_param,
+            "unexpected keyword argument 'colour'",
+        ),
         "scene without objects": ([empty], empty, "without objects"),
-        "thick glass on an open mesh": ([open_glass], open_glass, "thick Glass needs a closed mesh"),
+        "thick glass on an open mesh": (
+            [open_glass],
+            open_glass,
+            "thick Glass needs a closed mesh",
+        ),
         "negative ior": ([bad_ior], bad_ior, "ior must be a finite number > 0, got -1.5"),
         "zero ior": ([zero_ior], zero_ior, "ior must be a finite number > 0, got 0.0"),
         "syntax error": ([str(syntax)], str(syntax), "failed to load: SyntaxError"),
         "unknown scene": (["no_such_scene"], "no_such_scene", "unknown scene; available: default"),
-        "missing script": ([str(tmp_path / "gone.py")], str(tmp_path / "gone.py"), "scene script not found"),
+        "missing script": (
+            [str(tmp_path / "gone.py")],
+            str(tmp_path / "gone.py"),
+            "scene script not found",
+        ),
         "0x0 grid": (["default", "--grid", "0x0"], "--grid", "both sizes must be >= 1"),
         "bad grid text": (["default", "--grid", "nine"], "--grid", "expected AxB"),
-        "negative baseline": (["default", "--baseline-mm", "-5"], "--baseline-mm", "positive number"),
-        "focus behind the camera": (["default", "--focus-m", "-2"], "--focus-m", "in front of the camera"),
+        "negative baseline": (
+            ["default", "--baseline-mm", "-5"],
+            "--baseline-mm",
+            "positive number",
+        ),
+        "focus behind the camera": (
+            ["default", "--focus-m", "-2"],
+            "--focus-m",
+            "in front of the camera",
+        ),
         "zero spp": (["default", "--spp", "0"], "--spp", ">= 1"),
-        "zero noise target": (["default", "--noise-target", "0"], "--noise-target", "positive number of 8-bit DN"),
-        "negative noise target": (["default", "--noise-target", "-1"], "--noise-target", "positive number of 8-bit DN"),
-        "nan noise target": (["default", "--noise-target", "nan"], "--noise-target", "positive number of 8-bit DN"),
-        "max spp below the start": (["default", "--noise-target", "1", "--spp", "64", "--max-spp", "32"], "--max-spp", "below the first round's 64 spp"),
-        "one-sample noise target": (["default", "--noise-target", "1", "--spp", "1"], "--spp", "at least 2 samples"),
-        "unknown environment": (["default", "--environment", "mars"], "--environment", "'mars': no such environment; known: city"),
-        "bad environment rotation": (["default", "--environment", "forest:left"], "--environment", "the rotation after ':' is a number of degrees"),
-        "unknown parameter": (["default", "--set", "colour=red"], "default.py", "unknown parameter 'colour'"),
-        "ill-typed parameter": (["default", "--set", "mirror_alpha=shiny"], "default.py", "mirror_alpha='shiny'"),
-        "parameter out of range": (["default", "--set", "mirror_alpha=1.5"], "default.py", "alpha must lie in [0, 1]"),
+        "zero noise target": (
+            ["default", "--noise-target", "0"],
+            "--noise-target",
+            "positive number of 8-bit DN",
+        ),
+        "negative noise target": (
+            ["default", "--noise-target", "-1"],
+            "--noise-target",
+            "positive number of 8-bit DN",
+        ),
+        "nan noise target": (
+            ["default", "--noise-target", "nan"],
+            "--noise-target",
+            "positive number of 8-bit DN",
+        ),
+        "max spp below the start": (
+            ["default", "--noise-target", "1", "--spp", "64", "--max-spp", "32"],
+            "--max-spp",
+            "below the first round's 64 spp",
+        ),
+        "one-sample noise target": (
+            ["default", "--noise-target", "1", "--spp", "1"],
+            "--spp",
+            "at least 2 samples",
+        ),
+        "unknown environment": (
+            ["default", "--environment", "mars"],
+            "--environment",
+            "'mars': no such environment; known: city",
+        ),
+        "bad environment rotation": (
+            ["default", "--environment", "forest:left"],
+            "--environment",
+            "the rotation after ':' is a number of degrees",
+        ),
+        "unknown parameter": (
+            ["default", "--set", "colour=red"],
+            "default.py",
+            "unknown parameter 'colour'",
+        ),
+        "ill-typed parameter": (
+            ["default", "--set", "mirror_alpha=shiny"],
+            "default.py",
+            "mirror_alpha='shiny'",
+        ),
+        "parameter out of range": (
+            ["default", "--set", "mirror_alpha=1.5"],
+            "default.py",
+            "alpha must lie in [0, 1]",
+        ),
         "set without =": (["default", "--set", "mirror_alpha"], "--set", "expected key=value"),
     }
 
 
 CASES = [
-    "script raises", "missing mesh file", "unknown material parameter", "scene without objects", "syntax error",
-    "thick glass on an open mesh", "negative ior", "zero ior",
-    "unknown scene", "missing script", "0x0 grid", "bad grid text", "negative baseline", "focus behind the camera",
-    "zero spp", "zero noise target", "negative noise target", "nan noise target", "max spp below the start", "one-sample noise target",
-    "unknown environment", "bad environment rotation",
-    "unknown parameter", "ill-typed parameter", "parameter out of range", "set without =",
+    "script raises",
+    "missing mesh file",
+    "unknown material parameter",
+    "scene without objects",
+    "syntax error",
+    "thick glass on an open mesh",
+    "negative ior",
+    "zero ior",
+    "unknown scene",
+    "missing script",
+    "0x0 grid",
+    "bad grid text",
+    "negative baseline",
+    "focus behind the camera",
+    "zero spp",
+    "zero noise target",
+    "negative noise target",
+    "nan noise target",
+    "max spp below the start",
+    "one-sample noise target",
+    "unknown environment",
+    "bad environment rotation",
+    "unknown parameter",
+    "ill-typed parameter",
+    "parameter out of range",
+    "set without =",
 ]
 
 
@@ -106,6 +223,8 @@ def test_bad_render_input(tmp_path, capsys, name):
     lines = [line for line in captured.err.splitlines() if line.strip()]
     assert code == 2, captured
     assert len(lines) == 1, captured.err
-    assert lines[0].startswith("lfsynth: error: ") and named in lines[0] and problem in lines[0], lines[0]
+    assert lines[0].startswith("lfsynth: error: ") and named in lines[0] and problem in lines[0], (
+        lines[0]
+    )
     assert "Traceback" not in captured.err
     assert not out.exists() and not os.path.exists(str(out) + ".partial")

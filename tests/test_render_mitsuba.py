@@ -1,4 +1,5 @@
 """Mitsuba 3 renders against the ray caster's ground truth (small renders)."""
+
 from __future__ import annotations
 
 import json
@@ -13,11 +14,11 @@ import pytest
 
 import lfsynth
 from lfsynth import CameraGrid
-from lfsynth.raycast import RayCaster
-from lfsynth.render import RenderSettings, render_lightfield
-from lfsynth.render.mitsuba import MitsubaRenderer
-from lfsynth.scene import Scene, lights, materials, shapes, textures, transform
-from lfsynth.validate import validate
+from lfsynth.core.raycast import RayCaster
+from lfsynth.core.validate import validate
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+from lfsynth.synthesis.scene import Scene, lights, materials, shapes, textures, transform
 
 FLIP = (180.0, 0.0, 0.0)
 #: samples at the exact pixel centres: one unjittered stratum per pixel
@@ -27,9 +28,24 @@ PIXEL_CENTRES = {"type": "stratified", "jitter": False}
 def opaque_scene(camera: CameraGrid) -> Scene:
     """A slanted textured wall, a sphere and a turned box: all Lambertian, lit by a constant sky."""
     scene = Scene("opaque", camera=camera)
-    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.noise(512, cells=24, seed=4)), transform(translate=(0, 0, 3.5), rotate_deg=(170, 15, 0)))
-    scene.add("ball", shapes.sphere(0.35, (48, 96)), materials.Diffuse(textures.noise(256, cells=12, seed=5)), transform(translate=(-0.25, 0.1, 1.9)))
-    scene.add("box", shapes.box((0.4, 0.4, 0.4)), materials.Diffuse(textures.noise(256, cells=6, seed=6)), transform(translate=(0.45, -0.2, 2.4), rotate_deg=(20, 35, 0)))
+    scene.add(
+        "wall",
+        shapes.rectangle(8, 8),
+        materials.Diffuse(textures.noise(512, cells=24, seed=4)),
+        transform(translate=(0, 0, 3.5), rotate_deg=(170, 15, 0)),
+    )
+    scene.add(
+        "ball",
+        shapes.sphere(0.35, (48, 96)),
+        materials.Diffuse(textures.noise(256, cells=12, seed=5)),
+        transform(translate=(-0.25, 0.1, 1.9)),
+    )
+    scene.add(
+        "box",
+        shapes.box((0.4, 0.4, 0.4)),
+        materials.Diffuse(textures.noise(256, cells=6, seed=6)),
+        transform(translate=(0.45, -0.2, 2.4), rotate_deg=(20, 35, 0)),
+    )
     scene.add_light(lights.ConstantEnvironment((0.8, 0.8, 0.8)))
     return scene
 
@@ -37,7 +53,13 @@ def opaque_scene(camera: CameraGrid) -> Scene:
 def test_position_aov_depth_equals_ray_caster_depth(render_camera):
     scene = opaque_scene(render_camera)
     caster = RayCaster.from_scene(scene)
-    aov = MitsubaRenderer(scene, render_camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    aov = MitsubaRenderer(
+        scene,
+        render_camera,
+        spp=1,
+        sampler=PIXEL_CENTRES,
+        integrator={"type": "aov", "aovs": "pos:position"},
+    )
     for v, h in [(0, 0), (1, 1), (2, 1)]:
         position = aov.render_view(v, h, 0)[..., :3].astype(np.float64)
         camera_from_world = np.linalg.inv(render_camera.world_from_camera(v, h))
@@ -57,13 +79,26 @@ def test_non_square_views_in_both_modes_match_the_ray_caster(render_camera, reso
     camera = render_camera.replace(grid=(1, 3), resolution=resolution)
     scene = opaque_scene(camera)
     caster = RayCaster.from_scene(scene)
-    aov = MitsubaRenderer(scene, camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    aov = MitsubaRenderer(
+        scene,
+        camera,
+        spp=1,
+        sampler=PIXEL_CENTRES,
+        integrator={"type": "aov", "aovs": "pos:position"},
+    )
     views = [(0, 0), (0, 1), (0, 2)]
-    images = aov.render_batch(views, 0) if mode == "batch" else [aov.render_view(v, h, 0) for v, h in views]
+    images = (
+        aov.render_batch(views, 0)
+        if mode == "batch"
+        else [aov.render_view(v, h, 0) for v, h in views]
+    )
     for (v, h), image in zip(views, images):
         assert image.shape[:2] == resolution
         camera_from_world = np.linalg.inv(camera.world_from_camera(v, h))
-        depth = (image[..., :3].astype(np.float64) @ camera_from_world[:3, :3].T + camera_from_world[:3, 3])[..., 2]
+        depth = (
+            image[..., :3].astype(np.float64) @ camera_from_world[:3, :3].T
+            + camera_from_world[:3, 3]
+        )[..., 2]
         gt = caster.view(camera, v, h)
         use = np.isfinite(gt["depth"]) & ~gt["edges"]
         assert use.mean() > 0.8
@@ -72,7 +107,13 @@ def test_non_square_views_in_both_modes_match_the_ray_caster(render_camera, reso
 
 def test_batch_sensor_sees_the_same_geometry_as_the_loop(render_camera):
     scene = opaque_scene(render_camera)
-    aov = MitsubaRenderer(scene, render_camera, spp=1, sampler=PIXEL_CENTRES, integrator={"type": "aov", "aovs": "pos:position"})
+    aov = MitsubaRenderer(
+        scene,
+        render_camera,
+        spp=1,
+        sampler=PIXEL_CENTRES,
+        integrator={"type": "aov", "aovs": "pos:position"},
+    )
     row = [(2, 0), (2, 1), (2, 2)]
     batch = aov.render_batch(row, 0)
     for (v, h), image in zip(row, batch):
@@ -93,11 +134,22 @@ def warp_to_centre(lf, v: int, h: int, sign: float = 1.0):
     ratio = cam.baseline_m[1] / cam.baseline_m[0]
     map_x = xs - sign * d * (h - ch)
     map_y = ys - sign * d * ratio * (v - cv)
-    warped = cv2.remap(lf.view(v, h), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    warped = cv2.remap(
+        lf.view(v, h), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
     # visible in both: the surface seen there in view (v, h) is the centre's surface (same depth)
     depth_c = lf.gt("depth", cv, ch)
-    depth_vh = cv2.remap(lf.gt("depth", v, h), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    edges = cv2.dilate((lf.gt("edges", cv, ch) | ~np.isfinite(depth_c)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    depth_vh = cv2.remap(
+        lf.gt("depth", v, h),
+        map_x,
+        map_y,
+        cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=np.nan,
+    )
+    edges = cv2.dilate(
+        (lf.gt("edges", cv, ch) | ~np.isfinite(depth_c)).astype(np.uint8), np.ones((3, 3), np.uint8)
+    ).astype(bool)
     inside = (map_x >= 1) & (map_x <= cam.width - 2) & (map_y >= 1) & (map_y <= cam.height - 2)
     visible = inside & ~edges & (np.abs(depth_vh - depth_c) < 0.01 * depth_c)
     return warped, visible
@@ -106,7 +158,9 @@ def warp_to_centre(lf, v: int, h: int, sign: float = 1.0):
 def test_photo_consistency_of_images_and_ground_truth(tmp_path, render_camera):
     """Lambertian scene: every view warped onto the centre with the GT disparity matches it (PSNR >= 35 dB)."""
     path = tmp_path / "lambert.h5"
-    render_lightfield(opaque_scene(render_camera), str(path), RenderSettings(spp=256, linear="none"))
+    render_lightfield(
+        opaque_scene(render_camera), str(path), RenderSettings(spp=256, linear="none")
+    )
     with lfsynth.open(path) as lf:
         d = lf.gt("disparity")
         assert np.nanmin(d) < 0 < np.nanmax(d)  # both sides of the focus plane
@@ -125,14 +179,25 @@ def test_photo_consistency_of_images_and_ground_truth(tmp_path, render_camera):
 
 def test_mirror_appearance_is_base_plus_alpha_reflection():
     """Under a constant sky L a two-sided mirror shows (base + alpha) * L (also with a textured base)."""
-    cam = CameraGrid(grid=(1, 1), resolution=(16, 16), baseline_m=(0.0, 0.0), focal_length_mm=50, sensor_size_mm=36)
+    cam = CameraGrid(
+        grid=(1, 1),
+        resolution=(16, 16),
+        baseline_m=(0.0, 0.0),
+        focal_length_mm=50,
+        sensor_size_mm=36,
+    )
     values = []
     flat = textures.checker(8, 2, ((0.1, 0.1, 0.1), (0.1, 0.1, 0.1)))
     for alpha, base in ((1.0, 0.0), (0.6, 0.2), (0.3, 0.0), (0.0, 0.5), (0.5, flat)):
         scene = Scene("mirror", camera=cam)
         colour = base if isinstance(base, textures.Texture) else (base, base, base)
         base = 0.1 if isinstance(base, textures.Texture) else base
-        scene.add("mirror", shapes.rectangle(4, 4), materials.Mirror(alpha, colour), transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)))
+        scene.add(
+            "mirror",
+            shapes.rectangle(4, 4),
+            materials.Mirror(alpha, colour),
+            transform(translate=(0, 0, 1.0), rotate_deg=(180, 20, 0)),
+        )
         scene.add_light(lights.ConstantEnvironment((0.5, 0.5, 0.5)))
         image = MitsubaRenderer(scene, cam, spp=64).render_view(0, 0, 0)
         values.append(float(image.mean()))
@@ -141,7 +206,16 @@ def test_mirror_appearance_is_base_plus_alpha_reflection():
 
 
 def test_same_seed_same_arrays_and_resume(tmp_path):
-    scene = opaque_scene(CameraGrid(grid=(2, 2), resolution=(24, 32), baseline_m=(0.03, 0.03), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.5))
+    scene = opaque_scene(
+        CameraGrid(
+            grid=(2, 2),
+            resolution=(24, 32),
+            baseline_m=(0.03, 0.03),
+            focal_length_mm=40,
+            sensor_size_mm=36,
+            focus_distance_m=2.5,
+        )
+    )
     settings = RenderSettings(spp=4, seed=7)
     a, b, c = (str(tmp_path / n) for n in ("a.h5", "b.h5", "c.h5"))
     render_lightfield(scene, a, settings)
@@ -166,13 +240,22 @@ def test_same_seed_same_arrays_and_resume(tmp_path):
     assert len(written) == 4 - done  # only the missing views were rendered
     other = str(tmp_path / "other.h5")
     render_lightfield(scene, other, RenderSettings(spp=4, seed=8))
-    with lfsynth.open(a) as fa, lfsynth.open(b) as fb, lfsynth.open(c) as fc, lfsynth.open(other) as fo:
+    with (
+        lfsynth.open(a) as fa,
+        lfsynth.open(b) as fb,
+        lfsynth.open(c) as fc,
+        lfsynth.open(other) as fo,
+    ):
         for f in (fb, fc):
             assert np.array_equal(fa.views(), f.views())
             assert np.array_equal(fa.file["views_linear"][()], f.file["views_linear"][()])
             for name in ("depth", "normals", "labels", "edges"):
                 assert np.array_equal(fa.gt_all(name), f.gt_all(name), equal_nan=True)
-            for name in ("spp", "noise_p99", "noise_median"):  # written with each view: kept across the resume
+            for name in (
+                "spp",
+                "noise_p99",
+                "noise_median",
+            ):  # written with each view: kept across the resume
                 assert np.array_equal(fa.render_data(name), f.render_data(name))
         assert np.all(fc.render_data("spp") == 4) and np.all(fc.render_data("noise_p99") > 0)
         assert not np.array_equal(fa.file["views_linear"][()], fo.file["views_linear"][()])
@@ -181,12 +264,39 @@ def test_same_seed_same_arrays_and_resume(tmp_path):
 
 
 def test_rendered_file_is_complete_and_described(tmp_path):
-    cam = CameraGrid(grid=(2, 3), resolution=(20, 28), baseline_m=(0.02, 0.02), focal_length_mm=40, sensor_size_mm=36, focus_distance_m=2.0)
+    cam = CameraGrid(
+        grid=(2, 3),
+        resolution=(20, 28),
+        baseline_m=(0.02, 0.02),
+        focal_length_mm=40,
+        sensor_size_mm=36,
+        focus_distance_m=2.0,
+    )
     scene = Scene("layers", camera=cam)
-    scene.add("mirror", shapes.rectangle(0.5, 0.5), materials.Mirror(0.9), transform(translate=(-0.3, 0, 1.5), rotate_deg=(180, 25, 0)))
-    scene.add("pane", shapes.rectangle(0.4, 0.4), materials.ThinGlass(tint=(0.9, 0.95, 1.0)), transform(translate=(0.3, 0, 1.4), rotate_deg=FLIP))
-    scene.add("wall", shapes.rectangle(8, 8), materials.Diffuse(textures.checker(64, 8)), transform(translate=(0, 0, 2.5), rotate_deg=FLIP))
-    scene.add("side", shapes.rectangle(8, 8), materials.Diffuse((0.6, 0.3, 0.2)), transform(translate=(-2.0, 0, 1.5), rotate_deg=(0, 90, 0)))
+    scene.add(
+        "mirror",
+        shapes.rectangle(0.5, 0.5),
+        materials.Mirror(0.9),
+        transform(translate=(-0.3, 0, 1.5), rotate_deg=(180, 25, 0)),
+    )
+    scene.add(
+        "pane",
+        shapes.rectangle(0.4, 0.4),
+        materials.ThinGlass(tint=(0.9, 0.95, 1.0)),
+        transform(translate=(0.3, 0, 1.4), rotate_deg=FLIP),
+    )
+    scene.add(
+        "wall",
+        shapes.rectangle(8, 8),
+        materials.Diffuse(textures.checker(64, 8)),
+        transform(translate=(0, 0, 2.5), rotate_deg=FLIP),
+    )
+    scene.add(
+        "side",
+        shapes.rectangle(8, 8),
+        materials.Diffuse((0.6, 0.3, 0.2)),
+        transform(translate=(-2.0, 0, 1.5), rotate_deg=(0, 90, 0)),
+    )
     scene.add_light(lights.PointLight((0, -1, 0), (4, 4, 4)))
     scene.add_light(lights.ConstantEnvironment((0.2, 0.2, 0.2)))
     path = str(tmp_path / "layers.h5")
@@ -205,12 +315,15 @@ def test_rendered_file_is_complete_and_described(tmp_path):
         assert [o["name"] for o in described["objects"]] == ["mirror", "pane", "wall", "side"]
         assert described["objects"][1]["material"]["type"] == "thinglass"
         render = lf.meta("render")
-        assert render["settings"]["spp"] == 4 and render["renderer"]["variant"] in ("llvm_ad_rgb", "scalar_rgb")
+        assert render["settings"]["spp"] == 4 and render["renderer"]["variant"] in (
+            "llvm_ad_rgb",
+            "scalar_rgb",
+        )
         assert lf.file["views_linear"].dtype == np.float32
 
 
 def test_scalar_fallback_when_llvm_is_missing(tmp_path):
-    code = "from lfsynth.render.mitsuba import select_variant; print(select_variant())"
+    code = "from lfsynth.synthesis.render.mitsuba import select_variant; print(select_variant())"
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=str(tmp_path / "missing-libLLVM.so"))
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert result.returncode == 0, result.stderr

@@ -1,4 +1,5 @@
 """The evaluation report: the BadPix curve by hand, and the page opened in a real browser."""
+
 from __future__ import annotations
 
 import json
@@ -22,7 +23,9 @@ def test_badpix_curve_by_hand():
     curve = badpix_curve(est, gt, mask, thresholds=(0.05, 0.15, 0.55, 2.0))
     assert curve == {"threshold_px": [0.05, 0.15, 0.55, 2.0], "percent": [100.0, 90.0, 50.0, 10.0]}
     assert badpix_curve(est, gt, mask, thresholds=(0.55, 2.0), hci=True)["percent"] == [40.0, 0.0]
-    assert badpix_curve(est, gt, mask, thresholds=(0.15,))["percent"][0] == badpix(est, gt, mask, 0.15)
+    assert badpix_curve(est, gt, mask, thresholds=(0.15,))["percent"][0] == badpix(
+        est, gt, mask, 0.15
+    )
 
 
 def _scene_with_materials_and_layer1(plates_h5, tmp_path):
@@ -38,7 +41,9 @@ def _scene_with_materials_and_layer1(plates_h5, tmp_path):
         values = np.ones(disparity.shape, np.uint8)
         values[..., values.shape[-1] // 2 :] = 2
         material[...] = values
-        material.attrs["classes"] = json.dumps(["none", "diffuse", "glossy", "mirror", "glass", "emitter"])
+        material.attrs["classes"] = json.dumps(
+            ["none", "diffuse", "glossy", "mirror", "glass", "emitter"]
+        )
         layer1 = f.require_group("gt/layers/1")
         for name in ("disparity", "valid"):
             f.copy(f[f"gt/{name}"], layer1, name)
@@ -49,25 +54,47 @@ def _scene_with_materials_and_layer1(plates_h5, tmp_path):
 def test_the_report_page_renders_in_a_real_browser_with_every_figure_and_table(plates_h5, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
-        pytest.fail("chromium not found: scripts/bootstrap.sh installs it (Debian package chromium)")
+        pytest.fail(
+            "chromium not found: scripts/bootstrap.sh installs it (Debian package chromium)"
+        )
     scene = _scene_with_materials_and_layer1(plates_h5, tmp_path)
     report = tmp_path / "report"
     assert main(["evaluate", str(scene), "--method", "double", "-o", str(report)]) == 0
     metrics = json.loads((report / "metrics.json").read_text())
-    (name, entry), = metrics["scenes"].items()
-    assert set(entry["metrics"]["layer0"]["by_material"]) == {"diffuse", "glossy"} and "layer1" in entry["metrics"]
+    ((name, entry),) = metrics["scenes"].items()
+    assert (
+        set(entry["metrics"]["layer0"]["by_material"]) == {"diffuse", "glossy"}
+        and "layer1" in entry["metrics"]
+    )
 
     def opened() -> tuple[str, str]:
-        run = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0",
-                              "--virtual-time-budget=5000", "--dump-dom", (report / "index.html").as_uri()],
-                             capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            [
+                chromium,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--enable-logging=stderr",
+                "--v=0",
+                "--virtual-time-budget=5000",
+                "--dump-dom",
+                (report / "index.html").as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert run.returncode == 0, run.stderr[-2000:]
         return run.stdout, run.stderr
 
     dom, log = opened()
     assert 'data-figures="2/2"' in dom, dom[-2000:]
     assert not re.search(r"Uncaught|CONSOLE.*[Ee]rror", log), log[-2000:]
-    for heading in ("by material (layer 0)", "layer 1 (what mirrors and glass show)", "HCI benchmark protocol (the toolkit's metric ids)"):
+    for heading in (
+        "by material (layer 0)",
+        "layer 1 (what mirrors and glass show)",
+        "HCI benchmark protocol (the toolkit's metric ids)",
+    ):
         assert heading in dom
     assert dom.count("<table") == 4 and "glossy" in dom and "found_pct" in dom and "q_25_100" in dom
     summary = (report / "summary.md").read_text()
@@ -81,16 +108,72 @@ def test_the_report_page_renders_in_a_real_browser_with_every_figure_and_table(p
 def test_several_methods_get_a_folder_each_and_one_comparison_page(plates_h5, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
-        pytest.fail("chromium not found: scripts/bootstrap.sh installs it (Debian package chromium)")
+        pytest.fail(
+            "chromium not found: scripts/bootstrap.sh installs it (Debian package chromium)"
+        )
     report = tmp_path / "compared"
-    assert main(["evaluate", str(plates_h5), "--method", "st", "--method", "stereo", "--range=-1:1.5", "-o", str(report)]) == 0
-    each = {name: json.loads((report / name / "metrics.json").read_text()) for name in ("st", "stereo")}
-    (scene, st_entry), = each["st"]["scenes"].items()
-    assert each["stereo"]["scenes"][scene]["metrics"]["layer0"]["all"]["mse100"] != st_entry["metrics"]["layer0"]["all"]["mse100"]
-    assert (report / f"{scene}_badpix_methods.png").is_file() and (report / "st" / "index.html").is_file()
-    run = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000", "--dump-dom", (report / "index.html").as_uri()],
-                         capture_output=True, text=True, timeout=120)
-    assert 'data-figures="1/1"' in run.stdout and 'href="st/index.html"' in run.stdout and 'href="stereo/index.html"' in run.stdout
+    assert (
+        main(
+            [
+                "evaluate",
+                str(plates_h5),
+                "--method",
+                "st",
+                "--method",
+                "stereo",
+                "--range=-1:1.5",
+                "-o",
+                str(report),
+            ]
+        )
+        == 0
+    )
+    each = {
+        name: json.loads((report / name / "metrics.json").read_text()) for name in ("st", "stereo")
+    }
+    ((scene, st_entry),) = each["st"]["scenes"].items()
+    assert (
+        each["stereo"]["scenes"][scene]["metrics"]["layer0"]["all"]["mse100"]
+        != st_entry["metrics"]["layer0"]["all"]["mse100"]
+    )
+    assert (report / f"{scene}_badpix_methods.png").is_file() and (
+        report / "st" / "index.html"
+    ).is_file()
+    run = subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            (report / "index.html").as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert (
+        'data-figures="1/1"' in run.stdout
+        and 'href="st/index.html"' in run.stdout
+        and 'href="stereo/index.html"' in run.stdout
+    )
     summary = (report / "summary.md").read_text()
     assert f"{st_entry['metrics']['layer0']['all']['mse100']:.3f}" in summary
-    assert main(["evaluate", str(plates_h5), "--method", "st", "--method", "stereo", "--baseline", str(report / "st" / "metrics.json"), "-o", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                str(plates_h5),
+                "--method",
+                "st",
+                "--method",
+                "stereo",
+                "--baseline",
+                str(report / "st" / "metrics.json"),
+                "-o",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )

@@ -1,4 +1,5 @@
 """Atomic, resumable writes: a writer killed mid-way leaves nothing complete; a re-run finishes it."""
+
 from __future__ import annotations
 
 import os
@@ -10,14 +11,15 @@ import numpy as np
 import pytest
 
 import lfsynth
-from lfsynth import InputError, validate
-from lfsynth.testpattern import write_test_pattern
-from lfsynth.writer import partial_path
+from lfsynth import InputError
+from lfsynth.core.validate import validate
+from lfsynth.core.writer import partial_path
+from lfsynth.simulation.testpattern import write_test_pattern
 
 SCRIPT = """
 import sys, time
 from lfsynth import CameraGrid
-from lfsynth.testpattern import write_test_pattern
+from lfsynth.simulation.testpattern import write_test_pattern
 cam = CameraGrid(grid=(9, 9), resolution=(40, 56), baseline_m=(0.01, 0.01), focus_distance_m=2.0)
 def on_view(v, h):
     print(v, h, flush=True)
@@ -28,7 +30,9 @@ write_test_pattern(sys.argv[1], cam, on_view=on_view)
 
 def test_killed_writer_leaves_no_complete_file_and_rerun_resumes(tmp_path):
     out = tmp_path / "killed.h5"
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(out)], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SCRIPT, str(out)], stdout=subprocess.PIPE, text=True
+    )
     written = 0
     for _ in proc.stdout:
         written += 1
@@ -45,7 +49,9 @@ def test_killed_writer_leaves_no_complete_file_and_rerun_resumes(tmp_path):
     with pytest.raises(InputError, match="incomplete"):
         lfsynth.open(partial)
 
-    cam = lfsynth.CameraGrid(grid=(9, 9), resolution=(40, 56), baseline_m=(0.01, 0.01), focus_distance_m=2.0)
+    cam = lfsynth.CameraGrid(
+        grid=(9, 9), resolution=(40, 56), baseline_m=(0.01, 0.01), focus_distance_m=2.0
+    )
     rewritten = []
     write_test_pattern(str(out), cam, on_view=lambda v, h: rewritten.append((v, h)))
     assert 81 - 22 <= len(rewritten) <= 81 - 20  # the finished views were kept and skipped
@@ -65,7 +71,9 @@ def test_partial_with_other_settings_starts_over(tmp_path, small_camera):
     w.write_view(0, 0, np.zeros((48, 64, 3), np.uint8), depth=np.ones((48, 64)))
     w.close()
     with pytest.warns(UserWarning, match="other settings"):
-        w2 = lfsynth.LightFieldWriter(str(out), small_camera.replace(focus_distance_m=3.0), gt=("depth",))
+        w2 = lfsynth.LightFieldWriter(
+            str(out), small_camera.replace(focus_distance_m=3.0), gt=("depth",)
+        )
     assert len(w2.pending()) == 25
     w2.close()
 

@@ -6,6 +6,7 @@ is refused before libE57Format parses it. Coordinates of every format are finite
 station poses rigid (no scale, shear or mirror; unit quaternions), PTX registered axes read and
 checked. The E57 files are written by pye57 and edited (tests/fuzz_cases_scans.py).
 """
+
 from __future__ import annotations
 
 import math
@@ -13,13 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import SHARED
 from fuzz_cases_scans import IDENTITY, e57_edited, first_coordinate, ptx_text, write_plain_e57
+
 from lfsynth.cli.main import main
-from lfsynth.errors import InputError
-from lfsynth.groundtruth import scanheaders
-from lfsynth.groundtruth import scan_formats
+from lfsynth.core.errors import InputError
+from lfsynth.groundtruth import scan_formats, scanheaders
 from lfsynth.groundtruth.picks import read_picks
 from lfsynth.groundtruth.scan_formats import load_scans, read_e57, read_ptx
 from lfsynth.groundtruth.scans import load_scan
@@ -48,8 +48,18 @@ def _count(declared: int):
 
 
 # ----- E57: declared counts against the bytes present -----------------------------------------
-@pytest.mark.parametrize("declared, where", [(50_000_000, "binary section"), (120_000_000, "binary section"), (510, "binary section"), (501, "cartesianX data")])
-def test_e57_count_beyond_its_data_is_refused_before_anything_is_read(tmp_path, plain_e57, monkeypatch, declared, where):
+@pytest.mark.parametrize(
+    "declared, where",
+    [
+        (50_000_000, "binary section"),
+        (120_000_000, "binary section"),
+        (510, "binary section"),
+        (501, "cartesianX data"),
+    ],
+)
+def test_e57_count_beyond_its_data_is_refused_before_anything_is_read(
+    tmp_path, plain_e57, monkeypatch, declared, where
+):
     def no_read(*args, **kwargs):
         raise AssertionError("points were read for a count the file cannot hold")
 
@@ -59,22 +69,41 @@ def test_e57_count_beyond_its_data_is_refused_before_anything_is_read(tmp_path, 
     _refused(path, f"declares {declared} points", f"more than the file's {where}")
 
 
-def test_e57_short_read_is_refused_not_filled_from_uninitialised_memory(tmp_path, plain_e57, monkeypatch):
+def test_e57_short_read_is_refused_not_filled_from_uninitialised_memory(
+    tmp_path, plain_e57, monkeypatch
+):
     """The second line of defence: with the byte bound out of the way, the 10 points the data
     lacks are still not invented."""
     monkeypatch.setattr(scanheaders, "check_e57_records", lambda *args: None, raising=False)
     path = e57_edited(plain_e57, tmp_path / "plus10.e57", _count(510))
     _refused(path, "declares 510 points, its data holds 500")
-    (scan,) = read_e57(str(e57_edited(plain_e57, tmp_path / "same.e57", lambda xml: xml)))  # the edit alone changes nothing
+    (scan,) = read_e57(
+        str(e57_edited(plain_e57, tmp_path / "same.e57", lambda xml: xml))
+    )  # the edit alone changes nothing
     assert len(scan.points) == 500 and np.all(np.isfinite(scan.points))
 
 
 # ----- E57: the XML section ---------------------------------------------------------------------
-@pytest.mark.parametrize("edit, words", [
-    (lambda x: x.replace(b"</e57Root>", b'<d type="Structure">' * 200_000 + b"</d>" * 200_000 + b"</e57Root>"), ["nests elements deeper than 64"]),
-    (lambda x: x.replace(b"<e57Root", b'<!DOCTYPE e57Root [<!ENTITY a "aaaa">]>\n<e57Root', 1), ["DOCTYPE"]),
-])
-def test_e57_xml_too_deep_or_with_a_doctype_is_refused_before_libe57_parses_it(tmp_path, plain_e57, monkeypatch, edit, words):
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (
+            lambda x: x.replace(
+                b"</e57Root>", b'<d type="Structure">' * 200_000 + b"</d>" * 200_000 + b"</e57Root>"
+            ),
+            ["nests elements deeper than 64"],
+        ),
+        (
+            lambda x: x.replace(
+                b"<e57Root", b'<!DOCTYPE e57Root [<!ENTITY a "aaaa">]>\n<e57Root', 1
+            ),
+            ["DOCTYPE"],
+        ),
+    ],
+)
+def test_e57_xml_too_deep_or_with_a_doctype_is_refused_before_libe57_parses_it(
+    tmp_path, plain_e57, monkeypatch, edit, words
+):
     def no_parse(*args, **kwargs):
         raise AssertionError("libE57Format was asked to parse the XML")
 
@@ -84,7 +113,9 @@ def test_e57_xml_too_deep_or_with_a_doctype_is_refused_before_libe57_parses_it(t
 
 
 # ----- E57: poses and coordinates ---------------------------------------------------------------
-@pytest.mark.parametrize("w, x, norm", [(b"0", b"", "norm 0"), (b"2", b"", "norm 2"), (b"1", b"1", "norm 1.41421")])
+@pytest.mark.parametrize(
+    "w, x, norm", [(b"0", b"", "norm 0"), (b"2", b"", "norm 2"), (b"1", b"1", "norm 1.41421")]
+)
 def test_e57_pose_must_be_a_unit_quaternion(tmp_path, plain_e57, w, x, norm):
     def edit(xml):
         xml = xml.replace(b'<w type="Float">1</w>', b'<w type="Float">' + w + b"</w>")
@@ -96,15 +127,34 @@ def test_e57_pose_must_be_a_unit_quaternion(tmp_path, plain_e57, w, x, norm):
     _refused(path, "not a unit quaternion", norm)
 
 
-def test_e57_with_an_infinite_coordinate_gives_exactly_one_line(tmp_path, plain_e57, plates_h5, capfd):
+def test_e57_with_an_infinite_coordinate_gives_exactly_one_line(
+    tmp_path, plain_e57, plates_h5, capfd
+):
     def inf_x(logical):
         at = first_coordinate(logical)
         logical[at : at + 4] = np.float32(np.inf).tobytes()
 
     path = e57_edited(plain_e57, tmp_path / "inf.e57", data_edit=inf_x)
-    assert main(["groundtruth", "pick", str(plates_h5), "--scan", str(path), "-o", str(tmp_path / "picks.csv")]) == 2
+    assert (
+        main(
+            [
+                "groundtruth",
+                "pick",
+                str(plates_h5),
+                "--scan",
+                str(path),
+                "-o",
+                str(tmp_path / "picks.csv"),
+            ]
+        )
+        == 2
+    )
     err = capfd.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"lfsynth: error: {path}: ") and "non-finite coordinates" in err[0], err
+    assert (
+        len(err) == 1
+        and err[0].startswith(f"lfsynth: error: {path}: ")
+        and "non-finite coordinates" in err[0]
+    ), err
     assert not (tmp_path / "picks.csv").exists()
 
 
@@ -119,7 +169,15 @@ def test_every_shared_e57_reads_with_finite_points():
 
 
 # ----- PTS, PLY: coordinates --------------------------------------------------------------------
-@pytest.mark.parametrize("bad, words", [("nan 0.1 2", "non-finite"), ("0.1 inf 2", "non-finite"), ("0.1 0.1 1e308", "beyond +-1e+12"), ("-2e13 0 2", "beyond")])
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        ("nan 0.1 2", "non-finite"),
+        ("0.1 inf 2", "non-finite"),
+        ("0.1 0.1 1e308", "beyond +-1e+12"),
+        ("-2e13 0 2", "beyond"),
+    ],
+)
 def test_pts_coordinates_must_be_finite_and_bounded(tmp_path, bad, words):
     rows = [f"{0.01 * i:.2f} {0.02 * i:.2f} 2.0" for i in range(20)]
     path = tmp_path / "bad.pts"
@@ -130,7 +188,9 @@ def test_pts_coordinates_must_be_finite_and_bounded(tmp_path, bad, words):
 
 def test_ply_coordinates_of_1e308_are_refused(tmp_path):
     path = tmp_path / "huge.ply"
-    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n0 0 0\n1 0 0\n0 1e308 0\n")
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n0 0 0\n1 0 0\n0 1e308 0\n"
+    )
     _refused(path, "beyond +-1e+12", "point 2", reader=load_scan)
 
 
@@ -141,14 +201,25 @@ def test_picks_beyond_the_coordinate_bound_are_refused(tmp_path):
 
 
 # ----- PTX: the station matrix and the registered pose ------------------------------------------
-@pytest.mark.parametrize("matrix, axes, words", [
-    ("1 0 0 0\n0.5 1 0 0\n0 0 1 0\n0 0 0 1\n", "1 0 0\n0 1 0\n0 0 1\n", ["line 7", "scales or shears"]),  # determinant 1
-    ("1.5 0 0 0\n0 1.5 0 0\n0 0 1.5 0\n0 0 0 1\n", "1.5 0 0\n0 1.5 0\n0 0 1.5\n", ["line 7", "scales by 1.5"]),
-    ("1 0 0 0\n0 1 0 0\n0 0 -1 0\n0 0 0 1\n", "1 0 0\n0 1 0\n0 0 -1\n", ["line 7", "mirrors"]),
-    (IDENTITY, "1 0 0\n1 1 0\n0 0 1\n", ["lines 3-6", "registered pose", "scales or shears"]),
-    (IDENTITY, "0 0 0\n0 0 0\n0 0 0\n", ["lines 3-6", "registered pose"]),
-    (IDENTITY, "0 1 0\n1 0 0\n0 0 1\n", ["lines 3-6", "mirrors"]),
-])
+@pytest.mark.parametrize(
+    "matrix, axes, words",
+    [
+        (
+            "1 0 0 0\n0.5 1 0 0\n0 0 1 0\n0 0 0 1\n",
+            "1 0 0\n0 1 0\n0 0 1\n",
+            ["line 7", "scales or shears"],
+        ),  # determinant 1
+        (
+            "1.5 0 0 0\n0 1.5 0 0\n0 0 1.5 0\n0 0 0 1\n",
+            "1.5 0 0\n0 1.5 0\n0 0 1.5\n",
+            ["line 7", "scales by 1.5"],
+        ),
+        ("1 0 0 0\n0 1 0 0\n0 0 -1 0\n0 0 0 1\n", "1 0 0\n0 1 0\n0 0 -1\n", ["line 7", "mirrors"]),
+        (IDENTITY, "1 0 0\n1 1 0\n0 0 1\n", ["lines 3-6", "registered pose", "scales or shears"]),
+        (IDENTITY, "0 0 0\n0 0 0\n0 0 0\n", ["lines 3-6", "registered pose"]),
+        (IDENTITY, "0 1 0\n1 0 0\n0 0 1\n", ["lines 3-6", "mirrors"]),
+    ],
+)
 def test_ptx_matrix_and_registered_axes_must_be_rigid(tmp_path, matrix, axes, words):
     path = tmp_path / "bad.ptx"
     path.write_text(ptx_text(matrix, axes, points=20))
@@ -162,9 +233,17 @@ def _rotation_z(rad: float) -> np.ndarray:
 
 def _station(R: np.ndarray, t, R_header: np.ndarray, t_header, seed: int) -> str:
     """A PTX station: its matrix (R, t), written transposed, and its registered pose."""
-    matrix = "".join(f"{R[0, k]:.9f} {R[1, k]:.9f} {R[2, k]:.9f} 0\n" for k in range(3)) + " ".join(f"{v:.9f}" for v in t) + " 1\n"
-    axes = "".join(f"{R_header[0, k]:.9f} {R_header[1, k]:.9f} {R_header[2, k]:.9f}\n" for k in range(3))
-    return ptx_text(matrix, axes, " ".join(f"{v:.9f}" for v in t_header) + "\n", points=20, seed=seed)
+    matrix = (
+        "".join(f"{R[0, k]:.9f} {R[1, k]:.9f} {R[2, k]:.9f} 0\n" for k in range(3))
+        + " ".join(f"{v:.9f}" for v in t)
+        + " 1\n"
+    )
+    axes = "".join(
+        f"{R_header[0, k]:.9f} {R_header[1, k]:.9f} {R_header[2, k]:.9f}\n" for k in range(3)
+    )
+    return ptx_text(
+        matrix, axes, " ".join(f"{v:.9f}" for v in t_header) + "\n", points=20, seed=seed
+    )
 
 
 def test_ptx_stations_share_one_user_coordinate_system(tmp_path):
@@ -173,13 +252,19 @@ def test_ptx_stations_share_one_user_coordinate_system(tmp_path):
     puts the scanner); headers that disagree with their matrices otherwise are refused."""
     ucs_R, ucs_t = _rotation_z(0.4), np.array([10.0, -2.0, 0.5])
     poses = [(_rotation_z(0.0), np.zeros(3)), (_rotation_z(1.1), np.array([3.0, 1.0, 0.0]))]
-    stations = [_station(ucs_R @ R, ucs_R @ t + ucs_t, R, t, seed=i) for i, (R, t) in enumerate(poses)]
+    stations = [
+        _station(ucs_R @ R, ucs_R @ t + ucs_t, R, t, seed=i) for i, (R, t) in enumerate(poses)
+    ]
     good = tmp_path / "ucs.ptx"
     good.write_text("".join(stations))
     first, second = read_ptx(str(good))
-    assert np.allclose(second.origin, ucs_R @ poses[1][1] + ucs_t, atol=1e-6) and np.allclose(first.origin, ucs_t)
+    assert np.allclose(second.origin, ucs_R @ poses[1][1] + ucs_t, atol=1e-6) and np.allclose(
+        first.origin, ucs_t
+    )
     bad = tmp_path / "disagree.ptx"
-    bad.write_text(stations[0] + _station(ucs_R @ poses[1][0], ucs_t, _rotation_z(2.0), np.zeros(3), seed=5))
+    bad.write_text(
+        stations[0] + _station(ucs_R @ poses[1][0], ucs_t, _rotation_z(2.0), np.zeros(3), seed=5)
+    )
     _refused(bad, "station 1", "user coordinate system", reader=read_ptx)
 
 
@@ -190,5 +275,10 @@ def test_shared_ptx_files_keep_their_readings():
     (scan,) = read_ptx(str(folder / "PDAL_complex-transform.ptx"))
     assert np.allclose(scan.origin, [-3.028748, -3.819741, -1.384333])
     # PDAL reads this station's z scaled by 2; lfsynth takes rigid poses only (for now)
-    _refused(folder / "PDAL_multiple-and-transform.ptx", "line 7", "scales or shears (singular values 2 1 1", reader=read_ptx)
+    _refused(
+        folder / "PDAL_multiple-and-transform.ptx",
+        "line 7",
+        "scales or shears (singular values 2 1 1",
+        reader=read_ptx,
+    )
     assert len(load_scans(str(folder / "PDAL_test.pts"))[0].points) == 19

@@ -1,4 +1,5 @@
 """The scene model: tessellated shapes (geometry), materials, textures, labels, scene scripts."""
+
 from __future__ import annotations
 
 import math
@@ -6,9 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from lfsynth.errors import InputError
-from lfsynth.scene import Scene, TriMesh, load_mesh, look_at, materials, shapes, textures, transform
-from lfsynth.scene.scripts import build_scene, convert, list_scenes
+from lfsynth.core.errors import InputError
+from lfsynth.synthesis.scene import (
+    Scene,
+    TriMesh,
+    load_mesh,
+    look_at,
+    materials,
+    shapes,
+    textures,
+    transform,
+)
+from lfsynth.synthesis.scene.scripts import build_scene, convert, list_scenes
 
 
 def volume(mesh: TriMesh) -> float:
@@ -26,8 +36,18 @@ def test_rectangle_is_a_plane_facing_plus_z():
     mesh = shapes.rectangle(2.0, 3.0, (4, 6)).mesh
     assert np.allclose(mesh.vertices[:, 2], 0)
     assert np.allclose(mesh.face_normals, [0, 0, 1])
-    assert np.allclose(mesh.bounds()[0], [-1, -1.5, 0]) and np.allclose(mesh.bounds()[1], [1, 1.5, 0])
-    area = 0.5 * np.linalg.norm(np.cross(*(mesh.vertices[mesh.faces[:, i]] - mesh.vertices[mesh.faces[:, 0]] for i in (1, 2))), axis=1).sum()
+    assert np.allclose(mesh.bounds()[0], [-1, -1.5, 0]) and np.allclose(
+        mesh.bounds()[1], [1, 1.5, 0]
+    )
+    area = (
+        0.5
+        * np.linalg.norm(
+            np.cross(
+                *(mesh.vertices[mesh.faces[:, i]] - mesh.vertices[mesh.faces[:, 0]] for i in (1, 2))
+            ),
+            axis=1,
+        ).sum()
+    )
     assert math.isclose(area, 6.0)
     assert mesh.uvs.min() == 0 and mesh.uvs.max() == 1
 
@@ -85,7 +105,9 @@ def test_mesh_file_round_trip_and_errors(tmp_path):
     import open3d as o3d
 
     box = shapes.box((1.0, 0.5, 0.25)).mesh
-    o3d_mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(box.vertices), o3d.utility.Vector3iVector(box.faces))
+    o3d_mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(box.vertices), o3d.utility.Vector3iVector(box.faces)
+    )
     path = tmp_path / "box.ply"
     o3d.io.write_triangle_mesh(str(path), o3d_mesh)
     loaded = load_mesh(path)
@@ -104,15 +126,24 @@ def test_mesh_file_round_trip_and_errors(tmp_path):
 def test_textures_are_seeded_and_in_range():
     a, b, c = textures.noise(64, seed=1), textures.noise(64, seed=1), textures.noise(64, seed=2)
     assert np.array_equal(a.data, b.data) and not np.array_equal(a.data, c.data)
-    for tex in (a, textures.checker(64, 4), textures.stripes(64, 4, 30), textures.dots(64, 20, seed=1), textures.print_like(128, seed=1)):
+    for tex in (
+        a,
+        textures.checker(64, 4),
+        textures.stripes(64, 4, 30),
+        textures.dots(64, 20, seed=1),
+        textures.print_like(128, seed=1),
+    ):
         assert tex.data.dtype == np.float32 and tex.data.shape[2] == 3
         assert 0 <= tex.data.min() and tex.data.max() <= 1
         assert tex.data.std() > 0.01  # has contrast
-    assert np.array_equal(textures.checker(4, 2, ((0, 0, 0), (1, 1, 1))).data[..., 0], [[0, 0, 1, 1], [0, 0, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]])
+    assert np.array_equal(
+        textures.checker(4, 2, ((0, 0, 0), (1, 1, 1))).data[..., 0],
+        [[0, 0, 1, 1], [0, 0, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]],
+    )
 
 
 def test_texture_from_image_decodes_srgb(tmp_path):
-    from lfsynth.interop.images import write_image
+    from lfsynth.core.images import write_image
 
     write_image(tmp_path / "t.png", np.full((4, 5, 3), 188, np.uint8))
     tex = textures.image_file(tmp_path / "t.png")
@@ -139,7 +170,10 @@ def test_material_validation():
         materials.make_material("diffuse", colour=(1, 0, 0))
     with pytest.raises(ValueError, match="unknown material"):
         materials.make_material("velvet")
-    assert {cls().material_class for cls in (materials.Diffuse, materials.Glass, materials.ThinGlass, materials.Emitter)} == {"diffuse", "glass", "emitter"}
+    assert {
+        cls().material_class
+        for cls in (materials.Diffuse, materials.Glass, materials.ThinGlass, materials.Emitter)
+    } == {"diffuse", "glass", "emitter"}
 
 
 def test_labels_are_stable_and_unique():
@@ -167,11 +201,17 @@ def test_scene_scripts_and_overrides(tmp_path):
         build_scene("default", {"mirror_alpha": "x"})
     with pytest.raises(InputError, match="unknown scene; available: .*default"):
         build_scene("no_such_scene")
-    assert convert("true", False) is True and convert("(1, 2)", (0, 0)) == (1, 2) and convert("2", 1.0) == 2.0
+    assert (
+        convert("true", False) is True
+        and convert("(1, 2)", (0, 0)) == (1, 2)
+        and convert("2", 1.0) == 2.0
+    )
     script = tmp_path / "mine.py"
-    script.write_text("from lfsynth.scene import Scene, shapes, materials\n"
-                      "def build(size: float = 1.0):\n"
-                      "    s = Scene('mine')\n"
-                      "    s.add('plane', shapes.rectangle(size, size), materials.Diffuse())\n"
-                      "    return s\n")
+    script.write_text(
+        "from lfsynth.synthesis.scene import Scene, shapes, materials\n"
+        "def build(size: float = 1.0):\n"
+        "    s = Scene('mine')\n"
+        "    s.add('plane', shapes.rectangle(size, size), materials.Diffuse())\n"
+        "    return s\n"
+    )
     assert build_scene(str(script), {"size": "2"}).object("plane").mesh.bounds()[1][0] == 1.0

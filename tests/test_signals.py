@@ -1,5 +1,6 @@
 """A command stopped by a signal: its exit code says which, its last line says what it left,
 the lock is released, and a stopped render resumes (README, exit codes)."""
+
 from __future__ import annotations
 
 import os
@@ -10,17 +11,24 @@ import time
 
 import pytest
 
-from lfsynth.lightfield import LightField
+from lfsynth.core.lightfield import LightField
 
 RENDER = ["render", "lambertian_small", "--grid", "5x5", "--resolution", "48x48", "--spp", "64"]
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "lfsynth.cli.main", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return subprocess.Popen(
+        [sys.executable, "-m", "lfsynth.cli.main", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
 
 
-def _stop_after_first_view(proc: subprocess.Popen, partial: str, sig: int, timeout_s: float = 120.0) -> tuple[int, str]:
+def _stop_after_first_view(
+    proc: subprocess.Popen, partial: str, sig: int, timeout_s: float = 120.0
+) -> tuple[int, str]:
     """Send ``sig`` once ``partial`` exists and holds a view; the exit code and stderr."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and proc.poll() is None:
@@ -33,7 +41,10 @@ def _stop_after_first_view(proc: subprocess.Popen, partial: str, sig: int, timeo
     return proc.returncode, err
 
 
-@pytest.mark.parametrize("sig, code, says", [(signal.SIGTERM, 143, "terminated by SIGTERM"), (signal.SIGINT, 130, "interrupted")])
+@pytest.mark.parametrize(
+    "sig, code, says",
+    [(signal.SIGTERM, 143, "terminated by SIGTERM"), (signal.SIGINT, 130, "interrupted")],
+)
 def test_a_stopped_render_says_what_it_left_and_resumes(tmp_path, sig, code, says):
     out = str(tmp_path / "lf.h5")
     rc, err = _stop_after_first_view(_start([*RENDER, "-o", out]), out + ".partial", sig)
@@ -41,8 +52,17 @@ def test_a_stopped_render_says_what_it_left_and_resumes(tmp_path, sig, code, say
     assert rc == code, err
     assert lines == [lines[-1]] and lines[-1].startswith(f"lfsynth: {says}"), err
     assert f"{out}.partial" in lines[-1] and "resumes" in lines[-1]
-    assert os.path.exists(out + ".partial") and not os.path.exists(out + ".lock") and not os.path.exists(out)
-    done = subprocess.run([sys.executable, "-m", "lfsynth.cli.main", *RENDER, "-o", out], capture_output=True, text=True, timeout=600)
+    assert (
+        os.path.exists(out + ".partial")
+        and not os.path.exists(out + ".lock")
+        and not os.path.exists(out)
+    )
+    done = subprocess.run(
+        [sys.executable, "-m", "lfsynth.cli.main", *RENDER, "-o", out],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert not os.path.exists(out + ".partial") and not os.path.exists(out + ".lock")
     with LightField(out) as lf:  # opens only a complete light field
@@ -53,9 +73,25 @@ def test_a_stopped_folder_output_leaves_nothing(tmp_path):
     """``groundtruth simulate`` writes a folder: stopped, it leaves neither the folder nor its
     partial nor its lock, and says so."""
     out = str(tmp_path / "sim")
-    proc = _start(["groundtruth", "simulate", "scanned_objects", "--grid", "5x5", "--resolution", "48x48", "--spp", "64", "-o", out])
+    proc = _start(
+        [
+            "groundtruth",
+            "simulate",
+            "scanned_objects",
+            "--grid",
+            "5x5",
+            "--resolution",
+            "48x48",
+            "--spp",
+            "64",
+            "-o",
+            out,
+        ]
+    )
     # stopped while its light field renders (a view written, 24 to go), not at a moment guessed by a clock
-    rc, err = _stop_after_first_view(proc, os.path.join(out + ".partial", "lf.h5.partial"), signal.SIGTERM)
+    rc, err = _stop_after_first_view(
+        proc, os.path.join(out + ".partial", "lf.h5.partial"), signal.SIGTERM
+    )
     assert rc == 143, err
     assert err.strip().splitlines()[-1] == "lfsynth: terminated by SIGTERM; nothing was written"
     assert not any(os.path.lexists(out + s) for s in ("", ".partial", ".lock"))

@@ -2,6 +2,7 @@
 rules 6 and 7): a full disk, a quota or a file size limit is one line naming the output (exit 2),
 never a crash; devices, FIFOs, sockets and links at an output, ``OUT.partial`` or ``OUT.lock``
 are refused without being opened."""
+
 from __future__ import annotations
 
 import hashlib
@@ -19,10 +20,11 @@ from pathlib import Path
 import pytest
 
 import lfsynth
-from lfsynth import InputError, validate
+from lfsynth import InputError
 from lfsynth.cli.main import main
+from lfsynth.core.outputs import check_output
+from lfsynth.core.validate import validate
 from lfsynth.interop import export_lightfield
-from lfsynth.outputs import check_output
 
 RENDER = ["render", "lambertian_small", "--grid", "3x3", "--resolution", "32x32", "--spp", "1"]
 
@@ -30,8 +32,18 @@ RENDER = ["render", "lambertian_small", "--grid", "3x3", "--resolution", "32x32"
 # ----- helpers -----------------------------------------------------------------------------------
 def cli(*argv, fsize: int | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
     """The real command line in a subprocess; ``fsize``: RLIMIT_FSIZE in bytes (EFBIG beyond)."""
-    limit = None if fsize is None else (lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize)))
-    return subprocess.run([sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)], capture_output=True, text=True, timeout=timeout, preexec_fn=limit)
+    limit = (
+        None
+        if fsize is None
+        else (lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize)))
+    )
+    return subprocess.run(
+        [sys.executable, "-m", "lfsynth.cli.main", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=limit,
+    )
 
 
 def one_error(proc: subprocess.CompletedProcess, path, *words: str) -> str:
@@ -72,11 +84,17 @@ def small_disk(tmp_path):
     where = tmp_path / "disk"
     where.mkdir()
     try:
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(where)], capture_output=True, text=True)
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(where)],
+            capture_output=True,
+            text=True,
+        )
     except FileNotFoundError:
         pytest.skip("no mount command here to make a small tmpfs")
     if done.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.strip() or 'mount failed'}); needs root")
+        pytest.skip(
+            f"cannot mount a small tmpfs here ({done.stderr.strip() or 'mount failed'}); needs root"
+        )
     try:
         yield where
     finally:
@@ -86,7 +104,9 @@ def small_disk(tmp_path):
 
 def resize(disk: Path, kib: int) -> None:
     """Give the tmpfs of :func:`small_disk` ``kib`` KiB."""
-    subprocess.run(["mount", "-o", f"remount,size={kib}k", str(disk)], check=True, capture_output=True)
+    subprocess.run(
+        ["mount", "-o", f"remount,size={kib}k", str(disk)], check=True, capture_output=True
+    )
 
 
 def fill(folder: Path, leave_bytes: int) -> None:
@@ -118,7 +138,12 @@ def test_render_overwrite_on_a_full_disk_keeps_the_old_output(small_disk, plates
     resize(small_disk, 400)
     shutil.copy(plates_h5, out)  # an existing output of about the size of the new one
     before = digest(out)
-    one_error(cli(*RENDER, "-o", out, "--overwrite"), out, "no space left on device while writing", "existing output is unchanged")
+    one_error(
+        cli(*RENDER, "-o", out, "--overwrite"),
+        out,
+        "no space left on device while writing",
+        "existing output is unchanged",
+    )
     assert digest(out) == before
     no_leftovers(out)  # --overwrite starts afresh: no partial file to resume
 
@@ -126,7 +151,24 @@ def test_render_overwrite_on_a_full_disk_keeps_the_old_output(small_disk, plates
 def test_groundtruth_simulate_on_a_full_disk_is_one_line(small_disk):
     out = small_disk / "sim"
     resize(small_disk, 400)  # the light field fits, the scans do not (Open3D's PLY writer fails)
-    one_error(cli("groundtruth", "simulate", "lambertian_small", "-o", out, "--grid", "3x3", "--resolution", "32x32", "--spp", "1"), out, "while writing", "removed")
+    one_error(
+        cli(
+            "groundtruth",
+            "simulate",
+            "lambertian_small",
+            "-o",
+            out,
+            "--grid",
+            "3x3",
+            "--resolution",
+            "32x32",
+            "--spp",
+            "1",
+        ),
+        out,
+        "while writing",
+        "removed",
+    )
     assert os.listdir(small_disk) == []
 
 
@@ -134,7 +176,12 @@ def test_groundtruth_simulate_on_a_full_disk_is_one_line(small_disk):
 def test_export_on_a_full_disk_is_one_line(small_disk, plates_h5, fmt, name):
     out = small_disk / name
     fill(small_disk, 32 << 10)
-    one_error(cli("export", plates_h5, "--format", fmt, out), out, "no space left on device while writing", "removed")
+    one_error(
+        cli("export", plates_h5, "--format", fmt, out),
+        out,
+        "no space left on device while writing",
+        "removed",
+    )
     assert os.listdir(small_disk) == ["filler"]
 
 
@@ -142,14 +189,22 @@ def test_estimate_on_a_full_disk_keeps_the_old_output(small_disk, plates_h5):
     out = small_disk / "d.pfm"
     out.write_bytes(b"an earlier estimate")
     fill(small_disk, 4096)  # the 48x64 float PFM needs 12 KB
-    one_error(cli("estimate", plates_h5, "-o", out, "--overwrite"), out, "no space left on device while writing", "existing output is unchanged")
+    one_error(
+        cli("estimate", plates_h5, "-o", out, "--overwrite"),
+        out,
+        "no space left on device while writing",
+        "existing output is unchanged",
+    )
     assert out.read_bytes() == b"an earlier estimate"
     no_leftovers(out)
 
 
 # ----- a file size limit (RLIMIT_FSIZE: EFBIG, no mount needed) ----------------------------------
 def test_a_file_size_limit_is_one_line(tmp_path, plates_h5):
-    for argv, out in ((["estimate", plates_h5, "-o"], tmp_path / "d.pfm"), (["export", plates_h5, "--format", "hci2013"], tmp_path / "lf.h5")):
+    for argv, out in (
+        (["estimate", plates_h5, "-o"], tmp_path / "d.pfm"),
+        (["export", plates_h5, "--format", "hci2013"], tmp_path / "lf.h5"),
+    ):
         one_error(cli(*argv, out, fsize=8192), out, "file too large while writing")
         assert not out.exists()
         no_leftovers(out)
@@ -157,7 +212,13 @@ def test_a_file_size_limit_is_one_line(tmp_path, plates_h5):
 
 def test_a_render_stopped_by_a_file_size_limit_keeps_its_views_for_the_next_run(tmp_path):
     out = tmp_path / "out.h5"
-    line = one_error(cli(*RENDER, "-o", out, fsize=150_000), out, "file too large while writing", "views written so far are kept in", f"{out}.partial")
+    line = one_error(
+        cli(*RENDER, "-o", out, fsize=150_000),
+        out,
+        "file too large while writing",
+        "views written so far are kept in",
+        f"{out}.partial",
+    )
     assert not out.exists() and not os.path.lexists(f"{out}.lock")
     assert any("incomplete" in p for p in validate(f"{out}.partial"))  # never opens as complete
     again = cli(*RENDER, "-o", out)
@@ -173,8 +234,12 @@ def test_a_render_stopped_by_a_file_size_limit_keeps_its_views_for_the_next_run(
 def test_dev_null_is_never_replaced(tmp_path, plates_h5, capsys):
     with pytest.raises(InputError, match="character device"):  # before anything could touch it
         check_output("/dev/null", overwrite=True)
-    for argv in (["render", "lambertian_small", "-o", "/dev/null", "--overwrite"], ["export", plates_h5, "--format", "hci2016", "/dev/null", "--overwrite"],
-                 ["export", plates_h5, "--format", "hci2013", "/dev/null", "--overwrite"], ["preview", plates_h5, "-o", "/dev/null", "--overwrite"]):
+    for argv in (
+        ["render", "lambertian_small", "-o", "/dev/null", "--overwrite"],
+        ["export", plates_h5, "--format", "hci2016", "/dev/null", "--overwrite"],
+        ["export", plates_h5, "--format", "hci2013", "/dev/null", "--overwrite"],
+        ["preview", plates_h5, "-o", "/dev/null", "--overwrite"],
+    ):
         in_process(argv, capsys, "/dev/null", "character device")
     assert stat.S_ISCHR(os.lstat("/dev/null").st_mode)
     no_leftovers("/dev/null")
@@ -183,7 +248,9 @@ def test_dev_null_is_never_replaced(tmp_path, plates_h5, capsys):
         os.mknod(device, stat.S_IFCHR | 0o666, os.makedev(1, 3))
     except PermissionError:
         return
-    in_process(["estimate", plates_h5, "-o", device, "--overwrite"], capsys, device, "character device")
+    in_process(
+        ["estimate", plates_h5, "-o", device, "--overwrite"], capsys, device, "character device"
+    )
     assert stat.S_ISCHR(os.lstat(device).st_mode)
 
 
@@ -198,7 +265,11 @@ def test_fifos_sockets_and_links_are_never_outputs(tmp_path, plates_h5, capsys):
     for path, word in ((fifo, "FIFO"), (sock, "socket"), (link, "symbolic link")):
         for overwrite in ([], ["--overwrite"]):
             in_process(["estimate", plates_h5, "-o", path, *overwrite], capsys, path, word)
-    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and stat.S_ISSOCK(os.lstat(sock).st_mode) and link.is_symlink()
+    assert (
+        stat.S_ISFIFO(os.lstat(fifo).st_mode)
+        and stat.S_ISSOCK(os.lstat(sock).st_mode)
+        and link.is_symlink()
+    )
     assert victim.read_bytes() == b"someone else's file"
     with pytest.raises(InputError, match="FIFO"):
         check_output(fifo, kind="hci2016", overwrite=True)
@@ -209,7 +280,11 @@ def test_planted_lock_files_are_refused_unopened(tmp_path, plates_h5, capsys):
     victim.write_text("precious")
     out = tmp_path / "d.pfm"
     lock = Path(f"{out}.lock")
-    for plant, word in ((lambda: os.mkfifo(lock), "FIFO"), (lambda: lock.symlink_to(victim), "symbolic link"), (lambda: os.link(victim, lock), "hard link")):
+    for plant, word in (
+        (lambda: os.mkfifo(lock), "FIFO"),
+        (lambda: lock.symlink_to(victim), "symbolic link"),
+        (lambda: os.link(victim, lock), "hard link"),
+    ):
         plant()
         in_process(["estimate", plates_h5, "-o", out], capsys, lock, word)
         assert victim.read_text() == "precious" and not out.exists()
@@ -221,10 +296,18 @@ def test_planted_partial_outputs_are_refused_unopened(tmp_path, plates_h5, capsy
     victim.write_text("precious")
     out = tmp_path / "d.pfm"
     partial = Path(f"{out}.partial")
-    for plant, word in ((lambda: os.mkfifo(partial), "FIFO"), (lambda: partial.symlink_to(victim), "symbolic link"), (lambda: partial.mkdir(), "folder")):
+    for plant, word in (
+        (lambda: os.mkfifo(partial), "FIFO"),
+        (lambda: partial.symlink_to(victim), "symbolic link"),
+        (lambda: partial.mkdir(), "folder"),
+    ):
         plant()
         in_process(["estimate", plates_h5, "-o", out], capsys, partial, word)
-        assert victim.read_text() == "precious" and not out.exists() and not os.path.lexists(f"{out}.lock")
+        assert (
+            victim.read_text() == "precious"
+            and not out.exists()
+            and not os.path.lexists(f"{out}.lock")
+        )
         if partial.is_dir() and not partial.is_symlink():
             partial.rmdir()
         else:
@@ -238,7 +321,11 @@ def test_a_fifo_at_a_light_fields_partial_file_neither_blocks_nor_is_resumed(tmp
     out = tmp_path / "x.h5"
     os.mkfifo(f"{out}.partial")  # opening it to resume would block forever
     one_error(cli("import", hci, "-o", out, timeout=60), f"{out}.partial", "FIFO")
-    assert stat.S_ISFIFO(os.lstat(f"{out}.partial").st_mode) and not out.exists() and not os.path.lexists(f"{out}.lock")
+    assert (
+        stat.S_ISFIFO(os.lstat(f"{out}.partial").st_mode)
+        and not out.exists()
+        and not os.path.lexists(f"{out}.lock")
+    )
 
 
 # ----- what the HDF5 library sees ----------------------------------------------------------------
@@ -248,7 +335,7 @@ def test_ctrl_c_inside_an_hdf5_write_is_raised_after_the_library_returns(tmp_pat
     import h5py
     import numpy as np
 
-    from lfsynth import h5write
+    from lfsynth.core import h5write
 
     real, sent, after = os.pwrite, [], []
 

@@ -1,17 +1,22 @@
 """Analysis: EPI depth estimators, the benchmark metrics, reports and a regression harness.
 
-    import lfsynth
-    from lfsynth.analysis import ESTIMATORS, evaluate, load
-    with lfsynth.open("scene.h5") as lf:
-        views, camera = load(lf)
-        estimate = ESTIMATORS["st"](views, camera)
-        scores = evaluate(lf, estimate)        # {"layer0": {"all": {"mse100": ..., ...}}}
+import lfsynth
+from lfsynth.analysis import ESTIMATORS, evaluate, load
+with lfsynth.open("scene.h5") as lf:
+    views, camera = load(lf)
+    estimate = ESTIMATORS["st"](views, camera)
+    scores = evaluate(lf, estimate)        # {"layer0": {"all": {"mse100": ..., ...}}}
 """
-from .estimate import Estimate, load
-from .metrics import evaluate
-from .stereo import stereo
-from .structure_tensor import double_orientation, structure_tensor, structure_tensor_refocus
-from .tvl1 import tv_l1
+
+from lfsynth.analysis.estimate import Estimate, load
+from lfsynth.analysis.metrics import evaluate
+from lfsynth.analysis.stereo import stereo
+from lfsynth.analysis.structure_tensor import (
+    double_orientation,
+    structure_tensor,
+    structure_tensor_refocus,
+)
+from lfsynth.analysis.tvl1 import tv_l1
 
 #: The built-in estimators by CLI name: f(views, camera, **options) -> Estimate.
 ESTIMATORS = {
@@ -21,4 +26,14 @@ ESTIMATORS = {
     "stereo": stereo,
 }
 
-__all__ = ["ESTIMATORS", "Estimate", "evaluate", "load", "stereo", "structure_tensor", "structure_tensor_refocus", "double_orientation", "tv_l1"]
+__all__ = [
+    "ESTIMATORS",
+    "Estimate",
+    "evaluate",
+    "load",
+    "stereo",
+    "structure_tensor",
+    "structure_tensor_refocus",
+    "double_orientation",
+    "tv_l1",
+]

@@ -9,6 +9,7 @@ scene whose ground truth is not the one the baseline was made on, and every metr
 the baseline's by more than its tolerance (:data:`RULES`), widened to twice the spread the
 baseline's repeated runs showed.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -58,13 +59,15 @@ def read_baseline(path: str) -> dict:
 
     Raises:
         InputError: naming ``path``: missing, larger than :data:`MAX_BASELINE_BYTES`, not
-            JSON, nested deeper than :data:`lfsynth.limits.MAX_NESTING`, or without ``scenes``.
+            JSON, nested deeper than :data:`lfsynth.core.limits.MAX_NESTING`, or without ``scenes``.
     """
-    from ..errors import InputError
-    from ..jsontext import parse_json
-    from ..limits import read_bounded
+    from lfsynth.core.errors import InputError
+    from lfsynth.core.jsontext import parse_json
+    from lfsynth.core.limits import read_bounded
 
-    doc = parse_json(read_bounded(path, MAX_BASELINE_BYTES, "baseline metrics.json"), path, "the baseline")
+    doc = parse_json(
+        read_bounded(path, MAX_BASELINE_BYTES, "baseline metrics.json"), path, "the baseline"
+    )
     if not isinstance(doc.get("scenes"), dict):
         raise InputError(path, "not a metrics.json of lfsynth evaluate (no scenes)")
     return doc
@@ -110,7 +113,7 @@ def gt_digest(lf) -> str:
                 continue
             digest.update(f"{layer}/{name}/{values.dtype.str}/{values.shape}".encode())
             digest.update(values.tobytes())
-    data = lf.benchmark  # the high-resolution GT and region masks (lfsynth.regions)
+    data = lf.benchmark  # the high-resolution GT and region masks (lfsynth.core.regions)
     if data is not None:
         digest.update(f"benchmark/{data.scale}/{data.stratified}".encode())
         for resolution in ("highres", "lowres"):
@@ -140,9 +143,11 @@ def spreads(reports: list[dict]) -> dict[str, float]:
     return out
 
 
-def with_baseline_info(report: dict, estimator: str, options: dict | None = None, spread: dict | None = None) -> dict:
+def with_baseline_info(
+    report: dict, estimator: str, options: dict | None = None, spread: dict | None = None
+) -> dict:
     """The report with its ``"baseline"`` record (see the module docstring)."""
-    from .. import __version__
+    from lfsynth.core import __version__
 
     info = {
         "lfsynth_version": __version__,
@@ -173,7 +178,9 @@ def regressions(report: dict, baseline: dict, tolerance: float | dict | None = N
             continue
         old_digest, new_digest = entry.get("gt_digest"), report["scenes"][scene].get("gt_digest")
         if old_digest and new_digest and old_digest != new_digest:
-            problems.append(f"{scene}: its ground truth differs from the one the baseline was made on (digest {old_digest[:12]} -> {new_digest[:12]}); remake the baseline")
+            problems.append(
+                f"{scene}: its ground truth differs from the one the baseline was made on (digest {old_digest[:12]} -> {new_digest[:12]}); remake the baseline"
+            )
     missing = sorted({scene for scene, _ in before} - set(report["scenes"]))
     for (scene, key), old in sorted(before.items()):
         if scene in missing:
@@ -189,5 +196,7 @@ def regressions(report: dict, baseline: dict, tolerance: float | dict | None = N
         allowed = max(rule.allowed(old, relative), 2.0 * spread.get(f"{scene}|{key}", 0.0))
         worse = (old - new) if rule.higher_is_better else (new - old)
         if not math.isfinite(new) or worse > allowed:
-            problems.append(f"{scene}: {key} {old:.4g} -> {new:.4g} ({'higher' if rule.higher_is_better else 'lower'} is better, {allowed:.3g} allowed)")
+            problems.append(
+                f"{scene}: {key} {old:.4g} -> {new:.4g} ({'higher' if rule.higher_is_better else 'lower'} is better, {allowed:.3g} allowed)"
+            )
     return problems

@@ -5,7 +5,7 @@
 
 - general metrics ``mse_100``, ``badpix_0010``/``0030``/``0070``, ``q_25_100``: at low
   resolution, or for the stratified scenes backgammon, dots and stripes against the high-resolution
-  GT (``lfsynth.regions``) with the estimate upsampled by nearest neighbour;
+  GT (``lfsynth.core.regions``) with the estimate upsampled by nearest neighbour;
 - region metrics, where the masks exist: ``discontinuities_0070``, ``fine_fattening_0150`` and
   ``fine_thinning_0150`` at high resolution; ``bumpiness_planes_100_0050``,
   ``bumpiness_contin_surfaces_100_0050``, ``mae_planes`` and ``mae_contin_surfaces`` at low
@@ -20,14 +20,15 @@ Every mask is cut by a border of 15 px at low resolution and of 15·scale px at 
 toolkit does (NaN good and ±inf bad in BadPix-like counts, both left out of MSE, Q25, bumpiness and
 MAE); by default every non-finite estimate is a bad pixel (``lfsynth.analysis.metrics``).
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from ..regions import RegionData, upsampled
-from . import metrics as m
+from lfsynth.analysis import metrics as m
+from lfsynth.core.regions import RegionData, upsampled
 
 BORDER = m.BORDER
 #: The general metrics' BadPix thresholds (px), as ids ``badpix_0010`` …
@@ -67,7 +68,11 @@ def depth_normals(depth: np.ndarray, sensor_over_focal: float) -> np.ndarray:
     Y, X = depth.shape
     z = depth.astype(np.float64)
     rows, cols = np.mgrid[0:Y, 0:X].astype(np.float64)
-    points = (cols / max(X - 1, 1) * 0.5 * sensor_over_focal * z, rows / max(Y - 1, 1) * 0.5 * sensor_over_focal * z, z)
+    points = (
+        cols / max(X - 1, 1) * 0.5 * sensor_over_focal * z,
+        rows / max(Y - 1, 1) * 0.5 * sensor_over_focal * z,
+        z,
+    )
     kernel = np.array([[3.0, 10.0, 3.0], [0.0, 0.0, 0.0], [-3.0, -10.0, -3.0]]) / 64.0
     along_rows = np.stack([ndimage.convolve(p, kernel, mode="wrap") for p in points], axis=-1)
     along_cols = np.stack([ndimage.convolve(p, kernel.T, mode="wrap") for p in points], axis=-1)
@@ -91,7 +96,9 @@ def mae(est, gt, mask, camera, hci: bool = False) -> float:
     hci mode and counts as 180° otherwise."""
     n_gt = surface_normals(gt, camera)
     with np.errstate(invalid="ignore"):
-        angle = np.degrees(np.arccos(np.clip(np.sum(surface_normals(est, camera) * n_gt, axis=-1), -1.0, 1.0)))
+        angle = np.degrees(
+            np.arccos(np.clip(np.sum(surface_normals(est, camera) * n_gt, axis=-1), -1.0, 1.0))
+        )
     keep = mask & np.isfinite(n_gt[..., 0])
     if hci:
         keep &= np.isfinite(est) & np.isfinite(angle)
@@ -176,7 +183,11 @@ class _Levels:
             s = regions.scale
             gt_high = regions.highres["gt_disp"]
             valid_high = upsampled(valid, s) & np.isfinite(gt_high)
-            self.high = (upsampled(est, s), gt_high, m.border_mask(gt_high.shape, border * s) & valid_high)
+            self.high = (
+                upsampled(est, s),
+                gt_high,
+                m.border_mask(gt_high.shape, border * s) & valid_high,
+            )
 
     def at(self, highres: bool):
         """(est, gt, base mask, resolution name): high resolution where asked and available."""
@@ -190,7 +201,17 @@ class _Levels:
         return self.regions.mask(name, highres and self.high is not None)
 
 
-def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: RegionData | None = None, *, runtime: float | None = None, hci: bool = False, border: int = BORDER) -> dict:
+def scores(
+    est: np.ndarray,
+    gt: np.ndarray,
+    valid: np.ndarray,
+    camera,
+    regions: RegionData | None = None,
+    *,
+    runtime: float | None = None,
+    hci: bool = False,
+    border: int = BORDER,
+) -> dict:
     """The benchmark's metrics of a centre-view estimate (float [Y, X], px) against the
     low-resolution GT ``gt`` (float [Y, X]) and ``valid`` (bool [Y, X]), with the light field's
     ``regions`` (high-resolution GT and masks; None: general metrics at low resolution only).
@@ -215,9 +236,21 @@ def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: 
 
     e, g, base, res = levels.at(True)
     for name, key, fn in (
-        ("discontinuities", metric_id("discontinuities", DISCONTINUITY_THRESHOLD), lambda msk: m.badpix(e, g, msk, DISCONTINUITY_THRESHOLD, hci)),
-        ("fine_surrounding", metric_id("fine_fattening", FINE_THRESHOLD), lambda msk: fattening(e, g, msk, FINE_THRESHOLD, hci)),
-        ("fine", metric_id("fine_thinning", FINE_THRESHOLD), lambda msk: thinning(e, g, msk, FINE_THRESHOLD, hci)),
+        (
+            "discontinuities",
+            metric_id("discontinuities", DISCONTINUITY_THRESHOLD),
+            lambda msk: m.badpix(e, g, msk, DISCONTINUITY_THRESHOLD, hci),
+        ),
+        (
+            "fine_surrounding",
+            metric_id("fine_fattening", FINE_THRESHOLD),
+            lambda msk: fattening(e, g, msk, FINE_THRESHOLD, hci),
+        ),
+        (
+            "fine",
+            metric_id("fine_thinning", FINE_THRESHOLD),
+            lambda msk: thinning(e, g, msk, FINE_THRESHOLD, hci),
+        ),
     ):
         mask = levels.mask(name, True)
         if mask is not None:
@@ -235,8 +268,16 @@ def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: 
         e, g, base, res = levels.at(True)
         width = g.shape[1]
         s = regions.scale if res == "highres" else 1
-        fg = regions.foreground_disparity if math.isfinite(regions.foreground_disparity) else g[:, int(FOREGROUND_COLUMN * s)][:, None]
-        bg = regions.background_disparity if math.isfinite(regions.background_disparity) else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
+        fg = (
+            regions.foreground_disparity
+            if math.isfinite(regions.foreground_disparity)
+            else g[:, int(FOREGROUND_COLUMN * s)][:, None]
+        )
+        bg = (
+            regions.background_disparity
+            if math.isfinite(regions.background_disparity)
+            else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
+        )
         for name, key, other, larger in (
             ("foreground_fattening", "backgammon_fattening_0070", fg, True),
             ("foreground_thinning", "backgammon_thinning_0070", bg, False),
@@ -249,7 +290,11 @@ def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: 
         objects = [levels.mask(n, False) for n in ("sphere_in", "sphere_out", "pyramids")]
         objects = [o for o in objects if o is not None]
         if objects:
-            put("bumpiness_slanted_100_0050", m.bumpiness(e, g, np.logical_or.reduce(objects) & base, hci=hci), res)
+            put(
+                "bumpiness_slanted_100_0050",
+                m.bumpiness(e, g, np.logical_or.reduce(objects) & base, hci=hci),
+                res,
+            )
         plane = levels.mask("plane", False)
         if plane is not None:
             put("bumpiness_parallel_100_0050", m.bumpiness(e, g, plane & base, hci=hci), res)
@@ -263,7 +308,11 @@ def scores(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, camera, regions: 
             put("missed_dots_50_0400", missed_dots(e, g, boxes, dots, hci), res)
     elif kind == "stripes":
         e, g, base, res = levels.at(True)
-        for name, key in (("low_texture", "low_texture_0070"), ("high_contrast", "dark_stripes_0070"), ("low_contrast", "bright_stripes_0070")):
+        for name, key in (
+            ("low_texture", "low_texture_0070"),
+            ("high_contrast", "dark_stripes_0070"),
+            ("low_contrast", "bright_stripes_0070"),
+        ):
             mask = levels.mask(name, True)
             if mask is not None:
                 put(key, m.badpix(e, g, mask & base, 0.07, hci), res)

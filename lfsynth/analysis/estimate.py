@@ -5,13 +5,14 @@ An estimator is ``f(views, camera, **options) -> Estimate``: ``views`` float32 o
 the vertical/horizontal baseline ratio). Disparity is in px per horizontal view step, the
 lfsynth convention, positive in front of the focus plane.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import CameraGrid
+from lfsynth.core.camera import CameraGrid
 
 
 @dataclass
@@ -47,7 +48,9 @@ def as_float(views: np.ndarray, color: bool = True) -> np.ndarray:
     if views.ndim == 4:
         views = views[..., None]
     if not color and views.shape[-1] >= 3:
-        weights = np.array([0.299, 0.587, 0.114], np.float32) / (255.0 if views.dtype == np.uint8 else 1.0)
+        weights = np.array([0.299, 0.587, 0.114], np.float32) / (
+            255.0 if views.dtype == np.uint8 else 1.0
+        )
         return np.tensordot(views[..., :3], weights, axes=([-1], [0])).astype(np.float32)[..., None]
     return views.astype(np.float32) / 255.0 if views.dtype == np.uint8 else views.astype(np.float32)
 

@@ -1,4 +1,5 @@
 """Separable Gaussian filters along any axis of a float32 array (OpenCV underneath)."""
+
 from __future__ import annotations
 
 import math
@@ -37,10 +38,14 @@ def filter_axis(a: np.ndarray, kernel: np.ndarray, axis: int, odd: bool = False)
         images = a.reshape(-1, *a.shape[-2:])
         if axis == a.ndim - 1:  # rows of all images at once
             flat = np.ascontiguousarray(images).reshape(-1, a.shape[-1])
-            return cv2.filter2D(flat, cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101).reshape(a.shape)
+            return cv2.filter2D(flat, cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101).reshape(
+                a.shape
+            )
         out = np.empty_like(images)
         for i, image in enumerate(images):
-            out[i] = cv2.filter2D(np.ascontiguousarray(image), cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101)
+            out[i] = cv2.filter2D(
+                np.ascontiguousarray(image), cv2.CV_32F, row, borderType=cv2.BORDER_REFLECT_101
+            )
         return out.reshape(a.shape)
     moved = np.moveaxis(a, axis, 0)
     n = moved.shape[0]

@@ -7,6 +7,7 @@ counts as good in BadPix; ±inf is bad in BadPix; both are left out of MSE, Q25 
 bumpiness). Masks derived from the GT ``edges``:
 discontinuities = edges dilated by 1 px; smooth = valid minus edges dilated by 5 px.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -73,7 +74,10 @@ def badpix_curve(est, gt, mask, thresholds=CURVE_THRESHOLDS, hci: bool = False) 
         return {"threshold_px": list(thresholds), "percent": [float("nan")] * len(thresholds)}
     ordered = np.sort(np.nan_to_num(err, nan=0.0))
     good = np.searchsorted(ordered, np.asarray(thresholds, np.float64), side="right")  # |err| <= t
-    return {"threshold_px": list(thresholds), "percent": [float(100.0 * (err.size - g) / err.size) for g in good]}
+    return {
+        "threshold_px": list(thresholds),
+        "percent": [float(100.0 * (err.size - g) / err.size) for g in good],
+    }
 
 
 def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP, hci: bool = False) -> float:
@@ -96,13 +100,24 @@ def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP, hci: bool = False) ->
     return float(100.0 * values.mean()) if values.size else float("nan")
 
 
-def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, depth_gt=None, camera=None, hci: bool = False) -> dict:
+def metrics(
+    est: np.ndarray,
+    gt: np.ndarray,
+    mask: np.ndarray,
+    *,
+    edges=None,
+    depth_gt=None,
+    camera=None,
+    hci: bool = False,
+) -> dict:
     """All metrics of one disparity map on ``mask`` (bool [Y, X]); keys are stable names."""
     out = {"mse100": mse100(est, gt, mask, hci), "q25": q25(est, gt, mask, hci)}
     for t in BADPIX_THRESHOLDS:
         out[f"badpix_{t:g}"] = badpix(est, gt, mask, t, hci)
     out["badpix_curve"] = badpix_curve(est, gt, mask, hci=hci)
-    out["invalid_pct"] = float(100.0 * np.mean(~np.isfinite(est[mask]))) if mask.any() else float("nan")
+    out["invalid_pct"] = (
+        float(100.0 * np.mean(~np.isfinite(est[mask]))) if mask.any() else float("nan")
+    )
     out["pixels"] = int(mask.sum())
     if edges is not None:
         discontinuity = mask & _dilate(edges, 1)
@@ -114,11 +129,15 @@ def metrics(est: np.ndarray, gt: np.ndarray, mask: np.ndarray, *, edges=None, de
             depth_est = camera.depth_from_disparity(est.astype(np.float64))
             rel = np.abs(depth_est - depth_gt) / depth_gt
         rel = np.where(np.isfinite(rel), rel, np.inf)[mask]
-        out["rel_depth_under_1pct"] = float(100.0 * np.mean(rel < 0.01)) if rel.size else float("nan")
+        out["rel_depth_under_1pct"] = (
+            float(100.0 * np.mean(rel < 0.01)) if rel.size else float("nan")
+        )
     return out
 
 
-def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: float | None = None) -> dict:
+def evaluate(
+    lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: float | None = None
+) -> dict:
     """Metrics of an :class:`~lfsynth.analysis.estimate.Estimate` (or a centre-view disparity array)
     against an open light field's reference-view GT.
 
@@ -128,7 +147,7 @@ def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: 
     (:func:`lfsynth.analysis.benchmark.scores`, with the file's high-resolution GT and region
     masks where it has them, and ``runtime`` in s when given).
     """
-    from . import benchmark
+    from lfsynth.analysis import benchmark
 
     disparity = estimate.disparity if hasattr(estimate, "disparity") else np.asarray(estimate)
     if disparity.ndim == 4:
@@ -143,13 +162,23 @@ def evaluate(lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: 
     depth = lf.gt("depth") if "depth" in names else None
     base = border_mask(gt.shape, border)
     mask = base & valid & np.isfinite(gt)
-    out = {"layer0": {"all": metrics(disparity, gt, mask, edges=edges, depth_gt=depth, camera=lf.camera, hci=hci)}}
-    out["benchmark"] = benchmark.scores(disparity, gt, valid, lf.camera, lf.benchmark, runtime=runtime, hci=hci, border=border)
+    out = {
+        "layer0": {
+            "all": metrics(
+                disparity, gt, mask, edges=edges, depth_gt=depth, camera=lf.camera, hci=hci
+            )
+        }
+    }
+    out["benchmark"] = benchmark.scores(
+        disparity, gt, valid, lf.camera, lf.benchmark, runtime=runtime, hci=hci, border=border
+    )
     if "material" in names:
         material = lf.gt("material")
         classes = lf.material_classes
         out["layer0"]["by_material"] = {
-            classes[i]: metrics(disparity, gt, mask & (material == i), hci=hci) for i in np.unique(material[mask]) if i < len(classes)
+            classes[i]: metrics(disparity, gt, mask & (material == i), hci=hci)
+            for i in np.unique(material[mask])
+            if i < len(classes)
         }
     layers = getattr(estimate, "layers", {})
     if 1 in layers and 1 in lf.layers:

@@ -13,6 +13,7 @@ and runtime); without it a missing baseline fails, and under ``CI=true`` no base
 written. A run fails listing every regression: a worse metric (each metric's own direction
 and tolerance), a vanished metric, layer or scene, a changed GT.
 """
+
 from __future__ import annotations
 
 import json
@@ -22,7 +23,12 @@ import pytest
 
 
 def pytest_addoption(parser):
-    parser.addoption("--lf-update-baselines", action="store_true", default=False, help="lfsynth: write the baselines of lf_regression (never under CI=true)")
+    parser.addoption(
+        "--lf-update-baselines",
+        action="store_true",
+        default=False,
+        help="lfsynth: write the baselines of lf_regression (never under CI=true)",
+    )
 
 
 def in_ci() -> bool:
@@ -40,14 +46,33 @@ def lf_regression(request):
     (``seed``, ``seed + 1``, ...): the baseline stores each metric's spread and a later run may
     be worse by twice that. ``options`` are recorded with the baseline.
     """
-    from ..errors import InputError
-    from .baseline import read_baseline, regressions, seeded, spreads, with_baseline_info
-    from .report import evaluate_scenes, resolve_estimator
+    from lfsynth.analysis.baseline import (
+        read_baseline,
+        regressions,
+        seeded,
+        spreads,
+        with_baseline_info,
+    )
+    from lfsynth.analysis.report import evaluate_scenes, resolve_estimator
+    from lfsynth.core.errors import InputError
 
     update = request.config.getoption("--lf-update-baselines", default=False)
 
-    def check(estimator, scenes, baseline, tolerance=None, hci: bool = False, repeats: int = 1, seed: int = 0, options: dict | None = None) -> dict:
-        name, run = resolve_estimator(estimator) if isinstance(estimator, str) else (getattr(estimator, "__name__", "estimator"), _wrap(estimator))
+    def check(
+        estimator,
+        scenes,
+        baseline,
+        tolerance=None,
+        hci: bool = False,
+        repeats: int = 1,
+        seed: int = 0,
+        options: dict | None = None,
+    ) -> dict:
+        name, run = (
+            resolve_estimator(estimator)
+            if isinstance(estimator, str)
+            else (getattr(estimator, "__name__", "estimator"), _wrap(estimator))
+        )
         reports = []
         for k in range(max(1, repeats)):
             seeded(seed + k)
@@ -55,19 +80,36 @@ def lf_regression(request):
         report = reports[0]
         exists = os.path.exists(baseline)
         if in_ci() and (update or not exists):
-            pytest.fail(f"{baseline}: {'no baseline' if not exists else 'not rewritten'} (CI=true: baselines are never written in CI; write it with pytest --lf-update-baselines and commit it)", pytrace=False)
+            pytest.fail(
+                f"{baseline}: {'no baseline' if not exists else 'not rewritten'} (CI=true: baselines are never written in CI; write it with pytest --lf-update-baselines and commit it)",
+                pytrace=False,
+            )
         if update:
-            _write(baseline, with_baseline_info(report, name, {**(options or {}), "repeats": repeats, "seed": seed, "hci": hci}, spreads(reports)))
+            _write(
+                baseline,
+                with_baseline_info(
+                    report,
+                    name,
+                    {**(options or {}), "repeats": repeats, "seed": seed, "hci": hci},
+                    spreads(reports),
+                ),
+            )
             return report
         if not exists:
-            pytest.fail(f"{baseline}: no baseline; run pytest --lf-update-baselines to write it", pytrace=False)
+            pytest.fail(
+                f"{baseline}: no baseline; run pytest --lf-update-baselines to write it",
+                pytrace=False,
+            )
         try:
             stored = read_baseline(baseline)
         except InputError as exc:
             pytest.fail(str(exc), pytrace=False)
         problems = regressions(report, stored, tolerance)
         if problems:
-            pytest.fail(f"estimator regressed against {baseline}:\n  " + "\n  ".join(problems), pytrace=False)
+            pytest.fail(
+                f"estimator regressed against {baseline}:\n  " + "\n  ".join(problems),
+                pytrace=False,
+            )
         return report
 
     return check
@@ -86,7 +128,7 @@ def _wrap(fn):
     """An estimator callable returning an Estimate (plain disparity arrays wrapped)."""
     import numpy as np
 
-    from .estimate import Estimate
+    from lfsynth.analysis.estimate import Estimate
 
     def run(views, camera):
         result = fn(views, camera)

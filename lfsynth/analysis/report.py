@@ -1,5 +1,6 @@
 """Evaluation runs: estimate (or read predictions) per scene, score, compare with a baseline, and
 write the report folder (metrics JSON, one figure per scene, summary table, HTML page)."""
+
 from __future__ import annotations
 
 import html
@@ -7,25 +8,38 @@ import importlib
 import json
 import math
 import os
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from ..errors import InputError
-from ..paths import inside, plain_name
-from .estimate import Estimate, load
-from .baseline import gt_digest, with_baseline_info
-from .baseline import regressions  # noqa: F401  (the harness's check, long imported from here)
-from .metrics import evaluate
+from lfsynth.analysis.baseline import (
+    gt_digest,
+    regressions,  # noqa: F401  (the harness's check, long imported from here)
+    with_baseline_info,
+)
+from lfsynth.analysis.estimate import Estimate, load
+from lfsynth.analysis.metrics import evaluate
+from lfsynth.core.errors import InputError
+from lfsynth.core.paths import inside, plain_name
 
 #: metrics shown in the summary table
-SUMMARY = ("mse100", "badpix_0.07", "badpix_0.03", "q25", "bumpiness", "discontinuities", "rel_depth_under_1pct")
+SUMMARY = (
+    "mse100",
+    "badpix_0.07",
+    "badpix_0.03",
+    "q25",
+    "bumpiness",
+    "discontinuities",
+    "rel_depth_under_1pct",
+)
 
 
-def resolve_estimator(method: str | None = None, spec: str | None = None, tvl1: bool = False, **options) -> tuple[str, Callable]:
+def resolve_estimator(
+    method: str | None = None, spec: str | None = None, tvl1: bool = False, **options
+) -> tuple[str, Callable]:
     """``(name, f(views, camera) -> Estimate)`` from a built-in name or a ``module:function``."""
-    from . import ESTIMATORS
-    from .tvl1 import tv_l1
+    from lfsynth.analysis import ESTIMATORS
+    from lfsynth.analysis.tvl1 import tv_l1
 
     if spec:
         module_name, _, attr = spec.partition(":")
@@ -40,7 +54,11 @@ def resolve_estimator(method: str | None = None, spec: str | None = None, tvl1: 
         fn, name = ESTIMATORS[method], method
 
     def run(views, camera):
-        result = fn(views, camera, **options) if not spec else _user_estimate(spec, fn, views, camera, options)
+        result = (
+            fn(views, camera, **options)
+            if not spec
+            else _user_estimate(spec, fn, views, camera, options)
+        )
         if not isinstance(result, Estimate):  # a plain disparity array
             d = np.asarray(result, np.float32)
             result = Estimate(d, np.ones_like(d), method=name)
@@ -66,19 +84,36 @@ def _user_estimate(spec: str, fn: Callable, views: np.ndarray, camera, options: 
         result = fn(views, camera, **options)
     except Exception as exc:  # noqa: BLE001 - the user's code may raise anything
         text = str(exc).splitlines()[0][:160] if str(exc) else ""
-        raise InputError(spec, f"the estimator raised {type(exc).__name__}{': ' + text if text else ''}") from None
+        raise InputError(
+            spec, f"the estimator raised {type(exc).__name__}{': ' + text if text else ''}"
+        ) from None
     if isinstance(result, Estimate):
         return result
-    array = np.asarray(result) if isinstance(result, (np.ndarray, list, tuple)) or hasattr(result, "__array__") else None  # torch, dask …
-    if array is None or array.ndim not in (2, 4) or not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-        kind = type(result).__name__ if array is None else f"an array of {array.ndim} axes of {array.dtype}"
-        raise InputError(spec, f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats expected")
+    array = (
+        np.asarray(result)
+        if isinstance(result, (np.ndarray, list, tuple)) or hasattr(result, "__array__")
+        else None
+    )  # torch, dask …
+    if (
+        array is None
+        or array.ndim not in (2, 4)
+        or not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer))
+    ):
+        kind = (
+            type(result).__name__
+            if array is None
+            else f"an array of {array.ndim} axes of {array.dtype}"
+        )
+        raise InputError(
+            spec,
+            f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats expected",
+        )
     return array
 
 
 def read_prediction(path: str) -> np.ndarray:
     """A centre-view disparity from a PFM file."""
-    from ..interop.pfm import read_pfm
+    from lfsynth.core.pfm import read_pfm
 
     return read_pfm(path)
 
@@ -93,10 +128,14 @@ def prediction_for(predictions: str, scene: str, gt_path: str) -> str:
         for folder in (os.path.join(predictions, "disp_maps"), predictions):
             path = os.path.join(folder, f"{name}.pfm")
             if os.path.lexists(path):
-                inside(predictions, path, what="prediction")  # a link out of the submission is refused
+                inside(
+                    predictions, path, what="prediction"
+                )  # a link out of the submission is refused
             if os.path.isfile(path):
                 return path
-    raise InputError(predictions, f"no prediction disp_maps/{scene}.pfm or {scene}.pfm for {gt_path}")
+    raise InputError(
+        predictions, f"no prediction disp_maps/{scene}.pfm or {scene}.pfm for {gt_path}"
+    )
 
 
 def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimate, float | None]:
@@ -122,7 +161,11 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
         estimate.layers[1] = second
         estimate.layer_valid[1] = np.isfinite(second)
     stem = os.path.splitext(os.path.basename(path))[0]
-    root = os.path.dirname(os.path.dirname(path)) if os.path.basename(os.path.dirname(path)) == "disp_maps" else os.path.dirname(path)
+    root = (
+        os.path.dirname(os.path.dirname(path))
+        if os.path.basename(os.path.dirname(path)) == "disp_maps"
+        else os.path.dirname(path)
+    )
     runtime_path = os.path.join(root, "runtimes", f"{stem}.txt")
     if os.path.lexists(runtime_path):
         inside(submission, runtime_path, what="runtime file")
@@ -135,11 +178,19 @@ def read_submission(predictions: str, scene: str, gt_path: str) -> tuple[Estimat
     except (OSError, UnicodeDecodeError, ValueError, IndexError):
         raise InputError(runtime_path, "not a runtime (one number of seconds)") from None
     if not (math.isfinite(runtime) and runtime >= 0):
-        raise InputError(runtime_path, f"runtime {runtime}: expected a finite number of seconds >= 0")
+        raise InputError(
+            runtime_path, f"runtime {runtime}: expected a finite number of seconds >= 0"
+        )
     return estimate, runtime
 
 
-def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None = None, hci: bool = False, on_scene=None) -> dict:
+def evaluate_scenes(
+    gt_paths: list[str],
+    estimator=None,
+    predictions: str | None = None,
+    hci: bool = False,
+    on_scene=None,
+) -> dict:
     """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file or
     folder (a folder is imported first; a second file of one scene is named ``scene (file)``;
     ``gt_digest``: :func:`.baseline.gt_digest`; ``seconds``: the estimator's runtime, or the
@@ -150,15 +201,26 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
     import tempfile
     import time
 
-    from ..lightfield import LightField
+    from lfsynth.core.lightfield import LightField
 
     out = {"scenes": {}, "hci_mode": hci}
     for path in gt_paths:
-        with tempfile.TemporaryDirectory(prefix="lfsynth-evaluate-") as tmp, LightField(_as_lightfield(path, tmp)) as lf:
+        with (
+            tempfile.TemporaryDirectory(prefix="lfsynth-evaluate-") as tmp,
+            LightField(_as_lightfield(path, tmp)) as lf,
+        ):
             if "disparity" not in lf.gt_names():
                 raise InputError(path, "has no ground-truth disparity to score against")
-            scene = plain_name(lf.scene, path, "scene name") if lf.scene else os.path.splitext(os.path.basename(path))[0]
-            name = scene if scene not in out["scenes"] else f"{scene} ({os.path.basename(os.path.normpath(path))})"  # two files of one scene
+            scene = (
+                plain_name(lf.scene, path, "scene name")
+                if lf.scene
+                else os.path.splitext(os.path.basename(path))[0]
+            )
+            name = (
+                scene
+                if scene not in out["scenes"]
+                else f"{scene} ({os.path.basename(os.path.normpath(path))})"
+            )  # two files of one scene
             if predictions is not None:  # the runtime the submission states, not the reading
                 estimate, seconds = read_submission(predictions, scene, path)
             else:
@@ -170,7 +232,12 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
                 scores = evaluate(lf, estimate, hci=hci, runtime=seconds)
             except ValueError as exc:
                 raise InputError(path, str(exc)) from None
-            out["scenes"][name] = {"file": os.path.abspath(path), "gt_digest": gt_digest(lf), "metrics": scores, "seconds": None if seconds is None else round(seconds, 3)}
+            out["scenes"][name] = {
+                "file": os.path.abspath(path),
+                "gt_digest": gt_digest(lf),
+                "metrics": scores,
+                "seconds": None if seconds is None else round(seconds, 3),
+            }
             if "groundtruth" in (lf.meta("provenance") or {}):
                 out["scenes"][name]["accuracy_completeness"] = accuracy_completeness(lf, estimate)
             if on_scene is not None:
@@ -181,7 +248,7 @@ def evaluate_scenes(gt_paths: list[str], estimator=None, predictions: str | None
 def _as_lightfield(path: str, tmp: str) -> str:
     """``path`` itself for a file (an lfsynth light field); a folder (an HCI 2016 scene with its
     high-resolution GT and masks, a Stanford folder …) imported into ``tmp`` first."""
-    from ..interop import detect_format, import_lightfield
+    from lfsynth.interop import detect_format, import_lightfield
 
     if not os.path.isdir(path):
         return path
@@ -190,9 +257,9 @@ def _as_lightfield(path: str, tmp: str) -> str:
 
 def accuracy_completeness(lf, estimate: Estimate) -> dict:
     """ETH3D accuracy, completeness and F1 at the default tolerances
-    (:mod:`lfsynth.groundtruth.evaluate`) of the estimate's centre-view disparity, as depth,
+    (:mod:`lfsynth.analysis.accuracy`) of the estimate's centre-view disparity, as depth,
     against the light field's (registered) centre-view depth and validity."""
-    from lfsynth.groundtruth.evaluate import ViewTruth, evaluate_depth
+    from lfsynth.analysis.accuracy import ViewTruth, evaluate_depth
 
     camera = lf.camera
     cv, ch = camera.center_view
@@ -211,14 +278,21 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     import matplotlib.pyplot as plt
 
     gt = lf.gt("disparity")
-    est = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[lf.reference_view]
+    est = (
+        estimate.disparity
+        if estimate.disparity.ndim == 2
+        else estimate.disparity[lf.reference_view]
+    )
     finite = gt[np.isfinite(gt)]
     lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
     err = est - gt
     fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=90)
     axes[0].imshow(lf.center)
     axes[0].set_title("centre view")
-    for ax, data, title in ((axes[1], gt, "GT disparity [px]"), (axes[2], est, f"estimate ({estimate.method})")):
+    for ax, data, title in (
+        (axes[1], gt, "GT disparity [px]"),
+        (axes[2], est, f"estimate ({estimate.method})"),
+    ):
         shown = ax.imshow(data, cmap="viridis", vmin=lo, vmax=hi)
         ax.set_title(title)
         fig.colorbar(shown, ax=ax, fraction=0.046)
@@ -229,7 +303,9 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     overlay[bad] = (0, 0, 0, 0.35)
     axes[3].imshow(overlay)
     m = scores["layer0"]["all"]
-    axes[3].set_title(f"error (shaded: > {threshold} px)  BadPix {m['badpix_0.07']:.1f}%  MSE×100 {m['mse100']:.3g}")
+    axes[3].set_title(
+        f"error (shaded: > {threshold} px)  BadPix {m['badpix_0.07']:.1f}%  MSE×100 {m['mse100']:.3g}"
+    )
     fig.colorbar(shown, ax=axes[3], fraction=0.046)
     for ax in axes:
         ax.set_axis_off()
@@ -239,7 +315,7 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
 
 
 def regions_figure(path: str, lf) -> bool:
-    """The light field's region masks (``/benchmark``, :mod:`lfsynth.regions`) over its centre
+    """The light field's region masks (``/benchmark``, :mod:`lfsynth.core.regions`) over its centre
     view, one panel per mask (the low-resolution mask, else the high-resolution one sampled at
     the pixel centres; labels coloured by value); False, and nothing written, when it has none."""
     import matplotlib
@@ -247,7 +323,7 @@ def regions_figure(path: str, lf) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .. import regions
+    from lfsynth.core import regions
 
     data = lf.benchmark
     names = data.mask_names() if data is not None else []
@@ -261,11 +337,19 @@ def regions_figure(path: str, lf) -> bool:
         mask = data.mask(name, highres=False)
         ax.imshow(grey, cmap="gray", vmin=0, vmax=1)
         shown = np.ma.masked_equal(mask.astype(np.float64), 0)
-        ax.imshow(shown, cmap="tab10" if name in regions.LABEL_MASKS else "autumn", alpha=0.6, interpolation="nearest")
+        ax.imshow(
+            shown,
+            cmap="tab10" if name in regions.LABEL_MASKS else "autumn",
+            alpha=0.6,
+            interpolation="nearest",
+        )
         ax.set_title(f"{name} ({int(np.count_nonzero(mask))} px)", fontsize=9)
     for ax in axes.ravel():
         ax.set_axis_off()
-    fig.suptitle(f"{lf.scene}: region masks" + (f" (stratified: {data.stratified})" if data.stratified else ""))
+    fig.suptitle(
+        f"{lf.scene}: region masks"
+        + (f" (stratified: {data.stratified})" if data.stratified else "")
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -279,7 +363,11 @@ def curve_figure(path: str, scores: dict, title: str = "") -> None:
     lines += [(name, m, "--") for name, m in scores["layer0"].get("by_material", {}).items()]
     if "layer1" in scores:
         lines.append(("layer 1", scores["layer1"]["all"], ":"))
-    _curves(path, [(label, m["badpix_curve"], style) for label, m, style in lines if m.get("badpix_curve")], title or "BadPix against threshold")
+    _curves(
+        path,
+        [(label, m["badpix_curve"], style) for label, m, style in lines if m.get("badpix_curve")],
+        title or "BadPix against threshold",
+    )
 
 
 def _curves(path: str, curves: list[tuple[str, dict, str]], title: str) -> None:
@@ -308,9 +396,19 @@ def _table(rows: dict[str, dict], keys) -> tuple[str, list[str]]:
     """An HTML table and its Markdown lines: one row per name, one column per metric key."""
     head = "".join(f"<th>{html.escape(k)}</th>" for k in ("", *keys))
     cell = lambda v: f"{v:.3f}" if isinstance(v, float) else ("–" if v is None else str(v))  # noqa: E731
-    body = "".join("<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{html.escape(cell(m.get(k)))}</td>" for k in keys) + "</tr>" for name, m in rows.items())
+    body = "".join(
+        "<tr><td>"
+        + html.escape(name)
+        + "</td>"
+        + "".join(f"<td>{html.escape(cell(m.get(k)))}</td>" for k in keys)
+        + "</tr>"
+        for name, m in rows.items()
+    )
     markdown = ["| | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
-    markdown += ["| " + name + " | " + " | ".join(cell(m.get(k)) for k in keys) + " |" for name, m in rows.items()]
+    markdown += [
+        "| " + name + " | " + " | ".join(cell(m.get(k)) for k in keys) + " |"
+        for name, m in rows.items()
+    ]
     return f"<table class='sortable'><tr>{head}</tr>{body}</table>", markdown
 
 
@@ -318,7 +416,11 @@ def _benchmark_table(scores: dict) -> tuple[str, list[str]]:
     """The benchmark block's table (:func:`.benchmark.scores`): one row per metric id with its
     value and the resolution it was scored at."""
     where = scores.get("resolution", {})
-    rows = {key: {"value": value, "resolution": where.get(key, "")} for key, value in scores.items() if key != "resolution"}
+    rows = {
+        key: {"value": value, "resolution": where.get(key, "")}
+        for key, value in scores.items()
+        if key != "resolution"
+    }
     return _table(rows, ("value", "resolution"))
 
 
@@ -339,7 +441,13 @@ DETAIL = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "invalid_pct"
 LAYER1 = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "found_pct")
 
 
-def write_report(out_dir: str, report: dict, method: str, problems: list[str] | None = None, options: dict | None = None) -> dict[str, str]:
+def write_report(
+    out_dir: str,
+    report: dict,
+    method: str,
+    problems: list[str] | None = None,
+    options: dict | None = None,
+) -> dict[str, str]:
     """metrics.json (which serves as a baseline: :func:`.baseline.with_baseline_info`, the
     estimator's ``options``), summary.md and index.html in ``out_dir`` (figures already there:
     ``<scene>.png`` from :func:`scene_figure`, ``<scene>_badpix.png`` from
@@ -347,11 +455,22 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
     figure that does not load is marked on the page (``data-figures`` on its body says how many
     of how many loaded)."""
     os.makedirs(out_dir, exist_ok=True)
-    report = {**with_baseline_info(report, method, options), "method": method, "regressions": problems or []}
-    paths = {"metrics": os.path.join(out_dir, "metrics.json"), "summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
+    report = {
+        **with_baseline_info(report, method, options),
+        "method": method,
+        "regressions": problems or [],
+    }
+    paths = {
+        "metrics": os.path.join(out_dir, "metrics.json"),
+        "summary": os.path.join(out_dir, "summary.md"),
+        "html": os.path.join(out_dir, "index.html"),
+    }
     with open(paths["metrics"], "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1, sort_keys=True, default=float)
-    summary = {scene: {**entry["metrics"]["layer0"]["all"], "seconds": entry["seconds"]} for scene, entry in report["scenes"].items()}
+    summary = {
+        scene: {**entry["metrics"]["layer0"]["all"], "seconds": entry["seconds"]}
+        for scene, entry in report["scenes"].items()
+    }
     table, lines = _table(summary, (*SUMMARY, "seconds"))
     sections = []
     for scene, entry in report["scenes"].items():
@@ -360,7 +479,9 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
         lines += ["", f"## {scene}"]
         for stem in (scene, f"{scene}_badpix", f"{scene}_regions"):
             if os.path.exists(os.path.join(out_dir, f"{stem}.png")):
-                part.append(f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" style="max-width:100%">')
+                part.append(
+                    f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" style="max-width:100%">'
+                )
         if scores.get("benchmark"):
             html_table, md = _benchmark_table(scores["benchmark"])
             part += ["<h3>HCI benchmark protocol (the toolkit's metric ids)</h3>", html_table]
@@ -374,18 +495,34 @@ def write_report(out_dir: str, report: dict, method: str, problems: list[str] | 
             part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
             lines += ["", "Layer 1:", "", *md]
         sections.append("".join(part))
-    registered = {s: e["accuracy_completeness"] for s, e in report["scenes"].items() if "accuracy_completeness" in e}
+    registered = {
+        s: e["accuracy_completeness"]
+        for s, e in report["scenes"].items()
+        if "accuracy_completeness" in e
+    }
     eth3d = ""
     if registered:
         tolerances = [r["tolerance_m"] for r in next(iter(registered.values()))["tolerances"]]
         head = "".join(f"<th>F1 / acc / comp @ {t * 1e3:g} mm</th>" for t in tolerances)
         rows_html = "".join(
-            f"<tr><td>{html.escape(s)}</td>" + "".join(f"<td>{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}</td>" for r in e["tolerances"]) + "</tr>"
+            f"<tr><td>{html.escape(s)}</td>"
+            + "".join(
+                f"<td>{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}</td>"
+                for r in e["tolerances"]
+            )
+            + "</tr>"
             for s, e in registered.items()
         )
         eth3d = f"<h2>Against the registered scans: F1 / accuracy / completeness (ETH3D)</h2><table><tr><th>scene</th>{head}</tr>{rows_html}</table>"
         lines += ["", "## Against the registered scans (ETH3D F1 / accuracy / completeness)", ""]
-        lines += [f"- {s}: " + ", ".join(f"{r['tolerance_m'] * 1e3:g} mm {r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}" for r in e["tolerances"]) for s, e in registered.items()]
+        lines += [
+            f"- {s}: "
+            + ", ".join(
+                f"{r['tolerance_m'] * 1e3:g} mm {r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}"
+                for r in e["tolerances"]
+            )
+            for s, e in registered.items()
+        ]
     with open(paths["summary"], "w", encoding="utf-8") as f:
         f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
     regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
@@ -409,15 +546,40 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
     ``summary.md`` and ``index.html`` with, per scene, one row per method (the summary metrics
     and runtime, sortable) and every method's BadPix curve on one figure
     (``<scene>_badpix_methods.png``); their paths."""
-    paths = {"summary": os.path.join(out_dir, "summary.md"), "html": os.path.join(out_dir, "index.html")}
-    scenes = list(dict.fromkeys(scene for report, _ in reports.values() for scene in report["scenes"]))
-    links = "".join(f'<li><a href="{html.escape(link)}">{html.escape(name)}</a></li>' for name, (_, link) in reports.items())
-    sections, lines = [], [f"# {len(reports)} methods compared", ""] + [f"- {name}: {link}" for name, (_, link) in reports.items()]
+    paths = {
+        "summary": os.path.join(out_dir, "summary.md"),
+        "html": os.path.join(out_dir, "index.html"),
+    }
+    scenes = list(
+        dict.fromkeys(scene for report, _ in reports.values() for scene in report["scenes"])
+    )
+    links = "".join(
+        f'<li><a href="{html.escape(link)}">{html.escape(name)}</a></li>'
+        for name, (_, link) in reports.items()
+    )
+    sections, lines = (
+        [],
+        [f"# {len(reports)} methods compared", ""]
+        + [f"- {name}: {link}" for name, (_, link) in reports.items()],
+    )
     for scene in scenes:
-        rows = {name: {**r["scenes"][scene]["metrics"]["layer0"]["all"], "seconds": r["scenes"][scene]["seconds"]} for name, (r, _) in reports.items() if scene in r["scenes"]}
+        rows = {
+            name: {
+                **r["scenes"][scene]["metrics"]["layer0"]["all"],
+                "seconds": r["scenes"][scene]["seconds"],
+            }
+            for name, (r, _) in reports.items()
+            if scene in r["scenes"]
+        }
         table, md = _table(rows, (*SUMMARY, "seconds"))
-        _curves(os.path.join(out_dir, f"{scene}_badpix_methods.png"), [(name, m["badpix_curve"], "-") for name, m in rows.items()], f"{scene}: BadPix against threshold")
-        sections.append(f"<h2>{html.escape(scene)}</h2>{table}<img src=\"{html.escape(scene)}_badpix_methods.png\" alt=\"{html.escape(scene)} curves\">")
+        _curves(
+            os.path.join(out_dir, f"{scene}_badpix_methods.png"),
+            [(name, m["badpix_curve"], "-") for name, m in rows.items()],
+            f"{scene}: BadPix against threshold",
+        )
+        sections.append(
+            f'<h2>{html.escape(scene)}</h2>{table}<img src="{html.escape(scene)}_badpix_methods.png" alt="{html.escape(scene)} curves">'
+        )
         lines += ["", f"## {scene}", "", *md]
     with open(paths["summary"], "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
@@ -425,7 +587,9 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
         "<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: methods compared</title>"
         "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}th{cursor:pointer}"
         "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
-        f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>" + "".join(sections) + f"<script>{_PAGE_SCRIPT}</script></body></html>"
+        f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>"
+        + "".join(sections)
+        + f"<script>{_PAGE_SCRIPT}</script></body></html>"
     )
     with open(paths["html"], "w", encoding="utf-8") as f:
         f.write(page)

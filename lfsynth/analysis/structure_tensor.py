@@ -5,12 +5,13 @@ A scene point seen at centre pixel x appears in view h at ``x - d (h - ch)``, so
 horizontal EPI I(h, x) = f(x + d (h - ch)) and ``d = I_h / I_x``: the tangent of the gradient's
 orientation, which the structure tensor estimates robustly. Vertical EPIs give ``d * by/bx``.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .estimate import Estimate, as_float, baseline_ratio
-from .filters import derivative, gaussian_kernels, smooth
+from lfsynth.analysis.estimate import Estimate, as_float, baseline_ratio
+from lfsynth.analysis.filters import derivative, gaussian_kernels, smooth
 
 INNER_SCALE = 0.8
 OUTER_SCALE = 1.0
@@ -20,7 +21,14 @@ OUTER_SCALE = 1.0
 MAX_SLOPE = 3.0
 
 
-def epi_orientation(stack: np.ndarray, view_axis: int, space_axis: int, inner: float, outer: float, at: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def epi_orientation(
+    stack: np.ndarray,
+    view_axis: int,
+    space_axis: int,
+    inner: float,
+    outer: float,
+    at: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel slope ``I_view / I_space`` and coherence of a stack of EPIs (slopes beyond
     :data:`MAX_SLOPE` clipped, with coherence 0).
 
@@ -41,14 +49,19 @@ def epi_orientation(stack: np.ndarray, view_axis: int, space_axis: int, inner: f
         else:
             g, _ = gaussian_kernels(outer)  # the view-axis smoothing, evaluated at one view only
             r, n = len(g) // 2, j.shape[view_axis]
-            j = sum(w * np.take(j, _mirror(at + o, n), axis=view_axis) for o, w in zip(range(-r, r + 1), g))
+            j = sum(
+                w * np.take(j, _mirror(at + o, n), axis=view_axis)
+                for o, w in zip(range(-r, r + 1), g)
+            )
         tensor.append(j)
     j_ss, j_sv, j_vv = tensor
     phi = 0.5 * np.arctan2(2.0 * j_sv, j_ss - j_vv)  # orientation of the dominant gradient
     coherence = np.sqrt((j_ss - j_vv) ** 2 + 4.0 * j_sv**2) / np.maximum(j_ss + j_vv, 1e-12)
     slope = np.tan(phi)
     coherence = np.where(np.abs(slope) > MAX_SLOPE, 0.0, coherence)
-    return np.clip(slope, -MAX_SLOPE, MAX_SLOPE).astype(np.float32), np.clip(coherence, 0, 1).astype(np.float32)
+    return np.clip(slope, -MAX_SLOPE, MAX_SLOPE).astype(np.float32), np.clip(
+        coherence, 0, 1
+    ).astype(np.float32)
 
 
 def _mirror(i: int, n: int) -> int:
@@ -65,7 +78,15 @@ def _merge(estimates: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, 
     return np.take_along_axis(d, best, 0)[0], np.take_along_axis(c, best, 0)[0]
 
 
-def structure_tensor(views, camera=None, *, inner: float = INNER_SCALE, outer: float = OUTER_SCALE, all_views: bool = False, color: bool = False) -> Estimate:
+def structure_tensor(
+    views,
+    camera=None,
+    *,
+    inner: float = INNER_SCALE,
+    outer: float = OUTER_SCALE,
+    all_views: bool = False,
+    color: bool = False,
+) -> Estimate:
     """Disparity from the structure tensor of horizontal and vertical EPIs, merged by coherence.
 
     Accurate for |d| <= 1 px (beyond, the EPI lines alias); see :func:`structure_tensor_refocus`.
@@ -77,9 +98,13 @@ def structure_tensor(views, camera=None, *, inner: float = INNER_SCALE, outer: f
     if not all_views:  # only the centre row and column of views are needed
         parts = []
         if H > 1:
-            parts.append(epi_orientation(as_float(views[cv : cv + 1], color)[0], 0, 2, inner, outer, at=ch))
+            parts.append(
+                epi_orientation(as_float(views[cv : cv + 1], color)[0], 0, 2, inner, outer, at=ch)
+            )
         if V > 1:
-            d, c = epi_orientation(as_float(views[:, ch : ch + 1], color)[:, 0], 0, 1, inner, outer, at=cv)
+            d, c = epi_orientation(
+                as_float(views[:, ch : ch + 1], color)[:, 0], 0, 1, inner, outer, at=cv
+            )
             parts.append((d / ratio, c))
         d, c = _merge(parts)
         return Estimate(d, c, method="st", options={"inner": inner, "outer": outer, "color": color})
@@ -90,7 +115,9 @@ def structure_tensor(views, camera=None, *, inner: float = INNER_SCALE, outer: f
     c = np.empty_like(d)
     for v in range(V):
         for h in range(H):
-            d[v, h], c[v, h] = _merge([(rows[v][0][h], rows[v][1][h]), (cols[h][0][v] / ratio, cols[h][1][v])])
+            d[v, h], c[v, h] = _merge(
+                [(rows[v][0][h], rows[v][1][h]), (cols[h][0][v] / ratio, cols[h][1][v])]
+            )
     return Estimate(d, c, method="st", options={"inner": inner, "outer": outer, "all_views": True})
 
 
@@ -105,12 +132,27 @@ def _shift_stack(stack: np.ndarray, shift_px: float, ratio: float, axis: str) ->
     for i in range(n):
         offset = shift_px * (i - centre) * (ratio if axis == "v" else 1.0)
         # out[i](x) = view i at x - offset (h; y for v): a point of disparity d keeps d - shift_px
-        m = np.float32([[1, 0, offset], [0, 1, 0]]) if axis == "h" else np.float32([[1, 0, 0], [0, 1, offset]])
-        out[i] = cv2.warpAffine(stack[i], m, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(stack[i].shape)
+        m = (
+            np.float32([[1, 0, offset], [0, 1, 0]])
+            if axis == "h"
+            else np.float32([[1, 0, 0], [0, 1, offset]])
+        )
+        out[i] = cv2.warpAffine(
+            stack[i], m, (X, Y), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).reshape(stack[i].shape)
     return out
 
 
-def structure_tensor_refocus(views, camera=None, *, disparity_range: tuple[float, float] = (-4.0, 4.0), step: float = 1.0, inner: float = INNER_SCALE, outer: float = OUTER_SCALE, color: bool = False) -> Estimate:
+def structure_tensor_refocus(
+    views,
+    camera=None,
+    *,
+    disparity_range: tuple[float, float] = (-4.0, 4.0),
+    step: float = 1.0,
+    inner: float = INNER_SCALE,
+    outer: float = OUTER_SCALE,
+    color: bool = False,
+) -> Estimate:
     """Structure tensor after refocusing to each candidate disparity D in ``disparity_range``
     (every ``step`` px): residuals r with |r| <= 1 are kept as D + r, merged by coherence."""
     V, H = np.shape(views)[:2]
@@ -124,19 +166,40 @@ def structure_tensor_refocus(views, camera=None, *, disparity_range: tuple[float
     for shift in candidates:
         parts = []
         if H > 1:
-            dh, chh = epi_orientation(_shift_stack(views[cv], shift, ratio, "h"), 0, 2, inner, outer, at=ch)
+            dh, chh = epi_orientation(
+                _shift_stack(views[cv], shift, ratio, "h"), 0, 2, inner, outer, at=ch
+            )
             parts.append((dh + shift, chh, dh))
         if V > 1:
-            dv, cvv = epi_orientation(_shift_stack(views[:, ch], shift, ratio, "v"), 0, 1, inner, outer, at=cv)
+            dv, cvv = epi_orientation(
+                _shift_stack(views[:, ch], shift, ratio, "v"), 0, 1, inner, outer, at=cv
+            )
             parts.append((dv / ratio + shift, cvv, dv / ratio))
         for d, c, residual in parts:
             better = (np.abs(residual) <= 1.0) & (c > best_c)
             best_d[better] = d[better]
             best_c[better] = c[better]
-    return Estimate(best_d, np.clip(best_c, 0, 1), method="st-refocus", options={"disparity_range": list(disparity_range), "step": step, "inner": inner, "outer": outer})
+    return Estimate(
+        best_d,
+        np.clip(best_c, 0, 1),
+        method="st-refocus",
+        options={
+            "disparity_range": list(disparity_range),
+            "step": step,
+            "inner": inner,
+            "outer": outer,
+        },
+    )
 
 
-def _double_epi(stack: np.ndarray, view_axis: int, space_axis: int, inner: float, outer: float, view_outer: float):
+def _double_epi(
+    stack: np.ndarray,
+    view_axis: int,
+    space_axis: int,
+    inner: float,
+    outer: float,
+    view_outer: float,
+):
     """Both slopes of two overlaid EPI patterns from the second-order structure tensor.
 
     For I = f1(x + d1 h) + f2(x + d2 h): I_hh - (d1 + d2) I_xh + d1 d2 I_xx = 0, so the smallest
@@ -167,10 +230,25 @@ def _double_epi(stack: np.ndarray, view_axis: int, space_axis: int, inner: float
     shape = stack.shape[:3]
     front = ((total + root) / 2).reshape(shape).astype(np.float32)
     back = ((total - root) / 2).reshape(shape).astype(np.float32)
-    return front, back, second.reshape(shape).astype(np.float32), null.reshape(shape).astype(np.float32)
+    return (
+        front,
+        back,
+        second.reshape(shape).astype(np.float32),
+        null.reshape(shape).astype(np.float32),
+    )
 
 
-def double_orientation(views, camera=None, *, inner: float = INNER_SCALE, outer: float = 1.5, view_outer: float = 0.5, min_second: float = 1e-3, max_null: float = 1e-2, color: bool = False) -> Estimate:
+def double_orientation(
+    views,
+    camera=None,
+    *,
+    inner: float = INNER_SCALE,
+    outer: float = 1.5,
+    view_outer: float = 0.5,
+    min_second: float = 1e-3,
+    max_null: float = 1e-2,
+    color: bool = False,
+) -> Estimate:
     """Two-layer disparity: layer 0 = the front pattern (mirror or glass surface), layer 1 = the
     pattern behind (the reflection or what the glass shows).
 
@@ -200,5 +278,18 @@ def double_orientation(views, camera=None, *, inner: float = INNER_SCALE, outer:
     confidence = np.clip(1.0 - null / max_null, 0, 1)
     layer0 = np.where(valid, front, single.disparity).astype(np.float32)
     layer1 = np.where(valid, back, np.nan).astype(np.float32)
-    options = {"inner": inner, "outer": outer, "view_outer": view_outer, "min_second": min_second, "max_null": max_null}
-    return Estimate(layer0, np.where(valid, confidence, single.confidence).astype(np.float32), layers={1: layer1}, layer_valid={1: valid}, method="double", options=options)
+    options = {
+        "inner": inner,
+        "outer": outer,
+        "view_outer": view_outer,
+        "min_second": min_second,
+        "max_null": max_null,
+    }
+    return Estimate(
+        layer0,
+        np.where(valid, confidence, single.confidence).astype(np.float32),
+        layers={1: layer1},
+        layer_valid={1: valid},
+        method="double",
+        options=options,
+    )

@@ -4,6 +4,7 @@ Minimises  sum g |grad u| + lam * sum w |u - f|  with edge weights g = exp(-alph
 from the centre image I (smoothing stops at image edges) and data weights w (the estimator's
 confidence), by the first-order primal-dual algorithm with step sizes tau = sigma = 1/sqrt(8).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,14 +37,30 @@ def edge_weights(image: np.ndarray, alpha: float = 10.0, beta: float = 0.8) -> n
     return np.exp(-alpha * np.hypot(gx, gy) ** beta).astype(np.float32)
 
 
-def tv_l1(disparity: np.ndarray, image: np.ndarray | None = None, confidence: np.ndarray | None = None, lam: float = 1.0, iterations: int = 300, alpha: float = 10.0, beta: float = 0.8) -> np.ndarray:
+def tv_l1(
+    disparity: np.ndarray,
+    image: np.ndarray | None = None,
+    confidence: np.ndarray | None = None,
+    lam: float = 1.0,
+    iterations: int = 300,
+    alpha: float = 10.0,
+    beta: float = 0.8,
+) -> np.ndarray:
     """float32 [Y, X] denoised disparity; NaN input pixels get data weight 0 (filled in)."""
     f = np.asarray(disparity, np.float32)
     known = np.isfinite(f)
     f = np.where(known, f, np.nanmedian(f) if known.any() else 0.0).astype(np.float32)
-    w = np.ones_like(f) if confidence is None else np.clip(np.nan_to_num(np.asarray(confidence, np.float32)), 0, 1)
+    w = (
+        np.ones_like(f)
+        if confidence is None
+        else np.clip(np.nan_to_num(np.asarray(confidence, np.float32)), 0, 1)
+    )
     w = np.where(known, w, 0.0).astype(np.float32)
-    g = np.ones_like(f) if image is None else edge_weights(np.asarray(image, np.float32), alpha, beta)
+    g = (
+        np.ones_like(f)
+        if image is None
+        else edge_weights(np.asarray(image, np.float32), alpha, beta)
+    )
     tau = sigma = np.float32(1.0 / np.sqrt(8.0))
     u = f.copy()
     u_bar = f.copy()

@@ -1,4 +1,5 @@
 """``lfsynth estimate`` and ``lfsynth evaluate``."""
+
 from __future__ import annotations
 
 import json
@@ -6,8 +7,8 @@ import os
 
 import numpy as np
 
-from ..errors import InputError
-from .common import EXIT_CHECK_FAILED, EXIT_OK, check_number, parse_range, progress
+from lfsynth.cli.common import EXIT_CHECK_FAILED, EXIT_OK, check_number, parse_range, progress
+from lfsynth.core.errors import InputError
 
 
 def _estimator_options(args, method: str | None = None) -> dict:
@@ -28,9 +29,9 @@ def _estimator_options(args, method: str | None = None) -> dict:
 
 def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -> str:
     """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything),
-    under the output policy of :mod:`lfsynth.outputs` (an existing file only with ``overwrite``,
+    under the output policy of :mod:`lfsynth.core.outputs` (an existing file only with ``overwrite``,
     never one of ``inputs``)."""
-    from ..outputs import atomic_output
+    from lfsynth.core.outputs import atomic_output
 
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
@@ -39,7 +40,7 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
         raise InputError(path, "all-view estimates need an .h5 output")
     with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
         if ext == ".pfm":
-            from ..interop.pfm import write_pfm
+            from lfsynth.core.pfm import write_pfm
 
             write_pfm(tmp, estimate.disparity)
         elif ext == ".png":
@@ -49,11 +50,15 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
             d = estimate.disparity
             finite = d[np.isfinite(d)]
             lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
-            rgba = matplotlib.colormaps["viridis"](np.clip((np.nan_to_num(d, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1))
-            ok, data = cv2.imencode(".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR))
+            rgba = matplotlib.colormaps["viridis"](
+                np.clip((np.nan_to_num(d, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1)
+            )
+            ok, data = cv2.imencode(
+                ".png", cv2.cvtColor((rgba[..., :3] * 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
+            )
             tmp.write_bytes(data.tobytes())
         else:
-            from ..h5write import h5_output
+            from lfsynth.core.h5write import h5_output
 
             with h5_output(tmp) as f:
                 f["disparity"] = estimate.disparity
@@ -67,10 +72,10 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
 
 
 def cmd_estimate(args) -> int:
-    from ..analysis.estimate import load
-    from ..analysis.report import resolve_estimator
-    from ..lightfield import LightField
-    from ..outputs import check_output
+    from lfsynth.analysis.estimate import load
+    from lfsynth.analysis.report import resolve_estimator
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.outputs import check_output
 
     ext = os.path.splitext(args.output)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
@@ -87,13 +92,29 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..analysis.report import curve_figure, evaluate_scenes, regions_figure, regressions, resolve_estimator, scene_figure, write_comparison, write_report
-    from ..outputs import atomic_output
+    from lfsynth.analysis.report import (
+        curve_figure,
+        evaluate_scenes,
+        regions_figure,
+        regressions,
+        resolve_estimator,
+        scene_figure,
+        write_comparison,
+        write_report,
+    )
+    from lfsynth.core.outputs import atomic_output
 
     check_number("--tolerance", args.tolerance, minimum=0)
-    methods = [("method", m) for m in args.method or []] + [("estimator", e) for e in args.estimator or []] + [("predictions", p) for p in args.predictions or []]
+    methods = (
+        [("method", m) for m in args.method or []]
+        + [("estimator", e) for e in args.estimator or []]
+        + [("predictions", p) for p in args.predictions or []]
+    )
     if not methods:
-        raise InputError("evaluate", "give one of --method, --estimator, --predictions (or several, to compare them)")
+        raise InputError(
+            "evaluate",
+            "give one of --method, --estimator, --predictions (or several, to compare them)",
+        )
     runs = []  # (name, estimator, predictions, options)
     for kind, value in methods:
         if kind == "predictions":
@@ -102,7 +123,12 @@ def cmd_evaluate(args) -> int:
             runs.append((f"predictions {value}", None, value, {}))
         else:
             options = _estimator_options(args, value if kind == "method" else "")
-            name, estimator = resolve_estimator(value if kind == "method" else None, value if kind == "estimator" else None, tvl1=args.tvl1, **options)
+            name, estimator = resolve_estimator(
+                value if kind == "method" else None,
+                value if kind == "estimator" else None,
+                tvl1=args.tvl1,
+                **options,
+            )
             runs.append((name, estimator, None, options))
     if len({name for name, *_ in runs}) != len(runs):
         raise InputError("evaluate", "the same method is given twice")
@@ -110,25 +136,40 @@ def cmd_evaluate(args) -> int:
     if args.baseline:
         if len(runs) > 1:
             raise InputError(args.baseline, "--baseline checks one method; give one")
-        from ..analysis.baseline import read_baseline
+        from lfsynth.analysis.baseline import read_baseline
 
         baseline = read_baseline(args.baseline)
     inputs = [*args.files, *(p for _, _, p, _ in runs if p), args.baseline]
     problems, reports = [], {}
-    with atomic_output(args.output, overwrite=args.overwrite, kind="evaluate", inputs=[p for p in inputs if p]) as tmp:
+    with atomic_output(
+        args.output, overwrite=args.overwrite, kind="evaluate", inputs=[p for p in inputs if p]
+    ) as tmp:
         for name, estimator, predictions, options in runs:
             folder = tmp if len(runs) == 1 else os.path.join(tmp, _slug(name))
             os.makedirs(folder, exist_ok=True)
             with progress(len(args.files), f"evaluate {name}", "scene") as step:
+
                 def figure(scene, lf, estimate, scores, folder=folder):
                     scene_figure(os.path.join(folder, f"{scene}.png"), lf, estimate, scores)
-                    curve_figure(os.path.join(folder, f"{scene}_badpix.png"), scores, f"{scene}: BadPix against threshold")
+                    curve_figure(
+                        os.path.join(folder, f"{scene}_badpix.png"),
+                        scores,
+                        f"{scene}: BadPix against threshold",
+                    )
                     regions_figure(os.path.join(folder, f"{scene}_regions.png"), lf)
                     step()
 
-                report = evaluate_scenes(args.files, estimator, predictions, hci=args.hci, on_scene=figure)
+                report = evaluate_scenes(
+                    args.files, estimator, predictions, hci=args.hci, on_scene=figure
+                )
             problems = regressions(report, baseline, args.tolerance) if baseline else []
-            paths = write_report(folder, report, name, problems, {**options, "tvl1": bool(args.tvl1), "hci": bool(args.hci)})
+            paths = write_report(
+                folder,
+                report,
+                name,
+                problems,
+                {**options, "tvl1": bool(args.tvl1), "hci": bool(args.hci)},
+            )
             reports[name] = (report, os.path.relpath(paths["html"], tmp))
         if len(runs) > 1:
             paths = write_comparison(tmp, reports)
@@ -138,11 +179,17 @@ def cmd_evaluate(args) -> int:
             print(name)
         for scene, entry in report["scenes"].items():
             m = entry["metrics"]["layer0"]["all"]
-            runtime = "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
-            print(f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})")
+            runtime = (
+                "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
+            )
+            print(
+                f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})"
+            )
     print(f"report: {paths['html']}")
     if problems:
-        print(f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):")
+        print(
+            f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):"
+        )
         for p in problems:
             print(f"  - {p}")
         return EXIT_CHECK_FAILED

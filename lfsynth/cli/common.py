@@ -1,11 +1,12 @@
 """What the command modules share: exit codes, the progress bar, option checks."""
+
 from __future__ import annotations
 
 import math
 import sys
 from contextlib import contextmanager
 
-from ..errors import InputError
+from lfsynth.core.errors import InputError
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -15,7 +16,9 @@ def progress(total: int | None, desc: str, unit: str = "view"):
     """A tqdm bar on stderr (hidden when stderr is not a terminal); yields ``step(*_)``."""
     from tqdm import tqdm
 
-    tqdm.monitor_interval = 0  # no monitor thread: the process stays single-threaded (see lfsynth.hdf5)
+    tqdm.monitor_interval = (
+        0  # no monitor thread: the process stays single-threaded (see lfsynth.core.hdf5)
+    )
     bar = tqdm(total=total, desc=desc, unit=unit, leave=False, disable=None, file=sys.stderr)
     try:
         yield lambda *_: bar.update(1)
@@ -58,11 +61,17 @@ def camera_from_args(args, camera):
             changes["grid" if option == "--grid" else "resolution"] = parse_pair(option, value)
     if args.baseline_mm is not None:
         if not (math.isfinite(args.baseline_mm) and args.baseline_mm > 0):
-            raise InputError("--baseline-mm", f"{args.baseline_mm}: the baseline must be a positive number of millimetres")
+            raise InputError(
+                "--baseline-mm",
+                f"{args.baseline_mm}: the baseline must be a positive number of millimetres",
+            )
         changes["baseline_m"] = (args.baseline_mm / 1000.0, args.baseline_mm / 1000.0)
     if args.focus_m is not None:
         if not args.focus_m > 0:
-            raise InputError("--focus-m", f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)")
+            raise InputError(
+                "--focus-m",
+                f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)",
+            )
         changes["focus_distance_m"] = args.focus_m
     for key, option in (("grid", "--grid"), ("resolution", "--resolution")):
         if key in changes:
@@ -77,19 +86,43 @@ def camera_from_args(args, camera):
 
 
 def default_camera():
-    from ..camera import CameraGrid
+    from lfsynth.core.camera import CameraGrid
 
     return CameraGrid(grid=(9, 9), resolution=(512, 512))
 
 
-def check_number(option: str, value, *, minimum: float | None = None, maximum: float | None = None, above: float | None = None, allow_inf: bool = False) -> None:
+def check_number(
+    option: str,
+    value,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+    allow_inf: bool = False,
+) -> None:
     """InputError naming ``option`` unless ``value`` (None: not given) is a number (finite
     unless ``allow_inf``) with ``minimum <= value <= maximum`` and ``value > above``."""
     if value is None:
         return
-    ok = isinstance(value, (int, float)) and not math.isnan(value) and (allow_inf or math.isfinite(value))
-    ok = ok and (minimum is None or value >= minimum) and (maximum is None or value <= maximum) and (above is None or value > above)
+    ok = (
+        isinstance(value, (int, float))
+        and not math.isnan(value)
+        and (allow_inf or math.isfinite(value))
+    )
+    ok = (
+        ok
+        and (minimum is None or value >= minimum)
+        and (maximum is None or value <= maximum)
+        and (above is None or value > above)
+    )
     if not ok:
-        bounds = [f">= {minimum:g}" if minimum is not None else "", f"> {above:g}" if above is not None else "", f"<= {maximum:g}" if maximum is not None else ""]
+        bounds = [
+            f">= {minimum:g}" if minimum is not None else "",
+            f"> {above:g}" if above is not None else "",
+            f"<= {maximum:g}" if maximum is not None else "",
+        ]
         wanted = " and ".join(b for b in bounds if b)
-        raise InputError(option, f"{value}: expected a {'' if allow_inf else 'finite '}number{' ' + wanted if wanted else ''}")
+        raise InputError(
+            option,
+            f"{value}: expected a {'' if allow_inf else 'finite '}number{' ' + wanted if wanted else ''}",
+        )

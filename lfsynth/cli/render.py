@@ -1,18 +1,19 @@
 """``lfsynth render``, ``lfsynth scenes`` and ``lfsynth demo``."""
+
 from __future__ import annotations
 
 import os
 import re
 from contextlib import ExitStack
 
-from ..errors import InputError, size_text
-from ..outputs import check_output
-from .common import EXIT_CHECK_FAILED, EXIT_OK, camera_from_args, check_workers, progress
+from lfsynth.cli.common import EXIT_CHECK_FAILED, EXIT_OK, camera_from_args, check_workers, progress
+from lfsynth.core.errors import InputError, size_text
+from lfsynth.core.outputs import check_output
 
 
 def cmd_render(args) -> int:
-    from ..render import RenderSettings, render_lightfield
-    from ..scene.scripts import build_scene, parse_assignments
+    from lfsynth.synthesis.render import RenderSettings, render_lightfield
+    from lfsynth.synthesis.scene.scripts import build_scene, parse_assignments
 
     overrides = parse_assignments(args.set)
     check_workers(args.workers)
@@ -22,7 +23,7 @@ def cmd_render(args) -> int:
     out = check_output(args.output, inputs=[args.scene], overwrite=args.overwrite)
     backend = args.backend or ("blender" if args.scene.lower().endswith(".blend") else "mitsuba")
     if args.scene.lower().endswith(".blend"):
-        from ..render.blend_file import default_baseline, scene_from_blend
+        from lfsynth.synthesis.render.blend_file import default_baseline, scene_from_blend
 
         if backend != "blender":
             raise InputError(args.scene, "a .blend file renders with --backend blender")
@@ -38,8 +39,8 @@ def cmd_render(args) -> int:
     else:
         environment = None
         if args.environment:  # checked before the scene is built
-            from ..scene.environments import environment as named_environment
-            from ..scene.environments import parse_environment
+            from lfsynth.synthesis.scene.environments import environment as named_environment
+            from lfsynth.synthesis.scene.environments import parse_environment
 
             environment = named_environment(*parse_environment(args.environment))
         scene = build_scene(args.scene, overrides)
@@ -47,30 +48,56 @@ def cmd_render(args) -> int:
             scene.set_environment(environment)
     camera = camera_from_args(args, scene.camera)
     if backend == "mitsuba":
-        from ..render.mitsuba import MitsubaOptions
+        from lfsynth.synthesis.render.mitsuba import MitsubaOptions
 
         options = MitsubaOptions(variant=args.variant, mode=args.mode)
     else:
-        from ..render.blender import BlenderOptions
+        from lfsynth.synthesis.render.blender import BlenderOptions
 
         if args.mode == "batch":
-            raise InputError("--mode", "batch mode is Mitsuba's batch sensor; Blender renders per view")
+            raise InputError(
+                "--mode", "batch mode is Mitsuba's batch sensor; Blender renders per view"
+            )
         if args.variant is not None:
             raise InputError("--variant", "a Mitsuba variant; the blender backend has none")
         options = BlenderOptions(mode=args.blender_mode)
-    from ..render.devices import resolve
+    from lfsynth.synthesis.render.devices import resolve
 
     resolve(args.device, backend)  # --device gpu without a GPU: one line, before any work
-    settings = RenderSettings(backend=backend, device=args.device, spp=args.spp or 16, noise_target=args.noise_target, max_spp=args.max_spp or max(4096, args.spp or 16), denoise=args.denoise, noise_map=args.noise_map, seed=args.seed, linear=args.linear, highres_scale=args.highres_scale, options=options)
+    settings = RenderSettings(
+        backend=backend,
+        device=args.device,
+        spp=args.spp or 16,
+        noise_target=args.noise_target,
+        max_spp=args.max_spp or max(4096, args.spp or 16),
+        denoise=args.denoise,
+        noise_map=args.noise_map,
+        seed=args.seed,
+        linear=args.linear,
+        highres_scale=args.highres_scale,
+        options=options,
+    )
     with ExitStack() as stack:
         executor = None
         if args.scheduler or check_workers(args.workers) is not None:
-            from ..dataset.generate import dask_executor
+            from lfsynth.synthesis.dataset.generate import dask_executor
 
-            _, executor = stack.enter_context(dask_executor(args.scheduler, check_workers(args.workers)))
+            _, executor = stack.enter_context(
+                dask_executor(args.scheduler, check_workers(args.workers))
+            )
         with progress(camera.V * camera.H, f"render {scene.name} ({backend})") as step:
-            path = render_lightfield(scene, out, settings, camera, overwrite=args.overwrite, on_view=step, executor=executor)
-    print(f"rendered {scene.name}: {camera.V}x{camera.H} views of {size_text(*camera.resolution)}, {quality_text(path)} -> {path}")
+            path = render_lightfield(
+                scene,
+                out,
+                settings,
+                camera,
+                overwrite=args.overwrite,
+                on_view=step,
+                executor=executor,
+            )
+    print(
+        f"rendered {scene.name}: {camera.V}x{camera.H} views of {size_text(*camera.resolution)}, {quality_text(path)} -> {path}"
+    )
     return EXIT_OK
 
 
@@ -83,13 +110,21 @@ def check_sampling(args) -> None:
     start = args.spp or 16
     if args.noise_target is not None:
         if not (math.isfinite(args.noise_target) and args.noise_target > 0):
-            raise InputError("--noise-target", f"{args.noise_target:g}: the noise target is a positive number of 8-bit DN (e.g. 0.5)")
+            raise InputError(
+                "--noise-target",
+                f"{args.noise_target:g}: the noise target is a positive number of 8-bit DN (e.g. 0.5)",
+            )
         if start < 2:
-            raise InputError("--spp", f"{start}: a noise target needs at least 2 samples in the first round (one per half)")
+            raise InputError(
+                "--spp",
+                f"{start}: a noise target needs at least 2 samples in the first round (one per half)",
+            )
     if args.max_spp is not None and args.max_spp < start:
-        raise InputError("--max-spp", f"{args.max_spp}: below the first round's {start} spp (--spp)")
+        raise InputError(
+            "--max-spp", f"{args.max_spp}: below the first round's {start} spp (--spp)"
+        )
     if args.denoise:
-        from ..render.denoise import available
+        from lfsynth.synthesis.render.denoise import available
 
         problem = available()
         if problem:
@@ -98,7 +133,7 @@ def check_sampling(args) -> None:
 
 def quality_text(path: str) -> str:
     """``16 spp, noise p99 12.9-14.8 DN`` for a rendered file (what its views got)."""
-    from ..lightfield import LightField
+    from lfsynth.core.lightfield import LightField
 
     with LightField(path) as lf:
         q = lf.image_quality()
@@ -110,21 +145,39 @@ def quality_text(path: str) -> str:
         a, b = q["noise_p99_dn"]
         text += f", noise p99 {a:.2f}-{b:.2f} DN"
     if q.get("noise_target_dn") is not None:
-        text += f" (target {q['noise_target_dn']:g}; {q['views_over_target']} view(s) over it at --max-spp)" if q["views_over_target"] else f" (target {q['noise_target_dn']:g} met)"
+        text += (
+            f" (target {q['noise_target_dn']:g}; {q['views_over_target']} view(s) over it at --max-spp)"
+            if q["views_over_target"]
+            else f" (target {q['noise_target_dn']:g} met)"
+        )
     return text + (", denoised" if q["denoised"] else "")
 
 
 def cmd_scenes(args) -> int:
-    from ..scene.scripts import build_scene, load_module, parameters, resolve, scene_index
+    from lfsynth.synthesis.scene.scripts import (
+        build_scene,
+        load_module,
+        parameters,
+        resolve,
+        scene_index,
+    )
 
     if args.action == "environments":
-        from ..scene.environments import environment, environment_dir, environment_names
+        from lfsynth.synthesis.scene.environments import (
+            environment,
+            environment_dir,
+            environment_names,
+        )
 
         for name in environment_names():
             light = environment(name)
             Y, X = light.texture.data.shape[:2]
-            print(f"{name:<10} {X}x{Y} px, mean radiance {float(light.texture.data.mean()):.3g}, peak {light.texture.max:.3g}")
-        print(f"(CC0, from the bpy wheel: {environment_dir()}; --environment NAME[:DEG] turns it DEG degrees about the vertical)")
+            print(
+                f"{name:<10} {X}x{Y} px, mean radiance {float(light.texture.data.mean()):.3g}, peak {light.texture.max:.3g}"
+            )
+        print(
+            f"(CC0, from the bpy wheel: {environment_dir()}; --environment NAME[:DEG] turns it DEG degrees about the vertical)"
+        )
         return EXIT_OK
     if args.action == "list":
         scenes = scene_index()
@@ -140,20 +193,24 @@ def cmd_scenes(args) -> int:
         print(f"  --set {key}={value!r}")
     scene = build_scene(args.name)
     cam = scene.camera
-    print(f"  camera: {cam.V}x{cam.H} views of {size_text(*cam.resolution)}, baseline {cam.baseline_m[0] * 1000:g} mm, focus {cam.focus_distance_m:g} m")
+    print(
+        f"  camera: {cam.V}x{cam.H} views of {size_text(*cam.resolution)}, baseline {cam.baseline_m[0] * 1000:g} mm, focus {cam.focus_distance_m:g} m"
+    )
     for obj in scene.objects:
-        print(f"  label {obj.label:>3}  {obj.name:<16} {obj.shape.kind:<12} {type(obj.material).__name__:<15} {len(obj.shape.mesh.faces)} triangles")
+        print(
+            f"  label {obj.label:>3}  {obj.name:<16} {obj.shape.kind:<12} {type(obj.material).__name__:<15} {len(obj.shape.mesh.faces)} triangles"
+        )
     return EXIT_OK
 
 
 def cmd_demo(args) -> int:
     """Render the default scene with Mitsuba, validate it, draw its contact sheet, export HCI 2016."""
-    from ..interop import export_lightfield
-    from ..lightfield import LightField
-    from ..preview import contact_sheet
-    from ..render import RenderSettings, render_lightfield
-    from ..scene.scripts import build_scene
-    from ..validate import validate
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.core.preview import contact_sheet
+    from lfsynth.core.validate import validate
+    from lfsynth.interop import export_lightfield
+    from lfsynth.synthesis.render import RenderSettings, render_lightfield
+    from lfsynth.synthesis.scene.scripts import build_scene
 
     _claim_demo_folder(args.output)
     scene = build_scene("default")
@@ -186,15 +243,22 @@ def _claim_demo_folder(folder: str) -> None:
     """Create the demo folder, or take over one an earlier demo wrote: every run replaces the
     demo's own outputs, and a folder holding anything else is refused (nothing of the user's
     is lost)."""
-    from ..outputs import MARKER, read_marker, write_marker
+    from lfsynth.core.outputs import MARKER, read_marker, write_marker
 
     if os.path.exists(folder):
         if not os.path.isdir(folder):
             raise InputError(folder, "exists and is not a folder; the demo writes a folder")
         entries = sorted(e for e in os.listdir(folder) if e != MARKER)
         marker = read_marker(folder)
-        foreign = [e for e in entries if not DEMO_FILES.match(e)] if marker and marker.get("kind") == "demo" else entries
+        foreign = (
+            [e for e in entries if not DEMO_FILES.match(e)]
+            if marker and marker.get("kind") == "demo"
+            else entries
+        )
         if foreign:
-            raise InputError(folder, f"holds {', '.join(foreign[:3])}, which no earlier lfsynth demo marked as its own; remove them or give the demo another folder (-o)")
+            raise InputError(
+                folder,
+                f"holds {', '.join(foreign[:3])}, which no earlier lfsynth demo marked as its own; remove them or give the demo another folder (-o)",
+            )
     os.makedirs(folder, exist_ok=True)
     write_marker(folder, "demo", ["default.h5", "default.png", "default_hci2016/"])

@@ -5,6 +5,13 @@ Each format module has ``import_<format>(src, out_path, ...)`` writing an lfsynt
 ``export_<format>(lf, dst, ...)`` writing the format from an opened :class:`~lfsynth.LightField`.
 :func:`detect_format` tells the format of a path.
 """
-from .detect import FORMATS, IMPORT_FORMATS, detect_format, export_lightfield, import_lightfield
+
+from lfsynth.interop.detect import (
+    FORMATS,
+    IMPORT_FORMATS,
+    detect_format,
+    export_lightfield,
+    import_lightfield,
+)
 
 __all__ = ["FORMATS", "IMPORT_FORMATS", "detect_format", "export_lightfield", "import_lightfield"]

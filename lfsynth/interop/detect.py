@@ -1,16 +1,17 @@
 """Which format a path holds, and dispatch of import/export by format name."""
+
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import h5py
 
-from ..errors import InputError
-from ..hdf5 import file_errors, open_h5
-from ..lightfield import LightField
-from . import folder, hci2013, hci2016, stanford
+from lfsynth.core.errors import InputError
+from lfsynth.core.hdf5 import file_errors, open_h5
+from lfsynth.core.lightfield import LightField
+from lfsynth.interop import folder, hci2013, hci2016, stanford
 
 #: Formats that ``lfsynth export`` writes.
 FORMATS = ("hci2016", "hci2013", "stanford")
@@ -48,15 +49,23 @@ def detect_format(path: str | os.PathLike) -> str:
             return "stanford"
         if any(folder.scan(p, pattern) for _, pattern in folder.LAYOUTS):
             return "folder"
-        raise InputError(p, "folder is neither an HCI 2016 scene (parameters.cfg), a Stanford archive folder (out_RR_CC_*.png) nor views named R_C.png or NNNN_RR_CC.png (name others with --format folder --pattern)")
+        raise InputError(
+            p,
+            "folder is neither an HCI 2016 scene (parameters.cfg), a Stanford archive folder (out_RR_CC_*.png) nor views named R_C.png or NNNN_RR_CC.png (name others with --format folder --pattern)",
+        )
     if _is_hdf5(p):
         with open_h5(p) as f, file_errors(os.fspath(p)):
             if "LF" in f and "focalLength" in f.attrs:
                 return "hci2013"
             if "lfsynth_format" in f.attrs:
                 raise InputError(p, "is already an lfsynth light field")
-        raise InputError(p, "HDF5 file is not an HCI 2013 lf.h5 (dataset LF and attribute focalLength expected)")
-    raise InputError(p, "not a light-field format lfsynth detects (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder, folder of views; an ESLF image needs --format eslf)")
+        raise InputError(
+            p, "HDF5 file is not an HCI 2013 lf.h5 (dataset LF and attribute focalLength expected)"
+        )
+    raise InputError(
+        p,
+        "not a light-field format lfsynth detects (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder, folder of views; an ESLF image needs --format eslf)",
+    )
 
 
 def _is_hdf5(path: Path) -> bool:
@@ -68,7 +77,9 @@ def _is_hdf5(path: Path) -> bool:
     return b"\x89HDF\r\n\x1a\n" in head[:8] or h5py.is_hdf5(path)
 
 
-def import_lightfield(src: str | os.PathLike, out_path: str | os.PathLike, fmt: str | None = None, **options) -> str:
+def import_lightfield(
+    src: str | os.PathLike, out_path: str | os.PathLike, fmt: str | None = None, **options
+) -> str:
     """Import ``src`` (format ``fmt`` or detected) into an lfsynth light field at ``out_path``."""
     fmt = fmt or detect_format(src)
     if fmt not in IMPORTERS:

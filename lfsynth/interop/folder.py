@@ -15,23 +15,24 @@ blocks interleave the views: pixel ``(y, x)`` belongs to view ``(y mod n, x mod 
 ``(y div n, x div n)``, ``n = 14`` for its Illum sets. ``central`` keeps the central ``k × k`` views
 (the outer ones are vignetted dark).
 """
+
 from __future__ import annotations
 
 import os
 import re
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from .. import limits
-from ..camera import CameraGrid
-from ..errors import InputError, size_text
-from ..job import LightFieldJob
-from ..paths import check_links
-from ..schema import GZIP_LEVEL
-from .images import image_header, read_image, to_uint8
+from lfsynth.core import limits
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.errors import InputError, size_text
+from lfsynth.core.images import image_header, read_image, to_uint8
+from lfsynth.core.job import LightFieldJob
+from lfsynth.core.paths import check_links
+from lfsynth.core.schema import GZIP_LEVEL
 
 #: Layouts detected in a folder, in this order: name, file-name pattern. (Stanford archive
 #: folders, ``out_{row}_{col}_{y}_{x}_.png``, have their own importer, which reads the positions.)
@@ -53,7 +54,10 @@ def pattern_regex(pattern: str) -> re.Pattern:
     fields = re.findall(r"\{(\w*)\}", pattern)
     unknown = sorted(set(fields) - {"row", "col", "index", "y", "x", "ext"})
     if unknown:
-        raise InputError("--pattern", f"{pattern!r}: unknown field(s) {', '.join('{' + f + '}' for f in unknown)} (row, col, index, y, x, ext)")
+        raise InputError(
+            "--pattern",
+            f"{pattern!r}: unknown field(s) {', '.join('{' + f + '}' for f in unknown)} (row, col, index, y, x, ext)",
+        )
     if "row" not in fields or "col" not in fields or len(fields) != len(set(fields)):
         raise InputError("--pattern", f"{pattern!r}: a pattern names {{row}} and {{col}} once each")
     out = ""
@@ -85,7 +89,9 @@ def scan(folder: str | os.PathLike, pattern: str) -> dict[tuple[int, int], Path]
             continue
         key = (int(m.group("row")), int(m.group("col")))
         if key in found:
-            raise InputError(path, f"second image for row {key[0]}, column {key[1]} (also {found[key].name})")
+            raise InputError(
+                path, f"second image for row {key[0]}, column {key[1]} (also {found[key].name})"
+            )
         found[key] = path
     return found
 
@@ -100,10 +106,14 @@ def detect_layout(folder: str | os.PathLike) -> tuple[str, str]:
         if scan(folder, pattern):
             return name, pattern
     shown = ", ".join(p.replace("{ext}", "png") for _, p in LAYOUTS)
-    raise InputError(folder, f"no view images named in a known layout ({shown}); name yours with --pattern")
+    raise InputError(
+        folder, f"no view images named in a known layout ({shown}); name yours with --pattern"
+    )
 
 
-def grid_of(folder, found: dict[tuple[int, int], Path], first: int | None = None) -> tuple[int, int, int, int]:
+def grid_of(
+    folder, found: dict[tuple[int, int], Path], first: int | None = None
+) -> tuple[int, int, int, int]:
     """(first row, first column, rows, columns) of the views found: the full rectangle from the
     smallest to the largest index.
 
@@ -118,8 +128,13 @@ def grid_of(folder, found: dict[tuple[int, int], Path], first: int | None = None
     V, H = rows[-1] - r0 + 1, cols[-1] - c0 + 1
     limits.check_grid(folder, V, H, "grid of the file names")
     if len(found) < V * H:
-        missing = [(r, c) for r in range(r0, r0 + V) for c in range(c0, c0 + H) if (r, c) not in found]
-        raise InputError(folder, f"{len(missing)} of {V * H} views of the {V}x{H} grid (rows {r0}-{r0 + V - 1}, columns {c0}-{c0 + H - 1}) missing, e.g. row {missing[0][0]}, column {missing[0][1]}")
+        missing = [
+            (r, c) for r in range(r0, r0 + V) for c in range(c0, c0 + H) if (r, c) not in found
+        ]
+        raise InputError(
+            folder,
+            f"{len(missing)} of {V * H} views of the {V}x{H} grid (rows {r0}-{r0 + V - 1}, columns {c0}-{c0 + H - 1}) missing, e.g. row {missing[0][0]}, column {missing[0][1]}",
+        )
     return r0, c0, V, H
 
 
@@ -132,25 +147,52 @@ def check_sizes(found: dict) -> tuple[int, int, int]:
     paths = [found[k] for k in sorted(found)]
     expected = image_header(paths[0])
     limits.check_pixels(paths[0], expected[0], expected[1], "view")
-    limits.check_total_pixels(paths[0].parent, len(paths) * expected[0] * expected[1], len(paths), "views")  # all alike, or refused below
+    limits.check_total_pixels(
+        paths[0].parent, len(paths) * expected[0] * expected[1], len(paths), "views"
+    )  # all alike, or refused below
     for path in paths[1:]:
         this = image_header(path)
         if this != expected:
-            raise InputError(path, f"is {size_text(*this[:2])} with {this[2]} channel(s), {paths[0].name} is {size_text(*expected[:2])} with {expected[2]}")
+            raise InputError(
+                path,
+                f"is {size_text(*this[:2])} with {this[2]} channel(s), {paths[0].name} is {size_text(*expected[:2])} with {expected[2]}",
+            )
     return expected
 
 
-def _camera(folder, grid, resolution, focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm) -> CameraGrid:
-    warnings.warn(f"{folder}: the views carry no intrinsics or baseline; assuming {focal_length_mm:g} mm on a {sensor_size_mm:g} mm sensor, a {baseline_mm:g} mm baseline, zero disparity at {focus_distance_m:g} m")
+def _camera(
+    folder, grid, resolution, focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm
+) -> CameraGrid:
+    warnings.warn(
+        f"{folder}: the views carry no intrinsics or baseline; assuming {focal_length_mm:g} mm on a {sensor_size_mm:g} mm sensor, a {baseline_mm:g} mm baseline, zero disparity at {focus_distance_m:g} m"
+    )
     try:
-        return CameraGrid(grid=grid, resolution=resolution, baseline_m=(baseline_mm * 1e-3, baseline_mm * 1e-3), focal_length_mm=focal_length_mm, sensor_size_mm=sensor_size_mm,
-                          focus_distance_m=focus_distance_m)
+        return CameraGrid(
+            grid=grid,
+            resolution=resolution,
+            baseline_m=(baseline_mm * 1e-3, baseline_mm * 1e-3),
+            focal_length_mm=focal_length_mm,
+            sensor_size_mm=sensor_size_mm,
+            focus_distance_m=focus_distance_m,
+        )
     except ValueError as exc:
         raise InputError(folder, str(exc)) from None
 
 
-def import_folder(src: str | os.PathLike, out_path: str | os.PathLike, *, pattern: str | None = None, first: int | None = None, focal_length_mm: float = 50.0, sensor_size_mm: float = 36.0,
-                  focus_distance_m: float = float("inf"), baseline_mm: float = 1.0, overwrite: bool = False, compression: int = GZIP_LEVEL, on_view: Callable[[int, int], None] | None = None) -> str:
+def import_folder(
+    src: str | os.PathLike,
+    out_path: str | os.PathLike,
+    *,
+    pattern: str | None = None,
+    first: int | None = None,
+    focal_length_mm: float = 50.0,
+    sensor_size_mm: float = 36.0,
+    focus_distance_m: float = float("inf"),
+    baseline_mm: float = 1.0,
+    overwrite: bool = False,
+    compression: int = GZIP_LEVEL,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
     """Import a folder of view images (see the module docstring) into an lfsynth light field.
 
     Args:
@@ -167,23 +209,58 @@ def import_folder(src: str | os.PathLike, out_path: str | os.PathLike, *, patter
         raise InputError(folder, f"no images named {pattern!r}")
     r0, c0, V, H = grid_of(folder, found, first)
     Y, X, C = check_sizes(found)
-    camera = _camera(folder, (V, H), (Y, X), focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm)
-    meta = {"provenance": {"format": "folder", "source": str(folder.resolve()), "layout": layout, "pattern": pattern, "first_row": r0, "first_col": c0, "grid_starts_at": first,
-                           "subset": first is not None and (r0, c0) != (first, first), "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"]}}
-    with job.writer(camera, channels=min(C, 3) if C != 1 else 1, source="folder", scene=folder.name, meta=meta, compression=compression) as writer:
+    camera = _camera(
+        folder, (V, H), (Y, X), focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm
+    )
+    meta = {
+        "provenance": {
+            "format": "folder",
+            "source": str(folder.resolve()),
+            "layout": layout,
+            "pattern": pattern,
+            "first_row": r0,
+            "first_col": c0,
+            "grid_starts_at": first,
+            "subset": first is not None and (r0, c0) != (first, first),
+            "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"],
+        }
+    }
+    with job.writer(
+        camera,
+        channels=min(C, 3) if C != 1 else 1,
+        source="folder",
+        scene=folder.name,
+        meta=meta,
+        compression=compression,
+    ) as writer:
         for v, h in writer.pending():
             path = found[(r0 + v, c0 + h)]
             image = read_image(path)
             if image.shape != (Y, X, C):
-                raise InputError(path, f"decodes to {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), not {size_text(Y, X)} with {C}")
+                raise InputError(
+                    path,
+                    f"decodes to {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), not {size_text(Y, X)} with {C}",
+                )
             writer.write_view(v, h, to_uint8(image[..., :3] if C == 4 else image, path))
             if on_view:
                 on_view(v, h)
     return job.out
 
 
-def import_eslf(src: str | os.PathLike, out_path: str | os.PathLike, *, views: int = 14, central: int | None = None, focal_length_mm: float = 50.0, sensor_size_mm: float = 36.0,
-                focus_distance_m: float = float("inf"), baseline_mm: float = 0.1, overwrite: bool = False, compression: int = GZIP_LEVEL, on_view: Callable[[int, int], None] | None = None) -> str:
+def import_eslf(
+    src: str | os.PathLike,
+    out_path: str | os.PathLike,
+    *,
+    views: int = 14,
+    central: int | None = None,
+    focal_length_mm: float = 50.0,
+    sensor_size_mm: float = 36.0,
+    focus_distance_m: float = float("inf"),
+    baseline_mm: float = 0.1,
+    overwrite: bool = False,
+    compression: int = GZIP_LEVEL,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
     """Import a Lytro ESLF image (``views × views`` interleaved views, see the module docstring).
 
     Args:
@@ -196,18 +273,36 @@ def import_eslf(src: str | os.PathLike, out_path: str | os.PathLike, *, views: i
         raise InputError("--views", f"{views}: a positive number of views per axis")
     keep = views if central is None else central
     if not (isinstance(keep, int) and 1 <= keep <= views and (views - keep) % 2 == 0):
-        raise InputError("--central", f"{keep}: between 1 and {views}, with as many views dropped on each side ({views} - central even)")
+        raise InputError(
+            "--central",
+            f"{keep}: between 1 and {views}, with as many views dropped on each side ({views} - central even)",
+        )
     height, width, channels = image_header(path)
     if height % views or width % views:
-        raise InputError(path, f"is {size_text(height, width)}, not a multiple of {views} views per axis (--views)")
+        raise InputError(
+            path,
+            f"is {size_text(height, width)}, not a multiple of {views} views per axis (--views)",
+        )
     limits.check_grid(path, keep, keep, "views")
     image = read_image(path)
     Y, X = height // views, width // views
     skip = (views - keep) // 2
-    camera = _camera(path, (keep, keep), (Y, X), focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm)
-    meta = {"provenance": {"format": "eslf", "source": str(path.resolve()), "views_interleaved": views, "central": keep, "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"]}}
+    camera = _camera(
+        path, (keep, keep), (Y, X), focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm
+    )
+    meta = {
+        "provenance": {
+            "format": "eslf",
+            "source": str(path.resolve()),
+            "views_interleaved": views,
+            "central": keep,
+            "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"],
+        }
+    }
     C = 1 if channels == 1 else 3
-    with job.writer(camera, channels=C, source="eslf", scene=path.stem, meta=meta, compression=compression) as writer:
+    with job.writer(
+        camera, channels=C, source="eslf", scene=path.stem, meta=meta, compression=compression
+    ) as writer:
         for v, h in writer.pending():
             view = image[skip + v :: views, skip + h :: views][:Y, :X, :C]
             writer.write_view(v, h, to_uint8(np.ascontiguousarray(view), path))

@@ -6,8 +6,9 @@ view), ``gt_disp_lowres_CamNNN.pfm`` / ``gt_depth_lowres_CamNNN.pfm`` (every vie
 ``valid_mask.png`` and ``objectids_highres.png`` (centre view; the high-resolution ids are
 ``depth_map_scale`` times the image size and are sampled at the low-resolution pixel centres),
 and the benchmark's evaluation data ``gt_disp_highres.pfm``, ``mask_<name>_lowres.png`` and
-``mask_<name>_highres.png`` (kept as they are in ``/benchmark``, :mod:`lfsynth.regions`).
+``mask_<name>_highres.png`` (kept as they are in ``/benchmark``, :mod:`lfsynth.core.regions`).
 """
+
 from __future__ import annotations
 
 import configparser
@@ -15,22 +16,22 @@ import io
 import math
 import os
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from .. import limits, regions
-from ..camera import CameraGrid
-from ..errors import InputError, size_text
-from ..job import LightFieldJob
-from ..jsontext import parse_json
-from ..lightfield import LightField
-from ..outputs import atomic_output
-from ..paths import check_links
-from ..schema import GZIP_LEVEL
-from .images import image_header, read_image, write_image
-from .pfm import read_pfm, write_pfm
+from lfsynth.core import limits, regions
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.errors import InputError, size_text
+from lfsynth.core.images import image_header, read_image, write_image
+from lfsynth.core.job import LightFieldJob
+from lfsynth.core.jsontext import parse_json
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.outputs import atomic_output
+from lfsynth.core.paths import check_links
+from lfsynth.core.pfm import read_pfm, write_pfm
+from lfsynth.core.schema import GZIP_LEVEL
 
 CFG_NAME = "parameters.cfg"
 #: Largest parameters.cfg read (the benchmark's own are under 1 KB).
@@ -38,18 +39,39 @@ MAX_CFG_BYTES = 1 << 20
 
 #: Numeric keys every parameters.cfg must have, by section.
 REQUIRED_KEYS = {
-    "intrinsics": ("focal_length_mm", "image_resolution_x_px", "image_resolution_y_px", "sensor_size_mm"),
+    "intrinsics": (
+        "focal_length_mm",
+        "image_resolution_x_px",
+        "image_resolution_y_px",
+        "sensor_size_mm",
+    ),
     "extrinsics": (
-        "num_cams_x", "num_cams_y", "baseline_mm", "focus_distance_m",
-        "center_cam_x_m", "center_cam_y_m", "center_cam_z_m",
-        "center_cam_rx_rad", "center_cam_ry_rad", "center_cam_rz_rad",
+        "num_cams_x",
+        "num_cams_y",
+        "baseline_mm",
+        "focus_distance_m",
+        "center_cam_x_m",
+        "center_cam_y_m",
+        "center_cam_z_m",
+        "center_cam_rx_rad",
+        "center_cam_ry_rad",
+        "center_cam_rz_rad",
     ),
 }
 #: Optional keys that must be numeric when present.
 NUMERIC_OPTIONAL = {
     "intrinsics": ("fstop",),
     "extrinsics": ("offset",),
-    "meta": ("cycles_seed", "disp_min", "disp_max", "frustum_disp_min", "frustum_disp_max", "depth_map_scale", "foreground_disparity", "background_disparity"),
+    "meta": (
+        "cycles_seed",
+        "disp_min",
+        "disp_max",
+        "frustum_disp_min",
+        "frustum_disp_max",
+        "depth_map_scale",
+        "foreground_disparity",
+        "background_disparity",
+    ),
 }
 INTEGER_KEYS = {"image_resolution_x_px", "image_resolution_y_px", "num_cams_x", "num_cams_y"}
 
@@ -86,11 +108,17 @@ def read_cfg(path: str | os.PathLike) -> tuple[dict[str, dict[str, str]], dict[s
                 try:
                     values[key] = float(text)
                 except ValueError:
-                    raise InputError(path, f"[{section}] {key} = {text!r:.40} is not a number") from None
+                    raise InputError(
+                        path, f"[{section}] {key} = {text!r:.40} is not a number"
+                    ) from None
                 if not math.isfinite(values[key]) and key != "focus_distance_m":
-                    raise InputError(path, f"[{section}] {key} = {text!r:.40} is not a finite number")
+                    raise InputError(
+                        path, f"[{section}] {key} = {text!r:.40} is not a finite number"
+                    )
                 if key in INTEGER_KEYS and (not values[key].is_integer() or values[key] < 1):
-                    raise InputError(path, f"[{section}] {key} = {text!r} is not a positive integer")
+                    raise InputError(
+                        path, f"[{section}] {key} = {text!r} is not a positive integer"
+                    )
     for key in ("focal_length_mm", "sensor_size_mm", "focus_distance_m"):
         if not values[key] > 0:
             raise InputError(path, f"{key} = {raw_value(raw, key)} must be > 0")
@@ -131,19 +159,31 @@ def import_hci2016(
     except ValueError as exc:
         raise InputError(folder / CFG_NAME, str(exc)) from None
     V, H = camera.grid
-    limits.check_total_pixels(folder / CFG_NAME, V * H * camera.resolution[0] * camera.resolution[1], V * H, "views")
+    limits.check_total_pixels(
+        folder / CFG_NAME, V * H * camera.resolution[0] * camera.resolution[1], V * H, "views"
+    )
     names = [view_name(i) for i in range(V * H)]
     missing = [n for n in names if not (folder / n).is_file()]
     if missing:
-        raise InputError(folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}")
+        raise InputError(
+            folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}"
+        )
     for name in names:  # every view's header before anything is written
         height, width, _ = image_header(folder / name)
         if (height, width) != camera.resolution:
-            raise InputError(folder / name, f"is {size_text(height, width)}, expected {size_text(*camera.resolution)} from {CFG_NAME}")
+            raise InputError(
+                folder / name,
+                f"is {size_text(height, width)}, expected {size_text(*camera.resolution)} from {CFG_NAME}",
+            )
     gt = _read_gt(folder, camera, raw)
     per_view = gt.pop("per_view")
     scene = raw.get("meta", {}).get("scene", folder.name)
-    benchmark = regions.read_hci_folder(folder, camera.resolution, values.get("depth_map_scale", regions.HIGHRES_SCALE), raw.get("meta", {}).get("stratified", scene))
+    benchmark = regions.read_hci_folder(
+        folder,
+        camera.resolution,
+        values.get("depth_map_scale", regions.HIGHRES_SCALE),
+        raw.get("meta", {}).get("stratified", scene),
+    )
     if benchmark is not None:
         benchmark.foreground_disparity = values.get("foreground_disparity", math.nan)
         benchmark.background_disparity = values.get("background_disparity", math.nan)
@@ -171,7 +211,10 @@ def import_hci2016(
             path = folder / names[v * H + h]
             image = first if (v, h) == (0, 0) else read_image(path)
             if image.shape[:2] != camera.resolution:
-                raise InputError(path, f"is {size_text(*image.shape[:2])}, expected {size_text(*camera.resolution)} from {CFG_NAME}")
+                raise InputError(
+                    path,
+                    f"is {size_text(*image.shape[:2])}, expected {size_text(*camera.resolution)} from {CFG_NAME}",
+                )
             if image.shape[2] != channels:
                 raise InputError(path, f"has {image.shape[2]} channels, {names[0]} has {channels}")
             if image.dtype != np.uint8:
@@ -189,7 +232,9 @@ def _read_pfm_checked(path: Path, camera: CameraGrid) -> np.ndarray:
     if data.ndim != 2:
         raise InputError(path, "is a 3-channel PFM, expected 1 channel (Pf)")
     if data.shape != camera.resolution:
-        raise InputError(path, f"is {size_text(*data.shape[:2])}, expected {size_text(*camera.resolution)}")
+        raise InputError(
+            path, f"is {size_text(*data.shape[:2])}, expected {size_text(*camera.resolution)}"
+        )
     return data
 
 
@@ -203,7 +248,9 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
     have_depth_all = all(p.is_file() for p in depth_all)
     some = sum(p.is_file() for p in disp_all)
     if 0 < some < n:
-        warnings.warn(f"{folder}: only {some} of {n} per-view disparity PFMs; using the centre-view GT")
+        warnings.warn(
+            f"{folder}: only {some} of {n} per-view disparity PFMs; using the centre-view GT"
+        )
     reference: dict[str, np.ndarray] = {}
     all_names: list[str] = []
     result: dict = {}
@@ -214,10 +261,16 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
             depth = _read_pfm_checked(depth_path, camera)
             expected = camera.disparity_from_depth(depth)
             if np.nanmax(np.abs(expected - disparity), initial=0) > 1e-3:
-                warnings.warn(f"{depth_path}: depth disagrees with {disp_path.name} by more than 1e-3 px")
+                warnings.warn(
+                    f"{depth_path}: depth disagrees with {disp_path.name} by more than 1e-3 px"
+                )
         else:
             depth = camera.depth_from_disparity(disparity).astype(np.float32)
-        return {"depth": depth, "disparity": disparity, "valid": np.isfinite(depth) & np.isfinite(disparity)}
+        return {
+            "depth": depth,
+            "disparity": disparity,
+            "valid": np.isfinite(depth) & np.isfinite(disparity),
+        }
 
     if have_disp_all:
         all_names = ["depth", "disparity", "valid"]
@@ -230,12 +283,21 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
         per_view = lambda v, h: {}  # noqa: E731
         centre = folder / "gt_disp_lowres.pfm"
         if centre.is_file():
-            reference.update(depth_and_disparity(centre, folder / "gt_depth_lowres.pfm", (folder / "gt_depth_lowres.pfm").is_file()))
+            reference.update(
+                depth_and_disparity(
+                    centre,
+                    folder / "gt_depth_lowres.pfm",
+                    (folder / "gt_depth_lowres.pfm").is_file(),
+                )
+            )
     mask_path = folder / "valid_mask.png"
     if mask_path.is_file():
         mask = read_image(mask_path)[..., 0] > 0
         if mask.shape != camera.resolution:
-            raise InputError(mask_path, f"is {size_text(*mask.shape[:2])}, expected {size_text(*camera.resolution)}")
+            raise InputError(
+                mask_path,
+                f"is {size_text(*mask.shape[:2])}, expected {size_text(*camera.resolution)}",
+            )
         if "valid" in reference:
             reference["valid"] &= mask
         else:
@@ -244,7 +306,9 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
     if ids_path.is_file():
         ids = read_image(ids_path)[..., 0]
         reference["labels"] = _downsample_ids(ids, camera, ids_path)
-        result["label_names"] = {int(i): f"object_{int(i)}" for i in np.unique(reference["labels"]) if i != 0}
+        result["label_names"] = {
+            int(i): f"object_{int(i)}" for i in np.unique(reference["labels"]) if i != 0
+        }
     # a valid mask without reference depth (per-view GT): it refines the centre view's validity
     if "valid_mask" in reference:
         mask = reference.pop("valid_mask")
@@ -257,7 +321,9 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
                 gt["valid"] = gt["valid"] & mask
             return gt
 
-    result.update(per_view=per_view, all_names=all_names, reference=reference, reference_names=list(reference))
+    result.update(
+        per_view=per_view, all_names=all_names, reference=reference, reference_names=list(reference)
+    )
     return result
 
 
@@ -267,7 +333,9 @@ def _downsample_ids(ids: np.ndarray, camera: CameraGrid, path: Path) -> np.ndarr
     if (y, x) == (Y, X):
         return ids.astype(np.uint16)
     if y % Y or x % X or y // Y != x // X:
-        raise InputError(path, f"is {size_text(y, x)}, not an integer multiple of the {size_text(Y, X)} views")
+        raise InputError(
+            path, f"is {size_text(y, x)}, not an integer multiple of the {size_text(Y, X)} views"
+        )
     k = y // Y
     return ids[k // 2 :: k, k // 2 :: k].astype(np.uint16)
 
@@ -290,13 +358,31 @@ def cfg_text(lf: LightField) -> str:
     """``parameters.cfg`` text for an opened light field."""
     camera = lf.camera
     params = camera.to_hci2016()
-    original = lf.meta("provenance").get("cfg", {}) if lf.meta("provenance").get("format") == "hci2016" else {}
+    original = (
+        lf.meta("provenance").get("cfg", {})
+        if lf.meta("provenance").get("format") == "hci2016"
+        else {}
+    )
     sections = {
-        "intrinsics": ["focal_length_mm", "image_resolution_x_px", "image_resolution_y_px", "sensor_size_mm", "fstop"],
+        "intrinsics": [
+            "focal_length_mm",
+            "image_resolution_x_px",
+            "image_resolution_y_px",
+            "sensor_size_mm",
+            "fstop",
+        ],
         "extrinsics": [
-            "num_cams_x", "num_cams_y", "baseline_mm", "focus_distance_m",
-            "center_cam_x_m", "center_cam_y_m", "center_cam_z_m",
-            "center_cam_rx_rad", "center_cam_ry_rad", "center_cam_rz_rad", "offset",
+            "num_cams_x",
+            "num_cams_y",
+            "baseline_mm",
+            "focus_distance_m",
+            "center_cam_x_m",
+            "center_cam_y_m",
+            "center_cam_z_m",
+            "center_cam_rx_rad",
+            "center_cam_ry_rad",
+            "center_cam_rz_rad",
+            "offset",
         ],
     }
     parser = configparser.ConfigParser(interpolation=None)
@@ -310,7 +396,9 @@ def cfg_text(lf: LightField) -> str:
                 parser.set(section, key, format_value(params[key], given.get(key)))
             elif key in given:
                 parser.set(section, key, given[key])
-            elif key == "fstop":  # lfsynth's cameras are pinholes: the benchmark's all-in-focus value
+            elif (
+                key == "fstop"
+            ):  # lfsynth's cameras are pinholes: the benchmark's all-in-focus value
                 parser.set(section, key, "100.0")
         for key, text in given.items():  # keys of newer writers, kept verbatim
             if not parser.has_option(section, key):
@@ -319,7 +407,12 @@ def cfg_text(lf: LightField) -> str:
     if not meta:
         versions = parse_json(lf.attrs.get("versions", "{}"), lf.path, "the versions attribute")
         version = versions.get("lfsynth", "")
-        meta = {"scene": lf.scene, "category": lf.category, "date": str(lf.attrs.get("created", ""))[:10], "version": f"lfsynth {version}"}
+        meta = {
+            "scene": lf.scene,
+            "category": lf.category,
+            "date": str(lf.attrs.get("created", ""))[:10],
+            "version": f"lfsynth {version}",
+        }
         if "disparity" in lf.gt_names():
             d = lf.gt("disparity")
             if np.isfinite(d).any():
@@ -330,9 +423,13 @@ def cfg_text(lf: LightField) -> str:
                 meta["frustum_disp_max"] = repr(float(np.ceil(2.0 * np.nanmax(d)) / 2.0))
         meta.update(authors="lfsynth", contact="")
     # the benchmark's toolkit reads the high-res GT's scale unconditionally: the scale of the
-    # light field's high-resolution GT (lfsynth.regions), else 1 (the object ids at the views' size)
+    # light field's high-resolution GT (lfsynth.core.regions), else 1 (the object ids at the views' size)
     benchmark = regions.attributes(lf)
-    meta["depth_map_scale"] = repr(float(benchmark.scale)) if benchmark is not None else meta.get("depth_map_scale", "1.0")
+    meta["depth_map_scale"] = (
+        repr(float(benchmark.scale))
+        if benchmark is not None
+        else meta.get("depth_map_scale", "1.0")
+    )
     if benchmark is not None and benchmark.stratified and benchmark.stratified != meta.get("scene"):
         # lfsynth's analogue of a stratified benchmark scene (keys the toolkit does not read)
         meta["stratified"] = benchmark.stratified
@@ -352,7 +449,13 @@ def cfg_text(lf: LightField) -> str:
     return out.getvalue()
 
 
-def export_hci2016(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
+def export_hci2016(
+    lf: LightField,
+    dst: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
     """Write an HCI 2016 benchmark folder at ``dst`` (atomically: built beside it, then renamed)."""
     try:
         cfg = cfg_text(lf)
@@ -391,7 +494,10 @@ def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
         labels = lf.gt("labels", *ref)
         k = _ids_scale(cfg)
         labels = np.repeat(np.repeat(labels, k, axis=0), k, axis=1)
-        write_image(tmp / "objectids_highres.png", labels.astype(np.uint8 if labels.max() < 256 else np.uint16))
+        write_image(
+            tmp / "objectids_highres.png",
+            labels.astype(np.uint8 if labels.max() < 256 else np.uint16),
+        )
 
 
 def _ids_scale(cfg: str) -> int:

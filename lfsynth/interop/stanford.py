@@ -6,27 +6,31 @@ and the camera position on the gantry (``y``, ``x``, in the archive's units, tak
 here). The archive gives no intrinsics; the importer takes them as options and records that
 they were assumed. The baseline is the median spacing of the positions.
 """
+
 from __future__ import annotations
 
 import os
 import re
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..camera import CameraGrid
-from ..errors import InputError, size_text
-from ..job import LightFieldJob
-from ..lightfield import LightField
-from ..outputs import atomic_output
-from ..paths import check_links
-from ..schema import GZIP_LEVEL
-from .folder import check_sizes, grid_of
-from .images import read_image, to_uint8, write_image
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.errors import InputError, size_text
+from lfsynth.core.images import read_image, to_uint8, write_image
+from lfsynth.core.job import LightFieldJob
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.outputs import atomic_output
+from lfsynth.core.paths import check_links
+from lfsynth.core.schema import GZIP_LEVEL
+from lfsynth.interop.folder import check_sizes, grid_of
 
-NAME = re.compile(r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$", re.I)
+NAME = re.compile(
+    r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$",
+    re.I,
+)
 
 
 def scan_folder(folder: str | os.PathLike) -> dict[tuple[int, int], tuple[Path, float, float]]:
@@ -41,7 +45,9 @@ def scan_folder(folder: str | os.PathLike) -> dict[tuple[int, int], tuple[Path, 
         if m:
             key = (int(m.group(1)), int(m.group(2)))
             if key in found:
-                raise InputError(path, f"second image for grid position {key} (also {found[key][0].name})")
+                raise InputError(
+                    path, f"second image for grid position {key} (also {found[key][0].name})"
+                )
             found[key] = (path, float(m.group(3)), float(m.group(4)))
     return found
 
@@ -76,7 +82,9 @@ def import_stanford(
     bx, by = grid_spacing(folder, xs, ys)
     bx, by = bx * position_unit_m, by * position_unit_m
     first_path = found[(0, 0)][0]
-    check_sizes({key: value[0] for key, value in found.items()})  # every view's header before anything is written
+    check_sizes(
+        {key: value[0] for key, value in found.items()}
+    )  # every view's header before anything is written
     first = read_image(first_path)
     warnings.warn(
         f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a {sensor_size_mm} mm sensor"
@@ -102,14 +110,21 @@ def import_stanford(
     }
     channels = first.shape[2]
     with job.writer(
-        camera, channels=channels, source="stanford", scene=folder.name, meta=meta,
+        camera,
+        channels=channels,
+        source="stanford",
+        scene=folder.name,
+        meta=meta,
         compression=compression,
     ) as writer:
         for v, h in writer.pending():
             path = found[(v, h)][0]
             image = first if (v, h) == (0, 0) else read_image(path)
             if image.shape != first.shape:
-                raise InputError(path, f"is {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), {first_path.name} is {size_text(*first.shape[:2])} with {channels}")
+                raise InputError(
+                    path,
+                    f"is {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), {first_path.name} is {size_text(*first.shape[:2])} with {channels}",
+                )
             writer.write_view(v, h, to_uint8(image, path))
             if on_view:
                 on_view(v, h)
@@ -138,17 +153,34 @@ def grid_spacing(folder, xs: np.ndarray, ys: np.ndarray, rtol: float = 0.25) -> 
         median = float(np.median(np.abs(step)))
         direction = "row" if axis == 1 else "column"
         if median == 0:
-            raise InputError(folder, f"camera {name} positions in the file names do not change along a grid {direction}")
+            raise InputError(
+                folder,
+                f"camera {name} positions in the file names do not change along a grid {direction}",
+            )
         if not (np.all(step > 0) or np.all(step < 0)):
-            raise InputError(folder, f"camera {name} positions in the file names do not grow steadily along every grid {direction} (they contradict the row/column numbers)")
-        if np.any(np.abs(np.abs(step) - median) > rtol * median) or np.any(np.abs(drift) > rtol * median):
-            raise InputError(folder, f"camera positions in the file names do not lie on a regular grid along the {direction}s (steps {np.abs(step).min():g}..{np.abs(step).max():g}, drift up to {np.abs(drift).max():g}, median step {median:g})")
+            raise InputError(
+                folder,
+                f"camera {name} positions in the file names do not grow steadily along every grid {direction} (they contradict the row/column numbers)",
+            )
+        if np.any(np.abs(np.abs(step) - median) > rtol * median) or np.any(
+            np.abs(drift) > rtol * median
+        ):
+            raise InputError(
+                folder,
+                f"camera positions in the file names do not lie on a regular grid along the {direction}s (steps {np.abs(step).min():g}..{np.abs(step).max():g}, drift up to {np.abs(drift).max():g}, median step {median:g})",
+            )
         steps[name] = median
     bx, by = steps.get("x", 0.0), steps.get("y", 0.0)
     return bx or by, by or bx
 
 
-def export_stanford(lf: LightField, dst: str | os.PathLike, *, overwrite: bool = False, on_view: Callable[[int, int], None] | None = None) -> str:
+def export_stanford(
+    lf: LightField,
+    dst: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    on_view: Callable[[int, int], None] | None = None,
+) -> str:
     """Write a Stanford-style folder: ``out_RR_CC_<y>_<x>_.png`` per view (positions in mm)."""
     prov = lf.meta("provenance")
     positions = np.asarray(prov["positions_yx"]) if prov.get("format") == "stanford" else None

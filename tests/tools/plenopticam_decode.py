@@ -7,6 +7,7 @@ own LFP reader, the micro-lens centres are found on the white image, the raw is 
 views; OUT.npy gets them as float32 [PATCH, PATCH, Y, X, 3] (PlenoptiCam's linear output).
 Colour equalisation, refocusing and depth are off: only the decoding is compared.
 """
+
 import os
 import sys
 

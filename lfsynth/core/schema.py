@@ -1,0 +1,137 @@
+"""Names, dtypes and shapes of the lfsynth HDF5 format, version 1 (spec: docs/format.md).
+
+Writers, readers and the validator share these tables, so the format is defined in one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FORMAT_VERSION = 1
+CONVENTION = "hci4d"
+
+#: Root attributes every complete file carries.
+ROOT_ATTRS = (
+    "lfsynth_format",
+    "convention",
+    "source",
+    "scene",
+    "category",
+    "created",
+    "versions",
+    "complete",
+)
+
+#: ``/camera`` attributes (see CameraGrid.to_attrs) and their shapes (() = scalar).
+CAMERA_ATTRS = {
+    "grid": (2,),
+    "resolution": (2,),
+    "baseline_m": (2,),
+    "focal_length_px": (),
+    "focal_length_mm": (),
+    "sensor_size_mm": (),
+    "focus_distance_m": (),
+    "disparity_offset_px": (2,),
+    "world_from_center": (4, 4),
+}
+
+#: Ground-truth datasets: name -> (dtype, trailing shape after [V, H, Y, X] or [Y, X]).
+GT_SPECS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
+    "depth": (np.dtype(np.float32), ()),
+    "disparity": (np.dtype(np.float32), ()),
+    "valid": (np.dtype(np.bool_), ()),
+    "edges": (np.dtype(np.bool_), ()),
+    "normals": (np.dtype(np.float32), (3,)),
+    "labels": (np.dtype(np.uint16), ()),
+    "material": (np.dtype(np.uint8), ()),
+    "depth_sigma": (np.dtype(np.float32), ()),
+    "disparity_vertical": (np.dtype(np.float32), ()),
+}
+
+#: Datasets of a further depth layer ``/gt/layers/<k>`` (k >= 1).
+LAYER_NAMES = ("depth", "disparity", "valid")
+#: Optional datasets of a further depth layer: the vertical EPI slope (px per view step, in the
+#: units of ``disparity``), stored where reflections and refractions are astigmatic.
+LAYER_EXTRAS = ("disparity_vertical",)
+
+#: Default material classes of ``/gt/material`` (value = index).
+MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass", "emitter")
+
+#: Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for the
+#: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).
+COVERAGE_ALL = "all"
+COVERAGE_REFERENCE = "reference"
+
+
+@dataclass(frozen=True)
+class ExtraSpec:
+    """An extra dataset of captures: dtype, number of axes, whether its first two axes are the
+    view grid (then stored one image per chunk), and what it holds."""
+
+    dtype: np.dtype
+    ndim: int
+    per_view: bool
+    doc: str
+
+
+#: Extra datasets a job may write with ``LightFieldWriter.write_extra`` (spec: docs/format.md).
+EXTRA_DATASETS: dict[str, ExtraSpec] = {
+    "capture/weight": ExtraSpec(
+        np.dtype(np.float16),
+        4,
+        True,
+        "[V, H, Y, X] white-image weight of every decoded sample, 0 outside the micro-images (lenslet raws)",
+    ),
+    "capture/virtual_depth": ExtraSpec(
+        np.dtype(np.float32),
+        2,
+        False,
+        "[Y, X] virtual depth of the micro-lens each pixel of the reference view comes from (focused plenoptic raws)",
+    ),
+    "capture/lenses": ExtraSpec(
+        np.dtype(np.float64),
+        2,
+        False,
+        "[K, 4] micro-lens centre x, y (px), lens type, chosen patch size (px) (focused plenoptic raws)",
+    ),
+}
+
+#: Per-view image-quality datasets of renders, ``/render/<name>``, written with each view: name ->
+#: (dtype, "view" for one value per view [V, H] or "image" for a map per view [V, H, Y, X], what).
+RENDER_DATASETS: dict[str, tuple[np.dtype, str, str]] = {
+    "spp": (np.dtype(np.int32), "view", "samples per pixel the view got (both halves)"),
+    "noise_p99": (
+        np.dtype(np.float32),
+        "view",
+        "99th percentile of the view's noise map, 8-bit sRGB DN (NaN: not measured)",
+    ),
+    "noise_median": (
+        np.dtype(np.float32),
+        "view",
+        "median of the view's noise map, 8-bit sRGB DN (NaN: not measured)",
+    ),
+    "noise_map": (
+        np.dtype(np.float16),
+        "image",
+        "per-pixel noise of the stored view, 8-bit sRGB DN",
+    ),
+    "denoised": (
+        np.dtype(np.bool_),
+        "image",
+        "pixels the denoiser changed (False: the plain mean of the samples)",
+    ),
+}
+
+#: JSON documents under ``/meta``.
+META_NAMES = ("scene", "render", "provenance")
+
+#: Absolute and relative tolerance of the check "stored disparity == disparity from stored depth"
+#: (float32 storage of both rounds at about 1e-7 relative).
+DISPARITY_ATOL_PX = 1e-4
+DISPARITY_RTOL = 1e-5
+
+#: Default gzip level of pixel datasets. benchmarks/io.py on the HCI backgammon views: level 1
+#: stores 81% of the raw size at 42 MB/s, level 4 82% at 32 MB/s; natural images gain little more.
+GZIP_LEVEL = 1

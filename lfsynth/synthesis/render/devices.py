@@ -1,0 +1,64 @@
+"""Which processor renders: ``--device auto|cpu|gpu``.
+
+``auto`` takes a GPU when the backend finds one and the CPU otherwise; ``gpu`` insists (one line,
+exit 2, when there is none); ``cpu`` never looks. Mitsuba renders on a GPU with its
+``cuda_ad_rgb`` variant (Dr.Jit's CUDA backend must start: an NVIDIA driver); Cycles with OptiX,
+else CUDA, when its preferences list such a device.
+"""
+
+from __future__ import annotations
+
+from lfsynth.core.errors import InputError
+
+DEVICES = ("auto", "cpu", "gpu")
+
+
+def mitsuba_has_gpu() -> bool:
+    """True when Dr.Jit's CUDA backend can start (an NVIDIA GPU and driver)."""
+    from lfsynth.core import quiet
+
+    with quiet.native_chatter():  # Dr.Jit reports a missing libcuda on import
+        import drjit as dr
+
+        return bool(dr.has_backend(dr.JitBackend.CUDA))
+
+
+def cycles_gpu_type() -> str | None:
+    """``OPTIX`` or ``CUDA`` when Cycles sees a GPU of that kind (its devices are enabled), else None."""
+    import bpy
+
+    from lfsynth.core import quiet
+    from lfsynth.synthesis.render.blender import quiet as quiet_stdout
+
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    with quiet.native_chatter(), quiet_stdout():  # Cycles reports every GPU library it cannot load
+        for kind in ("OPTIX", "CUDA"):
+            try:
+                prefs.compute_device_type = kind
+            except TypeError:  # this build has no such backend
+                continue
+            prefs.get_devices()
+            if any(d.type == kind for d in prefs.devices):
+                for d in prefs.devices:
+                    d.use = d.type == kind
+                return kind
+        prefs.compute_device_type = "NONE"
+    return None
+
+
+def resolve(device: str, backend: str) -> str:
+    """``cpu`` or ``gpu`` for a requested ``device`` and a backend; InputError for ``gpu``
+    without one."""
+    if device not in DEVICES:
+        raise InputError("--device", f"{device!r}: expected one of {', '.join(DEVICES)}")
+    if device == "cpu":
+        return "cpu"
+    found = mitsuba_has_gpu() if backend == "mitsuba" else cycles_gpu_type() is not None
+    if device == "gpu" and not found:
+        what = (
+            "Dr.Jit's CUDA backend does not start (no NVIDIA GPU or driver)"
+            if backend == "mitsuba"
+            else "Cycles finds no OptiX or CUDA device"
+        )
+        raise InputError("--device", f"gpu: no GPU to render on: {what}; use --device cpu or auto")
+    return "gpu" if found else "cpu"

@@ -1,0 +1,537 @@
+"""The Mitsuba 3 backend: the neutral scene as a Mitsuba scene, one perspective sensor per view.
+
+Variant: ``llvm_ad_rgb`` with ``DRJIT_LIBLLVM_PATH`` pointed at libLLVM 19 when present (older
+Debian LLVMs crash Dr.Jit 1.5), else ``scalar_rgb`` with a warning. Views keep parallel axes:
+each sensor sits at its grid position with the centre camera's orientation, and the
+principal-point offset of :meth:`CameraGrid.mitsuba_principal_point_offset` shifts its sensor.
+Images are filtered with a one-pixel box, so every sample lands in the pixel it was taken in.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from lfsynth.core.camera import CameraGrid
+from lfsynth.synthesis.render.backends import Capabilities, register_backend
+from lfsynth.synthesis.scene import lights as lt
+from lfsynth.synthesis.scene import materials as m
+from lfsynth.synthesis.scene.model import Scene
+from lfsynth.synthesis.scene.textures import Texture
+
+LIBLLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+PREFERRED_VARIANT = "llvm_ad_rgb"
+FALLBACK_VARIANT = "scalar_rgb"
+#: The variant of ``--device gpu`` (and of ``auto`` where Dr.Jit's CUDA backend starts).
+GPU_VARIANT = "cuda_ad_rgb"
+
+
+def once_per_variant(register):
+    """Decorator for the functions that register lfsynth's own Mitsuba plugins (their classes
+    derive from the current variant's ``mi.BSDF`` or ``mi.SamplingIntegrator``): run once per variant."""
+    done: set[str] = set()
+
+    @functools.wraps(register)
+    def wrapper() -> None:
+        import mitsuba as mi
+
+        if mi.variant() not in done:
+            register()
+            done.add(mi.variant())
+
+    return wrapper
+
+
+def select_variant(variant: str | None = None) -> str:
+    """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
+    if (
+        variant in (None, PREFERRED_VARIANT)
+        and "DRJIT_LIBLLVM_PATH" not in os.environ
+        and os.path.exists(LIBLLVM19)
+    ):
+        os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM19
+    from lfsynth.core import quiet, signals
+
+    with quiet.native_chatter():  # Dr.Jit reports a missing libLLVM on import
+        import drjit as dr
+        import mitsuba as mi
+
+    if (
+        not quiet.VERBOSE
+    ):  # Dr.Jit's own warnings stay off the terminal (lfsynth --verbose shows them)
+        dr.set_log_level(dr.LogLevel.Error)
+    if variant is not None:
+        mi.set_variant(variant)
+        return variant
+    try:
+        with quiet.native_chatter():
+            mi.set_variant(PREFERRED_VARIANT)
+            dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
+        return PREFERRED_VARIANT
+    except Exception as exc:  # noqa: BLE001 - any failure of the LLVM backend means: fall back
+        signals.raise_if_stopped()  # unless it failed because the command was stopped
+        warnings.warn(
+            f"Mitsuba {PREFERRED_VARIANT} unavailable ({exc}); rendering with {FALLBACK_VARIANT}, about 2x slower"
+        )
+        mi.set_variant(FALLBACK_VARIANT)
+        return FALLBACK_VARIANT
+
+
+# ----- scene conversion ----------------------------------------------------------------------------
+def _spectrum(value) -> dict:
+    """A Mitsuba texture/spectrum dict for an RGB triple or a :class:`Texture`."""
+    import mitsuba as mi
+
+    if isinstance(value, Texture):
+        return {
+            "type": "bitmap",
+            "bitmap": mi.Bitmap(value.data),
+            "raw": True,
+            "filter_type": "bilinear",
+            "wrap_mode": "repeat",
+        }
+    return {"type": "rgb", "value": [float(c) for c in value]}
+
+
+def _scaled(value, factor: float):
+    if isinstance(value, Texture):
+        return Texture(value.data * np.float32(factor), value.params)
+    return tuple(c * factor for c in value)
+
+
+@functools.singledispatch
+def bsdf_dict(material) -> dict:
+    """The Mitsuba BSDF of a neutral material (opaque ones two-sided); one function per class."""
+    raise TypeError(f"no Mitsuba BSDF for material {type(material).__name__}")
+
+
+@bsdf_dict.register
+def _(material: m.Diffuse) -> dict:
+    return {
+        "type": "twosided",
+        "bsdf": {"type": "diffuse", "reflectance": _spectrum(material.color)},
+    }
+
+
+@bsdf_dict.register
+def _(material: m.Glossy) -> dict:
+    """(1 - F) diffuse + F GGX reflection, F the view-dependent Fresnel of ``ior``: the model
+    Cycles renders too (:mod:`lfsynth.synthesis.render.mitsuba_glossy`)."""
+    import mitsuba as mi
+
+    from lfsynth.synthesis.render.mitsuba_glossy import register
+
+    register()
+    if material.roughness == 0:
+        specular = {"type": "conductor", "material": "none"}
+    else:
+        specular = {
+            "type": "roughconductor",
+            "material": "none",
+            "distribution": "ggx",
+            "alpha": material.roughness,
+        }
+    diffuse = {"type": "diffuse", "reflectance": _spectrum(material.color)}
+    inner = {
+        "type": "lfsynth_glossy",
+        "ior": material.ior,
+        "diffuse": mi.load_dict(diffuse),
+        "specular": mi.load_dict(specular),
+    }
+    return {"type": "twosided", "bsdf": inner}
+
+
+@bsdf_dict.register
+def _(material: m.Mirror) -> dict:
+    mirror = {"type": "conductor", "material": "none"}
+    if material.alpha >= 1.0:
+        return {"type": "twosided", "bsdf": mirror}
+    from lfsynth.synthesis.render.mitsuba_mirror import register
+
+    register()  # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
+    import mitsuba as mi
+
+    return {
+        "type": "lfsynth_mirror",
+        "alpha": material.alpha,
+        "base": mi.load_dict(_spectrum(material.base)),
+    }
+
+
+@bsdf_dict.register
+def _(material: m.RoughConductor) -> dict:
+    inner = {
+        "type": "roughconductor",
+        "material": "none",
+        "distribution": "ggx",
+        "alpha": material.roughness,
+        "specular_reflectance": _spectrum(material.color),
+    }
+    return {"type": "twosided", "bsdf": inner}
+
+
+@bsdf_dict.register
+def _(material: m.Glass) -> dict:
+    return {"type": "dielectric", "int_ior": material.ior, "ext_ior": 1.0}
+
+
+@bsdf_dict.register
+def _(material: m.ThinGlass) -> dict:
+    return {
+        "type": "thindielectric",
+        "int_ior": material.ior,
+        "ext_ior": 1.0,
+        "specular_transmittance": _spectrum(material.tint),
+    }
+
+
+@bsdf_dict.register
+def _(material: m.Emitter) -> dict:
+    return {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+
+
+def mesh_object(obj):
+    """A ``mitsuba.Mesh`` holding an object's world-space triangles, BSDF and emitter."""
+    import mitsuba as mi
+
+    mesh = obj.mesh
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(bsdf_dict(obj.material))
+    if isinstance(obj.material, m.Emitter):
+        props["emitter"] = mi.load_dict(
+            {"type": "area", "radiance": _spectrum(obj.material.radiance)}
+        )
+    out = mi.Mesh(
+        obj.name,
+        len(mesh.vertices),
+        len(mesh.faces),
+        props,
+        has_vertex_normals=mesh.normals is not None,
+        has_vertex_texcoords=mesh.uvs is not None,
+    )
+    params = mi.traverse(out)
+
+    def put(key, array, dtype):
+        params[key] = type(params[key])(np.ascontiguousarray(array, dtype=dtype).ravel())
+
+    put("vertex_positions", mesh.vertices, np.float32)
+    put("faces", mesh.faces, np.uint32)
+    if mesh.normals is not None:
+        put("vertex_normals", mesh.normals, np.float32)
+    if mesh.uvs is not None:
+        # lfsynth uvs have v up (row 0 of a texture at v = 1); Mitsuba looks textures up with v down
+        put(
+            "vertex_texcoords", np.stack([mesh.uvs[:, 0], 1.0 - mesh.uvs[:, 1]], axis=1), np.float32
+        )
+    params.update()
+    return out
+
+
+def _transform(matrix):
+    import mitsuba as mi
+
+    return mi.ScalarTransform4f(np.asarray(matrix, dtype=np.float64).tolist())
+
+
+@functools.singledispatch
+def light_dict(light) -> dict:
+    """The Mitsuba emitter of a light without geometry; one function per class."""
+    raise TypeError(f"no Mitsuba emitter for light {type(light).__name__}")
+
+
+@light_dict.register
+def _(light: lt.PointLight) -> dict:
+    return {
+        "type": "point",
+        "position": [float(c) for c in light.position],
+        "intensity": _spectrum(light.intensity),
+    }
+
+
+@light_dict.register
+def _(light: lt.DirectionalLight) -> dict:
+    return {
+        "type": "directional",
+        "direction": [float(c) for c in light.direction],
+        "irradiance": _spectrum(light.irradiance),
+    }
+
+
+@light_dict.register
+def _(light: lt.ConstantEnvironment) -> dict:
+    return {"type": "constant", "radiance": _spectrum(light.radiance)}
+
+
+@light_dict.register
+def _(light: lt.ImageEnvironment) -> dict:
+    import mitsuba as mi
+
+    return {
+        "type": "envmap",
+        "bitmap": mi.Bitmap(light.texture.data),
+        "scale": float(light.scale),
+        "to_world": _transform(light.world_from_env),
+    }
+
+
+def default_integrator(scene: Scene, max_depth: int = 12) -> dict:
+    """``path``, or ``volpath`` for a scene with thin panes: ``path``'s shadow rays stop at every
+    surface, so no point or sun light would reach what lies behind a window, while ``volpath``
+    passes them through the pane's null-transmission lobe, attenuated by ``1 - 2R/(1+R)`` as
+    Cycles' transparent shadows are (about 20% slower, so only where a pane needs it)."""
+    panes = any(isinstance(obj.material, m.ThinGlass) for obj in scene.objects)
+    return {"type": "volpath" if panes else "path", "max_depth": int(max_depth)}
+
+
+def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None) -> dict:
+    """The ``mitsuba.load_dict`` description of a scene (meshes as ready ``mitsuba.Mesh`` objects);
+    the integrator is :func:`default_integrator` unless given."""
+    out = {"type": "scene", "integrator": integrator or default_integrator(scene, max_depth)}
+    for obj in scene.objects:
+        out[f"object_{obj.label}"] = mesh_object(obj)
+    for i, light in enumerate(scene.lights):
+        out[f"light_{i}"] = light_dict(light)
+    return out
+
+
+# ----- sensors -------------------------------------------------------------------------------------
+def sensor_dict(
+    camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict | None = None
+) -> dict:
+    """A perspective sensor for view ``(v, h)``: pose, field of view, principal-point offset and
+    a film of the view's size (which ``fov_axis="larger"`` is resolved against: a sensor without
+    one, e.g. nested in a batch sensor, would take Mitsuba's default 768×576 film)."""
+    import mitsuba as mi
+
+    pose = camera.world_from_camera(v, h)
+    origin, forward, down = pose[:3, 3], pose[:3, 2], pose[:3, 1]
+    ppo_x, ppo_y = camera.mitsuba_principal_point_offset(v, h)
+    out = {
+        "type": "perspective",
+        "fov_axis": "larger",
+        "fov": camera.fov_deg("larger"),
+        "principal_point_offset_x": ppo_x,
+        "principal_point_offset_y": ppo_y,
+        "near_clip": 1e-3,
+        "far_clip": 1e6,
+        "to_world": mi.ScalarTransform4f().look_at(
+            origin=origin.tolist(), target=(origin + forward).tolist(), up=(-down).tolist()
+        ),
+        "sampler": sampler_dict(sampler, spp),
+        "film": film_dict(camera.width, camera.height),
+    }
+    return out
+
+
+def default_sampler(spp: int) -> str:
+    """``stratified`` when ``spp`` is a perfect square, else ``independent`` (both keep ``spp`` exact)."""
+    return "stratified" if math.isqrt(int(spp)) ** 2 == int(spp) else "independent"
+
+
+def sampler_dict(sampler: str | dict | None, spp: int) -> dict:
+    """A sampler plugin dict from a name or a dict of its properties (``sample_count`` set to ``spp``)."""
+    sampler = sampler or default_sampler(spp)
+    out = {"type": sampler} if isinstance(sampler, str) else dict(sampler)
+    out["sample_count"] = int(spp)
+    return out
+
+
+def film_dict(width: int, height: int) -> dict:
+    return {
+        "type": "hdrfilm",
+        "width": int(width),
+        "height": int(height),
+        "rfilter": {"type": "box"},
+        "pixel_format": "rgb",
+        "component_format": "float32",
+    }
+
+
+@dataclass(frozen=True)
+class MitsubaOptions:
+    """Options only the Mitsuba backend has.
+
+    Attributes:
+        variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
+        mode: ``loop`` (one render call per view) or ``batch`` (one call per row of views, with
+            Mitsuba's ``batch`` sensor).
+    """
+
+    variant: str | None = None
+    mode: str = "loop"
+
+    def __post_init__(self):
+        if self.mode not in ("loop", "batch"):
+            raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
+
+
+class MitsubaRenderer:
+    """Renders views of one scene with Mitsuba 3.
+
+    Args:
+        scene: the neutral scene.
+        camera: the camera grid (may differ from ``scene.camera``).
+        spp: samples per pixel.
+        variant: Mitsuba variant, None = :func:`select_variant`'s choice.
+        max_depth: longest light path (glass needs several bounces).
+        sampler: Mitsuba sampler plugin name, or a dict of its properties; None =
+            :func:`default_sampler`.
+        guides: make :meth:`render_guides` available (the denoiser's first-hit albedo and
+            shading normal, from Mitsuba's ``aov`` integrator in a render call of their own:
+            wrapped around the path tracer it doubled the path tracer's time).
+    """
+
+    name = "mitsuba"
+
+    def __init__(
+        self,
+        scene: Scene,
+        camera: CameraGrid,
+        spp: int = 16,
+        variant: str | None = None,
+        max_depth: int = 12,
+        sampler: str | dict | None = None,
+        integrator: dict | None = None,
+        guides: bool = False,
+    ):
+        self.variant = select_variant(variant)
+        import mitsuba as mi
+
+        self._mi = mi
+        self.camera = camera
+        self.spp = int(spp)
+        self.sampler = sampler
+        self.guides = bool(guides)
+        self.scene = mi.load_dict(scene_dict(scene, max_depth, integrator))
+        self._guide_integrator = None
+        if guides:
+            from lfsynth.synthesis.render.mitsuba_guides import register
+
+            register()
+            self._guide_integrator = mi.load_dict({"type": "lfsynth_guides"})
+
+    def versions(self) -> dict:
+        import drjit
+
+        return {
+            "mitsuba": self._mi.__version__,
+            "drjit": drjit.__version__,
+            "variant": self.variant,
+            "device": "gpu" if self.variant.startswith("cuda") else "cpu",
+        }
+
+    def close(self) -> None:
+        """Let go of the Mitsuba scene (its kernels and buffers)."""
+        self.scene = None
+
+    def __enter__(self) -> MitsubaRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def render_view(self, v: int, h: int, seed: int) -> np.ndarray:
+        """float32 [Y, X, C] linear radiance of view ``(v, h)`` (C = 3, more with AOV integrators)."""
+        sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, self.spp, self.sampler))
+        return np.array(
+            self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)),
+            dtype=np.float32,
+        )
+
+    def render_pass(
+        self, views: list[tuple[int, int]], spp: int, seed: int
+    ) -> list[dict[str, np.ndarray]]:
+        """One pass of ``spp`` samples over ``views`` (one call; a batch sensor for several):
+        per view ``{"color": [Y, X, 3]}`` float32 linear radiance."""
+        if len(views) == 1:
+            sensor = self._mi.load_dict(sensor_dict(self.camera, *views[0], spp, self.sampler))
+            images = [
+                np.array(
+                    self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)),
+                    dtype=np.float32,
+                )
+            ]
+        else:
+            images = self._batch(views, spp, seed)
+        return [{"color": image[..., :3]} for image in images]
+
+    def render_guides(
+        self, views: list[tuple[int, int]], seed: int, spp: int = 16
+    ) -> list[dict[str, np.ndarray]]:
+        """The denoiser's guides of ``views``: per view ``albedo`` and ``normal`` (world-space
+        shading normal) float32 [Y, X, 3], the means of ``spp`` guide paths per pixel, seen
+        through mirrors and glass (:mod:`lfsynth.synthesis.render.mitsuba_guides`)."""
+        if self._guide_integrator is None:
+            raise ValueError("this renderer was made without guides=True")
+        out = []
+        for v, h in views:
+            sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, spp, self.sampler))
+            image = np.array(
+                self._mi.render(
+                    self.scene,
+                    sensor=sensor,
+                    integrator=self._guide_integrator,
+                    spp=int(spp),
+                    seed=int(seed),
+                ),
+                dtype=np.float32,
+            )
+            out.append(
+                {"albedo": image[..., 3:6], "normal": image[..., 6:9]}
+            )  # after the (black) RGB
+        return out
+
+    def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
+        """Like :meth:`render_view` for view (v, h) of another camera grid (same scene)."""
+        sensor = self._mi.load_dict(sensor_dict(camera, v, h, self.spp, self.sampler))
+        return np.array(
+            self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)),
+            dtype=np.float32,
+        )
+
+    def render_batch(self, views: list[tuple[int, int]], seed: int) -> list[np.ndarray]:
+        """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per view."""
+        return self._batch(views, self.spp, seed)
+
+    def _batch(self, views: list[tuple[int, int]], spp: int, seed: int) -> list[np.ndarray]:
+        cam = self.camera
+        batch = {
+            "type": "batch",
+            "film": film_dict(cam.width * len(views), cam.height),
+            "sampler": sampler_dict(self.sampler, spp),
+        }
+        for i, (v, h) in enumerate(views):
+            batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, spp, self.sampler)
+        sensor = self._mi.load_dict(batch)
+        image = np.array(
+            self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)),
+            dtype=np.float32,
+        )
+        return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]
+
+
+@register_backend(
+    "mitsuba",
+    options=MitsubaOptions,
+    capabilities=Capabilities(batch=True, guides=True, depth_pass=False, specular_guides=True),
+)
+def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer:
+    """The Mitsuba renderer of a render job's settings (:class:`lfsynth.synthesis.render.RenderSettings`)."""
+    from lfsynth.synthesis.render.devices import resolve
+
+    variant = settings.options.variant
+    if variant is None and resolve(settings.device, "mitsuba") == "gpu":
+        variant = GPU_VARIANT
+    return MitsubaRenderer(
+        scene,
+        camera,
+        spp=settings.spp,
+        variant=variant,
+        max_depth=settings.max_depth,
+        guides=settings.denoise,
+    )

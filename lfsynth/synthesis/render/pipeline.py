@@ -1,0 +1,451 @@
+"""Render a light field of a scene: a backend's images plus the ray caster's ground truth, written
+view by view (atomic, resumable) into lfsynth HDF5.
+
+The ground truth never comes from the renderer (docs/rendering.md): :class:`lfsynth.core.raycast.RayCaster`
+computes depth, disparity, normals, labels, material classes, edges and layer 1 from the same
+triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded in
+``/meta/render``, so a resumed or repeated job reproduces each view exactly. Every view is
+rendered as two independent halves whose difference measures its noise; with a noise target it
+gets as many samples as the target needs (:mod:`lfsynth.synthesis.render.sampling`), and the samples and
+noise of each view are stored under ``/render``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.job import LightFieldJob
+from lfsynth.core.raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
+from lfsynth.core.regions import HIGHRES_SCALE
+from lfsynth.synthesis.render.backends import Renderer
+from lfsynth.synthesis.render.backends import backend as registered_backend
+from lfsynth.synthesis.render.devices import DEVICES
+from lfsynth.synthesis.render.sampling import SamplingPlan, ViewImage, render_block
+from lfsynth.synthesis.scene.model import Scene
+from lfsynth.synthesis.scene_regions import region_data
+
+#: The built-in backends (:mod:`lfsynth.synthesis.render.backends` holds the registry).
+BACKENDS = ("mitsuba", "blender")
+GT_NAMES = ("depth", "normals", "labels", "material", "edges")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to render.
+
+    Attributes:
+        backend: renderer name (:data:`BACKENDS`).
+        spp: samples per pixel (> 0): the fixed count, or the first round's with ``noise_target``.
+        noise_target: 8-bit sRGB DN that 99% of each view's pixels must stay under (> 0); None
+            renders the fixed ``spp``.
+        max_spp: the most samples a view gets while aiming at ``noise_target``.
+        denoise: OpenImageDenoise with albedo and normal guides on every view.
+        noise_map: store each view's per-pixel noise map (``/render/noise_map``).
+        device: ``auto`` (a GPU when the backend finds one), ``cpu`` or ``gpu``
+            (:mod:`lfsynth.synthesis.render.devices`).
+        seed: job seed; view ``(v, h)`` renders with ``seed * V * H + v * H + h``.
+        max_depth: longest light path (Mitsuba's ``max_depth``: the camera ray counts).
+        linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
+        edge_threshold, edge_subsamples: the ray caster's edge test.
+        highres_scale: the reference view's high-resolution GT and region masks
+            (``/benchmark``, :mod:`lfsynth.synthesis.scene_regions`) at this many times the views' size;
+            0 writes none.
+        options: the backend's own options (:class:`~lfsynth.synthesis.render.mitsuba.MitsubaOptions`:
+            variant, loop or batch mode; :class:`~lfsynth.synthesis.render.blender.BlenderOptions`: per-view
+            or keyframed camera); None = the backend's defaults.
+    """
+
+    backend: str = "mitsuba"
+    spp: int = 16
+    noise_target: float | None = None
+    max_spp: int = 4096
+    denoise: bool = False
+    noise_map: bool = False
+    device: str = "cpu"
+    seed: int = 0
+    max_depth: int = 12
+    linear: str = "float16"
+    edge_threshold: float = EDGE_THRESHOLD
+    edge_subsamples: int = EDGE_SUBSAMPLES
+    highres_scale: int = HIGHRES_SCALE
+    options: Any = None
+
+    def __post_init__(self):
+        spec = registered_backend(self.backend)  # ValueError naming the known backends
+        if self.options is None:
+            object.__setattr__(self, "options", spec.options())
+        elif not isinstance(self.options, spec.options):
+            raise ValueError(
+                f"the {self.backend} backend takes {spec.options.__name__}, got {type(self.options).__name__}"
+            )
+        self.plan  # noqa: B018 - checks spp, noise_target and max_spp
+        if self.device not in DEVICES:
+            raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
+        if self.linear not in ("float16", "float32", "none"):
+            raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
+        if int(self.highres_scale) != self.highres_scale or not 0 <= self.highres_scale <= 16:
+            raise ValueError(f"highres_scale must be an integer in 0..16, got {self.highres_scale}")
+        if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
+            raise ValueError(f"seed must be an integer in 0..{2**24 - 1}, got {self.seed}")
+
+    @property
+    def batch(self) -> bool:
+        """One render call per row of views (a backend option, where the backend can batch)."""
+        return getattr(self.options, "mode", "loop") == "batch"
+
+    @property
+    def plan(self) -> SamplingPlan:
+        """How many samples each view gets."""
+        return SamplingPlan(
+            spp=self.spp, noise_target=self.noise_target, max_spp=self.max_spp, denoise=self.denoise
+        )
+
+    @property
+    def render_datasets(self) -> tuple[str, ...]:
+        """The ``/render`` datasets a job with these settings writes."""
+        return (
+            ("spp", "noise_p99", "noise_median")
+            + (("noise_map",) if self.noise_map else ())
+            + (("denoised",) if self.denoise else ())
+        )
+
+
+def view_seed(seed: int, camera: CameraGrid, v: int, h: int) -> int:
+    """The render seed of view ``(v, h)``: distinct for every view of a job and every job seed."""
+    return (int(seed) * camera.V * camera.H + v * camera.H + h) % 2**32
+
+
+def make_renderer(scene: Scene, camera: CameraGrid, settings: RenderSettings) -> Renderer:
+    """The registered backend's renderer (which imports its renderer library only now)."""
+    return registered_backend(settings.backend).make(scene, camera, settings)
+
+
+def render_row_task(
+    scene,
+    camera: CameraGrid,
+    settings: RenderSettings,
+    views: list[tuple[int, int]],
+    seeds: list[int],
+    undenoised: list,
+) -> list[ViewImage]:
+    """Render ``views`` with their ``seeds`` to the settings' plan (a task on a worker).
+
+    ``scene`` is a :class:`Scene` or ``(script, params)`` to rebuild it from its scene script;
+    ``undenoised`` the views' :func:`specular_pixels` (or None each).
+    """
+    if isinstance(scene, tuple):
+        from lfsynth.synthesis.scene.scripts import rebuild
+
+        scene = rebuild(*scene)
+    with make_renderer(scene, camera, settings) as renderer:
+        return [
+            render_views(renderer, settings, [vh], seed, [mask])[0]
+            for vh, seed, mask in zip(views, seeds, undenoised)
+        ]
+
+
+def render_views(
+    renderer, settings: RenderSettings, views: list[tuple[int, int]], seed: int, undenoised=None
+) -> list[ViewImage]:
+    """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``."""
+    denoiser, guides = None, None
+    if settings.denoise:
+        from lfsynth.synthesis.render.denoise import denoise as denoiser
+
+        if hasattr(renderer, "render_guides"):  # guides of their own (else with every pass)
+            guides = renderer.render_guides(views, seed)
+    return render_block(
+        lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed),
+        settings.plan,
+        seed,
+        denoiser,
+        undenoised,
+        guides,
+    )
+
+
+def specular_pixels(caster: RayCaster, camera: CameraGrid, v: int, h: int) -> np.ndarray:
+    """bool [Y, X]: pixels whose pixel-centre ray, or a neighbour's, first hits a mirror or glass:
+    what the denoiser leaves alone for a backend whose guides show the mirror or the glass, not
+    what they show (``Capabilities.specular_guides`` False)."""
+    from scipy.ndimage import binary_dilation
+
+    origin, dirs = camera.pixel_rays(v, h)
+    hits = caster.cast(origin, dirs.reshape(-1, 3), normals=False)
+    specular = (hits.surface >= 0) & caster.is_specular[np.maximum(hits.surface, 0)]
+    return binary_dilation(specular.reshape(camera.resolution), iterations=1)
+
+
+#: Relative difference beyond which a renderer's depth pass disagrees with the ground truth.
+Z_PASS_TOLERANCE = 1e-3
+
+
+def z_pass_check(z: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, int]:
+    """Where the renderer's depth ``z`` [Y, X] disagrees with the GT ``depth`` by more than
+    :data:`Z_PASS_TOLERANCE` relative (bool [Y, X], only where the GT has a surface), and how
+    many pixels disagree in all (also where the renderer sees a surface the GT does not)."""
+    seen = np.isfinite(z) & (z < 1e9)  # Cycles writes 1e10 where the ray leaves the scene
+    has = np.isfinite(depth)
+    with np.errstate(invalid="ignore"):
+        off = has & ~(np.abs(z - depth) <= Z_PASS_TOLERANCE * depth)
+    return off, int(off.sum() + np.count_nonzero(seen & ~has))
+
+
+def _batches(pending: list[tuple[int, int]], mode: str) -> list[list[tuple[int, int]]]:
+    if mode == "loop":
+        return [[vh] for vh in pending]
+    rows: dict[int, list] = {}
+    for v, h in pending:
+        rows.setdefault(v, []).append((v, h))
+    return list(rows.values())
+
+
+def render_lightfield(
+    scene: Scene,
+    output: str,
+    settings: RenderSettings = RenderSettings(),
+    camera: CameraGrid | None = None,
+    *,
+    overwrite: bool = False,
+    on_view=None,
+    executor=None,
+) -> str:
+    """Render ``scene`` into the lfsynth HDF5 file ``output``; returns its path.
+
+    Args:
+        camera: the camera grid, default ``scene.camera``.
+        overwrite: replace an existing output (otherwise InputError); an interrupted job's
+            ``.partial`` file with the same settings is resumed.
+        on_view: called with ``(v, h)`` after each view is written (progress bars).
+        executor: a ``concurrent.futures.Executor`` (e.g. a Dask client's ``get_executor()``):
+            rows of views become tasks rendered on its workers, and this process computes the
+            ground truth and assembles the file as rows come back. None renders here.
+
+    Raises:
+        InputError: the output may not be written (see :mod:`lfsynth.core.outputs`) or another
+            process is writing it.
+    """
+    camera = camera or scene.camera
+    job = LightFieldJob(
+        output,
+        inputs=[scene.script or None, getattr(scene, "blend_file", "") or None],
+        overwrite=overwrite,
+        command=f"render {scene.name} ({settings.backend})",
+    )
+    caster = RayCaster.from_scene(scene)
+    linear_dtype = None if settings.linear == "none" else np.dtype(settings.linear)
+    description = scene.describe()
+    seeds = np.array(
+        [
+            [view_seed(settings.seed, camera, v, h) for h in range(camera.H)]
+            for v in range(camera.V)
+        ],
+        np.int64,
+    )
+    render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
+    renderer = make_renderer(scene, camera, settings) if executor is None else None
+    with job.writer(
+        camera,
+        gt=GT_NAMES,
+        layers=(1,),
+        layer_extras=("disparity_vertical",),
+        render_datasets=settings.render_datasets,
+        linear_dtype=linear_dtype,
+        source=f"lfsynth render ({settings.backend})",
+        scene=scene.name,
+        category=scene.category,
+        meta={"scene": description, "render": render_meta},
+        label_names=scene.label_names,
+        material_classes=scene.material_classes,
+        fingerprint={"scene": description, "settings": asdict(settings)},
+    ) as writer:
+        job.provenance["views_rendered"] = 0
+
+        disagreements: dict[str, int] = {}  # of the views rendered in this run
+        checked: list[tuple[int, int]] = []
+
+        def finish(v: int, h: int, rendered: ViewImage) -> None:
+            """Ground truth and the HDF5 write of one view (in the worker thread)."""
+            linear = scene.add_sensor_noise(rendered.linear, int(seeds[v, h]))
+            with job.timed("ground_truth"):
+                gt = caster.view(
+                    camera,
+                    v,
+                    h,
+                    edge_threshold=settings.edge_threshold,
+                    edge_subsamples=settings.edge_subsamples,
+                    indices=True,
+                )
+            valid = np.isfinite(gt["depth"])
+            if (
+                rendered.depth is not None
+            ):  # the renderer's depth: where it sees something else, the GT is not valid
+                # Cycles' Z pass looks through a thin pane (a transparent lobe): no check there
+                thin = (gt["surface"] >= 0) & caster.is_thin[np.maximum(gt["surface"], 0)]
+                off, count = z_pass_check(np.where(thin, gt["depth"], rendered.depth), gt["depth"])
+                valid &= ~off
+                gt["layer1_valid"] = gt["layer1_valid"] & ~off
+                checked.append((v, h))
+                if count:
+                    disagreements[f"{v},{h}"] = count
+            with job.timed("write"):
+                writer.write_view(
+                    v,
+                    h,
+                    srgb_from_linear(linear[..., :3]),
+                    linear=linear[..., :3] if linear_dtype is not None else None,
+                    depth=gt["depth"],
+                    valid=valid,
+                    normals=gt["normals"],
+                    labels=gt["labels"],
+                    material=gt["material"],
+                    edges=gt["edges"],
+                    layers={
+                        1: {
+                            name: gt[f"layer1_{name}"]
+                            for name in ("depth", "disparity", "valid", "disparity_vertical")
+                        }
+                    },
+                    render=_render_values(rendered, settings),
+                )
+            job.provenance["views_rendered"] += 1
+            if on_view is not None:
+                on_view(v, h)
+
+        if executor is not None:
+            with job.timed("render"):
+                _render_on(executor, scene, camera, settings, writer, seeds, finish, caster)
+            # the rows' GT and writes ran here while the workers rendered: count them once
+            job.timings["render_s"] -= job.timings.get("ground_truth_s", 0.0) + job.timings.get(
+                "write_s", 0.0
+            )
+            render_meta["renderer"] = {"executor": type(executor).__name__}
+        else:
+            try:
+                _render_here(renderer, settings, writer, seeds, job, finish, caster)
+                render_meta["renderer"] = renderer.versions()
+            finally:
+                renderer.close()
+        render_meta["view_seeds"] = seeds.tolist()
+        if settings.highres_scale:
+            with job.timed("benchmark_gt"):
+                write_region_data(writer, caster, camera, scene, settings.highres_scale)
+        if settings.backend == "blender":
+            total = sum(disagreements.values())
+            render_meta["z_pass_disagreements"] = {
+                "tolerance": Z_PASS_TOLERANCE,
+                "pixels": total,
+                "views": disagreements,
+                "views_checked": len(checked),
+            }
+            if total:
+                warnings.warn(
+                    f"{output}: {total} pixel(s) where Cycles' Z pass disagrees with the ground truth by more than {Z_PASS_TOLERANCE:.1%} (in {len(disagreements)} view(s)); they are marked invalid"
+                )
+        writer.set_meta("render", render_meta)
+    return job.out
+
+
+def write_region_data(
+    writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int
+) -> None:
+    """``/benchmark`` of the reference view (:func:`lfsynth.synthesis.scene_regions.region_data`) from its
+    ground truth and image as written."""
+    v, h = writer.reference_view
+    gt = {
+        name: writer.read_gt(name, v, h)
+        for name in ("valid", "edges", "normals", "labels", "material")
+    }
+    writer.write_benchmark(
+        region_data(caster, camera, (v, h), gt, writer.read_view(v, h), scene, scale)
+    )
+
+
+def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
+    """The ``/render`` values of one view."""
+    out = {
+        "spp": rendered.spp,
+        "noise_p99": rendered.noise.p99,
+        "noise_median": rendered.noise.median,
+    }
+    if settings.noise_map:
+        out["noise_map"] = (
+            rendered.noise_map
+            if rendered.noise_map is not None
+            else np.full(rendered.linear.shape[:2], np.nan, np.float32)
+        )
+    if settings.denoise:
+        out["denoised"] = (
+            rendered.denoised
+            if rendered.denoised is not None
+            else np.ones(rendered.linear.shape[:2], bool)
+        )
+    return out
+
+
+def undenoised_pixels(
+    settings: RenderSettings, caster: RayCaster, camera: CameraGrid, views
+) -> list:
+    """Per view, the pixels the denoiser must leave alone: mirrors and glass where the backend's
+    guides do not see through them (None each otherwise, and without denoising)."""
+    if not settings.denoise or registered_backend(settings.backend).capabilities.specular_guides:
+        return [None] * len(views)
+    return [specular_pixels(caster, camera, v, h) for v, h in views]
+
+
+def _render_here(
+    renderer,
+    settings: RenderSettings,
+    writer,
+    seeds: np.ndarray,
+    job: LightFieldJob,
+    finish,
+    caster: RayCaster,
+) -> None:
+    """Render the pending views in this process. The ground truth and write of one view overlap
+    the render of the next: Mitsuba releases the GIL while it renders. One worker thread keeps
+    the writes in order and HDF5 single-threaded."""
+    with ThreadPoolExecutor(max_workers=1) as worker:
+        queued: list = []
+        for batch in _batches(writer.pending(), "batch" if settings.batch else "loop"):
+            with job.timed("render"):
+                undenoised = undenoised_pixels(settings, caster, renderer.camera, batch)
+                images = render_views(renderer, settings, batch, int(seeds[batch[0]]), undenoised)
+                for v, h in batch:  # one seed per batch call: record what was used
+                    seeds[v, h] = seeds[batch[0]]
+            while queued and (len(queued) > 1 or queued[0].done()):
+                queued.pop(0).result()  # re-raises a failure of the worker
+            queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
+        for future in queued:
+            future.result()
+
+
+def _render_on(executor, scene, camera, settings, writer, seeds, finish, caster) -> None:
+    """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
+    import concurrent.futures as cf
+
+    rows = _batches(writer.pending(), "batch")
+    # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
+    payload = (scene.script, scene.params) if scene.script else scene
+    futures = {
+        executor.submit(
+            render_row_task,
+            payload,
+            camera,
+            settings,
+            row,
+            [int(seeds[v, h]) for v, h in row],
+            undenoised_pixels(settings, caster, camera, row),
+        ): row
+        for row in rows
+    }
+    for future in cf.as_completed(futures):
+        for (v, h), linear in zip(futures[future], future.result()):
+            finish(v, h, linear)
