@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from lfsynth.core import schema
 from lfsynth.core.errors import InputError
 from lfsynth.core.lightfield import LightField
 from lfsynth.groundtruth import scans as scanlib
@@ -46,7 +47,7 @@ from lfsynth.groundtruth.scan_truth import (
 )
 from lfsynth.groundtruth.stations import Gates, register_stations
 
-GT_NAMES = ("depth", "disparity", "valid", "edges", "normals", "labels", "material", "depth_sigma")
+GT_NAMES = schema.REGISTERED_GT_NAMES  # deprecated name
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth.core import schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.mesh import TriMesh
 from lfsynth.core.raycast import RayCaster, Surface
@@ -36,7 +37,7 @@ BAND_PX = 1
 #: Default largest angle (deg) between a pixel's ray and the surface normal that stays valid.
 MAX_INCIDENCE_DEG = 80.0
 #: Material classes of the registered ground truth (``/gt/material``).
-MATERIAL_CLASSES = ("none", "diffuse", "glass")
+MATERIAL_CLASSES = schema.SCAN_MATERIAL_CLASSES  # deprecated name
 
 
 @dataclass(frozen=True)

@@ -56,8 +56,25 @@ LAYER_NAMES = ("depth", "disparity", "valid")
 #: units of ``disparity``), stored where reflections and refractions are astigmatic.
 LAYER_EXTRAS = ("disparity_vertical",)
 
-#: Default material classes of ``/gt/material`` (value = index).
+#: Default material classes of ``/gt/material`` (value = index). A file records its own list
+#: (attribute ``material_classes`` of ``/gt``), so readers go by name.
 MATERIAL_CLASSES = ("none", "diffuse", "glossy", "mirror", "glass", "emitter")
+#: The material classes of ground truth from registered scans: what a scan can tell apart.
+SCAN_MATERIAL_CLASSES = ("none", "diffuse", "glass")
+
+#: The per-view ground truth a render stores (``lfsynth render``; disparity and valid follow).
+RENDERED_GT_NAMES = ("depth", "normals", "labels", "material", "edges")
+#: The ground truth registration stores from scans (``lfsynth groundtruth register``).
+REGISTERED_GT_NAMES = (
+    "depth",
+    "disparity",
+    "valid",
+    "edges",
+    "normals",
+    "labels",
+    "material",
+    "depth_sigma",
+)
 
 #: Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for the
 #: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).

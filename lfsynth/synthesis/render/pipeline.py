@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lfsynth.core import schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.color import srgb_from_linear
 from lfsynth.core.job import LightFieldJob
@@ -33,7 +34,7 @@ from lfsynth.synthesis.scene_regions import region_data
 
 #: The built-in backends (:mod:`lfsynth.synthesis.render.backends` holds the registry).
 BACKENDS = ("mitsuba", "blender")
-GT_NAMES = ("depth", "normals", "labels", "material", "edges")
+GT_NAMES = schema.RENDERED_GT_NAMES  # deprecated name
 
 
 @dataclass(frozen=True)
