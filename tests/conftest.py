@@ -1,18 +1,16 @@
-"""Shared fixtures: small camera grids, analytic light fields, the HCI benchmark scene."""
+"""Shared fixtures: small camera grids, analytic light fields, the HCI benchmark scene.
+
+What tests import (paths, helpers) lives in ``helpers.py``; this file holds fixtures only."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
+from helpers import BACKGAMMON
 
 from lfsynth import CameraGrid
 from lfsynth.simulation.testpattern import write_test_pattern
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-BACKGAMMON = SHARED / "hci" / "backgammon"
-CFG_ALL = SHARED / "hci" / "parameters_cfg_all"
 
 
 @pytest.fixture
@@ -60,27 +58,6 @@ def backgammon() -> Path:
     if not (BACKGAMMON / "parameters.cfg").is_file():
         pytest.skip("../shared/data/hci/backgammon not present")
     return BACKGAMMON
-
-
-def random_pose(rng: np.random.Generator) -> np.ndarray:
-    """A random rigid transform."""
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    w, x, y, z = q
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    pose = np.eye(4)
-    pose[:3, :3] = r
-    pose[:3, 3] = rng.normal(size=3)
-    return pose
-
-
-__all__ = ["SHARED", "BACKGAMMON", "CFG_ALL", "random_pose"]
 
 
 def pytest_terminal_summary(terminalreporter):

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import CFG_ALL, random_pose
+from helpers import CFG_ALL, random_pose
 
 from lfsynth import CameraGrid
 from lfsynth.core.camera import blender_from_world_from_center, world_from_center_from_blender

@@ -257,7 +257,7 @@ def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(
     """Every key all twelve of the benchmark's own cfg files carry (``[meta] depth_map_scale``,
     which the toolkit reads unconditionally, among them) is in the export of a generated
     scene, and its objectids_highres.png is depth_map_scale times the views' size."""
-    from conftest import SHARED
+    from helpers import SHARED
 
     with lfsynth.open(plates_h5) as lf:
         export_lightfield(lf, "hci2016", tmp_path / "folder")

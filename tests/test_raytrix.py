@@ -10,7 +10,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from conftest import SHARED
+from helpers import SHARED
 
 import lfsynth
 from lfsynth.capture.lens_grid import fit_lattice

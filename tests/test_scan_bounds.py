@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED
+from helpers import SHARED
 from fuzz_cases_scans import IDENTITY, e57_edited, first_coordinate, ptx_text, write_plain_e57
 
 from lfsynth.cli.main import main
