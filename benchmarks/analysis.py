@@ -3,10 +3,10 @@ all 81 views for the structure tensor), and an accuracy table (MSE×100, BadPix 
 estimator on the scene library, rendered at 9x9 views (``--size``, ``--spp``) and cached, and a
 layer-1 table of the ``double`` estimator on the scenes whose ground truth has a layer 1.
 
-Run: ``.venv/bin/python benchmarks/analysis.py [--size 256] [--spp 16 | --noise-target 0.5 [--max-spp N]]
-[--denoise] [--write-docs]``; ``--protocol`` times instead the whole evaluation (the benchmark
-protocol against 10× GT and region masks included) of 12 library scenes × 3 methods;
-``--write-docs`` rewrites docs/estimators.md with the table.
+Run: ``.venv/bin/python benchmarks/analysis.py [--size 256]
+[--spp 16 | --noise-target 0.5 [--max-spp N]] [--denoise] [--write-docs]``; ``--protocol`` times
+instead the whole evaluation (the benchmark protocol against 10× GT and region masks included)
+of 12 library scenes × 3 methods; ``--write-docs`` rewrites docs/estimators.md with the table.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ import numpy as np
 import lfsynth
 from lfsynth.analysis import ESTIMATORS, evaluate, load, tv_l1
 from lfsynth.analysis.metrics import border_mask, metrics
+from lfsynth.core import regions
+from lfsynth.interop import import_lightfield
 from lfsynth.synthesis.render import RenderSettings, render_lightfield
 from lfsynth.synthesis.scene.scripts import build_scene, scene_index
 
@@ -32,21 +34,34 @@ DOUBLE_SETTINGS = ({}, {"max_null": 0.2})
 
 
 def timing_lightfield(tmp: str) -> str:
-    """A 9x9x512² light field: the HCI backgammon scene when present, else the default scene at 4 spp."""
+    """A 9x9x512² light field: the HCI backgammon scene when present, else the default scene at
+    4 spp."""
     out = os.path.join(tmp, "timing.h5")
     if (BACKGAMMON / "parameters.cfg").is_file():
-        from lfsynth.interop import import_lightfield
-
         import_lightfield(str(BACKGAMMON), out, "hci2016")
         return out
-    scene = build_scene("default")
-    render_lightfield(
-        scene,
-        out,
-        RenderSettings(spp=4, linear="none"),
-        scene.camera.replace(resolution=(512, 512)),
-    )
+    render_cached("default", out, 512, RenderSettings(spp=4, linear="none"))
     return out
+
+
+def render_cached(name: str, path: str, size: int, settings: RenderSettings) -> None:
+    """Render library scene ``name`` (its camera at ``size`` x ``size`` px) into ``path`` unless
+    that file exists."""
+    if not os.path.exists(path):
+        scene = build_scene(name)
+        render_lightfield(scene, path, settings, scene.camera.replace(resolution=(size, size)))
+
+
+def library_names() -> list[str]:
+    """The scene library's scenes, the random one aside."""
+    return [n for n in scene_index() if n != "random_objects"]
+
+
+def search_range(d: np.ndarray) -> tuple[float, float, tuple]:
+    """``(lo, hi, span)``: the GT disparity's range [px] and the range an estimator searches,
+    widened to whole pixels and one more on each side."""
+    lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
+    return lo, hi, (np.floor(lo) - 1, np.ceil(hi) + 1)
 
 
 def timings(path: str) -> None:
@@ -54,7 +69,9 @@ def timings(path: str) -> None:
         views, camera = load(lf)
         scene = lf.scene
     print(
-        f"timings on {scene} ({views.shape[0]}x{views.shape[1]}x{views.shape[2]}x{views.shape[3]}), {os.cpu_count()} cores:"
+        f"timings on {scene} "
+        f"({views.shape[0]}x{views.shape[1]}x{views.shape[2]}x{views.shape[3]}), {os.cpu_count()} "
+        "cores:"
     )
     for name in METHODS:
         fn = ESTIMATORS[name]
@@ -115,28 +132,19 @@ def accuracy(
 ) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
     rows, layer1_rows = [], []
-    for name in scene_index():
-        if name == "random_objects":
-            continue
+    for name in library_names():
         quality = f"{spp}" if noise_target is None else f"{spp}-to-{noise_target:g}dn-max{max_spp}"
         path = os.path.join(cache, f"{name}_{size}_{quality}{'_denoised' if denoise else ''}.h5")
-        if not os.path.exists(path):
-            scene = build_scene(name)
-            settings = RenderSettings(
-                spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none"
-            )
-            render_lightfield(scene, path, settings, scene.camera.replace(resolution=(size, size)))
+        settings = RenderSettings(
+            spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none"
+        )
+        render_cached(name, path, size, settings)
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
-            d = lf.gt("disparity")
-            lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
+            lo, hi, span = search_range(lf.gt("disparity"))
             cells = []
             for method in METHODS:
-                options = (
-                    {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)}
-                    if method in ("st-refocus", "stereo")
-                    else {}
-                )
+                options = {"disparity_range": span} if method in ("st-refocus", "stereo") else {}
                 est = ESTIMATORS[method](views, camera, **options)
                 m = evaluate(lf, est)["layer0"]["all"]
                 cells.append((m["mse100"], m["badpix_0.07"]))
@@ -164,28 +172,19 @@ def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
     """Time of the whole evaluation (every metric block, the benchmark protocol against the 10×
     GT and region masks included) of ``scenes`` library scenes × 3 methods; the estimates are
     made first and not timed."""
-    from lfsynth.core import regions
-
     os.makedirs(cache, exist_ok=True)
-    names = [n for n in scene_index() if n != "random_objects"][:scenes]
+    names = library_names()[:scenes]
     total, count = 0.0, 0
     print(
-        f"evaluation with the benchmark protocol, {len(names)} scenes x {len(PROTOCOL_METHODS)} methods (9x9 x {size}², 10x GT):"
+        f"evaluation with the benchmark protocol, {len(names)} scenes x {len(PROTOCOL_METHODS)} "
+        f"methods (9x9 x {size}², 10x GT):"
     )
     for name in names:
         path = os.path.join(cache, f"{name}_{size}_{spp}_highres.h5")
-        if not os.path.exists(path):
-            scene = build_scene(name)
-            render_lightfield(
-                scene,
-                path,
-                RenderSettings(spp=spp, linear="none"),
-                scene.camera.replace(resolution=(size, size)),
-            )
+        render_cached(name, path, size, RenderSettings(spp=spp, linear="none"))
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
-            d = lf.gt("disparity")
-            span = (np.floor(np.nanmin(d)) - 1, np.ceil(np.nanmax(d)) + 1)
+            span = search_range(lf.gt("disparity"))[2]
             estimates = [
                 ESTIMATORS[m](views, camera, **({"disparity_range": span} if m != "st" else {}))
                 for m in PROTOCOL_METHODS
@@ -206,7 +205,9 @@ def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
             and not k.startswith(("mse_", "badpix_", "q_"))
         ]
         print(
-            f"  {name:<18} {data.scale}x GT {data.highres['gt_disp'].shape[0]}x{data.highres['gt_disp'].shape[1]}, {len(data.mask_names())} masks, "
+            f"  {name:<18} {data.scale}x GT "
+            f"{data.highres['gt_disp'].shape[0]}x{data.highres['gt_disp'].shape[1]}, "
+            f"{len(data.mask_names())} masks, "
             f"{data.stratified or 'photorealistic'}: "
             + " ".join(f"{s:.2f}" for s in seconds)
             + " s; "
@@ -215,19 +216,27 @@ def protocol_timing(size: int, spp: int, cache: str, scenes: int = 12) -> None:
     print(f"  total {total:.1f} s for {count} evaluations ({total / max(count, 1):.2f} s each)")
 
 
+def markdown(header: list[str], rows: list[list[str]]) -> list[str]:
+    """The lines of a markdown table: the header, its rule, the rows."""
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(cells) + " |"
+
+    return [line(header), "|" + "---|" * len(header), *map(line, rows)]
+
+
 def table(rows: list[tuple], size: int, spp: int) -> str:
-    header = (
-        "| scene | category | GT disparity (px) | "
-        + " | ".join(f"{m} MSE×100 / BadPix0.07" for m in METHODS)
-        + " |"
-    )
-    lines = [header, "|" + "---|" * (3 + len(METHODS))]
-    for name, category, span, cells in rows:
-        lines.append(
-            f"| {name} | {category} | {span} | "
-            + " | ".join(f"{c[0]:.3f} / {c[1]:.1f}%" for c in cells)
-            + " |"
-        )
+    header = [
+        "scene",
+        "category",
+        "GT disparity (px)",
+        *(f"{m} MSE×100 / BadPix0.07" for m in METHODS),
+    ]
+    body = [
+        [name, category, span, *(f"{c[0]:.3f} / {c[1]:.1f}%" for c in cells)]
+        for name, category, span, cells in rows
+    ]
+    lines = markdown(header, body)
     means = [
         (np.mean([r[3][i][0] for r in rows]), np.mean([r[3][i][1] for r in rows]))
         for i in range(len(METHODS))
@@ -240,19 +249,25 @@ def table(rows: list[tuple], size: int, spp: int) -> str:
 
 def layer1_table(rows: list[tuple]) -> str:
     settings = [", ".join(f"{k}={v}" for k, v in o.items()) or "defaults" for o in DOUBLE_SETTINGS]
-    header = (
-        "| scene | GT layer 1 (% of image) | astigmatic (% of it) | "
-        + " | ".join(f"double ({s}) found / median abs. error (px) / BadPix0.07" for s in settings)
-        + " |"
-    )
-    lines = [header, "|" + "---|" * (3 + len(settings))]
-    for name, share, astigmatic, cells in rows:
-        shown = [
-            f"{c[0]:.1f}% / {c[1]:.3f} / {c[2]:.1f}%" if c[0] > 0 else f"{c[0]:.1f}% / — / —"
-            for c in cells
+    header = [
+        "scene",
+        "GT layer 1 (% of image)",
+        "astigmatic (% of it)",
+        *(f"double ({s}) found / median abs. error (px) / BadPix0.07" for s in settings),
+    ]
+    body = [
+        [
+            name,
+            f"{share:.1f}",
+            f"{astigmatic:.1f}",
+            *(
+                f"{c[0]:.1f}% / {c[1]:.3f} / {c[2]:.1f}%" if c[0] > 0 else f"{c[0]:.1f}% / — / —"
+                for c in cells
+            ),
         ]
-        lines.append(f"| {name} | {share:.1f} | {astigmatic:.1f} | " + " | ".join(shown) + " |")
-    return "\n".join(lines)
+        for name, share, astigmatic, cells in rows
+    ]
+    return "\n".join(markdown(header, body))
 
 
 def main() -> None:
@@ -262,7 +277,8 @@ def main() -> None:
     parser.add_argument(
         "--noise-target",
         type=float,
-        help="render the library to this noise (8-bit DN; 0.5: benchmark quality) instead of a fixed --spp (its first round)",
+        help="render the library to this noise (8-bit DN; 0.5: benchmark quality) instead of a "
+        "fixed --spp (its first round)",
     )
     parser.add_argument(
         "--max-spp", type=int, default=4096, help="sample cap with --noise-target (default 4096)"
@@ -276,7 +292,8 @@ def main() -> None:
     parser.add_argument(
         "--protocol",
         action="store_true",
-        help="only time the evaluation with the benchmark protocol (12 library scenes x 3 methods, 10x GT and masks)",
+        help="only time the evaluation with the benchmark protocol (12 library scenes x 3 "
+        "methods, 10x GT and masks)",
     )
     parser.add_argument(
         "--write-docs",
@@ -309,9 +326,11 @@ def main() -> None:
         doc = ROOT / "docs" / "estimators.md"
         body = doc.read_text().split("<!-- table -->")[0] if doc.exists() else ""
         doc.write_text(
-            body
-            + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {quality} (Mitsuba), 15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
-            f"Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected or refracted image), the share of it that the `double` estimator finds, and its error there.\n\n{text1}\n"
+            body + f"<!-- table -->\n\nScene library at 9×9 × {args.size}², {quality} (Mitsuba), "
+            f"15 px border; `benchmarks/analysis.py --write-docs`.\n\n{text}\n\n"
+            "Layer 1 of the same renders: where the GT has a layer 1 (EPI slope of the reflected "
+            "or refracted image), the share of it that the `double` estimator finds, and its "
+            f"error there.\n\n{text1}\n"
         )
 
 

@@ -23,7 +23,8 @@ import sys, time
 from lfsynth.capture.gantry import ingest
 t = time.perf_counter()
 ingest(sys.argv[1], sys.argv[2])
-hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]  # this process's peak (ru_maxrss keeps the parent's across exec)
+# this process's peak (ru_maxrss keeps the parent's across exec)
+hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
 print(time.perf_counter() - t, hwm)
 """
 
@@ -49,7 +50,8 @@ def make_capture(folder: str, count: int, image: str, size: tuple[int, int]) -> 
     rig = os.path.join(folder, "rig.toml")
     with open(rig, "w") as fh:
         fh.write(
-            f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 10]\n\n[images]\npattern = "v{{index:03d}}.png"\n\n[calibration]\nfile = "calib.json"\n\n'
+            f"[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 10]\n\n"
+            '[images]\npattern = "v{index:03d}.png"\n\n[calibration]\nfile = "calib.json"\n\n'
             "[rectify]\nfocus_m = 3.0\nstage_from_camera = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n"
         )
     return rig
@@ -88,7 +90,9 @@ def main() -> None:
             views = len([f for f in os.listdir(folder) if f.startswith("v")])
             mp = views * W * H / 1e6
             print(
-                f"{views} views of {W * H / 1e6:.0f} MP: {seconds:.1f} s ingest ({time.perf_counter() - t:.1f} s with start-up) -> {mp / seconds:.1f} MP/s, peak RSS {rss_kb / 1024:.0f} MiB"
+                f"{views} views of {W * H / 1e6:.0f} MP: {seconds:.1f} s ingest "
+                f"({time.perf_counter() - t:.1f} s with start-up) -> {mp / seconds:.1f} MP/s, "
+                f"peak RSS {rss_kb / 1024:.0f} MiB"
             )
 
 

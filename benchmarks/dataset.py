@@ -31,7 +31,8 @@ def run(workers: int, count: int, resolution: int, spp: int) -> float:
     done = sum(1 for r in manifest["scenes"].values() if r["status"] == "done")
     rate = done / elapsed * 3600
     print(
-        f"{workers} worker(s) x {threads} thread(s): {done} scenes of 9x9x{resolution}² at {spp} spp in {elapsed:.1f} s -> {rate:.0f} scenes/hour"
+        f"{workers} worker(s) x {threads} thread(s): {done} scenes of 9x9x{resolution}² at {spp} "
+        f"spp in {elapsed:.1f} s -> {rate:.0f} scenes/hour"
     )
     return rate
 

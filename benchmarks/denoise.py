@@ -1,5 +1,5 @@
-"""Denoiser fidelity: light fields rendered with few samples, with and without ``--denoise``, against
-a reference of the same views with many more samples (the Monte Carlo truth).
+"""Denoiser fidelity: light fields rendered with few samples, with and without ``--denoise``,
+against a reference of the same views with many more samples (the Monte Carlo truth).
 
 Per scene it prints, for the plain and the denoised render:
 
@@ -96,6 +96,80 @@ def rendered(scene, camera, settings: RenderSettings, path: str) -> str:
     return path
 
 
+def _seconds_per_view(lf, camera) -> float:
+    """Render seconds per view of a light field, from its provenance."""
+    timings = lf.meta("provenance")["job"]["timings_s"]
+    return timings.get("render_s", float("nan")) / camera.V / camera.H
+
+
+def _reference_spp_for_target(scene, camera, stem, noise_target, reference_factor) -> int:
+    """Render to the noise target (plain and denoised); the reference gets ``reference_factor``
+    times the most samples any of their views needed."""
+    most = 0
+    for denoise in (False, True):
+        settings = RenderSettings(
+            spp=16, noise_target=noise_target, max_spp=1 << 20, denoise=denoise, linear="none"
+        )
+        path = rendered(
+            scene,
+            camera,
+            settings,
+            f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5",
+        )
+        with lfsynth.open(path) as lf:
+            most = max(most, lf.image_quality()["spp"][1])
+    return reference_factor * most
+
+
+def _reference(path, camera) -> dict:
+    """What each render is compared with: the reference's views, photo-consistency, estimator
+    metrics, its mirror/glass and fine-texture pixels, and its seconds per view."""
+    with lfsynth.open(path) as ref:
+        views = ref.views()
+        classes = ref.material_classes
+        material = ref.gt_all("material")
+        specular = np.isin(
+            material, [classes.index(c) for c in ("mirror", "glass") if c in classes]
+        )
+        grey = views.astype(np.float32).mean(axis=-1)
+        gradient = np.hypot(np.gradient(grey, axis=-1), np.gradient(grey, axis=-2))
+        return {
+            "views": views,
+            "pc": photo_consistency(ref),
+            "metrics": estimator_metrics(ref),
+            "specular": specular,
+            "fine": gradient >= np.quantile(gradient, 0.9),
+            "seconds": _seconds_per_view(ref, camera),
+        }
+
+
+def _compare_one(path, camera, ref, label) -> None:
+    """Print one render's line against the reference."""
+    with lfsynth.open(path) as lf:
+        views = lf.views()
+        quality = lf.image_quality()
+        pc = photo_consistency(lf)
+        met = estimator_metrics(lf)
+        seconds = _seconds_per_view(lf, camera)
+    ref_views, specular = ref["views"], ref["specular"]
+    label = label(quality)
+    regions = (
+        f"PSNR all {psnr(views, ref_views):.2f} dB, mirror/glass "
+        f"{psnr(views, ref_views, specular) if specular.any() else float('nan'):.2f}, "
+        f"fine texture {psnr(views, ref_views, ref['fine']):.2f}"
+    )
+    change = ", ".join(
+        f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref['metrics'][m][0] - 1):+.0f}% / "
+        f"{100 * (b / ref['metrics'][m][1] - 1):+.0f}%)"
+        for m, (a, b) in met.items()
+    )
+    print(
+        f"  {label:<30} {seconds:.2f} s/view, noise p99 "
+        f"{quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | "
+        f"photo-consistency {pc:.2f} dB ({pc - ref['pc']:+.2f}) | {change}"
+    )
+
+
 def compare(
     name: str,
     grid: tuple[int, int],
@@ -109,87 +183,40 @@ def compare(
     scene = build_scene(name)
     camera = scene.camera.replace(grid=grid, resolution=(size, size))
     stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}")
-    if (
-        noise_target is not None
-    ):  # the renders aim at the target; the reference gets 16x the most any of their views needed
-        most = 0
-        for denoise in (False, True):
-            path = rendered(
-                scene,
-                camera,
-                RenderSettings(
-                    spp=16,
-                    noise_target=noise_target,
-                    max_spp=1 << 20,
-                    denoise=denoise,
-                    linear="none",
-                ),
-                f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5",
-            )
-            with lfsynth.open(path) as lf:
-                most = max(most, lf.image_quality()["spp"][1])
-        reference_spp = reference_factor * most
+    if noise_target is not None:
+        reference_spp = _reference_spp_for_target(
+            scene, camera, stem, noise_target, reference_factor
+        )
     ref_path = rendered(
         scene,
         camera,
         RenderSettings(spp=reference_spp, max_spp=max(4096, reference_spp), linear="none"),
         f"{stem}_{reference_spp}.h5",
     )
-    with lfsynth.open(ref_path) as ref:
-        ref_views = ref.views()
-        ref_pc = photo_consistency(ref)
-        ref_metrics = estimator_metrics(ref)
-        classes = ref.material_classes
-        material = ref.gt_all("material")
-        specular = np.isin(
-            material, [classes.index(c) for c in ("mirror", "glass") if c in classes]
-        )
-        grey = ref_views.astype(np.float32).mean(axis=-1)
-        gradient = np.hypot(np.gradient(grey, axis=-1), np.gradient(grey, axis=-2))
-        fine = gradient >= np.quantile(gradient, 0.9)
-        ref_time = (
-            ref.meta("provenance")["job"]["timings_s"].get("render_s", float("nan"))
-            / camera.V
-            / camera.H
-        )
+    ref = _reference(ref_path, camera)
     print(
-        f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp ({ref_time:.2f} s/view): photo-consistency {ref_pc:.2f} dB, "
-        + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref_metrics.items())
-        + f"; mirror/glass {100 * specular.mean():.1f}% of pixels"
+        f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², reference {reference_spp} spp "
+        f"({ref['seconds']:.2f} s/view): photo-consistency {ref['pc']:.2f} dB, "
+        + ", ".join(f"{m} {a:.3f}/{b:.1f}%" for m, (a, b) in ref["metrics"].items())
+        + f"; mirror/glass {100 * ref['specular'].mean():.1f}% of pixels"
     )
     for denoise in (False, True):
+        suffix = "_denoised" if denoise else ""
         if noise_target is None:
-            path = rendered(
-                scene,
-                camera,
-                RenderSettings(spp=spp, denoise=denoise, linear="none"),
-                f"{stem}_{spp}{'_denoised' if denoise else ''}.h5",
-            )
+            settings = RenderSettings(spp=spp, denoise=denoise, linear="none")
+            path = rendered(scene, camera, settings, f"{stem}_{spp}{suffix}.h5")
         else:
-            path = f"{stem}_to{noise_target:g}dn{'_denoised' if denoise else ''}.h5"
-        with lfsynth.open(path) as lf:
-            views = lf.views()
-            quality = lf.image_quality()
-            pc = photo_consistency(lf)
-            met = estimator_metrics(lf)
-            seconds = (
-                lf.meta("provenance")["job"]["timings_s"].get("render_s", float("nan"))
-                / camera.V
-                / camera.H
+            path = f"{stem}_to{noise_target:g}dn{suffix}.h5"
+
+        def label(quality, denoise=denoise):
+            plain = (
+                f"{spp} spp"
+                if noise_target is None
+                else f"to {noise_target:g} DN ({quality['spp'][0]}-{quality['spp'][1]} spp)"
             )
-        label = (
-            f"{spp} spp"
-            if noise_target is None
-            else f"to {noise_target:g} DN ({quality['spp'][0]}-{quality['spp'][1]} spp)"
-        ) + (" + denoise" if denoise else "")
-        regions = f"PSNR all {psnr(views, ref_views):.2f} dB, mirror/glass {psnr(views, ref_views, specular) if specular.any() else float('nan'):.2f}, fine texture {psnr(views, ref_views, fine):.2f}"
-        change = ", ".join(
-            f"{m} {a:.3f}/{b:.1f}% ({100 * (a / ref_metrics[m][0] - 1):+.0f}% / {100 * (b / ref_metrics[m][1] - 1):+.0f}%)"
-            for m, (a, b) in met.items()
-        )
-        print(
-            f"  {label:<30} {seconds:.2f} s/view, noise p99 {quality['noise_p99_dn'][0]:.2f}-{quality['noise_p99_dn'][1]:.2f} DN | {regions} | photo-consistency {pc:.2f} dB ({pc - ref_pc:+.2f}) | {change}"
-        )
+            return plain + (" + denoise" if denoise else "")
+
+        _compare_one(path, camera, ref, label)
 
 
 def main() -> None:
@@ -209,7 +236,8 @@ def main() -> None:
     parser.add_argument(
         "--noise-target",
         type=float,
-        help="render to this noise (8-bit DN; 0.5: benchmark quality) instead of --spp; the reference gets --reference-factor times the most samples a view needed",
+        help="render to this noise (8-bit DN; 0.5: benchmark quality) instead of --spp; the "
+        "reference gets --reference-factor times the most samples a view needed",
     )
     parser.add_argument(
         "--reference-factor",

@@ -1,4 +1,5 @@
-"""Scan registration: time for 9×9 views of 1024² against a 5M-triangle mesh; accuracy on synthetic truth.
+"""Scan registration: time for 9×9 views of 1024² against a 5M-triangle mesh; accuracy on
+synthetic truth.
 
 The scan is a relief panel (a mesh scan of ~5M triangles, binary PLY, in its own frame) seen
 by a 9×9 light field of 1024² px whose views are flat grey (their content does not change the
@@ -19,7 +20,8 @@ casting, 80° grazing cut, range noise), ``--points`` (20 M) points in all, in o
 millimetres, registered by the file; the light field is 9×9 of 1024² looking at the panel.
 It prints the registration time (reading to the ray caster, from the job's timings), the GT
 time, peak memory and the depth error of the centre view against the true surface.
-Run: ``.venv/bin/python benchmarks/groundtruth.py [--part speed|accuracy|stations|all] [--triangles 5e6] [--size 1024] [--grid 9] [--points 2e7] [--stations 5]``.
+Run: ``.venv/bin/python benchmarks/groundtruth.py [--part speed|accuracy|stations|all]
+[--triangles 5e6] [--size 1024] [--grid 9] [--points 2e7] [--stations 5]``.
 """
 
 from __future__ import annotations
@@ -136,45 +138,99 @@ def run(inputs: dict, scan: str, out: str) -> dict:
     return report
 
 
-def accuracy(folder: str) -> None:
+ACCURACY_RUNS = [
+    ("picks only (pycolmap)", False, {}, {}),
+    ("picks only (opencv)", False, {}, {"method": "opencv"}),
+    ("--auto", False, {}, {"auto": True}),
+    ("--refine photometric", False, {}, {"refine": "photometric"}),
+    ("--split --auto (ICP)", False, {"split": True}, {"auto": True}),
+    ("glass --transparent --auto", True, {"transparent": ["pane"]}, {"auto": True}),
+    (
+        "3 stations, E57 in mm, scanner colours, --auto",
+        False,
+        {"stations": 3, "scan_format": "e57", "units": "mm", "scanner_colors": True},
+        {"auto": True, "units": "mm"},
+    ),
+    (
+        "3 unaligned stations, PTX in mm, intensity only, --auto --refine photometric",
+        False,
+        {
+            "stations": 3,
+            "scan_format": "ptx",
+            "units": "mm",
+            "aligned": False,
+            "intensity_only": True,
+        },
+        {"auto": True, "refine": "photometric", "units": "mm"},
+    ),
+]
+"""(name, glass scene, simulate_scans options, RegisterSettings.from_flat options) per row."""
+
+
+def _depth_scores(lf_path: str, out: str, truth: dict) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Relative depth errors and "within 2 sigma" flags of the registered GT over the true
+    surface of the scanned objects (holes left out), and the valid and surface pixel counts."""
     from lfsynth.core.lightfield import LightField
-    from lfsynth.groundtruth.pose import pose_error, project
+
+    rel, inside, valid_n, surface_n = [], [], 0, 0
+    with LightField(lf_path) as a, LightField(out) as b:
+        cam = a.camera
+        labels = [
+            k for k, v in a.label_names.items() if v in truth["objects"] + truth["transparent"]
+        ]
+        for v, h in cam.views():
+            true = a.gt("depth", v, h)
+            surface = np.isin(a.gt("labels", v, h), labels) & np.isfinite(true)
+            ys, xs = np.nonzero(surface)
+            world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], v, h)
+            for centre in truth["holes_world"]:
+                gone = np.linalg.norm(world - centre, axis=1) < truth["hole_radius_m"]
+                surface[ys[gone], xs[gone]] = False
+            valid = b.gt("valid", v, h) & surface
+            err = np.abs(b.gt("depth", v, h)[valid] - true[valid])
+            rel.append(err / true[valid])
+            inside.append(err <= 2 * b.gt("depth_sigma", v, h)[valid])
+            valid_n += valid.sum()
+            surface_n += surface.sum()
+    return np.concatenate(rel), np.concatenate(inside), valid_n, surface_n
+
+
+def _reprojection(lf_path: str, truth: dict, estimate: np.ndarray, true_pose: np.ndarray) -> float:
+    """RMS (px) of the true surface points of the centre view projected with the estimated pose."""
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.groundtruth.pose import project
+
+    with LightField(lf_path) as a:
+        cam = a.camera
+        labels = [
+            k for k, v in a.label_names.items() if v in truth["objects"] + truth["transparent"]
+        ]
+        cv, ch = cam.center_view
+        true = a.gt("depth", cv, ch)
+        ys, xs = np.nonzero(np.isin(a.gt("labels", cv, ch), labels) & np.isfinite(true))
+    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
+    world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], cv, ch)
+    scan_from_center = np.linalg.inv(true_pose)
+    points = (world @ center_from_world[:3, :3].T + center_from_world[:3, 3]) @ scan_from_center[
+        :3, :3
+    ].T + scan_from_center[:3, 3]
+    offsets = project(points, estimate, cam.K(cv, ch)) - np.stack([xs, ys], 1)
+    return float(np.sqrt(np.mean(np.sum(offsets**2, axis=1))))
+
+
+def accuracy(folder: str) -> None:
+    from lfsynth.groundtruth.pose import pose_error
     from lfsynth.groundtruth.register import RegisterSettings, register
     from lfsynth.simulation.scanner import simulate_scans
     from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
     from lfsynth.synthesis.scene.scripts import build_scene
 
-    runs = [
-        ("picks only (pycolmap)", False, {}, {}),
-        ("picks only (opencv)", False, {}, {"method": "opencv"}),
-        ("--auto", False, {}, {"auto": True}),
-        ("--refine photometric", False, {}, {"refine": "photometric"}),
-        ("--split --auto (ICP)", False, {"split": True}, {"auto": True}),
-        ("glass --transparent --auto", True, {"transparent": ["pane"]}, {"auto": True}),
-        (
-            "3 stations, E57 in mm, scanner colours, --auto",
-            False,
-            {"stations": 3, "scan_format": "e57", "units": "mm", "scanner_colors": True},
-            {"auto": True, "units": "mm"},
-        ),
-        (
-            "3 unaligned stations, PTX in mm, intensity only, --auto --refine photometric",
-            False,
-            {
-                "stations": 3,
-                "scan_format": "ptx",
-                "units": "mm",
-                "aligned": False,
-                "intensity_only": True,
-            },
-            {"auto": True, "refine": "photometric", "units": "mm"},
-        ),
-    ]
     print(
-        "| run | rotation error | translation error | reprojection vs truth | median rel. depth error | valid / surface | error <= 2 sigma | time |"
+        "| run | rotation error | translation error | reprojection vs truth | median rel. "
+        "depth error | valid / surface | error <= 2 sigma | time |"
     )
     print("|---|---|---|---|---|---|---|---|")
-    for index, (name, glass, sim, options) in enumerate(runs):
+    for index, (name, glass, sim, options) in enumerate(ACCURACY_RUNS):
         scene = build_scene("scanned_objects", {"glass": "true"} if glass else None)
         lf_path = os.path.join(folder, f"lf_{glass}.h5")
         if not os.path.exists(lf_path):
@@ -193,68 +249,27 @@ def accuracy(folder: str) -> None:
             [(os.path.join(sim_dir, s["path"]), s["role"]) for s in truth["scans"]],
             os.path.join(sim_dir, "picks.csv"),
             out,
-            RegisterSettings(**options),
+            RegisterSettings.from_flat(**options),
             overwrite=True,
         )
         elapsed = time.perf_counter() - t
-        estimate, true_pose = (
-            np.array(report["pose"]["center_from_scan"]),
-            np.array(truth["center_from_scan"]),
-        )
+        estimate = np.array(report["pose"]["center_from_scan"])
+        true_pose = np.array(truth["center_from_scan"])
         rotation, translation = pose_error(estimate, true_pose)
-        rel, inside, valid_n, surface_n = [], [], 0, 0
-        with LightField(lf_path) as a, LightField(out) as b:
-            cam = a.camera
-            labels = [
-                k for k, v in a.label_names.items() if v in truth["objects"] + truth["transparent"]
-            ]
-            for v, h in cam.views():
-                true = a.gt("depth", v, h)
-                surface = np.isin(a.gt("labels", v, h), labels) & np.isfinite(true)
-                ys, xs = np.nonzero(surface)
-                world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], v, h)
-                for centre in truth["holes_world"]:
-                    gone = np.linalg.norm(world - centre, axis=1) < truth["hole_radius_m"]
-                    surface[ys[gone], xs[gone]] = False
-                valid = b.gt("valid", v, h) & surface
-                err = np.abs(b.gt("depth", v, h)[valid] - true[valid])
-                rel.append(err / true[valid])
-                inside.append(err <= 2 * b.gt("depth_sigma", v, h)[valid])
-                valid_n += valid.sum()
-                surface_n += surface.sum()
-            cv, ch = cam.center_view
-            true = a.gt("depth", cv, ch)
-            ys, xs = np.nonzero(np.isin(a.gt("labels", cv, ch), labels) & np.isfinite(true))
-        center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
-        world = cam.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], cv, ch)
-        scan_from_center = np.linalg.inv(true_pose)
-        points = (
-            world @ center_from_world[:3, :3].T + center_from_world[:3, 3]
-        ) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
-        offsets = project(points, estimate, cam.K(cv, ch)) - np.stack([xs, ys], 1)
-        reprojection = float(np.sqrt(np.mean(np.sum(offsets**2, axis=1))))
-        rel, inside = np.concatenate(rel), np.concatenate(inside)
+        rel, inside, valid_n, surface_n = _depth_scores(lf_path, out, truth)
+        reprojection = _reprojection(lf_path, truth, estimate, true_pose)
         print(
-            f"| {name} | {rotation:.4f} deg | {1e3 * translation:.2f} mm | {reprojection:.4f} px | {np.median(rel):.1e} | "
+            f"| {name} | {rotation:.4f} deg | {1e3 * translation:.2f} mm | {reprojection:.4f} "
+            f"px | {np.median(rel):.1e} | "
             f"{100 * valid_n / surface_n:.1f}% | {100 * inside.mean():.2f}% | {elapsed:.1f} s |"
         )
 
 
-def make_stations(folder: str, points_total: float, stations: int, size: int, grid: int) -> dict:
-    """The stations inputs (see the module docstring): ``{"lf", "scan", "picks", "truth"}``."""
-    import open3d as o3d
-
-    from lfsynth.core.camera import CameraGrid
+def _stations_room() -> list:
+    """The scanned room: a relief before a back wall, over a floor (world frame meshes)."""
     from lfsynth.core.mesh import TriMesh
-    from lfsynth.core.raycast import RayCaster, Surface
-    from lfsynth.groundtruth.pose import from_rvec_tvec
-    from lfsynth.groundtruth.scan_formats import scaled, write_e57
-    from lfsynth.groundtruth.scans import Scan
-    from lfsynth.simulation.scanner import sample_surface, station_positions
     from lfsynth.synthesis.scene import shapes, transform
-    from lfsynth.synthesis.scene.transforms import look_at
 
-    rng = np.random.default_rng(0)
     relief = shapes.relief(0.6, 0.6, amplitude=0.02, feature_m=0.05, segments=400, seed=1).mesh
     parts = [
         (relief, transform(translate=(0.0, 1.0, 0.0), rotate_deg=(90.0, 0.0, 0.0))),
@@ -267,14 +282,12 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
             transform(translate=(0.0, 0.6, -0.65), rotate_deg=(0.0, 0.0, 0.0)),
         ),
     ]  # floor
-    meshes = [TriMesh(m.vertices @ T[:3, :3].T + T[:3, 3], m.faces) for m, T in parts]
-    caster = o3d.t.geometry.RaycastingScene()
-    for m in meshes:
-        caster.add_triangles(
-            o3d.core.Tensor(m.vertices.astype(np.float32)),
-            o3d.core.Tensor(m.faces.astype(np.uint32)),
-        )
-    area = sum(
+    return [TriMesh(m.vertices @ T[:3, :3].T + T[:3, 3], m.faces) for m, T in parts]
+
+
+def _surface_area(meshes) -> float:
+    """Total triangle area (m²) of the meshes."""
+    return sum(
         0.5
         * np.linalg.norm(
             np.cross(
@@ -285,9 +298,59 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
         ).sum()
         for m in meshes
     )
-    spacing = np.sqrt(
-        area / (points_total / (0.8 * stations))
-    )  # each station sees about 80% of the surface
+
+
+def _station_scan(caster, meshes, origin, spacing, rng):
+    """One station's scan (world frame): the surface sampled anew, what the station sees, with
+    range noise of 1e-4 of the range."""
+    import open3d as o3d
+
+    from lfsynth.groundtruth.scans import Scan
+    from lfsynth.simulation.scanner import sample_surface
+
+    sampled = [sample_surface(m.vertices, m.faces, spacing, rng) for m in meshes]
+    world = np.concatenate([p for p, _ in sampled])
+    normals = np.concatenate([n for _, n in sampled])
+    rays = world - origin
+    ranges = np.linalg.norm(rays, axis=1)
+    directions = rays / ranges[:, None]
+    hits = caster.cast_rays(
+        o3d.core.Tensor(
+            np.hstack([np.broadcast_to(origin, world.shape), directions]).astype(np.float32)
+        )
+    )["t_hit"].numpy()
+    seen = (hits >= ranges - 2e-3) & (
+        np.abs(np.einsum("ij,ij->i", directions, normals)) > np.cos(np.radians(80.0))
+    )
+    noisy = (
+        world[seen]
+        + directions[seen] * rng.normal(0.0, 1.0, (int(seen.sum()), 1)) * 1e-4 * ranges[seen, None]
+    )
+    return Scan(noisy, intensity=rng.random(int(seen.sum())).astype(np.float32), origin=origin)
+
+
+def make_stations(folder: str, points_total: float, stations: int, size: int, grid: int) -> dict:
+    """The stations inputs (see the module docstring): ``{"lf", "scan", "picks", "truth"}``."""
+    import open3d as o3d
+
+    from lfsynth.core.camera import CameraGrid
+    from lfsynth.core.raycast import RayCaster, Surface
+    from lfsynth.groundtruth.pose import from_rvec_tvec
+    from lfsynth.groundtruth.scan_formats import scaled, write_e57
+    from lfsynth.groundtruth.scans import Scan
+    from lfsynth.simulation.scanner import station_positions
+    from lfsynth.synthesis.scene.transforms import look_at
+
+    rng = np.random.default_rng(0)
+    meshes = _stations_room()
+    caster = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        caster.add_triangles(
+            o3d.core.Tensor(m.vertices.astype(np.float32)),
+            o3d.core.Tensor(m.faces.astype(np.uint32)),
+        )
+    # each station sees about 80% of the surface
+    spacing = np.sqrt(_surface_area(meshes) / (points_total / (0.8 * stations)))
     camera = CameraGrid(
         grid=(grid, grid),
         resolution=(size, size),
@@ -303,38 +366,10 @@ def make_stations(folder: str, points_total: float, stations: int, size: int, gr
     scan_from_world = from_rvec_tvec([0.3, -0.2, 0.5], [0.1, -0.2, 0.3])
     scans = []
     for k, origin in enumerate(positions):
-        sampled = [
-            sample_surface(m.vertices, m.faces, spacing, rng) for m in meshes
-        ]  # every station samples anew
-        world = np.concatenate([p for p, _ in sampled])
-        normals = np.concatenate([n for _, n in sampled])
-        rays = world - origin
-        ranges = np.linalg.norm(rays, axis=1)
-        directions = rays / ranges[:, None]
-        hits = caster.cast_rays(
-            o3d.core.Tensor(
-                np.hstack([np.broadcast_to(origin, world.shape), directions]).astype(np.float32)
-            )
-        )["t_hit"].numpy()
-        seen = (hits >= ranges - 2e-3) & (
-            np.abs(np.einsum("ij,ij->i", directions, normals)) > np.cos(np.radians(80.0))
-        )
-        noisy = (
-            world[seen]
-            + directions[seen]
-            * rng.normal(0.0, 1.0, (int(seen.sum()), 1))
-            * 1e-4
-            * ranges[seen, None]
-        )
-        scans.append(
-            Scan(
-                noisy,
-                intensity=rng.random(int(seen.sum())).astype(np.float32),
-                origin=origin,
-                station=f"station {k}",
-            ).transformed(scan_from_world)
-        )
-        print(f"  station {k}: {seen.sum() / 1e6:.1f}M points", flush=True)
+        seen = _station_scan(caster, meshes, origin, spacing, rng)
+        scan = Scan(seen.points, intensity=seen.intensity, origin=origin, station=f"station {k}")
+        scans.append(scan.transformed(scan_from_world))
+        print(f"  station {k}: {len(seen.points) / 1e6:.1f}M points", flush=True)
     scan_path = os.path.join(folder, "stations.e57")
     write_e57(scan_path, [scaled(s, 1000.0) for s in scans])
     picks_path, lf_path = picks_and_capture(
@@ -362,7 +397,8 @@ def stations_benchmark(
     t = time.perf_counter()
     inputs = make_stations(folder, points_total, stations, size, grid)
     print(
-        f"inputs: {stations} stations, {inputs['points'] / 1e6:.1f}M points in one E57 (mm), {os.path.getsize(inputs['scan']) / 1e9:.2f} GB; "
+        f"inputs: {stations} stations, {inputs['points'] / 1e6:.1f}M points in one E57 (mm), "
+        f"{os.path.getsize(inputs['scan']) / 1e9:.2f} GB; "
         f"{grid}x{grid} views of {size}² ({time.perf_counter() - t:.1f} s to make)",
         flush=True,
     )
@@ -373,7 +409,7 @@ def stations_benchmark(
         [(inputs["scan"], "object")],
         inputs["picks"],
         out,
-        RegisterSettings(units="mm", coverage="center" if center_only else "all"),
+        RegisterSettings.from_flat(units="mm", coverage="center" if center_only else "all"),
         log=lambda m: print("  " + m, flush=True),
     )
     timings = report["timings_s"]
@@ -388,14 +424,18 @@ def stations_benchmark(
         f"{k[:-2]} {v:.1f}" for k, v in timings.items() if k not in ("total_s", "groundtruth_s")
     )
     print(
-        f"registration {registration:.1f} s ({steps}); GT of {'the centre view' if center_only else f'{grid * grid} views'} {timings['groundtruth_s']:.1f} s; "
-        f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (before registration {before / 1024:.0f} MB); "
-        f"centre view: {100 * valid.mean():.1f}% valid, median relative depth error {np.median(rel):.1e}"
+        f"registration {registration:.1f} s ({steps}); GT of "
+        f"{'the centre view' if center_only else f'{grid * grid} views'} "
+        f"{timings['groundtruth_s']:.1f} s; "
+        f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (before "
+        f"registration {before / 1024:.0f} MB); "
+        f"centre view: {100 * valid.mean():.1f}% valid, median relative depth error "
+        f"{np.median(rel):.1e}"
     )
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--triangles", type=float, default=5e6)
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--grid", type=int, default=9)
@@ -428,15 +468,20 @@ def main() -> None:
         t = time.perf_counter()
         inputs = make_inputs(folder, args.triangles, args.size, args.grid, args.cloud_points)
         print(
-            f"inputs: {inputs['triangles'] / 1e6:.2f}M-triangle mesh scan, {args.grid}x{args.grid} views of {args.size}² ({time.perf_counter() - t:.1f} s to make)"
+            f"inputs: {inputs['triangles'] / 1e6:.2f}M-triangle mesh scan, "
+            f"{args.grid}x{args.grid} views of {args.size}² ({time.perf_counter() - t:.1f} s "
+            "to make)"
         )
         report = run(inputs, inputs["scan"], os.path.join(folder, "mesh_gt.h5"))
         t = report["timings_s"]
         views = args.grid**2
         print(
-            f"mesh scan: registration {t['total_s'] - t['groundtruth_s']:.1f} s (read {t['read_s']:.1f}, pose {t['pose_s']:.2f}, hole closing {t['mesh_s']:.1f}); "
-            f"GT of {views} views {t['groundtruth_s']:.1f} s = {t['groundtruth_s'] / views:.2f} s/view "
-            f"({views * args.size**2 / t['groundtruth_s'] / 1e6:.2f} Mpx/s); pose RMS {report['pose']['reprojection_rms_px']:.3f} px; "
+            f"mesh scan: registration {t['total_s'] - t['groundtruth_s']:.1f} s (read "
+            f"{t['read_s']:.1f}, pose {t['pose_s']:.2f}, hole closing {t['mesh_s']:.1f}); "
+            f"GT of {views} views {t['groundtruth_s']:.1f} s = "
+            f"{t['groundtruth_s'] / views:.2f} s/view "
+            f"({views * args.size**2 / t['groundtruth_s'] / 1e6:.2f} Mpx/s); pose RMS "
+            f"{report['pose']['reprojection_rms_px']:.3f} px; "
             f"valid {100 * report['valid_fraction_of_hits']:.1f}% of hit pixels",
             flush=True,
         )
@@ -444,7 +489,8 @@ def main() -> None:
             report = run(inputs, inputs["cloud"], os.path.join(folder, "cloud_gt.h5"))
             t = report["timings_s"]
             print(
-                f"point-cloud scan ({args.cloud_points / 1e6:.1f}M points): registration {t['total_s'] - t['groundtruth_s']:.1f} s "
+                f"point-cloud scan ({args.cloud_points / 1e6:.1f}M points): registration "
+                f"{t['total_s'] - t['groundtruth_s']:.1f} s "
                 f"(Poisson meshing {t['mesh_s']:.1f} s), GT {t['groundtruth_s']:.1f} s"
             )
         print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")

@@ -72,37 +72,50 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for level in args.levels:
             path = os.path.join(tmp, f"lf{level}.h5")
-            write_s = []
-            for _ in range(args.repeats):
-                t = time.perf_counter()
-                with LightFieldWriter(path, camera, compression=level, overwrite=True) as w:
-                    for v, h in w.pending():
-                        w.write_view(v, h, views[v, h])
-                write_s.append(time.perf_counter() - t)
+            w = write_seconds(path, camera, views, level, args.repeats)
             size = os.path.getsize(path) / 1e6
-            read_s, open_s, epi_s, view_s = [], [], [], []
-            for _ in range(args.repeats):
-                t = time.perf_counter()
-                with lfsynth.open(path) as lf:
-                    lf.views()
-                read_s.append(time.perf_counter() - t)
-                t = time.perf_counter()
-                lf = lfsynth.open(path)
-                t_open = time.perf_counter()
-                lf.epi_h(256)
-                t_epi = time.perf_counter()
-                lf.view(2, 7)
-                t_view = time.perf_counter()
-                lf.close()
-                open_s.append(t_open - t)
-                epi_s.append(t_epi - t_open)
-                view_s.append(t_view - t_epi)
-            w, r = statistics.median(write_s), statistics.median(read_s)
+            r, open_s, epi_s, view_s = read_seconds(path, args.repeats)
             print(
-                f"gzip {level}: file {size:.1f} MB ({size / mb:.0%}); write {mb / w:.0f} MB/s ({w:.2f} s); "
-                f"read all views {mb / r:.0f} MB/s ({r:.2f} s); open {statistics.median(open_s) * 1e3:.1f} ms; "
-                f"one horizontal EPI {statistics.median(epi_s) * 1e3:.1f} ms; one view {statistics.median(view_s) * 1e3:.1f} ms"
+                f"gzip {level}: file {size:.1f} MB ({size / mb:.0%}); write {mb / w:.0f} MB/s "
+                f"({w:.2f} s); read all views {mb / r:.0f} MB/s ({r:.2f} s); open "
+                f"{open_s * 1e3:.1f} ms; one horizontal EPI {epi_s * 1e3:.1f} ms; one view "
+                f"{view_s * 1e3:.1f} ms"
             )
+
+
+def write_seconds(path: str, camera: CameraGrid, views: np.ndarray, level: int, repeats: int):
+    """Median seconds to write ``views`` (uint8 [V, H, Y, X, C]) at gzip ``level``."""
+    write_s = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        with LightFieldWriter(path, camera, compression=level, overwrite=True) as w:
+            for v, h in w.pending():
+                w.write_view(v, h, views[v, h])
+        write_s.append(time.perf_counter() - t)
+    return statistics.median(write_s)
+
+
+def read_seconds(path: str, repeats: int) -> tuple[float, float, float, float]:
+    """Median seconds to read all views, to open the file, to read one horizontal EPI and then
+    one view."""
+    read_s, open_s, epi_s, view_s = [], [], [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        with lfsynth.open(path) as lf:
+            lf.views()
+        read_s.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        lf = lfsynth.open(path)
+        t_open = time.perf_counter()
+        lf.epi_h(256)
+        t_epi = time.perf_counter()
+        lf.view(2, 7)
+        t_view = time.perf_counter()
+        lf.close()
+        open_s.append(t_open - t)
+        epi_s.append(t_epi - t_open)
+        view_s.append(t_view - t_epi)
+    return tuple(statistics.median(s) for s in (read_s, open_s, epi_s, view_s))
 
 
 MEMORY_TARGET_GB = 1.5
@@ -119,8 +132,8 @@ if what == "views one by one":
 elif what == "all views at once":
     with lfsynth.open(path) as lf:
         lf.views()
-else:
-    assert validate(path) == [], "not valid"
+elif validate(path) != []:
+    sys.exit("not valid")
 hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
 print(hwm / 1e6)
 """
@@ -150,7 +163,9 @@ def memory_check(tmp: str) -> None:
     t = time.perf_counter()
     gb = write_large(path)
     print(
-        f"memory: a light field of {gb:.2f} GB of pixels plus per-view GT ({os.path.getsize(path) / 1e9:.2f} GB on disk, written in {time.perf_counter() - t:.0f} s)"
+        f"memory: a light field of {gb:.2f} GB of pixels plus per-view GT "
+        f"({os.path.getsize(path) / 1e9:.2f} GB on disk, written in {time.perf_counter() - t:.0f} "
+        "s)"
     )
     for what in ("views one by one", "all views at once", "validate"):
         t = time.perf_counter()

@@ -1,8 +1,8 @@
 """Plenoptic decoding: time and peak memory per raw at real sensor sizes.
 
-Plenoptic 1.0: Lytro F01 (3280×3280, 12-bit BGGR, ~10 px lenslet pitch) and Illum (7728×5368, 10-bit GRBG,
-~14 px pitch) raws are synthesised from a smooth random light field with the simulator's
-sensor model (``lfsynth.simulation.lytro.synthesize``; content does not change the
+Plenoptic 1.0: Lytro F01 (3280×3280, 12-bit BGGR, ~10 px lenslet pitch) and Illum (7728×5368,
+10-bit GRBG, ~14 px pitch) raws are synthesised from a smooth random light field with the
+simulator's sensor model (``lfsynth.simulation.lytro.synthesize``; content does not change the
 decoding cost) and written as LFP containers. Each decode (white-image calibration,
 devignetting, demosaicing, slicing, hexagonal resampling, HDF5 writing) runs in a fresh process
 that reports its own time and peak RSS (``VmHWM``).
@@ -32,7 +32,13 @@ from lfsynth.capture.raytrix import ingest_raytrix
 t = time.perf_counter()
 path, provenance = ingest_raytrix(sys.argv[1], sys.argv[2], sys.argv[3], views=3)
 hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
-print(time.perf_counter() - t, hwm, sum(provenance["patch_sizes"]["histogram_px"].values()), provenance["scale_raw_px_per_output_px"], provenance["lens_grid"]["residual_px"])
+print(
+    time.perf_counter() - t,
+    hwm,
+    sum(provenance["patch_sizes"]["histogram_px"].values()),
+    provenance["scale_raw_px_per_output_px"],
+    provenance["lens_grid"]["residual_px"],
+)
 """
 
 CHILD = r"""
@@ -41,8 +47,11 @@ from lfsynth.capture.lytro import ingest_lytro
 t = time.perf_counter()
 path, provenance = ingest_lytro(sys.argv[1], sys.argv[2], sys.argv[3])
 grid = provenance["lenslet_grid"]
-hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]  # this process's peak (ru_maxrss keeps the parent's across exec)
-print(time.perf_counter() - t, hwm, grid["rows"], grid["cols"], provenance["calibration"]["rms_px"])
+# this process's peak (ru_maxrss keeps the parent's across exec)
+hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
+print(
+    time.perf_counter() - t, hwm, grid["rows"], grid["cols"], provenance["calibration"]["rms_px"]
+)
 """
 
 SIZES = {
@@ -56,7 +65,7 @@ SIZES = {
 def make_raytrix(folder: str, sensor: str) -> tuple[str, str]:
     from scipy.ndimage import gaussian_filter
 
-    from lfsynth.capture.raytrix import write_calibration
+    from lfsynth.capture.raytrix_calibration import write_calibration
     from lfsynth.core.images import write_image
     from lfsynth.simulation.raytrix import calibration_for, output_scale, synthesize
 
@@ -114,7 +123,7 @@ def run_child(sensor: str, script: str, *paths: str) -> list[str] | None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument(
         "--sensors", nargs="+", choices=sorted(SIZES), default=["f01", "illum", "r42", "r29"]
     )
@@ -133,8 +142,11 @@ def main() -> None:
                 seconds, rss_kb, lenses, scale, residual = fields
                 (H, W), D = SIZES[sensor]
                 print(
-                    f"raytrix {sensor}: {W}x{H} RGB raw, {int(lenses)} micro-lenses of {D:g} px -> 3x3 all-in-focus views at 1/{float(scale):g} scale; "
-                    f"{float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.2f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB, grid fit residual {float(residual):.3f} px (raw made in {made:.0f} s)",
+                    f"raytrix {sensor}: {W}x{H} RGB raw, {int(lenses)} micro-lenses of {D:g} "
+                    f"px -> 3x3 all-in-focus views at 1/{float(scale):g} scale; "
+                    f"{float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.2f} Mpx/s), peak "
+                    f"RSS {int(rss_kb) / 1024:.0f} MB, grid fit residual "
+                    f"{float(residual):.3f} px (raw made in {made:.0f} s)",
                     flush=True,
                 )
                 for path in (raw, calib, os.path.join(folder, f"{sensor}.h5")):
@@ -150,8 +162,10 @@ def main() -> None:
             seconds, rss_kb, rows, cols, rms = fields
             (H, W), _ = SIZES[sensor]
             print(
-                f"{sensor}: {W}x{H} raw ({os.path.getsize(raw) / 1e6:.1f} MB) -> {n}x{n} views of {rows} rows, {cols} lenslets per row; "
-                f"decode {float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.1f} Mpx/s), peak RSS {int(rss_kb) / 1024:.0f} MB, "
+                f"{sensor}: {W}x{H} raw ({os.path.getsize(raw) / 1e6:.1f} MB) -> {n}x{n} "
+                f"views of {rows} rows, {cols} lenslets per row; "
+                f"decode {float(seconds):.1f} s ({W * H / float(seconds) / 1e6:.1f} Mpx/s), "
+                f"peak RSS {int(rss_kb) / 1024:.0f} MB, "
                 f"centre fit RMS {float(rms):.3f} px (raw made in {made:.0f} s)",
                 flush=True,
             )

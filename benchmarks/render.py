@@ -54,14 +54,16 @@ def ground_truth(scene, camera) -> None:
             caster.view(camera, v, h, **options)
         dt = time.perf_counter() - t
         print(
-            f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} {dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view, one thread)"
+            f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {label:<26} "
+            f"{dt:6.2f} s  ({dt / len(camera.views()) * 1000:.0f} ms/view, one thread)"
         )
     t = time.perf_counter()
     for _ in caster.views(camera, workers=os.cpu_count()):
         pass
     dt = time.perf_counter() - t
     print(
-        f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, {'all, RayCaster.views':<26} {dt:6.2f} s  ({os.cpu_count()} threads; target 10 s)"
+        f"ground truth {camera.V}x{camera.H}x{camera.height}x{camera.width}, "
+        f"{'all, RayCaster.views':<26} {dt:6.2f} s  ({os.cpu_count()} threads; target 10 s)"
     )
     origin, dirs = camera.pixel_rays(4, 4)
     dirs = np.tile(dirs.reshape(-1, 3), (4, 1))
@@ -73,7 +75,9 @@ def ground_truth(scene, camera) -> None:
     caster.cast(origin, dirs)
     dn = time.perf_counter() - t
     print(
-        f"ray caster: {len(dirs) / dt / 1e6:.1f} M rays/s (hits only), {len(dirs) / dn / 1e6:.1f} M rays/s with shading normals, {len(scene.describe()['objects'])} objects / {scene.describe()['triangles']} triangles"
+        f"ray caster: {len(dirs) / dt / 1e6:.1f} M rays/s (hits only), {len(dirs) / dn / 1e6:.1f} "
+        f"M rays/s with shading normals, {len(scene.describe()['objects'])} objects / "
+        f"{scene.describe()['triangles']} triangles"
     )
 
 
@@ -92,7 +96,8 @@ def overhead(scene, camera, spp: int) -> None:
         job = time.perf_counter() - t
         size = os.path.getsize(out) / 1e6
     print(
-        f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%"
+        f"job {camera.V}x{camera.H}x{camera.height}² at {spp} spp: bare Mitsuba {bare:.1f} s, "
+        f"lfsynth job {job:.1f} s (file {size:.0f} MB) -> overhead {100 * (job / bare - 1):.1f}%"
     )
 
 
@@ -118,7 +123,9 @@ def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
     plain.bscene.render.use_persistent_data = False
     fresh = per_view(plain)
     print(
-        f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; {fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}"
+        f"blender {size}² {spp} spp: per-view camera {persistent:.3f} s/view (persistent data; "
+        f"{fresh:.3f} without -> {fresh / persistent:.2f}x), keyframed camera {keyframed:.3f} "
+        f"s/view; mitsuba {mitsuba:.3f} s/view -> blender/mitsuba {persistent / mitsuba:.2f}"
     )
 
 
@@ -144,7 +151,10 @@ def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> No
         met = int((p99 <= target).sum())
         label = "denoised" if denoise else "plain"
         print(
-            f"quality {camera.height}² to {target} DN ({label:>8}): {seconds:.1f} s/view -> {camera.V * camera.H} views {camera.V * camera.H * seconds / 60:.1f} min; spp {spp.min()}-{spp.max()} (max {max_spp}); noise p99 {p99.min():.2f}-{p99.max():.2f} DN; target met in {met}/{len(views)} views"
+            f"quality {camera.height}² to {target} DN ({label:>8}): {seconds:.1f} s/view -> "
+            f"{camera.V * camera.H} views {camera.V * camera.H * seconds / 60:.1f} min; spp "
+            f"{spp.min()}-{spp.max()} (max {max_spp}); noise p99 {p99.min():.2f}-{p99.max():.2f} "
+            f"DN; target met in {met}/{len(views)} views"
         )
 
 
@@ -191,7 +201,8 @@ def main() -> None:
     args = parser.parse_args()
     scene = build_scene("default")
     print(
-        f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} triangles; {os.cpu_count()} CPU cores"
+        f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} "
+        f"triangles; {os.cpu_count()} CPU cores"
     )
     if args.only_blender:
         blender_vs_mitsuba(scene, 256, 16, args.views)
@@ -216,7 +227,8 @@ def main() -> None:
                 loop = render_times(scene, camera, spp, views, "loop")
                 batch = render_times(scene, camera, spp, views, "batch")
                 print(
-                    f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s"
+                    f"mitsuba {size}² {spp:>2} spp: loop {loop:.3f} s/view, batch {batch:.3f} "
+                    f"s/view  -> 9x9: loop {81 * loop:.0f} s, batch {81 * batch:.0f} s"
                 )
     if not args.only_overhead:
         blender_vs_mitsuba(scene, 256, 16, args.views)

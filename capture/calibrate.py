@@ -11,24 +11,44 @@ import json
 import math
 import os
 from dataclasses import asdict, dataclass, fields
+from enum import StrEnum
 
 import numpy as np
 
+from lfsynth.capture.photos import RAW_EXTENSIONS, grey_image, read_photo
 from lfsynth.core import limits
 from lfsynth.core.errors import InputError
 from lfsynth.core.jsontext import parse_json
+from lfsynth.core.outputs import atomic_output
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 #: Largest calibration JSON read (bytes): a real one is about 1 kB.
 MAX_CALIBRATION_BYTES = 2**20
 #: Distortion coefficient counts OpenCV knows (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]).
 DIST_COUNTS = (4, 5, 8, 12, 14)
+
+
+class Distortion(StrEnum):
+    """The OpenCV distortion models :func:`calibrate` fits."""
+
+    RADIAL = "radial"
+    RATIONAL = "rational"
+    THIN_PRISM = "thin-prism"
+
+
+class BoardKind(StrEnum):
+    """Calibration boards: ChArUco (squares with markers) or a plain chessboard."""
+
+    CHARUCO = "charuco"
+    CHESSBOARD = "chessboard"
+
+
 #: OpenCV distortion models ``calibrate`` fits: name -> (calibrateCamera flags, coefficients kept).
 DISTORTION_MODELS = {
     # radial k1, k2: tangential terms trade off against the principal point
-    "radial": ("CALIB_FIX_K3 | CALIB_ZERO_TANGENT_DIST", 5),
-    "rational": ("CALIB_RATIONAL_MODEL", 8),  # k1 k2 p1 p2 k3 k4 k5 k6
-    "thin-prism": ("CALIB_RATIONAL_MODEL | CALIB_THIN_PRISM_MODEL", 12),  # + s1 s2 s3 s4
+    Distortion.RADIAL: ("CALIB_FIX_K3 | CALIB_ZERO_TANGENT_DIST", 5),
+    Distortion.RATIONAL: ("CALIB_RATIONAL_MODEL", 8),  # k1 k2 p1 p2 k3 k4 k5 k6
+    Distortion.THIN_PRISM: ("CALIB_RATIONAL_MODEL | CALIB_THIN_PRISM_MODEL", 12),  # + s1..s4
 }
 #: Board squares (or inner corners) per side a board spec may declare.
 BOARD_SIDE = (2, 200)
@@ -55,9 +75,8 @@ class Calibration:
     board: str
 
     def save(self, path: str, *, overwrite: bool = True, inputs=()) -> str:
-        """Write the calibration JSON (beside ``path``, then renamed; see :mod:`lfsynth.core.outputs`)."""
-        from lfsynth.core.outputs import atomic_output
-
+        """Write the calibration JSON (beside ``path``, then renamed; see
+        :mod:`lfsynth.core.outputs`)."""
         with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
             tmp.write_text(json.dumps(asdict(self), indent=1))
         return path
@@ -81,10 +100,10 @@ class Calibration:
         names = [f.name for f in fields(cls)]
         missing, unknown = [n for n in names if n not in doc], sorted(set(doc) - set(names))
         if missing or unknown:
-            raise InputError(
-                path,
-                f"not an lfsynth calibration file ({'missing ' + ', '.join(missing) if missing else 'unknown ' + ', '.join(unknown)})",
+            problem = (
+                "missing " + ", ".join(missing) if missing else "unknown " + ", ".join(unknown)
             )
+            raise InputError(path, f"not an lfsynth calibration file ({problem})")
         return cls(**_checked_fields(doc, path))
 
 
@@ -153,16 +172,25 @@ def parse_board(spec: str):
     """
     import cv2
 
-    usage = "board spec must be charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM"
+    usage = (
+        "board spec must be charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or "
+        "chessboard:COLSxROWS:SQUARE_MM"
+    )
     where = spec if isinstance(spec, str) and spec else "--board"
     parts = spec.split(":") if isinstance(spec, str) else []
     kind = parts[0] if parts else ""
-    if not ((kind == "charuco" and len(parts) == 5) or (kind == "chessboard" and len(parts) == 3)):
+    if not (
+        (kind == BoardKind.CHARUCO and len(parts) == 5)
+        or (kind == BoardKind.CHESSBOARD and len(parts) == 3)
+    ):
         raise InputError(where, usage)
+    kind = BoardKind(kind)
     cols, rows = _board_sides(parts[1], where, usage)
-    sizes = [_board_mm(text, where, usage) for text in parts[2 : 4 if kind == "charuco" else 3]]
-    if kind == "chessboard":
-        return "chessboard", ((cols, rows), sizes[0] / 1000.0)
+    sizes = [
+        _board_mm(text, where, usage) for text in parts[2 : 4 if kind == BoardKind.CHARUCO else 3]
+    ]
+    if kind == BoardKind.CHESSBOARD:
+        return kind, ((cols, rows), sizes[0] / 1000.0)
     square, marker = sizes
     if marker >= square:
         raise InputError(
@@ -173,23 +201,23 @@ def parse_board(spec: str):
     if not isinstance(code, int):
         raise InputError(
             where,
-            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)",
+            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as "
+            "DICT_5X5_100 expected)",
         )
     try:
         dictionary = cv2.aruco.getPredefinedDictionary(code)
     except cv2.error:
         raise InputError(
             where,
-            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as DICT_5X5_100 expected)",
+            f"unknown ArUco dictionary {name[:40]!r} (a cv2.aruco DICT_... name such as "
+            "DICT_5X5_100 expected)",
         ) from None
     markers, available = cols * rows // 2, len(dictionary.bytesList)
     if markers > available:
         raise InputError(
             where, f"a {cols}x{rows} ChArUco board needs {markers} markers, {name} has {available}"
         )
-    return "charuco", cv2.aruco.CharucoBoard(
-        (cols, rows), square / 1000.0, marker / 1000.0, dictionary
-    )
+    return kind, cv2.aruco.CharucoBoard((cols, rows), square / 1000.0, marker / 1000.0, dictionary)
 
 
 def _board_sides(text: str, where: str, usage: str) -> tuple[int, int]:
@@ -221,16 +249,10 @@ def detect(image: np.ndarray, kind: str, board) -> tuple[np.ndarray, np.ndarray]
     """(object points [N, 3], image points [N, 2]) of one board image, or None when not found."""
     import cv2
 
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[..., 0]
-    grey = (
-        image
-        if image.ndim == 2
-        else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
-    )
+    grey = grey_image(image)
     if grey.dtype != np.uint8:
         grey = (grey / max(1, grey.max()) * 255).astype(np.uint8)
-    if kind == "charuco":
+    if kind == BoardKind.CHARUCO:
         corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(grey)
         if corners is None or len(corners) < 6:
             return None
@@ -251,8 +273,6 @@ def calibrate(
     """Intrinsics and distortion from the board images in ``folder`` (PNG, JPEG, TIFF or
     camera raws), with one of :data:`DISTORTION_MODELS`."""
     import cv2
-
-    from lfsynth.capture.photos import RAW_EXTENSIONS, read_photo
 
     if distortion not in DISTORTION_MODELS:
         raise ValueError(
@@ -282,7 +302,8 @@ def calibrate(
     if len(objects) < min_images:
         raise InputError(
             folder,
-            f"board found in {len(objects)} of {len(paths)} images; calibration needs >= {min_images}",
+            f"board found in {len(objects)} of {len(paths)} images; calibration needs >= "
+            f"{min_images}",
         )
     names, kept = DISTORTION_MODELS[distortion]
     flags = 0

@@ -15,8 +15,8 @@ import warnings
 
 import numpy as np
 
-from lfsynth.capture.calibrate import Calibration, calibrate
-from lfsynth.capture.photos import photo_size, read_photo
+from lfsynth.capture.calibrate import Calibration, calibrate, detect, parse_board
+from lfsynth.capture.photos import Encoding, photo_size, read_photo
 from lfsynth.capture.rectify import (
     dense_match,
     normalized,
@@ -29,6 +29,7 @@ from lfsynth.core.camera import NOMINAL_SENSOR_MM, CameraGrid
 from lfsynth.core.color import srgb_from_linear
 from lfsynth.core.errors import InputError
 from lfsynth.core.images import to_uint8
+from lfsynth.core.job import LightFieldJob
 
 
 def _direction_pairs(rig: Rig):
@@ -45,8 +46,6 @@ def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dic
     """stage_from_camera from the board seen at several stage positions: PnP gives each camera
     centre in the board frame; their fit against the grid indices gives the stage axes."""
     import cv2
-
-    from lfsynth.capture.calibrate import detect, parse_board
 
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
     kind, board = parse_board(rig.board or calib.board)
@@ -86,6 +85,56 @@ def stage_axes_from_board(rig: Rig, calib: Calibration) -> tuple[np.ndarray, dic
     return stage_from_camera(x_axis, y_axis), info
 
 
+def _stage_rotation(rig: Rig, calib: Calibration, horizontal, vertical, image) -> tuple:
+    """stage_from_camera [3, 3], the residuals of the two direction estimates (None where the
+    rotation was given or measured on the board) and the board's diagnostics."""
+    K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
+
+    def rays(pairs):
+        out = []
+        for a, b in pairs:
+            pa, pb = dense_match(image(a), image(b))
+            out.append((normalized(pa, K, dist), normalized(pb, K, dist)))
+        return out
+
+    if rig.stage_from_camera is not None:
+        return np.asarray(rig.stage_from_camera, float), None, None, {}
+    if rig.stage_board:
+        rotation, board_info = stage_axes_from_board(rig, calib)
+        return rotation, None, None, board_info
+    # from parallax alone: the roll is well determined, yaw and pitch only weakly
+    try:
+        t_h, residual_h = (
+            translation_direction(rays(horizontal), 0)
+            if horizontal
+            else (np.array([1.0, 0, 0]), 0.0)
+        )
+        t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
+    except ValueError as exc:
+        raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
+    return stage_from_camera(t_h, t_v), residual_h, residual_v, {}
+
+
+def _stage_step(rig: Rig) -> tuple[float, float]:
+    """The stage step (m): the manifest's, or the mean of the measured positions' steps."""
+    step = rig.step_m
+    if rig.positions_m is None:
+        return step
+    xs = np.array([[rig.positions_m[(v, h)][0] for h in range(rig.cols)] for v in range(rig.rows)])
+    ys = np.array([[rig.positions_m[(v, h)][1] for h in range(rig.cols)] for v in range(rig.rows)])
+    return (
+        float(np.mean(np.diff(xs, axis=1))) if rig.cols > 1 else step[0],
+        float(np.mean(np.diff(ys, axis=0))) if rig.rows > 1 else step[1],
+    )
+
+
+def _orientation_source(rig: Rig) -> str:
+    """Where the stage orientation came from: the manifest, the stage board, or parallax."""
+    if rig.stage_from_camera is not None:
+        return "manifest"
+    return "stage_board" if rig.stage_board else "parallax"
+
+
 def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, dict]:
     """The rectified camera grid, stage_from_camera and diagnostics of a capture."""
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
@@ -97,45 +146,12 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
             cache[vh] = read_photo(rig.files[vh], rig.encoding).display()
         return cache[vh]
 
-    def rays(pairs):
-        out = []
-        for a, b in pairs:
-            pa, pb = dense_match(image(a), image(b))
-            out.append((normalized(pa, K, dist), normalized(pb, K, dist)))
-        return out
-
-    board_info = {}
-    if rig.stage_from_camera is not None:
-        rotation = np.asarray(rig.stage_from_camera, float)
-        residual_h = residual_v = None
-    elif rig.stage_board:
-        rotation, board_info = stage_axes_from_board(rig, calib)
-        residual_h = residual_v = None
-    else:  # from parallax alone: the roll is well determined, yaw and pitch only weakly
-        try:
-            t_h, residual_h = (
-                translation_direction(rays(horizontal), 0)
-                if horizontal
-                else (np.array([1.0, 0, 0]), 0.0)
-            )
-            t_v, residual_v = translation_direction(rays(vertical), 1) if vertical else (None, 0.0)
-        except ValueError as exc:
-            raise InputError(rig.path, f"cannot estimate the stage rotation: {exc}") from None
-        rotation = stage_from_camera(t_h, t_v)
+    rotation, residual_h, residual_v, board_info = _stage_rotation(
+        rig, calib, horizontal, vertical, image
+    )
     W, H = calib.image_size
     f = float((K[0, 0] + K[1, 1]) / 2)
-    step = rig.step_m
-    if rig.positions_m is not None:
-        xs = np.array(
-            [[rig.positions_m[(v, h)][0] for h in range(rig.cols)] for v in range(rig.rows)]
-        )
-        ys = np.array(
-            [[rig.positions_m[(v, h)][1] for h in range(rig.cols)] for v in range(rig.rows)]
-        )
-        step = (
-            float(np.mean(np.diff(xs, axis=1))) if rig.cols > 1 else step[0],
-            float(np.mean(np.diff(ys, axis=0))) if rig.rows > 1 else step[1],
-        )
+    step = _stage_step(rig)
     base = CameraGrid(
         grid=(rig.rows, rig.cols),
         resolution=(H, W),
@@ -160,11 +176,7 @@ def estimate_rig(rig: Rig, calib: Calibration) -> tuple[CameraGrid, np.ndarray, 
     camera = base.replace(focus_distance_m=focus)
     info = {
         **board_info,
-        "orientation_from": "manifest"
-        if rig.stage_from_camera is not None
-        else "stage_board"
-        if rig.stage_board
-        else "parallax",
+        "orientation_from": _orientation_source(rig),
         "stage_from_camera": rotation.tolist(),
         "tilt_deg": float(np.degrees(np.arccos(np.clip(rotation[2, 2], -1, 1)))),
         "direction_residual": [residual_h, residual_v],
@@ -198,13 +210,80 @@ def qa_residuals(views: dict, camera: CameraGrid) -> dict:
     return out
 
 
+def _calibration(rig: Rig, calibration: str | None) -> Calibration:
+    """The calibration: the file given, the manifest's file, or one computed from its folder."""
+    if calibration is not None:
+        return Calibration.load(calibration)
+    if rig.calibration_file is not None:
+        return Calibration.load(rig.calibration_file)
+    if rig.calibration_folder is not None:
+        return calibrate(rig.calibration_folder, rig.board, distortion=rig.distortion)
+    raise InputError(
+        rig.path,
+        "no calibration: give --calibration or [calibration] file/folder in the manifest",
+    )
+
+
+def _check_photo_sizes(rig: Rig, calib: Calibration) -> None:
+    """InputError unless all photos (from their headers) have one size, the calibration's,
+    and together stay within the pixel limit."""
+    size = tuple(calib.image_size)
+    sizes = {}
+    for _, path in sorted(rig.files.items()):
+        sizes[path] = photo_size(path)
+    first = sizes[rig.files[min(rig.files)]]
+    limits.check_total_pixels(rig.path, sum(w * h for w, h in sizes.values()), len(sizes), "photos")
+    for path, this in sizes.items():
+        if this != first:
+            raise InputError(
+                path,
+                f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image "
+                "sizes)",
+            )
+    if first != size:
+        raise InputError(
+            rig.files[min(rig.files)],
+            f"images are {first[0]}x{first[1]}, the calibration is for {size[0]}x{size[1]}",
+        )
+
+
+def _view_intrinsics(rig: Rig, camera: CameraGrid, v: int, h: int) -> np.ndarray:
+    """K [3, 3] of rectified view (v, h); a measured stage position off the nominal grid is
+    compensated exactly at the focus distance."""
+    Kv = camera.K(v, h).copy()
+    if rig.positions_m is not None and math.isfinite(camera.focus_distance_m):
+        nx = (h - (rig.cols - 1) / 2) * camera.baseline_m[0]
+        ny = (v - (rig.rows - 1) / 2) * camera.baseline_m[1]
+        px, py = rig.positions_m[(v, h)]
+        x0 = np.mean([p[0] for p in rig.positions_m.values()])
+        y0 = np.mean([p[1] for p in rig.positions_m.values()])
+        Kv[0, 2] += camera.focal_length_px * ((px - x0) - nx) / camera.focus_distance_m
+        Kv[1, 2] += camera.focal_length_px * ((py - y0) - ny) / camera.focus_distance_m
+    return Kv
+
+
+def _qa(writer, kept: dict, camera: CameraGrid, rig: Rig) -> dict:
+    """:func:`qa_residuals` of the centre view and its right and lower neighbours (read back
+    from the file where a resumed ingest wrote them before), warning above 0.1 px."""
+    cv, ch = camera.center_view
+    for vh in ((cv, ch), (cv, ch + 1), (cv + 1, ch)):
+        if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
+            kept[vh] = writer.read_view(*vh)
+    qa = qa_residuals(kept, camera)
+    for name, values in qa.items():
+        if abs(values["median_px"]) > 0.1:
+            warnings.warn(
+                f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} "
+                "px; check the calibration and the stage-board images"
+            )
+    return qa
+
+
 def ingest(
     rig_path: str, out: str, calibration: str | None = None, overwrite: bool = False, on_view=None
 ) -> tuple[str, dict]:
     """Rectify a gantry capture into ``out`` (lfsynth HDF5); returns (path, provenance)."""
     import cv2
-
-    from lfsynth.core.job import LightFieldJob
 
     rig = load_rig(rig_path)
     job = LightFieldJob(
@@ -219,34 +298,8 @@ def ingest(
         overwrite=overwrite,
         command="capture gantry",
     )
-    if calibration is not None:
-        calib = Calibration.load(calibration)
-    elif rig.calibration_file is not None:
-        calib = Calibration.load(rig.calibration_file)
-    elif rig.calibration_folder is not None:
-        calib = calibrate(rig.calibration_folder, rig.board, distortion=rig.distortion)
-    else:
-        raise InputError(
-            rig.path,
-            "no calibration: give --calibration or [calibration] file/folder in the manifest",
-        )
-    size = tuple(calib.image_size)
-    sizes = {}
-    for vh, path in sorted(rig.files.items()):
-        sizes[path] = photo_size(path)
-    first = sizes[rig.files[min(rig.files)]]
-    limits.check_total_pixels(rig.path, sum(w * h for w, h in sizes.values()), len(sizes), "photos")
-    for path, this in sizes.items():
-        if this != first:
-            raise InputError(
-                path,
-                f"image is {this[0]}x{this[1]}, the others {first[0]}x{first[1]} (mixed image sizes)",
-            )
-    if first != size:
-        raise InputError(
-            rig.files[min(rig.files)],
-            f"images are {first[0]}x{first[1]}, the calibration is for {size[0]}x{size[1]}",
-        )
+    calib = _calibration(rig, calibration)
+    _check_photo_sizes(rig, calib)
     camera, rotation, info = estimate_rig(rig, calib)
     K, dist = np.asarray(calib.K, float), np.asarray(calib.dist, float)
     provenance = {
@@ -260,8 +313,8 @@ def ingest(
     kept = {}
     cv, ch = camera.center_view
     first_photo = read_photo(rig.files[min(rig.files)], rig.encoding)
-    linear = first_photo.encoding == "linear"
-    provenance["encoding"] = first_photo.encoding
+    linear = first_photo.encoding == Encoding.LINEAR
+    provenance["encoding"] = str(first_photo.encoding)
     provenance["bit_depth"] = int(first_photo.image.dtype.itemsize * 8)
     job.provenance.update(provenance)
     with job.writer(
@@ -276,21 +329,17 @@ def ingest(
             if photo.encoding != first_photo.encoding:
                 raise InputError(
                     rig.files[(v, h)],
-                    f"is {photo.encoding}-encoded ({photo.image.dtype}), the first photo {first_photo.encoding} ({first_photo.image.dtype}); set [images] encoding",
+                    f"is {photo.encoding}-encoded ({photo.image.dtype}), the first photo "
+                    f"{first_photo.encoding} ({first_photo.image.dtype}); set [images] encoding",
                 )
             raw = photo.linear() if linear else photo.image
-            Kv = camera.K(v, h).copy()
-            if rig.positions_m is not None and math.isfinite(camera.focus_distance_m):
-                # measured position off the nominal grid: compensate exactly at the focus distance
-                nx = (h - (rig.cols - 1) / 2) * camera.baseline_m[0]
-                ny = (v - (rig.rows - 1) / 2) * camera.baseline_m[1]
-                px, py = rig.positions_m[(v, h)]
-                x0 = np.mean([p[0] for p in rig.positions_m.values()])
-                y0 = np.mean([p[1] for p in rig.positions_m.values()])
-                Kv[0, 2] += camera.focal_length_px * ((px - x0) - nx) / camera.focus_distance_m
-                Kv[1, 2] += camera.focal_length_px * ((py - y0) - ny) / camera.focus_distance_m
             map_x, map_y = cv2.initUndistortRectifyMap(
-                K, dist, rotation, Kv, (camera.width, camera.height), cv2.CV_32FC1
+                K,
+                dist,
+                rotation,
+                _view_intrinsics(rig, camera, v, h),
+                (camera.width, camera.height),
+                cv2.CV_32FC1,
             )
             view = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             if linear:  # rectified in linear light; /views is its sRGB encoding
@@ -303,18 +352,6 @@ def ingest(
                 kept[(v, h)] = view
             if on_view is not None:
                 on_view(v, h)
-        for vh in (
-            (cv, ch),
-            (cv, ch + 1),
-            (cv + 1, ch),
-        ):  # resumed: the QA views may be in the file already
-            if vh not in kept and 0 <= vh[0] < camera.V and 0 <= vh[1] < camera.H:
-                kept[vh] = writer.read_view(*vh)
-        provenance["qa"] = qa_residuals(kept, camera)
-        for name, values in provenance["qa"].items():
-            if abs(values["median_px"]) > 0.1:
-                warnings.warn(
-                    f"{rig.path}: residual {name.replace('_', ' ')} is {values['median_px']:+.2f} px; check the calibration and the stage-board images"
-                )
+        provenance["qa"] = _qa(writer, kept, camera, rig)
         job.provenance["qa"] = provenance["qa"]
     return job.out, provenance

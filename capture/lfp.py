@@ -21,6 +21,7 @@ import math
 import os
 import struct
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -35,6 +36,17 @@ REFERENCE_BYTES = 80
 METADATA_BYTES = 64 * 2**20
 #: Pixel packings known (bits per pixel): 12-bit F01, 10-bit Illum.
 PACKINGS = (12, 10)
+
+
+class LfpLayout(StrEnum):
+    """How a camera arranges an LFP container: the F01's ``.lfp`` or the Illum's ``.lfr``."""
+
+    F01 = "f01"
+    ILLUM = "illum"
+
+
+#: Pixels per group and the bytes they pack into, by bits per pixel.
+GROUPS = {12: (2, 3), 10: (4, 5)}
 
 
 def max_file_bytes() -> int:
@@ -53,7 +65,8 @@ class LFPFile:
     sections: dict = field(default_factory=dict)
 
     def json(self, reference: str) -> dict:
-        """The JSON object in section ``reference`` (nesting bounded by :mod:`lfsynth.core.jsontext`)."""
+        """The JSON object in section ``reference`` (nesting bounded by
+        :mod:`lfsynth.core.jsontext`)."""
         kind, data = self._get(reference)
         return parse_json(data, self.path, where=f"section {shown(reference)}")
 
@@ -61,12 +74,14 @@ class LFPFile:
         if not isinstance(reference, str):
             raise InputError(
                 self.path,
-                f"the table of contents names a section by a {type(reference).__name__} (a sha1-... reference string expected)",
+                f"the table of contents names a section by a {type(reference).__name__} (a "
+                "sha1-... reference string expected)",
             )
         if reference not in self.sections:
             raise InputError(
                 self.path,
-                f"the table of contents names {shown(reference)}, which the file does not contain (truncated?)",
+                f"the table of contents names {shown(reference)}, which the file does not contain "
+                "(truncated?)",
             )
         return self.sections[reference]
 
@@ -148,7 +163,8 @@ def read_lfp(path: str | os.PathLike) -> LFPFile:
         if start + length > len(data):
             raise InputError(
                 path,
-                f"truncated: section {shown(reference)} needs {length} bytes, {len(data) - start} remain",
+                f"truncated: section {shown(reference)} needs {length} bytes, {len(data) - start} "
+                "remain",
             )
         sections[reference] = (SECTION_MAGICS[magic], data[start : start + length])
         order.append(reference)
@@ -187,7 +203,8 @@ def frame_layout(meta: dict, path: str) -> tuple[int, int, int]:
         if value is None:
             raise InputError(
                 path,
-                f"frame metadata lacks {name} (image width, height and pixelPacking.bitsPerPixel expected)",
+                f"frame metadata lacks {name} (image width, height and pixelPacking.bitsPerPixel "
+                "expected)",
             )
         if not _integral(value):
             raise InputError(path, f"frame metadata {name} is {shown(value)} (an integer expected)")
@@ -196,7 +213,8 @@ def frame_layout(meta: dict, path: str) -> tuple[int, int, int]:
     if values["bitsPerPixel"] not in PACKINGS:
         raise InputError(
             path,
-            f"unknown pixel packing: {values['bitsPerPixel']} bits per pixel (12-bit F01 and 10-bit Illum raws are known)",
+            f"unknown pixel packing: {values['bitsPerPixel']} bits per pixel (12-bit F01 and "
+            "10-bit Illum raws are known)",
         )
     return values["height"], values["width"], values["bitsPerPixel"]
 
@@ -215,7 +233,8 @@ def frame_level(meta: dict, name: str, default: float, path: str) -> float:
     if not values or not all(finite_number(v) for v in values):
         raise InputError(
             path,
-            f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them per channel, expected)",
+            f"frame metadata {name} level is {shown(found)} (a finite number, or a dict of them "
+            "per channel, expected)",
         )
     return float(np.mean([float(v) for v in values]))
 
@@ -240,7 +259,8 @@ def reference_of(data: bytes) -> str:
 
 
 def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
-    """One section: magic ``kind``, version 0, big-endian length, reference, data, NUL padding to 16 bytes."""
+    """One section: magic ``kind``, version 0, big-endian length, reference, data, NUL padding
+    to 16 bytes."""
     head = (
         kind
         + b"\x00\x00\x00\x00"
@@ -251,8 +271,30 @@ def section_bytes(kind: bytes, data: bytes, reference: str) -> bytes:
     return head + data + b"\x00" * pad
 
 
-#: Content sections an Illum ``.lfr`` holds (imageio's reader walks exactly this many; F01 files hold 3).
+#: Content sections an Illum ``.lfr`` holds (imageio's reader walks exactly this many; F01 files
+#: hold 3).
 ILLUM_CONTENT_SECTIONS = 11
+
+
+def _thumbnail(thumbnail: np.ndarray | None) -> tuple[bytes, dict]:
+    """The JPEG of an Illum file's thumbnail (uint8 [h, w, 3] RGB; mid-grey 64×64 when None)
+    and its table-of-contents entry."""
+    import cv2
+
+    image = (
+        np.full((64, 64, 3), 128, np.uint8)
+        if thumbnail is None
+        else np.asarray(thumbnail, np.uint8)
+    )
+    ok, jpeg = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]))
+    data = jpeg.tobytes()
+    entry = {
+        "imageRef": reference_of(data),
+        "width": int(image.shape[1]),
+        "height": int(image.shape[0]),
+        "representation": "jpeg",
+    }
+    return data, entry
 
 
 def write_lfp(
@@ -271,8 +313,9 @@ def write_lfp(
     content sections first, the table of contents last, the frame under ``frames``, a JPEG
     ``thumbnail`` (uint8 [h, w, 3] RGB; mid-grey 64×64 when None) under ``thumbnails``; the seven
     sections lfsynth has no data for hold a small JSON object each). An F01 table of contents is
-    padded with spaces so that 5 NUL bytes follow it, as imageio's reader of camera files expects."""
-    if layout not in ("f01", "illum"):
+    padded with spaces so that 5 NUL bytes follow it, as imageio's reader of camera files
+    expects."""
+    if layout not in tuple(LfpLayout):
         raise ValueError(f"unknown LFP layout {layout!r} (f01 or illum)")
     meta_bytes = json.dumps(metadata, indent=1).encode("utf-8")
     private_bytes = json.dumps(private or {}).encode("utf-8")
@@ -288,34 +331,16 @@ def write_lfp(
         }
     }
     contents = [meta_bytes, private_bytes, raw]
-    if layout == "f01":
+    if layout == LfpLayout.F01:
         toc = {"picture": {"frameArray": [frame]}, "version": 1}
     else:
-        import cv2
-
-        image = (
-            np.full((64, 64, 3), 128, np.uint8)
-            if thumbnail is None
-            else np.asarray(thumbnail, np.uint8)
-        )
-        ok, jpeg = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]))
-        contents.append(jpeg.tobytes())
-        toc = {
-            "frames": [frame],
-            "thumbnails": [
-                {
-                    "imageRef": reference_of(contents[-1]),
-                    "width": int(image.shape[1]),
-                    "height": int(image.shape[0]),
-                    "representation": "jpeg",
-                }
-            ],
-            "version": 1,
-        }
+        jpeg, entry = _thumbnail(thumbnail)
+        contents.append(jpeg)
+        toc = {"frames": [frame], "thumbnails": [entry], "version": 1}
     toc_bytes = json.dumps(toc).encode("utf-8")
-    if layout == "f01":
+    if layout == LfpLayout.F01:
         toc_bytes += b" " * ((11 - len(toc_bytes)) % 16)
-    if layout == "illum":
+    if layout == LfpLayout.ILLUM:
         contents += [
             json.dumps({"section": i}).encode("utf-8")
             for i in range(ILLUM_CONTENT_SECTIONS - len(contents))
@@ -328,7 +353,7 @@ def write_lfp(
         FILE_MAGIC
         + b"\x00\x00\x00\x01"
         + b"\x00\x00\x00\x00"
-        + (table + content if layout == "f01" else content + table)
+        + (table + content if layout == LfpLayout.F01 else content + table)
     )
     path = os.fspath(path)
     tmp = path + ".partial"
@@ -351,38 +376,34 @@ def unpack_raw(data: bytes, width: int, height: int, bits: int, path: str = "raw
     limits.check_pixels(path, height, width, what="raw frame")
     width, height = int(width), int(height)
     n = width * height
-    if bits in (12, 10) and n % (2 if bits == 12 else 4):
+    if bits not in PACKINGS:
         raise InputError(
             path,
-            f"a {size_text(height, width)} image has {n} pixels: {bits}-bit packing needs a multiple of {2 if bits == 12 else 4}",
+            f"unknown pixel packing: {bits} bits per pixel (12-bit F01 and 10-bit Illum raws are "
+            "known)",
         )
+    pixels, nbytes = GROUPS[bits]
+    if n % pixels:
+        raise InputError(
+            path,
+            f"a {size_text(height, width)} image has {n} pixels: {bits}-bit packing needs a "
+            f"multiple of {pixels}",
+        )
+    need = n * nbytes // pixels
+    if len(data) < need:
+        raise InputError(
+            path,
+            f"raw holds {len(data)} bytes, a {bits}-bit {size_text(height, width)} image needs "
+            f"{need}",
+        )
+    b = np.frombuffer(data, np.uint8, need).reshape(-1, nbytes).astype(np.uint16)
+    out = np.empty((len(b), pixels), np.uint16)
     if bits == 12:
-        need = n * 3 // 2
-        if len(data) < need:
-            raise InputError(
-                path,
-                f"raw holds {len(data)} bytes, a 12-bit {size_text(height, width)} image needs {need}",
-            )
-        b = np.frombuffer(data, np.uint8, need).reshape(-1, 3).astype(np.uint16)
-        out = np.empty((len(b), 2), np.uint16)
         out[:, 0] = (b[:, 0] << 4) | (b[:, 1] >> 4)
         out[:, 1] = ((b[:, 1] & 0x0F) << 8) | b[:, 2]
-    elif bits == 10:
-        need = n * 5 // 4
-        if len(data) < need:
-            raise InputError(
-                path,
-                f"raw holds {len(data)} bytes, a 10-bit {size_text(height, width)} image needs {need}",
-            )
-        b = np.frombuffer(data, np.uint8, need).reshape(-1, 5).astype(np.uint16)
-        out = np.empty((len(b), 4), np.uint16)
+    else:
         for k in range(4):
             out[:, k] = (b[:, k] << 2) | ((b[:, 4] >> (2 * k)) & 0x03)
-    else:
-        raise InputError(
-            path,
-            f"unknown pixel packing: {bits} bits per pixel (12-bit F01 and 10-bit Illum raws are known)",
-        )
     return out.reshape(height, width)
 
 
@@ -395,7 +416,8 @@ def pack_raw(values: np.ndarray, bits: int) -> bytes:
         v.size % (2 if bits == 12 else 4) or (v.size and int(v.max()) >= 2**bits)
     ):
         raise ValueError(
-            f"{bits}-bit packing needs values below {2**bits} and a pixel count divisible by {2 if bits == 12 else 4}"
+            f"{bits}-bit packing needs values below {2**bits} and a pixel count divisible by "
+            f"{2 if bits == 12 else 4}"
         )
     if bits == 12:
         p = v.reshape(-1, 2)

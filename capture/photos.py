@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 from lfsynth.core import limits
+from lfsynth.core.color import linear_from_srgb, srgb_from_linear
 from lfsynth.core.errors import InputError
 from lfsynth.core.images import read_image, read_image_size
 from lfsynth.core.quiet import native_chatter
@@ -43,8 +45,17 @@ RAW_EXTENSIONS = (
     ".mos",
     ".x3f",
 )
-#: How a photo's code values relate to light: ``srgb`` (the sRGB transfer curve) or ``linear``.
-ENCODINGS = ("srgb", "linear")
+
+
+class Encoding(StrEnum):
+    """How a photo's code values relate to light: the sRGB transfer curve, or linear."""
+
+    SRGB = "srgb"
+    LINEAR = "linear"
+
+
+#: The encodings, as the manifest and the command line name them.
+ENCODINGS = tuple(Encoding)
 #: Largest raw file read (bytes): a 150 MP medium-format raw is about 300 MB.
 MAX_RAW_BYTES = 2**30
 
@@ -54,32 +65,39 @@ class Photo:
     """One photo: ``image`` uint8 or uint16 [Y, X, 3] as decoded, and its ``encoding``."""
 
     image: np.ndarray
-    encoding: str
+    encoding: Encoding
 
     def linear(self) -> np.ndarray:
         """float32 [Y, X, 3] linear values in [0, 1]."""
-        from lfsynth.core.color import linear_from_srgb
-
         scaled = self.image.astype(np.float32) / float(np.iinfo(self.image.dtype).max)
-        return scaled if self.encoding == "linear" else linear_from_srgb(scaled)
+        return scaled if self.encoding == Encoding.LINEAR else linear_from_srgb(scaled)
 
     def display(self) -> np.ndarray:
         """uint8 [Y, X, 3] sRGB for viewing and feature detection."""
-        from lfsynth.core.color import srgb_from_linear
-
-        if self.encoding == "srgb" and self.image.dtype == np.uint8:
+        if self.encoding == Encoding.SRGB and self.image.dtype == np.uint8:
             return self.image
         return srgb_from_linear(self.linear())
+
+
+def grey_image(image: np.ndarray) -> np.ndarray:
+    """[Y, X] grey of an [Y, X], [Y, X, 1] or RGB(A) [Y, X, 3|4] image, in its own dtype."""
+    import cv2
+
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[..., 0]
+    if image.ndim == 2:
+        return image
+    return cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
 
 
 def is_raw(path: str) -> bool:
     return os.fspath(path).lower().endswith(RAW_EXTENSIONS)
 
 
-def default_encoding(path: str, dtype) -> str:
+def default_encoding(path: str, dtype) -> Encoding:
     """``linear`` for raws and 16-bit images (a camera's 16-bit export is usually linear),
     ``srgb`` for 8-bit ones."""
-    return "linear" if is_raw(path) or np.dtype(dtype) == np.uint16 else "srgb"
+    return Encoding.LINEAR if is_raw(path) or np.dtype(dtype) == np.uint16 else Encoding.SRGB
 
 
 def photo_size(path: str) -> tuple[int, int]:
@@ -107,10 +125,10 @@ def read_photo(path: str, encoding: str | None = None) -> Photo:
     if is_raw(path):
         if encoding == "srgb":
             raise InputError(path, "a camera raw holds linear data: its encoding cannot be srgb")
-        return Photo(_decode_raw(path), "linear")
+        return Photo(_decode_raw(path), Encoding.LINEAR)
     image = read_image(path)
     image = np.repeat(image, 3, axis=2) if image.shape[2] == 1 else image[..., :3]
-    return Photo(image, encoding or default_encoding(path, image.dtype))
+    return Photo(image, Encoding(encoding) if encoding else default_encoding(path, image.dtype))
 
 
 def _open_raw(path: str):
@@ -127,10 +145,7 @@ def _open_raw(path: str):
         with native_chatter():  # LibRaw prints "Unexpected end of file" and the like itself
             raw = rawpy.imread(path)
     except (rawpy.LibRawError, OSError, ValueError) as exc:
-        raise InputError(
-            path,
-            f"not a readable camera raw ({type(exc).__name__}: {str(exc).strip() or 'LibRaw refused it'})",
-        ) from None
+        raise _libraw_error(path, "not a readable camera raw", exc, "LibRaw refused it") from None
     limits.check_pixels(path, int(raw.sizes.raw_height), int(raw.sizes.raw_width), "raw image")
     return raw
 
@@ -153,7 +168,10 @@ def _decode_raw(path: str) -> np.ndarray:
                     user_flip=0,
                 )
         except (rawpy.LibRawError, OSError, ValueError) as exc:
-            raise InputError(
-                path,
-                f"raw data cannot be decoded ({type(exc).__name__}: {str(exc).strip() or 'truncated?'})",
-            ) from None
+            raise _libraw_error(path, "raw data cannot be decoded", exc, "truncated?") from None
+
+
+def _libraw_error(path: str, problem: str, exc: Exception, otherwise: str) -> InputError:
+    """``problem (ExceptionType: its message)`` for ``path``; ``otherwise`` where LibRaw gave
+    no message."""
+    return InputError(path, f"{problem} ({type(exc).__name__}: {str(exc).strip() or otherwise})")

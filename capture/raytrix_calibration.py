@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth.capture.lattice import lattice_points
 from lfsynth.core import limits
 from lfsynth.core.errors import InputError
 
@@ -102,7 +103,7 @@ class RaytrixCalibration:
         self, origin_xy, basis: np.ndarray, height: int, width: int, types: tuple | None = None
     ) -> RaytrixCalibration:
         """The same camera with another lattice: lens (0, 0) at ``origin_xy`` (px) and bases
-        ``basis`` (columns, px), e.g. refined from the raw (:mod:`lfsynth.capture.lens_grid`)."""
+        ``basis`` (columns, px), e.g. refined from the raw (:mod:`lfsynth.capture.ring_fold`)."""
         basis = np.asarray(basis, np.float64)
         diameter = float(np.linalg.norm(basis[:, 0]))
         offset = np.asarray(origin_xy, np.float64) - [(width - 1) / 2.0, (height - 1) / 2.0]
@@ -121,8 +122,6 @@ class RaytrixCalibration:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lenses whose micro-image lies on the ``height × width`` image (``margin`` diameters
         inside): float64 [K, 2] centres (x, y), int64 [K, 2] lattice (a, b), int64 [K] type."""
-        from lfsynth.capture.lens_grid import lattice_points
-
         centres, lattice = lattice_points(
             self.origin(height, width), self.basis(), height, width, margin * self.diameter_px
         )
@@ -139,7 +138,7 @@ class RaytrixCalibration:
         return out
 
 
-def _number(node, path: str, xml_path: str, field: str) -> float:
+def _xml_number(node, path: str, xml_path: str, field: str) -> float:
     """The finite number in element ``path`` below ``node``; InputError naming ``field`` in
     ``xml_path`` where it is missing, not a number, infinite or NaN."""
     found = node.find(path)
@@ -156,9 +155,9 @@ def _number(node, path: str, xml_path: str, field: str) -> float:
     return value
 
 
-def _integer(node, path: str, xml_path: str, field: str) -> int:
+def _xml_integer(node, path: str, xml_path: str, field: str) -> int:
     """The integer in element ``path`` below ``node`` (an integer-valued number)."""
-    value = _number(node, path, xml_path, field)
+    value = _xml_number(node, path, xml_path, field)
     if not value.is_integer():
         raise InputError(xml_path, f"<{field}> is {value:g} (an integer lattice index expected)")
     return int(value)
@@ -198,22 +197,13 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
     if not os.path.isfile(path):
         raise InputError(path, "calibration file not found")
     root = _parse_xml(path)
-    diameter = _number(root, "diameter", path, "diameter")
-    rotation = -_number(root, "rotation", path, "rotation")  # y up in the file, y down here
-    offset = (
-        _number(root, "offset/x", path, "offset/x"),
-        -_number(root, "offset/y", path, "offset/y"),
-    )
-    base_x = (
-        _number(root, "lens_base_x/x", path, "lens_base_x/x"),
-        -_number(root, "lens_base_x/y", path, "lens_base_x/y"),
-    )
-    base_y = (
-        _number(root, "lens_base_y/x", path, "lens_base_y/x"),
-        -_number(root, "lens_base_y/y", path, "lens_base_y/y"),
-    )
+    diameter = _xml_number(root, "diameter", path, "diameter")
+    rotation = -_xml_number(root, "rotation", path, "rotation")  # y up in the file, y down here
+    offset = _xml_pair(root, "offset", path)
+    base_x = _xml_pair(root, "lens_base_x", path)
+    base_y = _xml_pair(root, "lens_base_y", path)
     border = (
-        _number(root, "lens_border", path, "lens_border")
+        _xml_number(root, "lens_border", path, "lens_border")
         if root.find("lens_border") is not None
         else 0.0
     )
@@ -226,22 +216,44 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
             path,
             f"calibration has {len(nodes)} <lens_type> entries (1 to {MAX_LENS_TYPES} expected)",
         )
+    _check_diameter(diameter, border, path)
+    types = tuple(_lens_type(node, diameter, path) for node in nodes)
+    _check_bases(base_x, base_y, diameter, path)
+    return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, types, border)
+
+
+def _xml_pair(root: ET.Element, name: str, path: str) -> tuple[float, float]:
+    """The (x, y) of element ``name`` in the image frame (the file's y points up)."""
+    return (
+        _xml_number(root, f"{name}/x", path, f"{name}/x"),
+        -_xml_number(root, f"{name}/y", path, f"{name}/y"),
+    )
+
+
+def _check_diameter(diameter: float, border: float, path: str) -> None:
+    """InputError unless the micro-lens pitch is above 2 px, one micro-image within the pixel
+    limit, and the lens border leaves some of it."""
     if diameter <= 2:
         raise InputError(path, f"<diameter> {diameter} px is too small")
     if diameter > math.sqrt(limits.MAX_PIXELS):
         raise InputError(
             path,
-            f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel limit of {limits.MAX_PIXELS / 1e6:.0f} MP)",
+            f"<diameter> {diameter:g} px is too large (one micro-image would exceed the pixel "
+            f"limit of {limits.MAX_PIXELS / 1e6:.0f} MP)",
         )
     if not 0 <= border < diameter / 2 - 1:
         raise InputError(
             path,
-            f"<lens_border> {border:g} px leaves nothing of a {diameter:g} px micro-image (0 <= border < diameter/2 - 1 expected)",
+            f"<lens_border> {border:g} px leaves nothing of a {diameter:g} px micro-image "
+            "(0 <= border < diameter/2 - 1 expected)",
         )
-    types = tuple(_lens_type(node, diameter, path) for node in nodes)
-    with np.errstate(
-        over="ignore"
-    ):  # bases of 1e200 overflow to inf: refused as not hexagonal below
+
+
+def _check_bases(base_x: tuple, base_y: tuple, diameter: float, path: str) -> None:
+    """InputError unless the lens bases are a hexagonal pair (equal length, 60° apart in either
+    sense: the type rule and the six neighbour steps hold for both) at least 2 px long."""
+    # bases of 1e200 overflow to inf: refused as not hexagonal below
+    with np.errstate(over="ignore"):
         determinant = np.linalg.det(np.array([base_x, base_y]))
     if abs(determinant) < 1e-6:
         raise InputError(path, "<lens_base_x> and <lens_base_y> are parallel")
@@ -249,9 +261,9 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
     if spacing < 2:
         raise InputError(
             path,
-            f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart expected)",
+            f"lens bases of {spacing:.3g} px are too short (micro-lenses at least 2 px apart "
+            "expected)",
         )
-    # the type rule and the six neighbour steps hold for a hexagonal pair 60° apart either way
     angle = math.degrees(
         math.atan2(
             base_x[0] * base_y[1] - base_x[1] * base_y[0],
@@ -263,9 +275,9 @@ def read_calibration(path: str | os.PathLike) -> RaytrixCalibration:
     ) > 0.01 * math.hypot(*base_x):
         raise InputError(
             path,
-            f"lens bases must be a hexagonal pair (equal length, 60° apart); they are {angle:.1f}° apart",
+            "lens bases must be a hexagonal pair (equal length, 60° apart); they are "
+            f"{angle:.1f}° apart",
         )
-    return RaytrixCalibration(diameter, rotation, offset, base_x, base_y, types, border)
 
 
 def _check_distortion(root: ET.Element, path: str) -> None:
@@ -288,7 +300,8 @@ def _check_distortion(root: ET.Element, path: str) -> None:
                 shown = function if len(function) <= 40 else function[:37] + "..."
                 raise InputError(
                     path,
-                    f"{where} function {shown!r} with {count} parameter(s) is not supported (lfsynth reads the identity: 'constant' with no parameters)",
+                    f"{where} function {shown!r} with {count} parameter(s) is not supported "
+                    "(lfsynth reads the identity: 'constant' with no parameters)",
                 )
 
 
@@ -296,11 +309,11 @@ def _lens_type(node: ET.Element, diameter: float, path: str) -> LensType:
     """One ``<lens_type>``: integer lattice offset, virtual depth range ``0 < min < max`` (with
     ``diameter / min`` finite: the largest patch size)."""
     offset = (
-        _integer(node, "offset/x", path, "lens_type/offset/x"),
-        _integer(node, "offset/y", path, "lens_type/offset/y"),
+        _xml_integer(node, "offset/x", path, "lens_type/offset/x"),
+        _xml_integer(node, "offset/y", path, "lens_type/offset/y"),
     )
-    low = _number(node, "depth_range/min", path, "lens_type/depth_range/min")
-    high = _number(node, "depth_range/max", path, "lens_type/depth_range/max")
+    low = _xml_number(node, "depth_range/min", path, "lens_type/depth_range/min")
+    high = _xml_number(node, "depth_range/max", path, "lens_type/depth_range/max")
     if not (0 < low < high) or not math.isfinite(diameter / low):
         raise InputError(
             path,

@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,6 +37,26 @@ PAIR_STEPS = ((1, 0), (0, 1), (-1, 1))
 MAX_WINDOW_POINTS = 64
 #: Grey-level standard deviation below which a window holds no texture (0-1 image, σ = 1 px blur).
 TEXTURE_STD = 0.004
+
+
+@dataclass(frozen=True)
+class LensSet:
+    """The lenses compared.
+
+    Attributes:
+        centres: float64 [K, 2] lens centres (x, y, px).
+        lattice: int64 [K, 2] their lattice indices (a, b).
+        basis: float64 [2, 2] columns: the sensor vectors (px) of one lattice step in a and b.
+        usable_radius: radius (px) of the part of a micro-image that holds image.
+    """
+
+    centres: np.ndarray
+    lattice: np.ndarray
+    basis: np.ndarray
+    usable_radius: float
+
+    def subset(self, index: np.ndarray) -> LensSet:
+        return LensSet(self.centres[index], self.lattice[index], self.basis, self.usable_radius)
 
 
 def neighbours(lattice: np.ndarray) -> np.ndarray:
@@ -60,13 +81,7 @@ def _window(radius: float) -> np.ndarray:
 
 
 def pair_costs(
-    gray: np.ndarray,
-    centres: np.ndarray,
-    lattice: np.ndarray,
-    basis: np.ndarray,
-    candidates: np.ndarray,
-    usable_radius: float,
-    sign: int = 1,
+    gray: np.ndarray, lenses: LensSet, candidates: np.ndarray, sign: int = 1
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cost of every candidate patch size for every lens: float64 [C, K] mean of ``1 − NCC``
     over the lens's textured neighbour pairs (NaN without one), and int64 [K] their count.
@@ -74,6 +89,8 @@ def pair_costs(
     import cv2
     from scipy.ndimage import map_coordinates
 
+    centres, lattice, basis = lenses.centres, lenses.lattice, lenses.basis
+    usable_radius = lenses.usable_radius
     smooth = cv2.GaussianBlur(np.asarray(gray, np.float32), (0, 0), 1.0)
     index = {tuple(ab): k for k, ab in enumerate(lattice.tolist())}
     total = np.zeros((len(candidates), len(centres)))
@@ -115,24 +132,17 @@ def pair_costs(
 
 
 def micro_image_orientation(
-    gray: np.ndarray,
-    centres: np.ndarray,
-    lattice: np.ndarray,
-    basis: np.ndarray,
-    candidates: np.ndarray,
-    usable_radius: float,
-    most: int = 400,
+    gray: np.ndarray, lenses: LensSet, candidates: np.ndarray, most: int = 400
 ) -> tuple[int, dict]:
     """+1 when the micro-images are inverted (Keplerian), −1 when upright (Galilean): the sign
     whose best neighbour comparisons cost less, over at most ``most`` lenses near the image
     centre (1 px candidate steps); and the two median costs."""
+    centres = lenses.centres
     order = np.argsort(np.linalg.norm(centres - centres.mean(axis=0), axis=1))[:most]
     coarse = np.arange(np.min(candidates), np.max(candidates) + 1e-9, 1.0)
     medians = {}
     for sign in (1, -1):
-        costs, _ = pair_costs(
-            gray, centres[order], lattice[order], basis, coarse, usable_radius, sign
-        )
+        costs, _ = pair_costs(gray, lenses.subset(order), coarse, sign)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             medians[sign] = float(np.nanmedian(np.nanmin(costs, axis=0)))
@@ -142,20 +152,17 @@ def micro_image_orientation(
 
 def estimate_patch_sizes(
     gray: np.ndarray,
-    centres: np.ndarray,
-    lattice: np.ndarray,
-    basis: np.ndarray,
+    lenses: LensSet,
     candidates: np.ndarray,
-    usable_radius: float,
     sign: int = 1,
     min_pairs: int = 2,
 ) -> tuple[np.ndarray, np.ndarray]:
     """float64 [K] patch size per lens (px) and bool [K] where it was measured (the rest are
     filled from neighbours); see the module docstring."""
     candidates = np.asarray(candidates, np.float64)
-    costs, pairs = pair_costs(gray, centres, lattice, basis, candidates, usable_radius, sign)
+    costs, pairs = pair_costs(gray, lenses, candidates, sign)
     best = np.nanargmin(np.where(np.isnan(costs), np.inf, costs), axis=0)
-    K = len(centres)
+    K = len(lenses.centres)
     rows = np.arange(K)
     lowest = costs[best, rows]
     # parabola through the minimum and its neighbours
@@ -177,7 +184,7 @@ def estimate_patch_sizes(
     measured = (
         (pairs >= min_pairs) & np.isfinite(lowest) & (typical - lowest > 0.1) & (lowest < 0.5)
     )
-    return fill_and_smooth(refined, measured, neighbours(lattice)), measured
+    return fill_and_smooth(refined, measured, neighbours(lenses.lattice)), measured
 
 
 def fill_and_smooth(
@@ -300,7 +307,8 @@ def identify_types(
     )
     if z < min_z:
         evidence["reason"] = (
-            f"the best assignment of lens types is only {z:.1f} standard errors ahead of the next (at least {min_z:g} needed)"
+            f"the best assignment of lens types is only {z:.1f} standard errors ahead of the next "
+            f"(at least {min_z:g} needed)"
         )
         return None, evidence
     return list(scored[0][1]), evidence

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfsynth.capture.photos import grey_image
+
 
 def _grey_small(
     image: np.ndarray, max_side: int = 1600, blur_px: float = 0.0
@@ -19,13 +21,7 @@ def _grey_small(
     a Gaussian of ``blur_px`` (at that scale) when given."""
     import cv2
 
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[..., 0]
-    grey = (
-        image
-        if image.ndim == 2
-        else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
-    )
+    grey = grey_image(image)
     if grey.dtype != np.uint8:
         grey = (grey.astype(np.float32) / max(1.0, float(grey.max())) * 255).astype(np.uint8)
     scale = min(1.0, max_side / max(grey.shape))

@@ -11,7 +11,8 @@ order = "row-major"           # or "serpentine", "column-major": the order the i
 pattern = "view_{index:03d}.png"   # {index} = capture order, 0-based; or {row}/{col}
 # files = ["a.png", ...]           # or an explicit list in capture order
 # positions_mm = [[x, y], ...]     # optional measured stage positions, capture order
-# encoding = "linear"              # "srgb" or "linear"; default linear for raws (DNG, NEF, CR2, ...)
+# encoding = "linear"              # "srgb" or "linear"; default linear for raws (DNG, NEF,
+                                   # CR2, ...)
                                    # and 16-bit images, srgb for 8-bit ones
 
 [calibration]                      # optional: a saved calibration, or board images to compute one
@@ -26,7 +27,8 @@ board = "charuco:7x5:30:22:DICT_5X5_100"   # or "chessboard:9x6:25" (inner corne
 # stage_from_camera = [[1,0,0],[0,1,0],[0,0,1]]   # a known orientation: skips its estimation
 
 [stage_board]                      # optional, recommended: the calibration board photographed from
-views = [[0, 0, "board_0_0.png"], [0, 8, "board_0_8.png"], [8, 0, "board_8_0.png"]]  # stage positions
+# views at stage positions [row, col, file]
+views = [[0, 0, "board_0_0.png"], [0, 8, "board_0_8.png"], [8, 0, "board_8_0.png"]]
 ```
 """
 
@@ -38,6 +40,7 @@ import re
 import string
 import tomllib
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +51,16 @@ from lfsynth.core import limits
 from lfsynth.core.errors import InputError
 from lfsynth.core.jsontext import nesting
 
-ORDERS = ("row-major", "serpentine", "column-major")
+
+class CaptureOrder(StrEnum):
+    """The order the images of a gantry capture were taken in."""
+
+    ROW_MAJOR = "row-major"
+    SERPENTINE = "serpentine"
+    COLUMN_MAJOR = "column-major"
+
+
+ORDERS = tuple(CaptureOrder)
 #: Largest rig manifest read (bytes): a real one is a few kB, with an explicit file list < 1 MB.
 MAX_MANIFEST_BYTES = 4 * 2**20
 #: Fields a file pattern may use, and the format specs they may take (``03d``, ``4``, ``d``).
@@ -88,10 +100,10 @@ class Rig:
 
 def grid_position(index: int, rows: int, cols: int, order: str) -> tuple[int, int]:
     """(v, h) of the ``index``-th image taken in ``order``."""
-    if order == "column-major":
+    if order == CaptureOrder.COLUMN_MAJOR:
         return index % rows, index // rows
     v, h = divmod(index, cols)
-    if order == "serpentine" and v % 2 == 1:
+    if order == CaptureOrder.SERPENTINE and v % 2 == 1:
         h = cols - 1 - h
     return v, h
 
@@ -136,7 +148,8 @@ def load_rig(path: str | os.PathLike) -> Rig:
     if distortion not in DISTORTION_MODELS:
         raise InputError(
             path,
-            f"[calibration] distortion {distortion!r}: expected one of {', '.join(DISTORTION_MODELS)}",
+            f"[calibration] distortion {distortion!r}: expected one of "
+            f"{', '.join(DISTORTION_MODELS)}",
         )
     return Rig(
         path=path,
@@ -188,12 +201,13 @@ def _table(doc: dict, name: str, path: str, required: bool = True) -> dict:
     if not isinstance(doc[name], dict):
         raise InputError(
             path,
-            f"malformed manifest: {name} = {repr(doc[name])[:40]} is not a table ([{name}] expected)",
+            f"malformed manifest: {name} = {repr(doc[name])[:40]} is not a table ([{name}] "
+            "expected)",
         )
     return doc[name]
 
 
-def _number(value) -> bool:
+def _toml_number(value) -> bool:
     """A TOML number (int or float, not a bool)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -201,7 +215,9 @@ def _number(value) -> bool:
 def _count(grid: dict, key: str, path: str) -> int:
     """A positive integer of [grid] (an integer-valued float is accepted)."""
     value = grid.get(key)
-    if not (_number(value) and math.isfinite(value) and float(value).is_integer() and value >= 1):
+    if not (
+        _toml_number(value) and math.isfinite(value) and float(value).is_integer() and value >= 1
+    ):
         raise InputError(path, f"[grid] {key} is {value!r} (a positive integer expected)")
     return int(value)
 
@@ -211,7 +227,7 @@ def _steps(value, path: str) -> tuple[float, float]:
     if not (
         isinstance(value, list)
         and len(value) == 2
-        and all(_number(v) and math.isfinite(v) and v > 0 for v in value)
+        and all(_toml_number(v) and math.isfinite(v) and v > 0 for v in value)
     ):
         raise InputError(
             path, f"[grid] step_mm is {value!r} (two finite positive numbers, mm, expected)"
@@ -250,7 +266,8 @@ def _check_pattern(pattern, path: str) -> None:
     if len(pattern) > MAX_PATTERN_CHARS:
         raise InputError(
             path,
-            f"[images] pattern of {len(pattern)} characters is too long (at most {MAX_PATTERN_CHARS}, a path, expected)",
+            f"[images] pattern of {len(pattern)} characters is too long (at most "
+            f"{MAX_PATTERN_CHARS}, a path, expected)",
         )
     try:
         fields = [
@@ -268,8 +285,10 @@ def _check_pattern(pattern, path: str) -> None:
         ):
             raise InputError(
                 path,
-                f"bad file pattern {pattern!r}: {{{name}{'!' + conversion if conversion else ''}{':' + spec if spec else ''}}} "
-                f"(fields {{index}}, {{row}}, {{col}} with an integer format such as :03d expected)",
+                f"bad file pattern {pattern!r}: "
+                f"{{{name}{'!' + conversion if conversion else ''}{':' + spec if spec else ''}}} "
+                f"(fields {{index}}, {{row}}, {{col}} with an integer format such as :03d "
+                "expected)",
             )
 
 
@@ -297,7 +316,7 @@ def _positions(images: dict, rows: int, cols: int, order: str, path: str) -> dic
     raw = images["positions_mm"]
     if not (
         isinstance(raw, list)
-        and all(isinstance(p, list) and all(_number(x) for x in p) for p in raw)
+        and all(isinstance(p, list) and all(_toml_number(x) for x in p) for p in raw)
     ):
         raise InputError(path, f"positions_mm must be {n} pairs of numbers (mm)")
     raw = (
@@ -322,7 +341,7 @@ def _focus(value, path: str) -> float | None:
     """``[rectify] focus_m``: a positive distance (inf: focus at infinity), or None."""
     if value is None:
         return None
-    if not (_number(value) and value > 0):
+    if not (_toml_number(value) and value > 0):
         raise InputError(
             path, f"[rectify] focus_m is {value!r} (a positive distance in m expected)"
         )
@@ -336,7 +355,9 @@ def _rotation(value, path: str) -> list | None:
     ok = (
         isinstance(value, list)
         and len(value) == 3
-        and all(isinstance(r, list) and len(r) == 3 and all(_number(x) for x in r) for r in value)
+        and all(
+            isinstance(r, list) and len(r) == 3 and all(_toml_number(x) for x in r) for r in value
+        )
     )
     rotation = np.asarray(value, dtype=float) if ok else None
     if (

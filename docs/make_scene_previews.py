@@ -1,6 +1,7 @@
 """Draw docs/scenes/<name>.png (centre view, GT disparity and, where mirrors or glass are seen,
 GT layer-1 disparity) for every bundled scene and write docs/scenes.md. The views are rendered
-the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised). Run: ``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
+the way ``lfsynth render --spp N --denoise`` renders them (two measured halves, denoised). Run:
+``.venv/bin/python docs/make_scene_previews.py [--size 256] [--spp 64]``.
 """
 
 from __future__ import annotations
@@ -81,10 +82,12 @@ def main() -> None:
         "# The bundled scenes",
         "",
         "Every scene is a script in `scenes/` (`lfsynth scenes list`, `lfsynth scenes show NAME`);",
-        "render one with `lfsynth render NAME -o NAME.h5`. Defaults: 9×9 views of 512², ground truth",
+        "render one with `lfsynth render NAME -o NAME.h5`. Defaults: 9×9 views of 512², ground "
+        "truth",
         "from the ray caster (depth, disparity, normals, labels, material, edges, layer 1 where a",
         "mirror or glass is hit). Disparity ranges are of the centre view at 512².",
-        f"Pictures made by `docs/make_scene_previews.py` ({args.spp} spp, denoised, at {args.size}²).",
+        f"Pictures made by `docs/make_scene_previews.py` ({args.spp} spp, denoised, at "
+        f"{args.size}²).",
         "",
     ]
     for name in list_scenes():
@@ -94,7 +97,8 @@ def main() -> None:
         lines += [
             f"## {name}",
             "",
-            f"*{facts['category']}* · {facts['objects']} objects · disparity {lo:.2f} … {hi:.2f} px · layer 1: {'yes' if facts['layer1'] else 'no'}",
+            f"*{facts['category']}* · {facts['objects']} objects · disparity {lo:.2f} … {hi:.2f} "
+            f"px · layer 1: {'yes' if facts['layer1'] else 'no'}",
             "",
             " ".join(paragraphs[0].split()),
             "",

@@ -80,7 +80,8 @@ def auto_correspondences(
     colors, depth = scan_image(caster, scans, camera, v, h)
     rendered = _gray_uint8(colors)
     hit = np.isfinite(depth)
-    # no features on the rendering's silhouette or depth steps: the scan ends there, the view goes on
+    # no features on the rendering's silhouette or depth steps: the scan ends there, the view
+    # goes on
     inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
     step = np.maximum(
         np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1))

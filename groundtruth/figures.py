@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfsynth.core.outputs import atomic_output
+
 
 def picks_overlay(
     path: str,
@@ -125,7 +127,8 @@ def evaluation_figure(path: str, result: dict, valid: np.ndarray) -> str:
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("tolerance (mm)")
     ax.set_title(
-        f"view {result['view'][0]},{result['view'][1]}: {result['points']} points, {result['truth_points']} GT points"
+        f"view {result['view'][0]},{result['view'][1]}: {result['points']} points, "
+        f"{result['truth_points']} GT points"
     )
     ax.grid(True, alpha=0.3)
     ax.legend()
@@ -151,8 +154,6 @@ def evaluation_figure(path: str, result: dict, valid: np.ndarray) -> str:
 def _save(fig, path: str, **options) -> None:
     """Save ``fig`` as PNG beside ``path``, then rename (the caller checked the output policy)."""
     import matplotlib.pyplot as plt
-
-    from lfsynth.core.outputs import atomic_output
 
     try:
         with atomic_output(path, overwrite=True) as tmp:

@@ -79,33 +79,38 @@ def mesh_from_points(
     if depth is None:
         depth = poisson_depth(scan.points)
         if viewpoint is not None:
-            cell = (
-                POISSON_SCALE * _largest_side(scan.points) / 2**depth
-            )  # of the one octree, now the nearest band's
+            # of the one octree, now the nearest band's
+            cell = POISSON_SCALE * _largest_side(scan.points) / 2**depth
             bands = distance_bands(scan.points, viewpoint, cell)
-    nominal = (
-        scan_extent(scan.points) / 2**depth
-    )  # the cell of the surface sigma (as the depth's doc has it)
+    # the cell of the surface sigma (as the depth's doc has it)
+    nominal = scan_extent(scan.points) / 2**depth
     parts = []
     for index, growth in bands:
         part = scan if len(bands) == 1 else scan.select(index)
         side = _largest_side(part.points)
         if len(bands) == 1:
             band_depth, cube = depth, POISSON_SCALE * side
-        else:  # the band's cell exactly growth × the nearest band's: the depth that reaches it, the cube that makes it exact
+        else:
+            # the band's cell exactly growth × the nearest band's: the depth that reaches it, the
+            # cube that makes it exact
             band_depth = max(int(np.ceil(np.log2(POISSON_SCALE * side / (growth * cell)))), 1)
             cube = growth * cell * 2**band_depth
         parts.append(
             _solved(part, band_depth, cube, growth * nominal, fill_distance, trim_factor, threads)
         )
-    if len(parts) == 1:
-        return parts[0]
+    return parts[0] if len(parts) == 1 else _joined_bands(parts, scan)
+
+
+def _joined_bands(parts: list[Scan], scan: Scan) -> Scan:
+    """One mesh of the distance bands' meshes ``parts`` (vertices in order, faces offset), with
+    the path and role of ``scan``."""
     offsets = np.cumsum([0] + [len(p.points) for p in parts[:-1]])
-    joined = lambda name: (
-        None
-        if getattr(parts[0], name) is None
-        else np.concatenate([getattr(p, name) for p in parts])
-    )  # noqa: E731
+
+    def joined(name: str):
+        if getattr(parts[0], name) is None:
+            return None
+        return np.concatenate([getattr(p, name) for p in parts])
+
     return Scan(
         joined("points"),
         None,

@@ -83,25 +83,14 @@ def refine_photometric(
     Returns the refined pose and a report (per level: samples, the transfer's coefficients,
     median absolute grey residual before and after).
     """
-    import cv2
-    from scipy.optimize import least_squares
-
     v, h = camera.center_view
-    K = camera.K(v, h)
     if (v, h) not in views:
         raise ValueError("the centre view must be among the refined views")
     coloured = [replace(s, colors=appearance(s)) for s in scans if appearance(s) is not None]
     if not coloured:
         return center_from_scan, {"skipped": "the scans carry no colours or intensity"}
     colors, depth = scan_image(caster, meshes, camera, v, h)
-    hit = np.isfinite(depth)
-    inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
-    step = np.maximum(
-        np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1))
-    )
-    steady = cv2.erode(
-        (hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8)
-    )
+    steady = _steady_surface(depth)
     observed = {key: _gray01(np.asarray(image, np.float32) / 255.0) for key, image in views.items()}
     center_from_view = {
         key: np.linalg.inv(camera.world_from_camera(*camera.center_view))
@@ -110,24 +99,23 @@ def refine_photometric(
     }
     rendered = np.nan_to_num(colors, nan=0.0).astype(np.float32)
     rng = np.random.default_rng(seed)
-    scan_from_center = np.linalg.inv(center_from_scan)
     rvec, tvec = rvec_tvec(center_from_scan)
     params = np.concatenate([rvec, tvec])
     report = {"views": [list(key) for key in views], "levels": []}
     for level in reversed(range(levels)):
-        images, model, mask = dict(observed), rendered, steady
-        for _ in range(level):
-            images = {key: cv2.pyrDown(image) for key, image in images.items()}
-            model = cv2.pyrDown(model)
-            mask = cv2.erode(
-                cv2.resize(mask, (model.shape[1], model.shape[0]), interpolation=cv2.INTER_NEAREST),
-                np.ones((3, 3), np.uint8),
-            )
+        images, model, mask = _pyramid_level(observed, rendered, steady, level)
         s = 0.5**level
         Kl = {key: _level_K(camera.K(*key), s) for key in views}
         if level > 0:
             points, c = _pixel_samples(
-                model, mask.astype(bool), depth, Kl[(v, h)], s, scan_from_center, max_points, rng
+                model,
+                mask.astype(bool),
+                depth,
+                Kl[(v, h)],
+                s,
+                np.linalg.inv(center_from_scan),
+                max_points,
+                rng,
             )
         else:
             points, c = _point_samples(
@@ -135,7 +123,7 @@ def refine_photometric(
                 depth,
                 steady.astype(bool),
                 observed[(v, h)],
-                K,
+                camera.K(v, h),
                 center_from_scan,
                 max_points,
                 rng,
@@ -143,51 +131,105 @@ def refine_photometric(
         if len(points) < 50:
             report["levels"].append({"level": level, "skipped": f"{len(points)} textured samples"})
             continue
-
-        def sample(p, images=images, Kl=Kl, points=points):
-            """Grey values [views × N] of the samples under pose parameters ``p``."""
-            T = from_rvec_tvec(p[:3], p[3:6])
-            out = []
-            for key, image in images.items():
-                view_from_scan = np.linalg.inv(center_from_view[key]) @ T
-                q = points @ view_from_scan[:3, :3].T + view_from_scan[:3, 3]
-                k = Kl[key]
-                # border pixels repeat outside the image, so leaving it never lowers the cost
-                out.append(
-                    sample_bilinear(
-                        image,
-                        k[0, 0] * q[:, 0] / q[:, 2] + k[0, 2],
-                        k[1, 1] * q[:, 1] / q[:, 2] + k[1, 2],
-                    )
-                )
-            return np.concatenate(out)
-
-        design = np.tile(transfer_design(c), (len(images), 1))
-        at_start = sample(params)
-        coefficients = _robust_fit(at_start, design, loss_scale)
-        predicted = design @ coefficients
-        before = at_start - predicted
-        fit = least_squares(
-            lambda p: sample(p) - predicted,
-            params,
-            loss="huber",
-            f_scale=loss_scale,
-            diff_step=1e-6,
-            x_scale=1e-3,
-            max_nfev=200,
-        )
-        report["levels"].append(
-            {
-                "level": level,
-                "samples": int(len(points)),
-                "transfer": coefficients.tolist(),
-                "median_abs_residual_before": float(np.median(np.abs(before))),
-                "median_abs_residual_after": float(np.median(np.abs(fit.fun))),
-                "evaluations": int(fit.nfev),
-            }
-        )
-        params = fit.x
+        sample = _ViewSampler(images, Kl, center_from_view, points)
+        params, entry = _refine_level(sample, c, params, loss_scale)
+        report["levels"].append({"level": level, **entry})
     return from_rvec_tvec(params[:3], params[3:6]), report
+
+
+def _steady_surface(depth: np.ndarray) -> np.ndarray:
+    """uint8 [Y, X] mask of the rendered scan ``depth`` [Y, X] (m, NaN where no hit) away from
+    its silhouette and depth steps (inverse-depth gradient under 2%, eroded by 9×9)."""
+    import cv2
+
+    hit = np.isfinite(depth)
+    inv = np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0)
+    step = np.maximum(
+        np.abs(cv2.Sobel(inv, cv2.CV_64F, 1, 0)), np.abs(cv2.Sobel(inv, cv2.CV_64F, 0, 1))
+    )
+    return cv2.erode(
+        (hit & (step < 0.02 * np.maximum(inv, 1e-9))).astype(np.uint8), np.ones((9, 9), np.uint8)
+    )
+
+
+def _pyramid_level(
+    observed: dict[tuple[int, int], np.ndarray],
+    rendered: np.ndarray,
+    steady: np.ndarray,
+    level: int,
+) -> tuple[dict[tuple[int, int], np.ndarray], np.ndarray, np.ndarray]:
+    """The views' grey images, the rendered scan and its steady mask at pyramid ``level``
+    (``level`` times ``cv2.pyrDown``; the mask resized by nearest and eroded by 3×3 each time)."""
+    import cv2
+
+    images, model, mask = dict(observed), rendered, steady
+    for _ in range(level):
+        images = {key: cv2.pyrDown(image) for key, image in images.items()}
+        model = cv2.pyrDown(model)
+        mask = cv2.erode(
+            cv2.resize(mask, (model.shape[1], model.shape[0]), interpolation=cv2.INTER_NEAREST),
+            np.ones((3, 3), np.uint8),
+        )
+    return images, model, mask
+
+
+class _ViewSampler:
+    """Grey values [views × N] of the scan-frame ``points`` [N, 3] under pose parameters ``p``
+    (rvec, tvec of ``center_from_scan``), in every view of ``images`` with intrinsics ``Kl``."""
+
+    def __init__(self, images, Kl, center_from_view, points):
+        self.images = images
+        self.Kl = Kl
+        self.center_from_view = center_from_view
+        self.points = points
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        T = from_rvec_tvec(p[:3], p[3:6])
+        out = []
+        for key, image in self.images.items():
+            view_from_scan = np.linalg.inv(self.center_from_view[key]) @ T
+            q = self.points @ view_from_scan[:3, :3].T + view_from_scan[:3, 3]
+            k = self.Kl[key]
+            # border pixels repeat outside the image, so leaving it never lowers the cost
+            out.append(
+                sample_bilinear(
+                    image,
+                    k[0, 0] * q[:, 0] / q[:, 2] + k[0, 2],
+                    k[1, 1] * q[:, 1] / q[:, 2] + k[1, 2],
+                )
+            )
+        return np.concatenate(out)
+
+
+def _refine_level(
+    sample: _ViewSampler, colors: np.ndarray, params: np.ndarray, loss_scale: float
+) -> tuple[np.ndarray, dict]:
+    """One pyramid level: fit the colour transfer of the samples' ``colors`` [N, 3] at the
+    level's start ``params`` [6], hold it, and refine the pose with a Huber loss. Returns the
+    refined parameters and the level's report."""
+    from scipy.optimize import least_squares
+
+    design = np.tile(transfer_design(colors), (len(sample.images), 1))
+    at_start = sample(params)
+    coefficients = _robust_fit(at_start, design, loss_scale)
+    predicted = design @ coefficients
+    before = at_start - predicted
+    fit = least_squares(
+        lambda p: sample(p) - predicted,
+        params,
+        loss="huber",
+        f_scale=loss_scale,
+        diff_step=1e-6,
+        x_scale=1e-3,
+        max_nfev=200,
+    )
+    return fit.x, {
+        "samples": int(len(sample.points)),
+        "transfer": coefficients.tolist(),
+        "median_abs_residual_before": float(np.median(np.abs(before))),
+        "median_abs_residual_after": float(np.median(np.abs(fit.fun))),
+        "evaluations": int(fit.nfev),
+    }
 
 
 def _level_K(K: np.ndarray, scale: float) -> np.ndarray:

@@ -3,7 +3,8 @@
 CSV: a header ``name,x_px,y_px,X_m,Y_m,Z_m`` and one row per pick: the pixel in the reference
 (centre) view — OpenCV/lfsynth convention, the centre of pixel (0, 0) at 0.0 — and the point in
 the scan frame (first scan's frame, metres). Rows with any empty field are unfilled template
-rows and are skipped. JSON: ``{"points": [{"name": "p1", "pixel": [x, y], "scan": [X, Y, Z]}, ...]}``.
+rows and are skipped. JSON:
+``{"points": [{"name": "p1", "pixel": [x, y], "scan": [X, Y, Z]}, ...]}``.
 """
 
 from __future__ import annotations
@@ -105,7 +106,7 @@ def _csv_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]]
             values = [_text(row.get(c)) for c in COLUMNS[1:]]
             if any(v == "" for v in values):
                 continue
-            numbers = [_number(path, v, f"line {reader.line_num}") for v in values]
+            numbers = [_field_number(path, v, f"line {reader.line_num}") for v in values]
             rows.append((_text(row.get("name")) or f"p{len(rows) + 1}", numbers[:2], numbers[2:]))
     except csv.Error as exc:
         raise InputError(path, f"malformed CSV ({_short(str(exc))})") from None
@@ -119,14 +120,16 @@ def _json_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]
     if not isinstance(points, list):
         raise InputError(
             path,
-            f'JSON \'points\' is {type(points).__name__ if "points" in doc else "missing"} (a list of {{"name", "pixel", "scan"}} expected)',
+            f"JSON 'points' is {type(points).__name__ if 'points' in doc else 'missing'} "
+            '(a list of {"name", "pixel", "scan"} expected)',
         )
     rows = []
     for i, item in enumerate(points):
         if not isinstance(item, dict):
             raise InputError(
                 path,
-                f"point {i} is a JSON {type(item).__name__} (an object with 'pixel' and 'scan' expected)",
+                f"point {i} is a JSON {type(item).__name__} (an object with 'pixel' and 'scan' "
+                "expected)",
             )
         if item.get("pixel") is None or item.get("scan") is None:
             continue
@@ -138,12 +141,12 @@ def _json_rows(path: str, text: str) -> list[tuple[str, list[float], list[float]
             and len(point) == 3
         ):
             raise InputError(path, f"point {i}: 'pixel' needs 2 numbers and 'scan' 3")
-        numbers = [_number(path, v, f"point {i}") for v in pixel + point]
+        numbers = [_field_number(path, v, f"point {i}") for v in pixel + point]
         rows.append((_text(item.get("name")) or f"p{i + 1}", numbers[:2], numbers[2:]))
     return rows
 
 
-def _number(path: str, value, where: str) -> float:
+def _field_number(path: str, value, where: str) -> float:
     """A finite float from a CSV field or a JSON number, or InputError naming ``where``."""
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise InputError(path, f"{where}: {_short(repr(value))} is not a number")
@@ -189,7 +192,8 @@ def write_picks(
     with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
         if path.lower().endswith(".json"):
             doc = {
-                "convention": "pixel (x, y) in the reference view, pixel centre at 0.0; scan point in metres",
+                "convention": "pixel (x, y) in the reference view, pixel centre at 0.0; "
+                "scan point in metres",
                 "points": [
                     {
                         "name": n,
@@ -228,7 +232,8 @@ def check_picks(picks: Picks, image_size_yx: tuple[int, int], minimum: int = MIN
     if picks.pixels.shape != (n, 2) or picks.points.shape != (n, 3) or len(picks.names) != n:
         raise InputError(
             picks.path,
-            f"picks of shapes {picks.pixels.shape} and {picks.points.shape} with {len(picks.names)} names (pixels [N, 2], points [N, 3], N names expected)",
+            f"picks of shapes {picks.pixels.shape} and {picks.points.shape} with "
+            f"{len(picks.names)} names (pixels [N, 2], points [N, 3], N names expected)",
         )
     if not (np.all(np.isfinite(picks.pixels)) and np.all(np.isfinite(picks.points))):
         raise InputError(
@@ -248,7 +253,8 @@ def check_picks(picks: Picks, image_size_yx: tuple[int, int], minimum: int = MIN
         i = outside[0]
         raise InputError(
             picks.path,
-            f"pick {_short(repr(picks.names[i]))} at pixel ({picks.pixels[i, 0]:g}, {picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image",
+            f"pick {_short(repr(picks.names[i]))} at pixel ({picks.pixels[i, 0]:g}, "
+            f"{picks.pixels[i, 1]:g}) lies outside the {X}x{Y} image",
         )
     for what, values in (("pixels", picks.pixels), ("scan points", picks.points)):
         if len(np.unique(np.round(values, 9), axis=0)) < n:

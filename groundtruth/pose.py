@@ -13,6 +13,7 @@ Pixels follow lfsynth/OpenCV (pixel centre at 0.0); pycolmap puts it at 0.5, con
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -99,6 +100,13 @@ def pose_error(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(angle), float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]))
 
 
+class PoseMethod(StrEnum):
+    """The pose estimators of :func:`estimate_pose`."""
+
+    PYCOLMAP = "pycolmap"
+    OPENCV = "opencv"
+
+
 def estimate_pose(
     picks: Picks,
     K: np.ndarray,
@@ -120,7 +128,7 @@ def estimate_pose(
 
     K = np.asarray(K, np.float64)
     x, X = picks.pixels, picks.points
-    if method == "pycolmap":
+    if method == PoseMethod.PYCOLMAP:
         import pycolmap
 
         Y, W = image_size_yx
@@ -143,7 +151,7 @@ def estimate_pose(
         center_from_scan = np.eye(4)
         center_from_scan[:3] = result["cam_from_world"].matrix()
         inliers = np.asarray(result["inlier_mask"], bool).ravel()
-    elif method == "opencv":
+    elif method == PoseMethod.OPENCV:
         ok, rvec, tvec, idx = cv2.solvePnPRansac(
             X,
             x,
@@ -173,7 +181,8 @@ def estimate_pose(
     if inliers.sum() < 6:
         raise InputError(
             picks.path,
-            f"only {int(inliers.sum())} of {len(x)} correspondences agree on a pose (need 6); check the picks",
+            f"only {int(inliers.sum())} of {len(x)} correspondences agree on a pose (need 6); "
+            "check the picks",
         )
     return finish_pose(center_from_scan, x, X, K, inliers, method, path=picks.path)
 
@@ -206,7 +215,8 @@ def finish_pose(
             path, "the correspondences do not constrain all six pose parameters (degenerate)"
         ) from None
     rms = float(np.sqrt(np.mean(errors[inliers] ** 2)))
-    # position 1-sigma of the picks' centroid in the camera frame (free of the scan origin's lever arm)
+    # position 1-sigma of the picks' centroid in the camera frame (free of the scan origin's
+    # lever arm)
     centroid = points[inliers].mean(axis=0)
     jc = np.empty((3, 6))
     for k in range(6):

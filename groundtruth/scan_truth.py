@@ -37,7 +37,7 @@ BAND_PX = 1
 #: Default largest angle (deg) between a pixel's ray and the surface normal that stays valid.
 MAX_INCIDENCE_DEG = 80.0
 #: Material classes of the registered ground truth (``/gt/material``).
-MATERIAL_CLASSES = schema.SCAN_MATERIAL_CLASSES  # deprecated name
+MATERIAL_CLASSES = schema.SCAN_MATERIAL_CLASSES  # deprecated alias of schema.SCAN_MATERIAL_CLASSES
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class ScanCaster:
                 if scan.sigma is not None
                 else np.full(len(scan.faces), np.nan, np.float32)
             )
-        self.caster = RayCaster(surfaces, MATERIAL_CLASSES)
+        self.caster = RayCaster(surfaces, schema.SCAN_MATERIAL_CLASSES)
         opaque = [i for i, s in enumerate(scans) if s.role != "transparent"]
         self.opaque_index = np.array(opaque, np.int64)
         self.two_layer = len(opaque) < len(scans)
@@ -95,7 +95,7 @@ class ScanCaster:
                 "two-layer ground truth needs an opaque scan behind the transparent one"
             )
         self.opaque = (
-            RayCaster([surfaces[i] for i in opaque], MATERIAL_CLASSES)
+            RayCaster([surfaces[i] for i in opaque], schema.SCAN_MATERIAL_CLASSES)
             if self.two_layer
             else self.caster
         )
@@ -146,7 +146,8 @@ class ScanCaster:
         band_px: int = BAND_PX,
         max_incidence_deg: float = MAX_INCIDENCE_DEG,
     ) -> dict:
-        """GT of view ``(v, h)``: a dict for :meth:`lfsynth.core.writer.LightFieldWriter.write_view`.
+        """GT of view ``(v, h)``: a dict for
+        :meth:`lfsynth.core.writer.LightFieldWriter.write_view`.
 
         Keys: ``depth`` float32 [Y, X] (m, NaN = no surface), ``valid`` bool, ``edges`` bool,
         ``normals`` float32 [Y, X, 3] camera frame, ``labels`` uint16, ``material`` uint8,
@@ -165,7 +166,7 @@ class ScanCaster:
             out["depth_sigma"] = np.where(valid, sigma, np.nan).astype(np.float32)
         if self.two_layer:
             behind = self.opaque.view(camera, v, h, second_layer=False, indices=True)
-            glass = gt["material"] == MATERIAL_CLASSES.index("glass")
+            glass = gt["material"] == schema.SCAN_MATERIAL_CLASSES.index("glass")
             filled = self._filled(behind["surface"], behind["face"], self.opaque_index)
             valid1 = (
                 _validity(behind, filled, camera, v, h, band_px, max_incidence_deg) & glass & valid
@@ -245,7 +246,8 @@ def depth_sigma(
 
     The depth of pixel ray ``r`` on the tangent plane ``(n, X)`` is ``Z = n·(X − o) / (n·r)``
     (``o`` the view's centre in the reference camera frame). Moving the scan by a small rotation
-    ``ω`` and translation ``τ`` of that frame changes it by ``dZ = [ω·(o×n − Z n×r) + τ·n] / (n·r)``;
+    ``ω`` and translation ``τ`` of that frame changes it by
+    ``dZ = [ω·(o×n − Z n×r) + τ·n] / (n·r)``;
     the pose covariance is carried to ``(ω, τ)`` by :func:`_left_from_params`.
     """
     K = camera.K(v, h)

@@ -100,13 +100,7 @@ def register_stations(
     say = say or (lambda message: None)
     registered_by_file = registered_by_file or [False] * len(scans)
     voxel = voxel_m if voxel_m is not None else 2.0 * point_spacing(scans[0].points)
-    oriented: dict[int, Scan] = {}  # normals only where ICP or the pose graph needs them
-
-    def with_normals(j: int) -> Scan:
-        if j not in oriented:
-            oriented[j] = with_station_normals(scans[j], camera_in_reference)
-        return oriented[j]
-
+    with_normals = _OrientedScans(scans, camera_in_reference)
     placements: dict[int, Placement] = {0: Placement(np.eye(4), "reference", 1.0, 0.0)}
     waiting = list(range(1, len(scans)))
     best: dict[int, tuple[float, float]] = {}
@@ -114,37 +108,9 @@ def register_stations(
     while waiting and progress:
         progress = False
         for i in list(waiting):
-            # a station its file registers goes where that file's placed stations went
-            same_file = [
-                j
-                for j in sorted(placements)
-                if registered_by_file[i] and scans[j].path == scans[i].path
-            ]
-            start = placements[same_file[0]].reference_from_station if same_file else np.eye(4)
-            placement, seen = None, []
-            if same_file:  # positions only
-                placement, overlap = _checked(
-                    scans[i],
-                    merged(
-                        [
-                            scans[j].transformed(placements[j].reference_from_station)
-                            for j in sorted(placements)
-                        ]
-                    ),
-                    start,
-                    voxel,
-                    gates,
-                )
-                seen.append(overlap)
-            if placement is None:
-                placed = merged(
-                    [
-                        with_normals(j).transformed(placements[j].reference_from_station)
-                        for j in sorted(placements)
-                    ]
-                )
-                placement, overlap = _place(with_normals(i), placed, start, voxel, gates)
-                seen.append(overlap)
+            placement, seen = _try_placing(
+                i, scans, placements, registered_by_file[i], with_normals, voxel, gates
+            )
             if placement is None:
                 best[i] = max(best.get(i, (0.0, np.inf)), *seen)
                 continue
@@ -152,22 +118,97 @@ def register_stations(
             waiting.remove(i)
             progress = True
             say(
-                f"placed {scans[i].name} ({placement.method}): overlap {placement.fitness:.2f}, RMSE {placement.rmse_m * 1e3:.2f} mm"
+                f"placed {scans[i].name} ({placement.method}): overlap {placement.fitness:.2f}, "
+                f"RMSE {placement.rmse_m * 1e3:.2f} mm"
             )
     if waiting:
-        i = waiting[0]
-        fitness, rmse = best[i]
-        others = ", ".join(scans[j].name for j in sorted(placements))
-        threshold = 3.0 * voxel
-        raise InputError(
-            scans[i].path,
-            f"{scans[i].name} cannot be registered to {others}: at best {fitness:.0%} of its points lie within {threshold * 1e3:.1f} mm of them, RMSE {rmse * 1e3:.1f} mm (a placement needs {gates.min_fitness:.0%} and at most {gates.max_rmse_ratio * threshold * 1e3:.1f} mm); is it a scan of the same objects?",
-        )
+        raise _unregistered(scans, waiting[0], best[waiting[0]], placements, voxel, gates)
     ordered = [placements[i] for i in range(len(scans))]
     movable = [i for i in range(1, len(scans)) if ordered[i].method != "file"]
     if len(scans) >= 3 and movable:
         ordered = _pose_graph([with_normals(j) for j in range(len(scans))], ordered, voxel, gates)
     return ordered
+
+
+class _OrientedScans:
+    """``scans`` with normals, estimated on first use (only where ICP or the pose graph needs
+    them): call with a scan's index."""
+
+    def __init__(self, scans: list[Scan], camera_in_reference: np.ndarray):
+        self._scans = scans
+        self._camera = camera_in_reference
+        self._oriented: dict[int, Scan] = {}
+
+    def __call__(self, j: int) -> Scan:
+        if j not in self._oriented:
+            self._oriented[j] = with_station_normals(self._scans[j], self._camera)
+        return self._oriented[j]
+
+
+def _try_placing(
+    i: int,
+    scans: list[Scan],
+    placements: dict[int, Placement],
+    registered_by_file: bool,
+    with_normals: _OrientedScans,
+    voxel: float,
+    gates: Gates,
+) -> tuple[Placement | None, list[tuple[float, float]]]:
+    """Place ``scans[i]`` onto the stations in ``placements``: at its file's pose where its file
+    registers it (positions only), else by :func:`_place`. Returns the placement (None when no
+    start passes the gates) and the (fitness, RMSE) of every attempt."""
+    # a station its file registers goes where that file's placed stations went
+    same_file = [
+        j for j in sorted(placements) if registered_by_file and scans[j].path == scans[i].path
+    ]
+    start = placements[same_file[0]].reference_from_station if same_file else np.eye(4)
+    placement, seen = None, []
+    if same_file:  # positions only
+        placement, overlap = _checked(
+            scans[i],
+            merged(
+                [
+                    scans[j].transformed(placements[j].reference_from_station)
+                    for j in sorted(placements)
+                ]
+            ),
+            start,
+            voxel,
+            gates,
+        )
+        seen.append(overlap)
+    if placement is None:
+        placed = merged(
+            [
+                with_normals(j).transformed(placements[j].reference_from_station)
+                for j in sorted(placements)
+            ]
+        )
+        placement, overlap = _place(with_normals(i), placed, start, voxel, gates)
+        seen.append(overlap)
+    return placement, seen
+
+
+def _unregistered(
+    scans: list[Scan],
+    i: int,
+    best: tuple[float, float],
+    placements: dict[int, Placement],
+    voxel: float,
+    gates: Gates,
+) -> InputError:
+    """The one-line error for ``scans[i]``, which passed the gates from no start; ``best`` its
+    best (fitness, RMSE)."""
+    fitness, rmse = best
+    others = ", ".join(scans[j].name for j in sorted(placements))
+    threshold = 3.0 * voxel
+    return InputError(
+        scans[i].path,
+        f"{scans[i].name} cannot be registered to {others}: at best {fitness:.0%} of its "
+        f"points lie within {threshold * 1e3:.1f} mm of them, RMSE {rmse * 1e3:.1f} mm (a "
+        f"placement needs {gates.min_fitness:.0%} and at most "
+        f"{gates.max_rmse_ratio * threshold * 1e3:.1f} mm); is it a scan of the same objects?",
+    )
 
 
 def _checked(
@@ -286,7 +327,8 @@ def _pose_graph(
             information = reg.get_information_matrix_from_point_clouds(
                 clouds[i], clouds[j], threshold, pair.target_from_source
             )
-            # neighbours in the station order are the odometry; other pairs close loops and may be pruned
+            # neighbours in the station order are the odometry; other pairs close loops and may
+            # be pruned
             graph.edges.append(
                 reg.PoseGraphEdge(i, j, pair.target_from_source, information, uncertain=j != i + 1)
             )

@@ -5,7 +5,7 @@ reader), :class:`LightFieldWriter` (atomic, resumable writer), :func:`validate`.
 backends (bpy, Mitsuba) load lazily; importing lfsynth imports neither.
 """
 
-from lfsynth import _renamed
+from lfsynth import _renamed  # noqa: F401 - installs the deprecated module aliases
 from lfsynth.core import __version__
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.errors import InputError

@@ -1,1 +1,2 @@
-"""Scene scripts (``lfsynth.scenes``): one ``build(**params) -> Scene`` per module, procedural assets only."""
+"""Scene scripts (``lfsynth.scenes``): one ``build(**params) -> Scene`` per module, procedural
+assets only."""

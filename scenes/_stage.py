@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from lfsynth.core.camera import CameraGrid
 from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 #: turns a rectangle (normal +z, texture up +y) to face the camera (-y), texture up = +z
 FACE = (90.0, 0.0, 0.0)
@@ -36,7 +37,8 @@ def rig(
 
 
 def at(z: float, x: float = 0.0, up: float = 0.0) -> tuple[float, float, float]:
-    """World position at planar depth ``z``, ``x`` m right of and ``up`` m above the optical axis."""
+    """World position at planar depth ``z``, ``x`` m right of and ``up`` m above the optical
+    axis."""
     return (x, z - DISTANCE, HEIGHT + up)
 
 
@@ -82,3 +84,12 @@ def noise_backdrop(scene: Scene, z: float, seed: int, name: str = "backdrop"):
     return backdrop(
         scene, z, materials.Diffuse(textures.noise(1024, cells=30, seed=seed)), name=name
     )
+
+
+def staged_scene(name: str, camera, category: str, doc: str, backdrop_z: float, seed: int) -> Scene:
+    """A scene on the usual stage: described by the first paragraph of ``doc``, with the noise
+    backdrop at planar depth ``backdrop_z`` (label 1) and the checkerboard floor (label 2)."""
+    scene = Scene(name, camera=camera, category=category, description=summary(doc))
+    noise_backdrop(scene, backdrop_z, seed)
+    floor(scene)
+    return scene

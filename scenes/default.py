@@ -1,4 +1,5 @@
-"""Default scene: textured box, glossy sphere, a mirror and a dirty glass pane before a printed panel.
+"""Default scene: textured box, glossy sphere, a mirror and a dirty glass pane before a printed
+panel.
 
 The demo scene of ``make demo``: every material class whose ground truth lfsynth makes exact is
 in view — Lambertian texture (box, floor, wall), glossy plastic (sphere), a partial mirror
@@ -13,10 +14,12 @@ import numpy as np
 
 from lfsynth.core.camera import CameraGrid
 from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "demo"
 
-#: Stand-up rotation: a rectangle (normal +z, texture up = +y) turned to face -y (the camera), texture up = +z.
+#: Stand-up rotation: a rectangle (normal +z, texture up = +y) turned to face -y (the camera),
+#: texture up = +z.
 FACE_CAMERA = (90.0, 0.0, 0.0)
 
 
@@ -42,9 +45,7 @@ def build(
     sphere_segments: int = 48,
 ) -> Scene:
     """The default scene; ``seed`` varies every texture, the rest the materials and the light."""
-    scene = Scene(
-        "default", camera=camera_grid(), category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("default", camera=camera_grid(), category=CATEGORY, description=summary(__doc__))
     scene.add(
         "floor",
         shapes.rectangle(6.0, 6.0),
@@ -86,23 +87,10 @@ def build(
         materials.Diffuse(textures.print_like(1024, seed=seed + 2)),
         transform(translate=(0.05, 1.1, 0.75), rotate_deg=FACE_CAMERA),
     )
-    dirt = textures.noise_field((512, 512), cells=10, octaves=3, seed=seed + 3)
-    tint = (
-        1.0
-        - pane_dirt
-        * np.clip(dirt - 0.3, 0.0, 1.0)[..., None]
-        * np.array([1.0, 1.0, 1.1], np.float32)
-        / 0.7
-    )
     scene.add(
         "pane",
         shapes.rectangle(0.7, 0.7),
-        materials.ThinGlass(
-            1.5,
-            textures.Texture(
-                np.clip(tint, 0, 1), {"kind": "dirt", "amount": pane_dirt, "seed": seed + 3}
-            ),
-        ),
+        dirty_pane(pane_dirt, seed + 3),
         transform(translate=(0.1, 0.6, 0.75), rotate_deg=FACE_CAMERA),
     )
     scene.add_area_light(
@@ -114,3 +102,18 @@ def build(
     )
     scene.add_light(lights.ConstantEnvironment((0.25, 0.25, 0.28)))
     return scene
+
+
+def dirty_pane(amount: float, seed: int) -> materials.ThinGlass:
+    """Thin glass (IOR 1.5) whose transmission ``amount`` of band-limited dirt dims (a texture)."""
+    dirt = textures.noise_field((512, 512), cells=10, octaves=3, seed=seed)
+    tint = (
+        1.0
+        - amount
+        * np.clip(dirt - 0.3, 0.0, 1.0)[..., None]
+        * np.array([1.0, 1.0, 1.1], np.float32)
+        / 0.7
+    )
+    return materials.ThinGlass(
+        1.5, textures.Texture(np.clip(tint, 0, 1), {"kind": "dirt", "amount": amount, "seed": seed})
+    )

@@ -8,6 +8,7 @@ import numpy as np
 
 from lfsynth.scenes._stage import backdrop, fronto, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
@@ -20,9 +21,7 @@ def build(
     plane_depth: float = 3.0,
 ) -> Scene:
     camera = rig(dot_depth, plane_depth, 0.6, -0.6)
-    scene = Scene(
-        "dots_noise", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("dots_noise", camera=camera, category=CATEGORY, description=summary(__doc__))
     backdrop(scene, plane_depth, materials.Diffuse((0.55, 0.55, 0.55)))
     view_w = camera.width * plane_depth / camera.focal_length_px
     spacing = 0.85 * view_w / columns

@@ -8,15 +8,14 @@ import numpy as np
 
 from lfsynth.scenes._stage import at, fronto, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "non-lambertian"
 
 
 def build(dirt: float = 0.5, tilt_deg: float = 10.0, seed: int = 0) -> Scene:
     camera = rig(2.2, 4.0, 1.5, -1.2)
-    scene = Scene(
-        "glass_pane", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("glass_pane", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 4.0, seed)
     scene.add(
         "poster",

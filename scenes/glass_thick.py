@@ -6,7 +6,7 @@ GT layer 0 = the glass surface, layer 1 = the EPI slope of the refracted image (
 entry and exit; horizontal in ``disparity``, vertical in ``disparity_vertical``), material glass.
 """
 
-from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
+from lfsynth.scenes._stage import at, rig, staged_scene, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, transform
 
 CATEGORY = "non-lambertian"
@@ -14,11 +14,7 @@ CATEGORY = "non-lambertian"
 
 def build(ior: float = 1.5, seed: int = 0) -> Scene:
     camera = rig(2.4, 4.0, 1.2, -1.2)
-    scene = Scene(
-        "glass_thick", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
-    noise_backdrop(scene, 4.0, seed)
-    floor(scene)
+    scene = staged_scene("glass_thick", camera, CATEGORY, __doc__, 4.0, seed)
     scene.add(
         "glass_ball",
         shapes.sphere(0.3, (64, 128)),

@@ -8,15 +8,14 @@ import numpy as np
 
 from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "non-lambertian"
 
 
 def build(count: int = 5, max_roughness: float = 0.5, seed: int = 0) -> Scene:
     camera = rig(2.6, 4.0, 1.2, -1.2)
-    scene = Scene(
-        "glossy_sweep", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("glossy_sweep", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 4.0, seed)
     floor(scene)
     texture = textures.noise(

@@ -8,6 +8,7 @@ import numpy as np
 
 from lfsynth.scenes._stage import at, backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
@@ -30,9 +31,7 @@ def dome_heights(
 
 def build(radius: float = 0.2, depth: float = 3.2, seed: int = 0) -> Scene:
     camera = rig(depth - radius - 0.05, depth + radius + 0.6, 1.2, -1.2)
-    scene = Scene(
-        "hemispheres", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("hemispheres", camera=camera, category=CATEGORY, description=summary(__doc__))
     heights, width, height = dome_heights(
         [radius, -radius, radius * 0.6, -radius * 0.6, radius * 0.35], spacing=2.2 * radius
     )

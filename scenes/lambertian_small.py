@@ -6,6 +6,7 @@ GT: depth, disparity (within +-1 px), normals, labels, edges.
 
 from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "lambertian"
 
@@ -42,7 +43,8 @@ def objects(scene: Scene, seed: int, near: float, far: float) -> None:
 def lambertian_scene(
     name: str, description: str, max_disparity: float, seed: int, near: float, far: float
 ) -> Scene:
-    """The Lambertian set between ``near`` and ``far`` with disparities within ±``max_disparity`` px."""
+    """The Lambertian set between ``near`` and ``far`` with disparities within ±``max_disparity``
+    px."""
     scene = Scene(
         name,
         camera=rig(near, far, max_disparity, -max_disparity),
@@ -57,4 +59,4 @@ def lambertian_scene(
 
 
 def build(seed: int = 0, near: float = 2.3, far: float = 4.0) -> Scene:
-    return lambertian_scene("lambertian_small", __doc__.splitlines()[0], 1.0, seed, near, far)
+    return lambertian_scene("lambertian_small", summary(__doc__), 1.0, seed, near, far)

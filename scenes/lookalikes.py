@@ -6,15 +6,14 @@ does. GT: labels (every object its own), depth, disparity, normals, edges.
 
 from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "segmentation"
 
 
 def build(count: int = 6, seed: int = 0) -> Scene:
     camera = rig(2.2, 4.5, 1.5, -1.5)
-    scene = Scene(
-        "lookalikes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("lookalikes", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 4.5, seed)
     floor(scene, materials.Diffuse((0.4, 0.38, 0.35)))
     cube = materials.Diffuse(textures.checker(128, 4, ((0.7, 0.1, 0.1), (0.9, 0.85, 0.8))))

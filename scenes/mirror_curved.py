@@ -6,7 +6,7 @@ GT: layer 0 = the mirror surfaces, layer 1 = the EPI slope of the reflected imag
 shading normal (horizontal in ``disparity``, vertical in ``disparity_vertical``), material mirror.
 """
 
-from lfsynth.scenes._stage import DISTANCE, at, floor, noise_backdrop, rig, studio
+from lfsynth.scenes._stage import DISTANCE, at, rig, staged_scene, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
 
 CATEGORY = "non-lambertian"
@@ -14,11 +14,7 @@ CATEGORY = "non-lambertian"
 
 def build(alpha: float = 0.9, seed: int = 0) -> Scene:
     camera = rig(2.5, 4.5, 1.2, -1.2)
-    scene = Scene(
-        "mirror_curved", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
-    noise_backdrop(scene, 4.5, seed)
-    floor(scene)
+    scene = staged_scene("mirror_curved", camera, CATEGORY, __doc__, 4.5, seed)
     scene.add(
         "behind_camera",
         shapes.rectangle(8.0, 6.0),

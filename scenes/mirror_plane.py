@@ -1,11 +1,12 @@
-"""Planar mirror: a mirror of reflectivity alpha (0.1 ... 0.9) on a textured surface, reflecting objects.
+"""Planar mirror: a mirror of reflectivity alpha (0.1 ... 0.9) on a textured surface, reflecting
+objects.
 
 Difficulty: two superimposed depths (the surface and the mirrored scene) with a tunable mix,
 observed = base + alpha * reflection. GT: layer 0 = the mirror surface, layer 1 = the virtual
 image (the depth of the mirrored scene point, exact for a plane), material class mirror.
 """
 
-from lfsynth.scenes._stage import at, floor, noise_backdrop, rig, studio
+from lfsynth.scenes._stage import at, rig, staged_scene, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
 
 CATEGORY = "non-lambertian"
@@ -13,11 +14,7 @@ CATEGORY = "non-lambertian"
 
 def build(alpha: float = 0.5, seed: int = 0) -> Scene:
     camera = rig(2.4, 5.5, 1.2, -1.5)
-    scene = Scene(
-        "mirror_plane", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
-    noise_backdrop(scene, 4.5, seed)
-    floor(scene)
+    scene = staged_scene("mirror_plane", camera, CATEGORY, __doc__, 4.5, seed)
     base = textures.noise(
         512,
         cells=20,

@@ -4,7 +4,7 @@ Difficulty: everything at once — reflections, transparency and thin occluders 
 GT: all layer-0 GT, layer 1 for the mirror and glass, labels, material classes, edges.
 """
 
-from lfsynth.scenes._stage import at, floor, fronto, noise_backdrop, rig, studio
+from lfsynth.scenes._stage import at, fronto, rig, staged_scene, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
 
 CATEGORY = "non-lambertian"
@@ -12,9 +12,7 @@ CATEGORY = "non-lambertian"
 
 def build(mirror_alpha: float = 0.7, seed: int = 0) -> Scene:
     camera = rig(2.0, 4.5, 1.5, -1.5)
-    scene = Scene("mixed", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
-    noise_backdrop(scene, 4.5, seed)
-    floor(scene)
+    scene = staged_scene("mixed", camera, CATEGORY, __doc__, 4.5, seed)
     scene.add(
         "mirror",
         shapes.rectangle(1.0, 0.9),

@@ -6,6 +6,7 @@ thinnest ones. GT: depth, disparity, normals, labels (one per bar), edges along 
 
 from lfsynth.scenes._stage import backdrop, fronto, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
@@ -14,9 +15,7 @@ def build(
     bars: int = 10, bar_depth: float = 2.4, background_depth: float = 3.6, seed: int = 0
 ) -> Scene:
     camera = rig(bar_depth, background_depth, 1.5, -1.5)
-    scene = Scene(
-        "occlusion_comb", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("occlusion_comb", camera=camera, category=CATEGORY, description=summary(__doc__))
     backdrop(scene, background_depth, materials.Diffuse(textures.noise(1024, cells=40, seed=seed)))
     pixel_m = bar_depth / camera.focal_length_px  # one pixel at the bars' depth
     widths = [pixel_m * w for w in (1, 1.5, 2, 3, 4, 5, 6, 8, 10, 12)[:bars]]

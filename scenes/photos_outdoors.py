@@ -8,6 +8,7 @@ GT: depth, disparity (within +-1.5 px), normals, labels, edges.
 from lfsynth.scenes._stage import at, backdrop, fronto, rig
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
 from lfsynth.synthesis.scene.environments import environment
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "lambertian"
 
@@ -19,7 +20,7 @@ def build(
         "photos_outdoors",
         camera=rig(near, far, 1.5, -1.5),
         category=CATEGORY,
-        description=__doc__.splitlines()[0],
+        description=summary(__doc__),
     )
     backdrop(scene, far, materials.Diffuse(textures.photo("brick", 1024)), width=9.0, height=7.0)
     scene.add(

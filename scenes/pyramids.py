@@ -8,12 +8,14 @@ import numpy as np
 
 from lfsynth.scenes._stage import at, backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
 
 def pyramid_heights(count: int, height: float, samples: int = 64) -> np.ndarray:
-    """float [samples+1, count*samples+1]: ``count`` square pyramids in a row, alternately up and down."""
+    """float [samples+1, count*samples+1]: ``count`` square pyramids in a row, alternately up and
+    down."""
     x = np.linspace(0.0, count, count * samples + 1)
     index = np.minimum(x.astype(int), count - 1)
     local_x = 2.0 * (x - index) - 1.0
@@ -28,7 +30,7 @@ def pyramid_heights(count: int, height: float, samples: int = 64) -> np.ndarray:
 
 def build(height: float = 0.25, depth: float = 3.0, seed: int = 0) -> Scene:
     camera = rig(depth - height - 0.05, depth + height + 0.6, 1.2, -1.2)
-    scene = Scene("pyramids", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
+    scene = Scene("pyramids", camera=camera, category=CATEGORY, description=summary(__doc__))
     texture = materials.Diffuse(textures.noise(1024, cells=36, seed=seed))
     # a 3 x 0.75 m plate of four pyramids, alternately convex (towards the camera) and concave
     plate = shapes.heightfield(pyramid_heights(4, height), width=3.0, height=0.75)

@@ -1,4 +1,5 @@
-"""Scanned objects: a dotted box, a textured sphere and a relief panel at desk range, optionally behind a glass pane.
+"""Scanned objects: a dotted box, a textured sphere and a relief panel at desk range, optionally
+behind a glass pane.
 
 Purpose: synthetic truth for scan registration (``lfsynth groundtruth simulate``): the objects
 are the "scanned" set, the backdrop is not. GT: depth, normals, labels, edges; with ``glass``
@@ -7,15 +8,14 @@ layer 0 = the pane, layer 1 = the objects behind it.
 
 from lfsynth.scenes._stage import at, fronto, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "registration"
 
 
 def build(glass: bool = False, seed: int = 0) -> Scene:
     camera = rig(0.75, 1.5, 1.2, -0.8)
-    scene = Scene(
-        "scanned_objects", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("scanned_objects", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 1.5, seed)
     scene.add(
         "box",

@@ -6,15 +6,14 @@ the image on each plane. GT: depth, disparity, normals (constant per plane), lab
 
 from lfsynth.scenes._stage import at, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
 
 def build(slant_deg: float = 40.0, depth: float = 3.0, seed: int = 0) -> Scene:
     camera = rig(2.4, 4.0, 1.5, -1.5)
-    scene = Scene(
-        "slanted_planes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0]
-    )
+    scene = Scene("slanted_planes", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 4.0, seed)
     tilts = [
         (0.0, 0.0),

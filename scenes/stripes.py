@@ -6,13 +6,14 @@ disparity, labels (one per patch), edges.
 
 from lfsynth.scenes._stage import fronto, noise_backdrop, rig, studio
 from lfsynth.synthesis.scene import Scene, materials, shapes, textures
+from lfsynth.synthesis.scene.scripts import summary
 
 CATEGORY = "stratified"
 
 
 def build(depths: tuple = (2.6, 3.0, 3.4), seed: int = 0) -> Scene:
     camera = rig(min(depths), 4.0, 1.2, -1.2)
-    scene = Scene("stripes", camera=camera, category=CATEGORY, description=__doc__.splitlines()[0])
+    scene = Scene("stripes", camera=camera, category=CATEGORY, description=summary(__doc__))
     noise_backdrop(scene, 4.0, seed)
     contrasts = (0.05, 0.2, 0.6)
     counts = (6, 16, 40)

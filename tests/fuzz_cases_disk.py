@@ -13,7 +13,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from fuzz_corpus import Case
+from helpers_fuzz import Case
 
 KIND = "disk full"
 #: Bytes a file may grow to in the file-size cases: less than any file of these outputs needs.
@@ -27,7 +27,7 @@ def cases(root: Path, base: dict) -> list[Case]:
     it can be mounted; :func:`unmount` removes it)."""
     root.mkdir(parents=True, exist_ok=True)
     found = []
-    for i, (name, argv, resumable) in enumerate(_commands(base, root / "limit")):
+    for name, argv, resumable in _commands(base, root / "limit"):
         found.append(
             Case(
                 KIND,

@@ -16,7 +16,7 @@ import zlib
 from pathlib import Path
 
 import h5py
-from fuzz_corpus import Case, _h5_commands
+from helpers_fuzz import Case, h5_commands
 
 KIND = "hdf5 structure"
 
@@ -147,12 +147,12 @@ def _inputs(root: Path, base: dict) -> list[tuple[str, Path, tuple]]:
 
 def cases(root: Path, base: dict) -> list[Case]:
     """The cases of this class, their inputs written under ``root`` (``base``: the corpus's
-    small valid inputs, :func:`fuzz_corpus.base_inputs`)."""
+    small valid inputs, :func:`helpers_fuzz.base_inputs`)."""
     out = []
     for i, (name, path, reading) in enumerate(_inputs(root / "in", base)):
         folder = root / "out" / f"{i:02d}"
         folder.mkdir(parents=True, exist_ok=True)
-        for command, argv, outputs in _h5_commands(
+        for command, argv, outputs in h5_commands(
             path, folder, ("info", "validate", "export", "estimate", "preview")
         ):
             if command == "preview" and command not in reading:
@@ -169,12 +169,13 @@ def cases(root: Path, base: dict) -> list[Case]:
                     allowed=(1, 2) if validate else (0, 2),
                 )
             )
-    out += _hci2013_cases(root, base)
+    out += _hci2013_structure_cases(root, base)
     return out
 
 
-def _hci2013_cases(root: Path, base: dict) -> list[Case]:
-    """``import --format hci2013`` of an ``lf.h5`` nested too deeply or chunked beyond its images."""
+def _hci2013_structure_cases(root: Path, base: dict) -> list[Case]:
+    """``import --format hci2013`` of an ``lf.h5`` nested too deeply or chunked beyond its
+    images."""
     src = base["hci2013"]
     files = [
         ("HCI 2013 with 2000 nested groups", _copy(src, root / "in" / "h13_deep.h5", nested(2000))),

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from fuzz_corpus import Case, png_declaring, write
+from helpers_fuzz import Case, png_declaring, write
 
 
 def cases(root: Path, base: dict) -> list[Case]:
     """The cases of these classes, their inputs written under ``root`` (``base``: the corpus's
-    small valid inputs, :func:`fuzz_corpus.base_inputs`)."""
+    small valid inputs, :func:`helpers_fuzz.base_inputs`)."""
     root.mkdir(parents=True, exist_ok=True)
     return (
         _name_cases(root / "names", base)
@@ -129,11 +129,21 @@ def _name_cases(root: Path, base: dict) -> list[Case]:
 
 
 def _link_cases(root: Path, base: dict) -> list[Case]:
+    """Views, files and predictions linked out of the folder given; ESLF without ``--views``."""
     root.mkdir(parents=True)
-    outside = root / "outside.png"
-    shutil.copy(base["hci2016"] / "input_Cam004.png", outside)
     out = root / "out"
     out.mkdir()
+    return (
+        _folder_link_cases(root, base, out)
+        + _prediction_link_cases(root, base, out)
+        + _eslf_cases(root, out)
+    )
+
+
+def _folder_link_cases(root: Path, base: dict, out: Path) -> list[Case]:
+    """A view of a folder, HCI 2016 and Stanford folder (or the cfg, a PFM) linked out of it."""
+    outside = root / "outside.png"
+    shutil.copy(base["hci2016"] / "input_Cam004.png", outside)
     cases = []
     # a folder of R_C.png views, one of them a link out of the folder
     views = root / "views"
@@ -185,6 +195,11 @@ def _link_cases(root: Path, base: dict) -> list[Case]:
             must_fail=True,
         )
     )
+    return cases
+
+
+def _prediction_link_cases(root: Path, base: dict, out: Path) -> list[Case]:
+    cases = []
     # a submission whose prediction (and whose disp_maps folder) is a link from outside
     for i, how in enumerate(("file", "folder")):
         submission = root / f"submission{i}"
@@ -214,6 +229,11 @@ def _link_cases(root: Path, base: dict) -> list[Case]:
                 must_fail=True,
             )
         )
+    return cases
+
+
+def _eslf_cases(root: Path, out: Path) -> list[Case]:
+    cases = []
     # ESLF without --views: the documented 14 views apply, and a broken file says what is wrong
     eslf = root / "eslf.png"
     image = (np.indices((14 * 6, 14 * 8)).sum(axis=0) % 251).astype(np.uint8)
@@ -273,9 +293,18 @@ def _write_png_grey(path: Path, image: np.ndarray) -> None:
 
 
 def _total_cases(root: Path, base: dict) -> list[Case]:
+    """Headers declaring images that are small one by one but huge together."""
     root.mkdir(parents=True)
     out = root / "out"
     out.mkdir()
+    return (
+        _folder_total_cases(root, out)
+        + _stanford_total_cases(root, out)
+        + _hci_total_cases(root, base, out)
+    )
+
+
+def _folder_total_cases(root: Path, out: Path) -> list[Case]:
     cases = []
     for side, label in (
         (16000, "nine 16000² headers"),
@@ -311,6 +340,11 @@ def _total_cases(root: Path, base: dict) -> list[Case]:
             must_fail=True,
         )
     )
+    return cases
+
+
+def _stanford_total_cases(root: Path, out: Path) -> list[Case]:
+    cases = []
     st = root / "stanford"
     st.mkdir()
     for r in range(3):
@@ -326,6 +360,11 @@ def _total_cases(root: Path, base: dict) -> list[Case]:
             must_fail=True,
         )
     )
+    return cases
+
+
+def _hci_total_cases(root: Path, base: dict, out: Path) -> list[Case]:
+    cases = []
     hci = root / "hci"
     shutil.copytree(base["hci2016"], hci)
     cfg = hci / "parameters.cfg"

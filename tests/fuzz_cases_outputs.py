@@ -15,14 +15,14 @@ import os
 import stat
 from pathlib import Path
 
-from fuzz_corpus import Case
+from helpers_fuzz import Case
 
 KIND = "outputs"
 
 
 def cases(root: Path, base: dict) -> list[Case]:
     """The cases of this class, their inputs written under ``root`` (``base``: the corpus's
-    small valid inputs, :func:`fuzz_corpus.base_inputs`)."""
+    small valid inputs, :func:`helpers_fuzz.base_inputs`)."""
     root.mkdir(parents=True, exist_ok=True)
     return (
         _dev_null_cases(base)

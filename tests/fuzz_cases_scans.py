@@ -18,7 +18,10 @@ import struct
 from pathlib import Path
 
 import numpy as np
-from fuzz_corpus import Case, write
+from helpers_fuzz import Case, write
+
+from lfsynth.groundtruth.scan_formats import write_e57
+from lfsynth.groundtruth.scans import Scan
 
 #: E57 pages: 1020 bytes of data and a CRC-32C (big-endian) of them.
 PAGE, DATA = 1024, 1020
@@ -80,9 +83,6 @@ def first_coordinate(logical: bytearray) -> int:
 def write_plain_e57(path: Path, points: int = 500, seed: int = 0) -> Path:
     """A one-scan E57 of ``points`` single-precision points of a plane 2 m in front of the
     corpus's camera (what its plates light field sees), with intensity, pose identity."""
-    from lfsynth.groundtruth.scan_formats import write_e57
-    from lfsynth.groundtruth.scans import Scan
-
     rng = np.random.default_rng(seed)
     xyz = np.column_stack(
         [rng.uniform(-0.3, 0.3, points), rng.uniform(-0.2, 0.2, points), np.full(points, 2.0)]
@@ -217,7 +217,7 @@ def bad_texts() -> list[tuple[str, str, bytes]]:
 
 def cases(root: Path, base: dict) -> list[Case]:
     """The cases of this class, their inputs written under ``root`` (``base``: the corpus's
-    small valid inputs, :func:`fuzz_corpus.base_inputs`)."""
+    small valid inputs, :func:`helpers_fuzz.base_inputs`)."""
     root.mkdir(parents=True, exist_ok=True)
     out = root / "out"
     out.mkdir()

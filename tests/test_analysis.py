@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -20,6 +22,8 @@ from lfsynth.analysis.metrics import badpix, border_mask, bumpiness, metrics, ms
 from lfsynth.analysis.report import evaluate_scenes, regressions, resolve_estimator
 from lfsynth.cli.main import main
 from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.pfm import read_pfm, write_pfm
 
 
 def texture(x, y, seed=0, n=12):
@@ -33,7 +37,8 @@ def texture(x, y, seed=0, n=12):
 
 
 def synthetic(d, second=None, V=9, H=9, Y=48, X=64, alpha=0.5):
-    """Views of a fronto-parallel pattern of disparity d (plus, optionally, a second overlaid one)."""
+    """Views of a fronto-parallel pattern of disparity d (plus, optionally, a second overlaid
+    one)."""
     ys, xs = np.mgrid[0:Y, 0:X].astype(np.float64)
     views = np.zeros((V, H, Y, X, 1), np.float32)
     for v in range(V):
@@ -164,8 +169,6 @@ def test_q25_and_infinite_estimates_follow_the_toolkit():
 
 
 def test_metrics_of_a_known_perturbation_of_backgammon(backgammon):
-    from lfsynth.core.pfm import read_pfm
-
     gt = read_pfm(backgammon / "gt_disp_lowres.pfm")
     mask = border_mask(gt.shape)
     est = gt.copy()
@@ -192,6 +195,13 @@ def test_harness_catches_a_regression_and_passes_an_unchanged_estimator(scene_h5
 
 
 def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
+    _estimate_writes_every_format(scene_h5, tmp_path)
+    report = _evaluate_and_score_the_same_as_a_submission(scene_h5, tmp_path)
+    _baseline_passes_unchanged_and_fails_worse(scene_h5, tmp_path, report, capsys)
+    _bad_arguments_give_one_line(scene_h5, tmp_path, capsys)
+
+
+def _estimate_writes_every_format(scene_h5, tmp_path):
     for ext in ("pfm", "png", "h5"):
         assert (
             main(["estimate", scene_h5, "--method", "st", "-o", str(tmp_path / f"est.{ext}")]) == 0
@@ -199,6 +209,11 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
     assert (
         main(["estimate", scene_h5, "--method", "double", "-o", str(tmp_path / "double.h5")]) == 0
     )
+
+
+def _evaluate_and_score_the_same_as_a_submission(scene_h5, tmp_path) -> Path:
+    """``evaluate --method st`` writes its report; the same estimate (``est.pfm``) as a
+    benchmark-style submission scores the same."""
     report = tmp_path / "report"
     assert main(["evaluate", scene_h5, "--method", "st", "-o", str(report)]) == 0
     for name in ("metrics.json", "summary.md", "index.html"):
@@ -218,6 +233,10 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
         "layer0"
     ]["all"]
     assert again["mse100"] == pytest.approx(entry["metrics"]["layer0"]["all"]["mse100"], rel=1e-6)
+    return report
+
+
+def _baseline_passes_unchanged_and_fails_worse(scene_h5, tmp_path, report, capsys):
     # an unchanged method passes its baseline; a worse one (stereo on a tiny range) exits 1
     assert (
         main(
@@ -252,6 +271,9 @@ def test_estimate_and_evaluate_cli(scene_h5, tmp_path, capsys):
         == 1
     )
     assert "regressed" in capsys.readouterr().out
+
+
+def _bad_arguments_give_one_line(scene_h5, tmp_path, capsys):
     for args, named in (
         (["estimate", scene_h5, "-o", str(tmp_path / "x.txt")], "x.txt"),
         (["evaluate", scene_h5, "-o", str(tmp_path / "r5")], "give one of"),
@@ -286,11 +308,6 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
     """``disp_maps/<scene>.pfm``, ``disp_maps/<scene>_layer1.pfm`` and ``runtimes/<scene>.txt``:
     the runtime reported is the one the submission states, and the second layer is scored
     against the GT's layer 1; a runtime file that is not a number is refused by name."""
-    import h5py
-
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.core.pfm import write_pfm
-
     two_layer = tmp_path / "two_layer.h5"
     shutil.copy(scene_h5, two_layer)
     with h5py.File(two_layer, "r+") as f:  # a second layer: the first pushed back by 0.5 px

@@ -4,8 +4,9 @@ light, compared between converged renders of the two backends (neither is lfsynt
 Each case is a test object (a sphere; a pane for thin glass) of one material over a checkered
 floor before a wall, lit by an area light, a point light, a sun (each with a faint sky) or a named
 HDR environment, 40×40 px at 512 spp (1024 under the environment, whose bright sky spots a smooth
-coat reflects: 2.4% apart at 512 spp, 1% at 2048). Asserted: the test object's mean radiance agrees within 2%,
-and the whole 8-bit view has a PSNR of at least 30 dB between the backends (measured 37-53 dB).
+coat reflects: 2.4% apart at 512 spp, 1% at 2048). Asserted: the test object's mean radiance agrees
+within 2%, and the whole 8-bit view has a PSNR of at least 30 dB between the backends (measured
+37-53 dB).
 Thin panes: Mitsuba renders them with ``volpath``, whose shadow rays pass the pane's
 null-transmission lobe as Cycles' transparent shadows do (``path`` would leave what lies behind a
 window dark under point and sun lights: measured 7% under a point light).

@@ -1,4 +1,5 @@
-"""The bad-input corpus: each gets one line naming the file and the problem, exit 2, no traceback."""
+"""The bad-input corpus: each gets one line naming the file and the problem, exit 2, no
+traceback."""
 
 from __future__ import annotations
 
@@ -19,10 +20,13 @@ def _hci_folder(root: Path, n: int = 3, size=(16, 20)) -> Path:
     folder = root / "scene"
     folder.mkdir()
     (folder / "parameters.cfg").write_text(
-        "[intrinsics]\nfocal_length_mm = 50\nimage_resolution_x_px = %d\nimage_resolution_y_px = %d\nsensor_size_mm = 36\nfstop = 100\n\n"
-        "[extrinsics]\nnum_cams_x = %d\nnum_cams_y = %d\nbaseline_mm = 10\nfocus_distance_m = 2\ncenter_cam_x_m = 0\n"
-        "center_cam_y_m = 0\ncenter_cam_z_m = 1\ncenter_cam_rx_rad = 0\ncenter_cam_ry_rad = 0\ncenter_cam_rz_rad = 0\n\n"
-        "[meta]\nscene = tiny\ncategory = test\n" % (size[1], size[0], n, n)
+        "[intrinsics]\nfocal_length_mm = 50\nimage_resolution_x_px = "
+        f"{size[1]}\nimage_resolution_y_px = {size[0]}\nsensor_size_mm = 36\nfstop = 100\n\n"
+        f"[extrinsics]\nnum_cams_x = {n}\nnum_cams_y = {n}\nbaseline_mm = "
+        "10\nfocus_distance_m = 2\ncenter_cam_x_m = 0\n"
+        "center_cam_y_m = 0\ncenter_cam_z_m = 1\ncenter_cam_rx_rad = 0\ncenter_cam_ry_rad "
+        "= 0\ncenter_cam_rz_rad = 0\n\n"
+        "[meta]\nscene = tiny\ncategory = test\n"
     )
     for i in range(n * n):
         write_image(folder / f"input_Cam{i:03d}.png", np.full((*size, 3), i, np.uint8))
@@ -37,6 +41,14 @@ def _edit_cfg(folder: Path, old: str, new: str) -> None:
 
 def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
     """name -> (argv, path that must be named, words of the problem)."""
+    cases = _hdf5_corpus(tmp, plates_h5)
+    cases.update(_hci_folder_corpus(tmp))
+    cases.update(_other_import_corpus(tmp))
+    return cases
+
+
+def _hdf5_corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
+    """Files that are not HDF5, not lfsynth, or lfsynth files broken in one way."""
     cases = {}
     txt = tmp / "notes.h5"
     txt.write_text("hello, not HDF5\n")
@@ -87,6 +99,12 @@ def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
 
     cases["missing file"] = (["info", str(tmp / "nope.h5")], str(tmp / "nope.h5"), "no such file")
 
+    return cases
+
+
+def _hci_folder_corpus(tmp: Path) -> dict[str, tuple[list[str], str, str]]:
+    """HCI 2016 folders with a bad PFM, cfg or views."""
+    cases = {}
     (tmp / "pfm1").mkdir()
     f1 = _hci_folder(tmp / "pfm1")
     write_pfm(f1 / "gt_disp_lowres.pfm", np.zeros((8, 8), np.float32))
@@ -115,6 +133,13 @@ def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
         "expected 1280",
     )
 
+    cases.update(_hci_cfg_and_view_corpus(tmp))
+    return cases
+
+
+def _hci_cfg_and_view_corpus(tmp: Path) -> dict[str, tuple[list[str], str, str]]:
+    """HCI 2016 folders with a bad parameters.cfg, a missing, wrongly sized or corrupt view."""
+    cases = {}
     (tmp / "cfg1").mkdir()
     f4 = _hci_folder(tmp / "cfg1")
     _edit_cfg(f4, "baseline_mm = 10\n", "")
@@ -169,6 +194,12 @@ def corpus(tmp: Path, plates_h5: Path) -> dict[str, tuple[list[str], str, str]]:
         "not a readable image",
     )
 
+    return cases
+
+
+def _other_import_corpus(tmp: Path) -> dict[str, tuple[list[str], str, str]]:
+    """A Stanford folder missing a view, a folder of no known format, a bad HCI 2013 file."""
+    cases = {}
     st = tmp / "stanford"
     st.mkdir()
     for r in range(2):

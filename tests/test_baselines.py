@@ -162,7 +162,9 @@ def _plugin_tests(pytester, scene_h5):
         import numpy as np
 
         def test_baseline(lf_regression):
-            lf_regression("st", scenes=[{scene_h5!r}], baseline="base.json", options={{"note": "default st"}})
+            lf_regression(
+                "st", scenes=[{scene_h5!r}], baseline="base.json", options={{"note": "default st"}}
+            )
 
         def test_worse(lf_regression):
             from lfsynth.analysis import structure_tensor
@@ -171,7 +173,10 @@ def _plugin_tests(pytester, scene_h5):
 
         def test_noisy(lf_regression):
             from lfsynth.analysis import structure_tensor
-            noisy = lambda views, camera: structure_tensor(views, camera).disparity + np.random.normal(0, 0.02, views.shape[2:4])
+            noisy = lambda views, camera: (
+                structure_tensor(views, camera).disparity
+                + np.random.normal(0, 0.02, views.shape[2:4])
+            )
             lf_regression(noisy, scenes=[{scene_h5!r}], baseline="noisy.json", repeats=3)
         """
     )

@@ -12,7 +12,8 @@ mi = pytest.importorskip("mitsuba")
 
 @pytest.mark.parametrize("v,h", [(0, 2), (2, 0), (1, 1)])
 def test_mitsuba_principal_point_offset_matches_a_render(v, h):
-    """A small emitting sphere rendered with the model's principal_point_offset lands where K says."""
+    """A small emitting sphere rendered with the model's principal_point_offset lands where K
+    says."""
     mi.set_variant("scalar_rgb")
     cam = CameraGrid(
         grid=(3, 3),

@@ -194,7 +194,8 @@ def test_bad_capture_input(tmp_path, capsys):
     write_image(tmp_path / "noboard" / "sb.png", np.full((12, 16, 3), 128, np.uint8))
     rig = _tiny_capture(
         tmp_path / "noboard",
-        extra='\n[calibration]\nfile = "calib.json"\nboard = "chessboard:9x6:25"\n\n[stage_board]\nviews = [[0, 0, "sb.png"], [0, 1, "sb.png"], [1, 0, "sb.png"]]\n',
+        extra='\n[calibration]\nfile = "calib.json"\nboard = "chessboard:9x6:25"\n\n'
+        '[stage_board]\nviews = [[0, 0, "sb.png"], [0, 1, "sb.png"], [1, 0, "sb.png"]]\n',
     )
     cases.append((["capture", "gantry", str(rig)], "sb.png", "board not found"))
     (tmp_path / "malformed").mkdir()

@@ -18,7 +18,8 @@ def _capture(tmp_path, rows=2, cols=3, extra="", images=True):
             write_image(tmp_path / f"img_{i:02d}.png", np.full((8, 10, 3), i, np.uint8))
     rig = tmp_path / "rig.toml"
     rig.write_text(
-        f'[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 12]\norder = "serpentine"\n\n[images]\npattern = "img_{{index:02d}}.png"\n{extra}'
+        f"[grid]\nrows = {rows}\ncols = {cols}\nstep_mm = [10, 12]\norder = "
+        f'"serpentine"\n\n[images]\npattern = "img_{{index:02d}}.png"\n{extra}'
     )
     return rig
 

@@ -112,6 +112,9 @@ def test_demo(tmp_path):
 
 def test_core_imports_no_renderer():
     """Backends load lazily: importing lfsynth and its CLI pulls in neither bpy nor mitsuba."""
-    code = "import sys, lfsynth, lfsynth.cli.main, lfsynth.interop; print('bpy' in sys.modules, 'mitsuba' in sys.modules)"
+    code = (
+        "import sys, lfsynth, lfsynth.cli.main, lfsynth.interop; "
+        "print('bpy' in sys.modules, 'mitsuba' in sys.modules)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.stdout.split() == ["False", "False"], result.stderr

@@ -248,7 +248,7 @@ def test_libraw_prints_nothing_of_its_own_for_a_truncated_raw(tmp_path, capfd):
 
 
 def test_every_distortion_block_of_a_raytrix_calibration_is_checked(tmp_path):
-    from lfsynth.capture.raytrix import (
+    from lfsynth.capture.raytrix_calibration import (
         LensType,
         RaytrixCalibration,
         read_calibration,
@@ -266,7 +266,10 @@ def test_every_distortion_block_of_a_raytrix_calibration_is_checked(tmp_path):
     path = write_calibration(tmp_path / "calib.xml", calib)
     assert read_calibration(path).diameter_px == 16.0
     text = open(path, encoding="utf-8").read()
-    second = '<distortion type="radial"><function>Brown</function><parameter count="2">0.1 0.01</parameter></distortion>'
+    second = (
+        '<distortion type="radial"><function>Brown</function>'
+        '<parameter count="2">0.1 0.01</parameter></distortion>'
+    )
     with open(tmp_path / "two.xml", "w", encoding="utf-8") as f:
         f.write(text.replace("</distortion>", "</distortion>" + second, 1))
     with pytest.raises(InputError, match="block 2 function 'Brown' with 2 parameter"):

@@ -138,7 +138,8 @@ def test_rerun_renders_nothing_and_same_seed_same_scenes(tmp_path, cluster):
 
 
 def test_a_scene_failing_twice_is_recorded_and_the_run_goes_on(tmp_path):
-    """With a plain thread pool (any concurrent.futures executor works): a backend that cannot render."""
+    """With a plain thread pool (any concurrent.futures executor works): a backend that cannot
+    render."""
     settings = DatasetSettings(count=2, seed=1, **{**TINY, "backend": "no-such-renderer"})
     with cf.ThreadPoolExecutor(2) as executor:
         manifest = generate(str(tmp_path), settings, executor)

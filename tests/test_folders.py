@@ -18,7 +18,8 @@ from lfsynth.simulation.testpattern import write_test_pattern
 
 @pytest.fixture(scope="module")
 def pattern(tmp_path_factory):
-    """A 9x9 analytic light field of textured plates (disparities of both signs), its views and GT."""
+    """A 9x9 analytic light field of textured plates (disparities of both signs), its views and
+    GT."""
     path = tmp_path_factory.mktemp("pattern") / "plates.h5"
     camera = CameraGrid(
         grid=(9, 9),

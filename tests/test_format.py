@@ -98,7 +98,8 @@ def test_epis_match_the_views(plates_h5):
 
 
 def test_analytic_light_field_obeys_the_disparity_convention(plates_h5, small_camera):
-    """Where the GT says disparity d, view (v, h) shows the centre pixel at (y - d(v-cv), x - d(h-ch))."""
+    """Where the GT says disparity d, view (v, h) shows the centre pixel at (y - d(v-cv),
+    x - d(h-ch))."""
     with lfsynth.open(plates_h5) as lf:
         d = lf.gt("disparity", 2, 2)
         labels = lf.gt("labels", 2, 2)

@@ -7,8 +7,9 @@ command-line values; and, from the second hardening pass (tests/fuzz_cases_*.py)
 inputs used as paths and links out of the folder given, outputs that are devices, FIFOs,
 sockets or links, writes that find no room (a file size limit, a full tmpfs where one can be
 mounted), declared scan counts against the bytes present and non-rigid poses, HDF5 nesting
-depth, chunk sizes and corrupt chunks, totals over many images, and signals while writing. Two runner processes (tests/fuzz_runner.py, 6 GB address-space limit) work
-through it; a case that does not finish within CASE_TIMEOUT_S is a hang. Every case must end
+depth, chunk sizes and corrupt chunks, totals over many images, and signals while writing. Two
+runner processes (tests/fuzz_runner.py, 6 GB address-space limit) work through it; a case that
+does not finish within CASE_TIMEOUT_S is a hang. Every case must end
 with exit 0 or one line ``lfsynth: error: <path or option>: <problem>`` and exit 2 (validate
 may also report problems with exit 1): no traceback, no internal error, its inputs unchanged,
 nothing left at its outputs, bounded memory and time.
@@ -22,6 +23,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import fuzz_cases_disk
@@ -125,9 +127,6 @@ def _run_corpus(root: Path) -> list:
     """Build the corpus under ``root`` and run it: ``[(case, result)]``."""
     cases = fuzz_corpus.build(root)
     shards = [cases[i::SHARDS] for i in range(SHARDS)]
-    procs = []
-    from concurrent.futures import ThreadPoolExecutor
-
     paths = []
     for k, shard in enumerate(shards):
         path = root / f"cases_{k}.json"
@@ -160,7 +159,8 @@ def problems_of(case: fuzz_corpus.Case, result: dict) -> list[str]:
         out.append(f"exception escaped main(): {result['escaped']}")
     if "Traceback" in err or "internal error" in err:
         out.append(
-            f"traceback or internal error: {err.strip().splitlines()[-1][:300] if err.strip() else ''}"
+            "traceback or internal error: "
+            f"{err.strip().splitlines()[-1][:300] if err.strip() else ''}"
         )
     if code not in case.allowed:
         out.append(f"exit {code}, allowed {case.allowed}")

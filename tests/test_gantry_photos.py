@@ -54,7 +54,8 @@ def test_bad_raws_are_one_line(tmp_path, capsys):
 
 
 def _psnr_linear(lf, ideal, camera) -> float:
-    """Worst view's PSNR (peak 1) of the rectified linear views against the ideal rig's, inner 80%."""
+    """Worst view's PSNR (peak 1) of the rectified linear views against the ideal rig's, inner
+    80%."""
     Y, X = camera.resolution
     m = int(0.1 * X)
     worst = np.inf

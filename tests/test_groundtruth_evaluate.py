@@ -14,7 +14,14 @@ from lfsynth.analysis.accuracy import (
     evaluate_depth,
     evaluate_points,
 )
+from lfsynth.analysis.structure_tensor import structure_tensor
 from lfsynth.cli.main import main
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.pfm import write_pfm
+from lfsynth.core.writer import LightFieldWriter
+from lfsynth.groundtruth.register import RegisterSettings, register
+from lfsynth.simulation.scanner import simulate_scans
+from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
 from lfsynth.synthesis.scene.scripts import build_scene
 
 
@@ -84,13 +91,16 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
     tensor's disparity and the renderer's own depth against the registered GT. The renderer's
     depth agrees with the registered GT to a few mm (F1 >= 0.95 at 5 mm); the estimator's
     depth scores lower and F1 grows with the tolerance."""
-    from lfsynth.analysis.structure_tensor import structure_tensor
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.core.pfm import write_pfm
-    from lfsynth.groundtruth.register import RegisterSettings, register
-    from lfsynth.simulation.scanner import simulate_scans
-    from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
+    _registered_capture(tmp_path)
+    scored = _estimate_scored(tmp_path, capsys)
+    _rendered_depth_scores_higher(tmp_path, scored)
+    _report_scores_the_same(tmp_path, capsys, scored)
+    _small_depth_refused(tmp_path, capsys)
 
+
+def _registered_capture(tmp_path):
+    """``lf.h5`` rendered, scans and picks simulated in ``sim``, registered into ``gt.h5``; the
+    structure tensor's disparity in ``st.pfm`` and the rendered depth in ``rendered.pfm``."""
     scene = build_scene("scanned_objects")
     render_lightfield(
         scene,
@@ -98,21 +108,23 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
         RenderSettings(spp=8),
         scene.camera.replace(grid=(5, 5), resolution=(192, 256)),
     )
-    truth = simulate_scans(
-        str(tmp_path / "lf.h5"), scene, str(tmp_path / "sim"), seed=1, spacing_m=2e-3
-    )
+    simulate_scans(str(tmp_path / "lf.h5"), scene, str(tmp_path / "sim"), seed=1, spacing_m=2e-3)
     register(
         str(tmp_path / "lf.h5"),
         [(str(tmp_path / "sim" / "scan.ply"), "object")],
         str(tmp_path / "sim" / "picks.csv"),
         str(tmp_path / "gt.h5"),
-        RegisterSettings(coverage="center", poisson_depth=9, auto=True),
+        RegisterSettings.from_flat(coverage="center", poisson_depth=9, auto=True),
     )
     with LightField(str(tmp_path / "lf.h5")) as lf:
         estimate = structure_tensor(lf.views(), lf.camera)
         rendered = lf.gt("depth", *lf.camera.center_view)
     write_pfm(str(tmp_path / "st.pfm"), estimate.disparity.astype(np.float32))
     write_pfm(str(tmp_path / "rendered.pfm"), rendered.astype(np.float32))
+
+
+def _estimate_scored(tmp_path, capsys) -> dict:
+    """``groundtruth evaluate --disparity st.pfm``: its scores, F1 growing with the tolerance."""
     assert (
         main(
             [
@@ -131,6 +143,10 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
     assert (tmp_path / "st_eval.png").stat().st_size > 10000
     f1 = [r["f1"] for r in scored["tolerances"]]
     assert f1 == sorted(f1) and f1[-1] > 0.5 and f1[0] < f1[-1]
+    return scored
+
+
+def _rendered_depth_scores_higher(tmp_path, scored):
     assert (
         main(
             [
@@ -151,6 +167,9 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
         at_5mm["f1"] >= 0.95
         and at_5mm["f1"] > next(r for r in scored["tolerances"] if r["tolerance_m"] == 0.005)["f1"]
     )
+
+
+def _report_scores_the_same(tmp_path, capsys, scored):
     # the evaluation report scores an estimator against the registered GT the same way
     assert (
         main(
@@ -165,6 +184,9 @@ def test_cli_scores_an_estimators_depth_on_a_registered_capture(tmp_path, capsys
         r["tolerance_m"] for r in scored["tolerances"]
     ] and entry["truth_points"] == scored["truth_points"]
     assert "Against the registered scans" in (tmp_path / "report" / "index.html").read_text()
+
+
+def _small_depth_refused(tmp_path, capsys):
     # bad input: one line, non-zero exit, nothing written
     write_pfm(str(tmp_path / "small.pfm"), np.zeros((10, 10), np.float32))
     assert (
@@ -255,11 +277,6 @@ def test_bad_new_options_are_one_line(tmp_path, capsys, monkeypatch, argv, named
 def test_evaluate_scores_rendered_truth_and_refuses_a_file_without_ground_truth(tmp_path, capsys):
     """A rendered light field's own GT (depth and validity) scores its depth at F1 = 1; a
     capture without GT is refused with one line naming it, and nothing is written."""
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.core.pfm import write_pfm
-    from lfsynth.core.writer import LightFieldWriter
-    from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
-
     scene = build_scene("scanned_objects")
     camera = scene.camera.replace(grid=(3, 3), resolution=(24, 32))
     render_lightfield(scene, str(tmp_path / "lf.h5"), RenderSettings(spp=1), camera)

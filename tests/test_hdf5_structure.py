@@ -142,7 +142,8 @@ def test_hci2013_import_refuses_deep_nesting(plates, tmp_path, capsys):
 
 
 def test_nesting_up_to_the_bound_is_read(plates, tmp_path):
-    """Objects at depth MAX_HDF5_DEPTH (a group 31 deep holding a dataset) are fine, one level more is not."""
+    """Objects at depth MAX_HDF5_DEPTH (a group 31 deep holding a dataset) are fine, one level
+    more is not."""
 
     def at_depth(levels):
         def edit(f):
@@ -230,7 +231,8 @@ def test_chunks_over_the_byte_bound_are_refused_before_anything_is_read(
     for sandbox in (True, False):
         with pytest.raises(
             InputError,
-            match=r"/junk is stored in chunks \(8192, 4096\) of 134.2 MB each, more than the 67.1 MB",
+            match=r"/junk is stored in chunks \(8192, 4096\) of 134.2 MB each, more than the 67.1 "
+            r"MB",
         ):
             hdf5.open_h5(bad, sandbox=sandbox)
 

@@ -254,7 +254,8 @@ def test_figures_of_a_one_sample_view_are_unknown():
 
 def test_every_backend_converts_every_material_and_light_class():
     """The singledispatch conversions: each registered backend has a function for each class of
-    lfsynth.synthesis.scene.materials and .lights (a new class without one fails here, not in a render)."""
+    lfsynth.synthesis.scene.materials and .lights (a new class without one fails here, not in a
+    render)."""
     import inspect
 
     from lfsynth.synthesis.render import blender, mitsuba

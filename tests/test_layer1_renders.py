@@ -97,7 +97,8 @@ def marker_scene(kind: str) -> Scene:
 
 
 def blobs(image: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
-    """Intensity centroids (x, y) of the bright blobs of ``image`` [Y, X] lying wholly in ``mask``."""
+    """Intensity centroids (x, y) of the bright blobs of ``image`` [Y, X] lying wholly in
+    ``mask``."""
     level = 0.25 * float(image.max())
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         (image > level).astype(np.uint8), connectivity=8

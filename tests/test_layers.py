@@ -44,7 +44,7 @@ def test_the_import_contracts_hold(tmp_path):
         timeout=300,
     )
     assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-2000:]
-    assert "broken" not in proc.stdout.lower().split("contracts:")[-1].replace("0 broken", "")
+    assert "0 broken" in proc.stdout
 
 
 def test_the_contracts_catch_an_upward_import(tmp_path):

@@ -57,7 +57,8 @@ def aligned_psnr(
 def decoded(tmp_path_factory):
     if not CROSS_PYTHON.exists():
         pytest.skip(
-            ".venv-crosscheck is missing: `make test` (scripts/bootstrap.sh) installs PlenoptiCam there"
+            ".venv-crosscheck is missing: `make test` (scripts/bootstrap.sh) installs "
+            "PlenoptiCam there"
         )
     root = tmp_path_factory.mktemp("plenopticam")
     simulate_lytro(

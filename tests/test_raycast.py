@@ -135,7 +135,8 @@ def test_mirror_facing_the_camera_reflects_what_is_behind_it(camera):
 
 
 def test_slanted_mirror_layer1_equals_the_mirrored_geometry(camera):
-    """A 30°-turned mirror: layer-1 depth equals the depth of the target reflected through the mirror plane."""
+    """A 30°-turned mirror: layer-1 depth equals the depth of the target reflected through the
+    mirror plane."""
     mirror_pose = transform(translate=(0.1, 0, 2.0), rotate_deg=(180, 30, 0))
     target_pose = transform(translate=(-1.5, 0.0, 1.0), rotate_deg=(0, 70, 0))
     target = shapes.rectangle(6, 6)
@@ -192,7 +193,7 @@ def test_thin_pane_layer1_is_the_surface_behind(camera):
     assert np.allclose(gt["depth"][~pane], 2.5, rtol=1e-6)
 
 
-# ----- layer 1 against analytic optics (exact geometry, paraxial on the axis) ----------------------
+# ----- layer 1 against analytic optics (exact geometry, paraxial on the axis) ------------------
 AXIS = CameraGrid(
     grid=(3, 3),
     resolution=(65, 65),

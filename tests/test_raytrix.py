@@ -13,8 +13,8 @@ import pytest
 from helpers import SHARED
 
 import lfsynth
-from lfsynth.capture.lens_grid import fit_lattice
 from lfsynth.capture.raytrix import ingest_raytrix, read_calibration, read_raytrix_image
+from lfsynth.capture.ring_fold import fit_lattice
 from lfsynth.cli.main import main
 from lfsynth.core.color import srgb_from_linear
 from lfsynth.core.validate import validate
@@ -104,7 +104,8 @@ def test_the_real_r42_raw_decodes_unedited(r42, tmp_path, capsys):
         hi,
         np.percentile(sizes, [1, 99]),
     )
-    # the virtual-depth map follows the scene: the blue band lies at another depth than the orange surface
+    # the virtual-depth map follows the scene: the blue band lies at another depth than the
+    # orange surface
     r, b = centre[..., 0], centre[..., 2]
     blue, orange = b > 1.3 * r, r > 1.8 * b
     assert blue.mean() > 0.1 and orange.mean() > 0.1

@@ -3,7 +3,7 @@ image headers, JSON documents and lfsynth HDF5 attributes.
 
 For any input a reader either returns a value that satisfies its contract or raises
 InputError naming the file; nothing else escapes. (The capture and scan readers have theirs in
-test_capture_hardening.py and test_scan_hardening.py.)
+test_capture_hardening_*.py and test_scan_hardening.py.)
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""High-resolution GT and region masks of generated scenes (lfsynth.synthesis.scene_regions): against the
-scenes' analytic geometry, through a real Mitsuba render, HCI 2016 export and ``lfsynth evaluate``."""
+"""High-resolution GT and region masks of generated scenes (lfsynth.synthesis.scene_regions):
+against the scenes' analytic geometry, through a real Mitsuba render, HCI 2016 export and ``lfsynth
+evaluate``."""
 
 from __future__ import annotations
 

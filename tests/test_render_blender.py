@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_render_mitsuba import _psnr, opaque_scene, warp_to_centre
+from helpers_render import _psnr, opaque_scene, warp_to_centre
 
 import lfsynth
 from lfsynth import CameraGrid
@@ -171,35 +171,57 @@ kind, out = sys.argv[-2], sys.argv[-1]
 bpy.ops.wm.read_factory_settings(use_empty=True)
 s = bpy.context.scene
 s.render.resolution_x, s.render.resolution_y, s.render.resolution_percentage = 40, 32, 100
-bpy.ops.mesh.primitive_plane_add(size=8, location=(0, 0, 0)); bpy.context.active_object.name = "floor"
-bpy.ops.mesh.primitive_cube_add(size=0.6, location=(-0.5, 0, 0.3)); cube = bpy.context.active_object; cube.name = "cube"
+bpy.ops.mesh.primitive_plane_add(size=8, location=(0, 0, 0))
+bpy.context.active_object.name = "floor"
+bpy.ops.mesh.primitive_cube_add(size=0.6, location=(-0.5, 0, 0.3))
+cube = bpy.context.active_object
+cube.name = "cube"
 bevel = cube.modifiers.new("bevel", "BEVEL"); bevel.width = 0.05; bevel.segments = 3
-bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0.5, 0.2, 0.35)); ball = bpy.context.active_object; ball.name = "glass_ball"
+bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0.5, 0.2, 0.35))
+ball = bpy.context.active_object
+ball.name = "glass_ball"
 glass = bpy.data.materials.new("glass")
-p = glass.node_tree.nodes["Principled BSDF"]; p.inputs["Transmission Weight"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+p = glass.node_tree.nodes["Principled BSDF"]
+p.inputs["Transmission Weight"].default_value = 1.0
+p.inputs["Roughness"].default_value = 0.0
 ball.data.materials.append(glass)
-bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.1, 0.6, 0.6), rotation=(1.45, 0, 0.3)); mirror = bpy.context.active_object; mirror.name = "mirror"
+bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.1, 0.6, 0.6), rotation=(1.45, 0, 0.3))
+mirror = bpy.context.active_object
+mirror.name = "mirror"
 chrome = bpy.data.materials.new("chrome")
-p = chrome.node_tree.nodes["Principled BSDF"]; p.inputs["Metallic"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+p = chrome.node_tree.nodes["Principled BSDF"]
+p.inputs["Metallic"].default_value = 1.0
+p.inputs["Roughness"].default_value = 0.0
 mirror.data.materials.append(chrome)
-sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN")); sun.data.energy = 3; s.collection.objects.link(sun)
+sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+sun.data.energy = 3
+s.collection.objects.link(sun)
 world = bpy.data.worlds.new("w"); s.world = world
 if kind == "render_settings":
     # render levels differ from the viewport's; an object hidden in the viewport only; a leaf
     # whose alpha cuts it out; a smooth ball; one mesh with two materials (per-face classes)
     sub = cube.modifiers.new("sub", "SUBSURF"); sub.levels = 0; sub.render_levels = 2
-    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.25, segments=12, ring_count=6, location=(-0.2, -0.9, 0.6)); hidden = bpy.context.active_object; hidden.name = "hidden_ball"
+    bpy.ops.mesh.primitive_uv_sphere_add(
+        radius=0.25, segments=12, ring_count=6, location=(-0.2, -0.9, 0.6)
+    )
+    hidden = bpy.context.active_object
+    hidden.name = "hidden_ball"
     bpy.ops.object.shade_smooth()
     hidden.hide_viewport = True
-    bpy.ops.mesh.primitive_plane_add(size=0.9, location=(0.45, -0.8, 0.5), rotation=(1.5708, 0, 0)); leaf = bpy.context.active_object; leaf.name = "leaf"
+    bpy.ops.mesh.primitive_plane_add(size=0.9, location=(0.45, -0.8, 0.5), rotation=(1.5708, 0, 0))
+    leaf = bpy.context.active_object
+    leaf.name = "leaf"
     cut = bpy.data.materials.new("leaf")
     nodes, links = cut.node_tree.nodes, cut.node_tree.links
     checker = nodes.new("ShaderNodeTexChecker"); checker.inputs["Scale"].default_value = 3.0
-    checker.inputs["Color1"].default_value = (1, 1, 1, 1); checker.inputs["Color2"].default_value = (0, 0, 0, 1)
+    checker.inputs["Color1"].default_value = (1, 1, 1, 1)
+    checker.inputs["Color2"].default_value = (0, 0, 0, 1)
     links.new(checker.outputs["Fac"], nodes["Principled BSDF"].inputs["Alpha"])
     leaf.data.materials.append(cut)
     two = bpy.data.materials.new("chrome_half")
-    p = two.node_tree.nodes["Principled BSDF"]; p.inputs["Metallic"].default_value = 1.0; p.inputs["Roughness"].default_value = 0.0
+    p = two.node_tree.nodes["Principled BSDF"]
+    p.inputs["Metallic"].default_value = 1.0
+    p.inputs["Roughness"].default_value = 0.0
     cube.data.materials.append(bpy.data.materials.new("paint")); cube.data.materials.append(two)
     for poly in cube.data.polygons:
         poly.material_index = 1 if poly.normal.z > 0.5 else 0
@@ -207,7 +229,9 @@ if kind == "render_settings":
 if kind == "zero_ior":
     glass.node_tree.nodes["Principled BSDF"].inputs["IOR"].default_value = 0.0
 if kind != "no_camera":
-    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam")); s.collection.objects.link(cam); s.camera = cam
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    s.collection.objects.link(cam)
+    s.camera = cam
     cam.location = (0, -3.5, 1.2); cam.rotation_euler = (1.35, 0, 0)
     if kind == "ortho":
         cam.data.type = "ORTHO"

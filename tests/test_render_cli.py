@@ -1,4 +1,5 @@
-"""``lfsynth render`` and ``lfsynth scenes``: a real render, and bad input (one line, exit 2, no file)."""
+"""``lfsynth render`` and ``lfsynth scenes``: a real render, and bad input (one line, exit 2, no
+file)."""
 
 from __future__ import annotations
 
@@ -56,20 +57,21 @@ def test_scenes_list_and_show(capsys):
 def _script(tmp_path: Path, name: str, body: str) -> str:
     path = tmp_path / f"{name}.py"
     path.write_text(
-        "from lfsynth.synthesis.scene import Scene, shapes, materials\n\n\ndef build():\n    s = Scene('x')\n"
-        + body
-        + "    return s\n"
+        "from lfsynth.synthesis.scene import Scene, shapes, materials\n\n\ndef build():\n    s = "
+        "Scene('x')\n" + body + "    return s\n"
     )
     return str(path)
 
 
 def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
-    """name -> (render arguments after the output, what the line must name, words of the problem)."""
+    """name -> (render arguments after the output, what the line must name, words of the
+    problem)."""
     raising = _script(tmp_path, "raising", "    raise RuntimeError('the table has no legs')\n")
     no_mesh = _script(
         tmp_path,
         "no_mesh",
-        f"    s.add('m', shapes.mesh_file({str(tmp_path / 'missing.ply')!r}), materials.Diffuse())\n",
+        f"    s.add('m', shapes.mesh_file({str(tmp_path / 'missing.ply')!r}), "
+        "materials.Diffuse())\n",
     )
     bad_param = _script(
         tmp_path,
@@ -107,6 +109,13 @@ def cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
         "negative ior": ([bad_ior], bad_ior, "ior must be a finite number > 0, got -1.5"),
         "zero ior": ([zero_ior], zero_ior, "ior must be a finite number > 0, got 0.0"),
         "syntax error": ([str(syntax)], str(syntax), "failed to load: SyntaxError"),
+        **_option_cases(tmp_path),
+    }
+
+
+def _option_cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
+    """Unknown scenes and scripts, bad camera, sampling, environment and parameter options."""
+    return {
         "unknown scene": (["no_such_scene"], "no_such_scene", "unknown scene; available: default"),
         "missing script": (
             [str(tmp_path / "gone.py")],

@@ -1,4 +1,5 @@
-"""Atomic, resumable writes: a writer killed mid-way leaves nothing complete; a re-run finishes it."""
+"""Atomic, resumable writes: a writer killed mid-way leaves nothing complete; a re-run finishes
+it."""
 
 from __future__ import annotations
 

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SHARED
 from fuzz_cases_scans import IDENTITY, e57_edited, first_coordinate, ptx_text, write_plain_e57
+from helpers import SHARED
 
 from lfsynth.cli.main import main
 from lfsynth.core.errors import InputError
-from lfsynth.groundtruth import scan_formats, scanheaders
+from lfsynth.groundtruth import e57_header, e57_scans
 from lfsynth.groundtruth.picks import read_picks
 from lfsynth.groundtruth.scan_formats import load_scans, read_e57, read_ptx
 from lfsynth.groundtruth.scans import load_scan
@@ -63,7 +63,7 @@ def test_e57_count_beyond_its_data_is_refused_before_anything_is_read(
     def no_read(*args, **kwargs):
         raise AssertionError("points were read for a count the file cannot hold")
 
-    monkeypatch.setattr(scan_formats, "_read_e57_fields", no_read, raising=False)
+    monkeypatch.setattr(e57_scans, "_read_e57_fields", no_read)
     monkeypatch.setattr(pye57.E57, "read_scan", no_read)  # the reader before this fix
     path = e57_edited(plain_e57, tmp_path / "more.e57", _count(declared))
     _refused(path, f"declares {declared} points", f"more than the file's {where}")
@@ -74,7 +74,7 @@ def test_e57_short_read_is_refused_not_filled_from_uninitialised_memory(
 ):
     """The second line of defence: with the byte bound out of the way, the 10 points the data
     lacks are still not invented."""
-    monkeypatch.setattr(scanheaders, "check_e57_records", lambda *args: None, raising=False)
+    monkeypatch.setattr(e57_header, "check_e57_records", lambda *args: None)
     path = e57_edited(plain_e57, tmp_path / "plus10.e57", _count(510))
     _refused(path, "declares 510 points, its data holds 500")
     (scan,) = read_e57(
@@ -189,7 +189,8 @@ def test_pts_coordinates_must_be_finite_and_bounded(tmp_path, bad, words):
 def test_ply_coordinates_of_1e308_are_refused(tmp_path):
     path = tmp_path / "huge.ply"
     path.write_text(
-        "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n0 0 0\n1 0 0\n0 1e308 0\n"
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty "
+        "double z\nend_header\n0 0 0\n1 0 0\n0 1e308 0\n"
     )
     _refused(path, "beyond +-1e+12", "point 2", reader=load_scan)
 

@@ -12,7 +12,14 @@ import pytest
 
 from lfsynth.groundtruth.crop import cropped, in_views
 from lfsynth.groundtruth.meshing import mesh_from_points, poisson_depth
-from lfsynth.groundtruth.register import RegisterSettings, align_stations, build_meshes
+from lfsynth.groundtruth.register import (
+    CloudSettings,
+    MeshSettings,
+    RegisterSettings,
+    StationSettings,
+    align_stations,
+    build_meshes,
+)
 from lfsynth.groundtruth.scan_noise import RangeNoise, fit_range_noise, with_point_sigma
 from lfsynth.groundtruth.scans import Scan
 from lfsynth.synthesis.scene.scripts import build_scene
@@ -121,7 +128,12 @@ def test_build_meshes_crops_and_refuses_a_scan_outside_the_views():
     far = wall + [30.0, 0.0, 0.0]
     both = Scan(np.vstack([wall, far]), path="both.ply")
     kept, meshes, models, removed = build_meshes(
-        [both], camera, np.eye(4), RegisterSettings(poisson_depth=6, thin=False, outliers="none")
+        [both],
+        camera,
+        np.eye(4),
+        RegisterSettings(
+            meshing=MeshSettings(poisson_depth=6), clouds=CloudSettings(thin=False, outliers="none")
+        ),
     )
     assert len(kept[0].points) == n and len(meshes) == 1 and models == [] and removed == [0]
     assert meshes[0].points[:, 0].max() < 1.0  # nothing meshed near the far wall
@@ -129,7 +141,10 @@ def test_build_meshes_crops_and_refuses_a_scan_outside_the_views():
         [both],
         camera,
         np.eye(4),
-        RegisterSettings(poisson_depth=6, crop=False, thin=False, outliers="none"),
+        RegisterSettings(
+            meshing=MeshSettings(poisson_depth=6),
+            clouds=CloudSettings(crop=False, thin=False, outliers="none"),
+        ),
     )
     assert len(uncropped[0].points) == 2 * n
     from lfsynth.core.errors import InputError
@@ -138,7 +153,10 @@ def test_build_meshes_crops_and_refuses_a_scan_outside_the_views():
         InputError, match="far.ply: far: only 0 of its 20000 points lie in the light field's views"
     ):
         build_meshes(
-            [Scan(far, path="far.ply")], camera, np.eye(4), RegisterSettings(poisson_depth=6)
+            [Scan(far, path="far.ply")],
+            camera,
+            np.eye(4),
+            RegisterSettings(meshing=MeshSettings(poisson_depth=6)),
         )
 
 
@@ -174,7 +192,9 @@ def test_thinning_follows_the_pixel_footprint():
 def test_align_stations_leaves_scans_alone_when_told_or_alone():
     scan = Scan(np.random.default_rng(5).normal(size=(200, 3)), path="a.ply")
     other = Scan(scan.points + 5.0, path="b.ply")
-    same, reports = align_stations([scan, other], np.zeros(3), RegisterSettings(align=False), print)
+    same, reports = align_stations(
+        [scan, other], np.zeros(3), RegisterSettings(stations=StationSettings(align=False)), print
+    )
     assert same[1] is other and reports == []
     same, reports = align_stations(
         [scan, Scan(other.points, role="transparent")], np.zeros(3), RegisterSettings(), print
@@ -314,3 +334,31 @@ def test_poisson_on_one_thread_repeats_bit_for_bit_and_on_two_within_a_micrometr
         o3d.core.Tensor(one[0].astype(np.float32)), o3d.core.Tensor(one[1].astype(np.uint32))
     )
     assert caster.compute_distance(o3d.core.Tensor(two[0].astype(np.float32))).numpy().max() < 1e-6
+
+
+def test_register_settings_keep_their_flat_form_for_one_release():
+    """The flat keywords of lfsynth 0.1 build the same nested settings (with a warning), read
+    back as attributes, and the report's flat ``settings`` keep their keys and order."""
+    from lfsynth.groundtruth.register_settings import FLAT_NAMES, RefineSettings, TruthSettings
+
+    with pytest.warns(DeprecationWarning, match="flat keywords"):
+        old = RegisterSettings(coverage="center", refine="photometric", units="mm")
+    new = RegisterSettings(
+        units="mm",
+        truth=TruthSettings(coverage="center"),
+        refinement=RefineSettings(mode="photometric"),
+    )
+    assert (
+        old
+        == new
+        == RegisterSettings.from_flat(coverage="center", refine="photometric", units="mm")
+    )
+    assert (new.coverage, new.refine, new.units, new.poisson_depth) == (
+        "center",
+        "photometric",
+        "mm",
+        None,
+    )
+    assert list(new.flat()) == list(FLAT_NAMES)
+    with pytest.raises(TypeError):
+        RegisterSettings(colour=True)

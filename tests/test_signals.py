@@ -88,7 +88,8 @@ def test_a_stopped_folder_output_leaves_nothing(tmp_path):
             out,
         ]
     )
-    # stopped while its light field renders (a view written, 24 to go), not at a moment guessed by a clock
+    # stopped while its light field renders (a view written, 24 to go), not at a moment guessed
+    # by a clock
     rc, err = _stop_after_first_view(
         proc, os.path.join(out + ".partial", "lf.h5.partial"), signal.SIGTERM
     )

@@ -1,4 +1,6 @@
-"""Accuracy, completeness and F1 of a reconstruction against registered ground truth.
+"""Accuracy, completeness and F1 of a reconstruction against registered ground truth
+(``lfsynth.analysis.accuracy``: part of the analysis layer since issue 30; formerly
+``groundtruth/evaluate.py``).
 
 The measures of the ETH3D benchmark (Schöps et al., CVPR 2017), at a tolerance ``τ``:
 
@@ -88,7 +90,8 @@ def read_truth(path: str, view: tuple[int, int] | None = None) -> ViewTruth:
         if "depth" not in lf.gt_names() or "valid" not in lf.gt_names():
             raise InputError(
                 path,
-                "holds no registered ground truth (depth and valid); make it with lfsynth groundtruth register",
+                "holds no registered ground truth (depth and valid); make it with lfsynth "
+                "groundtruth register",
             )
         if not (0 <= view[0] < camera.grid[0] and 0 <= view[1] < camera.grid[1]):
             raise InputError(
@@ -97,7 +100,8 @@ def read_truth(path: str, view: tuple[int, int] | None = None) -> ViewTruth:
         if lf.gt_coverage("depth") == "reference" and view != camera.center_view:
             raise InputError(
                 path,
-                f"holds ground truth for the centre view {camera.center_view[0]},{camera.center_view[1]} only",
+                "holds ground truth for the centre view "
+                f"{camera.center_view[0]},{camera.center_view[1]} only",
             )
         return ViewTruth.of(lf, view)
 

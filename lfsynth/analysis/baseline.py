@@ -74,7 +74,8 @@ def read_baseline(path: str) -> dict:
 
 
 def metric_name(key: str) -> str:
-    """The metric of a flattened key: ``layer0.by_material.glass.badpix_0.07`` -> ``badpix_0.07``."""
+    """The metric of a flattened key: ``layer0.by_material.glass.badpix_0.07`` ->
+    ``badpix_0.07``."""
     found = re.search(r"(badpix_[0-9.]+)$", key)
     return found.group(1) if found else key.rsplit(".", 1)[-1]
 
@@ -179,7 +180,8 @@ def regressions(report: dict, baseline: dict, tolerance: float | dict | None = N
         old_digest, new_digest = entry.get("gt_digest"), report["scenes"][scene].get("gt_digest")
         if old_digest and new_digest and old_digest != new_digest:
             problems.append(
-                f"{scene}: its ground truth differs from the one the baseline was made on (digest {old_digest[:12]} -> {new_digest[:12]}); remake the baseline"
+                f"{scene}: its ground truth differs from the one the baseline was made on (digest "
+                f"{old_digest[:12]} -> {new_digest[:12]}); remake the baseline"
             )
     missing = sorted({scene for scene, _ in before} - set(report["scenes"]))
     for (scene, key), old in sorted(before.items()):
@@ -197,6 +199,8 @@ def regressions(report: dict, baseline: dict, tolerance: float | dict | None = N
         worse = (old - new) if rule.higher_is_better else (new - old)
         if not math.isfinite(new) or worse > allowed:
             problems.append(
-                f"{scene}: {key} {old:.4g} -> {new:.4g} ({'higher' if rule.higher_is_better else 'lower'} is better, {allowed:.3g} allowed)"
+                f"{scene}: {key} {old:.4g} -> {new:.4g} "
+                f"({'higher' if rule.higher_is_better else 'lower'} is better, {allowed:.3g} "
+                "allowed)"
             )
     return problems

@@ -18,7 +18,7 @@
 Every mask is cut by a border of 15 px at low resolution and of 15·scale px at high resolution
 (missed dots excepted, as in the benchmark). ``hci=True`` treats non-finite estimates as the
 toolkit does (NaN good and ±inf bad in BadPix-like counts, both left out of MSE, Q25, bumpiness and
-MAE); by default every non-finite estimate is a bad pixel (``lfsynth.analysis.metrics``).
+MAE); by default every non-finite estimate is a bad pixel (``lfsynth.analysis.measures``).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from lfsynth.analysis import metrics as m
+from lfsynth.analysis import keys
+from lfsynth.analysis import measures as m
 from lfsynth.core.regions import RegionData, upsampled
 
 BORDER = m.BORDER
@@ -45,9 +46,7 @@ FOREGROUND_COLUMN = 14
 BACKGROUND_COLUMN_FROM_RIGHT = 11
 
 
-def metric_id(name: str, threshold: float) -> str:
-    """``badpix_0070`` from ("badpix", 0.07): the threshold with three decimals, point removed."""
-    return f"{name}_{threshold:0.3f}".replace(".", "")
+metric_id = keys.metric_id  # the toolkit's ids are defined with lfsynth's keys
 
 
 def percentage(flags: np.ndarray, mask: np.ndarray) -> float:
@@ -219,21 +218,46 @@ def scores(
     Returns ``{"<toolkit id>": value, …, "resolution": {"<id>": "lowres"|"highres"}}``; a metric
     whose masks are missing is left out, one whose mask is empty inside the border is NaN.
     """
-    est = np.asarray(est)
-    levels = _Levels(est, gt, valid, regions, border)
-    out: dict = {}
-    where: dict[str, str] = {}
+    levels = _Levels(np.asarray(est), gt, valid, regions, border)
+    table = _Table()
+    _general(table, levels, regions, hci)
+    _region_metrics(table, levels, camera, hci)
+    stratified = _STRATIFIED.get(regions.stratified if regions is not None else "")
+    if stratified is not None:
+        stratified(table, levels, regions, hci)
+    out = table.values
+    if runtime is not None:
+        out[keys.RUNTIME] = float(runtime)
+        out[keys.RUNTIME_LOG] = float(math.log10(runtime)) if runtime > 0 else math.nan
+    out["resolution"] = table.where
+    return out
 
-    def put(key: str, value: float, resolution: str) -> None:
-        out[key], where[key] = value, resolution
 
+class _Table:
+    """The scores by toolkit id and the resolution each was computed at."""
+
+    def __init__(self):
+        self.values: dict = {}
+        self.where: dict[str, str] = {}
+
+    def put(self, key: str, value: float, resolution: str) -> None:
+        self.values[key], self.where[key] = value, resolution
+
+
+def _general(table: _Table, levels: _Levels, regions: RegionData | None, hci: bool) -> None:
+    """MSE, BadPix and Q25 on the whole evaluation mask (at high resolution for the stratified
+    scenes that the benchmark scores so)."""
     general_high = regions is not None and regions.general_highres
     e, g, base, res = levels.at(general_high)
-    put("mse_100", m.mse100(e, g, base, hci), res)
+    table.put(keys.HCI_MSE, m.mse100(e, g, base, hci), res)
     for t in GENERAL_THRESHOLDS:
-        put(metric_id("badpix", t), m.badpix(e, g, base, t, hci), res)
-    put("q_25_100", m.q25(e, g, base, hci), res)
+        table.put(metric_id("badpix", t), m.badpix(e, g, base, t, hci), res)
+    table.put(keys.HCI_Q25, m.q25(e, g, base, hci), res)
 
+
+def _region_metrics(table: _Table, levels: _Levels, camera, hci: bool) -> None:
+    """Discontinuities and fine fattening/thinning at high resolution; bumpiness and MAE on
+    planes and smooth surfaces at low resolution; each where its mask exists."""
     e, g, base, res = levels.at(True)
     for name, key, fn in (
         (
@@ -254,70 +278,84 @@ def scores(
     ):
         mask = levels.mask(name, True)
         if mask is not None:
-            put(key, fn(mask & base), res)
+            table.put(key, fn(mask & base), res)
 
     e, g, base, res = levels.at(False)
     for name, suffix in (("planes", "planes"), ("smooth_surfaces", "contin_surfaces")):
         mask = levels.mask(name, False)
         if mask is not None:
-            put(f"bumpiness_{suffix}_100_0050", m.bumpiness(e, g, mask & base, hci=hci), res)
-            put(f"mae_{suffix}", mae(e, g, mask & base, camera, hci), res)
+            table.put(f"bumpiness_{suffix}_100_0050", m.bumpiness(e, g, mask & base, hci=hci), res)
+            table.put(f"mae_{suffix}", mae(e, g, mask & base, camera, hci), res)
 
-    kind = regions.stratified if regions is not None else ""
-    if kind == "backgammon":
-        e, g, base, res = levels.at(True)
-        width = g.shape[1]
-        s = regions.scale if res == "highres" else 1
-        fg = (
-            regions.foreground_disparity
-            if math.isfinite(regions.foreground_disparity)
-            else g[:, int(FOREGROUND_COLUMN * s)][:, None]
+
+def _backgammon(table: _Table, levels: _Levels, regions: RegionData, hci: bool) -> None:
+    """Backgammon's fattening and thinning against the extrapolated fore- and background."""
+    e, g, base, res = levels.at(True)
+    width = g.shape[1]
+    s = regions.scale if res == "highres" else 1
+    fg = (
+        regions.foreground_disparity
+        if math.isfinite(regions.foreground_disparity)
+        else g[:, int(FOREGROUND_COLUMN * s)][:, None]
+    )
+    bg = (
+        regions.background_disparity
+        if math.isfinite(regions.background_disparity)
+        else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
+    )
+    for name, key, other, larger in (
+        ("foreground_fattening", "backgammon_fattening_0070", fg, True),
+        ("foreground_thinning", "backgammon_thinning_0070", bg, False),
+    ):
+        mask = levels.mask(name, True)
+        if mask is not None:
+            table.put(key, closer_than_half(e, g, other, mask & base, larger, hci), res)
+
+
+def _pyramids(table: _Table, levels: _Levels, regions: RegionData, hci: bool) -> None:
+    """Pyramids' bumpiness on the slanted objects and on the parallel plane."""
+    e, g, base, res = levels.at(False)
+    objects = [levels.mask(n, False) for n in ("sphere_in", "sphere_out", "pyramids")]
+    objects = [o for o in objects if o is not None]
+    if objects:
+        table.put(
+            "bumpiness_slanted_100_0050",
+            m.bumpiness(e, g, np.logical_or.reduce(objects) & base, hci=hci),
+            res,
         )
-        bg = (
-            regions.background_disparity
-            if math.isfinite(regions.background_disparity)
-            else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
-        )
-        for name, key, other, larger in (
-            ("foreground_fattening", "backgammon_fattening_0070", fg, True),
-            ("foreground_thinning", "backgammon_thinning_0070", bg, False),
-        ):
-            mask = levels.mask(name, True)
-            if mask is not None:
-                put(key, closer_than_half(e, g, other, mask & base, larger, hci), res)
-    elif kind == "pyramids":
-        e, g, base, res = levels.at(False)
-        objects = [levels.mask(n, False) for n in ("sphere_in", "sphere_out", "pyramids")]
-        objects = [o for o in objects if o is not None]
-        if objects:
-            put(
-                "bumpiness_slanted_100_0050",
-                m.bumpiness(e, g, np.logical_or.reduce(objects) & base, hci=hci),
-                res,
-            )
-        plane = levels.mask("plane", False)
-        if plane is not None:
-            put("bumpiness_parallel_100_0050", m.bumpiness(e, g, plane & base, hci=hci), res)
-    elif kind == "dots":
-        e, g, base, res = levels.at(True)
-        background = levels.mask("background", True)
-        if background is not None:
-            put("background_mse_100", m.mse100(e, g, background & base, hci), res)
-        boxes, dots = levels.mask("boxes", True), levels.mask("dots_by_size", True)
-        if boxes is not None and dots is not None:
-            put("missed_dots_50_0400", missed_dots(e, g, boxes, dots, hci), res)
-    elif kind == "stripes":
-        e, g, base, res = levels.at(True)
-        for name, key in (
-            ("low_texture", "low_texture_0070"),
-            ("high_contrast", "dark_stripes_0070"),
-            ("low_contrast", "bright_stripes_0070"),
-        ):
-            mask = levels.mask(name, True)
-            if mask is not None:
-                put(key, m.badpix(e, g, mask & base, 0.07, hci), res)
-    if runtime is not None:
-        out["runtime"] = float(runtime)
-        out["runtime_log"] = float(math.log10(runtime)) if runtime > 0 else math.nan
-    out["resolution"] = where
-    return out
+    plane = levels.mask("plane", False)
+    if plane is not None:
+        table.put("bumpiness_parallel_100_0050", m.bumpiness(e, g, plane & base, hci=hci), res)
+
+
+def _dots(table: _Table, levels: _Levels, regions: RegionData, hci: bool) -> None:
+    """Dots' background MSE and missed dots."""
+    e, g, base, res = levels.at(True)
+    background = levels.mask("background", True)
+    if background is not None:
+        table.put("background_mse_100", m.mse100(e, g, background & base, hci), res)
+    boxes, dots = levels.mask("boxes", True), levels.mask("dots_by_size", True)
+    if boxes is not None and dots is not None:
+        table.put("missed_dots_50_0400", missed_dots(e, g, boxes, dots, hci), res)
+
+
+def _stripes(table: _Table, levels: _Levels, regions: RegionData, hci: bool) -> None:
+    """Stripes' BadPix(0.07) on low texture, dark and bright stripes."""
+    e, g, base, res = levels.at(True)
+    for name, key in (
+        ("low_texture", "low_texture_0070"),
+        ("high_contrast", "dark_stripes_0070"),
+        ("low_contrast", "bright_stripes_0070"),
+    ):
+        mask = levels.mask(name, True)
+        if mask is not None:
+            table.put(key, m.badpix(e, g, mask & base, 0.07, hci), res)
+
+
+#: The stratified scenes' own metrics, by ``RegionData.stratified``.
+_STRATIFIED = {
+    "backgammon": _backgammon,
+    "pyramids": _pyramids,
+    "dots": _dots,
+    "stripes": _stripes,
+}

@@ -72,7 +72,8 @@ def filter_axis(a: np.ndarray, kernel: np.ndarray, axis: int, odd: bool = False)
 
 
 def smooth(a: np.ndarray, sigma: float, axes, odd: bool = False) -> np.ndarray:
-    """Gaussian smoothing of ``a`` with scale ``sigma`` along each of ``axes`` (sigma <= 0: none)."""
+    """Gaussian smoothing of ``a`` with scale ``sigma`` along each of ``axes`` (sigma <= 0:
+    none)."""
     if sigma <= 0:
         return np.asarray(a, np.float32)
     g, _ = gaussian_kernels(sigma)

@@ -1,4 +1,5 @@
-"""The benchmark metrics (docs/estimators.md: the HCI 4D benchmark definitions, reimplemented) and more.
+"""The benchmark metrics (docs/estimators.md: the HCI 4D benchmark definitions,
+reimplemented) and more.
 
 All metrics compare an estimated disparity map with the ground truth on an evaluation mask:
 valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as bad pixels
@@ -6,98 +7,37 @@ valid GT, minus a border of 15 px. ``lfsynth`` mode counts NaN/inf estimates as 
 counts as good in BadPix; ±inf is bad in BadPix; both are left out of MSE, Q25 and
 bumpiness). Masks derived from the GT ``edges``:
 discontinuities = edges dilated by 1 px; smooth = valid minus edges dilated by 5 px.
+The per-pixel measures live in :mod:`lfsynth.analysis.measures` (re-exported here); the keys
+in :mod:`lfsynth.analysis.keys`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-BORDER = 15
-BADPIX_THRESHOLDS = (0.01, 0.03, 0.07)
-BUMPINESS_CLIP = 0.05
-#: thresholds (px) of the BadPix curve every evaluation reports (``badpix_curve``)
-CURVE_THRESHOLDS = tuple(float(t) for t in np.round(np.geomspace(0.005, 0.5, 21), 5))
+from lfsynth.analysis import benchmark
+from lfsynth.analysis import keys as k
+from lfsynth.analysis.measures import (  # noqa: F401  (the metrics' documented home)
+    BADPIX_THRESHOLDS,
+    BORDER,
+    BUMPINESS_CLIP,
+    CURVE_THRESHOLDS,
+    abs_error,
+    badpix,
+    badpix_curve,
+    border_mask,
+    bumpiness,
+    mse100,
+    q25,
+)
 
 
-def border_mask(shape: tuple[int, int], border: int = BORDER) -> np.ndarray:
-    mask = np.zeros(shape, bool)
-    if 2 * border < min(shape):
-        mask[border : shape[0] - border, border : shape[1] - border] = True
-    return mask
-
-
-def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+def _dilate_disk(mask: np.ndarray, radius: int) -> np.ndarray:
+    """``mask`` dilated by a disk (an elliptic kernel) of ``radius`` px."""
     import cv2
 
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
     return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
-
-
-def abs_error(est: np.ndarray, gt: np.ndarray, hci: bool) -> np.ndarray:
-    """|est - gt| with non-finite estimates as inf, but NaN kept as NaN in hci mode (the
-    toolkit counts a NaN estimate as good and an infinite one as bad)."""
-    err = np.abs(est.astype(np.float64) - gt.astype(np.float64))
-    return np.where(np.isfinite(est), err, np.where(np.isnan(est) & hci, np.nan, np.inf))
-
-
-def mse100(est, gt, mask, hci: bool = False) -> float:
-    """100 × mean squared error over the finite estimates in ``mask`` (in both modes, as the
-    toolkit does)."""
-    err = abs_error(est, gt, hci)[mask]
-    err = err[np.isfinite(err)]
-    return float(100.0 * np.mean(err**2)) if err.size else float("nan")
-
-
-def badpix(est, gt, mask, threshold: float, hci: bool = False) -> float:
-    """Percentage of pixels in ``mask`` with |est - gt| > threshold (inf: bad; NaN: bad, or good
-    in hci mode)."""
-    err = abs_error(est, gt, hci)[mask]
-    if err.size == 0:
-        return float("nan")
-    return float(100.0 * np.mean(np.nan_to_num(err, nan=0.0) > threshold))
-
-
-def q25(est, gt, mask, hci: bool = False) -> float:
-    """100·|est - gt| of the sorted errors over ``mask`` at index ⌊0.25·n⌋ (0-based, no
-    interpolation, as the toolkit takes it); non-finite estimates sort last as infinite errors
-    (lfsynth) or are left out (hci mode, as the toolkit does)."""
-    err = abs_error(est, gt, hci)[mask]
-    err = np.sort(err[np.isfinite(err)] if hci else err)
-    return float(100.0 * err[int(np.floor(0.25 * err.size))]) if err.size else float("nan")
-
-
-def badpix_curve(est, gt, mask, thresholds=CURVE_THRESHOLDS, hci: bool = False) -> dict:
-    """``{"threshold_px": [...], "percent": [...]}``: :func:`badpix` at each threshold (one sort
-    of the errors for all of them)."""
-    err = abs_error(est, gt, hci)[mask]
-    if err.size == 0:
-        return {"threshold_px": list(thresholds), "percent": [float("nan")] * len(thresholds)}
-    ordered = np.sort(np.nan_to_num(err, nan=0.0))
-    good = np.searchsorted(ordered, np.asarray(thresholds, np.float64), side="right")  # |err| <= t
-    return {
-        "threshold_px": list(thresholds),
-        "percent": [float(100.0 * (err.size - g) / err.size) for g in good],
-    }
-
-
-def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP, hci: bool = False) -> float:
-    """100 × mean over ``mask`` of clip(‖H‖_F, 0, clip), H the Hessian of (est - gt), on the
-    toolkit's scale: each derivative by a Scharr kernel over 16 (2 on a unit ramp), so
-    0.01·x² scores 100 · min(4 · 0.02, 0.05) = 5. A pixel whose 5×5 stencil holds a
-    non-finite estimate scores the clip, the worst (lfsynth), or is left out (hci mode: the
-    toolkit drops the pixels a missing estimate spreads to)."""
-    import cv2
-
-    finite = np.isfinite(est)
-    diff = np.where(finite, est.astype(np.float64) - gt.astype(np.float64), 0.0)
-    diff = np.nan_to_num(diff, nan=0.0, posinf=0.0, neginf=0.0)  # non-finite GT: outside any mask
-    scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 16.0  # noqa: E731
-    dx, dy = scharr(diff, 1, 0), scharr(diff, 0, 1)
-    dxx, dxy, dyx, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 1, 0), scharr(dy, 0, 1)
-    norm = np.sqrt(dxx**2 + dxy**2 + dyx**2 + dyy**2)
-    touched = cv2.dilate((~finite).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask & ~touched if hci else mask]
-    return float(100.0 * values.mean()) if values.size else float("nan")
 
 
 def metrics(
@@ -111,25 +51,25 @@ def metrics(
     hci: bool = False,
 ) -> dict:
     """All metrics of one disparity map on ``mask`` (bool [Y, X]); keys are stable names."""
-    out = {"mse100": mse100(est, gt, mask, hci), "q25": q25(est, gt, mask, hci)}
+    out = {k.MSE100: mse100(est, gt, mask, hci), k.Q25: q25(est, gt, mask, hci)}
     for t in BADPIX_THRESHOLDS:
-        out[f"badpix_{t:g}"] = badpix(est, gt, mask, t, hci)
-    out["badpix_curve"] = badpix_curve(est, gt, mask, hci=hci)
-    out["invalid_pct"] = (
+        out[k.badpix_key(t)] = badpix(est, gt, mask, t, hci)
+    out[k.BADPIX_CURVE] = badpix_curve(est, gt, mask, hci=hci)
+    out[k.INVALID_PCT] = (
         float(100.0 * np.mean(~np.isfinite(est[mask]))) if mask.any() else float("nan")
     )
-    out["pixels"] = int(mask.sum())
+    out[k.PIXELS] = int(mask.sum())
     if edges is not None:
-        discontinuity = mask & _dilate(edges, 1)
-        smooth = mask & ~_dilate(edges, 5)
-        out["discontinuities"] = badpix(est, gt, discontinuity, 0.07, hci)
-        out["bumpiness"] = bumpiness(est, gt, smooth, hci=hci)
+        discontinuity = mask & _dilate_disk(edges, 1)
+        smooth = mask & ~_dilate_disk(edges, 5)
+        out[k.DISCONTINUITIES] = badpix(est, gt, discontinuity, 0.07, hci)
+        out[k.BUMPINESS] = bumpiness(est, gt, smooth, hci=hci)
     if depth_gt is not None and camera is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             depth_est = camera.depth_from_disparity(est.astype(np.float64))
             rel = np.abs(depth_est - depth_gt) / depth_gt
         rel = np.where(np.isfinite(rel), rel, np.inf)[mask]
-        out["rel_depth_under_1pct"] = (
+        out[k.REL_DEPTH_UNDER_1PCT] = (
             float(100.0 * np.mean(rel < 0.01)) if rel.size else float("nan")
         )
     return out
@@ -147,8 +87,6 @@ def evaluate(
     (:func:`lfsynth.analysis.benchmark.scores`, with the file's high-resolution GT and region
     masks where it has them, and ``runtime`` in s when given).
     """
-    from lfsynth.analysis import benchmark
-
     disparity = estimate.disparity if hasattr(estimate, "disparity") else np.asarray(estimate)
     if disparity.ndim == 4:
         v, h = lf.reference_view
@@ -187,5 +125,5 @@ def evaluate(
         out["layer1"] = {"all": metrics(layers[1], gt1, mask1, hci=hci)}
         found = estimate.layer_valid.get(1)
         if found is not None and mask1.any():
-            out["layer1"]["all"]["found_pct"] = float(100.0 * found[mask1].mean())
+            out["layer1"]["all"][k.FOUND_PCT] = float(100.0 * found[mask1].mean())
     return out

@@ -81,7 +81,9 @@ def lf_regression(request):
         exists = os.path.exists(baseline)
         if in_ci() and (update or not exists):
             pytest.fail(
-                f"{baseline}: {'no baseline' if not exists else 'not rewritten'} (CI=true: baselines are never written in CI; write it with pytest --lf-update-baselines and commit it)",
+                f"{baseline}: {'no baseline' if not exists else 'not rewritten'} (CI=true: "
+                "baselines are never written in CI; write it with pytest --lf-update-baselines "
+                "and commit it)",
                 pytrace=False,
             )
         if update:

@@ -8,29 +8,44 @@ import importlib
 import json
 import math
 import os
+import tempfile
+import time
 from collections.abc import Callable
 
 import numpy as np
 
+from lfsynth.analysis import keys as k
+from lfsynth.analysis.accuracy import ViewTruth, evaluate_depth
 from lfsynth.analysis.baseline import (
     gt_digest,
     regressions,  # noqa: F401  (the harness's check, long imported from here)
     with_baseline_info,
 )
 from lfsynth.analysis.estimate import Estimate, load
+from lfsynth.analysis.estimators import ESTIMATORS
+from lfsynth.analysis.figures import (  # noqa: F401  (long imported from here)
+    curve_figure,
+    curves_figure,
+    regions_figure,
+    scene_figure,
+)
 from lfsynth.analysis.metrics import evaluate
+from lfsynth.analysis.tvl1 import tv_l1
 from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
 from lfsynth.core.paths import inside, plain_name
+from lfsynth.core.pfm import read_pfm
+from lfsynth.interop import detect_format, import_lightfield
 
 #: metrics shown in the summary table
 SUMMARY = (
-    "mse100",
-    "badpix_0.07",
-    "badpix_0.03",
-    "q25",
-    "bumpiness",
-    "discontinuities",
-    "rel_depth_under_1pct",
+    k.MSE100,
+    k.badpix_key(0.07),
+    k.badpix_key(0.03),
+    k.Q25,
+    k.BUMPINESS,
+    k.DISCONTINUITIES,
+    k.REL_DEPTH_UNDER_1PCT,
 )
 
 
@@ -38,9 +53,6 @@ def resolve_estimator(
     method: str | None = None, spec: str | None = None, tvl1: bool = False, **options
 ) -> tuple[str, Callable]:
     """``(name, f(views, camera) -> Estimate)`` from a built-in name or a ``module:function``."""
-    from lfsynth.analysis import ESTIMATORS
-    from lfsynth.analysis.tvl1 import tv_l1
-
     if spec:
         module_name, _, attr = spec.partition(":")
         try:
@@ -106,15 +118,14 @@ def _user_estimate(spec: str, fn: Callable, views: np.ndarray, camera, options: 
         )
         raise InputError(
             spec,
-            f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats expected",
+            f"the estimator returned {kind}; an Estimate or a disparity array [Y, X] of floats "
+            "expected",
         )
     return array
 
 
 def read_prediction(path: str) -> np.ndarray:
     """A centre-view disparity from a PFM file."""
-    from lfsynth.core.pfm import read_pfm
-
     return read_pfm(path)
 
 
@@ -198,11 +209,6 @@ def evaluate_scenes(
     (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
     completeness and F1 of the estimate's centre-view depth against the registered scan
     (:func:`accuracy_completeness`)."""
-    import tempfile
-    import time
-
-    from lfsynth.core.lightfield import LightField
-
     out = {"scenes": {}, "hci_mode": hci}
     for path in gt_paths:
         with (
@@ -248,8 +254,6 @@ def evaluate_scenes(
 def _as_lightfield(path: str, tmp: str) -> str:
     """``path`` itself for a file (an lfsynth light field); a folder (an HCI 2016 scene with its
     high-resolution GT and masks, a Stanford folder …) imported into ``tmp`` first."""
-    from lfsynth.interop import detect_format, import_lightfield
-
     if not os.path.isdir(path):
         return path
     return import_lightfield(path, os.path.join(tmp, "scene.h5"), fmt=detect_format(path))
@@ -259,8 +263,6 @@ def accuracy_completeness(lf, estimate: Estimate) -> dict:
     """ETH3D accuracy, completeness and F1 at the default tolerances
     (:mod:`lfsynth.analysis.accuracy`) of the estimate's centre-view disparity, as depth,
     against the light field's (registered) centre-view depth and validity."""
-    from lfsynth.analysis.accuracy import ViewTruth, evaluate_depth
-
     camera = lf.camera
     cv, ch = camera.center_view
     disparity = estimate.disparity if estimate.disparity.ndim == 2 else estimate.disparity[cv, ch]
@@ -268,128 +270,6 @@ def accuracy_completeness(lf, estimate: Estimate) -> dict:
     result = evaluate_depth(truth, camera.depth_from_disparity(disparity))
     result.pop("error_m")
     return result
-
-
-def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07) -> None:
-    """centre view, GT disparity, estimate, error map coloured by BadPix(threshold)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    gt = lf.gt("disparity")
-    est = (
-        estimate.disparity
-        if estimate.disparity.ndim == 2
-        else estimate.disparity[lf.reference_view]
-    )
-    finite = gt[np.isfinite(gt)]
-    lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
-    err = est - gt
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=90)
-    axes[0].imshow(lf.center)
-    axes[0].set_title("centre view")
-    for ax, data, title in (
-        (axes[1], gt, "GT disparity [px]"),
-        (axes[2], est, f"estimate ({estimate.method})"),
-    ):
-        shown = ax.imshow(data, cmap="viridis", vmin=lo, vmax=hi)
-        ax.set_title(title)
-        fig.colorbar(shown, ax=ax, fraction=0.046)
-    limit = 3 * threshold
-    shown = axes[3].imshow(np.clip(err, -limit, limit), cmap="RdBu_r", vmin=-limit, vmax=limit)
-    bad = ~(np.abs(err) <= threshold) & np.isfinite(gt)
-    overlay = np.zeros(gt.shape + (4,))
-    overlay[bad] = (0, 0, 0, 0.35)
-    axes[3].imshow(overlay)
-    m = scores["layer0"]["all"]
-    axes[3].set_title(
-        f"error (shaded: > {threshold} px)  BadPix {m['badpix_0.07']:.1f}%  MSE×100 {m['mse100']:.3g}"
-    )
-    fig.colorbar(shown, ax=axes[3], fraction=0.046)
-    for ax in axes:
-        ax.set_axis_off()
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def regions_figure(path: str, lf) -> bool:
-    """The light field's region masks (``/benchmark``, :mod:`lfsynth.core.regions`) over its centre
-    view, one panel per mask (the low-resolution mask, else the high-resolution one sampled at
-    the pixel centres; labels coloured by value); False, and nothing written, when it has none."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from lfsynth.core import regions
-
-    data = lf.benchmark
-    names = data.mask_names() if data is not None else []
-    if not names:
-        return False
-    grey = lf.center.astype(np.float64).mean(axis=2) / 255.0
-    cols = min(4, len(names))
-    rows = -(-len(names) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), dpi=80, squeeze=False)
-    for ax, name in zip(axes.ravel(), names):
-        mask = data.mask(name, highres=False)
-        ax.imshow(grey, cmap="gray", vmin=0, vmax=1)
-        shown = np.ma.masked_equal(mask.astype(np.float64), 0)
-        ax.imshow(
-            shown,
-            cmap="tab10" if name in regions.LABEL_MASKS else "autumn",
-            alpha=0.6,
-            interpolation="nearest",
-        )
-        ax.set_title(f"{name} ({int(np.count_nonzero(mask))} px)", fontsize=9)
-    for ax in axes.ravel():
-        ax.set_axis_off()
-    fig.suptitle(
-        f"{lf.scene}: region masks"
-        + (f" (stratified: {data.stratified})" if data.stratified else "")
-    )
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True
-
-
-def curve_figure(path: str, scores: dict, title: str = "") -> None:
-    """BadPix against its threshold (log scale) for all pixels, each material class and layer 1
-    of one scene's scores (:func:`.metrics.badpix_curve`)."""
-    lines = [("all pixels", scores["layer0"]["all"], "-")]
-    lines += [(name, m, "--") for name, m in scores["layer0"].get("by_material", {}).items()]
-    if "layer1" in scores:
-        lines.append(("layer 1", scores["layer1"]["all"], ":"))
-    _curves(
-        path,
-        [(label, m["badpix_curve"], style) for label, m, style in lines if m.get("badpix_curve")],
-        title or "BadPix against threshold",
-    )
-
-
-def _curves(path: str, curves: list[tuple[str, dict, str]], title: str) -> None:
-    """A figure of BadPix curves (``(label, badpix_curve, line style)``) over a log threshold axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
-    for label, curve, style in curves:
-        ax.plot(curve["threshold_px"], curve["percent"], style, label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel("threshold [px]")
-    ax.set_ylabel("BadPix [%]")
-    ax.set_ylim(0, 100)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
 
 
 def _table(rows: dict[str, dict], keys) -> tuple[str, list[str]]:
@@ -429,7 +309,8 @@ def _benchmark_table(scores: dict) -> tuple[str, list[str]]:
 _PAGE_SCRIPT = (
     "document.querySelectorAll('table.sortable').forEach(t=>t.querySelectorAll('th').forEach((th,i)=>th.onclick=()=>{"
     "const rows=[...t.rows].slice(1),up=th.dataset.up!=='1';th.dataset.up=up?'1':'0';"
-    "const v=r=>{const x=parseFloat(r.cells[i].textContent);return isNaN(x)?r.cells[i].textContent:x};"
+    "const v=r=>{const x=parseFloat(r.cells[i].textContent);return "
+    "isNaN(x)?r.cells[i].textContent:x};"
     "rows.sort((a,b)=>(v(a)>v(b)?1:v(a)<v(b)?-1:0)*(up?1:-1)).forEach(r=>t.appendChild(r))}));"
     "window.addEventListener('load',()=>{const imgs=[...document.images];let ok=0;"
     "imgs.forEach(im=>{if(im.complete&&im.naturalWidth>0){ok++}else{im.classList.add('missing');"
@@ -437,8 +318,9 @@ _PAGE_SCRIPT = (
     "document.body.dataset.figures=ok+'/'+imgs.length});"
 )
 #: columns of the per-material and layer-1 tables
-DETAIL = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "invalid_pct")
-LAYER1 = ("pixels", "mse100", "badpix_0.07", "badpix_0.03", "q25", "found_pct")
+_GENERAL = (k.PIXELS, k.MSE100, k.badpix_key(0.07), k.badpix_key(0.03), k.Q25)
+DETAIL = (*_GENERAL, k.INVALID_PCT)
+LAYER1 = (*_GENERAL, k.FOUND_PCT)
 
 
 def write_report(
@@ -474,70 +356,97 @@ def write_report(
     table, lines = _table(summary, (*SUMMARY, "seconds"))
     sections = []
     for scene, entry in report["scenes"].items():
-        scores = entry["metrics"]
-        part = [f"<h2>{html.escape(scene)}</h2>"]
-        lines += ["", f"## {scene}"]
-        for stem in (scene, f"{scene}_badpix", f"{scene}_regions"):
-            if os.path.exists(os.path.join(out_dir, f"{stem}.png")):
-                part.append(
-                    f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" style="max-width:100%">'
-                )
-        if scores.get("benchmark"):
-            html_table, md = _benchmark_table(scores["benchmark"])
-            part += ["<h3>HCI benchmark protocol (the toolkit's metric ids)</h3>", html_table]
-            lines += ["", "HCI benchmark protocol:", "", *md]
-        if scores["layer0"].get("by_material"):
-            html_table, md = _table(scores["layer0"]["by_material"], DETAIL)
-            part += ["<h3>by material (layer 0)</h3>", html_table]
-            lines += ["", "By material (layer 0):", "", *md]
-        if "layer1" in scores:
-            html_table, md = _table({"all pixels": scores["layer1"]["all"]}, LAYER1)
-            part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
-            lines += ["", "Layer 1:", "", *md]
-        sections.append("".join(part))
+        part, md = _scene_section(out_dir, scene, entry["metrics"])
+        sections.append(part)
+        lines += md
+    eth3d, md = _eth3d_section(report)
+    lines += md
+    with open(paths["summary"], "w", encoding="utf-8") as f:
+        f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
+    regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
+    body = (
+        f"<h1>{html.escape(method)}</h1>{table}{eth3d}"
+        + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
+        + "".join(sections)
+    )
+    with open(paths["html"], "w", encoding="utf-8") as f:
+        f.write(_page(f"lfsynth evaluate: {html.escape(method)}", body))
+    return paths
+
+
+def _page(title: str, body: str) -> str:
+    """A report page: ``title`` and ``body`` (HTML, escaped already), the style and the script."""
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{title}</title>"
+        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}"
+        "th{cursor:pointer}"
+        "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
+        + body
+        + f"<script>{_PAGE_SCRIPT}</script></body></html>"
+    )
+
+
+def _scene_section(out_dir: str, scene: str, scores: dict) -> tuple[str, list[str]]:
+    """One scene's part of the page (its figures and tables) and of summary.md."""
+    part = [f"<h2>{html.escape(scene)}</h2>"]
+    lines = ["", f"## {scene}"]
+    for stem in (scene, f"{scene}_badpix", f"{scene}_regions"):
+        if os.path.exists(os.path.join(out_dir, f"{stem}.png")):
+            part.append(
+                f'<img src="{html.escape(stem)}.png" alt="{html.escape(stem)}" '
+                'style="max-width:100%">'
+            )
+    if scores.get("benchmark"):
+        html_table, md = _benchmark_table(scores["benchmark"])
+        part += ["<h3>HCI benchmark protocol (the toolkit's metric ids)</h3>", html_table]
+        lines += ["", "HCI benchmark protocol:", "", *md]
+    if scores["layer0"].get("by_material"):
+        html_table, md = _table(scores["layer0"]["by_material"], DETAIL)
+        part += ["<h3>by material (layer 0)</h3>", html_table]
+        lines += ["", "By material (layer 0):", "", *md]
+    if "layer1" in scores:
+        html_table, md = _table({"all pixels": scores["layer1"]["all"]}, LAYER1)
+        part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
+        lines += ["", "Layer 1:", "", *md]
+    return "".join(part), lines
+
+
+def _eth3d_section(report: dict) -> tuple[str, list[str]]:
+    """The table of ETH3D F1 / accuracy / completeness of the scenes with registered scans, for
+    the page and summary.md; empty when no scene has them."""
     registered = {
         s: e["accuracy_completeness"]
         for s, e in report["scenes"].items()
         if "accuracy_completeness" in e
     }
-    eth3d = ""
-    if registered:
-        tolerances = [r["tolerance_m"] for r in next(iter(registered.values()))["tolerances"]]
-        head = "".join(f"<th>F1 / acc / comp @ {t * 1e3:g} mm</th>" for t in tolerances)
-        rows_html = "".join(
-            f"<tr><td>{html.escape(s)}</td>"
-            + "".join(
-                f"<td>{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}</td>"
-                for r in e["tolerances"]
-            )
-            + "</tr>"
-            for s, e in registered.items()
+    if not registered:
+        return "", []
+    tolerances = [r["tolerance_m"] for r in next(iter(registered.values()))["tolerances"]]
+    head = "".join(f"<th>F1 / acc / comp @ {t * 1e3:g} mm</th>" for t in tolerances)
+    rows_html = "".join(
+        f"<tr><td>{html.escape(s)}</td>"
+        + "".join(
+            f"<td>{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}</td>"
+            for r in e["tolerances"]
         )
-        eth3d = f"<h2>Against the registered scans: F1 / accuracy / completeness (ETH3D)</h2><table><tr><th>scene</th>{head}</tr>{rows_html}</table>"
-        lines += ["", "## Against the registered scans (ETH3D F1 / accuracy / completeness)", ""]
-        lines += [
-            f"- {s}: "
-            + ", ".join(
-                f"{r['tolerance_m'] * 1e3:g} mm {r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}"
-                for r in e["tolerances"]
-            )
-            for s, e in registered.items()
-        ]
-    with open(paths["summary"], "w", encoding="utf-8") as f:
-        f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
-    regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
-    page = (
-        f"<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: {html.escape(method)}</title>"
-        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}th{cursor:pointer}"
-        "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
-        f"<h1>{html.escape(method)}</h1>{table}{eth3d}"
-        + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
-        + "".join(sections)
-        + f"<script>{_PAGE_SCRIPT}</script></body></html>"
+        + "</tr>"
+        for s, e in registered.items()
     )
-    with open(paths["html"], "w", encoding="utf-8") as f:
-        f.write(page)
-    return paths
+    eth3d = (
+        "<h2>Against the registered scans: F1 / accuracy / completeness (ETH3D)</h2>"
+        f"<table><tr><th>scene</th>{head}</tr>{rows_html}</table>"
+    )
+    lines = ["", "## Against the registered scans (ETH3D F1 / accuracy / completeness)", ""]
+    lines += [
+        f"- {s}: "
+        + ", ".join(
+            f"{r['tolerance_m'] * 1e3:g} mm "
+            f"{r['f1']:.3f} / {r['accuracy']:.3f} / {r['completeness']:.3f}"
+            for r in e["tolerances"]
+        )
+        for s, e in registered.items()
+    ]
+    return eth3d, lines
 
 
 def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict[str, str]:
@@ -572,25 +481,20 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
             if scene in r["scenes"]
         }
         table, md = _table(rows, (*SUMMARY, "seconds"))
-        _curves(
+        curves_figure(
             os.path.join(out_dir, f"{scene}_badpix_methods.png"),
-            [(name, m["badpix_curve"], "-") for name, m in rows.items()],
+            [(name, m[k.BADPIX_CURVE], "-") for name, m in rows.items()],
             f"{scene}: BadPix against threshold",
         )
         sections.append(
-            f'<h2>{html.escape(scene)}</h2>{table}<img src="{html.escape(scene)}_badpix_methods.png" alt="{html.escape(scene)} curves">'
+            f"<h2>{html.escape(scene)}</h2>{table}"
+            f'<img src="{html.escape(scene)}_badpix_methods.png" '
+            f'alt="{html.escape(scene)} curves">'
         )
         lines += ["", f"## {scene}", "", *md]
     with open(paths["summary"], "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
-    page = (
-        "<!doctype html><html><head><meta charset='utf-8'><title>lfsynth evaluate: methods compared</title>"
-        "<style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}th{cursor:pointer}"
-        "img.missing{outline:3px solid red;min-height:2em}</style></head><body>"
-        f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>"
-        + "".join(sections)
-        + f"<script>{_PAGE_SCRIPT}</script></body></html>"
-    )
+    body = f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>" + "".join(sections)
     with open(paths["html"], "w", encoding="utf-8") as f:
-        f.write(page)
+        f.write(_page("lfsynth evaluate: methods compared", body))
     return paths

@@ -37,7 +37,8 @@ def epi_orientation(
         view_axis, space_axis: the EPI's axes in ``stack`` (0 and 2 horizontal, 0 and 1 vertical).
         at: only this view of the stack (the tensor is still smoothed across its neighbours).
     Returns:
-        float32 [N, Y, X] (or [Y, X] with ``at``) slope in px per view step, and coherence in [0, 1].
+        float32 [N, Y, X] (or [Y, X] with ``at``) slope in px per view step, and coherence in
+        [0, 1].
     """
     i_view = derivative(stack, inner, view_axis, (space_axis,))
     i_space = derivative(stack, inner, space_axis, (view_axis,))
@@ -122,7 +123,8 @@ def structure_tensor(
 
 
 def _shift_stack(stack: np.ndarray, shift_px: float, ratio: float, axis: str) -> np.ndarray:
-    """Resample a stack of views so disparity ``shift_px`` becomes 0 (refocusing), edges replicated."""
+    """Resample a stack of views so disparity ``shift_px`` becomes 0 (refocusing), edges
+    replicated."""
     import cv2
 
     n = stack.shape[0]

@@ -4,11 +4,29 @@ from __future__ import annotations
 
 import json
 import os
+import re
 
 import numpy as np
 
+from lfsynth.analysis.baseline import read_baseline
+from lfsynth.analysis.estimate import load
+from lfsynth.analysis.estimators import TAKES_RANGE, Method, estimator_names
+from lfsynth.analysis.report import (
+    curve_figure,
+    evaluate_scenes,
+    regions_figure,
+    regressions,
+    resolve_estimator,
+    scene_figure,
+    write_comparison,
+    write_report,
+)
 from lfsynth.cli.common import EXIT_CHECK_FAILED, EXIT_OK, check_number, parse_range, progress
 from lfsynth.core.errors import InputError
+from lfsynth.core.h5write import h5_output
+from lfsynth.core.lightfield import LightField
+from lfsynth.core.outputs import atomic_output, check_output
+from lfsynth.core.pfm import write_pfm
 
 
 def _estimator_options(args, method: str | None = None) -> dict:
@@ -18,10 +36,10 @@ def _estimator_options(args, method: str | None = None) -> dict:
     options = {}
     if getattr(args, "range", None):
         disparity_range = parse_range(args.range, "--range")  # checked whichever method takes it
-        if method in ("st-refocus", "stereo", ""):  # "": a module:function estimator
+        if method in (*TAKES_RANGE, ""):  # "": a module:function estimator
             options["disparity_range"] = disparity_range
     if getattr(args, "all_views", False):
-        if method not in ("st",):
+        if method != Method.ST:
             raise InputError("--all-views", f"only the st method estimates all views, not {method}")
         options["all_views"] = True
     return options
@@ -29,10 +47,8 @@ def _estimator_options(args, method: str | None = None) -> dict:
 
 def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -> str:
     """Write an estimate by extension: .pfm (disparity), .png (colour-coded), .h5 (everything),
-    under the output policy of :mod:`lfsynth.core.outputs` (an existing file only with ``overwrite``,
-    never one of ``inputs``)."""
-    from lfsynth.core.outputs import atomic_output
-
+    under the output policy of :mod:`lfsynth.core.outputs` (an existing file only with
+    ``overwrite``, never one of ``inputs``)."""
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
         raise InputError(path, "output must end in .pfm, .png or .h5")
@@ -40,8 +56,6 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
         raise InputError(path, "all-view estimates need an .h5 output")
     with atomic_output(path, overwrite=overwrite, inputs=inputs) as tmp:
         if ext == ".pfm":
-            from lfsynth.core.pfm import write_pfm
-
             write_pfm(tmp, estimate.disparity)
         elif ext == ".png":
             import cv2
@@ -58,8 +72,6 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
             )
             tmp.write_bytes(data.tobytes())
         else:
-            from lfsynth.core.h5write import h5_output
-
             with h5_output(tmp) as f:
                 f["disparity"] = estimate.disparity
                 f["confidence"] = estimate.confidence
@@ -72,11 +84,6 @@ def write_estimate(path: str, estimate, *, overwrite: bool = False, inputs=()) -
 
 
 def cmd_estimate(args) -> int:
-    from lfsynth.analysis.estimate import load
-    from lfsynth.analysis.report import resolve_estimator
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.core.outputs import check_output
-
     ext = os.path.splitext(args.output)[1].lower()
     if ext not in (".pfm", ".png", ".h5"):
         raise InputError(args.output, "output must end in .pfm, .png or .h5")
@@ -92,52 +99,12 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from lfsynth.analysis.report import (
-        curve_figure,
-        evaluate_scenes,
-        regions_figure,
-        regressions,
-        resolve_estimator,
-        scene_figure,
-        write_comparison,
-        write_report,
-    )
-    from lfsynth.core.outputs import atomic_output
-
     check_number("--tolerance", args.tolerance, minimum=0)
-    methods = (
-        [("method", m) for m in args.method or []]
-        + [("estimator", e) for e in args.estimator or []]
-        + [("predictions", p) for p in args.predictions or []]
-    )
-    if not methods:
-        raise InputError(
-            "evaluate",
-            "give one of --method, --estimator, --predictions (or several, to compare them)",
-        )
-    runs = []  # (name, estimator, predictions, options)
-    for kind, value in methods:
-        if kind == "predictions":
-            if not os.path.exists(value):
-                raise InputError(value, "predictions not found")
-            runs.append((f"predictions {value}", None, value, {}))
-        else:
-            options = _estimator_options(args, value if kind == "method" else "")
-            name, estimator = resolve_estimator(
-                value if kind == "method" else None,
-                value if kind == "estimator" else None,
-                tvl1=args.tvl1,
-                **options,
-            )
-            runs.append((name, estimator, None, options))
-    if len({name for name, *_ in runs}) != len(runs):
-        raise InputError("evaluate", "the same method is given twice")
+    runs = _evaluation_runs(args)
     baseline = None
     if args.baseline:
         if len(runs) > 1:
             raise InputError(args.baseline, "--baseline checks one method; give one")
-        from lfsynth.analysis.baseline import read_baseline
-
         baseline = read_baseline(args.baseline)
     inputs = [*args.files, *(p for _, _, p, _ in runs if p), args.baseline]
     problems, reports = [], {}
@@ -174,6 +141,54 @@ def cmd_evaluate(args) -> int:
         if len(runs) > 1:
             paths = write_comparison(tmp, reports)
     paths = {k: os.path.join(args.output, os.path.relpath(v, tmp)) for k, v in paths.items()}
+    _print_scores(reports)
+    print(f"report: {paths['html']}")
+    if problems:
+        print(
+            f"{len(problems)} check(s) regressed against the baseline "
+            f"({_tolerance_text(args.tolerance)}):"
+        )
+        for p in problems:
+            print(f"  - {p}")
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
+
+
+def _evaluation_runs(args) -> list[tuple]:
+    """``(name, estimator, predictions, options)`` of every method ``evaluate`` is given, in the
+    order given (built-in methods, then ``module:function`` estimators, then predictions)."""
+    methods = (
+        [("method", m) for m in args.method or []]
+        + [("estimator", e) for e in args.estimator or []]
+        + [("predictions", p) for p in args.predictions or []]
+    )
+    if not methods:
+        raise InputError(
+            "evaluate",
+            "give one of --method, --estimator, --predictions (or several, to compare them)",
+        )
+    runs = []  # (name, estimator, predictions, options)
+    for kind, value in methods:
+        if kind == "predictions":
+            if not os.path.exists(value):
+                raise InputError(value, "predictions not found")
+            runs.append((f"predictions {value}", None, value, {}))
+        else:
+            options = _estimator_options(args, value if kind == "method" else "")
+            name, estimator = resolve_estimator(
+                value if kind == "method" else None,
+                value if kind == "estimator" else None,
+                tvl1=args.tvl1,
+                **options,
+            )
+            runs.append((name, estimator, None, options))
+    if len({name for name, *_ in runs}) != len(runs):
+        raise InputError("evaluate", "the same method is given twice")
+    return runs
+
+
+def _print_scores(reports: dict) -> None:
+    """One line per scene (and the method's name first when several are compared)."""
     for name, (report, _) in reports.items():
         if len(reports) > 1:
             print(name)
@@ -183,22 +198,101 @@ def cmd_evaluate(args) -> int:
                 "runtime not given" if entry["seconds"] is None else f"{entry['seconds']:.2f} s"
             )
             print(
-                f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})"
+                f"{scene:<24} MSE×100 {m['mse100']:8.3f}  BadPix0.07 {m['badpix_0.07']:6.2f}%  "
+                f"BadPix0.03 {m['badpix_0.03']:6.2f}%  ({runtime})"
             )
-    print(f"report: {paths['html']}")
-    if problems:
-        print(
-            f"{len(problems)} check(s) regressed against the baseline ({'relative tolerance %g' % args.tolerance if args.tolerance is not None else 'per-metric tolerances'}):"
-        )
-        for p in problems:
-            print(f"  - {p}")
-        return EXIT_CHECK_FAILED
-    return EXIT_OK
+
+
+def _tolerance_text(tolerance: float | None) -> str:
+    """How the regression check tolerated: ``relative tolerance 0.05`` or per metric."""
+    return f"relative tolerance {tolerance:g}" if tolerance is not None else "per-metric tolerances"
 
 
 def _slug(name: str) -> str:
     """A folder name for a method's report: its name with every run of other characters than
     letters, digits, ``.``, ``+`` and ``-`` as one ``_``."""
-    import re
-
     return re.sub(r"[^A-Za-z0-9.+-]+", "_", name).strip("_") or "method"
+
+
+# ----- parsers -------------------------------------------------------------------------------
+def add_estimate_parser(sub) -> None:
+    """The ``estimate`` command's parser."""
+    p = sub.add_parser(
+        "estimate",
+        help="estimate disparity with a built-in method",
+        description="Estimate the centre view's disparity (all views with --all-views for st) and "
+        "write it as .pfm, .png (colour-coded) or .h5 (with confidence and layer 1).",
+    )
+    p.add_argument("file", help="lfsynth HDF5 file")
+    p.add_argument(
+        "--method",
+        choices=estimator_names(),
+        default=Method.ST.value,
+        help="st (structure tensor), st-refocus, double (two layers), stereo (default st)",
+    )
+    p.add_argument("--tvl1", action="store_true", help="edge-weighted TV-L1 denoising afterwards")
+    p.add_argument(
+        "--range",
+        help="disparity search range MIN:MAX for st-refocus and stereo, e.g. --range=-4:4",
+    )
+    p.add_argument(
+        "--all-views", action="store_true", help="st: estimate every view (needs .h5 output)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.add_argument("-o", "--output", required=True, help="output .pfm, .png or .h5")
+    p.set_defaults(run=cmd_estimate)
+
+
+def add_evaluate_parser(sub) -> None:
+    """The ``evaluate`` command's parser."""
+    p = sub.add_parser(
+        "evaluate",
+        help="score an estimator against GT, with regression checks",
+        description="Score an estimator (built-in, module:function, or a folder of <scene>.pfm "
+        "predictions) on GT light fields; write metrics.json, figures per scene, "
+        "summary.md and index.html. Several methods (repeat the options) get a folder "
+        "each and a comparison page. With --baseline, exit 1 and list every "
+        "regression.",
+    )
+    p.add_argument(
+        "files",
+        nargs="+",
+        help="GT light fields (.h5), or folders of another format (an HCI 2016 scene with its "
+        "gt_disp_highres.pfm and mask_*.png is scored by the benchmark's protocol), imported "
+        "first",
+    )
+    p.add_argument(
+        "--method",
+        choices=estimator_names(),
+        action="append",
+        help="a built-in estimator (repeat to compare several)",
+    )
+    p.add_argument(
+        "--estimator",
+        action="append",
+        help="module:function taking (views, camera) and returning an Estimate or a disparity "
+        "array (repeatable)",
+    )
+    p.add_argument(
+        "--predictions",
+        action="append",
+        help="a .pfm or a submission folder (disp_maps/, runtimes/; repeatable)",
+    )
+    p.add_argument("--tvl1", action="store_true")
+    p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo")
+    p.add_argument("--baseline", help="metrics.json of an earlier run to compare with")
+    p.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        help="relative worsening allowed for every metric (default: each metric's own tolerance, "
+        "docs/estimators.md)",
+    )
+    p.add_argument("--hci", action="store_true", help="HCI toolkit treatment of NaN estimates")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing report folder (one lfsynth evaluate wrote)",
+    )
+    p.add_argument("-o", "--output", required=True, help="report folder")
+    p.set_defaults(run=cmd_evaluate, all_views=False)

@@ -6,6 +6,7 @@ import math
 import os
 
 from lfsynth.cli.common import EXIT_OK, check_number, parse_pair, progress
+from lfsynth.cli.options import add_camera_render, add_output, add_overwrite
 from lfsynth.core.errors import InputError
 from lfsynth.core.outputs import atomic_output, check_output
 
@@ -29,8 +30,10 @@ def _calibrate(args) -> int:
     calibration = calibrate(args.dir, args.board, distortion=args.distortion)
     calibration.save(args.output, overwrite=args.overwrite, inputs=[args.dir])
     print(
-        f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, {calibration.K[1][1]:.2f} px, "
-        f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} px -> {args.output}"
+        f"calibrated from {calibration.images} board image(s): f = {calibration.K[0][0]:.2f}, "
+        f"{calibration.K[1][1]:.2f} px, "
+        f"c = {calibration.K[0][2]:.2f}, {calibration.K[1][2]:.2f}, RMS {calibration.rms:.3f} "
+        f"px -> {args.output}"
     )
     return EXIT_OK
 
@@ -47,10 +50,12 @@ def _gantry(args) -> int:
     qa = provenance.get("qa", {})
     for name, values in qa.items():
         print(
-            f"  {name.replace('_', ' ')}: median {values['median_px']:+.4f} px, |median| {values['median_abs_px']:.4f} px, RMS {values['rms_px']:.4f} px"
+            f"  {name.replace('_', ' ')}: median {values['median_px']:+.4f} px, |median| "
+            f"{values['median_abs_px']:.4f} px, RMS {values['rms_px']:.4f} px"
         )
     print(
-        f"rectified {rig.rows}x{rig.cols} views (tilt {provenance['tilt_deg']:.3f} deg from {provenance['orientation_from']}) -> {path}"
+        f"rectified {rig.rows}x{rig.cols} views (tilt {provenance['tilt_deg']:.3f} deg from "
+        f"{provenance['orientation_from']}) -> {path}"
     )
     return EXIT_OK
 
@@ -77,22 +82,28 @@ def _lytro(args) -> int:
     if provenance.get("white_choice"):
         choice = provenance["white_choice"]
         print(
-            f"white image: {choice['chosen']} (zoom/focus steps {choice['chosen_steps']}; the raw's {choice['raw_steps']}; {len(choice['candidates'])} in the folder)"
+            f"white image: {choice['chosen']} (zoom/focus steps {choice['chosen_steps']}; the "
+            f"raw's {choice['raw_steps']}; {len(choice['candidates'])} in the folder)"
         )
     calibration = provenance["calibration"]
     print(
-        f"lenslet grid: {'square' if grid.get('tiling') == 'square' else 'hexagonal'}, pitch {grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, "
-        f"offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, {grid['rows']}x{grid['cols']} lenslets, centre fit RMS {calibration.get('rms_px', float('nan')):.3f} px"
+        f"lenslet grid: {'square' if grid.get('tiling') == 'square' else 'hexagonal'}, pitch "
+        f"{grid['pitch_px']:.4f} px, rotation {math.degrees(grid['rotation_rad']):.4f} deg, "
+        f"offset ({grid['offset_xy'][0]:.3f}, {grid['offset_xy'][1]:.3f}) px, "
+        f"{grid['rows']}x{grid['cols']} lenslets, centre fit RMS "
+        f"{calibration.get('rms_px', float('nan')):.3f} px"
     )
     if "dark" in calibration:
         print(f"dark frame: subtracted, {calibration['dark']['hot_pixels']} hot pixels filled")
     print(
-        f"view order: {'reversed (--flip)' if provenance['flip'] else 'as the micro-images hold them'}"
+        "view order: "
+        f"{'reversed (--flip)' if provenance['flip'] else 'as the micro-images hold them'}"
     )
     if "colour" in calibration:
         colour = calibration["colour"]
         print(
-            f"colour: matrix from the {colour['matrix_from']}, white balance relative to the white image {[round(g, 3) for g in colour['white_balance']]}"
+            f"colour: matrix from the {colour['matrix_from']}, white balance relative to the "
+            f"white image {[round(g, 3) for g in colour['white_balance']]}"
         )
     print(f"decoded -> {path} (camera model: {provenance['camera_from']})")
     return EXIT_OK
@@ -118,7 +129,8 @@ def _raytrix(args) -> int:
     for line in raytrix_decisions(provenance):
         print(line)
     print(
-        f"rendered {args.views}x{args.views} all-in-focus views -> {path} (virtual depth in /capture/virtual_depth; decisions in /meta/provenance)"
+        f"rendered {args.views}x{args.views} all-in-focus views -> {path} (virtual depth in "
+        "/capture/virtual_depth; decisions in /meta/provenance)"
     )
     return EXIT_OK
 
@@ -129,8 +141,11 @@ def raytrix_decisions(provenance: dict) -> list[str]:
     grid = provenance["lens_grid"]
     if isinstance(grid, dict):
         lines.append(
-            f"lens grid: pitch {grid['pitch_px'][0]:.3f}/{grid['pitch_px'][1]:.3f} px, rotation {grid['rotation_deg']:.3f} deg, moved {grid['shift_px'][0]:+.2f}, {grid['shift_px'][1]:+.2f} px "
-            f"from the calibration's offset; fit residual {grid['residual_px']:.3f} px over {grid['tiles']} tiles (ring score {grid['score']:.2f})"
+            f"lens grid: pitch {grid['pitch_px'][0]:.3f}/{grid['pitch_px'][1]:.3f} px, "
+            f"rotation {grid['rotation_deg']:.3f} deg, moved {grid['shift_px'][0]:+.2f}, "
+            f"{grid['shift_px'][1]:+.2f} px "
+            f"from the calibration's offset; fit residual {grid['residual_px']:.3f} px over "
+            f"{grid['tiles']} tiles (ring score {grid['score']:.2f})"
         )
         if "warning" in grid:
             lines.append(f"lfsynth: warning: {grid['warning']}")
@@ -138,7 +153,8 @@ def raytrix_decisions(provenance: dict) -> list[str]:
         lines.append(f"lens grid: {grid}")
     micro = provenance["micro_images"]
     lines.append(
-        f"micro-images: {micro['micro_images']} (neighbour match cost {micro['galilean_cost']:.3f} upright, {micro['keplerian_cost']:.3f} inverted)"
+        f"micro-images: {micro['micro_images']} (neighbour match cost "
+        f"{micro['galilean_cost']:.3f} upright, {micro['keplerian_cost']:.3f} inverted)"
     )
     types = provenance["lens_types"]
     told = (
@@ -149,14 +165,14 @@ def raytrix_decisions(provenance: dict) -> list[str]:
     lines.append(f"lens types: {told}; lenses per type {types['counts']}")
     patches = provenance["patch_sizes"]
     lines.append(
-        f"patch sizes: median {patches['median_px']:.2f} px, {100 * patches['measured_share']:.0f}% of lenses measured; histogram "
+        f"patch sizes: median {patches['median_px']:.2f} px, "
+        f"{100 * patches['measured_share']:.0f}% of lenses measured; histogram "
         + ", ".join(f"{k} px: {v}" for k, v in patches["histogram_px"].items() if v)
     )
     return lines
 
 
 def _simulate(args) -> int:
-    from lfsynth.cli.common import camera_from_args
     from lfsynth.synthesis.scene.scripts import build_scene
 
     kind = f"capture simulate {args.kind}"
@@ -167,56 +183,70 @@ def _simulate(args) -> int:
     check_number("--diameter-px", args.diameter_px, minimum=6)
     check_output(args.output, overwrite=args.overwrite, kind=kind)
     scene = build_scene(args.scene)
-    if args.kind == "lytro":
-        from lfsynth.simulation.lytro import simulate_lytro
+    simulate = {"lytro": _simulate_lytro, "raytrix": _simulate_raytrix}.get(
+        args.kind, _simulate_gantry
+    )
+    return simulate(args, scene, kind)
 
-        size = parse_pair("--size", args.size or "480x480", minimum=16)
-        with (
-            progress(None, "render") as step,
-            atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp,
-        ):
-            truth = simulate_lytro(
-                scene,
-                tmp,
-                sensor=args.sensor,
-                size=size,
-                pitch_px=args.pitch_px,
-                rotation_deg=args.rotation_deg,
-                spp=args.spp,
-                seed=args.seed,
-                tiling=args.tiling,
-                dark=args.dark,
-                on_view=step,
-            )
-        print(
-            f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch {args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
-            f"{args.output}/"
-            + ", ".join(truth[k] for k in ("raw", "white", "dark") if k in truth)
-            + ", source.h5, truth.json"
-        )
-        return EXIT_OK
-    if args.kind == "raytrix":
-        from lfsynth.simulation.raytrix import simulate_raytrix
 
-        size = parse_pair("--size", args.size or "480x640", minimum=16)
-        with (
-            progress(None, "render") as step,
-            atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp,
-        ):
-            simulate_raytrix(
-                scene,
-                tmp,
-                size=size,
-                diameter_px=args.diameter_px,
-                spp=args.spp,
-                seed=args.seed,
-                on_view=step,
-            )
-        print(
-            f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens {args.diameter_px} px, three lens types) -> "
-            f"{args.output}/raw.png, calib.xml, source.h5, truth.json"
+def _simulate_lytro(args, scene, kind: str) -> int:
+    from lfsynth.simulation.lytro import simulate_lytro
+
+    size = parse_pair("--size", args.size or "480x480", minimum=16)
+    with (
+        progress(None, "render") as step,
+        atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp,
+    ):
+        truth = simulate_lytro(
+            scene,
+            tmp,
+            sensor=args.sensor,
+            size=size,
+            pitch_px=args.pitch_px,
+            rotation_deg=args.rotation_deg,
+            spp=args.spp,
+            seed=args.seed,
+            tiling=args.tiling,
+            dark=args.dark,
+            on_view=step,
         )
-        return EXIT_OK
+    print(
+        f"simulated a {args.sensor} lenslet raw of {scene.name} ({size[0]}x{size[1]} px, pitch "
+        f"{args.pitch_px} px, {truth['views']}x{truth['views']} views) -> "
+        f"{args.output}/"
+        + ", ".join(truth[k] for k in ("raw", "white", "dark") if k in truth)
+        + ", source.h5, truth.json"
+    )
+    return EXIT_OK
+
+
+def _simulate_raytrix(args, scene, kind: str) -> int:
+    from lfsynth.simulation.raytrix import simulate_raytrix
+
+    size = parse_pair("--size", args.size or "480x640", minimum=16)
+    with (
+        progress(None, "render") as step,
+        atomic_output(args.output, overwrite=args.overwrite, kind=kind) as tmp,
+    ):
+        simulate_raytrix(
+            scene,
+            tmp,
+            size=size,
+            diameter_px=args.diameter_px,
+            spp=args.spp,
+            seed=args.seed,
+            on_view=step,
+        )
+    print(
+        f"simulated a focused plenoptic raw of {scene.name} ({size[0]}x{size[1]} px, micro-lens "
+        f"{args.diameter_px} px, three lens types) -> "
+        f"{args.output}/raw.png, calib.xml, source.h5, truth.json"
+    )
+    return EXIT_OK
+
+
+def _simulate_gantry(args, scene, kind: str) -> int:
+    from lfsynth.cli.common import camera_from_args
     from lfsynth.simulation.gantry import simulate_gantry
 
     camera = camera_from_args(args, scene.camera.replace(grid=(5, 5), resolution=(960, 1280)))
@@ -231,7 +261,8 @@ def _simulate(args) -> int:
             jitter_mm=args.jitter_mm,
         )
     print(
-        f"simulated a {camera.V}x{camera.H} gantry capture of {scene.name} (tilt {truth['tilt_deg']} deg) -> {args.output}/rig.toml, truth.json"
+        f"simulated a {camera.V}x{camera.H} gantry capture of {scene.name} (tilt "
+        f"{truth['tilt_deg']} deg) -> {args.output}/rig.toml, truth.json"
     )
     return EXIT_OK
 
@@ -240,9 +271,21 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "capture",
         help="ingest real gantry captures; simulate them",
-        description="Calibrate a camera from board images, rectify a gantry capture into lfsynth HDF5, or render a synthetic capture with known truth.",
+        description=(
+            "Calibrate a camera from board images, rectify a gantry capture into lfsynth HDF5, or "
+            "render a synthetic capture with known truth."
+        ),
     )
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    _add_calibrate(actions)
+    _add_gantry(actions)
+    _add_lytro(actions)
+    _add_raytrix(actions)
+    _add_simulate(actions)
+    p.set_defaults(run=cmd_capture)
+
+
+def _add_calibrate(actions) -> None:
     cal = actions.add_parser("calibrate", help="intrinsics and distortion from board images")
     cal.add_argument("dir", help="folder of board images")
     cal.add_argument(
@@ -254,21 +297,32 @@ def add_parser(sub) -> None:
         "--distortion",
         choices=["radial", "rational", "thin-prism"],
         default="radial",
-        help="OpenCV distortion model: radial k1 k2 (default), rational k1..k6 p1 p2, thin-prism (rational + s1..s4)",
+        help=(
+            "OpenCV distortion model: radial k1 k2 (default), rational k1..k6 p1 p2, thin-prism "
+            "(rational + s1..s4)"
+        ),
     )
-    cal.add_argument("-o", "--output", required=True, help="calibration .json")
-    cal.add_argument(
-        "--overwrite", action="store_true", help="replace an existing calibration file"
-    )
+    add_output(cal, "calibration .json")
+    add_overwrite(cal, "replace an existing calibration file")
+
+
+def _add_gantry(actions) -> None:
     gan = actions.add_parser("gantry", help="rectify a gantry capture into lfsynth HDF5")
     gan.add_argument("rig", help="rig manifest (.toml)")
-    gan.add_argument("-o", "--output", required=True, help="output .h5")
+    add_output(gan, "output .h5")
     gan.add_argument("--calibration", help="calibration .json (default: the manifest's)")
-    gan.add_argument("--overwrite", action="store_true")
+    add_overwrite(gan)
+
+
+def _add_lytro(actions) -> None:
     ly = actions.add_parser(
         "lytro",
         help="decode a lenslet (plenoptic 1.0) raw into lfsynth HDF5",
-        description="Decode a Lytro LFP/LFR raw (12-bit F01, 10-bit Illum) or a 16-bit PNG/TIFF lenslet raw with its white image: lenslet grid from the white image, devignetting, demosaicing, slicing, hexagonal-to-rectangular resampling.",
+        description=(
+            "Decode a Lytro LFP/LFR raw (12-bit F01, 10-bit Illum) or a 16-bit PNG/TIFF lenslet "
+            "raw with its white image: lenslet grid from the white image, devignetting, "
+            "demosaicing, slicing, hexagonal-to-rectangular resampling."
+        ),
     )
     ly.add_argument(
         "raw", help="raw .lfp/.lfr, a packed .RAW with its .TXT, or a one-channel 16-bit .png/.tif"
@@ -276,9 +330,12 @@ def add_parser(sub) -> None:
     ly.add_argument(
         "--white",
         required=True,
-        help="white image of the same camera and zoom (.lfp/.lfr/.RAW+.TXT/.png/.tif), or a folder of them: the one at the raw's zoom and focus steps is used",
+        help=(
+            "white image of the same camera and zoom (.lfp/.lfr/.RAW+.TXT/.png/.tif), or a folder "
+            "of them: the one at the raw's zoom and focus steps is used"
+        ),
     )
-    ly.add_argument("-o", "--output", required=True, help="output .h5")
+    add_output(ly, "output .h5")
     ly.add_argument(
         "--views", type=int, help="views per axis (odd; default: what the micro-images hold)"
     )
@@ -307,13 +364,24 @@ def add_parser(sub) -> None:
     )
     ly.add_argument(
         "--dark",
-        help="dark frame of the same exposure (lens capped): subtracted from raw and white image, its hot pixels filled",
+        help=(
+            "dark frame of the same exposure (lens capped): subtracted from raw and white image, "
+            "its hot pixels filled"
+        ),
     )
-    ly.add_argument("--overwrite", action="store_true")
+    add_overwrite(ly)
+
+
+def _add_raytrix(actions) -> None:
     rt = actions.add_parser(
         "raytrix",
         help="all-in-focus views of a focused plenoptic (2.0) raw",
-        description="Render all-in-focus views of a Raytrix raw (8/16-bit PNG/TIFF, RGB or a Bayer mosaic) with its RayCalibData XML: the lens grid re-fitted on the raw, micro-image orientation and lens types decided from it, a patch size per micro-image from its neighbours, the lens types merged; the virtual-depth map is stored.",
+        description=(
+            "Render all-in-focus views of a Raytrix raw (8/16-bit PNG/TIFF, RGB or a Bayer "
+            "mosaic) with its RayCalibData XML: the lens grid re-fitted on the raw, micro-image "
+            "orientation and lens types decided from it, a patch size per micro-image from its "
+            "neighbours, the lens types merged; the virtual-depth map is stored."
+        ),
     )
     rt.add_argument("raw", help="raw image (.png/.tif, grey or RGB)")
     rt.add_argument(
@@ -321,7 +389,7 @@ def add_parser(sub) -> None:
         required=True,
         help="calibration XML (diameter, rotation, offset, lens bases, lens types)",
     )
-    rt.add_argument("-o", "--output", required=True, help="output .h5")
+    add_output(rt, "output .h5")
     rt.add_argument("--views", type=int, default=3, help="views per axis (odd, default 3)")
     rt.add_argument(
         "--view-step-px",
@@ -337,7 +405,9 @@ def add_parser(sub) -> None:
     )
     rt.add_argument(
         "--white",
-        help="white image of the same camera and lens (devignetting; the lens grid is fitted on it)",
+        help=(
+            "white image of the same camera and lens (devignetting; the lens grid is fitted on it)"
+        ),
     )
     rt.add_argument(
         "--bayer",
@@ -349,15 +419,15 @@ def add_parser(sub) -> None:
         action="store_true",
         help="use the calibration's lens grid as it is (default: re-fit it on the raw)",
     )
-    rt.add_argument("--overwrite", action="store_true")
+    add_overwrite(rt)
+
+
+def _add_simulate(actions) -> None:
     sim = actions.add_parser("simulate", help="render a synthetic capture with known truth")
     sim.add_argument("kind", choices=["gantry", "lytro", "raytrix"])
     sim.add_argument("scene", help="scene name or script")
-    sim.add_argument("-o", "--output", required=True, help="output folder")
-    sim.add_argument("--grid", help="views VxH (default 5x5)")
-    sim.add_argument("--resolution", help="image YxX (default 960x1280)")
-    sim.add_argument("--spp", type=int, default=16)
-    sim.add_argument("--seed", type=int, default=0)
+    add_output(sim, "output folder")
+    add_camera_render(sim, "960x1280")
     sim.add_argument(
         "--jitter-mm",
         type=float,
@@ -368,7 +438,9 @@ def add_parser(sub) -> None:
         "--sensor",
         choices=["f01", "illum", "lab"],
         default="f01",
-        help="lytro: 12-bit BGGR F01 .lfp, 10-bit GRBG Illum .lfr, or a lab camera's 16-bit RGGB PNG",
+        help=(
+            "lytro: 12-bit BGGR F01 .lfp, 10-bit GRBG Illum .lfr, or a lab camera's 16-bit RGGB PNG"
+        ),
     )
     sim.add_argument(
         "--tiling",
@@ -399,10 +471,7 @@ def add_parser(sub) -> None:
         default=16.0,
         help="raytrix: micro-lens diameter (default 16 px)",
     )
-    sim.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace an existing output folder (one an earlier simulate of the same kind wrote)",
+    add_overwrite(
+        sim, "replace an existing output folder (one an earlier simulate of the same kind wrote)"
     )
     sim.set_defaults(baseline_mm=None, focus_m=None)
-    p.set_defaults(run=cmd_capture)

@@ -54,7 +54,8 @@ def parse_pair(option: str, text: str, minimum: int = 1) -> tuple[int, int]:
 
 
 def camera_from_args(args, camera):
-    """The scene's default camera grid with the command-line overrides; InputError for bad values."""
+    """The scene's default camera grid with the command-line overrides; InputError for bad
+    values."""
     changes = {}
     for option, value in (("--grid", args.grid), ("--resolution", args.resolution)):
         if value is not None:
@@ -70,7 +71,8 @@ def camera_from_args(args, camera):
         if not args.focus_m > 0:
             raise InputError(
                 "--focus-m",
-                f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf allowed)",
+                f"{args.focus_m}: the focus plane must lie in front of the camera (> 0 m; inf "
+                "allowed)",
             )
         changes["focus_distance_m"] = args.focus_m
     for key, option in (("grid", "--grid"), ("resolution", "--resolution")):
@@ -124,5 +126,6 @@ def check_number(
         wanted = " and ".join(b for b in bounds if b)
         raise InputError(
             option,
-            f"{value}: expected a {'' if allow_inf else 'finite '}number{' ' + wanted if wanted else ''}",
+            f"{value}: expected a "
+            f"{'' if allow_inf else 'finite '}number{' ' + wanted if wanted else ''}",
         )

@@ -37,7 +37,8 @@ def _identity() -> np.ndarray:
 
 
 def _pair_of_ints(value, name: str, order: str) -> tuple[int, int]:
-    """``value`` as two positive integers; ValueError naming ``name`` for anything else (3.5, "a", -1)."""
+    """``value`` as two positive integers; ValueError naming ``name`` for anything else (3.5,
+    "a", -1)."""
     try:
         items = [float(n) for n in np.asarray(value, dtype=object).ravel()]
     except (TypeError, ValueError):
@@ -86,11 +87,13 @@ class CameraGrid:
         pose = np.array(self.world_from_center, dtype=np.float64)
         if grid[0] * grid[1] > limits.MAX_VIEWS:
             raise ValueError(
-                f"grid {grid[0]}x{grid[1]} (rows x columns) is {grid[0] * grid[1]} views, more than the limit of {limits.MAX_VIEWS} (see --max-views)"
+                f"grid {grid[0]}x{grid[1]} (rows x columns) is {grid[0] * grid[1]} views, "
+                f"more than the limit of {limits.MAX_VIEWS} (see --max-views)"
             )
         if resolution[0] * resolution[1] > limits.MAX_PIXELS:
             raise ValueError(
-                f"views of {resolution[0]}x{resolution[1]} px (height x width) are {resolution[0] * resolution[1] / 1e6:.0f} MP each, "
+                f"views of {resolution[0]}x{resolution[1]} px (height x width) are "
+                f"{resolution[0] * resolution[1] / 1e6:.0f} MP each, "
                 f"more than the limit of {limits.MAX_PIXELS / 1e6:.0f} MP (see --max-pixels)"
             )
         if not all(math.isfinite(b) and b >= 0 for b in baseline):
@@ -140,7 +143,8 @@ class CameraGrid:
 
     @property
     def center(self) -> tuple[float, float]:
-        """``(cv, ch)``: the centre of the grid in view-index units (half-integers for even grids)."""
+        """``(cv, ch)``: the centre of the grid in view-index units (half-integers for even
+        grids)."""
         return ((self.V - 1) / 2.0, (self.H - 1) / 2.0)
 
     @property
@@ -160,7 +164,8 @@ class CameraGrid:
 
     @property
     def disparity_offset_px(self) -> tuple[float, float]:
-        """Principal-point shift per view step ``(f_px*bx/Zf, f_px*by/Zf)`` in pixels (0 for Zf=inf)."""
+        """Principal-point shift per view step ``(f_px*bx/Zf, f_px*by/Zf)`` in pixels (0 for
+        Zf=inf)."""
         f, zf = self.focal_length_px, self.focus_distance_m
         return (f * self.baseline_m[0] / zf, f * self.baseline_m[1] / zf)
 
@@ -178,7 +183,8 @@ class CameraGrid:
 
     # ----- extrinsics -------------------------------------------------------------------------
     def center_from_camera(self, v: float, h: float) -> np.ndarray:
-        """Pose of view ``(v, h)`` in the centre camera's frame: float64 [4, 4], a pure translation."""
+        """Pose of view ``(v, h)`` in the centre camera's frame: float64 [4, 4], a pure
+        translation."""
         cv, ch = self.center
         pose = np.eye(4)
         pose[0, 3] = (h - ch) * self.baseline_m[0]
@@ -254,7 +260,8 @@ class CameraGrid:
         return xy, z
 
     def back_project(self, pixels_xy, depth, v: float, h: float) -> np.ndarray:
-        """World points (float64 [..., 3], m) seen at ``pixels_xy`` [..., 2] with planar ``depth`` [...]."""
+        """World points (float64 [..., 3], m) seen at ``pixels_xy`` [..., 2] with planar
+        ``depth`` [...]."""
         xy = np.asarray(pixels_xy, dtype=np.float64)
         z = np.asarray(depth, dtype=np.float64)
         k = self.K(v, h)
@@ -313,13 +320,15 @@ class CameraGrid:
         """
         if not (0 < z_near < z_far) or not d_near > d_far:
             raise ValueError(
-                f"need 0 < z_near < z_far and d_near > d_far, got z {z_near}..{z_far}, d {d_near}..{d_far}"
+                f"need 0 < z_near < z_far and d_near > d_far, got z {z_near}..{z_far}, d "
+                f"{d_near}..{d_far}"
             )
         b = (d_near - d_far) / (self.focal_length_px * (1.0 / z_near - 1.0 / z_far))
         inv_focus = 1.0 / z_near - d_near / (self.focal_length_px * b)
         if inv_focus < -1e-12:
             raise ValueError(
-                f"disparities {d_near}..{d_far} px at {z_near}..{z_far} m need a focus beyond infinity"
+                f"disparities {d_near}..{d_far} px at {z_near}..{z_far} m need a focus "
+                "beyond infinity"
             )
         return self.replace(
             baseline_m=(b, b), focus_distance_m=math.inf if inv_focus <= 1e-12 else 1.0 / inv_focus
@@ -367,7 +376,8 @@ class CameraGrid:
             value = np.asarray(attrs[name])
             if value.dtype.kind not in "iuf" or value.shape != shape:
                 raise ValueError(
-                    f"{name} is {shown(value)}, expected {'a number' if shape == () else f'numbers of shape {shape}'}"
+                    f"{name} is {shown(value)}, expected "
+                    f"{'a number' if shape == () else f'numbers of shape {shape}'}"
                 )
             return value.astype(np.float64)
 
@@ -477,12 +487,14 @@ class CameraGrid:
 
 
 # ----- Blender camera poses -----------------------------------------------------------------------
-#: OpenCV camera frame (x right, y down, z forward) from Blender camera frame (x right, y up, -z forward).
+#: OpenCV camera frame (x right, y down, z forward) from Blender camera frame (x right, y up,
+#: -z forward).
 BLENDER_FROM_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-def world_from_center_from_blender(location, euler_xyz) -> np.ndarray:
-    """World pose (OpenCV camera frame) of a Blender camera at ``location`` (m) with XYZ Euler angles (rad)."""
+def rotation_xyz_rad(euler_xyz) -> np.ndarray:
+    """float64 [3, 3] rotation by XYZ Euler angles in radians (x first, then y, then z), as
+    Blender's ``rotation_euler`` in mode ``XYZ``."""
     rx, ry, rz = (float(a) for a in euler_xyz)
     cx, sx, cy, sy, cz, sz = (
         math.cos(rx),
@@ -495,8 +507,14 @@ def world_from_center_from_blender(location, euler_xyz) -> np.ndarray:
     rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rot_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rot_z @ rot_y @ rot_x
+
+
+def world_from_center_from_blender(location, euler_xyz) -> np.ndarray:
+    """World pose (OpenCV camera frame) of a Blender camera at ``location`` (m) with XYZ Euler
+    angles (rad)."""
     world_from_blender = np.eye(4)
-    world_from_blender[:3, :3] = rot_z @ rot_y @ rot_x
+    world_from_blender[:3, :3] = rotation_xyz_rad(euler_xyz)
     world_from_blender[:3, 3] = [float(c) for c in location]
     return world_from_blender @ BLENDER_FROM_OPENCV
 

@@ -19,6 +19,8 @@ import stat
 import threading
 from contextlib import contextmanager
 
+import h5py
+
 from lfsynth.core.errors import InputError
 from lfsynth.core.outputs import write_reason
 
@@ -203,8 +205,6 @@ def h5_output(path: str | os.PathLike, mode: str = "w"):
     in place of whatever the block raised after it; nothing is written after the failure. Use it
     inside :func:`atomic_output`, which turns that error into one line naming the output.
     """
-    import h5py
-
     guard = GuardedFile(path, mode)
     try:
         f = h5py.File(guard, mode)

@@ -2,9 +2,9 @@
 
 :func:`open_h5` is how every lfsynth reader opens an HDF5 file (lfsynth light fields, HCI 2013
 ``lf.h5``). Before the file is handed on, its whole structure is read once in a child process
-with a time limit (:data:`lfsynth.core.limits.READ_TIMEOUT_S`), so a corrupt file that makes the HDF5
-library loop or crash costs a bounded time and gives one line. The structure must stay inside
-the file:
+with a time limit (:data:`lfsynth.core.limits.READ_TIMEOUT_S`), so a corrupt file that makes the
+HDF5 library loop or crash costs a bounded time and gives one line. The structure must stay
+inside the file:
 
 * external links (``h5py.ExternalLink``) are refused, not followed;
 * datasets with external raw storage (``H5Pset_external``) are refused;
@@ -121,7 +121,8 @@ def check_structure(f: h5py.File, path: str, *, thorough: bool = False) -> None:
                 at = where if len(where) <= 60 else where[:57] + "..."
                 raise InputError(
                     path,
-                    f"groups nested more than {limits.MAX_HDF5_DEPTH} levels deep (at {at}); not a light field",
+                    f"groups nested more than {limits.MAX_HDF5_DEPTH} levels deep (at "
+                    f"{at}); not a light field",
                 )
             obj = _member(group, name, path, where)
             if obj is None:
@@ -143,7 +144,8 @@ def _member(group: h5py.Group, name: str, path: str, where: str):
     if isinstance(link, h5py.ExternalLink):
         raise InputError(
             path,
-            f"{where} is an external link to {link.filename}:{link.path}; lfsynth does not follow links out of a file",
+            f"{where} is an external link to {link.filename}:{link.path}; lfsynth does not "
+            "follow links out of a file",
         )
     if isinstance(link, h5py.SoftLink):
         try:
@@ -153,7 +155,8 @@ def _member(group: h5py.Group, name: str, path: str, where: str):
         if target is None:
             raise InputError(
                 path,
-                f"{where} is a soft link to {link.path} that does not resolve (a loop or a dangling link)",
+                f"{where} is a soft link to {link.path} that does not resolve (a loop or a "
+                "dangling link)",
             )
         return None
     return group.get(name)
@@ -173,7 +176,8 @@ def _check_dataset(ds: h5py.Dataset, path: str, where: str, thorough: bool = Fal
         name = plist.get_external(0)[0].decode("utf-8", "replace")
         raise InputError(
             path,
-            f"{where} stores its data in the external file {name}; lfsynth reads data from inside the file only",
+            f"{where} stores its data in the external file {name}; lfsynth reads data from "
+            "inside the file only",
         )
     if ds.is_virtual:
         for source in ds.virtual_sources():
@@ -182,7 +186,8 @@ def _check_dataset(ds: h5py.Dataset, path: str, where: str, thorough: bool = Fal
             ) != os.path.abspath(path):
                 raise InputError(
                     path,
-                    f"{where} is a virtual dataset with data in {source.file_name}; lfsynth reads data from inside the file only",
+                    f"{where} is a virtual dataset with data in {source.file_name}; lfsynth "
+                    "reads data from inside the file only",
                 )
     check_chunks(ds, path, where)
     if thorough:
@@ -202,8 +207,10 @@ def check_chunks(ds: h5py.Dataset, path: str, where: str) -> None:
     if nbytes > limits.max_chunk_bytes():
         raise InputError(
             path,
-            f"{where} is stored in chunks {chunks} of {limits.byte_text(nbytes)} each, more than the "
-            f"{limits.byte_text(limits.max_chunk_bytes())} lfsynth decodes at once (one image at --max-pixels); not a light field",
+            f"{where} is stored in chunks {chunks} of {limits.byte_text(nbytes)} each, more "
+            "than the "
+            f"{limits.byte_text(limits.max_chunk_bytes())} lfsynth decodes at once (one "
+            "image at --max-pixels); not a light field",
         )
     if nbytes > 1 << 28:  # a large chunk must also fit the memory there is
         limits.check_memory(path, nbytes, f"decoding one chunk of {where}")
@@ -211,7 +218,8 @@ def check_chunks(ds: h5py.Dataset, path: str, where: str) -> None:
     if len(shape) != len(chunks) or any(c > max(n, 1) for c, n in zip(chunks, shape)):
         raise InputError(
             path,
-            f"{where} is stored in chunks {chunks} larger than the dataset's shape {shape}; not a light field",
+            f"{where} is stored in chunks {chunks} larger than the dataset's shape {shape}; "
+            "not a light field",
         )
 
 
@@ -227,7 +235,8 @@ def check_in_child(path: str, timeout_s: float | None = None) -> None:
     if code == "timeout":
         raise InputError(
             path,
-            f"reading the HDF5 structure did not finish within {timeout_s:g} s (a corrupt file?); raise the bound with --read-timeout",
+            f"reading the HDF5 structure did not finish within {timeout_s:g} s (a corrupt "
+            "file?); raise the bound with --read-timeout",
         )
     if code == "crash":
         raise InputError(
@@ -250,7 +259,8 @@ def _child_main(path: str) -> tuple[str, str]:
     except Exception as exc:  # noqa: BLE001 - whatever the library raises on a corrupt file
         return (
             "error",
-            f"corrupt HDF5 file ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
+            f"corrupt HDF5 file ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})",
         )
     return "ok", ""
 
@@ -302,7 +312,10 @@ def _collect(pid: int, read_fd: int, timeout_s: float) -> tuple[str, str]:
 
 def _spawned(path: str, timeout_s: float) -> tuple[str, str]:
     try:
-        code = "import sys; from lfsynth.core.hdf5 import _child_main; print(*_child_main(sys.argv[1]), sep='\\n')"
+        code = (
+            "import sys; from lfsynth.core.hdf5 import _child_main; "
+            "print(*_child_main(sys.argv[1]), sep='\\n')"
+        )
         bounds = {
             "LFSYNTH_MAX_PIXELS": limits.MAX_PIXELS,
             "LFSYNTH_MAX_VIEWS": limits.MAX_VIEWS,

@@ -66,7 +66,8 @@ def _tiff_header(path: str) -> tuple[int, int, int]:
     except Exception as exc:  # noqa: BLE001 - tifffile raises many kinds on a corrupt header
         raise InputError(
             path,
-            f"not a readable TIFF header ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
+            f"not a readable TIFF header ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})",
         ) from None
     return height, width, channels
 
@@ -110,7 +111,8 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     if image.shape[:2] != (height, width):
         raise InputError(
             path,
-            f"decodes to {image.shape[0]}x{image.shape[1]} px, its header says {height}x{width} (height x width)",
+            f"decodes to {image.shape[0]}x{image.shape[1]} px, its header says "
+            f"{height}x{width} (height x width)",
         )
     if image.ndim == 2:
         return image[..., None]

@@ -17,7 +17,7 @@ from functools import cached_property
 import h5py
 import numpy as np
 
-from lfsynth.core import limits, schema
+from lfsynth.core import limits, regions, schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.errors import InputError, shown
 from lfsynth.core.hdf5 import attr_text, file_errors, guarded, open_h5
@@ -67,6 +67,23 @@ class LightField:
         """Everything the accessors rely on, so that they cannot fail on a malformed file or
         allocate more than one declared view: InputError with the first problem found."""
         f, path = self.file, self.path
+        self._check_root()
+        self.camera = camera_of(f, path)
+        self._check_views()
+        for name in ("gt", "meta", "render"):
+            if name in f and not isinstance(f[name], h5py.Group):
+                raise InputError(path, f"/{name} is not a group")
+        if "gt" in f:
+            self._check_gt()
+        if "render" in f:
+            self._check_render()
+        for name in f.get("meta", {}):
+            read_json_dataset(f["meta"], name, path)
+        self.label_names, self.material_classes  # noqa: B018 - parsed now: bad JSON fails at open
+
+    def _check_root(self) -> None:
+        """The root attributes: this format version, and a complete file."""
+        f, path = self.file, self.path
         if "lfsynth_format" not in f.attrs:
             raise InputError(
                 path, "not an lfsynth light field (root attribute 'lfsynth_format' missing)"
@@ -75,12 +92,14 @@ class LightField:
         if not (np.ndim(version) == 0 and isinstance(version, (int, np.integer))):
             raise InputError(
                 path,
-                f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer {schema.FORMAT_VERSION}",
+                f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer "
+                f"{schema.FORMAT_VERSION}",
             )
         if int(version) != schema.FORMAT_VERSION:
             raise InputError(
                 path,
-                f"lfsynth format version {int(version)} is not supported (this is version {schema.FORMAT_VERSION})",
+                f"lfsynth format version {int(version)} is not supported (this is version "
+                f"{schema.FORMAT_VERSION})",
             )
         if not _true(f.attrs.get("complete", False)):
             done = f.get("view_complete")
@@ -95,7 +114,11 @@ class LightField:
                 path,
                 f"incomplete light field: its writer was interrupted{count}; re-run it to resume",
             )
-        self.camera = camera_of(f, path)
+
+    def _check_views(self) -> None:
+        """``/views`` (and ``/views_linear``, ``/view_complete``) of the camera's grid and size,
+        every view written, within the bound on the total pixels."""
+        f, path = self.file, self.path
         (V, H), (Y, X) = self.camera.grid, self.camera.resolution
         limits.check_total_pixels(path, V * H * Y * X, V * H, "views")
         views = _dataset(f, "views", path)
@@ -103,7 +126,8 @@ class LightField:
         if views.ndim != 5 or views.shape[:4] != expected or views.shape[4] not in (1, 3, 4):
             raise InputError(
                 path,
-                f"/views has shape {views.shape}, expected {expected + ('C',)} from /camera with C in 1, 3, 4",
+                f"/views has shape {views.shape}, expected {expected + ('C',)} from /camera "
+                "with C in 1, 3, 4",
             )
         if views.dtype != np.uint8:
             raise InputError(path, f"/views has dtype {views.dtype}, expected uint8")
@@ -111,14 +135,16 @@ class LightField:
         if written < self.camera.V * self.camera.H:
             raise InputError(
                 path,
-                f"/views: only {written} of {self.camera.V * self.camera.H} views were ever written",
+                f"/views: only {written} of {self.camera.V * self.camera.H} views were ever "
+                "written",
             )
         if "views_linear" in f:
             linear = _dataset(f, "views_linear", path)
             if linear.shape != (*expected, 3) or linear.dtype not in (np.float16, np.float32):
                 raise InputError(
                     path,
-                    f"/views_linear is {linear.dtype} {linear.shape}, expected float16/32 {(*expected, 3)}",
+                    f"/views_linear is {linear.dtype} {linear.shape}, expected float16/32 "
+                    f"{(*expected, 3)}",
                 )
         done = f.get("view_complete")
         if done is not None and (
@@ -126,18 +152,9 @@ class LightField:
         ):
             raise InputError(
                 path,
-                f"/view_complete is not a [V, H] dataset of the {self.camera.V}x{self.camera.H} grid",
+                "/view_complete is not a [V, H] dataset of the "
+                f"{self.camera.V}x{self.camera.H} grid",
             )
-        for name in ("gt", "meta", "render"):
-            if name in f and not isinstance(f[name], h5py.Group):
-                raise InputError(path, f"/{name} is not a group")
-        if "gt" in f:
-            self._check_gt()
-        if "render" in f:
-            self._check_render()
-        for name in f.get("meta", {}):
-            read_json_dataset(f["meta"], name, path)
-        self.label_names, self.material_classes  # noqa: B018 - parsed now: bad JSON fails at open
 
     def _check_gt(self) -> None:
         f, path, camera = self.file, self.path, self.camera
@@ -152,7 +169,8 @@ class LightField:
             ):
                 raise InputError(
                     path,
-                    f"/gt attribute 'reference_view' is {shown(ref.tolist())}, expected [v, h] inside the {camera.V}x{camera.H} grid",
+                    f"/gt attribute 'reference_view' is {shown(ref.tolist())}, expected [v, "
+                    f"h] inside the {camera.V}x{camera.H} grid",
                 )
         if "layers" in gt:
             layers = gt["layers"]
@@ -176,13 +194,15 @@ class LightField:
                 if ds.shape not in (per_view, reference):
                     raise InputError(
                         path,
-                        f"{ds.name} has shape {ds.shape}, expected {per_view} (every view) or {reference} (reference view)",
+                        f"{ds.name} has shape {ds.shape}, expected {per_view} (every view) "
+                        f"or {reference} (reference view)",
                     )
                 coverage = ds.attrs.get("coverage", schema.COVERAGE_ALL)
                 if attr_text(coverage) not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
                     raise InputError(
                         path,
-                        f"{ds.name} attribute 'coverage' is {shown(coverage)}, expected 'all' or 'reference'",
+                        f"{ds.name} attribute 'coverage' is {shown(coverage)}, expected "
+                        "'all' or 'reference'",
                     )
 
     def _check_render(self) -> None:
@@ -207,12 +227,14 @@ class LightField:
     @guarded
     def render_data(self, name: str, v: int | None = None, h: int | None = None) -> np.ndarray:
         """``/render/<name>``: the [V, H] values of a per-view figure (numpy), the h5py dataset
-        [V, H, Y, X] of a per-pixel map (read lazily), or one view's number or [Y, X] map with ``v, h``.
+        [V, H, Y, X] of a per-pixel map (read lazily), or one view's number or [Y, X] map with
+        ``v, h``.
 
         Per-view noise is in 8-bit sRGB DN (docs/format.md, "Image quality")."""
         if name not in self.render_names():
             raise KeyError(
-                f"{self.path}: no /render/{name}; stored: {', '.join(self.render_names()) or 'none'}"
+                f"{self.path}: no /render/{name}; stored: "
+                f"{', '.join(self.render_names()) or 'none'}"
             )
         ds = self.file["render"][name]
         if v is None:
@@ -253,8 +275,6 @@ class LightField:
     def benchmark(self):
         """The high-resolution GT and region masks (``/benchmark``) as a
         :class:`lfsynth.core.regions.RegionData`, read once; None when the file has none."""
-        from lfsynth.core import regions
-
         return regions.read(self)
 
     # ----- context manager --------------------------------------------------------------------
@@ -368,12 +388,14 @@ class LightField:
         return "gt" in self.file and len(self.gt_names()) > 0
 
     def gt_coverage(self, name: str = "disparity", layer: int = 0) -> str:
-        """``"all"`` when GT ``name`` is stored for every view, ``"reference"`` for one view only."""
+        """``"all"`` when GT ``name`` is stored for every view, ``"reference"`` for one view only
+        (:class:`~lfsynth.core.schema.Coverage`)."""
         return _coverage(self._gt_dataset(name, layer))
 
     @cached_property
     def reference_view(self) -> tuple[int, int]:
-        """The view reference-only GT belongs to (``/gt`` attr ``reference_view``); else the centre view."""
+        """The view reference-only GT belongs to (``/gt`` attr ``reference_view``); else the
+        centre view."""
         with file_errors(self.path):
             if "gt" in self.file and "reference_view" in self.file["gt"].attrs:
                 v, h = np.asarray(

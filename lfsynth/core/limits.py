@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 
 from lfsynth.core.errors import InputError
 
@@ -70,29 +71,41 @@ def configure(
 
 def check_grid(path: str | os.PathLike, rows: int, cols: int, what: str = "grid") -> None:
     """InputError unless ``rows × cols`` views are positive integers within :data:`MAX_VIEWS`."""
-    if not (_is_int(rows) and _is_int(cols)) or rows < 1 or cols < 1:
-        raise InputError(
-            path, f"{what} {rows}x{cols} (rows x columns): both must be positive integers"
-        )
-    if rows * cols > MAX_VIEWS:
-        raise InputError(
-            path,
-            f"{what} {rows}x{cols} (rows x columns) is {rows * cols} views, more than the limit of {MAX_VIEWS} (raise it with --max-views)",
-        )
+    _check_product(
+        path,
+        rows,
+        cols,
+        MAX_VIEWS,
+        f"{what} {rows}x{cols} (rows x columns): both must be positive integers",
+        lambda: (
+            f"{what} {rows}x{cols} (rows x columns) is {rows * cols} views, more than the limit "
+            f"of {MAX_VIEWS} (raise it with --max-views)"
+        ),
+    )
 
 
 def check_pixels(path: str | os.PathLike, height: int, width: int, what: str = "image") -> None:
     """InputError unless a ``height × width`` image is positive and within :data:`MAX_PIXELS`."""
-    if not (_is_int(height) and _is_int(width)) or height < 1 or width < 1:
-        raise InputError(
-            path, f"{what} size {height}x{width} (height x width): both must be positive integers"
-        )
-    if height * width > MAX_PIXELS:
-        raise InputError(
-            path,
-            f"{what} of {height}x{width} px (height x width) is {height * width / 1e6:.0f} MP, more than the limit of "
-            f"{MAX_PIXELS / 1e6:.0f} MP (raise it with --max-pixels)",
-        )
+    _check_product(
+        path,
+        height,
+        width,
+        MAX_PIXELS,
+        f"{what} size {height}x{width} (height x width): both must be positive integers",
+        lambda: (
+            f"{what} of {height}x{width} px (height x width) is {height * width / 1e6:.0f} MP, "
+            f"more than the limit of {MAX_PIXELS / 1e6:.0f} MP (raise it with --max-pixels)"
+        ),
+    )
+
+
+def _check_product(path, a, b, limit: int, malformed: str, too_many: Callable[[], str]) -> None:
+    """InputError ``malformed`` unless ``a`` and ``b`` are positive integers, ``too_many()``
+    when ``a * b`` exceeds ``limit``."""
+    if not (_is_int(a) and _is_int(b)) or a < 1 or b < 1:
+        raise InputError(path, malformed)
+    if a * b > limit:
+        raise InputError(path, too_many())
 
 
 def check_total_pixels(
@@ -105,8 +118,8 @@ def check_total_pixels(
     if total > most:
         raise InputError(
             path,
-            f"{count} {what} of {total / 1e6:.0f} MP together are more than the limit of {most / 1e6:.0f} MP for one input "
-            f"(raise it with --max-total-pixels)",
+            f"{count} {what} of {total / 1e6:.0f} MP together are more than the limit of "
+            f"{most / 1e6:.0f} MP for one input (raise it with --max-total-pixels)",
         )
 
 
@@ -177,7 +190,8 @@ def read_bounded(path: str | os.PathLike, most: int, what: str = "file", hint: s
     if size > most or len(data) > most:
         raise InputError(
             path,
-            f"{what} of {byte_text(max(size, len(data)))} is larger than the {byte_text(most)} such a file may hold{hint}",
+            f"{what} of {byte_text(max(size, len(data)))} is larger than the "
+            f"{byte_text(most)} such a file may hold{hint}",
         )
     return data
 

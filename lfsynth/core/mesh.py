@@ -1,7 +1,8 @@
 """Triangle meshes: the one geometry representation every renderer and the ray caster share.
 
-Every shape of :mod:`lfsynth.synthesis.scene.shapes` is tessellated into a :class:`TriMesh` at a declared
-resolution, so Mitsuba, Blender and :mod:`lfsynth.core.raycast` all see exactly the same triangles.
+Every shape of :mod:`lfsynth.synthesis.scene.shapes` is tessellated into a :class:`TriMesh` at a
+declared resolution, so Mitsuba, Blender and :mod:`lfsynth.core.raycast` all see exactly the same
+triangles.
 """
 
 from __future__ import annotations
@@ -75,7 +76,8 @@ class TriMesh:
         return TriMesh(vertices, faces, normals, self.uvs)
 
     def digest(self) -> str:
-        """First 16 hex digits of the SHA-1 of vertices, faces, normals and uvs (identifies the geometry)."""
+        """First 16 hex digits of the SHA-1 of vertices, faces, normals and uvs (identifies the
+        geometry)."""
         h = hashlib.sha1()
         for array in (self.vertices, self.faces, self.normals, self.uvs):
             h.update(b"-" if array is None else array.tobytes())

@@ -43,6 +43,7 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from lfsynth.core import __version__
 from lfsynth.core.errors import InputError
 
 #: Name of the marker file in every folder lfsynth writes.
@@ -136,7 +137,8 @@ def check_output(
         if os.path.isdir(out) and _inside(source, out):
             raise InputError(
                 text,
-                f"holds the input {source}, which replacing the folder would delete; write the output elsewhere",
+                f"holds the input {source}, which replacing the folder would delete; write "
+                "the output elsewhere",
             )
     _check_existing(out, text, overwrite, kind)
     check_companion(partial_path(out), "folder" if kind is not None else "file", "a partial output")
@@ -153,12 +155,14 @@ def _check_existing(out: str, text: str, overwrite: bool, kind: str | None) -> N
     if stat.S_ISLNK(st.st_mode):
         raise InputError(
             text,
-            f"is {node_kind(out, st)}; lfsynth never writes through or replaces a link, with or without --overwrite (write to its target or elsewhere)",
+            f"is {node_kind(out, st)}; lfsynth never writes through or replaces a link, "
+            "with or without --overwrite (write to its target or elsewhere)",
         )
     if not (stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)):
         raise InputError(
             text,
-            f"is {node_kind(out, st)}, not a regular file; lfsynth never writes to or replaces one, with or without --overwrite",
+            f"is {node_kind(out, st)}, not a regular file; lfsynth never writes to or "
+            "replaces one, with or without --overwrite",
         )
     if kind is None:
         if stat.S_ISDIR(st.st_mode):
@@ -179,7 +183,8 @@ def _check_existing(out: str, text: str, overwrite: bool, kind: str | None) -> N
         )
         raise InputError(
             text,
-            f"holds {shown}, which a previous {kind} output of lfsynth did not write; refusing to replace the folder",
+            f"holds {shown}, which a previous {kind} output of lfsynth did not write; "
+            "refusing to replace the folder",
         )
 
 
@@ -204,7 +209,8 @@ def check_companion(path: str, expected: str, role: str) -> None:
         what = f"a file with {st.st_nlink - 1} other name(s) (hard links)"
     raise InputError(
         path,
-        f"is {what}, not {role} that lfsynth left; lfsynth neither opens nor removes it (remove it, then run again)",
+        f"is {what}, not {role} that lfsynth left; lfsynth neither opens nor removes it "
+        "(remove it, then run again)",
     )
 
 
@@ -257,8 +263,6 @@ def read_marker(folder: str | os.PathLike) -> dict | None:
 
 def write_marker(folder: str | os.PathLike, kind: str, files: Iterable[str] | None = None) -> None:
     """Write the marker of a folder of ``kind``; ``files`` default: everything in it now."""
-    from lfsynth.core import __version__
-
     folder = os.fspath(folder)
     names = sorted(_walk(folder)) if files is None else sorted(files)
     doc = {
@@ -321,7 +325,8 @@ class OutputLock:
                 if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                     raise InputError(
                         self.path,
-                        f"is being written by another process ({holder or 'unknown'}); wait for it to finish or stop it",
+                        f"is being written by another process ({holder or 'unknown'}); wait "
+                        "for it to finish or stop it",
                     ) from None
                 raise InputError(self.path, f"cannot lock {self.lock}: {exc.strerror}") from None
             try:

@@ -53,7 +53,8 @@ def plain_name(name, source: str | os.PathLike, what: str = "name") -> str:
     if problem:
         raise InputError(
             source,
-            f"{what} {shown(name, 60)} {problem}; lfsynth uses it as a file name, and only a plain name may be",
+            f"{what} {shown(name, 60)} {problem}; lfsynth uses it as a file name, and only "
+            "a plain name may be",
         )
     return name
 
@@ -83,7 +84,8 @@ def inside(
         where = os.fspath(path)
         raise InputError(
             source if source is not None else where,
-            f"{what} {shown(where, 80)} leads to {shown(target, 80)}, outside {root}; lfsynth follows no link or path out of the folder it was given",
+            f"{what} {shown(where, 80)} leads to {shown(target, 80)}, outside {root}; "
+            "lfsynth follows no link or path out of the folder it was given",
         )
     return target
 

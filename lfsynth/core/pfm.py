@@ -72,7 +72,8 @@ def pfm_header(path: str | os.PathLike) -> tuple[int, int, int, float, int]:
     if size - pos != expected:
         raise InputError(
             path,
-            f"PFM data is {size - pos} bytes, expected {expected} for {width}x{height}x{channels} float32",
+            f"PFM data is {size - pos} bytes, expected {expected} for "
+            f"{width}x{height}x{channels} float32",
         )
     return height, width, channels, scale, pos
 

@@ -43,6 +43,20 @@ def contact_sheet(
     cam = lf.camera
     row = cam.height // 2 if row is None else row
     col = cam.width // 2 if col is None else col
+    panels = _view_panels(lf, row, col) + _gt_panels(lf) + _noise_panels(lf)
+    fig = _figure(plt, lf, panels, row, col)
+    try:
+        with atomic_output(out_path, overwrite=overwrite, inputs=[lf.path]) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return os.fspath(out_path)
+
+
+def _view_panels(lf: LightField, row: int, col: int) -> list[tuple[str, np.ndarray, dict]]:
+    """The centre view, and the horizontal EPI at image ``row`` and vertical EPI at image ``col``
+    (each view's line repeated so that the views show), after the GT disparity when stored."""
+    cam = lf.camera
     centre = lf.center
     grey = centre.shape[2] == 1
     panels: list[tuple[str, np.ndarray, dict]] = [
@@ -54,16 +68,7 @@ def contact_sheet(
     ]
     ref = lf.reference_view
     if "disparity" in lf.gt_names():
-        d = lf.gt("disparity", *ref)
-        finite = d[np.isfinite(d)]
-        lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0, 1)
-        panels.append(
-            (
-                f"GT disparity [px], view {ref}",
-                d,
-                {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True},
-            )
-        )
+        panels.append(_disparity_panel(f"GT disparity [px], view {ref}", lf.gt("disparity", *ref)))
     factor = max(1, min(cam.width, cam.height) // (4 * max(cam.grid)))
     epi_h = lf.epi_h(row)
     epi_v = np.swapaxes(lf.epi_v(col), 0, 1)  # [Y, V, C]: views left to right
@@ -81,6 +86,13 @@ def contact_sheet(
             {"cmap": "gray", "aspect": "auto"},
         )
     )
+    return panels
+
+
+def _gt_panels(lf: LightField) -> list[tuple[str, np.ndarray, dict]]:
+    """The valid and edge masks, and the disparity of every further depth layer, where stored."""
+    ref = lf.reference_view
+    panels = []
     for name in ("valid", "edges"):
         if name in lf.gt_names():
             panels.append(
@@ -89,17 +101,20 @@ def contact_sheet(
     for layer in lf.layers[1:]:
         d = lf.gt("disparity", *ref, layer=layer)
         valid = lf.gt("valid", *ref, layer=layer)
-        shown = np.where(valid, d, np.nan)
-        finite = shown[np.isfinite(shown)]
-        lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0, 1)
-        panels.append(
-            (
-                f"layer {layer} disparity [px]",
-                shown,
-                {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True},
-            )
-        )
-    panels += _noise_panels(lf)
+        panels.append(_disparity_panel(f"layer {layer} disparity [px]", np.where(valid, d, np.nan)))
+    return panels
+
+
+def _disparity_panel(title: str, d: np.ndarray) -> tuple[str, np.ndarray, dict]:
+    """A disparity map [Y, X] (px, NaN: none) in viridis over its 1st to 99th percentile."""
+    finite = d[np.isfinite(d)]
+    lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0, 1)
+    return (title, d, {"cmap": "viridis", "vmin": lo, "vmax": hi, "colorbar": True})
+
+
+def _figure(plt, lf: LightField, panels: list, row: int, col: int):
+    """The panels three to a row, the EPI row and column marked on the first, with a title."""
+    cam = lf.camera
     ncols = 3
     nrows = (len(panels) + ncols - 1) // ncols
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 4.0 * nrows), squeeze=False)
@@ -117,16 +132,12 @@ def contact_sheet(
         ax.axis("off")
     V, H, Y, X, C = lf.shape
     fig.suptitle(
-        f"{lf.scene or os.path.basename(lf.path)}: {V}x{H} views of {Y}x{X} px (height x width), baseline {cam.baseline_m[0] * 1000:.4g} mm, f {cam.focal_length_px:.1f} px",
+        f"{lf.scene or os.path.basename(lf.path)}: {V}x{H} views of {Y}x{X} px (height x "
+        f"width), baseline {cam.baseline_m[0] * 1000:.4g} mm, f {cam.focal_length_px:.1f} px",
         fontsize=10,
     )
     fig.tight_layout()
-    try:
-        with atomic_output(out_path, overwrite=overwrite, inputs=[lf.path]) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-    finally:
-        plt.close(fig)
-    return os.fspath(out_path)
+    return fig
 
 
 def _noise_panels(lf: LightField) -> list[tuple[str, np.ndarray, dict]]:

@@ -56,13 +56,3 @@ def native_chatter() -> Iterator[None]:
                 os.dup2(_saved_fd, 2)
                 os.close(_saved_fd)
                 _saved_fd = None
-
-
-def quiet_libraries() -> None:
-    """Lower the log levels of the libraries that have one (Open3D, Dr.Jit), unless VERBOSE."""
-    if VERBOSE:
-        return
-    if "open3d" in sys.modules:
-        import open3d as o3d
-
-        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)

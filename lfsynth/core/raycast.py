@@ -14,7 +14,9 @@ estimator sees, for curved mirrors and thick glass too.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from enum import StrEnum
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -22,6 +24,7 @@ import numpy as np
 from lfsynth.core import schema
 from lfsynth.core.camera import CameraGrid, apply_linear
 from lfsynth.core.mesh import TriMesh
+from lfsynth.core.specular import FaceTables, layer1
 
 #: Default relative inverse-depth deviation inside a pixel footprint that marks an edge pixel.
 EDGE_THRESHOLD = 1e-2
@@ -29,24 +32,34 @@ EDGE_THRESHOLD = 1e-2
 EDGE_SUBSAMPLES = 3
 
 
-#: How light leaves a surface, for layer 1 (lfsynth.core.specular): opaque surfaces end a specular
-#: path; mirrors reflect; thick glass refracts (a closed mesh); thin panes pass light straight.
-OPTICS = ("opaque", "mirror", "thick", "thin")
+class Optics(StrEnum):
+    """How light leaves a surface, for layer 1 (lfsynth.core.specular): opaque surfaces end a
+    specular path; mirrors reflect; thick glass refracts (a closed mesh); thin panes pass light
+    straight."""
+
+    OPAQUE = "opaque"
+    MIRROR = "mirror"
+    THICK = "thick"
+    THIN = "thin"
+
+
+#: The values of :class:`Optics`, in order.
+OPTICS = tuple(o.value for o in Optics)
 
 
 @dataclass(frozen=True, eq=False)
 class Surface:
     """A triangle mesh in world coordinates with its label, material class name and optics.
 
-    ``optics`` is one of :data:`OPTICS` (default: ``mirror`` for the mirror class, ``thin`` for
-    glass, else ``opaque``); ``ior`` the index of refraction of thick glass.
+    ``optics`` is an :class:`Optics` (or its value; default: ``mirror`` for the mirror class,
+    ``thin`` for glass, else ``opaque``); ``ior`` the index of refraction of thick glass.
     """
 
     mesh: TriMesh
     label: int
     material_class: str = "diffuse"
     name: str = ""
-    optics: str = ""
+    optics: Optics | str = ""
     ior: float = 1.0
 
     def __post_init__(self):
@@ -54,13 +67,17 @@ class Surface:
             object.__setattr__(
                 self,
                 "optics",
-                {"mirror": "mirror", "glass": "thin"}.get(self.material_class, "opaque"),
+                {"mirror": Optics.MIRROR, "glass": Optics.THIN}.get(
+                    self.material_class, Optics.OPAQUE
+                ),
             )
         if self.optics not in OPTICS:
             raise ValueError(f"optics must be one of {OPTICS}, got {self.optics!r}")
+        object.__setattr__(self, "optics", Optics(self.optics))
         if not (np.isfinite(self.ior) and self.ior > 0):
             raise ValueError(
-                f"{self.name or 'surface'}: the index of refraction must be a positive number, got {self.ior}"
+                f"{self.name or 'surface'}: the index of refraction must be a positive number, "
+                f"got {self.ior}"
             )
 
 
@@ -72,8 +89,9 @@ class Hits:
         t: float64 [N] hit distance in units of the ray direction's length.
         surface: int64 [N] index of the surface hit.
         face: int64 [N] triangle index within that surface.
-        normal: float32 [N, 3] (or None when not asked for) unit shading normal (interpolated vertex normals where the mesh
-            has them), turned to face the incoming ray; NaN for misses.
+        normal: float32 [N, 3] (or None when not asked for) unit shading normal (interpolated
+            vertex normals where the mesh has them), turned to face the incoming ray; NaN for
+            misses.
         geometric_normal: float32 [N, 3] unit triangle normal facing the incoming ray.
         barycentric: float32 [N, 2] weights (u, v) of the triangle's second and third corner
             at the hit (the first has 1 - u - v), when normals were asked for.
@@ -125,7 +143,7 @@ class RayCaster:
         )
         optics = np.array([s.optics for s in self.surfaces])
         self.is_mirror, self.is_thick, self.is_thin = (
-            optics == kind for kind in ("mirror", "thick", "thin")
+            optics == kind for kind in (Optics.MIRROR, Optics.THICK, Optics.THIN)
         )
         self.is_specular = self.is_mirror | self.is_thick | self.is_thin
         self.ior = np.array([s.ior for s in self.surfaces], np.float64)
@@ -152,7 +170,8 @@ class RayCaster:
     @classmethod
     def from_scene(cls, scene) -> RayCaster:
         """A caster for every object of a scene: anything with ``surfaces()`` (a list of
-        :class:`Surface`) and ``material_classes``, such as :class:`lfsynth.synthesis.scene.Scene`."""
+        :class:`Surface`) and ``material_classes``, such as
+        :class:`lfsynth.synthesis.scene.Scene`."""
         return cls(scene.surfaces(), scene.material_classes)
 
     def global_face(self, surface: np.ndarray, face: np.ndarray) -> np.ndarray:
@@ -163,8 +182,6 @@ class RayCaster:
     def face_tables(self):
         """Per-triangle geometry of the specular paths (:class:`lfsynth.core.specular.FaceTables`),
         built once, on the first layer-1 view."""
-        from lfsynth.core.specular import FaceTables
-
         corners = np.concatenate([s.mesh.vertices[s.mesh.faces] for s in self.surfaces]).astype(
             np.float64
         )
@@ -183,7 +200,8 @@ class RayCaster:
     def cast(self, origins: np.ndarray, directions: np.ndarray, normals: bool = True) -> Hits:
         """First hits of rays ``origins + t * directions`` (float [N, 3] each; origins may be [3]).
 
-        ``normals=False`` skips the normals (left None), for rays whose hits need only t and surface.
+        ``normals=False`` skips the normals (left None), for rays whose hits need only t and
+        surface.
         """
         directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), directions.shape)
@@ -257,8 +275,6 @@ class RayCaster:
             out["surface"] = hits.surface.reshape(Y, X)
             out["face"] = hits.face.reshape(Y, X)
         if second_layer:
-            from lfsynth.core.specular import layer1
-
             for key, value in layer1(self, camera, v, h, origin, dirs, hits).items():
                 out[f"layer1_{key}"] = (
                     value if value.dtype == bool else value.astype(np.float32)
@@ -325,16 +341,14 @@ class RayCaster:
 
     def views(self, camera: CameraGrid, views=None, workers: int | None = None, **options):
         """Yield ``((v, h), gt)`` for ``views`` (default all, row-major), computed ``workers`` at a
-        time in threads (Embree and large numpy operations release the GIL); options as :meth:`view`."""
-        from concurrent.futures import ThreadPoolExecutor
-
+        time in threads (Embree and large numpy operations release the GIL); options as
+        :meth:`view`."""
         views = list(camera.views() if views is None else views)
         workers = workers or min(4, os.cpu_count() or 1)
         if self.is_specular.any():
             self.face_tables  # noqa: B018 - built once here, not by every thread at once
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            for vh, gt in zip(views, pool.map(lambda vh: self.view(camera, *vh, **options), views)):
-                yield vh, gt
+            yield from zip(views, pool.map(lambda vh: self.view(camera, *vh, **options), views))
 
 
 @lru_cache(maxsize=8)

@@ -26,9 +26,12 @@ import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from lfsynth.core.errors import InputError, shown, size_text
+from lfsynth.core.images import image_header, read_image, write_image
+from lfsynth.core.pfm import pfm_header, read_pfm, write_pfm
 
 GROUP = "benchmark"
 #: The benchmark's high-resolution factor.
@@ -61,7 +64,8 @@ class RegionData:
     def __post_init__(self):
         if self.stratified not in ("", *STRATIFIED):
             raise ValueError(
-                f"stratified {shown(self.stratified)}: expected '' or one of {', '.join(STRATIFIED)}"
+                f"stratified {shown(self.stratified)}: expected '' or one of "
+                f"{', '.join(STRATIFIED)}"
             )
         if self.scale < 1:
             raise ValueError(f"scale {self.scale} < 1")
@@ -185,8 +189,6 @@ def layout(group, shape: tuple[int, int]) -> dict:
     Raises:
         ValueError: an unknown member, a dataset of the wrong dtype or shape, bad attributes.
     """
-    import h5py
-
     scale = group.attrs.get("scale", HIGHRES_SCALE)
     if not (isinstance(scale, (int, np.integer)) and 1 <= scale <= 64):
         raise ValueError(f"scale {scale!r} is not an integer in 1..64")
@@ -200,7 +202,8 @@ def layout(group, shape: tuple[int, int]) -> dict:
     unknown = sorted(set(group) - set(RESOLUTIONS))
     if unknown:
         raise ValueError(
-            f"unknown member(s) {', '.join(shown(u) for u in unknown[:5])} (known: {', '.join(RESOLUTIONS)})"
+            f"unknown member(s) {', '.join(shown(u) for u in unknown[:5])} (known: "
+            f"{', '.join(RESOLUTIONS)})"
         )
     out: dict = {"data": data}
     for resolution in RESOLUTIONS:
@@ -242,9 +245,6 @@ def read_hci_folder(
     Raises:
         InputError: a file of the wrong size, an unreadable file, or a non-integer scale.
     """
-    from lfsynth.core.images import image_header, read_image
-    from lfsynth.core.pfm import pfm_header, read_pfm
-
     folder = Path(folder)
     files = sorted(p for p in folder.iterdir() if p.is_file() and _stem_of(p.name) is not None)
     if not files:
@@ -252,7 +252,8 @@ def read_hci_folder(
     if not (float(scale).is_integer() and scale >= 1):
         raise InputError(
             folder / "parameters.cfg",
-            f"depth_map_scale = {scale:g} is not a whole number >= 1, needed for the high-resolution files",
+            f"depth_map_scale = {scale:g} is not a whole number >= 1, needed for the "
+            "high-resolution files",
         )
     k = int(scale)
     lowres: dict[str, np.ndarray] = {}
@@ -264,7 +265,8 @@ def read_hci_folder(
         if tuple(declared) != expected:
             raise InputError(
                 path,
-                f"is {size_text(*declared)}, expected {size_text(*expected)} ({resolution}, depth_map_scale {k})",
+                f"is {size_text(*declared)}, expected {size_text(*expected)} ({resolution}, "
+                f"depth_map_scale {k})",
             )
         if path.suffix == ".pfm":
             data = read_pfm(path)
@@ -299,9 +301,6 @@ def _stem_of(name: str) -> tuple[str, str] | None:
 
 def write_hci_folder(data: RegionData, folder: Path) -> list[str]:
     """Write the benchmark's file names into ``folder`` (being built); the names written."""
-    from lfsynth.core.images import write_image
-    from lfsynth.core.pfm import write_pfm
-
     names = []
     for resolution in RESOLUTIONS:
         for stem, array in getattr(data, resolution).items():

@@ -6,6 +6,7 @@ Writers, readers and the validator share these tables, so the format is defined 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -76,10 +77,17 @@ REGISTERED_GT_NAMES = (
     "depth_sigma",
 )
 
-#: Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for the
-#: reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``).
-COVERAGE_ALL = "all"
-COVERAGE_REFERENCE = "reference"
+
+class Coverage(StrEnum):
+    """Attribute ``coverage`` of each GT dataset: stored for every view ([V, H, Y, X, ...]) or for
+    the reference view only ([Y, X, ...], the view in the ``/gt`` attribute ``reference_view``)."""
+
+    ALL = "all"
+    REFERENCE = "reference"
+
+
+COVERAGE_ALL = Coverage.ALL
+COVERAGE_REFERENCE = Coverage.REFERENCE
 
 
 @dataclass(frozen=True)
@@ -99,50 +107,59 @@ EXTRA_DATASETS: dict[str, ExtraSpec] = {
         np.dtype(np.float16),
         4,
         True,
-        "[V, H, Y, X] white-image weight of every decoded sample, 0 outside the micro-images (lenslet raws)",
+        "[V, H, Y, X] white-image weight of every decoded sample, 0 outside the micro-images"
+        " (lenslet raws)",
     ),
     "capture/virtual_depth": ExtraSpec(
         np.dtype(np.float32),
         2,
         False,
-        "[Y, X] virtual depth of the micro-lens each pixel of the reference view comes from (focused plenoptic raws)",
+        "[Y, X] virtual depth of the micro-lens each pixel of the reference view comes from"
+        " (focused plenoptic raws)",
     ),
     "capture/lenses": ExtraSpec(
         np.dtype(np.float64),
         2,
         False,
-        "[K, 4] micro-lens centre x, y (px), lens type, chosen patch size (px) (focused plenoptic raws)",
+        "[K, 4] micro-lens centre x, y (px), lens type, chosen patch size (px)"
+        " (focused plenoptic raws)",
     ),
 }
 
+
+class RenderKind(StrEnum):
+    """What a ``/render/<name>`` dataset holds: one value per view [V, H] or a map per view
+    [V, H, Y, X]."""
+
+    VIEW = "view"
+    IMAGE = "image"
+
+
 #: Per-view image-quality datasets of renders, ``/render/<name>``, written with each view: name ->
-#: (dtype, "view" for one value per view [V, H] or "image" for a map per view [V, H, Y, X], what).
-RENDER_DATASETS: dict[str, tuple[np.dtype, str, str]] = {
-    "spp": (np.dtype(np.int32), "view", "samples per pixel the view got (both halves)"),
+#: (dtype, :class:`RenderKind`, what).
+RENDER_DATASETS: dict[str, tuple[np.dtype, RenderKind, str]] = {
+    "spp": (np.dtype(np.int32), RenderKind.VIEW, "samples per pixel the view got (both halves)"),
     "noise_p99": (
         np.dtype(np.float32),
-        "view",
+        RenderKind.VIEW,
         "99th percentile of the view's noise map, 8-bit sRGB DN (NaN: not measured)",
     ),
     "noise_median": (
         np.dtype(np.float32),
-        "view",
+        RenderKind.VIEW,
         "median of the view's noise map, 8-bit sRGB DN (NaN: not measured)",
     ),
     "noise_map": (
         np.dtype(np.float16),
-        "image",
+        RenderKind.IMAGE,
         "per-pixel noise of the stored view, 8-bit sRGB DN",
     ),
     "denoised": (
         np.dtype(np.bool_),
-        "image",
+        RenderKind.IMAGE,
         "pixels the denoiser changed (False: the plain mean of the samples)",
     ),
 }
-
-#: JSON documents under ``/meta``.
-META_NAMES = ("scene", "render", "provenance")
 
 #: Absolute and relative tolerance of the check "stored disparity == disparity from stored depth"
 #: (float32 storage of both rounds at about 1e-7 relative).

@@ -22,7 +22,7 @@ Jacobian is singular), or implies no depth in front of the camera.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -52,19 +52,7 @@ class _Paths:
     pixel: np.ndarray
 
     def take(self, keep: np.ndarray) -> _Paths:
-        return _Paths(
-            *(
-                a[keep]
-                for a in (
-                    self.origin,
-                    self.direction,
-                    self.d_origin,
-                    self.d_direction,
-                    self.medium,
-                    self.pixel,
-                )
-            )
-        )
+        return _taken(self, keep)
 
 
 def layer1(
@@ -162,6 +150,11 @@ def _slopes(
     return slope
 
 
+def _taken(rows, keep: np.ndarray):
+    """A copy of the dataclass ``rows`` (arrays of N rows each) with the rows ``keep`` only."""
+    return type(rows)(*(getattr(rows, f.name)[keep] for f in fields(rows)))
+
+
 # ----- one interaction ---------------------------------------------------------------------------
 @dataclass
 class _Hit:
@@ -177,9 +170,7 @@ class _Hit:
     geometric: np.ndarray
 
     def take(self, keep: np.ndarray) -> _Hit:
-        return _Hit(
-            self.t[keep], self.surface[keep], self.face[keep], self.uv[keep], self.geometric[keep]
-        )
+        return _taken(self, keep)
 
     @classmethod
     def at(
@@ -252,8 +243,9 @@ def _scatter(
     offsets [N, 3] their next cast starts at (off the surface, to the side they leave to).
 
     With ``c = -d·n`` (n facing the incoming path) the reflection is ``d + 2c n``; the
-    refraction with ``eta = n_from / n_to`` (air outside every glass object) is ``eta d + (eta c - √k) n``, ``k = 1 - eta²(1 - c²)``
-    (total internal reflection where k < 0). Both are differentiated through d, n and c."""
+    refraction with ``eta = n_from / n_to`` (air outside every glass object) is
+    ``eta d + (eta c - √k) n``, ``k = 1 - eta²(1 - c²)`` (total internal reflection where k < 0).
+    Both are differentiated through d, n and c."""
     d, dd = paths.direction, paths.d_direction
     n, dn = _shading(caster, hit, x, dx, d)
     ior = caster.ior[hit.surface]

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import h5py
 import numpy as np
 
-from lfsynth.core import limits, schema
+from lfsynth.core import limits, regions, schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.errors import InputError, shown
 from lfsynth.core.hdf5 import attr_text, file_errors, is_library_error, library_message, open_h5
@@ -99,7 +99,8 @@ class _Checker:
             and not isinstance(version, (bool, np.bool_))
         ):
             self.bad(
-                f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer {schema.FORMAT_VERSION}"
+                f"root attribute 'lfsynth_format' is {shown(version)}, expected the integer "
+                f"{schema.FORMAT_VERSION}"
             )
         elif int(version) != schema.FORMAT_VERSION:
             self.bad(f"lfsynth_format is {int(version)}, expected {schema.FORMAT_VERSION}")
@@ -122,7 +123,8 @@ class _Checker:
             values = done[()]
             if not np.all(values):
                 self.bad(
-                    f"/view_complete: {int(np.count_nonzero(values))} of {values.size} views written"
+                    f"/view_complete: {int(np.count_nonzero(values))} of {values.size} "
+                    "views written"
                 )
 
     def check_camera(self) -> CameraGrid | None:
@@ -140,7 +142,8 @@ class _Checker:
                 ok = False
             elif np.shape(attrs[name]) != shape:
                 self.bad(
-                    f"/camera attribute '{name}' has shape {np.shape(attrs[name])}, expected {shape}"
+                    f"/camera attribute '{name}' has shape {np.shape(attrs[name])}, "
+                    f"expected {shape}"
                 )
                 ok = False
         if not ok:
@@ -158,7 +161,8 @@ class _Checker:
             return camera
         if not math.isclose(float(attrs["focal_length_px"]), camera.focal_length_px, rel_tol=1e-9):
             self.bad(
-                f"/camera focal_length_px {float(attrs['focal_length_px'])} != focal_length_mm*max(X,Y)/sensor_size_mm = {camera.focal_length_px}"
+                f"/camera focal_length_px {float(attrs['focal_length_px'])} != "
+                f"focal_length_mm*max(X,Y)/sensor_size_mm = {camera.focal_length_px}"
             )
         if not np.allclose(
             attrs["disparity_offset_px"], camera.disparity_offset_px, rtol=1e-9, atol=1e-12
@@ -272,7 +276,8 @@ class _Checker:
                 coverage = attr_text(ds.attrs.get("coverage"))
                 if coverage not in (schema.COVERAGE_ALL, schema.COVERAGE_REFERENCE):
                     self.bad(
-                        f"{ds.name} attribute 'coverage' is {coverage!r}, expected 'all' or 'reference'"
+                        f"{ds.name} attribute 'coverage' is {coverage!r}, expected 'all' or "
+                        "'reference'"
                     )
                     continue
                 dtype, tail = schema.GT_SPECS[name]
@@ -328,7 +333,8 @@ class _Checker:
             ds = group[name]
             if name not in schema.RENDER_DATASETS:
                 self.bad(
-                    f"/render/{shown(name)}: unknown render dataset (known: {', '.join(schema.RENDER_DATASETS)})"
+                    f"/render/{shown(name)}: unknown render dataset (known: "
+                    f"{', '.join(schema.RENDER_DATASETS)})"
                 )
                 continue
             dtype, kind, _ = schema.RENDER_DATASETS[name]
@@ -359,7 +365,9 @@ class _Checker:
             if early.any():
                 v, h = np.argwhere(early)[0]
                 self.bad(
-                    f"/render: view ({v}, {h}) stopped at {found['spp'][v, h]} spp with noise {found['noise_p99'][v, h]:.3g} DN over its target {target:g} (max_spp {max_spp})"
+                    f"/render: view ({v}, {h}) stopped at {found['spp'][v, h]} spp with "
+                    f"noise {found['noise_p99'][v, h]:.3g} DN over its target {target:g} "
+                    f"(max_spp {max_spp})"
                 )
 
     def _render_settings(self) -> dict:
@@ -374,8 +382,6 @@ class _Checker:
         """``/benchmark`` (lfsynth.core.regions): datasets at the views' size or ``scale`` times it,
         float32 ``gt_disp`` at high resolution only, uint8 masks, a known stratified scene
         (nothing is read but the attributes)."""
-        from lfsynth.core import regions
-
         group = self.f.get(regions.GROUP)
         if group is None:
             return
@@ -444,7 +450,8 @@ class _Checker:
             if not is_library_error(exc):
                 raise
             self.bad(
-                f"{ds.name} {where}: corrupt chunk, the HDF5 library cannot decode it ({library_message(exc)})"
+                f"{ds.name} {where}: corrupt chunk, the HDF5 library cannot decode it "
+                f"({library_message(exc)})"
             )
             return None
 
@@ -477,18 +484,21 @@ class _Checker:
                 continue
             if np.any(depth <= 0):
                 self.bad(
-                    f"{label}/depth {where}: {int(np.sum(depth <= 0))} pixel(s) <= 0 (depth is planar z > 0, NaN = no hit)"
+                    f"{label}/depth {where}: {int(np.sum(depth <= 0))} pixel(s) <= 0 (depth "
+                    "is planar z > 0, NaN = no hit)"
                 )
             if np.any(np.isnan(depth) != np.isnan(disparity)):
                 self.bad(f"{label}/disparity {where}: NaN where depth is not (or the reverse)")
             vertical = found.get("disparity_vertical")
             if vertical is not None and np.any(np.isnan(vertical) != np.isnan(disparity)):
                 self.bad(
-                    f"{label}/disparity_vertical {where}: NaN where disparity is not (or the reverse)"
+                    f"{label}/disparity_vertical {where}: NaN where disparity is not (or "
+                    "the reverse)"
                 )
             if np.any(valid & ~np.isfinite(depth)):
                 self.bad(
-                    f"{label}/valid {where}: {int(np.sum(valid & ~np.isfinite(depth)))} valid pixel(s) without finite depth"
+                    f"{label}/valid {where}: {int(np.sum(valid & ~np.isfinite(depth)))} "
+                    "valid pixel(s) without finite depth"
                 )
             finite = np.isfinite(depth) & np.isfinite(disparity)
             expected = camera.disparity_from_depth(depth[finite])
@@ -496,7 +506,8 @@ class _Checker:
             tol = schema.DISPARITY_ATOL_PX + schema.DISPARITY_RTOL * np.abs(expected)
             if np.any(err > tol):
                 self.bad(
-                    f"{label}/disparity {where}: differs from the conversion of depth by up to {err.max():.3g} px "
+                    f"{label}/disparity {where}: differs from the conversion of depth by up "
+                    f"to {err.max():.3g} px "
                     f"at {int(np.sum(err > tol))} pixel(s)"
                 )
         gt, read = groups[0][1], data[0].get
@@ -510,7 +521,8 @@ class _Checker:
             classes = parse_json(gt["material"].attrs.get("classes", "[]"), "", "", expect=list)
             if int(material.max()) >= len(classes):
                 self.bad(
-                    f"/gt/material {where}: value {int(material.max())} has no class (classes: {classes})"
+                    f"/gt/material {where}: value {int(material.max())} has no class "
+                    f"(classes: {classes})"
                 )
         labels = read("labels")
         if labels is not None:
@@ -518,7 +530,8 @@ class _Checker:
             unnamed = sorted(set(np.unique(labels).tolist()) - {0} - known)
             if known and unnamed:
                 self.bad(
-                    f"/gt/labels {where}: label(s) {unnamed[:5]} have no name in the 'names' attribute"
+                    f"/gt/labels {where}: label(s) {unnamed[:5]} have no name in the "
+                    "'names' attribute"
                 )
         sigma = read("depth_sigma")
         if sigma is not None and np.any(sigma < 0):

@@ -8,8 +8,9 @@ which never opens as a complete light field; running the same job again reopens 
 the views already written. A write that fails (a full disk, a quota, a file size limit) stops the
 writer at once (:class:`~lfsynth.core.outputs.WriteFailed`, one line naming the output): the
 ``.partial`` file is kept when it still opens with the views written so far (the next run
-resumes it) and removed otherwise; HDF5 writes go through :class:`~lfsynth.core.h5write.GuardedFile`,
-so the library never sees the failure and closes the file cleanly::
+resumes it) and removed otherwise; HDF5 writes go through
+:class:`~lfsynth.core.h5write.GuardedFile`, so the library never sees the failure and closes the
+file cleanly::
 
     with LightFieldWriter("out.h5", camera, gt=("depth", "normals")) as w:
         for v, h in w.pending():
@@ -29,12 +30,11 @@ from contextlib import contextmanager
 import h5py
 import numpy as np
 
-from lfsynth.core import schema
+from lfsynth.core import regions, schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.errors import InputError
 from lfsynth.core.h5write import GuardedFile, close_h5
 from lfsynth.core.hdf5 import check_in_child
-from lfsynth.core.job import LightFieldJob
 from lfsynth.core.outputs import (
     NO_ROOM,
     OutputLock,
@@ -43,20 +43,11 @@ from lfsynth.core.outputs import (
     removed_outcome,
     write_reason,
 )
+from lfsynth.core.provenance import JobRecord, json_default, library_versions
+from lfsynth.core.schema import Coverage
+from lfsynth.core.writer_layout import WriterLayout
 
 __all__ = ["LightFieldWriter", "library_versions", "partial_path"]
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of lfsynth and the libraries that shape its files (root attribute ``versions``)."""
-    from lfsynth.core import __version__
-
-    return {
-        "lfsynth": __version__,
-        "h5py": h5py.__version__,
-        "hdf5": h5py.version.hdf5_version,
-        "numpy": np.__version__,
-    }
 
 
 def _step(method):
@@ -100,7 +91,8 @@ class LightFieldWriter:
         fingerprint: JSON-serialisable settings of the job (scene, renderer, samples …) that must
             match for a partial file to be resumed; views of other settings are never mixed.
         job: the :class:`~lfsynth.core.job.LightFieldJob` this writer belongs to (its inputs, output
-            policy, provenance and timings); default a job of ``path`` alone.
+            policy, provenance and timings: a :class:`~lfsynth.core.provenance.JobRecord`);
+            default a job of ``path`` alone.
 
     Raises:
         InputError: the output policy refuses ``path`` (it exists and ``overwrite`` is False, it
@@ -133,59 +125,17 @@ class LightFieldWriter:
         compression: int = schema.GZIP_LEVEL,
         overwrite: bool = False,
         fingerprint: Mapping | None = None,
-        job: LightFieldJob | None = None,
+        job: JobRecord | None = None,
     ):
-        self.job = job if job is not None else LightFieldJob(path, overwrite=overwrite)
-        overwrite = self.job.overwrite
+        self.job = job if job is not None else JobRecord(path, overwrite=overwrite)
         self.path = self.job.out
         self.partial = partial_path(self.path)
         self.camera = camera
-        self.gt_names = _gt_list(gt)
-        self.reference_names = _gt_list(reference_gt)
-        both = set(self.gt_names) & set(self.reference_names)
-        if both:
-            raise ValueError(
-                f"GT dataset(s) {sorted(both)} declared both per view and reference-only"
-            )
-        if channels not in (1, 3, 4):
-            raise ValueError(f"channels must be 1, 3 or 4, got {channels}")
-        self.layers = sorted(int(k) for k in layers)
-        self.reference_layers = sorted(int(k) for k in reference_layers)
-        if any(k < 1 for k in self.layers + self.reference_layers):
-            raise ValueError("extra depth layers are numbered from 1")
-        if set(self.layers) & set(self.reference_layers):
-            raise ValueError("a depth layer is either per view or reference-only, not both")
-        self.layer_names = schema.LAYER_NAMES + tuple(layer_extras)
-        unknown = set(layer_extras) - set(schema.LAYER_EXTRAS)
-        if unknown:
-            raise ValueError(
-                f"unknown layer dataset(s) {sorted(unknown)}; known: {schema.LAYER_EXTRAS}"
-            )
-        self.render_names = tuple(render_datasets)
-        unknown = set(self.render_names) - set(schema.RENDER_DATASETS)
-        if unknown:
-            raise ValueError(
-                f"unknown render dataset(s) {sorted(unknown)}; known: {', '.join(schema.RENDER_DATASETS)}"
-            )
-        self.reference_view = (
-            tuple(reference_view) if reference_view is not None else camera.center_view
-        )
-        self.channels = channels
-        self.linear_dtype = None if linear_dtype is None else np.dtype(linear_dtype)
-        self.compression = int(compression)
-        self.layout = {
-            "camera": {k: np.asarray(v).tolist() for k, v in camera.to_attrs().items()},
-            "gt": self.gt_names,
-            "reference_gt": self.reference_names,
-            "layers": self.layers,
-            "reference_layers": self.reference_layers,
-            "layer_datasets": list(self.layer_names),
-            "render_datasets": list(self.render_names),
-            "reference_view": list(self.reference_view),
-            "channels": channels,
-            "linear": None if self.linear_dtype is None else self.linear_dtype.name,
-            "job": json.loads(json.dumps(fingerprint or {}, sort_keys=True, default=_json_default)),
-        }
+        self.spec = WriterLayout.declare(
+            camera, gt, reference_gt, layers, reference_layers, layer_extras, reference_view,
+            render_datasets, channels, linear_dtype, compression,
+        )  # fmt: skip
+        self.layout = self.spec.document(fingerprint)
         meta = dict(meta or {})
         if "provenance" in meta:
             self.job.provenance.update(meta.pop("provenance"))
@@ -194,26 +144,34 @@ class LightFieldWriter:
         self._failure: tuple[str, str] | None = None  # (reason, outcome) once a write failed
         self.lock = OutputLock(self.path).acquire()
         try:
-            self.job.check()  # again, now that no other writer can create the output
-            if overwrite and os.path.lexists(self.partial):
-                os.remove(self.partial)
-            try:
-                with self._writing():
-                    self.file = self._resume() or self._create(
-                        source, scene, category, meta, label_names, material_classes
-                    )
-            except OSError as exc:
-                raise InputError(
-                    self.partial,
-                    f"cannot write the light field ({exc.strerror or str(exc).splitlines()[0]})",
-                ) from None
+            self._start((source, scene, category), meta, label_names, material_classes)
         except BaseException:
             if self._guard is not None:
                 close_h5(self.file, self._guard)
             self.lock.release()
             raise
 
+    @property
+    def reference_view(self) -> tuple[int, int]:
+        """The view that reference-only GT belongs to."""
+        return self.spec.reference_view
+
     # ----- set-up -----------------------------------------------------------------------------
+    def _start(self, *skeleton) -> None:
+        """Holding the lock: check the output policy again, then resume ``OUT.partial`` or create
+        it (``skeleton``: the arguments of :meth:`WriterLayout.create` after the document)."""
+        self.job.check()  # again, now that no other writer can create the output
+        if self.job.overwrite and os.path.lexists(self.partial):
+            os.remove(self.partial)
+        try:
+            with self._writing():
+                self.file = self._resume() or self._create(*skeleton)
+        except OSError as exc:
+            raise InputError(
+                self.partial,
+                f"cannot write the light field ({exc.strerror or str(exc).splitlines()[0]})",
+            ) from None
+
     def _open(self, mode: str) -> h5py.File:
         """``OUT.partial`` as an h5py file written through a :class:`GuardedFile` (``"w"``: a
         new file, ``"r+"``: the existing one)."""
@@ -237,7 +195,7 @@ class LightFieldWriter:
             )
             os.remove(self.partial)
             return None
-        same = f.attrs.get("writer_layout") == json.dumps(self.layout, sort_keys=True)
+        same = f.attrs.get("writer_layout") == self.layout
         if same and "view_complete" in f:
             return f
         close_h5(f, self._guard)
@@ -247,104 +205,10 @@ class LightFieldWriter:
         os.remove(self.partial)
         return None
 
-    def _create(self, source, scene, category, meta, label_names, material_classes) -> h5py.File:
-        cam = self.camera
-        V, H = cam.grid
-        Y, X = cam.resolution
+    def _create(self, *skeleton) -> h5py.File:
         f = self._open("w")
-        f.attrs.update(
-            {
-                "lfsynth_format": schema.FORMAT_VERSION,
-                "convention": schema.CONVENTION,
-                "source": source,
-                "scene": scene,
-                "category": category,
-                "created": "",
-                "versions": json.dumps(library_versions(), sort_keys=True),
-                "complete": False,
-                "writer_layout": json.dumps(self.layout, sort_keys=True),
-            }
-        )
-        group = f.create_group("camera")
-        group.attrs.update(cam.to_attrs())
-        group.create_dataset("K", data=cam.Ks())
-        group.create_dataset("world_from_camera", data=cam.world_from_cameras())
-        self._pixels(f, "views", (V, H, Y, X, self.channels), np.uint8, image_ndim=3)
-        if self.linear_dtype is not None:
-            self._pixels(f, "views_linear", (V, H, Y, X, 3), self.linear_dtype, image_ndim=3)
-        f.create_dataset("view_complete", data=np.zeros((V, H), dtype=bool))
-        if self.gt_names or self.reference_names or self.layers or self.reference_layers:
-            gt = f.create_group("gt")
-            gt.attrs["reference_view"] = np.array(self.reference_view, dtype=np.int64)
-            gt.attrs["reference_written"] = not (self.reference_names or self.reference_layers)
-            for names, coverage in (
-                (self.gt_names, schema.COVERAGE_ALL),
-                (self.reference_names, schema.COVERAGE_REFERENCE),
-            ):
-                for name in names:
-                    ds = self._gt_dataset(gt, name, coverage)
-                    if name == "labels":
-                        ds.attrs["names"] = json.dumps(
-                            {str(k): str(n) for k, n in (label_names or {}).items()}, sort_keys=True
-                        )
-                    if name == "material":
-                        ds.attrs["classes"] = json.dumps(list(material_classes))
-            for ks, coverage in (
-                (self.layers, schema.COVERAGE_ALL),
-                (self.reference_layers, schema.COVERAGE_REFERENCE),
-            ):
-                for k in ks:
-                    layer = gt.create_group(f"layers/{k}")
-                    for name in self.layer_names:
-                        self._gt_dataset(layer, name, coverage)
-        if self.render_names:
-            render = f.create_group("render")
-            for name in self.render_names:
-                dtype, kind, _ = schema.RENDER_DATASETS[name]
-                if kind == "image":
-                    self._pixels(render, name, (V, H, Y, X), dtype)
-                else:
-                    render.create_dataset(
-                        name,
-                        shape=(V, H),
-                        dtype=dtype,
-                        fillvalue=np.nan if dtype.kind == "f" else 0,
-                    )
-        meta_group = f.create_group("meta")
-        for name, doc in meta.items():
-            meta_group.create_dataset(name, data=json.dumps(doc, default=_json_default))
-        f.flush()
+        self.spec.create(f, self.layout, *skeleton)
         return f
-
-    def _gt_dataset(self, group: h5py.Group, name: str, coverage: str) -> h5py.Dataset:
-        dtype, tail = schema.GT_SPECS[name]
-        lead = self.camera.grid if coverage == schema.COVERAGE_ALL else ()
-        ds = self._pixels(
-            group, name, (*lead, *self.camera.resolution, *tail), dtype, image_ndim=2 + len(tail)
-        )
-        ds.attrs["coverage"] = coverage
-        return ds
-
-    def _pixels(
-        self, group: h5py.Group, name: str, shape: tuple, dtype, image_ndim: int = 2
-    ) -> h5py.Dataset:
-        """A dataset chunked one image (the last ``image_ndim`` axes) per chunk, gzip-compressed.
-
-        Float datasets are filled with NaN, so pixels never written read as "no value".
-        """
-        dtype = np.dtype(dtype)
-        chunks = (1,) * (len(shape) - image_ndim) + tuple(shape[-image_ndim:])
-        kwargs = {}
-        if self.compression > 0:
-            kwargs = {
-                "compression": "gzip",
-                "compression_opts": self.compression,
-                "shuffle": dtype.itemsize > 1,
-            }
-        fill = np.nan if dtype.kind == "f" else 0
-        return group.create_dataset(
-            name, shape=shape, dtype=dtype, chunks=chunks, fillvalue=fill, **kwargs
-        )
 
     # ----- failed writes ----------------------------------------------------------------------
     @contextmanager
@@ -383,7 +247,10 @@ class LightFieldWriter:
                 if getattr(error, "errno", None) in NO_ROOM
                 else "once the problem is fixed"
             )
-            outcome = f"the {kept} of {total} views written so far are kept in {self.partial}; run the same command again {again}: it resumes them"
+            outcome = (
+                f"the {kept} of {total} views written so far are kept in {self.partial}; "
+                f"run the same command again {again}: it resumes them"
+            )
         else:
             try:
                 os.remove(self.partial)
@@ -404,7 +271,7 @@ class LightFieldWriter:
                 self.partial
             )  # what a failed flush left may be corrupt: a crash stays there
             with h5py.File(self.partial, "r") as f:
-                if f.attrs.get("writer_layout") != json.dumps(self.layout, sort_keys=True):
+                if f.attrs.get("writer_layout") != self.layout:
                     return 0
                 done = np.asarray(f["view_complete"][()], dtype=bool)
                 if done.shape != tuple(self.camera.grid):
@@ -473,26 +340,27 @@ class LightFieldWriter:
         image = np.asarray(image)
         if image.ndim == 2:
             image = image[..., None]
-        expected = (*self.camera.resolution, self.channels)
+        expected = (*self.camera.resolution, self.spec.channels)
         if image.shape != expected or image.dtype != np.uint8:
             raise ValueError(
                 f"view ({v}, {h}): image is {image.dtype} {image.shape}, expected uint8 {expected}"
             )
         self.file["views"][v, h] = image
         if linear is not None:
-            if self.linear_dtype is None:
+            if self.spec.linear_dtype is None:
                 raise ValueError(
                     "linear radiance given but the writer was made without linear_dtype"
                 )
-            self.file["views_linear"][v, h] = np.asarray(linear, dtype=self.linear_dtype)
-        self._write_gt((v, h), self.gt_names, self.layers, gt, layers or {})
+            self.file["views_linear"][v, h] = np.asarray(linear, dtype=self.spec.linear_dtype)
+        self._write_gt((v, h), self.spec.gt_names, self.spec.layers, gt, layers or {})
         render = dict(render or {})
-        missing = [name for name in self.render_names if name not in render]
-        if missing or set(render) - set(self.render_names):
+        missing = [name for name in self.spec.render_names if name not in render]
+        if missing or set(render) - set(self.spec.render_names):
             raise ValueError(
-                f"view ({v}, {h}): render datasets {sorted(render)}, declared {list(self.render_names)}"
+                f"view ({v}, {h}): render datasets {sorted(render)}, "
+                f"declared {list(self.spec.render_names)}"
             )
-        for name in self.render_names:
+        for name in self.spec.render_names:
             self.file["render"][name][v, h] = render[name]
         self.file.flush()
         self.file["view_complete"][v, h] = True
@@ -501,9 +369,9 @@ class LightFieldWriter:
     @_step
     def write_reference_gt(self, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
         """Write the reference-only GT (``reference_gt``, ``reference_layers``), [Y, X] arrays."""
-        if not (self.reference_names or self.reference_layers):
+        if not (self.spec.reference_names or self.spec.reference_layers):
             raise ValueError("no reference-only GT was declared (reference_gt=, reference_layers=)")
-        self._write_gt((), self.reference_names, self.reference_layers, gt, layers or {})
+        self._write_gt((), self.spec.reference_names, self.spec.reference_layers, gt, layers or {})
         self.file.flush()
         self.file["gt"].attrs["reference_written"] = True
         self.file.flush()
@@ -516,7 +384,7 @@ class LightFieldWriter:
         gt: Mapping,
         layers: Mapping[int, Mapping],
     ) -> None:
-        v, h = index if index else self.reference_view
+        v, h = index if index else self.spec.reference_view
         gt = dict(gt)
         unknown = set(gt) - set(names)
         if unknown:
@@ -539,10 +407,10 @@ class LightFieldWriter:
         for k, data in layers.items():
             data = self._complete_depth(dict(data))
             group = self.file["gt/layers"][str(k)]
-            missing = [name for name in self.layer_names if name not in data]
+            missing = [name for name in self.spec.layer_names if name not in data]
             if missing:
                 raise ValueError(f"view ({v}, {h}): layer {k} dataset(s) {missing} not given")
-            for name in self.layer_names:
+            for name in self.spec.layer_names:
                 self._put(group[name], index, data[name], f"layer {k} {name}")
 
     def _complete_depth(self, gt: dict) -> dict:
@@ -582,8 +450,8 @@ class LightFieldWriter:
         kwargs = {}
         if spec.per_view:
             kwargs["chunks"] = (1, 1, *data.shape[2:])
-        if self.compression > 0 and data.size:
-            kwargs.update(compression="gzip", compression_opts=self.compression)
+        if self.spec.compression > 0 and data.size:
+            kwargs.update(compression="gzip", compression_opts=self.spec.compression)
         self.file.create_dataset(name, data=data, **kwargs)
         self.file.flush()
 
@@ -591,9 +459,7 @@ class LightFieldWriter:
     def write_benchmark(self, data) -> None:
         """Write (or replace) ``/benchmark``: the high-resolution GT and region masks of a
         :class:`lfsynth.core.regions.RegionData`, compressed like the views."""
-        from lfsynth.core import regions
-
-        regions.write(self.file, data, self.compression)
+        regions.write(self.file, data, self.spec.compression)
         self.file.flush()
 
     @_step
@@ -601,7 +467,7 @@ class LightFieldWriter:
         """Layer-0 GT ``name`` of view ``(v, h)`` as written so far (a dataset covering every
         view, or the reference view's)."""
         ds = self.file["gt"][name]
-        return ds[v, h] if ds.attrs.get("coverage") == schema.COVERAGE_ALL else ds[()]
+        return ds[v, h] if ds.attrs.get("coverage") == Coverage.ALL else ds[()]
 
     @_step
     def read_view(self, v: int, h: int) -> np.ndarray:
@@ -619,7 +485,7 @@ class LightFieldWriter:
         group = self.file["meta"]
         if name in group:
             del group[name]
-        group.create_dataset(name, data=json.dumps(doc, default=_json_default))
+        group.create_dataset(name, data=json.dumps(doc, default=json_default))
 
     # ----- completion -------------------------------------------------------------------------
     def finalize(self) -> str:
@@ -642,7 +508,7 @@ class LightFieldWriter:
             group.create_dataset(
                 "provenance",
                 data=json.dumps(
-                    {**self.job.provenance, "job": self.job.record()}, default=_json_default
+                    {**self.job.provenance, "job": self.job.record()}, default=json_default
                 ),
             )
             self.file.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -705,26 +571,3 @@ class LightFieldWriter:
             self.discard()
         else:
             self.close()
-
-
-def _gt_list(names: Iterable[str]) -> list[str]:
-    """Declared GT names, with disparity and valid added beside depth; unknown names raise."""
-    names = list(dict.fromkeys(names))
-    if "depth" in names:
-        names += [n for n in ("disparity", "valid") if n not in names]
-    unknown = [n for n in names if n not in schema.GT_SPECS or n in schema.LAYER_EXTRAS]
-    if unknown:
-        raise ValueError(
-            f"unknown ground-truth dataset(s): {unknown}; known: {[n for n in schema.GT_SPECS if n not in schema.LAYER_EXTRAS]}"
-        )
-    return names
-
-
-def _json_default(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return str(value)
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

@@ -2,7 +2,8 @@
 plain folders of views and Lytro ESLF images (import only), PFM.
 
 Each format module has ``import_<format>(src, out_path, ...)`` writing an lfsynth light field and
-``export_<format>(lf, dst, ...)`` writing the format from an opened :class:`~lfsynth.LightField`.
+``export_<format>(lf, dst, ...)`` writing the format from an opened :class:`~lfsynth.LightField`,
+registered by format name (:mod:`lfsynth.interop.formats`: :func:`importer`, :func:`exporter`).
 :func:`detect_format` tells the format of a path.
 """
 
@@ -13,5 +14,27 @@ from lfsynth.interop.detect import (
     export_lightfield,
     import_lightfield,
 )
+from lfsynth.interop.formats import (
+    Format,
+    exporter,
+    exporter_names,
+    importer,
+    importer_names,
+    register_exporter,
+    register_importer,
+)
 
-__all__ = ["FORMATS", "IMPORT_FORMATS", "detect_format", "export_lightfield", "import_lightfield"]
+__all__ = [
+    "FORMATS",
+    "IMPORT_FORMATS",
+    "Format",
+    "detect_format",
+    "export_lightfield",
+    "exporter",
+    "exporter_names",
+    "import_lightfield",
+    "importer",
+    "importer_names",
+    "register_exporter",
+    "register_importer",
+]

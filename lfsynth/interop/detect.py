@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 import h5py
@@ -11,25 +10,29 @@ import h5py
 from lfsynth.core.errors import InputError
 from lfsynth.core.hdf5 import file_errors, open_h5
 from lfsynth.core.lightfield import LightField
-from lfsynth.interop import folder, hci2013, hci2016, stanford
+from lfsynth.interop import folder, formats, hci2013, hci2016, stanford
+from lfsynth.interop.formats import Format
+
+for _name, _import in (
+    (Format.HCI2016, hci2016.import_hci2016),
+    (Format.HCI2013, hci2013.import_hci2013),
+    (Format.STANFORD, stanford.import_stanford),
+    (Format.FOLDER, folder.import_folder),
+    (Format.ESLF, folder.import_eslf),
+):
+    formats.register_importer(_name)(_import)
+for _name, _export in (
+    (Format.HCI2016, hci2016.export_hci2016),
+    (Format.HCI2013, hci2013.export_hci2013),
+    (Format.STANFORD, stanford.export_stanford),
+):
+    formats.register_exporter(_name)(_export)
+del _name, _import, _export
 
 #: Formats that ``lfsynth export`` writes.
-FORMATS = ("hci2016", "hci2013", "stanford")
+FORMATS = formats.exporter_names()
 #: Formats that ``lfsynth import`` reads: those, plain folders of views and Lytro ESLF images.
-IMPORT_FORMATS = FORMATS + ("folder", "eslf")
-
-IMPORTERS: dict[str, Callable] = {
-    "hci2016": hci2016.import_hci2016,
-    "hci2013": hci2013.import_hci2013,
-    "stanford": stanford.import_stanford,
-    "folder": folder.import_folder,
-    "eslf": folder.import_eslf,
-}
-EXPORTERS: dict[str, Callable] = {
-    "hci2016": hci2016.export_hci2016,
-    "hci2013": hci2013.export_hci2013,
-    "stanford": stanford.export_stanford,
-}
+IMPORT_FORMATS = formats.importer_names()
 
 
 def detect_format(path: str | os.PathLike) -> str:
@@ -44,19 +47,21 @@ def detect_format(path: str | os.PathLike) -> str:
         raise InputError(p, "no such file or folder")
     if p.is_dir():
         if (p / hci2016.CFG_NAME).is_file():
-            return "hci2016"
+            return Format.HCI2016.value
         if stanford.scan_folder(p):
-            return "stanford"
+            return Format.STANFORD.value
         if any(folder.scan(p, pattern) for _, pattern in folder.LAYOUTS):
-            return "folder"
+            return Format.FOLDER.value
         raise InputError(
             p,
-            "folder is neither an HCI 2016 scene (parameters.cfg), a Stanford archive folder (out_RR_CC_*.png) nor views named R_C.png or NNNN_RR_CC.png (name others with --format folder --pattern)",
+            "folder is neither an HCI 2016 scene (parameters.cfg), a Stanford archive folder "
+            "(out_RR_CC_*.png) nor views named R_C.png or NNNN_RR_CC.png (name others with "
+            "--format folder --pattern)",
         )
     if _is_hdf5(p):
         with open_h5(p) as f, file_errors(os.fspath(p)):
             if "LF" in f and "focalLength" in f.attrs:
-                return "hci2013"
+                return Format.HCI2013.value
             if "lfsynth_format" in f.attrs:
                 raise InputError(p, "is already an lfsynth light field")
         raise InputError(
@@ -64,7 +69,8 @@ def detect_format(path: str | os.PathLike) -> str:
         )
     raise InputError(
         p,
-        "not a light-field format lfsynth detects (HCI 2016 folder, HCI 2013 lf.h5, Stanford folder, folder of views; an ESLF image needs --format eslf)",
+        "not a light-field format lfsynth detects (HCI 2016 folder, HCI 2013 lf.h5, Stanford "
+        "folder, folder of views; an ESLF image needs --format eslf)",
     )
 
 
@@ -81,14 +87,9 @@ def import_lightfield(
     src: str | os.PathLike, out_path: str | os.PathLike, fmt: str | None = None, **options
 ) -> str:
     """Import ``src`` (format ``fmt`` or detected) into an lfsynth light field at ``out_path``."""
-    fmt = fmt or detect_format(src)
-    if fmt not in IMPORTERS:
-        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(IMPORT_FORMATS)}")
-    return IMPORTERS[fmt](src, out_path, **options)
+    return formats.importer(fmt or detect_format(src))(src, out_path, **options)
 
 
 def export_lightfield(lf: LightField, fmt: str, dst: str | os.PathLike, **options) -> str:
     """Write the opened light field ``lf`` in format ``fmt`` at ``dst``."""
-    if fmt not in EXPORTERS:
-        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
-    return EXPORTERS[fmt](lf, dst, **options)
+    return formats.exporter(fmt)(lf, dst, **options)

@@ -1,9 +1,11 @@
-"""Plain folders of views, and Lytro ESLF images (interleaved sub-aperture views), as lfsynth light fields.
+"""Plain folders of views, and Lytro ESLF images (interleaved sub-aperture views), as lfsynth
+light fields.
 
 **Folders.** One image per view, its grid row and column in the file name. The common layouts
 are detected (:data:`LAYOUTS`): ``R_C.png`` as HCI 2013 releases ship their views,
-``NNNN_RR_CC.png`` as decoded Lytro sets are published; ``--pattern`` names another with the fields ``{row}``, ``{col}`` and
-``{index}`` (any other text literal, e.g. ``'view_{row}-{col}.tif'``). Indices may start anywhere
+``NNNN_RR_CC.png`` as decoded Lytro sets are published; ``--pattern`` names another with the
+fields ``{row}``, ``{col}`` and ``{index}`` (any other text literal, e.g.
+``'view_{row}-{col}.tif'``). Indices may start anywhere
 (0- or 1-based, or a subset such as a 7×7 crop of a 17×17 archive starting at row 5): the
 grid runs from the smallest row and column found, row → ``v`` (down), column → ``h`` (right), as
 lfsynth's camera grid; ``first`` states the index the full grid starts at (recorded, and checked:
@@ -40,13 +42,16 @@ LAYOUTS = (
     ("index_row_col", "{index}_{row}_{col}.{ext}"),
     ("row_col", "{row}_{col}.{ext}"),
 )
+#: The camera options a folder or ESLF import takes on trust (recorded in its provenance).
+ASSUMED = ("focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm")
 IMAGE_EXTENSIONS = ("png", "tif", "tiff", "jpg", "jpeg", "bmp")
-_NUMBER = r"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
+#: A number in a file name (an optional sign, digits, an optional fraction and exponent).
+NUMBER = r"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
 
 
 def pattern_regex(pattern: str) -> re.Pattern:
-    """The regular expression of a file-name pattern with ``{row}``, ``{col}``, ``{index}`` (digits),
-    ``{y}``, ``{x}`` (numbers) and ``{ext}`` (an image extension); other text is literal.
+    """The regular expression of a file-name pattern with ``{row}``, ``{col}``, ``{index}``
+    (digits), ``{y}``, ``{x}`` (numbers) and ``{ext}`` (an image extension); other text is literal.
 
     Raises:
         InputError: a pattern without ``{row}`` and ``{col}``, or with an unknown field.
@@ -56,7 +61,8 @@ def pattern_regex(pattern: str) -> re.Pattern:
     if unknown:
         raise InputError(
             "--pattern",
-            f"{pattern!r}: unknown field(s) {', '.join('{' + f + '}' for f in unknown)} (row, col, index, y, x, ext)",
+            f"{pattern!r}: unknown field(s) {', '.join('{' + f + '}' for f in unknown)} (row, "
+            "col, index, y, x, ext)",
         )
     if "row" not in fields or "col" not in fields or len(fields) != len(set(fields)):
         raise InputError("--pattern", f"{pattern!r}: a pattern names {{row}} and {{col}} once each")
@@ -66,7 +72,7 @@ def pattern_regex(pattern: str) -> re.Pattern:
         if field in ("row", "col", "index"):
             out += rf"(?P<{field}>\d+)"
         elif field in ("y", "x"):
-            out += rf"(?P<{field}>{_NUMBER})"
+            out += rf"(?P<{field}>{NUMBER})"
         elif field == "ext":
             out += r"(?P<ext>" + "|".join(IMAGE_EXTENSIONS) + ")"
     return re.compile(f"^{out}$", re.I)
@@ -133,7 +139,8 @@ def grid_of(
         ]
         raise InputError(
             folder,
-            f"{len(missing)} of {V * H} views of the {V}x{H} grid (rows {r0}-{r0 + V - 1}, columns {c0}-{c0 + H - 1}) missing, e.g. row {missing[0][0]}, column {missing[0][1]}",
+            f"{len(missing)} of {V * H} views of the {V}x{H} grid (rows {r0}-{r0 + V - 1}, "
+            f"columns {c0}-{c0 + H - 1}) missing, e.g. row {missing[0][0]}, column {missing[0][1]}",
         )
     return r0, c0, V, H
 
@@ -155,7 +162,8 @@ def check_sizes(found: dict) -> tuple[int, int, int]:
         if this != expected:
             raise InputError(
                 path,
-                f"is {size_text(*this[:2])} with {this[2]} channel(s), {paths[0].name} is {size_text(*expected[:2])} with {expected[2]}",
+                f"is {size_text(*this[:2])} with {this[2]} channel(s), {paths[0].name} is "
+                f"{size_text(*expected[:2])} with {expected[2]}",
             )
     return expected
 
@@ -164,7 +172,9 @@ def _camera(
     folder, grid, resolution, focal_length_mm, sensor_size_mm, focus_distance_m, baseline_mm
 ) -> CameraGrid:
     warnings.warn(
-        f"{folder}: the views carry no intrinsics or baseline; assuming {focal_length_mm:g} mm on a {sensor_size_mm:g} mm sensor, a {baseline_mm:g} mm baseline, zero disparity at {focus_distance_m:g} m"
+        f"{folder}: the views carry no intrinsics or baseline; assuming {focal_length_mm:g} mm on "
+        f"a {sensor_size_mm:g} mm sensor, a {baseline_mm:g} mm baseline, zero disparity at "
+        f"{focus_distance_m:g} m"
     )
     try:
         return CameraGrid(
@@ -222,7 +232,7 @@ def import_folder(
             "first_col": c0,
             "grid_starts_at": first,
             "subset": first is not None and (r0, c0) != (first, first),
-            "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"],
+            "assumed": list(ASSUMED),
         }
     }
     with job.writer(
@@ -239,7 +249,8 @@ def import_folder(
             if image.shape != (Y, X, C):
                 raise InputError(
                     path,
-                    f"decodes to {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), not {size_text(Y, X)} with {C}",
+                    f"decodes to {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), "
+                    f"not {size_text(Y, X)} with {C}",
                 )
             writer.write_view(v, h, to_uint8(image[..., :3] if C == 4 else image, path))
             if on_view:
@@ -275,7 +286,8 @@ def import_eslf(
     if not (isinstance(keep, int) and 1 <= keep <= views and (views - keep) % 2 == 0):
         raise InputError(
             "--central",
-            f"{keep}: between 1 and {views}, with as many views dropped on each side ({views} - central even)",
+            f"{keep}: between 1 and {views}, with as many views dropped on each side ({views} - "
+            "central even)",
         )
     height, width, channels = image_header(path)
     if height % views or width % views:
@@ -296,7 +308,7 @@ def import_eslf(
             "source": str(path.resolve()),
             "views_interleaved": views,
             "central": keep,
-            "assumed": ["focal_length_mm", "sensor_size_mm", "focus_distance_m", "baseline_mm"],
+            "assumed": list(ASSUMED),
         }
     }
     C = 1 if channels == 1 else 3

@@ -26,6 +26,7 @@ from lfsynth.core.job import LightFieldJob
 from lfsynth.core.lightfield import LightField, open_h5
 from lfsynth.core.outputs import atomic_output
 from lfsynth.core.schema import GZIP_LEVEL
+from lfsynth.interop.formats import Format, imported_provenance
 
 REQUIRED_ATTRS = ("yRes", "xRes", "vRes", "hRes", "focalLength", "dH")
 #: Kept verbatim in provenance and written back on export.
@@ -144,12 +145,14 @@ def camera_of(attrs: dict, src: str) -> CameraGrid:
     if "camDistance" in numeric and not numeric["camDistance"] > 0:
         raise InputError(
             src,
-            f"root attribute camDistance = {numeric['camDistance']:g} is the focus distance and must be > 0",
+            f"root attribute camDistance = {numeric['camDistance']:g} is the focus distance and "
+            "must be > 0",
         )
     if "camDistance" not in numeric and numeric.get("shift", 0.0) < 0:
         raise InputError(
             src,
-            f"root attribute shift = {numeric['shift']:g} puts the zero-disparity plane behind the cameras (expected shift >= 0)",
+            f"root attribute shift = {numeric['shift']:g} puts the zero-disparity plane behind "
+            "the cameras (expected shift >= 0)",
         )
     try:
         return CameraGrid.from_hci2013(numeric)
@@ -158,7 +161,8 @@ def camera_of(attrs: dict, src: str) -> CameraGrid:
 
 
 def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[str, Callable]]:
-    """``{layer: (coverage, read(view or None) -> {depth, valid})}`` from the GT datasets present."""
+    """``{layer: (coverage, read(view or None) -> {depth, valid})}`` from the GT datasets
+    present."""
     if "GT_DEPTH_FOREGROUND" in f:
         sources = {0: "GT_DEPTH_FOREGROUND"}
         if "GT_DEPTH_BACKGROUND" in f:
@@ -179,7 +183,8 @@ def _gt_layers(f: h5py.File, camera: CameraGrid, src: str) -> dict[int, tuple[st
         else:
             raise InputError(
                 src,
-                f"{name} has shape {ds.shape}, expected {(*camera.grid, *camera.resolution)} or {camera.resolution}",
+                f"{name} has shape {ds.shape}, expected {(*camera.grid, *camera.resolution)} or "
+                f"{camera.resolution}",
             )
         mask = f.get(name + "_MASK")
         if mask is not None and (
@@ -217,11 +222,7 @@ def export_hci2013(
     Written under a temporary name and renamed when complete.
     """
     camera = lf.camera
-    original = (
-        lf.meta("provenance").get("attrs", {})
-        if lf.meta("provenance").get("format") == "hci2013"
-        else {}
-    )
+    original = imported_provenance(lf, Format.HCI2013).get("attrs", {})
     with atomic_output(dst, overwrite=overwrite, inputs=[lf.path]) as tmp, h5_output(tmp) as f:
         attrs = camera.to_hci2013()
         attrs["channels"] = lf.shape[4]
@@ -253,26 +254,17 @@ def export_hci2013(
                 depth, valid = lf.gt_all("depth", layer), lf.gt_all("valid", layer)
             else:
                 depth, valid = lf.gt("depth", layer=layer), lf.gt("valid", layer=layer)
-            f.create_dataset(
-                name, data=depth.astype(np.float32), compression="gzip", compression_opts=GZIP_LEVEL
-            )
-            f.create_dataset(
-                name + "_MASK",
-                data=valid.astype(np.uint8),
-                compression="gzip",
-                compression_opts=GZIP_LEVEL,
-            )
+            _write_depth(f, name, depth, valid)
             if two_layer and layer == 0:
-                f.create_dataset(
-                    "GT_DEPTH",
-                    data=depth.astype(np.float32),
-                    compression="gzip",
-                    compression_opts=GZIP_LEVEL,
-                )
-                f.create_dataset(
-                    "GT_DEPTH_MASK",
-                    data=valid.astype(np.uint8),
-                    compression="gzip",
-                    compression_opts=GZIP_LEVEL,
-                )
+                _write_depth(f, "GT_DEPTH", depth, valid)
     return os.fspath(dst)
+
+
+def _write_depth(f: h5py.File, name: str, depth: np.ndarray, valid: np.ndarray) -> None:
+    """Datasets ``name`` (float32 depth) and ``name_MASK`` (uint8 0/1), gzip-compressed."""
+    f.create_dataset(
+        name, data=depth.astype(np.float32), compression="gzip", compression_opts=GZIP_LEVEL
+    )
+    f.create_dataset(
+        name + "_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=GZIP_LEVEL
+    )

@@ -32,6 +32,7 @@ from lfsynth.core.outputs import atomic_output
 from lfsynth.core.paths import check_links
 from lfsynth.core.pfm import read_pfm, write_pfm
 from lfsynth.core.schema import GZIP_LEVEL
+from lfsynth.interop.formats import Format, imported_provenance
 
 CFG_NAME = "parameters.cfg"
 #: Largest parameters.cfg read (the benchmark's own are under 1 KB).
@@ -154,43 +155,17 @@ def import_hci2016(
     job = LightFieldJob(out_path, inputs=[folder], overwrite=overwrite, command="import hci2016")
     check_links(folder, "HCI 2016 folder")
     raw, values = read_cfg(folder / CFG_NAME)
-    try:
-        camera = CameraGrid.from_hci2016(values)
-    except ValueError as exc:
-        raise InputError(folder / CFG_NAME, str(exc)) from None
-    V, H = camera.grid
-    limits.check_total_pixels(
-        folder / CFG_NAME, V * H * camera.resolution[0] * camera.resolution[1], V * H, "views"
-    )
-    names = [view_name(i) for i in range(V * H)]
-    missing = [n for n in names if not (folder / n).is_file()]
-    if missing:
-        raise InputError(
-            folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}"
-        )
-    for name in names:  # every view's header before anything is written
-        height, width, _ = image_header(folder / name)
-        if (height, width) != camera.resolution:
-            raise InputError(
-                folder / name,
-                f"is {size_text(height, width)}, expected {size_text(*camera.resolution)} from {CFG_NAME}",
-            )
-    gt = _read_gt(folder, camera, raw)
+    camera = _camera_of(folder, values)
+    names = _check_views(folder, camera)
+    gt = _read_gt(folder, camera)
     per_view = gt.pop("per_view")
-    scene = raw.get("meta", {}).get("scene", folder.name)
-    benchmark = regions.read_hci_folder(
-        folder,
-        camera.resolution,
-        values.get("depth_map_scale", regions.HIGHRES_SCALE),
-        raw.get("meta", {}).get("stratified", scene),
-    )
-    if benchmark is not None:
-        benchmark.foreground_disparity = values.get("foreground_disparity", math.nan)
-        benchmark.background_disparity = values.get("background_disparity", math.nan)
+    cfg_meta = raw.get("meta", {})
+    scene = cfg_meta.get("scene", folder.name)
+    benchmark = _read_benchmark(folder, camera, values, cfg_meta.get("stratified", scene))
     first = read_image(folder / names[0])
     channels = first.shape[2]
     meta = {
-        "scene": {"name": raw.get("meta", {}).get("scene", folder.name)},
+        "scene": {"name": scene},
         "provenance": {"format": "hci2016", "source": str(folder.resolve()), "cfg": raw},
     }
     with job.writer(
@@ -199,8 +174,8 @@ def import_hci2016(
         reference_gt=gt["reference_names"],
         channels=channels,
         source="hci2016",
-        scene=raw.get("meta", {}).get("scene", folder.name),
-        category=raw.get("meta", {}).get("category", ""),
+        scene=scene,
+        category=cfg_meta.get("category", ""),
         meta=meta,
         label_names=gt.get("label_names"),
         compression=compression,
@@ -208,17 +183,9 @@ def import_hci2016(
         if writer.reference_pending:
             writer.write_reference_gt(**gt["reference"])
         for v, h in writer.pending():
-            path = folder / names[v * H + h]
+            path = folder / names[v * camera.H + h]
             image = first if (v, h) == (0, 0) else read_image(path)
-            if image.shape[:2] != camera.resolution:
-                raise InputError(
-                    path,
-                    f"is {size_text(*image.shape[:2])}, expected {size_text(*camera.resolution)} from {CFG_NAME}",
-                )
-            if image.shape[2] != channels:
-                raise InputError(path, f"has {image.shape[2]} channels, {names[0]} has {channels}")
-            if image.dtype != np.uint8:
-                raise InputError(path, f"is {image.dtype}, HCI 2016 views are 8-bit")
+            _check_view(path, image, camera, names[0], channels)
             writer.write_view(v, h, image, **per_view(v, h))
             if on_view:
                 on_view(v, h)
@@ -227,81 +194,115 @@ def import_hci2016(
     return job.out
 
 
+def _camera_of(folder: Path, values: dict[str, float]) -> CameraGrid:
+    """The camera grid of a cfg's numeric values, its total pixel count checked."""
+    try:
+        camera = CameraGrid.from_hci2016(values)
+    except ValueError as exc:
+        raise InputError(folder / CFG_NAME, str(exc)) from None
+    V, H = camera.grid
+    limits.check_total_pixels(
+        folder / CFG_NAME, V * H * camera.resolution[0] * camera.resolution[1], V * H, "views"
+    )
+    return camera
+
+
+def _check_size(path: Path, shape: tuple[int, ...], camera: CameraGrid, whence: str = "") -> None:
+    """InputError unless ``shape[:2]`` is the camera's image size (``whence``: where the
+    expected size comes from, appended to the message)."""
+    if tuple(shape[:2]) != camera.resolution:
+        raise InputError(
+            path, f"is {size_text(*shape[:2])}, expected {size_text(*camera.resolution)}{whence}"
+        )
+
+
+def _check_views(folder: Path, camera: CameraGrid) -> list[str]:
+    """The view file names, every one present and its header of the cfg's size (before anything
+    is written)."""
+    V, H = camera.grid
+    names = [view_name(i) for i in range(V * H)]
+    missing = [n for n in names if not (folder / n).is_file()]
+    if missing:
+        raise InputError(
+            folder, f"{len(missing)} of {V * H} views missing, e.g. {', '.join(missing[:3])}"
+        )
+    for name in names:
+        _check_size(folder / name, image_header(folder / name), camera, f" from {CFG_NAME}")
+    return names
+
+
+def _check_view(path: Path, image: np.ndarray, camera: CameraGrid, first: str, channels: int):
+    """InputError unless a decoded view is 8-bit, of the cfg's size and of the first view's
+    channel count."""
+    _check_size(path, image.shape, camera, f" from {CFG_NAME}")
+    if image.shape[2] != channels:
+        raise InputError(path, f"has {image.shape[2]} channels, {first} has {channels}")
+    if image.dtype != np.uint8:
+        raise InputError(path, f"is {image.dtype}, HCI 2016 views are 8-bit")
+
+
+def _read_benchmark(folder: Path, camera: CameraGrid, values: dict[str, float], stratified: str):
+    """The benchmark's evaluation data of the folder (:func:`lfsynth.core.regions.read_hci_folder`)
+    with the cfg's layer disparities, or None."""
+    benchmark = regions.read_hci_folder(
+        folder,
+        camera.resolution,
+        values.get("depth_map_scale", regions.HIGHRES_SCALE),
+        stratified,
+    )
+    if benchmark is not None:
+        benchmark.foreground_disparity = values.get("foreground_disparity", math.nan)
+        benchmark.background_disparity = values.get("background_disparity", math.nan)
+    return benchmark
+
+
 def _read_pfm_checked(path: Path, camera: CameraGrid) -> np.ndarray:
     data = read_pfm(path)
     if data.ndim != 2:
         raise InputError(path, "is a 3-channel PFM, expected 1 channel (Pf)")
-    if data.shape != camera.resolution:
-        raise InputError(
-            path, f"is {size_text(*data.shape[:2])}, expected {size_text(*camera.resolution)}"
-        )
+    _check_size(path, data.shape, camera)
     return data
 
 
-def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
-    """Find the GT files: which datasets are per view, which reference-only, and their data."""
-    V, H = camera.grid
-    n = V * H
-    disp_all = [folder / f"gt_disp_lowres_Cam{i:03d}.pfm" for i in range(n)]
-    depth_all = [folder / f"gt_depth_lowres_Cam{i:03d}.pfm" for i in range(n)]
-    have_disp_all = all(p.is_file() for p in disp_all)
-    have_depth_all = all(p.is_file() for p in depth_all)
-    some = sum(p.is_file() for p in disp_all)
-    if 0 < some < n:
-        warnings.warn(
-            f"{folder}: only {some} of {n} per-view disparity PFMs; using the centre-view GT"
-        )
-    reference: dict[str, np.ndarray] = {}
-    all_names: list[str] = []
-    result: dict = {}
-
-    def depth_and_disparity(disp_path: Path, depth_path: Path, depth_file: bool) -> dict:
-        disparity = _read_pfm_checked(disp_path, camera)
-        if depth_file:
-            depth = _read_pfm_checked(depth_path, camera)
-            expected = camera.disparity_from_depth(depth)
-            if np.nanmax(np.abs(expected - disparity), initial=0) > 1e-3:
-                warnings.warn(
-                    f"{depth_path}: depth disagrees with {disp_path.name} by more than 1e-3 px"
-                )
-        else:
-            depth = camera.depth_from_disparity(disparity).astype(np.float32)
-        return {
-            "depth": depth,
-            "disparity": disparity,
-            "valid": np.isfinite(depth) & np.isfinite(disparity),
-        }
-
-    if have_disp_all:
-        all_names = ["depth", "disparity", "valid"]
-
-        def per_view(v: int, h: int) -> dict:
-            i = v * H + h
-            return depth_and_disparity(disp_all[i], depth_all[i], have_depth_all)
-
-    else:
-        per_view = lambda v, h: {}  # noqa: E731
-        centre = folder / "gt_disp_lowres.pfm"
-        if centre.is_file():
-            reference.update(
-                depth_and_disparity(
-                    centre,
-                    folder / "gt_depth_lowres.pfm",
-                    (folder / "gt_depth_lowres.pfm").is_file(),
-                )
+def _depth_and_disparity(
+    camera: CameraGrid, disp_path: Path, depth_path: Path, depth_file: bool
+) -> dict[str, np.ndarray]:
+    """``{depth, disparity, valid}`` of one view: float32 [Y, X] disparity (px) from its PFM, depth
+    (m) from its PFM when ``depth_file`` (warning where the two disagree), else from the
+    disparity; valid where both are finite."""
+    disparity = _read_pfm_checked(disp_path, camera)
+    if depth_file:
+        depth = _read_pfm_checked(depth_path, camera)
+        expected = camera.disparity_from_depth(depth)
+        if np.nanmax(np.abs(expected - disparity), initial=0) > 1e-3:
+            warnings.warn(
+                f"{depth_path}: depth disagrees with {disp_path.name} by more than 1e-3 px"
             )
+    else:
+        depth = camera.depth_from_disparity(disparity).astype(np.float32)
+    return {
+        "depth": depth,
+        "disparity": disparity,
+        "valid": np.isfinite(depth) & np.isfinite(disparity),
+    }
+
+
+def _read_gt(folder: Path, camera: CameraGrid) -> dict:
+    """Find the GT files: which datasets are per view, which reference-only, and their data.
+
+    Returns ``{per_view: (v, h) -> {name: array}, all_names, reference: {name: array},
+    reference_names}`` and ``label_names`` where the folder has object ids.
+    """
+    per_view, all_names, reference = _disparity_gt(folder, camera)
+    result: dict = {}
     mask_path = folder / "valid_mask.png"
     if mask_path.is_file():
         mask = read_image(mask_path)[..., 0] > 0
-        if mask.shape != camera.resolution:
-            raise InputError(
-                mask_path,
-                f"is {size_text(*mask.shape[:2])}, expected {size_text(*camera.resolution)}",
-            )
+        _check_size(mask_path, mask.shape, camera)
         if "valid" in reference:
             reference["valid"] &= mask
-        else:
-            reference["valid_mask"] = mask
+        else:  # per-view GT: the mask refines the centre view's validity
+            per_view = _masked_centre(per_view, mask, camera.center_view)
     ids_path = folder / "objectids_highres.png"
     if ids_path.is_file():
         ids = read_image(ids_path)[..., 0]
@@ -309,22 +310,49 @@ def _read_gt(folder: Path, camera: CameraGrid, raw: dict) -> dict:
         result["label_names"] = {
             int(i): f"object_{int(i)}" for i in np.unique(reference["labels"]) if i != 0
         }
-    # a valid mask without reference depth (per-view GT): it refines the centre view's validity
-    if "valid_mask" in reference:
-        mask = reference.pop("valid_mask")
-        base = per_view
-        centre_view = camera.center_view
-
-        def per_view(v: int, h: int) -> dict:  # noqa: F811
-            gt = base(v, h)
-            if (v, h) == centre_view and "valid" in gt:
-                gt["valid"] = gt["valid"] & mask
-            return gt
-
     result.update(
         per_view=per_view, all_names=all_names, reference=reference, reference_names=list(reference)
     )
     return result
+
+
+def _disparity_gt(folder: Path, camera: CameraGrid) -> tuple[Callable, list[str], dict]:
+    """``(per_view, per-view GT names, reference GT)`` from the disparity and depth PFMs: every
+    view's when all ``gt_disp_lowres_CamNNN.pfm`` exist, else the centre view's (if any)."""
+    V, H = camera.grid
+    n = V * H
+    disp_all = [folder / f"gt_disp_lowres_Cam{i:03d}.pfm" for i in range(n)]
+    depth_all = [folder / f"gt_depth_lowres_Cam{i:03d}.pfm" for i in range(n)]
+    some = sum(p.is_file() for p in disp_all)
+    if some == n:
+        have_depth_all = all(p.is_file() for p in depth_all)
+
+        def per_view(v: int, h: int) -> dict:
+            i = v * H + h
+            return _depth_and_disparity(camera, disp_all[i], depth_all[i], have_depth_all)
+
+        return per_view, ["depth", "disparity", "valid"], {}
+    if some:
+        warnings.warn(
+            f"{folder}: only {some} of {n} per-view disparity PFMs; using the centre-view GT"
+        )
+    reference: dict[str, np.ndarray] = {}
+    centre, centre_depth = folder / "gt_disp_lowres.pfm", folder / "gt_depth_lowres.pfm"
+    if centre.is_file():
+        reference.update(_depth_and_disparity(camera, centre, centre_depth, centre_depth.is_file()))
+    return (lambda v, h: {}), [], reference
+
+
+def _masked_centre(per_view: Callable, mask: np.ndarray, centre_view: tuple[int, int]) -> Callable:
+    """``per_view`` with the centre view's ``valid`` GT (where it has one) and-ed with ``mask``."""
+
+    def masked(v: int, h: int) -> dict:
+        gt = per_view(v, h)
+        if (v, h) == centre_view and "valid" in gt:
+            gt["valid"] = gt["valid"] & mask
+        return gt
+
+    return masked
 
 
 def _downsample_ids(ids: np.ndarray, camera: CameraGrid, path: Path) -> np.ndarray:
@@ -354,39 +382,20 @@ def format_value(value: float, original: str | None) -> str:
     return repr(float(value))
 
 
+#: The sections and keys of an exported ``parameters.cfg``, in the benchmark's order.
+CFG_SECTIONS = {
+    "intrinsics": [*REQUIRED_KEYS["intrinsics"], "fstop"],
+    "extrinsics": [*REQUIRED_KEYS["extrinsics"], "offset"],
+}
+
+
 def cfg_text(lf: LightField) -> str:
     """``parameters.cfg`` text for an opened light field."""
     camera = lf.camera
     params = camera.to_hci2016()
-    original = (
-        lf.meta("provenance").get("cfg", {})
-        if lf.meta("provenance").get("format") == "hci2016"
-        else {}
-    )
-    sections = {
-        "intrinsics": [
-            "focal_length_mm",
-            "image_resolution_x_px",
-            "image_resolution_y_px",
-            "sensor_size_mm",
-            "fstop",
-        ],
-        "extrinsics": [
-            "num_cams_x",
-            "num_cams_y",
-            "baseline_mm",
-            "focus_distance_m",
-            "center_cam_x_m",
-            "center_cam_y_m",
-            "center_cam_z_m",
-            "center_cam_rx_rad",
-            "center_cam_ry_rad",
-            "center_cam_rz_rad",
-            "offset",
-        ],
-    }
+    original = imported_provenance(lf, Format.HCI2016).get("cfg", {})
     parser = configparser.ConfigParser(interpolation=None)
-    for section, keys in sections.items():
+    for section, keys in CFG_SECTIONS.items():
         parser.add_section(section)
         given = original.get(section, {})
         for key in keys:
@@ -403,6 +412,24 @@ def cfg_text(lf: LightField) -> str:
         for key, text in given.items():  # keys of newer writers, kept verbatim
             if not parser.has_option(section, key):
                 parser.set(section, key, text)
+    meta = _cfg_meta(lf, original)
+    parser.add_section("meta")
+    for key, text in meta.items():
+        parser.set("meta", key, text)
+    for section, items in original.items():
+        if not parser.has_section(section):
+            parser.add_section(section)
+            for key, text in items.items():
+                parser.set(section, key, text)
+    out = io.StringIO()
+    parser.write(out)
+    return out.getvalue()
+
+
+def _cfg_meta(lf: LightField, original: dict) -> dict[str, str]:
+    """The ``[meta]`` section of an exported ``parameters.cfg``: an imported file's own, else
+    the light field's scene, date, version and disparity range; with the high-resolution GT's
+    scale and a stratified analogue's keys."""
     meta = dict(original.get("meta", {}))
     if not meta:
         versions = parse_json(lf.attrs.get("versions", "{}"), lf.path, "the versions attribute")
@@ -423,7 +450,8 @@ def cfg_text(lf: LightField) -> str:
                 meta["frustum_disp_max"] = repr(float(np.ceil(2.0 * np.nanmax(d)) / 2.0))
         meta.update(authors="lfsynth", contact="")
     # the benchmark's toolkit reads the high-res GT's scale unconditionally: the scale of the
-    # light field's high-resolution GT (lfsynth.core.regions), else 1 (the object ids at the views' size)
+    # light field's high-resolution GT (lfsynth.core.regions), else 1 (the object ids at the
+    # views' size)
     benchmark = regions.attributes(lf)
     meta["depth_map_scale"] = (
         repr(float(benchmark.scale))
@@ -436,17 +464,7 @@ def cfg_text(lf: LightField) -> str:
         for key in ("foreground_disparity", "background_disparity"):
             if math.isfinite(getattr(benchmark, key)):
                 meta[key] = repr(float(getattr(benchmark, key)))
-    parser.add_section("meta")
-    for key, text in meta.items():
-        parser.set("meta", key, text)
-    for section, items in original.items():
-        if not parser.has_section(section):
-            parser.add_section(section)
-            for key, text in items.items():
-                parser.set(section, key, text)
-    out = io.StringIO()
-    parser.write(out)
-    return out.getvalue()
+    return meta
 
 
 def export_hci2016(

@@ -25,12 +25,11 @@ from lfsynth.core.lightfield import LightField
 from lfsynth.core.outputs import atomic_output
 from lfsynth.core.paths import check_links
 from lfsynth.core.schema import GZIP_LEVEL
-from lfsynth.interop.folder import check_sizes, grid_of
+from lfsynth.interop.folder import NUMBER, check_sizes, grid_of
+from lfsynth.interop.formats import Format, imported_provenance
 
-NAME = re.compile(
-    r"^out_(\d+)_(\d+)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)_?\.(png|jpe?g|tiff?)$",
-    re.I,
-)
+#: A Stanford archive view's file name: row, column, y, x, extension.
+NAME = re.compile(rf"^out_(\d+)_(\d+)_({NUMBER})_({NUMBER})_?\.(png|jpe?g|tiff?)$", re.I)
 
 
 def scan_folder(folder: str | os.PathLike) -> dict[tuple[int, int], tuple[Path, float, float]]:
@@ -75,19 +74,19 @@ def import_stanford(
     if not found:
         raise InputError(folder, "no images named out_RR_CC_<y>_<x>_.png")
     # indices may start anywhere: a crop of the archive's grid (e.g. rows 5-11) is a grid of its own
-    r0, c0, V, H = grid_of(folder, {key: value[0] for key, value in found.items()})
+    paths = {key: value[0] for key, value in found.items()}
+    r0, c0, V, H = grid_of(folder, paths)
     found = {(r - r0, c - c0): value for (r, c), value in found.items()}
     ys = np.array([[found[(r, c)][1] for c in range(H)] for r in range(V)])
     xs = np.array([[found[(r, c)][2] for c in range(H)] for r in range(V)])
     bx, by = grid_spacing(folder, xs, ys)
     bx, by = bx * position_unit_m, by * position_unit_m
     first_path = found[(0, 0)][0]
-    check_sizes(
-        {key: value[0] for key, value in found.items()}
-    )  # every view's header before anything is written
+    check_sizes(paths)  # every view's header before anything is written
     first = read_image(first_path)
     warnings.warn(
-        f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a {sensor_size_mm} mm sensor"
+        f"{folder}: the Stanford archive has no intrinsics; assuming {focal_length_mm} mm on a "
+        f"{sensor_size_mm} mm sensor"
     )
     camera = CameraGrid(
         grid=(V, H),
@@ -123,7 +122,8 @@ def import_stanford(
             if image.shape != first.shape:
                 raise InputError(
                     path,
-                    f"is {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), {first_path.name} is {size_text(*first.shape[:2])} with {channels}",
+                    f"is {size_text(*image.shape[:2])} with {image.shape[2]} channel(s), "
+                    f"{first_path.name} is {size_text(*first.shape[:2])} with {channels}",
                 )
             writer.write_view(v, h, to_uint8(image, path))
             if on_view:
@@ -160,14 +160,17 @@ def grid_spacing(folder, xs: np.ndarray, ys: np.ndarray, rtol: float = 0.25) -> 
         if not (np.all(step > 0) or np.all(step < 0)):
             raise InputError(
                 folder,
-                f"camera {name} positions in the file names do not grow steadily along every grid {direction} (they contradict the row/column numbers)",
+                f"camera {name} positions in the file names do not grow steadily along every grid "
+                f"{direction} (they contradict the row/column numbers)",
             )
         if np.any(np.abs(np.abs(step) - median) > rtol * median) or np.any(
             np.abs(drift) > rtol * median
         ):
             raise InputError(
                 folder,
-                f"camera positions in the file names do not lie on a regular grid along the {direction}s (steps {np.abs(step).min():g}..{np.abs(step).max():g}, drift up to {np.abs(drift).max():g}, median step {median:g})",
+                "camera positions in the file names do not lie on a regular grid along the "
+                f"{direction}s (steps {np.abs(step).min():g}..{np.abs(step).max():g}, drift up to "
+                f"{np.abs(drift).max():g}, median step {median:g})",
             )
         steps[name] = median
     bx, by = steps.get("x", 0.0), steps.get("y", 0.0)
@@ -182,9 +185,9 @@ def export_stanford(
     on_view: Callable[[int, int], None] | None = None,
 ) -> str:
     """Write a Stanford-style folder: ``out_RR_CC_<y>_<x>_.png`` per view (positions in mm)."""
-    prov = lf.meta("provenance")
-    positions = np.asarray(prov["positions_yx"]) if prov.get("format") == "stanford" else None
-    unit = float(prov.get("position_unit_m", 1e-3)) if positions is not None else 1e-3
+    prov = imported_provenance(lf, Format.STANFORD)
+    positions = np.asarray(prov["positions_yx"]) if prov else None
+    unit = float(prov.get("position_unit_m", 1e-3))
     with atomic_output(dst, overwrite=overwrite, kind="stanford", inputs=[lf.path]) as tmp:
         _write_views(lf, tmp, positions, unit, on_view)
     return os.fspath(dst)

@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
-from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.camera import CameraGrid
+from lfsynth.core.color import linear_from_srgb, srgb_from_linear
 from lfsynth.core.images import write_image
+from lfsynth.simulation.contract import Simulator, write_truth
+from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
 from lfsynth.synthesis.scene import Scene, lights, materials, shapes, textures, transform
 from lfsynth.synthesis.scene.transforms import rotation_xyz
 
@@ -40,11 +45,20 @@ def distort_image(
     return cv2.remap(ideal, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-#: Photo formats the simulator writes: 8-bit sRGB PNG, 16-bit linear TIFF, DNG raw.
-PHOTO_FORMATS = {"png": ".png", "tiff16": ".tif", "dng": ".dng"}
+class PhotoFormat(StrEnum):
+    """Photo formats the simulator writes: 8-bit sRGB PNG, 16-bit linear TIFF, DNG raw."""
+
+    PNG = "png"
+    TIFF16 = "tiff16"
+    DNG = "dng"
+
+
+#: Each photo format's file extension.
+PHOTO_FORMATS = {PhotoFormat.PNG: ".png", PhotoFormat.TIFF16: ".tif", PhotoFormat.DNG: ".dng"}
 #: Levels of the simulated raws (12-bit sensor).
 DNG_BLACK, DNG_WHITE = 256, 4095
-#: XYZ -> linear sRGB (IEC 61966-2-1): the simulated sensor's colour matrix (its primaries are sRGB's).
+#: XYZ -> linear sRGB (IEC 61966-2-1): the simulated sensor's colour matrix (its primaries are
+#: sRGB's).
 XYZ_TO_LINEAR_SRGB = (
     (3.2406, -1.5372, -0.4986),
     (-0.9689, 1.8758, 0.0415),
@@ -55,9 +69,9 @@ XYZ_TO_LINEAR_SRGB = (
 def write_photo(path_stem: str, linear: np.ndarray, photo_format: str) -> str:
     """Write the float [Y, X, 3] linear image as a photo; returns the file name written."""
     path = path_stem + PHOTO_FORMATS[photo_format]
-    if photo_format == "png":
+    if photo_format == PhotoFormat.PNG:
         write_image(path, srgb_from_linear(linear))
-    elif photo_format == "tiff16":
+    elif photo_format == PhotoFormat.TIFF16:
         write_image(path, np.round(np.clip(linear, 0.0, 1.0) * 65535.0).astype(np.uint16))
     else:
         write_dng(path, linear)
@@ -100,9 +114,10 @@ def write_dng(path: str, linear: np.ndarray) -> str:
 
 
 def board_scene(distance: float, pose_deg, offset) -> Scene:
+    """The ChArUco :data:`BOARD` (diffuse, lit by a white environment) ``distance`` m in front
+    of the camera, rotated by ``pose_deg`` (XYZ, facing the camera at zero) and moved by
+    ``offset`` (m, x and y)."""
     import cv2
-
-    from lfsynth.core.color import linear_from_srgb
 
     kind, cols_rows, square, marker, name = BOARD.split(":")
     cols, rows = (int(n) for n in cols_rows.split("x"))
@@ -133,6 +148,39 @@ def board_scene(distance: float, pose_deg, offset) -> Scene:
     return scene
 
 
+@dataclass(frozen=True)
+class GantryOptics:
+    """The simulated camera's optics: the ideal pinhole render on a larger ``canvas`` (camera
+    matrix ``K_canvas``) resampled through the real lens (``K``, OpenCV ``dist``) into photos of
+    ``size`` (width, height)."""
+
+    canvas: CameraGrid
+    K_canvas: np.ndarray
+    K: np.ndarray
+    dist: np.ndarray
+    size: tuple[int, int]
+
+    def photo(self, linear: np.ndarray) -> np.ndarray:
+        """The distorted float [Y, X, 3] photo of a float [Y', X', ≥3] canvas render."""
+        return distort_image(linear[..., :3], self.K_canvas, self.K, self.dist, self.size)
+
+
+def gantry_optics(ideal: CameraGrid, dist) -> GantryOptics:
+    """The optics of a camera whose ideal pinhole model is ``ideal`` (its focal length and
+    resolution) and whose lens has the OpenCV coefficients ``dist``: the canvas has a margin of
+    12% of the larger side all round, so that the distorted photo samples inside it."""
+    H, W = ideal.resolution
+    margin = int(0.12 * max(W, H))
+    f = ideal.focal_length_px
+    K = np.array([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]])
+    canvas = ideal.replace(
+        grid=(1, 1),
+        resolution=(H + 2 * margin, W + 2 * margin),
+        sensor_size_mm=ideal.sensor_size_mm * max(W + 2 * margin, H + 2 * margin) / max(W, H),
+    )
+    return GantryOptics(canvas, canvas.K(0, 0), K, np.array(dist, float), (W, H))
+
+
 def simulate_gantry(
     scene: Scene,
     out_dir: str,
@@ -155,34 +203,76 @@ def simulate_gantry(
 
     Args:
         dist: the lens's OpenCV coefficients (5, 8 for the rational model, 12 with thin prism).
-        photo_format: ``png`` (8-bit sRGB), ``tiff16`` (16-bit linear) or ``dng`` (raw).
+        photo_format: ``png`` (8-bit sRGB), ``tiff16`` (16-bit linear) or ``dng`` (raw): a
+            :class:`PhotoFormat`.
         distortion_model: what the manifest asks calibration to fit (``[calibration]
             distortion``).
         stage_board: also photograph the board from stage positions (``[stage_board]``); False
             leaves the stage orientation to the parallax of the views.
     """
-    from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
-
+    photo_format = PhotoFormat(photo_format)
     os.makedirs(os.path.join(out_dir, "calibration"), exist_ok=True)
     rng = np.random.default_rng(seed)
     ideal = scene.camera.replace(
         grid=tuple(grid), resolution=tuple(resolution), focus_distance_m=float("inf")
     )
-    H, W = ideal.resolution
-    margin = int(0.12 * max(W, H))
-    f = ideal.focal_length_px
-    K = np.array([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]])
-    dist = np.array(dist, float)
-    canvas = ideal.replace(
-        grid=(1, 1),
-        resolution=(H + 2 * margin, W + 2 * margin),
-        sensor_size_mm=ideal.sensor_size_mm * max(W + 2 * margin, H + 2 * margin) / max(W, H),
-    )
-    K_canvas = canvas.K(0, 0)
+    optics = gantry_optics(ideal, dist)
     tilt = np.eye(4)
-    tilt[:3, :3] = rotation_xyz(
-        tilt_deg
-    )  # center_from_real: the real camera's axes in the ideal frame
+    # center_from_real: the real camera's axes in the ideal frame
+    tilt[:3, :3] = rotation_xyz(tilt_deg)
+    shoot = _Shooter(out_dir, optics, photo_format)
+    positions = write_views(shoot, scene, ideal, tilt, spp, seed, jitter_mm, rng)
+    write_boards(shoot, boards, spp, rng)
+    stage_views = write_stage_boards(shoot, ideal, tilt, spp) if stage_board else []
+    manifest = rig_manifest(
+        ideal, photo_format, positions if jitter_mm else None, distortion_model, stage_views
+    )
+    with open(os.path.join(out_dir, "rig.toml"), "w", encoding="utf-8") as f:
+        f.write(manifest)
+    truth = {
+        "K": optics.K.tolist(),
+        "dist": optics.dist.tolist(),
+        "photo_format": photo_format,
+        "tilt_deg": list(tilt_deg),
+        "jitter_mm": jitter_mm,
+        "positions_mm": positions,
+        "ideal_camera": {k: np.asarray(val).tolist() for k, val in ideal.to_attrs().items()},
+        "scene": scene.name,
+        "board": BOARD,
+    }
+    write_truth(out_dir, truth)
+    return truth
+
+
+@dataclass(frozen=True)
+class _Shooter:
+    """Writes the photos of one simulated capture: renders through the optics, in one format."""
+
+    out_dir: str
+    optics: GantryOptics
+    photo_format: PhotoFormat
+
+    def shoot(self, linear: np.ndarray, *parts: str) -> str:
+        """Write the photo of a canvas render at ``out_dir/parts`` (no extension); returns the
+        file name written."""
+        stem = os.path.join(self.out_dir, *parts)
+        return write_photo(stem, self.optics.photo(linear), self.photo_format)
+
+
+def write_views(
+    shoot: _Shooter,
+    scene: Scene,
+    ideal: CameraGrid,
+    tilt: np.ndarray,
+    spp: int,
+    seed: int,
+    jitter_mm: float,
+    rng: np.random.Generator,
+) -> list[list[float]]:
+    """Photograph ``scene`` from every stage position of ``ideal`` (jittered by ``jitter_mm``,
+    the camera tilted by ``tilt``) as ``view_NNN``; returns the stage positions (mm, x then y)
+    per view, jitter included."""
+    canvas = shoot.optics.canvas
     renderer = MitsubaRenderer(scene, canvas, spp=spp)
     positions = []
     for index, (v, h) in enumerate(ideal.views()):
@@ -193,18 +283,22 @@ def simulate_gantry(
         linear = renderer.render_camera(
             canvas.replace(world_from_center=pose), 0, 0, seed * 10007 + index
         )
-        write_photo(
-            os.path.join(out_dir, f"view_{index:03d}"),
-            distort_image(linear[..., :3], K_canvas, K, dist, (W, H)),
-            photo_format,
-        )
+        shoot.shoot(linear, f"view_{index:03d}")
         positions.append(
             [
                 ((h - ideal.center[1]) * ideal.baseline_m[0] + jitter[0]) * 1000,
                 ((v - ideal.center[0]) * ideal.baseline_m[1] + jitter[1]) * 1000,
             ]
         )
-    board_camera = canvas.replace(world_from_center=np.eye(4))
+    return positions
+
+
+def write_boards(shoot: _Shooter, boards: int, spp: int, rng: np.random.Generator) -> None:
+    """Photograph the calibration board in ``boards`` random poses (0.35-0.55 m away, tilted up
+    to 30°, covering the corners) as ``calibration/board_NN``."""
+    board_camera = shoot.optics.canvas.replace(world_from_center=np.eye(4))
+    W, H = shoot.optics.size
+    f = shoot.optics.K[0, 0]
     for i in range(boards):
         distance = float(rng.uniform(0.35, 0.55))
         reach = 0.35 * distance * W / f  # keep the board in view while covering the corners
@@ -214,55 +308,57 @@ def simulate_gantry(
             rng.uniform(-reach, reach, 2) * [1, H / W],
         )
         linear = MitsubaRenderer(bs, board_camera, spp=spp).render_view(0, 0, i)
-        write_photo(
-            os.path.join(out_dir, "calibration", f"board_{i:02d}"),
-            distort_image(linear[..., :3], K_canvas, K, dist, (W, H)),
-            photo_format,
-        )
-    # the board photographed from stage positions (corners and centre): it fixes the stage axes
+        shoot.shoot(linear, "calibration", f"board_{i:02d}")
+
+
+def write_stage_boards(
+    shoot: _Shooter, ideal: CameraGrid, tilt: np.ndarray, spp: int
+) -> list[list]:
+    """Photograph the board 0.6 m in front of the centre camera from the stage's corners and
+    centre (it fixes the stage axes) as ``stage_board/board_V_H``; returns ``[v, h, name]`` per
+    photo."""
+    canvas = shoot.optics.canvas
     centre_from_world = np.linalg.inv(ideal.world_from_center)
-    stage_scene = board_scene(0.6, (0.0, 0.0, 0.0), (0.0, 0.0))
-    stage_renderer = MitsubaRenderer(stage_scene, canvas, spp=spp)
+    stage_renderer = MitsubaRenderer(board_scene(0.6, (0.0, 0.0, 0.0), (0.0, 0.0)), canvas, spp=spp)
     stage_views = []
     V, Hn = ideal.grid
-    for v, h in (
-        sorted({(0, 0), (0, Hn - 1), (V - 1, 0), (V - 1, Hn - 1), ideal.center_view})
-        if stage_board
-        else ()
-    ):
-        os.makedirs(os.path.join(out_dir, "stage_board"), exist_ok=True)
-        pose = (
-            centre_from_world @ ideal.world_from_camera(v, h) @ tilt
-        )  # board scene: centre-camera frame
+    for v, h in sorted({(0, 0), (0, Hn - 1), (V - 1, 0), (V - 1, Hn - 1), ideal.center_view}):
+        os.makedirs(os.path.join(shoot.out_dir, "stage_board"), exist_ok=True)
+        # board scene: centre-camera frame
+        pose = centre_from_world @ ideal.world_from_camera(v, h) @ tilt
         linear = stage_renderer.render_camera(
             canvas.replace(world_from_center=pose), 0, 0, 7 + v * Hn + h
         )
-        name = "stage_board/" + write_photo(
-            os.path.join(out_dir, "stage_board", f"board_{v}_{h}"),
-            distort_image(linear[..., :3], K_canvas, K, dist, (W, H)),
-            photo_format,
-        )
+        name = "stage_board/" + shoot.shoot(linear, "stage_board", f"board_{v}_{h}")
         stage_views.append([v, h, name])
-    manifest = (
-        f'[grid]\nrows = {V}\ncols = {Hn}\nstep_mm = [{ideal.baseline_m[0] * 1000:.6f}, {ideal.baseline_m[1] * 1000:.6f}]\norder = "row-major"\n\n'
+    return stage_views
+
+
+def rig_manifest(
+    ideal: CameraGrid,
+    photo_format: str,
+    positions: list | None,
+    distortion_model: str,
+    stage_views: list,
+) -> str:
+    """The ``rig.toml`` of a simulated capture: the grid, the image pattern (with measured
+    ``positions`` where the stage jittered), the calibration folder and board, and the stage
+    board's views (none: no ``[stage_board]`` table)."""
+    V, Hn = ideal.grid
+    step = f"[{ideal.baseline_m[0] * 1000:.6f}, {ideal.baseline_m[1] * 1000:.6f}]"
+    return (
+        f'[grid]\nrows = {V}\ncols = {Hn}\nstep_mm = {step}\norder = "row-major"\n\n'
         f'[images]\npattern = "view_{{index:03d}}{PHOTO_FORMATS[photo_format]}"\n'
-        + (f"positions_mm = {json.dumps(positions)}\n" if jitter_mm else "")
-        + f'\n[calibration]\nfolder = "calibration"\nboard = "{BOARD}"\ndistortion = "{distortion_model}"\n'
-        + (f"\n[stage_board]\nviews = {json.dumps(stage_views)}\n" if stage_board else "")
+        + (f"positions_mm = {json.dumps(positions)}\n" if positions is not None else "")
+        + f'\n[calibration]\nfolder = "calibration"\nboard = "{BOARD}"\n'
+        f'distortion = "{distortion_model}"\n'
+        + (f"\n[stage_board]\nviews = {json.dumps(stage_views)}\n" if stage_views else "")
     )
-    with open(os.path.join(out_dir, "rig.toml"), "w", encoding="utf-8") as f:
-        f.write(manifest)
-    truth = {
-        "K": K.tolist(),
-        "dist": dist.tolist(),
-        "photo_format": photo_format,
-        "tilt_deg": list(tilt_deg),
-        "jitter_mm": jitter_mm,
-        "positions_mm": positions,
-        "ideal_camera": {k: np.asarray(val).tolist() for k, val in ideal.to_attrs().items()},
-        "scene": scene.name,
-        "board": BOARD,
-    }
-    with open(os.path.join(out_dir, "truth.json"), "w", encoding="utf-8") as f:
-        json.dump(truth, f, indent=1)
-    return truth
+
+
+SIMULATOR = Simulator(
+    "gantry",
+    "a gantry capture: tilted, distorted photos, board images and a rig manifest",
+    ("view_NNN.png|.tif|.dng", "calibration/", "stage_board/", "rig.toml", "truth.json"),
+    simulate_gantry,
+)

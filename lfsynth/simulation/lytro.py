@@ -17,12 +17,29 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import replace
+from enum import StrEnum
 
 import numpy as np
 
-from lfsynth.capture.lenslet import SQRT3_2, LensletGrid
+from lfsynth.capture.lattice import SQRT3_2, LensLattice, Tiling
 from lfsynth.capture.lfp import pack_raw, write_lfp
 from lfsynth.capture.lytro import rect_columns
+from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.images import write_image
+from lfsynth.core.lightfield import LightField
+from lfsynth.simulation.contract import Simulator, write_truth
+from lfsynth.simulation.source import SOURCE_NAME, depth_range, linear_views, render_source
+
+
+class Sensor(StrEnum):
+    """The simulated cameras: Lytro F01 (12-bit BGGR ``.lfp``), Lytro Illum (10-bit GRBG
+    ``.lfr``) and a lab camera behind a square micro-lens array (16-bit RGGB PNGs)."""
+
+    F01 = "f01"
+    ILLUM = "illum"
+    LAB = "lab"
+
 
 SENSORS = {
     "f01": {
@@ -41,7 +58,8 @@ SENSORS = {
         "white": 1023,
         "pixel_pitch": 1.4e-6,
     },
-    # a lab camera behind a square micro-lens array (e.g. 300 µm lenses on 6.45 µm pixels): 16-bit PNGs
+    # a lab camera behind a square micro-lens array (e.g. 300 µm lenses on 6.45 µm pixels):
+    # 16-bit PNGs
     "lab": {
         "bits": 16,
         "bayer": "rggb",
@@ -55,7 +73,8 @@ GAINS = {"r": 0.8, "g": 1.0, "b": 0.7}
 #: Sensor RGB -> linear sRGB, as the cameras' metadata gives it (rows sum to 1: white stays white);
 #: the simulated sensor sees ``inverse(CCM) · rgb``.
 CCM = ((1.60, -0.42, -0.18), (-0.28, 1.48, -0.20), (0.02, -0.52, 1.50))
-#: ``camera/model`` as each camera writes it, and the serial number's first letter (private metadata).
+#: ``camera/model`` as each camera writes it, and the serial number's first letter (private
+#: metadata).
 CAMERA_MODELS = {"f01": "F01", "illum": "ILLUM", "lab": "lab"}
 SERIAL_PREFIXES = {"f01": "A", "illum": "B"}
 #: The container each camera writes.
@@ -69,31 +88,32 @@ def lenslet_grid_for(
     rotation_deg: float,
     seed: int = 0,
     tiling: str = "hex",
-) -> LensletGrid:
+) -> LensLattice:
     """A grid (``"hex"`` or ``"square"``) whose lenslets lie on the sensor with half a pitch to
     spare (for rotations of a few degrees at most: the rotation is not accounted for)."""
     rng = np.random.default_rng(seed)
-    rows = int((height - 1.5 * pitch_px) // (pitch_px * (SQRT3_2 if tiling == "hex" else 1.0)))
+    hexagonal = tiling == Tiling.HEX
+    rows = int((height - 1.5 * pitch_px) // (pitch_px * (SQRT3_2 if hexagonal else 1.0)))
     cols = int((width - 2.0 * pitch_px) // pitch_px)
     offset = (pitch_px * (0.75 + 0.2 * rng.random()), pitch_px * (0.75 + 0.2 * rng.random()))
     shift = int(rng.integers(2))
-    return LensletGrid(
+    return LensLattice(
         pitch_px,
         math.radians(rotation_deg),
         offset,
         rows,
         cols,
-        shift if tiling == "hex" else 0,
+        shift if hexagonal else 0,
         height,
         width,
         tiling,
     )
 
 
-def output_columns(grid: LensletGrid) -> int:
+def output_columns(grid: LensLattice) -> int:
     """Columns of the decoded views: the rectangular resampling of a hexagonal grid, one per
     lenslet of a square one."""
-    return len(rect_columns(grid)) if grid.tiling == "hex" else grid.cols
+    return len(rect_columns(grid)) if grid.tiling == Tiling.HEX else grid.cols
 
 
 def dark_frame(
@@ -119,7 +139,7 @@ def bayer_channels(height: int, width: int, pattern: str) -> np.ndarray:
 
 def synthesize(
     linear_views: np.ndarray,
-    grid: LensletGrid,
+    grid: LensLattice,
     sensor: str = "f01",
     seed: int = 0,
     noise: bool = True,
@@ -139,7 +159,7 @@ def synthesize(
     rng = np.random.default_rng(seed)
     ys, xs = np.mgrid[0:H, 0:W]
     i, j, off = grid.nearest(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64))
-    if grid.tiling == "square":
+    if grid.tiling == Tiling.SQUARE:
         column = j.astype(np.float64)
     else:
         parity = np.mod(i + grid.row_shift, 2)
@@ -166,28 +186,36 @@ def synthesize(
     gain = np.array([GAINS["r"], GAINS["g"], GAINS["b"]])[channel]
     black, white = spec["black"], spec["white"]
     floor = black if dark is None else np.asarray(dark, np.float64).ravel()
+    levels = (floor, black, white)
+    rng = rng if noise else None
+    raw = _codes(value * vignette * gain, 1.0, levels, rng).reshape(H, W)
+    white_image = _codes(0.9 * vignette * gain, 0.25, levels, rng).reshape(H, W)
+    return raw, white_image
 
-    def codes(signal: np.ndarray, noise_scale: float) -> np.ndarray:
-        x = np.clip(signal, 0, None)
-        if noise:
-            electrons = rng.poisson(x * 4000.0) / 4000.0
-            x = (
-                x
-                + noise_scale * (electrons - x)
-                + noise_scale * rng.normal(0, 2.0 / (white - black), x.shape)
-            )
-        return (
-            np.clip(np.round(floor + x * (white - black)), 0, white).astype(np.uint16).reshape(H, W)
+
+def _codes(
+    signal: np.ndarray, noise_scale: float, levels: tuple, rng: np.random.Generator | None
+) -> np.ndarray:
+    """uint16 codes of a float signal (1 = white): with ``rng``, shot noise (full well 4000 e⁻)
+    and 2 DN read noise scaled by ``noise_scale``; ``levels``: (floor: the black level or
+    float [N] dark-frame codes, black, white)."""
+    floor, black, white = levels
+    x = np.clip(signal, 0, None)
+    if rng is not None:
+        electrons = rng.poisson(x * 4000.0) / 4000.0
+        x = (
+            x
+            + noise_scale * (electrons - x)
+            + noise_scale * rng.normal(0, 2.0 / (white - black), x.shape)
         )
-
-    return codes(value * vignette * gain, 1.0), codes(0.9 * vignette * gain, 0.25)
+    return np.clip(np.round(floor + x * (white - black)), 0, white).astype(np.uint16)
 
 
 #: The (zoomStep, focusStep) of simulated raws (a white-image set holds others too).
 LENS_STEPS = (520, 310)
 
 
-def metadata(grid: LensletGrid, sensor: str, camera=None, steps: tuple = LENS_STEPS) -> dict:
+def metadata(grid: LensLattice, sensor: str, camera=None, steps: tuple = LENS_STEPS) -> dict:
     """Frame metadata in the key layout of each camera's own files (no truth: that is in
     ``truth.json``); with ``camera``, the main lens's focal length and f-number.
 
@@ -213,13 +241,13 @@ def metadata(grid: LensletGrid, sensor: str, camera=None, steps: tuple = LENS_ST
         "devices": {
             "sensor": {"pixelPitch": spec["pixel_pitch"]},
             "mla": {
-                "tiling": "hexUniformRowMajor" if grid.tiling == "hex" else "squareUniform",
+                "tiling": "hexUniformRowMajor" if grid.tiling == Tiling.HEX else "squareUniform",
                 "lensPitch": grid.pitch_px * spec["pixel_pitch"],
                 "rotation": grid.rotation_rad,
             },
         },
     }
-    if sensor == "illum":
+    if sensor == Sensor.ILLUM:
         doc["image"].update(raw_details)
         doc["image"]["color"] = {"ccm": matrix, "gamma": 0.416}
         doc["image"]["modulationExposureBias"] = 0.0
@@ -262,108 +290,107 @@ def simulate_lytro(
     on_view=None,
 ) -> dict:
     """Render ``scene`` as the dense source light field and write ``raw.lfp``, ``white.lfp`` (F01;
-    ``raw.lfr``, ``white.lfr`` for the Illum; 16-bit one-channel ``raw.png``, ``white.png`` for the
-    ``lab`` sensor), with ``dark`` also a dark frame ``dark.*`` whose offsets and hot pixels the raw
-    and the white image carry, ``source.h5`` (the rendered views with GT) and ``truth.json`` into
-    ``out_dir``. ``tiling``: ``"hex"`` or ``"square"`` lenslets. ``white_set`` > 1 also writes a
-    camera's white-image set (:func:`write_white_set`) into ``whites/``.
+    ``raw.lfr``, ``white.lfr`` for the Illum; 16-bit one-channel ``raw.png``, ``white.png`` for
+    the ``lab`` sensor), with ``dark`` also a dark frame ``dark.*`` whose offsets and hot pixels
+    the raw and the white image carry, ``source.h5`` (the rendered views with GT) and
+    ``truth.json`` into ``out_dir``. ``sensor``: a :class:`Sensor`; ``tiling``: ``"hex"`` or
+    ``"square"`` lenslets (:class:`Tiling`). ``white_set`` > 1 also writes a camera's
+    white-image set (:func:`write_white_set`) into ``whites/``.
 
     ``disparity_px``: the source camera's baseline is fitted so that the scene's nearest and
     farthest surfaces get ±``disparity_px`` per view step (lenslet cameras see about ±1 px).
     """
-    from lfsynth.core.raycast import RayCaster
-    from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
-
+    sensor, tiling = Sensor(sensor), Tiling(tiling)
     os.makedirs(out_dir, exist_ok=True)
     H, W = size
     grid = lenslet_grid_for(H, W, pitch_px, rotation_deg, seed, tiling)
     resolution = (grid.rows, output_columns(grid))
     camera = scene.camera.replace(grid=(views, views), resolution=resolution)
-    depth = RayCaster.from_scene(scene).view(
-        camera.replace(grid=(1, 1)), 0, 0, second_layer=False, edges=False
-    )["depth"]
-    z_near, z_far = np.nanpercentile(depth, [1, 99])
-    camera = camera.fit_disparity(float(z_near), float(z_far), disparity_px, -disparity_px)
-    source = os.path.join(out_dir, "source.h5")
-    render_lightfield(
-        scene,
-        source,
-        RenderSettings(spp=spp, seed=seed, linear="float32"),
-        camera,
-        overwrite=True,
-        on_view=on_view,
-    )
-    from lfsynth.core.lightfield import LightField
-
+    camera = camera.fit_disparity(*depth_range(scene, camera), disparity_px, -disparity_px)
+    source = render_source(scene, out_dir, camera, spp, seed, on_view)
     with LightField(source) as lf:
-        linear = np.stack(
-            [[lf.view_linear(v, h) for h in range(views)] for v in range(views)]
-        ).astype(np.float64)
-    spec = SENSORS[sensor]
-    rng = np.random.default_rng(seed + 1)
-    floor = dark_frame(H, W, spec["black"], spec["white"], rng) if dark else None
-    # what the colour filters see; a lab camera's PNGs carry no colour matrix to undo it with
-    sensor_rgb = (
-        linear
-        if sensor == "lab"
-        else np.clip(np.einsum("ij,...j->...i", np.linalg.inv(np.array(CCM)), linear), 0.0, None)
-    )
-    raw, white = synthesize(sensor_rgb, grid, sensor, seed, dark=floor)
-    ext = SENSOR_EXTENSIONS[
-        sensor
-    ]  # each camera's container: F01 .lfp, Illum .lfr (another layout, a JPEG thumbnail), lab PNG
-    files = {"raw": f"raw{ext}", "white": f"white{ext}"}
-    frames = {"raw": raw, "white": white}
-    if dark:
-        files["dark"] = f"dark{ext}"
-        frames["dark"] = np.clip(
-            np.round(floor + rng.normal(0, 2.0, floor.shape)), 0, spec["white"]
-        ).astype(np.uint16)
-    if sensor == "lab":
-        from lfsynth.core.images import write_image
-
-        for name, frame in frames.items():
-            write_image(os.path.join(out_dir, files[name]), frame)
-    else:
-        from lfsynth.core.color import srgb_from_linear
-
-        thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
-        for name, frame in frames.items():
-            write_lfp(
-                os.path.join(out_dir, files[name]),
-                pack_raw(frame, spec["bits"]),
-                metadata(grid, sensor, camera if name == "raw" else None),
-                {"camera": {"serialNumber": f"{SERIAL_PREFIXES[sensor]}{seed:09d}"}}
-                if name == "raw"
-                else None,
-                layout=sensor,
-                thumbnail=thumbnail if name == "raw" else None,
-            )
+        linear = linear_views(lf, views)
+    frames = sensor_frames(linear, grid, sensor, seed, dark)
+    files = write_frames(out_dir, frames, grid, sensor, camera, linear, seed)
     truth = {
         "sensor": sensor,
         "grid": grid.to_dict(),
         "views": views,
         "resolution": list(resolution),
         "disparity_px": disparity_px,
-        "source": "source.h5",
+        "source": SOURCE_NAME,
         **files,
     }
     if white_set > 1:
         truth["white_set"] = write_white_set(
             os.path.join(out_dir, "whites"), grid, sensor, white_set, seed
         )
-    with open(os.path.join(out_dir, "truth.json"), "w") as fh:
-        json.dump(truth, fh, indent=1)
+    write_truth(out_dir, truth)
     return truth
 
 
-def write_white_set(folder: str, grid: LensletGrid, sensor: str, count: int, seed: int = 0) -> dict:
+def sensor_frames(
+    linear: np.ndarray, grid: LensLattice, sensor: str, seed: int, dark: bool
+) -> dict[str, np.ndarray]:
+    """uint16 [H, W] frames of the sensor behind ``grid`` from float64 [n, n, Y, X, 3] linear
+    source views: ``raw`` and ``white``, with ``dark`` also ``dark`` (a dark frame whose offsets
+    and hot pixels the other two carry)."""
+    spec = SENSORS[sensor]
+    rng = np.random.default_rng(seed + 1)
+    floor = dark_frame(grid.height, grid.width, spec["black"], spec["white"], rng) if dark else None
+    # what the colour filters see; a lab camera's PNGs carry no colour matrix to undo it with
+    sensor_rgb = (
+        linear
+        if sensor == Sensor.LAB
+        else np.clip(np.einsum("ij,...j->...i", np.linalg.inv(np.array(CCM)), linear), 0.0, None)
+    )
+    raw, white = synthesize(sensor_rgb, grid, sensor, seed, dark=floor)
+    frames = {"raw": raw, "white": white}
+    if dark:
+        frames["dark"] = np.clip(
+            np.round(floor + rng.normal(0, 2.0, floor.shape)), 0, spec["white"]
+        ).astype(np.uint16)
+    return frames
+
+
+def write_frames(
+    out_dir: str,
+    frames: dict[str, np.ndarray],
+    grid: LensLattice,
+    sensor: str,
+    camera,
+    linear: np.ndarray,
+    seed: int,
+) -> dict[str, str]:
+    """Write the sensor's frames (:func:`sensor_frames`) into ``out_dir`` in its camera's
+    container (F01 ``.lfp``, Illum ``.lfr``: another layout, a JPEG thumbnail of the centre
+    view; ``lab``: PNG); returns ``{frame: file name}``."""
+    ext = SENSOR_EXTENSIONS[sensor]
+    files = {name: f"{name}{ext}" for name in frames}
+    if sensor == Sensor.LAB:
+        for name, frame in frames.items():
+            write_image(os.path.join(out_dir, files[name]), frame)
+        return files
+    views = linear.shape[0]
+    thumbnail = srgb_from_linear(np.clip(linear[views // 2, views // 2], 0, 1))
+    for name, frame in frames.items():
+        raw = name == "raw"
+        write_lfp(
+            os.path.join(out_dir, files[name]),
+            pack_raw(frame, SENSORS[sensor]["bits"]),
+            metadata(grid, sensor, camera if raw else None),
+            {"camera": {"serialNumber": f"{SERIAL_PREFIXES[sensor]}{seed:09d}"}} if raw else None,
+            layout=sensor,
+            thumbnail=thumbnail if raw else None,
+        )
+    return files
+
+
+def write_white_set(folder: str, grid: LensLattice, sensor: str, count: int, seed: int = 0) -> dict:
     """A camera's white-image set: ``count`` packed ``MOD_000k.RAW`` frames with their ``.TXT``
     metadata (JSON, the frame wrapped as in the cameras' files), at different zoom and focus steps;
     the one at :data:`LENS_STEPS` has the raw's grid, the others a grid moved as a zoom moves the
     micro-images (0.4 px and 0.1% of the pitch per 50 zoom steps). Returns ``{file: steps}``."""
-    from dataclasses import replace
-
     os.makedirs(folder, exist_ok=True)
     spec = SENSORS[sensor]
     out = {}
@@ -380,19 +407,23 @@ def write_white_set(folder: str, grid: LensletGrid, sensor: str, count: int, see
         name = f"MOD_{k:04d}"
         with open(os.path.join(folder, name + ".RAW"), "wb") as fh:
             fh.write(pack_raw(white, spec["bits"]))
+        frame = {"frame": {"metadata": metadata(grid, sensor, steps=steps)}}
         with open(os.path.join(folder, name + ".TXT"), "w") as fh:
-            json.dump(
-                {
-                    "master": {
-                        "picture": {
-                            "frameArray": [
-                                {"frame": {"metadata": metadata(grid, sensor, steps=steps)}}
-                            ]
-                        }
-                    }
-                },
-                fh,
-                indent=1,
-            )
+            json.dump({"master": {"picture": {"frameArray": [frame]}}}, fh, indent=1)
         out[name + ".RAW"] = list(steps)
     return out
+
+
+SIMULATOR = Simulator(
+    "lytro",
+    "a plenoptic 1.0 (Lytro-style) lenslet raw and its white image",
+    (
+        "raw.lfp|raw.lfr|raw.png",
+        "white.*",
+        "dark.* (dark)",
+        "whites/ (white_set)",
+        SOURCE_NAME,
+        "truth.json",
+    ),
+    simulate_lytro,
+)

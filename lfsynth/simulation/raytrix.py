@@ -12,9 +12,10 @@ it samples a dense rendered light field (Mitsuba, n×n views spanning the apertu
 virtual depth ``ν_f``) at view ``c − δ·(n−1)/D`` (the ray leaves the micro-lens toward the
 opposite side of the aperture) and at the pixel of the point ``Q = c_k ± ν_f·δ`` on the plane of
 focus, scaled by ``σ`` Q-plane pixels per light-field pixel. A scene point of light-field
-disparity ``d`` then has virtual depth ``ν = ν_f ∓ d·σ·(n−1)/D`` (``−`` Galilean, ``+`` Keplerian) and is imaged exactly as above —
-the simulator is the imaging equation, sampled. The calibration XML is written as Raytrix
-writes it (y up, :mod:`lfsynth.capture.raytrix_calibration`).
+disparity ``d`` then has virtual depth ``ν = ν_f ∓ d·σ·(n−1)/D`` (``−`` Galilean, ``+``
+Keplerian) and is imaged exactly as above — the simulator is the imaging equation, sampled. The
+calibration XML is written as Raytrix writes it (y up,
+:mod:`lfsynth.capture.raytrix_calibration`).
 
 Three micro-lens types (focal lengths) are interleaved on the hexagonal lattice; type t is
 sharp at virtual depth ``ν_t`` and blurs a point at ν into a disc of diameter
@@ -25,13 +26,18 @@ white image of the camera); Gaussian noise; 16-bit RGB PNG.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 
 import numpy as np
 
-from lfsynth.capture.raytrix import LensType, RaytrixCalibration, write_calibration
+from lfsynth.capture.raytrix import DEFAULT_SCALE
+from lfsynth.capture.raytrix_calibration import LensType, RaytrixCalibration, write_calibration
+from lfsynth.core.images import write_image
+from lfsynth.core.lightfield import LightField
+from lfsynth.simulation.contract import Simulator, write_truth
+from lfsynth.simulation.source import SOURCE_NAME, linear_views, render_source
+from lfsynth.simulation.source import depth_range as source_depth_range
 
 #: Virtual depth at which each of the three lens types is sharp, and the range it serves.
 LENS_TYPES = ((2.4, 1.8, 3.0), (3.4, 2.9, 4.2), (4.8, 4.1, 6.0))
@@ -56,8 +62,6 @@ def calibration_for(
 
 def output_scale(diameter_px: float) -> float:
     """Q-plane pixels per output pixel of the renderer's default (raw px per output px)."""
-    from lfsynth.capture.raytrix import DEFAULT_SCALE
-
     return DEFAULT_SCALE
 
 
@@ -87,7 +91,7 @@ def synthesize(
     and the white image float [H, W] (the micro-images' fall-off).
     ``defocus=False`` skips the micro-lens blur (for timing runs at full sensor size);
     ``galilean=False`` images Keplerian (inverted) micro-images."""
-    from scipy.ndimage import gaussian_filter, map_coordinates
+    from scipy.ndimage import map_coordinates
 
     H, W = size
     D = calib.diameter_px
@@ -128,16 +132,28 @@ def synthesize(
     )
     levels = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.5]) if defocus else np.array([0.0])
     mask = rim.reshape(H, W)
+    blurred = defocused(image.reshape(H, W, 3), mask, blur_sigma, levels)
+    raw = blurred * rim[:, None] + rng.normal(0.0, noise, blurred.shape)
+    return raw.reshape(H, W, 3), lens, delta, nu, mask
+
+
+def defocused(
+    image: np.ndarray, mask: np.ndarray, blur_sigma: np.ndarray, levels: np.ndarray
+) -> np.ndarray:
+    """float [H·W, 3]: the float [H, W, 3] image blurred per pixel by a Gaussian of
+    ``blur_sigma`` [H·W] px, blended linearly between blur ``levels`` (σ, px; the first 0),
+    each normalised inside the micro-images (``mask`` [H, W]: their fall-off)."""
+    from scipy.ndimage import gaussian_filter
+
+    H, W = mask.shape
     stack = []
     for s in levels:
         if s == 0:
-            stack.append(image.reshape(H, W, 3))
+            stack.append(image)
             continue
         weight = gaussian_filter(mask, s)
         stack.append(
-            np.stack(
-                [gaussian_filter(image.reshape(H, W, 3)[..., k] * mask, s) for k in range(3)], -1
-            )
+            np.stack([gaussian_filter(image[..., k] * mask, s) for k in range(3)], -1)
             / np.maximum(weight, 1e-6)[..., None]
         )
     stack = np.stack(stack).reshape(len(levels), H * W, 3)
@@ -146,9 +162,7 @@ def synthesize(
     hi = np.minimum(lo + 1, len(levels) - 1)
     frac = (position - lo)[:, None]
     rows = np.arange(H * W)
-    blurred = stack[lo, rows] * (1 - frac) + stack[hi, rows] * frac
-    raw = blurred * rim[:, None] + rng.normal(0.0, noise, blurred.shape)
-    return raw.reshape(H, W, 3), lens, delta, nu, mask
+    return stack[lo, rows] * (1 - frac) + stack[hi, rows] * frac
 
 
 def simulate_raytrix(
@@ -168,16 +182,11 @@ def simulate_raytrix(
     base_y_deg: float = 60.0,
     on_view=None,
 ) -> dict:
-    """Render ``scene`` and write ``raw.png``, ``white.png`` (its micro-images' fall-off), ``calib.xml``, ``source.h5`` (the dense light
-    field with GT; its centre view is the pinhole reference) and ``truth.json`` (per-lens true
-    virtual depth) into ``out_dir``. The scene's depth range is mapped onto ``depth_range``
-    virtual depths; ``galilean`` and ``base_y_deg`` choose the camera (see the module docstring
-    and :func:`calibration_for`)."""
-    from lfsynth.core.images import write_image
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.core.raycast import RayCaster
-    from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
-
+    """Render ``scene`` and write ``raw.png``, ``white.png`` (its micro-images' fall-off),
+    ``calib.xml``, ``source.h5`` (the dense light field with GT; its centre view is the pinhole
+    reference) and ``truth.json`` (per-lens true virtual depth) into ``out_dir``. The scene's
+    depth range is mapped onto ``depth_range`` virtual depths; ``galilean`` and ``base_y_deg``
+    choose the camera (see the module docstring and :func:`calibration_for`)."""
     rng = np.random.default_rng(seed)
     os.makedirs(out_dir, exist_ok=True)
     H, W = size
@@ -186,65 +195,81 @@ def simulate_raytrix(
     calib = calibration_for(D, rotation_deg, rng, base_y_deg)
     centres, _, types = calib.lenses(H, W, margin=0.0)
     resolution = (int(round(H / sigma)), int(round(W / sigma)))
-    n = views
-    camera = scene.camera.replace(grid=(n, n), resolution=resolution)
-    depth = RayCaster.from_scene(scene).view(
-        camera.replace(grid=(1, 1)), 0, 0, second_layer=False, edges=False
-    )["depth"]
-    z_near, z_far = (float(z) for z in np.nanpercentile(depth, [1, 99]))
-    to_disparity = lambda nu: (
-        (-1.0 if galilean else 1.0) * (nu - focus_depth) * D / (sigma * (n - 1))
-    )  # noqa: E731
-    near, far = (
-        depth_range if galilean else depth_range[::-1]
-    )  # the nearer object has the larger disparity
-    camera = camera.fit_disparity(z_near, z_far, to_disparity(near), to_disparity(far))
-    source = os.path.join(out_dir, "source.h5")
-    render_lightfield(
-        scene,
-        source,
-        RenderSettings(spp=spp, seed=seed, linear="float32"),
-        camera,
-        overwrite=True,
-        on_view=on_view,
-    )
+    camera = source_camera(scene, resolution, views, D, sigma, focus_depth, depth_range, galilean)
+    source = render_source(scene, out_dir, camera, spp, seed, on_view)
     with LightField(source) as lf:
-        linear = np.stack([[lf.view_linear(v, h) for h in range(n)] for v in range(n)]).astype(
-            np.float64
-        )
+        linear = linear_views(lf, views)
         disparity = lf.gt_all("disparity").astype(np.float64)
     raw, lens, delta, nu, white = synthesize(
         linear, disparity, calib, (H, W), focus_depth, sigma, noise, rng, galilean=galilean
     )
-    write_image(
-        os.path.join(out_dir, "raw.png"),
-        np.clip(np.round(raw * 65535.0), 0, 65535).astype(np.uint16),
-    )
-    write_image(
-        os.path.join(out_dir, "white.png"),
-        np.clip(np.round(white * 65535.0), 0, 65535).astype(np.uint16),
-    )
+    write_image(os.path.join(out_dir, "raw.png"), _uint16(raw))
+    write_image(os.path.join(out_dir, "white.png"), _uint16(white))
     write_calibration(os.path.join(out_dir, "calib.xml"), calib)
-    # per-lens truth: the median virtual depth its micro-image's central region sees
-    central = np.linalg.norm(delta, axis=1) < 0.15 * D
-    lens_depth = np.full(len(centres), np.nan)
-    order = np.argsort(lens[central])
-    grouped = np.split(nu[central][order], np.flatnonzero(np.diff(lens[central][order])) + 1)
-    for k, values in zip(np.unique(lens[central]), grouped):
-        lens_depth[k] = float(np.median(values))
     truth = {
         "diameter_px": D,
         "focus_depth": focus_depth,
         "depth_range": list(depth_range),
         "sigma_q_per_lf_px": sigma,
         "galilean": galilean,
-        "views": n,
+        "views": views,
         "resolution": list(resolution),
         "calibration": calib.to_dict(),
         "lens_centres": centres.tolist(),
         "lens_types": types.tolist(),
-        "lens_virtual_depth": lens_depth.tolist(),
+        "lens_virtual_depth": lens_virtual_depth(lens, delta, nu, len(centres), D).tolist(),
     }
-    with open(os.path.join(out_dir, "truth.json"), "w") as fh:
-        json.dump(truth, fh)
+    write_truth(out_dir, truth)
     return truth
+
+
+def source_camera(
+    scene,
+    resolution: tuple[int, int],
+    views: int,
+    diameter_px: float,
+    sigma: float,
+    focus_depth: float,
+    depth_range: tuple[float, float],
+    galilean: bool,
+):
+    """The dense source light field's camera: ``views`` × ``views`` of ``resolution``, its
+    baseline fitted so that the scene's near and far depths land on ``depth_range`` virtual
+    depths (the nearer object has the larger disparity)."""
+    n = views
+    camera = scene.camera.replace(grid=(n, n), resolution=resolution)
+    z_near, z_far = source_depth_range(scene, camera)
+
+    def to_disparity(nu: float) -> float:
+        return (-1.0 if galilean else 1.0) * (nu - focus_depth) * diameter_px / (sigma * (n - 1))
+
+    near, far = depth_range if galilean else depth_range[::-1]
+    return camera.fit_disparity(z_near, z_far, to_disparity(near), to_disparity(far))
+
+
+def lens_virtual_depth(
+    lens: np.ndarray, delta: np.ndarray, nu: np.ndarray, count: int, diameter_px: float
+) -> np.ndarray:
+    """float64 [count] per-lens truth: the median virtual depth its micro-image's central region
+    (within 0.15 diameters of its centre) sees; NaN for lenses without one (from
+    :func:`synthesize`'s per-pixel lens index, offset and virtual depth)."""
+    central = np.linalg.norm(delta, axis=1) < 0.15 * diameter_px
+    lens_depth = np.full(count, np.nan)
+    order = np.argsort(lens[central])
+    grouped = np.split(nu[central][order], np.flatnonzero(np.diff(lens[central][order])) + 1)
+    for k, values in zip(np.unique(lens[central]), grouped):
+        lens_depth[k] = float(np.median(values))
+    return lens_depth
+
+
+def _uint16(image: np.ndarray) -> np.ndarray:
+    """uint16 codes of a float image in [0, 1] (rounded, clipped)."""
+    return np.clip(np.round(image * 65535.0), 0, 65535).astype(np.uint16)
+
+
+SIMULATOR = Simulator(
+    "raytrix",
+    "a focused plenoptic 2.0 (Raytrix-style) raw with three lens types",
+    ("raw.png", "white.png", "calib.xml", SOURCE_NAME, "truth.json"),
+    simulate_raytrix,
+)

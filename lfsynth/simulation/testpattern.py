@@ -84,7 +84,8 @@ def render_view(
 
     ``edges`` marks pixels whose ``subsamples``×``subsamples`` sub-pixel rays hit different plates.
     """
-    # the plates are fronto-parallel in the centre camera's frame, which every view shares: work there
+    # the plates are fronto-parallel in the centre camera's frame, which every view shares: work
+    # there
     o = camera.center_from_camera(v, h)[:3, 3]
     k = camera.K(v, h)
     ys, xs = np.mgrid[0 : camera.height, 0 : camera.width].astype(np.float64)

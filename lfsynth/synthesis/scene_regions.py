@@ -17,9 +17,9 @@ high-resolution factor and "px" low-resolution pixels:
   narrower than that); ``mask_fine_surrounding``: within 2 px of them, behind them.
 - ``mask_low_texture`` (low and high): valid pixels whose 7×7 luminance standard deviation in the
   8-bit centre view is under :data:`LOW_TEXTURE_DN`.
-- the scene's own masks (:attr:`lfsynth.synthesis.scene.model.Scene.region_masks`), from the object labels at
-  both resolutions; for the backgammon analogue the fore- and background disparity are the GT's
-  medians over the thinning and fattening masks.
+- the scene's own masks (:attr:`lfsynth.synthesis.scene.model.Scene.region_masks`), from the object
+  labels at both resolutions; for the backgammon analogue the fore- and background disparity are the
+  GT's medians over the thinning and fattening masks.
 """
 
 from __future__ import annotations
@@ -93,7 +93,9 @@ def _neighbour_max_angle(normals: np.ndarray, labels: np.ndarray, radius: int) -
     return worst
 
 
-def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+def _dilate_square(mask: np.ndarray, radius: int) -> np.ndarray:
+    """bool: ``mask`` grown by ``radius`` pixels with a square (2 radius + 1)² kernel
+    (Chebyshev distance); unchanged for ``radius <= 0``."""
     import cv2
 
     if radius <= 0:
@@ -112,7 +114,7 @@ def surface_masks(gt: dict, material_classes) -> dict[str, np.ndarray]:
     base = (
         gt["valid"]
         & opaque
-        & ~_dilate(gt["edges"], EDGE_MARGIN_PX)
+        & ~_dilate_square(gt["edges"], EDGE_MARGIN_PX)
         & np.isfinite(gt["normals"][..., 0])
     )
     planes = base & (_neighbour_max_angle(gt["normals"], gt["labels"], 2) < PLANE_DEG)
@@ -134,7 +136,7 @@ def discontinuity_mask(disparity: np.ndarray, scale: int) -> np.ndarray:
         )
         jump[tuple(a)] |= step
         jump[tuple(b)] |= step
-    return _dilate(jump, scale) & hit
+    return _dilate_square(jump, scale) & hit
 
 
 def fine_masks(disparity: np.ndarray, scale: int) -> dict[str, np.ndarray]:
@@ -151,7 +153,7 @@ def fine_masks(disparity: np.ndarray, scale: int) -> dict[str, np.ndarray]:
     size = FINE_WIDTH_PX * scale + 1
     opened = cv2.morphologyEx(d, cv2.MORPH_OPEN, np.ones((size, size), np.uint8))
     fine = hit & (d - opened > FINE_PX)
-    surrounding = _dilate(fine, FINE_SURROUNDING_PX * scale) & ~fine & hit
+    surrounding = _dilate_square(fine, FINE_SURROUNDING_PX * scale) & ~fine & hit
     return {"mask_fine": fine, "mask_fine_surrounding": surrounding}
 
 
@@ -184,7 +186,7 @@ def label_masks(
             where = matching(pattern)
             if len(entry) > 2:
                 near, radius = entry[2]
-                close = _dilate(matching(near), int(round(abs(radius) * scale)))
+                close = _dilate_square(matching(near), int(round(abs(radius) * scale)))
                 where &= close if radius >= 0 else ~close
             mask[where] = value
         out[stem] = mask
@@ -225,9 +227,11 @@ def region_data(
     backgammon = scene.stratified == "backgammon"
     fg = median_over("mask_foreground_thinning") if backgammon else math.nan
     bg = median_over("mask_foreground_fattening") if backgammon else math.nan
-    as_stored = lambda d: {
-        k: (v if k == "gt_disp" else np.asarray(v, np.uint8)) for k, v in d.items()
-    }  # noqa: E731
+
+    def as_stored(masks: dict) -> dict:
+        """The masks as uint8 (``gt_disp`` as it is)."""
+        return {k: (v if k == "gt_disp" else np.asarray(v, np.uint8)) for k, v in masks.items()}
+
     return RegionData(
         shape=camera.resolution,
         scale=scale,

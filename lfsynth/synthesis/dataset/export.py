@@ -8,13 +8,16 @@ import os
 import numpy as np
 
 from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
 from lfsynth.core.outputs import atomic_output
 from lfsynth.core.paths import inside, plain_name
+from lfsynth.interop import export_lightfield
 from lfsynth.synthesis.dataset.generate import MANIFEST, load_manifest
 
 
 def parse_split(text: str | None) -> tuple[list[str], list[float]]:
-    """``"train:val:test"`` ratios like ``"8:1:1"`` → (names, fractions); None → everything in one part."""
+    """``"train:val:test"`` ratios like ``"8:1:1"`` → (names, fractions); None → everything in one
+    part."""
     if not text:
         return [""], [1.0]
     try:
@@ -31,7 +34,8 @@ def parse_split(text: str | None) -> tuple[list[str], list[float]]:
 
 
 def assign_splits(names: list[str], split: str | None, seed: int) -> dict[str, str]:
-    """Scene name → split name: a seeded shuffle cut by the ratios (the same for the same inputs)."""
+    """Scene name → split name: a seeded shuffle cut by the ratios (the same for the same
+    inputs)."""
     parts, fractions = parse_split(split)
     order = sorted(names)
     np.random.default_rng(seed).shuffle(order)
@@ -52,9 +56,6 @@ def export_dataset(
     Writes ``out/splits.json`` ({scene: split}); returns that mapping. The folder is built
     beside ``out`` and renamed when complete (see :mod:`lfsynth.core.outputs`).
     """
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.interop import export_lightfield
-
     manifest = load_manifest(os.path.join(src, MANIFEST))
     if not manifest:
         raise InputError(src, f"no {MANIFEST}: not a generated dataset")

@@ -20,6 +20,11 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from lfsynth.core import signals
+from lfsynth.core.errors import InputError
+from lfsynth.core.jsontext import parse_json
+from lfsynth.core.lightfield import LightField
+from lfsynth.synthesis.dataset.random_scene import random_scene
+from lfsynth.synthesis.render import RenderSettings, render_lightfield
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
@@ -68,16 +73,13 @@ def scene_name(index: int) -> str:
 
 
 def render_task(task: SceneTask) -> dict:
-    """Render one randomized scene to ``task.path`` (runs in a worker); returns its manifest record."""
+    """Render one randomized scene to ``task.path`` (runs in a worker); returns its manifest
+    record."""
     t0 = time.perf_counter()
     if task.settings.threads_per_task:
         import drjit
 
         drjit.set_thread_count(task.settings.threads_per_task)
-    from lfsynth.core.lightfield import LightField
-    from lfsynth.synthesis.dataset.random_scene import random_scene
-    from lfsynth.synthesis.render import RenderSettings, render_lightfield
-
     s = task.settings
     scene = random_scene(
         task.seed,
@@ -133,9 +135,6 @@ def render_task(task: SceneTask) -> dict:
 def load_manifest(path: str) -> dict:
     if not os.path.exists(path):
         return {}
-    from lfsynth.core.errors import InputError
-    from lfsynth.core.jsontext import parse_json
-
     try:
         with open(path, "rb") as f:
             manifest = parse_json(f.read(), path, "the manifest")
@@ -157,8 +156,6 @@ def write_manifest(path: str, manifest: dict) -> None:
 
 
 def _complete(path: str) -> bool:
-    from lfsynth.core.lightfield import LightField
-
     try:
         with LightField(path, sandbox=False):  # a file this generator wrote
             return True
@@ -170,22 +167,22 @@ def _complete(path: str) -> bool:
 def generate(
     out_dir: str, settings: DatasetSettings, executor: cf.Executor, on_scene=None, attempts: int = 2
 ) -> dict:
-    """Render ``settings.count`` random scenes into ``out_dir`` with ``executor``; returns the manifest.
+    """Render ``settings.count`` random scenes into ``out_dir`` with ``executor``; returns the
+    manifest.
 
     Scenes whose file is already complete are skipped. A scene whose task raises is submitted
     again; after ``attempts`` failures it is recorded as failed with its error and the run goes
     on. (A Dask worker that dies is handled by the scheduler, which reruns its tasks.)
     ``on_scene(name, record)`` is called after each scene finishes or fails.
     """
-    from lfsynth.core.errors import InputError
-
     manifest_path = os.path.join(out_dir, MANIFEST)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise InputError(out_dir, "exists and is not a folder; a dataset is a folder")
     if os.path.isdir(out_dir) and os.listdir(out_dir) and not os.path.exists(manifest_path):
         raise InputError(
             out_dir,
-            f"holds files but no {MANIFEST}: not a dataset folder (give a new or empty folder, or the folder of an earlier run)",
+            f"holds files but no {MANIFEST}: not a dataset folder (give a new or empty folder, or "
+            "the folder of an earlier run)",
         )
     os.makedirs(out_dir, exist_ok=True)
     manifest = load_manifest(manifest_path)

@@ -4,8 +4,8 @@ with the baseline and focus chosen so the centre view spans a requested disparit
 The ranges sampled (uniform unless said otherwise; docs/datasets.md lists them too):
 
 - textures: value noise (3-30 cells), checker (2-15 squares), stripes (3-29, any angle), dots,
-  print, and photographs bundled with scikit-image (:data:`~lfsynth.synthesis.scene.textures.PHOTOS`), each
-  kind equally likely;
+  print, and photographs bundled with scikit-image
+  (:data:`~lfsynth.synthesis.scene.textures.PHOTOS`), each kind equally likely;
 - materials: Diffuse 60%, Glossy 25% (roughness 0-0.6, ior 1.3-1.8), RoughConductor 15%
   (roughness 0.05-0.6) of the non-specular objects; Mirror (alpha 0.3-1) and Glass (ior 1.3-1.9)
   or ThinGlass at the requested fractions;
@@ -22,7 +22,9 @@ import math
 import numpy as np
 
 from lfsynth.core.camera import CameraGrid
+from lfsynth.core.raycast import RayCaster
 from lfsynth.synthesis.scene import Scene, lights, look_at, materials, shapes, textures, transform
+from lfsynth.synthesis.scene.environments import environment, environment_names
 
 SHAPES = ("sphere", "box", "cylinder", "relief")
 
@@ -79,8 +81,6 @@ def _material(rng: np.random.Generator, mirror_fraction: float, glass_fraction: 
 
 def _lights(rng: np.random.Generator, scene: Scene, distance: float) -> None:
     """The light of a random scene (ranges in the module docstring)."""
-    from lfsynth.synthesis.scene.environments import environment, environment_names
-
     with_environment = rng.random() < 0.5
     if with_environment:
         name = str(rng.choice(environment_names()))
@@ -153,8 +153,6 @@ def random_scene(
     ``resolution`` (other views differ by their parallax). Material fractions are the chances
     that an object is a mirror or glass.
     """
-    from lfsynth.core.raycast import RayCaster
-
     lo, hi = (float(d) for d in disparity_range)
     if not hi > lo:
         raise ValueError(f"disparity range must be min:max with max > min, got {lo}:{hi}")
@@ -183,12 +181,32 @@ def random_scene(
         transform(translate=(0.0, back - distance, span / 2), rotate_deg=(90.0, 0.0, 0.0)),
     )
     count = int(rng.integers(objects[0], objects[1] + 1))
+    _add_objects(rng, scene, count, back, distance, half_width, mirror_fraction, glass_fraction)
+    _lights(rng, scene, distance)
+    fitted, z_near, z_far = _fitted_camera(scene, camera, seed, lo, hi)
+    scene.camera = fitted
+    scene.params = {
+        "seed": int(seed),
+        "disparity_range": [lo, hi],
+        "mirror_fraction": mirror_fraction,
+        "glass_fraction": glass_fraction,
+        "random_objects": count,
+        "depth_range_m": [z_near, z_far],
+    }
+    return scene
+
+
+def _add_objects(
+    rng, scene: Scene, count: int, back: float, distance: float, half_width: float, mirror, glass
+) -> None:
+    """``count`` random objects between the camera and the backdrop at ``back`` m (planar), in
+    view of a camera ``distance`` m from the origin whose half field of view has tangent
+    ``half_width``; ``mirror`` and ``glass`` are the material fractions."""
     for i in range(count):
-        material = _material(rng, mirror_fraction, glass_fraction)
+        material = _material(rng, mirror, glass)
         kind = str(rng.choice(SHAPES))
-        z = float(rng.uniform(0.45, 0.95)) * (
-            back - 0.3
-        )  # planar distance from the camera, roughly
+        # planar distance from the camera, roughly
+        z = float(rng.uniform(0.45, 0.95)) * (back - 0.3)
         size = float(rng.uniform(0.1, 0.35)) * z * half_width * 2
         x = float(rng.uniform(-0.8, 0.8)) * z * half_width
         height = float(rng.uniform(0.0, 0.6)) * size + size / 2
@@ -203,7 +221,13 @@ def random_scene(
             material,
             transform(translate=(x, z - distance, height), rotate_deg=rotation),
         )
-    _lights(rng, scene, distance)
+
+
+def _fitted_camera(
+    scene: Scene, camera: CameraGrid, seed: int, lo: float, hi: float
+) -> tuple[CameraGrid, float, float]:
+    """``camera`` with the baseline and focus that map the centre view's ray-cast depth range to
+    disparities ``hi`` (near) .. ``lo`` (far) px, and that range (m)."""
     # baseline and focus from the centre view's ray-cast depth range (the centre of an odd grid)
     probe = camera.replace(grid=(1, 1))
     depth = RayCaster.from_scene(scene).view(probe, 0, 0, second_layer=False, edges=False)["depth"]
@@ -212,18 +236,8 @@ def random_scene(
         raise RuntimeError(f"random scene {seed}: degenerate depth range {z_near}..{z_far}")
     try:
         fitted = camera.fit_disparity(z_near, z_far, hi, lo)
-    except (
-        ValueError
-    ):  # the range cannot be met with a finite focus: keep the span, focus at infinity
+    except ValueError:
+        # the range cannot be met with a finite focus: keep the span, focus at infinity
         b = (hi - lo) / (camera.focal_length_px * (1 / z_near - 1 / z_far))
         fitted = camera.replace(baseline_m=(b, b), focus_distance_m=math.inf)
-    scene.camera = fitted
-    scene.params = {
-        "seed": int(seed),
-        "disparity_range": [lo, hi],
-        "mirror_fraction": mirror_fraction,
-        "glass_fraction": glass_fraction,
-        "random_objects": count,
-        "depth_range_m": [z_near, z_far],
-    }
-    return scene
+    return fitted, z_near, z_far

@@ -2,15 +2,20 @@
 
 A backend is a module that registers a factory with :func:`register_backend`: its name, the
 dataclass of its own options (what only that renderer understands, e.g. Mitsuba's variant), and
-what it can do (:class:`Capabilities`). The job (:mod:`lfsynth.synthesis.render.pipeline`) only speaks
-:class:`Renderer`: one pass of ``spp`` samples over some views, with the denoiser's guides and the
-renderer's own depth where the backend has them. Converting the neutral scene is each backend's
-business, done per material and light class by ``functools.singledispatch`` functions, so that a
-new material class fails loudly (``TypeError``) in every backend that lacks it (tested for all).
+what it can do (:class:`Capabilities`). The job (:mod:`lfsynth.synthesis.render.pipeline`) only
+speaks :class:`Renderer`: one pass of ``spp`` samples over some views, with the denoiser's guides
+and the renderer's own depth where the backend has them. Converting the neutral scene is each
+backend's business, done per material and light class by ``functools.singledispatch`` functions, so
+that a new material class fails loudly (``TypeError``) in every backend that lacks it (tested for
+all).
 
 Registering a backend::
 
-    @register_backend("mybackend", options=MyOptions, capabilities=Capabilities(batch=False, guides=True, depth_pass=False))
+    @register_backend(
+        "mybackend",
+        options=MyOptions,
+        capabilities=Capabilities(batch=False, guides=True, depth_pass=False),
+    )
     def make(scene, camera, settings):
         return MyRenderer(scene, camera, settings.options, guides=settings.denoise)
 """
@@ -20,7 +25,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -120,8 +125,3 @@ def backend(name: str) -> Backend:
     if name not in _REGISTRY:
         raise ValueError(f"unknown backend {name!r}; known: {', '.join(_REGISTRY)}")
     return _REGISTRY[name]
-
-
-def default_options(name: str) -> Any:
-    """The default options object of backend ``name``."""
-    return backend(name).options()

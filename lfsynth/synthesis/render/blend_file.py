@@ -23,6 +23,9 @@ import numpy as np
 from lfsynth.core.camera import BLENDER_FROM_OPENCV, CameraGrid
 from lfsynth.core.errors import InputError
 from lfsynth.core.mesh import TriMesh, merge
+from lfsynth.core.raycast import RayCaster
+from lfsynth.synthesis.render.blender import render_layer
+from lfsynth.synthesis.render.stdout import silenced_stdout
 from lfsynth.synthesis.scene import materials as m
 from lfsynth.synthesis.scene.model import Scene
 from lfsynth.synthesis.scene.shapes import triangles
@@ -66,7 +69,8 @@ def classify(material) -> tuple[object, list[str]]:
         alpha = node.inputs.get("Alpha") if node.type == "BSDF_PRINCIPLED" else None
         if alpha is not None and (alpha.is_linked or alpha.default_value < 1.0):
             ignored.append(
-                f"the alpha of material {material.name!r} (cut-outs: the pixels where Cycles sees through them are marked invalid)"
+                f"the alpha of material {material.name!r} (cut-outs: the pixels where Cycles sees "
+                "through them are marked invalid)"
             )
     if "EMISSION" in kinds and not ({"BSDF_PRINCIPLED", "BSDF_DIFFUSE"} & kinds):
         return m.Emitter(), ignored
@@ -103,10 +107,8 @@ def open_blend(path: str):
         head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"
     ):
         raise InputError(path, "not a .blend file (no BLENDER header)")
-    from lfsynth.synthesis.render.blender import quiet
-
     try:
-        with quiet():
+        with silenced_stdout():
             bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path))
     except RuntimeError as exc:
         raise InputError(
@@ -164,16 +166,14 @@ def camera_from_blend(path: str, bscene, grid=(9, 9)) -> CameraGrid:
 
 
 def scene_from_blend(path: str) -> Scene:
-    """A :class:`Scene` for the ground truth of a .blend file (its ``blend_file`` attribute makes the
-    Blender backend render the file itself). Labels: objects in name order, from 1; an object
+    """A :class:`Scene` for the ground truth of a .blend file (its ``blend_file`` attribute makes
+    the Blender backend render the file itself). Labels: objects in name order, from 1; an object
     with several materials becomes one part per material, named ``object/material``.
 
     The geometry is what Cycles renders: the depsgraph evaluated for rendering (render levels of
     subdivision, render visibility, geometry nodes' "Is Viewport" false), with the meshes'
     split normals (smooth, flat and custom normals as shaded).
     """
-    from lfsynth.synthesis.render.blender import render_layer
-
     bscene = open_blend(path)
     camera = camera_from_blend(path, bscene)
     found: dict[str, list] = {}
@@ -182,7 +182,8 @@ def scene_from_blend(path: str) -> Scene:
     layer = render_layer(bscene)
     if len(enabled) > 1:
         warnings.warn(
-            f"{path}: {len(enabled)} view layers are enabled for rendering; lfsynth renders and takes the ground truth of {layer.name!r} only"
+            f"{path}: {len(enabled)} view layers are enabled for rendering; lfsynth renders and "
+            f"takes the ground truth of {layer.name!r} only"
         )
     try:
         geometry = render_geometry(bscene)
@@ -227,7 +228,8 @@ def render_geometry(bscene) -> list[tuple[str, np.ndarray, np.ndarray, dict]]:
 
     A minimal render engine receives the render-evaluated depsgraph (which
     ``evaluated_depsgraph_get`` does not give: that one is the viewport's), once per view layer
-    enabled for rendering: call it with one enabled (:func:`~lfsynth.synthesis.render.blender.render_layer`).
+    enabled for rendering: call it with one enabled
+    (:func:`~lfsynth.synthesis.render.blender.render_layer`).
     """
     import bpy
 
@@ -263,9 +265,7 @@ def render_geometry(bscene) -> list[tuple[str, np.ndarray, np.ndarray, dict]]:
         bscene.render.engine = GroundTruthEngine.bl_idname
         bscene.render.resolution_x = bscene.render.resolution_y = 1
         bscene.render.resolution_percentage = 100
-        from lfsynth.synthesis.render.blender import quiet
-
-        with quiet():
+        with silenced_stdout():
             bpy.ops.render.render()
     finally:
         bscene.render.engine = engine
@@ -323,8 +323,6 @@ def _instance_geometry(instance):
 def default_baseline(scene: Scene) -> float:
     """A baseline (m) giving 1 px of disparity at the nearest surface of the centre view (focus at
     infinity), or 1 px between the nearest surface and the focus plane when it is finite."""
-    from lfsynth.core.raycast import RayCaster
-
     probe = scene.camera.replace(grid=(1, 1))
     depth = RayCaster.from_scene(scene).view(probe, 0, 0, second_layer=False, edges=False)["depth"]
     z_near = float(np.nanmin(depth)) if np.isfinite(depth).any() else 1.0

@@ -1,11 +1,11 @@
 """OpenImageDenoise on linear HDR views, guided by albedo and normals (the ``pyoidn`` package).
 
 Both backends deliver the guides: Mitsuba through an ``aov`` integrator (``albedo``, shading
-normal) rendered once per view, Cycles through its denoising-data passes with every pass. Denoising runs here, on the
-mean of the samples, not inside a renderer, so that both backends are denoised by the same filter
-and the noise of the result can be measured between two independently denoised halves
-(:mod:`lfsynth.synthesis.render.sampling`). Where the denoiser bends the light field is measured in
-``benchmarks/denoise.py`` and documented in docs/rendering.md, "Image quality".
+normal) rendered once per view, Cycles through its denoising-data passes with every pass. Denoising
+runs here, on the mean of the samples, not inside a renderer, so that both backends are denoised by
+the same filter and the noise of the result can be measured between two independently denoised
+halves (:mod:`lfsynth.synthesis.render.sampling`). Where the denoiser bends the light field is
+measured in ``benchmarks/denoise.py`` and documented in docs/rendering.md, "Image quality".
 """
 
 from __future__ import annotations

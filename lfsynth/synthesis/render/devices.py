@@ -8,15 +8,27 @@ else CUDA, when its preferences list such a device.
 
 from __future__ import annotations
 
-from lfsynth.core.errors import InputError
+from enum import StrEnum
 
-DEVICES = ("auto", "cpu", "gpu")
+from lfsynth.core import quiet
+from lfsynth.core.errors import InputError
+from lfsynth.synthesis.render.stdout import silenced_stdout
+
+
+class Device(StrEnum):
+    """A requested device (``--device``); :func:`resolve` turns ``auto`` into one of the others."""
+
+    AUTO = "auto"
+    CPU = "cpu"
+    GPU = "gpu"
+
+
+#: The values of ``--device`` (and ``RenderSettings.device``), in the order the CLI lists them.
+DEVICES = tuple(Device)
 
 
 def mitsuba_has_gpu() -> bool:
     """True when Dr.Jit's CUDA backend can start (an NVIDIA GPU and driver)."""
-    from lfsynth.core import quiet
-
     with quiet.native_chatter():  # Dr.Jit reports a missing libcuda on import
         import drjit as dr
 
@@ -24,14 +36,12 @@ def mitsuba_has_gpu() -> bool:
 
 
 def cycles_gpu_type() -> str | None:
-    """``OPTIX`` or ``CUDA`` when Cycles sees a GPU of that kind (its devices are enabled), else None."""
+    """``OPTIX`` or ``CUDA`` when Cycles sees a GPU of that kind (its devices are enabled), else
+    None."""
     import bpy
 
-    from lfsynth.core import quiet
-    from lfsynth.synthesis.render.blender import quiet as quiet_stdout
-
     prefs = bpy.context.preferences.addons["cycles"].preferences
-    with quiet.native_chatter(), quiet_stdout():  # Cycles reports every GPU library it cannot load
+    with quiet.native_chatter(), silenced_stdout():  # Cycles reports every GPU library it lacks
         for kind in ("OPTIX", "CUDA"):
             try:
                 prefs.compute_device_type = kind
@@ -46,19 +56,24 @@ def cycles_gpu_type() -> str | None:
     return None
 
 
-def resolve(device: str, backend: str) -> str:
+def check_device(device: str, flag: str = "--device") -> None:
+    """InputError naming ``flag`` unless ``device`` is one of :data:`DEVICES`."""
+    if device not in DEVICES:
+        raise InputError(flag, f"{device!r}: expected one of {', '.join(DEVICES)}")
+
+
+def resolve(device: str, backend: str) -> Device:
     """``cpu`` or ``gpu`` for a requested ``device`` and a backend; InputError for ``gpu``
     without one."""
-    if device not in DEVICES:
-        raise InputError("--device", f"{device!r}: expected one of {', '.join(DEVICES)}")
-    if device == "cpu":
-        return "cpu"
+    check_device(device)
+    if device == Device.CPU:
+        return Device.CPU
     found = mitsuba_has_gpu() if backend == "mitsuba" else cycles_gpu_type() is not None
-    if device == "gpu" and not found:
+    if device == Device.GPU and not found:
         what = (
             "Dr.Jit's CUDA backend does not start (no NVIDIA GPU or driver)"
             if backend == "mitsuba"
             else "Cycles finds no OptiX or CUDA device"
         )
         raise InputError("--device", f"gpu: no GPU to render on: {what}; use --device cpu or auto")
-    return "gpu" if found else "cpu"
+    return Device.GPU if found else Device.CPU

@@ -1,7 +1,8 @@
 """The Mitsuba 3 backend: the neutral scene as a Mitsuba scene, one perspective sensor per view.
 
-Variant: ``llvm_ad_rgb`` with ``DRJIT_LIBLLVM_PATH`` pointed at libLLVM 19 when present (older
-Debian LLVMs crash Dr.Jit 1.5), else ``scalar_rgb`` with a warning. Views keep parallel axes:
+Variant (:mod:`lfsynth.synthesis.render.mitsuba_variants`): ``llvm_ad_rgb`` with
+``DRJIT_LIBLLVM_PATH`` pointed at libLLVM 19 when present (older Debian LLVMs crash Dr.Jit 1.5),
+else ``scalar_rgb`` with a warning. Views keep parallel axes:
 each sensor sits at its grid position with the centre camera's orientation, and the
 principal-point offset of :meth:`CameraGrid.mitsuba_principal_point_offset` shifts its sensor.
 Images are filtered with a one-pixel box, so every sample lands in the pixel it was taken in.
@@ -11,78 +12,23 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import warnings
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 from lfsynth.core.camera import CameraGrid
+from lfsynth.synthesis.render import mitsuba_glossy, mitsuba_guides, mitsuba_mirror
 from lfsynth.synthesis.render.backends import Capabilities, register_backend
+from lfsynth.synthesis.render.devices import Device, resolve
+from lfsynth.synthesis.render.mitsuba_variants import GPU_VARIANT, select_variant
 from lfsynth.synthesis.scene import lights as lt
 from lfsynth.synthesis.scene import materials as m
 from lfsynth.synthesis.scene.model import Scene
 from lfsynth.synthesis.scene.textures import Texture
 
-LIBLLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
-PREFERRED_VARIANT = "llvm_ad_rgb"
-FALLBACK_VARIANT = "scalar_rgb"
-#: The variant of ``--device gpu`` (and of ``auto`` where Dr.Jit's CUDA backend starts).
-GPU_VARIANT = "cuda_ad_rgb"
 
-
-def once_per_variant(register):
-    """Decorator for the functions that register lfsynth's own Mitsuba plugins (their classes
-    derive from the current variant's ``mi.BSDF`` or ``mi.SamplingIntegrator``): run once per variant."""
-    done: set[str] = set()
-
-    @functools.wraps(register)
-    def wrapper() -> None:
-        import mitsuba as mi
-
-        if mi.variant() not in done:
-            register()
-            done.add(mi.variant())
-
-    return wrapper
-
-
-def select_variant(variant: str | None = None) -> str:
-    """Import Mitsuba and set its variant (``None``: llvm_ad_rgb if it works, else scalar_rgb); returns it."""
-    if (
-        variant in (None, PREFERRED_VARIANT)
-        and "DRJIT_LIBLLVM_PATH" not in os.environ
-        and os.path.exists(LIBLLVM19)
-    ):
-        os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM19
-    from lfsynth.core import quiet, signals
-
-    with quiet.native_chatter():  # Dr.Jit reports a missing libLLVM on import
-        import drjit as dr
-        import mitsuba as mi
-
-    if (
-        not quiet.VERBOSE
-    ):  # Dr.Jit's own warnings stay off the terminal (lfsynth --verbose shows them)
-        dr.set_log_level(dr.LogLevel.Error)
-    if variant is not None:
-        mi.set_variant(variant)
-        return variant
-    try:
-        with quiet.native_chatter():
-            mi.set_variant(PREFERRED_VARIANT)
-            dr.eval(mi.Float(1.0) + 1.0)  # fails here when the LLVM backend cannot start
-        return PREFERRED_VARIANT
-    except Exception as exc:  # noqa: BLE001 - any failure of the LLVM backend means: fall back
-        signals.raise_if_stopped()  # unless it failed because the command was stopped
-        warnings.warn(
-            f"Mitsuba {PREFERRED_VARIANT} unavailable ({exc}); rendering with {FALLBACK_VARIANT}, about 2x slower"
-        )
-        mi.set_variant(FALLBACK_VARIANT)
-        return FALLBACK_VARIANT
-
-
-# ----- scene conversion ----------------------------------------------------------------------------
+# ----- scene conversion ---------------------------------------------------------------------------
 def _spectrum(value) -> dict:
     """A Mitsuba texture/spectrum dict for an RGB triple or a :class:`Texture`."""
     import mitsuba as mi
@@ -96,12 +42,6 @@ def _spectrum(value) -> dict:
             "wrap_mode": "repeat",
         }
     return {"type": "rgb", "value": [float(c) for c in value]}
-
-
-def _scaled(value, factor: float):
-    if isinstance(value, Texture):
-        return Texture(value.data * np.float32(factor), value.params)
-    return tuple(c * factor for c in value)
 
 
 @functools.singledispatch
@@ -124,9 +64,7 @@ def _(material: m.Glossy) -> dict:
     Cycles renders too (:mod:`lfsynth.synthesis.render.mitsuba_glossy`)."""
     import mitsuba as mi
 
-    from lfsynth.synthesis.render.mitsuba_glossy import register
-
-    register()
+    mitsuba_glossy.install_plugin()
     if material.roughness == 0:
         specular = {"type": "conductor", "material": "none"}
     else:
@@ -151,9 +89,8 @@ def _(material: m.Mirror) -> dict:
     mirror = {"type": "conductor", "material": "none"}
     if material.alpha >= 1.0:
         return {"type": "twosided", "bsdf": mirror}
-    from lfsynth.synthesis.render.mitsuba_mirror import register
-
-    register()  # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
+    # base + alpha * reflection (blendbsdf loses energy mixing delta and diffuse lobes)
+    mitsuba_mirror.install_plugin()
     import mitsuba as mi
 
     return {
@@ -244,22 +181,19 @@ def light_dict(light) -> dict:
     raise TypeError(f"no Mitsuba emitter for light {type(light).__name__}")
 
 
+def _emitter(kind: str, where: str, vector, power: str, value) -> dict:
+    """A Mitsuba emitter of type ``kind`` at (or along) ``vector`` with spectrum ``value``."""
+    return {"type": kind, where: [float(c) for c in vector], power: _spectrum(value)}
+
+
 @light_dict.register
 def _(light: lt.PointLight) -> dict:
-    return {
-        "type": "point",
-        "position": [float(c) for c in light.position],
-        "intensity": _spectrum(light.intensity),
-    }
+    return _emitter("point", "position", light.position, "intensity", light.intensity)
 
 
 @light_dict.register
 def _(light: lt.DirectionalLight) -> dict:
-    return {
-        "type": "directional",
-        "direction": [float(c) for c in light.direction],
-        "irradiance": _spectrum(light.irradiance),
-    }
+    return _emitter("directional", "direction", light.direction, "irradiance", light.irradiance)
 
 
 @light_dict.register
@@ -299,7 +233,7 @@ def scene_dict(scene: Scene, max_depth: int = 12, integrator: dict | None = None
     return out
 
 
-# ----- sensors -------------------------------------------------------------------------------------
+# ----- sensors ------------------------------------------------------------------------------------
 def sensor_dict(
     camera: CameraGrid, v: int, h: int, spp: int, sampler: str | dict | None = None
 ) -> dict:
@@ -329,12 +263,14 @@ def sensor_dict(
 
 
 def default_sampler(spp: int) -> str:
-    """``stratified`` when ``spp`` is a perfect square, else ``independent`` (both keep ``spp`` exact)."""
+    """``stratified`` when ``spp`` is a perfect square, else ``independent`` (both keep ``spp``
+    exact)."""
     return "stratified" if math.isqrt(int(spp)) ** 2 == int(spp) else "independent"
 
 
 def sampler_dict(sampler: str | dict | None, spp: int) -> dict:
-    """A sampler plugin dict from a name or a dict of its properties (``sample_count`` set to ``spp``)."""
+    """A sampler plugin dict from a name or a dict of its properties (``sample_count`` set to
+    ``spp``)."""
     sampler = sampler or default_sampler(spp)
     out = {"type": sampler} if isinstance(sampler, str) else dict(sampler)
     out["sample_count"] = int(spp)
@@ -352,6 +288,13 @@ def film_dict(width: int, height: int) -> dict:
     }
 
 
+class MitsubaMode(StrEnum):
+    """How the Mitsuba backend calls the renderer (``MitsubaOptions.mode``)."""
+
+    LOOP = "loop"  # one render call per view
+    BATCH = "batch"  # one call per row of views, with Mitsuba's batch sensor
+
+
 @dataclass(frozen=True)
 class MitsubaOptions:
     """Options only the Mitsuba backend has.
@@ -363,10 +306,10 @@ class MitsubaOptions:
     """
 
     variant: str | None = None
-    mode: str = "loop"
+    mode: str = MitsubaMode.LOOP
 
     def __post_init__(self):
-        if self.mode not in ("loop", "batch"):
+        if self.mode not in tuple(MitsubaMode):
             raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
 
 
@@ -410,9 +353,7 @@ class MitsubaRenderer:
         self.scene = mi.load_dict(scene_dict(scene, max_depth, integrator))
         self._guide_integrator = None
         if guides:
-            from lfsynth.synthesis.render.mitsuba_guides import register
-
-            register()
+            mitsuba_guides.install_plugin()
             self._guide_integrator = mi.load_dict({"type": "lfsynth_guides"})
 
     def versions(self) -> dict:
@@ -436,12 +377,9 @@ class MitsubaRenderer:
         self.close()
 
     def render_view(self, v: int, h: int, seed: int) -> np.ndarray:
-        """float32 [Y, X, C] linear radiance of view ``(v, h)`` (C = 3, more with AOV integrators)."""
-        sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, self.spp, self.sampler))
-        return np.array(
-            self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)),
-            dtype=np.float32,
-        )
+        """float32 [Y, X, C] linear radiance of view ``(v, h)`` (C = 3, more with AOV
+        integrators)."""
+        return self._render(sensor_dict(self.camera, v, h, self.spp, self.sampler), self.spp, seed)
 
     def render_pass(
         self, views: list[tuple[int, int]], spp: int, seed: int
@@ -449,12 +387,8 @@ class MitsubaRenderer:
         """One pass of ``spp`` samples over ``views`` (one call; a batch sensor for several):
         per view ``{"color": [Y, X, 3]}`` float32 linear radiance."""
         if len(views) == 1:
-            sensor = self._mi.load_dict(sensor_dict(self.camera, *views[0], spp, self.sampler))
             images = [
-                np.array(
-                    self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)),
-                    dtype=np.float32,
-                )
+                self._render(sensor_dict(self.camera, *views[0], spp, self.sampler), spp, seed)
             ]
         else:
             images = self._batch(views, spp, seed)
@@ -470,32 +404,19 @@ class MitsubaRenderer:
             raise ValueError("this renderer was made without guides=True")
         out = []
         for v, h in views:
-            sensor = self._mi.load_dict(sensor_dict(self.camera, v, h, spp, self.sampler))
-            image = np.array(
-                self._mi.render(
-                    self.scene,
-                    sensor=sensor,
-                    integrator=self._guide_integrator,
-                    spp=int(spp),
-                    seed=int(seed),
-                ),
-                dtype=np.float32,
-            )
-            out.append(
-                {"albedo": image[..., 3:6], "normal": image[..., 6:9]}
-            )  # after the (black) RGB
+            sensor = sensor_dict(self.camera, v, h, spp, self.sampler)
+            image = self._render(sensor, spp, seed, self._guide_integrator)
+            # the guides come after the (black) RGB
+            out.append({"albedo": image[..., 3:6], "normal": image[..., 6:9]})
         return out
 
     def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
         """Like :meth:`render_view` for view (v, h) of another camera grid (same scene)."""
-        sensor = self._mi.load_dict(sensor_dict(camera, v, h, self.spp, self.sampler))
-        return np.array(
-            self._mi.render(self.scene, sensor=sensor, spp=self.spp, seed=int(seed)),
-            dtype=np.float32,
-        )
+        return self._render(sensor_dict(camera, v, h, self.spp, self.sampler), self.spp, seed)
 
     def render_batch(self, views: list[tuple[int, int]], seed: int) -> list[np.ndarray]:
-        """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per view."""
+        """Several views in one call of Mitsuba's ``batch`` sensor (film N·X wide), split per
+        view."""
         return self._batch(views, self.spp, seed)
 
     def _batch(self, views: list[tuple[int, int]], spp: int, seed: int) -> list[np.ndarray]:
@@ -507,12 +428,18 @@ class MitsubaRenderer:
         }
         for i, (v, h) in enumerate(views):
             batch[f"view_{i:03d}"] = sensor_dict(cam, v, h, spp, self.sampler)
-        sensor = self._mi.load_dict(batch)
-        image = np.array(
-            self._mi.render(self.scene, sensor=sensor, spp=int(spp), seed=int(seed)),
-            dtype=np.float32,
-        )
+        image = self._render(batch, spp, seed)
         return [image[:, i * cam.width : (i + 1) * cam.width] for i in range(len(views))]
+
+    def _render(self, sensor: dict, spp: int, seed: int, integrator=None) -> np.ndarray:
+        """float32 [Y, X, C]: one render call of the sensor described by ``sensor`` (a
+        ``mitsuba.load_dict`` dict) with ``spp`` samples, by the scene's integrator unless one is
+        given."""
+        extra = {} if integrator is None else {"integrator": integrator}
+        image = self._mi.render(
+            self.scene, sensor=self._mi.load_dict(sensor), spp=int(spp), seed=int(seed), **extra
+        )
+        return np.array(image, dtype=np.float32)
 
 
 @register_backend(
@@ -521,11 +448,10 @@ class MitsubaRenderer:
     capabilities=Capabilities(batch=True, guides=True, depth_pass=False, specular_guides=True),
 )
 def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer:
-    """The Mitsuba renderer of a render job's settings (:class:`lfsynth.synthesis.render.RenderSettings`)."""
-    from lfsynth.synthesis.render.devices import resolve
-
+    """The Mitsuba renderer of a render job's settings
+    (:class:`lfsynth.synthesis.render.RenderSettings`)."""
     variant = settings.options.variant
-    if variant is None and resolve(settings.device, "mitsuba") == "gpu":
+    if variant is None and resolve(settings.device, "mitsuba") == Device.GPU:
         variant = GPU_VARIANT
     return MitsubaRenderer(
         scene,

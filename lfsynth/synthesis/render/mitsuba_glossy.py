@@ -13,12 +13,12 @@ Sampling: the GGX lobe with probability F, else the diffuse lobe; a sampled dire
 
 from __future__ import annotations
 
-from lfsynth.synthesis.render.mitsuba import once_per_variant
+from lfsynth.synthesis.render.mitsuba_variants import once_per_variant
 
 
 @once_per_variant
-def register() -> None:
-    """Register the plugin for the current Mitsuba variant (once per variant)."""
+def install_plugin() -> None:
+    """Install the plugin in the current Mitsuba variant (once per variant)."""
     import drjit as dr
     import mitsuba as mi
 

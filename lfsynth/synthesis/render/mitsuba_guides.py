@@ -4,10 +4,11 @@ A Mitsuba integrator that follows the camera ray along the specular (delta) lobe
 mirrors, thin panes, thick glass, choosing reflection or refraction as the BSDF samples them, and
 the reflection of a partial mirror or a smooth coat — and reports the sum, over the chain, of each
 surface's diffuse albedo times the throughput that reaches it (a partial mirror: base + alpha ×
-the albedo of what it reflects), and the world-space shading normal of the chain's last surface. That is what OpenImageDenoise
-asks for at perfect mirrors and glass (the albedo and normal of what they show), and what Cycles'
-denoising-data passes hold; Mitsuba's own ``aov`` integrator reports the mirror or the glass itself
-(albedo near 0), which lets the denoiser smear the reflected and refracted image.
+the albedo of what it reflects), and the world-space shading normal of the chain's last surface.
+That is what OpenImageDenoise asks for at perfect mirrors and glass (the albedo and normal of what
+they show), and what Cycles' denoising-data passes hold; Mitsuba's own ``aov`` integrator
+reports the mirror or the glass itself (albedo near 0), which lets the denoiser smear the
+reflected and refracted image.
 
 Rays that leave the scene report albedo = the chain's throughput (the sky is "white") and a
 normal facing the ray. Paths longer than :data:`MAX_SPECULAR` delta bounces report black.
@@ -15,15 +16,15 @@ normal facing the ray. Paths longer than :data:`MAX_SPECULAR` delta bounces repo
 
 from __future__ import annotations
 
-from lfsynth.synthesis.render.mitsuba import once_per_variant
+from lfsynth.synthesis.render.mitsuba_variants import once_per_variant
 
 #: The most delta bounces followed before a guide ray gives up.
 MAX_SPECULAR = 8
 
 
 @once_per_variant
-def register() -> None:
-    """Register the integrator for the current Mitsuba variant (once per variant)."""
+def install_plugin() -> None:
+    """Install the integrator in the current Mitsuba variant (once per variant)."""
     import mitsuba as mi
 
     class SpecularGuides(mi.SamplingIntegrator):

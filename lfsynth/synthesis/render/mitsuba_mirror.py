@@ -1,4 +1,5 @@
-"""``lfsynth_mirror``: a Mitsuba BSDF for the two-layer mirror, observed = base + alpha * reflection.
+"""``lfsynth_mirror``: a Mitsuba BSDF for the two-layer mirror, observed = base + alpha *
+reflection.
 
 A two-sided sum of a Lambertian lobe of albedo ``base`` and a smooth mirror lobe of constant
 reflectivity ``alpha``. Mitsuba 3.9's ``blendbsdf`` loses energy when it mixes a delta lobe with
@@ -10,12 +11,12 @@ weight, and the diffuse lobe with cosine-weighted directions and its true pdf fo
 
 from __future__ import annotations
 
-from lfsynth.synthesis.render.mitsuba import once_per_variant
+from lfsynth.synthesis.render.mitsuba_variants import once_per_variant
 
 
 @once_per_variant
-def register() -> None:
-    """Register the plugin for the current Mitsuba variant (once per variant)."""
+def install_plugin() -> None:
+    """Install the plugin in the current Mitsuba variant (once per variant)."""
     import drjit as dr
     import mitsuba as mi
 

@@ -1,20 +1,22 @@
 """Render a light field of a scene: a backend's images plus the ray caster's ground truth, written
 view by view (atomic, resumable) into lfsynth HDF5.
 
-The ground truth never comes from the renderer (docs/rendering.md): :class:`lfsynth.core.raycast.RayCaster`
-computes depth, disparity, normals, labels, material classes, edges and layer 1 from the same
-triangles. Every view gets its own seed, ``seed * V * H + v * H + h``, recorded in
-``/meta/render``, so a resumed or repeated job reproduces each view exactly. Every view is
-rendered as two independent halves whose difference measures its noise; with a noise target it
-gets as many samples as the target needs (:mod:`lfsynth.synthesis.render.sampling`), and the samples and
-noise of each view are stored under ``/render``.
+The ground truth never comes from the renderer (docs/rendering.md):
+:class:`lfsynth.core.raycast.RayCaster` computes depth, disparity, normals, labels, material
+classes, edges and layer 1 from the same triangles. Every view gets its own seed,
+``seed * V * H + v * H + h``, recorded in ``/meta/render``, so a resumed or repeated job reproduces
+each view exactly.
+Every view is rendered as two independent halves whose difference measures its noise; with a noise
+target it gets as many samples as the target needs (:mod:`lfsynth.synthesis.render.sampling`), and
+the samples and noise of each view are stored under ``/render``.
 """
 
 from __future__ import annotations
 
 import warnings
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -27,14 +29,24 @@ from lfsynth.core.raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from lfsynth.core.regions import HIGHRES_SCALE
 from lfsynth.synthesis.render.backends import Renderer
 from lfsynth.synthesis.render.backends import backend as registered_backend
-from lfsynth.synthesis.render.devices import DEVICES
+from lfsynth.synthesis.render.denoise import denoise
+from lfsynth.synthesis.render.devices import DEVICES, Device
 from lfsynth.synthesis.render.sampling import SamplingPlan, ViewImage, render_block
 from lfsynth.synthesis.scene.model import Scene
+from lfsynth.synthesis.scene.scripts import rebuild
 from lfsynth.synthesis.scene_regions import region_data
 
 #: The built-in backends (:mod:`lfsynth.synthesis.render.backends` holds the registry).
 BACKENDS = ("mitsuba", "blender")
 GT_NAMES = schema.RENDERED_GT_NAMES  # deprecated name
+
+
+class LinearDtype(StrEnum):
+    """What ``/views_linear`` holds (``RenderSettings.linear``, ``--linear``)."""
+
+    FLOAT16 = "float16"
+    FLOAT32 = "float32"
+    NONE = "none"  # no linear views
 
 
 @dataclass(frozen=True)
@@ -56,11 +68,12 @@ class RenderSettings:
         linear: dtype name of ``/views_linear`` (``float16``, ``float32``) or ``none``.
         edge_threshold, edge_subsamples: the ray caster's edge test.
         highres_scale: the reference view's high-resolution GT and region masks
-            (``/benchmark``, :mod:`lfsynth.synthesis.scene_regions`) at this many times the views' size;
-            0 writes none.
-        options: the backend's own options (:class:`~lfsynth.synthesis.render.mitsuba.MitsubaOptions`:
-            variant, loop or batch mode; :class:`~lfsynth.synthesis.render.blender.BlenderOptions`: per-view
-            or keyframed camera); None = the backend's defaults.
+            (``/benchmark``, :mod:`lfsynth.synthesis.scene_regions`) at this many times the views'
+            size; 0 writes none.
+        options: the backend's own options
+            (:class:`~lfsynth.synthesis.render.mitsuba.MitsubaOptions`: variant, loop or batch mode;
+            :class:`~lfsynth.synthesis.render.blender.BlenderOptions`: per-view or keyframed
+            camera); None = the backend's defaults.
     """
 
     backend: str = "mitsuba"
@@ -69,10 +82,10 @@ class RenderSettings:
     max_spp: int = 4096
     denoise: bool = False
     noise_map: bool = False
-    device: str = "cpu"
+    device: str = Device.CPU
     seed: int = 0
     max_depth: int = 12
-    linear: str = "float16"
+    linear: str = LinearDtype.FLOAT16
     edge_threshold: float = EDGE_THRESHOLD
     edge_subsamples: int = EDGE_SUBSAMPLES
     highres_scale: int = HIGHRES_SCALE
@@ -84,12 +97,13 @@ class RenderSettings:
             object.__setattr__(self, "options", spec.options())
         elif not isinstance(self.options, spec.options):
             raise ValueError(
-                f"the {self.backend} backend takes {spec.options.__name__}, got {type(self.options).__name__}"
+                f"the {self.backend} backend takes {spec.options.__name__}, got "
+                f"{type(self.options).__name__}"
             )
         self.plan  # noqa: B018 - checks spp, noise_target and max_spp
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
-        if self.linear not in ("float16", "float32", "none"):
+        if self.linear not in tuple(LinearDtype):
             raise ValueError(f"linear must be float16, float32 or none, got {self.linear!r}")
         if int(self.highres_scale) != self.highres_scale or not 0 <= self.highres_scale <= 16:
             raise ValueError(f"highres_scale must be an integer in 0..16, got {self.highres_scale}")
@@ -142,8 +156,6 @@ def render_row_task(
     ``undenoised`` the views' :func:`specular_pixels` (or None each).
     """
     if isinstance(scene, tuple):
-        from lfsynth.synthesis.scene.scripts import rebuild
-
         scene = rebuild(*scene)
     with make_renderer(scene, camera, settings) as renderer:
         return [
@@ -158,8 +170,7 @@ def render_views(
     """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``."""
     denoiser, guides = None, None
     if settings.denoise:
-        from lfsynth.synthesis.render.denoise import denoise as denoiser
-
+        denoiser = denoise
         if hasattr(renderer, "render_guides"):  # guides of their own (else with every pass)
             guides = renderer.render_guides(views, seed)
     return render_block(
@@ -199,8 +210,9 @@ def z_pass_check(z: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, int]:
     return off, int(off.sum() + np.count_nonzero(seen & ~has))
 
 
-def _batches(pending: list[tuple[int, int]], mode: str) -> list[list[tuple[int, int]]]:
-    if mode == "loop":
+def _batches(pending: list[tuple[int, int]], by_row: bool) -> list[list[tuple[int, int]]]:
+    """The pending views one by one, or ``by_row`` as rows of views (one render call each)."""
+    if not by_row:
         return [[vh] for vh in pending]
     rows: dict[int, list] = {}
     for v, h in pending:
@@ -241,96 +253,18 @@ def render_lightfield(
         command=f"render {scene.name} ({settings.backend})",
     )
     caster = RayCaster.from_scene(scene)
-    linear_dtype = None if settings.linear == "none" else np.dtype(settings.linear)
-    description = scene.describe()
-    seeds = np.array(
-        [
-            [view_seed(settings.seed, camera, v, h) for h in range(camera.H)]
-            for v in range(camera.V)
-        ],
-        np.int64,
-    )
+    seeds = view_seeds(settings.seed, camera)
     render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
     renderer = make_renderer(scene, camera, settings) if executor is None else None
-    with job.writer(
-        camera,
-        gt=GT_NAMES,
-        layers=(1,),
-        layer_extras=("disparity_vertical",),
-        render_datasets=settings.render_datasets,
-        linear_dtype=linear_dtype,
-        source=f"lfsynth render ({settings.backend})",
-        scene=scene.name,
-        category=scene.category,
-        meta={"scene": description, "render": render_meta},
-        label_names=scene.label_names,
-        material_classes=scene.material_classes,
-        fingerprint={"scene": description, "settings": asdict(settings)},
-    ) as writer:
+    with _open_writer(job, scene, camera, settings, render_meta) as writer:
         job.provenance["views_rendered"] = 0
-
-        disagreements: dict[str, int] = {}  # of the views rendered in this run
-        checked: list[tuple[int, int]] = []
-
-        def finish(v: int, h: int, rendered: ViewImage) -> None:
-            """Ground truth and the HDF5 write of one view (in the worker thread)."""
-            linear = scene.add_sensor_noise(rendered.linear, int(seeds[v, h]))
-            with job.timed("ground_truth"):
-                gt = caster.view(
-                    camera,
-                    v,
-                    h,
-                    edge_threshold=settings.edge_threshold,
-                    edge_subsamples=settings.edge_subsamples,
-                    indices=True,
-                )
-            valid = np.isfinite(gt["depth"])
-            if (
-                rendered.depth is not None
-            ):  # the renderer's depth: where it sees something else, the GT is not valid
-                # Cycles' Z pass looks through a thin pane (a transparent lobe): no check there
-                thin = (gt["surface"] >= 0) & caster.is_thin[np.maximum(gt["surface"], 0)]
-                off, count = z_pass_check(np.where(thin, gt["depth"], rendered.depth), gt["depth"])
-                valid &= ~off
-                gt["layer1_valid"] = gt["layer1_valid"] & ~off
-                checked.append((v, h))
-                if count:
-                    disagreements[f"{v},{h}"] = count
-            with job.timed("write"):
-                writer.write_view(
-                    v,
-                    h,
-                    srgb_from_linear(linear[..., :3]),
-                    linear=linear[..., :3] if linear_dtype is not None else None,
-                    depth=gt["depth"],
-                    valid=valid,
-                    normals=gt["normals"],
-                    labels=gt["labels"],
-                    material=gt["material"],
-                    edges=gt["edges"],
-                    layers={
-                        1: {
-                            name: gt[f"layer1_{name}"]
-                            for name in ("depth", "disparity", "valid", "disparity_vertical")
-                        }
-                    },
-                    render=_render_values(rendered, settings),
-                )
-            job.provenance["views_rendered"] += 1
-            if on_view is not None:
-                on_view(v, h)
-
+        views = _ViewWriter(scene, camera, settings, job, caster, writer, seeds, on_view)
         if executor is not None:
-            with job.timed("render"):
-                _render_on(executor, scene, camera, settings, writer, seeds, finish, caster)
-            # the rows' GT and writes ran here while the workers rendered: count them once
-            job.timings["render_s"] -= job.timings.get("ground_truth_s", 0.0) + job.timings.get(
-                "write_s", 0.0
-            )
+            _render_remote(executor, views)
             render_meta["renderer"] = {"executor": type(executor).__name__}
         else:
             try:
-                _render_here(renderer, settings, writer, seeds, job, finish, caster)
+                _render_here(renderer, views)
                 render_meta["renderer"] = renderer.versions()
             finally:
                 renderer.close()
@@ -338,27 +272,132 @@ def render_lightfield(
         if settings.highres_scale:
             with job.timed("benchmark_gt"):
                 write_region_data(writer, caster, camera, scene, settings.highres_scale)
-        if settings.backend == "blender":
-            total = sum(disagreements.values())
-            render_meta["z_pass_disagreements"] = {
-                "tolerance": Z_PASS_TOLERANCE,
-                "pixels": total,
-                "views": disagreements,
-                "views_checked": len(checked),
-            }
-            if total:
-                warnings.warn(
-                    f"{output}: {total} pixel(s) where Cycles' Z pass disagrees with the ground truth by more than {Z_PASS_TOLERANCE:.1%} (in {len(disagreements)} view(s)); they are marked invalid"
-                )
+        if registered_backend(settings.backend).capabilities.depth_pass:
+            render_meta["z_pass_disagreements"] = views.z_pass_report(output)
         writer.set_meta("render", render_meta)
     return job.out
+
+
+def view_seeds(seed: int, camera: CameraGrid) -> np.ndarray:
+    """int64 [V, H]: the :func:`view_seed` of every view of a job with ``seed``."""
+    return np.array(
+        [[view_seed(seed, camera, v, h) for h in range(camera.H)] for v in range(camera.V)],
+        np.int64,
+    )
+
+
+def _open_writer(
+    job: LightFieldJob, scene: Scene, camera: CameraGrid, settings: RenderSettings, meta: dict
+):
+    """The job's light-field writer (a context manager) for a render with ``settings``."""
+    description = scene.describe()
+    return job.writer(
+        camera,
+        gt=schema.RENDERED_GT_NAMES,
+        layers=(1,),
+        layer_extras=("disparity_vertical",),
+        render_datasets=settings.render_datasets,
+        linear_dtype=_linear_dtype(settings),
+        source=f"lfsynth render ({settings.backend})",
+        scene=scene.name,
+        category=scene.category,
+        meta={"scene": description, "render": meta},
+        label_names=scene.label_names,
+        material_classes=scene.material_classes,
+        fingerprint={"scene": description, "settings": asdict(settings)},
+    )
+
+
+def _linear_dtype(settings: RenderSettings) -> np.dtype | None:
+    """The dtype of ``/views_linear``, None for ``linear="none"``."""
+    return None if settings.linear == LinearDtype.NONE else np.dtype(str(settings.linear))
+
+
+class _ViewWriter:
+    """Ground truth and the HDF5 write of each rendered view of one job (called in the worker
+    thread that writes), and the count of pixels where the renderer's depth pass disagrees with
+    the ground truth (views rendered in this run)."""
+
+    def __init__(self, scene, camera, settings, job, caster, writer, seeds, on_view):
+        self.scene, self.camera, self.settings = scene, camera, settings
+        self.job, self.caster, self.writer, self.seeds = job, caster, writer, seeds
+        self.on_view = on_view
+        self.linear_dtype = _linear_dtype(settings)
+        self.disagreements: dict[str, int] = {}
+        self.checked: list[tuple[int, int]] = []
+
+    def __call__(self, v: int, h: int, rendered: ViewImage) -> None:
+        linear = self.scene.add_sensor_noise(rendered.linear, int(self.seeds[v, h]))
+        with self.job.timed("ground_truth"):
+            gt = self.caster.view(
+                self.camera,
+                v,
+                h,
+                edge_threshold=self.settings.edge_threshold,
+                edge_subsamples=self.settings.edge_subsamples,
+                indices=True,
+            )
+        valid = np.isfinite(gt["depth"])
+        if rendered.depth is not None:
+            valid &= ~self._depth_pass_check(v, h, gt, rendered.depth)
+        with self.job.timed("write"):
+            self.writer.write_view(
+                v,
+                h,
+                srgb_from_linear(linear[..., :3]),
+                linear=linear[..., :3] if self.linear_dtype is not None else None,
+                depth=gt["depth"],
+                valid=valid,
+                normals=gt["normals"],
+                labels=gt["labels"],
+                material=gt["material"],
+                edges=gt["edges"],
+                layers={
+                    1: {
+                        name: gt[f"layer1_{name}"]
+                        for name in ("depth", "disparity", "valid", "disparity_vertical")
+                    }
+                },
+                render=_render_values(rendered, self.settings),
+            )
+        self.job.provenance["views_rendered"] += 1
+        if self.on_view is not None:
+            self.on_view(v, h)
+
+    def _depth_pass_check(self, v: int, h: int, gt: dict, depth: np.ndarray) -> np.ndarray:
+        """bool [Y, X] where the renderer's ``depth`` sees something else than the GT (not valid
+        there; layer 1 neither); counted per view."""
+        # Cycles' Z pass looks through a thin pane (a transparent lobe): no check there
+        thin = (gt["surface"] >= 0) & self.caster.is_thin[np.maximum(gt["surface"], 0)]
+        off, count = z_pass_check(np.where(thin, gt["depth"], depth), gt["depth"])
+        gt["layer1_valid"] = gt["layer1_valid"] & ~off
+        self.checked.append((v, h))
+        if count:
+            self.disagreements[f"{v},{h}"] = count
+        return off
+
+    def z_pass_report(self, output: str) -> dict:
+        """``/meta/render`` ``z_pass_disagreements``; warns when any pixel disagrees."""
+        total = sum(self.disagreements.values())
+        if total:
+            warnings.warn(
+                f"{output}: {total} pixel(s) where Cycles' Z pass disagrees with the ground truth "
+                f"by more than {Z_PASS_TOLERANCE:.1%} (in {len(self.disagreements)} view(s)); "
+                "they are marked invalid"
+            )
+        return {
+            "tolerance": Z_PASS_TOLERANCE,
+            "pixels": total,
+            "views": self.disagreements,
+            "views_checked": len(self.checked),
+        }
 
 
 def write_region_data(
     writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int
 ) -> None:
-    """``/benchmark`` of the reference view (:func:`lfsynth.synthesis.scene_regions.region_data`) from its
-    ground truth and image as written."""
+    """``/benchmark`` of the reference view (:func:`lfsynth.synthesis.scene_regions.region_data`)
+    from its ground truth and image as written."""
     v, h = writer.reference_view
     gt = {
         name: writer.read_gt(name, v, h)
@@ -401,38 +440,42 @@ def undenoised_pixels(
     return [specular_pixels(caster, camera, v, h) for v, h in views]
 
 
-def _render_here(
-    renderer,
-    settings: RenderSettings,
-    writer,
-    seeds: np.ndarray,
-    job: LightFieldJob,
-    finish,
-    caster: RayCaster,
-) -> None:
+def _render_here(renderer, views: _ViewWriter) -> None:
     """Render the pending views in this process. The ground truth and write of one view overlap
     the render of the next: Mitsuba releases the GIL while it renders. One worker thread keeps
     the writes in order and HDF5 single-threaded."""
+    settings, seeds, job = views.settings, views.seeds, views.job
     with ThreadPoolExecutor(max_workers=1) as worker:
         queued: list = []
-        for batch in _batches(writer.pending(), "batch" if settings.batch else "loop"):
+        for batch in _batches(views.writer.pending(), settings.batch):
             with job.timed("render"):
-                undenoised = undenoised_pixels(settings, caster, renderer.camera, batch)
+                undenoised = undenoised_pixels(settings, views.caster, renderer.camera, batch)
                 images = render_views(renderer, settings, batch, int(seeds[batch[0]]), undenoised)
                 for v, h in batch:  # one seed per batch call: record what was used
                     seeds[v, h] = seeds[batch[0]]
             while queued and (len(queued) > 1 or queued[0].done()):
                 queued.pop(0).result()  # re-raises a failure of the worker
-            queued += [worker.submit(finish, v, h, image) for (v, h), image in zip(batch, images)]
+            queued += [worker.submit(views, v, h, image) for (v, h), image in zip(batch, images)]
         for future in queued:
             future.result()
 
 
-def _render_on(executor, scene, camera, settings, writer, seeds, finish, caster) -> None:
-    """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
-    import concurrent.futures as cf
+def _render_remote(executor, views: _ViewWriter) -> None:
+    """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete (timed
+    as ``render`` less the GT and writes that ran meanwhile)."""
+    job = views.job
+    with job.timed("render"):
+        _render_on(executor, views)
+    # the rows' GT and writes ran here while the workers rendered: count them once
+    job.timings["render_s"] -= job.timings.get("ground_truth_s", 0.0) + job.timings.get(
+        "write_s", 0.0
+    )
 
-    rows = _batches(writer.pending(), "batch")
+
+def _render_on(executor, views: _ViewWriter) -> None:
+    """Rows of pending views as tasks on ``executor``; GT and writes here as rows complete."""
+    scene, camera, settings, seeds = views.scene, views.camera, views.settings, views.seeds
+    rows = _batches(views.writer.pending(), by_row=True)
     # a scene from a script travels as (script, params) and is rebuilt on the worker; others pickled
     payload = (scene.script, scene.params) if scene.script else scene
     futures = {
@@ -443,10 +486,10 @@ def _render_on(executor, scene, camera, settings, writer, seeds, finish, caster)
             settings,
             row,
             [int(seeds[v, h]) for v, h in row],
-            undenoised_pixels(settings, caster, camera, row),
+            undenoised_pixels(settings, views.caster, camera, row),
         ): row
         for row in rows
     }
-    for future in cf.as_completed(futures):
+    for future in as_completed(futures):
         for (v, h), linear in zip(futures[future], future.result()):
-            finish(v, h, linear)
+            views(v, h, linear)

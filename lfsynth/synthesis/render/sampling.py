@@ -1,9 +1,9 @@
 """How many samples a view gets: a fixed count, or as many as a noise target needs.
 
 Every view is rendered as two independent halves (each its own seeds), so that its noise is
-measured (:mod:`lfsynth.synthesis.render.mc_noise`). Render calls take perfect-square sample counts where they
-can (:func:`square_passes`), so that Mitsuba's stratified sampler serves every call: a fixed
-``--spp 16`` is four calls of 4. With a noise target the halves grow in rounds: after each
+measured (:mod:`lfsynth.synthesis.render.mc_noise`). Render calls take perfect-square sample counts
+where they can (:func:`square_passes`), so that Mitsuba's stratified sampler serves every call: a
+fixed ``--spp 16`` is four calls of 4. With a noise target the halves grow in rounds: after each
 round the measured noise predicts, by the ``1 / sqrt(samples)`` law of Monte Carlo estimates,
 how many samples the target needs, and the next round renders the difference (at least 25% more,
 at most 16× as many, never beyond ``max_spp``). With denoising the noise is that of the denoised
@@ -36,8 +36,8 @@ class SamplingPlan:
 
     Attributes:
         spp: the fixed sample count, or the first round's when ``noise_target`` is set (> 0).
-        noise_target: 8-bit sRGB DN that :data:`~lfsynth.synthesis.render.mc_noise.TARGET_QUANTILE` of each
-            view's pixels must stay under (> 0), or None for the fixed ``spp``.
+        noise_target: 8-bit sRGB DN that :data:`~lfsynth.synthesis.render.mc_noise.TARGET_QUANTILE`
+            of each view's pixels must stay under (> 0), or None for the fixed ``spp``.
         max_spp: the most samples a view gets while aiming at ``noise_target`` (>= ``spp``).
         denoise: OpenImageDenoise with albedo and normal guides on every view.
     """
@@ -53,7 +53,8 @@ class SamplingPlan:
         if self.noise_target is not None:
             if not (math.isfinite(self.noise_target) and self.noise_target > 0):
                 raise ValueError(
-                    f"the noise target must be a positive number of 8-bit DN, got {self.noise_target}"
+                    "the noise target must be a positive number of 8-bit DN, got "
+                    f"{self.noise_target}"
                 )
             if self.spp < 2:
                 raise ValueError(
@@ -61,7 +62,8 @@ class SamplingPlan:
                 )
         if int(self.max_spp) != self.max_spp or self.max_spp < self.spp:
             raise ValueError(
-                f"max spp ({self.max_spp}) must be an integer no smaller than the first round's {self.spp} spp"
+                f"max spp ({self.max_spp}) must be an integer no smaller than the first round's "
+                f"{self.spp} spp"
             )
 
 
@@ -190,21 +192,38 @@ def render_block(
         worst = max(NoiseFigures.of(m).p99 for m in maps)
         if worst <= plan.noise_target:
             break
-        wanted = total * (worst / plan.noise_target) ** 2 * MARGIN
-        target_total = min(
-            plan.max_spp,
-            max(math.ceil(total * MIN_GROWTH), min(math.ceil(wanted), int(total * MAX_GROWTH))),
-        )
-        # one stratified call per half and round: the same perfect square for both halves,
-        # rounded up to the wanted count but never beyond max_spp
-        extra, room = target_total - total, plan.max_spp - total
-        side = math.isqrt(max(extra, 2) // 2)
-        side += 2 * side * side < extra
-        while side > 1 and 2 * side * side > room:
-            side -= 1
-        spp_a = spp_b = side * side
-        if 2 * spp_a > room:  # one sample left below max_spp
-            spp_a, spp_b = room, 0
+        spp_a, spp_b = next_round(plan, total, worst)
+    return _assembled(halves, depths, maps, rounds, plan, denoiser, undenoised, guides)
+
+
+def next_round(plan: SamplingPlan, total: int, worst: float) -> tuple[int, int]:
+    """The samples of each half in the next round, after ``total`` samples left the noisiest
+    view at ``worst`` DN: the ``1 / sqrt(samples)`` law's prediction (with :data:`MARGIN`), at
+    least :data:`MIN_GROWTH` and at most :data:`MAX_GROWTH` times ``total`` in all, never beyond
+    ``plan.max_spp``."""
+    wanted = total * (worst / plan.noise_target) ** 2 * MARGIN
+    target_total = min(
+        plan.max_spp,
+        max(math.ceil(total * MIN_GROWTH), min(math.ceil(wanted), int(total * MAX_GROWTH))),
+    )
+    # one stratified call per half and round: the same perfect square for both halves,
+    # rounded up to the wanted count but never beyond max_spp
+    extra, room = target_total - total, plan.max_spp - total
+    side = math.isqrt(max(extra, 2) // 2)
+    side += 2 * side * side < extra
+    while side > 1 and 2 * side * side > room:
+        side -= 1
+    spp_a = spp_b = side * side
+    if 2 * spp_a > room:  # one sample left below max_spp
+        spp_a, spp_b = room, 0
+    return spp_a, spp_b
+
+
+def _assembled(
+    halves: list[_Half], depths: list, maps: list, rounds: int, plan, denoiser, undenoised, guides
+) -> list[ViewImage]:
+    """The :class:`ViewImage` of every view of a block: the mean of both halves (denoised when
+    the plan says so) with its noise figures."""
     out = []
     total = halves[0].n + halves[1].n
     keep = list(undenoised) if undenoised is not None else [None] * len(halves[0].sums)

@@ -1,12 +1,13 @@
 """Named image-based lighting: the CC0 HDR environments that the bpy wheel ships.
 
-Blender's wheel carries eight equirectangular HDRIs of 1024×512 px (``datafiles/studiolights/world``:
-city, courtyard, forest, interior, night, studio, sunrise, sunset; CC0, made by Greg Zaal from
-Poly Haven originals, as the folder's ``license.txt`` says). :func:`environment` turns one into an
-:class:`~lfsynth.synthesis.scene.lights.ImageEnvironment` standing upright in lfsynth's z-up world: the
-image's up axis (the environment frame's +y) along world +z, the image's centre column looking
-along world +y at rotation 0, turned about +z by ``rotation_deg`` (counter-clockwise seen from
-above). Both backends orient it identically (tested against each other).
+Blender's wheel carries eight equirectangular HDRIs of 1024×512 px
+(``datafiles/studiolights/world``: city, courtyard, forest, interior, night, studio, sunrise,
+sunset; CC0, made by Greg Zaal from Poly Haven originals, as the folder's ``license.txt`` says).
+:func:`environment` turns one into an :class:`~lfsynth.synthesis.scene.lights.ImageEnvironment`
+standing upright in lfsynth's z-up world: the image's up axis (the environment frame's +y) along
+world +z, the image's centre column looking along world +y at rotation 0, turned about +z by
+``rotation_deg`` (counter-clockwise seen from above). Both backends orient it identically (tested
+against each other).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import os
 
 import numpy as np
 
+from lfsynth.core import limits
 from lfsynth.core.errors import InputError
 from lfsynth.synthesis.scene.lights import ImageEnvironment
 from lfsynth.synthesis.scene.textures import Texture
@@ -90,10 +92,9 @@ def world_from_env(rotation_deg: float = 0.0) -> np.ndarray:
 
 
 def read_exr_rgb(path: str) -> np.ndarray:
-    """float32 [Y, X, 3] linear RGB of an EXR file (first part), its size checked before decoding."""
+    """float32 [Y, X, 3] linear RGB of an EXR file (first part), its size checked before
+    decoding."""
     import OpenEXR
-
-    from lfsynth.core import limits
 
     with OpenEXR.File(path, header_only=True) as f:
         lo, hi = f.parts[0].header["dataWindow"]

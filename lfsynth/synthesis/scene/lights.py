@@ -27,7 +27,8 @@ class PointLight:
 
 @dataclass(frozen=True, eq=False)
 class DirectionalLight:
-    """A distant light shining along ``direction`` (world frame) with ``irradiance`` (W/m² per channel)."""
+    """A distant light shining along ``direction`` (world frame) with ``irradiance`` (W/m² per
+    channel)."""
 
     direction: tuple[float, float, float]
     irradiance: tuple[float, float, float] = (3.0, 3.0, 3.0)

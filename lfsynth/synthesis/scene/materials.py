@@ -77,7 +77,8 @@ class Diffuse(_Material):
 
 @dataclass(frozen=True, eq=False)
 class Glossy(_Material):
-    """Plastic: a diffuse base ``color`` under a dielectric coat of ``ior`` and ``roughness`` (0 = smooth)."""
+    """Plastic: a diffuse base ``color`` under a dielectric coat of ``ior`` and ``roughness`` (0 =
+    smooth)."""
 
     color: Color = (0.5, 0.5, 0.5)
     roughness: float = 0.1
@@ -107,7 +108,8 @@ class Mirror(_Material):
         object.__setattr__(self, "base", _color("base", self.base))
         if _max(self.base) + self.alpha > 1.0 + 1e-9:
             raise ValueError(
-                f"mirror: max(base) + alpha must be <= 1, got {_max(self.base):.3g} + {self.alpha:.3g}"
+                f"mirror: max(base) + alpha must be <= 1, got {_max(self.base):.3g} + "
+                f"{self.alpha:.3g}"
             )
 
 
@@ -140,7 +142,8 @@ class Glass(_Material):
 
 @dataclass(frozen=True, eq=False)
 class ThinGlass(_Material):
-    """A thin glass pane (one sheet) of ``ior``; ``tint`` scales its transmission (a texture for dirt)."""
+    """A thin glass pane (one sheet) of ``ior``; ``tint`` scales its transmission (a texture for
+    dirt)."""
 
     ior: float = 1.5
     tint: Color = (1.0, 1.0, 1.0)
@@ -153,7 +156,8 @@ class ThinGlass(_Material):
 
 @dataclass(frozen=True, eq=False)
 class Emitter(_Material):
-    """A light-emitting surface of linear ``radiance`` (W/(m²·sr) per channel) that reflects nothing."""
+    """A light-emitting surface of linear ``radiance`` (W/(m²·sr) per channel) that reflects
+    nothing."""
 
     radiance: tuple[float, float, float] = (10.0, 10.0, 10.0)
     material_class = "emitter"
@@ -170,7 +174,8 @@ MATERIALS = {
 
 def make_material(kind: str, **params) -> _Material:
     """A material by type name (``diffuse``, ``glossy``, ``mirror``, ``roughconductor``, ``glass``,
-    ``thinglass``, ``emitter``); unknown types or parameters raise ValueError naming the known ones."""
+    ``thinglass``, ``emitter``); unknown types or parameters raise ValueError naming the known
+    ones."""
     cls = MATERIALS.get(kind.lower())
     if cls is None:
         raise ValueError(f"unknown material {kind!r}; known: {', '.join(MATERIALS)}")

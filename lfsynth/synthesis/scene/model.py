@@ -1,4 +1,5 @@
-"""The renderer-neutral scene: named objects (shape + material + pose + label), lights, camera grid."""
+"""The renderer-neutral scene: named objects (shape + material + pose + label), lights, camera
+grid."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from lfsynth.core import schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.mesh import TriMesh
 from lfsynth.core.raycast import Surface
+from lfsynth.synthesis.scene.lights import ConstantEnvironment, ImageEnvironment
 from lfsynth.synthesis.scene.lights import describe as describe_light
 from lfsynth.synthesis.scene.materials import Emitter, Glass, _Material, optics_of
 from lfsynth.synthesis.scene.shapes import Shape, rectangle
@@ -18,7 +20,8 @@ from lfsynth.synthesis.scene.shapes import Shape, rectangle
 
 @dataclass(eq=False)
 class SceneObject:
-    """One object: ``shape`` (object frame) placed by ``world_from_object``, with a stable ``label`` (>= 1)."""
+    """One object: ``shape`` (object frame) placed by ``world_from_object``, with a stable ``label``
+    (>= 1)."""
 
     name: str
     shape: Shape
@@ -68,10 +71,10 @@ class Scene:
     #: The HCI benchmark's stratified scene this one is an analogue of, whose metrics apply
     #: (``""``, ``"backgammon"``, ``"dots"``, ``"pyramids"``, ``"stripes"``; lfsynth.core.regions).
     stratified: str = ""
-    #: Region masks from the objects (lfsynth.synthesis.scene_regions): mask stem (e.g. ``"mask_boxes"``) ->
-    #: list of ``[name pattern (fnmatch), value]`` or ``[pattern, value, [near pattern,
-    #: radius px]]`` (only pixels within ``radius`` low-resolution px of objects matching ``near``;
-    #: a negative radius: only those farther than ``-radius``).
+    #: Region masks from the objects (lfsynth.synthesis.scene_regions): mask stem (e.g.
+    #: ``"mask_boxes"``) -> list of ``[name pattern (fnmatch), value]`` or ``[pattern, value,
+    #: [near pattern, radius px]]`` (only pixels within ``radius`` low-resolution px of objects
+    #: matching ``near``; a negative radius: only those farther than ``-radius``).
     region_masks: dict = field(default_factory=dict)
 
     def add(
@@ -85,11 +88,13 @@ class Scene:
         """Add an object and return it; raises ValueError for a duplicate name or label."""
         if not isinstance(shape, Shape):
             raise TypeError(
-                f"object {name!r}: shape must be a Shape (see lfsynth.synthesis.scene.shapes), got {type(shape).__name__}"
+                f"object {name!r}: shape must be a Shape (see lfsynth.synthesis.scene.shapes), got "
+                f"{type(shape).__name__}"
             )
         if not isinstance(material, _Material):
             raise TypeError(
-                f"object {name!r}: material must be a material of lfsynth.synthesis.scene.materials, got {type(material).__name__}"
+                f"object {name!r}: material must be a material of "
+                f"lfsynth.synthesis.scene.materials, got {type(material).__name__}"
             )
         if any(o.name == name for o in self.objects):
             raise ValueError(f"object name {name!r} used twice")
@@ -109,7 +114,9 @@ class Scene:
             open_edges = shape.mesh.open_edges()
             if open_edges:
                 raise ValueError(
-                    f"object {name!r}: thick Glass needs a closed mesh (light must leave it again), but {shape.kind} has {open_edges} open edge(s); use ThinGlass for a single sheet"
+                    f"object {name!r}: thick Glass needs a closed mesh (light must leave it "
+                    f"again), but {shape.kind} has {open_edges} open edge(s); use ThinGlass for a "
+                    "single sheet"
                 )
         obj = SceneObject(name, shape, material, pose, int(label))
         self.objects.append(obj)
@@ -133,8 +140,6 @@ class Scene:
     def set_environment(self, environment) -> None:
         """Replace the scene's environment lights (constant or image) by ``environment``; point,
         directional and area lights stay."""
-        from lfsynth.synthesis.scene.lights import ConstantEnvironment, ImageEnvironment
-
         self.lights = [
             light
             for light in self.lights
@@ -149,7 +154,8 @@ class Scene:
         raise KeyError(name)
 
     def add_sensor_noise(self, linear: np.ndarray, seed: int) -> np.ndarray:
-        """``linear`` float [Y, X, 3] with :attr:`sensor_noise` added (a copy; unchanged when none)."""
+        """``linear`` float [Y, X, 3] with :attr:`sensor_noise` added (a copy; unchanged when
+        none)."""
         if not any(self.sensor_noise):
             return linear
         rows = np.arange(linear.shape[0]) * len(self.sensor_noise) // linear.shape[0]

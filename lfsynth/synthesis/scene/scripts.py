@@ -2,8 +2,8 @@
 
 Parameters are the keyword arguments of ``build`` with their defaults; ``--set key=value``
 overrides them, the text converted to the type of the default. Every failure (unknown scene,
-script that raises, unknown or ill-typed parameter) becomes an :class:`~lfsynth.core.errors.InputError`
-naming the script.
+script that raises, unknown or ill-typed parameter) becomes an
+:class:`~lfsynth.core.errors.InputError` naming the script.
 """
 
 from __future__ import annotations
@@ -23,6 +23,13 @@ def scenes_dir() -> Path:
     """The folder of the bundled scene scripts (the ``lfsynth.scenes`` package, the layer above:
     its scripts are found as files and loaded like a user's, never imported from here)."""
     return Path(importlib.util.find_spec("lfsynth.scenes").origin).resolve().parent
+
+
+def summary(doc: str | None) -> str:
+    """The first paragraph of a docstring as one line (the scene's description): the first line
+    where it fits, lines wrapped at 100 columns joined by one space."""
+    paragraph = (doc or "").strip().split("\n\n")[0]
+    return " ".join(line.strip() for line in paragraph.splitlines())
 
 
 def list_scenes() -> dict[str, str]:
@@ -50,7 +57,7 @@ def scene_index() -> dict[str, tuple[str, str]]:
             ):
                 if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
                     category = node.value.value
-        out[path.stem] = (category, doc.splitlines()[0] if doc else "")
+        out[path.stem] = (category, summary(doc))
     return out
 
 
@@ -166,7 +173,8 @@ def build_scene(scene: str, overrides: dict[str, str] | None = None) -> Scene:
 
 
 def rebuild(script: str, params: dict) -> Scene:
-    """The scene ``build_scene`` made from ``script`` with these (typed) ``params`` (on a worker)."""
+    """The scene ``build_scene`` made from ``script`` with these (typed) ``params`` (on a
+    worker)."""
     path = Path(script)
     module = load_module(path)
     defaults = parameters(module)

@@ -1,8 +1,8 @@
 """Shapes, tessellated at a declared resolution into :class:`~lfsynth.core.mesh.TriMesh` meshes.
 
 All shapes are built in their own object frame (metres) and placed with a ``world_from_object``
-transform when added to a :class:`~lfsynth.synthesis.scene.model.Scene`. Texture coordinates run from 0
-to 1 with ``v`` up (the OBJ/Blender convention).
+transform when added to a :class:`~lfsynth.synthesis.scene.model.Scene`. Texture coordinates run
+from 0 to 1 with ``v`` up (the OBJ/Blender convention).
 """
 
 from __future__ import annotations
@@ -14,11 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lfsynth.core.mesh import TriMesh, load_mesh, merge
+from lfsynth.synthesis.scene.textures import noise_field
 
 
 @dataclass(frozen=True, eq=False)
 class Shape:
-    """A tessellated shape: ``kind`` and ``params`` describe it (for ``/meta/scene``), ``mesh`` is it."""
+    """A tessellated shape: ``kind`` and ``params`` describe it (for ``/meta/scene``), ``mesh`` is
+    it."""
 
     kind: str
     params: dict = field(default_factory=dict)
@@ -48,7 +50,8 @@ def _segments(name: str, value, minimum: int = 1) -> int:
 
 
 def _grid(width: float, height: float, nu: int, nv: int, z: np.ndarray | None = None) -> TriMesh:
-    """A (nu × nv)-segment grid over [-w/2, w/2] × [-h/2, h/2], normal +z, optional heights z [nv+1, nu+1]."""
+    """A (nu × nv)-segment grid over [-w/2, w/2] × [-h/2, h/2], normal +z, optional heights z [nv+1,
+    nu+1]."""
     u = np.linspace(0.0, 1.0, nu + 1)
     v = np.linspace(0.0, 1.0, nv + 1)
     uu, vv = np.meshgrid(u, v)  # [nv+1, nu+1]
@@ -107,7 +110,8 @@ def box(size=(1.0, 1.0, 1.0), segments: int = 1) -> Shape:
 
 
 def sphere(radius: float = 0.5, segments: tuple[int, int] = (32, 64)) -> Shape:
-    """A UV sphere of ``radius`` m: ``segments`` = (latitude bands, longitude sectors), smooth normals."""
+    """A UV sphere of ``radius`` m: ``segments`` = (latitude bands, longitude sectors), smooth
+    normals."""
     radius = _positive("radius", radius)
     n_lat, n_lon = (
         _segments("segments[0]", segments[0], 2),
@@ -207,7 +211,8 @@ def cylinder(
 
 
 def heightfield(heights, width: float = 1.0, height: float = 1.0) -> Shape:
-    """A relief over a ``width`` × ``height`` m rectangle: ``heights`` float [R, C] in metres along +z.
+    """A relief over a ``width`` × ``height`` m rectangle: ``heights`` float [R, C] in metres along
+    +z.
 
     Row 0 of ``heights`` is at y = -height/2, column 0 at x = -width/2; one vertex per sample.
     """
@@ -235,9 +240,8 @@ def relief(
     segments: int = 128,
     seed: int = 0,
 ) -> Shape:
-    """A smooth random relief: band-limited noise of ``amplitude`` m (peak) with features of ``feature_m``."""
-    from lfsynth.synthesis.scene.textures import noise_field
-
+    """A smooth random relief: band-limited noise of ``amplitude`` m (peak) with features of
+    ``feature_m``."""
     n = _segments("segments", segments, 2)
     field_ = noise_field(
         (n + 1, n + 1),

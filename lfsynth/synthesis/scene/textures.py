@@ -20,7 +20,8 @@ RGB = tuple[float, float, float]
 
 @dataclass(frozen=True, eq=False)
 class Texture:
-    """A texture image. ``data``: float32 [Y, X, 3] linear in [0, 1]; ``params`` describe how it was made."""
+    """A texture image. ``data``: float32 [Y, X, 3] linear in [0, 1]; ``params`` describe how it was
+    made."""
 
     data: np.ndarray
     params: dict = field(default_factory=dict)
@@ -57,7 +58,8 @@ def _mix(t: np.ndarray, colors) -> np.ndarray:
 def noise_field(
     shape: tuple[int, int], cells: float = 8.0, octaves: int = 4, seed: int = 0
 ) -> np.ndarray:
-    """float32 [Y, X] band-limited value noise in [0, 1]: ``cells`` features across, ``octaves`` of detail."""
+    """float32 [Y, X] band-limited value noise in [0, 1]: ``cells`` features across, ``octaves`` of
+    detail."""
     import cv2
 
     rng = np.random.default_rng(seed)
@@ -78,7 +80,8 @@ def noise(
     colorful: bool = True,
     colors=((0.05, 0.05, 0.05), (0.8, 0.8, 0.8)),
 ) -> Texture:
-    """Multi-octave value noise; ``colorful`` draws each channel independently, else blends ``colors``."""
+    """Multi-octave value noise; ``colorful`` draws each channel independently, else blends
+    ``colors``."""
     shape = (int(resolution), int(resolution))
     if colorful:
         data = (
@@ -125,7 +128,8 @@ def dots(
     seed: int = 0,
     background=(0.75, 0.75, 0.7),
 ) -> Texture:
-    """``count`` random discs of random colour and radius about ``radius`` (fraction of the side)."""
+    """``count`` random discs of random colour and radius about ``radius`` (fraction of the
+    side)."""
     import cv2
 
     rng = np.random.default_rng(seed)
@@ -173,7 +177,8 @@ def print_like(resolution: int = 512, seed: int = 0, lines: int = 24) -> Texture
 
 
 def image_file(path: str | os.PathLike, srgb: bool = True) -> Texture:
-    """A texture read from an image file (PNG, JPEG, EXR …); 8/16-bit images are sRGB-decoded when ``srgb``."""
+    """A texture read from an image file (PNG, JPEG, EXR …); 8/16-bit images are sRGB-decoded when
+    ``srgb``."""
     import cv2
 
     path = os.fspath(path)

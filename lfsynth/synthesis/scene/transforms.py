@@ -6,26 +6,17 @@ import math
 
 import numpy as np
 
+from lfsynth.core.camera import rotation_xyz_rad
+
 
 def rotation_xyz(rotate_deg) -> np.ndarray:
     """float64 [3, 3] rotation by XYZ Euler angles in degrees (x first, then y, then z)."""
-    rx, ry, rz = (math.radians(float(a)) for a in rotate_deg)
-    cx, sx, cy, sy, cz, sz = (
-        math.cos(rx),
-        math.sin(rx),
-        math.cos(ry),
-        math.sin(ry),
-        math.cos(rz),
-        math.sin(rz),
-    )
-    rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rot_z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return rot_z @ rot_y @ rot_x
+    return rotation_xyz_rad([math.radians(float(a)) for a in rotate_deg])
 
 
 def transform(translate=(0.0, 0.0, 0.0), rotate_deg=(0.0, 0.0, 0.0), scale=1.0) -> np.ndarray:
-    """``world_from_object``: scale (scalar or per axis), then rotate (XYZ Euler, degrees), then translate (m)."""
+    """``world_from_object``: scale (scalar or per axis), then rotate (XYZ Euler, degrees), then
+    translate (m)."""
     s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (3,))
     if not np.all(np.isfinite(s)) or np.any(s == 0):
         raise ValueError(f"scale must be finite and non-zero, got {scale}")

@@ -1,5 +1,6 @@
 """Plenoptic 1.0 (Lytro-style) raws: the LFP container, raw packing, lenslet calibration and
-decoding, against simulated raws with known truth."""
+decoding, against simulated raws with known truth; square lenslet arrays with dark frames and
+white-image sets as cameras keep them."""
 
 from __future__ import annotations
 
@@ -8,15 +9,25 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
+from lfsynth.analysis.structure_tensor import structure_tensor
 from lfsynth.capture import lfp
-from lfsynth.capture.lenslet import LensletGrid, calibrate_white
-from lfsynth.capture.lytro import decode, ingest_lytro, read_raw
+from lfsynth.capture.lattice import LensLattice, calibrate_white, micro_image_centres
+from lfsynth.capture.lytro import colour_correction, decode, demosaic, ingest_lytro, read_raw
 from lfsynth.cli.main import main
 from lfsynth.core.errors import InputError
+from lfsynth.core.images import write_image
 from lfsynth.core.lightfield import LightField
 from lfsynth.core.validate import validate
-from lfsynth.simulation.lytro import simulate_lytro
+from lfsynth.simulation.lytro import (
+    CCM,
+    SQRT3_2,
+    lenslet_grid_for,
+    metadata,
+    simulate_lytro,
+    synthesize,
+)
 from lfsynth.synthesis.scene.scripts import build_scene
 
 
@@ -90,10 +101,8 @@ def test_the_raw_is_found_through_the_table_of_contents(tmp_path):
 
 def test_white_image_calibration_recovers_the_lenslet_grid(lytro):
     root, truth = lytro
-    true = LensletGrid.from_dict(truth["grid"])
+    true = LensLattice.from_dict(truth["grid"])
     white = read_raw(str(root / "white.lfp"))
-    from lfsynth.capture.lytro import demosaic
-
     grid, report = calibrate_white(demosaic(white.image, white.bayer).mean(axis=2))
     assert abs(grid.pitch_px - true.pitch_px) < 0.01
     assert abs(math.degrees(grid.rotation_rad - true.rotation_rad)) < 0.02
@@ -103,8 +112,6 @@ def test_white_image_calibration_recovers_the_lenslet_grid(lytro):
 
 
 def test_decoding_reproduces_the_source_views_and_their_disparity(lytro, tmp_path):
-    from lfsynth.analysis.structure_tensor import structure_tensor
-
     root, truth = lytro
     out, provenance = ingest_lytro(
         str(root / "raw.lfp"), str(root / "white.lfp"), str(tmp_path / "decoded.h5")
@@ -168,9 +175,6 @@ def test_colour_correction_reads_each_cameras_key_layout():
     """F01 files keep the matrix and gains under ``image/color`` (``ccmRgbToSrgbArray``,
     ``whiteBalanceGain``); Illum files as ``image/color/ccm`` and ``algorithms/awb/computed/gain``.
     Both give the same correction; a raw whose gains differ from its white image's is balanced."""
-    from lfsynth.capture.lytro import colour_correction
-    from lfsynth.simulation.lytro import CCM, lenslet_grid_for, metadata
-
     grid = lenslet_grid_for(120, 120, 10.0, 0.0)
     f01, illum = metadata(grid, "f01"), metadata(grid, "illum")
     assert "whiteBalanceGain" not in json.dumps(illum) and "rawDetails" not in illum["image"]
@@ -196,11 +200,8 @@ def chroma(rgb: np.ndarray) -> np.ndarray:
 
 
 def test_calibration_keeps_every_lenslet_of_a_rotated_grid():
-    from lfsynth.capture.lenslet import micro_image_centres
-    from lfsynth.simulation.lytro import SQRT3_2, synthesize
-
     # a white field through a grid rotated by 2°: lower rows reach further left than the top ones
-    grid = LensletGrid(
+    grid = LensLattice(
         10.0, math.radians(2.0), (-40.0, -30.0), 80, 100, 0, 600, 800
     )  # covers the whole sensor
     white = np.ones((1, 1, grid.rows, int((grid.cols - 1.5) / SQRT3_2) + 1, 3))
@@ -208,11 +209,10 @@ def test_calibration_keeps_every_lenslet_of_a_rotated_grid():
     image = (codes.astype(np.float32) - 168) / (4095 - 168)
     fitted, _ = calibrate_white(image)
     found = micro_image_centres(image)
-    from scipy.spatial import cKDTree
-
     distance, _ = cKDTree(fitted.centres().reshape(-1, 2)).query(found)
     assert np.all(distance < 0.3 * grid.pitch_px), (
-        f"{np.sum(distance >= 0.3 * grid.pitch_px)} of {len(found)} micro-images have no lenslet in the fitted grid"
+        f"{np.sum(distance >= 0.3 * grid.pitch_px)} of {len(found)} micro-images have no lenslet "
+        "in the fitted grid"
     )
 
 
@@ -271,8 +271,6 @@ def test_bad_raws_are_one_line_errors(lytro, tmp_path, capsys, make):
 
 def test_white_image_of_another_size_is_rejected(lytro, tmp_path, capsys):
     root, _ = lytro
-    from lfsynth.core.images import write_image
-
     small = tmp_path / "white.png"
     write_image(small, np.full((100, 120), 3000, np.uint16))
     assert (
@@ -297,8 +295,6 @@ def test_white_image_of_another_size_is_rejected(lytro, tmp_path, capsys):
 
 
 def test_cli_simulates_and_decodes_png_raws(tmp_path, capsys):
-    from lfsynth.core.images import write_image
-
     assert (
         main(
             [
@@ -350,209 +346,6 @@ def test_cli_simulates_and_decodes_png_raws(tmp_path, capsys):
         assert lf.shape[:2] == (7, 7) and lf.meta("provenance")["format"] == "lytro"
 
 
-# ----- plenoptic 2.0 (focused, Raytrix-style) ------------------------------------------------
-@pytest.fixture(scope="module")
-def raytrix(tmp_path_factory):
-    from lfsynth.simulation.raytrix import simulate_raytrix
-
-    root = tmp_path_factory.mktemp("raytrix")
-    truth = simulate_raytrix(
-        build_scene("lambertian_large"),
-        str(root),
-        size=(480, 640),
-        diameter_px=16.0,
-        spp=32,
-        seed=2,
-    )
-    return root, truth
-
-
-def test_calibration_xml_round_trips_and_types_interleave(tmp_path):
-    from lfsynth.capture.raytrix import read_calibration, write_calibration
-    from lfsynth.simulation.raytrix import calibration_for
-
-    calib = calibration_for(20.0, 0.25, np.random.default_rng(0))
-    back = read_calibration(write_calibration(tmp_path / "calib.xml", calib))
-    assert back == calib
-    centres, lattice, types = back.lenses(400, 500)
-    assert set(types.tolist()) == {0, 1, 2}
-    # every lens's six neighbours (one diameter away) are of the other two types
-    from scipy.spatial import cKDTree
-
-    dist, idx = cKDTree(centres).query(centres, k=7)
-    near = dist[:, 1:] < 1.05 * calib.diameter_px
-    assert np.all(types[idx[:, 1:]][near] != np.repeat(types[:, None], 6, axis=1)[near])
-    assert np.allclose(dist[:, 1:][near], calib.diameter_px)
-
-
-@pytest.mark.parametrize(
-    "drop, message",
-    [
-        ("diameter", "lacks <diameter>"),
-        ("lens_base_y", "lacks <lens_base_y/x>"),
-        ("lens_type", "lacks <lens_type>"),
-    ],
-)
-def test_calibration_xml_missing_fields_are_one_line_errors(
-    raytrix, tmp_path, capsys, drop, message
-):
-    import xml.etree.ElementTree as ET
-
-    root, _ = raytrix
-    tree = ET.parse(root / "calib.xml")
-    for node in tree.getroot().findall(drop):
-        tree.getroot().remove(node)
-    bad = tmp_path / "bad.xml"
-    tree.write(bad)
-    out = tmp_path / "out.h5"
-    assert (
-        main(["capture", "raytrix", str(root / "raw.png"), "--calib", str(bad), "-o", str(out)])
-        == 2
-    )
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0] and "bad.xml" in err[0], err
-    assert not out.exists()
-
-
-def test_calibration_with_a_non_hexagonal_basis_is_rejected(tmp_path):
-    from dataclasses import replace
-
-    from lfsynth.capture.raytrix import read_calibration, write_calibration
-    from lfsynth.simulation.raytrix import calibration_for
-
-    calib = replace(
-        calibration_for(20.0, 0.0, np.random.default_rng(0)), base_y=(-0.5, math.sqrt(3) / 2)
-    )  # 120° apart
-    with pytest.raises(InputError, match="hexagonal pair"):
-        read_calibration(write_calibration(tmp_path / "calib.xml", calib))
-
-
-def test_ncc_shift_recovers_a_subpixel_shift():
-    import cv2
-
-    from lfsynth.capture.raytrix import ncc_shift
-
-    rng = np.random.default_rng(1)
-    image = cv2.GaussianBlur(rng.random((80, 100)).astype(np.float32), (0, 0), 2.0)
-    moved = cv2.warpAffine(
-        image,
-        np.float32([[1, 0, 0.6], [0, 1, -0.4]]),
-        (100, 80),
-        flags=cv2.INTER_CUBIC,
-        borderMode=cv2.BORDER_REFLECT,
-    )
-    dx, dy = ncc_shift(image, moved)
-    assert abs(dx - 0.6) < 0.1 and abs(dy + 0.4) < 0.1
-
-
-def test_all_in_focus_rendering_matches_the_pinhole_view_and_virtual_depth(raytrix, tmp_path):
-    """A Galilean raw (upright micro-images, as Raytrix cameras make them) with its white image:
-    the lens grid found to 0.1 px, the centre view within 30 dB of the pinhole view, the per-lens
-    virtual depth, and views whose parallax has the source's sign and half its size (one micro-image
-    pixel per view spans half the source's view step)."""
-    from scipy.spatial import cKDTree
-
-    from lfsynth.analysis import ESTIMATORS, load
-    from lfsynth.capture.raytrix import ingest_raytrix
-    from lfsynth.core.color import srgb_from_linear
-
-    root, truth = raytrix
-    out, provenance = ingest_raytrix(
-        str(root / "raw.png"),
-        str(root / "calib.xml"),
-        str(tmp_path / "aif.h5"),
-        views=5,
-        white_path=str(root / "white.png"),
-    )
-    assert validate(out) == []
-    assert provenance["micro_images"]["micro_images"].startswith("upright")
-    with LightField(out) as lf, LightField(str(root / "source.h5")) as source:
-        centre = lf.view_linear(2, 2).astype(np.float32)
-        reference = source.view_linear(*source.camera.center_view).astype(np.float32)
-        assert centre.shape == reference.shape
-        inner = (slice(6, -6), slice(6, -6))
-        a, b = (
-            srgb_from_linear(np.clip(x, 0, 1))[inner].astype(np.float64)
-            for x in (reference, centre)
-        )
-        assert 10 * math.log10(255.0**2 / np.mean((a - b) ** 2)) >= 30.0
-        views, camera = load(lf)
-        estimate = ESTIMATORS["st"](views, camera).disparity[10:-10, 10:-10].ravel()
-        gt = source.gt("disparity")[10:-10, 10:-10].ravel()
-        lenses = lf.file["capture/lenses"][()]
-        depth_map = lf.file["capture/virtual_depth"][()]
-        assert depth_map.shape == centre.shape[:2]
-    ok = np.isfinite(estimate) & np.isfinite(gt)
-    slope = np.polyfit(gt[ok], estimate[ok], 1)[0]
-    assert np.corrcoef(gt[ok], estimate[ok])[0, 1] > 0.6 and 0.4 < slope < 0.6, slope
-    distance, index = cKDTree(np.array(truth["lens_centres"])).query(lenses[:, :2])
-    assert np.median(distance) < 0.1  # the fitted grid on the true lens centres
-    true_depth = np.array(truth["lens_virtual_depth"])[index]
-    estimated = truth["diameter_px"] / lenses[:, 3]
-    ok = np.isfinite(true_depth)
-    relative = np.abs(estimated[ok] - true_depth[ok]) / true_depth[ok]
-    assert np.median(relative) < 0.1 and np.corrcoef(estimated[ok], true_depth[ok])[0, 1] > 0.7, (
-        np.median(relative),
-        np.corrcoef(estimated[ok], true_depth[ok])[0, 1],
-    )
-
-
-def test_raytrix_cli_simulates_and_rejects_a_mismatched_raw(tmp_path, capsys):
-    from lfsynth.core.images import write_image
-
-    assert (
-        main(
-            [
-                "capture",
-                "simulate",
-                "raytrix",
-                "lambertian_large",
-                "-o",
-                str(tmp_path / "sim"),
-                "--size",
-                "240x320",
-                "--spp",
-                "2",
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                "capture",
-                "raytrix",
-                str(tmp_path / "sim" / "raw.png"),
-                "--calib",
-                str(tmp_path / "sim" / "calib.xml"),
-                "-o",
-                str(tmp_path / "aif.h5"),
-                "--views",
-                "1",
-            ]
-        )
-        == 0
-    )
-    assert "patch sizes" in capsys.readouterr().out
-    small = tmp_path / "small.png"
-    write_image(small, np.zeros((40, 50, 3), np.uint16))
-    assert (
-        main(
-            [
-                "capture",
-                "raytrix",
-                str(small),
-                "--calib",
-                str(tmp_path / "sim" / "calib.xml"),
-                "-o",
-                str(tmp_path / "bad.h5"),
-            ]
-        )
-        == 2
-    )
-    assert "micro-images of the calibration lie on the 50x40 raw" in capsys.readouterr().err
-
-
 def test_square_lenslet_array_with_white_and_dark_frames(tmp_path, capsys):
     """A lab camera: a square micro-lens array, 16-bit PNG raws, a dark frame whose offsets and
     hot pixels raw and white image carry. The grid is found square, to 0.1 px in pitch and
@@ -587,9 +380,9 @@ def test_square_lenslet_array_with_white_and_dark_frames(tmp_path, capsys):
     assert main(args) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "lenslet grid: square" in printed and "hot pixels filled" in printed
-    true = LensletGrid.from_dict(truth["grid"])
+    true = LensLattice.from_dict(truth["grid"])
     with LightField(str(out)) as decoded, LightField(str(root / "source.h5")) as source:
-        grid = LensletGrid.from_dict(decoded.meta("provenance")["lenslet_grid"])
+        grid = LensLattice.from_dict(decoded.meta("provenance")["lenslet_grid"])
         assert grid.tiling == "square" and (grid.rows, grid.cols) == (true.rows, true.cols)
         assert (
             abs(grid.pitch_px - true.pitch_px) < 0.1

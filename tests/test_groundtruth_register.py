@@ -4,14 +4,20 @@ A Mitsuba render of ``scanned_objects`` with a known camera is the capture; its 
 "scanned" (resampled, 0.2 mm noise, outliers, holes, an unknown rigid transform) and picked
 with 0.5 px noise. Registration must recover the pose, the renderer's ground truth, masks and
 calibrated uncertainty.
+
+The CLI's pick and register commands (and their refusals of bad input) run on the same
+capture.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
+import h5py
 import numpy as np
 import pytest
+from helpers_groundtruth import compare_depth, hole_pixels, reprojection_offsets
 
 from lfsynth.cli.main import main
 from lfsynth.core.errors import InputError
@@ -19,13 +25,21 @@ from lfsynth.core.lightfield import LightField
 from lfsynth.core.validate import validate as validate_file
 from lfsynth.groundtruth import scans as scanlib
 from lfsynth.groundtruth.align import align_scan
-from lfsynth.groundtruth.meshing import fill_holes, mesh_from_points
-from lfsynth.groundtruth.picks import Picks, check_picks, read_picks, write_picks
-from lfsynth.groundtruth.pose import estimate_pose, from_rvec_tvec, pose_error, project, rvec_tvec
-from lfsynth.groundtruth.register import RegisterSettings, register
+from lfsynth.groundtruth.meshing import mesh_from_points
+from lfsynth.groundtruth.photometric import refine_photometric
+from lfsynth.groundtruth.picks import Picks, read_picks, write_picks
+from lfsynth.groundtruth.pose import estimate_pose, from_rvec_tvec, pose_error, rvec_tvec
+from lfsynth.groundtruth.register import (
+    MeshSettings,
+    RefineSettings,
+    RegisterSettings,
+    TruthSettings,
+    photometric_views,
+    register,
+)
 from lfsynth.groundtruth.scan_formats import load_scans
 from lfsynth.groundtruth.scan_truth import ScanCaster, Uncertainty, depth_sigma
-from lfsynth.simulation.scanner import simulate_scans
+from lfsynth.simulation.scanner import return_intensity, scanner_colours, simulate_scans
 from lfsynth.synthesis.render.pipeline import RenderSettings, render_lightfield
 from lfsynth.synthesis.scene.scripts import build_scene
 
@@ -49,68 +63,6 @@ def _scans(root, truth, folder="sim"):
     return [(str(root / folder / s["path"]), s["role"]) for s in truth["scans"]]
 
 
-def _compare(lf_path, out_path, truth, names):
-    """Per-pixel comparison with the renderer's GT over all views. Surface pixels: the truth
-    sees a scanned object there, and not inside a simulated scan hole (no data to register)."""
-    stats = {"valid": 0, "surface": 0, "rel": [], "inside_2sigma": []}
-    with LightField(lf_path) as a, LightField(out_path) as b:
-        labels = [k for k, v in a.label_names.items() if v in names]
-        for v, h in a.camera.views():
-            true = a.gt("depth", v, h)
-            surface = np.isin(a.gt("labels", v, h), labels) & np.isfinite(true)
-            ys, xs = np.nonzero(surface)
-            world = a.camera.back_project(np.stack([xs, ys], 1).astype(float), true[ys, xs], v, h)
-            for centre in truth.get("holes_world", []):
-                inside = np.linalg.norm(world - centre, axis=1) < truth["hole_radius_m"]
-                surface[ys[inside], xs[inside]] = False
-            valid = b.gt("valid", v, h) & surface
-            err = np.abs(b.gt("depth", v, h)[valid] - true[valid])
-            stats["valid"] += valid.sum()
-            stats["surface"] += surface.sum()
-            stats["rel"].append(err / true[valid])
-            stats["inside_2sigma"].append(err <= 2 * b.gt("depth_sigma", v, h)[valid])
-    rel, inside = np.concatenate(stats["rel"]), np.concatenate(stats["inside_2sigma"])
-    return (
-        stats["valid"] / stats["surface"],
-        float(np.median(rel)),
-        float(inside.mean()),
-        float(np.max(rel)),
-    )
-
-
-def _hole_pixels(lf_path, truth):
-    """bool [Y, X] centre-view pixels well inside the simulated scan holes."""
-    with LightField(lf_path) as lf:
-        cam = lf.camera
-        cv, ch = cam.center_view
-        true = lf.gt("depth", cv, ch)
-    centres = np.array(truth["holes_world"])
-    pixels, z = cam.project(centres, cv, ch)
-    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width]
-    mask = np.zeros(true.shape, bool)
-    for (x0, y0), zz in zip(pixels, z):
-        r = 0.6 * truth["hole_radius_m"] * cam.focal_length_px / zz
-        mask |= ((xs - x0) ** 2 + (ys - y0) ** 2 < r**2) & (np.abs(true - zz) < 0.01)
-    return mask
-
-
-def _reprojection_offsets(lf_path, center_from_scan, true_pose):
-    """float64 [N, 2] px: where ``center_from_scan`` projects the visible scanned surface of the
-    centre view (true points taken to the scan frame by ``true_pose``) minus its true pixels."""
-    with LightField(lf_path) as lf:
-        cam = lf.camera
-        cv, ch = cam.center_view
-        depth = lf.gt("depth", cv, ch)
-        ys, xs = np.nonzero(np.isfinite(depth) & (lf.gt("labels", cv, ch) > 1))
-    center_from_world = np.linalg.inv(cam.world_from_camera(cv, ch))
-    world = cam.back_project(np.stack([xs, ys], 1).astype(float), depth[ys, xs], cv, ch)
-    scan_from_center = np.linalg.inv(true_pose)
-    scan_points = (
-        world @ center_from_world[:3, :3].T + center_from_world[:3, 3]
-    ) @ scan_from_center[:3, :3].T + scan_from_center[:3, 3]
-    return project(scan_points, center_from_scan, cam.K(cv, ch)) - np.stack([xs, ys], 1)
-
-
 def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     root, scene, truth = capture
     out = root / "registered.h5"
@@ -119,7 +71,7 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
         _scans(root, truth),
         str(root / "sim" / "picks.csv"),
         str(out),
-        RegisterSettings(auto=True),
+        RegisterSettings(refinement=RefineSettings(auto=True)),
     )
     assert validate_file(str(out)) == []
     center_from_scan = np.array(report["pose"]["center_from_scan"])
@@ -127,9 +79,9 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     rotation_deg, translation_m = pose_error(center_from_scan, true_pose)
     assert rotation_deg < 0.2 and translation_m < 5e-3, (rotation_deg, translation_m)
     # the pose's reprojection error over the visible surface, against the true projection
-    offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
+    offsets = reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
     assert np.sqrt(np.mean(np.sum(offsets**2, axis=1))) < 0.15
-    valid_fraction, median_rel, inside, _ = _compare(
+    valid_fraction, median_rel, inside, _ = compare_depth(
         str(root / "lf.h5"), str(out), truth, truth["objects"]
     )
     assert median_rel <= 1e-3
@@ -138,7 +90,7 @@ def test_register_recovers_pose_depth_masks_and_uncertainty(capture):
     with LightField(str(out)) as lf:
         cam = lf.camera
         cv, ch = cam.center_view
-        holes = _hole_pixels(str(root / "lf.h5"), truth)
+        holes = hole_pixels(str(root / "lf.h5"), truth)
         assert holes.sum() > 20 and not lf.gt("valid", cv, ch)[holes].any()
         edges = lf.gt("edges", cv, ch)
         assert edges.any() and not (lf.gt("valid", cv, ch) & edges).any()
@@ -240,7 +192,9 @@ def test_depth_sigma_is_calibrated_over_repeated_registrations(capture, tmp_path
             _scans(tmp_path, truth, f"run{r}"),
             str(folder / "picks.csv"),
             str(folder / "out.h5"),
-            RegisterSettings(coverage="center", poisson_depth=8),
+            RegisterSettings(
+                truth=TruthSettings(coverage="center"), meshing=MeshSettings(poisson_depth=8)
+            ),
         )
         with LightField(str(folder / "out.h5")) as lf:
             valid = lf.gt("valid")
@@ -266,12 +220,6 @@ def test_photometric_refinement_improves_a_rough_pose(capture, colours):
     views comes within a fifth of that — with the light field's own colours, with a scanner
     camera's (another exposure, white balance and tone curve), and with a return intensity
     instead of colours."""
-    from dataclasses import replace
-
-    from lfsynth.groundtruth.photometric import refine_photometric
-    from lfsynth.groundtruth.register import photometric_views
-    from lfsynth.simulation.scanner import return_intensity, scanner_colours
-
     root, _, truth = capture
     true_pose = np.array(truth["center_from_scan"])
     with LightField(str(root / "lf.h5")) as lf:
@@ -293,7 +241,8 @@ def test_photometric_refinement_improves_a_rough_pose(capture, colours):
     before, after = pose_error(start, true_pose), pose_error(refined, true_pose)
     assert after[0] < before[0] / 5 and after[1] < before[1] / 5, (before, after, report)
     assert all(
-        l["median_abs_residual_after"] < l["median_abs_residual_before"] for l in report["levels"]
+        level["median_abs_residual_after"] < level["median_abs_residual_before"]
+        for level in report["levels"]
     )
 
 
@@ -316,7 +265,9 @@ def test_split_scans_are_aligned_by_icp(capture, tmp_path):
         [(str(tmp_path / "split" / s["path"]), s["role"]) for s in truth["scans"]],
         str(tmp_path / "split" / "picks.csv"),
         str(out),
-        RegisterSettings(coverage="center", poisson_depth=8),
+        RegisterSettings(
+            truth=TruthSettings(coverage="center"), meshing=MeshSettings(poisson_depth=8)
+        ),
     )
     assert len(report["alignment"]) == 1
     with LightField(str(out)) as lf, LightField(str(root / "lf.h5")) as ref:
@@ -381,7 +332,11 @@ def test_stations_in_one_scanner_file_in_millimetres_register(
         [(str(folder / s["path"]), s["role"]) for s in truth["scans"]],
         str(folder / "picks.csv"),
         str(out),
-        RegisterSettings(coverage="center", units="mm", auto=True, refine=refine),
+        RegisterSettings(
+            units="mm",
+            truth=TruthSettings(coverage="center"),
+            refinement=RefineSettings(auto=True, mode=refine),
+        ),
     )
     if refine == "photometric":
         assert report["photometric"]["views"] and "skipped" not in report["photometric"]
@@ -396,7 +351,7 @@ def test_stations_in_one_scanner_file_in_millimetres_register(
             assert rotation_deg < 0.05 and translation_m < 1e-3, (rotation_deg, translation_m)
     center_from_scan = np.array(report["pose"]["center_from_scan"])
     true_pose = np.array(truth["center_from_scan"])
-    offsets = _reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
+    offsets = reprojection_offsets(str(root / "lf.h5"), center_from_scan, true_pose)
     assert np.mean(np.linalg.norm(offsets, axis=1)) <= 0.1
     with LightField(str(root / "lf.h5")) as lf:
         depth = lf.gt("depth", *lf.camera.center_view)
@@ -437,7 +392,9 @@ def test_a_station_of_other_objects_is_refused_by_name(capture, tmp_path):
             specs,
             str(tmp_path / "sim" / "picks.csv"),
             str(out),
-            RegisterSettings(coverage="center", poisson_depth=7),
+            RegisterSettings(
+                truth=TruthSettings(coverage="center"), meshing=MeshSettings(poisson_depth=7)
+            ),
         )
     assert (
         caught.value.path.endswith("other.ply")
@@ -463,7 +420,7 @@ def test_separately_scanned_glass_gives_two_layers(tmp_path):
         _scans(tmp_path, truth),
         str(tmp_path / "sim" / "picks.csv"),
         str(out),
-        RegisterSettings(auto=True),
+        RegisterSettings(refinement=RefineSettings(auto=True)),
     )
     assert validate_file(str(out)) == []
     with LightField(str(tmp_path / "lf.h5")) as a, LightField(str(out)) as b:
@@ -478,8 +435,6 @@ def test_separately_scanned_glass_gives_two_layers(tmp_path):
         assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
     export = tmp_path / "lf2013.h5"
     assert main(["export", str(out), "--format", "hci2013", str(export)]) == 0
-    import h5py
-
     with h5py.File(export) as f:
         assert {
             "GT_DEPTH_FOREGROUND",
@@ -489,135 +444,7 @@ def test_separately_scanned_glass_gives_two_layers(tmp_path):
         } <= set(f)
 
 
-# ----- scans ------------------------------------------------------------------------------------
-def _plane_cloud(rng, n=20000):
-    points = np.c_[rng.uniform(-0.1, 0.1, (n, 2)), rng.normal(0, 2e-4, n)]
-    return points
-
-
-@pytest.mark.parametrize("suffix", [".ply", ".pcd", ".xyz"])
-def test_point_cloud_formats_round_trip(tmp_path, suffix):
-    rng = np.random.default_rng(0)
-    scan = scanlib.Scan(_plane_cloud(rng, 500))
-    path = scanlib.save_scan(scan, tmp_path / f"cloud{suffix}")
-    back = scanlib.load_scan(path)
-    assert not back.is_mesh and np.allclose(back.points, scan.points, atol=1e-6)
-
-
-@pytest.mark.parametrize("suffix", [".ply", ".obj", ".stl"])
-def test_mesh_formats_round_trip(tmp_path, suffix):
-    from lfsynth.synthesis.scene import shapes
-
-    mesh = shapes.box((0.1, 0.2, 0.3)).mesh
-    path = scanlib.save_scan(
-        scanlib.Scan(mesh.vertices, faces=mesh.faces), tmp_path / f"box{suffix}"
-    )
-    back = scanlib.load_scan(path)
-    assert back.is_mesh and len(back.faces) == len(mesh.faces)
-    area = lambda s: (
-        0.5
-        * np.linalg.norm(
-            np.cross(
-                s.points[s.faces[:, 1]] - s.points[s.faces[:, 0]],
-                s.points[s.faces[:, 2]] - s.points[s.faces[:, 0]],
-            ),
-            axis=1,
-        ).sum()
-    )  # noqa: E731
-    assert area(back) == pytest.approx(2 * (0.02 + 0.03 + 0.06), rel=1e-5)
-
-
-@pytest.mark.parametrize("method", ["statistical", "radius", "density"])
-def test_outlier_removal_drops_strays_and_keeps_the_surface(method):
-    rng = np.random.default_rng(1)
-    surface = _plane_cloud(rng)
-    strays = rng.uniform([-0.1, -0.1, 0.005], [0.1, 0.1, 0.05], (200, 3))
-    scan = scanlib.Scan(np.concatenate([surface, strays]))
-    clean, removed = scanlib.remove_outliers(scan, method)
-    kept_strays = np.sum(clean.points[:, 2] > 0.004)
-    assert kept_strays < 20 and len(clean.points) - kept_strays > 0.97 * len(surface), (
-        method,
-        kept_strays,
-        removed,
-    )
-
-
-def test_noise_sigma_measures_scan_noise():
-    rng = np.random.default_rng(2)
-    assert scanlib.noise_sigma(_plane_cloud(rng, 50000)) == pytest.approx(2e-4, rel=0.15)
-
-
-def test_poisson_marks_hole_fills_and_drops_balloons():
-    rng = np.random.default_rng(3)
-    points = _plane_cloud(rng, 40000)
-    hole = np.linalg.norm(points[:, :2] - [0.03, -0.02], axis=1) < 0.015
-    scan = scanlib.Scan(points[~hole], np.tile([0.0, 0.0, 1.0], ((~hole).sum(), 1)))
-    mesh = mesh_from_points(scan)
-    centroids = mesh.points[mesh.faces].mean(axis=1)
-    in_hole = np.linalg.norm(centroids[:, :2] - [0.03, -0.02], axis=1) < 0.01
-    assert in_hole.sum() > 10 and mesh.filled[in_hole].all()
-    # no surface far from the data survives (the closed Poisson balloon is trimmed)
-    assert np.abs(centroids[:, 2]).max() < 0.01 and np.abs(centroids[:, :2]).max() < 0.11
-    assert mesh.filled.mean() < 0.2
-
-
-def test_fill_holes_marks_new_triangles():
-    from lfsynth.synthesis.scene import shapes
-
-    sphere = shapes.sphere(0.1, (16, 32)).mesh
-    keep = np.ones(len(sphere.faces), bool)
-    keep[100:110] = False
-    scan = scanlib.Scan(
-        sphere.vertices, faces=sphere.faces[keep], filled=np.zeros(keep.sum(), bool)
-    )
-    closed = fill_holes(scan)
-    assert (
-        len(closed.faces) > len(scan.faces)
-        and closed.filled[len(scan.faces) :].all()
-        and not closed.filled[: len(scan.faces)].any()
-    )
-
-
-# ----- picks and bad input -----------------------------------------------------------------
-def test_picks_round_trip_csv_and_json(tmp_path):
-    rng = np.random.default_rng(4)
-    pixels, points = rng.uniform(0, 100, (8, 2)), rng.normal(size=(8, 3))
-    for name in ("p.csv", "p.json"):
-        write_picks(tmp_path / name, pixels, points)
-        back = read_picks(tmp_path / name)
-        assert np.allclose(back.pixels, pixels, atol=1e-3) and np.allclose(
-            back.points, points, atol=1e-6
-        )
-    write_picks(tmp_path / "template.csv", pixels)  # unfilled rows are skipped
-    assert len(read_picks(tmp_path / "template.csv")) == 0
-
-
-@pytest.mark.parametrize(
-    "case, message",
-    [
-        ("few", "a pose needs at least 6"),
-        ("outside", "lies outside the"),
-        ("collinear", "lie on one line"),
-        ("duplicate", "duplicate"),
-    ],
-)
-def test_bad_picks_are_rejected(case, message):
-    rng = np.random.default_rng(6)
-    pixels, points = rng.uniform(5, 40, (10, 2)), rng.normal(size=(10, 3))
-    if case == "few":
-        pixels, points = pixels[:4], points[:4]
-    elif case == "outside":
-        pixels[3] = (70.0, 20.0)
-    elif case == "collinear":
-        points = np.outer(np.arange(10.0), [1.0, 2.0, 3.0])
-    elif case == "duplicate":
-        pixels[5] = pixels[2]
-    with pytest.raises(InputError, match=message):
-        check_picks(
-            Picks(pixels, points, tuple(f"p{i}" for i in range(len(pixels))), "picks.csv"), (48, 64)
-        )
-
-
+# ----- the CLI: pick, register and bad input --------------------------------------------------
 def test_cli_pick_register_and_bad_input(capture, tmp_path, capsys):
     root, _, truth = capture
     lf, scan = str(root / "lf.h5"), str(root / "sim" / "scan.ply")
