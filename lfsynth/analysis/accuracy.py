@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfsynth.core.camera import CameraGrid
+from lfsynth.core.errors import InputError
+from lfsynth.core.lightfield import LightField
 
 #: Default tolerances (m).
 TOLERANCES_M = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
@@ -81,9 +83,6 @@ class ViewTruth:
 
 def read_truth(path: str, view: tuple[int, int] | None = None) -> ViewTruth:
     """The registered GT of ``view`` (default the centre view) of a light-field file."""
-    from lfsynth.core.errors import InputError
-    from lfsynth.core.lightfield import LightField
-
     with LightField(path) as lf:
         camera = lf.camera
         view = tuple(view) if view is not None else camera.center_view

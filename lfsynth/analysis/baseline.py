@@ -20,6 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfsynth.core import __version__
+from lfsynth.core.errors import InputError
+from lfsynth.core.jsontext import parse_json
+from lfsynth.core.limits import read_bounded
+
 
 @dataclass(frozen=True)
 class Rule:
@@ -61,10 +66,6 @@ def read_baseline(path: str) -> dict:
         InputError: naming ``path``: missing, larger than :data:`MAX_BASELINE_BYTES`, not
             JSON, nested deeper than :data:`lfsynth.core.limits.MAX_NESTING`, or without ``scenes``.
     """
-    from lfsynth.core.errors import InputError
-    from lfsynth.core.jsontext import parse_json
-    from lfsynth.core.limits import read_bounded
-
     doc = parse_json(
         read_bounded(path, MAX_BASELINE_BYTES, "baseline metrics.json"), path, "the baseline"
     )
@@ -148,8 +149,6 @@ def with_baseline_info(
     report: dict, estimator: str, options: dict | None = None, spread: dict | None = None
 ) -> dict:
     """The report with its ``"baseline"`` record (see the module docstring)."""
-    from lfsynth.core import __version__
-
     info = {
         "lfsynth_version": __version__,
         "estimator": estimator,

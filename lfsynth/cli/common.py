@@ -6,6 +6,7 @@ import math
 import sys
 from contextlib import contextmanager
 
+from lfsynth.core.camera import CameraGrid
 from lfsynth.core.errors import InputError
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -88,8 +89,6 @@ def camera_from_args(args, camera):
 
 
 def default_camera():
-    from lfsynth.core.camera import CameraGrid
-
     return CameraGrid(grid=(9, 9), resolution=(512, 512))
 
 
