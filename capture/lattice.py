@@ -45,10 +45,6 @@ class Tiling(StrEnum):
     SQUARE = "square"
 
 
-#: The tilings, in the order the command line offers them.
-TILINGS = tuple(Tiling)
-
-
 @dataclass(frozen=True)
 class LensLattice:
     """A hexagonal or square micro-lens lattice on a ``height × width`` sensor.

@@ -19,7 +19,7 @@ from lfsynth.core.color import srgb_from_linear  # noqa: E402
 from lfsynth.core.raycast import RayCaster  # noqa: E402
 from lfsynth.synthesis.render import RenderSettings  # noqa: E402
 from lfsynth.synthesis.render.pipeline import make_renderer, render_views, undenoised_pixels  # noqa: E402
-from lfsynth.synthesis.scene.scripts import build_scene, list_scenes, load_module, resolve  # noqa: E402
+from lfsynth.synthesis.scene.scripts import build_scene, list_scenes, load_module, scene_path  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
 
@@ -65,7 +65,7 @@ def preview(name: str, size: int, spp: int) -> tuple[Path, dict]:
     plt.close(fig)
     facts = {
         "category": scene.category,
-        "doc": (load_module(resolve(name)).__doc__ or "").strip(),
+        "doc": (load_module(scene_path(name)).__doc__ or "").strip(),
         "objects": len(scene.objects),
         "disparity": (float(np.nanmin(disparity)), float(np.nanmax(disparity))),
         "layer1": has_layer1,

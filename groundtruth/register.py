@@ -41,7 +41,6 @@ from lfsynth.groundtruth.picks import Picks, check_picks, read_picks
 from lfsynth.groundtruth.pose import estimate_pose, finish_pose
 from lfsynth.groundtruth.register_settings import (
     CloudSettings,
-    Coverage,
     MeshSettings,
     PoseSettings,
     RefineMode,
@@ -49,6 +48,7 @@ from lfsynth.groundtruth.register_settings import (
     RegisterSettings,
     StationSettings,
     TruthSettings,
+    TruthViews,
     coverage,
     refine_mode,
 )
@@ -69,7 +69,7 @@ DEFAULT_SETTINGS = RegisterSettings()
 #: The settings of each stage, re-exported from :mod:`.register_settings`.
 __all__ = [
     "CloudSettings",
-    "Coverage",
+    "TruthViews",
     "MeshSettings",
     "PoseSettings",
     "RefineMode",
@@ -393,7 +393,7 @@ def write_groundtruth(
     fractions. The next view's GT is cast in a worker thread while this one is written."""
     camera = lf.camera
     cv, ch = camera.center_view
-    per_view = settings.truth.coverage == Coverage.ALL
+    per_view = settings.truth.coverage == TruthViews.ALL
     valid_fraction, hits = [], []
 
     def cast(v: int, h: int) -> dict:

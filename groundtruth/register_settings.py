@@ -27,7 +27,7 @@ class RefineMode(StrEnum):
     PHOTOMETRIC = "photometric"
 
 
-class Coverage(StrEnum):
+class TruthViews(StrEnum):
     """Which views get the registered ground truth."""
 
     ALL = "all"
@@ -41,11 +41,11 @@ def refine_mode(value: str) -> RefineMode:
     return RefineMode(value)
 
 
-def coverage(value: str) -> Coverage:
-    """``value`` as a :class:`Coverage` (ValueError when it is none)."""
-    if value not in tuple(Coverage):
+def coverage(value: str) -> TruthViews:
+    """``value`` as a :class:`TruthViews` (ValueError when it is none)."""
+    if value not in tuple(TruthViews):
         raise ValueError(f"coverage must be 'all' or 'center', got {value!r}")
-    return Coverage(value)
+    return TruthViews(value)
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ class TruthSettings:
         intrinsics_std: 1-sigma (fx, fy, cx, cy) px; None: from the light field's calibration
             (``/meta/provenance`` of a gantry capture), else zero.
         surface_sigma_m: scan noise along the normal (m); None: measured on the scans.
-        coverage: ``all`` views or ``center`` only (a :class:`Coverage`).
+        coverage: ``all`` views or ``center`` only (a :class:`TruthViews`).
     """
 
     band_px: int = BAND_PX
@@ -199,6 +199,7 @@ class RegisterSettings:
 
     def __init__(
         self,
+        *old_positional,
         units: str = "m",
         pose: PoseSettings | None = None,
         stations: StationSettings | None = None,
@@ -208,14 +209,27 @@ class RegisterSettings:
         truth: TruthSettings | None = None,
         **flat,
     ):
-        """The stages as given (their defaults where None); ``flat``: the deprecated flat
-        keywords of lfsynth 0.1 (:data:`FLAT_NAMES`), applied over them."""
+        """The stages as given (their defaults where None), by keyword; ``flat`` (and
+        ``old_positional``, in lfsynth 0.1's field order): the deprecated flat settings of
+        lfsynth 0.1 (:data:`FLAT_NAMES`), applied over them."""
+        if len(old_positional) > len(FLAT_NAMES):
+            raise TypeError(
+                f"RegisterSettings takes at most {len(FLAT_NAMES)} positional arguments "
+                f"(lfsynth 0.1's flat fields), got {len(old_positional)}"
+            )
+        for name, value in zip(FLAT_NAMES, old_positional):
+            if name in flat or (name == "units" and units != "m"):
+                raise TypeError(f"RegisterSettings got multiple values for argument {name!r}")
+            if name == "units":
+                units = value
+            else:
+                flat[name] = value
         unknown = [name for name in flat if name not in FLAT_NAMES or name == "units"]
         if unknown:
             raise TypeError(
                 f"RegisterSettings.__init__() got an unexpected keyword argument {unknown[0]!r}"
             )
-        if flat:
+        if flat or old_positional:
             warnings.warn(
                 "RegisterSettings(flat keywords) is deprecated: pass per-stage settings "
                 "(pose=PoseSettings(...), ...) or use RegisterSettings.from_flat",
@@ -230,6 +244,11 @@ class RegisterSettings:
             "refinement": refinement,
             "truth": truth,
         }
+        for name, kind in _STAGES.items():
+            if given[name] is not None and not isinstance(given[name], kind):
+                raise TypeError(
+                    f"RegisterSettings: {name} must be a {kind.__name__}, got {given[name]!r}"
+                )
         stages = {name: given[name] or kind() for name, kind in _STAGES.items()}
         for name, value in flat.items():
             stage, attribute = FLAT_NAMES[name]

@@ -66,6 +66,22 @@ def new_name(name: str) -> str | None:
     return None
 
 
+def moved_child(package: str, name: str):
+    """The module that ``from <old package> import <name>`` meant, for ``package`` the new name
+    of an old package whose child moved elsewhere (``from lfsynth.render import job``: the
+    pipeline); AttributeError otherwise. New packages call it from their ``__getattr__``."""
+    for old, new in RENAMED.items():
+        if new == package and f"{old}.{name}" in RENAMED:
+            target = RENAMED[f"{old}.{name}"]
+            warnings.warn(
+                f"{old}.{name} is now {target}; the old name goes in the next release",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            return importlib.import_module(target)
+    raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+
 class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Finds an old module name and loads it as the module under its new name."""
 

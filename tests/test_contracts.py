@@ -54,15 +54,17 @@ def test_the_members_keep_their_contracts():
     assert formats.exporter("hci2016") is export_hci2016
 
 
-def test_a_registered_estimator_is_found_by_name_and_the_view_is_read_only(monkeypatch):
+def test_a_registered_estimator_is_found_by_name_and_in_the_old_mapping(monkeypatch):
     def zero(views, camera, **options):
         return np.zeros(views.shape[-3:-1], np.float32)
 
-    monkeypatch.setitem(estimator_registry._REGISTRY, "zero", zero)
+    monkeypatch.setattr(estimator_registry, "_REGISTRY", dict(estimator_registry._REGISTRY))
+    estimator_registry.register_estimator("zero")(zero)
     assert estimator_registry.estimator("zero") is zero and ESTIMATORS["zero"] is zero
-    assert ESTIMATORS["st"] is structure_tensor
-    with pytest.raises(TypeError):
-        ESTIMATORS["other"] = zero  # the documented mapping is a read-only view
+    assert ESTIMATORS["st"] is structure_tensor and "zero" in estimator_registry.estimator_names()
+    with pytest.warns(DeprecationWarning, match="register_estimator"):
+        ESTIMATORS["other"] = zero  # lfsynth 0.1's way still registers, for one release
+    assert estimator_registry.estimator("other") is zero
 
 
 def test_decoding_through_the_contract_is_the_ingest_function(tmp_path):
@@ -83,3 +85,19 @@ def test_decoding_through_the_contract_is_the_ingest_function(tmp_path):
         np.testing.assert_array_equal(a.views(), b.views())
     with pytest.raises(TypeError, match="takes 2 input"):
         decoder("raytrix").write(str(tmp_path / "c.h5"), raw)
+
+
+def test_registration_settings_of_lfsynth_0_1_still_mean_the_same():
+    """The flat settings of lfsynth 0.1 (keywords, or positions in its field order) give the
+    nested settings they name, with a warning; a stage of the wrong type is refused."""
+    from lfsynth.groundtruth.register import RegisterSettings
+    from lfsynth.groundtruth.register_settings import PoseSettings
+
+    nested = RegisterSettings(units="mm", pose=PoseSettings(method="opencv", max_error_px=2.0))
+    with pytest.warns(DeprecationWarning):
+        assert RegisterSettings("opencv", 2.0, units="mm") == nested
+    with pytest.warns(DeprecationWarning):
+        assert RegisterSettings(method="opencv", max_error_px=2.0, units="mm") == nested
+    assert nested.method == "opencv" and nested.flat()["max_error_px"] == 2.0
+    with pytest.raises(TypeError, match="PoseSettings"):
+        RegisterSettings(pose=2.0)

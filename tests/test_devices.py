@@ -7,7 +7,7 @@ import pytest
 
 from lfsynth.cli.main import main
 from lfsynth.synthesis.render import RenderSettings
-from lfsynth.synthesis.render.devices import mitsuba_has_gpu, resolve
+from lfsynth.synthesis.render.devices import mitsuba_has_gpu, resolve_device
 from lfsynth.synthesis.render.pipeline import make_renderer
 from lfsynth.synthesis.scene.scripts import build_scene
 
@@ -44,7 +44,7 @@ def test_gpu_without_a_gpu_is_one_line(tmp_path, capsys, backend):
         "lfsynth: error: --device: gpu: no GPU to render on"
     ), lines
     assert not out.exists()
-    assert resolve("auto", backend) == "cpu" and resolve("cpu", backend) == "cpu"
+    assert resolve_device("auto", backend) == "cpu" and resolve_device("cpu", backend) == "cpu"
 
 
 @pytest.mark.skipif(not GPU, reason="no GPU: Dr.Jit's CUDA backend does not start")

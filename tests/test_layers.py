@@ -85,3 +85,36 @@ def test_an_old_module_name_is_the_new_module_and_warns(old, new):
         module = importlib.import_module(old)
     assert module is importlib.import_module(new)
     assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message) for w in caught)
+
+
+def test_a_moved_child_of_an_old_package_imports_from_it():
+    """``from lfsynth.render import job`` names the pipeline, though ``job`` moved and renamed
+    (in a fresh interpreter: no earlier import has bound the names yet)."""
+    code = (
+        "import importlib, warnings\n"
+        "warnings.simplefilter('always')\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    from lfsynth.render import job, noise\n"
+        "    from lfsynth.scene import mesh\n"
+        "assert job is importlib.import_module('lfsynth.synthesis.render.pipeline')\n"
+        "assert noise is importlib.import_module('lfsynth.synthesis.render.mc_noise')\n"
+        "assert mesh is importlib.import_module('lfsynth.core.mesh')\n"
+        "assert any('lfsynth.render.job is now' in str(w.message) for w in caught)\n"
+        "try:\n"
+        "    importlib.import_module('lfsynth.synthesis.render').no_such_child\n"
+        "except AttributeError:\n"
+        "    print('ok')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-3000:]
+
+
+def test_a_moved_writer_still_writes_what_it_wrote(tmp_path, small_camera):
+    """Moving a module changes no file: the test pattern still names its generator as in 0.1."""
+    from lfsynth.core.lightfield import LightField
+    from lfsynth.simulation.testpattern import write_test_pattern
+
+    path = write_test_pattern(str(tmp_path / "plates.h5"), small_camera)
+    with LightField(path) as lf:
+        assert lf.meta("scene")["generator"] == "lfsynth.testpattern"
+        assert lf.meta("provenance")["tool"] == "lfsynth.testpattern.write_test_pattern"

@@ -12,7 +12,7 @@ from lfsynth.core.validate import validate
 from lfsynth.interop import export_lightfield
 from lfsynth.interop.hci2016 import read_cfg
 from lfsynth.synthesis.render import RenderSettings, render_lightfield
-from lfsynth.synthesis.scene.scripts import build_scene, load_module, resolve, scene_index
+from lfsynth.synthesis.scene.scripts import build_scene, load_module, scene_index, scene_path
 
 SCENES = sorted(scene_index())
 NEEDS_LAYER1 = {"default", "glass_pane", "glass_thick", "mirror_plane", "mirror_curved", "mixed"}
@@ -62,7 +62,7 @@ def test_library_is_complete():
     for category in ("stratified", "lambertian", "non-lambertian", "segmentation"):
         assert category in categories
     for name in SCENES:
-        doc = load_module(resolve(name)).__doc__
+        doc = load_module(scene_path(name)).__doc__
         assert doc and "GT" in doc, f"{name}: the docstring must say which GT the scene provides"
 
 

@@ -6,9 +6,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Mapping
 from enum import StrEnum
-from types import MappingProxyType
 
 
 class Method(StrEnum):
@@ -24,8 +24,35 @@ class Method(StrEnum):
 TAKES_RANGE = (Method.ST_REFOCUS, Method.STEREO)
 
 _REGISTRY: dict[str, Callable] = {}
-#: The registered estimators by name, read-only (``ESTIMATORS["st"](views, camera)``).
-ESTIMATORS = MappingProxyType(_REGISTRY)
+
+
+class _EstimatorTable(Mapping):
+    """The registry as the mapping of lfsynth 0.1: read like a dict; an assignment still
+    registers, with a DeprecationWarning (use :func:`register_estimator`)."""
+
+    def __getitem__(self, name: str) -> Callable:
+        return _REGISTRY[name]
+
+    def __iter__(self):
+        return iter(_REGISTRY)
+
+    def __len__(self) -> int:
+        return len(_REGISTRY)
+
+    def __setitem__(self, name: str, fn: Callable) -> None:
+        warnings.warn(
+            "ESTIMATORS[name] = f is deprecated: use @register_estimator(name)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        register_estimator(name)(fn)
+
+    def __repr__(self) -> str:
+        return f"ESTIMATORS({dict(_REGISTRY)!r})"
+
+
+#: The registered estimators by name (``ESTIMATORS["st"](views, camera)``).
+ESTIMATORS = _EstimatorTable()
 
 
 def register_estimator(name: str) -> Callable[[Callable], Callable]:

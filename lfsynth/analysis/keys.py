@@ -38,15 +38,3 @@ def metric_id(name: str, threshold: float) -> str:
     """``badpix_0070`` from ("badpix", 0.07): the threshold with three decimals, point removed
     (the toolkit's id)."""
     return f"{name}_{threshold:0.3f}".replace(".", "")
-
-
-#: lfsynth key -> the toolkit's id, for the metrics both compute (the general metrics; the
-#: toolkit's discontinuities metric is BadPix(0.07) on its discontinuity mask).
-HCI_IDS = {
-    MSE100: HCI_MSE,
-    Q25: HCI_Q25,
-    **{badpix_key(t): metric_id("badpix", t) for t in (0.01, 0.03, 0.07)},
-    DISCONTINUITIES: metric_id("discontinuities", 0.07),
-}
-#: the toolkit's id -> lfsynth key
-LFSYNTH_KEYS = {hci: key for key, hci in HCI_IDS.items()}

@@ -23,13 +23,13 @@ from lfsynth.analysis.baseline import (
 )
 from lfsynth.analysis.estimate import Estimate, load
 from lfsynth.analysis.estimators import ESTIMATORS
-from lfsynth.analysis.figures import (  # noqa: F401  (long imported from here)
+from lfsynth.analysis.metrics import evaluate
+from lfsynth.analysis.report_figures import (  # noqa: F401  (long imported from here)
     curve_figure,
     curves_figure,
     regions_figure,
     scene_figure,
 )
-from lfsynth.analysis.metrics import evaluate
 from lfsynth.analysis.tvl1 import tv_l1
 from lfsynth.core.errors import InputError
 from lfsynth.core.lightfield import LightField
@@ -208,7 +208,7 @@ def evaluate_scenes(
     one a submission states, None when it states none); a capture with registered ground truth
     (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
     completeness and F1 of the estimate's centre-view depth against the registered scan
-    (:func:`accuracy_completeness`)."""
+    (:func:`eth3d_scores`)."""
     out = {"scenes": {}, "hci_mode": hci}
     for path in gt_paths:
         with (
@@ -245,7 +245,7 @@ def evaluate_scenes(
                 "seconds": None if seconds is None else round(seconds, 3),
             }
             if "groundtruth" in (lf.meta("provenance") or {}):
-                out["scenes"][name]["accuracy_completeness"] = accuracy_completeness(lf, estimate)
+                out["scenes"][name]["accuracy_completeness"] = eth3d_scores(lf, estimate)
             if on_scene is not None:
                 on_scene(name, lf, estimate, scores)
     return out
@@ -259,7 +259,7 @@ def _as_lightfield(path: str, tmp: str) -> str:
     return import_lightfield(path, os.path.join(tmp, "scene.h5"), fmt=detect_format(path))
 
 
-def accuracy_completeness(lf, estimate: Estimate) -> dict:
+def eth3d_scores(lf, estimate: Estimate) -> dict:
     """ETH3D accuracy, completeness and F1 at the default tolerances
     (:mod:`lfsynth.analysis.accuracy`) of the estimate's centre-view disparity, as depth,
     against the light field's (registered) centre-view depth and validity."""
@@ -498,3 +498,8 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
     with open(paths["html"], "w", encoding="utf-8") as f:
         f.write(_page("lfsynth evaluate: methods compared", body))
     return paths
+
+
+#: Deprecated alias (lfsynth 0.1): :func:`eth3d_scores` (not the metric,
+#: :func:`lfsynth.analysis.accuracy.accuracy_completeness`).
+accuracy_completeness = eth3d_scores

@@ -12,7 +12,7 @@ from lfsynth.core.errors import InputError, size_text
 from lfsynth.core.outputs import check_output
 from lfsynth.synthesis.render import BACKENDS, RenderSettings, render_lightfield
 from lfsynth.synthesis.render.blender import BlenderMode, BlenderOptions
-from lfsynth.synthesis.render.devices import Device, resolve
+from lfsynth.synthesis.render.devices import Device, resolve_device
 from lfsynth.synthesis.render.mitsuba import MitsubaMode, MitsubaOptions
 from lfsynth.synthesis.render.pipeline import LinearDtype
 from lfsynth.synthesis.scene.scripts import build_scene, parse_assignments
@@ -29,7 +29,7 @@ def cmd_render(args) -> int:
     scene = _scene_of(args, overrides, backend)
     camera = camera_from_args(args, scene.camera)
     options = _backend_options(args, backend)
-    resolve(args.device, backend)  # --device gpu without a GPU: one line, before any work
+    resolve_device(args.device, backend)  # --device gpu without a GPU: one line, before any work
     settings = RenderSettings(
         backend=backend,
         device=args.device,
@@ -173,8 +173,8 @@ def cmd_scenes(args) -> int:
         build_scene,
         load_module,
         parameters,
-        resolve,
         scene_index,
+        scene_path,
     )
 
     if args.action == "environments":
@@ -203,7 +203,7 @@ def cmd_scenes(args) -> int:
         for name, (category, doc) in scenes.items():
             print(f"{name:<{width}}  {category:<{cat_width}}  {doc}")
         return EXIT_OK
-    path = resolve(args.name)
+    path = scene_path(args.name)
     module = load_module(path)
     print(f"{args.name} ({path})")
     for key, value in parameters(module).items():
@@ -333,13 +333,13 @@ def add_render_parser(sub) -> None:
     )
     p.add_argument(
         "--mode",
-        choices=tuple(MitsubaMode),
+        choices=[str(m) for m in MitsubaMode],
         default="loop",
         help="one render call per view, or one per row of views (default loop)",
     )
     p.add_argument(
         "--linear",
-        choices=tuple(LinearDtype),
+        choices=[str(m) for m in LinearDtype],
         default="float16",
         help="dtype of /views_linear (default float16)",
     )
@@ -360,7 +360,7 @@ def add_render_parser(sub) -> None:
     )
     p.add_argument(
         "--blender-mode",
-        choices=tuple(BlenderMode),
+        choices=[str(m) for m in BlenderMode],
         default="per-view",
         help="Blender: move one camera per view, or one keyframed camera (default per-view)",
     )
@@ -400,7 +400,7 @@ def _add_sampling_options(p) -> None:
     )
     p.add_argument(
         "--device",
-        choices=tuple(Device),
+        choices=[str(m) for m in Device],
         default="auto",
         help="render on a GPU when there is one (auto, default), never (cpu), or insist (gpu)",
     )

@@ -68,7 +68,7 @@ class LightField:
         allocate more than one declared view: InputError with the first problem found."""
         f, path = self.file, self.path
         self._check_root()
-        self.camera = camera_of(f, path)
+        self.camera = camera_from_file(f, path)
         self._check_views()
         for name in ("gt", "meta", "render"):
             if name in f and not isinstance(f[name], h5py.Group):
@@ -515,7 +515,7 @@ def open(path: str | os.PathLike) -> LightField:  # noqa: A001 - mirrors h5py.Fi
     return LightField(path)
 
 
-def camera_of(f: h5py.File, path: str) -> CameraGrid:
+def camera_from_file(f: h5py.File, path: str) -> CameraGrid:
     """The camera grid of ``/camera``; InputError naming the first bad or missing attribute."""
     group = f.get("camera")
     if not isinstance(group, h5py.Group):
@@ -571,3 +571,7 @@ def _plain(value):
     if isinstance(value, bytes):
         return value.decode()
     return value
+
+
+#: Deprecated alias (lfsynth 0.1): :func:`camera_from_file`.
+camera_of = camera_from_file

@@ -51,7 +51,7 @@ def import_hci2013(
     job = LightFieldJob(out_path, inputs=[src], overwrite=overwrite, command="import hci2013")
     with open_h5(src) as f, file_errors(src):
         attrs = {k: _scalar(v) for k, v in f.attrs.items()}
-        camera = camera_of(attrs, src)
+        camera = camera_from_attrs(attrs, src)
         lf = f.get("LF")
         if not isinstance(lf, h5py.Dataset):
             raise InputError(src, "dataset LF missing")
@@ -104,7 +104,7 @@ def import_hci2013(
     return job.out
 
 
-def camera_of(attrs: dict, src: str) -> CameraGrid:
+def camera_from_attrs(attrs: dict, src: str) -> CameraGrid:
     """The camera grid of an ``lf.h5``'s root attributes; InputError naming the attribute that
     is missing, not a number, or out of range."""
     missing = [a for a in REQUIRED_ATTRS if a not in attrs]
@@ -268,3 +268,7 @@ def _write_depth(f: h5py.File, name: str, depth: np.ndarray, valid: np.ndarray) 
     f.create_dataset(
         name + "_MASK", data=valid.astype(np.uint8), compression="gzip", compression_opts=GZIP_LEVEL
     )
+
+
+#: Deprecated alias (lfsynth 0.1): :func:`camera_from_attrs`.
+camera_of = camera_from_attrs

@@ -26,7 +26,7 @@ from lfsynth.groundtruth.scan_formats import (
 )
 from lfsynth.groundtruth.scans import Scan, save_scan
 from lfsynth.simulation.contract import Simulator, write_truth
-from lfsynth.simulation.stations import (
+from lfsynth.simulation.scanner_stations import (
     ScanFormat,
     random_rigid,
     seen_from,

@@ -155,11 +155,11 @@ def write_test_pattern(
     plates = list(plates or default_plates(camera))
     meta = {
         "scene": {
-            "generator": "lfsynth.simulation.testpattern",
+            "generator": "lfsynth.testpattern",  # as written since 0.1: files keep it
             "plates": [p.__dict__ for p in plates],
         },
         "render": {"renderer": "analytic", "samples_per_pixel": 1},
-        "provenance": {"tool": "lfsynth.simulation.testpattern.write_test_pattern"},
+        "provenance": {"tool": "lfsynth.testpattern.write_test_pattern"},  # as since 0.1
     }
     with LightFieldWriter(
         path,

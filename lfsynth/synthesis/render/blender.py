@@ -31,7 +31,7 @@ import numpy as np
 from lfsynth.core.camera import BLENDER_FROM_OPENCV, CameraGrid
 from lfsynth.synthesis.render.backends import Capabilities, register_backend
 from lfsynth.synthesis.render.blender_scene import add_light, material, mesh_object, shader
-from lfsynth.synthesis.render.devices import Device, cycles_gpu_type, resolve
+from lfsynth.synthesis.render.devices import Device, cycles_gpu_type, resolve_device
 from lfsynth.synthesis.render.stdout import silenced_stdout
 from lfsynth.synthesis.scene.model import Scene
 
@@ -349,7 +349,7 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings) -> BlenderRenderer
     """The Cycles renderer of a render job's settings; a scene read from a .blend file renders
     that file itself."""
     blend = getattr(scene, "blend_file", "") or None
-    device = resolve(settings.device, "blender")
+    device = resolve_device(settings.device, "blender")
     return BlenderRenderer(
         None if blend else scene,
         camera,

@@ -16,7 +16,7 @@ from lfsynth.synthesis.render.stdout import silenced_stdout
 
 
 class Device(StrEnum):
-    """A requested device (``--device``); :func:`resolve` turns ``auto`` into one of the others."""
+    """A requested device (``--device``); :func:`resolve_device` turns ``auto`` into another."""
 
     AUTO = "auto"
     CPU = "cpu"
@@ -62,18 +62,25 @@ def check_device(device: str, flag: str = "--device") -> None:
         raise InputError(flag, f"{device!r}: expected one of {', '.join(DEVICES)}")
 
 
-def resolve(device: str, backend: str) -> Device:
+#: Per backend: whether it has a GPU to render on, and what to say when it has none.
+GPU_PROBES = {
+    "mitsuba": (mitsuba_has_gpu, "Dr.Jit's CUDA backend does not start (no NVIDIA GPU or driver)"),
+    "blender": (lambda: cycles_gpu_type() is not None, "Cycles finds no OptiX or CUDA device"),
+}
+
+
+def resolve_device(device: str, backend: str) -> Device:
     """``cpu`` or ``gpu`` for a requested ``device`` and a backend; InputError for ``gpu``
     without one."""
     check_device(device)
     if device == Device.CPU:
         return Device.CPU
-    found = mitsuba_has_gpu() if backend == "mitsuba" else cycles_gpu_type() is not None
+    has_gpu, what = GPU_PROBES[backend]
+    found = has_gpu()
     if device == Device.GPU and not found:
-        what = (
-            "Dr.Jit's CUDA backend does not start (no NVIDIA GPU or driver)"
-            if backend == "mitsuba"
-            else "Cycles finds no OptiX or CUDA device"
-        )
         raise InputError("--device", f"gpu: no GPU to render on: {what}; use --device cpu or auto")
     return Device.GPU if found else Device.CPU
+
+
+#: Deprecated alias (lfsynth 0.1): :func:`resolve_device`.
+resolve = resolve_device

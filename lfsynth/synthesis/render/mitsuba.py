@@ -20,7 +20,7 @@ import numpy as np
 from lfsynth.core.camera import CameraGrid
 from lfsynth.synthesis.render import mitsuba_glossy, mitsuba_guides, mitsuba_mirror
 from lfsynth.synthesis.render.backends import Capabilities, register_backend
-from lfsynth.synthesis.render.devices import Device, resolve
+from lfsynth.synthesis.render.devices import Device, resolve_device
 from lfsynth.synthesis.render.mitsuba_variants import GPU_VARIANT, select_variant
 from lfsynth.synthesis.scene import lights as lt
 from lfsynth.synthesis.scene import materials as m
@@ -451,7 +451,7 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer
     """The Mitsuba renderer of a render job's settings
     (:class:`lfsynth.synthesis.render.RenderSettings`)."""
     variant = settings.options.variant
-    if variant is None and resolve(settings.device, "mitsuba") == Device.GPU:
+    if variant is None and resolve_device(settings.device, "mitsuba") == Device.GPU:
         variant = GPU_VARIANT
     return MitsubaRenderer(
         scene,

@@ -9,6 +9,7 @@ the same world-space triangles (:attr:`SceneObject.mesh`)::
               transform(translate=(0, 0, 3), rotate_deg=(180, 0, 0)))
 """
 
+from lfsynth._renamed import moved_child
 from lfsynth.core.mesh import TriMesh, load_mesh
 from lfsynth.synthesis.scene import lights, materials, shapes, textures
 from lfsynth.synthesis.scene.model import Scene, SceneObject
@@ -26,3 +27,8 @@ __all__ = [
     "look_at",
     "transform",
 ]
+
+
+def __getattr__(name: str):
+    """Children of this package's lfsynth 0.1 name that moved (deprecated aliases)."""
+    return moved_child(__name__, name)

@@ -61,7 +61,7 @@ def scene_index() -> dict[str, tuple[str, str]]:
     return out
 
 
-def resolve(scene: str) -> Path:
+def scene_path(scene: str) -> Path:
     """The script file of a scene name (bundled) or path; InputError when there is none."""
     if scene.endswith(".py") or os.sep in scene or "/" in scene:
         path = Path(scene)
@@ -141,7 +141,7 @@ def convert(text: str, default):
 
 def build_scene(scene: str, overrides: dict[str, str] | None = None) -> Scene:
     """Build a scene from a name or path with ``--set`` style text overrides."""
-    path = resolve(scene)
+    path = scene_path(scene)
     module = load_module(path)
     defaults = parameters(module)
     params = dict(defaults)
@@ -185,3 +185,7 @@ def rebuild(script: str, params: dict) -> Scene:
     scene = module.build(**typed)
     scene.params, scene.script = dict(params), str(path)
     return scene
+
+
+#: Deprecated alias (lfsynth 0.1): :func:`scene_path`.
+resolve = scene_path
