@@ -76,12 +76,14 @@ def photo_consistency(lf) -> float:
     return float(10 * np.log10(255.0**2 / np.mean(errors)))
 
 
-def estimator_metrics(lf) -> dict[str, tuple[float, float]]:
+def estimator_metrics(lf, methods=METHODS) -> dict[str, tuple[float, float]]:
+    """Per method, (MSE×100, BadPix0.07) on layer 0, all pixels (``stereo`` searching the GT's
+    disparity range)."""
     views, camera = load(lf)
     d = lf.gt("disparity")
     lo, hi = float(np.nanmin(d)), float(np.nanmax(d))
     out = {}
-    for method in METHODS:
+    for method in methods:
         options = (
             {"disparity_range": (np.floor(lo) - 1, np.ceil(hi) + 1)} if method == "stereo" else {}
         )

@@ -4,7 +4,8 @@ keyframed-camera variants), ground-truth time for 9x9x512² views incl. layer 1 
 ``default``, ``mirror_curved`` and ``glass_thick`` (target: 10 s each on 2 cores),
 ray-caster rays/s, lfsynth's overhead over Mitsuba's bare render, and (``--quality``) the time and
 samples each view of ``default`` needs to reach a noise target (0.5 DN: benchmark quality) with
-and without denoising, measured on ``--views`` views and scaled to the 9x9 grid.
+and without denoising, measured on ``--views`` views and scaled to the 9x9 grid; ``--samplers``:
+Mitsuba's samplers per scene class (bias at 4 and 16 spp a call, noise per second).
 
 Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
 views; ``--full`` renders all 81. Run: ``.venv/bin/python benchmarks/render.py`` (``make bench``).
@@ -158,6 +159,57 @@ def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> No
         )
 
 
+SAMPLER_SCENES = ("lambertian_small", "glossy_sweep", "mirror_plane", "glass_pane", "default")
+SAMPLER_NAMES = ("independent", "stratified", "multijitter", "ldsampler")
+
+
+def samplers(size: int, calls: int) -> None:
+    """Mitsuba's samplers on the centre view of each scene class at ``size``²: the mean brightness
+    of ``calls`` calls of 16 spp (and 4× as many of 4 spp) against one of 2048 ``independent``
+    spp (a sampler's bias at the counts a light field uses, in % and in 8-bit DN at the view's
+    mean), and the noise of 16-spp calls per second of rendering (merit 1 / (noise² · time),
+    higher is better)."""
+    from lfsynth.core.color import srgb_encoded
+    from lfsynth.synthesis.render.mc_noise import NoiseFigures, noise_map_dn
+    from lfsynth.synthesis.render.mitsuba import sensor_dict
+
+    def dn(linear_mean: float) -> float:
+        return 255.0 * float(srgb_encoded(np.float32(linear_mean)))
+
+    for name in SAMPLER_SCENES:
+        scene = build_scene(name)
+        camera = scene.camera.replace(resolution=(size, size))
+        renderer = MitsubaRenderer(scene, camera)
+        view = camera.center_view
+
+        def call(sampler, spp, seed, view=view, camera=camera, renderer=renderer):
+            sensor = sensor_dict(camera, *view, spp, sampler)
+            return renderer._render(sensor, spp, seed)[..., :3]
+
+        reference = float(call("independent", 2048, 1).mean())
+        print(f"samplers on {name!r} ({size}², centre view; 2048 independent spp: {reference:.5f})")
+        for sampler in SAMPLER_NAMES:
+            parts = []
+            for spp in (4, 16):
+                mean = float(
+                    np.mean([call(sampler, spp, 100 + k).mean() for k in range(calls * 16 // spp)])
+                )
+                parts.append(
+                    f"{spp} spp a call {100 * (mean / reference - 1):+.2f}% "
+                    f"({dn(mean) - dn(reference):+.2f} DN)"
+                )
+            call(sampler, 16, 0)  # warm-up
+            t = time.perf_counter()
+            a, b = call(sampler, 16, 7), call(sampler, 16, 8)
+            seconds = (time.perf_counter() - t) / 2
+            noise = NoiseFigures.of(noise_map_dn(a, b, 16, 16))
+            print(
+                f"  {sampler:<12} bias: {', '.join(parts)}; 16 spp: noise median "
+                f"{noise.median:.2f} / p99 {noise.p99:.2f} DN (mean of two calls), "
+                f"{seconds:.3f} s a call -> merit {1.0 / (noise.median**2 * seconds):.1f}"
+            )
+
+
 def ground_truth_of_library() -> None:
     """Ground-truth times at 9x9x512² of the default scene and of layer 1 through curved mirrors
     and thick glass."""
@@ -187,6 +239,11 @@ def main() -> None:
         "--quality", action="store_true", help="only the time to a noise target (default scene)"
     )
     parser.add_argument(
+        "--samplers",
+        action="store_true",
+        help="only Mitsuba's samplers: bias at 4 and 16 spp a call, noise per second, per scene",
+    )
+    parser.add_argument(
         "--target",
         type=float,
         default=0.5,
@@ -204,6 +261,9 @@ def main() -> None:
         f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} "
         f"triangles; {os.cpu_count()} CPU cores"
     )
+    if args.samplers:
+        samplers(96, 64)
+        return
     if args.only_blender:
         blender_vs_mitsuba(scene, 256, 16, args.views)
         return

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+ROOT = Path(__file__).resolve().parents[1]  # the project's checkout
+SHARED = ROOT.parent / "shared" / "data"
 BACKGAMMON = SHARED / "hci" / "backgammon"
 CFG_ALL = SHARED / "hci" / "parameters_cfg_all"
 

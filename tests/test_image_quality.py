@@ -19,7 +19,7 @@ from lfsynth.core.color import srgb_encoded
 from lfsynth.core.validate import validate
 from lfsynth.synthesis.render import RenderSettings, render_lightfield
 from lfsynth.synthesis.render.mc_noise import WINDOW, NoiseFigures, noise_map_dn
-from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+from lfsynth.synthesis.render.mitsuba import MitsubaOptions, MitsubaRenderer
 from lfsynth.synthesis.render.sampling import SamplingPlan, render_block
 from lfsynth.synthesis.scene.scripts import build_scene
 
@@ -69,18 +69,25 @@ def test_noise_estimate_matches_the_error_against_a_converged_render():
 
 
 def test_noise_falls_at_least_as_one_over_root_spp(tmp_path):
-    """16× the samples: the measured noise falls by at least the Monte Carlo rate of 4× (it falls
-    a little faster, as the calls use Mitsuba's stratified sampler), and by less than 6×."""
+    """16× the samples: with Mitsuba's independent sampler (``--sampler independent``) the
+    measured noise falls by the Monte Carlo rate of 4× (within 15%); with the default stratified
+    calls by at least that (a little faster) and by less than 6×."""
     scene, camera = _small("lambertian_small", (1, 2))
     figures = {}
-    for spp in (16, 256):
-        path = render_lightfield(
-            scene, str(tmp_path / f"{spp}.h5"), RenderSettings(spp=spp, linear="none"), camera
-        )
-        with lfsynth.open(path) as lf:
-            assert np.all(lf.render_data("spp") == spp)
-            figures[spp] = lf.render_data("noise_median")
-    ratio = figures[16] / figures[256]
+    for sampler in ("independent", None):
+        for spp in (16, 256):
+            path = render_lightfield(
+                scene,
+                str(tmp_path / f"{spp}{sampler}.h5"),
+                RenderSettings(spp=spp, linear="none", options=MitsubaOptions(sampler=sampler)),
+                camera,
+            )
+            with lfsynth.open(path) as lf:
+                assert np.all(lf.render_data("spp") == spp)
+                figures[spp, sampler] = lf.render_data("noise_median")
+    ratio = figures[16, "independent"] / figures[256, "independent"]
+    assert np.all(np.abs(ratio / 4.0 - 1) < 0.15), ratio
+    ratio = figures[16, None] / figures[256, None]
     assert np.all(ratio > 4.0 * 0.9) and np.all(ratio < 6.0), ratio
 
 

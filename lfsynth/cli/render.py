@@ -13,7 +13,7 @@ from lfsynth.core.outputs import check_output
 from lfsynth.synthesis.render import BACKENDS, RenderSettings, render_lightfield
 from lfsynth.synthesis.render.blender import BlenderMode, BlenderOptions
 from lfsynth.synthesis.render.devices import Device, resolve_device
-from lfsynth.synthesis.render.mitsuba import MitsubaMode, MitsubaOptions
+from lfsynth.synthesis.render.mitsuba import SAMPLERS, MitsubaMode, MitsubaOptions
 from lfsynth.synthesis.render.pipeline import LinearDtype
 from lfsynth.synthesis.scene.scripts import build_scene, parse_assignments
 
@@ -99,10 +99,10 @@ def _scene_of(args, overrides: dict, backend: str):
 
 
 def _backend_options(args, backend: str):
-    """The backend's options from ``--variant``, ``--mode`` and ``--blender-mode``; InputError
-    for an option the backend has not."""
+    """The backend's options from ``--variant``, ``--mode``, ``--sampler`` and ``--blender-mode``;
+    InputError for an option the backend has not."""
     if backend == "mitsuba":
-        return MitsubaOptions(variant=args.variant, mode=args.mode)
+        return MitsubaOptions(variant=args.variant, mode=args.mode, sampler=args.sampler)
     else:
         if args.mode == MitsubaMode.BATCH:
             raise InputError(
@@ -110,6 +110,8 @@ def _backend_options(args, backend: str):
             )
         if args.variant is not None:
             raise InputError("--variant", "a Mitsuba variant; the blender backend has none")
+        if args.sampler is not None:
+            raise InputError("--sampler", "a Mitsuba sampler; the blender backend has none")
         return BlenderOptions(mode=args.blender_mode)
 
 
@@ -146,7 +148,8 @@ def check_sampling(args) -> None:
 
 
 def quality_text(path: str) -> str:
-    """``16 spp, noise p99 12.9-14.8 DN`` for a rendered file (what its views got)."""
+    """``16 spp, noise p99 12.9-14.8 DN`` for a rendered file (what its views got; with adaptive
+    sampling the mean samples per pixel and the most a pixel got)."""
     from lfsynth.core.lightfield import LightField
 
     with LightField(path) as lf:
@@ -155,6 +158,8 @@ def quality_text(path: str) -> str:
         return "quality not recorded"
     lo, hi = q["spp"]
     text = f"{lo} spp" if lo == hi else f"{lo}-{hi} spp"
+    if q["spp_mean"] < lo - 0.5:  # adaptive: pixels got different counts
+        text = f"{q['spp_mean']:.0f} spp mean (pixels up to {hi})"
     if q.get("noise_p99_dn"):
         a, b = q["noise_p99_dn"]
         text += f", noise p99 {a:.2f}-{b:.2f} DN"
@@ -353,6 +358,13 @@ def add_render_parser(sub) -> None:
     )
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
     p.add_argument(
+        "--sampler",
+        choices=list(SAMPLERS),
+        help="render whole views with this Mitsuba sampler (uniform samples) instead of the "
+        "defaults: stratified calls at a fixed --spp, samples of chosen pixels where the noise is "
+        "with --noise-target",
+    )
+    p.add_argument(
         "--denoise",
         action="store_true",
         help="OpenImageDenoise on every view, guided by the albedo and normals of what it shows "
@@ -446,9 +458,9 @@ def add_demo_parser(sub) -> None:
     )
     p.add_argument("--grid", type=grid_pair, default=(9, 9), help="views VxH (default 9x9)")
     p.add_argument(
-        "--resolution", type=grid_pair, default=(384, 384), help="image YxX in px (default 384x384)"
+        "--resolution", type=grid_pair, default=(256, 256), help="image YxX in px (default 256x256)"
     )
-    p.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
+    p.add_argument("--spp", type=int, default=8, help="samples per pixel (default 8)")
     p.add_argument(
         "--denoise",
         action=argparse.BooleanOptionalAction,

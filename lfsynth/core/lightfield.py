@@ -245,7 +245,8 @@ class LightField:
     @guarded
     def image_quality(self) -> dict | None:
         """Summary of the views' measured noise and samples (None when not recorded): ``spp``
-        [min, max], ``noise_p99_dn`` [min, max] over views, ``noise_target_dn``, ``max_spp``,
+        [min, max] over views of the most a pixel got, ``spp_mean`` the mean per pixel,
+        ``noise_p99_dn`` [min, max] over views, ``noise_target_dn``, ``max_spp``,
         ``denoised``, ``views_over_target``."""
         if "spp" not in self.render_names():
             return None
@@ -253,6 +254,11 @@ class LightField:
         settings = self.meta("render").get("settings", {})
         out = {
             "spp": [int(spp.min()), int(spp.max())],
+            "spp_mean": (
+                round(float(np.mean(self.render_data("spp_mean"))), 2)
+                if "spp_mean" in self.render_names()
+                else float(np.mean(spp))
+            ),
             "noise_target_dn": settings.get("noise_target"),
             "max_spp": settings.get("max_spp"),
             "denoised": bool(settings.get("denoise", False)),

@@ -159,6 +159,15 @@ def _noise_panels(lf: LightField) -> list[tuple[str, np.ndarray, dict]]:
                 {"cmap": "magma", "vmin": 0, "colorbar": True},
             )
         )
+    if "spp_map" in lf.render_names():
+        counts = np.asarray(lf.render_data("spp_map", *lf.camera.center_view), np.float32)
+        out.append(
+            (
+                f"samples per pixel, centre view, mean {counts.mean():.0f}",
+                counts,
+                {"cmap": "viridis", "vmin": 0, "colorbar": True},
+            )
+        )
     if "noise_p99" in lf.render_names():
         p99 = np.asarray(lf.render_data("noise_p99"), np.float32)
         title = f"noise p99 per view [DN], {spp}" + (

@@ -138,7 +138,17 @@ class RenderKind(StrEnum):
 #: Per-view image-quality datasets of renders, ``/render/<name>``, written with each view: name ->
 #: (dtype, :class:`RenderKind`, what).
 RENDER_DATASETS: dict[str, tuple[np.dtype, RenderKind, str]] = {
-    "spp": (np.dtype(np.int32), RenderKind.VIEW, "samples per pixel the view got (both halves)"),
+    "spp": (
+        np.dtype(np.int32),
+        RenderKind.VIEW,
+        "samples the view's most-sampled pixel got (both halves; every pixel's without adaptive"
+        " sampling)",
+    ),
+    "spp_mean": (
+        np.dtype(np.float32),
+        RenderKind.VIEW,
+        "mean samples per pixel of the view (both halves)",
+    ),
     "noise_p99": (
         np.dtype(np.float32),
         RenderKind.VIEW,
@@ -153,6 +163,11 @@ RENDER_DATASETS: dict[str, tuple[np.dtype, RenderKind, str]] = {
         np.dtype(np.float16),
         RenderKind.IMAGE,
         "per-pixel noise of the stored view, 8-bit sRGB DN",
+    ),
+    "spp_map": (
+        np.dtype(np.uint32),
+        RenderKind.IMAGE,
+        "samples every pixel got (both halves), written with the noise map",
     ),
     "denoised": (
         np.dtype(np.bool_),

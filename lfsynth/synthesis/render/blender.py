@@ -88,6 +88,10 @@ def read_passes(path: str) -> dict[str, np.ndarray]:
                     [np.asarray(channels[f"{part.name()}.{c}"].pixels, np.float32) for c in "XYZ"],
                     -1,
                 )
+            elif name == "Debug Sample Count":  # samples / cycles.samples
+                out["sample_fraction"] = np.asarray(
+                    next(iter(channels.values())).pixels, np.float32
+                )
     return out
 
 
@@ -283,6 +287,8 @@ class BlenderRenderer:
             one = {"color": passes["combined"], "depth": passes["depth"]}
             if "albedo" in passes:
                 one.update(albedo=passes["albedo"], normal=passes["denoising_normal"])
+            if "sample_fraction" in passes:
+                one["sample_fraction"] = passes["sample_fraction"]
             out.append(one)
         return out
 
@@ -304,6 +310,30 @@ class BlenderRenderer:
         passes = read_passes(path)
         os.remove(path)
         return passes
+
+    def render_adaptive(
+        self, view: tuple[int, int], threshold: float, samples: int, min_samples: int, seed: int
+    ) -> dict[str, np.ndarray]:
+        """One pass of view ``view`` with Cycles' own adaptive sampler: at most ``samples`` a
+        pixel, at least ``min_samples``, pixels stopping when Cycles' noise estimate falls under
+        ``threshold``. Like :meth:`render_pass`'s dict, plus ``samples`` int64 [Y, X], the
+        samples every pixel got (Cycles' sample-count pass)."""
+        cycles = self.bscene.cycles
+        layer = render_layer(self.bscene)
+        cycles.use_adaptive_sampling = True
+        cycles.adaptive_threshold = float(threshold)
+        cycles.adaptive_min_samples = int(min_samples)
+        layer.cycles.pass_debug_sample_count = True
+        try:
+            (one,) = self.render_pass([view], samples, seed)
+        finally:
+            cycles.use_adaptive_sampling = False
+            layer.cycles.pass_debug_sample_count = False
+        fraction = one.pop("sample_fraction")
+        one["samples"] = np.maximum(np.rint(fraction.astype(np.float64) * samples), 1).astype(
+            np.int64
+        )
+        return one
 
     def render_view(self, v: int, h: int, seed: int) -> np.ndarray:
         """float32 [Y, X, 3] linear radiance of view (v, h)."""

@@ -31,27 +31,38 @@ TARGET_QUANTILE = 0.99
 
 
 def noise_map_dn(
-    half_a: np.ndarray, half_b: np.ndarray, n_a: int, n_b: int, window: int = WINDOW
+    half_a: np.ndarray,
+    half_b: np.ndarray,
+    n_a: int | np.ndarray,
+    n_b: int | np.ndarray,
+    window: int = WINDOW,
 ) -> np.ndarray:
     """Per-pixel standard deviation of the combined image, in 8-bit sRGB DN.
 
     Args:
         half_a, half_b: float [Y, X, 3] linear radiance, the means of ``n_a`` and ``n_b`` samples
             rendered with independent seeds.
+        n_a, n_b: samples of each half: one count for the view, or int [Y, X] per pixel
+            (adaptive sampling).
         window: side of the averaging window (px, odd); 1 = no averaging.
 
     Returns:
         float32 [Y, X]: the noise of ``(n_a·a + n_b·b) / (n_a + n_b)`` after sRGB encoding, in DN.
+        With per-pixel counts the window averages the variance of one sample (the scene's, smooth
+        across pixels) and each pixel divides it by its own count.
     """
     from scipy.ndimage import uniform_filter
 
-    if n_a < 1 or n_b < 1:
-        raise ValueError(f"both halves need samples, got {n_a} and {n_b}")
+    n_a = np.asarray(n_a, np.float64)
+    n_b = np.asarray(n_b, np.float64)
+    if np.any(n_a < 1) or np.any(n_b < 1):
+        raise ValueError(f"both halves need samples, got {n_a.min():g} and {n_b.min():g}")
     diff = (srgb_encoded(half_a) - srgb_encoded(half_b)) * np.float32(255.0)
-    variance = np.mean(diff.astype(np.float64) ** 2, axis=-1) * (n_a * n_b / (n_a + n_b) ** 2)
+    # E[diff²] = s² (1/n_a + 1/n_b): the variance of one sample
+    per_sample = np.mean(diff.astype(np.float64) ** 2, axis=-1) / (1.0 / n_a + 1.0 / n_b)
     if window > 1:
-        variance = uniform_filter(variance, size=window, mode="reflect")
-    return np.sqrt(np.maximum(variance, 0.0)).astype(np.float32)
+        per_sample = uniform_filter(per_sample, size=window, mode="reflect")
+    return np.sqrt(np.maximum(per_sample / (n_a + n_b), 0.0)).astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from enum import StrEnum
 import numpy as np
 
 from lfsynth.core.camera import CameraGrid
-from lfsynth.synthesis.render import mitsuba_glossy, mitsuba_guides, mitsuba_mirror
+from lfsynth.synthesis.render import mitsuba_glossy, mitsuba_guides, mitsuba_mirror, mitsuba_pixels
 from lfsynth.synthesis.render.backends import Capabilities, register_backend
 from lfsynth.synthesis.render.devices import Device, resolve_device
 from lfsynth.synthesis.render.mitsuba_variants import GPU_VARIANT, select_variant
@@ -303,14 +303,28 @@ class MitsubaOptions:
         variant: Mitsuba variant (None: llvm_ad_rgb when it works, else scalar_rgb).
         mode: ``loop`` (one render call per view) or ``batch`` (one call per row of views, with
             Mitsuba's ``batch`` sensor).
+        sampler: None: a noise target renders chosen pixels (adaptive sampling,
+            :mod:`lfsynth.synthesis.render.mitsuba_pixels`) in ``loop`` mode, and a fixed count
+            whole views in calls of perfect squares with ``stratified`` (lfsynth 0.1's way); a
+            Mitsuba sampler name (:data:`SAMPLERS`) renders every pass over whole views with that
+            sampler, as ``batch`` mode always does.
     """
 
     variant: str | None = None
     mode: str = MitsubaMode.LOOP
+    sampler: str | None = None
 
     def __post_init__(self):
         if self.mode not in tuple(MitsubaMode):
             raise ValueError(f"mode must be loop or batch, got {self.mode!r}")
+        if self.sampler is not None and self.sampler not in SAMPLERS:
+            raise ValueError(
+                f"sampler must be one of {', '.join(SAMPLERS)} or None, got {self.sampler!r}"
+            )
+
+
+#: Mitsuba's samplers a whole-view pass may use (``MitsubaOptions.sampler``).
+SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 
 
 class MitsubaRenderer:
@@ -394,6 +408,24 @@ class MitsubaRenderer:
             images = self._batch(views, spp, seed)
         return [{"color": image[..., :3]} for image in images]
 
+    @property
+    def pixel_sampling(self) -> bool:
+        """:meth:`render_pixel_sums` serves this renderer (its sampler is the default one)."""
+        return self.sampler is None
+
+    def render_pixel_sums(
+        self, view: tuple[int, int], pixels: np.ndarray, counts: np.ndarray, seed: int
+    ) -> np.ndarray:
+        """float64 [2, P, 3]: per half, the sums of linear radiance over ``counts`` [2, P]
+        samples of each of ``pixels`` [P] (flat indices) of ``view``, in one wavefront
+        (:mod:`lfsynth.synthesis.render.mitsuba_pixels`)."""
+        sensor = self._mi.load_dict(sensor_dict(self.camera, *view, 1, self.sampler))
+        gpu = self.variant.startswith("cuda")
+        lanes = mitsuba_pixels.MAX_LANES_GPU if gpu else mitsuba_pixels.MAX_LANES
+        return mitsuba_pixels.render_pixel_sums(
+            self._mi, self.scene, sensor, pixels, counts, seed, lanes
+        )
+
     def render_guides(
         self, views: list[tuple[int, int]], seed: int, spp: int = 16
     ) -> list[dict[str, np.ndarray]]:
@@ -459,5 +491,6 @@ def make_renderer(scene: Scene, camera: CameraGrid, settings) -> MitsubaRenderer
         spp=settings.spp,
         variant=variant,
         max_depth=settings.max_depth,
+        sampler=settings.options.sampler,
         guides=settings.denoise,
     )

@@ -7,8 +7,10 @@ classes, edges and layer 1 from the same triangles. Every view gets its own seed
 ``seed * V * H + v * H + h``, recorded in ``/meta/render``, so a resumed or repeated job reproduces
 each view exactly.
 Every view is rendered as two independent halves whose difference measures its noise; with a noise
-target it gets as many samples as the target needs (:mod:`lfsynth.synthesis.render.sampling`), and
-the samples and noise of each view are stored under ``/render``.
+target it gets as many samples as the target needs, pixel by pixel where the renderer can sample
+chosen pixels (:mod:`lfsynth.synthesis.render.adaptive`); a fixed count renders over whole views
+(:mod:`lfsynth.synthesis.render.sampling`). The samples and noise of each view are stored under
+``/render``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from lfsynth.core.color import srgb_from_linear
 from lfsynth.core.job import LightFieldJob
 from lfsynth.core.raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from lfsynth.core.regions import HIGHRES_SCALE
+from lfsynth.synthesis.render.adaptive import render_adaptive, render_threshold_rounds
 from lfsynth.synthesis.render.backends import Renderer
 from lfsynth.synthesis.render.backends import backend as registered_backend
 from lfsynth.synthesis.render.denoise import denoise
@@ -126,8 +129,8 @@ class RenderSettings:
     def render_datasets(self) -> tuple[str, ...]:
         """The ``/render`` datasets a job with these settings writes."""
         return (
-            ("spp", "noise_p99", "noise_median")
-            + (("noise_map",) if self.noise_map else ())
+            ("spp", "spp_mean", "noise_p99", "noise_median")
+            + (("noise_map", "spp_map") if self.noise_map else ())
             + (("denoised",) if self.denoise else ())
         )
 
@@ -167,12 +170,46 @@ def render_row_task(
 def render_views(
     renderer, settings: RenderSettings, views: list[tuple[int, int]], seed: int, undenoised=None
 ) -> list[ViewImage]:
-    """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``."""
+    """``views`` (one, or a batch row) rendered to the settings' plan with ``seed``. With a noise
+    target: pixel by pixel (:func:`lfsynth.synthesis.render.adaptive.render_adaptive`) where the
+    renderer can sample chosen pixels (Mitsuba), or by the renderer's own adaptive sampler driven
+    to the target (:func:`~lfsynth.synthesis.render.adaptive.render_threshold_rounds`, Cycles).
+    Otherwise, and in batch mode, in passes over whole views (a fixed ``spp`` renders as lfsynth
+    0.1 did)."""
     denoiser, guides = None, None
     if settings.denoise:
         denoiser = denoise
         if hasattr(renderer, "render_guides"):  # guides of their own (else with every pass)
             guides = renderer.render_guides(views, seed)
+    targeted = settings.plan.noise_target is not None
+    if len(views) == 1 and targeted and getattr(renderer, "pixel_sampling", False):
+        return [
+            render_adaptive(
+                lambda pixels, counts, round_seed: renderer.render_pixel_sums(
+                    views[0], pixels, counts, round_seed
+                ),
+                renderer.camera.resolution,
+                settings.plan,
+                seed,
+                denoiser,
+                undenoised[0] if undenoised is not None else None,
+                guides[0] if guides else None,
+            )
+        ]
+    if len(views) == 1 and targeted and hasattr(renderer, "render_adaptive"):
+        # the renderer's own adaptive sampler (Cycles), driven by the measured noise
+        return [
+            render_threshold_rounds(
+                lambda threshold, samples, least, round_seed: renderer.render_adaptive(
+                    views[0], threshold, samples, least, round_seed
+                ),
+                renderer.camera.resolution,
+                settings.plan,
+                seed,
+                denoiser,
+                undenoised[0] if undenoised is not None else None,
+            )
+        ]
     return render_block(
         lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed),
         settings.plan,
@@ -412,6 +449,7 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
     """The ``/render`` values of one view."""
     out = {
         "spp": rendered.spp,
+        "spp_mean": rendered.spp_mean,
         "noise_p99": rendered.noise.p99,
         "noise_median": rendered.noise.median,
     }
@@ -420,6 +458,11 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
             rendered.noise_map
             if rendered.noise_map is not None
             else np.full(rendered.linear.shape[:2], np.nan, np.float32)
+        )
+        out["spp_map"] = (
+            rendered.spp_map
+            if rendered.spp_map is not None
+            else np.full(rendered.linear.shape[:2], rendered.spp, np.uint32)
         )
     if settings.denoise:
         out["denoised"] = (

@@ -1,4 +1,7 @@
-"""How many samples a view gets: a fixed count, or as many as a noise target needs.
+"""How many samples a view gets: a fixed count, or as many as a noise target needs; and the rounds
+over whole views, for renderers that cannot sample chosen pixels (batch mode, ``--sampler``,
+Cycles without a target). Mitsuba's pixel path has rounds of its own
+(:mod:`lfsynth.synthesis.render.adaptive`), on the same plan and rules.
 
 Every view is rendered as two independent halves (each its own seeds), so that its noise is
 measured (:mod:`lfsynth.synthesis.render.mc_noise`). Render calls take perfect-square sample counts
@@ -79,6 +82,9 @@ class ViewImage:
         noise_map: float32 [Y, X] per-pixel noise (DN), or None for a one-sample view.
         rounds: render rounds it took.
         denoised: bool [Y, X] pixels the denoiser changed, or None without denoising.
+        spp_mean: the mean samples per pixel (``spp`` where every pixel got as many).
+        spp_map: uint32 [Y, X] samples every pixel got (adaptive sampling), or None where every
+            pixel got ``spp``.
     """
 
     linear: np.ndarray
@@ -88,6 +94,12 @@ class ViewImage:
     noise_map: np.ndarray | None
     rounds: int
     denoised: np.ndarray | None = None
+    spp_mean: float | None = None
+    spp_map: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.spp_mean is None:
+            self.spp_mean = float(self.spp)
 
 
 def pass_seed(seed: int, round_index: int, half: int, index: int = 0) -> int:
@@ -235,7 +247,7 @@ def _assembled(
             for k in halves[0].sums[i]
         }
         both.update(guides[i] if guides else {})
-        linear = _denoised(both, denoiser, keep[i]) if plan.denoise else both["color"]
+        linear = apply_denoiser(both, denoiser, keep[i]) if plan.denoise else both["color"]
         noise = NoiseFigures.of(maps[i]) if maps[i] is not None else NoiseFigures.unknown()
         denoised = None
         if plan.denoise:
@@ -250,14 +262,16 @@ def _finished(half: _Half, i: int, plan: SamplingPlan, denoiser, keep, guides) -
     """View ``i`` of one half as it would be delivered (denoised when the plan says so)."""
     if not plan.denoise:
         return half.mean(i)
-    return _denoised(
+    return apply_denoiser(
         {**{k: half.mean(i, k) for k in half.sums[i]}, **(guides[i] if guides else {})},
         denoiser,
         keep,
     )
 
 
-def _denoised(images: dict, denoiser, keep: np.ndarray | None) -> np.ndarray:
+def apply_denoiser(images: dict, denoiser, keep: np.ndarray | None) -> np.ndarray:
+    """float32 [Y, X, 3]: ``denoiser`` on ``images["color"]`` with its ``albedo`` and ``normal``
+    guides, the plain color kept where ``keep`` (bool [Y, X]) is set."""
     if denoiser is None:
         raise ValueError("the plan denoises but no denoiser was given")
     out = denoiser(images["color"], images.get("albedo"), images.get("normal"))
