@@ -338,7 +338,9 @@ def test_ctrl_c_inside_an_hdf5_write_is_raised_after_the_library_returns(tmp_pat
     from lfsynth.core import h5write
 
     real, sent, after = os.pwrite, [], []
-    # Python's own Ctrl-C handler, whatever an earlier test in this process left installed
+    # Python's own Ctrl-C handler and no file open, whatever an earlier test in this process left
+    monkeypatch.setitem(h5write._handing, "open", 0)
+    monkeypatch.setitem(h5write._handing, "saved", {})
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
     def interrupting_once(fd, data, offset):  # Ctrl-C arriving while the library writes

@@ -153,13 +153,15 @@ _handing = {"open": 0, "saved": {}}
 
 
 def _hand_signals_on(release: bool = False) -> bool:
-    """Count a GuardedFile opened (or, ``release``, closed) in the main thread; the first one
-    wraps the Python handlers of :data:`_HANDED_ON` with :func:`_handed_on`, the last one puts
-    them back. False (nothing done) outside the main thread, where no handler runs."""
+    """Count a GuardedFile opened (or, ``release``, closed) in the main thread. Each opening
+    wraps those Python handlers of :data:`_HANDED_ON` that are not wrapped yet with
+    :func:`_handed_on` (a handler installed while a file is open, or left by a file that was
+    never closed, is wrapped too); the last closing puts them back. False (nothing done) outside
+    the main thread, where no handler runs."""
     if threading.current_thread() is not threading.main_thread():
         return False
     if release:
-        _handing["open"] -= 1
+        _handing["open"] = max(0, _handing["open"] - 1)
         if _handing["open"] == 0:
             for sig, (handler, wrapper) in _handing["saved"].items():
                 if signal.getsignal(sig) is wrapper:  # not replaced meanwhile
@@ -167,14 +169,17 @@ def _hand_signals_on(release: bool = False) -> bool:
             _handing["saved"] = {}
         return True
     _handing["open"] += 1
-    if _handing["open"] == 1:
-        for sig in _HANDED_ON:
-            handler = signal.getsignal(sig)
-            if callable(handler):
-                wrapper = functools.partial(_handed_on, handler)
-                signal.signal(sig, wrapper)
-                _handing["saved"][sig] = (handler, wrapper)
+    for sig in _HANDED_ON:
+        handler = signal.getsignal(sig)
+        if callable(handler) and not _is_wrapper(handler):
+            wrapper = functools.partial(_handed_on, handler)
+            signal.signal(sig, wrapper)
+            _handing["saved"][sig] = (handler, wrapper)
     return True
+
+
+def _is_wrapper(handler) -> bool:
+    return isinstance(handler, functools.partial) and handler.func is _handed_on
 
 
 def _handed_on(handler, signum: int, frame) -> None:
