@@ -122,22 +122,34 @@ def layer1_cells(lf, views, camera) -> tuple | None:
     return float(100.0 * mask.mean()), astigmatic, cells
 
 
+def library_settings(args) -> tuple[RenderSettings, str]:
+    """The library's render settings from the options (a named ``--quality``, or ``--spp``,
+    ``--noise-target``, ``--max-spp``, ``--denoise``), and their cache label."""
+    if args.quality:
+        settings = RenderSettings.at_quality(args.quality, linear="none")
+    else:
+        settings = RenderSettings(
+            spp=args.spp,
+            noise_target=args.noise_target,
+            max_spp=args.max_spp,
+            denoise=args.denoise,
+            linear="none",
+        )
+    label = (
+        f"{settings.spp}"
+        if settings.noise_target is None
+        else f"{settings.spp}-to-{settings.noise_target:g}dn-max{settings.max_spp}"
+    ) + ("_denoised" if settings.denoise else "")
+    return settings, label
+
+
 def accuracy(
-    size: int,
-    spp: int,
-    cache: str,
-    denoise: bool = False,
-    noise_target: float | None = None,
-    max_spp: int = 4096,
+    size: int, settings: RenderSettings, label: str, cache: str
 ) -> tuple[list[tuple], list[tuple]]:
     os.makedirs(cache, exist_ok=True)
     rows, layer1_rows = [], []
     for name in library_names():
-        quality = f"{spp}" if noise_target is None else f"{spp}-to-{noise_target:g}dn-max{max_spp}"
-        path = os.path.join(cache, f"{name}_{size}_{quality}{'_denoised' if denoise else ''}.h5")
-        settings = RenderSettings(
-            spp=spp, noise_target=noise_target, max_spp=max_spp, denoise=denoise, linear="none"
-        )
+        path = os.path.join(cache, f"{name}_{size}_{label}.h5")
         render_cached(name, path, size, settings)
         with lfsynth.open(path) as lf:
             views, camera = load(lf)
@@ -285,6 +297,11 @@ def main() -> None:
     )
     parser.add_argument("--denoise", action="store_true", help="render the library with --denoise")
     parser.add_argument(
+        "--quality",
+        choices=["draft", "benchmark"],
+        help="render the library at this named quality instead (lfsynth render --quality)",
+    )
+    parser.add_argument(
         "--cache", default=os.path.join(tempfile.gettempdir(), "lfsynth-bench-scenes")
     )
     parser.add_argument("--skip-timings", action="store_true")
@@ -309,16 +326,17 @@ def main() -> None:
             timings(timing_lightfield(tmp))
     if args.skip_accuracy:
         return
+    settings, label = library_settings(args)
     quality = (
-        f"{args.spp} spp"
-        if args.noise_target is None
-        else f"rendered to {args.noise_target:g} DN noise (at most {args.max_spp} spp)"
-    ) + (", denoised" if args.denoise else "")
+        f"{settings.spp} spp"
+        if settings.noise_target is None
+        else f"rendered to {settings.noise_target:g} DN noise (at most {settings.max_spp} spp)"
+    ) + (", denoised" if settings.denoise else "")
+    if settings.quality:
+        quality = f"{settings.quality} quality ({quality})"
     print(f"accuracy on the scene library (9x9 x {args.size}², {quality}; MSE×100 / BadPix 0.07):")
-    rows, layer1_rows = accuracy(
-        args.size, args.spp, args.cache, args.denoise, args.noise_target, args.max_spp
-    )
-    text = table(rows, args.size, args.spp)
+    rows, layer1_rows = accuracy(args.size, settings, label, args.cache)
+    text = table(rows, args.size, settings.spp)
     text1 = layer1_table(layer1_rows)
     print(text)
     print(text1)

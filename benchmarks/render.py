@@ -2,10 +2,11 @@
 64 spp, per-view loop vs batch sensor), Blender against Mitsuba (and its persistent-data and
 keyframed-camera variants), ground-truth time for 9x9x512² views incl. layer 1 and edges of
 ``default``, ``mirror_curved`` and ``glass_thick`` (target: 10 s each on 2 cores),
-ray-caster rays/s, lfsynth's overhead over Mitsuba's bare render, and (``--quality``) the time and
-samples each view of ``default`` needs to reach a noise target (0.5 DN: benchmark quality) with
-and without denoising, measured on ``--views`` views and scaled to the 9x9 grid; ``--samplers``:
-Mitsuba's samplers per scene class (bias at 4 and 16 spp a call, noise per second).
+ray-caster rays/s, lfsynth's overhead over Mitsuba's bare render; ``--quality``: benchmark quality
+measured on ``default``, ``mirror_curved`` and ``glass_thick`` at 9x9 x 256² (samples, time, noise
+and the estimators' metrics against 4x the samples; benchmarks/quality.py, whose options it
+takes); ``--samplers``: Mitsuba's samplers per scene class (bias at 4 and 16 spp a call, noise per
+second).
 
 Per-view render times are measured on one row of the 9x9 grid (``--views``) and scaled to 81
 views; ``--full`` renders all 81. Run: ``.venv/bin/python benchmarks/render.py`` (``make bench``).
@@ -130,35 +131,6 @@ def blender_vs_mitsuba(scene, size: int, spp: int, count: int) -> None:
     )
 
 
-def time_to_target(scene, camera, target: float, max_spp: int, count: int) -> None:
-    """Seconds and samples per view to reach ``target`` DN (99% of pixels), plain and denoised,
-    on ``count`` views of the centre row (a 1 x count grid about the centre); scaled to all views
-    of the grid."""
-    sub = camera.replace(grid=(1, count))
-    views = sub.views()
-    for denoise in (False, True):
-        settings = RenderSettings(
-            spp=16, noise_target=target, max_spp=max_spp, denoise=denoise, linear="none"
-        )
-        with tempfile.TemporaryDirectory() as tmp:
-            out = os.path.join(tmp, "q.h5")
-            t = time.perf_counter()
-            render_lightfield(scene, out, settings, sub)
-            seconds = (time.perf_counter() - t) / len(views)
-            import lfsynth
-
-            with lfsynth.open(out) as lf:
-                spp, p99 = lf.render_data("spp"), lf.render_data("noise_p99")
-        met = int((p99 <= target).sum())
-        label = "denoised" if denoise else "plain"
-        print(
-            f"quality {camera.height}² to {target} DN ({label:>8}): {seconds:.1f} s/view -> "
-            f"{camera.V * camera.H} views {camera.V * camera.H * seconds / 60:.1f} min; spp "
-            f"{spp.min()}-{spp.max()} (max {max_spp}); noise p99 {p99.min():.2f}-{p99.max():.2f} "
-            f"DN; target met in {met}/{len(views)} views"
-        )
-
-
 SAMPLER_SCENES = ("lambertian_small", "glossy_sweep", "mirror_plane", "glass_pane", "default")
 SAMPLER_NAMES = ("independent", "stratified", "multijitter", "ldsampler")
 
@@ -236,26 +208,23 @@ def main() -> None:
     parser.add_argument("--only-overhead", action="store_true", help="only the job overhead")
     parser.add_argument("--only-blender", action="store_true", help="only Blender against Mitsuba")
     parser.add_argument(
-        "--quality", action="store_true", help="only the time to a noise target (default scene)"
+        "--quality",
+        action="store_true",
+        help="only benchmark quality, measured (benchmarks/quality.py, whose options follow)",
     )
     parser.add_argument(
         "--samplers",
         action="store_true",
         help="only Mitsuba's samplers: bias at 4 and 16 spp a call, noise per second, per scene",
     )
-    parser.add_argument(
-        "--target",
-        type=float,
-        default=0.5,
-        help="noise target of --quality in 8-bit DN (default 0.5)",
-    )
-    parser.add_argument(
-        "--max-spp", type=int, default=4096, help="sample cap of --quality (default 4096)"
-    )
-    parser.add_argument(
-        "--quality-size", type=int, default=512, help="image size of --quality (default 512)"
-    )
-    args = parser.parse_args()
+    args, rest = parser.parse_known_args()
+    if args.quality:
+        import quality  # benchmarks/quality.py, beside this script
+
+        quality.main(rest)
+        return
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     scene = build_scene("default")
     print(
         f"scene 'default': {len(scene.objects)} objects, {scene.describe()['triangles']} "
@@ -266,15 +235,6 @@ def main() -> None:
         return
     if args.only_blender:
         blender_vs_mitsuba(scene, 256, 16, args.views)
-        return
-    if args.quality:
-        time_to_target(
-            scene,
-            scene.camera.replace(resolution=(args.quality_size, args.quality_size)),
-            args.target,
-            args.max_spp,
-            args.views,
-        )
         return
     if args.only_ground_truth:
         ground_truth_of_library()

@@ -160,6 +160,22 @@ def _option_cases(tmp_path: Path) -> dict[str, tuple[list[str], str, str]]:
             "--spp",
             "at least 2 samples",
         ),
+        "quality with a sample count": (
+            ["default", "--quality", "benchmark", "--spp", "32"],
+            "--quality",
+            "benchmark quality sets the samples, the noise target and the denoiser itself; drop "
+            "--spp",
+        ),
+        "quality with a noise target and a denoiser": (
+            ["default", "--quality", "draft", "--noise-target", "2", "--denoise"],
+            "--quality",
+            "drop --noise-target and --denoise or the quality",
+        ),
+        "benchmark quality in batch mode": (
+            ["default", "--quality", "benchmark", "--mode", "batch"],
+            "--quality",
+            "benchmark quality renders view by view",
+        ),
         "unknown environment": (
             ["default", "--environment", "mars"],
             "--environment",
@@ -210,6 +226,9 @@ CASES = [
     "nan noise target",
     "max spp below the start",
     "one-sample noise target",
+    "quality with a sample count",
+    "quality with a noise target and a denoiser",
+    "benchmark quality in batch mode",
     "unknown environment",
     "bad environment rotation",
     "unknown parameter",

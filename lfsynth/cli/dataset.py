@@ -14,12 +14,13 @@ from lfsynth.cli.common import (
     parse_range,
     progress,
 )
-from lfsynth.cli.render import check_sampling
+from lfsynth.cli.render import add_quality_option, check_sampling, sampling_settings
 from lfsynth.core.errors import InputError
 from lfsynth.interop import FORMATS
 from lfsynth.synthesis.dataset.export import export_dataset, parse_split
 from lfsynth.synthesis.dataset.generate import DatasetSettings, dask_executor, generate
 from lfsynth.synthesis.render import BACKENDS
+from lfsynth.synthesis.render.quality import Quality
 
 
 def cmd_dataset(args) -> int:
@@ -51,7 +52,6 @@ def _settings(args) -> tuple[DatasetSettings, int | None]:
     camera = camera_from_args(args, default_camera())
     if args.count < 1:
         raise InputError("--count", f"{args.count}: at least one scene")
-    check_sampling(args)
     for option, value in (
         ("--mirror-fraction", args.mirror_fraction),
         ("--glass-fraction", args.glass_fraction),
@@ -61,16 +61,16 @@ def _settings(args) -> tuple[DatasetSettings, int | None]:
     if args.mirror_fraction + args.glass_fraction > 1:
         raise InputError("--glass-fraction", "mirror and glass fractions add up to more than 1")
     workers = check_workers(args.workers)
+    if args.benchmark:
+        args.quality = args.quality or Quality.BENCHMARK
+    check_sampling(args)
     settings = DatasetSettings(
         count=args.count,
         seed=args.seed,
         backend=args.backend,
         grid=camera.grid,
         resolution=camera.resolution,
-        spp=args.spp or 16,
-        noise_target=args.noise_target,
-        max_spp=args.max_spp or 4096,
-        denoise=args.denoise,
+        **sampling_settings(args),
         disparity_range=parse_range(args.disparity_range),
         mirror_fraction=args.mirror_fraction,
         glass_fraction=args.glass_fraction,
@@ -146,6 +146,12 @@ def _add_generate_parser(dataset_sub) -> None:
     )
     gen.add_argument("--grid", default="9x9", help="views VxH (default 9x9)")
     gen.add_argument("--resolution", default="512x512", help="image YxX (default 512x512)")
+    add_quality_option(gen)
+    gen.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="a dataset for benchmarking: benchmark quality unless --quality says otherwise",
+    )
     gen.add_argument(
         "--spp",
         type=int,

@@ -15,6 +15,7 @@ from lfsynth.synthesis.render.blender import BlenderMode, BlenderOptions
 from lfsynth.synthesis.render.devices import Device, resolve_device
 from lfsynth.synthesis.render.mitsuba import SAMPLERS, MitsubaMode, MitsubaOptions
 from lfsynth.synthesis.render.pipeline import LinearDtype
+from lfsynth.synthesis.render.quality import Quality, preset
 from lfsynth.synthesis.scene.scripts import build_scene, parse_assignments
 
 
@@ -33,10 +34,7 @@ def cmd_render(args) -> int:
     settings = RenderSettings(
         backend=backend,
         device=args.device,
-        spp=args.spp or 16,
-        noise_target=args.noise_target,
-        max_spp=args.max_spp or max(4096, args.spp or 16),
-        denoise=args.denoise,
+        **sampling_settings(args),
         noise_map=args.noise_map,
         seed=args.seed,
         linear=args.linear,
@@ -116,9 +114,36 @@ def _backend_options(args, backend: str):
 
 
 def check_sampling(args) -> None:
-    """One line for sample counts, noise targets and a denoiser that cannot work (exit 2)."""
+    """One line for sample counts, noise targets, a denoiser and a quality that cannot work
+    (exit 2)."""
     import math
 
+    if getattr(args, "quality", None) is not None:
+        given = [
+            option
+            for option, value in (
+                ("--spp", args.spp),
+                ("--noise-target", args.noise_target),
+                ("--max-spp", args.max_spp),
+                ("--denoise", args.denoise or None),
+                ("--cross-view", getattr(args, "cross_view", False) or None),
+                ("--sampler", getattr(args, "sampler", None)),
+            )
+            if value is not None
+        ]
+        if given:
+            raise InputError(
+                "--quality",
+                f"{args.quality} quality sets the samples, the noise target and the denoiser "
+                f"itself; drop {' and '.join(given)} or the quality",
+            )
+        if args.quality == Quality.BENCHMARK and getattr(args, "mode", None) == MitsubaMode.BATCH:
+            raise InputError(
+                "--quality", "benchmark quality renders view by view: drop --mode batch"
+            )
+        if preset(args.quality).denoise:
+            _check_denoiser()
+        return
     if args.spp is not None and args.spp < 1:
         raise InputError("--spp", f"{args.spp}: samples per pixel must be >= 1")
     start = args.spp or 16
@@ -139,12 +164,39 @@ def check_sampling(args) -> None:
         raise InputError(
             "--max-spp", f"{args.max_spp}: below the first round's {start} spp (--spp)"
         )
+    if getattr(args, "cross_view", False):
+        if args.denoise:
+            raise InputError("--cross-view", "averages the samples themselves: drop --denoise")
+        if getattr(args, "linear", None) == LinearDtype.NONE:
+            raise InputError(
+                "--cross-view",
+                "reads the rendered views back from /views_linear: drop --linear none",
+            )
     if args.denoise:
-        from lfsynth.synthesis.render.denoise import available
+        _check_denoiser()
 
-        problem = available()
-        if problem:
-            raise InputError("--denoise", problem)
+
+def _check_denoiser() -> None:
+    from lfsynth.synthesis.render.denoise import available
+
+    problem = available()
+    if problem:
+        raise InputError("--denoise", problem)
+
+
+def sampling_settings(args) -> dict:
+    """The sampling keywords of :class:`RenderSettings` (``spp``, ``noise_target``, ``max_spp``,
+    ``denoise``, ``cross_view``, ``quality``) from checked options (:func:`check_sampling`):
+    the named quality's preset, or the options with their defaults."""
+    if getattr(args, "quality", None) is not None:
+        return {**preset(args.quality).settings(), "quality": str(args.quality)}
+    return {
+        "spp": args.spp or 16,
+        "noise_target": args.noise_target,
+        "max_spp": args.max_spp or max(4096, args.spp or 16),
+        "denoise": args.denoise,
+        "cross_view": getattr(args, "cross_view", False),
+    }
 
 
 def quality_text(path: str) -> str:
@@ -170,7 +222,8 @@ def quality_text(path: str) -> str:
             if q["views_over_target"]
             else f" (target {q['noise_target_dn']:g} met)"
         )
-    return text + (", denoised" if q["denoised"] else "")
+    text += ", denoised" if q["denoised"] else ""
+    return f"{q['quality']} quality: {text}" if q.get("quality") else text
 
 
 def cmd_scenes(args) -> int:
@@ -242,10 +295,14 @@ def cmd_demo(args) -> int:
     except ValueError as exc:
         raise InputError("--grid", str(exc)) from None
     h5 = os.path.join(args.output, "default.h5")
-    settings = RenderSettings(spp=args.spp, denoise=args.denoise)
+    draft = preset(Quality.DRAFT)
+    if (args.spp, args.denoise) == (draft.spp, draft.denoise):  # the defaults: draft quality
+        settings = RenderSettings.at_quality(Quality.DRAFT)
+    else:
+        settings = RenderSettings(spp=args.spp, denoise=args.denoise)
     with progress(camera.V * camera.H, "render default scene (mitsuba)") as step:
         render_lightfield(scene, h5, settings, camera, overwrite=True, on_view=step)
-    print(f"wrote {h5}")
+    print(f"wrote {h5} ({quality_text(h5)})")
     problems = validate(h5)
     print(f"validate: {'ok' if not problems else problems}")
     with LightField(h5) as lf:
@@ -371,6 +428,12 @@ def add_render_parser(sub) -> None:
         "(also in mirrors and through glass)",
     )
     p.add_argument(
+        "--cross-view",
+        action="store_true",
+        help="once all views are rendered, replace every view's diffuse pixels by the mean of "
+        "all views' estimates of their surface point (views that agree, with less noise)",
+    )
+    p.add_argument(
         "--blender-mode",
         choices=[str(m) for m in BlenderMode],
         default="per-view",
@@ -389,8 +452,20 @@ def add_render_parser(sub) -> None:
     p.set_defaults(run=cmd_render)
 
 
+def add_quality_option(p) -> None:
+    """``--quality draft|benchmark`` (``render``, ``dataset generate``)."""
+    p.add_argument(
+        "--quality",
+        choices=[str(q) for q in Quality],
+        help="a named quality in place of --spp, --noise-target, --max-spp and --denoise: draft "
+        "(8 spp, denoised: a quick look) or benchmark (adaptive sampling to the noise under "
+        "which the estimators' metrics no longer move; docs/rendering.md)",
+    )
+
+
 def _add_sampling_options(p) -> None:
     """``render``'s options of sampling, noise and lighting."""
+    add_quality_option(p)
     p.add_argument(
         "--spp",
         type=int,
@@ -403,7 +478,7 @@ def _add_sampling_options(p) -> None:
         const=0.5,
         metavar="DN",
         help="render each view until 99%% of its pixels have less noise than DN (8-bit sRGB; 0.5 "
-        "without a value: benchmark quality)",
+        "without a value)",
     )
     p.add_argument(
         "--max-spp",

@@ -247,7 +247,8 @@ class LightField:
         """Summary of the views' measured noise and samples (None when not recorded): ``spp``
         [min, max] over views of the most a pixel got, ``spp_mean`` the mean per pixel,
         ``noise_p99_dn`` [min, max] over views, ``noise_target_dn``, ``max_spp``,
-        ``denoised``, ``views_over_target``."""
+        ``denoised``, ``views_over_target``, ``quality`` (``draft``, ``benchmark`` or None: the
+        named quality the job was rendered at)."""
         if "spp" not in self.render_names():
             return None
         spp = self.render_data("spp")
@@ -262,6 +263,7 @@ class LightField:
             "noise_target_dn": settings.get("noise_target"),
             "max_spp": settings.get("max_spp"),
             "denoised": bool(settings.get("denoise", False)),
+            "quality": settings.get("quality"),
         }
         if "noise_p99" in self.render_names():
             p99 = self.render_data("noise_p99").astype(np.float64)

@@ -174,6 +174,11 @@ RENDER_DATASETS: dict[str, tuple[np.dtype, RenderKind, str]] = {
         RenderKind.IMAGE,
         "pixels the denoiser changed (False: the plain mean of the samples)",
     ),
+    "cross_view": (
+        np.dtype(np.bool_),
+        RenderKind.IMAGE,
+        "pixels that hold the mean of every view's estimate of their surface point (--cross-view)",
+    ),
 }
 
 #: Absolute and relative tolerance of the check "stored disparity == disparity from stored depth"

@@ -367,6 +367,59 @@ class LightFieldWriter:
         self.file.flush()
 
     @_step
+    def replace_images(
+        self, v: int, h: int, image, *, linear=None, render: Mapping | None = None
+    ) -> None:
+        """Replace the image of the written view ``(v, h)`` (and its linear radiance and the
+        given ``/render`` datasets), for a pass over all views once they are rendered. The view
+        counts as not written from now until :meth:`mark_written`, so that a job interrupted in
+        between renders it again rather than resume a half-replaced view.
+
+        Args:
+            image: uint8 [Y, X, C] sRGB, as for :meth:`write_view`.
+            linear: float [Y, X, 3] linear radiance when the writer has ``linear_dtype``.
+            render: some of the declared ``render_datasets``: a number, or a [Y, X] array each.
+        """
+        image = np.asarray(image)
+        expected = (*self.camera.resolution, self.spec.channels)
+        if image.shape != expected or image.dtype != np.uint8:
+            raise ValueError(
+                f"view ({v}, {h}): image is {image.dtype} {image.shape}, expected uint8 {expected}"
+            )
+        unknown = set(render or {}) - set(self.spec.render_names)
+        if unknown:
+            raise ValueError(f"view ({v}, {h}): render datasets {sorted(unknown)} not declared")
+        self.file["view_complete"][v, h] = False
+        self.file.flush()
+        self.file["views"][v, h] = image
+        if linear is not None and self.spec.linear_dtype is not None:
+            self.file["views_linear"][v, h] = np.asarray(linear, dtype=self.spec.linear_dtype)
+        for name, value in (render or {}).items():
+            self.file["render"][name][v, h] = value
+        self.file.flush()
+
+    @_step
+    def mark_written(self, views) -> None:
+        """Count ``views`` (``(v, h)`` pairs) as written again after :meth:`replace_images`."""
+        complete = self.file["view_complete"][()]
+        for v, h in views:
+            complete[v, h] = True
+        self.file["view_complete"][...] = complete
+        self.file.flush()
+
+    @_step
+    def read_linear(self, v: int, h: int) -> np.ndarray | None:
+        """float32 [Y, X, 3] the linear radiance written for view ``(v, h)``, None without."""
+        if "views_linear" not in self.file:
+            return None
+        return self.file["views_linear"][v, h].astype(np.float32)
+
+    @_step
+    def read_render(self, name: str, v: int, h: int):
+        """The ``/render/<name>`` value or [Y, X] map written for view ``(v, h)``."""
+        return self.file["render"][name][v, h]
+
+    @_step
     def write_reference_gt(self, layers: Mapping[int, Mapping] | None = None, **gt) -> None:
         """Write the reference-only GT (``reference_gt``, ``reference_layers``), [Y, X] arrays."""
         if not (self.spec.reference_names or self.spec.reference_layers):

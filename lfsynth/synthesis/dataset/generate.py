@@ -43,10 +43,12 @@ class DatasetSettings:
     noise_target: float | None = None  # 8-bit DN for 99% of each view's pixels, or None for spp
     max_spp: int = 4096  # the cap while aiming at noise_target
     denoise: bool = False  # OpenImageDenoise with see-through guides on every view
+    cross_view: bool = False  # diffuse pixels: the mean of every view's estimate of their point
     disparity_range: tuple[float, float] = (-2.0, 2.0)
     mirror_fraction: float = 0.15
     glass_fraction: float = 0.15
     threads_per_task: int = 0  # renderer threads per task, 0 = the renderer's default
+    quality: str | None = None  # draft or benchmark when the sampling is that quality's preset
 
     def __post_init__(self):
         if self.count < 1:
@@ -103,6 +105,8 @@ def render_task(task: SceneTask) -> dict:
                 noise_target=s.noise_target,
                 max_spp=s.max_spp,
                 denoise=s.denoise,
+                cross_view=s.cross_view,
+                quality=s.quality,
                 seed=task.seed % 2**24,
                 linear="float16",
             ),

@@ -32,8 +32,11 @@ from lfsynth.core.regions import HIGHRES_SCALE
 from lfsynth.synthesis.render.adaptive import render_adaptive, render_threshold_rounds
 from lfsynth.synthesis.render.backends import Renderer
 from lfsynth.synthesis.render.backends import backend as registered_backend
+from lfsynth.synthesis.render.cross_view import cross_view_mean, usable_pixels
 from lfsynth.synthesis.render.denoise import denoise
 from lfsynth.synthesis.render.devices import DEVICES, Device
+from lfsynth.synthesis.render.mc_noise import NoiseFigures
+from lfsynth.synthesis.render.quality import Quality, preset
 from lfsynth.synthesis.render.sampling import SamplingPlan, ViewImage, render_block
 from lfsynth.synthesis.scene.model import Scene
 from lfsynth.synthesis.scene.scripts import rebuild
@@ -63,6 +66,10 @@ class RenderSettings:
             renders the fixed ``spp``.
         max_spp: the most samples a view gets while aiming at ``noise_target``.
         denoise: OpenImageDenoise with albedo and normal guides on every view.
+        cross_view: once all views are rendered, replace every view's diffuse pixels by the mean
+            of all views' estimates of their surface point
+            (:mod:`lfsynth.synthesis.render.cross_view`); keeps the noise and sample maps, and
+            needs ``linear`` storage (the pass reads the views back) and no ``denoise``.
         noise_map: store each view's per-pixel noise map (``/render/noise_map``).
         device: ``auto`` (a GPU when the backend finds one), ``cpu`` or ``gpu``
             (:mod:`lfsynth.synthesis.render.devices`).
@@ -73,6 +80,10 @@ class RenderSettings:
         highres_scale: the reference view's high-resolution GT and region masks
             (``/benchmark``, :mod:`lfsynth.synthesis.scene_regions`) at this many times the views'
             size; 0 writes none.
+        quality: ``draft`` or ``benchmark`` (:mod:`lfsynth.synthesis.render.quality`) when the
+            sampling settings are that quality's preset (refused otherwise, so that a light field
+            never claims a quality it was not rendered at; :meth:`at_quality` makes them), or
+            None.
         options: the backend's own options
             (:class:`~lfsynth.synthesis.render.mitsuba.MitsubaOptions`: variant, loop or batch mode;
             :class:`~lfsynth.synthesis.render.blender.BlenderOptions`: per-view or keyframed
@@ -84,6 +95,7 @@ class RenderSettings:
     noise_target: float | None = None
     max_spp: int = 4096
     denoise: bool = False
+    cross_view: bool = False
     noise_map: bool = False
     device: str = Device.CPU
     seed: int = 0
@@ -93,6 +105,13 @@ class RenderSettings:
     edge_subsamples: int = EDGE_SUBSAMPLES
     highres_scale: int = HIGHRES_SCALE
     options: Any = None
+    quality: str | None = None
+
+    @classmethod
+    def at_quality(cls, quality: str, **settings) -> RenderSettings:
+        """Settings at the named quality: its preset's samples, noise target and denoising, with
+        ``settings`` for everything else (ValueError for an unknown quality)."""
+        return cls(**preset(quality).settings(), quality=str(Quality(quality)), **settings)
 
     def __post_init__(self):
         spec = registered_backend(self.backend)  # ValueError naming the known backends
@@ -112,6 +131,38 @@ class RenderSettings:
             raise ValueError(f"highres_scale must be an integer in 0..16, got {self.highres_scale}")
         if int(self.seed) != self.seed or not 0 <= self.seed < 2**24:
             raise ValueError(f"seed must be an integer in 0..{2**24 - 1}, got {self.seed}")
+        if self.cross_view and self.linear == LinearDtype.NONE:
+            raise ValueError(
+                "the cross-view mean reads the rendered views back from /views_linear: keep "
+                "linear float16 or float32"
+            )
+        if self.cross_view and self.denoise:
+            raise ValueError("the cross-view mean averages the samples themselves: not denoised")
+        if self.quality is not None:
+            self._check_quality()
+
+    def _check_quality(self) -> None:
+        """ValueError unless the sampling settings are those of :attr:`quality`'s preset (and,
+        for benchmark quality, view by view with lfsynth's own sampling)."""
+        differ = preset(self.quality).differs(
+            spp=self.spp,
+            noise_target=self.noise_target,
+            max_spp=self.max_spp,
+            denoise=self.denoise,
+            cross_view=self.cross_view,
+        )
+        if differ:
+            raise ValueError(
+                f"{self.quality} quality sets {', '.join(differ)} itself; give either the quality "
+                "or the settings"
+            )
+        if self.quality == Quality.BENCHMARK and (
+            self.batch or getattr(self.options, "sampler", None) is not None
+        ):
+            raise ValueError(
+                "benchmark quality renders view by view with lfsynth's adaptive sampling (not in "
+                "batch mode, not with a sampler of choice)"
+            )
 
     @property
     def batch(self) -> bool:
@@ -130,8 +181,9 @@ class RenderSettings:
         """The ``/render`` datasets a job with these settings writes."""
         return (
             ("spp", "spp_mean", "noise_p99", "noise_median")
-            + (("noise_map", "spp_map") if self.noise_map else ())
+            + (("noise_map", "spp_map") if self.noise_map or self.cross_view else ())
             + (("denoised",) if self.denoise else ())
+            + (("cross_view",) if self.cross_view else ())
         )
 
 
@@ -283,6 +335,11 @@ def render_lightfield(
             process is writing it.
     """
     camera = camera or scene.camera
+    if settings.cross_view and any(scene.sensor_noise):
+        raise ValueError(
+            f"scene {scene.name!r} adds sensor noise to its views, which the cross-view mean "
+            "would average away"
+        )
     job = LightFieldJob(
         output,
         inputs=[scene.script or None, getattr(scene, "blend_file", "") or None],
@@ -306,6 +363,9 @@ def render_lightfield(
             finally:
                 renderer.close()
         render_meta["view_seeds"] = seeds.tolist()
+        if settings.cross_view:
+            with job.timed("cross_view"):
+                render_meta["cross_view"] = cross_view_pass(writer, camera, scene)
         if settings.highres_scale:
             with job.timed("benchmark_gt"):
                 write_region_data(writer, caster, camera, scene, settings.highres_scale)
@@ -313,6 +373,55 @@ def render_lightfield(
             render_meta["z_pass_disagreements"] = views.z_pass_report(output)
         writer.set_meta("render", render_meta)
     return job.out
+
+
+def cross_view_pass(writer, camera: CameraGrid, scene: Scene) -> dict:
+    """Replace every written view's diffuse pixels by the mean of all views' estimates of their
+    surface point (:func:`lfsynth.synthesis.render.cross_view.cross_view_mean`), with their
+    noise; returns what ``/meta/render`` records of it (the share of pixels replaced)."""
+    views = camera.views()
+    shape = (*camera.grid, *camera.resolution)
+    linear = np.empty((*shape, 3), np.float32)
+    gt = {name: np.empty(shape, dtype) for name, dtype in _USABLE_GT.items()}
+    noise, samples = np.empty(shape, np.float32), np.empty(shape, np.float32)
+    for v, h in views:
+        linear[v, h] = writer.read_linear(v, h)
+        for name in gt:
+            gt[name][v, h] = writer.read_gt(name, v, h)
+        noise[v, h] = writer.read_render("noise_map", v, h)
+        samples[v, h] = writer.read_render("spp_map", v, h)
+    out, out_noise, replaced = cross_view_mean(
+        linear,
+        gt["disparity"],
+        usable_pixels(gt, scene.material_classes),
+        samples,
+        noise,
+    )
+    for v, h in views:
+        figures = NoiseFigures.of(out_noise[v, h])
+        writer.replace_images(
+            v,
+            h,
+            srgb_from_linear(out[v, h]),
+            linear=out[v, h],
+            render={
+                "noise_map": out_noise[v, h],
+                "noise_p99": figures.p99,
+                "noise_median": figures.median,
+                "cross_view": replaced[v, h],
+            },
+        )
+    writer.mark_written(views)
+    return {"pixels_replaced": round(float(replaced.mean()), 4)}
+
+
+#: The ground truth the cross-view mean reads, and its dtypes.
+_USABLE_GT = {
+    "disparity": np.float32,
+    "valid": bool,
+    "edges": bool,
+    "material": np.uint8,
+}
 
 
 def view_seeds(seed: int, camera: CameraGrid) -> np.ndarray:
@@ -453,7 +562,7 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
         "noise_p99": rendered.noise.p99,
         "noise_median": rendered.noise.median,
     }
-    if settings.noise_map:
+    if settings.noise_map or settings.cross_view:
         out["noise_map"] = (
             rendered.noise_map
             if rendered.noise_map is not None
@@ -470,6 +579,8 @@ def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
             if rendered.denoised is not None
             else np.ones(rendered.linear.shape[:2], bool)
         )
+    if settings.cross_view:  # the pass over all views sets it
+        out["cross_view"] = np.zeros(rendered.linear.shape[:2], bool)
     return out
 
 
