@@ -11,8 +11,8 @@ would need for the same target (every pixel as many as 99% of the pixels need, f
 noise and sample maps by the ``1 / sqrt(samples)`` law) against those spent.
 
 Run: ``.venv/bin/python benchmarks/quality.py [--scenes default mirror_curved glass_thick]
-[--grid 9x9] [--size 256] [--target DN]`` (``benchmarks/render.py --quality`` runs the same).
-Renders are kept in ``--cache`` and an interrupted one resumes on the next run.
+[--grid 9x9] [--size 256] [--target DN] [--cross-view]`` (``benchmarks/render.py --quality`` runs
+the same). Renders are kept in ``--cache`` and an interrupted one resumes on the next run.
 """
 
 from __future__ import annotations
@@ -33,17 +33,18 @@ METHODS = ("st", "stereo", "double")
 SCENES = ("default", "mirror_curved", "glass_thick")
 
 
-def settings_at(target: float, seed: int = 0) -> RenderSettings:
-    """Benchmark quality's settings with the noise target ``target`` (DN), noise maps kept."""
+def settings_at(target: float, cross_view: bool = False) -> RenderSettings:
+    """Benchmark quality's settings with the noise target ``target`` (DN), noise maps kept; with
+    ``cross_view`` the cross-view mean too (its noise target is then the views' before it)."""
     preset = PRESETS[Quality.BENCHMARK]
     return RenderSettings(
         spp=preset.spp,
         noise_target=target,
         max_spp=preset.max_spp * 4,
         denoise=preset.denoise,
+        cross_view=cross_view or preset.cross_view,
         noise_map=True,
-        seed=seed,
-        linear="none",
+        linear="float16" if cross_view else "none",
         highres_scale=0,
     )
 
@@ -73,25 +74,24 @@ def figures(path: str, target: float) -> dict:
         }
 
 
-def rendered(scene, camera, target: float, path: str) -> str:
-    """The light field at ``path``, rendered (or resumed) to ``target`` when not complete."""
+def rendered(scene, camera, settings: RenderSettings, path: str) -> str:
+    """The light field at ``path``, rendered (or resumed) with ``settings`` when not complete."""
     if not os.path.exists(path):
         with tqdm(total=camera.V * camera.H, desc=os.path.basename(path), unit="view") as bar:
-            render_lightfield(
-                scene, path, settings_at(target), camera, on_view=lambda v, h: bar.update()
-            )
+            render_lightfield(scene, path, settings, camera, on_view=lambda v, h: bar.update())
     return path
 
 
-def measure(name: str, grid, size: int, target: float, cache: str) -> bool:
+def measure(name: str, grid, size: int, target: float, cache: str, cross_view=False) -> bool:
     """Print one scene's figures; True when every metric moved less than STABLE_CHANGE."""
     scene = build_scene(name)
     camera = scene.camera.replace(grid=grid, resolution=(size, size))
-    stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}")
+    stem = os.path.join(cache, f"{name}_{grid[0]}x{grid[1]}_{size}{'_cross' if cross_view else ''}")
     print(f"scene {name!r}, {grid[0]}x{grid[1]} views of {size}², target {target:g} DN:")
     runs = {}
     for label, t in (("target", target), ("4x samples", target / 2)):
-        run = figures(rendered(scene, camera, t, f"{stem}_{t:g}.h5"), t)
+        path = rendered(scene, camera, settings_at(t, cross_view), f"{stem}_{t:g}.h5")
+        run = figures(path, t)
         runs[label] = run
         metrics = ", ".join(f"{m} {a:.3f}/{b:.2f}%" for m, (a, b) in run["metrics"].items())
         print(
@@ -131,6 +131,11 @@ def main(argv=None) -> None:
         help="noise target in DN (default: benchmark quality's)",
     )
     parser.add_argument(
+        "--cross-view",
+        action="store_true",
+        help="with the cross-view mean (lfsynth render --cross-view) after the adaptive rounds",
+    )
+    parser.add_argument(
         "--cache",
         default=os.path.join("benchmarks", ".cache", "quality"),
         help="folder of the renders (kept, and resumed when interrupted)",
@@ -140,7 +145,7 @@ def main(argv=None) -> None:
     grid = tuple(int(n) for n in args.grid.lower().split("x"))
     print(f"{os.cpu_count()} CPU cores", flush=True)
     for name in args.scenes:
-        measure(name, grid, args.size, args.target, args.cache)
+        measure(name, grid, args.size, args.target, args.cache, args.cross_view)
 
 
 if __name__ == "__main__":

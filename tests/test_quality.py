@@ -136,3 +136,31 @@ def test_dataset_generate_benchmark_means_benchmark_quality(tmp_path):
     p = preset("benchmark")
     assert settings.quality == "benchmark" and settings.noise_target == p.noise_target
     assert (settings.spp, settings.max_spp, settings.denoise) == (p.spp, p.max_spp, p.denoise)
+
+
+def test_the_quality_benchmark_prints_its_verdict(tmp_path, capsys):
+    """``benchmarks/quality.py`` end to end on a tiny light field: both renders, their figures
+    and a verdict per metric (the measurement docs/rendering.md reports at full size)."""
+    import importlib.util
+    import sys
+
+    from helpers import ROOT
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        spec = importlib.util.spec_from_file_location("quality", ROOT / "benchmarks" / "quality.py")
+        quality = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(quality)
+        args = ["--scenes", "lambertian_small", "--grid", "3x3", "--size", "24", "--target", "6"]
+        quality.main([*args, "--cache", str(tmp_path)])
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    out = capsys.readouterr().out
+    assert "target     (6 DN)" in out and "4x samples (3 DN)" in out
+    assert (
+        sum(line.strip().startswith(("st ", "stereo ", "double ")) for line in out.splitlines())
+        == 6
+    )
+    assert "% saved); benchmark quality" in out
+    # the renders are kept for the next run (and an interrupted one resumes)
+    assert len(list(tmp_path.glob("*.h5"))) == 2
