@@ -115,36 +115,52 @@ def test_the_views_agree_as_the_exact_warp_says(renders):
     assert cross <= ref * 1.1, (cross, ref)
 
 
-def test_an_interrupted_pass_renders_the_replaced_views_again(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stop", ["in the pass", "after the pass"])
+def test_an_interrupted_job_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch, stop):
     """A job stopped while the pass replaces views resumes: the views it had replaced are
-    rendered again (their seeds reproduce them) and the pass runs over all; the result equals an
-    uninterrupted job's."""
+    rendered again (their seeds reproduce them) and the pass runs over all. One stopped after the
+    pass (in the high-resolution GT) does not average its views twice. Either way the result
+    equals an uninterrupted job's."""
     from lfsynth.core.writer import LightFieldWriter
+    from lfsynth.synthesis.render import pipeline
 
     scene = build_scene("lambertian_small")
     camera = scene.camera.replace(grid=(2, 2), resolution=(24, 24))
-    settings = RenderSettings(spp=4, cross_view=True, linear="float32", highres_scale=0)
+    settings = RenderSettings(spp=4, cross_view=True, linear="float32", highres_scale=2)
     whole = tmp_path / "whole.h5"
     render_lightfield(scene, str(whole), settings, camera)
-    real, calls = LightFieldWriter.replace_images, []
+    real_replace, real_regions, calls = (
+        LightFieldWriter.replace_images,
+        pipeline.write_region_data,
+        [],
+    )
 
-    def stopped_after_two(self, *args, **kwargs):
+    def replace_then_stop(self, *args, **kwargs):
         if len(calls) == 2:
             raise KeyboardInterrupt
         calls.append(args[:2])
-        return real(self, *args, **kwargs)
+        return real_replace(self, *args, **kwargs)
 
-    monkeypatch.setattr(LightFieldWriter, "replace_images", stopped_after_two)
+    def stop_in_the_regions(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    if stop == "in the pass":
+        monkeypatch.setattr(LightFieldWriter, "replace_images", replace_then_stop)
+    else:
+        monkeypatch.setattr(pipeline, "write_region_data", stop_in_the_regions)
     resumed = tmp_path / "resumed.h5"
     with pytest.raises(KeyboardInterrupt):
         render_lightfield(scene, str(resumed), settings, camera)
     monkeypatch.undo()
     assert not resumed.exists() and (tmp_path / "resumed.h5.partial").exists()
     render_lightfield(scene, str(resumed), settings, camera)
+    assert pipeline.write_region_data is real_regions
     with lfsynth.open(whole) as a, lfsynth.open(resumed) as b:
+        assert b.render_data("cross_view")[()].any()
         assert np.array_equal(a.views(), b.views())
         assert np.array_equal(_linear(a), _linear(b))
         assert np.array_equal(a.render_data("cross_view")[()], b.render_data("cross_view")[()])
+        assert np.array_equal(a.render_data("noise_map")[()], b.render_data("noise_map")[()])
 
 
 def test_what_the_mean_cannot_work_with_is_refused(tmp_path, capsys):

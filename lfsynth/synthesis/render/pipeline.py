@@ -378,8 +378,15 @@ def render_lightfield(
 def cross_view_pass(writer, camera: CameraGrid, scene: Scene) -> dict:
     """Replace every written view's diffuse pixels by the mean of all views' estimates of their
     surface point (:func:`lfsynth.synthesis.render.cross_view.cross_view_mean`), with their
-    noise; returns what ``/meta/render`` records of it (the share of pixels replaced)."""
+    noise; returns what ``/meta/render`` records of it (the share of pixels replaced).
+
+    A pass that finished in an interrupted job (views replaced, ``/render/cross_view`` set) is
+    not run again: a pass that did not finish left the views it replaced unwritten, and they
+    were rendered again, so views with replaced pixels exist only after a finished pass."""
     views = camera.views()
+    marked = np.stack([writer.read_render("cross_view", v, h) for v, h in views])
+    if marked.any():
+        return {"pixels_replaced": round(float(marked.mean()), 4)}
     shape = (*camera.grid, *camera.resolution)
     linear = np.empty((*shape, 3), np.float32)
     gt = {name: np.empty(shape, dtype) for name, dtype in _USABLE_GT.items()}
