@@ -168,16 +168,14 @@ def test_what_the_mean_cannot_work_with_is_refused(tmp_path, capsys):
         RenderSettings(cross_view=True, linear="none")
     with pytest.raises(ValueError, match="not denoised"):
         RenderSettings(cross_view=True, denoise=True)
-    scene = build_scene("dots_noise")
-    with pytest.raises(ValueError, match="adds sensor noise"):
-        render_lightfield(scene, str(tmp_path / "n.h5"), RenderSettings(cross_view=True))
     out = tmp_path / "o.h5"
-    for extra, problem in (
-        (["--denoise"], "drop --denoise"),
-        (["--linear", "none"], "drop --linear none"),
-        (["--quality", "benchmark"], "drop --cross-view or the quality"),
+    for scene, extra, problem in (
+        ("dots_noise", [], "dots_noise.py: the scene adds sensor noise to its views"),
+        ("default", ["--denoise"], "drop --denoise"),
+        ("default", ["--linear", "none"], "drop --linear none"),
+        ("default", ["--quality", "benchmark"], "drop --cross-view or the quality"),
     ):
-        code = main(["render", "default", "-o", str(out), "--cross-view", *extra])
+        code = main(["render", scene, "-o", str(out), "--cross-view", *extra])
         err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
         assert code == 2 and len(err) == 1 and "--cross-view" in err[0] and problem in err[0], err
         assert not out.exists()

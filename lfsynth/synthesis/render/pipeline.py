@@ -26,6 +26,7 @@ import numpy as np
 from lfsynth.core import schema
 from lfsynth.core.camera import CameraGrid
 from lfsynth.core.color import srgb_from_linear
+from lfsynth.core.errors import InputError
 from lfsynth.core.job import LightFieldJob
 from lfsynth.core.raycast import EDGE_SUBSAMPLES, EDGE_THRESHOLD, RayCaster
 from lfsynth.core.regions import HIGHRES_SCALE
@@ -332,13 +333,13 @@ def render_lightfield(
 
     Raises:
         InputError: the output may not be written (see :mod:`lfsynth.core.outputs`) or another
-            process is writing it.
+            process is writing it; ``settings.cross_view`` for a scene with sensor noise.
     """
     camera = camera or scene.camera
     if settings.cross_view and any(scene.sensor_noise):
-        raise ValueError(
-            f"scene {scene.name!r} adds sensor noise to its views, which the cross-view mean "
-            "would average away"
+        raise InputError(
+            scene.script or scene.name,
+            "the scene adds sensor noise to its views, which --cross-view would average away",
         )
     job = LightFieldJob(
         output,
