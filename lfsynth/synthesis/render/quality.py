@@ -4,12 +4,12 @@
 quality when the ``st``, ``stereo`` and ``double`` metrics (MSE×100 and BadPix0.07, layer 0, all
 pixels of full views) move by less than :data:`STABLE_CHANGE` (relative) when its samples are
 quadrupled, measured by ``benchmarks/quality.py`` (docs/rendering.md, "One quality knob").
-Benchmark quality renders every view with adaptive sampling
-(:mod:`lfsynth.synthesis.render.adaptive`) to 0.5 DN: at 1 and 2 DN the structure tensor's
-BadPix0.07 still moves by 25% on ``default``, at 0.5 DN it is within 1% of a 2048-spp render's on
-``lambertian_small``. Neither the denoiser nor the cross-view mean is part of it: both keep the
-metrics off the converged reference's by more than 10% (the denoiser's bias, the cross-view
-mean's interpolation blur).
+The preset renders every view with adaptive sampling
+(:mod:`lfsynth.synthesis.render.adaptive`) to 0.5 DN, and it does not meet that definition yet for
+the structure tensor: its BadPix0.07 moves by 25% from 2 to 1 DN on ``default`` and by 24% from
+0.5 to 0.25 DN on ``lambertian_small`` (``stereo``'s by 9% and 0.5%). Neither the denoiser nor the
+cross-view mean is part of it: both keep the metrics off the converged reference's by more than
+10% (the denoiser's bias, the cross-view mean's interpolation blur).
 
 ``draft`` is a quick look: a fixed few samples, denoised. Its light fields say so
 (``/meta/render`` ``settings.quality``, ``lfsynth info``), and the estimators' tables are never
