@@ -12,8 +12,8 @@ cross-view mean is part of it: both keep the metrics off the converged reference
 10% (the denoiser's bias, the cross-view mean's interpolation blur).
 
 ``draft`` is a quick look: a fixed few samples, denoised. Its light fields say so
-(``/meta/render`` ``settings.quality``, ``lfsynth info``), and the estimators' tables are never
-made from them.
+(``/meta/render`` ``settings.quality``, ``lfsynth info``); they are not meant for estimator
+tables.
 """
 
 from __future__ import annotations
