@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lfsynth.synthesis.render.mc_noise import TARGET_QUANTILE, NoiseFigures, noise_map_dn
+from lfsynth.synthesis.render.mc_noise import TARGET_QUANTILE, noise_map_dn
 from lfsynth.synthesis.render.sampling import (
     MARGIN,
     MAX_GROWTH,
@@ -36,6 +36,7 @@ from lfsynth.synthesis.render.sampling import (
     ViewImage,
     apply_denoiser,
     pass_seed,
+    view_image,
 )
 
 #: The most rounds a view takes (a safeguard: growth of at least MIN_GROWTH reaches 4096 spp from 2
@@ -94,29 +95,7 @@ def render_adaptive(
     total = counts.sum(axis=0)
     mean = {"color": (sums.sum(axis=0) / total[:, None]).reshape(rows, cols, 3).astype(np.float32)}
     mean.update(guides or {})
-    return _view(mean, None, total.reshape(shape), noise, rounds, plan, denoiser, undenoised)
-
-
-def _view(mean, depth, total, noise, rounds, plan, denoiser, undenoised) -> ViewImage:
-    """The :class:`ViewImage` of a view whose pixels got ``total`` (int [Y, X]) samples: ``mean``
-    (``color`` and any guides) denoised when the plan says so, with its noise figures."""
-    linear = apply_denoiser(mean, denoiser, undenoised) if plan.denoise else mean["color"]
-    denoised = None
-    if plan.denoise:
-        denoised = (
-            np.ones(total.shape, bool) if undenoised is None else ~np.asarray(undenoised, bool)
-        )
-    return ViewImage(
-        linear=linear,
-        depth=depth,
-        spp=int(total.max()),
-        noise=NoiseFigures.of(noise) if noise is not None else NoiseFigures.unknown(),
-        noise_map=noise,
-        rounds=rounds,
-        denoised=denoised,
-        spp_mean=float(total.mean()),
-        spp_map=total.astype(np.uint32),
-    )
+    return view_image(mean, None, total.reshape(shape), noise, rounds, plan, denoiser, undenoised)
 
 
 def next_samples(
@@ -231,4 +210,4 @@ def render_threshold_rounds(
     mean = {
         key: (both.sum(axis=0) / total[..., None]).astype(np.float32) for key, both in sums.items()
     }
-    return _view(mean, depth, total, noise, rounds, plan, denoiser, undenoised)
+    return view_image(mean, depth, total, noise, rounds, plan, denoiser, undenoised)

@@ -236,9 +236,9 @@ def _assembled(
 ) -> list[ViewImage]:
     """The :class:`ViewImage` of every view of a block: the mean of both halves (denoised when
     the plan says so) with its noise figures."""
-    out = []
     total = halves[0].n + halves[1].n
     keep = list(undenoised) if undenoised is not None else [None] * len(halves[0].sums)
+    out = []
     for i in range(len(halves[0].sums)):
         both = {
             k: (
@@ -247,15 +247,44 @@ def _assembled(
             for k in halves[0].sums[i]
         }
         both.update(guides[i] if guides else {})
-        linear = apply_denoiser(both, denoiser, keep[i]) if plan.denoise else both["color"]
-        noise = NoiseFigures.of(maps[i]) if maps[i] is not None else NoiseFigures.unknown()
-        denoised = None
-        if plan.denoise:
-            denoised = (
-                np.ones(linear.shape[:2], bool) if keep[i] is None else ~np.asarray(keep[i], bool)
-            )
-        out.append(ViewImage(linear, depths[i], total, noise, maps[i], rounds, denoised))
+        out.append(view_image(both, depths[i], total, maps[i], rounds, plan, denoiser, keep[i]))
     return out
+
+
+def view_image(
+    mean: dict, depth, total, noise, rounds: int, plan: SamplingPlan, denoiser, undenoised
+) -> ViewImage:
+    """The :class:`ViewImage` of a finished view (whole-view rounds and
+    :mod:`lfsynth.synthesis.render.adaptive`'s alike).
+
+    Args:
+        mean: ``color`` float32 [Y, X, 3], the mean of the view's samples, and any guides.
+        depth: the renderer's depth [Y, X] or None.
+        total: the samples every pixel got: one int, or int [Y, X] per pixel.
+        noise: float32 [Y, X] its noise map, or None (one sample).
+        undenoised: bool [Y, X] pixels that keep the plain mean when denoising, or None.
+
+    Returns:
+        ``mean`` denoised when the plan says so, with its noise figures and samples (``spp_map``
+        only for per-pixel counts).
+    """
+    linear = apply_denoiser(mean, denoiser, undenoised) if plan.denoise else mean["color"]
+    denoised = None
+    if plan.denoise:
+        denoised = (
+            np.ones(linear.shape[:2], bool) if undenoised is None else ~np.asarray(undenoised, bool)
+        )
+    return ViewImage(
+        linear=linear,
+        depth=depth,
+        spp=int(np.max(total)),
+        noise=NoiseFigures.of(noise) if noise is not None else NoiseFigures.unknown(),
+        noise_map=noise,
+        rounds=rounds,
+        denoised=denoised,
+        spp_mean=float(np.mean(total)),
+        spp_map=np.asarray(total, np.uint32) if np.ndim(total) else None,
+    )
 
 
 def _finished(half: _Half, i: int, plan: SamplingPlan, denoiser, keep, guides) -> np.ndarray:
