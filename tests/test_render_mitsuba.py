@@ -273,3 +273,47 @@ def test_scalar_fallback_when_llvm_is_missing(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "scalar_rgb"
     assert "unavailable" in result.stderr and "scalar_rgb" in result.stderr
+
+
+def test_fixed_sample_counts_render_exactly_and_without_the_stratified_bias():
+    """A fixed count's calls hold exactly its samples, each ``multijitter`` call at a count the
+    plugin keeps (it rounds others up: 512 to 528), and 16 spp renders (a call of 8
+    ``multijitter`` a half) agree in brightness with 2048 ``independent`` samples, where the
+    stratified calls of 4 that lfsynth 0.1 made are off by more than 1% (docs/rendering.md)."""
+    import mitsuba as mi
+
+    from lfsynth.synthesis.render.mitsuba import multijitter_count, pass_sampler, sensor_dict
+    from lfsynth.synthesis.render.sampling import SamplingPlan, render_block, square_passes
+    from lfsynth.synthesis.scene.scripts import build_scene
+
+    scene = build_scene("default")
+    camera = scene.camera.replace(resolution=(64, 64))
+    renderer = MitsubaRenderer(scene, camera)
+    for spp in [*range(1, 70), 128, 512, 1000]:
+        calls = renderer.call_counts(spp)
+        assert sum(calls) == spp, (spp, calls)
+        for count in calls:
+            if pass_sampler(count) == "multijitter":
+                assert multijitter_count(count) == count
+                sampler = mi.load_dict({"type": "multijitter", "sample_count": count})
+                assert sampler.sample_count() == count
+    assert renderer.call_counts(16) == [16] and pass_sampler(16) == "multijitter"
+    view = camera.center_view
+
+    def brightness(call_counts) -> float:
+        images = [
+            render_block(
+                lambda spp, seed: renderer.render_pass([view], spp, seed),
+                SamplingPlan(spp=16),
+                seed,
+                call_counts=call_counts,
+            )[0].linear
+            for seed in range(48)
+        ]
+        return float(np.mean(images))
+
+    reference = np.mean(
+        renderer._render(sensor_dict(camera, *view, 2048, "independent"), 2048, 7)[..., :3]
+    )
+    assert abs(brightness(renderer.call_counts) / reference - 1) < 0.005
+    assert abs(brightness(square_passes) / reference - 1) > 0.01

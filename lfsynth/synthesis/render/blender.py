@@ -292,6 +292,11 @@ class BlenderRenderer:
             out.append(one)
         return out
 
+    def call_counts(self, spp: int, views: int = 1) -> list[int]:
+        """A half's ``spp`` samples as Cycles calls: one (Cycles' sampler takes any count, and a
+        call's scene sync and EXR round trip cost what many samples do)."""
+        return [int(spp)]
+
     def render_passes(
         self, v: int, h: int, seed: int, spp: int | None = None
     ) -> dict[str, np.ndarray]:

@@ -22,6 +22,7 @@ from lfsynth.synthesis.render import mitsuba_glossy, mitsuba_guides, mitsuba_mir
 from lfsynth.synthesis.render.backends import Capabilities, register_backend
 from lfsynth.synthesis.render.devices import Device, resolve_device
 from lfsynth.synthesis.render.mitsuba_variants import GPU_VARIANT, select_variant
+from lfsynth.synthesis.render.sampling import square_passes
 from lfsynth.synthesis.scene import lights as lt
 from lfsynth.synthesis.scene import materials as m
 from lfsynth.synthesis.scene.model import Scene
@@ -264,8 +265,49 @@ def sensor_dict(
 
 def default_sampler(spp: int) -> str:
     """``stratified`` when ``spp`` is a perfect square, else ``independent`` (both keep ``spp``
-    exact)."""
+    exact): single renders (:meth:`MitsubaRenderer.render_view`), the guides and batch mode."""
     return "stratified" if math.isqrt(int(spp)) ** 2 == int(spp) else "independent"
+
+
+def pass_sampler(spp: int) -> str:
+    """The sampler of a loop-mode pass of a fixed count (a half's call): ``multijitter`` where it
+    keeps ``spp`` exact and ``spp`` >= :data:`MULTIJITTER_LEAST`, else :func:`default_sampler`.
+    ``multijitter`` has about half the noise of ``independent`` and the least bias of Mitsuba's
+    stratifying samplers (a call of 8 on ``default``: −0.23%, against ``stratified``'s +1.6% in
+    calls of 4; docs/rendering.md, "Samplers"); at a count it rounds (512 to 528) it is biased
+    by percents."""
+    spp = int(spp)
+    if spp >= MULTIJITTER_LEAST and multijitter_count(spp) == spp:
+        return "multijitter"
+    return default_sampler(spp)
+
+
+#: The fewest samples a call takes ``multijitter`` for.
+MULTIJITTER_LEAST = 8
+
+
+@functools.cache
+def multijitter_count(spp: int) -> int:
+    """The largest sample count <= ``spp`` that Mitsuba's ``multijitter`` keeps exactly (it
+    rounds others up to a grid of strata: 5 to 6, 512 to 528), asked of the plugin itself."""
+    import mitsuba as mi
+
+    logger = mi.Thread.thread().logger()
+    level = logger.log_level()
+    logger.set_log_level(mi.LogLevel.Error)  # the plugin warns of each count it rounds
+    try:
+        for count in range(int(spp), 0, -1):
+            sampler = mi.load_dict({"type": "multijitter", "sample_count": count})
+            if sampler.sample_count() == count:
+                return count
+        return 1
+    finally:
+        logger.set_log_level(level)
+
+
+#: The most samples (rays) one whole-view render call traces on a CPU: a fixed ``--spp`` splits
+#: a half's samples into as few calls as keep under it (a call's setup costs about 0.1 s).
+MAX_CALL_LANES = 1 << 24
 
 
 def sampler_dict(sampler: str | dict | None, spp: int) -> dict:
@@ -305,9 +347,9 @@ class MitsubaOptions:
             Mitsuba's ``batch`` sensor).
         sampler: None: a noise target renders chosen pixels (adaptive sampling,
             :mod:`lfsynth.synthesis.render.mitsuba_pixels`) in ``loop`` mode, and a fixed count
-            whole views in calls of perfect squares with ``stratified`` (lfsynth 0.1's way); a
-            Mitsuba sampler name (:data:`SAMPLERS`) renders every pass over whole views with that
-            sampler, as ``batch`` mode always does.
+            whole views with :func:`pass_sampler`, a call per half; a Mitsuba sampler name
+            (:data:`SAMPLERS`) renders every pass over whole views with that sampler, as
+            ``batch`` mode always does.
     """
 
     variant: str | None = None
@@ -399,14 +441,41 @@ class MitsubaRenderer:
         self, views: list[tuple[int, int]], spp: int, seed: int
     ) -> list[dict[str, np.ndarray]]:
         """One pass of ``spp`` samples over ``views`` (one call; a batch sensor for several):
-        per view ``{"color": [Y, X, 3]}`` float32 linear radiance."""
+        per view ``{"color": [Y, X, 3]}`` float32 linear radiance; with the renderer's sampler, else
+        :func:`pass_sampler`'s."""
         if len(views) == 1:
-            images = [
-                self._render(sensor_dict(self.camera, *views[0], spp, self.sampler), spp, seed)
-            ]
+            sampler = self.sampler or pass_sampler(spp)
+            images = [self._render(sensor_dict(self.camera, *views[0], spp, sampler), spp, seed)]
         else:
             images = self._batch(views, spp, seed)
         return [{"color": image[..., :3]} for image in images]
+
+    def call_counts(self, spp: int, views: int = 1) -> list[int]:
+        """``spp`` samples of a half over ``views`` views as whole-view render calls.
+
+        With the default sampler: as few calls as keep each under :data:`MAX_CALL_LANES` (its
+        GPU figure on a GPU), each the most samples ``multijitter`` keeps exactly and the rest
+        in one more call (32 = 30 + 2); below :data:`MULTIJITTER_LEAST`, perfect squares
+        (a half of 4: one ``stratified`` call, as lfsynth 0.1 rendered). With ``independent``
+        as few calls; with the samplers that stratify in squares, perfect squares
+        (:func:`lfsynth.synthesis.render.sampling.square_passes`)."""
+        if self.sampler not in (None, "independent"):
+            return square_passes(spp)
+        lanes = mitsuba_pixels.MAX_LANES_GPU if self.variant.startswith("cuda") else MAX_CALL_LANES
+        most = max(1, lanes // (views * self.camera.width * self.camera.height))
+        calls = -(-spp // most)
+        out = []
+        for i in range(calls):
+            count = spp // calls + (i < spp % calls)
+            if self.sampler is not None:
+                out.append(count)
+                continue
+            if count < MULTIJITTER_LEAST:
+                out += square_passes(count)
+                continue
+            exact = multijitter_count(count)
+            out += [exact] + ([count - exact] if count > exact else [])
+        return out
 
     @property
     def pixel_sampling(self) -> bool:

@@ -38,7 +38,7 @@ from lfsynth.synthesis.render.denoise import denoise
 from lfsynth.synthesis.render.devices import DEVICES, Device
 from lfsynth.synthesis.render.mc_noise import NoiseFigures
 from lfsynth.synthesis.render.quality import Quality, preset
-from lfsynth.synthesis.render.sampling import SamplingPlan, ViewImage, render_block
+from lfsynth.synthesis.render.sampling import SamplingPlan, ViewImage, render_block, square_passes
 from lfsynth.synthesis.scene.model import Scene
 from lfsynth.synthesis.scene.scripts import rebuild
 from lfsynth.synthesis.scene_regions import region_data
@@ -227,8 +227,8 @@ def render_views(
     target: pixel by pixel (:func:`lfsynth.synthesis.render.adaptive.render_adaptive`) where the
     renderer can sample chosen pixels (Mitsuba), or by the renderer's own adaptive sampler driven
     to the target (:func:`~lfsynth.synthesis.render.adaptive.render_threshold_rounds`, Cycles).
-    Otherwise, and in batch mode, in passes over whole views (a fixed ``spp`` renders as lfsynth
-    0.1 did)."""
+    Otherwise, and in batch mode, in passes over whole views, split into calls as the renderer
+    says (``call_counts``; perfect squares for a renderer that does not)."""
     denoiser, guides = None, None
     if settings.denoise:
         denoiser = denoise
@@ -263,6 +263,7 @@ def render_views(
                 undenoised[0] if undenoised is not None else None,
             )
         ]
+    call_counts = getattr(renderer, "call_counts", None)
     return render_block(
         lambda spp, pass_seed: renderer.render_pass(views, spp, pass_seed),
         settings.plan,
@@ -270,6 +271,7 @@ def render_views(
         denoiser,
         undenoised,
         guides,
+        square_passes if call_counts is None else lambda spp: call_counts(spp, len(views)),
     )
 
 

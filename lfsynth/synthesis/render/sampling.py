@@ -3,16 +3,16 @@ over whole views, for renderers that cannot sample chosen pixels (batch mode, ``
 Cycles without a target). Mitsuba's pixel path has rounds of its own
 (:mod:`lfsynth.synthesis.render.adaptive`), on the same plan and rules.
 
-Every view is rendered as two independent halves (each its own seeds), so that its noise is
-measured (:mod:`lfsynth.synthesis.render.mc_noise`). Render calls take perfect-square sample counts
-where they can (:func:`square_passes`), so that Mitsuba's stratified sampler serves every call: a
-fixed ``--spp 16`` is four calls of 4. With a noise target the halves grow in rounds: after each
-round the measured noise predicts, by the ``1 / sqrt(samples)`` law of Monte Carlo estimates,
-how many samples the target needs, and the next round renders the difference (at least 25% more,
-at most 16× as many, never beyond ``max_spp``). With denoising the noise is that of the denoised
-image, measured between the two denoised halves; the view is the denoised mean of both halves,
-with the albedo and normal guides rendered once per view, or averaged alike where they come with
-every pass (:mod:`lfsynth.synthesis.render.denoise`).
+Every view is rendered as two independent halves (each its own seeds), so that its noise is measured
+(:mod:`lfsynth.synthesis.render.mc_noise`). A half's samples go to the renderer in as few calls as
+it takes (``call_counts``: a fixed ``--spp 16`` is one Mitsuba call of 8 per half), or in perfect
+squares (:func:`square_passes`) where its sampler stratifies in squares. With a noise target the
+halves grow in rounds: after each round the measured noise predicts, by the ``1 / sqrt(samples)``
+law of Monte Carlo estimates, how many samples the target needs, and the next round renders the
+difference (at least 25% more, at most 16× as many, never beyond ``max_spp``). With denoising the
+noise is that of the denoised image, measured between the two denoised halves; the view is the
+denoised mean of both halves, with the albedo and normal guides rendered once per view, or averaged
+alike where they come with every pass (:mod:`lfsynth.synthesis.render.denoise`).
 """
 
 from __future__ import annotations
@@ -155,6 +155,7 @@ def render_block(
     denoiser: Callable | None = None,
     undenoised: Sequence[np.ndarray | None] | None = None,
     guides: Sequence[dict] | None = None,
+    call_counts: Callable[[int], list[int]] = square_passes,
 ) -> list[ViewImage]:
     """Render a block of views (one, or a batch row) to the plan.
 
@@ -168,6 +169,8 @@ def render_block(
             denoising (mirrors and glass: the denoiser's guides do not see what they show), or None.
         guides: per view ``{"albedo", "normal"}`` rendered once for the whole block (both halves
             and the result are denoised with them); None = the means of the passes' own guides.
+        call_counts: ``call_counts(spp) -> [spp, ...]``, a half's samples of a round as render
+            calls (the renderer's, e.g. one call where its sampler takes any count).
 
     Returns:
         A :class:`ViewImage` per view; the block stops when its noisiest view meets the target.
@@ -179,7 +182,7 @@ def render_block(
     rounds = 0
     while True:
         for half, spp in ((0, spp_a), (1, spp_b)):
-            for index, count in enumerate(square_passes(spp) if spp else []):
+            for index, count in enumerate(call_counts(spp) if spp else []):
                 passes = render_pass(count, pass_seed(seed, rounds, half, index))
                 if not depths:
                     depths = [p.get("depth") for p in passes]
