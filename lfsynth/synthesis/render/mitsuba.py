@@ -457,9 +457,10 @@ class MitsubaRenderer:
         GPU figure on a GPU), each the most samples ``multijitter`` keeps exactly and the rest
         in one more call (32 = 30 + 2); below :data:`MULTIJITTER_LEAST`, perfect squares
         (a half of 4: one ``stratified`` call, as lfsynth 0.1 rendered). With ``independent``
-        as few calls; with the samplers that stratify in squares, perfect squares
-        (:func:`lfsynth.synthesis.render.sampling.square_passes`)."""
-        if self.sampler not in (None, "independent"):
+        as few calls. Perfect squares (:func:`lfsynth.synthesis.render.sampling.square_passes`)
+        with the samplers that stratify in squares, and in batch mode (several views a call,
+        :func:`default_sampler`'s samplers, as lfsynth 0.1 rendered)."""
+        if views > 1 or self.sampler not in (None, "independent"):
             return square_passes(spp)
         lanes = mitsuba_pixels.MAX_LANES_GPU if self.variant.startswith("cuda") else MAX_CALL_LANES
         most = max(1, lanes // (views * self.camera.width * self.camera.height))
