@@ -418,8 +418,8 @@ def add_render_parser(sub) -> None:
         "--sampler",
         choices=list(SAMPLERS),
         help="render whole views with this Mitsuba sampler (uniform samples) instead of the "
-        "defaults: stratified calls at a fixed --spp, samples of chosen pixels where the noise is "
-        "with --noise-target",
+        "defaults: a call of multijitter a half at a fixed --spp (stratified below 16 spp), "
+        "samples of chosen pixels where the noise is with --noise-target",
     )
     p.add_argument(
         "--denoise",
