@@ -463,7 +463,7 @@ class MitsubaRenderer:
         if views > 1 or self.sampler not in (None, "independent"):
             return square_passes(spp)
         lanes = mitsuba_pixels.MAX_LANES_GPU if self.variant.startswith("cuda") else MAX_CALL_LANES
-        most = max(1, lanes // (views * self.camera.width * self.camera.height))
+        most = max(1, lanes // (self.camera.width * self.camera.height))  # one view a call here
         calls = -(-spp // most)
         out = []
         for i in range(calls):
