@@ -28,3 +28,30 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
     pose[:3, :3] = r
     pose[:3, 3] = rng.normal(size=3)
     return pose
+
+
+def scene_with_materials_and_layer1(plates_h5, tmp_path, right: str = "glossy") -> Path:
+    """A copy of plates.h5 with a material GT (the left half diffuse, the right half ``right``)
+    and a second layer (the first pushed back by 0.5 px)."""
+    import json
+    import shutil
+
+    import h5py
+
+    classes = ["none", "diffuse", "glossy", "mirror", "glass", "emitter"]
+    path = Path(tmp_path) / f"materials_{right}.h5"
+    shutil.copy(plates_h5, path)
+    with h5py.File(path, "r+") as f:
+        disparity = f["gt/disparity"]
+        material = f["gt"].create_dataset("material", shape=disparity.shape, dtype=np.uint8)
+        for key, value in disparity.attrs.items():
+            material.attrs[key] = value
+        values = np.ones(disparity.shape, np.uint8)
+        values[..., values.shape[-1] // 2 :] = classes.index(right)
+        material[...] = values
+        material.attrs["classes"] = json.dumps(classes)
+        layer1 = f.require_group("gt/layers/1")
+        for name in ("disparity", "valid"):
+            f.copy(f[f"gt/{name}"], layer1, name)
+        layer1["disparity"][...] = layer1["disparity"][...] - 0.5
+    return path

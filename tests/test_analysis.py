@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from helpers import scene_with_materials_and_layer1
 
 from lfsynth.analysis import (
     double_orientation,
@@ -342,3 +343,83 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
         evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"][scene]["seconds"]
         is None
     )
+
+
+def test_the_documented_estimator_example_runs_from_its_file(scene_h5, tmp_path, monkeypatch):
+    """docs/estimators.md's worked example, saved as ``sweep.py`` and named by its path, scores
+    the analytic plates (exact GT) better than a constant guess of the range's middle."""
+    text = (Path(__file__).parents[1] / "docs" / "estimators.md").read_text()
+    section = text[text.index("### Your own estimator") :]
+    code = section[section.index("```python\n") + 10 :]
+    (tmp_path / "sweep.py").write_text(code[: code.index("```")])
+    monkeypatch.chdir(tmp_path)
+    with LightField(scene_h5) as lf:
+        gt = lf.gt("disparity")
+    low, high = np.nanpercentile(gt, 1) - 0.25, np.nanpercentile(gt, 99) + 0.25
+    argv = ["evaluate", scene_h5, "--estimator", "./sweep.py:sweep", f"--range={low}:{high}"]
+    assert main([*argv, "-o", str(tmp_path / "r")]) == 0
+    scenes = json.loads((tmp_path / "r" / "metrics.json").read_text())["scenes"]
+    score = scenes["plates"]["metrics"]["layer0"]["all"]["mse100"]
+    constant = float(100 * np.nanmean((gt[15:-15, 15:-15] - 0.5 * (low + high)) ** 2))
+    assert score < 0.5 * constant, (score, constant)
+
+
+def test_layer_lock_by_hand():
+    """Which layer an estimate is nearest where the two layers are 1 px apart (threshold
+    0.15 px): ties within the threshold go to layer 0, NaN and in-between values to neither,
+    and a pixel whose layers are closer than twice the threshold is not scored."""
+    from lfsynth.analysis.metrics import layer_lock
+
+    est = np.array([0.0, 0.1, 0.15, 0.2, 0.5, np.nan, 0.9, 1.0, 1.1, 1.15, 0.0])
+    gt0 = np.zeros_like(est)
+    gt1 = np.ones_like(est)
+    gt1[-1] = 0.2  # indistinct layers
+    lock = layer_lock(est, gt0, gt1, np.ones(est.shape, bool), threshold=0.15)
+    assert lock == {
+        "layer0_pct": 30.0,
+        "layer1_pct": 40.0,
+        "neither_pct": 30.0,
+        "pixels": 10,
+        "threshold_px": 0.15,
+    }
+
+
+def test_a_second_layer_that_finds_nothing_is_all_bad_also_in_hci_mode(plates_h5, tmp_path):
+    """Layer 1 never takes the toolkit's NaN-is-good rule: an estimator that reports no second
+    layer scores 100 % BadPix and 0 % found, and the layer lock of the mirror half says which
+    layer its layer-0 estimate followed."""
+    from lfsynth.analysis.estimate import Estimate
+    from lfsynth.analysis.metrics import evaluate
+
+    path = scene_with_materials_and_layer1(plates_h5, tmp_path, right="mirror")
+    with LightField(str(path)) as lf:
+        gt0, gt1 = lf.gt("disparity"), lf.gt("disparity", layer=1)
+        right = np.zeros(gt0.shape, bool)
+        right[:, gt0.shape[1] // 2 :] = True
+        est = np.where(right, gt1, gt0).astype(np.float32)  # follows the reflection
+        nothing = np.full(gt0.shape, np.nan, np.float32)
+        for hci in (False, True):
+            scores = evaluate(lf, Estimate(est, np.ones_like(est), layers={1: nothing}), hci=hci)
+            assert scores["layer1"]["all"]["badpix_0.07"] == 100.0
+            assert scores["layer1"]["all"]["found_pct"] == 0.0
+        lock = scores["layer_lock"]
+        assert set(lock) == {"all", "mirror"}
+        assert lock["mirror"]["layer1_pct"] == 100.0 and lock["mirror"]["pixels"] > 0
+        assert lock["all"] == lock["mirror"]
+
+
+def test_evaluate_takes_an_hci_category_folder_and_names_scenes_by_their_folders(
+    scene_h5, tmp_path
+):
+    """``evaluate DIR`` on a folder of HCI 2016 scene folders scores each, named by its folder."""
+    from lfsynth.interop import export_lightfield
+
+    category = tmp_path / "test"
+    category.mkdir()
+    with LightField(scene_h5) as lf:
+        for name in ("plates_b", "plates_a"):
+            export_lightfield(lf, "hci2016", category / name)
+    (category / "README.txt").write_text("not a scene")
+    assert main(["evaluate", str(category), "--method", "st", "-o", str(tmp_path / "r")]) == 0
+    scenes = json.loads((tmp_path / "r" / "metrics.json").read_text())["scenes"]
+    assert list(scenes) == ["plates_a", "plates_b"]

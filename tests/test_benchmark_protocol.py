@@ -103,12 +103,26 @@ def test_high_resolution_border_is_150_px():
     assert score(est, region("dots"))["badpix_0070"] == 0.0
 
 
-def test_upsampling_is_corner_aligned_nearest_neighbour():
+def test_masks_upsample_by_blocks_and_estimates_as_the_toolkit_zooms():
+    """A mask stored at one resolution repeats each pixel over its block; an estimate comes to
+    high resolution as ``scipy.ndimage.zoom(est, 10, order=0)`` does (the toolkit's call):
+    output o takes input round(o·511/5119) at 512 px. Worked by hand: outputs 0..5 take input 0
+    (6×), 6..15 input 1; input 57 covers the 11 outputs 566..576 (566·511/5119 = 56.5005 and
+    576·511/5119 = 57.4987 round to 57; 565 and 577 give 56.40 and 57.60); input 511 the last
+    6; 39.5 % of the pixels differ from blocks."""
     image = np.arange(4.0).reshape(2, 2)
     up = regions.upsampled(image, 10)
     assert up.shape == (20, 20)
     assert np.array_equal(up, np.repeat(np.repeat(image, 10, 0), 10, 1))
     assert np.array_equal(regions.downsampled(up, 10), image)
+    row = benchmark.toolkit_upsampled(np.arange(512.0)[None, :].repeat(2, 0), 10)[0]
+    counts = np.bincount(row.astype(int), minlength=512)
+    assert row.shape == (5120,) and list(row[:16]) == [0] * 6 + [1] * 10
+    assert np.flatnonzero(row == 57).tolist() == list(range(566, 577))
+    assert counts[0] == counts[511] == 6
+    assert np.flatnonzero(counts == 11).tolist() == [57, 114, 170, 227, 284, 341, 397, 454]
+    same = row == np.repeat(np.arange(512), 10)
+    assert 1 - same.mean() ** 2 == pytest.approx(0.395, abs=0.001)
 
 
 def test_q25_takes_the_sorted_element_at_floor_quarter():
@@ -166,17 +180,35 @@ def test_mae_of_a_slanted_estimate_on_a_fronto_parallel_plane(camera):
     )
 
 
+def test_mae_beyond_infinity_keeps_the_toolkits_negative_depth(camera):
+    """An estimate beyond infinity everywhere: d = −2·f·b/Zf (f·b = 50/36·40 · 0.01 = 0.5556,
+    Zf = 2 m: d = −0.5556) maps by 1/(d/(f·b) + 1/Zf) to Z = −2 m. The toolkit keeps that
+    depth: a constant depth is a fronto-parallel plane whatever its sign (the normal is
+    ∝ k·k'·z²), so the angle to the GT plane is 0° everywhere; lfsynth finds no depth there
+    and scores 180°."""
+    fb = camera.focal_length_px * camera.baseline_m[0]
+    assert fb == pytest.approx(50 / 36 * 40 * 0.01)
+    est = np.full((40, 40), -2 * fb / 2.0, np.float32)
+    assert benchmark.toolkit_depth(est[:1, :1], camera)[0, 0] == pytest.approx(-2.0, rel=1e-6)
+    gt = np.full((40, 40), float(camera.disparity_from_depth(np.array(3.0))), np.float32)
+    planes = region(planes=np.ones((40, 40)))
+    assert score(est, planes, gt=gt, hci=True)["mae_planes"] == pytest.approx(0.0, abs=1e-6)
+    assert score(est, planes, gt=gt)["mae_planes"] == 180.0
+
+
 def test_fine_fattening_and_thinning_at_high_resolution():
     """Estimate 0.2 in front (low column 16) over the fine surrounding, 0.2 behind (column 17)
-    over the fine structure; both masks are high-res columns 160..179 (20 of the 100 inner)."""
+    over the fine structure; both masks are high-res columns 160..179 (20 of the 100 inner). The
+    toolkit's zoom puts low column c on the high columns o with round(o·39/399) = c: column 16
+    on 159..168, column 17 on 169..179, so 9 of the 20 are fattened and 11 thinned."""
     est = np.zeros((40, 40))
     est[:, 16] = 0.2
     est[:, 17] = -0.2
     mask = np.zeros((400, 400))
     mask[:, 160:180] = 1
     out = score(est, region(fine_surrounding=mask, fine=mask))
-    assert out["fine_fattening_0150"] == pytest.approx(50.0)
-    assert out["fine_thinning_0150"] == pytest.approx(50.0)
+    assert out["fine_fattening_0150"] == pytest.approx(45.0)
+    assert out["fine_thinning_0150"] == pytest.approx(55.0)
     assert out["resolution"]["fine_thinning_0150"] == "highres"
 
 
@@ -203,8 +235,14 @@ def test_backgammon_fattening_uses_the_gt_columns():
     est_thin = np.where(np.arange(40) < 18, -0.6, 0.0)[None, :].repeat(40, 0)
     data = region("backgammon", gt_disp=gt_high, foreground_fattening=fat, foreground_thinning=thin)
     assert score(est, data)["backgammon_fattening_0070"] == pytest.approx(50.0)
-    # thinning: halfway between GT 0 and background 0 is 0: -0.6 in columns 15..17 → 30 %
+    # thinning: halfway between GT 0 and background 0 is 0: -0.6 in low columns 0..17, which
+    # the toolkit's zoom puts on high columns 0..179 (17.5·399/39 = 179.04): 30 of 100 inner
     assert score(est_thin, data)["backgammon_thinning_0070"] == pytest.approx(30.0)
+    # a stated foreground of 5 (halfway 2.5: nothing fattened) is lfsynth's; the toolkit reads
+    # the GT's column whatever the file says
+    data.foreground_disparity = 5.0
+    assert score(est, data)["backgammon_fattening_0070"] == 0.0
+    assert score(est, data, hci=True)["backgammon_fattening_0070"] == pytest.approx(50.0)
 
 
 def test_missed_dots_by_box_and_size():
@@ -229,6 +267,8 @@ def test_missed_dots_by_box_and_size():
 
 
 def test_stripes_masks_and_dots_background():
+    """Errors of 1 px in low columns 15 and 16, which the toolkit's zoom puts on high columns
+    149..168: 19 of the mask's 100 inner columns 150..249."""
     est = np.zeros((40, 40))
     est[:, 15:17] = 1.0
     low = np.zeros((400, 400))
@@ -237,10 +277,10 @@ def test_stripes_masks_and_dots_background():
         est,
         region("stripes", low_texture=low, high_contrast=low, low_contrast=np.zeros((400, 400))),
     )
-    assert out["low_texture_0070"] == pytest.approx(20.0) == out["dark_stripes_0070"]
+    assert out["low_texture_0070"] == pytest.approx(19.0) == out["dark_stripes_0070"]
     assert math.isnan(out["bright_stripes_0070"])  # an empty mask
     background = score(est, region("dots", background=low))
-    assert background["background_mse_100"] == pytest.approx(100 * 0.2)
+    assert background["background_mse_100"] == pytest.approx(100 * 0.19)
 
 
 def test_runtime_ids():
@@ -291,10 +331,21 @@ def test_export_writes_benchmark_files_and_import_reads_them(tmp_path, benchmark
     names = {p.name for p in folder.iterdir()}
     assert {
         "gt_disp_highres.pfm",
+        "gt_depth_highres.pfm",
         "mask_planes_lowres.png",
         "mask_discontinuities_highres.png",
     } <= names
-    assert read_cfg(folder / "parameters.cfg")[1]["depth_map_scale"] == 10.0
+    cfg = read_cfg(folder / "parameters.cfg")[1]
+    assert cfg["depth_map_scale"] == 10.0
+    # the dataset's read_depth(highres=True) reads gt_depth_highres.pfm: OpenCV's PFM reader
+    # finds there the benchmark's disp2depth of the high-resolution disparity
+    import cv2
+
+    depth = cv2.imread(str(folder / "gt_depth_highres.pfm"), cv2.IMREAD_UNCHANGED)
+    disparity = cv2.imread(str(folder / "gt_disp_highres.pfm"), cv2.IMREAD_UNCHANGED)
+    q = cfg["baseline_mm"] * cfg["focal_length_mm"] * 40
+    expected = 1.0 / (1000 * cfg["sensor_size_mm"] * disparity / q + 1.0 / cfg["focus_distance_m"])
+    assert depth.shape == (400, 400) and np.allclose(depth, expected, rtol=1e-5)
     out = tmp_path / "back.h5"
     import_lightfield(folder, out, fmt="hci2016")
     assert validate(out) == []

@@ -4,6 +4,7 @@ held back, native libraries kept quiet, every distortion block of a calibration 
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -212,6 +213,68 @@ def test_a_user_estimator_that_fails_is_reported_as_its_failure(
     assert f"my_estimators:{name}: the estimator {says}" in line and not os.path.exists(
         tmp_path / "r"
     )
+
+
+USER_ESTIMATOR = """
+import json
+import numpy as np
+def sweep(views, camera, disparity_range=(-4.0, 4.0)):
+    with open("seen.json", "w") as f:
+        json.dump({"range": list(disparity_range), "views": list(views.shape)}, f)
+    return np.full(views.shape[2:4], 0.5 * sum(disparity_range), np.float32)
+"""
+
+
+@pytest.mark.parametrize("spec", ["./myest.py:sweep", "myest.py:sweep", "myest:sweep"])
+def test_a_user_estimator_is_found_by_file_or_module_name_in_the_current_folder(
+    tmp_path, plates_h5, monkeypatch, spec
+):
+    """``--estimator`` takes ``file.py:function`` and ``module:function`` from the folder the
+    command runs in (not on the import path before), and the function receives ``--range`` as
+    ``disparity_range=(min, max)`` (docs/estimators.md)."""
+    (tmp_path / "myest.py").write_text(USER_ESTIMATOR)
+    monkeypatch.chdir(tmp_path)
+    argv = ["evaluate", plates_h5, "--estimator", spec, "--range=-1:2", "-o", tmp_path / "r"]
+    assert main([str(a) for a in argv]) == 0
+    seen = json.loads((tmp_path / "seen.json").read_text())
+    assert seen["range"] == [-1.0, 2.0] and len(seen["views"]) == 5
+    metrics = json.loads(next((tmp_path / "r").rglob("metrics.json")).read_text())
+    assert metrics["scenes"], metrics.keys()
+
+
+@pytest.mark.parametrize(
+    "source, spec, says",
+    [
+        ("import no_such_package_xyz\n", "broken.py:f", "ModuleNotFoundError"),
+        ("raise ValueError('bad config')\n", "broken:f", "ValueError: bad config"),
+        ("x = 1\n", "broken.py:f", "has no 'f'"),
+        ("f = 3\n", "broken.py:f", "is not a function"),
+        (None, "missing.py:f", "no such file"),
+        (None, "myest", "expected module:function"),
+    ],
+)
+def test_a_user_estimator_that_cannot_be_imported_is_one_line(
+    tmp_path, plates_h5, capsys, monkeypatch, source, spec, says
+):
+    if source is not None:
+        (tmp_path / "broken.py").write_text(source)
+    monkeypatch.chdir(tmp_path)
+    line = _one_line(capsys, ["evaluate", plates_h5, "--estimator", spec, "-o", tmp_path / "r"])
+    assert spec in line and says in line, line
+    assert not os.path.exists(tmp_path / "r")
+
+
+def test_a_folder_of_scenes_with_a_link_or_no_scene_is_one_line(tmp_path, plates_h5, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "manifest.json").write_text("{}")
+    line = _one_line(capsys, ["evaluate", empty, "--method", "st", "-o", tmp_path / "r"])
+    assert "empty" in line and "holds no scene" in line
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    os.symlink(plates_h5, linked / "plates.h5")
+    line = _one_line(capsys, ["evaluate", linked, "--method", "st", "-o", tmp_path / "r"])
+    assert "plates.h5" in line and "link" in line and not os.path.exists(tmp_path / "r")
 
 
 def test_a_failed_command_prints_its_error_alone(tmp_path, plates_h5, capsys):

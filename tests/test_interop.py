@@ -284,3 +284,53 @@ def test_hci2016_export_of_a_generated_scene_carries_the_keys_the_toolkit_reads(
     )
     ids = read_image(tmp_path / "folder" / "objectids_highres.png")
     assert ids.shape[:2] == (int(scale * resolution[0]), int(scale * resolution[1]))
+
+
+def test_hci2016_carries_lfsynths_extra_truth_and_reads_it_back(tmp_path):
+    """A rendered mirror scene exported to an HCI folder and imported again keeps its layer 1
+    (disparity, depth, valid), material classes and edges; the files are lfsynth's own names
+    (which the toolkit does not read), and one whose size is wrong, or a material map without
+    its class names, is refused in one error naming it."""
+    import cv2
+
+    from lfsynth.synthesis.render import RenderSettings, render_lightfield
+    from lfsynth.synthesis.scene.scripts import build_scene
+
+    scene = build_scene("mirror_plane")
+    camera = scene.camera.replace(grid=(3, 3), resolution=(32, 40))
+    h5 = tmp_path / "mirror.h5"
+    render_lightfield(scene, str(h5), RenderSettings(spp=1, highres_scale=0), camera)
+    folder = tmp_path / "hci"
+    with lfsynth.open(h5) as lf:
+        export_lightfield(lf, "hci2016", folder)
+        original = {
+            "layer1": {n: lf.gt(n, layer=1) for n in ("disparity", "depth", "valid")},
+            "material": lf.gt("material"),
+            "edges": lf.gt("edges"),
+            "classes": lf.material_classes,
+        }
+    assert original["layer1"]["valid"].any() and (original["material"] == 3).any()  # mirror
+    names = {p.name for p in folder.iterdir() if p.name.startswith("lfsynth_")}
+    assert {"lfsynth_layer1_disp.pfm", "lfsynth_material.png", "lfsynth_edges.png"} <= names
+    # a third-party reader sees the layer-1 disparity as written
+    disp = cv2.imread(str(folder / "lfsynth_layer1_disp.pfm"), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(disp, original["layer1"]["disparity"], equal_nan=True)
+    back = tmp_path / "back.h5"
+    import_lightfield(folder, back, fmt="hci2016")
+    assert validate(back) == []
+    with lfsynth.open(back) as lf:
+        assert 1 in lf.layers and lf.material_classes == original["classes"]
+        for name, data in original["layer1"].items():
+            assert np.array_equal(lf.gt(name, layer=1), data, equal_nan=True), name
+        assert np.array_equal(lf.gt("material"), original["material"])
+        assert np.array_equal(lf.gt("edges"), original["edges"])
+    # refusals: a map of the wrong size (from its header), classes missing from the cfg
+    cfg = (folder / "parameters.cfg").read_text()
+    (folder / "parameters.cfg").write_text(cfg.split("[lfsynth]")[0])
+    with pytest.raises(InputError, match="lfsynth_material.png.*material_classes"):
+        import_lightfield(folder, tmp_path / "x.h5", fmt="hci2016")
+    (folder / "parameters.cfg").write_text(cfg)
+    cv2.imwrite(str(folder / "lfsynth_edges.png"), np.zeros((8, 8), np.uint8))
+    with pytest.raises(InputError, match="lfsynth_edges.png.*expected"):
+        import_lightfield(folder, tmp_path / "y.h5", fmt="hci2016")
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "y.h5").exists()

@@ -48,6 +48,25 @@ def test_comb_bars_are_as_wide_as_built_at_ten_times_the_resolution():
         assert abs(np.count_nonzero(row == names[f"bar_{i}"]) - width * ratio * 10) <= 1, f"bar_{i}"
 
 
+def test_the_comb_is_read_by_the_toolkits_columns_as_built():
+    """The benchmark toolkit takes backgammon's foreground from the high-resolution GT's column
+    ⌊14·10⌋ = 140 (low-resolution x = 13.55) and the background from column 5120 − 11 = 5109
+    (x = 510.45), in every row. At the scene's own 512 px the comb puts its foreground strip, at
+    the bars' depth, over columns 0..23 and nothing but the backdrop right of column 470, so the
+    columns read the bars' and the background's disparity."""
+    scene = build_scene("occlusion_comb")
+    camera = scene.camera
+    assert camera.resolution == (512, 512)
+    gt = RayCaster.from_scene(scene).view(camera, *camera.center_view, second_layer=False)
+    d = camera.disparity_from_depth(gt["depth"])
+    names = {n: i for i, n in scene.label_names.items()}
+    bars = np.isin(gt["labels"], [i for n, i in names.items() if n.startswith("bar_")])
+    assert (gt["labels"][:, :24] == names["foreground_strip"]).all()
+    assert (gt["labels"][:, 470:] == names["backdrop"]).all()
+    assert np.allclose(d[:, 13:15], np.median(d[bars]), atol=1e-4)
+    assert np.allclose(d[:, 510:], np.median(d[gt["labels"] == names["backdrop"]]), atol=1e-4)
+
+
 def test_comb_masks_fine_bars_thinning_and_fattening():
     scene, camera, caster, gt = caster_gt("occlusion_comb", (96, 96))
     data = region_data(caster, camera, (1, 1), gt, np.zeros((96, 96, 3), np.uint8), scene)
@@ -146,3 +165,77 @@ def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path)
         assert scores["resolution"]["missed_dots_50_0400"] == "highres"
         assert scores["missed_dots_50_0400"] == (0.0 if method == "gt" else 100.0)
         assert "background_mse_100" in scores and (out / "dots_noise_regions.png").is_file()
+
+
+def test_fine_masks_find_a_thin_pole_and_not_the_floor_at_the_image_edge():
+    """A floor that runs out of the bottom of the frame (its disparity rising to the edge) and a
+    pole 1.5 px wide standing on it: the pole is fine structure and the floor beside it its
+    surrounding, but the floor's last rows are not (an opening cut off at the image edge
+    flattens a slope there and used to mark a full-width line)."""
+    from lfsynth import CameraGrid
+    from lfsynth.synthesis.scene import Scene, materials, shapes, transform
+    from lfsynth.synthesis.scene_regions import fine_masks
+
+    camera = CameraGrid(grid=(3, 3), resolution=(48, 48), baseline_m=(0.05, 0.05))
+    scene = Scene("floor_and_pole", camera=camera)
+    scene.add(  # horizontal, 0.2 m below the cameras (OpenCV frame: y down), z 0.5 .. 20.5 m
+        "floor",
+        shapes.rectangle(20, 20),
+        materials.Diffuse(),
+        transform(translate=(0, 0.2, 10.5), rotate_deg=(90, 0, 0)),
+    )
+    pole_m = 1.5 * 2.0 / camera.focal_length_px  # 1.5 px wide at 2 m
+    scene.add(
+        "pole",
+        shapes.rectangle(pole_m, 3.0),
+        materials.Diffuse(),
+        transform(translate=(0.1, 0.2 - 1.5, 2.0), rotate_deg=(180, 0, 0)),
+    )
+    caster = RayCaster.from_scene(scene)
+    disparity, labels = highres_gt(caster, camera, 1, 1, 10)
+    names = {n: i for i, n in scene.label_names.items()}
+    floor = labels == names["floor"]
+    # rising to the edge by 0.025 px a high-resolution row: 0.375 px over the opening's half width
+    assert floor[-1].all() and np.nanmax(np.diff(disparity[-40:, 0])) > 0.02
+    masks = fine_masks(disparity, 10)
+    fine, around = masks["mask_fine"], masks["mask_fine_surrounding"]
+    pole = labels == names["pole"]
+    rows = np.flatnonzero(pole.any(axis=1))
+    upper = pole & (np.arange(pole.shape[0]) < rows[0] + 0.75 * (rows[-1] - rows[0]))[:, None]
+    assert fine[upper].mean() > 0.99  # its foot stands on the floor, less than 0.15 px before it
+    assert not (fine & floor).any()
+    assert around[floor].any() and not around[-30:].any()  # beside the pole, not along the edge
+
+
+def test_low_texture_is_read_from_the_albedo_not_from_the_noisy_light():
+    """A wall whose left half is plain grey and right half textured, lit from the right so that
+    the plain half lies in the dark: in the 8-spp render the dark half's Monte Carlo noise and
+    the light's falloff are all the "texture" there is; the albedo the masks are read from
+    (``texture_view``, a real Mitsuba render) holds the paint alone, so the plain half is low
+    texture and the textured half is not, whatever the light."""
+    from lfsynth import CameraGrid
+    from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+    from lfsynth.synthesis.render.pipeline import texture_view
+    from lfsynth.synthesis.scene import Scene, lights, materials, shapes, textures, transform
+    from lfsynth.synthesis.scene_regions import low_texture_mask
+
+    camera = CameraGrid(grid=(3, 3), resolution=(40, 48), baseline_m=(0.01, 0.01))
+    scene = Scene("half_painted", camera=camera)
+    for name, x, material in (
+        ("plain", -1.0, materials.Diffuse((0.5, 0.5, 0.5))),
+        ("painted", 1.0, materials.Diffuse(textures.noise(256, cells=24, seed=1))),
+    ):
+        scene.add(name, shapes.rectangle(2, 4), material, transform((x, 0, 3), (180, 0, 0)))
+    scene.add_light(lights.PointLight((3.0, 0.0, 1.0), (20.0, 20.0, 20.0)))
+    texture = texture_view(scene, camera, (1, 1))
+    assert texture.shape == (40, 48, 3) and texture.dtype == np.uint8
+    valid = np.ones((40, 48), bool)
+    low = low_texture_mask(texture, valid)
+    left, right = slice(3, 20), slice(28, 45)  # 4 px clear of the seam at column 24
+    assert low[5:-5, left].all() and low[5:-5, right].mean() < 0.1
+    render = MitsubaRenderer(scene, camera, spp=8).render_view(1, 1, 0)
+    from lfsynth.core.color import srgb_from_linear
+
+    lit = srgb_from_linear(render[..., :3])
+    assert lit[..., left, :].mean() < lit[..., right, :].mean()  # the plain half is the dark one
+    assert low_texture_mask(lit, valid)[5:-5, left].mean() < 0.5  # the noise reads as texture

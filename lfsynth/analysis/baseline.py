@@ -50,9 +50,11 @@ RULES = {
     "invalid_pct": Rule(absolute=0.05),
     "rel_depth_under_1pct": Rule(higher_is_better=True, absolute=0.05),
     "found_pct": Rule(higher_is_better=True, absolute=0.05),
+    "neither_pct": Rule(absolute=0.05),
 }
-#: Counts, not scores: never a regression.
-NOT_SCORED = ("pixels", "runtime", "runtime_log")
+#: Counts, settings and shares without a better direction (which layer an estimate locks onto
+#: on a mirror is the estimator's choice): never a regression.
+NOT_SCORED = ("pixels", "runtime", "runtime_log", "threshold_px", "layer0_pct", "layer1_pct")
 
 
 #: Largest metrics.json read as a baseline (a report of hundreds of scenes is a few MB).

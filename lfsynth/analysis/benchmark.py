@@ -5,7 +5,8 @@
 
 - general metrics ``mse_100``, ``badpix_0010``/``0030``/``0070``, ``q_25_100``: at low
   resolution, or for the stratified scenes backgammon, dots and stripes against the high-resolution
-  GT (``lfsynth.core.regions``) with the estimate upsampled by nearest neighbour;
+  GT (``lfsynth.core.regions``) with the estimate brought to it as the toolkit does
+  (:func:`toolkit_upsampled`);
 - region metrics, where the masks exist: ``discontinuities_0070``, ``fine_fattening_0150`` and
   ``fine_thinning_0150`` at high resolution; ``bumpiness_planes_100_0050``,
   ``bumpiness_contin_surfaces_100_0050``, ``mae_planes`` and ``mae_contin_surfaces`` at low
@@ -16,9 +17,12 @@
 - ``runtime`` (s) and ``runtime_log`` (log10 of it) when the method states its runtime.
 
 Every mask is cut by a border of 15 px at low resolution and of 15·scale px at high resolution
-(missed dots excepted, as in the benchmark). ``hci=True`` treats non-finite estimates as the
-toolkit does (NaN good and ±inf bad in BadPix-like counts, both left out of MSE, Q25, bumpiness and
-MAE); by default every non-finite estimate is a bad pixel (``lfsynth.analysis.measures``).
+(missed dots excepted, as in the benchmark), and by valid GT. ``hci=True`` computes as the
+toolkit's code does (docs/estimators.md, "The benchmark protocol"): the border alone, NaN and inf
+as its arithmetic leaves them (NaN good and ±inf bad in BadPix-like counts, non-finite errors left
+out of MSE, Q25, bumpiness and MAE), negative depths beyond infinity in MAE, backgammon's GT
+columns, and no region metrics on the stratified scenes; by default every non-finite estimate is
+a bad pixel (``lfsynth.analysis.measures``).
 """
 
 from __future__ import annotations
@@ -80,28 +84,49 @@ def depth_normals(depth: np.ndarray, sensor_over_focal: float) -> np.ndarray:
         return normal / np.linalg.norm(normal, axis=-1, keepdims=True)
 
 
-def surface_normals(disparity: np.ndarray, camera) -> np.ndarray:
-    """float64 [Y, X, 3] :func:`depth_normals` of a disparity map's depth (disparity -> depth by
-    the camera model, the benchmark's ``disp2depth``; sensor size / focal length from it)."""
+def toolkit_depth(disparity: np.ndarray, camera) -> np.ndarray:
+    """Depth (m) of a disparity map by the benchmark's ``disp2depth``, in its order of
+    operations and in the disparity's own precision (float32 stays float32):
+    ``1 / (1000 · sensor_mm · d / q + 1/Zf)``, q = baseline_mm · focal_mm · max(W, H). Kept as it
+    comes out: beyond infinity (d < −f_px·b/Zf) the depth is negative, at it infinite;
+    :meth:`CameraGrid.depth_from_disparity` gives NaN there instead."""
+    q = camera.baseline_m[0] * 1000.0 * camera.focal_length_mm * max(camera.resolution)
+    d = np.asarray(disparity)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return 1.0 / (1000.0 * camera.sensor_size_mm * d / q + 1.0 / camera.focus_distance_m)
+
+
+def surface_normals(disparity: np.ndarray, camera, hci: bool = False) -> np.ndarray:
+    """float64 [Y, X, 3] :func:`depth_normals` of a disparity map's depth (sensor size / focal
+    length from the camera model): depth by :meth:`CameraGrid.depth_from_disparity` (NaN beyond
+    infinity), or (hci) by :func:`toolkit_depth`, whose negative depths beyond infinity have
+    normals too, as in the toolkit."""
     ratio = max(camera.resolution) / camera.focal_length_px  # sensor size / focal length
+    if hci:
+        depth = toolkit_depth(disparity, camera)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = camera.depth_from_disparity(disparity.astype(np.float64))
     with np.errstate(divide="ignore", invalid="ignore"):
-        return depth_normals(camera.depth_from_disparity(disparity.astype(np.float64)), ratio)
+        return depth_normals(depth, ratio)
 
 
 def mae(est, gt, mask, camera, hci: bool = False) -> float:
     """Median angle (degrees) between the normals of the estimate's and the GT's depth
-    (:func:`surface_normals`) over ``mask``: pixels whose GT normal is undefined are left out;
-    an undefined estimate normal (a non-finite estimate in its 3×3 neighbourhood) is left out in
-    hci mode and counts as 180° otherwise."""
-    n_gt = surface_normals(gt, camera)
+    (:func:`surface_normals`) over ``mask``. lfsynth: pixels whose GT normal is undefined are
+    left out, an undefined estimate normal (a non-finite estimate, or one beyond infinity, in its
+    3×3 neighbourhood) counts as 180°. hci: as the toolkit, depths beyond infinity keep their
+    (negative) depth and normal, and pixels with a non-finite estimate or angle are left out."""
+    n_gt = surface_normals(gt, camera, hci)
     with np.errstate(invalid="ignore"):
         angle = np.degrees(
-            np.arccos(np.clip(np.sum(surface_normals(est, camera) * n_gt, axis=-1), -1.0, 1.0))
+            np.arccos(np.clip(np.sum(surface_normals(est, camera, hci) * n_gt, axis=-1), -1.0, 1.0))
         )
-    keep = mask & np.isfinite(n_gt[..., 0])
     if hci:
-        keep &= np.isfinite(est) & np.isfinite(angle)
-    values = np.where(np.isfinite(angle), angle, 180.0)[keep]
+        values = angle[mask & np.isfinite(est) & np.isfinite(angle)]
+    else:
+        keep = mask & np.isfinite(n_gt[..., 0])
+        values = np.where(np.isfinite(angle), angle, 180.0)[keep]
     return float(np.median(values)) if values.size else math.nan
 
 
@@ -150,10 +175,13 @@ def closer_than_half(est, gt, other, mask, towards_larger: bool, hci: bool = Fal
 
 def missed_dots(est, gt, boxes: np.ndarray, dots_by_size: np.ndarray, hci: bool = False) -> float:
     """Percentage of dots missed: for every box (non-zero label of ``boxes``) and every dot size
-    present (labels 1..8 of ``dots_by_size``), the dot is missed when BadPix(0.4) over its
-    pixels is >= 50 %, or when it has no pixels; no border."""
+    present (labels 1..8 of ``dots_by_size``; hci: labels 1..n for the n present, as the toolkit
+    takes them), the dot is missed when BadPix(0.4) over its pixels is >= 50 %, or when it has no
+    pixels; no border."""
     box_ids = [int(b) for b in np.unique(boxes) if b != 0]
     sizes = [int(d) for d in np.unique(dots_by_size) if d in DOT_LABELS]
+    if hci:  # the toolkit counts the labels present and takes them to be 1..n
+        sizes = list(range(1, len(sizes) + 1))
     total = len(box_ids) * len(sizes)
     if not total:
         return math.nan
@@ -171,22 +199,35 @@ def missed_dots(est, gt, boxes: np.ndarray, dots_by_size: np.ndarray, hci: bool 
     return float(100.0 * missed / total)
 
 
-class _Levels:
-    """The GT, estimate and evaluation mask (border and valid GT) at low and high resolution."""
+def toolkit_upsampled(est: np.ndarray, scale: int) -> np.ndarray:
+    """[Y, X] -> [scale·Y, scale·X] as the toolkit brings an estimate to its high-resolution GT:
+    ``scipy.ndimage.zoom(est, scale, order=0)``, which maps output index o to input index
+    round(o · (Y − 1)/(scale·Y − 1)) (the corners aligned, not each pixel repeated over its
+    block: at 512 px and scale 10 the first and last pixel of each row cover 6 columns, eight
+    others 11). A pixel's value lands up to 0.45 px away from the pixel's own area."""
+    from scipy import ndimage
 
-    def __init__(self, est, gt, valid, regions: RegionData | None, border: int):
+    return ndimage.zoom(np.asarray(est), scale, order=0) if scale > 1 else np.asarray(est)
+
+
+class _Levels:
+    """The GT, estimate and evaluation mask at low and high resolution: the estimate brought to
+    high resolution as the toolkit does it (:func:`toolkit_upsampled`); the mask is the border
+    and valid GT (lfsynth), or the border alone (hci: the toolkit has no validity mask, and a
+    NaN GT counts as its arithmetic makes it)."""
+
+    def __init__(self, est, gt, valid, regions: RegionData | None, border: int, hci: bool):
         self.regions = regions
-        self.low = (est, gt, m.border_mask(gt.shape, border) & valid & np.isfinite(gt))
+        low_base = m.border_mask(gt.shape, border)
+        self.low = (est, gt, low_base if hci else low_base & valid & np.isfinite(gt))
         self.high = None
         if regions is not None and "gt_disp" in regions.highres:
             s = regions.scale
             gt_high = regions.highres["gt_disp"]
-            valid_high = upsampled(valid, s) & np.isfinite(gt_high)
-            self.high = (
-                upsampled(est, s),
-                gt_high,
-                m.border_mask(gt_high.shape, border * s) & valid_high,
-            )
+            base = m.border_mask(gt_high.shape, border * s)
+            if not hci:
+                base &= upsampled(valid, s) & np.isfinite(gt_high)
+            self.high = (toolkit_upsampled(est, s), gt_high, base)
 
     def at(self, highres: bool):
         """(est, gt, base mask, resolution name): high resolution where asked and available."""
@@ -218,11 +259,12 @@ def scores(
     Returns ``{"<toolkit id>": value, …, "resolution": {"<id>": "lowres"|"highres"}}``; a metric
     whose masks are missing is left out, one whose mask is empty inside the border is NaN.
     """
-    levels = _Levels(np.asarray(est), gt, valid, regions, border)
+    levels = _Levels(np.asarray(est), gt, valid, regions, border, hci)
     table = _Table()
     _general(table, levels, regions, hci)
-    _region_metrics(table, levels, camera, hci)
     stratified = _STRATIFIED.get(regions.stratified if regions is not None else "")
+    if not (hci and stratified is not None):  # the toolkit scores them on its other scenes only
+        _region_metrics(table, levels, camera, hci)
     if stratified is not None:
         stratified(table, levels, regions, hci)
     out = table.values
@@ -289,20 +331,19 @@ def _region_metrics(table: _Table, levels: _Levels, camera, hci: bool) -> None:
 
 
 def _backgammon(table: _Table, levels: _Levels, regions: RegionData, hci: bool) -> None:
-    """Backgammon's fattening and thinning against the extrapolated fore- and background."""
+    """Backgammon's fattening and thinning against the extrapolated fore- and background: the GT's
+    columns ⌊14·s⌋ and width − 11 (each row its own), as the toolkit reads them, or (lfsynth
+    mode) the file's ``foreground_disparity`` / ``background_disparity`` where stated."""
     e, g, base, res = levels.at(True)
     width = g.shape[1]
     s = regions.scale if res == "highres" else 1
-    fg = (
-        regions.foreground_disparity
-        if math.isfinite(regions.foreground_disparity)
-        else g[:, int(FOREGROUND_COLUMN * s)][:, None]
-    )
-    bg = (
-        regions.background_disparity
-        if math.isfinite(regions.background_disparity)
-        else g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
-    )
+    fg = g[:, int(FOREGROUND_COLUMN * s)][:, None]
+    bg = g[:, width - BACKGROUND_COLUMN_FROM_RIGHT][:, None]
+    if not hci:  # lfsynth: the file's own fore- and background where it states them
+        if math.isfinite(regions.foreground_disparity):
+            fg = regions.foreground_disparity
+        if math.isfinite(regions.background_disparity):
+            bg = regions.background_disparity
     for name, key, other, larger in (
         ("foreground_fattening", "backgammon_fattening_0070", fg, True),
         ("foreground_thinning", "backgammon_thinning_0070", bg, False),

@@ -21,6 +21,11 @@ DISCONTINUITIES = "discontinuities"
 BUMPINESS = "bumpiness"
 REL_DEPTH_UNDER_1PCT = "rel_depth_under_1pct"
 FOUND_PCT = "found_pct"
+#: what the layer-0 estimate of mirror and glass pixels is nearest (``metrics.layer_lock``)
+LAYER_LOCK = "layer_lock"
+LOCK_LAYER0_PCT = "layer0_pct"
+LOCK_LAYER1_PCT = "layer1_pct"
+LOCK_NEITHER_PCT = "neither_pct"
 
 # ----- the toolkit's ids (lfsynth.analysis.benchmark) ----------------------------------------
 HCI_MSE = "mse_100"

@@ -3,9 +3,10 @@ Q25, the BadPix curve and bumpiness, on a mask (docs/estimators.md: the HCI 4D b
 definitions, reimplemented). :mod:`lfsynth.analysis.metrics` (lfsynth's keys) and
 :mod:`lfsynth.analysis.benchmark` (the toolkit's ids) both score with these.
 
-``hci=False`` counts NaN/inf estimates as bad pixels (BadPix, Q25); ``hci=True`` reproduces the
-toolkit's treatment (NaN counts as good in BadPix; ±inf is bad in BadPix; both are left out of
-MSE, Q25 and bumpiness).
+``hci=False`` counts NaN/inf estimates as bad pixels (BadPix, Q25); ``hci=True`` computes as the
+toolkit does, NaN and inf as IEEE arithmetic makes them (a NaN estimate or GT counts as good in
+BadPix; ±inf estimates are bad in BadPix; non-finite errors are left out of MSE, Q25 and
+bumpiness).
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ def border_mask(shape: tuple[int, int], border: int = BORDER) -> np.ndarray:
 
 
 def abs_error(est: np.ndarray, gt: np.ndarray, hci: bool) -> np.ndarray:
-    """|est - gt| with non-finite estimates as inf, but NaN kept as NaN in hci mode (the
-    toolkit counts a NaN estimate as good and an infinite one as bad)."""
+    """|est - gt| (float64). lfsynth: a non-finite estimate is an infinite error. hci: as the
+    toolkit computes it, plainly, so that a NaN on either side gives NaN (a good pixel in
+    BadPix, left out of MSE and Q25) and an infinite estimate an infinite error."""
     err = np.abs(est.astype(np.float64) - gt.astype(np.float64))
-    return np.where(np.isfinite(est), err, np.where(np.isnan(est) & hci, np.nan, np.inf))
+    return err if hci else np.where(np.isfinite(est), err, np.inf)
 
 
 def mse100(est, gt, mask, hci: bool = False) -> float:
@@ -76,18 +78,46 @@ def badpix_curve(est, gt, mask, thresholds=CURVE_THRESHOLDS, hci: bool = False) 
 def bumpiness(est, gt, mask, clip: float = BUMPINESS_CLIP, hci: bool = False) -> float:
     """100 × mean over ``mask`` of clip(‖H‖_F, 0, clip), H the Hessian of (est - gt), on the
     toolkit's scale: each derivative by a Scharr kernel over 16 (2 on a unit ramp), so
-    0.01·x² scores 100 · min(4 · 0.02, 0.05) = 5. A pixel whose 5×5 stencil holds a
-    non-finite estimate scores the clip, the worst (lfsynth), or is left out (hci mode: the
-    toolkit drops the pixels a missing estimate spreads to)."""
+    0.01·x² scores 100 · min(4 · 0.02, 0.05) = 5. lfsynth: a pixel whose 5×5 stencil holds a
+    non-finite estimate scores the clip, the worst. hci: as the toolkit computes it, est - gt
+    as it is (NaN and inf included) through ``scipy.ndimage.convolve`` (borders reflected; zero
+    weights skipped, as there), and the pixels whose clipped norm is NaN left out."""
+    if hci:
+        diff = est.astype(np.float64) - gt.astype(np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            values = np.clip(_hessian_norm(diff, _scipy_scharr), 0, clip)
+        values = values[mask & ~np.isnan(values)]
+        return float(100.0 * values.mean()) if values.size else float("nan")
     import cv2
 
     finite = np.isfinite(est)
     diff = np.where(finite, est.astype(np.float64) - gt.astype(np.float64), 0.0)
     diff = np.nan_to_num(diff, nan=0.0, posinf=0.0, neginf=0.0)  # non-finite GT: outside any mask
-    scharr = lambda a, dx, dy: cv2.Scharr(a, cv2.CV_64F, dx, dy) / 16.0  # noqa: E731
-    dx, dy = scharr(diff, 1, 0), scharr(diff, 0, 1)
-    dxx, dxy, dyx, dyy = scharr(dx, 1, 0), scharr(dx, 0, 1), scharr(dy, 1, 0), scharr(dy, 0, 1)
-    norm = np.sqrt(dxx**2 + dxy**2 + dyx**2 + dyy**2)
+    norm = _hessian_norm(diff, _cv2_scharr)
     touched = cv2.dilate((~finite).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask & ~touched if hci else mask]
+    values = np.where(touched, clip, np.clip(norm, 0, clip))[mask]
     return float(100.0 * values.mean()) if values.size else float("nan")
+
+
+#: The Scharr kernel over 16 that differentiates along rows (y); its transpose along columns.
+SCHARR_Y = np.array([[3.0, 10.0, 3.0], [0.0, 0.0, 0.0], [-3.0, -10.0, -3.0]]) / 16.0
+
+
+def _cv2_scharr(a: np.ndarray, along_x: bool) -> np.ndarray:
+    import cv2
+
+    return cv2.Scharr(a, cv2.CV_64F, int(along_x), int(not along_x)) / 16.0
+
+
+def _scipy_scharr(a: np.ndarray, along_x: bool) -> np.ndarray:
+    from scipy import ndimage
+
+    return ndimage.convolve(a, SCHARR_Y.T if along_x else SCHARR_Y, mode="reflect")
+
+
+def _hessian_norm(diff: np.ndarray, derivative) -> np.ndarray:
+    """‖H‖_F of ``diff`` [Y, X] with ``derivative(a, along_x)`` for every first derivative."""
+    dx, dy = derivative(diff, True), derivative(diff, False)
+    dxx, dxy = derivative(dx, True), derivative(dx, False)
+    dyx, dyy = derivative(dy, True), derivative(dy, False)
+    return np.sqrt(dxx**2 + dxy**2 + dyx**2 + dyy**2)

@@ -75,6 +75,76 @@ def metrics(
     return out
 
 
+#: A disparity step between 4-neighbours larger than this (px) is an edge where the file has no
+#: edge GT (:func:`disparity_edges`).
+EDGE_JUMP_PX = 0.1
+
+
+def disparity_edges(disparity: np.ndarray, jump: float = EDGE_JUMP_PX) -> np.ndarray:
+    """bool [Y, X]: both pixels of every 4-neighbour pair whose disparities differ by more than
+    ``jump`` px, or of which one has a surface and the other none: the edges of a light field
+    that stores no edge GT (an imported HCI or Stanford scene), so that its discontinuity and
+    bumpiness metrics exist as for a rendered one."""
+    hit = np.isfinite(disparity)
+    d = np.where(hit, disparity, 0.0)
+    edges = np.zeros(d.shape, bool)
+    for a, b in (
+        ((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
+        ((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+    ):
+        step = ((np.abs(d[a] - d[b]) > jump) & hit[a] & hit[b]) | (hit[a] != hit[b])
+        edges[a] |= step
+        edges[b] |= step
+    return edges
+
+
+#: An estimate within this many px of a layer's GT is locked onto it (``layer_lock``).
+LAYER_LOCK_PX = 0.15
+#: The material classes whose pixels have two layers an estimate may lock onto.
+TWO_LAYER_CLASSES = ("mirror", "glass")
+
+
+def layer_lock(
+    est: np.ndarray, gt0: np.ndarray, gt1: np.ndarray, mask: np.ndarray, threshold=LAYER_LOCK_PX
+) -> dict:
+    """Which layer a (layer-0) estimate reports where two layers meet, over ``mask`` (bool
+    [Y, X]; both GTs finite): percentages of pixels whose estimate is within ``threshold`` px
+    of layer 0 and nearer it than layer 1 (``layer0_pct``), within ``threshold`` of layer 1 and
+    nearer it (``layer1_pct``), or within it of neither (``neither_pct``: a non-finite estimate
+    too). Pixels whose two layers lie within 2·``threshold`` of each other cannot tell them
+    apart and are left out; ``pixels`` counts those scored. All values in px per view step."""
+    mask = mask & np.isfinite(gt0) & np.isfinite(gt1) & (np.abs(gt1 - gt0) > 2 * threshold)
+    e = est[mask].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        d0, d1 = np.abs(e - gt0[mask]), np.abs(e - gt1[mask])
+        on0 = (d0 <= threshold) & (d0 <= d1)
+        on1 = (d1 <= threshold) & (d1 < d0)
+    n = int(mask.sum())
+
+    def pct(flags) -> float:
+        return float(100.0 * np.count_nonzero(flags) / n) if n else float("nan")
+
+    return {
+        k.LOCK_LAYER0_PCT: pct(on0),
+        k.LOCK_LAYER1_PCT: pct(on1),
+        k.LOCK_NEITHER_PCT: pct(~(on0 | on1)),
+        k.PIXELS: n,
+        "threshold_px": float(threshold),
+    }
+
+
+def layer1_scores(est1, gt1, mask1, found) -> dict:
+    """Layer-1 metrics of a second-layer estimate (NaN where none was found) with the share of
+    ``mask1`` where one was found (``found_pct``, from ``found`` or, without it, the finite
+    estimates). A pixel without an estimate is a bad pixel in every mode: the toolkit's rule
+    that a NaN counts as good belongs to its layer-0 protocol, and here it would make an
+    estimator that finds nothing score 0 % bad."""
+    out = metrics(est1, gt1, mask1, hci=False)
+    found = np.isfinite(est1) if found is None else (found & np.isfinite(est1))
+    out[k.FOUND_PCT] = float(100.0 * found[mask1].mean()) if mask1.any() else float("nan")
+    return out
+
+
 def evaluate(
     lf, estimate, *, border: int = BORDER, hci: bool = False, runtime: float | None = None
 ) -> dict:
@@ -82,7 +152,10 @@ def evaluate(
     against an open light field's reference-view GT.
 
     Returns ``{"layer0": {"all": {...}, "by_material": {class: {...}}}, "layer1": {...},
-    "benchmark": {...}}``; layer 1 only when both the file and the estimate have it;
+    "layer_lock": {...}, "benchmark": {...}}``; ``layer1`` (:func:`layer1_scores`) only when both
+    the file and the estimate have a layer 1, ``layer_lock`` (:func:`layer_lock` of the layer-0
+    estimate on the mirror and glass pixels, ``all`` and by class) when the file has layer 1
+    and material classes;
     ``benchmark``: the HCI benchmark's protocol by its metric ids
     (:func:`lfsynth.analysis.benchmark.scores`, with the file's high-resolution GT and region
     masks where it has them, and ``runtime`` in s when given).
@@ -96,7 +169,7 @@ def evaluate(
         raise ValueError(f"estimate has shape {disparity.shape}, the GT {gt.shape}")
     names = lf.gt_names()
     valid = lf.gt("valid") if "valid" in names else np.isfinite(gt)
-    edges = lf.gt("edges") if "edges" in names else None
+    edges = lf.gt("edges") if "edges" in names else disparity_edges(lf.gt("disparity"))
     depth = lf.gt("depth") if "depth" in names else None
     base = border_mask(gt.shape, border)
     mask = base & valid & np.isfinite(gt)
@@ -110,20 +183,33 @@ def evaluate(
     out["benchmark"] = benchmark.scores(
         disparity, gt, valid, lf.camera, lf.benchmark, runtime=runtime, hci=hci, border=border
     )
-    if "material" in names:
-        material = lf.gt("material")
-        classes = lf.material_classes
+    material = lf.gt("material") if "material" in names else None
+    classes = lf.material_classes if material is not None else []
+    if material is not None:
         out["layer0"]["by_material"] = {
             classes[i]: metrics(disparity, gt, mask & (material == i), hci=hci)
             for i in np.unique(material[mask])
             if i < len(classes)
         }
-    layers = getattr(estimate, "layers", {})
-    if 1 in layers and 1 in lf.layers:
+    if 1 in lf.layers:
         gt1 = lf.gt("disparity", layer=1)
         mask1 = base & lf.gt("valid", layer=1) & np.isfinite(gt1)
-        out["layer1"] = {"all": metrics(layers[1], gt1, mask1, hci=hci)}
-        found = estimate.layer_valid.get(1)
-        if found is not None and mask1.any():
-            out["layer1"]["all"][k.FOUND_PCT] = float(100.0 * found[mask1].mean())
+        layers = getattr(estimate, "layers", {})
+        if 1 in layers:
+            found = getattr(estimate, "layer_valid", {}).get(1)
+            out["layer1"] = {"all": layer1_scores(np.asarray(layers[1]), gt1, mask1, found)}
+        if material is not None:
+            out[k.LAYER_LOCK] = _layer_locks(disparity, gt, gt1, mask & mask1, material, classes)
+    return out
+
+
+def _layer_locks(est, gt0, gt1, mask, material, classes) -> dict:
+    """``{"all": layer_lock, "<class>": layer_lock}`` over the mirror and glass pixels of
+    ``mask``, all of them and by class (classes without pixels left out)."""
+    ids = {c: i for i, c in enumerate(classes) if c in TWO_LAYER_CLASSES}
+    two = mask & np.isin(material, list(ids.values()))
+    out = {"all": layer_lock(est, gt0, gt1, two)}
+    for name, i in ids.items():
+        if (two & (material == i)).any():
+            out[name] = layer_lock(est, gt0, gt1, two & (material == i))
     return out

@@ -4,7 +4,6 @@ write the report folder (metrics JSON, one figure per scene, summary table, HTML
 from __future__ import annotations
 
 import html
-import importlib
 import json
 import math
 import os
@@ -30,7 +29,9 @@ from lfsynth.analysis.report_figures import (  # noqa: F401  (long imported from
     regions_figure,
     scene_figure,
 )
+from lfsynth.analysis.report_tables import comparison_tables, method_tables, write_tables
 from lfsynth.analysis.tvl1 import tv_l1
+from lfsynth.analysis.user_estimator import import_estimator
 from lfsynth.core.errors import InputError
 from lfsynth.core.lightfield import LightField
 from lfsynth.core.paths import inside, plain_name
@@ -52,14 +53,10 @@ SUMMARY = (
 def resolve_estimator(
     method: str | None = None, spec: str | None = None, tvl1: bool = False, **options
 ) -> tuple[str, Callable]:
-    """``(name, f(views, camera) -> Estimate)`` from a built-in name or a ``module:function``."""
+    """``(name, f(views, camera) -> Estimate)`` from a built-in name or a ``module:function`` /
+    ``path/to/file.py:function`` (:func:`lfsynth.analysis.user_estimator.import_estimator`)."""
     if spec:
-        module_name, _, attr = spec.partition(":")
-        try:
-            fn = getattr(importlib.import_module(module_name), attr)
-        except (ImportError, AttributeError, ValueError) as exc:
-            raise InputError(spec, f"cannot import the estimator ({exc})") from None
-        name = spec
+        fn, name = import_estimator(spec), spec
     else:
         if method not in ESTIMATORS:
             raise InputError(str(method), f"unknown method; known: {', '.join(ESTIMATORS)}")
@@ -202,8 +199,9 @@ def evaluate_scenes(
     hci: bool = False,
     on_scene=None,
 ) -> dict:
-    """``{"scenes": {name: {"file", "gt_digest", "metrics", "seconds"}}}`` for every GT file or
-    folder (a folder is imported first; a second file of one scene is named ``scene (file)``;
+    """``{"scenes": {name: {"file", "category", "gt_digest", "metrics", "seconds"}}}`` for every GT
+    file or folder (a folder is imported first; ``name``: :func:`scene_name`, a second file of
+    one name ``name (its folder)``; ``category``: the light field's, "" when it has none;
     ``gt_digest``: :func:`.baseline.gt_digest`; ``seconds``: the estimator's runtime, or the
     one a submission states, None when it states none); a capture with registered ground truth
     (``lfsynth groundtruth register``) also gets ``accuracy_completeness``: ETH3D's accuracy,
@@ -217,18 +215,14 @@ def evaluate_scenes(
         ):
             if "disparity" not in lf.gt_names():
                 raise InputError(path, "has no ground-truth disparity to score against")
-            scene = (
-                plain_name(lf.scene, path, "scene name")
-                if lf.scene
-                else os.path.splitext(os.path.basename(path))[0]
-            )
+            scene = plain_name(scene_name(path), path, "scene name")  # as the file is named
             name = (
                 scene
                 if scene not in out["scenes"]
-                else f"{scene} ({os.path.basename(os.path.normpath(path))})"
-            )  # two files of one scene
+                else f"{scene} ({os.path.basename(os.path.dirname(os.path.abspath(path)))})"
+            )  # two files of one name in different folders
             if predictions is not None:  # the runtime the submission states, not the reading
-                estimate, seconds = read_submission(predictions, scene, path)
+                estimate, seconds = read_submission(predictions, lf.scene or scene, path)
             else:
                 views, camera = load(lf)
                 t = time.perf_counter()
@@ -240,6 +234,7 @@ def evaluate_scenes(
                 raise InputError(path, str(exc)) from None
             out["scenes"][name] = {
                 "file": os.path.abspath(path),
+                "category": lf.category or "",
                 "gt_digest": gt_digest(lf),
                 "metrics": scores,
                 "seconds": None if seconds is None else round(seconds, 3),
@@ -249,6 +244,12 @@ def evaluate_scenes(
             if on_scene is not None:
                 on_scene(name, lf, estimate, scores)
     return out
+
+
+def scene_name(path: str) -> str:
+    """A scene's name in a report: its file's name without ``.h5``, or its folder's name."""
+    base = os.path.basename(os.path.normpath(path))
+    return base[:-3] if base.lower().endswith(".h5") and not os.path.isdir(path) else base
 
 
 def _as_lightfield(path: str, tmp: str) -> str:
@@ -321,6 +322,7 @@ _PAGE_SCRIPT = (
 _GENERAL = (k.PIXELS, k.MSE100, k.badpix_key(0.07), k.badpix_key(0.03), k.Q25)
 DETAIL = (*_GENERAL, k.INVALID_PCT)
 LAYER1 = (*_GENERAL, k.FOUND_PCT)
+LAYER_LOCK = (k.LOCK_LAYER0_PCT, k.LOCK_LAYER1_PCT, k.LOCK_NEITHER_PCT, k.PIXELS)
 
 
 def write_report(
@@ -349,11 +351,8 @@ def write_report(
     }
     with open(paths["metrics"], "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1, sort_keys=True, default=float)
-    summary = {
-        scene: {**entry["metrics"]["layer0"]["all"], "seconds": entry["seconds"]}
-        for scene, entry in report["scenes"].items()
-    }
-    table, lines = _table(summary, (*SUMMARY, "seconds"))
+    table, lines, files = write_tables(out_dir, method_tables(report))
+    paths.update({f"table {name}": path for name, path in files.items()})
     sections = []
     for scene, entry in report["scenes"].items():
         part, md = _scene_section(out_dir, scene, entry["metrics"])
@@ -365,7 +364,7 @@ def write_report(
         f.write(f"# {method}\n\n" + "\n".join(lines) + "\n")
     regress = "".join(f"<li>{html.escape(p)}</li>" for p in problems or [])
     body = (
-        f"<h1>{html.escape(method)}</h1>{table}{eth3d}"
+        f"<h1>{html.escape(method)}</h1><h2>Tables</h2>{table}{eth3d}"
         + (f"<h2>Regressions</h2><ul>{regress}</ul>" if problems else "")
         + "".join(sections)
     )
@@ -408,6 +407,12 @@ def _scene_section(out_dir: str, scene: str, scores: dict) -> tuple[str, list[st
         html_table, md = _table({"all pixels": scores["layer1"]["all"]}, LAYER1)
         part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
         lines += ["", "Layer 1:", "", *md]
+    if scores.get(k.LAYER_LOCK, {}).get("all", {}).get(k.PIXELS):
+        html_table, md = _table(scores[k.LAYER_LOCK], LAYER_LOCK)
+        threshold = scores[k.LAYER_LOCK]["all"]["threshold_px"]
+        title = f"layer lock of the estimate on mirrors and glass (within {threshold:g} px)"
+        part += [f"<h3>{html.escape(title)}</h3>", html_table]
+        lines += ["", f"Layer lock (mirror and glass pixels, within {threshold:g} px):", "", *md]
     return "".join(part), lines
 
 
@@ -466,10 +471,15 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
         f'<li><a href="{html.escape(link)}">{html.escape(name)}</a></li>'
         for name, (_, link) in reports.items()
     )
+    tables, table_lines, files = write_tables(
+        out_dir, comparison_tables({name: r for name, (r, _) in reports.items()})
+    )
+    paths.update({f"table {name}": path for name, path in files.items()})
     sections, lines = (
         [],
         [f"# {len(reports)} methods compared", ""]
-        + [f"- {name}: {link}" for name, (_, link) in reports.items()],
+        + [f"- {name}: {link}" for name, (_, link) in reports.items()]
+        + table_lines,
     )
     for scene in scenes:
         rows = {
@@ -494,7 +504,10 @@ def write_comparison(out_dir: str, reports: dict[str, tuple[dict, str]]) -> dict
         lines += ["", f"## {scene}", "", *md]
     with open(paths["summary"], "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
-    body = f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul>" + "".join(sections)
+    body = (
+        f"<h1>{len(reports)} methods compared</h1><ul>{links}</ul><h2>Tables</h2>{tables}"
+        "<h2>Per scene</h2>" + "".join(sections)
+    )
     with open(paths["html"], "w", encoding="utf-8") as f:
         f.write(_page("lfsynth evaluate: methods compared", body))
     return paths

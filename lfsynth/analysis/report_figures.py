@@ -19,9 +19,13 @@ def _pyplot():
     return plt
 
 
-def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07) -> None:
-    """centre view, GT disparity, estimate, error map coloured by BadPix(threshold)."""
+def scene_figure(
+    path: str, lf, estimate, scores: dict, threshold: float = 0.07, border: int = 15
+) -> None:
+    """centre view, GT disparity, estimate, error map coloured by BadPix(threshold), the
+    evaluation border (``border`` px, left out of every metric) drawn on the error map."""
     plt = _pyplot()
+    from matplotlib.patches import Rectangle
 
     gt = lf.gt("disparity")
     est = (
@@ -32,12 +36,12 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     finite = gt[np.isfinite(gt)]
     lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
     err = est - gt
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), dpi=90)
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.6), dpi=90)
     axes[0].imshow(lf.center)
     axes[0].set_title("centre view")
     for ax, data, title in (
         (axes[1], gt, "GT disparity [px]"),
-        (axes[2], est, f"estimate ({estimate.method})"),
+        (axes[2], est, f"estimate\n{estimate.method}"),
     ):
         shown = ax.imshow(data, cmap="viridis", vmin=lo, vmax=hi)
         ax.set_title(title)
@@ -48,10 +52,24 @@ def scene_figure(path: str, lf, estimate, scores: dict, threshold: float = 0.07)
     overlay = np.zeros(gt.shape + (4,))
     overlay[bad] = (0, 0, 0, 0.35)
     axes[3].imshow(overlay)
+    Y, X = gt.shape
+    if 2 * border < min(Y, X):
+        axes[3].add_patch(
+            Rectangle(
+                (border - 0.5, border - 0.5),
+                X - 2 * border,
+                Y - 2 * border,
+                fill=False,
+                edgecolor="black",
+                linestyle="--",
+                linewidth=1.0,
+            )
+        )
     m = scores["layer0"]["all"]
     axes[3].set_title(
-        f"error (shaded: > {threshold} px)  BadPix {m[k.badpix_key(0.07)]:.1f}%  MSE×100 "
-        f"{m[k.MSE100]:.3g}"
+        f"error, shaded > {threshold} px; {border} px border dashed\n"
+        f"BadPix {m[k.badpix_key(0.07)]:.1f}%, MSE×100 {m[k.MSE100]:.3g}",
+        fontsize="medium",
     )
     fig.colorbar(shown, ax=axes[3], fraction=0.046)
     for ax in axes:

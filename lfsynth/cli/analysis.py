@@ -27,6 +27,7 @@ from lfsynth.core.h5write import h5_output
 from lfsynth.core.lightfield import LightField
 from lfsynth.core.outputs import atomic_output, check_output
 from lfsynth.core.pfm import write_pfm
+from lfsynth.interop import detect_format
 
 
 def _estimator_options(args, method: str | None = None) -> dict:
@@ -98,8 +99,69 @@ def cmd_estimate(args) -> int:
     return EXIT_OK
 
 
+def scene_inputs(paths: list[str]) -> list[str]:
+    """The scenes ``evaluate`` is given: each file or scene folder as it is; a folder that is not a
+    scene (no format :func:`lfsynth.interop.detect_format` knows) stands for the scenes in it, its
+    ``.h5`` light fields and scene folders, and those of its folders that are not scenes (a
+    dataset folder, an HCI category folder, an HCI export with its split folders), in name
+    order. Anything else in such a folder (a manifest, previews) is passed over.
+
+    Raises:
+        InputError: a link in such a folder (links are not followed), or a folder with no
+            scene in it.
+    """
+    out = []
+    for path in paths:
+        out += [path] if _is_scene(path) else _scenes_in(path, depth=2)
+    return out
+
+
+def _is_scene(path: str) -> bool:
+    if not os.path.isdir(path):
+        return True
+    try:
+        detect_format(path)
+    except InputError:
+        return False
+    return True
+
+
+def _scenes_in(folder: str, depth: int) -> list[str]:
+    found = []
+    for name in sorted(os.listdir(folder)):
+        path = os.path.join(folder, name)
+        if os.path.islink(path):
+            raise InputError(path, "is a link in a folder of scenes (links are not followed)")
+        if os.path.isdir(path):
+            if _is_scene(path):
+                found.append(path)
+            elif depth > 1:
+                found += _scenes_in(path, depth - 1) if _holds_scenes(path) else []
+        elif name.lower().endswith(".h5"):
+            found.append(path)
+    if not found and depth == 2:
+        raise InputError(
+            folder,
+            "holds no scene (.h5 light fields or scene folders, such as HCI 2016 folders with "
+            "parameters.cfg)",
+        )
+    return found
+
+
+def _holds_scenes(folder: str) -> bool:
+    """Whether a folder directly holds a light field or a scene folder."""
+    for name in os.listdir(folder):
+        path = os.path.join(folder, name)
+        if os.path.islink(path):
+            continue
+        if (os.path.isdir(path) and _is_scene(path)) or name.lower().endswith(".h5"):
+            return True
+    return False
+
+
 def cmd_evaluate(args) -> int:
     check_number("--tolerance", args.tolerance, minimum=0)
+    args.files = scene_inputs(args.files)
     runs = _evaluation_runs(args)
     baseline = None
     if args.baseline:
@@ -259,7 +321,7 @@ def add_evaluate_parser(sub) -> None:
         nargs="+",
         help="GT light fields (.h5), or folders of another format (an HCI 2016 scene with its "
         "gt_disp_highres.pfm and mask_*.png is scored by the benchmark's protocol), imported "
-        "first",
+        "first; a folder of such scenes (a dataset, an HCI category folder) stands for them all",
     )
     p.add_argument(
         "--method",
@@ -270,8 +332,9 @@ def add_evaluate_parser(sub) -> None:
     p.add_argument(
         "--estimator",
         action="append",
-        help="module:function taking (views, camera) and returning an Estimate or a disparity "
-        "array (repeatable)",
+        help="module:function (the current folder on the import path) or path/to/file.py:function, "
+        "called as function(views, camera, disparity_range=(MIN, MAX) with --range) and "
+        "returning an Estimate or a disparity array (repeatable)",
     )
     p.add_argument(
         "--predictions",
@@ -279,7 +342,11 @@ def add_evaluate_parser(sub) -> None:
         help="a .pfm or a submission folder (disp_maps/, runtimes/; repeatable)",
     )
     p.add_argument("--tvl1", action="store_true")
-    p.add_argument("--range", help="disparity search range MIN:MAX for st-refocus and stereo")
+    p.add_argument(
+        "--range",
+        help="disparity search range MIN:MAX for st-refocus, stereo and --estimator functions "
+        "(their keyword disparity_range=(MIN, MAX))",
+    )
     p.add_argument("--baseline", help="metrics.json of an earlier run to compare with")
     p.add_argument(
         "--tolerance",
@@ -288,7 +355,12 @@ def add_evaluate_parser(sub) -> None:
         help="relative worsening allowed for every metric (default: each metric's own tolerance, "
         "docs/estimators.md)",
     )
-    p.add_argument("--hci", action="store_true", help="HCI toolkit treatment of NaN estimates")
+    p.add_argument(
+        "--hci",
+        action="store_true",
+        help="score as the HCI toolkit's code does: its masks, NaN and inf as its arithmetic "
+        "leaves them, negative depths beyond infinity (docs/estimators.md)",
+    )
     p.add_argument(
         "--overwrite",
         action="store_true",

@@ -42,6 +42,23 @@ STRATIFIED = ("backgammon", "dots", "pyramids", "stripes")
 GENERAL_HIGHRES = ("backgammon", "dots", "stripes")
 #: Masks that hold labels rather than 0/1.
 LABEL_MASKS = ("mask_boxes", "mask_dots_by_size", "mask_vertical_bins")
+#: The masks the benchmark toolkit reads for each stratified scene, at the resolution it scores
+#: them at (it skips the whole scene when one is missing).
+TOOLKIT_MASKS = {
+    "backgammon": {"mask_foreground_fattening": "highres", "mask_foreground_thinning": "highres"},
+    "dots": {"mask_background": "highres", "mask_boxes": "highres", "mask_dots_by_size": "highres"},
+    "pyramids": {
+        "mask_plane": "lowres",
+        "mask_sphere_in": "lowres",
+        "mask_sphere_out": "lowres",
+        "mask_pyramids": "lowres",
+    },
+    "stripes": {
+        "mask_low_texture": "highres",
+        "mask_high_contrast": "highres",
+        "mask_low_contrast": "highres",
+    },
+}
 RESOLUTIONS = ("lowres", "highres")
 
 
@@ -114,9 +131,9 @@ class RegionData:
 
 
 def upsampled(image: np.ndarray, scale: int) -> np.ndarray:
-    """[Y, X] -> [scale·Y, scale·X] by nearest neighbour, corner-aligned (each pixel repeated
-    over its block; ``scipy.ndimage.zoom(order=0)`` on integer factors, as the benchmark's
-    toolkit resizes)."""
+    """[Y, X] -> [scale·Y, scale·X], each pixel repeated over its block (a mask brought to the
+    other resolution; the benchmark toolkit brings an estimate to high resolution otherwise:
+    :func:`lfsynth.analysis.benchmark.toolkit_upsampled`)."""
     from scipy import ndimage
 
     return (
@@ -300,10 +317,23 @@ def _stem_of(name: str) -> tuple[str, str] | None:
 
 
 def write_hci_folder(data: RegionData, folder: Path) -> list[str]:
-    """Write the benchmark's file names into ``folder`` (being built); the names written."""
+    """Write the benchmark's file names into ``folder`` (being built); the names written. A
+    stratified scene also gets every mask the toolkit reads for it (:data:`TOOLKIT_MASKS`) at
+    the resolution it reads it: taken from the other resolution where only that one is stored,
+    empty where the scene has none (an analogue without spheres has an empty
+    ``mask_sphere_in``), so that the toolkit scores the folder rather than skipping it."""
     names = []
+    arrays = {resolution: dict(getattr(data, resolution)) for resolution in RESOLUTIONS}
+    for stem, resolution in TOOLKIT_MASKS.get(data.stratified, {}).items():
+        if stem not in arrays[resolution]:
+            found = data.mask(stem, resolution == "highres")
+            arrays[resolution][stem] = (
+                np.zeros(data.shape_at(resolution == "highres"), np.uint8)
+                if found is None
+                else np.asarray(found, np.uint8)
+            )
     for resolution in RESOLUTIONS:
-        for stem, array in getattr(data, resolution).items():
+        for stem, array in arrays[resolution].items():
             if stem == "gt_disp":
                 name = f"gt_disp_{resolution}.pfm"
                 write_pfm(folder / name, np.asarray(array, np.float32))

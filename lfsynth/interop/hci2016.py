@@ -6,7 +6,10 @@ view), ``gt_disp_lowres_CamNNN.pfm`` / ``gt_depth_lowres_CamNNN.pfm`` (every vie
 ``valid_mask.png`` and ``objectids_highres.png`` (centre view; the high-resolution ids are
 ``depth_map_scale`` times the image size and are sampled at the low-resolution pixel centres),
 and the benchmark's evaluation data ``gt_disp_highres.pfm``, ``mask_<name>_lowres.png`` and
-``mask_<name>_highres.png`` (kept as they are in ``/benchmark``, :mod:`lfsynth.core.regions`).
+``mask_<name>_highres.png`` (kept as they are in ``/benchmark``, :mod:`lfsynth.core.regions`),
+with ``gt_depth_highres.pfm`` (the high-resolution disparity's depth) on export, and lfsynth's
+additions for the reference view (layer 1, material classes, edges:
+:mod:`lfsynth.interop.hci2016_extras`).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from lfsynth.core.paths import check_links
 from lfsynth.core.pfm import read_pfm, write_pfm
 from lfsynth.core.schema import GZIP_LEVEL
 from lfsynth.interop.formats import Format, imported_provenance
+from lfsynth.interop.hci2016_extras import read_extras, write_extras
 
 CFG_NAME = "parameters.cfg"
 #: Largest parameters.cfg read (the benchmark's own are under 1 KB).
@@ -158,6 +162,9 @@ def import_hci2016(
     camera = _camera_of(folder, values)
     names = _check_views(folder, camera)
     gt = _read_gt(folder, camera)
+    extras = read_extras(folder, camera.resolution, raw)
+    gt["reference"].update(extras["reference"])
+    gt["reference_names"] += list(extras["reference"])
     per_view = gt.pop("per_view")
     cfg_meta = raw.get("meta", {})
     scene = cfg_meta.get("scene", folder.name)
@@ -179,9 +186,12 @@ def import_hci2016(
         meta=meta,
         label_names=gt.get("label_names"),
         compression=compression,
+        reference_layers=list(extras["layers"]),
+        layer_extras=_layer_extras(extras["layers"]),
+        **({"material_classes": extras["material_classes"]} if extras["material_classes"] else {}),
     ) as writer:
         if writer.reference_pending:
-            writer.write_reference_gt(**gt["reference"])
+            writer.write_reference_gt(layers=extras["layers"], **gt["reference"])
         for v, h in writer.pending():
             path = folder / names[v * camera.H + h]
             image = first if (v, h) == (0, 0) else read_image(path)
@@ -192,6 +202,11 @@ def import_hci2016(
         if benchmark is not None:
             writer.write_benchmark(benchmark)
     return job.out
+
+
+def _layer_extras(layers: dict) -> tuple[str, ...]:
+    """The optional layer datasets (``disparity_vertical``) the folder's layer 1 has."""
+    return tuple(n for n in ("disparity_vertical",) if any(n in data for data in layers.values()))
 
 
 def _camera_of(folder: Path, values: dict[str, float]) -> CameraGrid:
@@ -480,7 +495,7 @@ def export_hci2016(
     except ValueError as exc:
         raise InputError(lf.path, f"cannot be written as HCI 2016: {exc}") from None
     with atomic_output(dst, overwrite=overwrite, kind="hci2016", inputs=[lf.path]) as tmp:
-        _write_folder(lf, tmp, cfg, on_view)
+        _write_folder(lf, tmp, write_extras(lf, tmp, cfg), on_view)
     return os.fspath(dst)
 
 
@@ -508,6 +523,9 @@ def _write_folder(lf: LightField, tmp: Path, cfg: str, on_view) -> None:
             write_image(tmp / "valid_mask.png", valid.astype(np.uint8) * 255)
     if lf.benchmark is not None:
         regions.write_hci_folder(lf.benchmark, tmp)
+        if "gt_disp" in lf.benchmark.highres:  # what the dataset's read_depth(highres=True) reads
+            depth = camera.depth_from_disparity(lf.benchmark.highres["gt_disp"].astype(np.float64))
+            write_pfm(tmp / "gt_depth_highres.pfm", depth.astype(np.float32))
     if "labels" in names:  # at the cfg's depth_map_scale (each id repeated over its high-res block)
         labels = lf.gt("labels", *ref)
         k = _ids_scale(cfg)

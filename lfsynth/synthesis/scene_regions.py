@@ -151,7 +151,12 @@ def fine_masks(disparity: np.ndarray, scale: int) -> dict[str, np.ndarray]:
     floor = float(np.nanmin(disparity)) - 1.0  # no surface: farther than everything
     d = np.where(hit, disparity, floor).astype(np.float32)
     size = FINE_WIDTH_PX * scale + 1
-    opened = cv2.morphologyEx(d, cv2.MORPH_OPEN, np.ones((size, size), np.uint8))
+    # a slope reaching the image's edge continues beyond it (odd reflection): cut off there, the
+    # opening would flatten the slope's last kernel width and call it a thin structure
+    pad = size
+    padded = np.pad(d, pad, mode="reflect", reflect_type="odd")
+    kernel = np.ones((size, size), np.uint8)
+    opened = cv2.morphologyEx(padded, cv2.MORPH_OPEN, kernel)[pad:-pad, pad:-pad]
     fine = hit & (d - opened > FINE_PX)
     surrounding = _dilate_square(fine, FINE_SURROUNDING_PX * scale) & ~fine & hit
     return {"mask_fine": fine, "mask_fine_surrounding": surrounding}

@@ -512,6 +512,14 @@ class MitsubaRenderer:
             out.append({"albedo": image[..., 3:6], "normal": image[..., 6:9]})
         return out
 
+    def render_albedo(self, v: int, h: int, spp: int = 16) -> np.ndarray:
+        """float32 [Y, X, 3] linear albedo of view ``(v, h)``: :meth:`render_guides`' albedo
+        (made available here when the renderer was made without guides), seed 0."""
+        if self._guide_integrator is None:
+            mitsuba_guides.install_plugin()
+            self._guide_integrator = self._mi.load_dict({"type": "lfsynth_guides"})
+        return self.render_guides([(v, h)], 0, spp)[0]["albedo"]
+
     def render_camera(self, camera: CameraGrid, v: int, h: int, seed: int) -> np.ndarray:
         """Like :meth:`render_view` for view (v, h) of another camera grid (same scene)."""
         return self._render(sensor_dict(camera, v, h, self.spp, self.sampler), self.spp, seed)

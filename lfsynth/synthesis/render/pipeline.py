@@ -353,6 +353,7 @@ def render_lightfield(
     seeds = view_seeds(settings.seed, camera)
     render_meta = {"settings": asdict(settings), "view_seeds": seeds.tolist()}
     renderer = make_renderer(scene, camera, settings) if executor is None else None
+    texture = None  # the reference view's albedo, for the low-texture masks
     with _open_writer(job, scene, camera, settings, render_meta) as writer:
         job.provenance["views_rendered"] = 0
         views = _ViewWriter(scene, camera, settings, job, caster, writer, seeds, on_view)
@@ -363,6 +364,9 @@ def render_lightfield(
             try:
                 _render_here(renderer, views)
                 render_meta["renderer"] = renderer.versions()
+                if settings.highres_scale:
+                    with job.timed("benchmark_gt"):
+                        texture = texture_view(scene, camera, writer.reference_view, renderer)
             finally:
                 renderer.close()
         render_meta["view_seeds"] = seeds.tolist()
@@ -371,7 +375,9 @@ def render_lightfield(
                 render_meta["cross_view"] = cross_view_pass(writer, camera, scene)
         if settings.highres_scale:
             with job.timed("benchmark_gt"):
-                write_region_data(writer, caster, camera, scene, settings.highres_scale)
+                if texture is None:
+                    texture = texture_view(scene, camera, writer.reference_view)
+                write_region_data(writer, caster, camera, scene, settings.highres_scale, texture)
         if registered_backend(settings.backend).capabilities.depth_pass:
             render_meta["z_pass_disagreements"] = views.z_pass_report(output)
         writer.set_meta("render", render_meta)
@@ -550,18 +556,33 @@ class _ViewWriter:
 
 
 def write_region_data(
-    writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int
+    writer, caster: RayCaster, camera: CameraGrid, scene: Scene, scale: int, texture: np.ndarray
 ) -> None:
     """``/benchmark`` of the reference view (:func:`lfsynth.synthesis.scene_regions.region_data`)
-    from its ground truth and image as written."""
+    from its ground truth as written and its ``texture`` (:func:`texture_view`)."""
     v, h = writer.reference_view
     gt = {
         name: writer.read_gt(name, v, h)
         for name in ("valid", "edges", "normals", "labels", "material")
     }
-    writer.write_benchmark(
-        region_data(caster, camera, (v, h), gt, writer.read_view(v, h), scene, scale)
-    )
+    writer.write_benchmark(region_data(caster, camera, (v, h), gt, texture, scene, scale))
+
+
+def texture_view(scene: Scene, camera: CameraGrid, view: tuple[int, int], renderer=None):
+    """uint8 [Y, X, 3]: the albedo of ``view`` (16 guide paths a pixel, seen through mirrors
+    and glass; sRGB-encoded), a noise-free image of the scene's textures for the low-texture
+    masks. Rendered by Mitsuba whatever the job's backend: by ``renderer`` when it is the
+    job's Mitsuba renderer, else by one made for it."""
+    from lfsynth.synthesis.render.mitsuba import MitsubaRenderer
+
+    own = not isinstance(renderer, MitsubaRenderer)
+    mitsuba = MitsubaRenderer(scene, camera) if own else renderer
+    try:
+        albedo = mitsuba.render_albedo(*view)
+    finally:
+        if own:
+            mitsuba.close()
+    return srgb_from_linear(albedo)
 
 
 def _render_values(rendered: ViewImage, settings: RenderSettings) -> dict:
