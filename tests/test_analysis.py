@@ -328,7 +328,7 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
     write_pfm(submission / "disp_maps" / f"{scene}_layer1.pfm", found)
     (submission / "runtimes" / f"{scene}.txt").write_text("12.5\n")
     report = evaluate_scenes([str(two_layer)], predictions=str(submission))
-    entry = report["scenes"][scene]
+    entry = report["scenes"]["two_layer"]  # the report names the scene by its file
     assert entry["seconds"] == 12.5 and entry["metrics"]["layer0"]["all"]["mse100"] == 0.0
     layer1_metrics = entry["metrics"]["layer1"]["all"]
     assert layer1_metrics["found_pct"] == pytest.approx(50.0, abs=2.0) and layer1_metrics[
@@ -340,7 +340,9 @@ def test_a_submission_in_the_benchmark_layout_with_runtime_and_layer1(scene_h5, 
     assert caught.value.path.endswith(f"runtimes/{scene}.txt")
     (submission / "runtimes" / f"{scene}.txt").unlink()
     assert (
-        evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"][scene]["seconds"]
+        evaluate_scenes([str(two_layer)], predictions=str(submission))["scenes"]["two_layer"][
+            "seconds"
+        ]
         is None
     )
 

@@ -4,6 +4,7 @@ directions, what a baseline records, per-metric tolerances and seeded repeats.""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
 import h5py
@@ -128,7 +129,8 @@ def test_a_baseline_records_its_ground_truth_and_a_changed_one_fails(scene_h5, t
         and info["runtime_s"][scene] == entry["seconds"]
     )
     assert regressions(evaluate_scenes([scene_h5], st), baseline) == []
-    changed = tmp_path / "changed.h5"
+    changed = tmp_path / "changed" / os.path.basename(scene_h5)  # the same scene, re-rendered
+    changed.parent.mkdir()
     shutil.copy(scene_h5, changed)
     with h5py.File(changed, "r+") as f:
         f["gt/disparity"][...] = f["gt/disparity"][...] + np.float32(1e-3)
@@ -222,3 +224,21 @@ def test_a_missing_baseline_fails_unless_asked_to_write_it_and_always_in_ci(
     result = pytester.runpytest_subprocess("-p", "no:dash")
     result.assert_outcomes(passed=2, failed=1)
     result.stdout.fnmatch_lines(["*estimator regressed against base.json*"])
+
+
+def test_a_baseline_that_named_its_scene_otherwise_is_matched_by_the_gt_digest():
+    """A baseline of lfsynth 0.1 named scenes by their scripts (``plates``); a report now names
+    them by their files. The scene with the baseline's GT digest is that scene; another digest is
+    not, and is reported missing."""
+    baseline = _report(layer0={"all": {"mse100": 1.0}})
+    baseline["scenes"]["plates"]["gt_digest"] = "abc"
+    renamed = {"scenes": {"plates_file": {**baseline["scenes"]["plates"]}}}
+    assert regressions(renamed, baseline) == []
+    worse = json.loads(json.dumps(renamed))
+    worse["scenes"]["plates_file"]["metrics"]["layer0"]["all"]["mse100"] = 2.0
+    assert regressions(worse, baseline) == [
+        "plates: layer0.all.mse100 1 -> 2 (lower is better, 0.02 allowed)"
+    ]
+    other = json.loads(json.dumps(renamed))
+    other["scenes"]["plates_file"]["gt_digest"] = "def"
+    assert regressions(other, baseline) == ["plates: missing from this run"]

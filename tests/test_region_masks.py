@@ -159,12 +159,12 @@ def test_rendered_dots_export_and_evaluate_with_the_benchmark_protocol(tmp_path)
         assert (
             main(["evaluate", str(folder), "--predictions", str(submission), "-o", str(out)]) == 0
         )
-        scores = json.loads((out / "metrics.json").read_text())["scenes"]["dots_noise"]["metrics"][
+        scores = json.loads((out / "metrics.json").read_text())["scenes"]["dots_hci"]["metrics"][
             "benchmark"
         ]
         assert scores["resolution"]["missed_dots_50_0400"] == "highres"
         assert scores["missed_dots_50_0400"] == (0.0 if method == "gt" else 100.0)
-        assert "background_mse_100" in scores and (out / "dots_noise_regions.png").is_file()
+        assert "background_mse_100" in scores and (out / "dots_hci_regions.png").is_file()
 
 
 def test_fine_masks_find_a_thin_pole_and_not_the_floor_at_the_image_edge():

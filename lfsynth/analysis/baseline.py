@@ -163,6 +163,24 @@ def with_baseline_info(
     return {**report, "baseline": info}
 
 
+def _named_as_in(report: dict, baseline: dict) -> dict:
+    """``report`` with each scene the baseline names otherwise taken under the baseline's name:
+    a baseline scene missing from the run, and one run scene the baseline lacks with the same GT
+    digest (a baseline of lfsynth 0.1, whose reports named scenes by their scripts rather than
+    their files)."""
+    unmatched = {
+        e["gt_digest"]: name
+        for name, e in report["scenes"].items()
+        if name not in baseline["scenes"] and e.get("gt_digest")
+    }
+    scenes = dict(report["scenes"])
+    for name, entry in baseline["scenes"].items():
+        found = unmatched.pop(entry.get("gt_digest") or "", None)
+        if name not in scenes and found is not None:
+            scenes[name] = scenes.pop(found)
+    return {**report, "scenes": scenes}
+
+
 def regressions(report: dict, baseline: dict, tolerance: float | dict | None = None) -> list[str]:
     """Every way ``report`` falls short of ``baseline``, one line each (see the module docstring).
 
@@ -170,6 +188,7 @@ def regressions(report: dict, baseline: dict, tolerance: float | dict | None = N
         tolerance: ``None``: each metric's :data:`RULES`; a number: that relative tolerance for
             every metric (the absolute floors stay); a dict: metric name -> relative tolerance.
     """
+    report = _named_as_in(report, baseline)
     now, before = flat_metrics(report), flat_metrics(baseline)
     info = baseline.get("baseline", {})
     spread = info.get("spread", {})

@@ -216,13 +216,15 @@ def evaluate_scenes(
             if "disparity" not in lf.gt_names():
                 raise InputError(path, "has no ground-truth disparity to score against")
             scene = plain_name(scene_name(path), path, "scene name")  # as the file is named
+            # the scene name the file states: a submission's file name, so a plain name too
+            stated = plain_name(lf.scene, path, "scene name") if lf.scene else scene
             name = (
                 scene
                 if scene not in out["scenes"]
                 else f"{scene} ({os.path.basename(os.path.dirname(os.path.abspath(path)))})"
             )  # two files of one name in different folders
             if predictions is not None:  # the runtime the submission states, not the reading
-                estimate, seconds = read_submission(predictions, lf.scene or scene, path)
+                estimate, seconds = read_submission(predictions, stated, path)
             else:
                 views, camera = load(lf)
                 t = time.perf_counter()
