@@ -29,7 +29,13 @@ from lfsynth.analysis.report_figures import (  # noqa: F401  (long imported from
     regions_figure,
     scene_figure,
 )
-from lfsynth.analysis.report_tables import comparison_tables, method_tables, write_tables
+from lfsynth.analysis.report_tables import (
+    LOCK,
+    SUMMARY,
+    comparison_tables,
+    method_tables,
+    write_tables,
+)
 from lfsynth.analysis.tvl1 import tv_l1
 from lfsynth.analysis.user_estimator import import_estimator
 from lfsynth.core.errors import InputError
@@ -37,17 +43,6 @@ from lfsynth.core.lightfield import LightField
 from lfsynth.core.paths import inside, plain_name
 from lfsynth.core.pfm import read_pfm
 from lfsynth.interop import detect_format, import_lightfield
-
-#: metrics shown in the summary table
-SUMMARY = (
-    k.MSE100,
-    k.badpix_key(0.07),
-    k.badpix_key(0.03),
-    k.Q25,
-    k.BUMPINESS,
-    k.DISCONTINUITIES,
-    k.REL_DEPTH_UNDER_1PCT,
-)
 
 
 def resolve_estimator(
@@ -324,7 +319,6 @@ _PAGE_SCRIPT = (
 _GENERAL = (k.PIXELS, k.MSE100, k.badpix_key(0.07), k.badpix_key(0.03), k.Q25)
 DETAIL = (*_GENERAL, k.INVALID_PCT)
 LAYER1 = (*_GENERAL, k.FOUND_PCT)
-LAYER_LOCK = (k.LOCK_LAYER0_PCT, k.LOCK_LAYER1_PCT, k.LOCK_NEITHER_PCT, k.PIXELS)
 
 
 def write_report(
@@ -410,7 +404,7 @@ def _scene_section(out_dir: str, scene: str, scores: dict) -> tuple[str, list[st
         part += ["<h3>layer 1 (what mirrors and glass show)</h3>", html_table]
         lines += ["", "Layer 1:", "", *md]
     if scores.get(k.LAYER_LOCK, {}).get("all", {}).get(k.PIXELS):
-        html_table, md = _table(scores[k.LAYER_LOCK], LAYER_LOCK)
+        html_table, md = _table(scores[k.LAYER_LOCK], LOCK)
         threshold = scores[k.LAYER_LOCK]["all"]["threshold_px"]
         title = f"layer lock of the estimate on mirrors and glass (within {threshold:g} px)"
         part += [f"<h3>{html.escape(title)}</h3>", html_table]

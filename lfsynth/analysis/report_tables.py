@@ -17,8 +17,9 @@ import numpy as np
 from lfsynth.analysis import keys as k
 from lfsynth.analysis.baseline import NOT_SCORED, rule_for
 
-#: The dataset table's columns (lfsynth's metrics of layer 0, all pixels), then the runtime.
-DATASET = (
+#: The summary metrics (lfsynth's metrics of layer 0, all pixels); the dataset table adds the
+#: runtime.
+SUMMARY = (
     k.MSE100,
     k.badpix_key(0.07),
     k.badpix_key(0.03),
@@ -26,8 +27,8 @@ DATASET = (
     k.BUMPINESS,
     k.DISCONTINUITIES,
     k.REL_DEPTH_UNDER_1PCT,
-    "seconds",
 )
+DATASET = (*SUMMARY, "seconds")
 MATERIAL = (k.MSE100, k.badpix_key(0.07), k.badpix_key(0.03), k.Q25, k.INVALID_PCT)
 LAYER1 = (k.MSE100, k.badpix_key(0.07), k.Q25, k.FOUND_PCT)
 LOCK = (k.LOCK_LAYER0_PCT, k.LOCK_LAYER1_PCT, k.LOCK_NEITHER_PCT, k.PIXELS)
